@@ -1,0 +1,67 @@
+cmake_minimum_required(VERSION 3.25)
+project(cvbar VERSION 0.1.0 LANGUAGES CXX)
+
+# Layer graph (a target may link only what is to its left; see README.md):
+#   cvbar_base → cvbar_vision → cvbar_sources → cvbar_trackd → cvbar-trackd
+#   cvbar_proto (generated protobuf + framing) ← cvbar_trackd (network layer),
+#                                              ← cvbar_poseclient
+#   cvbar_base → cvbar_poseclient → cvbar-pose
+#   cvbar_base + cvbar_poseclient → cvbar_render → cvbar-render
+#   cvbar_vision + cvbar_sources → cvbar_calib → cvbar-calib (never the daemon)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+# Release keeps assertions: invariants stay checked in the shipped binaries.
+string(REPLACE "-DNDEBUG" "" CMAKE_CXX_FLAGS_RELEASE "${CMAKE_CXX_FLAGS_RELEASE}")
+set(CMAKE_CXX_FLAGS_RELEASE "${CMAKE_CXX_FLAGS_RELEASE} -O2")
+
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+
+option(CVBAR_ASAN "Build with AddressSanitizer" OFF)
+option(CVBAR_UBSAN "Build with UndefinedBehaviorSanitizer" OFF)
+option(CVBAR_TSAN "Build with ThreadSanitizer" OFF)
+option(CVBAR_BUILD_TESTS "Build tests" ON)
+option(CVBAR_BUILD_BENCHMARKS "Build benchmarks" ON)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)
+include(CvbarHelpers)
+include(SpirV)
+
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio calib3d)
+find_package(Ceres REQUIRED)
+find_package(Boost 1.74 REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(Vulkan REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBV4L2 REQUIRED IMPORTED_TARGET libv4l2)
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
+find_package(yaml-cpp REQUIRED)
+find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
+
+if(CVBAR_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+endif()
+if(CVBAR_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+endif()
+
+add_subdirectory(proto)
+add_subdirectory(server)
+add_subdirectory(shaders)
+add_subdirectory(client)
+add_subdirectory(calib)
+if(CVBAR_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()

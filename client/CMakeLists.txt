@@ -1,0 +1,2 @@
+add_subdirectory(pose)
+add_subdirectory(render)

@@ -1,0 +1,3 @@
+cvbar_add_library(cvbar_poseclient SRCS pose_client.cc
+  PUBLIC_LINK_LIBS cvbar_base PRIVATE_LINK_LIBS cvbar_proto)
+cvbar_add_executable(cvbar-pose SRCS cvbar_pose_main.cc LINK_LIBS cvbar_poseclient)

@@ -1,0 +1,70 @@
+// PoseClient: a blocking C++ client of cvbar-trackd's pose service.
+//
+// One TCP connection (Boost.Asio) carrying cvbar.v1 frames. After Connect()
+// the server's Hello is in server_info(). Subscribe() starts the PoseFrame
+// stream; NextFrame() returns the newest frame received (older queued frames
+// are dropped, so a slow reader never lags). Queries are answered in order.
+// When the connection drops, every call returns kUnavailable; Reconnect()
+// (or any call with Options::auto_reconnect) dials again and restores the
+// subscription.
+//
+//   PoseClient client({.host = "127.0.0.1", .port = 7700});
+//   if (Status s = client.Connect(); !s.ok()) { ... }
+//   Result<ObjectPose> head = client.GetPose("head");
+//
+// Not thread-safe: use one client per thread.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "server/base/pose.h"
+#include "server/base/service_types.h"
+#include "server/base/status.h"
+
+namespace cvbar {
+
+class PoseClient {
+ public:
+  struct Options {
+    std::string host = "127.0.0.1";
+    int port = 7700;
+    std::string client_name = "cvbar-client";
+    int connect_timeout_ms = 2000;
+    int query_timeout_ms = 2000;
+    bool auto_reconnect = false;
+  };
+
+  explicit PoseClient(Options options);
+  ~PoseClient();
+  PoseClient(const PoseClient&) = delete;
+  PoseClient& operator=(const PoseClient&) = delete;
+
+  // Dials and reads the server's Hello. kUnavailable when nobody listens.
+  Status Connect();
+  Status Reconnect();
+  void Close();
+  bool connected() const;
+  const ServerInfo& server_info() const;
+
+  // Starts the PoseFrame stream on this connection.
+  Status Subscribe();
+  // Newest PoseFrame received; waits up to timeout_ms for one that is newer
+  // than the last returned. kDeadlineExceeded on timeout.
+  Result<PoseFrame> NextFrame(int timeout_ms);
+
+  Result<ObjectPose> GetPose(const std::string& name, std::optional<int64_t> at_ns = {});
+  Result<std::vector<ObjectInfo>> ListObjects();
+  Result<Stats> GetStats();
+  Result<WorldSnapshot> GetWorld();
+  Result<TeachResult> Teach(const TeachRequest& request);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace cvbar

@@ -1,0 +1,22 @@
+# cvbar_add_shaders(TARGET name SOURCES a.comp b.vert ...)
+# Compiles GLSL to SPIR-V with glslangValidator into ${CMAKE_BINARY_DIR}/shaders.
+# No .spv file is ever committed; the renderer finds them next to its binary
+# (../shaders relative to bin/) or through CVBAR_SHADER_DIR.
+function(cvbar_add_shaders)
+  cmake_parse_arguments(ARG "" "TARGET" "SOURCES" ${ARGN})
+  set(out_dir ${CMAKE_BINARY_DIR}/shaders)
+  set(outputs "")
+  foreach(src ${ARG_SOURCES})
+    get_filename_component(name ${src} NAME)
+    set(out ${out_dir}/${name}.spv)
+    add_custom_command(
+      OUTPUT ${out}
+      COMMAND ${CMAKE_COMMAND} -E make_directory ${out_dir}
+      COMMAND ${GLSLANG_VALIDATOR} --target-env vulkan1.2 -V ${CMAKE_CURRENT_SOURCE_DIR}/${src} -o ${out}
+      DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${src}
+      COMMENT "SPIR-V ${name}"
+      VERBATIM)
+    list(APPEND outputs ${out})
+  endforeach()
+  add_custom_target(${ARG_TARGET} ALL DEPENDS ${outputs})
+endfunction()

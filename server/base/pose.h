@@ -1,0 +1,45 @@
+// Plain pose types shared by the tracker, the network layers and the renderer.
+// The wire format (proto/cvbar.proto) is converted to and from these structs
+// only inside the network layers, so nothing else includes protobuf headers.
+//
+// Frames and units: metres; the world frame is the canvas frame (origin at the
+// canvas centre, x right, y up, z towards the viewer); orientations are unit
+// quaternions world_from_object stored (w, x, y, z); times int64 ns on the
+// daemon's CLOCK_MONOTONIC.
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace cvbar {
+
+struct ObjectPose {
+  std::string name;
+  Eigen::Vector3d position_in_world = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond world_from_object = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d velocity_in_world = Eigen::Vector3d::Zero();  // m/s, filtered
+  // Unfiltered measurement of this frame (equal to position when no filter).
+  Eigen::Vector3d raw_position_in_world = Eigen::Vector3d::Zero();
+  bool tracked = false;      // false: pose is the last known one (stale)
+  double stale_age_s = 0.0;  // age of the last measurement; 0 when tracked
+  int dof = 3;               // 3: point, 6: rigid body (orientation valid)
+};
+
+struct PoseFrame {
+  uint64_t seq = 0;
+  int64_t t_capture_ns = 0;  // mid-exposure of the camera frames used
+  int64_t t_publish_ns = 0;  // when the daemon sent this frame
+  std::vector<ObjectPose> objects;
+
+  const ObjectPose* Find(const std::string& name) const {
+    for (const auto& o : objects)
+      if (o.name == name) return &o;
+    return nullptr;
+  }
+};
+
+}  // namespace cvbar

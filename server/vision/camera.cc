@@ -1,0 +1,188 @@
+#include "server/vision/camera.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include "server/base/file_util.h"
+
+namespace cvbar {
+
+Matrix34d CameraModel::ProjectionMatrix() const {
+  Matrix34d Rt;
+  Rt.leftCols<3>() = camera_from_world.linear();
+  Rt.col(3) = camera_from_world.translation();
+  return K * Rt;
+}
+
+namespace {
+
+Eigen::Vector2d Distort(const Vector5d& d, const Eigen::Vector2d& n) {
+  const double x = n.x(), y = n.y();
+  const double r2 = x * x + y * y;
+  const double radial = 1 + d[0] * r2 + d[1] * r2 * r2 + d[4] * r2 * r2 * r2;
+  return {x * radial + 2 * d[2] * x * y + d[3] * (r2 + 2 * x * x),
+          y * radial + d[2] * (r2 + 2 * y * y) + 2 * d[3] * x * y};
+}
+
+}  // namespace
+
+bool CameraModel::Project(const Eigen::Vector3d& point_in_world, Eigen::Vector2d* pixel) const {
+  const Eigen::Vector3d p = camera_from_world * point_in_world;
+  if (p.z() <= 1e-9) return false;
+  Eigen::Vector2d n(p.x() / p.z(), p.y() / p.z());
+  if (HasDistortion()) n = Distort(distortion, n);
+  *pixel = {K(0, 0) * n.x() + K(0, 1) * n.y() + K(0, 2), K(1, 1) * n.y() + K(1, 2)};
+  return true;
+}
+
+Eigen::Vector2d CameraModel::UndistortPixel(const Eigen::Vector2d& distorted) const {
+  if (!HasDistortion()) return distorted;
+  const double fx = K(0, 0), fy = K(1, 1), cx = K(0, 2), cy = K(1, 2), s = K(0, 1);
+  const double yn = (distorted.y() - cy) / fy;
+  const double xn = (distorted.x() - cx - s * yn) / fx;
+  const Eigen::Vector2d target(xn, yn);
+  Eigen::Vector2d n = target;
+  // Fixed-point iteration, as OpenCV's undistortPoints; converges in a few
+  // steps for the moderate distortion of tracking cameras.
+  for (int i = 0; i < 20; ++i) {
+    const Eigen::Vector2d err = Distort(distortion, n) - target;
+    n -= err;
+    if (err.squaredNorm() < 1e-24) break;
+  }
+  return {fx * n.x() + s * n.y() + cx, fy * n.y() + cy};
+}
+
+Eigen::Matrix3d FundamentalMatrix(const CameraModel& a, const CameraModel& b) {
+  const Eigen::Isometry3d b_from_a = b.camera_from_world * a.camera_from_world.inverse();
+  const Eigen::Vector3d t = b_from_a.translation();
+  Eigen::Matrix3d tx;
+  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+  const Eigen::Matrix3d E = tx * b_from_a.linear();
+  return b.K.inverse().transpose() * E * a.K.inverse();
+}
+
+CameraModel LookAtCamera(std::string name, int width, int height, double focal_px,
+                         const Eigen::Vector3d& centre_in_world,
+                         const Eigen::Vector3d& target_in_world,
+                         const Eigen::Vector3d& up_in_world) {
+  CameraModel cam;
+  cam.name = std::move(name);
+  cam.width = width;
+  cam.height = height;
+  cam.K << focal_px, 0, (width - 1) * 0.5, 0, focal_px, (height - 1) * 0.5, 0, 0, 1;
+  // Camera axes in the world: z forward, x right, y down.
+  const Eigen::Vector3d z = (target_in_world - centre_in_world).normalized();
+  const Eigen::Vector3d x = z.cross(up_in_world).normalized();
+  const Eigen::Vector3d y = z.cross(x);
+  Eigen::Matrix3d world_from_camera_R;
+  world_from_camera_R.col(0) = x;
+  world_from_camera_R.col(1) = y;
+  world_from_camera_R.col(2) = z;
+  Eigen::Isometry3d world_from_camera = Eigen::Isometry3d::Identity();
+  world_from_camera.linear() = world_from_camera_R;
+  world_from_camera.translation() = centre_in_world;
+  cam.camera_from_world = world_from_camera.inverse();
+  return cam;
+}
+
+namespace {
+
+Status ReadVector(const YAML::Node& node, const std::string& where, size_t n,
+                  std::vector<double>* out) {
+  if (!node || !node.IsSequence() || node.size() != n) {
+    return InvalidArgument(where + ": expected a list of " + std::to_string(n) + " numbers");
+  }
+  out->clear();
+  for (const auto& v : node) {
+    try {
+      out->push_back(v.as<double>());
+    } catch (const YAML::Exception&) {
+      return InvalidArgument(where + ": not a number");
+    }
+  }
+  return OkStatus();
+}
+
+}  // namespace
+
+Result<Rig> LoadRig(const std::string& path) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const YAML::BadFile&) {
+    return NotFound(path + ": cannot read rig file");
+  } catch (const YAML::Exception& e) {
+    return InvalidArgument(path + ": " + e.what());
+  }
+  const YAML::Node cams = root["cameras"];
+  if (!cams || !cams.IsSequence() || cams.size() < 2) {
+    return InvalidArgument(path + ": cameras: need a list of at least 2 cameras");
+  }
+  Rig rig;
+  for (size_t i = 0; i < cams.size(); ++i) {
+    const YAML::Node c = cams[i];
+    const std::string where = path + ": cameras[" + std::to_string(i) + "]";
+    CameraModel cam;
+    try {
+      cam.name = c["name"] ? c["name"].as<std::string>() : "cam" + std::to_string(i);
+      if (!c["width"] || !c["height"]) return InvalidArgument(where + ".width/height: missing");
+      cam.width = c["width"].as<int>();
+      cam.height = c["height"].as<int>();
+    } catch (const YAML::Exception&) {
+      return InvalidArgument(where + ": name/width/height: wrong type");
+    }
+    if (cam.width <= 0 || cam.height <= 0) {
+      return InvalidArgument(where + ".width/height: must be positive");
+    }
+    std::vector<double> v;
+    CVBAR_RETURN_IF_ERROR(ReadVector(c["K"], where + ".K", 9, &v));
+    cam.K = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(v.data());
+    if (c["distortion"]) {
+      CVBAR_RETURN_IF_ERROR(ReadVector(c["distortion"], where + ".distortion", 5, &v));
+      cam.distortion = Eigen::Map<const Vector5d>(v.data());
+    }
+    const YAML::Node pose = c["camera_from_world"];
+    CVBAR_RETURN_IF_ERROR(ReadVector(pose["R"], where + ".camera_from_world.R", 9, &v));
+    Eigen::Matrix3d R = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(v.data());
+    if ((R * R.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-4 || R.determinant() < 0) {
+      return InvalidArgument(where + ".camera_from_world.R: not a rotation matrix");
+    }
+    CVBAR_RETURN_IF_ERROR(ReadVector(pose["t"], where + ".camera_from_world.t", 3, &v));
+    cam.camera_from_world.linear() = R;
+    cam.camera_from_world.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
+    rig.cameras.push_back(std::move(cam));
+  }
+  return rig;
+}
+
+Status SaveRig(const Rig& rig, const std::string& path) {
+  YAML::Emitter out;
+  out.SetDoublePrecision(17);
+  out << YAML::BeginMap << YAML::Key << "cameras" << YAML::Value << YAML::BeginSeq;
+  for (const auto& cam : rig.cameras) {
+    out << YAML::BeginMap;
+    out << YAML::Key << "name" << YAML::Value << cam.name;
+    out << YAML::Key << "width" << YAML::Value << cam.width;
+    out << YAML::Key << "height" << YAML::Value << cam.height;
+    out << YAML::Key << "K" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) out << cam.K(r, c);
+    out << YAML::EndSeq;
+    out << YAML::Key << "distortion" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+    for (int i = 0; i < 5; ++i) out << cam.distortion[i];
+    out << YAML::EndSeq;
+    out << YAML::Key << "camera_from_world" << YAML::Value << YAML::BeginMap;
+    out << YAML::Key << "R" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+    const Eigen::Matrix3d R = cam.camera_from_world.linear();
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) out << R(r, c);
+    out << YAML::EndSeq;
+    const Eigen::Vector3d t = cam.camera_from_world.translation();
+    out << YAML::Key << "t" << YAML::Value << YAML::Flow << YAML::BeginSeq << t.x() << t.y()
+        << t.z() << YAML::EndSeq;
+    out << YAML::EndMap << YAML::EndMap;
+  }
+  out << YAML::EndSeq << YAML::EndMap;
+  return WriteFileAtomic(path, std::string(out.c_str()) + "\n");
+}
+
+}  // namespace cvbar

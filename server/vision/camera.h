@@ -1,0 +1,73 @@
+// Calibrated pinhole cameras and camera rigs.
+//
+// A CameraModel maps a point in the world (canvas) frame to pixels:
+//   point_in_camera = camera_from_world * point_in_world   (OpenCV frame:
+//   x right, y down, z forward), then pixel = K * distort(point_in_camera / z).
+// Distortion uses OpenCV's 5-coefficient model (k1 k2 p1 p2 k3). Tracking
+// undistorts blob centroids once (UndistortPixel) and triangulates with the
+// ideal projection matrix P = K [R | t].
+//
+// A rig file is YAML:
+//   cameras:
+//     - name: left
+//       width: 640
+//       height: 480
+//       K: [fx, 0, cx, 0, fy, cy, 0, 0, 1]
+//       distortion: [k1, k2, p1, p2, k3]
+//       camera_from_world:            # rotation as a row-major 3x3, t in metres
+//         R: [1, 0, 0, 0, -1, 0, 0, 0, -1]
+//         t: [0.15, 0, 1.5]
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <string>
+#include <vector>
+
+#include "server/base/status.h"
+
+namespace cvbar {
+
+using Matrix34d = Eigen::Matrix<double, 3, 4>;
+using Vector5d = Eigen::Matrix<double, 5, 1>;
+
+struct CameraModel {
+  std::string name;
+  int width = 640;
+  int height = 480;
+  Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
+  Vector5d distortion = Vector5d::Zero();
+  Eigen::Isometry3d camera_from_world = Eigen::Isometry3d::Identity();
+
+  // P = K [R | t], for ideal (undistorted) pixels.
+  Matrix34d ProjectionMatrix() const;
+  Eigen::Vector3d CentreInWorld() const { return camera_from_world.inverse().translation(); }
+  // Projects to distorted pixels, as the physical camera sees. Returns false
+  // when the point is behind the camera.
+  bool Project(const Eigen::Vector3d& point_in_world, Eigen::Vector2d* pixel) const;
+  // Ideal (undistorted) pixel for a distorted one; identity when no distortion.
+  Eigen::Vector2d UndistortPixel(const Eigen::Vector2d& distorted) const;
+  bool HasDistortion() const { return distortion.cwiseAbs().maxCoeff() > 0.0; }
+};
+
+struct Rig {
+  std::vector<CameraModel> cameras;
+};
+
+// Fundamental matrix mapping a pixel of camera a to its epipolar line in b
+// (ideal pixels): line_in_b = F * [x_a; 1].
+Eigen::Matrix3d FundamentalMatrix(const CameraModel& a, const CameraModel& b);
+
+// Loads a rig from YAML; errors name the file and the field.
+Result<Rig> LoadRig(const std::string& path);
+// Writes a rig atomically (temp file + rename).
+Status SaveRig(const Rig& rig, const std::string& path);
+
+// A camera looking from centre_in_world at target_in_world, with the image's
+// up direction along up_in_world. Used by the synthetic rig and tests.
+CameraModel LookAtCamera(std::string name, int width, int height, double focal_px,
+                         const Eigen::Vector3d& centre_in_world,
+                         const Eigen::Vector3d& target_in_world,
+                         const Eigen::Vector3d& up_in_world = Eigen::Vector3d::UnitY());
+
+}  // namespace cvbar

@@ -1,0 +1,3 @@
+file(GLOB CVBAR_SHADER_SRCS CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}
+     *.comp *.vert *.frag)
+cvbar_add_shaders(TARGET cvbar_shaders SOURCES ${CVBAR_SHADER_SRCS})
