@@ -1,0 +1,469 @@
+#include "server/trackd/config.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <filesystem>
+
+#include "server/base/file_util.h"
+#include "server/trackd/yaml_fields.h"
+
+namespace cvbar {
+
+namespace {
+
+const char kEmbeddedDefault[] = R"yaml(# cvbar-trackd configuration: the embedded default.
+# The built-in synthetic stereo rig, a head wearing three markers and a wand.
+name: cvbar-trackd
+network:
+  bind: 127.0.0.1
+  port: 7700
+  max_clients: 64
+canvas:            # the projection canvas, metres; the world frame's origin is its centre
+  width_m: 0.6
+  height_m: 0.45
+source:
+  kind: synthetic  # synthetic | images | video | v4l2 | recording
+  synthetic: {scenario: default}
+  fps: 60
+  realtime: true
+calibration: ""    # rig file; empty: the source's own (the synthetic rig is exact)
+markers:
+  - {name: head.red, colour: red}
+  - {name: head.green, colour: green}
+  - {name: head.blue, colour: blue}
+  - {name: wand.tip, colour: yellow}
+objects:
+  - name: head
+    kind: head     # head | rigid | point
+    markers: [head.red, head.green, head.blue]
+    positions: [[-0.07, 0.05, -0.02], [0.07, 0.05, -0.02], [0.0, 0.09, -0.02]]
+    ipd_m: 0.064
+    filter: {kind: one_euro, one_euro_min_cutoff_hz: 1.0, one_euro_beta: 20.0}
+  - name: wand
+    kind: point
+    markers: [wand.tip]
+    filter: {kind: kalman}
+world:
+  - {name: viewer, kind: real, object: head}
+  - {name: wand, kind: real, object: wand}
+  - {name: probe, kind: virtual, parent: wand, mesh: probe.obj, material: steel,
+     position: [0.0, 0.0, -0.1]}
+pipeline:
+  motion: {history_x: 4, still_y: 3, delta1: 8, delta2: 24, subsample: 2}
+  colour: {grey_world: true}
+  blobs: {min_area: 12, min_roundness: 0.4}
+  front_end: {use_motion_filter: true, window_px: 40}
+  correspondence: {max_epipolar_px: 3.0}
+  triangulation: {max_reprojection_px: 2.0}
+  rigid_body: {max_rms_m: 0.004}
+history_s: 2.0
+max_extrapolation_s: 0.1
+stats_interval_s: 5
+)yaml";
+
+Status ReadVec3(const YAML::Node& node, const std::string& where, Eigen::Vector3d* out) {
+  if (!node.IsSequence() || node.size() != 3)
+    return InvalidArgument(where + ": expected [x, y, z] in metres");
+  try {
+    *out = {node[0].as<double>(), node[1].as<double>(), node[2].as<double>()};
+  } catch (const YAML::Exception&) {
+    return InvalidArgument(where + ": expected numbers");
+  }
+  return OkStatus();
+}
+
+Status ParseMotion(const YamlFields& f, MotionFilterOptions* o) {
+  CVBAR_RETURN_IF_ERROR(f.Get("history_x", &o->history_x));
+  CVBAR_RETURN_IF_ERROR(f.Get("still_y", &o->still_y));
+  CVBAR_RETURN_IF_ERROR(f.Get("delta1", &o->delta1));
+  CVBAR_RETURN_IF_ERROR(f.Get("delta2", &o->delta2));
+  CVBAR_RETURN_IF_ERROR(f.Get("subsample", &o->subsample));
+  CVBAR_RETURN_IF_ERROR(f.Get("max_run_px", &o->max_run_px));
+  CVBAR_RETURN_IF_ERROR(f.Get("region_pad_px", &o->region_pad_px));
+  CVBAR_RETURN_IF_ERROR(f.Get("min_region_pixels", &o->min_region_pixels));
+  return f.NoOthers();
+}
+
+Status ParseColour(const YamlFields& f, ColourFilterOptions* o) {
+  CVBAR_RETURN_IF_ERROR(f.Get("grey_world", &o->grey_world));
+  CVBAR_RETURN_IF_ERROR(f.Get("grey_world_step_px", &o->grey_world_step_px));
+  CVBAR_RETURN_IF_ERROR(f.Get("grey_world_smoothing", &o->grey_world_smoothing));
+  CVBAR_RETURN_IF_ERROR(f.Get("max_gain", &o->max_gain));
+  CVBAR_RETURN_IF_ERROR(f.Get("lut_rebuild_change", &o->lut_rebuild_change));
+  return f.NoOthers();
+}
+
+Status ParseBlobs(const YamlFields& f, BlobFilterOptions* o) {
+  CVBAR_RETURN_IF_ERROR(f.Get("eight_connected", &o->eight_connected));
+  CVBAR_RETURN_IF_ERROR(f.Get("fill_rows", &o->fill_rows));
+  CVBAR_RETURN_IF_ERROR(f.Get("min_area", &o->min_area));
+  CVBAR_RETURN_IF_ERROR(f.Get("max_area", &o->max_area));
+  CVBAR_RETURN_IF_ERROR(f.Get("min_roundness", &o->min_roundness));
+  CVBAR_RETURN_IF_ERROR(f.Get("max_blobs_per_marker", &o->max_blobs_per_marker));
+  return f.NoOthers();
+}
+
+Status ParseFrontEnd(const YamlFields& f, FrontEndOptions* o) {
+  CVBAR_RETURN_IF_ERROR(f.Get("use_motion_filter", &o->use_motion_filter));
+  CVBAR_RETURN_IF_ERROR(f.Get("window_px", &o->window_px));
+  CVBAR_RETURN_IF_ERROR(f.Get("full_scan_every", &o->full_scan_every));
+  CVBAR_RETURN_IF_ERROR(f.Get("regrow_cut_blobs", &o->regrow_cut_blobs));
+  return f.NoOthers();
+}
+
+Status ParseCorrespondence(const YamlFields& f, CorrespondenceOptions* o) {
+  CVBAR_RETURN_IF_ERROR(f.Get("max_epipolar_px", &o->max_epipolar_px));
+  CVBAR_RETURN_IF_ERROR(f.Get("max_reprojection_px", &o->max_reprojection_px));
+  CVBAR_RETURN_IF_ERROR(f.Get("ambiguity_margin_px", &o->ambiguity_margin_px));
+  return f.NoOthers();
+}
+
+Status ParseTriangulation(const YamlFields& f, TriangulationOptions* o) {
+  CVBAR_RETURN_IF_ERROR(f.Get("max_reprojection_px", &o->max_reprojection_px));
+  CVBAR_RETURN_IF_ERROR(f.Get("min_depth_m", &o->min_depth_m));
+  CVBAR_RETURN_IF_ERROR(f.Get("max_iterations", &o->max_iterations));
+  return f.NoOthers();
+}
+
+Status ParseRigidBody(const YamlFields& f, RigidBodyOptions* o) {
+  CVBAR_RETURN_IF_ERROR(f.Get("max_rms_m", &o->max_rms_m));
+  CVBAR_RETURN_IF_ERROR(f.Get("distance_tolerance_m", &o->distance_tolerance_m));
+  CVBAR_RETURN_IF_ERROR(f.Get("max_missing", &o->max_missing));
+  CVBAR_RETURN_IF_ERROR(f.Get("min_off_axis_m", &o->min_off_axis_m));
+  return f.NoOthers();
+}
+
+Status ParseFilter(const YamlFields& f, FilterOptions* o) {
+  std::string kind = "one_euro";
+  CVBAR_RETURN_IF_ERROR(f.Get("kind", &kind));
+  if (kind == "none") o->kind = FilterOptions::kNone;
+  else if (kind == "one_euro") o->kind = FilterOptions::kOneEuro;
+  else if (kind == "kalman") o->kind = FilterOptions::kKalman;
+  else return InvalidArgument(f.Where("kind") + ": must be none, one_euro or kalman, not '" + kind + "'");
+  CVBAR_RETURN_IF_ERROR(f.Get("one_euro_min_cutoff_hz", &o->one_euro_min_cutoff_hz));
+  CVBAR_RETURN_IF_ERROR(f.Get("one_euro_beta", &o->one_euro_beta));
+  CVBAR_RETURN_IF_ERROR(f.Get("one_euro_d_cutoff_hz", &o->one_euro_d_cutoff_hz));
+  CVBAR_RETURN_IF_ERROR(f.Get("orientation_min_cutoff_hz", &o->orientation_min_cutoff_hz));
+  CVBAR_RETURN_IF_ERROR(f.Get("orientation_beta", &o->orientation_beta));
+  CVBAR_RETURN_IF_ERROR(f.Get("orientation_d_cutoff_hz", &o->orientation_d_cutoff_hz));
+  CVBAR_RETURN_IF_ERROR(f.Get("kalman_accel_psd", &o->kalman_accel_psd));
+  CVBAR_RETURN_IF_ERROR(f.Get("kalman_measurement_sigma_m", &o->kalman_measurement_sigma_m));
+  CVBAR_RETURN_IF_ERROR(f.Get("kalman_initial_velocity_sigma_mps", &o->kalman_initial_velocity_sigma_mps));
+  CVBAR_RETURN_IF_ERROR(f.Get("reset_gap_s", &o->reset_gap_s));
+  return f.NoOthers();
+}
+
+std::string Resolve(const std::string& base_dir, const std::string& p) {
+  if (p.empty() || std::filesystem::path(p).is_absolute()) return p;
+  return (std::filesystem::path(base_dir) / p).lexically_normal().string();
+}
+
+Status ParseSource(const YamlFields& f, const std::string& base_dir, SourceConfig* c) {
+  CVBAR_RETURN_IF_ERROR(f.Get("kind", &c->kind));
+  CVBAR_RETURN_IF_ERROR(f.Get("fps", &c->fps));
+  CVBAR_RETURN_IF_ERROR(f.Get("realtime", &c->realtime));
+  CVBAR_RETURN_IF_ERROR(f.Get("start_index", &c->start_index));
+  CVBAR_RETURN_IF_ERROR(f.Get("timestamps", &c->timestamps_path));
+  c->timestamps_path = Resolve(base_dir, c->timestamps_path);
+  CVBAR_RETURN_IF_ERROR(f.Get("path", &c->recording.path));
+  c->recording.path = Resolve(base_dir, c->recording.path);
+  if (f.Has("cameras")) {
+    const YAML::Node cams = f.Node("cameras");
+    if (!cams.IsSequence()) return InvalidArgument(f.Where("cameras") + ": expected a list");
+    c->cameras.clear();
+    for (size_t i = 0; i < cams.size(); ++i) {
+      YamlFields cf(cams[i], f.Where("cameras[" + std::to_string(i) + "]"));
+      SourceCameraConfig cam;
+      CVBAR_RETURN_IF_ERROR(cf.Get("name", &cam.name));
+      CVBAR_RETURN_IF_ERROR(cf.Get("pattern", &cam.pattern));
+      CVBAR_RETURN_IF_ERROR(cf.Get("path", &cam.path));
+      CVBAR_RETURN_IF_ERROR(cf.Get("device", &cam.device));
+      CVBAR_RETURN_IF_ERROR(cf.NoOthers());
+      cam.pattern = Resolve(base_dir, cam.pattern);
+      cam.path = Resolve(base_dir, cam.path);
+      c->cameras.push_back(cam);
+    }
+  }
+  {
+    YamlFields s(f.Node("synthetic"), f.Where("synthetic"));
+    SyntheticSourceConfig& o = c->synthetic;
+    CVBAR_RETURN_IF_ERROR(s.Get("scenario", &o.scenario));
+    CVBAR_RETURN_IF_ERROR(s.Get("cameras", &o.cameras));
+    CVBAR_RETURN_IF_ERROR(s.Get("seed", &o.seed));
+    CVBAR_RETURN_IF_ERROR(s.Get("frame_count", &o.frame_count));
+    CVBAR_RETURN_IF_ERROR(s.Get("start_time_s", &o.start_time_s));
+    CVBAR_RETURN_IF_ERROR(s.Get("noise_sigma", &o.noise_sigma));
+    CVBAR_RETURN_IF_ERROR(s.NoOthers());
+  }
+  {
+    YamlFields v(f.Node("v4l2"), f.Where("v4l2"));
+    V4l2SourceConfig& o = c->v4l2;
+    CVBAR_RETURN_IF_ERROR(v.Get("width", &o.width));
+    CVBAR_RETURN_IF_ERROR(v.Get("height", &o.height));
+    CVBAR_RETURN_IF_ERROR(v.Get("pixel_format", &o.pixel_format));
+    CVBAR_RETURN_IF_ERROR(v.Get("buffers", &o.buffers));
+    CVBAR_RETURN_IF_ERROR(v.Get("pair_tolerance_ms", &o.pair_tolerance_ms));
+    CVBAR_RETURN_IF_ERROR(v.Get("max_wait_ms", &o.max_wait_ms));
+    CVBAR_RETURN_IF_ERROR(v.Get("frame_timeout_s", &o.frame_timeout_s));
+    CVBAR_RETURN_IF_ERROR(v.Get("reconnect_interval_s", &o.reconnect_interval_s));
+    CVBAR_RETURN_IF_ERROR(v.NoOthers());
+  }
+  return f.NoOthers();
+}
+
+// A stage's Check() names its own fields ("motion.still_y"); in the file
+// they live below "pipeline.".
+Status PipelineError(const Status& s) {
+  return s.ok() ? s : InvalidArgument("pipeline." + s.message());
+}
+
+Status ParsePipeline(const YamlFields& f, TrackerOptions* t) {
+  CVBAR_RETURN_IF_ERROR(f.ok());
+  FrontEndOptions& fe = t->front_end;
+  CVBAR_RETURN_IF_ERROR(ParseMotion(YamlFields(f.Node("motion"), f.Where("motion")), &fe.motion));
+  CVBAR_RETURN_IF_ERROR(ParseColour(YamlFields(f.Node("colour"), f.Where("colour")), &fe.colour));
+  CVBAR_RETURN_IF_ERROR(ParseBlobs(YamlFields(f.Node("blobs"), f.Where("blobs")), &fe.blobs));
+  CVBAR_RETURN_IF_ERROR(ParseFrontEnd(YamlFields(f.Node("front_end"), f.Where("front_end")), &fe));
+  CVBAR_RETURN_IF_ERROR(ParseCorrespondence(
+      YamlFields(f.Node("correspondence"), f.Where("correspondence")), &t->correspondence));
+  CVBAR_RETURN_IF_ERROR(ParseTriangulation(
+      YamlFields(f.Node("triangulation"), f.Where("triangulation")), &t->triangulation));
+  CVBAR_RETURN_IF_ERROR(
+      ParseRigidBody(YamlFields(f.Node("rigid_body"), f.Where("rigid_body")), &t->rigid_body));
+  CVBAR_RETURN_IF_ERROR(f.NoOthers());
+  CVBAR_RETURN_IF_ERROR(PipelineError(fe.Check()));
+  CVBAR_RETURN_IF_ERROR(PipelineError(t->correspondence.Check()));
+  CVBAR_RETURN_IF_ERROR(PipelineError(t->triangulation.Check()));
+  return PipelineError(t->rigid_body.Check());
+}
+
+// A marker's colour: a preset name, a preset refined by explicit fields, or
+// explicit fields alone (the class is then named after the marker).
+Status ParseMarker(const YamlFields& f, MarkerSpec* m) {
+  CVBAR_RETURN_IF_ERROR(f.Require("name", &m->name));
+  std::string preset;
+  CVBAR_RETURN_IF_ERROR(f.Get("colour", &preset));
+  if (!preset.empty()) {
+    Result<MarkerColour> c = NamedMarkerColour(preset);
+    if (!c.ok()) {
+      std::string names;
+      for (const auto& n : MarkerColourNames()) names += (names.empty() ? "" : ", ") + n;
+      return InvalidArgument(f.Where("colour") + ": unknown colour '" + preset + "' (presets: " +
+                             names + "; or give hue, sat_min, val_min)");
+    }
+    m->colour = *c;
+  } else {
+    if (!f.Has("hue")) return InvalidArgument(f.Where("colour") + ": give a colour or a hue range");
+    m->colour = MarkerColour{};
+    m->colour.name = m->name;
+  }
+  if (f.Has("hue")) {
+    std::vector<double> hue;
+    CVBAR_RETURN_IF_ERROR(f.Get("hue", &hue));
+    if (hue.size() != 2) return InvalidArgument(f.Where("hue") + ": expected [hue_min, hue_max]");
+    m->colour.hue_min = hue[0];
+    m->colour.hue_max = hue[1];
+  }
+  CVBAR_RETURN_IF_ERROR(f.Get("sat_min", &m->colour.sat_min));
+  CVBAR_RETURN_IF_ERROR(f.Get("val_min", &m->colour.val_min));
+  CVBAR_RETURN_IF_ERROR(f.NoOthers());
+  Status s = m->colour.Check();
+  if (!s.ok()) return InvalidArgument(f.Where("colour") + ": " + s.message());
+  return OkStatus();
+}
+
+Status ParseObject(const YamlFields& f, ObjectSpec* o) {
+  CVBAR_RETURN_IF_ERROR(f.Require("name", &o->name));
+  std::string kind = "point";
+  CVBAR_RETURN_IF_ERROR(f.Get("kind", &kind));
+  if (kind == "head") o->kind = ObjectSpec::Kind::kHead;
+  else if (kind == "rigid") o->kind = ObjectSpec::Kind::kRigid;
+  else if (kind == "point") o->kind = ObjectSpec::Kind::kPoint;
+  else return InvalidArgument(f.Where("kind") + ": must be head, rigid or point, not '" + kind + "'");
+  CVBAR_RETURN_IF_ERROR(f.Require("markers", &o->markers));
+  if (f.Has("positions")) {
+    const YAML::Node p = f.Node("positions");
+    if (!p.IsSequence()) return InvalidArgument(f.Where("positions") + ": expected a list");
+    o->positions.clear();
+    for (size_t i = 0; i < p.size(); ++i) {
+      Eigen::Vector3d v;
+      CVBAR_RETURN_IF_ERROR(ReadVec3(p[i], f.Where("positions[" + std::to_string(i) + "]"), &v));
+      o->positions.push_back(v);
+    }
+  }
+  CVBAR_RETURN_IF_ERROR(f.Get("ipd_m", &o->ipd_m));
+  CVBAR_RETURN_IF_ERROR(ParseFilter(YamlFields(f.Node("filter"), f.Where("filter")), &o->filter));
+  return f.NoOthers();
+}
+
+Status ParseWorldNode(const YamlFields& f, WorldNode* n) {
+  CVBAR_RETURN_IF_ERROR(f.Require("name", &n->name));
+  CVBAR_RETURN_IF_ERROR(f.Require("kind", &n->kind));
+  CVBAR_RETURN_IF_ERROR(f.Get("parent", &n->parent));
+  CVBAR_RETURN_IF_ERROR(f.Get("object", &n->tracked_object));
+  CVBAR_RETURN_IF_ERROR(f.Get("mesh", &n->mesh));
+  CVBAR_RETURN_IF_ERROR(f.Get("material", &n->material));
+  if (f.Has("position"))
+    CVBAR_RETURN_IF_ERROR(ReadVec3(f.Node("position"), f.Where("position"), &n->position_in_parent));
+  if (f.Has("orientation")) {
+    std::vector<double> q;
+    CVBAR_RETURN_IF_ERROR(f.Get("orientation", &q));
+    if (q.size() != 4 || Eigen::Vector4d(q[0], q[1], q[2], q[3]).norm() < 1e-9)
+      return InvalidArgument(f.Where("orientation") + ": expected a quaternion [w, x, y, z]");
+    n->parent_from_node = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized();
+  }
+  return f.NoOthers();
+}
+
+template <typename T, typename Fn>
+Status ParseList(const YamlFields& parent, const char* key, std::vector<T>* out, Fn parse) {
+  if (!parent.Has(key)) return OkStatus();
+  const YAML::Node list = parent.Node(key);
+  if (!list.IsSequence()) return InvalidArgument(parent.Where(key) + ": expected a list");
+  out->clear();
+  for (size_t i = 0; i < list.size(); ++i) {
+    T item;
+    CVBAR_RETURN_IF_ERROR(
+        parse(YamlFields(list[i], parent.Where(std::string(key) + "[" + std::to_string(i) + "]")),
+              &item));
+    out->push_back(std::move(item));
+  }
+  return OkStatus();
+}
+
+Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConfig* c) {
+  YamlFields f(root, "");
+  CVBAR_RETURN_IF_ERROR(f.ok());
+  CVBAR_RETURN_IF_ERROR(f.Get("name", &c->name));
+  {
+    YamlFields n(f.Node("network"), "network");
+    CVBAR_RETURN_IF_ERROR(n.Get("bind", &c->network.bind_address));
+    CVBAR_RETURN_IF_ERROR(n.Get("port", &c->network.port));
+    CVBAR_RETURN_IF_ERROR(n.Get("max_clients", &c->network.max_clients));
+    CVBAR_RETURN_IF_ERROR(n.NoOthers());
+  }
+  {
+    YamlFields n(f.Node("canvas"), "canvas");
+    CVBAR_RETURN_IF_ERROR(n.Get("width_m", &c->canvas.width_m));
+    CVBAR_RETURN_IF_ERROR(n.Get("height_m", &c->canvas.height_m));
+    CVBAR_RETURN_IF_ERROR(n.NoOthers());
+  }
+  CVBAR_RETURN_IF_ERROR(ParseSource(YamlFields(f.Node("source"), "source"), base_dir, &c->source));
+  CVBAR_RETURN_IF_ERROR(f.Get("calibration", &c->calibration));
+  c->calibration = Resolve(base_dir, c->calibration);
+  CVBAR_RETURN_IF_ERROR(ParseList(f, "markers", &c->tracker.markers, ParseMarker));
+  CVBAR_RETURN_IF_ERROR(ParseList(f, "objects", &c->tracker.objects, ParseObject));
+  CVBAR_RETURN_IF_ERROR(ParseList(f, "world", &c->world, ParseWorldNode));
+  CVBAR_RETURN_IF_ERROR(ParsePipeline(YamlFields(f.Node("pipeline"), "pipeline"), &c->tracker));
+  CVBAR_RETURN_IF_ERROR(f.Get("history_s", &c->history_s));
+  CVBAR_RETURN_IF_ERROR(f.Get("max_extrapolation_s", &c->max_extrapolation_s));
+  CVBAR_RETURN_IF_ERROR(f.Get("stats_interval_s", &c->stats_interval_s));
+  CVBAR_RETURN_IF_ERROR(f.NoOthers());
+
+  CVBAR_RETURN_IF_ERROR(c->network.Check());
+  CVBAR_RETURN_IF_ERROR(c->canvas.Check());
+  CVBAR_RETURN_IF_ERROR(c->source.Check());
+  CVBAR_RETURN_IF_ERROR(c->tracker.Check());
+  for (size_t i = 0; i < c->world.size(); ++i) {
+    const WorldNode& n = c->world[i];
+    if (n.tracked_object.empty()) continue;
+    bool known = false;
+    for (const ObjectSpec& o : c->tracker.objects) known |= o.name == n.tracked_object;
+    if (!known)
+      return InvalidArgument("world[" + std::to_string(i) + "].object: no object named '" +
+                             n.tracked_object + "'");
+  }
+  if (!(c->history_s > 0 && c->history_s <= 600))
+    return InvalidArgument("history_s: must be in (0, 600] seconds");
+  if (!(c->max_extrapolation_s >= 0 && c->max_extrapolation_s <= 1))
+    return InvalidArgument("max_extrapolation_s: must be in [0, 1] seconds");
+  if (c->stats_interval_s < 0) return InvalidArgument("stats_interval_s: must be >= 0");
+  return OkStatus();
+}
+
+}  // namespace
+
+Status NetworkOptions::Check() const {
+  if (bind_address.empty()) return InvalidArgument("network.bind: must not be empty");
+  if (port < 0 || port > 65535) return InvalidArgument("network.port: must be in [0, 65535]");
+  if (max_clients < 1 || max_clients > 4096)
+    return InvalidArgument("network.max_clients: must be in [1, 4096]");
+  return OkStatus();
+}
+
+Status CanvasOptions::Check() const {
+  if (!(width_m > 0 && width_m < 100)) return InvalidArgument("canvas.width_m: must be in (0, 100)");
+  if (!(height_m > 0 && height_m < 100))
+    return InvalidArgument("canvas.height_m: must be in (0, 100)");
+  return OkStatus();
+}
+
+const std::string& EmbeddedDefaultConfigYaml() {
+  static const std::string s = kEmbeddedDefault;
+  return s;
+}
+
+Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& where,
+                                 const std::string& base_dir) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml);
+  } catch (const YAML::Exception& e) {
+    return InvalidArgument(where + ": line " + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  if (!root.IsMap()) return InvalidArgument(where + ": expected a YAML mapping at the top");
+  DaemonConfig c;
+  c.path = where;
+  Status s;
+  try {
+    s = ParseRoot(root, base_dir, &c);
+  } catch (const YAML::Exception& e) {
+    s = InvalidArgument("line " + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  if (!s.ok()) return Status(s.code(), where + ": " + s.message());
+  return c;
+}
+
+Result<DaemonConfig> LoadConfig(const std::string& path) {
+  Result<std::string> text = ReadFile(path);
+  if (!text.ok()) return NotFound(path + ": cannot read config file");
+  const std::string dir = std::filesystem::path(path).parent_path().string();
+  return ParseConfig(*text, path, dir.empty() ? "." : dir);
+}
+
+DaemonConfig DefaultConfig() {
+  Result<DaemonConfig> c = ParseConfig(EmbeddedDefaultConfigYaml(), "<embedded default>");
+  if (!c.ok()) {
+    std::fprintf(stderr, "cvbar: embedded default config is invalid: %s\n",
+                 c.status().ToString().c_str());
+    std::abort();
+  }
+  return *c;
+}
+
+Status StoreMarkerColour(const std::string& path, const std::string& marker,
+                         const MarkerColour& colour) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const YAML::Exception& e) {
+    return InvalidArgument(path + ": " + e.what());
+  }
+  YAML::Node markers = root["markers"];
+  bool found = false;
+  for (size_t i = 0; markers && i < markers.size(); ++i) {
+    YAML::Node m = markers[i];
+    if (!m["name"] || m["name"].as<std::string>() != marker) continue;
+    m["colour"] = colour.name;
+    m["hue"] = std::vector<double>{colour.hue_min, colour.hue_max};
+    m["sat_min"] = colour.sat_min;
+    m["val_min"] = colour.val_min;
+    found = true;
+  }
+  if (!found) return NotFound(path + ": markers: no marker named '" + marker + "'");
+  YAML::Emitter out;
+  out << root;
+  return WriteFileAtomic(path, std::string(out.c_str()) + "\n");
+}
+
+}  // namespace cvbar

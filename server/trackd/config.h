@@ -1,0 +1,70 @@
+// The daemon's configuration: one YAML file, every field optional, defaults
+// equal to the embedded default (the synthetic rig with a tracked head and a
+// wand). cvbar-trackd --print-config prints the embedded default; README.md
+// documents every field.
+//
+// Errors name the file and the field, e.g.
+//   "trackd.yaml: pipeline.motion.still_y: must be <= motion.history_x"
+//   "trackd.yaml: objects[1].markers[0]: no marker named 'wand.tip'"
+//   "trackd.yaml: network.prot: unknown field"
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "server/base/service_types.h"
+#include "server/base/status.h"
+#include "server/sources/frame_source.h"
+#include "server/vision/tracker.h"
+
+namespace cvbar {
+
+struct NetworkOptions {
+  std::string bind_address = "127.0.0.1";
+  int port = 7700;  // 0: any free port
+  int max_clients = 64;
+  Status Check() const;
+};
+
+struct CanvasOptions {
+  double width_m = 0.6;   // the canvas, centred on the world origin in z = 0
+  double height_m = 0.45;
+  Status Check() const;
+};
+
+struct DaemonConfig {
+  std::string path = "<embedded default>";  // where the config came from
+  std::string name = "cvbar-trackd";
+  NetworkOptions network;
+  CanvasOptions canvas;
+  SourceConfig source;
+  // Camera rig calibration file (see server/vision/camera.h); empty: the
+  // source's own rig (the synthetic rig knows its exact calibration).
+  std::string calibration;
+  TrackerOptions tracker;
+  std::vector<WorldNode> world;
+  // Pose history kept for time queries, and how far past the newest
+  // measurement a pose may be predicted.
+  double history_s = 2.0;
+  double max_extrapolation_s = 0.1;
+  // Log a health line every this many seconds; 0: never.
+  double stats_interval_s = 5.0;
+};
+
+// The YAML text of the embedded default.
+const std::string& EmbeddedDefaultConfigYaml();
+// Parses YAML text; `where` names it in errors (a file name). Relative paths
+// in the config (calibration, source patterns) are resolved against base_dir.
+Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& where,
+                                 const std::string& base_dir = ".");
+// Reads and parses a file; NOT_FOUND naming the file when it cannot be read.
+Result<DaemonConfig> LoadConfig(const std::string& path);
+// The embedded default, parsed.
+DaemonConfig DefaultConfig();
+
+// Rewrites the colour of one marker in a config file (after teaching),
+// atomically, keeping every other field. Comments in the file are not kept.
+Status StoreMarkerColour(const std::string& path, const std::string& marker,
+                         const MarkerColour& colour);
+
+}  // namespace cvbar

@@ -1,0 +1,413 @@
+#include "server/trackd/daemon.h"
+
+#include <algorithm>
+#include <boost/program_options.hpp>
+#include <csignal>
+#include <filesystem>
+#include <cstdio>
+#include <iostream>
+#include <thread>
+
+#include "server/base/clock.h"
+#include "server/base/file_util.h"
+#include "server/base/log.h"
+#include "server/base/pose_json.h"
+#include "server/sources/recording.h"
+#include "server/trackd/pose_server.h"
+
+namespace cvbar {
+
+Daemon::Daemon(DaemonConfig config, RunOptions run)
+    : config_(std::move(config)), run_(std::move(run)) {}
+
+Daemon::~Daemon() {
+  // Two-phase teardown: stop the threads (server io, source capture), then free.
+  if (server_) server_->Stop();
+  if (source_) source_->Stop();
+}
+
+Result<std::unique_ptr<Daemon>> Daemon::Create(DaemonConfig config, RunOptions run) {
+  std::unique_ptr<Daemon> d(new Daemon(std::move(config), std::move(run)));
+  const DaemonConfig& c = d->config_;
+  if (run.offline) d->config_.source.realtime = false;
+  CVBAR_ASSIGN_OR_RETURN(d->source_, MakeFrameSource(d->config_.source));
+  Rig rig;
+  if (!c.calibration.empty()) {
+    CVBAR_ASSIGN_OR_RETURN(rig, LoadRig(c.calibration));
+  } else if (std::optional<Rig> own = d->source_->BuiltinRig()) {
+    rig = *own;
+  } else if (c.source.kind == "recording" &&
+             std::filesystem::exists(c.source.recording.path + ".rig.yaml")) {
+    // cvbar-trackd --record keeps the rig beside the recording.
+    CVBAR_ASSIGN_OR_RETURN(rig, LoadRig(c.source.recording.path + ".rig.yaml"));
+  } else {
+    return InvalidArgument(c.path + ": calibration: needed for source kind '" + c.source.kind +
+                           "' (only the synthetic rig knows its own calibration)");
+  }
+  if (static_cast<int>(rig.cameras.size()) != d->source_->camera_count()) {
+    return InvalidArgument(c.path + ": calibration has " + std::to_string(rig.cameras.size()) +
+                           " cameras but the source has " +
+                           std::to_string(d->source_->camera_count()));
+  }
+  Result<std::unique_ptr<Tracker>> tracker = Tracker::Create(c.tracker, rig);
+  if (!tracker.ok())
+    return Status(tracker.status().code(), c.path + ": " + tracker.status().message());
+  d->tracker_ = std::move(tracker).value();
+  for (const WorldNode& n : c.world) {
+    Status s = d->world_.AddNode(n);
+    if (!s.ok()) return InvalidArgument(c.path + ": world: " + s.message());
+  }
+  d->rig_ = rig;
+  return d;
+}
+
+Status Daemon::Run() {
+  if (!run_.offline) {
+    PoseServer::Options so;
+    so.bind_address = config_.network.bind_address;
+    so.port = config_.network.port;
+    so.max_clients = config_.network.max_clients;
+    server_ = std::make_unique<PoseServer>(this, so);
+    CVBAR_RETURN_IF_ERROR(server_->Start());
+    port_ = server_->port();
+    CVBAR_LOG(kInfo, "trackd", "serving cvbar.v1 on %s:%d", so.bind_address.c_str(), port_.load());
+    server_->PublishWorld(world_.Snapshot());
+  }
+  CVBAR_RETURN_IF_ERROR(source_->Start());
+  CVBAR_LOG(kInfo, "trackd", "source: %s", source_->Describe().c_str());
+
+  std::string dump;
+  const int64_t t_run_start = MonotonicNowNs();
+  int64_t next_health_ns = t_run_start + SecondsToNs(config_.stats_interval_s);
+  uint64_t world_version = world_.version();
+  Status result;
+  while (!stop_) {
+    Result<FrameSet> set = source_->Next();
+    if (!set.ok()) {
+      if (set.status().code() == StatusCode::kOutOfRange) {
+        CVBAR_LOG(kInfo, "trackd", "source ended: %s", set.status().message().c_str());
+        break;
+      }
+      ++source_errors_;
+      CVBAR_LOG(kWarn, "trackd", "source: %s", set.status().ToString().c_str());
+      if (run_.offline) {
+        result = set.status();
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      continue;
+    }
+    PoseFrame poses;
+    {
+      std::lock_guard<std::mutex> lock(tracker_mu_);
+      poses = tracker_->Process(*set);
+    }
+    poses.t_publish_ns = MonotonicNowNs();
+    OnFrame(*set, poses);
+    if (server_) {
+      server_->Publish(poses);
+      if (world_.version() != world_version) {
+        world_version = world_.version();
+        server_->PublishWorld(world_.Snapshot());
+      }
+    }
+    if (!run_.dump_poses.empty()) {
+      dump += PoseFrameJson(poses, /*with_publish_time=*/false);
+      dump += '\n';
+    }
+    if (!run_.record.empty() && !recorder_) {
+      std::vector<std::string> names;
+      for (const CameraModel& cam : rig_.cameras) names.push_back(cam.name);
+      Result<std::unique_ptr<RecordingWriter>> w =
+          RecordingWriter::Create(run_.record, HeaderFor(*set, names));
+      if (!w.ok()) {
+        result = w.status();
+        break;
+      }
+      recorder_ = std::move(w).value();
+      result = SaveRig(rig_, run_.record + ".rig.yaml");
+      if (!result.ok()) break;
+    }
+    if (recorder_) {
+      Status s = recorder_->Append(*set);
+      if (!s.ok()) {
+        result = s;
+        break;
+      }
+    }
+    if (config_.stats_interval_s > 0 && poses.t_publish_ns >= next_health_ns) {
+      LogHealth();
+      next_health_ns = poses.t_publish_ns + SecondsToNs(config_.stats_interval_s);
+    }
+    if (run_.max_frames > 0 && static_cast<int64_t>(frames_) >= run_.max_frames) break;
+  }
+  const double elapsed_s = NsToSeconds(MonotonicNowNs() - t_run_start);
+  source_->Stop();
+  if (recorder_) {
+    Status s = recorder_->Close();
+    if (result.ok()) result = s;
+  }
+  if (!run_.dump_poses.empty()) {
+    Status s = WriteFileAtomic(run_.dump_poses, dump);
+    if (result.ok()) result = s;
+  }
+  if (server_) server_->Stop();
+  std::lock_guard<std::mutex> lock(mu_);
+  std::fprintf(stderr,
+               "cvbar-trackd: %llu frame sets in %.2f s = %.1f frame sets/s; "
+               "pipeline %.3f ms per set\n",
+               static_cast<unsigned long long>(frames_), elapsed_s,
+               elapsed_s > 0 ? frames_ / elapsed_s : 0.0, tracker_stats_.total_ms);
+  return result;
+}
+
+void Daemon::OnFrame(const FrameSet& set, const PoseFrame& poses) {
+  world_.UpdateFromPoses(poses);
+  std::lock_guard<std::mutex> lock(mu_);
+  ++frames_;
+  latest_ = poses;
+  latest_frames_ = set;  // cv::Mat shares pixels: no copy
+  tracker_stats_ = tracker_->stats();
+  for (const ObjectPose& p : poses.objects) {
+    if (!p.tracked) continue;
+    auto it = history_.find(p.name);
+    if (it == history_.end()) {
+      PoseHistoryOptions ho;
+      ho.capacity = static_cast<int>(std::clamp(config_.history_s * config_.source.fps * 1.25, 16.0, 1e5));
+      ho.max_extrapolation_s = config_.max_extrapolation_s;
+      it = history_.emplace(p.name, PoseHistory(ho)).first;
+    }
+    PoseSample sample;
+    sample.t_ns = poses.t_capture_ns;
+    sample.position_in_world = p.position_in_world;
+    sample.velocity_in_world = p.velocity_in_world;
+    sample.has_orientation = p.dof == 6;
+    sample.world_from_object = p.world_from_object;
+    (void)it->second.Push(sample);  // a repeated timestamp is skipped
+  }
+  if (config_.source.realtime) {  // capture times are on this host's clock
+    const double latency = NsToSeconds(poses.t_publish_ns - poses.t_capture_ns) * 1e3;
+    latency_ms_ = frames_ == 1 ? latency : 0.9 * latency_ms_ + 0.1 * latency;
+  }
+  if (rate_window_start_ns_ == 0) rate_window_start_ns_ = poses.t_publish_ns;
+  ++rate_window_frames_;
+  const double window_s = NsToSeconds(poses.t_publish_ns - rate_window_start_ns_);
+  if (window_s >= 1.0) {
+    rate_hz_ = rate_window_frames_ / window_s;
+    rate_window_start_ns_ = poses.t_publish_ns;
+    rate_window_frames_ = 0;
+  }
+}
+
+void Daemon::LogHealth() {
+  Stats s = GetStats();
+  auto v = [&](const char* k) { return s.values.count(k) ? s.values.at(k) : 0.0; };
+  CVBAR_LOG(kInfo, "trackd",
+            "%.1f frame sets/s, pipeline %.3f ms (motion %.3f colour %.3f blobs %.3f), "
+            "latency %.2f ms, reprojection %.3f px, %d clients",
+            v("tracker.rate_hz"), v("pipeline.total_ms"), v("pipeline.motion_ms"),
+            v("pipeline.colour_ms"), v("pipeline.blob_ms"), v("tracker.latency_ms"),
+            v("tracker.reprojection_rms_px"), static_cast<int>(v("server.clients")));
+}
+
+ServerInfo Daemon::Info() const {
+  ServerInfo info;
+  info.server_name = config_.name;
+  info.capabilities = {"pose-stream", "get-pose", "get-pose-at", "list-objects",
+                       "get-stats",   "world",    "teach"};
+  info.canvas_width_m = config_.canvas.width_m;
+  info.canvas_height_m = config_.canvas.height_m;
+  return info;
+}
+
+Result<ObjectPose> Daemon::GetPose(const std::string& name, std::optional<int64_t> at_ns) {
+  std::lock_guard<std::mutex> lock(mu_);
+  const ObjectPose* latest = latest_.Find(name);
+  if (!latest) {
+    for (const ObjectSpec& o : config_.tracker.objects)
+      if (o.name == name) return Unavailable("object '" + name + "' has no pose yet");
+    return NotFound("no object named '" + name + "'");
+  }
+  if (!at_ns) return *latest;
+  return PoseAtLocked(*latest, *at_ns);
+}
+
+Result<ObjectPose> Daemon::PoseAtLocked(const ObjectPose& latest, int64_t t_ns) const {
+  auto it = history_.find(latest.name);
+  if (it == history_.end() || it->second.empty())
+    return Unavailable("object '" + latest.name + "' has not been measured yet");
+  Result<PoseSample> s = it->second.At(t_ns);
+  if (!s.ok()) return Status(s.status().code(), "object '" + latest.name + "': " + s.status().message());
+  ObjectPose p = latest;
+  p.position_in_world = s->position_in_world;
+  p.velocity_in_world = s->velocity_in_world;
+  if (s->has_orientation) p.world_from_object = s->world_from_object;
+  p.tracked = t_ns <= it->second.newest().t_ns;  // extrapolated poses are predictions
+  p.stale_age_s = std::max(0.0, NsToSeconds(t_ns - it->second.newest().t_ns));
+  return p;
+}
+
+std::vector<ObjectInfo> Daemon::ListObjects() { return tracker_->Objects(); }
+
+WorldSnapshot Daemon::GetWorld() { return world_.Snapshot(); }
+
+Stats Daemon::GetStats() {
+  Stats s;
+  std::lock_guard<std::mutex> lock(mu_);
+  auto& v = s.values;
+  const TrackerStats& t = tracker_stats_;
+  v["tracker.frames"] = static_cast<double>(frames_);
+  v["tracker.rate_hz"] = rate_hz_;
+  v["tracker.latency_ms"] = latency_ms_;
+  v["tracker.reprojection_rms_px"] = t.reprojection_rms_px;
+  v["tracker.blobs"] = t.blobs;
+  v["tracker.points"] = t.points;
+  v["pipeline.motion_ms"] = t.motion_ms;
+  v["pipeline.colour_ms"] = t.colour_ms;
+  v["pipeline.blob_ms"] = t.blob_ms;
+  v["pipeline.correspondence_ms"] = t.correspondence_ms;
+  v["pipeline.triangulation_ms"] = t.triangulation_ms;
+  v["pipeline.objects_ms"] = t.objects_ms;
+  v["pipeline.total_ms"] = t.total_ms;
+  v["source.errors"] = static_cast<double>(source_errors_);
+  const std::vector<CameraStatus> cams = source_->camera_status();
+  for (size_t i = 0; i < cams.size(); ++i) {
+    const std::string k = "camera." + std::to_string(i) + ".";
+    v[k + "fps"] = cams[i].fps;
+    v[k + "frames"] = static_cast<double>(cams[i].frames_delivered);
+    v[k + "dropped"] = static_cast<double>(cams[i].frames_dropped);
+    v[k + "connected"] = cams[i].connected ? 1.0 : 0.0;
+    if (i < t.camera_missing_frames.size()) v[k + "missing"] = t.camera_missing_frames[i];
+  }
+  for (const ObjectPose& p : latest_.objects) {
+    v["object." + p.name + ".tracked"] = p.tracked ? 1.0 : 0.0;
+    v["object." + p.name + ".stale_age_s"] = p.stale_age_s;
+  }
+  if (server_) {
+    v["server.clients"] = static_cast<double>(server_->client_count());
+    v["server.frames_dropped"] = static_cast<double>(server_->frames_dropped());
+  }
+  return s;
+}
+
+Result<TeachResult> Daemon::Teach(const TeachRequest& request) {
+  FrameSet frames;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    frames = latest_frames_;
+  }
+  Result<TeachResult> r = [&] {
+    std::lock_guard<std::mutex> lock(tracker_mu_);
+    return tracker_->Teach(frames, request);
+  }();
+  if (!r.ok()) return r;
+  if (config_.path.front() != '<') {  // a real file: keep what was taught
+    for (const MarkerSpec& m : tracker_->options().markers) {
+      if (m.name != request.marker) continue;
+      Status s = StoreMarkerColour(config_.path, m.name, m.colour);
+      if (!s.ok()) CVBAR_LOG(kWarn, "trackd", "teach: not stored: %s", s.ToString().c_str());
+    }
+  }
+  CVBAR_LOG(kInfo, "trackd", "taught '%s': hue %.0f..%.0f sat >= %.0f val >= %.0f",
+            r->marker.c_str(), r->hue_min, r->hue_max, r->sat_min, r->val_min);
+  return r;
+}
+
+namespace {
+
+std::atomic<Daemon*> g_daemon{nullptr};
+void OnSignal(int) {
+  if (Daemon* d = g_daemon.load()) d->Stop();
+}
+
+}  // namespace
+
+int TrackdMain(int argc, char** argv) {
+  namespace po = boost::program_options;
+  InitLogFromEnv();
+  po::options_description desc(
+      "cvbar-trackd: the tracking daemon.\n"
+      "With no options it runs on the built-in synthetic stereo rig and serves\n"
+      "poses on 127.0.0.1:7700.\n\nOptions");
+  std::string config_path, bind, dump, record, log_spec, replay;
+  int port = -1;
+  int64_t frames = 0;
+  double stats_interval = -1;
+  desc.add_options()
+      ("help,h", "print this help and exit")
+      ("config", po::value(&config_path), "YAML config file (default: the embedded default)")
+      ("print-config", "print the embedded default config and exit")
+      ("bind", po::value(&bind), "address to listen on (default 127.0.0.1)")
+      ("port", po::value(&port), "TCP port (default 7700; 0: any free port)")
+      ("offline", "no server: run the pipeline as fast as possible until the source ends")
+      ("dump-poses", po::value(&dump), "write one JSON line of poses per frame set to this file")
+      ("record", po::value(&record), "record the raw camera frame sets losslessly to this file")
+      ("replay", po::value(&replay), "use a recording made with --record as the source")
+      ("frames", po::value(&frames), "stop after this many frame sets (default: no limit)")
+      ("stats-interval", po::value(&stats_interval),
+       "seconds between health lines (default 5; 0: none)")
+      ("log-level", po::value(&log_spec), "error|warn|info|debug, or e.g. info,net=debug");
+  po::variables_map vm;
+  try {
+    po::store(po::parse_command_line(argc, argv, desc), vm);
+    po::notify(vm);
+  } catch (const po::error& e) {
+    std::fprintf(stderr, "cvbar-trackd: %s (see --help)\n", e.what());
+    return 2;
+  }
+  if (vm.count("help")) {
+    std::cout << desc << "\n";
+    return 0;
+  }
+  if (vm.count("print-config")) {
+    std::cout << EmbeddedDefaultConfigYaml();
+    return 0;
+  }
+  if (!log_spec.empty() && !SetLogSpec(log_spec)) {
+    std::fprintf(stderr, "cvbar-trackd: --log-level: invalid level '%s'\n", log_spec.c_str());
+    return 2;
+  }
+  Result<DaemonConfig> config = config_path.empty() ? Result<DaemonConfig>(DefaultConfig())
+                                                    : LoadConfig(config_path);
+  if (!config.ok()) {
+    std::fprintf(stderr, "cvbar-trackd: %s\n", config.status().message().c_str());
+    return 1;
+  }
+  if (!bind.empty()) config->network.bind_address = bind;
+  if (port >= 0) config->network.port = port;
+  if (stats_interval >= 0) config->stats_interval_s = stats_interval;
+  if (!replay.empty()) {
+    config->source = SourceConfig{};
+    config->source.kind = "recording";
+    config->source.recording.path = replay;
+  }
+  if (Status s = config->network.Check(); !s.ok()) {
+    std::fprintf(stderr, "cvbar-trackd: --bind/--port: %s\n", s.message().c_str());
+    return 2;
+  }
+  RunOptions run;
+  run.offline = vm.count("offline") > 0;
+  run.dump_poses = dump;
+  run.record = record;
+  run.max_frames = frames;
+  if (run.offline && config->source.kind == "synthetic" && run.max_frames == 0) {
+    run.max_frames = 1000;  // the synthetic rig never ends on its own
+  }
+  Result<std::unique_ptr<Daemon>> daemon = Daemon::Create(*std::move(config), run);
+  if (!daemon.ok()) {
+    std::fprintf(stderr, "cvbar-trackd: %s\n", daemon.status().message().c_str());
+    return 1;
+  }
+  g_daemon = daemon->get();
+  std::signal(SIGINT, OnSignal);
+  std::signal(SIGTERM, OnSignal);
+  Status s = (*daemon)->Run();
+  g_daemon = nullptr;
+  if (!s.ok()) {
+    std::fprintf(stderr, "cvbar-trackd: %s\n", s.message().c_str());
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace cvbar

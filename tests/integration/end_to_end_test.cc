@@ -1,0 +1,180 @@
+// End to end: cvbar-trackd on the synthetic rig, queried with cvbar-pose and
+// rendered with cvbar-render, all as separate processes over loopback.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <random>
+#include <sstream>
+
+#include "server/trackd/config.h"
+#include "server/vision/synthetic_rig.h"
+#include "tests/integration/process_util.h"
+
+namespace cvbar {
+namespace {
+
+using testing_util::BinDir;
+using testing_util::Child;
+using testing_util::JsonArray;
+using testing_util::JsonInt;
+using testing_util::Run;
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+// The embedded default, but the head's pose unfiltered, so that a single
+// frame's pose can be compared with the ground truth of its instant.
+std::string UnfilteredConfig() {
+  std::string s = EmbeddedDefaultConfigYaml();
+  const std::string from = "filter: {kind: one_euro, one_euro_min_cutoff_hz: 1.0, one_euro_beta: 20.0}";
+  const size_t at = s.find(from);
+  EXPECT_NE(at, std::string::npos);
+  s.replace(at, from.size(), "filter: {kind: none}");
+  return s;
+}
+
+class EndToEnd : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::testing::TempDir() + "/cvbar_e2e_" + std::to_string(getpid());
+    std::filesystem::create_directories(dir_);
+    port_ = testing_util::FreePort();
+    connect_ = "--connect 127.0.0.1:" + std::to_string(port_);
+    config_ = dir_ + "/trackd.yaml";
+    std::ofstream(config_) << UnfilteredConfig();
+  }
+  std::string Pose(const std::string& args) {
+    return BinDir() + "/cvbar-pose " + connect_ + " " + args;
+  }
+  // Starts the daemon and waits until it answers and the head is tracked.
+  std::unique_ptr<Child> StartDaemon() {
+    auto d = std::make_unique<Child>(
+        std::vector<std::string>{BinDir() + "/cvbar-trackd", "--config", config_, "--port",
+                                 std::to_string(port_), "--stats-interval", "0"},
+        dir_ + "/trackd.log");
+    for (int i = 0; i < 200; ++i) {
+      if (!d->running()) break;
+      if (Run(Pose("get head --json")).out.find("\"tracked\":true") != std::string::npos) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return d;
+  }
+
+  std::string dir_, connect_, config_;
+  int port_ = 0;
+};
+
+TEST_F(EndToEnd, HeadPoseMatchesGroundTruthAndStereoPairRenders) {
+  auto daemon = StartDaemon();
+  ASSERT_TRUE(daemon->running()) << ReadAll(dir_ + "/trackd.log");
+
+  // One streamed frame: its seq gives the synthetic scene time (60 fps clock).
+  testing_util::CommandResult watch = Run(Pose("watch --count 1 --json"));
+  ASSERT_EQ(watch.exit_code, 0) << watch.out;
+  const long long seq = JsonInt(watch.out, "seq");
+  const long long t_capture_ns = JsonInt(watch.out, "t_capture_ns");
+  ASSERT_GE(seq, 0) << watch.out;
+  const size_t head_at = watch.out.find("\"name\":\"head\"");
+  ASSERT_NE(head_at, std::string::npos) << watch.out;
+  const std::vector<double> streamed = JsonArray(watch.out, "position", head_at);
+  ASSERT_EQ(streamed.size(), 3u) << watch.out;
+
+  SyntheticRig rig(SyntheticRigOptions{}, DefaultScene());
+  const GroundTruth truth = rig.Truth(seq / 60.0);
+  const Eigen::Vector3d head_truth = truth.world_from_head.translation();
+  EXPECT_LT((Eigen::Vector3d(streamed[0], streamed[1], streamed[2]) - head_truth).norm(), 0.005)
+      << watch.out;
+
+  // The same instant through a GetPose query at that capture time.
+  testing_util::CommandResult get =
+      Run(Pose("get head --json --at " + std::to_string(t_capture_ns)));
+  ASSERT_EQ(get.exit_code, 0) << get.out;
+  const std::vector<double> queried = JsonArray(get.out, "position");
+  ASSERT_EQ(queried.size(), 3u) << get.out;
+  EXPECT_LT((Eigen::Vector3d(queried[0], queried[1], queried[2]) - head_truth).norm(), 0.005)
+      << get.out << " truth " << head_truth.transpose();
+  EXPECT_NE(get.out.find("\"dof\":6"), std::string::npos) << get.out;
+
+  EXPECT_NE(Run(Pose("get nosuch --json")).exit_code, 0);
+
+  // Render one stereo pair from the tracked head on lavapipe.
+  const std::string out = dir_ + "/render";
+  testing_util::CommandResult render =
+      Run(BinDir() + "/cvbar-render " + connect_ + " --frames 1 --width 160 --height 120 --out " +
+          out);
+  ASSERT_EQ(render.exit_code, 0) << render.out;
+  const cv::Mat left = cv::imread(out + "/frame_0000_left.png", cv::IMREAD_GRAYSCALE);
+  const cv::Mat right = cv::imread(out + "/frame_0000_right.png", cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(left.empty()) << render.out;
+  ASSERT_FALSE(right.empty()) << render.out;
+  // Not blank: a good part of the image shows the head.
+  EXPECT_GT(cv::countNonZero(left > 20), left.total() / 20);
+  EXPECT_GT(cv::countNonZero(right > 20), right.total() / 20);
+  // The eyes see different images.
+  cv::Mat diff;
+  cv::absdiff(left, right, diff);
+  EXPECT_GT(cv::mean(diff)[0], 1.0);
+
+  EXPECT_EQ(daemon->Stop(), 0) << ReadAll(dir_ + "/trackd.log");
+}
+
+TEST_F(EndToEnd, GarbageClientIsDroppedAndOthersKeepBeingServed) {
+  auto daemon = StartDaemon();
+  ASSERT_TRUE(daemon->running()) << ReadAll(dir_ + "/trackd.log");
+  std::mt19937 rng(7);
+  for (int round = 0; round < 3; ++round) {
+    int fd = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    a.sin_port = htons(port_);
+    ASSERT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+    std::string junk(4096, '\0');
+    for (char& c : junk) c = static_cast<char>(rng());
+    (void)!write(fd, junk.data(), junk.size());
+    close(fd);
+  }
+  testing_util::CommandResult list = Run(Pose("list"));
+  EXPECT_EQ(list.exit_code, 0) << list.out;
+  EXPECT_NE(list.out.find("head"), std::string::npos) << list.out;
+  EXPECT_TRUE(daemon->running());
+  EXPECT_EQ(daemon->Stop(), 0);
+}
+
+TEST_F(EndToEnd, PortInUseIsAOneLineError) {
+  auto first = StartDaemon();
+  ASSERT_TRUE(first->running());
+  testing_util::CommandResult second =
+      Run(BinDir() + "/cvbar-trackd --config " + config_ + " --port " + std::to_string(port_));
+  EXPECT_NE(second.exit_code, 0);
+  EXPECT_NE(second.out.find("in use"), std::string::npos) << second.out;
+}
+
+TEST(Trackd, BadConfigNamesTheField) {
+  const std::string path = ::testing::TempDir() + "/bad_trackd.yaml";
+  std::ofstream(path) << "pipeline:\n  motion: {history_x: 3, still_y: 5}\n";
+  testing_util::CommandResult r = Run(BinDir() + "/cvbar-trackd --config " + path);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.out.find(path + ": pipeline.motion.still_y"), std::string::npos) << r.out;
+  testing_util::CommandResult missing = Run(BinDir() + "/cvbar-trackd --config /nonexistent.yaml");
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.out.find("/nonexistent.yaml: cannot read config file"), std::string::npos);
+}
+
+TEST(Trackd, RenderRejectsUnreadableVolume) {
+  testing_util::CommandResult r =
+      Run(BinDir() + "/cvbar-render --head 0,0,1 --volume /nonexistent.nii.gz --out " +
+          ::testing::TempDir());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.out.find("/nonexistent.nii.gz"), std::string::npos) << r.out;
+}
+
+}  // namespace
+}  // namespace cvbar

@@ -1,0 +1,109 @@
+#include "server/trackd/config.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+namespace cvbar {
+namespace {
+
+// The embedded default with one line replaced (or added).
+std::string DefaultWith(const std::string& from, const std::string& to) {
+  std::string s = EmbeddedDefaultConfigYaml();
+  const size_t at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  if (at != std::string::npos) s.replace(at, from.size(), to);
+  return s;
+}
+
+std::string ErrorOf(const std::string& yaml) {
+  Result<DaemonConfig> c = ParseConfig(yaml, "test.yaml");
+  return c.ok() ? "OK" : c.status().message();
+}
+
+TEST(Config, EmbeddedDefaultIsComplete) {
+  DaemonConfig c = DefaultConfig();
+  EXPECT_EQ(c.network.bind_address, "127.0.0.1");
+  EXPECT_EQ(c.network.port, 7700);
+  EXPECT_EQ(c.source.kind, "synthetic");
+  ASSERT_EQ(c.tracker.objects.size(), 2u);
+  EXPECT_EQ(c.tracker.objects[0].name, "head");
+  EXPECT_EQ(c.tracker.objects[0].kind, ObjectSpec::Kind::kHead);
+  EXPECT_EQ(c.tracker.objects[0].positions.size(), 3u);
+  EXPECT_EQ(c.tracker.markers.size(), 4u);
+  EXPECT_EQ(c.world.size(), 3u);
+  EXPECT_DOUBLE_EQ(c.canvas.width_m, 0.6);
+}
+
+TEST(Config, MotionFilterParametersAreChecked) {
+  EXPECT_NE(ErrorOf(DefaultWith("still_y: 3", "still_y: 7")).find("still_y"), std::string::npos);
+  EXPECT_EQ(ErrorOf(DefaultWith("still_y: 3", "still_y: 7")).rfind("test.yaml: pipeline.motion", 0),
+            0u)
+      << ErrorOf(DefaultWith("still_y: 3", "still_y: 7"));
+  EXPECT_NE(ErrorOf(DefaultWith("delta2: 24", "delta2: -1")).find("motion.delta2"),
+            std::string::npos);
+}
+
+TEST(Config, UnknownMarkerInRigidBodyIsNamed) {
+  const std::string e = ErrorOf(DefaultWith("[head.red, head.green, head.blue]",
+                                            "[head.red, head.green, head.violet]"));
+  EXPECT_EQ(e, "test.yaml: objects[0].markers[2]: no marker named 'head.violet'");
+}
+
+TEST(Config, TyposAndWrongTypesAreNamed) {
+  EXPECT_EQ(ErrorOf(DefaultWith("  port: 7700", "  prot: 7700")),
+            "test.yaml: network.prot: unknown field");
+  EXPECT_EQ(ErrorOf(DefaultWith("  port: 7700", "  port: many")),
+            "test.yaml: network.port: expected an integer");
+  EXPECT_EQ(ErrorOf(DefaultWith("{name: wand.tip, colour: yellow}", "{name: wand.tip, colour: puce}"))
+                .rfind("test.yaml: markers[3].colour: unknown colour 'puce'", 0),
+            0u);
+  EXPECT_NE(ErrorOf("network: [1, 2\n").find("test.yaml: line"), std::string::npos);
+  EXPECT_EQ(ErrorOf(DefaultWith("kind: head     #", "kind: hat     #")),
+            "test.yaml: objects[0].kind: must be head, rigid or point, not 'hat'");
+}
+
+TEST(Config, WorldNodesMustNameKnownObjects) {
+  EXPECT_EQ(ErrorOf(DefaultWith("{name: viewer, kind: real, object: head}",
+                                "{name: viewer, kind: real, object: hed}")),
+            "test.yaml: world[0].object: no object named 'hed'");
+}
+
+TEST(Config, MissingFileIsNamed) {
+  Result<DaemonConfig> c = LoadConfig("/nonexistent/trackd.yaml");
+  ASSERT_FALSE(c.ok());
+  EXPECT_EQ(c.status().message(), "/nonexistent/trackd.yaml: cannot read config file");
+}
+
+TEST(Config, RelativePathsResolveAgainstTheConfigFolder) {
+  const std::string dir = testing::TempDir();
+  const std::string path = dir + "/relative.yaml";
+  {
+    std::ofstream f(path);
+    f << "source:\n  kind: images\n  cameras:\n    - {pattern: a/l_%04d.png}\n"
+         "    - {pattern: /abs/r_%04d.png}\ncalibration: rig.yaml\n";
+  }
+  Result<DaemonConfig> c = LoadConfig(path);
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  EXPECT_EQ(c->calibration, (std::filesystem::path(dir) / "rig.yaml").lexically_normal().string());
+  EXPECT_EQ(c->source.cameras[1].pattern, "/abs/r_%04d.png");
+  EXPECT_NE(c->source.cameras[0].pattern.find("a/l_%04d.png"), std::string::npos);
+}
+
+TEST(Config, TaughtColourIsStoredAndReadBack) {
+  const std::string path = testing::TempDir() + "/teach.yaml";
+  {
+    std::ofstream f(path);
+    f << EmbeddedDefaultConfigYaml();
+  }
+  MarkerColour c{"yellow", 20, 38, 90, 70};
+  ASSERT_TRUE(StoreMarkerColour(path, "wand.tip", c).ok());
+  Result<DaemonConfig> back = LoadConfig(path);
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_DOUBLE_EQ(back->tracker.markers[3].colour.hue_min, 20);
+  EXPECT_DOUBLE_EQ(back->tracker.markers[3].colour.sat_min, 90);
+  EXPECT_EQ(StoreMarkerColour(path, "nope", c).code(), StatusCode::kNotFound);
+}
+
+}  // namespace
+}  // namespace cvbar

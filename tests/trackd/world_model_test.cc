@@ -1,0 +1,81 @@
+#include "server/trackd/world_model.h"
+
+#include <gtest/gtest.h>
+
+namespace cvbar {
+namespace {
+
+WorldNode Node(std::string name, std::string kind, std::string parent = "",
+               std::string object = "") {
+  WorldNode n;
+  n.name = std::move(name);
+  n.kind = std::move(kind);
+  n.parent = std::move(parent);
+  n.tracked_object = std::move(object);
+  return n;
+}
+
+TEST(WorldModel, VirtualToolFollowsTrackedWand) {
+  WorldModel world;
+  ASSERT_TRUE(world.AddNode(Node("wand", "real", "", "wand")).ok());
+  WorldNode tool = Node("probe", "virtual", "wand");
+  tool.mesh = "probe.obj";
+  tool.position_in_parent = {0, 0, -0.1};
+  ASSERT_TRUE(world.AddNode(tool).ok());
+
+  PoseFrame frame;
+  ObjectPose wand;
+  wand.name = "wand";
+  wand.position_in_world = {0.2, 0.1, 1.0};
+  // 90 degrees about y: the wand's -z points along world -x.
+  wand.world_from_object = Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY()));
+  frame.objects.push_back(wand);
+  world.UpdateFromPoses(frame);
+
+  WorldSnapshot snap = world.Snapshot();
+  ASSERT_EQ(snap.nodes.size(), 2u);
+  const WorldNode& probe = snap.nodes[1];
+  EXPECT_EQ(probe.name, "probe");
+  EXPECT_NEAR((probe.position_in_world - Eigen::Vector3d(0.1, 0.1, 1.0)).norm(), 0.0, 1e-12);
+  EXPECT_NEAR(probe.world_from_node.angularDistance(wand.world_from_object), 0.0, 1e-12);
+}
+
+TEST(WorldModel, RefusesRealBelowVirtual) {
+  WorldModel world;
+  ASSERT_TRUE(world.AddNode(Node("tool", "virtual")).ok());
+  Status s = world.AddNode(Node("hand", "real", "tool", "hand"));
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("real object cannot be attached below virtual 'tool'"),
+            std::string::npos)
+      << s.message();
+  // Also through Attach, and deeper than one level.
+  ASSERT_TRUE(world.AddNode(Node("lamp", "virtual", "tool")).ok());
+  ASSERT_TRUE(world.AddNode(Node("head", "real", "", "head")).ok());
+  EXPECT_EQ(world.Attach("head", "lamp").code(), StatusCode::kInvalidArgument);
+}
+
+TEST(WorldModel, RefusesDuplicatesUnknownParentsAndCycles) {
+  WorldModel world;
+  ASSERT_TRUE(world.AddNode(Node("a", "virtual")).ok());
+  EXPECT_FALSE(world.AddNode(Node("a", "virtual")).ok());
+  EXPECT_FALSE(world.AddNode(Node("b", "virtual", "nope")).ok());
+  EXPECT_FALSE(world.AddNode(Node("c", "ghost")).ok());
+  ASSERT_TRUE(world.AddNode(Node("b", "virtual", "a")).ok());
+  EXPECT_FALSE(world.Attach("a", "b").ok());
+  EXPECT_EQ(world.version(), 2u);
+}
+
+TEST(WorldModel, AttachKeepsParentsBeforeChildren) {
+  WorldModel world;
+  ASSERT_TRUE(world.AddNode(Node("child", "virtual")).ok());
+  WorldNode parent = Node("parent", "virtual");
+  parent.position_in_parent = {1, 0, 0};
+  ASSERT_TRUE(world.AddNode(parent).ok());
+  ASSERT_TRUE(world.Attach("child", "parent").ok());
+  WorldSnapshot snap = world.Snapshot();
+  ASSERT_EQ(snap.nodes[0].name, "parent");
+  EXPECT_NEAR(snap.nodes[1].position_in_world.x(), 1.0, 1e-12);
+}
+
+}  // namespace
+}  // namespace cvbar
