@@ -12,6 +12,13 @@
 //   if (Status s = client.Connect(); !s.ok()) { ... }
 //   Result<ObjectPose> head = client.GetPose("head");
 //
+// Errors: kUnavailable when not connected or the connection was lost (the
+// message says why); kDeadlineExceeded after connect_timeout_ms /
+// query_timeout_ms (a late reply is recognised by its request id and
+// dropped); a query the server could not answer returns the server's code and
+// message unchanged (kNotFound "no object named 'foo'"). With auto_reconnect a
+// call that finds the connection lost dials once and retries once.
+//
 // Not thread-safe: use one client per thread.
 #pragma once
 
@@ -36,6 +43,10 @@ class PoseClient {
     int connect_timeout_ms = 2000;
     int query_timeout_ms = 2000;
     bool auto_reconnect = false;
+    // Largest frame accepted from the server (bytes); must be in [1, 2^30].
+    size_t max_frame_bytes = size_t{1} << 20;
+    // INVALID_ARGUMENT naming the field ("pose_client.port: ..."); Connect() runs it.
+    Status Check() const;
   };
 
   explicit PoseClient(Options options);
@@ -61,6 +72,11 @@ class PoseClient {
   Result<Stats> GetStats();
   Result<WorldSnapshot> GetWorld();
   Result<TeachResult> Teach(const TeachRequest& request);
+
+  // The newest WorldSnapshot the server pushed to this subscribed
+  // connection (on Subscribe and whenever the world changes); updated by any
+  // call that reads from the socket. Empty until one arrived.
+  const std::optional<WorldSnapshot>& latest_world() const;
 
  private:
   struct Impl;

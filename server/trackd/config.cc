@@ -49,7 +49,7 @@ world:
   - {name: probe, kind: virtual, parent: wand, mesh: probe.obj, material: steel,
      position: [0.0, 0.0, -0.1]}
 pipeline:
-  motion: {history_x: 4, still_y: 3, delta1: 8, delta2: 24, subsample: 2}
+  motion: {history_x: 4, still_y: 4, colour: true, delta1: 10, delta2: 24, subsample: 2}
   colour: {grey_world: true}
   blobs: {min_area: 12, min_roundness: 0.4}
   front_end: {use_motion_filter: true, window_px: 40}
@@ -75,6 +75,7 @@ Status ReadVec3(const YAML::Node& node, const std::string& where, Eigen::Vector3
 Status ParseMotion(const YamlFields& f, MotionFilterOptions* o) {
   CVBAR_RETURN_IF_ERROR(f.Get("history_x", &o->history_x));
   CVBAR_RETURN_IF_ERROR(f.Get("still_y", &o->still_y));
+  CVBAR_RETURN_IF_ERROR(f.Get("colour", &o->colour));
   CVBAR_RETURN_IF_ERROR(f.Get("delta1", &o->delta1));
   CVBAR_RETURN_IF_ERROR(f.Get("delta2", &o->delta2));
   CVBAR_RETURN_IF_ERROR(f.Get("subsample", &o->subsample));
@@ -96,6 +97,7 @@ Status ParseColour(const YamlFields& f, ColourFilterOptions* o) {
 Status ParseBlobs(const YamlFields& f, BlobFilterOptions* o) {
   CVBAR_RETURN_IF_ERROR(f.Get("eight_connected", &o->eight_connected));
   CVBAR_RETURN_IF_ERROR(f.Get("fill_rows", &o->fill_rows));
+  CVBAR_RETURN_IF_ERROR(f.Get("subpixel", &o->subpixel));
   CVBAR_RETURN_IF_ERROR(f.Get("min_area", &o->min_area));
   CVBAR_RETURN_IF_ERROR(f.Get("max_area", &o->max_area));
   CVBAR_RETURN_IF_ERROR(f.Get("min_roundness", &o->min_roundness));
@@ -412,7 +414,14 @@ Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& whe
     return InvalidArgument(where + ": line " + std::to_string(e.mark.line + 1) + ": " + e.msg);
   }
   if (!root.IsMap()) return InvalidArgument(where + ": expected a YAML mapping at the top");
+  // Every field defaults to the embedded default; lists given in the file
+  // replace the default lists. The default world refers to the default
+  // objects, so it is dropped when the file defines its own objects.
   DaemonConfig c;
+  if (&yaml != &EmbeddedDefaultConfigYaml()) {
+    c = DefaultConfig();
+    if (root["objects"] && !root["world"]) c.world.clear();
+  }
   c.path = where;
   Status s;
   try {

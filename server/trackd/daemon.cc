@@ -44,11 +44,6 @@ Result<std::unique_ptr<Daemon>> Daemon::Create(DaemonConfig config, RunOptions r
     return InvalidArgument(c.path + ": calibration: needed for source kind '" + c.source.kind +
                            "' (only the synthetic rig knows its own calibration)");
   }
-  if (static_cast<int>(rig.cameras.size()) != d->source_->camera_count()) {
-    return InvalidArgument(c.path + ": calibration has " + std::to_string(rig.cameras.size()) +
-                           " cameras but the source has " +
-                           std::to_string(d->source_->camera_count()));
-  }
   Result<std::unique_ptr<Tracker>> tracker = Tracker::Create(c.tracker, rig);
   if (!tracker.ok())
     return Status(tracker.status().code(), c.path + ": " + tracker.status().message());
@@ -74,6 +69,13 @@ Status Daemon::Run() {
     server_->PublishWorld(world_.Snapshot());
   }
   CVBAR_RETURN_IF_ERROR(source_->Start());
+  // Some sources (recordings) know their cameras only once started.
+  if (static_cast<int>(rig_.cameras.size()) != source_->camera_count()) {
+    source_->Stop();
+    return InvalidArgument(config_.path + ": calibration has " +
+                           std::to_string(rig_.cameras.size()) + " cameras but the source has " +
+                           std::to_string(source_->camera_count()));
+  }
   CVBAR_LOG(kInfo, "trackd", "source: %s", source_->Describe().c_str());
 
   std::string dump;

@@ -42,7 +42,9 @@ class YamlFields {
     if (!v.IsDefined() || v.IsNull()) return YAML::Node(YAML::NodeType::Undefined);
     return v;
   }
-  std::string Where(const std::string& key) const { return where_ + "." + key; }
+  std::string Where(const std::string& key) const {
+    return where_.empty() ? key : where_ + "." + key;
+  }
 
   template <typename T>
   Status Get(const char* key, T* out) const {

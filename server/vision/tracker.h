@@ -108,6 +108,11 @@ class Tracker {
 
   std::vector<ObjectInfo> Objects() const;
   const TrackerStats& stats() const { return stats_; }
+  // The triangulated markers of the last frame (colour class + point), for
+  // reconstruction debugging.
+  const std::vector<MarkerCandidate>& candidates() const { return candidates_; }
+  // The colour classes (markers sharing a colour share a class).
+  const std::vector<MarkerColour>& colours() const { return colours_; }
   const TrackerOptions& options() const { return options_; }
   const Rig& rig() const { return rig_; }
 

@@ -20,7 +20,7 @@ using testing_util::BinDir;
 using testing_util::Child;
 using testing_util::JsonArray;
 using testing_util::JsonInt;
-using testing_util::Run;
+using testing_util::RunCommand;
 
 std::string ReadAll(const std::string& path) {
   std::ifstream f(path);
@@ -61,7 +61,7 @@ class EndToEnd : public ::testing::Test {
         dir_ + "/trackd.log");
     for (int i = 0; i < 200; ++i) {
       if (!d->running()) break;
-      if (Run(Pose("get head --json")).out.find("\"tracked\":true") != std::string::npos) break;
+      if (RunCommand(Pose("get head --json")).out.find("\"tracked\":true") != std::string::npos) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
     return d;
@@ -76,7 +76,7 @@ TEST_F(EndToEnd, HeadPoseMatchesGroundTruthAndStereoPairRenders) {
   ASSERT_TRUE(daemon->running()) << ReadAll(dir_ + "/trackd.log");
 
   // One streamed frame: its seq gives the synthetic scene time (60 fps clock).
-  testing_util::CommandResult watch = Run(Pose("watch --count 1 --json"));
+  testing_util::CommandResult watch = RunCommand(Pose("watch --count 1 --json"));
   ASSERT_EQ(watch.exit_code, 0) << watch.out;
   const long long seq = JsonInt(watch.out, "seq");
   const long long t_capture_ns = JsonInt(watch.out, "t_capture_ns");
@@ -94,7 +94,7 @@ TEST_F(EndToEnd, HeadPoseMatchesGroundTruthAndStereoPairRenders) {
 
   // The same instant through a GetPose query at that capture time.
   testing_util::CommandResult get =
-      Run(Pose("get head --json --at " + std::to_string(t_capture_ns)));
+      RunCommand(Pose("get head --json --at " + std::to_string(t_capture_ns)));
   ASSERT_EQ(get.exit_code, 0) << get.out;
   const std::vector<double> queried = JsonArray(get.out, "position");
   ASSERT_EQ(queried.size(), 3u) << get.out;
@@ -102,12 +102,12 @@ TEST_F(EndToEnd, HeadPoseMatchesGroundTruthAndStereoPairRenders) {
       << get.out << " truth " << head_truth.transpose();
   EXPECT_NE(get.out.find("\"dof\":6"), std::string::npos) << get.out;
 
-  EXPECT_NE(Run(Pose("get nosuch --json")).exit_code, 0);
+  EXPECT_NE(RunCommand(Pose("get nosuch --json")).exit_code, 0);
 
   // Render one stereo pair from the tracked head on lavapipe.
   const std::string out = dir_ + "/render";
   testing_util::CommandResult render =
-      Run(BinDir() + "/cvbar-render " + connect_ + " --frames 1 --width 160 --height 120 --out " +
+      RunCommand(BinDir() + "/cvbar-render " + connect_ + " --frames 1 --width 160 --height 120 --out " +
           out);
   ASSERT_EQ(render.exit_code, 0) << render.out;
   const cv::Mat left = cv::imread(out + "/frame_0000_left.png", cv::IMREAD_GRAYSCALE);
@@ -141,7 +141,7 @@ TEST_F(EndToEnd, GarbageClientIsDroppedAndOthersKeepBeingServed) {
     (void)!write(fd, junk.data(), junk.size());
     close(fd);
   }
-  testing_util::CommandResult list = Run(Pose("list"));
+  testing_util::CommandResult list = RunCommand(Pose("list"));
   EXPECT_EQ(list.exit_code, 0) << list.out;
   EXPECT_NE(list.out.find("head"), std::string::npos) << list.out;
   EXPECT_TRUE(daemon->running());
@@ -152,7 +152,7 @@ TEST_F(EndToEnd, PortInUseIsAOneLineError) {
   auto first = StartDaemon();
   ASSERT_TRUE(first->running());
   testing_util::CommandResult second =
-      Run(BinDir() + "/cvbar-trackd --config " + config_ + " --port " + std::to_string(port_));
+      RunCommand(BinDir() + "/cvbar-trackd --config " + config_ + " --port " + std::to_string(port_));
   EXPECT_NE(second.exit_code, 0);
   EXPECT_NE(second.out.find("in use"), std::string::npos) << second.out;
 }
@@ -160,17 +160,17 @@ TEST_F(EndToEnd, PortInUseIsAOneLineError) {
 TEST(Trackd, BadConfigNamesTheField) {
   const std::string path = ::testing::TempDir() + "/bad_trackd.yaml";
   std::ofstream(path) << "pipeline:\n  motion: {history_x: 3, still_y: 5}\n";
-  testing_util::CommandResult r = Run(BinDir() + "/cvbar-trackd --config " + path);
+  testing_util::CommandResult r = RunCommand(BinDir() + "/cvbar-trackd --config " + path);
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.out.find(path + ": pipeline.motion.still_y"), std::string::npos) << r.out;
-  testing_util::CommandResult missing = Run(BinDir() + "/cvbar-trackd --config /nonexistent.yaml");
+  testing_util::CommandResult missing = RunCommand(BinDir() + "/cvbar-trackd --config /nonexistent.yaml");
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.out.find("/nonexistent.yaml: cannot read config file"), std::string::npos);
 }
 
 TEST(Trackd, RenderRejectsUnreadableVolume) {
   testing_util::CommandResult r =
-      Run(BinDir() + "/cvbar-render --head 0,0,1 --volume /nonexistent.nii.gz --out " +
+      RunCommand(BinDir() + "/cvbar-render --head 0,0,1 --volume /nonexistent.nii.gz --out " +
           ::testing::TempDir());
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.out.find("/nonexistent.nii.gz"), std::string::npos) << r.out;

@@ -15,7 +15,7 @@ namespace {
 using testing_util::BinDir;
 using testing_util::JsonArray;
 using testing_util::JsonInt;
-using testing_util::Run;
+using testing_util::RunCommand;
 
 std::vector<std::string> Lines(const std::string& path) {
   std::ifstream f(path);
@@ -33,8 +33,8 @@ std::string Dir(const std::string& name) {
 TEST(Offline, SyntheticDumpIsCompleteAndDeterministic) {
   const std::string d = Dir("det");
   const std::string cmd = BinDir() + "/cvbar-trackd --offline --frames 120 --stats-interval 0";
-  ASSERT_EQ(Run(cmd + " --dump-poses " + d + "/a.jsonl").exit_code, 0);
-  ASSERT_EQ(Run(cmd + " --dump-poses " + d + "/b.jsonl").exit_code, 0);
+  ASSERT_EQ(RunCommand(cmd + " --dump-poses " + d + "/a.jsonl").exit_code, 0);
+  ASSERT_EQ(RunCommand(cmd + " --dump-poses " + d + "/b.jsonl").exit_code, 0);
   const std::vector<std::string> a = Lines(d + "/a.jsonl");
   ASSERT_EQ(a.size(), 120u);
   EXPECT_EQ(a, Lines(d + "/b.jsonl"));
@@ -55,11 +55,11 @@ TEST(Offline, SyntheticDumpIsCompleteAndDeterministic) {
 TEST(Offline, ReplayOfARecordingGivesTheSamePosesBitForBit) {
   const std::string d = Dir("rec");
   const std::string trackd = BinDir() + "/cvbar-trackd --offline --stats-interval 0";
-  testing_util::CommandResult rec = Run(trackd + " --frames 60 --record " + d +
+  testing_util::CommandResult rec = RunCommand(trackd + " --frames 60 --record " + d +
                                         "/run.cvbrec --dump-poses " + d + "/live.jsonl");
   ASSERT_EQ(rec.exit_code, 0) << rec.out;
   for (const char* name : {"replay1", "replay2"}) {
-    testing_util::CommandResult rep = Run(trackd + " --replay " + d + "/run.cvbrec --dump-poses " +
+    testing_util::CommandResult rep = RunCommand(trackd + " --replay " + d + "/run.cvbrec --dump-poses " +
                                           d + "/" + name + ".jsonl");
     ASSERT_EQ(rep.exit_code, 0) << rep.out;
   }
@@ -71,17 +71,17 @@ TEST(Offline, ReplayOfARecordingGivesTheSamePosesBitForBit) {
   // A truncated recording is reported, not replayed silently.
   std::filesystem::resize_file(d + "/run.cvbrec", std::filesystem::file_size(d + "/run.cvbrec") / 2);
   testing_util::CommandResult bad =
-      Run(trackd + " --replay " + d + "/run.cvbrec --dump-poses " + d + "/bad.jsonl");
+      RunCommand(trackd + " --replay " + d + "/run.cvbrec --dump-poses " + d + "/bad.jsonl");
   EXPECT_NE(bad.out.find("run.cvbrec"), std::string::npos) << bad.out;
 }
 
 TEST(Offline, ImageSequenceWithCalibrationTracksTheHead) {
   const std::string d = Dir("images");
   testing_util::CommandResult exp =
-      Run(BinDir() + "/cvbar-calib synthetic --frames 30 --out " + d);
+      RunCommand(BinDir() + "/cvbar-calib synthetic --frames 30 --out " + d);
   ASSERT_EQ(exp.exit_code, 0) << exp.out;
   testing_util::CommandResult run =
-      Run(BinDir() + "/cvbar-trackd --config " + d + "/tracking.yaml --offline --dump-poses " + d +
+      RunCommand(BinDir() + "/cvbar-trackd --config " + d + "/tracking.yaml --offline --dump-poses " + d +
           "/poses.jsonl --stats-interval 0");
   ASSERT_EQ(run.exit_code, 0) << run.out;
   const std::vector<std::string> poses = Lines(d + "/poses.jsonl");

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <fstream>
 
 namespace cvbar {
@@ -36,10 +37,10 @@ TEST(Config, EmbeddedDefaultIsComplete) {
 }
 
 TEST(Config, MotionFilterParametersAreChecked) {
-  EXPECT_NE(ErrorOf(DefaultWith("still_y: 3", "still_y: 7")).find("still_y"), std::string::npos);
-  EXPECT_EQ(ErrorOf(DefaultWith("still_y: 3", "still_y: 7")).rfind("test.yaml: pipeline.motion", 0),
+  EXPECT_NE(ErrorOf(DefaultWith("still_y: 4", "still_y: 7")).find("still_y"), std::string::npos);
+  EXPECT_EQ(ErrorOf(DefaultWith("still_y: 4", "still_y: 7")).rfind("test.yaml: pipeline.motion", 0),
             0u)
-      << ErrorOf(DefaultWith("still_y: 3", "still_y: 7"));
+      << ErrorOf(DefaultWith("still_y: 4", "still_y: 7"));
   EXPECT_NE(ErrorOf(DefaultWith("delta2: 24", "delta2: -1")).find("motion.delta2"),
             std::string::npos);
 }

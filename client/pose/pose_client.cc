@@ -1,0 +1,471 @@
+#include "client/pose/pose_client.h"
+
+#include <algorithm>
+#include <array>
+#include <boost/asio.hpp>
+#include <cctype>
+#include <chrono>
+#include <functional>
+
+#include "proto/convert.h"
+#include "proto/framing.h"
+#include "server/base/log.h"
+
+// Design: no background thread. Every call drives the client's own
+// io_context with a deadline (io_context::run_until), so a call either
+// completes or returns kDeadlineExceeded, and nothing runs between calls.
+// Before waiting, each call drains whatever the socket already holds
+// (non-blocking reads) so PoseFrames never pile up behind a slow caller: only
+// the newest one is kept (as a proto, converted when returned).
+
+namespace cvbar {
+namespace {
+
+namespace asio = boost::asio;
+using tcp = asio::ip::tcp;
+using Clock = std::chrono::steady_clock;
+
+constexpr size_t kReadChunkBytes = 64 * 1024;
+// Bound on one drain pass so a flood of frames cannot starve the caller.
+constexpr int kMaxDrainChunks = 64;
+
+std::string ErrorText(const boost::system::error_code& ec) {
+  std::string s = ec.message();
+  if (!s.empty()) s[0] = static_cast<char>(std::tolower(static_cast<unsigned char>(s[0])));
+  return s;
+}
+
+Clock::time_point DeadlineAfter(int ms) { return Clock::now() + std::chrono::milliseconds(ms); }
+
+}  // namespace
+
+Status PoseClient::Options::Check() const {
+  if (host.empty()) return InvalidArgument("pose_client.host: must not be empty");
+  if (port < 1 || port > 65535)
+    return InvalidArgument("pose_client.port: must be in [1, 65535], got " + std::to_string(port));
+  if (connect_timeout_ms < 1)
+    return InvalidArgument("pose_client.connect_timeout_ms: must be >= 1, got " +
+                           std::to_string(connect_timeout_ms));
+  if (query_timeout_ms < 1)
+    return InvalidArgument("pose_client.query_timeout_ms: must be >= 1, got " +
+                           std::to_string(query_timeout_ms));
+  if (max_frame_bytes < 1 || max_frame_bytes > (size_t{1} << 30))
+    return InvalidArgument("pose_client.max_frame_bytes: must be in [1, 2^30], got " +
+                           std::to_string(max_frame_bytes));
+  return OkStatus();
+}
+
+struct PoseClient::Impl {
+  explicit Impl(Options o)
+      : options(std::move(o)),
+        where(options.host + ":" + std::to_string(options.port)),
+        decoder(FrameDecoder::Options{
+            std::clamp<size_t>(options.max_frame_bytes, 1, size_t{1} << 30)}) {}
+
+  Options options;
+  std::string where;  // "127.0.0.1:7700"
+  asio::io_context io;
+  tcp::socket socket{io};
+  FrameDecoder decoder;
+  std::array<char, kReadChunkBytes> buf;
+
+  bool connected = false;
+  bool subscribed = false;         // this connection sent Subscribe
+  bool want_subscription = false;  // Reconnect() restores it
+  bool got_hello = false;
+  ServerInfo info;
+  Status server_error;  // a top-level Error the server sent before closing
+  Status lost_reason;   // why the last connection ended
+
+  uint64_t next_request_id = 1;
+  uint64_t pending_id = 0;
+  std::optional<v1::Reply> reply;
+
+  v1::PoseFrame newest;
+  uint64_t frames_received = 0;  // this connection
+  uint64_t frames_returned = 0;  // frames_received when NextFrame last returned
+  std::optional<WorldSnapshot> world;
+
+  // Runs the io_context until `done` or the deadline; on timeout `cancel` is
+  // called and the aborted handler is run to completion. True when done.
+  bool RunUntil(const bool& done, Clock::time_point deadline, const std::function<void()>& cancel) {
+    io.restart();
+    io.run_until(deadline);
+    if (!done) {
+      cancel();
+      io.restart();
+      io.run();
+    }
+    return done;
+  }
+
+  void CloseSocket() {
+    boost::system::error_code ec;
+    if (socket.is_open()) {
+      socket.shutdown(tcp::socket::shutdown_both, ec);
+      socket.close(ec);
+    }
+    connected = false;
+    subscribed = false;
+  }
+
+  // Marks the connection dead; returns the UNAVAILABLE status to report.
+  Status Lost(const std::string& why) {
+    std::string msg = "connection to " + where + " lost: " + why;
+    if (!server_error.ok()) msg += " (server said " + server_error.ToString() + ")";
+    CloseSocket();
+    lost_reason = Unavailable(msg);
+    CVBAR_LOG(kDebug, "net", "%s", msg.c_str());
+    return lost_reason;
+  }
+
+  void ResetSessionState() {
+    decoder.Reset();
+    got_hello = false;
+    info = ServerInfo{};
+    server_error = OkStatus();
+    pending_id = 0;
+    reply.reset();
+    newest.Clear();
+    frames_received = frames_returned = 0;
+    world.reset();
+  }
+
+  Status Dial() {
+    CVBAR_RETURN_IF_ERROR(options.Check());
+    CloseSocket();
+    ResetSessionState();
+    const Clock::time_point deadline = DeadlineAfter(options.connect_timeout_ms);
+    const std::string prefix = "cannot connect to " + where + ": ";
+
+    tcp::resolver resolver(io);
+    bool resolved = false;
+    boost::system::error_code ec;
+    tcp::resolver::results_type endpoints;
+    resolver.async_resolve(options.host, std::to_string(options.port),
+                           [&](const boost::system::error_code& e, tcp::resolver::results_type r) {
+                             ec = e;
+                             endpoints = std::move(r);
+                             resolved = true;
+                           });
+    if (!RunUntil(resolved, deadline, [&] { resolver.cancel(); }) ||
+        ec == asio::error::operation_aborted)
+      return Unavailable(prefix + "name lookup timed out");
+    if (ec) return Unavailable(prefix + ErrorText(ec));
+
+    bool dialled = false;
+    asio::async_connect(socket, endpoints,
+                        [&](const boost::system::error_code& e, const tcp::endpoint&) {
+                          ec = e;
+                          dialled = true;
+                        });
+    if (!RunUntil(dialled, deadline,
+                  [&] {
+                    boost::system::error_code ig;
+                    socket.close(ig);
+                  }) ||
+        ec == asio::error::operation_aborted) {
+      CloseSocket();
+      return Unavailable(prefix + "timed out after " + std::to_string(options.connect_timeout_ms) +
+                         " ms");
+    }
+    if (ec) {
+      CloseSocket();
+      return Unavailable(prefix + ErrorText(ec));
+    }
+    socket.set_option(tcp::no_delay(true), ec);
+    socket.non_blocking(true, ec);  // for Drain(); async operations are unaffected
+    connected = true;
+
+    Status s = WaitFor([&] { return got_hello || !server_error.ok(); }, deadline);
+    if (!server_error.ok()) {  // e.g. RESOURCE_EXHAUSTED: server is full
+      Status why(server_error.code(), prefix + server_error.message());
+      CloseSocket();
+      return why;
+    }
+    if (!s.ok()) {
+      CloseSocket();
+      if (s.code() == StatusCode::kDeadlineExceeded)
+        return Status(StatusCode::kDeadlineExceeded,
+                      prefix + "no Hello within " + std::to_string(options.connect_timeout_ms) +
+                          " ms (not a cvbar pose server?)");
+      return Unavailable(prefix + s.message());
+    }
+    CVBAR_LOG(kDebug, "net", "connected to %s ('%s', protocol %u)", where.c_str(),
+              info.server_name.c_str(), info.protocol_version);
+    return OkStatus();
+  }
+
+  // Handles every complete frame in the decoder.
+  Status Process() {
+    v1::Message m;
+    for (;;) {
+      Result<bool> got = decoder.Next(&m);
+      if (!got.ok()) return Lost("bad frame from server: " + got.status().ToString());
+      if (!*got) return OkStatus();
+      switch (m.body_case()) {
+        case v1::Message::kHello:
+          info = FromProto(m.hello());
+          got_hello = true;
+          break;
+        case v1::Message::kPoseFrame:
+          newest.Swap(m.mutable_pose_frame());
+          ++frames_received;
+          break;
+        case v1::Message::kWorld:
+          world = FromProto(m.world());
+          break;
+        case v1::Message::kReply:
+          if (pending_id != 0 && m.reply().request_id() == pending_id) {
+            reply.emplace();
+            reply->Swap(m.mutable_reply());
+          }  // else: the answer to a query that already timed out
+          break;
+        case v1::Message::kError:
+          server_error = FromProto(m.error());
+          break;
+        default:  // bodies from a newer server, or client-to-server kinds
+          break;
+      }
+    }
+  }
+
+  // Reads what the socket already holds, without waiting.
+  Status Drain() {
+    if (!connected)
+      return lost_reason.ok() ? Unavailable("not connected to " + where) : lost_reason;
+    for (int i = 0; i < kMaxDrainChunks; ++i) {
+      boost::system::error_code ec;
+      const size_t n = socket.read_some(asio::buffer(buf), ec);
+      if (ec == asio::error::would_block || ec == asio::error::try_again) return OkStatus();
+      if (ec == asio::error::eof) return Lost("server closed the connection");
+      if (ec) return Lost(ErrorText(ec));
+      decoder.Feed(buf.data(), n);
+      CVBAR_RETURN_IF_ERROR(Process());
+    }
+    return OkStatus();
+  }
+
+  // Waits for one read (or the deadline) and handles what arrived.
+  Status ReadOnce(Clock::time_point deadline) {
+    if (Clock::now() >= deadline) return Status(StatusCode::kDeadlineExceeded, "timed out");
+    bool done = false;
+    boost::system::error_code ec;
+    size_t n = 0;
+    socket.async_read_some(asio::buffer(buf), [&](const boost::system::error_code& e, size_t k) {
+      ec = e;
+      n = k;
+      done = true;
+    });
+    RunUntil(done, deadline, [&] {
+      boost::system::error_code ig;
+      socket.cancel(ig);
+    });
+    if (ec == asio::error::operation_aborted)
+      return Status(StatusCode::kDeadlineExceeded, "timed out");
+    if (ec == asio::error::eof) return Lost("server closed the connection");
+    if (ec) return Lost(ErrorText(ec));
+    decoder.Feed(buf.data(), n);
+    return Process();
+  }
+
+  Status WaitFor(const std::function<bool()>& ready, Clock::time_point deadline) {
+    CVBAR_RETURN_IF_ERROR(Drain());
+    while (!ready()) CVBAR_RETURN_IF_ERROR(ReadOnce(deadline));
+    return OkStatus();
+  }
+
+  Status Send(const v1::Message& m, Clock::time_point deadline) {
+    Result<std::string> frame = EncodeFrame(m, options.max_frame_bytes);
+    if (!frame.ok()) return frame.status();
+    bool done = false;
+    boost::system::error_code ec;
+    asio::async_write(socket, asio::buffer(*frame),
+                      [&](const boost::system::error_code& e, size_t) {
+                        ec = e;
+                        done = true;
+                      });
+    RunUntil(done, deadline, [&] {
+      boost::system::error_code ig;
+      socket.cancel(ig);
+    });
+    // A partly written frame desynchronises the stream: the connection is lost either way.
+    if (ec == asio::error::operation_aborted) return Lost("write timed out");
+    if (ec) return Lost(ErrorText(ec));
+    return OkStatus();
+  }
+
+  Status SendSubscribe() {
+    v1::Message m;
+    m.mutable_subscribe()->set_client_name(options.client_name);
+    CVBAR_RETURN_IF_ERROR(Send(m, DeadlineAfter(options.query_timeout_ms)));
+    subscribed = true;
+    want_subscription = true;
+    return OkStatus();
+  }
+
+  Status Reconnect() {
+    const bool resubscribe = want_subscription;
+    CVBAR_RETURN_IF_ERROR(Dial());
+    if (resubscribe) CVBAR_RETURN_IF_ERROR(SendSubscribe());
+    return OkStatus();
+  }
+
+  // Makes sure a connection is up (dialling again with auto_reconnect) and
+  // notices a connection the server closed since the last call.
+  Status Ensure() {
+    if (connected) {
+      Status s = Drain();
+      if (s.ok() || !options.auto_reconnect) return s;
+    }
+    if (!options.auto_reconnect)
+      return lost_reason.ok() ? Unavailable("not connected to " + where + " (call Connect())")
+                              : lost_reason;
+    return Reconnect();
+  }
+
+  bool Retryable(const Status& s, int attempt) const {
+    return attempt == 0 && options.auto_reconnect && s.code() == StatusCode::kUnavailable;
+  }
+
+  // Sends a Query and waits for its Reply (one retry after a reconnect with
+  // auto_reconnect). A Reply carrying an Error becomes that Status.
+  Result<v1::Reply> Call(v1::Query query, const char* what) {
+    Status last;
+    for (int attempt = 0; attempt < 2; ++attempt) {
+      last = Ensure();
+      if (!last.ok()) {
+        if (Retryable(last, attempt)) continue;
+        return last;
+      }
+      const Clock::time_point deadline = DeadlineAfter(options.query_timeout_ms);
+      query.set_request_id(next_request_id++);
+      pending_id = query.request_id();
+      reply.reset();
+      v1::Message m;
+      *m.mutable_query() = query;
+      last = Send(m, deadline);
+      if (last.ok()) last = WaitFor([&] { return reply.has_value(); }, deadline);
+      pending_id = 0;
+      if (last.ok()) {
+        v1::Reply r = std::move(*reply);
+        reply.reset();
+        if (r.result_case() == v1::Reply::kError) return FromProto(r.error());
+        return r;
+      }
+      if (last.code() == StatusCode::kDeadlineExceeded)
+        return Status(StatusCode::kDeadlineExceeded,
+                      std::string(what) + ": no reply from " + where + " within " +
+                          std::to_string(options.query_timeout_ms) + " ms");
+      if (!Retryable(last, attempt)) return last;
+    }
+    return last;
+  }
+
+  static Status WrongKind(const char* what, const v1::Reply& r) {
+    return Internal(std::string(what) + ": server replied with result kind " +
+                    std::to_string(static_cast<int>(r.result_case())));
+  }
+};
+
+PoseClient::PoseClient(Options options) : impl_(std::make_unique<Impl>(std::move(options))) {}
+
+PoseClient::~PoseClient() { Close(); }
+
+Status PoseClient::Connect() {
+  impl_->want_subscription = false;
+  impl_->lost_reason = OkStatus();
+  return impl_->Dial();
+}
+
+Status PoseClient::Reconnect() { return impl_->Reconnect(); }
+
+void PoseClient::Close() {
+  impl_->CloseSocket();
+  impl_->lost_reason = Unavailable("not connected to " + impl_->where + " (closed)");
+}
+
+bool PoseClient::connected() const { return impl_->connected; }
+
+const ServerInfo& PoseClient::server_info() const { return impl_->info; }
+
+const std::optional<WorldSnapshot>& PoseClient::latest_world() const { return impl_->world; }
+
+Status PoseClient::Subscribe() {
+  Impl& d = *impl_;
+  Status last;
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    last = d.Ensure();
+    if (last.ok() && d.subscribed) return OkStatus();
+    if (last.ok()) last = d.SendSubscribe();
+    if (last.ok() || !d.Retryable(last, attempt)) return last;
+  }
+  return last;
+}
+
+Result<PoseFrame> PoseClient::NextFrame(int timeout_ms) {
+  Impl& d = *impl_;
+  const Clock::time_point deadline = DeadlineAfter(timeout_ms < 0 ? 0 : timeout_ms);
+  Status last;
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    last = d.Ensure();
+    if (last.ok() && !d.subscribed)
+      return FailedPrecondition("NextFrame: not subscribed (call Subscribe() first)");
+    if (last.ok())
+      last = d.WaitFor([&] { return d.frames_received > d.frames_returned; }, deadline);
+    if (last.ok()) {
+      (void)d.Drain();  // take anything that arrived with it; a loss shows on the next call
+      d.frames_returned = d.frames_received;
+      return FromProto(d.newest);
+    }
+    if (last.code() == StatusCode::kDeadlineExceeded)
+      return Status(StatusCode::kDeadlineExceeded, "NextFrame: no PoseFrame from " + d.where +
+                                                       " within " + std::to_string(timeout_ms) +
+                                                       " ms");
+    if (!d.Retryable(last, attempt)) return last;
+  }
+  return last;
+}
+
+Result<ObjectPose> PoseClient::GetPose(const std::string& name, std::optional<int64_t> at_ns) {
+  v1::Query q;
+  q.mutable_get_pose()->set_name(name);
+  if (at_ns) q.mutable_get_pose()->set_at_ns(*at_ns);
+  CVBAR_ASSIGN_OR_RETURN(v1::Reply r, impl_->Call(std::move(q), "GetPose"));
+  if (r.result_case() != v1::Reply::kPose) return Impl::WrongKind("GetPose", r);
+  return FromProto(r.pose());
+}
+
+Result<std::vector<ObjectInfo>> PoseClient::ListObjects() {
+  v1::Query q;
+  q.mutable_list_objects();
+  CVBAR_ASSIGN_OR_RETURN(v1::Reply r, impl_->Call(std::move(q), "ListObjects"));
+  if (r.result_case() != v1::Reply::kObjects) return Impl::WrongKind("ListObjects", r);
+  return FromProto(r.objects());
+}
+
+Result<Stats> PoseClient::GetStats() {
+  v1::Query q;
+  q.mutable_get_stats();
+  CVBAR_ASSIGN_OR_RETURN(v1::Reply r, impl_->Call(std::move(q), "GetStats"));
+  if (r.result_case() != v1::Reply::kStats) return Impl::WrongKind("GetStats", r);
+  return FromProto(r.stats());
+}
+
+Result<WorldSnapshot> PoseClient::GetWorld() {
+  v1::Query q;
+  q.mutable_get_world();
+  CVBAR_ASSIGN_OR_RETURN(v1::Reply r, impl_->Call(std::move(q), "GetWorld"));
+  if (r.result_case() != v1::Reply::kWorld) return Impl::WrongKind("GetWorld", r);
+  return FromProto(r.world());
+}
+
+Result<TeachResult> PoseClient::Teach(const TeachRequest& request) {
+  v1::Query q;
+  ToProto(request, q.mutable_teach());
+  CVBAR_ASSIGN_OR_RETURN(v1::Reply r, impl_->Call(std::move(q), "Teach"));
+  if (r.result_case() != v1::Reply::kTeach) return Impl::WrongKind("Teach", r);
+  return FromProto(r.teach());
+}
+
+}  // namespace cvbar

@@ -1,0 +1,170 @@
+#include "client/render/dvr_stage.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+namespace cvbar {
+namespace {
+
+// std140 mirror of dvr.comp's ViewParams.
+struct alignas(16) ViewParams {
+  float texture_from_world[16];  // column-major
+  float eye_world[4];
+  float pixel00_world[4];
+  float pixel_dx_world[4];
+  float pixel_dy_world[4];
+  float grid_scale[4];
+  float voxel_size[4];
+  float march[4];
+  float background[4];
+  int32_t image_size[4];
+  int32_t grid_dims[4];
+};
+static_assert(sizeof(ViewParams) == 64 + 8 * 16 + 2 * 16, "std140 layout of ViewParams");
+
+void Put3(float* dst, const Eigen::Vector3d& v, float w = 0) {
+  dst[0] = float(v.x());
+  dst[1] = float(v.y());
+  dst[2] = float(v.z());
+  dst[3] = w;
+}
+
+}  // namespace
+
+Status DvrOptions::Check() const {
+  if (!(step_voxels > 0 && step_voxels <= 16))
+    return InvalidArgument("dvr.step_voxels: must be in (0, 16]");
+  if (!(termination_alpha > 0 && termination_alpha <= 1)) {
+    return InvalidArgument("dvr.termination_alpha: must be in (0, 1]");
+  }
+  if (!(jitter >= 0 && jitter <= 1)) return InvalidArgument("dvr.jitter: must be in [0, 1]");
+  if (!(background.minCoeff() >= 0 && background.maxCoeff() <= 1)) {
+    return InvalidArgument("dvr.background: components must be in [0, 1]");
+  }
+  return OkStatus();
+}
+
+Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, VolumeSource* source,
+                                                   const TransferFunction& tf,
+                                                   const DvrOptions& options) {
+  CVBAR_CHECK(source != nullptr);
+  CVBAR_RETURN_IF_ERROR(options.Check());
+  std::unique_ptr<DvrStage> stage(new DvrStage(device, source, options));
+  CVBAR_ASSIGN_OR_RETURN(stage->pipeline_,
+                         ComputePipelineBuilder(device)
+                             .ShaderFile(ShaderPath("dvr.comp.spv"))
+                             .Binding(0, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE)
+                             .Binding(1, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER)
+                             .Binding(2, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
+                             .Binding(3, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
+                             .Binding(4, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER)
+                             .Specialization(0, options.empty_space_skipping ? 1 : 0)
+                             .Specialization(1, options.shading ? 1 : 0)
+                             .Build());
+
+  // The skip grid is built from the uncorrected alphas: a value is visible
+  // at any step exactly when its reference alpha is > 0.
+  CVBAR_RETURN_IF_ERROR(source->SetTransferFunction(tf));
+  const TransferFunction stepped = tf.ForStep(options.step_voxels);
+  // unorm16 RGBA, two uint32 per entry, as dvr.comp's unpackUnorm2x16 reads them.
+  std::vector<uint32_t> entries(2 * TransferFunction::kEntries);
+  auto unorm16 = [](float x) {
+    return static_cast<uint32_t>(std::lround(std::clamp(x, 0.0f, 1.0f) * 65535.0f));
+  };
+  for (int i = 0; i < TransferFunction::kEntries; ++i) {
+    const Eigen::Vector4f& e = stepped.entries()[i];
+    entries[2 * i] = unorm16(e[0]) | (unorm16(e[1]) << 16);
+    entries[2 * i + 1] = unorm16(e[2]) | (unorm16(e[3]) << 16);
+  }
+  const size_t bytes = entries.size() * sizeof(uint32_t);
+  CVBAR_ASSIGN_OR_RETURN(
+      stage->tf_buffer_,
+      VulkanBufferBuilder(device).Size(bytes).Usage(VK_BUFFER_USAGE_STORAGE_BUFFER_BIT).Build());
+  CVBAR_RETURN_IF_ERROR(stage->tf_buffer_.Upload(device, entries.data(), bytes));
+  return stage;
+}
+
+Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
+  const uint32_t n = static_cast<uint32_t>(targets.size());
+  CVBAR_ASSIGN_OR_RETURN(pool_, VulkanDescriptorPoolBuilder(device_)
+                                    .MaxSets(n)
+                                    .Capacity(VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, n)
+                                    .Capacity(VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, n)
+                                    .Capacity(VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 2 * n)
+                                    .Capacity(VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, n)
+                                    .Build());
+  viewports_.clear();
+  viewports_.resize(n);
+  const VolumeBindings vb = source_->bindings();
+  for (uint32_t v = 0; v < n; ++v) {
+    PerViewport& pv = viewports_[v];
+    pv.width = targets[v].width_px;
+    pv.height = targets[v].height_px;
+    CVBAR_ASSIGN_OR_RETURN(pv.params, VulkanBufferBuilder(device_)
+                                          .Size(sizeof(ViewParams))
+                                          .Usage(VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT)
+                                          .HostVisible()
+                                          .Build());
+    std::memset(pv.params.mapped(), 0, sizeof(ViewParams));
+    CVBAR_ASSIGN_OR_RETURN(pv.set, pool_.Allocate(pipeline_.set_layout()));
+    DescriptorWriter(pv.set)
+        .StorageImage(0, targets[v].color.view())
+        .UniformBuffer(1, pv.params.handle(), sizeof(ViewParams))
+        .SampledImage(2, vb.volume_view, vb.volume_sampler)
+        .SampledImage(3, vb.distance_view, vb.distance_sampler)
+        .StorageBuffer(4, tf_buffer_.handle(), tf_buffer_.size())
+        .Commit(device_);
+  }
+  return OkStatus();
+}
+
+double DvrStage::StepMetres(const VolumePlacement& placement) const {
+  return source_->info().spacing_m.minCoeff() * placement.scale * options_.step_voxels;
+}
+
+Status DvrStage::Update(const StereoFrame& frame, const SceneState& scene) {
+  CVBAR_CHECK(frame.viewports.size() == viewports_.size());
+  const VolumeInfo& info = source_->info();
+  const VolumeBindings vb = source_->bindings();
+  const Eigen::Matrix4d texture_from_world = WorldFromTexture(info, scene.volume).inverse();
+  const double step_m = StepMetres(scene.volume);
+  for (size_t v = 0; v < viewports_.size(); ++v) {
+    const Viewport& vp = frame.viewports[v];
+    PerViewport& pv = viewports_[v];
+    CVBAR_CHECK(vp.width_px == pv.width && vp.height_px == pv.height);
+    ViewParams p{};
+    const Eigen::Matrix4f m = texture_from_world.cast<float>();
+    std::memcpy(p.texture_from_world, m.data(), sizeof(p.texture_from_world));
+    Put3(p.eye_world, vp.frustum.eye_in_world, 1);
+    const Eigen::Vector3d p00 = PixelToCanvasPoint(vp.canvas, 0, 0, vp.width_px, vp.height_px);
+    Put3(p.pixel00_world, p00, 1);
+    Put3(p.pixel_dx_world, PixelToCanvasPoint(vp.canvas, 1, 0, vp.width_px, vp.height_px) - p00);
+    Put3(p.pixel_dy_world, PixelToCanvasPoint(vp.canvas, 0, 1, vp.width_px, vp.height_px) - p00);
+    for (int a = 0; a < 3; ++a) {
+      p.grid_scale[a] = float(info.dims[a]) / float(vb.brick_size);
+      p.voxel_size[a] = 1.0f / float(info.dims[a]);
+      p.grid_dims[a] = vb.grid_dims[a];
+    }
+    p.march[0] = float(step_m);
+    p.march[1] = float(options_.termination_alpha);
+    p.march[2] = float(options_.jitter);
+    for (int c = 0; c < 3; ++c) p.background[c] = options_.background[c];
+    p.background[3] = 1.0f;
+    p.image_size[0] = vp.width_px;
+    p.image_size[1] = vp.height_px;
+    std::memcpy(pv.params.mapped(), &p, sizeof(p));
+    CVBAR_RETURN_IF_ERROR(pv.params.FlushForDevice());
+  }
+  return OkStatus();
+}
+
+void DvrStage::Record(VkCommandBuffer cmd, int viewport) const {
+  const PerViewport& pv = viewports_[viewport];
+  vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.handle());
+  vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.layout(), 0, 1, &pv.set, 0,
+                          nullptr);
+  vkCmdDispatch(cmd, (pv.width + 7) / 8, (pv.height + 7) / 8, 1);
+}
+
+}  // namespace cvbar

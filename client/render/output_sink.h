@@ -1,0 +1,76 @@
+// OutputSink: where rendered viewports go.
+//
+// The renderer hands each viewport's image to the sink right after the
+// frame's fence, as a view into the persistently mapped readback buffer:
+// the pixels are valid only during Consume(). Images are RGBA8, row 0 at the
+// top, RGB premultiplied by coverage and composited over the background,
+// alpha = accumulated opacity. PngSink writes files; a swapchain or network
+// sink implements the same interface later.
+//
+//   Result<std::unique_ptr<PngSink>> sink = PngSink::Create("out");
+//   // frame 3 -> out/frame_0003_left.png, out/frame_0003_right.png
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "client/render/viewport.h"
+#include "server/base/status.h"
+
+namespace cvbar {
+
+struct RgbaImageView {
+  int width = 0;
+  int height = 0;
+  size_t stride_bytes = 0;
+  const uint8_t* pixels = nullptr;
+  const uint8_t* row(int y) const { return pixels + size_t(y) * stride_bytes; }
+};
+
+class OutputSink {
+ public:
+  virtual ~OutputSink() = default;
+  // One viewport of `frame`; `viewport` indexes frame.viewports.
+  virtual Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) = 0;
+  // After the last viewport of a frame.
+  virtual Status EndFrame(const StereoFrame& frame) { return OkStatus(); }
+};
+
+// Discards everything (benchmarks).
+class NullSink : public OutputSink {
+ public:
+  Status Consume(const StereoFrame&, int, const RgbaImageView&) override { return OkStatus(); }
+};
+
+// Writes DIR/frame_NNNN_<eye>.png (RGB, PNG compression level 1), each file
+// atomically (temporary name, then rename). Viewports of projector p > 0 are
+// named frame_NNNN_p<p>_<eye>.png.
+class PngSink : public OutputSink {
+ public:
+  // Creates `dir` if needed. kPermissionDenied/kNotFound naming it otherwise.
+  static Result<std::unique_ptr<PngSink>> Create(const std::string& dir);
+  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override;
+  // Path of the file a viewport of a frame goes to.
+  std::string PathFor(const StereoFrame& frame, int viewport) const;
+
+ private:
+  explicit PngSink(std::string dir) : dir_(std::move(dir)) {}
+  std::string dir_;
+  std::vector<uint8_t> bgr_;      // reused conversion buffer
+  std::vector<uint8_t> encoded_;  // reused PNG bytes
+};
+
+// Coverage and the alpha-weighted centroid of an image (pixels whose alpha
+// exceeds alpha_threshold count as covered; centroid in pixel coordinates,
+// pixel centres at +0.5; NaN when nothing is covered).
+struct ImageStats {
+  double coverage = 0;  // fraction of covered pixels
+  double centroid_x = 0, centroid_y = 0;
+  double mean_luma = 0;  // over covered pixels, 0..255
+};
+ImageStats ComputeImageStats(const RgbaImageView& image, int alpha_threshold = 8);
+
+}  // namespace cvbar

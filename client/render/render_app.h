@@ -1,0 +1,61 @@
+// cvbar-render's application: options, parsing, and the one entry point.
+//
+// RunRenderApp() loads the volume, creates the renderer, and renders
+// `frames` stereo frames into PNG files, taking the head position either
+// from a fixed --head or from the newest PoseFrame of cvbar-trackd's pose
+// stream (the object named by --object). At the end it prints
+//   render: 10 stereo frames in 1.23 s = 8.13 stereo frames/s (640x480 per eye, device llvmpipe
+//   ...) render: last head position (0.000, 0.000, 0.600) m
+//
+//   Result<RenderAppOptions> o = ParseRenderAppArgs(argc, argv);
+//   if (!o.ok()) { fprintf(stderr, "cvbar-render: %s\n", o.status().message().c_str()); return 2; }
+//   if (o->help) { fputs(RenderAppUsage().c_str(), stdout); return 0; }
+//   return RunRenderApp(*o);
+#pragma once
+
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+
+#include "client/render/dvr_stage.h"
+#include "client/render/volume.h"
+#include "server/base/status.h"
+
+namespace cvbar {
+
+struct RenderAppOptions {
+  bool help = false;
+  // Pose source: a fixed head position, or the pose service.
+  std::optional<Eigen::Vector3d> head;  // metres, world frame
+  std::string connect = "127.0.0.1:7700";
+  std::string object = "head";
+  int pose_timeout_ms = 1000;  // wait for a new PoseFrame before reusing the last pose
+  // Volume.
+  std::string volume_path = kDefaultVolumePath;
+  std::optional<RawVolumeSpec> raw;  // set by --raw-dims; path is volume_path
+  double volume_scale = 1.0;
+  Eigen::Vector3d volume_center = Eigen::Vector3d::Zero();
+  // Output.
+  int frames = 1;
+  std::string out_dir = "out";
+  int width = 640;
+  int height = 480;
+  // Canvas: 0 = from the server's ServerInfo, else 0.4 x 0.3 m.
+  double canvas_width_m = 0;
+  double canvas_height_m = 0;
+  double ipd_m = 0.064;
+  DvrOptions dvr;
+
+  // Names the wrong option ("--frames: must be >= 1").
+  Status Check() const;
+};
+
+// Parses argv (argv[0] is skipped). kInvalidArgument naming the option.
+Result<RenderAppOptions> ParseRenderAppArgs(int argc, const char* const* argv);
+// The --help text, one line per option with its default.
+std::string RenderAppUsage();
+// Runs the whole thing; returns the process exit code (0 ok, 1 runtime
+// failure reported as one line on stderr, 2 bad options).
+int RunRenderApp(const RenderAppOptions& options);
+
+}  // namespace cvbar

@@ -1,0 +1,456 @@
+#include "client/render/volume.h"
+
+#include <zlib.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <bit>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+namespace cvbar {
+namespace {
+
+// NIfTI-1 header field offsets (nifti1.h), 348 bytes in all.
+constexpr int kHeaderBytes = 348;
+constexpr int kOffDim = 40;
+constexpr int kOffDatatype = 70;
+constexpr int kOffBitpix = 72;
+constexpr int kOffPixdim = 76;
+constexpr int kOffVoxOffset = 108;
+constexpr int kOffSclSlope = 112;
+constexpr int kOffSclInter = 116;
+constexpr int kOffXyztUnits = 123;
+constexpr int kOffQformCode = 252;
+constexpr int kOffSformCode = 254;
+constexpr int kOffQuatern = 256;
+constexpr int kOffSrow = 280;
+constexpr int kOffMagic = 344;
+
+constexpr int kDtU8 = 2, kDtI16 = 4, kDtF32 = 16, kDtU16 = 512;
+
+std::string DatatypeName(int dt) {
+  switch (dt) {
+    case 1:
+      return "binary";
+    case 8:
+      return "int32";
+    case 32:
+      return "complex64";
+    case 64:
+      return "float64";
+    case 128:
+      return "rgb24";
+    case 256:
+      return "int8";
+    case 768:
+      return "uint32";
+    case 1024:
+      return "int64";
+    case 1280:
+      return "uint64";
+    case 1536:
+      return "float128";
+    case 1792:
+      return "complex128";
+    case 2304:
+      return "rgba32";
+    default:
+      return "unknown";
+  }
+}
+
+// A gzFile that closes itself; zlib reads plain files transparently.
+class GzReader {
+ public:
+  explicit GzReader(const std::string& path) : file_(gzopen(path.c_str(), "rb")) {
+    if (file_) gzbuffer(file_, 1 << 18);
+  }
+  ~GzReader() {
+    if (file_) gzclose(file_);
+  }
+  bool ok() const { return file_ != nullptr; }
+  // Reads up to n bytes and returns the count read; a zlib error (a cut
+  // or corrupt .gz stream) ends the read early and sets failed().
+  int64_t Read(void* dst, int64_t n) {
+    int64_t done = 0;
+    auto* out = static_cast<uint8_t*>(dst);
+    while (done < n) {
+      unsigned chunk = static_cast<unsigned>(std::min<int64_t>(n - done, 1 << 30));
+      int got = gzread(file_, out + done, chunk);
+      if (got < 0) {
+        failed_ = true;
+        break;
+      }
+      if (got == 0) break;
+      done += got;
+    }
+    return done;
+  }
+  bool failed() const { return failed_; }
+  std::string Error() {
+    int code = 0;
+    const char* msg = gzerror(file_, &code);
+    return msg ? msg : "read error";
+  }
+
+ private:
+  gzFile file_;
+  bool failed_ = false;
+};
+
+template <typename T>
+T Load(const uint8_t* p, bool swap) {
+  T v;
+  std::memcpy(&v, p, sizeof(T));
+  if (swap) {
+    uint8_t b[sizeof(T)];
+    std::memcpy(b, &v, sizeof(T));
+    std::reverse(b, b + sizeof(T));
+    std::memcpy(&v, b, sizeof(T));
+  }
+  return v;
+}
+
+// Decodes n voxels of `type` (file byte order: `swap` when it differs from
+// the host) to floats through value = slope * raw + inter.
+std::vector<float> Decode(const std::vector<uint8_t>& bytes, size_t n, VoxelType type, bool swap,
+                          double slope, double inter) {
+  std::vector<float> out(n);
+  const uint8_t* p = bytes.data();
+  const int step = VoxelTypeBytes(type);
+  for (size_t i = 0; i < n; ++i, p += step) {
+    double raw = 0;
+    switch (type) {
+      case VoxelType::kU8:
+        raw = *p;
+        break;
+      case VoxelType::kI16:
+        raw = Load<int16_t>(p, swap);
+        break;
+      case VoxelType::kU16:
+        raw = Load<uint16_t>(p, swap);
+        break;
+      case VoxelType::kF32:
+        raw = Load<float>(p, swap);
+        break;
+    }
+    out[i] = static_cast<float>(slope * raw + inter);
+  }
+  return out;
+}
+
+Result<std::vector<uint8_t>> ReadVoxelBytes(GzReader& in, const std::string& path, size_t bytes) {
+  std::vector<uint8_t> data(bytes);
+  int64_t got = in.Read(data.data(), static_cast<int64_t>(bytes));
+  if (static_cast<size_t>(got) < bytes) {
+    return DataLoss(path + ": truncated: expected " + std::to_string(bytes) + " voxel bytes, got " +
+                    std::to_string(got) + (in.failed() ? " (" + in.Error() + ")" : ""));
+  }
+  return data;
+}
+
+Status Skip(GzReader& in, const std::string& path, int64_t bytes) {
+  std::vector<uint8_t> scratch(static_cast<size_t>(std::min<int64_t>(bytes, 1 << 16)));
+  while (bytes > 0) {
+    int64_t n = std::min<int64_t>(bytes, static_cast<int64_t>(scratch.size()));
+    int64_t got = in.Read(scratch.data(), n);
+    if (got < n) return DataLoss(path + ": truncated before the first voxel");
+    bytes -= n;
+  }
+  return OkStatus();
+}
+
+bool EndsWith(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() &&
+         s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+Status CheckDims(const std::string& path, const std::array<int, 3>& dims) {
+  for (int a = 0; a < 3; ++a) {
+    if (dims[a] < 1 || dims[a] > 16384) {
+      return InvalidArgument(path + ": dim[" + std::to_string(a + 1) +
+                             "] = " + std::to_string(dims[a]) + " is not in [1, 16384]");
+    }
+  }
+  return OkStatus();
+}
+
+}  // namespace
+
+const char* VoxelTypeName(VoxelType type) {
+  switch (type) {
+    case VoxelType::kU8:
+      return "u8";
+    case VoxelType::kI16:
+      return "i16";
+    case VoxelType::kU16:
+      return "u16";
+    case VoxelType::kF32:
+      return "f32";
+  }
+  return "?";
+}
+
+Result<VoxelType> ParseVoxelType(const std::string& name) {
+  for (VoxelType t : {VoxelType::kU8, VoxelType::kI16, VoxelType::kU16, VoxelType::kF32}) {
+    if (name == VoxelTypeName(t)) return t;
+  }
+  return InvalidArgument("voxel type '" + name + "': use u8, i16, u16 or f32");
+}
+
+int VoxelTypeBytes(VoxelType type) {
+  switch (type) {
+    case VoxelType::kU8:
+      return 1;
+    case VoxelType::kI16:
+    case VoxelType::kU16:
+      return 2;
+    case VoxelType::kF32:
+      return 4;
+  }
+  return 1;
+}
+
+Status VolumeLoadOptions::Check() const {
+  if (!(low_percentile >= 0 && low_percentile < high_percentile && high_percentile <= 100)) {
+    return InvalidArgument(
+        "volume_load.low_percentile/high_percentile: need 0 <= low < high <= 100");
+  }
+  return OkStatus();
+}
+
+Status RawVolumeSpec::Check() const {
+  if (path.empty()) return InvalidArgument("raw.path: must not be empty");
+  CVBAR_RETURN_IF_ERROR(CheckDims(path + ": raw.dims", dims));
+  if (!(spacing_m.minCoeff() > 0)) return InvalidArgument("raw.spacing: must be > 0");
+  if (header_bytes < 0) return InvalidArgument("raw.header_bytes: must be >= 0");
+  return OkStatus();
+}
+
+Volume NormaliseToU8(const std::vector<float>& values, std::array<int, 3> dims,
+                     const Eigen::Vector3d& spacing_m, const VolumeLoadOptions& options) {
+  Volume v;
+  v.dims = dims;
+  v.spacing_m = spacing_m;
+  CVBAR_CHECK(values.size() == v.voxel_count());
+  double lo = std::numeric_limits<double>::infinity();
+  double hi = -lo;
+  if (options.window == VolumeLoadOptions::Window::kMinMax) {
+    for (float x : values) {
+      if (!std::isfinite(x)) continue;
+      lo = std::min<double>(lo, x);
+      hi = std::max<double>(hi, x);
+    }
+  } else {
+    std::vector<float> finite;
+    finite.reserve(values.size());
+    for (float x : values)
+      if (std::isfinite(x)) finite.push_back(x);
+    if (!finite.empty()) {
+      auto at = [&](double pct) {
+        size_t k = static_cast<size_t>(std::llround(pct / 100.0 * double(finite.size() - 1)));
+        std::nth_element(finite.begin(), finite.begin() + k, finite.end());
+        return double(finite[k]);
+      };
+      lo = at(options.low_percentile);
+      hi = at(options.high_percentile);
+    }
+  }
+  if (!std::isfinite(lo)) lo = hi = 0;
+  if (hi <= lo) hi = lo + 1;  // constant volume: everything maps to 0
+  v.window_low = lo;
+  v.window_high = hi;
+  v.voxels.resize(values.size());
+  const double scale = 255.0 / (hi - lo);
+  for (size_t i = 0; i < values.size(); ++i) {
+    double x = values[i];
+    double u = std::isfinite(x) ? (x - lo) * scale : 0.0;
+    v.voxels[i] = static_cast<uint8_t>(std::clamp(std::lround(u), 0L, 255L));
+  }
+  return v;
+}
+
+Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& options) {
+  CVBAR_RETURN_IF_ERROR(options.Check());
+  GzReader in(path);
+  if (!in.ok()) return NotFound(path + ": cannot open: " + std::strerror(errno));
+  uint8_t h[kHeaderBytes];
+  int64_t got = in.Read(h, kHeaderBytes);
+  if (in.failed()) return DataLoss(path + ": " + in.Error());
+  if (got < kHeaderBytes) {
+    return InvalidArgument(path + ": not a NIfTI-1 file: " + std::to_string(got) +
+                           " bytes, shorter than the 348-byte header");
+  }
+  int32_t size_le = Load<int32_t>(h, false);
+  bool swap = false;
+  if (size_le != kHeaderBytes) {
+    if (Load<int32_t>(h, true) == kHeaderBytes) {
+      swap = true;
+    } else if (size_le == 540 || Load<int32_t>(h, true) == 540) {
+      return Unimplemented(path + ": NIfTI-2 is not supported (only NIfTI-1)");
+    } else {
+      return InvalidArgument(path + ": not a NIfTI-1 file (sizeof_hdr " + std::to_string(size_le) +
+                             ")");
+    }
+  }
+  if (std::memcmp(h + kOffMagic, "ni1\0", 4) == 0) {
+    return InvalidArgument(path + ": a two-file NIfTI (.hdr/.img) header; use a single .nii");
+  }
+  if (std::memcmp(h + kOffMagic, "n+1\0", 4) != 0) {
+    return InvalidArgument(path + ": not a NIfTI-1 file (magic is not \"n+1\")");
+  }
+
+  int16_t dim[8];
+  for (int i = 0; i < 8; ++i) dim[i] = Load<int16_t>(h + kOffDim + 2 * i, swap);
+  if (dim[0] < 3 || dim[0] > 7) {
+    return InvalidArgument(path + ": dim[0] = " + std::to_string(dim[0]) +
+                           ", need a 3D volume (3..7)");
+  }
+  std::array<int, 3> dims = {dim[1], dim[2], dim[3]};
+  CVBAR_RETURN_IF_ERROR(CheckDims(path, dims));
+  // Higher dimensions (time, components): the first 3D volume is used.
+
+  const int datatype = Load<int16_t>(h + kOffDatatype, swap);
+  VoxelType type;
+  switch (datatype) {
+    case kDtU8:
+      type = VoxelType::kU8;
+      break;
+    case kDtI16:
+      type = VoxelType::kI16;
+      break;
+    case kDtU16:
+      type = VoxelType::kU16;
+      break;
+    case kDtF32:
+      type = VoxelType::kF32;
+      break;
+    default:
+      return Unimplemented(path + ": datatype " + std::to_string(datatype) + " (" +
+                           DatatypeName(datatype) + ") is not supported; use u8, i16, u16 or f32");
+  }
+  const int bitpix = Load<int16_t>(h + kOffBitpix, swap);
+  if (bitpix != 8 * VoxelTypeBytes(type)) {
+    return InvalidArgument(path + ": bitpix " + std::to_string(bitpix) +
+                           " does not match datatype " + VoxelTypeName(type));
+  }
+
+  float pixdim[8];
+  for (int i = 0; i < 8; ++i) pixdim[i] = Load<float>(h + kOffPixdim + 4 * i, swap);
+  const int space_units = h[kOffXyztUnits] & 0x07;
+  double unit_m = 1e-3;                 // NIFTI_UNITS_MM, also assumed when unknown (0)
+  if (space_units == 1) unit_m = 1.0;   // NIFTI_UNITS_METER
+  if (space_units == 3) unit_m = 1e-6;  // NIFTI_UNITS_MICRON
+  Eigen::Vector3d spacing;
+  for (int a = 0; a < 3; ++a) {
+    double s = std::abs(pixdim[a + 1]);
+    if (!(s > 0) || !std::isfinite(s)) {
+      return InvalidArgument(path + ": pixdim[" + std::to_string(a + 1) +
+                             "] = " + std::to_string(pixdim[a + 1]) + " is not a voxel size");
+    }
+    spacing[a] = s * unit_m;
+  }
+
+  const float vox_offset = Load<float>(h + kOffVoxOffset, swap);
+  if (!(vox_offset >= kHeaderBytes) || !std::isfinite(vox_offset)) {
+    return InvalidArgument(path + ": vox_offset " + std::to_string(vox_offset) +
+                           " points into the header");
+  }
+  double slope = Load<float>(h + kOffSclSlope, swap);
+  double inter = Load<float>(h + kOffSclInter, swap);
+  if (slope == 0 || !std::isfinite(slope)) {  // NIfTI: 0 means "no scaling"
+    slope = 1;
+    inter = 0;
+  }
+  if (!std::isfinite(inter)) inter = 0;
+
+  // Orientation: sform if present, else qform, else the identity.
+  Eigen::Matrix3d ras_from_index = Eigen::Matrix3d::Identity();
+  bool anatomical = false;
+  const int qform_code = Load<int16_t>(h + kOffQformCode, swap);
+  const int sform_code = Load<int16_t>(h + kOffSformCode, swap);
+  if (sform_code > 0) {
+    Eigen::Matrix3d m;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) m(r, c) = Load<float>(h + kOffSrow + 16 * r + 4 * c, swap);
+    bool good = true;
+    for (int c = 0; c < 3; ++c) {
+      double n = m.col(c).norm();
+      if (!(n > 0))
+        good = false;
+      else
+        m.col(c) /= n;
+    }
+    if (good) {
+      ras_from_index = m;
+      anatomical = true;
+    }
+  } else if (qform_code > 0) {
+    double b = Load<float>(h + kOffQuatern, swap), c = Load<float>(h + kOffQuatern + 4, swap),
+           d = Load<float>(h + kOffQuatern + 8, swap);
+    double a = std::sqrt(std::max(0.0, 1.0 - (b * b + c * c + d * d)));
+    Eigen::Quaterniond q(a, b, c, d);
+    q.normalize();
+    ras_from_index = q.toRotationMatrix();
+    if (pixdim[0] < 0) ras_from_index.col(2) *= -1;  // qfac
+    anatomical = true;
+  }
+
+  CVBAR_RETURN_IF_ERROR(Skip(in, path, static_cast<int64_t>(vox_offset) - kHeaderBytes));
+  const size_t n = size_t(dims[0]) * size_t(dims[1]) * size_t(dims[2]);
+  CVBAR_ASSIGN_OR_RETURN(std::vector<uint8_t> bytes,
+                         ReadVoxelBytes(in, path, n * VoxelTypeBytes(type)));
+
+  Volume v;
+  if (type == VoxelType::kU8 && slope == 1 && inter == 0 &&
+      options.window == VolumeLoadOptions::Window::kMinMax) {
+    // Fast path (the common MRI template case): stretch min..max in integers.
+    auto [mn, mx] = std::minmax_element(bytes.begin(), bytes.end());
+    int lo = *mn, hi = *mx > *mn ? *mx : *mn + 1;
+    v.dims = dims;
+    v.spacing_m = spacing;
+    v.window_low = lo;
+    v.window_high = hi;
+    if (lo != 0 || hi != 255) {
+      for (uint8_t& x : bytes)
+        x = static_cast<uint8_t>(((x - lo) * 255 + (hi - lo) / 2) / (hi - lo));
+    }
+    v.voxels = std::move(bytes);
+  } else {
+    v = NormaliseToU8(Decode(bytes, n, type, swap, slope, inter), dims, spacing, options);
+  }
+  v.ras_from_index = ras_from_index;
+  v.anatomical = anatomical;
+  v.source_type = type;
+  v.source = path;
+  return v;
+}
+
+Result<Volume> LoadRawVolume(const RawVolumeSpec& spec, const VolumeLoadOptions& options) {
+  CVBAR_RETURN_IF_ERROR(spec.Check());
+  CVBAR_RETURN_IF_ERROR(options.Check());
+  GzReader in(spec.path);
+  if (!in.ok()) return NotFound(spec.path + ": cannot open: " + std::strerror(errno));
+  CVBAR_RETURN_IF_ERROR(Skip(in, spec.path, spec.header_bytes));
+  const size_t n = size_t(spec.dims[0]) * size_t(spec.dims[1]) * size_t(spec.dims[2]);
+  CVBAR_ASSIGN_OR_RETURN(std::vector<uint8_t> bytes,
+                         ReadVoxelBytes(in, spec.path, n * VoxelTypeBytes(spec.type)));
+  const bool host_big = std::endian::native == std::endian::big;
+  Volume v = NormaliseToU8(Decode(bytes, n, spec.type, spec.big_endian != host_big, 1.0, 0.0),
+                           spec.dims, spec.spacing_m, options);
+  v.source_type = spec.type;
+  v.source = spec.path;
+  return v;
+}
+
+Result<Volume> LoadVolume(const std::string& path, const VolumeLoadOptions& options) {
+  if (EndsWith(path, ".nii") || EndsWith(path, ".nii.gz")) return LoadNifti(path, options);
+  return InvalidArgument(path +
+                         ": unknown volume format (want .nii or .nii.gz; raw volumes need "
+                         "dims and a voxel type)");
+}
+
+}  // namespace cvbar

@@ -1,0 +1,102 @@
+// Volume: a scalar 3D image normalised to 8 bits for a GPU 3D texture.
+//
+// Sources: NIfTI-1 single files (.nii, and .nii.gz read through zlib; both
+// byte orders, detected from sizeof_hdr) with datatypes uint8, int16, uint16
+// and float32, and headerless raw files described by RawVolumeSpec. Values
+// go through the NIfTI scl_slope/scl_inter, then a window [low, high] of
+// data values (data min/max, or percentiles) maps linearly onto 0..255.
+//
+// Layout: voxel (i, j, k) is voxels[i + dims[0] * (j + dims[1] * k)], i
+// fastest, the order of both file formats and of a Vulkan 3D image.
+// Spacing is in metres (NIfTI pixdim converted from its xyzt_units, mm when
+// unspecified). ras_from_index holds the unit direction of each index axis
+// in the anatomical RAS+ frame (x to the subject's right, y anterior, z
+// superior), from the sform, else the qform, else the identity.
+//
+//   Result<Volume> v = LoadVolume("/usr/share/mricron/templates/ch2.nii.gz");
+//   // v->dims == {181, 217, 181}, v->spacing_m == {0.001, 0.001, 0.001}
+//
+// Errors name the file and the problem:
+//   "ch2.nii.gz: truncated: expected 7109137 voxel bytes, got 12"
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "server/base/status.h"
+
+namespace cvbar {
+
+// Colin27 (181 x 217 x 181, 1 mm, u8), Debian package mricron-data.
+inline constexpr const char* kDefaultVolumePath = "/usr/share/mricron/templates/ch2.nii.gz";
+
+enum class VoxelType { kU8, kI16, kU16, kF32 };
+// "u8", "i16", "u16", "f32".
+const char* VoxelTypeName(VoxelType type);
+// Parses the names above. kInvalidArgument otherwise.
+Result<VoxelType> ParseVoxelType(const std::string& name);
+int VoxelTypeBytes(VoxelType type);
+
+struct Volume {
+  std::array<int, 3> dims = {0, 0, 0};
+  Eigen::Vector3d spacing_m = Eigen::Vector3d::Constant(0.001);
+  Eigen::Matrix3d ras_from_index = Eigen::Matrix3d::Identity();
+  // True when ras_from_index came from the file (NIfTI sform/qform); false
+  // for raw volumes, whose index axes are displayed as world x, y, z.
+  bool anatomical = false;
+  std::vector<uint8_t> voxels;  // normalised, dims product entries
+  // Data values (after scl_slope/inter) that map to 0 and 255.
+  double window_low = 0, window_high = 255;
+  VoxelType source_type = VoxelType::kU8;
+  std::string source;  // path it was read from, or a name
+
+  size_t voxel_count() const { return size_t(dims[0]) * size_t(dims[1]) * size_t(dims[2]); }
+  uint8_t at(int i, int j, int k) const {
+    return voxels[size_t(i) + size_t(dims[0]) * (size_t(j) + size_t(dims[1]) * size_t(k))];
+  }
+  // Physical size of the box, metres.
+  Eigen::Vector3d extent_m() const {
+    return {dims[0] * spacing_m.x(), dims[1] * spacing_m.y(), dims[2] * spacing_m.z()};
+  }
+};
+
+struct VolumeLoadOptions {
+  enum class Window { kMinMax, kPercentile };
+  Window window = Window::kMinMax;
+  // With kPercentile: data values at these percentiles map to 0 and 255.
+  double low_percentile = 0.5;
+  double high_percentile = 99.5;
+  // Checks 0 <= low_percentile < high_percentile <= 100.
+  Status Check() const;
+};
+
+struct RawVolumeSpec {
+  std::string path;
+  std::array<int, 3> dims = {0, 0, 0};
+  VoxelType type = VoxelType::kU8;
+  Eigen::Vector3d spacing_m = Eigen::Vector3d::Constant(0.001);
+  bool big_endian = false;
+  int64_t header_bytes = 0;  // skipped before the first voxel
+  // dims >= 1, spacing > 0, header_bytes >= 0 (names the field).
+  Status Check() const;
+};
+
+// NIfTI-1 .nii or .nii.gz. kNotFound (unreadable), kInvalidArgument (not
+// NIfTI-1, two-file "ni1" pair, bad dims/pixdim), kUnimplemented (other
+// datatypes), kDataLoss (truncated).
+Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& options = {});
+// Raw voxels (optionally gzip-compressed; detected by content).
+Result<Volume> LoadRawVolume(const RawVolumeSpec& spec, const VolumeLoadOptions& options = {});
+// By extension: .nii / .nii.gz -> LoadNifti; anything else is
+// kInvalidArgument("use a raw volume spec").
+Result<Volume> LoadVolume(const std::string& path, const VolumeLoadOptions& options = {});
+
+// Normalises already-decoded data values (i fastest) into a Volume.
+// values.size() must equal the dims product (a bug otherwise).
+Volume NormaliseToU8(const std::vector<float>& values, std::array<int, 3> dims,
+                     const Eigen::Vector3d& spacing_m, const VolumeLoadOptions& options);
+
+}  // namespace cvbar

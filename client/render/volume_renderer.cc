@@ -1,0 +1,181 @@
+#include "client/render/volume_renderer.h"
+
+#include "client/render/vulkan_check.h"
+#include "server/base/clock.h"
+#include "server/base/log.h"
+
+namespace cvbar {
+
+Status RendererOptions::Check() const {
+  if (viewports < 1 || viewports > 16)
+    return InvalidArgument("renderer.viewports: must be in [1, 16]");
+  if (width_px < 1 || width_px > 16384)
+    return InvalidArgument("renderer.width_px: must be in [1, 16384]");
+  if (height_px < 1 || height_px > 16384) {
+    return InvalidArgument("renderer.height_px: must be in [1, 16384]");
+  }
+  if (brick_size < 2 || brick_size > 64)
+    return InvalidArgument("renderer.brick_size: must be in [2, 64]");
+  return dvr.Check();
+}
+
+Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOptions& options,
+                                                               Volume volume,
+                                                               const TransferFunction& tf) {
+  CVBAR_RETURN_IF_ERROR(options.Check());
+  std::unique_ptr<VolumeRenderer> r(new VolumeRenderer());
+  r->options_ = options;
+  CVBAR_ASSIGN_OR_RETURN(r->instance_, VulkanInstanceBuilder()
+                                           .AppName("cvbar-render")
+                                           .RequireApiVersion(VK_API_VERSION_1_2)
+                                           .Build());
+  CVBAR_ASSIGN_OR_RETURN(r->device_, VulkanDeviceBuilder(r->instance_).Build());
+  const VulkanDevice& device = r->device_;
+  CVBAR_ASSIGN_OR_RETURN(
+      r->source_, TextureVolumeSource::Create(device, std::move(volume), options.brick_size));
+  CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<DvrStage> dvr,
+                         DvrStage::Create(device, r->source_.get(), tf, options.dvr));
+
+  r->targets_.resize(options.viewports);
+  for (ViewportTarget& t : r->targets_) {
+    t.width_px = options.width_px;
+    t.height_px = options.height_px;
+    CVBAR_ASSIGN_OR_RETURN(t.color, VulkanImageBuilder(device)
+                                        .Extent2D(options.width_px, options.height_px)
+                                        .Format(VK_FORMAT_R8G8B8A8_UNORM)
+                                        .Usage(VK_IMAGE_USAGE_STORAGE_BIT)
+                                        .Build());
+    CVBAR_RETURN_IF_ERROR(t.color.TransitionNow(device, VK_IMAGE_LAYOUT_GENERAL));
+    CVBAR_ASSIGN_OR_RETURN(t.readback,
+                           VulkanBufferBuilder(device)
+                               .Size(VkDeviceSize(options.width_px) * options.height_px * 4)
+                               .Usage(VK_BUFFER_USAGE_TRANSFER_DST_BIT)
+                               .HostVisible(/*for_readback=*/true)
+                               .Build());
+    t.output = &t.color;
+  }
+
+  VkCommandBufferAllocateInfo alloc{};
+
+  alloc.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO;
+  alloc.commandPool = device.command_pool();
+  alloc.level = VK_COMMAND_BUFFER_LEVEL_PRIMARY;
+  alloc.commandBufferCount = 1;
+  CVBAR_VK_RETURN_IF_ERROR(vkAllocateCommandBuffers(device.handle(), &alloc, &r->cmd_));
+  VkFenceCreateInfo fence{};
+  fence.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO;
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateFence(device.handle(), &fence, nullptr, &r->fence_));
+
+  CVBAR_RETURN_IF_ERROR(r->AppendStage(std::move(dvr)));
+  CVBAR_LOG(kInfo, "render",
+            "volume %dx%dx%d on %s, %d viewports of %dx%d, %.1f%% of bricks visible",
+            r->volume_info().dims[0], r->volume_info().dims[1], r->volume_info().dims[2],
+            device.name().c_str(), options.viewports, options.width_px, options.height_px,
+            100.0 * r->occupied_fraction());
+  return r;
+}
+
+VolumeRenderer::~VolumeRenderer() {
+  device_.WaitIdle();
+  if (fence_ != VK_NULL_HANDLE) vkDestroyFence(device_.handle(), fence_, nullptr);
+  if (cmd_ != VK_NULL_HANDLE)
+    vkFreeCommandBuffers(device_.handle(), device_.command_pool(), 1, &cmd_);
+  // Members go in reverse order: targets, stages, source, device, instance.
+}
+
+Status VolumeRenderer::AppendStage(std::unique_ptr<RenderStage> stage) {
+  CVBAR_CHECK(stage != nullptr);
+  device_.WaitIdle();
+  CVBAR_RETURN_IF_ERROR(stage->Bind(targets_));
+  stages_.push_back(std::move(stage));
+  return Record();
+}
+
+Status VolumeRenderer::Record() {
+  CVBAR_VK_RETURN_IF_ERROR(vkResetCommandBuffer(cmd_, 0));
+  VkCommandBufferBeginInfo begin{};
+  begin.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO;
+  CVBAR_VK_RETURN_IF_ERROR(vkBeginCommandBuffer(cmd_, &begin));
+  for (size_t v = 0; v < targets_.size(); ++v) {
+    const ViewportTarget& t = targets_[v];
+    // The previous frame's readback copy finished before its fence; every
+    // pixel is rewritten, so the old contents may be discarded.
+    t.color.RecordBarrier(cmd_, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL,
+                          VK_PIPELINE_STAGE_TRANSFER_BIT, 0, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
+                          VK_ACCESS_SHADER_WRITE_BIT);
+    for (size_t s = 0; s < stages_.size(); ++s) {
+      if (s > 0) {
+        VkMemoryBarrier mb{};
+        mb.sType = VK_STRUCTURE_TYPE_MEMORY_BARRIER;
+        mb.srcAccessMask = VK_ACCESS_SHADER_WRITE_BIT;
+        mb.dstAccessMask = VK_ACCESS_SHADER_READ_BIT | VK_ACCESS_SHADER_WRITE_BIT;
+        vkCmdPipelineBarrier(cmd_, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
+                             VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, 0, 1, &mb, 0, nullptr, 0,
+                             nullptr);
+      }
+      stages_[s]->Record(cmd_, static_cast<int>(v));
+    }
+    CVBAR_CHECK(t.output != nullptr);
+    t.output->RecordBarrier(cmd_, VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_GENERAL,
+                            VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, VK_ACCESS_SHADER_WRITE_BIT,
+                            VK_PIPELINE_STAGE_TRANSFER_BIT, VK_ACCESS_TRANSFER_READ_BIT);
+    VkBufferImageCopy copy{};
+    copy.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
+    copy.imageExtent = {uint32_t(t.width_px), uint32_t(t.height_px), 1};
+    vkCmdCopyImageToBuffer(cmd_, t.output->handle(), VK_IMAGE_LAYOUT_GENERAL, t.readback.handle(),
+                           1, &copy);
+  }
+  VkMemoryBarrier host{};
+  host.sType = VK_STRUCTURE_TYPE_MEMORY_BARRIER;
+  host.srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT;
+  host.dstAccessMask = VK_ACCESS_HOST_READ_BIT;
+  vkCmdPipelineBarrier(cmd_, VK_PIPELINE_STAGE_TRANSFER_BIT, VK_PIPELINE_STAGE_HOST_BIT, 0, 1,
+                       &host, 0, nullptr, 0, nullptr);
+  CVBAR_VK_RETURN_IF_ERROR(vkEndCommandBuffer(cmd_));
+  return OkStatus();
+}
+
+Status VolumeRenderer::RenderFrame(const StereoFrame& frame, const SceneState& scene,
+                                   OutputSink* sink) {
+  if (frame.viewports.size() != targets_.size()) {
+    return InvalidArgument("frame has " + std::to_string(frame.viewports.size()) +
+                           " viewports, renderer was built for " + std::to_string(targets_.size()));
+  }
+  for (size_t v = 0; v < targets_.size(); ++v) {
+    const Viewport& vp = frame.viewports[v];
+    if (vp.width_px != targets_[v].width_px || vp.height_px != targets_[v].height_px) {
+      return InvalidArgument("viewport " + std::to_string(v) + " is " +
+                             std::to_string(vp.width_px) + "x" + std::to_string(vp.height_px) +
+                             ", renderer was built for " + std::to_string(targets_[v].width_px) +
+                             "x" + std::to_string(targets_[v].height_px));
+    }
+  }
+  CVBAR_RETURN_IF_ERROR(scene.volume.Check());
+  CVBAR_RETURN_IF_ERROR(source_->PrepareFrame(frame));
+  for (auto& stage : stages_) CVBAR_RETURN_IF_ERROR(stage->Update(frame, scene));
+
+  const int64_t t0 = MonotonicNowNs();
+  CVBAR_VK_RETURN_IF_ERROR(vkResetFences(device_.handle(), 1, &fence_));
+  VkSubmitInfo submit{};
+  submit.sType = VK_STRUCTURE_TYPE_SUBMIT_INFO;
+  submit.commandBufferCount = 1;
+  submit.pCommandBuffers = &cmd_;
+  CVBAR_VK_RETURN_IF_ERROR(vkQueueSubmit(device_.queue(), 1, &submit, fence_));
+  CVBAR_VK_RETURN_IF_ERROR(vkWaitForFences(device_.handle(), 1, &fence_, VK_TRUE, UINT64_MAX));
+  last_gpu_ns_ = MonotonicNowNs() - t0;
+
+  if (sink == nullptr) return OkStatus();
+  for (size_t v = 0; v < targets_.size(); ++v) {
+    const ViewportTarget& t = targets_[v];
+    CVBAR_RETURN_IF_ERROR(t.readback.InvalidateForHost());
+    RgbaImageView image;
+    image.width = t.width_px;
+    image.height = t.height_px;
+    image.stride_bytes = size_t(t.width_px) * 4;
+    image.pixels = static_cast<const uint8_t*>(t.readback.mapped());
+    CVBAR_RETURN_IF_ERROR(sink->Consume(frame, static_cast<int>(v), image));
+  }
+  return sink->EndFrame(frame);
+}
+
+}  // namespace cvbar

@@ -1,0 +1,111 @@
+// VolumeSource: where the ray marcher's voxels come from, and VolumePlacement:
+// where the volume box sits in the world.
+//
+// The DVR stage samples a normalised [0,1]^3 texture space through a 3D
+// sampler and skips empty space through a per-brick distance grid; a
+// VolumeSource provides both. TextureVolumeSource holds the whole volume as
+// one R8_UNORM 3D texture. A streaming source (the VoxelCache with bricks, a
+// page table and LOD) implements the same interface, requests bricks for the
+// frame's viewports in PrepareFrame() and brings its own shader variant.
+//
+// Placement: the box's size is the physical extent (dims * spacing, metres)
+// times `scale`, centred at center_in_world. NIfTI volumes with an
+// anatomical orientation are turned so the subject faces the viewer: the
+// subject's superior is world +y, anterior world +z (towards the viewer),
+// and so the subject's left is world +x. Raw volumes map index axes i, j, k
+// onto world x, y, z. `world_from_volume` rotates the box about its centre
+// after that.
+//
+//   Result<std::unique_ptr<TextureVolumeSource>> src =
+//       TextureVolumeSource::Create(device, std::move(volume), /*brick_size=*/8);
+//   (*src)->SetTransferFunction(tf);
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <array>
+#include <memory>
+#include <string>
+
+#include "client/render/occupancy_grid.h"
+#include "client/render/transfer_function.h"
+#include "client/render/viewport.h"
+#include "client/render/volume.h"
+#include "client/render/vulkan_device.h"
+#include "client/render/vulkan_image.h"
+#include "client/render/vulkan_sampler.h"
+#include "server/base/status.h"
+
+namespace cvbar {
+
+struct VolumeInfo {
+  std::array<int, 3> dims = {0, 0, 0};
+  Eigen::Vector3d spacing_m = Eigen::Vector3d::Constant(0.001);
+  Eigen::Matrix3d ras_from_index = Eigen::Matrix3d::Identity();
+  bool anatomical = false;
+  std::string name;
+};
+
+struct VolumePlacement {
+  Eigen::Vector3d center_in_world = Eigen::Vector3d::Zero();  // half in front of the canvas
+  double scale = 1.0;
+  Eigen::Quaterniond world_from_volume = Eigen::Quaterniond::Identity();
+  // scale > 0 and finite, centre finite.
+  Status Check() const;
+};
+
+// Affine map of the unit texture cube [0,1]^3 onto the placed box in the world.
+Eigen::Matrix4d WorldFromTexture(const VolumeInfo& info, const VolumePlacement& placement);
+// The eight corners of the placed box, world frame.
+std::array<Eigen::Vector3d, 8> BoxCorners(const VolumeInfo& info, const VolumePlacement& placement);
+
+// What the DVR shader binds: the volume (binding 2) and the empty-space
+// distance grid (binding 3).
+struct VolumeBindings {
+  VkImageView volume_view = VK_NULL_HANDLE;
+  VkSampler volume_sampler = VK_NULL_HANDLE;
+  VkImageView distance_view = VK_NULL_HANDLE;
+  VkSampler distance_sampler = VK_NULL_HANDLE;
+  std::array<int, 3> grid_dims = {1, 1, 1};
+  int brick_size = 8;
+};
+
+class VolumeSource {
+ public:
+  virtual ~VolumeSource() = default;
+  virtual const VolumeInfo& info() const = 0;
+  // Recomputes which bricks are visible under tf (alpha per reference step)
+  // and uploads the distance grid. Set-up path: may allocate and wait.
+  virtual Status SetTransferFunction(const TransferFunction& tf) = 0;
+  // Once per frame before recording. Steady state allocates nothing.
+  virtual Status PrepareFrame(const StereoFrame& frame) { return OkStatus(); }
+  virtual VolumeBindings bindings() const = 0;
+  // Fraction of bricks visible under the last transfer function.
+  virtual double occupied_fraction() const = 0;
+};
+
+class TextureVolumeSource : public VolumeSource {
+ public:
+  // Uploads the voxels as an R8_UNORM 3D texture and builds the brick grid.
+  // kFailedPrecondition when the device cannot hold the texture.
+  static Result<std::unique_ptr<TextureVolumeSource>> Create(const VulkanDevice& device,
+                                                             Volume volume, int brick_size = 8);
+
+  const VolumeInfo& info() const override { return info_; }
+  Status SetTransferFunction(const TransferFunction& tf) override;
+  VolumeBindings bindings() const override;
+  double occupied_fraction() const override { return occupied_fraction_; }
+
+ private:
+  TextureVolumeSource(const VulkanDevice& device) : device_(device) {}
+  const VulkanDevice& device_;
+  VolumeInfo info_;
+  OccupancyGrid grid_;
+  VulkanImage texture_;
+  VulkanImage distance_;
+  VulkanSampler linear_;
+  VulkanSampler nearest_;
+  double occupied_fraction_ = 0;
+};
+
+}  // namespace cvbar

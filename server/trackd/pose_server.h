@@ -1,0 +1,102 @@
+// PoseServer: the daemon's network face. Serves cvbar.v1 over TCP: streams
+// PoseFrames to subscribed clients and answers their queries through a
+// PoseService.
+//
+// Threading: one Boost.Asio io_context thread owns every socket, so sessions
+// need no locks. Publish() and PublishWorld() may be called from any thread
+// (the tracker's): they encode the message once on the caller's thread, post
+// it to the io thread and return at once; the io thread appends the shared
+// buffer to each subscribed client's queue. A client that reads slower than
+// the tracker publishes keeps at most max_queued_frames PoseFrames queued --
+// the oldest are dropped, the tracker never waits. Replies are never dropped;
+// instead a client with many unanswered replies queued is not read from until
+// it catches up (TCP back-pressure), so memory per client stays bounded.
+//
+// Session: accept -> Hello (from service->Info()) -> the client may Subscribe
+// and send Queries at any time; each Query gets one Reply with its request_id
+// (a failed Result becomes Reply.error, the connection stays). A client that
+// breaks the framing (unparseable payload, length over max_frame_bytes) gets
+// one Error message, its socket is half-closed and drained for linger_ms,
+// then closed; other clients are unaffected. Clients over max_clients get an
+// Error (RESOURCE_EXHAUSTED) instead of Hello. Connects and disconnects are
+// logged under module "net".
+//
+// Teardown is two-phase: Stop() closes the acceptor and every socket on the io
+// thread and joins it (phase 1: no handler runs afterwards); the destructor
+// then frees sessions and the io_context (phase 2).
+//
+//   PoseServer server(&service, {.port = 7700});
+//   if (Status s = server.Start(); !s.ok()) return s;  // "127.0.0.1:7700: address already in use"
+//   for (;;) server.Publish(tracker.NextFrame());
+//   server.Stop();
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "server/base/pose.h"
+#include "server/base/service_types.h"
+#include "server/base/status.h"
+#include "server/trackd/pose_service.h"
+
+namespace cvbar {
+
+class PoseServer {
+ public:
+  struct Options {
+    std::string bind_address = "127.0.0.1";    // IPv4 or IPv6 literal; "0.0.0.0": all interfaces
+    int port = 7700;                           // 0: the OS picks a free port, see port()
+    int max_clients = 64;                      // further connections get an Error and are closed
+    size_t max_queued_frames = 8;              // per client; older PoseFrames are dropped
+    size_t max_frame_bytes = size_t{1} << 20;  // largest frame sent or accepted (1 MiB)
+    int linger_ms = 1000;  // how long a client that broke the protocol is drained before close
+    // SO_SNDBUF per client, bytes (0: the OS default, which grows to MiBs).
+    // Frames already in the kernel cannot be dropped, so this bounds how
+    // stale a slow client's stream can get (64 KiB: ~100 frames of 8 objects).
+    int send_buffer_bytes = 64 * 1024;
+    // INVALID_ARGUMENT naming the field ("pose_server.port: must be in [0, 65535], got -1").
+    Status Check() const;
+  };
+
+  // `service` must outlive the server; it is called from the io thread only.
+  PoseServer(PoseService* service, Options options);
+  ~PoseServer();  // Stop(), then frees
+  PoseServer(const PoseServer&) = delete;
+  PoseServer& operator=(const PoseServer&) = delete;
+
+  // Checks the options, binds, listens and starts the io thread.
+  // INVALID_ARGUMENT: bad options or bind address; UNAVAILABLE:
+  // "127.0.0.1:7700: address already in use" (and other bind/listen failures);
+  // FAILED_PRECONDITION: already started. May be called again after Stop().
+  Status Start();
+  // The bound port (the chosen one when Options::port was 0); 0 before Start().
+  int port() const;
+  bool running() const;
+
+  // Thread-safe, non-blocking. Sends `frame` to every subscribed client
+  // (a Subscribe counts once the io thread has read it). No-op when not
+  // running or nobody is subscribed; a frame that does not fit
+  // max_frame_bytes is dropped with a warning.
+  void Publish(const PoseFrame& frame);
+  // Thread-safe, non-blocking. Pushes `world` to subscribed clients (a client
+  // that has not yet received the previous snapshot gets only the newest) and
+  // keeps it for clients that subscribe later.
+  void PublishWorld(const WorldSnapshot& world);
+
+  // Closes every connection and joins the io thread. Idempotent. Must not be
+  // called from a PoseService method (that runs on the io thread).
+  void Stop();
+
+  // Clients connected and in good standing (not being rejected or drained).
+  size_t client_count() const;
+  // PoseFrames dropped for slow clients since construction, all clients.
+  uint64_t frames_dropped() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace cvbar

@@ -1,0 +1,147 @@
+// Direct volume rendering by ray marching, one invocation per output pixel.
+//
+// Each pixel's ray starts at the tracked eye and passes through the pixel's
+// point on the canvas (off-axis stereo: the canvas is the window). The ray is
+// clipped to the volume box, marched front to back in fixed world steps with
+// trilinear samples of the 3D texture, classified by the transfer function
+// and composited until the opacity reaches the termination threshold.
+// Empty-space skipping: a per-brick Chebyshev distance (in bricks) to the
+// nearest brick the transfer function makes visible lets a ray jump over the
+// empty cube around it; samples stay on the ray's step grid so skipping does
+// not change the image.
+//
+// Frames: world = canvas frame (metres); "texture" = the volume box as
+// [0,1]^3 in normalised texture coordinates, texture_from_world affine.
+#version 450
+
+layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
+
+layout(constant_id = 0) const bool kSkipEmpty = true;
+layout(constant_id = 1) const bool kShading = false;
+
+layout(binding = 0, rgba8) uniform writeonly image2D out_image;
+
+layout(binding = 1, std140) uniform ViewParams {
+  mat4 texture_from_world;
+  vec4 eye_world;       // xyz
+  vec4 pixel00_world;   // centre of pixel (0,0) on the canvas
+  vec4 pixel_dx_world;  // one pixel to the right
+  vec4 pixel_dy_world;  // one pixel down
+  vec4 grid_scale;      // xyz: texture coords -> brick coords (voxel dims / brick size)
+  vec4 voxel_size;      // xyz: one voxel in texture coords
+  vec4 march;           // x: step (m), y: termination alpha, z: jitter 0..1
+  vec4 background;      // rgb, a
+  ivec4 image_size;     // xy pixels
+  ivec4 grid_dims;      // xyz bricks
+} u;
+
+layout(binding = 2) uniform sampler3D volume_tex;
+layout(binding = 3) uniform usampler3D empty_distance;
+// 256 entries of RGBA as unorm16 pairs (r,g) (b,a), straight colour, alpha
+// already corrected for the step. Looked up at the nearest entry: on a CPU
+// driver every SSBO word is a per-lane gather, so one uvec2 beats two vec4s.
+layout(binding = 4, std430) readonly buffer TransferFunction { uvec2 tf[256]; };
+
+vec4 Classify(float v) {
+  uvec2 e = tf[int(v * 255.0 + 0.5)];
+  return vec4(unpackUnorm2x16(e.x), unpackUnorm2x16(e.y));
+}
+
+float Hash(uvec2 p) {
+  uint h = p.x * 0x8da6b343u ^ p.y * 0xd8163841u;
+  h ^= h >> 13;
+  h *= 0x5bd1e995u;
+  h ^= h >> 15;
+  return float(h & 0xffffu) / 65536.0;
+}
+
+void main() {
+  ivec2 px = ivec2(gl_GlobalInvocationID.xy);
+  if (px.x >= u.image_size.x || px.y >= u.image_size.y) return;
+
+  vec3 eye = u.eye_world.xyz;
+  vec3 on_canvas = u.pixel00_world.xyz + float(px.x) * u.pixel_dx_world.xyz +
+                   float(px.y) * u.pixel_dy_world.xyz;
+  vec3 dir_world = normalize(on_canvas - eye);
+  // t is metres along the ray in the world; o + t * d is the texture position.
+  vec3 o = (u.texture_from_world * vec4(eye, 1.0)).xyz;
+  vec3 d = (u.texture_from_world * vec4(dir_world, 0.0)).xyz;
+  d = mix(d, vec3(1e-9), lessThan(abs(d), vec3(1e-9)));
+  vec3 inv = 1.0 / d;
+
+  vec3 ta = -o * inv;
+  vec3 tb = (vec3(1.0) - o) * inv;
+  vec3 tmin = min(ta, tb);
+  vec3 tmax = max(ta, tb);
+  float t_near = max(max(tmin.x, tmin.y), max(tmin.z, 0.0));
+  float t_far = min(min(tmax.x, tmax.y), tmax.z);
+
+  vec4 acc = vec4(0.0);
+  if (t_near < t_far) {
+    float dt = u.march.x;
+    float inv_dt = 1.0 / dt;
+    // The ray in brick coordinates, for the empty-space leaps.
+    vec3 ob = o * u.grid_scale.xyz;
+    vec3 invb = inv / u.grid_scale.xyz;
+    float base = t_near + u.march.z * Hash(uvec2(px)) * dt;
+    float k = 0.0;  // step index: samples sit at t = base + k * dt
+    float t = base;
+    bool done = false;
+    while (t < t_far && !done) {
+      // The brick grid is consulted once per brick (or per empty cube), not
+      // per sample: texel fetches are as dear as volume samples on a CPU.
+      float t_end = t_far;
+      if (kSkipEmpty) {
+        vec3 pb = ob + t * (d * u.grid_scale.xyz);
+        ivec3 b = clamp(ivec3(pb), ivec3(0), u.grid_dims.xyz - 1);
+        int dist = int(texelFetch(empty_distance, b, 0).r);
+        int r = max(dist - 1, 0);
+        vec3 ea = (vec3(b - r) - ob) * invb;
+        vec3 eb = (vec3(b + r + 1) - ob) * invb;
+        vec3 e = max(ea, eb);
+        float t_exit = min(min(e.x, e.y), e.z);
+        if (dist > 0) {
+          // Empty cube of (2 dist - 1)^3 bricks: leap to the first step after it.
+          k = max(k + 1.0, ceil((t_exit - base) * inv_dt));
+          t = base + k * dt;
+          continue;
+        }
+        t_end = min(t_exit, t_far);
+      }
+      // March this brick; always take the sample at t, so every pass advances.
+      do {
+        vec4 c = Classify(textureLod(volume_tex, o + t * d, 0.0).r);
+        if (c.a > 0.0) {
+          if (kShading) {
+            vec3 p = o + t * d;
+            vec3 h = u.voxel_size.xyz;
+            vec3 g = vec3(textureLod(volume_tex, p + vec3(h.x, 0, 0), 0.0).r -
+                              textureLod(volume_tex, p - vec3(h.x, 0, 0), 0.0).r,
+                          textureLod(volume_tex, p + vec3(0, h.y, 0), 0.0).r -
+                              textureLod(volume_tex, p - vec3(0, h.y, 0), 0.0).r,
+                          textureLod(volume_tex, p + vec3(0, 0, h.z), 0.0).r -
+                              textureLod(volume_tex, p - vec3(0, 0, h.z), 0.0).r);
+            // Normals transform with the transpose of texture_from_world.
+            vec3 n = transpose(mat3(u.texture_from_world)) * (g / (2.0 * h));
+            float len = length(n);
+            if (len > 1e-3) {
+              float lambert = abs(dot(n / len, dir_world));
+              c.rgb *= 0.45 + 0.55 * lambert;
+            }
+          }
+          float a = (1.0 - acc.a) * c.a;
+          acc.rgb += a * c.rgb;
+          acc.a += a;
+          if (acc.a >= u.march.y) {
+            done = true;
+            break;
+          }
+        }
+        k += 1.0;
+        t = base + k * dt;
+      } while (t < t_end);
+    }
+  }
+  vec3 rgb = acc.rgb + (1.0 - acc.a) * u.background.rgb * u.background.a;
+  imageStore(out_image, px, vec4(rgb, acc.a));
+}

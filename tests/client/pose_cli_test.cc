@@ -1,0 +1,416 @@
+// Runs the built cvbar-pose binary ($CVBAR_BIN_DIR, else ../bin next to this
+// test) against an in-process PoseServer with a fake service.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cctype>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <thread>
+#include <variant>
+#include <vector>
+
+#include "server/trackd/pose_server.h"
+#include "tests/proto/fake_pose_service.h"
+
+namespace cvbar {
+namespace {
+
+using nettest::FakePoseService;
+using nettest::MakeFrame;
+
+// ---- a strict little JSON parser (RFC 8259 subset: no surrogate pairs) ----
+struct Json;
+using JsonArray = std::vector<Json>;
+using JsonObject = std::map<std::string, Json>;
+struct Json {
+  std::variant<std::nullptr_t, bool, double, std::string, JsonArray, JsonObject> v;
+  const Json& operator[](const std::string& k) const { return std::get<JsonObject>(v).at(k); }
+  const Json& operator[](size_t i) const { return std::get<JsonArray>(v).at(i); }
+  double num() const { return std::get<double>(v); }
+  const std::string& str() const { return std::get<std::string>(v); }
+  bool boolean() const { return std::get<bool>(v); }
+  size_t size() const {
+    if (auto* a = std::get_if<JsonArray>(&v)) return a->size();
+    return std::get<JsonObject>(v).size();
+  }
+};
+
+class JsonParser {
+ public:
+  explicit JsonParser(const std::string& s) : s_(s) {}
+  // Whole input must be one value (whitespace around allowed).
+  std::optional<Json> Parse() {
+    Json j;
+    if (!Value(&j)) return std::nullopt;
+    Ws();
+    if (i_ != s_.size()) return std::nullopt;
+    return j;
+  }
+
+ private:
+  void Ws() {
+    while (i_ < s_.size() && (s_[i_] == ' ' || s_[i_] == '\t' || s_[i_] == '\n' || s_[i_] == '\r'))
+      ++i_;
+  }
+  bool Lit(const char* w) {
+    const size_t n = std::strlen(w);
+    if (s_.compare(i_, n, w) != 0) return false;
+    i_ += n;
+    return true;
+  }
+  bool Value(Json* out) {
+    Ws();
+    if (i_ >= s_.size()) return false;
+    const char c = s_[i_];
+    if (c == '{') return Object(out);
+    if (c == '[') return Array(out);
+    if (c == '"') {
+      std::string str;
+      if (!String(&str)) return false;
+      out->v = std::move(str);
+      return true;
+    }
+    if (Lit("true")) return out->v = true, true;
+    if (Lit("false")) return out->v = false, true;
+    if (Lit("null")) return out->v = nullptr, true;
+    return Number(out);
+  }
+  bool Number(Json* out) {
+    const size_t start = i_;
+    if (i_ < s_.size() && s_[i_] == '-') ++i_;
+    if (i_ >= s_.size() || !std::isdigit(static_cast<unsigned char>(s_[i_]))) return false;
+    if (s_[i_] == '0')
+      ++i_;
+    else
+      while (i_ < s_.size() && std::isdigit(static_cast<unsigned char>(s_[i_]))) ++i_;
+    if (i_ < s_.size() && s_[i_] == '.') {
+      ++i_;
+      if (i_ >= s_.size() || !std::isdigit(static_cast<unsigned char>(s_[i_]))) return false;
+      while (i_ < s_.size() && std::isdigit(static_cast<unsigned char>(s_[i_]))) ++i_;
+    }
+    if (i_ < s_.size() && (s_[i_] == 'e' || s_[i_] == 'E')) {
+      ++i_;
+      if (i_ < s_.size() && (s_[i_] == '+' || s_[i_] == '-')) ++i_;
+      if (i_ >= s_.size() || !std::isdigit(static_cast<unsigned char>(s_[i_]))) return false;
+      while (i_ < s_.size() && std::isdigit(static_cast<unsigned char>(s_[i_]))) ++i_;
+    }
+    out->v = std::strtod(s_.substr(start, i_ - start).c_str(), nullptr);
+    return true;
+  }
+  bool String(std::string* out) {
+    ++i_;  // opening quote
+    while (i_ < s_.size()) {
+      const char c = s_[i_++];
+      if (c == '"') return true;
+      if (static_cast<unsigned char>(c) < 0x20) return false;
+      if (c != '\\') {
+        out->push_back(c);
+        continue;
+      }
+      if (i_ >= s_.size()) return false;
+      const char e = s_[i_++];
+      switch (e) {
+        case '"':
+        case '\\':
+        case '/':
+          out->push_back(e);
+          break;
+        case 'n':
+          out->push_back('\n');
+          break;
+        case 't':
+          out->push_back('\t');
+          break;
+        case 'r':
+          out->push_back('\r');
+          break;
+        case 'b':
+          out->push_back('\b');
+          break;
+        case 'f':
+          out->push_back('\f');
+          break;
+        case 'u': {
+          if (i_ + 4 > s_.size()) return false;
+          for (int k = 0; k < 4; ++k)
+            if (!std::isxdigit(static_cast<unsigned char>(s_[i_ + k]))) return false;
+          out->push_back(static_cast<char>(std::stoi(s_.substr(i_, 4), nullptr, 16)));
+          i_ += 4;
+          break;
+        }
+        default:
+          return false;
+      }
+    }
+    return false;
+  }
+  bool Array(Json* out) {
+    ++i_;
+    JsonArray a;
+    Ws();
+    if (i_ < s_.size() && s_[i_] == ']') return ++i_, out->v = std::move(a), true;
+    for (;;) {
+      Json e;
+      if (!Value(&e)) return false;
+      a.push_back(std::move(e));
+      Ws();
+      if (i_ >= s_.size()) return false;
+      if (s_[i_] == ',') {
+        ++i_;
+        continue;
+      }
+      if (s_[i_] == ']') {
+        ++i_;
+        break;
+      }
+      return false;
+    }
+    out->v = std::move(a);
+    return true;
+  }
+  bool Object(Json* out) {
+    ++i_;
+    JsonObject o;
+    Ws();
+    if (i_ < s_.size() && s_[i_] == '}') return ++i_, out->v = std::move(o), true;
+    for (;;) {
+      Ws();
+      std::string key;
+      if (i_ >= s_.size() || s_[i_] != '"' || !String(&key)) return false;
+      Ws();
+      if (i_ >= s_.size() || s_[i_++] != ':') return false;
+      Json e;
+      if (!Value(&e)) return false;
+      if (!o.emplace(key, std::move(e)).second) return false;  // duplicate key
+      Ws();
+      if (i_ >= s_.size()) return false;
+      if (s_[i_] == ',') {
+        ++i_;
+        continue;
+      }
+      if (s_[i_] == '}') {
+        ++i_;
+        break;
+      }
+      return false;
+    }
+    out->v = std::move(o);
+    return true;
+  }
+  const std::string& s_;
+  size_t i_ = 0;
+};
+
+std::vector<std::string> Lines(const std::string& s) {
+  std::vector<std::string> out;
+  std::istringstream in(s);
+  for (std::string line; std::getline(in, line);) out.push_back(line);
+  return out;
+}
+
+TEST(JsonParserSelfTest, AcceptsValidRejectsInvalid) {
+  EXPECT_TRUE(JsonParser(R"({"a":[1,2.5,-3e2],"b":"x\"y","c":null,"d":true})").Parse());
+  EXPECT_FALSE(JsonParser(R"({"a":1,})").Parse());
+  EXPECT_FALSE(JsonParser(R"({"a":nan})").Parse());
+  EXPECT_FALSE(JsonParser(R"({"a":1}{"b":2})").Parse());
+  EXPECT_FALSE(JsonParser(R"({"a":01})").Parse());
+}
+
+// ---- running the binary ----
+std::string BinDir() {
+  if (const char* d = std::getenv("CVBAR_BIN_DIR")) return d;
+  return (std::filesystem::read_symlink("/proc/self/exe").parent_path().parent_path() / "bin")
+      .string();
+}
+
+struct CliRun {
+  int exit_code = -1;
+  std::string out, err;
+};
+
+CliRun RunPose(const std::string& args) {
+  const std::string err_path = (std::filesystem::temp_directory_path() /
+                                ("cvbar_pose_cli_test_" + std::to_string(::getpid())))
+                                   .string();
+  const std::string cmd = BinDir() + "/cvbar-pose " + args + " 2>" + err_path;
+  CliRun r;
+  FILE* p = ::popen(cmd.c_str(), "r");
+  CVBAR_CHECK(p != nullptr);
+  char buf[4096];
+  size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
+  const int status = ::pclose(p);
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream e(err_path);
+  r.err.assign(std::istreambuf_iterator<char>(e), {});
+  std::filesystem::remove(err_path);
+  return r;
+}
+
+class PoseCliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_TRUE(std::filesystem::exists(BinDir() + "/cvbar-pose")) << BinDir();
+    server_ = std::make_unique<PoseServer>(&service_, PoseServer::Options{.port = 0});
+    ASSERT_TRUE(server_->Start().ok());
+  }
+  std::string Connect() const {
+    return "--connect 127.0.0.1:" + std::to_string(server_->port()) + " ";
+  }
+
+  FakePoseService service_;
+  std::unique_ptr<PoseServer> server_;
+};
+
+TEST_F(PoseCliTest, GetJsonIsOneValidObjectWithThePose) {
+  CliRun r = RunPose(Connect() + "get head --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::vector<std::string> lines = Lines(r.out);
+  ASSERT_EQ(lines.size(), 1u) << r.out;
+  std::optional<Json> j = JsonParser(lines[0]).Parse();
+  ASSERT_TRUE(j.has_value()) << lines[0];
+  const ObjectPose want = service_.GetPose("head", std::nullopt).value();
+  EXPECT_EQ((*j)["name"].str(), "head");
+  EXPECT_TRUE((*j)["tracked"].boolean());
+  EXPECT_EQ((*j)["stale_age_s"].num(), 0.0);
+  EXPECT_EQ((*j)["dof"].num(), 6);
+  ASSERT_EQ((*j)["position"].size(), 3u);
+  ASSERT_EQ((*j)["orientation"].size(), 4u);
+  ASSERT_EQ((*j)["velocity"].size(), 3u);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR((*j)["position"][i].num(), want.position_in_world[i], 5e-7);
+    EXPECT_NEAR((*j)["velocity"][i].num(), want.velocity_in_world[i], 5e-7);
+  }
+  const Eigen::Vector4d q(want.world_from_object.w(), want.world_from_object.x(),
+                          want.world_from_object.y(), want.world_from_object.z());
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR((*j)["orientation"][i].num(), q[i], 5e-7);
+}
+
+TEST_F(PoseCliTest, GetAtPassesTheTime) {
+  CliRun r = RunPose(Connect() + "get head --json --at " +
+                     std::to_string(nettest::kRefNs + 1'000'000'000));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::optional<Json> j = JsonParser(r.out).Parse();
+  ASSERT_TRUE(j.has_value()) << r.out;
+  const ObjectPose want = service_.GetPose("head", std::nullopt).value();
+  EXPECT_NEAR((*j)["position"][2].num(), want.position_in_world.z() + want.velocity_in_world.z(),
+              5e-7);
+}
+
+TEST_F(PoseCliTest, UnknownObjectExitsNonZeroWithTheServerMessage) {
+  CliRun r = RunPose(Connect() + "get foo");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.out, "");
+  EXPECT_EQ(r.err, "cvbar-pose: get: no object named 'foo'\n");
+}
+
+TEST_F(PoseCliTest, ConnectionRefused) {
+  const int port = server_->port();
+  server_->Stop();
+  CliRun r = RunPose("--connect 127.0.0.1:" + std::to_string(port) + " list");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.err, "cvbar-pose: cannot connect to 127.0.0.1:" + std::to_string(port) +
+                       ": connection refused\n");
+}
+
+TEST_F(PoseCliTest, ListStatsWorldTeachAsJson) {
+  CliRun list = RunPose(Connect() + "list --json");
+  ASSERT_EQ(list.exit_code, 0) << list.err;
+  std::vector<std::string> lines = Lines(list.out);
+  ASSERT_EQ(lines.size(), 2u);
+  std::optional<Json> o = JsonParser(lines[1]).Parse();
+  ASSERT_TRUE(o.has_value()) << lines[1];
+  EXPECT_EQ((*o)["name"].str(), "wand");
+  EXPECT_EQ((*o)["kind"].str(), "point");
+  EXPECT_EQ((*o)["dof"].num(), 3);
+
+  CliRun stats = RunPose(Connect() + "stats --json");
+  ASSERT_EQ(stats.exit_code, 0) << stats.err;
+  std::optional<Json> s = JsonParser(stats.out).Parse();
+  ASSERT_TRUE(s.has_value()) << stats.out;
+  EXPECT_NEAR((*s)["values"]["tracker.rate_hz"].num(), 59.94, 1e-9);
+  EXPECT_EQ((*s)["values"]["net.clients"].num(), 1);
+
+  CliRun world = RunPose(Connect() + "world --json");
+  ASSERT_EQ(world.exit_code, 0) << world.err;
+  std::optional<Json> w = JsonParser(world.out).Parse();
+  ASSERT_TRUE(w.has_value()) << world.out;
+  EXPECT_EQ((*w)["version"].num(), 3);
+  ASSERT_EQ((*w)["nodes"].size(), 2u);
+  EXPECT_EQ((*w)["nodes"][1]["mesh"].str(), "ch2.nii.gz");
+  EXPECT_NEAR((*w)["nodes"][1]["position_in_parent"][1].num(), -0.1, 1e-9);
+
+  CliRun teach = RunPose(Connect() + "teach --camera 1 --rect 10,20,30,40 --marker red --json");
+  ASSERT_EQ(teach.exit_code, 0) << teach.err;
+  std::optional<Json> t = JsonParser(teach.out).Parse();
+  ASSERT_TRUE(t.has_value()) << teach.out;
+  EXPECT_EQ((*t)["marker"].str(), "red");
+  EXPECT_EQ((*t)["hue_max"].num(), 40);
+  CliRun bad = RunPose(Connect() + "teach --camera 7 --rect 1,2,3,4 --marker red");
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_EQ(bad.err, "cvbar-pose: teach: camera 7: the rig has 2 cameras\n");
+}
+
+TEST_F(PoseCliTest, HumanStatsAreNameValueLines) {
+  CliRun r = RunPose(Connect() + "stats");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("tracker.rate_hz 59.94\n"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("net.clients 1\n"), std::string::npos) << r.out;
+}
+
+TEST_F(PoseCliTest, WatchJsonPrintsOneFramePerLine) {
+  std::atomic<bool> stop{false};
+  std::thread publisher([&] {
+    for (uint64_t seq = 1; !stop; ++seq) {
+      server_->Publish(MakeFrame(seq));
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+  });
+  CliRun r = RunPose(Connect() + "watch --count 3 --json");
+  stop = true;
+  publisher.join();
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::vector<std::string> lines = Lines(r.out);
+  ASSERT_EQ(lines.size(), 3u) << r.out;
+  double prev = 0;
+  for (const std::string& line : lines) {
+    std::optional<Json> j = JsonParser(line).Parse();
+    ASSERT_TRUE(j.has_value()) << line;
+    const double seq = (*j)["seq"].num();
+    EXPECT_GT(seq, prev);
+    prev = seq;
+    const PoseFrame want = MakeFrame(static_cast<uint64_t>(seq));
+    EXPECT_EQ((*j)["t_capture_ns"].num(), static_cast<double>(want.t_capture_ns));
+    EXPECT_EQ((*j)["t_publish_ns"].num(), static_cast<double>(want.t_publish_ns));
+    ASSERT_EQ((*j)["objects"].size(), want.objects.size());
+    EXPECT_EQ((*j)["objects"][2]["name"].str(), "obj2");
+    EXPECT_FALSE((*j)["objects"][2]["tracked"].boolean());
+    EXPECT_NEAR((*j)["objects"][1]["position"][0].num(), want.objects[1].position_in_world.x(),
+                5e-7);
+  }
+}
+
+TEST_F(PoseCliTest, UsageErrorsExitTwoWithoutConnecting) {
+  server_->Stop();  // nothing listens: usage errors must come first
+  EXPECT_EQ(RunPose("").exit_code, 2);
+  EXPECT_EQ(RunPose("frobnicate").exit_code, 2);
+  EXPECT_EQ(RunPose("get").exit_code, 2);
+  EXPECT_EQ(RunPose("get head --count 3").exit_code, 2);
+  EXPECT_EQ(RunPose("--connect nohostport list").exit_code, 2);
+  EXPECT_EQ(RunPose("teach --camera 0 --rect 1,2,3 --marker r").exit_code, 2);
+  CliRun help = RunPose("--help");
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.out.find("usage: cvbar-pose"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace cvbar

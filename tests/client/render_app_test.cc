@@ -1,0 +1,212 @@
+// cvbar-render's option parsing and its one entry point, run in-process.
+#include "client/render/render_app.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <vector>
+
+namespace cvbar {
+namespace {
+
+Result<RenderAppOptions> Parse(std::vector<const char*> args) {
+  args.insert(args.begin(), "cvbar-render");
+  return ParseRenderAppArgs(static_cast<int>(args.size()), args.data());
+}
+
+TEST(RenderAppArgs, Defaults) {
+  Result<RenderAppOptions> o = Parse({});
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  EXPECT_EQ(o->connect, "127.0.0.1:7700");
+  EXPECT_FALSE(o->head.has_value());
+  EXPECT_EQ(o->volume_path, kDefaultVolumePath);
+  EXPECT_EQ(o->frames, 1);
+  EXPECT_EQ(o->out_dir, "out");
+  EXPECT_EQ(o->width, 640);
+  EXPECT_EQ(o->height, 480);
+  EXPECT_DOUBLE_EQ(o->ipd_m, 0.064);
+  EXPECT_DOUBLE_EQ(o->volume_scale, 1.0);
+  EXPECT_EQ(o->object, "head");
+  EXPECT_TRUE(o->dvr.empty_space_skipping);
+}
+
+TEST(RenderAppArgs, ParsesEveryOption) {
+  Result<RenderAppOptions> o = Parse({"--connect",
+                                      "10.0.0.2:7701",
+                                      "--head",
+                                      "0.1,-0.2,0.7",
+                                      "--volume",
+                                      "a.nii",
+                                      "--frames",
+                                      "5",
+                                      "--out",
+                                      "dir",
+                                      "--width",
+                                      "320",
+                                      "--height",
+                                      "200",
+                                      "--canvas-width",
+                                      "1.6",
+                                      "--canvas-height",
+                                      "1.0",
+                                      "--ipd",
+                                      "0.06",
+                                      "--volume-scale",
+                                      "2",
+                                      "--volume-center",
+                                      "0,0,-0.1",
+                                      "--object",
+                                      "viewer",
+                                      "--step",
+                                      "0.5",
+                                      "--no-skip",
+                                      "--shading",
+                                      "--pose-timeout-ms",
+                                      "50"});
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  EXPECT_EQ(o->connect, "10.0.0.2:7701");
+  ASSERT_TRUE(o->head.has_value());
+  EXPECT_DOUBLE_EQ(o->head->y(), -0.2);
+  EXPECT_EQ(o->frames, 5);
+  EXPECT_EQ(o->width, 320);
+  EXPECT_DOUBLE_EQ(o->canvas_height_m, 1.0);
+  EXPECT_DOUBLE_EQ(o->volume_center.z(), -0.1);
+  EXPECT_EQ(o->object, "viewer");
+  EXPECT_FALSE(o->dvr.empty_space_skipping);
+  EXPECT_TRUE(o->dvr.shading);
+  EXPECT_DOUBLE_EQ(o->dvr.step_voxels, 0.5);
+  EXPECT_EQ(o->pose_timeout_ms, 50);
+
+  Result<RenderAppOptions> raw =
+      Parse({"--volume", "v.raw", "--raw-dims", "64,32,16", "--raw-type", "u16", "--raw-spacing-mm",
+             "0.5,0.5,2", "--raw-big-endian"});
+  ASSERT_TRUE(raw.ok()) << raw.status().ToString();
+  ASSERT_TRUE(raw->raw.has_value());
+  EXPECT_EQ(raw->raw->path, "v.raw");
+  EXPECT_EQ(raw->raw->dims, (std::array<int, 3>{64, 32, 16}));
+  EXPECT_EQ(raw->raw->type, VoxelType::kU16);
+  EXPECT_NEAR(raw->raw->spacing_m.z(), 0.002, 1e-12);
+  EXPECT_TRUE(raw->raw->big_endian);
+}
+
+TEST(RenderAppArgs, NamesTheBadOption) {
+  auto message = [](std::vector<const char*> a) { return Parse(a).status().message(); };
+  EXPECT_NE(message({"--frames", "0"}).find("--frames"), std::string::npos);
+  EXPECT_NE(message({"--frames", "x"}).find("--frames"), std::string::npos);
+  EXPECT_NE(message({"--head", "1,2"}).find("--head"), std::string::npos);
+  EXPECT_NE(message({"--head", "0,0,-1"}).find("--head"), std::string::npos);
+  EXPECT_NE(message({"--width"}).find("--width: needs a value"), std::string::npos);
+  EXPECT_NE(message({"--frobnicate"}).find("--frobnicate: unknown option"), std::string::npos);
+  EXPECT_NE(message({"--connect", "nohost"}).find("--connect"), std::string::npos);
+  EXPECT_NE(message({"--canvas-width", "1"}).find("give both"), std::string::npos);
+  EXPECT_NE(message({"--raw-dims", "4,4,4", "--raw-type", "q8"}).find("q8"), std::string::npos);
+  EXPECT_NE(message({"--ipd", "2"}).find("--ipd"), std::string::npos);
+}
+
+TEST(RenderAppArgs, HelpListsEveryOption) {
+  Result<RenderAppOptions> o = Parse({"--help"});
+  ASSERT_TRUE(o.ok());
+  EXPECT_TRUE(o->help);
+  const std::string usage = RenderAppUsage();
+  for (const char* flag : {"--connect",
+                           "--head",
+                           "--volume",
+                           "--frames",
+                           "--out",
+                           "--width",
+                           "--height",
+                           "--canvas-width",
+                           "--canvas-height",
+                           "--ipd",
+                           "--volume-scale",
+                           "--object",
+                           "--help",
+                           "--volume-center",
+                           "--raw-dims",
+                           "--raw-type",
+                           "--raw-spacing-mm",
+                           "--raw-big-endian",
+                           "--step",
+                           "--no-skip",
+                           "--shading",
+                           "--pose-timeout-ms",
+                           "--log-level"}) {
+    EXPECT_NE(usage.find(flag), std::string::npos) << flag;
+  }
+}
+
+class TempDir {
+ public:
+  TempDir() {
+    char tmpl[] = "/tmp/cvbar_render_app_test_XXXXXX";
+    path_ = mkdtemp(tmpl);
+  }
+  ~TempDir() { std::filesystem::remove_all(path_); }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+TEST(RenderApp, RendersPngPairsWithAFixedHead) {
+  if (!std::filesystem::exists(kDefaultVolumePath))
+    GTEST_SKIP() << kDefaultVolumePath << " missing";
+  TempDir dir;
+  const std::string out = dir.path() + "/frames";
+  Result<RenderAppOptions> o = Parse({"--head", "0.02,0.01,0.6", "--frames", "2", "--width", "64",
+                                      "--height", "48", "--out", out.c_str()});
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  testing::internal::CaptureStdout();
+  testing::internal::CaptureStderr();
+  const int rc = RunRenderApp(*o);
+  const std::string stdout_text = testing::internal::GetCapturedStdout();
+  const std::string stderr_text = testing::internal::GetCapturedStderr();
+  if (rc != 0 && stderr_text.find("no Vulkan") != std::string::npos) GTEST_SKIP() << stderr_text;
+  ASSERT_EQ(rc, 0) << stderr_text;
+  EXPECT_NE(stdout_text.find("render: 2 stereo frames in "), std::string::npos) << stdout_text;
+  EXPECT_NE(stdout_text.find("stereo frames/s (64x48 per eye, device "), std::string::npos);
+  EXPECT_NE(stdout_text.find("(0.020, 0.010, 0.600)"), std::string::npos) << stdout_text;
+  for (const char* name : {"frame_0000_left.png", "frame_0000_right.png", "frame_0001_left.png",
+                           "frame_0001_right.png"}) {
+    std::ifstream f(out + "/" + name, std::ios::binary);
+    ASSERT_TRUE(f.good()) << name;
+    char magic[8] = {};
+    f.read(magic, 8);
+    EXPECT_EQ(std::string(magic + 1, 3), "PNG") << name;
+  }
+  // Written atomically: no temporary file is left behind.
+  int files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(out)) {
+    (void)e;
+    ++files;
+  }
+  EXPECT_EQ(files, 4);
+}
+
+TEST(RenderApp, FailsWithOneLineNamingTheProblem) {
+  TempDir dir;
+  const std::string missing = dir.path() + "/missing.nii.gz";
+  Result<RenderAppOptions> o =
+      Parse({"--head", "0,0,0.6", "--volume", missing.c_str(), "--out", dir.path().c_str()});
+  ASSERT_TRUE(o.ok());
+  testing::internal::CaptureStderr();
+  EXPECT_EQ(RunRenderApp(*o), 1);
+  std::string err = testing::internal::GetCapturedStderr();
+  EXPECT_NE(err.find("cvbar-render: " + missing + ": cannot open"), std::string::npos) << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+
+  // Nobody listens on port 1.
+  Result<RenderAppOptions> c = Parse({"--connect", "127.0.0.1:1", "--out", dir.path().c_str()});
+  ASSERT_TRUE(c.ok());
+  testing::internal::CaptureStderr();
+  EXPECT_EQ(RunRenderApp(*c), 1);
+  err = testing::internal::GetCapturedStderr();
+  EXPECT_NE(err.find("cvbar-render: cannot connect to cvbar-trackd"), std::string::npos) << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+}
+
+}  // namespace
+}  // namespace cvbar

@@ -1,0 +1,321 @@
+// NIfTI-1 and raw volume loading: files written here with known voxels.
+#include "client/render/volume.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+namespace cvbar {
+namespace {
+
+class TempDir {
+ public:
+  TempDir() {
+    char tmpl[] = "/tmp/cvbar_volume_test_XXXXXX";
+    path_ = mkdtemp(tmpl);
+  }
+  ~TempDir() { std::filesystem::remove_all(path_); }
+  std::string File(const std::string& name) const { return path_ + "/" + name; }
+
+ private:
+  std::string path_;
+};
+
+// A NIfTI-1 header laid out by hand (nifti1.h offsets), independent of the loader.
+struct Header {
+  int16_t dims[3] = {4, 3, 2};
+  int16_t datatype = 4;  // int16
+  int16_t bitpix = 16;
+  float pixdim[4] = {1, 2, 3, 4};  // qfac, then mm
+  float vox_offset = 352;
+  float slope = 0, inter = 0;
+  uint8_t units = 2;  // mm
+  int16_t sform_code = 1;
+  float srow[12] = {2, 0, 0, -4, 0, 3, 0, -3, 0, 0, 4, -4};
+  bool big_endian = false;
+};
+
+template <typename T>
+void Put(std::vector<uint8_t>& b, size_t off, T v, bool swap) {
+  uint8_t bytes[sizeof(T)];
+  std::memcpy(bytes, &v, sizeof(T));
+  if (swap) std::reverse(bytes, bytes + sizeof(T));
+  std::memcpy(&b[off], bytes, sizeof(T));
+}
+
+std::vector<uint8_t> HeaderBytes(const Header& h) {
+  std::vector<uint8_t> b(static_cast<size_t>(h.vox_offset), 0);
+  const bool s = h.big_endian;
+  Put<int32_t>(b, 0, 348, s);
+  Put<int16_t>(b, 40, 3, s);
+  for (int i = 0; i < 3; ++i) Put<int16_t>(b, 42 + 2 * i, h.dims[i], s);
+  for (int i = 3; i < 7; ++i) Put<int16_t>(b, 42 + 2 * i, 1, s);
+  Put<int16_t>(b, 70, h.datatype, s);
+  Put<int16_t>(b, 72, h.bitpix, s);
+  for (int i = 0; i < 4; ++i) Put<float>(b, 76 + 4 * i, h.pixdim[i], s);
+  Put<float>(b, 108, h.vox_offset, s);
+  Put<float>(b, 112, h.slope, s);
+  Put<float>(b, 116, h.inter, s);
+  b[123] = h.units;
+  Put<int16_t>(b, 254, h.sform_code, s);
+  for (int i = 0; i < 12; ++i) Put<float>(b, 280 + 4 * i, h.srow[i], s);
+  std::memcpy(&b[344], "n+1\0", 4);
+  return b;
+}
+
+template <typename T>
+std::vector<uint8_t> VoxelBytes(const std::vector<T>& v, bool big_endian) {
+  std::vector<uint8_t> b(v.size() * sizeof(T));
+  for (size_t i = 0; i < v.size(); ++i) Put<T>(b, i * sizeof(T), v[i], big_endian);
+  return b;
+}
+
+void WritePlain(const std::string& path, const std::vector<uint8_t>& bytes) {
+  std::ofstream(path, std::ios::binary)
+      .write(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+}
+
+void WriteGz(const std::string& path, const std::vector<uint8_t>& bytes) {
+  gzFile f = gzopen(path.c_str(), "wb");
+  ASSERT_NE(f, nullptr);
+  ASSERT_EQ(gzwrite(f, bytes.data(), bytes.size()), int(bytes.size()));
+  gzclose(f);
+}
+
+std::vector<uint8_t> Concat(std::vector<uint8_t> a, const std::vector<uint8_t>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+// Values 0..23 (i fastest) times 10, minus 50: a known linear ramp.
+std::vector<int16_t> Ramp() {
+  std::vector<int16_t> v(24);
+  for (int i = 0; i < 24; ++i) v[i] = static_cast<int16_t>(10 * i - 50);
+  return v;
+}
+
+void ExpectRampNormalised(const Volume& v) {
+  ASSERT_EQ(v.voxels.size(), 24u);
+  for (int n = 0; n < 24; ++n) {
+    // min..max of the ramp maps to 0..255 linearly.
+    EXPECT_EQ(v.voxels[n], static_cast<uint8_t>(std::lround(n * 255.0 / 23.0))) << "voxel " << n;
+  }
+}
+
+TEST(Nifti, ReadsPlainAndGzipped) {
+  TempDir dir;
+  const std::vector<uint8_t> file = Concat(HeaderBytes(Header{}), VoxelBytes(Ramp(), false));
+  WritePlain(dir.File("ramp.nii"), file);
+  WriteGz(dir.File("ramp.nii.gz"), file);
+  for (const std::string name : {"ramp.nii", "ramp.nii.gz"}) {
+    Result<Volume> v = LoadVolume(dir.File(name));
+    ASSERT_TRUE(v.ok()) << v.status().ToString();
+    EXPECT_EQ(v->dims, (std::array<int, 3>{4, 3, 2}));
+    EXPECT_NEAR(v->spacing_m.x(), 0.002, 1e-9);
+    EXPECT_NEAR(v->spacing_m.y(), 0.003, 1e-9);
+    EXPECT_NEAR(v->spacing_m.z(), 0.004, 1e-9);
+    EXPECT_EQ(v->source_type, VoxelType::kI16);
+    EXPECT_DOUBLE_EQ(v->window_low, -50);
+    EXPECT_DOUBLE_EQ(v->window_high, 180);
+    EXPECT_TRUE(v->anatomical);
+    EXPECT_TRUE(v->ras_from_index.isIdentity(1e-6));
+    ExpectRampNormalised(*v);
+    // Index order: i fastest.
+    EXPECT_EQ(v->at(1, 0, 0), v->voxels[1]);
+    EXPECT_EQ(v->at(0, 1, 0), v->voxels[4]);
+    EXPECT_EQ(v->at(0, 0, 1), v->voxels[12]);
+  }
+}
+
+TEST(Nifti, BigEndianFloatWithSlopeOffsetAndExtensionGap) {
+  TempDir dir;
+  Header h;
+  h.big_endian = true;
+  h.datatype = 16;
+  h.bitpix = 32;
+  h.vox_offset = 400;  // extension bytes between header and voxels
+  h.slope = 2;
+  h.inter = 1;
+  h.units = 1;  // metres
+  h.pixdim[1] = 0.5f;
+  h.srow[0] = -2;  // i runs to the subject's left
+  std::vector<float> raw(24);
+  for (int i = 0; i < 24; ++i) raw[i] = 0.25f * i;
+  WriteGz(dir.File("be.nii.gz"), Concat(HeaderBytes(h), VoxelBytes(raw, true)));
+  Result<Volume> v = LoadNifti(dir.File("be.nii.gz"));
+  ASSERT_TRUE(v.ok()) << v.status().ToString();
+  EXPECT_NEAR(v->spacing_m.x(), 0.5, 1e-9);
+  EXPECT_DOUBLE_EQ(v->window_low, 1.0);                 // 2 * 0 + 1
+  EXPECT_DOUBLE_EQ(v->window_high, 2 * 0.25 * 23 + 1);  // 12.5
+  EXPECT_NEAR(v->ras_from_index(0, 0), -1.0, 1e-9);
+  ExpectRampNormalised(*v);
+}
+
+TEST(Nifti, ReadsU8AndU16) {
+  TempDir dir;
+  Header h;
+  h.datatype = 2;
+  h.bitpix = 8;
+  std::vector<uint8_t> u8(24);
+  for (int i = 0; i < 24; ++i) u8[i] = static_cast<uint8_t>(20 + i);
+  WritePlain(dir.File("u8.nii"), Concat(HeaderBytes(h), u8));
+  Result<Volume> a = LoadNifti(dir.File("u8.nii"));
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  ExpectRampNormalised(*a);
+
+  h.datatype = 512;
+  h.bitpix = 16;
+  std::vector<uint16_t> u16(24);
+  for (int i = 0; i < 24; ++i) u16[i] = static_cast<uint16_t>(40000 + 100 * i);
+  WritePlain(dir.File("u16.nii"), Concat(HeaderBytes(h), VoxelBytes(u16, false)));
+  Result<Volume> b = LoadNifti(dir.File("u16.nii"));
+  ASSERT_TRUE(b.ok()) << b.status().ToString();
+  EXPECT_EQ(b->source_type, VoxelType::kU16);
+  ExpectRampNormalised(*b);
+}
+
+TEST(Nifti, PercentileWindowClipsOutliers) {
+  TempDir dir;
+  std::vector<int16_t> v = Ramp();
+  v[23] = 30000;  // one hot outlier
+  WritePlain(dir.File("hot.nii"), Concat(HeaderBytes(Header{}), VoxelBytes(v, false)));
+  VolumeLoadOptions opt;
+  opt.window = VolumeLoadOptions::Window::kPercentile;
+  opt.low_percentile = 0;
+  opt.high_percentile = 95;
+  Result<Volume> vol = LoadNifti(dir.File("hot.nii"), opt);
+  ASSERT_TRUE(vol.ok()) << vol.status().ToString();
+  EXPECT_LT(vol->window_high, 30000);
+  EXPECT_EQ(vol->voxels[23], 255);  // clipped
+  EXPECT_GT(vol->voxels[11], 100);  // the ramp keeps its contrast
+  opt.high_percentile = 101;
+  EXPECT_FALSE(LoadNifti(dir.File("hot.nii"), opt).ok());
+}
+
+TEST(Nifti, RejectsTruncatedFileNamingIt) {
+  TempDir dir;
+  std::vector<uint8_t> voxels = VoxelBytes(Ramp(), false);
+  voxels.resize(12);
+  WriteGz(dir.File("short.nii.gz"), Concat(HeaderBytes(Header{}), voxels));
+  Result<Volume> v = LoadNifti(dir.File("short.nii.gz"));
+  ASSERT_FALSE(v.ok());
+  EXPECT_EQ(v.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(v.status().message().find("short.nii.gz: truncated: expected 48 voxel bytes, got 12"),
+            std::string::npos)
+      << v.status().message();
+}
+
+TEST(Nifti, RejectsCutGzipStream) {
+  TempDir dir;
+  // A larger, incompressible-ish volume so that the gzip stream is long.
+  Header h;
+  h.dims[0] = 64;
+  h.dims[1] = 64;
+  h.dims[2] = 16;
+  std::vector<int16_t> v(64 * 64 * 16);
+  for (size_t i = 0; i < v.size(); ++i) v[i] = static_cast<int16_t>((i * 2654435761u) >> 7);
+  WriteGz(dir.File("full.nii.gz"), Concat(HeaderBytes(h), VoxelBytes(v, false)));
+  std::ifstream in(dir.File("full.nii.gz"), std::ios::binary);
+  std::vector<uint8_t> gz((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  gz.resize(gz.size() / 2);
+  WritePlain(dir.File("cut.nii.gz"), gz);
+  Result<Volume> r = LoadNifti(dir.File("cut.nii.gz"));
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(r.status().message().find("cut.nii.gz: truncated: expected 131072 voxel bytes, got "),
+            std::string::npos)
+      << r.status().message();
+}
+
+TEST(Nifti, RejectsBadFiles) {
+  TempDir dir;
+  EXPECT_EQ(LoadNifti(dir.File("missing.nii")).status().code(), StatusCode::kNotFound);
+  EXPECT_NE(LoadNifti(dir.File("missing.nii")).status().message().find("missing.nii"),
+            std::string::npos);
+
+  WritePlain(dir.File("text.nii"), std::vector<uint8_t>(400, 'x'));
+  Result<Volume> text = LoadNifti(dir.File("text.nii"));
+  EXPECT_EQ(text.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(text.status().message().find("not a NIfTI-1 file"), std::string::npos);
+
+  WritePlain(dir.File("tiny.nii"), std::vector<uint8_t>(10, 0));
+  EXPECT_EQ(LoadNifti(dir.File("tiny.nii")).status().code(), StatusCode::kInvalidArgument);
+
+  Header h;
+  h.datatype = 64;  // float64
+  h.bitpix = 64;
+  WritePlain(dir.File("f64.nii"), Concat(HeaderBytes(h), std::vector<uint8_t>(24 * 8)));
+  Result<Volume> f64 = LoadNifti(dir.File("f64.nii"));
+  EXPECT_EQ(f64.status().code(), StatusCode::kUnimplemented);
+  EXPECT_NE(f64.status().message().find("float64"), std::string::npos);
+
+  Header zero;
+  zero.pixdim[2] = 0;
+  WritePlain(dir.File("zero.nii"), Concat(HeaderBytes(zero), VoxelBytes(Ramp(), false)));
+  EXPECT_NE(LoadNifti(dir.File("zero.nii")).status().message().find("pixdim[2]"),
+            std::string::npos);
+
+  EXPECT_EQ(LoadVolume(dir.File("a.raw")).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(RawVolume, ReadsBigEndianU16) {
+  TempDir dir;
+  std::vector<uint16_t> v(24);
+  for (int i = 0; i < 24; ++i) v[i] = static_cast<uint16_t>(1000 + 7 * i);
+  std::vector<uint8_t> bytes = Concat(std::vector<uint8_t>(16, 0xee), VoxelBytes(v, true));
+  WritePlain(dir.File("v.raw"), bytes);
+  RawVolumeSpec spec;
+  spec.path = dir.File("v.raw");
+  spec.dims = {4, 3, 2};
+  spec.type = VoxelType::kU16;
+  spec.big_endian = true;
+  spec.header_bytes = 16;
+  spec.spacing_m = {0.001, 0.002, 0.003};
+  Result<Volume> vol = LoadRawVolume(spec);
+  ASSERT_TRUE(vol.ok()) << vol.status().ToString();
+  EXPECT_FALSE(vol->anatomical);
+  EXPECT_NEAR(vol->spacing_m.z(), 0.003, 1e-12);
+  ExpectRampNormalised(*vol);
+
+  spec.dims = {4, 3, 3};
+  Result<Volume> trunc = LoadRawVolume(spec);
+  EXPECT_EQ(trunc.status().code(), StatusCode::kDataLoss);
+  spec.dims = {0, 3, 3};
+  EXPECT_EQ(LoadRawVolume(spec).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(ParseVoxelType("i16").value(), VoxelType::kI16);
+  EXPECT_FALSE(ParseVoxelType("i64").ok());
+}
+
+TEST(Nifti, LoadsColin27) {
+  if (!std::filesystem::exists(kDefaultVolumePath))
+    GTEST_SKIP() << kDefaultVolumePath << " missing";
+  Result<Volume> v = LoadVolume(kDefaultVolumePath);
+  ASSERT_TRUE(v.ok()) << v.status().ToString();
+  EXPECT_EQ(v->dims, (std::array<int, 3>{181, 217, 181}));
+  EXPECT_NEAR(v->spacing_m.x(), 0.001, 1e-9);
+  EXPECT_NEAR(v->spacing_m.y(), 0.001, 1e-9);
+  EXPECT_NEAR(v->spacing_m.z(), 0.001, 1e-9);
+  EXPECT_EQ(v->source_type, VoxelType::kU8);
+  EXPECT_TRUE(v->anatomical);
+  EXPECT_EQ(v->voxel_count(), 181u * 217u * 181u);
+  // Background corner dark, the brain around the centre much brighter.
+  EXPECT_LT(v->at(2, 2, 2), 20);
+  double sum = 0;
+  int n = 0;
+  for (int k = 70; k <= 110; k += 2)
+    for (int j = 88; j <= 128; j += 2)
+      for (int i = 70; i <= 110; i += 2, ++n) sum += v->at(i, j, k);
+  EXPECT_GT(sum / n, 60);
+}
+
+}  // namespace
+}  // namespace cvbar

@@ -1,0 +1,188 @@
+#include "proto/convert.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <random>
+
+namespace cvbar {
+namespace {
+
+std::mt19937 Rng() { return std::mt19937(static_cast<unsigned>(std::rand())); }
+
+Eigen::Vector3d RandomVec(std::mt19937& rng) {
+  std::uniform_real_distribution<double> u(-3, 3);
+  return Eigen::Vector3d(u(rng), u(rng), u(rng));
+}
+
+Eigen::Quaterniond RandomQuat(std::mt19937& rng) {
+  std::normal_distribution<double> n;
+  return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized();
+}
+
+TEST(Convert, PoseFrameRoundTripsBitExactly) {
+  std::mt19937 rng = Rng();
+  PoseFrame f;
+  f.seq = 77;
+  f.t_capture_ns = 1'000'000'123;
+  f.t_publish_ns = 1'004'000'456;
+  for (int i = 0; i < 8; ++i) {
+    ObjectPose p;
+    p.name = "obj" + std::to_string(i);
+    p.position_in_world = RandomVec(rng);
+    p.world_from_object = RandomQuat(rng);
+    p.velocity_in_world = RandomVec(rng);
+    p.raw_position_in_world = RandomVec(rng);
+    p.tracked = i % 2 == 0;
+    p.stale_age_s = p.tracked ? 0.0 : 0.125 * i;
+    p.dof = i % 3 == 0 ? 6 : 3;
+    f.objects.push_back(p);
+  }
+  v1::PoseFrame wire;
+  ToProto(f, &wire);
+  // Through bytes, as on the network.
+  v1::PoseFrame parsed;
+  ASSERT_TRUE(parsed.ParseFromString(wire.SerializeAsString()));
+  const PoseFrame g = FromProto(parsed);
+  EXPECT_EQ(g.seq, f.seq);
+  EXPECT_EQ(g.t_capture_ns, f.t_capture_ns);
+  EXPECT_EQ(g.t_publish_ns, f.t_publish_ns);
+  ASSERT_EQ(g.objects.size(), f.objects.size());
+  for (size_t i = 0; i < f.objects.size(); ++i) {
+    const ObjectPose& a = f.objects[i];
+    const ObjectPose& b = g.objects[i];
+    EXPECT_EQ(a.name, b.name);
+    EXPECT_EQ(a.position_in_world, b.position_in_world);
+    // Renormalising an already unit quaternion changes it by rounding only.
+    EXPECT_LT((a.world_from_object.coeffs() - b.world_from_object.coeffs()).norm(), 1e-15);
+    EXPECT_EQ(a.velocity_in_world, b.velocity_in_world);
+    EXPECT_EQ(a.raw_position_in_world, b.raw_position_in_world);
+    EXPECT_EQ(a.tracked, b.tracked);
+    EXPECT_EQ(a.stale_age_s, b.stale_age_s);
+    EXPECT_EQ(a.dof, b.dof);
+  }
+  EXPECT_NE(g.Find("obj3"), nullptr);
+}
+
+TEST(Convert, QuaternionsFromTheWireAreUnit) {
+  v1::Quat q;
+  q.set_w(2);
+  q.set_z(2);
+  Eigen::Quaterniond r = FromProto(q);
+  EXPECT_NEAR(r.norm(), 1.0, 1e-15);
+  EXPECT_NEAR(r.w(), std::sqrt(0.5), 1e-15);
+  EXPECT_NEAR(r.z(), std::sqrt(0.5), 1e-15);
+  EXPECT_TRUE(FromProto(v1::Quat()).isApprox(Eigen::Quaterniond::Identity()));  // absent
+  q.set_w(std::nan(""));
+  EXPECT_TRUE(FromProto(q).isApprox(Eigen::Quaterniond::Identity()));
+  v1::ObjectPose p;  // no orientation at all
+  EXPECT_TRUE(FromProto(p).world_from_object.isApprox(Eigen::Quaterniond::Identity()));
+}
+
+TEST(Convert, EveryStatusCodeMapsOneToOne) {
+  for (int c = 1; c <= 16; ++c) {
+    const Status s(static_cast<StatusCode>(c), "why " + std::to_string(c));
+    v1::Error e;
+    ToProto(s, &e);
+    EXPECT_EQ(static_cast<int>(e.code()), c);
+    EXPECT_EQ(v1::ErrorCode_Name(e.code()), std::string("ERROR_CODE_") + StatusCodeName(s.code()));
+    const Status back = FromProto(e);
+    EXPECT_EQ(back.code(), s.code());
+    EXPECT_EQ(back.message(), s.message());
+  }
+}
+
+TEST(Convert, ErrorFromTheWireIsNeverOk) {
+  v1::Error e;  // code OK, no message
+  Status s = FromProto(e);
+  EXPECT_FALSE(s.ok());
+  EXPECT_EQ(s.code(), StatusCode::kUnknown);
+  e.set_code(static_cast<v1::ErrorCode>(99));  // from a newer peer
+  e.set_message("new code");
+  s = FromProto(e);
+  EXPECT_EQ(s.code(), StatusCode::kUnknown);
+  EXPECT_EQ(s.message(), "new code");
+}
+
+TEST(Convert, ServiceTypesRoundTrip) {
+  std::mt19937 rng = Rng();
+  ServerInfo info{.protocol_version = 1,
+                  .server_name = "trackd",
+                  .capabilities = {"pose-stream", "teach"},
+                  .canvas_width_m = 2.4,
+                  .canvas_height_m = 1.8};
+  v1::Hello hello;
+  ToProto(info, &hello);
+  ServerInfo info2 = FromProto(hello);
+  EXPECT_EQ(info2.server_name, info.server_name);
+  EXPECT_EQ(info2.capabilities, info.capabilities);
+  EXPECT_EQ(info2.canvas_width_m, 2.4);
+  EXPECT_EQ(info2.canvas_height_m, 1.8);
+  EXPECT_EQ(info2.protocol_version, 1u);
+
+  std::vector<ObjectInfo> objects = {{"head", "head", 6}, {"wand", "point", 3}};
+  v1::ObjectList list;
+  ToProto(objects, &list);
+  std::vector<ObjectInfo> objects2 = FromProto(list);
+  ASSERT_EQ(objects2.size(), 2u);
+  EXPECT_EQ(objects2[1].name, "wand");
+  EXPECT_EQ(objects2[1].kind, "point");
+  EXPECT_EQ(objects2[0].dof, 6);
+
+  Stats stats;
+  stats.values = {{"tracker.rate_hz", 60.0}, {"tracker.latency_ms", 4.25}};
+  v1::Stats ws;
+  ToProto(stats, &ws);
+  EXPECT_EQ(FromProto(ws).values, stats.values);
+
+  WorldSnapshot world;
+  world.version = 9;
+  WorldNode n;
+  n.name = "skull";
+  n.kind = "virtual";
+  n.parent = "head_node";
+  n.mesh = "ch2";
+  n.material = "bone";
+  n.position_in_parent = RandomVec(rng);
+  n.parent_from_node = RandomQuat(rng);
+  n.position_in_world = RandomVec(rng);
+  n.world_from_node = RandomQuat(rng);
+  world.nodes.push_back(n);
+  n.name = "head_node";
+  n.kind = "real";
+  n.tracked_object = "head";
+  world.nodes.push_back(n);
+  v1::WorldSnapshot ww;
+  ToProto(world, &ww);
+  WorldSnapshot world2 = FromProto(ww);
+  EXPECT_EQ(world2.version, 9u);
+  ASSERT_EQ(world2.nodes.size(), 2u);
+  EXPECT_EQ(world2.nodes[0].material, "bone");
+  EXPECT_EQ(world2.nodes[1].tracked_object, "head");
+  EXPECT_EQ(world2.nodes[0].position_in_parent, n.position_in_parent);
+  EXPECT_TRUE(world2.nodes[0].world_from_node.isApprox(n.world_from_node, 1e-15));
+
+  TeachRequest req{.camera = 1, .x = 5, .y = 6, .width = 7, .height = 8, .marker = "red"};
+  v1::Query::Teach wt;
+  ToProto(req, &wt);
+  TeachRequest req2 = FromProto(wt);
+  EXPECT_EQ(req2.camera, 1);
+  EXPECT_EQ(req2.x, 5);
+  EXPECT_EQ(req2.y, 6);
+  EXPECT_EQ(req2.width, 7);
+  EXPECT_EQ(req2.height, 8);
+  EXPECT_EQ(req2.marker, "red");
+
+  TeachResult res{.marker = "red", .hue_min = 170, .hue_max = 8, .sat_min = 90, .val_min = 60};
+  v1::TeachResult wr;
+  ToProto(res, &wr);
+  TeachResult res2 = FromProto(wr);
+  EXPECT_EQ(res2.marker, "red");
+  EXPECT_EQ(res2.hue_min, 170);
+  EXPECT_EQ(res2.hue_max, 8);
+  EXPECT_EQ(res2.sat_min, 90);
+  EXPECT_EQ(res2.val_min, 60);
+}
+
+}  // namespace
+}  // namespace cvbar

@@ -1,0 +1,147 @@
+// FakePoseService: a deterministic in-memory PoseService for the network
+// tests (server, client, CLI). It stands in for the daemon, not for the
+// network: everything on the wire is the real thing.
+//
+//   head  (6 dof, tracked)   wand (3 dof, stale)   -- plus whatever Set() adds
+//   GetPose(name, at_ns): NOT_FOUND "no object named 'x'"; with at_ns the
+//     position is extrapolated by velocity * (at_ns - kRefNs)
+//   GetPose("slow"): sleeps slow_ms first; GetPose("throw"): throws
+//   Teach: OUT_OF_RANGE for camera >= 2, else echoes the rectangle into the
+//     thresholds (hue_min = x, hue_max = x + w, sat_min = y, val_min = h)
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <map>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+#include <thread>
+
+#include "server/trackd/pose_service.h"
+
+namespace cvbar::nettest {
+
+inline constexpr int64_t kRefNs = 1'000'000'000;
+
+inline ObjectPose MakePose(const std::string& name, double k, int dof, bool tracked) {
+  ObjectPose p;
+  p.name = name;
+  p.position_in_world = Eigen::Vector3d(0.1 + k, -0.05 * k, 0.8 + 0.001 * k);
+  p.world_from_object =
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.3 + 0.01 * k, Eigen::Vector3d(1, 2, 3).normalized()));
+  p.velocity_in_world = Eigen::Vector3d(0.25, -0.125, 0.5);
+  p.raw_position_in_world = p.position_in_world + Eigen::Vector3d(0.001, 0, -0.001);
+  p.tracked = tracked;
+  p.stale_age_s = tracked ? 0.0 : 0.5;
+  p.dof = dof;
+  return p;
+}
+
+// A frame whose contents follow from seq, so receivers can check every field.
+inline PoseFrame MakeFrame(uint64_t seq, int objects = 3) {
+  PoseFrame f;
+  f.seq = seq;
+  f.t_capture_ns = kRefNs + static_cast<int64_t>(seq) * 16'666'667;
+  f.t_publish_ns = f.t_capture_ns + 3'000'000;
+  for (int i = 0; i < objects; ++i)
+    f.objects.push_back(
+        MakePose("obj" + std::to_string(i), static_cast<double>(seq) + i, i == 0 ? 6 : 3, i != 2));
+  return f;
+}
+
+class FakePoseService : public PoseService {
+ public:
+  FakePoseService() {
+    info_.protocol_version = 1;
+    info_.server_name = "fake-trackd";
+    info_.capabilities = {"pose-stream", "get-pose", "teach"};
+    info_.canvas_width_m = 2.4;
+    info_.canvas_height_m = 1.8;
+    Set(MakePose("head", 0.0, 6, true));
+    Set(MakePose("wand", 1.0, 3, false));
+    stats_.values = {{"tracker.rate_hz", 59.94}, {"tracker.latency_ms", 4.5}, {"net.clients", 1}};
+    world_.version = 3;
+    WorldNode n;
+    n.name = "head_node";
+    n.kind = "real";
+    n.tracked_object = "head";
+    n.position_in_world = Eigen::Vector3d(0.1, 0, 0.8);
+    world_.nodes.push_back(n);
+    n = WorldNode{};
+    n.name = "skull";
+    n.kind = "virtual";
+    n.parent = "head_node";
+    n.mesh = "ch2.nii.gz";
+    n.material = "bone";
+    n.position_in_parent = Eigen::Vector3d(0, -0.1, -0.05);
+    world_.nodes.push_back(n);
+  }
+
+  void Set(const ObjectPose& p) {
+    std::lock_guard<std::mutex> lock(mu_);
+    poses_[p.name] = p;
+  }
+  void SetWorld(const WorldSnapshot& w) {
+    std::lock_guard<std::mutex> lock(mu_);
+    world_ = w;
+  }
+
+  ServerInfo Info() const override {
+    std::lock_guard<std::mutex> lock(mu_);
+    return info_;
+  }
+
+  Result<ObjectPose> GetPose(const std::string& name, std::optional<int64_t> at_ns) override {
+    ++get_pose_calls;
+    if (name == "slow") {
+      std::this_thread::sleep_for(std::chrono::milliseconds(slow_ms));
+      return MakePose("slow", 9.0, 3, true);
+    }
+    if (name == "throw") throw std::runtime_error("synthetic failure");
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = poses_.find(name);
+    if (it == poses_.end()) return NotFound("no object named '" + name + "'");
+    ObjectPose p = it->second;
+    if (at_ns)
+      p.position_in_world += p.velocity_in_world * (static_cast<double>(*at_ns - kRefNs) * 1e-9);
+    return p;
+  }
+
+  std::vector<ObjectInfo> ListObjects() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    std::vector<ObjectInfo> out;
+    for (const auto& [name, p] : poses_)
+      out.push_back({name, name == "head" ? "head" : (p.dof == 6 ? "rigid" : "point"), p.dof});
+    return out;
+  }
+
+  Stats GetStats() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    return stats_;
+  }
+
+  WorldSnapshot GetWorld() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    return world_;
+  }
+
+  Result<TeachResult> Teach(const TeachRequest& r) override {
+    if (r.camera >= 2)
+      return OutOfRange("camera " + std::to_string(r.camera) + ": the rig has 2 cameras");
+    return TeachResult{r.marker, static_cast<double>(r.x), static_cast<double>(r.x + r.width),
+                       static_cast<double>(r.y), static_cast<double>(r.height)};
+  }
+
+  std::atomic<int> get_pose_calls{0};
+  int slow_ms = 300;
+
+ private:
+  mutable std::mutex mu_;
+  ServerInfo info_;
+  std::map<std::string, ObjectPose> poses_;
+  Stats stats_;
+  WorldSnapshot world_;
+};
+
+}  // namespace cvbar::nettest

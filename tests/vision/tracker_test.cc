@@ -1,0 +1,245 @@
+// The whole tracking pipeline on the synthetic rig against its ground truth:
+// accuracy (static marker, the seed's Table-3 bar test) and robustness
+// (leaving the view, occlusion in one camera, a one-camera distractor,
+// illumination change and colour cast, a marker that stops moving).
+#include "server/vision/tracker.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "server/vision/synthetic_rig.h"
+
+namespace cvbar {
+namespace {
+
+constexpr double kFps = 60.0;
+
+MarkerSpec Marker(const std::string& name, const std::string& colour) {
+  return {name, *NamedMarkerColour(colour)};
+}
+
+ObjectSpec Point(const std::string& name, const std::string& marker) {
+  ObjectSpec o;
+  o.name = name;
+  o.kind = ObjectSpec::Kind::kPoint;
+  o.markers = {marker};
+  o.filter.kind = FilterOptions::kNone;
+  return o;
+}
+
+// The head and wand of the default scene, as the embedded default config.
+TrackerOptions HeadOptions() {
+  TrackerOptions t;
+  t.markers = {Marker("head.red", "red"), Marker("head.green", "green"),
+               Marker("head.blue", "blue"), Marker("wand.tip", "yellow")};
+  ObjectSpec head;
+  head.name = "head";
+  head.kind = ObjectSpec::Kind::kHead;
+  head.markers = {"head.red", "head.green", "head.blue"};
+  head.positions = {{-0.07, 0.05, -0.02}, {0.07, 0.05, -0.02}, {0.0, 0.09, -0.02}};
+  head.filter.kind = FilterOptions::kNone;
+  t.objects = {head, Point("wand", "wand.tip")};
+  return t;
+}
+
+struct Step {
+  GroundTruth truth;
+  PoseFrame poses;
+};
+
+std::vector<Step> RunScene(const SyntheticScene& scene, const TrackerOptions& options, int frames,
+                      double t0 = 0.0) {
+  SyntheticRig rig(SyntheticRigOptions{}, scene);
+  auto tracker = Tracker::Create(options, rig.rig());
+  EXPECT_TRUE(tracker.ok()) << tracker.status().ToString();
+  std::vector<Step> steps;
+  if (!tracker.ok()) return steps;
+  for (int k = 0; k < frames; ++k) {
+    const double t = t0 + k / kFps;
+    FrameSet set;
+    set.seq = k;
+    set.t_capture_ns = static_cast<int64_t>(std::llround(t * 1e9));
+    for (cv::Mat& img : rig.Render(t, k)) set.frames.push_back({img, set.t_capture_ns, set.seq});
+    steps.push_back({rig.Truth(t), (*tracker)->Process(set)});
+  }
+  return steps;
+}
+
+double HeadError(const Step& s) {
+  const ObjectPose* head = s.poses.Find("head");
+  return (head->position_in_world - s.truth.world_from_head.translation()).norm();
+}
+
+TEST(Tracker, StaticMarkerIsAccurateToAMillimetre) {
+  TrackerOptions o;
+  o.markers = {Marker("ball", "red")};
+  o.objects = {Point("ball", "ball")};
+  const Eigen::Vector3d where(0.05, -0.03, 1.5);
+  const std::vector<Step> steps = RunScene(StaticMarkerScene(where), o, 120);
+  double sq = 0;
+  for (const Step& s : steps) {
+    const ObjectPose* p = s.poses.Find("ball");
+    ASSERT_TRUE(p->tracked);
+    sq += (p->position_in_world - where).squaredNorm();
+  }
+  const double rms = std::sqrt(sq / steps.size());
+  std::printf("static marker: RMS 3D error %.3f mm over %zu frames\n", rms * 1e3, steps.size());
+  EXPECT_LT(rms, 0.001);
+}
+
+// The seed's Table 3: two markers 30 cm apart on a moving, rotating bar.
+void BarTest(bool same_colour) {
+  TrackerOptions o;
+  o.markers = {Marker("bar.a", "red"), Marker("bar.b", same_colour ? "red" : "green")};
+  o.objects = {Point("a", "bar.a"), Point("b", "bar.b")};
+  const std::vector<Step> steps = RunScene(BarScene(same_colour), o, 300);
+  std::vector<double> d;
+  for (const Step& s : steps) {
+    const ObjectPose* a = s.poses.Find("a");
+    const ObjectPose* b = s.poses.Find("b");
+    if (!a->tracked || !b->tracked) continue;
+    d.push_back((a->position_in_world - b->position_in_world).norm());
+  }
+  ASSERT_GE(d.size(), steps.size() * 95 / 100);
+  double mean = 0, var = 0;
+  for (double x : d) mean += x;
+  mean /= d.size();
+  for (double x : d) var += (x - mean) * (x - mean);
+  const double sd = std::sqrt(var / d.size());
+  const double err = std::abs(mean - 0.30) / 0.30;
+  std::printf("bar (%s): %zu frames, mean distance %.5f m, error %.4f %%, std %.3f mm\n",
+              same_colour ? "same colour" : "two colours", d.size(), mean, err * 100, sd * 1e3);
+  EXPECT_LT(err, 0.001);
+  EXPECT_LT(sd, 0.0005);
+}
+
+TEST(Tracker, BarDistanceMatchesTable3TestTwoColours) { BarTest(false); }
+TEST(Tracker, BarDistanceMatchesTable3TestSameColour) { BarTest(true); }
+
+TEST(Tracker, HeadPoseFollowsTheMovingHead) {
+  const std::vector<Step> steps = RunScene(DefaultScene(), HeadOptions(), 120);
+  double worst = 0;
+  for (const Step& s : steps) {
+    const ObjectPose* head = s.poses.Find("head");
+    ASSERT_TRUE(head->tracked);
+    EXPECT_EQ(head->dof, 6);
+    worst = std::max(worst, HeadError(s));
+    const Eigen::Quaterniond truth(s.truth.world_from_head.linear());
+    EXPECT_LT(head->world_from_object.angularDistance(truth), 0.02);  // ~1.1 degrees
+  }
+  EXPECT_LT(worst, 0.003);
+}
+
+TEST(Tracker, MarkerLeavingAndReenteringTheViewIsStaleThenRecovered) {
+  TrackerOptions o;
+  o.markers = {Marker("ball", "green")};
+  o.objects = {Point("ball", "ball")};
+  // From t = 0 (in view) through t = 1..3 (out of view) to t = 4 (back).
+  const std::vector<Step> steps = RunScene(LeaveReenterScene(), o, static_cast<int>(4.2 * kFps));
+  bool was_stale = false;
+  for (size_t k = 0; k < steps.size(); ++k) {
+    const double t = k / kFps;
+    const ObjectPose* p = steps[k].poses.Find("ball");
+    if (t > 1.5 && t < 2.5) {
+      EXPECT_FALSE(p->tracked) << "t=" << t;
+      EXPECT_GT(p->stale_age_s, 0.0);
+      was_stale = true;
+    }
+    if (t > 3.8) {
+      EXPECT_TRUE(p->tracked) << "t=" << t;
+      const Eigen::Vector3d truth = steps[k].truth.FindMarker("ball.green")->centre_in_world;
+      EXPECT_LT((p->position_in_world - truth).norm(), 0.003) << "t=" << t;
+    }
+  }
+  EXPECT_TRUE(was_stale);
+}
+
+TEST(Tracker, OcclusionInOneCameraGoesStaleThenRecovers) {
+  // head.red is covered in camera 1 during [1, 2) s: two markers are left,
+  // too few for 6-DoF, so the head keeps its last pose flagged stale.
+  const std::vector<Step> steps = RunScene(OcclusionScene(1, 1.0, 2.0), HeadOptions(),
+                                      static_cast<int>(1.4 * kFps), 0.8);
+  for (size_t k = 0; k < steps.size(); ++k) {
+    const double t = 0.8 + k / kFps;
+    const ObjectPose* head = steps[k].poses.Find("head");
+    if (t > 1.05 && t < 1.95) {
+      EXPECT_FALSE(head->tracked) << "t=" << t;
+      EXPECT_NEAR(head->stale_age_s, t - 1.0, 0.05) << "t=" << t;
+    }
+    if (t > 2.05) {
+      EXPECT_TRUE(head->tracked) << "t=" << t;
+      EXPECT_LT(HeadError(steps[k]), 0.003) << "t=" << t;
+    }
+  }
+}
+
+TEST(Tracker, SameColouredDistractorInOneCameraIsIgnored) {
+  SyntheticRig probe(SyntheticRigOptions{}, EmptyScene());
+  const std::vector<Step> steps = RunScene(DistractorScene(probe.rig(), 0), HeadOptions(), 60);
+  for (const Step& s : steps) {
+    ASSERT_TRUE(s.poses.Find("head")->tracked);
+    EXPECT_LT(HeadError(s), 0.003);
+  }
+}
+
+TEST(Tracker, IlluminationChangeAndColourCastKeepTheHead) {
+  // 30 % darker from t = 0.5 s, a colour cast on top from t = 1.0 s.
+  const std::vector<Step> steps =
+      RunScene(IlluminationScene(0.5, 0.7, 1.0, {0.8, 1.0, 1.25}), HeadOptions(), 120);
+  int tracked = 0;
+  for (const Step& s : steps) {
+    if (!s.poses.Find("head")->tracked) continue;
+    ++tracked;
+    EXPECT_LT(HeadError(s), 0.003);
+  }
+  EXPECT_GE(tracked, 117);  // a frame or two may be lost at the step change
+  // In the last frames, under both changes, every frame is tracked.
+  for (size_t k = steps.size() - 20; k < steps.size(); ++k)
+    EXPECT_TRUE(steps[k].poses.Find("head")->tracked) << k;
+}
+
+TEST(Tracker, MarkerThatStopsMovingIsKept) {
+  TrackerOptions o;
+  o.markers = {Marker("ball", "blue")};
+  o.objects = {Point("ball", "ball")};
+  // Moving until t = 1 s, then still for 2 s: long after the motion filter
+  // has absorbed it into the background.
+  const std::vector<Step> steps = RunScene(StopScene(1.0), o, static_cast<int>(3 * kFps));
+  for (size_t k = 0; k < steps.size(); ++k) {
+    const ObjectPose* p = steps[k].poses.Find("ball");
+    ASSERT_TRUE(p->tracked) << "frame " << k;
+    const Eigen::Vector3d truth = steps[k].truth.FindMarker("ball.blue")->centre_in_world;
+    EXPECT_LT((p->position_in_world - truth).norm(), 0.003) << "frame " << k;
+  }
+}
+
+TEST(Tracker, DeterministicBitForBit) {
+  const std::vector<Step> a = RunScene(DefaultScene(), HeadOptions(), 20);
+  const std::vector<Step> b = RunScene(DefaultScene(), HeadOptions(), 20);
+  for (size_t k = 0; k < a.size(); ++k) {
+    for (size_t i = 0; i < a[k].poses.objects.size(); ++i) {
+      EXPECT_EQ(a[k].poses.objects[i].position_in_world, b[k].poses.objects[i].position_in_world);
+      EXPECT_EQ(a[k].poses.objects[i].world_from_object.coeffs(),
+                b[k].poses.objects[i].world_from_object.coeffs());
+    }
+  }
+}
+
+TEST(Tracker, OptionsNameTheWrongField) {
+  TrackerOptions o = HeadOptions();
+  o.objects[0].markers[2] = "head.violet";
+  EXPECT_EQ(o.Check().message(), "objects[0].markers[2]: no marker named 'head.violet'");
+  o = HeadOptions();
+  o.objects[0].positions.pop_back();
+  EXPECT_EQ(o.Check().message(), "objects[0].positions: need one position per marker (3)");
+  o = HeadOptions();
+  o.front_end.motion.still_y = o.front_end.motion.history_x + 1;
+  EXPECT_NE(o.Check().message().find("motion.still_y"), std::string::npos);
+  o = HeadOptions();
+  o.objects[1].markers = {"head.red"};
+  EXPECT_NE(o.Check().message().find("already belongs to objects[0]"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace cvbar
