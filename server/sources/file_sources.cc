@@ -131,8 +131,7 @@ Status ImageSequenceSource::Options::Check() const {
 }
 
 ImageSequenceSource::ImageSequenceSource(Options options)
-    : options_(std::move(options)),
-      board_([&] {
+    : options_(std::move(options)), board_([&] {
         std::vector<SourceCameraConfig> cams(options_.patterns.size());
         for (size_t i = 0; i < cams.size() && i < options_.names.size(); ++i)
           cams[i].name = options_.names[i];
@@ -142,16 +141,19 @@ ImageSequenceSource::ImageSequenceSource(Options options)
 }
 
 std::string ImageSequenceSource::Describe() const {
+  char rate[64];
+  std::snprintf(rate, sizeof(rate), "%g Hz", options_.fps);
   return "images(" + std::to_string(camera_count()) + " cameras, " + options_.patterns[0] +
          (camera_count() > 1 ? ", ..." : "") + ", from " + std::to_string(options_.start_index) +
-         (has_timestamps_ ? ", timestamps file" : ", " + std::to_string(options_.fps) + " Hz") +
+         ", " + (has_timestamps_ || !options_.timestamps_path.empty() ? "timestamps file" : rate) +
          ")";
 }
 
 Status ImageSequenceSource::Start() {
   if (started_) return FailedPrecondition("images: already started");
   if (!options_.timestamps_path.empty()) {
-    CVBAR_ASSIGN_OR_RETURN(timestamps_, TimestampTable::Load(options_.timestamps_path, camera_count()));
+    CVBAR_ASSIGN_OR_RETURN(timestamps_,
+                           TimestampTable::Load(options_.timestamps_path, camera_count()));
     has_timestamps_ = true;
   }
   started_ = true;
@@ -236,8 +238,7 @@ Status VideoFileSource::Options::Check() const {
 }
 
 VideoFileSource::VideoFileSource(Options options)
-    : options_(std::move(options)),
-      board_([&] {
+    : options_(std::move(options)), board_([&] {
         std::vector<SourceCameraConfig> cams(options_.paths.size());
         for (size_t i = 0; i < cams.size() && i < options_.names.size(); ++i)
           cams[i].name = options_.names[i];
@@ -260,7 +261,8 @@ Status VideoFileSource::Start() {
   std::lock_guard<std::mutex> lock(mu_);
   if (started_) return FailedPrecondition("video: already started");
   if (!options_.timestamps_path.empty()) {
-    CVBAR_ASSIGN_OR_RETURN(timestamps_, TimestampTable::Load(options_.timestamps_path, camera_count()));
+    CVBAR_ASSIGN_OR_RETURN(timestamps_,
+                           TimestampTable::Load(options_.timestamps_path, camera_count()));
     has_timestamps_ = true;
   }
   captures_.resize(options_.paths.size());

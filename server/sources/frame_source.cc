@@ -63,7 +63,8 @@ Status SourceConfig::Check() const {
       }
     }
   }
-  if (kind == "images" && start_index < 0) return InvalidArgument("source.start_index: must be >= 0");
+  if (kind == "images" && start_index < 0)
+    return InvalidArgument("source.start_index: must be >= 0");
   if (kind == "v4l2") {
     V4l2Source::Options o;
     for (const auto& c : cameras) o.devices.push_back(c.device);

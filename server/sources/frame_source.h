@@ -6,6 +6,7 @@
 // kinds:
 //   synthetic  SyntheticSource: the synthetic rig (server/vision/synthetic_rig.h)
 //              rendered on a virtual clock or in real time, with ground truth
+//              (dynamic_cast<SyntheticSource*> for TruthFor(set))
 //   images     ImageSequenceSource: printf-style file patterns per camera
 //   video      VideoFileSource: one video file per camera (cv::VideoCapture)
 //   v4l2       V4l2Source: live cameras through libv4l2
@@ -82,7 +83,10 @@ class FrameSource {
 // (field names below are the YAML keys).
 
 struct SourceCameraConfig {
-  std::string name;     // label in status and recordings; default "cam<i>" / the rig's
+  // Label in status and recordings; default "cam<i>" (v4l2: the device).
+  // Synthetic sources use the rig's names ("left", "right") and only count
+  // this list (empty: synthetic.cameras).
+  std::string name;
   std::string pattern;  // images: printf pattern with one integer, "left_%04d.png"
   std::string path;     // video: the file
   std::string device;   // v4l2: "/dev/video0"

@@ -18,7 +18,8 @@ FrameSynchronizer::FrameSynchronizer(FrameSyncOptions options)
     : options_(options),
       queues_(static_cast<size_t>(options.camera_count)),
       connected_(static_cast<size_t>(options.camera_count), true),
-      last_pushed_ns_(static_cast<size_t>(options.camera_count), std::numeric_limits<int64_t>::min()),
+      last_pushed_ns_(static_cast<size_t>(options.camera_count),
+                      std::numeric_limits<int64_t>::min()),
       dropped_(static_cast<size_t>(options.camera_count), 0),
       missing_(static_cast<size_t>(options.camera_count), 0) {
   CVBAR_CHECK(options_.Check().ok());
@@ -105,7 +106,8 @@ std::optional<FrameSet> FrameSynchronizer::Pop(int64_t now_ns) {
         double ref = 0;
         int others = 0;
         for (size_t o = 0; o < n; ++o) {
-          if (o != c && !queues_[o].empty()) ref += static_cast<double>(queues_[o].front().t_capture_ns), ++others;
+          if (o != c && !queues_[o].empty())
+            ref += static_cast<double>(queues_[o].front().t_capture_ns), ++others;
         }
         if (others == 0) continue;
         ref /= others;

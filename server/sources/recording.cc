@@ -33,7 +33,8 @@ void PutU64(std::vector<uint8_t>* b, uint64_t v) {
   for (int i = 0; i < 8; ++i) b->push_back(static_cast<uint8_t>(v >> (8 * i)));
 }
 void PatchU32(std::vector<uint8_t>* b, size_t at, uint32_t v) {
-  for (int i = 0; i < 4; ++i) (*b)[at + static_cast<size_t>(i)] = static_cast<uint8_t>(v >> (8 * i));
+  for (int i = 0; i < 4; ++i)
+    (*b)[at + static_cast<size_t>(i)] = static_cast<uint8_t>(v >> (8 * i));
 }
 uint32_t GetU32(const uint8_t* p) {
   return uint32_t{p[0]} | uint32_t{p[1]} << 8 | uint32_t{p[2]} << 16 | uint32_t{p[3]} << 24;
@@ -57,7 +58,8 @@ Status WriteAll(int fd, const uint8_t* p, size_t n, const std::string& path) {
     const ssize_t w = ::write(fd, p, n);
     if (w < 0) {
       if (errno == EINTR) continue;
-      const StatusCode code = errno == ENOSPC ? StatusCode::kResourceExhausted : StatusCode::kUnavailable;
+      const StatusCode code =
+          errno == ENOSPC ? StatusCode::kResourceExhausted : StatusCode::kUnavailable;
       return Status(code, path + ": write: " + std::strerror(errno));
     }
     p += w;
@@ -132,12 +134,14 @@ RecordingWriter::RecordingWriter(std::string path, int fd, RecordingHeader heade
 Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::string& path,
                                                                  RecordingHeader header,
                                                                  Options options) {
-  if (header.cameras.empty()) return InvalidArgument(path + ": recording needs at least one camera");
+  if (header.cameras.empty())
+    return InvalidArgument(path + ": recording needs at least one camera");
   if (header.codec != RecordingCodec::kLz4 && header.codec != RecordingCodec::kZstd)
     return InvalidArgument(path + ": unknown codec");
   if (options.zstd_level < 1 || options.zstd_level > 19)
     return InvalidArgument("recording.zstd_level: must be in [1, 19]");
-  if (options.lz4_acceleration < 1) return InvalidArgument("recording.lz4_acceleration: must be >= 1");
+  if (options.lz4_acceleration < 1)
+    return InvalidArgument("recording.lz4_acceleration: must be >= 1");
   std::vector<uint8_t> h(kMagic, kMagic + 8);
   PutU32(&h, kVersion);
   PutU32(&h, 0);  // size, patched below
@@ -160,7 +164,8 @@ Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::stri
     ::close(fd);
     return st;
   }
-  auto w = std::unique_ptr<RecordingWriter>(new RecordingWriter(path, fd, std::move(header), options));
+  auto w =
+      std::unique_ptr<RecordingWriter>(new RecordingWriter(path, fd, std::move(header), options));
   w->bytes_ = h.size();
   return w;
 }
@@ -261,7 +266,10 @@ struct RecordingReader::Codecs {
 };
 
 RecordingReader::RecordingReader(std::string path, std::FILE* file, RecordingHeader header)
-    : path_(std::move(path)), file_(file), header_(std::move(header)), codecs_(std::make_unique<Codecs>()) {}
+    : path_(std::move(path)),
+      file_(file),
+      header_(std::move(header)),
+      codecs_(std::make_unique<Codecs>()) {}
 
 RecordingReader::~RecordingReader() {
   if (file_ != nullptr) std::fclose(file_);
@@ -333,7 +341,8 @@ Result<FrameSet> RecordingReader::Next() {
   }
   record_.resize(8 + payload + 4);
   std::memcpy(record_.data(), pre, 8);
-  if (std::fread(record_.data() + 8, 1, payload + 4, file_) != payload + 4) return fail("truncated");
+  if (std::fread(record_.data() + 8, 1, payload + 4, file_) != payload + 4)
+    return fail("truncated");
   if (Crc32(record_.data(), 8 + payload) != GetU32(record_.data() + 8 + payload))
     return fail("corrupt (CRC mismatch)");
 
@@ -343,7 +352,8 @@ Result<FrameSet> RecordingReader::Next() {
   uint32_t n;
   if (!cur.U64(&seq) || !cur.U64(&t) || !cur.U32(&n)) return fail("malformed record");
   if (n != header_.cameras.size())
-    return fail("has " + std::to_string(n) + " cameras, header " + std::to_string(header_.cameras.size()));
+    return fail("has " + std::to_string(n) + " cameras, header " +
+                std::to_string(header_.cameras.size()));
   set.seq = seq;
   set.t_capture_ns = static_cast<int64_t>(t);
   for (uint32_t c = 0; c < n; ++c) {
@@ -371,8 +381,8 @@ Result<FrameSet> RecordingReader::Next() {
       if (ok) std::memcpy(dst, data, raw);
     } else if (enc == kLz4) {
       ok = LZ4_decompress_safe(reinterpret_cast<const char*>(data), reinterpret_cast<char*>(dst),
-                               static_cast<int>(stored), static_cast<int>(raw)) ==
-           static_cast<int>(raw);
+                               static_cast<int>(stored),
+                               static_cast<int>(raw)) == static_cast<int>(raw);
     } else if (enc == kZstd) {
       const size_t r = ZSTD_decompressDCtx(codecs_->zstd, dst, raw, data, stored);
       ok = !ZSTD_isError(r) && r == raw;

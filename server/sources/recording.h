@@ -66,9 +66,9 @@ RecordingHeader HeaderFor(const FrameSet& set, const std::vector<std::string>& n
 class RecordingWriter {
  public:
   struct Options {
-    int zstd_level = 1;   // 1 (fast) .. 19
+    int zstd_level = 1;        // 1 (fast) .. 19
     int lz4_acceleration = 1;  // >= 1; higher is faster and compresses less
-    int fsync_every = 0;  // fsync after every n sets; 0: only at Close()
+    int fsync_every = 0;       // fsync after every n sets; 0: only at Close()
   };
   // Creates (truncates) path and writes the header. Errors name the path.
   static Result<std::unique_ptr<RecordingWriter>> Create(const std::string& path,

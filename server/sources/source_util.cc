@@ -69,7 +69,7 @@ std::vector<std::string> CameraNames(const std::vector<SourceCameraConfig>& came
   for (int i = 0; i < count; ++i) {
     const size_t k = static_cast<size_t>(i);
     names.push_back(k < cameras.size() && !cameras[k].name.empty() ? cameras[k].name
-                                                                    : "cam" + std::to_string(i));
+                                                                   : "cam" + std::to_string(i));
   }
   return names;
 }

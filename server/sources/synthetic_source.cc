@@ -67,7 +67,8 @@ Status SyntheticSource::Start() {
 }
 
 double SyntheticSource::SceneTime(const FrameSet& set) const {
-  if (!options_.realtime) return options_.start_time_s + static_cast<double>(set.seq) / options_.fps;
+  if (!options_.realtime)
+    return options_.start_time_s + static_cast<double>(set.seq) / options_.fps;
   return options_.start_time_s + NsToSeconds(set.t_capture_ns - origin_ns_);
 }
 
@@ -85,11 +86,13 @@ Result<FrameSet> SyntheticSource::Next() {
     const int64_t now = MonotonicNowNs();
     const int64_t due = static_cast<int64_t>(std::floor((now - origin_ns_) / period_ns));
     if (due > next_k_) {
-      for (int c = 0; c < camera_count(); ++c) board_.Dropped(c, static_cast<uint64_t>(due - next_k_));
+      for (int c = 0; c < camera_count(); ++c)
+        board_.Dropped(c, static_cast<uint64_t>(due - next_k_));
       next_k_ = due;
     }
     const int64_t t_capture = origin_ns_ + std::llround(next_k_ * period_ns);
-    if (!stop_.SleepUntil(t_capture)) return Status(StatusCode::kCancelled, "synthetic source: stopped");
+    if (!stop_.SleepUntil(t_capture))
+      return Status(StatusCode::kCancelled, "synthetic source: stopped");
     set.t_capture_ns = t_capture;
   } else {
     set.t_capture_ns = std::llround((options_.start_time_s + next_k_ / options_.fps) * 1e9);

@@ -42,7 +42,8 @@ Result<V4l2Format> ChooseFormat(const std::vector<V4l2Format>& offered, const V4
       const double area = static_cast<double>(f.width) * f.height;
       const double aspect = static_cast<double>(f.width) / f.height;
       // Size first (log area ratio), then aspect; exact is zero.
-      const double cost = std::abs(std::log(area / want_area)) * 10 + std::abs(aspect - want_aspect);
+      const double cost =
+          std::abs(std::log(area / want_area)) * 10 + std::abs(aspect - want_aspect);
       if (cost < best_cost) best_cost = cost, best = f;
     }
     return best;
@@ -156,9 +157,9 @@ Status MjpegToBgr(const uint8_t* data, size_t bytes, int width, int height, cv::
   const std::vector<uint8_t> jpeg = WithDefaultHuffmanTables(data, bytes);
   cv::Mat decoded;
   try {
-    decoded = cv::imdecode(cv::Mat(1, static_cast<int>(jpeg.size()), CV_8U,
-                                   const_cast<uint8_t*>(jpeg.data())),
-                           cv::IMREAD_COLOR);
+    decoded = cv::imdecode(
+        cv::Mat(1, static_cast<int>(jpeg.size()), CV_8U, const_cast<uint8_t*>(jpeg.data())),
+        cv::IMREAD_COLOR);
   } catch (const cv::Exception& e) {
     return DataLoss(std::string("MJPEG frame does not decode: ") + e.what());
   }
@@ -225,7 +226,8 @@ Status V4l2Camera::Open(const Request& request) {
   v4l2_capability cap{};
   if (Xioctl(fd_, VIDIOC_QUERYCAP, &cap) < 0)
     return Fail(StatusCode::kFailedPrecondition, "VIDIOC_QUERYCAP (not a V4L2 device?)");
-  const uint32_t caps = (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
+  const uint32_t caps =
+      (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
   if (!(caps & V4L2_CAP_VIDEO_CAPTURE) || !(caps & V4L2_CAP_STREAMING)) {
     Close();
     return FailedPrecondition(request.device + ": not a video capture device with streaming I/O");
@@ -273,7 +275,8 @@ Status V4l2Camera::Open(const Request& request) {
   fmt.fmt.pix.height = static_cast<uint32_t>(chosen.height);
   fmt.fmt.pix.pixelformat = chosen.fourcc;
   fmt.fmt.pix.field = V4L2_FIELD_NONE;
-  if (Xioctl(fd_, VIDIOC_S_FMT, &fmt) < 0) return Fail(StatusCode::kFailedPrecondition, "VIDIOC_S_FMT");
+  if (Xioctl(fd_, VIDIOC_S_FMT, &fmt) < 0)
+    return Fail(StatusCode::kFailedPrecondition, "VIDIOC_S_FMT");
   format_ = {fmt.fmt.pix.pixelformat, static_cast<int>(fmt.fmt.pix.width),
              static_cast<int>(fmt.fmt.pix.height)};
   bytes_per_line_ = static_cast<int>(fmt.fmt.pix.bytesperline);
@@ -287,9 +290,11 @@ Status V4l2Camera::Open(const Request& request) {
   v4l2_streamparm parm{};
   parm.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   fps_ = request.fps;
-  if (Xioctl(fd_, VIDIOC_G_PARM, &parm) == 0 && (parm.parm.capture.capability & V4L2_CAP_TIMEPERFRAME)) {
+  if (Xioctl(fd_, VIDIOC_G_PARM, &parm) == 0 &&
+      (parm.parm.capture.capability & V4L2_CAP_TIMEPERFRAME)) {
     parm.parm.capture.timeperframe.numerator = 1000;
-    parm.parm.capture.timeperframe.denominator = static_cast<uint32_t>(std::lround(request.fps * 1000));
+    parm.parm.capture.timeperframe.denominator =
+        static_cast<uint32_t>(std::lround(request.fps * 1000));
     if (Xioctl(fd_, VIDIOC_S_PARM, &parm) == 0 && parm.parm.capture.timeperframe.numerator > 0) {
       fps_ = static_cast<double>(parm.parm.capture.timeperframe.denominator) /
              parm.parm.capture.timeperframe.numerator;
@@ -303,14 +308,16 @@ Status V4l2Camera::Open(const Request& request) {
       (ctrl.value == V4L2_EXPOSURE_MANUAL || ctrl.value == V4L2_EXPOSURE_SHUTTER_PRIORITY)) {
     v4l2_control e{};
     e.id = V4L2_CID_EXPOSURE_ABSOLUTE;
-    if (Xioctl(fd_, VIDIOC_G_CTRL, &e) == 0 && e.value > 0) exposure_ns_ = int64_t{e.value} * 100000;
+    if (Xioctl(fd_, VIDIOC_G_CTRL, &e) == 0 && e.value > 0)
+      exposure_ns_ = int64_t{e.value} * 100000;
   }
 
   v4l2_requestbuffers req{};
   req.count = static_cast<uint32_t>(request.buffers);
   req.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   req.memory = V4L2_MEMORY_MMAP;
-  if (Xioctl(fd_, VIDIOC_REQBUFS, &req) < 0) return Fail(StatusCode::kUnavailable, "VIDIOC_REQBUFS");
+  if (Xioctl(fd_, VIDIOC_REQBUFS, &req) < 0)
+    return Fail(StatusCode::kUnavailable, "VIDIOC_REQBUFS");
   if (req.count < 2) {
     Close();
     return ResourceExhausted(request.device + ": driver granted fewer than 2 buffers");
@@ -321,14 +328,16 @@ Status V4l2Camera::Open(const Request& request) {
     buf.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
     buf.memory = V4L2_MEMORY_MMAP;
     buf.index = i;
-    if (Xioctl(fd_, VIDIOC_QUERYBUF, &buf) < 0) return Fail(StatusCode::kUnavailable, "VIDIOC_QUERYBUF");
+    if (Xioctl(fd_, VIDIOC_QUERYBUF, &buf) < 0)
+      return Fail(StatusCode::kUnavailable, "VIDIOC_QUERYBUF");
     void* p = v4l2_mmap(nullptr, buf.length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_, buf.m.offset);
     if (p == MAP_FAILED) return Fail(StatusCode::kUnavailable, "mmap");
     buffers_[i] = {p, buf.length};
     if (Xioctl(fd_, VIDIOC_QBUF, &buf) < 0) return Fail(StatusCode::kUnavailable, "VIDIOC_QBUF");
   }
   v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-  if (Xioctl(fd_, VIDIOC_STREAMON, &type) < 0) return Fail(StatusCode::kUnavailable, "VIDIOC_STREAMON");
+  if (Xioctl(fd_, VIDIOC_STREAMON, &type) < 0)
+    return Fail(StatusCode::kUnavailable, "VIDIOC_STREAMON");
   streaming_ = true;
   have_sequence_ = false;
   return OkStatus();
@@ -346,7 +355,8 @@ Result<CameraFrame> V4l2Camera::Read(double timeout_s, uint64_t* skipped) {
   if (fd_ < 0) return FailedPrecondition(device_ + ": not open");
   pollfd pfd{fd_, POLLIN, 0};
   const int r = ::poll(&pfd, 1, static_cast<int>(timeout_s * 1000));
-  if (r == 0 || (r < 0 && errno == EINTR)) return Status(StatusCode::kDeadlineExceeded, device_ + ": no frame yet");
+  if (r == 0 || (r < 0 && errno == EINTR))
+    return Status(StatusCode::kDeadlineExceeded, device_ + ": no frame yet");
   if (r < 0) return Unavailable(device_ + ": poll: " + std::strerror(errno));
   if (pfd.revents & (POLLERR | POLLHUP | POLLNVAL)) {
     return Unavailable(device_ + ": device error (unplugged?)");
@@ -359,7 +369,8 @@ Result<CameraFrame> V4l2Camera::Read(double timeout_s, uint64_t* skipped) {
     return Unavailable(device_ + ": VIDIOC_DQBUF: " + std::strerror(errno));
   }
   const int64_t dequeue_ns = MonotonicNowNs();
-  if (have_sequence_ && buf.sequence > last_sequence_ + 1) *skipped = buf.sequence - last_sequence_ - 1;
+  if (have_sequence_ && buf.sequence > last_sequence_ + 1)
+    *skipped = buf.sequence - last_sequence_ - 1;
   have_sequence_ = true;
   last_sequence_ = buf.sequence;
 
@@ -409,15 +420,19 @@ Status V4l2Source::Options::Check() const {
       return InvalidArgument("source.cameras[" + std::to_string(i) + "].device: missing");
   }
   if (!(fps > 0 && fps <= 1000)) return InvalidArgument("source.fps: must be in (0, 1000]");
-  if (v4l2.width <= 0 || (v4l2.width & 1)) return InvalidArgument("source.v4l2.width: must be even and > 0");
+  if (v4l2.width <= 0 || (v4l2.width & 1))
+    return InvalidArgument("source.v4l2.width: must be even and > 0");
   if (v4l2.height <= 0) return InvalidArgument("source.v4l2.height: must be > 0");
   if (FourccFromName(v4l2.pixel_format) == 0)
     return InvalidArgument("source.v4l2.pixel_format: must be YUYV or MJPEG (got \"" +
                            v4l2.pixel_format + "\")");
-  if (v4l2.buffers < 2 || v4l2.buffers > 32) return InvalidArgument("source.v4l2.buffers: must be in [2, 32]");
-  if (!(v4l2.pair_tolerance_ms >= 0)) return InvalidArgument("source.v4l2.pair_tolerance_ms: must be >= 0");
+  if (v4l2.buffers < 2 || v4l2.buffers > 32)
+    return InvalidArgument("source.v4l2.buffers: must be in [2, 32]");
+  if (!(v4l2.pair_tolerance_ms >= 0))
+    return InvalidArgument("source.v4l2.pair_tolerance_ms: must be >= 0");
   if (!(v4l2.max_wait_ms >= 0)) return InvalidArgument("source.v4l2.max_wait_ms: must be >= 0");
-  if (!(v4l2.frame_timeout_s > 0)) return InvalidArgument("source.v4l2.frame_timeout_s: must be > 0");
+  if (!(v4l2.frame_timeout_s > 0))
+    return InvalidArgument("source.v4l2.frame_timeout_s: must be > 0");
   if (!(v4l2.reconnect_interval_s > 0))
     return InvalidArgument("source.v4l2.reconnect_interval_s: must be > 0");
   return OkStatus();
@@ -429,7 +444,8 @@ FrameSyncOptions SyncOptionsFor(const V4l2Source::Options& o) {
   FrameSyncOptions s;
   s.camera_count = static_cast<int>(o.devices.size());
   const double period_ms = 1000.0 / o.fps;
-  s.tolerance_ns = SecondsToNs(1e-3 * (o.v4l2.pair_tolerance_ms > 0 ? o.v4l2.pair_tolerance_ms : 0.5 * period_ms));
+  s.tolerance_ns = SecondsToNs(
+      1e-3 * (o.v4l2.pair_tolerance_ms > 0 ? o.v4l2.pair_tolerance_ms : 0.5 * period_ms));
   s.max_wait_ns = SecondsToNs(1e-3 * (o.v4l2.max_wait_ms > 0 ? o.v4l2.max_wait_ms : 3 * period_ms));
   s.max_queue = static_cast<size_t>(std::max(4, o.v4l2.buffers * 2));
   return s;
@@ -445,8 +461,9 @@ V4l2Source::V4l2Source(Options options)
       board_([&] {
         std::vector<SourceCameraConfig> cams(options_.devices.size());
         for (size_t i = 0; i < cams.size(); ++i)
-          cams[i].name = i < options_.names.size() && !options_.names[i].empty() ? options_.names[i]
-                                                                                 : options_.devices[i];
+          cams[i].name = i < options_.names.size() && !options_.names[i].empty()
+                             ? options_.names[i]
+                             : options_.devices[i];
         return CameraNames(cams, static_cast<int>(cams.size()));
       }()),
       sync_(SyncOptionsFor(options_)) {}
@@ -469,7 +486,8 @@ Status V4l2Source::Start() {
     auto cam = std::make_unique<V4l2Camera>();
     V4l2Camera::Request req;
     req.device = options_.devices[i];
-    req.format = {FourccFromName(options_.v4l2.pixel_format), options_.v4l2.width, options_.v4l2.height};
+    req.format = {FourccFromName(options_.v4l2.pixel_format), options_.v4l2.width,
+                  options_.v4l2.height};
     req.fps = options_.fps;
     req.buffers = options_.v4l2.buffers;
     CVBAR_RETURN_IF_ERROR(cam->Open(req));
@@ -490,7 +508,8 @@ void V4l2Source::CaptureLoop(int camera, std::unique_ptr<V4l2Camera> cam) {
   const size_t c = static_cast<size_t>(camera);
   V4l2Camera::Request req;
   req.device = options_.devices[c];
-  req.format = {FourccFromName(options_.v4l2.pixel_format), options_.v4l2.width, options_.v4l2.height};
+  req.format = {FourccFromName(options_.v4l2.pixel_format), options_.v4l2.width,
+                options_.v4l2.height};
   req.fps = options_.fps;
   req.buffers = options_.v4l2.buffers;
   int64_t last_ok = MonotonicNowNs();
@@ -560,7 +579,8 @@ Result<FrameSet> V4l2Source::Next() {
     if (stop_.stopped()) return Status(StatusCode::kCancelled, "v4l2: stopped");
     const int64_t now = MonotonicNowNs();
     std::vector<uint64_t> dropped_before(options_.devices.size());
-    for (size_t c = 0; c < dropped_before.size(); ++c) dropped_before[c] = sync_.dropped(static_cast<int>(c));
+    for (size_t c = 0; c < dropped_before.size(); ++c)
+      dropped_before[c] = sync_.dropped(static_cast<int>(c));
     std::optional<FrameSet> set = sync_.Pop(now);
     for (size_t c = 0; c < dropped_before.size(); ++c) {
       const uint64_t d = sync_.dropped(static_cast<int>(c)) - dropped_before[c];

@@ -129,8 +129,8 @@ Colour Floor(double x, double z, uint64_t seed) {
   const double fx = tx - std::floor(tx), fz = tz - std::floor(tz);
   const double grout = 0.012 / tile;
   if (fx < grout || fz < grout) return Colour(78, 84, 88);
-  const double per_tile = Hash01(static_cast<int64_t>(std::floor(tx)),
-                                 static_cast<int64_t>(std::floor(tz)), seed + 61);
+  const double per_tile =
+      Hash01(static_cast<int64_t>(std::floor(tx)), static_cast<int64_t>(std::floor(tz)), seed + 61);
   const double speckle = Fbm(x * 25.0, z * 25.0, seed + 71, 3);
   return Colour(118, 124, 130) * (0.9 + 0.12 * per_tile + 0.15 * (speckle - 0.5));
 }
@@ -159,10 +159,18 @@ Colour RoomColour(const Vec3& o, const Vec3& d, uint64_t seed) {
       c = Plaster(p.z(), p.y(), seed + 3, Colour(160, 176, 190));
       if (p.y() < kFloorY + 0.1) c = Colour(195, 200, 205);
       break;
-    case 2: c = Floor(p.x(), p.z(), seed); break;
-    case 3: c = Plaster(p.x(), p.z(), seed + 5, Colour(214, 220, 224)); break;
-    case 4: c = Plaster(p.x(), p.y(), seed + 7, Colour(170, 180, 190)); break;
-    default: c = BackWall(p.x(), p.y(), seed); break;
+    case 2:
+      c = Floor(p.x(), p.z(), seed);
+      break;
+    case 3:
+      c = Plaster(p.x(), p.z(), seed + 5, Colour(214, 220, 224));
+      break;
+    case 4:
+      c = Plaster(p.x(), p.y(), seed + 7, Colour(170, 180, 190));
+      break;
+    default:
+      c = BackWall(p.x(), p.y(), seed);
+      break;
   }
   // A ceiling lamp above the viewer: walls darken away from it.
   const Vec3 lamp(0.0, 1.3, 1.6);
@@ -248,10 +256,10 @@ cv::Mat CachedRoom(const CameraModel& cam, const SyntheticRigOptions& opt) {
 // Primitives in one camera's frame.
 
 struct SpherePrim {
-  Vec3 c;  // centre, camera frame
+  Vec3 c;                // centre, camera frame
   double r = 0, cc = 0;  // radius; |c|^2 - r^2
   Colour albedo;
-  cv::Rect box;  // pixels that may see it
+  cv::Rect box;     // pixels that may see it
   int marker = -1;  // index into the flattened marker list
 };
 
@@ -343,8 +351,10 @@ const std::vector<int16_t>& UnitNoiseTable() {
       const double u1 = static_cast<double>((Mix64(s++) >> 11) + 1) * (1.0 / 9007199254740992.0);
       const double u2 = static_cast<double>(Mix64(s++) >> 11) * (1.0 / 9007199254740992.0);
       const double r = 256.0 * std::sqrt(-2.0 * std::log(u1));
-      t[i] = static_cast<int16_t>(std::clamp(std::lround(r * std::cos(2 * kPi * u2)), -32767L, 32767L));
-      t[i + 1] = static_cast<int16_t>(std::clamp(std::lround(r * std::sin(2 * kPi * u2)), -32767L, 32767L));
+      t[i] = static_cast<int16_t>(
+          std::clamp(std::lround(r * std::cos(2 * kPi * u2)), -32767L, 32767L));
+      t[i + 1] = static_cast<int16_t>(
+          std::clamp(std::lround(r * std::sin(2 * kPi * u2)), -32767L, 32767L));
     }
     return t;
   }();
@@ -407,21 +417,24 @@ Status SyntheticRigOptions::Check() const {
   if (!camera_centres_in_world.empty() &&
       static_cast<int>(camera_centres_in_world.size()) != camera_count)
     return bad("camera_centres_in_world", "must list camera_count centres");
-  if (!(blur_sigma_px >= 0 && blur_sigma_px <= 10)) return bad("blur_sigma_px", "must be in [0, 10]");
+  if (!(blur_sigma_px >= 0 && blur_sigma_px <= 10))
+    return bad("blur_sigma_px", "must be in [0, 10]");
   if (!(noise_sigma >= 0 && noise_sigma <= 50)) return bad("noise_sigma", "must be in [0, 50]");
   if (marker_supersampling < 1 || marker_supersampling > 16)
     return bad("marker_supersampling", "must be in [1, 16]");
   if (body_supersampling < 1 || body_supersampling > 8)
     return bad("body_supersampling", "must be in [1, 8]");
   if (!(ambient >= 0 && ambient <= 1)) return bad("ambient", "must be in [0, 1]");
-  if (!(light_towards_in_world.norm() > 0)) return bad("light_towards_in_world", "must be non-zero");
+  if (!(light_towards_in_world.norm() > 0))
+    return bad("light_towards_in_world", "must be non-zero");
   for (int i = 0; i < camera_count; ++i) {
     const Eigen::Vector3d c = camera_centres_in_world.empty()
                                   ? rig_centre_in_world
                                   : camera_centres_in_world[static_cast<size_t>(i)];
     const Eigen::Vector3d dir = look_at_in_world - c;
     if (dir.norm() < 1e-6 || dir.normalized().cross(Eigen::Vector3d::UnitY()).norm() < 1e-6)
-      return bad("look_at_in_world", "must differ from the camera centres and not be straight up/down");
+      return bad("look_at_in_world",
+                 "must differ from the camera centres and not be straight up/down");
   }
   return OkStatus();
 }
@@ -454,7 +467,8 @@ Status SyntheticScene::Check(int camera_count) const {
     const SyntheticOccluder& o = occluders[i];
     const std::string where = "scene.occluders[" + std::to_string(i) + "]";
     if (o.camera < 0 || o.camera >= camera_count)
-      return InvalidArgument(where + ".camera: must be in [0, " + std::to_string(camera_count) + ")");
+      return InvalidArgument(where + ".camera: must be in [0, " + std::to_string(camera_count) +
+                             ")");
     if (!(o.t_end_s > o.t_begin_s)) return InvalidArgument(where + ".t_end_s: must be > t_begin_s");
     if (!(o.rect_px.width > 0 && o.rect_px.height > 0))
       return InvalidArgument(where + ".rect_px: must have a positive size");
@@ -496,7 +510,8 @@ Rig MakeSyntheticCameras(const SyntheticRigOptions& o) {
       const double x = -0.5 * o.baseline_m + o.baseline_m * i / (o.camera_count - 1);
       centre = o.rig_centre_in_world + Eigen::Vector3d(x, 0, 0);
     }
-    std::string name = o.camera_count == 2 ? (i == 0 ? "left" : "right") : "cam" + std::to_string(i);
+    std::string name =
+        o.camera_count == 2 ? (i == 0 ? "left" : "right") : "cam" + std::to_string(i);
     rig.cameras.push_back(
         LookAtCamera(std::move(name), o.width, o.height, o.focal_px, centre, o.look_at_in_world));
   }
@@ -602,8 +617,8 @@ Colour ShadeEllipsoid(const EllipsoidPrim& e, const Vec3& d, double s, const Vec
                       double ambient, double ipd) {
   const Vec3 unit = e.oc + s * (e.M * d);  // unit-sphere coordinates = body-local / radii
   const double n_dot_l = unit.dot(e.light_q) / std::sqrt(unit.cwiseAbs2().dot(e.inv_r2));
-  const Colour albedo =
-      e.body->style == SyntheticBody::Style::kHead ? HeadAlbedo(e, unit, ipd) : ToColour(e.body->colour_bgr);
+  const Colour albedo = e.body->style == SyntheticBody::Style::kHead ? HeadAlbedo(e, unit, ipd)
+                                                                     : ToColour(e.body->colour_bgr);
   return albedo * (ambient + (1 - ambient) * std::max(0.0, n_dot_l));
 }
 
@@ -634,7 +649,8 @@ std::vector<OccluderRect> ActiveOccluders(const SyntheticScene& scene, int camer
       cy = m->views[static_cast<size_t>(camera)].pixel.y();
     }
     out.push_back({cx - 0.5 * o.rect_px.width, cy - 0.5 * o.rect_px.height,
-                   cx + 0.5 * o.rect_px.width, cy + 0.5 * o.rect_px.height, ToColour(o.colour_bgr)});
+                   cx + 0.5 * o.rect_px.width, cy + 0.5 * o.rect_px.height,
+                   ToColour(o.colour_bgr)});
   }
   return out;
 }
@@ -783,8 +799,8 @@ cv::Mat SyntheticRig::RenderWith(int camera, const std::vector<PropState>& props
             id == id_at(i, j + 1)) {
           if (id < 0) continue;
           const Hit& h = hits[static_cast<size_t>(j * W + i)];
-          const Colour c = ShadeEllipsoid(cs.ellipsoids[static_cast<size_t>(id)],
-                                          ray(u, v), h.s, cs.light, ambient, ipd);
+          const Colour c = ShadeEllipsoid(cs.ellipsoids[static_cast<size_t>(id)], ray(u, v), h.s,
+                                          cs.light, ambient, ipd);
           row[u] = cv::Vec3b(ToByte(c[0]), ToByte(c[1]), ToByte(c[2]));
           continue;
         }
@@ -900,12 +916,14 @@ cv::Mat SyntheticRig::RenderWith(int camera, const std::vector<PropState>& props
   if (noisy || !gains.identity()) {
     int32_t lut[3][256];
     for (int c = 0; c < 3; ++c)
-      for (int v = 0; v < 256; ++v) lut[c][v] = static_cast<int32_t>(std::lround(gains.g[c] * v * 16));
+      for (int v = 0; v < 256; ++v)
+        lut[c][v] = static_cast<int32_t>(std::lround(gains.g[c] * v * 16));
     // Each row takes its noise from a seeded offset into a fixed table of
     // Gaussian samples: deterministic, and one table read per value.
     const std::vector<int16_t>& table = NoiseTableQ4(noisy ? options_.noise_sigma : 0.0);
-    const uint64_t state = Mix64(options_.seed ^ Mix64(frame_index * 0x2545f4914f6cdd1dULL ^
-                                                       (static_cast<uint64_t>(camera) + 1) * 0x9e37ULL));
+    const uint64_t state =
+        Mix64(options_.seed ^ Mix64(frame_index * 0x2545f4914f6cdd1dULL ^
+                                    (static_cast<uint64_t>(camera) + 1) * 0x9e37ULL));
     const int row_len = out.cols * 3;
     CVBAR_CHECK(static_cast<size_t>(row_len) < table.size());
     const uint64_t offsets = table.size() - static_cast<size_t>(row_len) + 1;
@@ -919,8 +937,10 @@ cv::Mat SyntheticRig::RenderWith(int camera, const std::vector<PropState>& props
         for (; i + 16 <= row_len; i += 16) {
           cv::v_uint16x8 lo, hi;
           cv::v_expand(cv::v_load(p + i), lo, hi);
-          const cv::v_int16x8 qlo = (cv::v_reinterpret_as_s16(lo << 4) + cv::v_load(t + i) + half) >> 4;
-          const cv::v_int16x8 qhi = (cv::v_reinterpret_as_s16(hi << 4) + cv::v_load(t + i + 8) + half) >> 4;
+          const cv::v_int16x8 qlo =
+              (cv::v_reinterpret_as_s16(lo << 4) + cv::v_load(t + i) + half) >> 4;
+          const cv::v_int16x8 qhi =
+              (cv::v_reinterpret_as_s16(hi << 4) + cv::v_load(t + i + 8) + half) >> 4;
           cv::v_store(p + i, cv::v_pack_u(qlo, qhi));  // saturates to [0, 255]
         }
 #endif
@@ -1181,7 +1201,8 @@ SyntheticScene DistractorScene(const Rig& rig, int camera) {
   return s;
 }
 
-SyntheticScene IlluminationScene(double t_gain_s, double gain, double t_cast_s, cv::Vec3d cast_bgr) {
+SyntheticScene IlluminationScene(double t_gain_s, double gain, double t_cast_s,
+                                 cv::Vec3d cast_bgr) {
   SyntheticScene s = DefaultScene();
   s.name = "illumination";
   s.illumination = {{0.0, 1.0, {1, 1, 1}}, {t_gain_s, gain, {1, 1, 1}}};
@@ -1216,8 +1237,8 @@ SyntheticScene EmptyScene() {
 }
 
 std::vector<std::string> SceneNames() {
-  return {"default",       "static",    "bar_same",   "bar_different", "leave_reenter",
-          "occlusion",     "distractor", "illumination", "stop",        "empty"};
+  return {"default",   "static",     "bar_same",     "bar_different", "leave_reenter",
+          "occlusion", "distractor", "illumination", "stop",          "empty"};
 }
 
 Result<SyntheticScene> SceneByName(const std::string& name, const Rig& rig) {

@@ -309,12 +309,25 @@ void Tracker::SolveObjects(const std::vector<MarkerCandidate>& candidates, int64
       o.pose.tracked = false;
       o.pose.stale_age_s = NsToSeconds(t_ns - o.t_measured_ns);
     }
-    if (o.has_pose) out->objects.push_back(o.pose);
-    else {
-      ObjectPose never = o.pose;
-      never.tracked = false;
-      never.stale_age_s = -1.0;  // never measured
-      out->objects.push_back(never);
+    ObjectPose pose = o.pose;
+    if (!o.has_pose) {
+      pose.tracked = false;
+      pose.stale_age_s = -1.0;  // never measured
+    }
+    out->objects.push_back(pose);
+  }
+  // Heads also give their eyes, as points following the head.
+  for (const ObjectState& o : objects_) {
+    if (o.spec.kind != ObjectSpec::Kind::kHead) continue;
+    const ObjectPose head = out->objects[&o - objects_.data()];  // a copy: push_back reallocates
+    for (int side = 0; side < 2; ++side) {
+      ObjectPose eye = head;
+      eye.name = o.spec.name + (side == 0 ? ".left_eye" : ".right_eye");
+      eye.dof = 3;
+      const Eigen::Vector3d offset((side == 0 ? -0.5 : 0.5) * o.spec.ipd_m, 0, 0);
+      eye.position_in_world = head.position_in_world + head.world_from_object * offset;
+      eye.raw_position_in_world = head.raw_position_in_world + head.world_from_object * offset;
+      out->objects.push_back(eye);
     }
   }
 }
@@ -348,6 +361,11 @@ std::vector<ObjectInfo> Tracker::Objects() const {
   std::vector<ObjectInfo> out;
   for (const ObjectState& o : objects_)
     out.push_back({o.spec.name, ObjectKindName(o.spec.kind), o.fitter ? 6 : 3});
+  for (const ObjectState& o : objects_) {
+    if (o.spec.kind != ObjectSpec::Kind::kHead) continue;
+    out.push_back({o.spec.name + ".left_eye", "eye", 3});
+    out.push_back({o.spec.name + ".right_eye", "eye", 3});
+  }
   return out;
 }
 

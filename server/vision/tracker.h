@@ -98,7 +98,8 @@ class Tracker {
 
   // Runs the pipeline on one frame set (frames[i] from rig camera i; empty
   // frames are skipped and counted). Poses are in the order of
-  // options.objects.
+  // options.objects, followed by "<head>.left_eye" and "<head>.right_eye"
+  // (3-DoF points) for every head object.
   PoseFrame Process(const FrameSet& frames);
 
   // Fits the colour of `request.marker` from a rectangle of the camera's

@@ -201,7 +201,8 @@ TEST(VideoFileSource, ReadsOneFilePerCamera) {
   }
   for (int k = 0; k < 6; ++k) {
     frames.push_back(rig.Render(k / 30.0, static_cast<uint64_t>(k)));
-    for (int c = 0; c < 2; ++c) writers[static_cast<size_t>(c)].write(frames.back()[static_cast<size_t>(c)]);
+    for (int c = 0; c < 2; ++c)
+      writers[static_cast<size_t>(c)].write(frames.back()[static_cast<size_t>(c)]);
   }
   for (auto& w : writers) w.release();
   // Camera 1's file is shorter: it ends early, the other keeps going.

@@ -188,7 +188,8 @@ TEST(Recording, CorruptSizeOrMarkerIsDetected) {
     ASSERT_TRUE(reader->Next().ok());
     const Result<FrameSet> bad = reader->Next();
     EXPECT_EQ(bad.status().code(), StatusCode::kDataLoss);
-    EXPECT_NE(bad.status().message().find(": frame 1: "), std::string::npos) << bad.status().message();
+    EXPECT_NE(bad.status().message().find(": frame 1: "), std::string::npos)
+        << bad.status().message();
     fs::remove(path);
   }
   {
@@ -240,8 +241,9 @@ TEST(Recording, WriterChecksTheSetShape) {
   EXPECT_EQ(w->Append(grey).code(), StatusCode::kInvalidArgument);
   ASSERT_TRUE(w->Close().ok());
   EXPECT_EQ(w->Append(set).code(), StatusCode::kFailedPrecondition);
-  EXPECT_EQ(RecordingWriter::Create("/nonexistent-dir/x.cvbrec", HeaderFor(set, {})).status().code(),
-            StatusCode::kUnavailable);
+  EXPECT_EQ(
+      RecordingWriter::Create("/nonexistent-dir/x.cvbrec", HeaderFor(set, {})).status().code(),
+      StatusCode::kUnavailable);
   fs::remove(path);
 }
 

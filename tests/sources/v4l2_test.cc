@@ -1,10 +1,10 @@
 // V4L2 without a camera: the pure helpers, and the failure paths of opening.
-#include "server/sources/v4l2_source.h"
-
 #include <gtest/gtest.h>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+
+#include "server/sources/v4l2_source.h"
 
 namespace cvbar {
 namespace {
@@ -22,8 +22,11 @@ TEST(V4l2Formats, FourccNamesRoundTrip) {
 }
 
 TEST(V4l2Formats, ChooseFormatPrefersExactThenNearestThenTheOtherFourcc) {
-  const std::vector<V4l2Format> offered = {{kYuyv, 1280, 720}, {kYuyv, 640, 480}, {kYuyv, 320, 240},
-                                           {kMjpeg, 1920, 1080}, {kMjpeg, 640, 480}};
+  const std::vector<V4l2Format> offered = {{kYuyv, 1280, 720},
+                                           {kYuyv, 640, 480},
+                                           {kYuyv, 320, 240},
+                                           {kMjpeg, 1920, 1080},
+                                           {kMjpeg, 640, 480}};
   EXPECT_EQ(ChooseFormat(offered, {kYuyv, 640, 480}).value(), (V4l2Format{kYuyv, 640, 480}));
   EXPECT_EQ(ChooseFormat(offered, {kMjpeg, 1920, 1080}).value(), (V4l2Format{kMjpeg, 1920, 1080}));
   // Nearest size of the wanted fourcc: 800x600 -> 640x480 (area ratio 1.56 vs 1.92 for 720p).
@@ -82,7 +85,8 @@ TEST(V4l2Convert, YuyvMatchesOpenCvsRgbToYuvRoundTrip) {
   // back stays within a few levels.
   cv::Mat src(8, 16, CV_8UC3);
   for (int r = 0; r < src.rows; ++r)
-    for (int c = 0; c < src.cols; ++c) src.at<cv::Vec3b>(r, c) = cv::Vec3b(20 + 10 * c, 60 + 15 * r, 180);
+    for (int c = 0; c < src.cols; ++c)
+      src.at<cv::Vec3b>(r, c) = cv::Vec3b(20 + 10 * c, 60 + 15 * r, 180);
   std::vector<uint8_t> yuyv;
   for (int r = 0; r < src.rows; ++r) {
     for (int c = 0; c < src.cols; c += 2) {
@@ -114,7 +118,9 @@ std::vector<uint8_t> StripDht(const std::vector<uint8_t>& jpeg) {
     const uint8_t m = jpeg[i + 1];
     if (m == 0xda) break;
     const size_t len = (static_cast<size_t>(jpeg[i + 2]) << 8) | jpeg[i + 3];
-    if (m != 0xc4) out.insert(out.end(), jpeg.begin() + static_cast<long>(i), jpeg.begin() + static_cast<long>(i + 2 + len));
+    if (m != 0xc4)
+      out.insert(out.end(), jpeg.begin() + static_cast<long>(i),
+                 jpeg.begin() + static_cast<long>(i + 2 + len));
     i += 2 + len;
   }
   out.insert(out.end(), jpeg.begin() + static_cast<long>(i), jpeg.end());
@@ -162,7 +168,8 @@ TEST(V4l2Timestamps, MidExposureFromDriverStamps) {
   EXPECT_EQ(MidExposureNs(tv, mono, 0, dequeue), stamp);
   // Not a monotonic stamp: the dequeue time stands in for the end of frame.
   EXPECT_EQ(MidExposureNs(tv, V4L2_BUF_FLAG_TIMESTAMP_UNKNOWN, 0, dequeue), dequeue);
-  EXPECT_EQ(MidExposureNs(tv, V4L2_BUF_FLAG_TIMESTAMP_COPY, exposure, dequeue), dequeue - exposure / 2);
+  EXPECT_EQ(MidExposureNs(tv, V4L2_BUF_FLAG_TIMESTAMP_COPY, exposure, dequeue),
+            dequeue - exposure / 2);
 }
 
 TEST(V4l2Camera, OpeningAMissingDeviceFailsWithOneClearLine) {
@@ -192,7 +199,8 @@ TEST(V4l2Source, StartFailsNamingTheDevice) {
   c.cameras = {{"left", "", "", "/dev/video-nonexistent"}};
   auto source = MakeFrameSource(c).value();
   const Status st = source->Start();
-  EXPECT_EQ(st.ToString(), "NOT_FOUND: /dev/video-nonexistent: cannot open: No such file or directory");
+  EXPECT_EQ(st.ToString(),
+            "NOT_FOUND: /dev/video-nonexistent: cannot open: No such file or directory");
   source->Stop();
   EXPECT_EQ(source->Next().status().code(), StatusCode::kFailedPrecondition);
 }

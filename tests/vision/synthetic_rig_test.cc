@@ -167,10 +167,10 @@ TEST(SyntheticRig, EyesAreIpdApartAroundTheHeadOrigin) {
       const GroundTruth gt = rig.Truth(t);
       ASSERT_TRUE(gt.has_head);
       EXPECT_NEAR((gt.right_eye_in_world - gt.left_eye_in_world).norm(), ipd, 1e-12);
-      EXPECT_NEAR(((gt.right_eye_in_world + gt.left_eye_in_world) / 2 -
-                   gt.world_from_head.translation())
-                      .norm(),
-                  0, 1e-12);
+      EXPECT_NEAR(
+          ((gt.right_eye_in_world + gt.left_eye_in_world) / 2 - gt.world_from_head.translation())
+              .norm(),
+          0, 1e-12);
       // Facing the canvas: the head's -z axis points roughly along world -z,
       // the right eye is on world +x.
       EXPECT_LT((gt.world_from_head.linear() * Eigen::Vector3d(0, 0, -1)).z(), -0.9);
@@ -188,9 +188,9 @@ TEST(SyntheticRig, GroundTruthMarkersFollowTheirProp) {
   ASSERT_NE(head, nullptr);
   ASSERT_NE(red, nullptr);
   EXPECT_EQ(red->prop, "head");
-  EXPECT_NEAR((red->centre_in_world - head->world_from_prop * Eigen::Vector3d(-0.07, 0.05, -0.02))
-                  .norm(),
-              0, 1e-12);
+  EXPECT_NEAR(
+      (red->centre_in_world - head->world_from_prop * Eigen::Vector3d(-0.07, 0.05, -0.02)).norm(),
+      0, 1e-12);
   EXPECT_EQ(gt.FindMarker("nope"), nullptr);
 }
 
@@ -229,7 +229,8 @@ TEST(SyntheticRig, SubPixelCentroidMatchesTheProjectedSphere) {
     // Outward bias of the outline: f tan(theta) (R/D)^2 / cos^2(theta).
     const double tan_theta = std::hypot(x, y);
     const double D = (p - cam.CentreInWorld()).norm();
-    const double predicted = 600 * tan_theta * (0.015 / D) * (0.015 / D) * (1 + tan_theta * tan_theta);
+    const double predicted =
+        600 * tan_theta * (0.015 / D) * (0.015 / D) * (1 + tan_theta * tan_theta);
     EXPECT_NEAR((outline - centre).norm(), predicted, 0.1 * predicted + 1e-4);
   }
   EXPECT_LT(worst_outline, 0.01);

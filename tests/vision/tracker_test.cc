@@ -9,39 +9,16 @@
 #include <cmath>
 
 #include "server/vision/synthetic_rig.h"
+#include "tests/vision/tracker_scenes.h"
 
 namespace cvbar {
 namespace {
 
 constexpr double kFps = 60.0;
 
-MarkerSpec Marker(const std::string& name, const std::string& colour) {
-  return {name, *NamedMarkerColour(colour)};
-}
-
-ObjectSpec Point(const std::string& name, const std::string& marker) {
-  ObjectSpec o;
-  o.name = name;
-  o.kind = ObjectSpec::Kind::kPoint;
-  o.markers = {marker};
-  o.filter.kind = FilterOptions::kNone;
-  return o;
-}
-
-// The head and wand of the default scene, as the embedded default config.
-TrackerOptions HeadOptions() {
-  TrackerOptions t;
-  t.markers = {Marker("head.red", "red"), Marker("head.green", "green"),
-               Marker("head.blue", "blue"), Marker("wand.tip", "yellow")};
-  ObjectSpec head;
-  head.name = "head";
-  head.kind = ObjectSpec::Kind::kHead;
-  head.markers = {"head.red", "head.green", "head.blue"};
-  head.positions = {{-0.07, 0.05, -0.02}, {0.07, 0.05, -0.02}, {0.0, 0.09, -0.02}};
-  head.filter.kind = FilterOptions::kNone;
-  t.objects = {head, Point("wand", "wand.tip")};
-  return t;
-}
+using test::BarOptions;
+using test::HeadOptions;
+using test::SingleMarkerOptions;
 
 struct Step {
   GroundTruth truth;
@@ -57,11 +34,7 @@ std::vector<Step> RunScene(const SyntheticScene& scene, const TrackerOptions& op
   if (!tracker.ok()) return steps;
   for (int k = 0; k < frames; ++k) {
     const double t = t0 + k / kFps;
-    FrameSet set;
-    set.seq = k;
-    set.t_capture_ns = static_cast<int64_t>(std::llround(t * 1e9));
-    for (cv::Mat& img : rig.Render(t, k)) set.frames.push_back({img, set.t_capture_ns, set.seq});
-    steps.push_back({rig.Truth(t), (*tracker)->Process(set)});
+    steps.push_back({rig.Truth(t), (*tracker)->Process(test::RenderSet(rig, t, k))});
   }
   return steps;
 }
@@ -72,9 +45,7 @@ double HeadError(const Step& s) {
 }
 
 TEST(Tracker, StaticMarkerIsAccurateToAMillimetre) {
-  TrackerOptions o;
-  o.markers = {Marker("ball", "red")};
-  o.objects = {Point("ball", "ball")};
+  const TrackerOptions o = SingleMarkerOptions("red");
   const Eigen::Vector3d where(0.05, -0.03, 1.5);
   const std::vector<Step> steps = RunScene(StaticMarkerScene(where), o, 120);
   double sq = 0;
@@ -90,10 +61,7 @@ TEST(Tracker, StaticMarkerIsAccurateToAMillimetre) {
 
 // The seed's Table 3: two markers 30 cm apart on a moving, rotating bar.
 void BarTest(bool same_colour) {
-  TrackerOptions o;
-  o.markers = {Marker("bar.a", "red"), Marker("bar.b", same_colour ? "red" : "green")};
-  o.objects = {Point("a", "bar.a"), Point("b", "bar.b")};
-  const std::vector<Step> steps = RunScene(BarScene(same_colour), o, 300);
+  const std::vector<Step> steps = RunScene(BarScene(same_colour), BarOptions(same_colour), 300);
   std::vector<double> d;
   for (const Step& s : steps) {
     const ObjectPose* a = s.poses.Find("a");
@@ -132,9 +100,7 @@ TEST(Tracker, HeadPoseFollowsTheMovingHead) {
 }
 
 TEST(Tracker, MarkerLeavingAndReenteringTheViewIsStaleThenRecovered) {
-  TrackerOptions o;
-  o.markers = {Marker("ball", "green")};
-  o.objects = {Point("ball", "ball")};
+  const TrackerOptions o = SingleMarkerOptions("green");
   // From t = 0 (in view) through t = 1..3 (out of view) to t = 4 (back).
   const std::vector<Step> steps = RunScene(LeaveReenterScene(), o, static_cast<int>(4.2 * kFps));
   bool was_stale = false;
@@ -200,9 +166,7 @@ TEST(Tracker, IlluminationChangeAndColourCastKeepTheHead) {
 }
 
 TEST(Tracker, MarkerThatStopsMovingIsKept) {
-  TrackerOptions o;
-  o.markers = {Marker("ball", "blue")};
-  o.objects = {Point("ball", "ball")};
+  const TrackerOptions o = SingleMarkerOptions("blue");
   // Moving until t = 1 s, then still for 2 s: long after the motion filter
   // has absorbed it into the background.
   const std::vector<Step> steps = RunScene(StopScene(1.0), o, static_cast<int>(3 * kFps));
@@ -239,6 +203,27 @@ TEST(Tracker, OptionsNameTheWrongField) {
   o = HeadOptions();
   o.objects[1].markers = {"head.red"};
   EXPECT_NE(o.Check().message().find("already belongs to objects[0]"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace cvbar
+
+namespace cvbar {
+namespace {
+
+TEST(Tracker, HeadGivesBothEyesIpdApart) {
+  SyntheticRig rig(SyntheticRigOptions{}, DefaultScene());
+  auto tracker = Tracker::Create(HeadOptions(), rig.rig()).value();
+  const PoseFrame p = tracker->Process(test::RenderSet(rig, 0.5, 30));
+  const ObjectPose* left = p.Find("head.left_eye");
+  const ObjectPose* right = p.Find("head.right_eye");
+  ASSERT_TRUE(left && right);
+  EXPECT_TRUE(left->tracked);
+  EXPECT_NEAR((right->position_in_world - left->position_in_world).norm(), 0.064, 1e-9);
+  const GroundTruth t = rig.Truth(0.5);
+  EXPECT_LT((left->position_in_world - t.left_eye_in_world).norm(), 0.005);
+  EXPECT_LT((right->position_in_world - t.right_eye_in_world).norm(), 0.005);
+  EXPECT_EQ(tracker->Objects().size(), 4u);
 }
 
 }  // namespace
