@@ -44,11 +44,16 @@ int main(int argc, char** argv) {
       if (i + 1 >= argc) return Fail(a + ": missing value");
       const std::string v = argv[++i];
       try {
-        if (a == "--out") o.out_dir = v;
-        else if (a == "--scenario") o.scenario = v;
-        else if (a == "--frames") o.frames = std::stoi(v);
-        else if (a == "--fps") o.fps = std::stod(v);
-        else return Fail("unknown option " + a);
+        if (a == "--out")
+          o.out_dir = v;
+        else if (a == "--scenario")
+          o.scenario = v;
+        else if (a == "--frames")
+          o.frames = std::stoi(v);
+        else if (a == "--fps")
+          o.fps = std::stod(v);
+        else
+          return Fail("unknown option " + a);
       } catch (const std::exception&) {
         return Fail(a + ": not a number: " + v);
       }

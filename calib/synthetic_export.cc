@@ -27,25 +27,26 @@ std::string TrackingYaml(int cameras, double fps) {
       "# cvbar-trackd config for this exported sequence\n"
       "source:\n"
       "  kind: images\n"
-      "  fps: " + std::to_string(fps) + "\n"
+      "  fps: " +
+      std::to_string(fps) +
+      "\n"
       "  cameras:\n";
   for (int i = 0; i < cameras; ++i)
     s += "    - {name: cam" + std::to_string(i) + ", pattern: frames/cam" + std::to_string(i) +
          "_%04d.png}\n";
-  s +=
-      "calibration: rig.yaml\n"
-      "markers:\n"
-      "  - {name: head.red, colour: red}\n"
-      "  - {name: head.green, colour: green}\n"
-      "  - {name: head.blue, colour: blue}\n"
-      "  - {name: wand.tip, colour: yellow}\n"
-      "objects:\n"
-      "  - name: head\n"
-      "    kind: head\n"
-      "    markers: [head.red, head.green, head.blue]\n"
-      "    positions: [[-0.07, 0.05, -0.02], [0.07, 0.05, -0.02], [0.0, 0.09, -0.02]]\n"
-      "    filter: {kind: none}\n"
-      "  - {name: wand, kind: point, markers: [wand.tip], filter: {kind: none}}\n";
+  s += "calibration: rig.yaml\n"
+       "markers:\n"
+       "  - {name: head.red, colour: red}\n"
+       "  - {name: head.green, colour: green}\n"
+       "  - {name: head.blue, colour: blue}\n"
+       "  - {name: wand.tip, colour: yellow}\n"
+       "objects:\n"
+       "  - name: head\n"
+       "    kind: head\n"
+       "    markers: [head.red, head.green, head.blue]\n"
+       "    positions: [[-0.07, 0.05, -0.02], [0.07, 0.05, -0.02], [0.0, 0.09, -0.02]]\n"
+       "    filter: {kind: none}\n"
+       "  - {name: wand, kind: point, markers: [wand.tip], filter: {kind: none}}\n";
   return s;
 }
 
@@ -56,8 +57,8 @@ Status WriteImage(const std::string& path, const cv::Mat& image) {
   } catch (const cv::Exception& e) {
     return Internal(path + ": " + e.what());
   }
-  return WriteFileAtomic(path, std::string_view(reinterpret_cast<const char*>(png.data()),
-                                                png.size()));
+  return WriteFileAtomic(path,
+                         std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
 }
 
 }  // namespace

@@ -26,20 +26,29 @@ LogState& State() {
 }
 
 bool ParseLevel(const std::string& s, LogLevel* out) {
-  if (s == "error") *out = LogLevel::kError;
-  else if (s == "warn") *out = LogLevel::kWarn;
-  else if (s == "info") *out = LogLevel::kInfo;
-  else if (s == "debug") *out = LogLevel::kDebug;
-  else return false;
+  if (s == "error")
+    *out = LogLevel::kError;
+  else if (s == "warn")
+    *out = LogLevel::kWarn;
+  else if (s == "info")
+    *out = LogLevel::kInfo;
+  else if (s == "debug")
+    *out = LogLevel::kDebug;
+  else
+    return false;
   return true;
 }
 
 const char* LevelName(LogLevel l) {
   switch (l) {
-    case LogLevel::kError: return "error";
-    case LogLevel::kWarn: return "warn";
-    case LogLevel::kInfo: return "info";
-    case LogLevel::kDebug: return "debug";
+    case LogLevel::kError:
+      return "error";
+    case LogLevel::kWarn:
+      return "warn";
+    case LogLevel::kInfo:
+      return "info";
+    case LogLevel::kDebug:
+      return "debug";
   }
   return "?";
 }

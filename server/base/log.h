@@ -26,8 +26,8 @@ void LogLine(LogLevel level, const char* module, const char* fmt, ...)
 
 }  // namespace cvbar
 
-#define CVBAR_LOG(level, module, ...)                                       \
-  do {                                                                      \
-    if (::cvbar::LogEnabled(::cvbar::LogLevel::level, module))              \
-      ::cvbar::LogLine(::cvbar::LogLevel::level, module, __VA_ARGS__);      \
+#define CVBAR_LOG(level, module, ...)                                  \
+  do {                                                                 \
+    if (::cvbar::LogEnabled(::cvbar::LogLevel::level, module))         \
+      ::cvbar::LogLine(::cvbar::LogLevel::level, module, __VA_ARGS__); \
   } while (0)

@@ -9,10 +9,18 @@ std::string JsonString(const std::string& s) {
   std::string out = "\"";
   for (char c : s) {
     switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\t': out += "\\t"; break;
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
       default:
         if (static_cast<unsigned char>(c) < 0x20) {
           char buf[8];
@@ -41,12 +49,14 @@ std::string ObjectPoseJson(const ObjectPose& p) {
 std::string PoseFrameJson(const PoseFrame& f, bool with_publish_time) {
   char buf[128];
   if (with_publish_time) {
-    std::snprintf(buf, sizeof buf, "{\"seq\":%" PRIu64 ",\"t_capture_ns\":%" PRId64
-                  ",\"t_publish_ns\":%" PRId64 ",\"objects\":[",
+    std::snprintf(buf, sizeof buf,
+                  "{\"seq\":%" PRIu64 ",\"t_capture_ns\":%" PRId64 ",\"t_publish_ns\":%" PRId64
+                  ",\"objects\":[",
                   f.seq, f.t_capture_ns, f.t_publish_ns);
   } else {
-    std::snprintf(buf, sizeof buf, "{\"seq\":%" PRIu64 ",\"t_capture_ns\":%" PRId64 ",\"objects\":[",
-                  f.seq, f.t_capture_ns);
+    std::snprintf(buf, sizeof buf,
+                  "{\"seq\":%" PRIu64 ",\"t_capture_ns\":%" PRId64 ",\"objects\":[", f.seq,
+                  f.t_capture_ns);
   }
   std::string out = buf;
   for (size_t i = 0; i < f.objects.size(); ++i) {

@@ -30,8 +30,8 @@ struct ObjectInfo {
 // One node of the world model (scene graph).
 struct WorldNode {
   std::string name;
-  std::string kind;     // "real" (driven by tracking) or "virtual"
-  std::string parent;   // empty for a child of the world root
+  std::string kind;            // "real" (driven by tracking) or "virtual"
+  std::string parent;          // empty for a child of the world root
   std::string tracked_object;  // real nodes: the tracked object driving it
   std::string mesh;            // virtual nodes
   std::string material;        // virtual nodes

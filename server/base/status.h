@@ -86,7 +86,7 @@ inline Status ResourceExhausted(std::string m) {
 template <typename T>
 class [[nodiscard]] Result {
  public:
-  Result(T value) : v_(std::move(value)) {}  // NOLINT(runtime/explicit)
+  Result(T value) : v_(std::move(value)) {}        // NOLINT(runtime/explicit)
   Result(Status status) : v_(std::move(status)) {  // NOLINT(runtime/explicit)
     if (std::get<Status>(v_).ok()) {
       std::fprintf(stderr, "cvbar: Result constructed from an OK status\n");
@@ -122,26 +122,25 @@ class [[nodiscard]] Result {
 }  // namespace cvbar
 
 // Propagates a non-OK Status from an expression returning Status.
-#define CVBAR_RETURN_IF_ERROR(expr)          \
-  do {                                       \
-    ::cvbar::Status _cvbar_st = (expr);      \
-    if (!_cvbar_st.ok()) return _cvbar_st;   \
+#define CVBAR_RETURN_IF_ERROR(expr)        \
+  do {                                     \
+    ::cvbar::Status _cvbar_st = (expr);    \
+    if (!_cvbar_st.ok()) return _cvbar_st; \
   } while (0)
 
 #define CVBAR_CONCAT_INNER(a, b) a##b
 #define CVBAR_CONCAT(a, b) CVBAR_CONCAT_INNER(a, b)
 // CVBAR_ASSIGN_OR_RETURN(auto v, MakeV()); returns the Status on failure.
-#define CVBAR_ASSIGN_OR_RETURN(lhs, expr)                                  \
-  auto CVBAR_CONCAT(_cvbar_r_, __LINE__) = (expr);                         \
-  if (!CVBAR_CONCAT(_cvbar_r_, __LINE__).ok())                             \
-    return CVBAR_CONCAT(_cvbar_r_, __LINE__).status();                     \
+#define CVBAR_ASSIGN_OR_RETURN(lhs, expr)                                                         \
+  auto CVBAR_CONCAT(_cvbar_r_, __LINE__) = (expr);                                                \
+  if (!CVBAR_CONCAT(_cvbar_r_, __LINE__).ok()) return CVBAR_CONCAT(_cvbar_r_, __LINE__).status(); \
   lhs = std::move(CVBAR_CONCAT(_cvbar_r_, __LINE__)).value()
 
 // Invariant check: a failure is a bug, so it aborts with file and line.
-#define CVBAR_CHECK(cond)                                                          \
-  do {                                                                             \
-    if (!(cond)) {                                                                 \
+#define CVBAR_CHECK(cond)                                                           \
+  do {                                                                              \
+    if (!(cond)) {                                                                  \
       std::fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #cond); \
-      std::abort();                                                                \
-    }                                                                              \
+      std::abort();                                                                 \
+    }                                                                               \
   } while (0)

@@ -138,10 +138,15 @@ Status ParseRigidBody(const YamlFields& f, RigidBodyOptions* o) {
 Status ParseFilter(const YamlFields& f, FilterOptions* o) {
   std::string kind = "one_euro";
   CVBAR_RETURN_IF_ERROR(f.Get("kind", &kind));
-  if (kind == "none") o->kind = FilterOptions::kNone;
-  else if (kind == "one_euro") o->kind = FilterOptions::kOneEuro;
-  else if (kind == "kalman") o->kind = FilterOptions::kKalman;
-  else return InvalidArgument(f.Where("kind") + ": must be none, one_euro or kalman, not '" + kind + "'");
+  if (kind == "none")
+    o->kind = FilterOptions::kNone;
+  else if (kind == "one_euro")
+    o->kind = FilterOptions::kOneEuro;
+  else if (kind == "kalman")
+    o->kind = FilterOptions::kKalman;
+  else
+    return InvalidArgument(f.Where("kind") + ": must be none, one_euro or kalman, not '" + kind +
+                           "'");
   CVBAR_RETURN_IF_ERROR(f.Get("one_euro_min_cutoff_hz", &o->one_euro_min_cutoff_hz));
   CVBAR_RETURN_IF_ERROR(f.Get("one_euro_beta", &o->one_euro_beta));
   CVBAR_RETURN_IF_ERROR(f.Get("one_euro_d_cutoff_hz", &o->one_euro_d_cutoff_hz));
@@ -150,7 +155,8 @@ Status ParseFilter(const YamlFields& f, FilterOptions* o) {
   CVBAR_RETURN_IF_ERROR(f.Get("orientation_d_cutoff_hz", &o->orientation_d_cutoff_hz));
   CVBAR_RETURN_IF_ERROR(f.Get("kalman_accel_psd", &o->kalman_accel_psd));
   CVBAR_RETURN_IF_ERROR(f.Get("kalman_measurement_sigma_m", &o->kalman_measurement_sigma_m));
-  CVBAR_RETURN_IF_ERROR(f.Get("kalman_initial_velocity_sigma_mps", &o->kalman_initial_velocity_sigma_mps));
+  CVBAR_RETURN_IF_ERROR(
+      f.Get("kalman_initial_velocity_sigma_mps", &o->kalman_initial_velocity_sigma_mps));
   CVBAR_RETURN_IF_ERROR(f.Get("reset_gap_s", &o->reset_gap_s));
   return f.NoOthers();
 }
@@ -250,8 +256,8 @@ Status ParseMarker(const YamlFields& f, MarkerSpec* m) {
     if (!c.ok()) {
       std::string names;
       for (const auto& n : MarkerColourNames()) names += (names.empty() ? "" : ", ") + n;
-      return InvalidArgument(f.Where("colour") + ": unknown colour '" + preset + "' (presets: " +
-                             names + "; or give hue, sat_min, val_min)");
+      return InvalidArgument(f.Where("colour") + ": unknown colour '" + preset +
+                             "' (presets: " + names + "; or give hue, sat_min, val_min)");
     }
     m->colour = *c;
   } else {
@@ -278,10 +284,14 @@ Status ParseObject(const YamlFields& f, ObjectSpec* o) {
   CVBAR_RETURN_IF_ERROR(f.Require("name", &o->name));
   std::string kind = "point";
   CVBAR_RETURN_IF_ERROR(f.Get("kind", &kind));
-  if (kind == "head") o->kind = ObjectSpec::Kind::kHead;
-  else if (kind == "rigid") o->kind = ObjectSpec::Kind::kRigid;
-  else if (kind == "point") o->kind = ObjectSpec::Kind::kPoint;
-  else return InvalidArgument(f.Where("kind") + ": must be head, rigid or point, not '" + kind + "'");
+  if (kind == "head")
+    o->kind = ObjectSpec::Kind::kHead;
+  else if (kind == "rigid")
+    o->kind = ObjectSpec::Kind::kRigid;
+  else if (kind == "point")
+    o->kind = ObjectSpec::Kind::kPoint;
+  else
+    return InvalidArgument(f.Where("kind") + ": must be head, rigid or point, not '" + kind + "'");
   CVBAR_RETURN_IF_ERROR(f.Require("markers", &o->markers));
   if (f.Has("positions")) {
     const YAML::Node p = f.Node("positions");
@@ -306,7 +316,8 @@ Status ParseWorldNode(const YamlFields& f, WorldNode* n) {
   CVBAR_RETURN_IF_ERROR(f.Get("mesh", &n->mesh));
   CVBAR_RETURN_IF_ERROR(f.Get("material", &n->material));
   if (f.Has("position"))
-    CVBAR_RETURN_IF_ERROR(ReadVec3(f.Node("position"), f.Where("position"), &n->position_in_parent));
+    CVBAR_RETURN_IF_ERROR(
+        ReadVec3(f.Node("position"), f.Where("position"), &n->position_in_parent));
   if (f.Has("orientation")) {
     std::vector<double> q;
     CVBAR_RETURN_IF_ERROR(f.Get("orientation", &q));
@@ -394,7 +405,8 @@ Status NetworkOptions::Check() const {
 }
 
 Status CanvasOptions::Check() const {
-  if (!(width_m > 0 && width_m < 100)) return InvalidArgument("canvas.width_m: must be in (0, 100)");
+  if (!(width_m > 0 && width_m < 100))
+    return InvalidArgument("canvas.width_m: must be in (0, 100)");
   if (!(height_m > 0 && height_m < 100))
     return InvalidArgument("canvas.height_m: must be in (0, 100)");
   return OkStatus();

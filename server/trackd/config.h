@@ -27,7 +27,7 @@ struct NetworkOptions {
 };
 
 struct CanvasOptions {
-  double width_m = 0.6;   // the canvas, centred on the world origin in z = 0
+  double width_m = 0.6;  // the canvas, centred on the world origin in z = 0
   double height_m = 0.45;
   Status Check() const;
 };

@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <boost/program_options.hpp>
 #include <csignal>
-#include <filesystem>
 #include <cstdio>
+#include <filesystem>
 #include <iostream>
 #include <thread>
 
@@ -175,7 +175,8 @@ void Daemon::OnFrame(const FrameSet& set, const PoseFrame& poses) {
     auto it = history_.find(p.name);
     if (it == history_.end()) {
       PoseHistoryOptions ho;
-      ho.capacity = static_cast<int>(std::clamp(config_.history_s * config_.source.fps * 1.25, 16.0, 1e5));
+      ho.capacity =
+          static_cast<int>(std::clamp(config_.history_s * config_.source.fps * 1.25, 16.0, 1e5));
       ho.max_extrapolation_s = config_.max_extrapolation_s;
       it = history_.emplace(p.name, PoseHistory(ho)).first;
     }
@@ -239,7 +240,8 @@ Result<ObjectPose> Daemon::PoseAtLocked(const ObjectPose& latest, int64_t t_ns) 
   if (it == history_.end() || it->second.empty())
     return Unavailable("object '" + latest.name + "' has not been measured yet");
   Result<PoseSample> s = it->second.At(t_ns);
-  if (!s.ok()) return Status(s.status().code(), "object '" + latest.name + "': " + s.status().message());
+  if (!s.ok())
+    return Status(s.status().code(), "object '" + latest.name + "': " + s.status().message());
   ObjectPose p = latest;
   p.position_in_world = s->position_in_world;
   p.velocity_in_world = s->velocity_in_world;
@@ -335,20 +337,19 @@ int TrackdMain(int argc, char** argv) {
   int port = -1;
   int64_t frames = 0;
   double stats_interval = -1;
-  desc.add_options()
-      ("help,h", "print this help and exit")
-      ("config", po::value(&config_path), "YAML config file (default: the embedded default)")
-      ("print-config", "print the embedded default config and exit")
-      ("bind", po::value(&bind), "address to listen on (default 127.0.0.1)")
-      ("port", po::value(&port), "TCP port (default 7700; 0: any free port)")
-      ("offline", "no server: run the pipeline as fast as possible until the source ends")
-      ("dump-poses", po::value(&dump), "write one JSON line of poses per frame set to this file")
-      ("record", po::value(&record), "record the raw camera frame sets losslessly to this file")
-      ("replay", po::value(&replay), "use a recording made with --record as the source")
-      ("frames", po::value(&frames), "stop after this many frame sets (default: no limit)")
-      ("stats-interval", po::value(&stats_interval),
-       "seconds between health lines (default 5; 0: none)")
-      ("log-level", po::value(&log_spec), "error|warn|info|debug, or e.g. info,net=debug");
+  desc.add_options()("help,h", "print this help and exit")(
+      "config", po::value(&config_path), "YAML config file (default: the embedded default)")(
+      "print-config", "print the embedded default config and exit")(
+      "bind", po::value(&bind), "address to listen on (default 127.0.0.1)")(
+      "port", po::value(&port), "TCP port (default 7700; 0: any free port)")(
+      "offline", "no server: run the pipeline as fast as possible until the source ends")(
+      "dump-poses", po::value(&dump), "write one JSON line of poses per frame set to this file")(
+      "record", po::value(&record), "record the raw camera frame sets losslessly to this file")(
+      "replay", po::value(&replay), "use a recording made with --record as the source")(
+      "frames", po::value(&frames), "stop after this many frame sets (default: no limit)")(
+      "stats-interval", po::value(&stats_interval),
+      "seconds between health lines (default 5; 0: none)")(
+      "log-level", po::value(&log_spec), "error|warn|info|debug, or e.g. info,net=debug");
   po::variables_map vm;
   try {
     po::store(po::parse_command_line(argc, argv, desc), vm);
@@ -369,8 +370,8 @@ int TrackdMain(int argc, char** argv) {
     std::fprintf(stderr, "cvbar-trackd: --log-level: invalid level '%s'\n", log_spec.c_str());
     return 2;
   }
-  Result<DaemonConfig> config = config_path.empty() ? Result<DaemonConfig>(DefaultConfig())
-                                                    : LoadConfig(config_path);
+  Result<DaemonConfig> config =
+      config_path.empty() ? Result<DaemonConfig>(DefaultConfig()) : LoadConfig(config_path);
   if (!config.ok()) {
     std::fprintf(stderr, "cvbar-trackd: %s\n", config.status().message().c_str());
     return 1;

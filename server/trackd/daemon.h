@@ -35,10 +35,10 @@ class PoseServer;
 class RecordingWriter;
 
 struct RunOptions {
-  bool offline = false;          // no server; as fast as possible; ends with the source
-  std::string dump_poses;        // JSONL output, one line per frame set
-  std::string record;            // record the raw frame sets to this file
-  int64_t max_frames = 0;        // stop after this many frame sets; 0: no limit
+  bool offline = false;    // no server; as fast as possible; ends with the source
+  std::string dump_poses;  // JSONL output, one line per frame set
+  std::string record;      // record the raw frame sets to this file
+  int64_t max_frames = 0;  // stop after this many frame sets; 0: no limit
 };
 
 class Daemon final : public PoseService {

@@ -37,7 +37,8 @@ Status WorldModel::AddNode(WorldNode node) {
   if (!node.parent.empty()) {
     parent = IndexOf(node.parent);
     if (parent < 0) {
-      return InvalidArgument(where + ": parent: no node named '" + node.parent + "' (define it first)");
+      return InvalidArgument(where + ": parent: no node named '" + node.parent +
+                             "' (define it first)");
     }
     if (node.kind == "real" && HasVirtualAncestor(parent)) {
       return InvalidArgument(where + ": a real object cannot be attached below virtual '" +

@@ -33,7 +33,8 @@ std::string ReadAll(const std::string& path) {
 // frame's pose can be compared with the ground truth of its instant.
 std::string UnfilteredConfig() {
   std::string s = EmbeddedDefaultConfigYaml();
-  const std::string from = "filter: {kind: one_euro, one_euro_min_cutoff_hz: 1.0, one_euro_beta: 20.0}";
+  const std::string from =
+      "filter: {kind: one_euro, one_euro_min_cutoff_hz: 1.0, one_euro_beta: 20.0}";
   const size_t at = s.find(from);
   EXPECT_NE(at, std::string::npos);
   s.replace(at, from.size(), "filter: {kind: none}");
@@ -61,7 +62,8 @@ class EndToEnd : public ::testing::Test {
         dir_ + "/trackd.log");
     for (int i = 0; i < 200; ++i) {
       if (!d->running()) break;
-      if (RunCommand(Pose("get head --json")).out.find("\"tracked\":true") != std::string::npos) break;
+      if (RunCommand(Pose("get head --json")).out.find("\"tracked\":true") != std::string::npos)
+        break;
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
     return d;
@@ -106,9 +108,8 @@ TEST_F(EndToEnd, HeadPoseMatchesGroundTruthAndStereoPairRenders) {
 
   // Render one stereo pair from the tracked head on lavapipe.
   const std::string out = dir_ + "/render";
-  testing_util::CommandResult render =
-      RunCommand(BinDir() + "/cvbar-render " + connect_ + " --frames 1 --width 160 --height 120 --out " +
-          out);
+  testing_util::CommandResult render = RunCommand(
+      BinDir() + "/cvbar-render " + connect_ + " --frames 1 --width 160 --height 120 --out " + out);
   ASSERT_EQ(render.exit_code, 0) << render.out;
   const cv::Mat left = cv::imread(out + "/frame_0000_left.png", cv::IMREAD_GRAYSCALE);
   const cv::Mat right = cv::imread(out + "/frame_0000_right.png", cv::IMREAD_GRAYSCALE);
@@ -151,8 +152,8 @@ TEST_F(EndToEnd, GarbageClientIsDroppedAndOthersKeepBeingServed) {
 TEST_F(EndToEnd, PortInUseIsAOneLineError) {
   auto first = StartDaemon();
   ASSERT_TRUE(first->running());
-  testing_util::CommandResult second =
-      RunCommand(BinDir() + "/cvbar-trackd --config " + config_ + " --port " + std::to_string(port_));
+  testing_util::CommandResult second = RunCommand(BinDir() + "/cvbar-trackd --config " + config_ +
+                                                  " --port " + std::to_string(port_));
   EXPECT_NE(second.exit_code, 0);
   EXPECT_NE(second.out.find("in use"), std::string::npos) << second.out;
 }
@@ -163,7 +164,8 @@ TEST(Trackd, BadConfigNamesTheField) {
   testing_util::CommandResult r = RunCommand(BinDir() + "/cvbar-trackd --config " + path);
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.out.find(path + ": pipeline.motion.still_y"), std::string::npos) << r.out;
-  testing_util::CommandResult missing = RunCommand(BinDir() + "/cvbar-trackd --config /nonexistent.yaml");
+  testing_util::CommandResult missing =
+      RunCommand(BinDir() + "/cvbar-trackd --config /nonexistent.yaml");
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.out.find("/nonexistent.yaml: cannot read config file"), std::string::npos);
 }
@@ -171,7 +173,7 @@ TEST(Trackd, BadConfigNamesTheField) {
 TEST(Trackd, RenderRejectsUnreadableVolume) {
   testing_util::CommandResult r =
       RunCommand(BinDir() + "/cvbar-render --head 0,0,1 --volume /nonexistent.nii.gz --out " +
-          ::testing::TempDir());
+                 ::testing::TempDir());
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.out.find("/nonexistent.nii.gz"), std::string::npos) << r.out;
 }

@@ -56,11 +56,11 @@ TEST(Offline, ReplayOfARecordingGivesTheSamePosesBitForBit) {
   const std::string d = Dir("rec");
   const std::string trackd = BinDir() + "/cvbar-trackd --offline --stats-interval 0";
   testing_util::CommandResult rec = RunCommand(trackd + " --frames 60 --record " + d +
-                                        "/run.cvbrec --dump-poses " + d + "/live.jsonl");
+                                               "/run.cvbrec --dump-poses " + d + "/live.jsonl");
   ASSERT_EQ(rec.exit_code, 0) << rec.out;
   for (const char* name : {"replay1", "replay2"}) {
-    testing_util::CommandResult rep = RunCommand(trackd + " --replay " + d + "/run.cvbrec --dump-poses " +
-                                          d + "/" + name + ".jsonl");
+    testing_util::CommandResult rep = RunCommand(
+        trackd + " --replay " + d + "/run.cvbrec --dump-poses " + d + "/" + name + ".jsonl");
     ASSERT_EQ(rep.exit_code, 0) << rep.out;
   }
   const std::vector<std::string> live = Lines(d + "/live.jsonl");
@@ -69,7 +69,8 @@ TEST(Offline, ReplayOfARecordingGivesTheSamePosesBitForBit) {
   EXPECT_EQ(live, Lines(d + "/replay2.jsonl"));
 
   // A truncated recording is reported, not replayed silently.
-  std::filesystem::resize_file(d + "/run.cvbrec", std::filesystem::file_size(d + "/run.cvbrec") / 2);
+  std::filesystem::resize_file(d + "/run.cvbrec",
+                               std::filesystem::file_size(d + "/run.cvbrec") / 2);
   testing_util::CommandResult bad =
       RunCommand(trackd + " --replay " + d + "/run.cvbrec --dump-poses " + d + "/bad.jsonl");
   EXPECT_NE(bad.out.find("run.cvbrec"), std::string::npos) << bad.out;
@@ -81,8 +82,8 @@ TEST(Offline, ImageSequenceWithCalibrationTracksTheHead) {
       RunCommand(BinDir() + "/cvbar-calib synthetic --frames 30 --out " + d);
   ASSERT_EQ(exp.exit_code, 0) << exp.out;
   testing_util::CommandResult run =
-      RunCommand(BinDir() + "/cvbar-trackd --config " + d + "/tracking.yaml --offline --dump-poses " + d +
-          "/poses.jsonl --stats-interval 0");
+      RunCommand(BinDir() + "/cvbar-trackd --config " + d +
+                 "/tracking.yaml --offline --dump-poses " + d + "/poses.jsonl --stats-interval 0");
   ASSERT_EQ(run.exit_code, 0) << run.out;
   const std::vector<std::string> poses = Lines(d + "/poses.jsonl");
   const std::vector<std::string> truth = Lines(d + "/truth.jsonl");

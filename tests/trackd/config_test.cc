@@ -46,8 +46,8 @@ TEST(Config, MotionFilterParametersAreChecked) {
 }
 
 TEST(Config, UnknownMarkerInRigidBodyIsNamed) {
-  const std::string e = ErrorOf(DefaultWith("[head.red, head.green, head.blue]",
-                                            "[head.red, head.green, head.violet]"));
+  const std::string e = ErrorOf(
+      DefaultWith("[head.red, head.green, head.blue]", "[head.red, head.green, head.violet]"));
   EXPECT_EQ(e, "test.yaml: objects[0].markers[2]: no marker named 'head.violet'");
 }
 
@@ -56,9 +56,10 @@ TEST(Config, TyposAndWrongTypesAreNamed) {
             "test.yaml: network.prot: unknown field");
   EXPECT_EQ(ErrorOf(DefaultWith("  port: 7700", "  port: many")),
             "test.yaml: network.port: expected an integer");
-  EXPECT_EQ(ErrorOf(DefaultWith("{name: wand.tip, colour: yellow}", "{name: wand.tip, colour: puce}"))
-                .rfind("test.yaml: markers[3].colour: unknown colour 'puce'", 0),
-            0u);
+  EXPECT_EQ(
+      ErrorOf(DefaultWith("{name: wand.tip, colour: yellow}", "{name: wand.tip, colour: puce}"))
+          .rfind("test.yaml: markers[3].colour: unknown colour 'puce'", 0),
+      0u);
   EXPECT_NE(ErrorOf("network: [1, 2\n").find("test.yaml: line"), std::string::npos);
   EXPECT_EQ(ErrorOf(DefaultWith("kind: head     #", "kind: hat     #")),
             "test.yaml: objects[0].kind: must be head, rigid or point, not 'hat'");

@@ -28,7 +28,8 @@ TEST(WorldModel, VirtualToolFollowsTrackedWand) {
   wand.name = "wand";
   wand.position_in_world = {0.2, 0.1, 1.0};
   // 90 degrees about y: the wand's -z points along world -x.
-  wand.world_from_object = Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY()));
+  wand.world_from_object =
+      Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY()));
   frame.objects.push_back(wand);
   world.UpdateFromPoses(frame);
 
