@@ -13,7 +13,8 @@
 #include <string>
 #include <vector>
 
-#include "client/pose/json.h"
+#include "server/base/json.h"
+#include "server/base/pose_json.h"
 #include "client/pose/pose_client.h"
 #include "server/base/log.h"
 
@@ -233,19 +234,6 @@ std::optional<int> Validate(Args* a) {
   return std::nullopt;
 }
 
-void PoseJson(JsonWriter& w, const ObjectPose& p) {
-  w.BeginObject();
-  w.Key("name").String(p.name);
-  w.Key("tracked").Bool(p.tracked);
-  w.Key("stale_age_s").Double(p.stale_age_s);
-  w.Key("position").Vec3(p.position_in_world);
-  w.Key("orientation").Quat(p.world_from_object);
-  w.Key("velocity").Vec3(p.velocity_in_world);
-  w.Key("raw_position").Vec3(p.raw_position_in_world);
-  w.Key("dof").Int(p.dof);
-  w.EndObject();
-}
-
 void PrintLine(const JsonWriter& w) {
   std::fputs(w.str().c_str(), stdout);
   std::fputc('\n', stdout);
@@ -297,7 +285,7 @@ int RunGet(PoseClient& c, const Args& a) {
   const ObjectPose& p = *r;
   if (a.json) {
     JsonWriter w;
-    PoseJson(w, p);
+    WriteObjectPoseJson(w, p);
     PrintLine(w);
     return 0;
   }
@@ -327,13 +315,7 @@ int RunWatch(PoseClient& c, const Args& a) {
     const PoseFrame& f = *r;
     if (json) {
       JsonWriter w;
-      w.BeginObject();
-      w.Key("seq").Uint(f.seq);
-      w.Key("t_capture_ns").Int(f.t_capture_ns);
-      w.Key("t_publish_ns").Int(f.t_publish_ns);
-      w.Key("objects").BeginArray();
-      for (const auto& o : f.objects) PoseJson(w, o);
-      w.EndArray().EndObject();
+      WritePoseFrameJson(w, f);
       PrintLine(w);
       continue;
     }

@@ -1,3 +1,3 @@
 cvbar_add_library(cvbar_base
-  SRCS status.cc log.cc file_util.cc pose_json.cc
+  SRCS status.cc log.cc file_util.cc json.cc pose_json.cc
   PUBLIC_LINK_LIBS Eigen3::Eigen Threads::Threads)

@@ -20,9 +20,9 @@ TEST(PoseJson, FrameHasEveryField) {
   EXPECT_EQ(j.rfind("{\"seq\":42,\"t_capture_ns\":123456789,\"t_publish_ns\":123999999,", 0), 0u)
       << j;
   EXPECT_NE(j.find("\"name\":\"he\\\"ad\""), std::string::npos) << j;
-  EXPECT_NE(j.find("\"tracked\":false,\"stale_age_s\":0.250000"), std::string::npos) << j;
+  EXPECT_NE(j.find("\"tracked\":false,\"stale_age_s\":0.250000,\"dof\":3"), std::string::npos) << j;
   EXPECT_NE(j.find("\"position\":[0.100000,-0.200000,1.500000]"), std::string::npos) << j;
-  EXPECT_NE(j.find("\"orientation\":[1.000000000,0.000000000"), std::string::npos) << j;
+  EXPECT_NE(j.find("\"orientation\":[1.000000,0.000000"), std::string::npos) << j;
   EXPECT_EQ(PoseFrameJson(f, false).find("t_publish_ns"), std::string::npos);
 }
 

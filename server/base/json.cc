@@ -1,4 +1,4 @@
-#include "client/pose/json.h"
+#include "server/base/json.h"
 
 #include <cmath>
 #include <cstdio>
