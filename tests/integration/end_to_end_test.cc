@@ -158,6 +158,47 @@ TEST_F(EndToEnd, PortInUseIsAOneLineError) {
   EXPECT_NE(second.out.find("in use"), std::string::npos) << second.out;
 }
 
+TEST_F(EndToEnd, TeachingAColourUpdatesTheDaemonAndItsConfigFile) {
+  // One red ball, still, at a known place: its pixels in camera 0 are known.
+  std::ofstream(config_)
+      << "source: {kind: synthetic, synthetic: {scenario: static}, realtime: true}\n"
+         "markers: [{name: ball, colour: red}]\n"
+         "objects: [{name: ball, kind: point, markers: [ball]}]\n";
+  auto daemon = std::make_unique<Child>(
+      std::vector<std::string>{BinDir() + "/cvbar-trackd", "--config", config_, "--port",
+                               std::to_string(port_), "--stats-interval", "0"},
+      dir_ + "/trackd.log");
+  bool tracked = false;
+  for (int i = 0; i < 200 && !tracked && daemon->running(); ++i) {
+    tracked = RunCommand(Pose("get ball --json")).out.find("\"tracked\":true") != std::string::npos;
+    if (!tracked) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_TRUE(tracked) << ReadAll(dir_ + "/trackd.log");
+
+  SyntheticRig rig(SyntheticRigOptions{}, StaticMarkerScene());
+  Eigen::Vector2d px;
+  ASSERT_TRUE(rig.rig().cameras[0].Project({0, 0, 1.5}, &px));
+  const std::string rect = std::to_string(static_cast<int>(px.x()) - 3) + "," +
+                           std::to_string(static_cast<int>(px.y()) - 3) + ",7,7";
+  testing_util::CommandResult teach =
+      RunCommand(Pose("teach --camera 0 --rect " + rect + " --marker ball --json"));
+  ASSERT_EQ(teach.exit_code, 0) << teach.out << ReadAll(dir_ + "/trackd.log");
+  EXPECT_NE(teach.out.find("ball"), std::string::npos) << teach.out;
+
+  // The fitted range is in the config file now, and the ball is still tracked.
+  const std::string stored = ReadAll(config_);
+  EXPECT_NE(stored.find("hue"), std::string::npos) << stored;
+  EXPECT_NE(stored.find("sat_min"), std::string::npos) << stored;
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  EXPECT_NE(RunCommand(Pose("get ball --json")).out.find("\"tracked\":true"), std::string::npos);
+
+  // A rectangle of plain wall teaches nothing and says why.
+  testing_util::CommandResult wall =
+      RunCommand(Pose("teach --camera 0 --rect 5,5,8,8 --marker ball"));
+  EXPECT_NE(wall.exit_code, 0) << wall.out;
+  EXPECT_EQ(daemon->Stop(), 0);
+}
+
 TEST(Trackd, BadConfigNamesTheField) {
   const std::string path = ::testing::TempDir() + "/bad_trackd.yaml";
   std::ofstream(path) << "pipeline:\n  motion: {history_x: 3, still_y: 5}\n";
