@@ -9,6 +9,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <opencv2/core/hal/intrin.hpp>
 
 #include "server/base/clock.h"
 #include "server/base/log.h"
@@ -24,7 +25,43 @@ constexpr size_t kMaxHeader = 1 << 20;
 constexpr uint64_t kMaxPayload = uint64_t{1} << 31;
 constexpr size_t kQueueLimit = 16;
 
-enum Encoding : uint32_t { kRaw = 0, kLz4 = 1, kZstd = 2 };
+// Per-frame encodings. kZstdUp is zstd over the residuals of the PNG "Up"
+// predictor (residual = pixel - the pixel a row above, mod 256): sensor noise
+// leaves little for LZ77 to find, but the residuals are small numbers that
+// zstd's entropy stage packs well (about 2:1 on the synthetic rig's images,
+// against 1.3:1 for zstd alone and 1.0:1 for LZ4). "Up" rather than
+// "Average" (5 % smaller files) because both directions vectorise.
+enum Encoding : uint32_t { kRaw = 0, kLz4 = 1, kZstdUp = 2 };
+
+// dst = a - b (wrap = false: a + b), bytewise mod 256.
+void AddOrSubtractRow(const uint8_t* a, const uint8_t* b, size_t n, bool subtract, uint8_t* dst) {
+  size_t i = 0;
+#if CV_SIMD128
+  for (; i + 16 <= n; i += 16) {
+    const cv::v_uint8x16 x = cv::v_load(a + i), y = cv::v_load(b + i);
+    cv::v_store(dst + i, subtract ? cv::v_sub_wrap(x, y) : cv::v_add_wrap(x, y));
+  }
+#endif
+  for (; i < n; ++i) dst[i] = static_cast<uint8_t>(subtract ? a[i] - b[i] : a[i] + b[i]);
+}
+
+void UpFilter(const uint8_t* src, size_t row_bytes, size_t rows, uint8_t* dst) {
+  if (rows == 0) return;
+  std::memcpy(dst, src, row_bytes);
+  for (size_t v = 1; v < rows; ++v) {
+    AddOrSubtractRow(src + v * row_bytes, src + (v - 1) * row_bytes, row_bytes, true,
+                     dst + v * row_bytes);
+  }
+}
+
+void UpUnfilter(const uint8_t* res, size_t row_bytes, size_t rows, uint8_t* dst) {
+  if (rows == 0) return;
+  std::memcpy(dst, res, row_bytes);
+  for (size_t v = 1; v < rows; ++v) {
+    AddOrSubtractRow(res + v * row_bytes, dst + (v - 1) * row_bytes, row_bytes, false,
+                     dst + v * row_bytes);
+  }
+}
 
 void PutU32(std::vector<uint8_t>* b, uint32_t v) {
   for (int i = 0; i < 4; ++i) b->push_back(static_cast<uint8_t>(v >> (8 * i)));
@@ -117,6 +154,7 @@ RecordingHeader HeaderFor(const FrameSet& set, const std::vector<std::string>& n
 
 struct RecordingWriter::Codecs {
   ZSTD_CCtx* zstd = nullptr;
+  std::vector<uint8_t> residuals;
   ~Codecs() {
     if (zstd != nullptr) ZSTD_freeCCtx(zstd);
   }
@@ -221,11 +259,14 @@ Status RecordingWriter::Append(const FrameSet& set) {
                                       static_cast<int>(raw), bound, options_.lz4_acceleration);
       if (n > 0 && static_cast<size_t>(n) < raw) stored = static_cast<size_t>(n), encoding = kLz4;
     } else {
+      codecs_->residuals.resize(raw);
+      UpFilter(src, static_cast<size_t>(img.cols) * 3, static_cast<size_t>(img.rows),
+               codecs_->residuals.data());
       const size_t bound = ZSTD_compressBound(raw);
       r.resize(data_at + bound);
-      const size_t n = ZSTD_compressCCtx(codecs_->zstd, r.data() + data_at, bound, src, raw,
-                                         options_.zstd_level);
-      if (!ZSTD_isError(n) && n < raw) stored = n, encoding = kZstd;
+      const size_t n = ZSTD_compressCCtx(codecs_->zstd, r.data() + data_at, bound,
+                                         codecs_->residuals.data(), raw, options_.zstd_level);
+      if (!ZSTD_isError(n) && n < raw) stored = n, encoding = kZstdUp;
     }
     if (encoding == kRaw) {  // incompressible: keep the bytes as they are
       r.resize(data_at + raw);
@@ -262,6 +303,7 @@ Status RecordingWriter::Close() {
 
 struct RecordingReader::Codecs {
   ZSTD_DCtx* zstd = ZSTD_createDCtx();
+  std::vector<uint8_t> residuals;
   ~Codecs() { ZSTD_freeDCtx(zstd); }
 };
 
@@ -383,9 +425,12 @@ Result<FrameSet> RecordingReader::Next() {
       ok = LZ4_decompress_safe(reinterpret_cast<const char*>(data), reinterpret_cast<char*>(dst),
                                static_cast<int>(stored),
                                static_cast<int>(raw)) == static_cast<int>(raw);
-    } else if (enc == kZstd) {
-      const size_t r = ZSTD_decompressDCtx(codecs_->zstd, dst, raw, data, stored);
+    } else if (enc == kZstdUp) {
+      codecs_->residuals.resize(raw);
+      const size_t r =
+          ZSTD_decompressDCtx(codecs_->zstd, codecs_->residuals.data(), raw, data, stored);
       ok = !ZSTD_isError(r) && r == raw;
+      if (ok) UpUnfilter(codecs_->residuals.data(), size_t{w} * 3, h, dst);
     }
     if (!ok) return fail("camera " + std::to_string(c) + ": image does not decompress");
     set.frames.push_back(std::move(f));

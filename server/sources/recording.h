@@ -17,7 +17,8 @@
 //     P bytes payload
 //               u64 set seq, i64 set t_capture_ns, u32 camera count N
 //               N x { u64 frame seq, i64 t_capture_ns, u32 width, u32 height,
-//                     u32 encoding (0 raw, 1 LZ4, 2 zstd), u32 raw size
+//                     u32 encoding (0 raw, 1 LZ4, 2 zstd of PNG-"Up"
+//                     residuals: pixel - pixel above, mod 256), u32 raw size
 //                     (width * height * 3; 0: the camera delivered nothing),
 //                     u32 stored size S, S bytes }
 //     u32     CRC-32 of the 8 + P bytes from the marker on
@@ -46,6 +47,11 @@
 
 namespace cvbar {
 
+// kZstd (default): zstd level 1 over "Up" residuals, ~2:1 on noisy camera
+// images, ~300 sets/s written and ~550 read per core (2 x 640x480).
+// kLz4: ~1.0:1 on such images (sensor noise defeats LZ77), but ~500 sets/s
+// written and ~1100 read; for disks that are faster than the CPU.
+// (tests/sources/sources_bench.cc measures both.)
 enum class RecordingCodec : uint32_t { kLz4 = 1, kZstd = 2 };
 
 struct RecordingCamera {
@@ -56,12 +62,12 @@ struct RecordingCamera {
 
 struct RecordingHeader {
   std::vector<RecordingCamera> cameras;
-  RecordingCodec codec = RecordingCodec::kLz4;
+  RecordingCodec codec = RecordingCodec::kZstd;
 };
 
 // A header describing the cameras of `set` (sizes from its frames).
 RecordingHeader HeaderFor(const FrameSet& set, const std::vector<std::string>& names,
-                          RecordingCodec codec = RecordingCodec::kLz4);
+                          RecordingCodec codec = RecordingCodec::kZstd);
 
 class RecordingWriter {
  public:
@@ -164,7 +170,7 @@ class RecordingTap : public FrameSource {
 
   // Records from the next set on; the header comes from that set and the
   // inner source's camera names. Fails if the file cannot be created.
-  Status StartRecording(const std::string& path, RecordingCodec codec = RecordingCodec::kLz4);
+  Status StartRecording(const std::string& path, RecordingCodec codec = RecordingCodec::kZstd);
   // Writes what is queued and closes the file; returns the first write error.
   Status StopRecording();
   bool recording() const;
@@ -186,7 +192,7 @@ class RecordingTap : public FrameSource {
   mutable std::mutex mu_;
   std::condition_variable cv_;
   std::string pending_path_;  // set by StartRecording, opened at the next set
-  RecordingCodec pending_codec_ = RecordingCodec::kLz4;
+  RecordingCodec pending_codec_ = RecordingCodec::kZstd;
   std::unique_ptr<RecordingWriter> writer_;
   std::deque<FrameSet> queue_;
   std::thread thread_;

@@ -60,7 +60,8 @@
 // Determinism: the bytes of an image depend only on (options, scene, t,
 // frame index). Everything is const and thread-safe after construction.
 //
-// Cost: about 1-2 ms per 640x480 view on one core (see
+// Cost: ~5 ms per pair of 640x480 views of the default scene on one core of
+// the 2-core build machine (~4 ms of it the head, torso and markers; see
 // tests/sources/sources_bench.cc); construction ~0.1 s the first time a
 // camera geometry is seen (the room is cached process-wide).
 //

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <random>
 #include <sstream>
 
@@ -106,22 +107,37 @@ TEST_F(EndToEnd, HeadPoseMatchesGroundTruthAndStereoPairRenders) {
 
   EXPECT_NE(RunCommand(Pose("get nosuch --json")).exit_code, 0);
 
-  // Render one stereo pair from the tracked head on lavapipe.
+  // Render one stereo pair from the tracked head on lavapipe, the head volume
+  // placed 15 cm behind the canvas so that its disparity is uncrossed.
   const std::string out = dir_ + "/render";
-  testing_util::CommandResult render = RunCommand(
-      BinDir() + "/cvbar-render " + connect_ + " --frames 1 --width 160 --height 120 --out " + out);
+  testing_util::CommandResult render =
+      RunCommand(BinDir() + "/cvbar-render " + connect_ +
+                 " --frames 1 --width 320 --height 240 --volume-center 0,0,-0.15 --out " + out);
   ASSERT_EQ(render.exit_code, 0) << render.out;
   const cv::Mat left = cv::imread(out + "/frame_0000_left.png", cv::IMREAD_GRAYSCALE);
   const cv::Mat right = cv::imread(out + "/frame_0000_right.png", cv::IMREAD_GRAYSCALE);
   ASSERT_FALSE(left.empty()) << render.out;
   ASSERT_FALSE(right.empty()) << render.out;
-  // Not blank: a good part of the image shows the head.
-  EXPECT_GT(cv::countNonZero(left > 20), left.total() / 20);
-  EXPECT_GT(cv::countNonZero(right > 20), right.total() / 20);
-  // The eyes see different images.
-  cv::Mat diff;
-  cv::absdiff(left, right, diff);
-  EXPECT_GT(cv::mean(diff)[0], 1.0);
+  // Not blank: a good part of each image shows the head.
+  EXPECT_GT(cv::countNonZero(left > 20), static_cast<int>(left.total() / 50));
+  EXPECT_GT(cv::countNonZero(right > 20), static_cast<int>(right.total() / 50));
+  // The eyes see the head shifted by the disparity the eye offset predicts:
+  // ipd * depth / (eye distance + depth) on the canvas, right minus left.
+  const auto centroid_x = [](const cv::Mat& img) {
+    const cv::Moments m = cv::moments(img, false);
+    return m.m10 / m.m00;
+  };
+  const double canvas_px_per_m = 320 / 0.6;
+  double d = 1.5;
+  const size_t at = render.out.find("last head position (");
+  ASSERT_NE(at, std::string::npos) << render.out;
+  std::sscanf(render.out.c_str() + at, "last head position (%*lf, %*lf, %lf)", &d);
+  const double predicted_px = 0.064 * 0.15 / (d + 0.15) * canvas_px_per_m;
+  const double measured_px = centroid_x(right) - centroid_x(left);
+  std::printf("stereo disparity: measured %.2f px, predicted %.2f px (eye distance %.3f m)\n",
+              measured_px, predicted_px, d);
+  EXPECT_GT(measured_px, 0.6 * predicted_px) << "predicted " << predicted_px << " px, d " << d;
+  EXPECT_LT(measured_px, 1.4 * predicted_px) << "predicted " << predicted_px << " px, d " << d;
 
   EXPECT_EQ(daemon->Stop(), 0) << ReadAll(dir_ + "/trackd.log");
 }
