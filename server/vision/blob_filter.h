@@ -8,28 +8,52 @@
 // Centroid, two levels:
 //   - area centroid of the labelled pixels, each row filled between its first
 //     and last pixel (fill_rows) so highlights and noise holes do not pull it;
-//   - sub-pixel refinement (subpixel, needs the BGR image). Labels only say
-//     inside/outside: on anti-aliased balls that costs ~0.05 px, on shaded
-//     ones ~0.2 px (the dark limb drops out and drags the centroid to the lit
-//     side). Weighting does not help: on the shaded balls below a
-//     value-weighted centroid is off by 1.6 px, a saturation-weighted one by
-//     0.23 px (area centroid 0.25 px).
-//     Instead every chord of the blob, along rows for x and along columns for
-//     y, gets sub-pixel ends: a pixel across an end mixes the ball's colour,
-//     shaded by an unknown factor, with the background,
-//       p = beta * inside + gamma * outside   (least squares over B, G, R),
-//     so its coverage 1 - gamma does not depend on the shading; `inside` is
-//     read 3 px inside the end, `outside` 4-5 px outside (extrapolated
-//     towards the ball). The end lies at the inner full pixel minus the summed
-//     coverage, and each centroid coordinate is the length-weighted mean of
-//     the chord centres (every chord of a disc or ellipse is centred on its
-//     centre line). Chords shorter than 7 px, near the image edge, or whose
-//     colours are too alike are skipped; with none left the area centroid
-//     stays. Measured over 60 random sub-pixel positions, radius 8-15 px
-//     (blob_filter_test prints them): flat anti-aliased disc, mean / max error
-//     0.001 / 0.002 px (area centroid 0.056 / 0.17 px); shaded, blurred
-//     (sigma 0.8), noisy (sigma 2) ball on a textured background 0.042 /
-//     0.11 px (area centroid 0.23 / 0.41 px).
+//   - sub-pixel refinement (subpixel, needs the BGR image): a disc edge fit.
+//     Labels only say inside/outside: on shaded balls the dark limb drops out
+//     and drags the area centroid 0.1-0.4 px towards the light. The fit instead
+//     models every pixel of a band around the edge (from 2.5 px inside to
+//     1.5 px outside) as a mix of the ball's colour, shaded by an unknown
+//     factor, and the background right behind it:
+//       p = beta * ball + gamma * background     (least squares over B, G, R)
+//     so that the pixel's coverage 1 - gamma does not depend on the shading.
+//     `ball` is the mean colour of the blob's labelled core (more than 2.5 px
+//     inside the edge); `background` is read (bilinearly) 1.5 px outside the
+//     current edge estimate along the pixel's own ray from the centre, so a
+//     background that changes around the ball (a head silhouette, a hairline,
+//     a door frame) is taken where it is. The coverages are then fitted with
+//     a blurred disc, coverage(rho) = Phi((r - rho) / sigma), over centre,
+//     radius and edge width sigma (the lens blur and the pixel), by robust
+//     Gauss-Newton (Tukey weights, cut-off 0.5 then 0.2 in coverage units,
+//     the background re-read around the refined disc in between). Pixels
+//     whose background does not match (another object touching or covering
+//     the ball: a rod, a stick, the hair) get large residuals and drop out.
+//     Blobs below ~3.5 px radius, fits that fail or wander more than
+//     max(1.5 px, 0.3 r) from the area centroid keep the area centroid. Bands
+//     of more than 256 pixels are subsampled (cost ~20 us a blob).
+//     Why not the chord ends of rows and columns (the previous method): each
+//     end needs a background colour read 4-5 px out along the row, which is
+//     wrong whenever the background changes within those pixels (on the
+//     synthetic rig's head markers that biased centroids by 0.1-0.6 px), and
+//     its extrapolation amplified the noise ~3x.
+//     Measured over 60 random sub-pixel positions each (blob_filter_test
+//     prints them), mean / max error in px, edge fit vs chord ends vs area
+//     centroid: flat anti-aliased disc, r 8-15, no blur: 0.006 / 0.013 (the
+//     unblurred edge is a box, not the model's Phi) vs 0.001 / 0.002 vs
+//     0.056 / 0.17; shaded, blurred (0.8), noisy (2) ball on texture:
+//     0.027 / 0.066 vs 0.042 / 0.11 vs 0.23 / 0.41; r 5.5-8, blur 0.7, noise 2,
+//     over a two-tone boundary: 0.011 / 0.023 vs 0.025 / 0.052 vs 0.22 / 0.31;
+//     0.3-2 px from a background edge: 0.027 / 0.058 vs 0.10 / 0.15 vs
+//     0.22 / 0.31; outer 20 % covered by a dark rod: 0.024 / 0.040 vs
+//     0.11 / 0.19 vs 0.21 / 0.33.
+//     A sphere off the optical axis images to a slightly elongated ellipse
+//     (axis ratio 1/cos(theta), 5 % at 18 degrees); the circle fit stays
+//     centred on it by symmetry as long as most of the edge is used. (An
+//     ellipse fit was tried: its two extra degrees of freedom absorb a
+//     corrupted arc, e.g. a hairline, as a shifted, stretched ellipse.)
+// Fill: labelled pixels / area. A marker is solid (fill > 0.9 even with noise
+// holes); speckle of a weakly coloured surface that happens to cross a colour
+// threshold (a bluish shirt) forms large, round but sparse blobs, which the
+// min_fill gate drops.
 // Pixel convention as CameraModel: integer (u, v) are pixel centres, so a
 // blob covering pixels 10..12 of a row has centroid x = 11.
 // Roundness: lambda_min / lambda_max of the second-moment matrix (with the
@@ -58,6 +82,11 @@ struct Blob {
   double area = 0.0;                                   // pixels (rows filled)
   cv::Rect bbox;                                       // pixels
   double roundness = 0.0;                              // [0, 1], 1 = disc
+  double fill = 0.0;                                   // labelled pixels / area, (0, 1]
+  // Sub-pixel edge fit (subpixel): edge radius and width (sigma), pixels;
+  // 0 when the area centroid was kept.
+  double edge_radius = 0.0;
+  double edge_sigma = 0.0;
 };
 
 struct BlobFilterOptions {
@@ -65,13 +94,15 @@ struct BlobFilterOptions {
   bool eight_connected = true;
   // Fill each row of a blob between its first and last pixel before measuring.
   bool fill_rows = true;
-  // Refine centroids to sub-pixel chord ends in the BGR image (see above).
+  // Refine centroids by the disc edge fit in the BGR image (see above).
   bool subpixel = true;
   // Area gates, pixels; 1 <= min_area <= max_area.
   double min_area = 12.0;
   double max_area = 40000.0;
   // Roundness gate; [0, 1].
   double min_roundness = 0.4;
+  // Fill gate (labelled pixels / area); [0, 1].
+  double min_fill = 0.6;
   // Largest blobs kept per marker; [1, 1000].
   int max_blobs_per_marker = 4;
 
@@ -107,6 +138,7 @@ class BlobFilter {
   struct Acc {
     int label;
     double n, sx, sy, sxx, syy, sxy;
+    double labelled;
     int x0, y0, x1, y1;
     int span_y, span_x0, span_x1;  // the row span being built (fill_rows)
   };
@@ -115,6 +147,10 @@ class BlobFilter {
                std::vector<cv::Rect>* cut);
   int FindRoot(int i);
   void Refine(const cv::Mat& labels, const cv::Mat& bgr, Blob* blob);
+
+  // Scratch of the edge fit, structure of arrays (SIMD): pixel centres
+  // relative to the fit's origin and their coverages.
+  std::vector<float> edge_x_, edge_y_, edge_cover_;
 
   BlobFilterOptions options_;
   std::vector<Run> runs_;

@@ -106,14 +106,20 @@ const std::vector<std::string>& MarkerColourNames() {
 Result<MarkerColour> NamedMarkerColour(const std::string& name) {
   // Hue ranges leave small gaps between neighbours so that a noisy pixel on a
   // shaded ball is dropped rather than given to the neighbouring colour. The
-  // warm colours need more saturation to keep skin and wood out.
+  // warm colours need more saturation to keep skin and wood out; blue needs
+  // it to keep blue-grey cloth out: a shirt of saturation ~70 reaches ~95
+  // under a warm room's grey-world gains (blue x1.09, red x0.93) and ~125
+  // with sensor noise in its shadows, where at sat_min 100 its speckle formed
+  // blobs that matched across cameras (colour_filter_test). A blue marker's
+  // pixels stay above ~170 but for the edge pixels mixed with the background,
+  // which the blob filter's edge fit does not need.
   struct Preset {
     const char* name;
     double hue_min, hue_max, sat_min, val_min;
   };
   static const Preset kPresets[] = {
       {"red", 170, 7, 130, 50},       {"orange", 10, 19, 150, 60}, {"yellow", 23, 36, 130, 60},
-      {"green", 42, 85, 100, 40},     {"cyan", 88, 100, 100, 50},  {"blue", 104, 128, 100, 40},
+      {"green", 42, 85, 100, 40},     {"cyan", 88, 100, 100, 50},  {"blue", 104, 128, 140, 40},
       {"magenta", 140, 165, 100, 50},
   };
   for (const Preset& p : kPresets) {

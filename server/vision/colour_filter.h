@@ -51,7 +51,8 @@ struct MarkerColour {
 };
 
 // Presets for markers of plain, saturated colours: red, orange, yellow, green,
-// cyan, blue, magenta (disjoint hue ranges). NotFound for other names.
+// cyan, blue, magenta (disjoint hue ranges; saturation floors of 100-150 keep
+// skin, wood and blue-grey cloth out). NotFound for other names.
 Result<MarkerColour> NamedMarkerColour(const std::string& name);
 // The preset names, in hue order.
 const std::vector<std::string>& MarkerColourNames();

@@ -23,9 +23,12 @@ constexpr double kHintMaxAgeS = 0.5;
 
 const char* ObjectKindName(ObjectSpec::Kind kind) {
   switch (kind) {
-    case ObjectSpec::Kind::kHead: return "head";
-    case ObjectSpec::Kind::kRigid: return "rigid";
-    case ObjectSpec::Kind::kPoint: return "point";
+    case ObjectSpec::Kind::kHead:
+      return "head";
+    case ObjectSpec::Kind::kRigid:
+      return "rigid";
+    case ObjectSpec::Kind::kPoint:
+      return "point";
   }
   return "?";
 }
@@ -93,8 +96,8 @@ struct Tracker::ObjectState {
   PoseFilter filter;
   bool has_pose = false;
   int64_t t_measured_ns = 0;
-  ObjectPose pose;                                  // last published
-  std::vector<Eigen::Vector3d> marker_points;      // last known marker centres
+  ObjectPose pose;                             // last published
+  std::vector<Eigen::Vector3d> marker_points;  // last known marker centres
 };
 
 Tracker::Tracker(const TrackerOptions& options, const Rig& rig) : options_(options), rig_(rig) {}
@@ -277,7 +280,8 @@ void Tracker::SolveObjects(const std::vector<MarkerCandidate>& candidates, int64
       if (c >= 0) claimed[free_index[c]] = true;
     }
     const Eigen::Isometry3d& T = fit->world_from_body;
-    for (size_t k = 0; k < o.marker_points.size(); ++k) o.marker_points[k] = T * o.spec.positions[k];
+    for (size_t k = 0; k < o.marker_points.size(); ++k)
+      o.marker_points[k] = T * o.spec.positions[k];
     measure(o, T.translation(), Eigen::Quaterniond(T.linear()));
   }
 
@@ -345,10 +349,9 @@ Result<TeachResult> Tracker::Teach(const FrameSet& frames, const TeachRequest& r
   if (marker < 0) return NotFound("teach.marker: no marker named '" + request.marker + "'");
   const int cls = marker_colour_[marker];
   const cv::Rect rect(request.x, request.y, request.width, request.height);
-  CVBAR_ASSIGN_OR_RETURN(
-      MarkerColour fitted,
-      front_ends_[request.camera].Teach(frames.frames[request.camera].image, rect,
-                                        colours_[cls].name));
+  CVBAR_ASSIGN_OR_RETURN(MarkerColour fitted,
+                         front_ends_[request.camera].Teach(frames.frames[request.camera].image,
+                                                           rect, colours_[cls].name));
   colours_[cls] = fitted;
   for (CameraFrontEnd& fe : front_ends_) fe.SetMarkers(colours_);
   for (size_t m = 0; m < options_.markers.size(); ++m)

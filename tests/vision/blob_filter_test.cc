@@ -133,6 +133,107 @@ TEST(BlobFilter, ShadedBlurredNoisyBallCentroid) {
       refined.mean, refined.max, area.mean, area.max);
 }
 
+// Backgrounds with structure right at the ball's edge, as on a head: the
+// ball over the boundary of two surfaces (a head's silhouette), next to a
+// boundary 0.3-2 px outside its edge (a hairline, a door frame), and partly
+// covered by a thin dark rod (a bar or stick the ball is mounted on).
+enum class Clutter { kBehind, kBeside, kRod };
+
+// Area coverage of the axis-aligned rectangle [x0, x1] x [y0, y1] over pixel (x, y).
+double BoxCoverage(int x, int y, double x0, double y0, double x1, double y1) {
+  const double cx = std::max(0.0, std::min(x + 0.5, x1) - std::max(x - 0.5, x0));
+  const double cy = std::max(0.0, std::min(y + 0.5, y1) - std::max(y - 0.5, y0));
+  return cx * cy;
+}
+
+Errors ClutterErrors(Clutter clutter, bool subpixel, int trials) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const std::vector<MarkerColour> markers = {*NamedMarkerColour("green")};
+  BlobFilterOptions options;
+  options.subpixel = subpixel;
+  BlobFilter filter(options);
+  const cv::Vec3b wall(150, 150, 150), skin(125, 155, 210), rod(55, 55, 58);
+  Errors e;
+  for (int t = 0; t < trials; ++t) {
+    // Radius as the rig's markers at 1-2 m: 5.5-8 px.
+    const double r = 5.5 + 2.5 * u(rng), cx = 40.0 + u(rng), cy = 40.0 + u(rng);
+    // The boundary's x: behind the ball, or 0.3-2 px beyond its right edge.
+    const double edge =
+        clutter == Clutter::kBehind ? cx + r * (1.6 * u(rng) - 0.8) : cx + r + 0.3 + 1.7 * u(rng);
+    cv::Mat img(80, 80, CV_8UC3);
+    for (int y = 0; y < 80; ++y)
+      for (int x = 0; x < 80; ++x) {
+        const double a = clutter == Clutter::kRod ? 0.0 : BoxCoverage(x, y, edge, -1, 100, 100);
+        for (int c = 0; c < 3; ++c)
+          img.at<cv::Vec3b>(y, x)[c] = cv::saturate_cast<uint8_t>((1 - a) * wall[c] + a * skin[c]);
+      }
+    DrawBall(&img, cx, cy, r, HsvToBgr(60, 200, 220), true);
+    if (clutter == Clutter::kRod) {
+      // 2.5 px thick, from the left over the outer 20 % of the ball.
+      const double y0 = cy + 3.0 * u(rng) - 2.75, x1 = cx - 0.8 * r;
+      for (int y = 0; y < 80; ++y)
+        for (int x = 0; x < 80; ++x) {
+          const double a = BoxCoverage(x, y, -1, y0, x1, y0 + 2.5);
+          cv::Vec3b& p = img.at<cv::Vec3b>(y, x);
+          for (int c = 0; c < 3; ++c)
+            p[c] = cv::saturate_cast<uint8_t>((1 - a) * p[c] + a * rod[c]);
+        }
+    }
+    cv::GaussianBlur(img, img, cv::Size(5, 5), 0.7);
+    AddNoise(&img, 2.0, 1000 + t);
+    ColourFilter colour(ColourFilterOptions{}, markers);
+    const std::vector<cv::Rect> rois = {cv::Rect(0, 0, 80, 80)};
+    cv::Mat labels = cv::Mat::zeros(img.size(), CV_8UC1);
+    colour.Classify(img, rois, &labels);
+    std::vector<Blob> blobs;
+    filter.Find(labels, img, rois, markers, &blobs);
+    if (blobs.size() != 1) {
+      ++e.missed;
+      continue;
+    }
+    const double err = std::hypot(blobs[0].centroid.x() - cx, blobs[0].centroid.y() - cy);
+    e.mean += err / trials;
+    e.max = std::max(e.max, err);
+  }
+  return e;
+}
+
+TEST(BlobFilter, BallOverASilhouetteCentroid) {
+  const Errors refined = ClutterErrors(Clutter::kBehind, true, 60);
+  const Errors area = ClutterErrors(Clutter::kBehind, false, 60);
+  std::printf(
+      "ball over a two-tone boundary: refined mean %.4f max %.4f, area mean %.4f max %.4f px\n",
+      refined.mean, refined.max, area.mean, area.max);
+  EXPECT_EQ(refined.missed, 0);
+  EXPECT_LT(refined.mean, 0.05);
+  EXPECT_LT(refined.max, 0.1);
+}
+
+TEST(BlobFilter, BallNextToABackgroundEdgeCentroid) {
+  const Errors refined = ClutterErrors(Clutter::kBeside, true, 60);
+  const Errors area = ClutterErrors(Clutter::kBeside, false, 60);
+  std::printf(
+      "ball 0.3-2 px from a background edge: refined mean %.4f max %.4f, area mean %.4f "
+      "max %.4f px\n",
+      refined.mean, refined.max, area.mean, area.max);
+  EXPECT_EQ(refined.missed, 0);
+  EXPECT_LT(refined.mean, 0.05);
+  EXPECT_LT(refined.max, 0.1);
+}
+
+TEST(BlobFilter, BallPartlyCoveredByARodCentroid) {
+  const Errors refined = ClutterErrors(Clutter::kRod, true, 60);
+  const Errors area = ClutterErrors(Clutter::kRod, false, 60);
+  std::printf(
+      "ball partly covered by a rod: refined mean %.4f max %.4f, area mean %.4f max %.4f px\n",
+      refined.mean, refined.max, area.mean, area.max);
+  EXPECT_EQ(refined.missed, 0);
+  EXPECT_LT(refined.mean, 0.05);
+  EXPECT_LT(refined.max, 0.1);
+  EXPECT_GT(area.mean, 0.1);  // the covered edge drags the area centroid
+}
+
 void Disc(cv::Mat* labels, cv::Point c, int r, int label) {
   cv::circle(*labels, c, r, cv::Scalar(label), cv::FILLED, cv::LINE_8);
 }
@@ -274,6 +375,33 @@ TEST(BlobFilter, FillRowsClosesHighlights) {
   EXPECT_GT(blobs[0].centroid.x(), 50.5);  // pushed away from the hole
 }
 
+TEST(BlobFilter, FillGateDropsSpeckle) {
+  // A weakly coloured surface (a bluish shirt) that crosses the colour
+  // threshold here and there: a large, round, sparse blob once its rows are
+  // filled. A marker next to it is solid.
+  cv::Mat labels = cv::Mat::zeros(120, 200, CV_8UC1);
+  std::mt19937 rng(3);
+  std::bernoulli_distribution speck(0.5);
+  for (int y = 20; y < 100; ++y)
+    for (int x = 20; x < 100; ++x)
+      if (std::hypot(x - 60, y - 60) < 40 && speck(rng)) labels.at<uint8_t>(y, x) = 1;
+  Disc(&labels, {150, 60}, 8, 1);
+  const std::vector<MarkerColour> markers = {*NamedMarkerColour("blue")};
+  std::vector<Blob> blobs;
+  BlobFilter gated(BlobFilterOptions{});
+  gated.Find(labels, cv::Mat(), {cv::Rect(0, 0, 200, 120)}, markers, &blobs);
+  ASSERT_EQ(blobs.size(), 1u);
+  EXPECT_NEAR(blobs[0].centroid.x(), 150.0, 1e-9);
+  EXPECT_DOUBLE_EQ(blobs[0].fill, 1.0);
+  BlobFilterOptions o;
+  o.min_fill = 0.0;
+  BlobFilter open(o);
+  open.Find(labels, cv::Mat(), {cv::Rect(0, 0, 200, 120)}, markers, &blobs);
+  ASSERT_GE(blobs.size(), 2u);
+  EXPECT_NEAR(blobs[0].centroid.x(), 60.0, 2.0);  // the speckle, largest first
+  EXPECT_LT(blobs[0].fill, 0.6);
+}
+
 TEST(BlobFilter, OptionsCheck) {
   EXPECT_TRUE(BlobFilterOptions{}.Check().ok());
   BlobFilterOptions o;
@@ -285,6 +413,9 @@ TEST(BlobFilter, OptionsCheck) {
   o = {};
   o.min_roundness = 1.5;
   EXPECT_NE(o.Check().message().find("blobs.min_roundness"), std::string::npos);
+  o = {};
+  o.min_fill = -0.1;
+  EXPECT_NE(o.Check().message().find("blobs.min_fill"), std::string::npos);
   o = {};
   o.max_blobs_per_marker = 0;
   EXPECT_NE(o.Check().message().find("blobs.max_blobs_per_marker"), std::string::npos);

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <opencv2/imgproc.hpp>
 #include <random>
 
@@ -157,6 +158,44 @@ TEST(ColourFilter, EachPresetClassifiesItsBallOnly) {
     EXPECT_LT(st.other, 0.01) << MarkerColourNames()[k];
   }
   EXPECT_EQ(BackgroundHits(labels, s), 0);  // grey texture and skin stay unlabelled
+}
+
+// A blue-grey shirt (BGR 120, 100, 88: hue in the blue range, saturation 68)
+// shaded from full light to ambient, under the slightly warm grey-world gains
+// of a room (blue x1.09, red x0.93): corrected, its saturation reaches ~95
+// and, with sensor noise, up to ~125, while a blue marker's stays above ~170
+// but for its mixed edge pixels.
+TEST(ColourFilter, BluePresetLeavesBlueGreyClothOut) {
+  // A warm room around it sets the gains.
+  cv::Mat img(480, 640, CV_8UC3, cv::Scalar(143, 159, 173));
+  const cv::Rect shirt(40, 40, 160, 200);
+  for (int y = shirt.y; y < shirt.br().y; ++y) {
+    const double shade = 0.45 + 0.55 * (y - shirt.y) / shirt.height;
+    for (int x = shirt.x; x < shirt.br().x; ++x)
+      img.at<cv::Vec3b>(y, x) = cv::Vec3b(cv::saturate_cast<uint8_t>(120 * shade),
+                                          cv::saturate_cast<uint8_t>(100 * shade),
+                                          cv::saturate_cast<uint8_t>(88 * shade));
+  }
+  const cv::Point2d ball(500.3, 240.6);
+  DrawBall(&img, ball.x, ball.y, 8.0, cv::Vec3b(210, 90, 30));
+  AddNoise(&img, 2.0, 5);
+  auto leak = [&](const MarkerColour& blue) {
+    ColourFilter f(ColourFilterOptions{}, {blue});
+    f.UpdateIllumination(img);
+    EXPECT_NEAR(f.gains().b, 1.09, 0.03);
+    EXPECT_NEAR(f.gains().r, 0.93, 0.03);
+    const cv::Mat labels = ClassifyAll(&f, img);
+    EXPECT_GT(Stats(labels, ball, 8.0, 0).own, 0.95);
+    return cv::countNonZero(labels(shirt)) / static_cast<double>(shirt.area());
+  };
+  const double with_preset = leak(*NamedMarkerColour("blue"));
+  MarkerColour loose = *NamedMarkerColour("blue");
+  loose.sat_min = 100.0;
+  const double with_loose = leak(loose);
+  std::printf("blue-grey shirt labelled blue: preset %.4f %%, sat_min 100 %.2f %%\n",
+              100 * with_preset, 100 * with_loose);
+  EXPECT_LT(with_preset, 1e-3);  // isolated pixels, far below any blob
+  EXPECT_GT(with_loose, 0.05);   // what the preset avoids: blobs of speckle
 }
 
 TEST(ColourFilter, GreyWorldHandlesDropAndCastWithoutItTheCastBreaks) {

@@ -26,7 +26,7 @@ struct Step {
 };
 
 std::vector<Step> RunScene(const SyntheticScene& scene, const TrackerOptions& options, int frames,
-                      double t0 = 0.0) {
+                           double t0 = 0.0) {
   SyntheticRig rig(SyntheticRigOptions{}, scene);
   auto tracker = Tracker::Create(options, rig.rig());
   EXPECT_TRUE(tracker.ok()) << tracker.status().ToString();
@@ -86,17 +86,29 @@ TEST(Tracker, BarDistanceMatchesTable3TestTwoColours) { BarTest(false); }
 TEST(Tracker, BarDistanceMatchesTable3TestSameColour) { BarTest(true); }
 
 TEST(Tracker, HeadPoseFollowsTheMovingHead) {
+  // Orientation comes from three markers 14 cm wide and 4 cm high. Depth at
+  // 1.5 m costs z^2 / (f b) = 12.5 mm per pixel of disparity, so a 0.05 px
+  // disparity error on the top marker tilts the head by ~0.6 mm * 1.2 / 40 mm
+  // = 0.018 rad (pitch); yaw, over 14 cm, is four times better. Hence an RMS
+  // bound of 0.02 rad and a worst-frame bound of 0.045 rad (2.6 degrees).
   const std::vector<Step> steps = RunScene(DefaultScene(), HeadOptions(), 120);
-  double worst = 0;
+  double worst = 0, worst_angle = 0, sq_angle = 0;
   for (const Step& s : steps) {
     const ObjectPose* head = s.poses.Find("head");
     ASSERT_TRUE(head->tracked);
     EXPECT_EQ(head->dof, 6);
     worst = std::max(worst, HeadError(s));
     const Eigen::Quaterniond truth(s.truth.world_from_head.linear());
-    EXPECT_LT(head->world_from_object.angularDistance(truth), 0.02);  // ~1.1 degrees
+    const double angle = head->world_from_object.angularDistance(truth);
+    worst_angle = std::max(worst_angle, angle);
+    sq_angle += angle * angle;
   }
+  const double rms_angle = std::sqrt(sq_angle / steps.size());
+  std::printf("moving head: position max %.2f mm, orientation RMS %.2f deg max %.2f deg\n",
+              worst * 1e3, rms_angle * 180 / M_PI, worst_angle * 180 / M_PI);
   EXPECT_LT(worst, 0.003);
+  EXPECT_LT(rms_angle, 0.02);
+  EXPECT_LT(worst_angle, 0.045);
 }
 
 TEST(Tracker, MarkerLeavingAndReenteringTheViewIsStaleThenRecovered) {
@@ -124,8 +136,8 @@ TEST(Tracker, MarkerLeavingAndReenteringTheViewIsStaleThenRecovered) {
 TEST(Tracker, OcclusionInOneCameraGoesStaleThenRecovers) {
   // head.red is covered in camera 1 during [1, 2) s: two markers are left,
   // too few for 6-DoF, so the head keeps its last pose flagged stale.
-  const std::vector<Step> steps = RunScene(OcclusionScene(1, 1.0, 2.0), HeadOptions(),
-                                      static_cast<int>(1.4 * kFps), 0.8);
+  const std::vector<Step> steps =
+      RunScene(OcclusionScene(1, 1.0, 2.0), HeadOptions(), static_cast<int>(1.4 * kFps), 0.8);
   for (size_t k = 0; k < steps.size(); ++k) {
     const double t = 0.8 + k / kFps;
     const ObjectPose* head = steps[k].poses.Find("head");
