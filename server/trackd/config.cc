@@ -98,6 +98,7 @@ Status ParseBlobs(const YamlFields& f, BlobFilterOptions* o) {
   CVBAR_RETURN_IF_ERROR(f.Get("eight_connected", &o->eight_connected));
   CVBAR_RETURN_IF_ERROR(f.Get("fill_rows", &o->fill_rows));
   CVBAR_RETURN_IF_ERROR(f.Get("subpixel", &o->subpixel));
+  CVBAR_RETURN_IF_ERROR(f.Get("min_fill", &o->min_fill));
   CVBAR_RETURN_IF_ERROR(f.Get("min_area", &o->min_area));
   CVBAR_RETURN_IF_ERROR(f.Get("max_area", &o->max_area));
   CVBAR_RETURN_IF_ERROR(f.Get("min_roundness", &o->min_roundness));

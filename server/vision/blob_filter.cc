@@ -18,7 +18,7 @@ constexpr double kCoreMargin = 2.5;     // core: this far inside the edge and mo
 constexpr double kBandIn = 2.5;         // fitted band: from this far inside ...
 constexpr double kBandOut = 1.5;        // ... to this far outside the edge
 constexpr double kBackgroundGap = 1.5;  // background read this far outside the edge
-constexpr double kMinRadius = 3.5;      // smaller blobs keep the area centroid
+constexpr double kMinRadius = 3.5;      // smaller blobs keep the area centroid (core >= 1 px)
 constexpr double kSigma0 = 0.75;        // initial edge width: blur ~0.7 and the pixel
 constexpr int kMinSamples = 12;
 constexpr int kMaxSamples = 256;  // larger bands are subsampled (cost bound)
@@ -335,11 +335,11 @@ void BlobFilter::Refine(const cv::Mat& labels, const cv::Mat& bgr, Blob* blob) {
   const Eigen::Vector2d origin = blob->centroid;
   double cx = 0.0, cy = 0.0, r = r0, sigma = kSigma0;
   const float max_x = static_cast<float>(bgr.cols - 1), max_y = static_cast<float>(bgr.rows - 1);
-  if (r0 - kCoreMargin < 1.0) return;
   Eigen::Vector3f ball = Eigen::Vector3f::Zero();
   for (int pass = 0; pass < 2; ++pass) {
     const double ax = origin.x() + cx, ay = origin.y() + cy;
-    // Pixels of row y within `half` of the centre: [first, last] (clipped).
+    // The pixels [first, last] (clipped to the image) of the row dy below the
+    // centre within sqrt(radius2) of it; false when there are none.
     auto span = [&](double dy, double radius2, int* first, int* last) {
       const double h2 = radius2 - dy * dy;
       if (h2 < 0.0) return false;
