@@ -13,10 +13,10 @@
 #include <string>
 #include <vector>
 
-#include "server/base/json.h"
-#include "server/base/pose_json.h"
 #include "client/pose/pose_client.h"
+#include "server/base/json.h"
 #include "server/base/log.h"
+#include "server/base/pose_json.h"
 
 namespace cvbar {
 namespace {
