@@ -19,44 +19,14 @@
 #include <tuple>
 
 #include "server/vision/camera_front_end.h"
+#include "tests/vision/test_balls.h"
 
 namespace cvbar {
 namespace {
 
 constexpr int kFrames = 48;
 
-cv::Vec3b HsvToBgr(double h, double s, double v) {
-  cv::Mat hsv(1, 1, CV_8UC3, cv::Scalar(h, s, v)), bgr;
-  cv::cvtColor(hsv, bgr, cv::COLOR_HSV2BGR);
-  return bgr.at<cv::Vec3b>(0, 0);
-}
-
-// Shaded, anti-aliased ball (4x4 supersampling, Lambert light, ambient 0.35).
-void DrawBall(cv::Mat* img, double cx, double cy, double r, cv::Vec3b colour) {
-  constexpr int kSs = 4;
-  const double lx = -0.4, ly = -0.5, lz = std::sqrt(1.0 - lx * lx - ly * ly);
-  for (int y = std::max(0, int(cy - r - 2)); y <= std::min(img->rows - 1, int(cy + r + 2)); ++y) {
-    for (int x = std::max(0, int(cx - r - 2)); x <= std::min(img->cols - 1, int(cx + r + 2)); ++x) {
-      double cover = 0.0, shade = 0.0;
-      for (int j = 0; j < kSs; ++j) {
-        for (int i = 0; i < kSs; ++i) {
-          const double dx = (x - 0.5 + (i + 0.5) / kSs - cx) / r;
-          const double dy = (y - 0.5 + (j + 0.5) / kSs - cy) / r;
-          const double d2 = dx * dx + dy * dy;
-          if (d2 > 1.0) continue;
-          cover += 1.0;
-          shade += 0.35 + 0.65 * std::max(0.0, dx * lx + dy * ly + std::sqrt(1.0 - d2) * lz);
-        }
-      }
-      if (cover == 0.0) continue;
-      shade /= cover;
-      cover /= kSs * kSs;
-      cv::Vec3b& p = img->at<cv::Vec3b>(y, x);
-      for (int c = 0; c < 3; ++c)
-        p[c] = cv::saturate_cast<uint8_t>(cover * colour[c] * shade + (1.0 - cover) * p[c]);
-    }
-  }
-}
+using test::HsvToBgr;
 
 std::vector<MarkerColour> Markers() {
   std::vector<MarkerColour> m;
@@ -82,7 +52,7 @@ std::vector<cv::Mat> MakeFrames(int w, int h, int view) {
       const double a = 2.0 * CV_PI * f / kFrames + k + 0.3 * view;
       const double cx = w * (0.2 + 0.2 * k) + 0.06 * w * std::cos(a) - 8.0 * view;
       const double cy = h * 0.5 + 0.15 * h * std::sin(k % 2 ? a : -a);
-      DrawBall(&img, cx, cy, 10.0 + 1.5 * k, HsvToBgr(hues[k], 215, 230));
+      test::DrawBall(&img, cx, cy, 10.0 + 1.5 * k, HsvToBgr(hues[k], 215, 230), 4);
     }
     cv::GaussianBlur(img, img, cv::Size(5, 5), 0.7);
     cv::Mat noise(img.size(), CV_16SC3), wide;
