@@ -74,6 +74,27 @@ struct Errors {
 };
 
 // Centroid errors over random sub-pixel positions and radii 8..15 px.
+// Classifies `roi` of img, finds the blobs and adds the centroid error of
+// the single expected blob at (cx, cy) to e (a miss when there is not exactly
+// one).
+void AddCentroidError(const cv::Mat& img, const std::vector<MarkerColour>& markers,
+                      const cv::Rect& roi, BlobFilter& filter, double cx, double cy, int trials,
+                      Errors* e) {
+  ColourFilter colour(ColourFilterOptions{}, markers);
+  const std::vector<cv::Rect> rois = {roi};
+  cv::Mat labels = cv::Mat::zeros(img.size(), CV_8UC1);
+  colour.Classify(img, rois, &labels);
+  std::vector<Blob> blobs;
+  filter.Find(labels, img, rois, markers, &blobs);
+  if (blobs.size() != 1) {
+    ++e->missed;
+    return;
+  }
+  const double err = std::hypot(blobs[0].centroid.x() - cx, blobs[0].centroid.y() - cy);
+  e->mean += err / trials;
+  e->max = std::max(e->max, err);
+}
+
 Errors CentroidErrors(bool subpixel, bool realistic, int trials) {
   std::mt19937 rng(42);
   std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -91,19 +112,7 @@ Errors CentroidErrors(bool subpixel, bool realistic, int trials) {
       cv::GaussianBlur(img, img, cv::Size(5, 5), 0.8);
       AddNoise(&img, 2.0, t);
     }
-    ColourFilter colour(ColourFilterOptions{}, markers);
-    const std::vector<cv::Rect> rois = {cv::Rect(0, 0, 100, 100)};
-    cv::Mat labels = cv::Mat::zeros(img.size(), CV_8UC1);
-    colour.Classify(img, rois, &labels);
-    std::vector<Blob> blobs;
-    filter.Find(labels, img, rois, markers, &blobs);
-    if (blobs.size() != 1) {
-      ++e.missed;
-      continue;
-    }
-    const double err = std::hypot(blobs[0].centroid.x() - cx, blobs[0].centroid.y() - cy);
-    e.mean += err / trials;
-    e.max = std::max(e.max, err);
+    AddCentroidError(img, markers, cv::Rect(0, 0, 100, 100), filter, cx, cy, trials, &e);
   }
   return e;
 }
@@ -182,19 +191,7 @@ Errors ClutterErrors(Clutter clutter, bool subpixel, int trials) {
     }
     cv::GaussianBlur(img, img, cv::Size(5, 5), 0.7);
     AddNoise(&img, 2.0, 1000 + t);
-    ColourFilter colour(ColourFilterOptions{}, markers);
-    const std::vector<cv::Rect> rois = {cv::Rect(0, 0, 80, 80)};
-    cv::Mat labels = cv::Mat::zeros(img.size(), CV_8UC1);
-    colour.Classify(img, rois, &labels);
-    std::vector<Blob> blobs;
-    filter.Find(labels, img, rois, markers, &blobs);
-    if (blobs.size() != 1) {
-      ++e.missed;
-      continue;
-    }
-    const double err = std::hypot(blobs[0].centroid.x() - cx, blobs[0].centroid.y() - cy);
-    e.mean += err / trials;
-    e.max = std::max(e.max, err);
+    AddCentroidError(img, markers, cv::Rect(0, 0, 80, 80), filter, cx, cy, trials, &e);
   }
   return e;
 }
