@@ -47,7 +47,51 @@ struct WorldSnapshot {
   std::vector<WorldNode> nodes;
 };
 
-// Daemon health: named figures (rates in Hz, latencies in ms, counters).
+// Daemon health, typed, as the daemon keeps it. It is flattened once, at the
+// wire (proto/convert.h FlattenStats), into the named figures below.
+struct CameraStats {
+  double fps = 0;                 // camera.<i>.fps
+  uint64_t frames_delivered = 0;  // camera.<i>.frames
+  uint64_t frames_dropped = 0;    // camera.<i>.dropped
+  uint64_t frames_missing = 0;    // camera.<i>.missing: frame sets it had no frame in
+  uint64_t frames_bad_size = 0;   // camera.<i>.bad_size: frames not the rig's size, skipped
+  bool connected = false;         // camera.<i>.connected
+};
+
+struct ObjectStats {
+  std::string name;
+  bool tracked = false;      // object.<name>.tracked
+  double stale_age_s = 0.0;  // object.<name>.stale_age_s
+};
+
+struct PipelineStats {  // last frame set, ms; per-camera stages summed over cameras
+  double motion_ms = 0, colour_ms = 0, blob_ms = 0;
+  double correspondence_ms = 0, triangulation_ms = 0, objects_ms = 0, total_ms = 0;
+};
+
+struct ServerStats {
+  uint64_t clients = 0;             // server.clients
+  uint64_t frames_dropped = 0;      // server.frames_dropped (slow subscribers)
+  uint64_t sessions_timed_out = 0;  // server.sessions_timed_out (stalled or silent peers)
+  uint64_t sessions_rejected = 0;   // server.sessions_rejected (over max_clients, bad framing)
+};
+
+struct DaemonStats {
+  uint64_t frames = 0;               // tracker.frames
+  double rate_hz = 0.0;              // tracker.rate_hz
+  double latency_ms = 0.0;           // tracker.latency_ms: capture -> publish, smoothed
+  double reprojection_rms_px = 0.0;  // tracker.reprojection_rms_px
+  int blobs = 0;                     // tracker.blobs
+  int points = 0;                    // tracker.points
+  uint64_t source_errors = 0;        // source.errors
+  PipelineStats pipeline;            // pipeline.*_ms
+  std::vector<CameraStats> cameras;
+  std::vector<ObjectStats> objects;
+  ServerStats server;
+};
+
+// Daemon health as it crosses the wire: named figures (rates in Hz, latencies
+// in ms, counters), the names given beside DaemonStats' fields.
 struct Stats {
   std::map<std::string, double> values;
 };
