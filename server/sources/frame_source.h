@@ -18,7 +18,10 @@
 //     blocks until the next set. It returns OUT_OF_RANGE at the end of a
 //     finite source, CANCELLED after Stop(), UNAVAILABLE when a live source
 //     has had no camera delivering for a while (transient: call Next() again),
-//     DATA_LOSS for a corrupt file (naming file and frame).
+//     DATA_LOSS for a corrupt file or a missing frame (naming file and
+//     frame). A source that is not live() is damaged for good after a
+//     DATA_LOSS: its consumer ends the run with that error (the daemon exits
+//     non-zero naming the frame); a live one may recover and is retried.
 //   - A camera that delivered nothing for a set has an empty CameraFrame in
 //     it, so the other cameras keep running; it is counted in camera_status().
 //   - camera_status() and Stop() may be called from any thread.
@@ -76,6 +79,9 @@ class FrameSource {
   // The exact calibration, for sources that have one (synthetic); others
   // need a rig file.
   virtual std::optional<Rig> BuiltinRig() const { return std::nullopt; }
+  // True for cameras (V4L2), whose errors are transient; false for files,
+  // recordings and the synthetic rig, whose errors are permanent.
+  virtual bool live() const { return false; }
 };
 
 // ---------------------------------------------------------------------------

@@ -184,6 +184,7 @@ class RecordingTap : public FrameSource {
   std::vector<CameraStatus> camera_status() const override { return inner_->camera_status(); }
   void Stop() override;
   std::optional<Rig> BuiltinRig() const override { return inner_->BuiltinRig(); }
+  bool live() const override { return inner_->live(); }
 
  private:
   void WriterLoop();

@@ -134,6 +134,7 @@ class V4l2Source : public FrameSource {
   ~V4l2Source() override;
 
   std::string Describe() const override;
+  bool live() const override { return true; }
   int camera_count() const override { return static_cast<int>(options_.devices.size()); }
   Status Start() override;
   Result<FrameSet> Next() override;
