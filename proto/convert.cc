@@ -94,10 +94,14 @@ ServerInfo FromProto(const v1::Hello& hello) {
 
 void ToProto(const ObjectPose& pose, v1::ObjectPose* out) {
   out->set_name(pose.name);
-  ToProto(pose.position_in_world, out->mutable_position_in_world());
-  ToProto(pose.world_from_object, out->mutable_world_from_object());
+  ToProto(pose.world_from_object.translation, out->mutable_position_in_world());
+  ToProto(pose.world_from_object.rotation, out->mutable_world_from_object());
   ToProto(pose.velocity_in_world, out->mutable_velocity_in_world());
-  ToProto(pose.raw_position_in_world, out->mutable_raw_position_in_world());
+  ToProto(pose.raw_world_from_object.translation, out->mutable_raw_position_in_world());
+  if (pose.dof == 6) {
+    ToProto(pose.raw_world_from_object.rotation, out->mutable_raw_world_from_object());
+    ToProto(pose.angular_velocity_in_world, out->mutable_angular_velocity_in_world());
+  }
   out->set_tracked(pose.tracked);
   out->set_stale_age_s(pose.stale_age_s);
   out->set_dof(pose.dof);
@@ -106,11 +110,16 @@ void ToProto(const ObjectPose& pose, v1::ObjectPose* out) {
 ObjectPose FromProto(const v1::ObjectPose& pose) {
   ObjectPose p;
   p.name = pose.name();
-  p.position_in_world = FromProto(pose.position_in_world());
-  p.world_from_object = pose.has_world_from_object() ? FromProto(pose.world_from_object())
-                                                     : Eigen::Quaterniond::Identity();
+  p.world_from_object.translation = FromProto(pose.position_in_world());
+  p.world_from_object.rotation = pose.has_world_from_object() ? FromProto(pose.world_from_object())
+                                                              : Eigen::Quaterniond::Identity();
   p.velocity_in_world = FromProto(pose.velocity_in_world());
-  p.raw_position_in_world = FromProto(pose.raw_position_in_world());
+  p.raw_world_from_object.translation = FromProto(pose.raw_position_in_world());
+  // Older servers send no raw orientation: the filtered one stands in.
+  p.raw_world_from_object.rotation = pose.has_raw_world_from_object()
+                                         ? FromProto(pose.raw_world_from_object())
+                                         : p.world_from_object.rotation;
+  p.angular_velocity_in_world = FromProto(pose.angular_velocity_in_world());
   p.tracked = pose.tracked();
   p.stale_age_s = pose.stale_age_s();
   p.dof = pose.dof();
@@ -181,10 +190,10 @@ void ToProto(const WorldNode& node, v1::WorldNode* out) {
   out->set_tracked_object(node.tracked_object);
   out->set_mesh(node.mesh);
   out->set_material(node.material);
-  ToProto(node.position_in_parent, out->mutable_position_in_parent());
-  ToProto(node.parent_from_node, out->mutable_parent_from_node());
-  ToProto(node.position_in_world, out->mutable_position_in_world());
-  ToProto(node.world_from_node, out->mutable_world_from_node());
+  ToProto(node.parent_from_node.translation, out->mutable_position_in_parent());
+  ToProto(node.parent_from_node.rotation, out->mutable_parent_from_node());
+  ToProto(node.world_from_node.translation, out->mutable_position_in_world());
+  ToProto(node.world_from_node.rotation, out->mutable_world_from_node());
 }
 
 WorldNode FromProto(const v1::WorldNode& node) {
@@ -195,10 +204,10 @@ WorldNode FromProto(const v1::WorldNode& node) {
   n.tracked_object = node.tracked_object();
   n.mesh = node.mesh();
   n.material = node.material();
-  n.position_in_parent = FromProto(node.position_in_parent());
-  n.parent_from_node = FromProto(node.parent_from_node());
-  n.position_in_world = FromProto(node.position_in_world());
-  n.world_from_node = FromProto(node.world_from_node());
+  n.parent_from_node =
+      Rigid3d(FromProto(node.parent_from_node()), FromProto(node.position_in_parent()));
+  n.world_from_node =
+      Rigid3d(FromProto(node.world_from_node()), FromProto(node.position_in_world()));
   return n;
 }
 

@@ -293,11 +293,14 @@ int RunGet(PoseClient& c, const Args& a) {
     std::printf("%s: tracked, %d dof\n", p.name.c_str(), p.dof);
   else
     std::printf("%s: stale for %.3f s, %d dof\n", p.name.c_str(), p.stale_age_s, p.dof);
-  std::printf("  position_in_world      %s m\n", Vec(p.position_in_world).c_str());
+  std::printf("  position_in_world      %s m\n", Vec(p.world_from_object.translation).c_str());
   if (p.dof == 6)
-    std::printf("  world_from_object      %s (w,x,y,z)\n", Quat(p.world_from_object).c_str());
+    std::printf("  world_from_object      %s (w,x,y,z)\n",
+                Quat(p.world_from_object.rotation).c_str());
   std::printf("  velocity_in_world      %s m/s\n", Vec(p.velocity_in_world).c_str());
-  std::printf("  raw_position_in_world  %s m\n", Vec(p.raw_position_in_world).c_str());
+  if (p.dof == 6)
+    std::printf("  angular_velocity       %s rad/s\n", Vec(p.angular_velocity_in_world).c_str());
+  std::printf("  raw_position_in_world  %s m\n", Vec(p.raw_world_from_object.translation).c_str());
   return 0;
 }
 
@@ -321,7 +324,7 @@ int RunWatch(PoseClient& c, const Args& a) {
     }
     std::printf("seq %" PRIu64 "  t_capture %" PRId64 " ns", f.seq, f.t_capture_ns);
     for (const auto& o : f.objects) {
-      std::printf("  %s %s", o.name.c_str(), Vec(o.position_in_world).c_str());
+      std::printf("  %s %s", o.name.c_str(), Vec(o.world_from_object.translation).c_str());
       if (!o.tracked) std::printf(" (stale %.3f s)", o.stale_age_s);
     }
     std::printf("\n");
@@ -355,10 +358,10 @@ int RunWorld(PoseClient& c, const Args& a) {
       w.Key("name").String(n.name).Key("kind").String(n.kind).Key("parent").String(n.parent);
       w.Key("tracked_object").String(n.tracked_object);
       w.Key("mesh").String(n.mesh).Key("material").String(n.material);
-      w.Key("position_in_parent").Vec3(n.position_in_parent);
-      w.Key("parent_from_node").Quat(n.parent_from_node);
-      w.Key("position_in_world").Vec3(n.position_in_world);
-      w.Key("world_from_node").Quat(n.world_from_node);
+      w.Key("position_in_parent").Vec3(n.parent_from_node.translation);
+      w.Key("parent_from_node").Quat(n.parent_from_node.rotation);
+      w.Key("position_in_world").Vec3(n.world_from_node.translation);
+      w.Key("world_from_node").Quat(n.world_from_node.rotation);
       w.EndObject();
     }
     PrintLine(w.EndArray().EndObject());
@@ -370,7 +373,7 @@ int RunWorld(PoseClient& c, const Args& a) {
                 n.parent.empty() ? "<world>" : n.parent.c_str());
     if (!n.tracked_object.empty()) std::printf(", tracks %s", n.tracked_object.c_str());
     if (!n.mesh.empty()) std::printf(", mesh %s", n.mesh.c_str());
-    std::printf(", position_in_world %s m\n", Vec(n.position_in_world).c_str());
+    std::printf(", position_in_world %s m\n", Vec(n.world_from_node.translation).c_str());
   }
   return 0;
 }

@@ -122,8 +122,8 @@ class HeadSource {
       }
       return OkStatus();
     }
-    position_ = o->position_in_world;
-    orientation_ = o->dof >= 6 ? o->world_from_object : Eigen::Quaterniond::Identity();
+    position_ = o->world_from_object.translation;
+    orientation_ = o->dof >= 6 ? o->world_from_object.rotation : Eigen::Quaterniond::Identity();
     return OkStatus();
   }
 

@@ -15,15 +15,28 @@
 #include <string>
 #include <vector>
 
+#include "server/base/rigid3.h"
+
 namespace cvbar {
+
+// A pose at one time with its rates: what a filter estimates and a pose
+// history keeps.
+struct PoseSample {
+  int64_t t_ns = 0;
+  Rigid3d world_from_object;
+  Eigen::Vector3d velocity_in_world = Eigen::Vector3d::Zero();          // m/s, of the origin
+  Eigen::Vector3d angular_velocity_in_world = Eigen::Vector3d::Zero();  // rad/s
+  int dof = 3;  // 6: rotation and angular velocity are estimated; 3: rotation is identity
+};
 
 struct ObjectPose {
   std::string name;
-  Eigen::Vector3d position_in_world = Eigen::Vector3d::Zero();
-  Eigen::Quaterniond world_from_object = Eigen::Quaterniond::Identity();
-  Eigen::Vector3d velocity_in_world = Eigen::Vector3d::Zero();  // m/s, filtered
-  // Unfiltered measurement of this frame (equal to position when no filter).
-  Eigen::Vector3d raw_position_in_world = Eigen::Vector3d::Zero();
+  Rigid3d world_from_object;  // filtered, at the capture time; rotation identity when dof 3
+  // This frame's unfiltered measurement (triangulation / Kabsch), equal to
+  // world_from_object when the object has no filter.
+  Rigid3d raw_world_from_object;
+  Eigen::Vector3d velocity_in_world = Eigen::Vector3d::Zero();          // m/s, filtered
+  Eigen::Vector3d angular_velocity_in_world = Eigen::Vector3d::Zero();  // rad/s, filtered
   bool tracked = false;      // false: pose is the last known one (stale)
   double stale_age_s = 0.0;  // age of the last measurement; 0 when tracked
   int dof = 3;               // 3: point, 6: rigid body (orientation valid)

@@ -8,10 +8,12 @@ void WriteObjectPoseJson(JsonWriter& w, const ObjectPose& p) {
   w.Key("tracked").Bool(p.tracked);
   w.Key("stale_age_s").Double(p.stale_age_s);
   w.Key("dof").Int(p.dof);
-  w.Key("position").Vec3(p.position_in_world);
-  w.Key("orientation").Quat(p.world_from_object);
+  w.Key("position").Vec3(p.world_from_object.translation);
+  w.Key("orientation").Quat(p.world_from_object.rotation);
   w.Key("velocity").Vec3(p.velocity_in_world);
-  w.Key("raw_position").Vec3(p.raw_position_in_world);
+  w.Key("raw_position").Vec3(p.raw_world_from_object.translation);
+  w.Key("raw_orientation").Quat(p.raw_world_from_object.rotation);
+  w.Key("angular_velocity").Vec3(p.angular_velocity_in_world);
   w.EndObject();
 }
 

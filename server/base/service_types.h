@@ -35,11 +35,9 @@ struct WorldNode {
   std::string tracked_object;  // real nodes: the tracked object driving it
   std::string mesh;            // virtual nodes
   std::string material;        // virtual nodes
-  Eigen::Vector3d position_in_parent = Eigen::Vector3d::Zero();
-  Eigen::Quaterniond parent_from_node = Eigen::Quaterniond::Identity();
+  Rigid3d parent_from_node;
   // Resolved pose in the world, filled when the graph is queried.
-  Eigen::Vector3d position_in_world = Eigen::Vector3d::Zero();
-  Eigen::Quaterniond world_from_node = Eigen::Quaterniond::Identity();
+  Rigid3d world_from_node;
 };
 
 struct WorldSnapshot {

@@ -318,13 +318,13 @@ Status ParseWorldNode(const YamlFields& f, WorldNode* n) {
   CVBAR_RETURN_IF_ERROR(f.Get("material", &n->material));
   if (f.Has("position"))
     CVBAR_RETURN_IF_ERROR(
-        ReadVec3(f.Node("position"), f.Where("position"), &n->position_in_parent));
+        ReadVec3(f.Node("position"), f.Where("position"), &n->parent_from_node.translation));
   if (f.Has("orientation")) {
     std::vector<double> q;
     CVBAR_RETURN_IF_ERROR(f.Get("orientation", &q));
     if (q.size() != 4 || Eigen::Vector4d(q[0], q[1], q[2], q[3]).norm() < 1e-9)
       return InvalidArgument(f.Where("orientation") + ": expected a quaternion [w, x, y, z]");
-    n->parent_from_node = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized();
+    n->parent_from_node.rotation = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized();
   }
   return f.NoOthers();
 }

@@ -182,10 +182,10 @@ void Daemon::OnFrame(const FrameSet& set, const PoseFrame& poses) {
     }
     PoseSample sample;
     sample.t_ns = poses.t_capture_ns;
-    sample.position_in_world = p.position_in_world;
-    sample.velocity_in_world = p.velocity_in_world;
-    sample.has_orientation = p.dof == 6;
     sample.world_from_object = p.world_from_object;
+    sample.velocity_in_world = p.velocity_in_world;
+    sample.angular_velocity_in_world = p.angular_velocity_in_world;
+    sample.dof = p.dof;
     (void)it->second.Push(sample);  // a repeated timestamp is skipped
   }
   if (config_.source.realtime) {  // capture times are on this host's clock
@@ -243,9 +243,9 @@ Result<ObjectPose> Daemon::PoseAtLocked(const ObjectPose& latest, int64_t t_ns) 
   if (!s.ok())
     return Status(s.status().code(), "object '" + latest.name + "': " + s.status().message());
   ObjectPose p = latest;
-  p.position_in_world = s->position_in_world;
+  p.world_from_object = s->world_from_object;
   p.velocity_in_world = s->velocity_in_world;
-  if (s->has_orientation) p.world_from_object = s->world_from_object;
+  p.angular_velocity_in_world = s->angular_velocity_in_world;
   p.tracked = t_ns <= it->second.newest().t_ns;  // extrapolated poses are predictions
   p.stale_age_s = std::max(0.0, NsToSeconds(t_ns - it->second.newest().t_ns));
   return p;

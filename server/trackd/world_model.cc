@@ -45,7 +45,7 @@ Status WorldModel::AddNode(WorldNode node) {
                              node.parent + "'");
     }
   }
-  node.parent_from_node.normalize();
+  node.parent_from_node.rotation.normalize();
   nodes_.push_back(std::move(node));
   ++version_;
   return OkStatus();
@@ -91,7 +91,6 @@ void WorldModel::UpdateFromPoses(const PoseFrame& frame) {
     if (node.tracked_object.empty()) continue;
     const ObjectPose* pose = frame.Find(node.tracked_object);
     if (!pose) continue;
-    node.position_in_world = pose->position_in_world;
     node.world_from_node = pose->world_from_object;
   }
 }
@@ -104,17 +103,14 @@ WorldSnapshot WorldModel::Snapshot() const {
   // Parents precede children, so one forward pass resolves every pose.
   for (auto& node : snap.nodes) {
     if (!node.tracked_object.empty()) continue;  // pose already in the world
-    Eigen::Vector3d parent_position = Eigen::Vector3d::Zero();
-    Eigen::Quaterniond world_from_parent = Eigen::Quaterniond::Identity();
+    Rigid3d world_from_parent;
     for (const auto& p : snap.nodes) {
       if (p.name == node.parent) {
-        parent_position = p.position_in_world;
         world_from_parent = p.world_from_node;
         break;
       }
     }
-    node.world_from_node = (world_from_parent * node.parent_from_node).normalized();
-    node.position_in_world = parent_position + world_from_parent * node.position_in_parent;
+    node.world_from_node = world_from_parent * node.parent_from_node;
   }
   return snap;
 }

@@ -8,9 +8,7 @@ namespace cvbar {
 
 Matrix34d CameraModel::ProjectionMatrix() const {
   Matrix34d Rt;
-  Rt.leftCols<3>() = camera_from_world.linear();
-  Rt.col(3) = camera_from_world.translation();
-  return K * Rt;
+  return K * camera_from_world.ToMatrix3x4();
 }
 
 namespace {
@@ -52,11 +50,11 @@ Eigen::Vector2d CameraModel::UndistortPixel(const Eigen::Vector2d& distorted) co
 }
 
 Eigen::Matrix3d FundamentalMatrix(const CameraModel& a, const CameraModel& b) {
-  const Eigen::Isometry3d b_from_a = b.camera_from_world * a.camera_from_world.inverse();
-  const Eigen::Vector3d t = b_from_a.translation();
+  const Rigid3d b_from_a = b.camera_from_world * a.camera_from_world.Inverse();
+  const Eigen::Vector3d t = b_from_a.translation;
   Eigen::Matrix3d tx;
   tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
-  const Eigen::Matrix3d E = tx * b_from_a.linear();
+  const Eigen::Matrix3d E = tx * b_from_a.RotationMatrix();
   return b.K.inverse().transpose() * E * a.K.inverse();
 }
 
@@ -77,10 +75,7 @@ CameraModel LookAtCamera(std::string name, int width, int height, double focal_p
   world_from_camera_R.col(0) = x;
   world_from_camera_R.col(1) = y;
   world_from_camera_R.col(2) = z;
-  Eigen::Isometry3d world_from_camera = Eigen::Isometry3d::Identity();
-  world_from_camera.linear() = world_from_camera_R;
-  world_from_camera.translation() = centre_in_world;
-  cam.camera_from_world = world_from_camera.inverse();
+  cam.camera_from_world = Rigid3d::FromMatrix(world_from_camera_R, centre_in_world).Inverse();
   return cam;
 }
 
@@ -147,8 +142,7 @@ Result<Rig> LoadRig(const std::string& path) {
       return InvalidArgument(where + ".camera_from_world.R: not a rotation matrix");
     }
     CVBAR_RETURN_IF_ERROR(ReadVector(pose["t"], where + ".camera_from_world.t", 3, &v));
-    cam.camera_from_world.linear() = R;
-    cam.camera_from_world.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
+    cam.camera_from_world = Rigid3d::FromMatrix(R, Eigen::Vector3d(v[0], v[1], v[2]));
     rig.cameras.push_back(std::move(cam));
   }
   return rig;
@@ -172,11 +166,11 @@ Status SaveRig(const Rig& rig, const std::string& path) {
     out << YAML::EndSeq;
     out << YAML::Key << "camera_from_world" << YAML::Value << YAML::BeginMap;
     out << YAML::Key << "R" << YAML::Value << YAML::Flow << YAML::BeginSeq;
-    const Eigen::Matrix3d R = cam.camera_from_world.linear();
+    const Eigen::Matrix3d R = cam.camera_from_world.RotationMatrix();
     for (int r = 0; r < 3; ++r)
       for (int c = 0; c < 3; ++c) out << R(r, c);
     out << YAML::EndSeq;
-    const Eigen::Vector3d t = cam.camera_from_world.translation();
+    const Eigen::Vector3d t = cam.camera_from_world.translation;
     out << YAML::Key << "t" << YAML::Value << YAML::Flow << YAML::BeginSeq << t.x() << t.y()
         << t.z() << YAML::EndSeq;
     out << YAML::EndMap << YAML::EndMap;

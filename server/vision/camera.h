@@ -24,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "server/base/rigid3.h"
 #include "server/base/status.h"
 
 namespace cvbar {
@@ -37,11 +38,11 @@ struct CameraModel {
   int height = 480;
   Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
   Vector5d distortion = Vector5d::Zero();
-  Eigen::Isometry3d camera_from_world = Eigen::Isometry3d::Identity();
+  Rigid3d camera_from_world;
 
   // P = K [R | t], for ideal (undistorted) pixels.
   Matrix34d ProjectionMatrix() const;
-  Eigen::Vector3d CentreInWorld() const { return camera_from_world.inverse().translation(); }
+  Eigen::Vector3d CentreInWorld() const { return camera_from_world.Inverse().translation; }
   // Projects to distorted pixels, as the physical camera sees. Returns false
   // when the point is behind the camera.
   bool Project(const Eigen::Vector3d& point_in_world, Eigen::Vector2d* pixel) const;

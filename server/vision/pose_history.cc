@@ -1,5 +1,6 @@
 #include "server/vision/pose_history.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <string>
 
@@ -82,14 +83,14 @@ Result<PoseSample> PoseHistory::At(int64_t t_ns) const {
     }
     PoseSample out = last;
     out.t_ns = t_ns;
-    out.position_in_world += last.velocity_in_world * dt;
-    if (last.has_orientation) {
+    out.world_from_object.translation += last.velocity_in_world * dt;
+    if (last.dof == 6) {
       const Eigen::Vector3d r = last.angular_velocity_in_world * dt;
       const double angle = r.norm();
       if (angle > 1e-15) {
-        out.world_from_object =
-            (Eigen::Quaterniond(Eigen::AngleAxisd(angle, r / angle)) * last.world_from_object)
-                .normalized();
+        out.world_from_object.rotation = (Eigen::Quaterniond(Eigen::AngleAxisd(angle, r / angle)) *
+                                          last.world_from_object.rotation)
+                                             .normalized();
       }
     }
     return out;
@@ -111,16 +112,18 @@ Result<PoseSample> PoseHistory::At(int64_t t_ns) const {
   const double s = static_cast<double>(t_ns - a.t_ns) / static_cast<double>(b.t_ns - a.t_ns);
   PoseSample out;
   out.t_ns = t_ns;
-  out.position_in_world = (1 - s) * a.position_in_world + s * b.position_in_world;
+  out.world_from_object.translation =
+      (1 - s) * a.world_from_object.translation + s * b.world_from_object.translation;
   out.velocity_in_world = (1 - s) * a.velocity_in_world + s * b.velocity_in_world;
-  out.has_orientation = a.has_orientation || b.has_orientation;
-  if (a.has_orientation && b.has_orientation) {
-    out.world_from_object = a.world_from_object.slerp(s, b.world_from_object).normalized();
+  out.dof = std::max(a.dof, b.dof);
+  if (a.dof == 6 && b.dof == 6) {
+    out.world_from_object.rotation =
+        a.world_from_object.rotation.slerp(s, b.world_from_object.rotation).normalized();
     out.angular_velocity_in_world =
         (1 - s) * a.angular_velocity_in_world + s * b.angular_velocity_in_world;
-  } else if (out.has_orientation) {
-    const PoseSample& o = a.has_orientation ? a : b;
-    out.world_from_object = o.world_from_object;
+  } else if (out.dof == 6) {
+    const PoseSample& o = a.dof == 6 ? a : b;
+    out.world_from_object.rotation = o.world_from_object.rotation;
     out.angular_velocity_in_world = o.angular_velocity_in_world;
   }
   return out;

@@ -23,23 +23,13 @@
 //   Result<PoseSample> p = history.At(t_ns);  // from the query service
 #pragma once
 
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 #include <cstdint>
 #include <vector>
 
+#include "server/base/pose.h"
 #include "server/base/status.h"
 
 namespace cvbar {
-
-struct PoseSample {
-  int64_t t_ns = 0;
-  Eigen::Vector3d position_in_world = Eigen::Vector3d::Zero();  // metres
-  Eigen::Vector3d velocity_in_world = Eigen::Vector3d::Zero();  // m/s
-  bool has_orientation = false;
-  Eigen::Quaterniond world_from_object = Eigen::Quaterniond::Identity();
-  Eigen::Vector3d angular_velocity_in_world = Eigen::Vector3d::Zero();  // rad/s
-};
 
 struct PoseHistoryOptions {
   // Samples kept (at 60 Hz, 256 is about 4 s). >= 2.

@@ -26,7 +26,7 @@ std::string Metres(double v) {
 
 namespace {
 
-Eigen::Isometry3d Kabsch(const Eigen::Vector3d* body, const Eigen::Vector3d* world, int count) {
+Rigid3d Kabsch(const Eigen::Vector3d* body, const Eigen::Vector3d* world, int count) {
   const double n = static_cast<double>(count);
   Eigen::Vector3d cb = Eigen::Vector3d::Zero(), cw = Eigen::Vector3d::Zero();
   for (int i = 0; i < count; ++i) {
@@ -42,10 +42,8 @@ Eigen::Isometry3d Kabsch(const Eigen::Vector3d* body, const Eigen::Vector3d* wor
   const Eigen::Matrix3d& V = svd.matrixV();
   Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
   D(2, 2) = (V * U.transpose()).determinant() < 0 ? -1.0 : 1.0;
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = V * D * U.transpose();
-  T.translation() = cw - T.linear() * cb;
-  return T;
+  const Eigen::Matrix3d R = V * D * U.transpose();
+  return Rigid3d::FromMatrix(R, cw - R * cb);
 }
 
 double Spread(const Eigen::Vector3d* points, int count) {
@@ -64,8 +62,8 @@ double Spread(const Eigen::Vector3d* points, int count) {
 
 }  // namespace
 
-Eigen::Isometry3d KabschFit(const std::vector<Eigen::Vector3d>& body,
-                            const std::vector<Eigen::Vector3d>& world) {
+Rigid3d KabschFit(const std::vector<Eigen::Vector3d>& body,
+                  const std::vector<Eigen::Vector3d>& world) {
   CVBAR_CHECK(body.size() == world.size() && body.size() >= 3);
   return Kabsch(body.data(), world.data(), static_cast<int>(body.size()));
 }
@@ -202,7 +200,7 @@ Result<RigidBodyFit> RigidBodyFitter::Fit(const std::vector<MarkerCandidate>& ca
   // accepted fit wins.
   struct Evaluated {
     const Found* found;
-    Eigen::Isometry3d pose;
+    Rigid3d pose;
     double rms;
   };
   std::vector<Evaluated> accepted;
@@ -225,9 +223,10 @@ Result<RigidBodyFit> RigidBodyFitter::Fit(const std::vector<MarkerCandidate>& ca
         body[count] = model_.markers[m].position_in_body;
         world[count++] = candidates[found[i].assign[m]].point_in_world;
       }
-      const Eigen::Isometry3d T = Kabsch(body.data(), world.data(), count);
+      const Rigid3d T = Kabsch(body.data(), world.data(), count);
+      const Eigen::Matrix3d R = T.RotationMatrix();
       double sse = 0;
-      for (int j = 0; j < count; ++j) sse += (T * body[j] - world[j]).squaredNorm();
+      for (int j = 0; j < count; ++j) sse += (R * body[j] + T.translation - world[j]).squaredNorm();
       const double rms = std::sqrt(sse / count);
       if (rms <= options_.max_rms_m) {
         accepted.push_back({&found[i], T, rms});
@@ -246,10 +245,9 @@ Result<RigidBodyFit> RigidBodyFitter::Fit(const std::vector<MarkerCandidate>& ca
       fit.candidate_of_marker.assign(best->found->assign.begin(), best->found->assign.begin() + n);
       for (const auto& other : accepted) {
         if (&other == &*best) continue;
-        const double angle =
-            Eigen::AngleAxisd(other.pose.linear().transpose() * best->pose.linear()).angle();
+        const double angle = other.pose.rotation.angularDistance(best->pose.rotation);
         fit.ambiguous |= angle > kDifferentRotationRad ||
-                         (other.pose.translation() - best->pose.translation()).norm() > tol;
+                         (other.pose.translation - best->pose.translation).norm() > tol;
       }
       return fit;
     }

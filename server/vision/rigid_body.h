@@ -36,6 +36,7 @@
 #include <string>
 #include <vector>
 
+#include "server/base/rigid3.h"
 #include "server/base/status.h"
 
 namespace cvbar {
@@ -70,7 +71,7 @@ struct RigidBodyOptions {
 };
 
 struct RigidBodyFit {
-  Eigen::Isometry3d world_from_body = Eigen::Isometry3d::Identity();
+  Rigid3d world_from_body;
   double rms_m = 0.0;    // RMS residual over the markers used, metres
   int markers_used = 0;  // >= 3
   // For each body marker, the index of the candidate used, or -1 (missing).
@@ -81,8 +82,8 @@ struct RigidBodyFit {
 // Least-squares rigid transform (no scale) with world ~ T * body for
 // corresponding points. Sizes equal and >= 3 (CVBAR_CHECK). Collinear input
 // gives an arbitrary rotation about the line; callers check first.
-Eigen::Isometry3d KabschFit(const std::vector<Eigen::Vector3d>& body,
-                            const std::vector<Eigen::Vector3d>& world);
+Rigid3d KabschFit(const std::vector<Eigen::Vector3d>& body,
+                  const std::vector<Eigen::Vector3d>& world);
 
 class RigidBodyFitter {
  public:

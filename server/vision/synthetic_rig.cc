@@ -13,6 +13,13 @@ namespace cvbar {
 
 namespace {
 
+Eigen::Isometry3d ToIsometry(const Rigid3d& a_from_b) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = a_from_b.RotationMatrix();
+  T.translation() = a_from_b.translation;
+  return T;
+}
+
 constexpr double kPi = 3.14159265358979323846;
 
 // SplitMix64 finaliser: a good 64-bit mixer, the basis of every hash here.
@@ -203,7 +210,7 @@ cv::Mat RenderRoom(const CameraModel& cam, const SyntheticRigOptions& opt) {
                          opt.flat_background_bgr[2]));
     return img;
   }
-  const Eigen::Isometry3d world_from_camera = cam.camera_from_world.inverse();
+  const Eigen::Isometry3d world_from_camera = ToIsometry(cam.camera_from_world).inverse();
   const Vec3 o = world_from_camera.translation();
   const Eigen::Matrix3d R = world_from_camera.linear();
   constexpr int kSs = 2;
@@ -233,7 +240,7 @@ cv::Mat CachedRoom(const CameraModel& cam, const SyntheticRigOptions& opt) {
   put(&cam.width, sizeof(int));
   put(&cam.height, sizeof(int));
   put(cam.K.data(), sizeof(double) * 9);
-  const Eigen::Matrix4d m = cam.camera_from_world.matrix();
+  const Eigen::Matrix4d m = ToIsometry(cam.camera_from_world).matrix();
   put(m.data(), sizeof(double) * 16);
   put(&opt.background_seed, sizeof(uint64_t));
   put(&opt.textured_background, sizeof(bool));
@@ -576,11 +583,12 @@ template <typename PropStates>
 CameraScene BuildCameraScene(const CameraModel& cam, const SyntheticScene& scene,
                              const PropStates& props, const SyntheticRigOptions& opt) {
   CameraScene cs;
-  cs.light = (cam.camera_from_world.linear() * opt.light_towards_in_world).normalized();
+  cs.light = (cam.camera_from_world.RotationMatrix() * opt.light_towards_in_world).normalized();
   int marker_index = 0;
   for (size_t i = 0; i < scene.props.size(); ++i) {
     const SyntheticProp& prop = scene.props[i];
-    const Eigen::Isometry3d camera_from_prop = cam.camera_from_world * props[i].world_from_prop;
+    const Eigen::Isometry3d camera_from_prop =
+        ToIsometry(cam.camera_from_world) * props[i].world_from_prop;
     for (const auto& m : prop.markers) {
       SpherePrim s;
       s.c = camera_from_prop * m.position_in_prop;
@@ -1157,7 +1165,7 @@ SyntheticScene OcclusionScene(int camera, double t_begin_s, double t_end_s) {
 SyntheticScene DistractorScene(const Rig& rig, int camera) {
   CVBAR_CHECK(camera >= 0 && camera < static_cast<int>(rig.cameras.size()));
   const CameraModel& cam = rig.cameras[static_cast<size_t>(camera)];
-  const Eigen::Isometry3d world_from_camera = cam.camera_from_world.inverse();
+  const Eigen::Isometry3d world_from_camera = ToIsometry(cam.camera_from_world).inverse();
   // Search the view's rim, nearest first, for a point only this camera sees
   // with a margin of 30 px to every other image.
   bool found = false;

@@ -142,7 +142,10 @@ Result<std::unique_ptr<Tracker>> Tracker::Create(const TrackerOptions& options, 
   t->matcher_ = std::make_unique<CorrespondenceMatcher>(std::move(matcher));
 
   for (const ObjectSpec& spec : options.objects) {
-    ObjectState st{spec, {}, std::nullopt, PoseFilter(spec.filter), false, 0, {}, {}};
+    // Bodies filter the centroid of their markers (see pose_filter.h).
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (const Eigen::Vector3d& p : spec.positions) centroid += p / spec.positions.size();
+    ObjectState st{spec, {}, std::nullopt, PoseFilter(spec.filter, centroid), false, 0, {}, {}};
     for (const std::string& name : spec.markers)
       for (size_t m = 0; m < options.markers.size(); ++m)
         if (options.markers[m].name == name) st.markers.push_back(static_cast<int>(m));
@@ -245,17 +248,15 @@ void Tracker::SolveObjects(const std::vector<MarkerCandidate>& candidates, int64
   std::vector<MarkerCandidate> free;
   std::vector<int> free_index;
 
-  auto measure = [&](ObjectState& o, const Eigen::Vector3d& position,
-                     const std::optional<Eigen::Quaterniond>& orientation) {
-    o.pose.raw_position_in_world = position;
-    Result<FilteredPose> f = o.filter.Update(t_ns, position, orientation);
+  auto measure = [&](ObjectState& o, const Rigid3d& world_from_object, int dof) {
+    o.pose.raw_world_from_object = world_from_object;
+    Result<PoseSample> f = o.filter.Update(t_ns, world_from_object, dof);
     if (f.ok()) {
-      o.pose.position_in_world = f->position_in_world;
+      o.pose.world_from_object = f->world_from_object;
       o.pose.velocity_in_world = f->velocity_in_world;
-      if (f->has_orientation) o.pose.world_from_object = f->world_from_object;
+      o.pose.angular_velocity_in_world = f->angular_velocity_in_world;
     } else {  // a repeated timestamp: keep the measurement unfiltered
-      o.pose.position_in_world = position;
-      if (orientation) o.pose.world_from_object = *orientation;
+      o.pose.world_from_object = world_from_object;
     }
     o.pose.tracked = true;
     o.pose.stale_age_s = 0.0;
@@ -279,10 +280,10 @@ void Tracker::SolveObjects(const std::vector<MarkerCandidate>& candidates, int64
       const int c = fit->candidate_of_marker[k];
       if (c >= 0) claimed[free_index[c]] = true;
     }
-    const Eigen::Isometry3d& T = fit->world_from_body;
+    const Rigid3d& world_from_body = fit->world_from_body;
     for (size_t k = 0; k < o.marker_points.size(); ++k)
-      o.marker_points[k] = T * o.spec.positions[k];
-    measure(o, T.translation(), Eigen::Quaterniond(T.linear()));
+      o.marker_points[k] = world_from_body * o.spec.positions[k];
+    measure(o, world_from_body, 6);
   }
 
   // Single-marker objects: the unclaimed candidate of their colour nearest to
@@ -295,7 +296,8 @@ void Tracker::SolveObjects(const std::vector<MarkerCandidate>& candidates, int64
     for (size_t i = 0; i < candidates.size(); ++i) {
       if (claimed[i] || candidates[i].marker != cls) continue;
       const double d =
-          o.has_pose ? (candidates[i].point_in_world - o.pose.raw_position_in_world).squaredNorm()
+          o.has_pose ? (candidates[i].point_in_world - o.pose.raw_world_from_object.translation)
+                           .squaredNorm()
                      : static_cast<double>(i);
       if (d < best_d) {
         best_d = d;
@@ -305,7 +307,7 @@ void Tracker::SolveObjects(const std::vector<MarkerCandidate>& candidates, int64
     if (best < 0) continue;
     claimed[best] = true;
     o.marker_points[0] = candidates[best].point_in_world;
-    measure(o, candidates[best].point_in_world, std::nullopt);
+    measure(o, Rigid3d::Translation(candidates[best].point_in_world), 3);
   }
 
   for (ObjectState& o : objects_) {
@@ -329,8 +331,12 @@ void Tracker::SolveObjects(const std::vector<MarkerCandidate>& candidates, int64
       eye.name = o.spec.name + (side == 0 ? ".left_eye" : ".right_eye");
       eye.dof = 3;
       const Eigen::Vector3d offset((side == 0 ? -0.5 : 0.5) * o.spec.ipd_m, 0, 0);
-      eye.position_in_world = head.position_in_world + head.world_from_object * offset;
-      eye.raw_position_in_world = head.raw_position_in_world + head.world_from_object * offset;
+      // An eye is a point of the head: world_from_eye = world_from_head * head_from_eye.
+      const Rigid3d head_from_eye = Rigid3d::Translation(offset);
+      eye.world_from_object = head.world_from_object * head_from_eye;
+      eye.raw_world_from_object = head.raw_world_from_object * head_from_eye;
+      eye.velocity_in_world +=
+          head.angular_velocity_in_world.cross(head.world_from_object.rotation * offset);
       out->objects.push_back(eye);
     }
   }

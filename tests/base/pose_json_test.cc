@@ -14,7 +14,7 @@ TEST(PoseJson, FrameHasEveryField) {
   p.name = "he\"ad";
   p.tracked = false;
   p.stale_age_s = 0.25;
-  p.position_in_world = {0.1, -0.2, 1.5};
+  p.world_from_object.translation = {0.1, -0.2, 1.5};
   f.objects.push_back(p);
   const std::string j = PoseFrameJson(f);
   EXPECT_EQ(j.rfind("{\"seq\":42,\"t_capture_ns\":123456789,\"t_publish_ns\":123999999,", 0), 0u)

@@ -287,11 +287,11 @@ TEST_F(PoseCliTest, GetJsonIsOneValidObjectWithThePose) {
   ASSERT_EQ((*j)["orientation"].size(), 4u);
   ASSERT_EQ((*j)["velocity"].size(), 3u);
   for (int i = 0; i < 3; ++i) {
-    EXPECT_NEAR((*j)["position"][i].num(), want.position_in_world[i], 5e-7);
+    EXPECT_NEAR((*j)["position"][i].num(), want.world_from_object.translation[i], 5e-7);
     EXPECT_NEAR((*j)["velocity"][i].num(), want.velocity_in_world[i], 5e-7);
   }
-  const Eigen::Vector4d q(want.world_from_object.w(), want.world_from_object.x(),
-                          want.world_from_object.y(), want.world_from_object.z());
+  const Eigen::Vector4d q(want.world_from_object.rotation.w(), want.world_from_object.rotation.x(),
+                          want.world_from_object.rotation.y(), want.world_from_object.rotation.z());
   for (int i = 0; i < 4; ++i) EXPECT_NEAR((*j)["orientation"][i].num(), q[i], 5e-7);
 }
 
@@ -302,8 +302,8 @@ TEST_F(PoseCliTest, GetAtPassesTheTime) {
   std::optional<Json> j = JsonParser(r.out).Parse();
   ASSERT_TRUE(j.has_value()) << r.out;
   const ObjectPose want = service_.GetPose("head", std::nullopt).value();
-  EXPECT_NEAR((*j)["position"][2].num(), want.position_in_world.z() + want.velocity_in_world.z(),
-              5e-7);
+  EXPECT_NEAR((*j)["position"][2].num(),
+              want.world_from_object.translation.z() + want.velocity_in_world.z(), 5e-7);
 }
 
 TEST_F(PoseCliTest, UnknownObjectExitsNonZeroWithTheServerMessage) {
@@ -394,8 +394,8 @@ TEST_F(PoseCliTest, WatchJsonPrintsOneFramePerLine) {
     ASSERT_EQ((*j)["objects"].size(), want.objects.size());
     EXPECT_EQ((*j)["objects"][2]["name"].str(), "obj2");
     EXPECT_FALSE((*j)["objects"][2]["tracked"].boolean());
-    EXPECT_NEAR((*j)["objects"][1]["position"][0].num(), want.objects[1].position_in_world.x(),
-                5e-7);
+    EXPECT_NEAR((*j)["objects"][1]["position"][0].num(),
+                want.objects[1].world_from_object.translation.x(), 5e-7);
   }
 }
 

@@ -29,10 +29,10 @@ TEST(Convert, PoseFrameRoundTripsBitExactly) {
   for (int i = 0; i < 8; ++i) {
     ObjectPose p;
     p.name = "obj" + std::to_string(i);
-    p.position_in_world = RandomVec(rng);
-    p.world_from_object = RandomQuat(rng);
+    p.world_from_object.translation = RandomVec(rng);
+    p.world_from_object.rotation = RandomQuat(rng);
     p.velocity_in_world = RandomVec(rng);
-    p.raw_position_in_world = RandomVec(rng);
+    p.raw_world_from_object.translation = RandomVec(rng);
     p.tracked = i % 2 == 0;
     p.stale_age_s = p.tracked ? 0.0 : 0.125 * i;
     p.dof = i % 3 == 0 ? 6 : 3;
@@ -52,11 +52,13 @@ TEST(Convert, PoseFrameRoundTripsBitExactly) {
     const ObjectPose& a = f.objects[i];
     const ObjectPose& b = g.objects[i];
     EXPECT_EQ(a.name, b.name);
-    EXPECT_EQ(a.position_in_world, b.position_in_world);
+    EXPECT_EQ(a.world_from_object.translation, b.world_from_object.translation);
     // Renormalising an already unit quaternion changes it by rounding only.
-    EXPECT_LT((a.world_from_object.coeffs() - b.world_from_object.coeffs()).norm(), 1e-15);
+    EXPECT_LT(
+        (a.world_from_object.rotation.coeffs() - b.world_from_object.rotation.coeffs()).norm(),
+        1e-15);
     EXPECT_EQ(a.velocity_in_world, b.velocity_in_world);
-    EXPECT_EQ(a.raw_position_in_world, b.raw_position_in_world);
+    EXPECT_EQ(a.raw_world_from_object.translation, b.raw_world_from_object.translation);
     EXPECT_EQ(a.tracked, b.tracked);
     EXPECT_EQ(a.stale_age_s, b.stale_age_s);
     EXPECT_EQ(a.dof, b.dof);
@@ -76,7 +78,7 @@ TEST(Convert, QuaternionsFromTheWireAreUnit) {
   q.set_w(std::nan(""));
   EXPECT_TRUE(FromProto(q).isApprox(Eigen::Quaterniond::Identity()));
   v1::ObjectPose p;  // no orientation at all
-  EXPECT_TRUE(FromProto(p).world_from_object.isApprox(Eigen::Quaterniond::Identity()));
+  EXPECT_TRUE(FromProto(p).world_from_object.rotation.isApprox(Eigen::Quaterniond::Identity()));
 }
 
 TEST(Convert, EveryStatusCodeMapsOneToOne) {
@@ -143,10 +145,8 @@ TEST(Convert, ServiceTypesRoundTrip) {
   n.parent = "head_node";
   n.mesh = "ch2";
   n.material = "bone";
-  n.position_in_parent = RandomVec(rng);
-  n.parent_from_node = RandomQuat(rng);
-  n.position_in_world = RandomVec(rng);
-  n.world_from_node = RandomQuat(rng);
+  n.parent_from_node = Rigid3d(RandomQuat(rng), RandomVec(rng));
+  n.world_from_node = Rigid3d(RandomQuat(rng), RandomVec(rng));
   world.nodes.push_back(n);
   n.name = "head_node";
   n.kind = "real";
@@ -159,8 +159,9 @@ TEST(Convert, ServiceTypesRoundTrip) {
   ASSERT_EQ(world2.nodes.size(), 2u);
   EXPECT_EQ(world2.nodes[0].material, "bone");
   EXPECT_EQ(world2.nodes[1].tracked_object, "head");
-  EXPECT_EQ(world2.nodes[0].position_in_parent, n.position_in_parent);
-  EXPECT_TRUE(world2.nodes[0].world_from_node.isApprox(n.world_from_node, 1e-15));
+  EXPECT_EQ(world2.nodes[0].parent_from_node.translation, n.parent_from_node.translation);
+  EXPECT_TRUE(world2.nodes[0].world_from_node.rotation.isApprox(n.world_from_node.rotation, 1e-15));
+  EXPECT_EQ(world2.nodes[0].world_from_node.translation, n.world_from_node.translation);
 
   TeachRequest req{.camera = 1, .x = 5, .y = 6, .width = 7, .height = 8, .marker = "red"};
   v1::Query::Teach wt;

@@ -27,11 +27,12 @@ inline constexpr int64_t kRefNs = 1'000'000'000;
 inline ObjectPose MakePose(const std::string& name, double k, int dof, bool tracked) {
   ObjectPose p;
   p.name = name;
-  p.position_in_world = Eigen::Vector3d(0.1 + k, -0.05 * k, 0.8 + 0.001 * k);
-  p.world_from_object =
+  p.world_from_object.translation = Eigen::Vector3d(0.1 + k, -0.05 * k, 0.8 + 0.001 * k);
+  p.world_from_object.rotation =
       Eigen::Quaterniond(Eigen::AngleAxisd(0.3 + 0.01 * k, Eigen::Vector3d(1, 2, 3).normalized()));
   p.velocity_in_world = Eigen::Vector3d(0.25, -0.125, 0.5);
-  p.raw_position_in_world = p.position_in_world + Eigen::Vector3d(0.001, 0, -0.001);
+  p.raw_world_from_object.translation =
+      p.world_from_object.translation + Eigen::Vector3d(0.001, 0, -0.001);
   p.tracked = tracked;
   p.stale_age_s = tracked ? 0.0 : 0.5;
   p.dof = dof;
@@ -66,7 +67,7 @@ class FakePoseService : public PoseService {
     n.name = "head_node";
     n.kind = "real";
     n.tracked_object = "head";
-    n.position_in_world = Eigen::Vector3d(0.1, 0, 0.8);
+    n.world_from_node.translation = Eigen::Vector3d(0.1, 0, 0.8);
     world_.nodes.push_back(n);
     n = WorldNode{};
     n.name = "skull";
@@ -74,7 +75,7 @@ class FakePoseService : public PoseService {
     n.parent = "head_node";
     n.mesh = "ch2.nii.gz";
     n.material = "bone";
-    n.position_in_parent = Eigen::Vector3d(0, -0.1, -0.05);
+    n.parent_from_node.translation = Eigen::Vector3d(0, -0.1, -0.05);
     world_.nodes.push_back(n);
   }
 
@@ -104,7 +105,8 @@ class FakePoseService : public PoseService {
     if (it == poses_.end()) return NotFound("no object named '" + name + "'");
     ObjectPose p = it->second;
     if (at_ns)
-      p.position_in_world += p.velocity_in_world * (static_cast<double>(*at_ns - kRefNs) * 1e-9);
+      p.world_from_object.translation +=
+          p.velocity_in_world * (static_cast<double>(*at_ns - kRefNs) * 1e-9);
     return p;
   }
 

@@ -144,10 +144,12 @@ void ExpectSameFrame(const PoseFrame& want, const PoseFrame& got) {
     const ObjectPose& a = want.objects[i];
     const ObjectPose& b = got.objects[i];
     EXPECT_EQ(b.name, a.name);
-    EXPECT_EQ(b.position_in_world, a.position_in_world);
-    EXPECT_LT((b.world_from_object.coeffs() - a.world_from_object.coeffs()).norm(), 1e-15);
+    EXPECT_EQ(b.world_from_object.translation, a.world_from_object.translation);
+    EXPECT_LT(
+        (b.world_from_object.rotation.coeffs() - a.world_from_object.rotation.coeffs()).norm(),
+        1e-15);
     EXPECT_EQ(b.velocity_in_world, a.velocity_in_world);
-    EXPECT_EQ(b.raw_position_in_world, a.raw_position_in_world);
+    EXPECT_EQ(b.raw_world_from_object.translation, a.raw_world_from_object.translation);
     EXPECT_EQ(b.tracked, a.tracked);
     EXPECT_EQ(b.stale_age_s, a.stale_age_s);
     EXPECT_EQ(b.dof, a.dof);
@@ -221,15 +223,16 @@ TEST_F(PoseServerTest, QueriesRoundTrip) {
   EXPECT_EQ(head->name, "head");
   EXPECT_EQ(head->dof, 6);
   EXPECT_TRUE(head->tracked);
-  EXPECT_EQ(head->position_in_world, want.position_in_world);
-  EXPECT_TRUE(head->world_from_object.isApprox(want.world_from_object, 1e-15));
+  EXPECT_EQ(head->world_from_object.translation, want.world_from_object.translation);
+  EXPECT_TRUE(head->world_from_object.rotation.isApprox(want.world_from_object.rotation, 1e-15));
 
   // at_ns reaches the service: extrapolated by velocity * 2 s.
   Result<ObjectPose> later = c.GetPose("head", nettest::kRefNs + 2'000'000'000);
   ASSERT_TRUE(later.ok());
-  EXPECT_LT(
-      (later->position_in_world - (want.position_in_world + 2.0 * want.velocity_in_world)).norm(),
-      1e-12);
+  EXPECT_LT((later->world_from_object.translation -
+             (want.world_from_object.translation + 2.0 * want.velocity_in_world))
+                .norm(),
+            1e-12);
 
   Result<std::vector<ObjectInfo>> list = c.ListObjects();
   ASSERT_TRUE(list.ok());
@@ -251,7 +254,7 @@ TEST_F(PoseServerTest, QueriesRoundTrip) {
   EXPECT_EQ(world->nodes[1].name, "skull");
   EXPECT_EQ(world->nodes[1].parent, "head_node");
   EXPECT_EQ(world->nodes[1].mesh, "ch2.nii.gz");
-  EXPECT_EQ(world->nodes[1].position_in_parent, Eigen::Vector3d(0, -0.1, -0.05));
+  EXPECT_EQ(world->nodes[1].parent_from_node.translation, Eigen::Vector3d(0, -0.1, -0.05));
 
   Result<TeachResult> taught =
       c.Teach({.camera = 1, .x = 10, .y = 20, .width = 30, .height = 40, .marker = "red"});

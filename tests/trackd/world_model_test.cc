@@ -20,15 +20,15 @@ TEST(WorldModel, VirtualToolFollowsTrackedWand) {
   ASSERT_TRUE(world.AddNode(Node("wand", "real", "", "wand")).ok());
   WorldNode tool = Node("probe", "virtual", "wand");
   tool.mesh = "probe.obj";
-  tool.position_in_parent = {0, 0, -0.1};
+  tool.parent_from_node.translation = {0, 0, -0.1};
   ASSERT_TRUE(world.AddNode(tool).ok());
 
   PoseFrame frame;
   ObjectPose wand;
   wand.name = "wand";
-  wand.position_in_world = {0.2, 0.1, 1.0};
+  wand.world_from_object.translation = {0.2, 0.1, 1.0};
   // 90 degrees about y: the wand's -z points along world -x.
-  wand.world_from_object =
+  wand.world_from_object.rotation =
       Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY()));
   frame.objects.push_back(wand);
   world.UpdateFromPoses(frame);
@@ -37,8 +37,10 @@ TEST(WorldModel, VirtualToolFollowsTrackedWand) {
   ASSERT_EQ(snap.nodes.size(), 2u);
   const WorldNode& probe = snap.nodes[1];
   EXPECT_EQ(probe.name, "probe");
-  EXPECT_NEAR((probe.position_in_world - Eigen::Vector3d(0.1, 0.1, 1.0)).norm(), 0.0, 1e-12);
-  EXPECT_NEAR(probe.world_from_node.angularDistance(wand.world_from_object), 0.0, 1e-12);
+  EXPECT_NEAR((probe.world_from_node.translation - Eigen::Vector3d(0.1, 0.1, 1.0)).norm(), 0.0,
+              1e-12);
+  EXPECT_NEAR(probe.world_from_node.rotation.angularDistance(wand.world_from_object.rotation), 0.0,
+              1e-12);
 }
 
 TEST(WorldModel, RefusesRealBelowVirtual) {
@@ -70,12 +72,12 @@ TEST(WorldModel, AttachKeepsParentsBeforeChildren) {
   WorldModel world;
   ASSERT_TRUE(world.AddNode(Node("child", "virtual")).ok());
   WorldNode parent = Node("parent", "virtual");
-  parent.position_in_parent = {1, 0, 0};
+  parent.parent_from_node.translation = {1, 0, 0};
   ASSERT_TRUE(world.AddNode(parent).ok());
   ASSERT_TRUE(world.Attach("child", "parent").ok());
   WorldSnapshot snap = world.Snapshot();
   ASSERT_EQ(snap.nodes[0].name, "parent");
-  EXPECT_NEAR(snap.nodes[1].position_in_world.x(), 1.0, 1e-12);
+  EXPECT_NEAR(snap.nodes[1].world_from_node.translation.x(), 1.0, 1e-12);
 }
 
 }  // namespace

@@ -199,17 +199,10 @@ void BM_FilterAndHistory(benchmark::State& state) {
     t += kFrameNs;
     for (int b = 0; b < bodies; ++b) {
       const double s = t * 1e-9;
-      const auto p =
-          filters[b].Update(t, Eigen::Vector3d(0.1 * std::sin(s), 0.05 * b, 0.1 * std::cos(s)),
-                            Eigen::Quaterniond(Eigen::AngleAxisd(s, Eigen::Vector3d::UnitY())));
-      PoseSample sample;
-      sample.t_ns = t;
-      sample.position_in_world = p->position_in_world;
-      sample.velocity_in_world = p->velocity_in_world;
-      sample.has_orientation = true;
-      sample.world_from_object = p->world_from_object;
-      sample.angular_velocity_in_world = p->angular_velocity_in_world;
-      benchmark::DoNotOptimize(histories[b].Push(sample));
+      const Rigid3d measured(Eigen::Quaterniond(Eigen::AngleAxisd(s, Eigen::Vector3d::UnitY())),
+                             Eigen::Vector3d(0.1 * std::sin(s), 0.05 * b, 0.1 * std::cos(s)));
+      const auto p = filters[b].Update(t, measured, 6);
+      benchmark::DoNotOptimize(histories[b].Push(*p));
       benchmark::DoNotOptimize(histories[b].At(t - kFrameNs / 2));
     }
   }
@@ -238,16 +231,8 @@ void BM_GeometryPipeline(benchmark::State& state) {
     for (size_t b = 0; b < fitters.size(); ++b) {
       const auto fit = fitters[b].Fit(candidates);
       if (!fit.ok()) continue;
-      const auto p = filters[b].Update(t, fit->world_from_body.translation(),
-                                       Eigen::Quaterniond(fit->world_from_body.linear()));
-      PoseSample sample;
-      sample.t_ns = t;
-      sample.position_in_world = p->position_in_world;
-      sample.velocity_in_world = p->velocity_in_world;
-      sample.has_orientation = true;
-      sample.world_from_object = p->world_from_object;
-      sample.angular_velocity_in_world = p->angular_velocity_in_world;
-      benchmark::DoNotOptimize(histories[b].Push(sample));
+      const auto p = filters[b].Update(t, fit->world_from_body, 6);
+      benchmark::DoNotOptimize(histories[b].Push(*p));
     }
   }
   state.counters["frame_sets_per_s"] =

@@ -38,11 +38,11 @@ std::pair<double, double> RawAndFilteredRms(const FilterOptions& options,
   for (int k = 0; k < n; ++k) {
     const Eigen::Vector3d x = truth(k * kDt);
     const Eigen::Vector3d z = x + Eigen::Vector3d(noise(gen), noise(gen), noise(gen));
-    const auto p = f.Update(k * kStepNs, z);
+    const auto p = f.Update(k * kStepNs, Rigid3d::Translation(z), 3);
     EXPECT_TRUE(p.ok());
     if (k < n / 2) continue;
     raw += (z - x).squaredNorm();
-    filtered += (p->position_in_world - x).squaredNorm();
+    filtered += (p->world_from_object.translation - x).squaredNorm();
     ++counted;
   }
   return {std::sqrt(raw / counted), std::sqrt(filtered / counted)};
@@ -52,36 +52,40 @@ TEST(PoseFilter, KalmanFollowsConstantVelocityWithoutLag) {
   const Eigen::Vector3d x0(0.1, 0.2, 0.5), v(0.5, -0.2, 0.1);
   PoseFilter f(Kind(FilterOptions::kKalman));
   Eigen::Vector3d last_error;
-  FilteredPose last;
+  PoseSample last;
   for (int k = 0; k < 300; ++k) {
-    const auto p = f.Update(k * kStepNs, x0 + v * (k * kDt));
+    const auto p = f.Update(k * kStepNs, Rigid3d::Translation(x0 + v * (k * kDt)), 3);
     ASSERT_TRUE(p.ok());
     last = *p;
-    last_error = p->position_in_world - (x0 + v * (k * kDt));
+    last_error = p->world_from_object.translation - (x0 + v * (k * kDt));
   }
   EXPECT_LT(last_error.norm(), 1e-5);
   EXPECT_LT((last.velocity_in_world - v).norm(), 1e-3 * v.norm());
   // Prediction 50 ms ahead lands on the line.
   const auto ahead = f.Predict(299 * kStepNs + 50'000'000);
   ASSERT_TRUE(ahead.ok());
-  EXPECT_LT((ahead->position_in_world - (x0 + v * (2.99 + 0.05))).norm(), 1e-4);
+  EXPECT_LT((ahead->world_from_object.translation - (x0 + v * (2.99 + 0.05))).norm(), 1e-4);
 }
 
 TEST(PoseFilter, KalmanVelocityConvergesUnderNoise) {
   std::mt19937 gen(std::rand());
   std::normal_distribution<double> noise(0, 0.001);
   const Eigen::Vector3d x0(0, 0, 0.4), v(0.3, 0.1, -0.2);
-  PoseFilter f(Kind(FilterOptions::kKalman));
+  FilterOptions o = Kind(FilterOptions::kKalman);
+  o.kalman_measurement_sigma_m = 0.001;  // the noise below
+  PoseFilter f(o);
   double bias_sum = 0, v_err = 0;
   Eigen::Vector3d v_sum = Eigen::Vector3d::Zero();
   int counted = 0;
   for (int k = 0; k < 1000; ++k) {
     const Eigen::Vector3d x = x0 + v * (k * kDt);
-    const auto p = f.Update(k * kStepNs, x + Eigen::Vector3d(noise(gen), noise(gen), noise(gen)));
+    const auto p =
+        f.Update(k * kStepNs,
+                 Rigid3d::Translation(x + Eigen::Vector3d(noise(gen), noise(gen), noise(gen))), 3);
     ASSERT_TRUE(p.ok());
     if (k < 200) continue;
     // Lag shows as a bias along -v; noise averages out.
-    bias_sum += (p->position_in_world - x).dot(v.normalized());
+    bias_sum += (p->world_from_object.translation - x).dot(v.normalized());
     v_sum += p->velocity_in_world;
     v_err += (p->velocity_in_world - v).squaredNorm();
     ++counted;
@@ -96,9 +100,9 @@ TEST(PoseFilter, OneEuroLagMatchesItsCutoffAndVelocityConverges) {
   const Eigen::Vector3d v(0.4, 0.0, -0.3);  // 0.5 m/s
   const FilterOptions o = Kind(FilterOptions::kOneEuro);
   PoseFilter f(o);
-  FilteredPose last;
+  PoseSample last;
   for (int k = 0; k < 400; ++k) {
-    const auto p = f.Update(k * kStepNs, v * (k * kDt));
+    const auto p = f.Update(k * kStepNs, Rigid3d::Translation(v * (k * kDt)), 3);
     ASSERT_TRUE(p.ok());
     last = *p;
   }
@@ -109,7 +113,7 @@ TEST(PoseFilter, OneEuroLagMatchesItsCutoffAndVelocityConverges) {
   const double fc = o.one_euro_min_cutoff_hz + o.one_euro_beta * v.norm();
   const double a = 2 * M_PI * fc * kDt / (2 * M_PI * fc * kDt + 1);
   const double expected_lag = v.norm() * kDt * (1 - a) / a;
-  const Eigen::Vector3d error = last.position_in_world - v * 3.99;
+  const Eigen::Vector3d error = last.world_from_object.translation - v * 3.99;
   EXPECT_NEAR(error.norm(), expected_lag, 0.02 * expected_lag);
   EXPECT_LT(error.dot(v), 0);     // behind, not ahead
   EXPECT_LT(expected_lag, 0.01);  // under 1 cm at 0.5 m/s with the defaults
@@ -122,7 +126,9 @@ TEST(PoseFilter, OneEuroAdaptsLagToSpeed) {
     PoseFilter f(o);
     const Eigen::Vector3d v(speed, 0, 0);
     Eigen::Vector3d last;
-    for (int k = 0; k < 500; ++k) last = f.Update(k * kStepNs, v * (k * kDt))->position_in_world;
+    for (int k = 0; k < 500; ++k)
+      last = f.Update(k * kStepNs, Rigid3d::Translation(v * (k * kDt)), 3)
+                 ->world_from_object.translation;
     return (v * 4.99 - last).norm() / speed;  // lag in seconds
   };
   // With beta, fast motion is followed much more closely (in time) than slow
@@ -160,7 +166,9 @@ TEST(PoseFilter, OrientationNoiseIsReduced) {
   std::normal_distribution<double> noise(0, sigma);
   const Eigen::Quaterniond truth = Eigen::Quaterniond(0.3, -0.5, 0.2, 0.7).normalized();
   for (auto kind : {FilterOptions::kOneEuro, FilterOptions::kKalman}) {
-    PoseFilter f(Kind(kind));
+    FilterOptions o = Kind(kind);
+    o.kalman_orientation_sigma_rad = sigma;  // the noise below
+    PoseFilter f(o);
     double raw = 0, filtered = 0;
     int counted = 0;
     for (int k = 0; k < 2000; ++k) {
@@ -168,12 +176,12 @@ TEST(PoseFilter, OrientationNoiseIsReduced) {
       Eigen::Quaterniond q =
           Eigen::Quaterniond(Eigen::AngleAxisd(r.norm(), r.normalized())) * truth;
       if (k % 2) q.coeffs() = -q.coeffs();  // sign flips are the same rotation
-      const auto p = f.Update(k * kStepNs, Eigen::Vector3d::Zero(), q);
+      const auto p = f.Update(k * kStepNs, Rigid3d(q, Eigen::Vector3d::Zero()), 6);
       ASSERT_TRUE(p.ok());
-      ASSERT_TRUE(p->has_orientation);
+      ASSERT_TRUE(p->dof == 6);
       if (k < 1000) continue;
       raw += std::pow(AngleBetween(q, truth), 2);
-      filtered += std::pow(AngleBetween(p->world_from_object, truth), 2);
+      filtered += std::pow(AngleBetween(p->world_from_object.rotation, truth), 2);
       ++counted;
     }
     EXPECT_LT(std::sqrt(filtered / counted), 0.5 * std::sqrt(raw / counted)) << "kind " << kind;
@@ -188,41 +196,46 @@ TEST(PoseFilter, AngularVelocityConvergesAndLagMatchesCutoff) {
   };
   const FilterOptions o = Kind(FilterOptions::kOneEuro);
   PoseFilter f(o);
-  FilteredPose last;
+  PoseSample last;
   for (int k = 0; k < 400; ++k)
-    last = *f.Update(k * kStepNs, Eigen::Vector3d::Zero(), truth(k * kDt));
+    last = *f.Update(k * kStepNs, Rigid3d(truth(k * kDt), Eigen::Vector3d::Zero()), 6);
   EXPECT_LT((last.angular_velocity_in_world - w).norm(), 1e-4);
   const double fc = o.orientation_min_cutoff_hz + o.orientation_beta * w.norm();
   const double a = 2 * M_PI * fc * kDt / (2 * M_PI * fc * kDt + 1);
   const double expected_lag = w.norm() * kDt * (1 - a) / a;
-  EXPECT_NEAR(AngleBetween(last.world_from_object, truth(3.99)), expected_lag, 0.05 * expected_lag);
+  EXPECT_NEAR(AngleBetween(last.world_from_object.rotation, truth(3.99)), expected_lag,
+              0.05 * expected_lag);
   // Prediction by the angular velocity compensates that lag exactly.
   const double lag_s = expected_lag / w.norm();
   const auto ahead = f.Predict(399 * kStepNs + static_cast<int64_t>(lag_s * 1e9));
   ASSERT_TRUE(ahead.ok());
-  EXPECT_LT(AngleBetween(ahead->world_from_object, truth(3.99)), 0.05 * expected_lag);
+  EXPECT_LT(AngleBetween(ahead->world_from_object.rotation, truth(3.99)), 0.05 * expected_lag);
   // An update without orientation carries it forward at that rate.
-  const auto no_q = f.Update(400 * kStepNs, Eigen::Vector3d::Zero());
+  const auto no_q = f.Update(400 * kStepNs, Rigid3d(), 3);
   ASSERT_TRUE(no_q.ok());
-  ASSERT_TRUE(no_q->has_orientation);
-  EXPECT_NEAR(AngleBetween(no_q->world_from_object, last.world_from_object), w.norm() * kDt, 1e-6);
+  ASSERT_TRUE(no_q->dof == 6);
+  EXPECT_NEAR(AngleBetween(no_q->world_from_object.rotation, last.world_from_object.rotation),
+              w.norm() * kDt, 1e-6);
 }
 
 TEST(PoseFilter, RejectsOutOfOrderAndRestartsAfterAGap) {
   PoseFilter f(Kind(FilterOptions::kKalman));
   EXPECT_EQ(f.Predict(0).status().code(), StatusCode::kFailedPrecondition);
   for (int k = 0; k < 50; ++k)
-    ASSERT_TRUE(f.Update(k * kStepNs, Eigen::Vector3d(0.01 * k, 0, 0)).ok());
-  const FilteredPose before = *f.Predict(49 * kStepNs);
-  const auto late = f.Update(49 * kStepNs, Eigen::Vector3d(5, 5, 5));
+    ASSERT_TRUE(
+        f.Update(k * kStepNs, Rigid3d::Translation(Eigen::Vector3d(0.01 * k, 0, 0)), 3).ok());
+  const PoseSample before = *f.Predict(49 * kStepNs);
+  const auto late = f.Update(49 * kStepNs, Rigid3d::Translation(Eigen::Vector3d(5, 5, 5)), 3);
   ASSERT_FALSE(late.ok());
   EXPECT_EQ(late.status().code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(f.Predict(49 * kStepNs)->position_in_world, before.position_in_world);
+  EXPECT_EQ(f.Predict(49 * kStepNs)->world_from_object.translation,
+            before.world_from_object.translation);
   EXPECT_GT(before.velocity_in_world.x(), 0.5);
   // 1 s later (beyond reset_gap_s = 0.5 s): a fresh start.
-  const auto fresh = f.Update(49 * kStepNs + 1'000'000'000, Eigen::Vector3d(-1, 2, 3));
+  const auto fresh =
+      f.Update(49 * kStepNs + 1'000'000'000, Rigid3d::Translation(Eigen::Vector3d(-1, 2, 3)), 3);
   ASSERT_TRUE(fresh.ok());
-  EXPECT_EQ(fresh->position_in_world, Eigen::Vector3d(-1, 2, 3));
+  EXPECT_EQ(fresh->world_from_object.translation, Eigen::Vector3d(-1, 2, 3));
   EXPECT_EQ(fresh->velocity_in_world, Eigen::Vector3d::Zero());
   f.Reset();
   EXPECT_FALSE(f.initialized());
@@ -230,10 +243,10 @@ TEST(PoseFilter, RejectsOutOfOrderAndRestartsAfterAGap) {
 
 TEST(PoseFilter, NoneReportsFiniteDifferenceVelocity) {
   PoseFilter f(Kind(FilterOptions::kNone));
-  ASSERT_TRUE(f.Update(0, Eigen::Vector3d(0, 0, 0)).ok());
-  const auto p = f.Update(kStepNs, Eigen::Vector3d(0.01, -0.02, 0.005));
+  ASSERT_TRUE(f.Update(0, Rigid3d(), 3).ok());
+  const auto p = f.Update(kStepNs, Rigid3d::Translation(Eigen::Vector3d(0.01, -0.02, 0.005)), 3);
   ASSERT_TRUE(p.ok());
-  EXPECT_EQ(p->position_in_world, Eigen::Vector3d(0.01, -0.02, 0.005));
+  EXPECT_EQ(p->world_from_object.translation, Eigen::Vector3d(0.01, -0.02, 0.005));
   EXPECT_LT((p->velocity_in_world - Eigen::Vector3d(1.0, -2.0, 0.5)).norm(), 1e-9);
 }
 

@@ -22,10 +22,10 @@ Eigen::Quaterniond TrueOrientation(int64_t t_ns) {
 PoseSample Sample(int64_t t_ns) {
   PoseSample s;
   s.t_ns = t_ns;
-  s.position_in_world = TruePosition(t_ns);
+  s.world_from_object.translation = TruePosition(t_ns);
   s.velocity_in_world = kV;
-  s.has_orientation = true;
-  s.world_from_object = TrueOrientation(t_ns);
+  s.dof = 6;
+  s.world_from_object.rotation = TrueOrientation(t_ns);
   s.angular_velocity_in_world = kW;
   return s;
 }
@@ -49,32 +49,33 @@ TEST(PoseHistory, InterpolatesBetweenSamples) {
     EXPECT_EQ(p->t_ns, t);
     // Linear motion and constant-rate rotation are reproduced exactly by
     // lerp and slerp.
-    EXPECT_LT((p->position_in_world - TruePosition(t)).norm(), 1e-12);
-    EXPECT_LT(AngleBetween(p->world_from_object, TrueOrientation(t)), 1e-9);
-    EXPECT_TRUE(p->has_orientation);
+    EXPECT_LT((p->world_from_object.translation - TruePosition(t)).norm(), 1e-12);
+    EXPECT_LT(AngleBetween(p->world_from_object.rotation, TrueOrientation(t)), 1e-9);
+    EXPECT_TRUE(p->dof == 6);
     EXPECT_LT((p->velocity_in_world - kV).norm(), 1e-12);
   }
   // A sample's own time returns the sample.
-  EXPECT_EQ(h.At(50 * kMs)->position_in_world, Sample(50 * kMs).position_in_world);
+  EXPECT_EQ(h.At(50 * kMs)->world_from_object.translation,
+            Sample(50 * kMs).world_from_object.translation);
 }
 
 TEST(PoseHistory, InterpolationIsLinearBetweenNeighbours) {
   PoseHistory h;
   PoseSample a, b;
   a.t_ns = 0;
-  a.position_in_world = {0, 0, 0};
+  a.world_from_object.translation = {0, 0, 0};
   b.t_ns = 20 * kMs;
-  b.position_in_world = {0.02, -0.04, 0.0};
-  b.has_orientation = true;
-  b.world_from_object = kQ0;
+  b.world_from_object.translation = {0.02, -0.04, 0.0};
+  b.dof = 6;
+  b.world_from_object.rotation = kQ0;
   ASSERT_TRUE(h.Push(a).ok());
   ASSERT_TRUE(h.Push(b).ok());
   const auto p = h.At(5 * kMs);
   ASSERT_TRUE(p.ok());
-  EXPECT_LT((p->position_in_world - Eigen::Vector3d(0.005, -0.01, 0)).norm(), 1e-15);
+  EXPECT_LT((p->world_from_object.translation - Eigen::Vector3d(0.005, -0.01, 0)).norm(), 1e-15);
   // Only one neighbour has an orientation: that one is used.
-  ASSERT_TRUE(p->has_orientation);
-  EXPECT_LT(AngleBetween(p->world_from_object, kQ0), 1e-12);
+  ASSERT_TRUE(p->dof == 6);
+  EXPECT_LT(AngleBetween(p->world_from_object.rotation, kQ0), 1e-12);
 }
 
 TEST(PoseHistory, PredictsForwardWithinTheLimit) {
@@ -85,8 +86,8 @@ TEST(PoseHistory, PredictsForwardWithinTheLimit) {
     const int64_t t = (100 + ahead_ms) * kMs;
     const auto p = h.At(t);
     ASSERT_TRUE(p.ok()) << ahead_ms << " ms: " << p.status().ToString();
-    EXPECT_LT((p->position_in_world - TruePosition(t)).norm(), 1e-12);
-    EXPECT_LT(AngleBetween(p->world_from_object, TrueOrientation(t)), 1e-9);
+    EXPECT_LT((p->world_from_object.translation - TruePosition(t)).norm(), 1e-12);
+    EXPECT_LT(AngleBetween(p->world_from_object.rotation, TrueOrientation(t)), 1e-9);
   }
   const auto beyond = h.At(151 * kMs);
   ASSERT_FALSE(beyond.ok());
@@ -110,7 +111,7 @@ TEST(PoseHistory, BeforeTheOldestSampleIsOutOfRange) {
   EXPECT_EQ(old.status().code(), StatusCode::kOutOfRange);
   EXPECT_NE(old.status().message().find("before the oldest"), std::string::npos);
   // Wrapped ring: interpolation still picks the right neighbours.
-  EXPECT_LT((h.At(85 * kMs)->position_in_world - TruePosition(85 * kMs)).norm(), 1e-12);
+  EXPECT_LT((h.At(85 * kMs)->world_from_object.translation - TruePosition(85 * kMs)).norm(), 1e-12);
 }
 
 TEST(PoseHistory, DoesNotInterpolateAcrossTrackingGaps) {

@@ -21,16 +21,13 @@ RigidBodyModel Head(std::vector<int> colours = {0, 1, 2, 3}) {
   return m;
 }
 
-Eigen::Isometry3d RandomPose(std::mt19937& gen) {
+Rigid3d RandomPose(std::mt19937& gen) {
   std::uniform_real_distribution<double> u(-1, 1);
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = Eigen::Quaterniond(Eigen::Vector4d(u(gen), u(gen), u(gen), u(gen)).normalized())
-                   .toRotationMatrix();
-  T.translation() = Eigen::Vector3d(0.3 * u(gen), 0.3 * u(gen), 0.3 * u(gen) + 0.4);
-  return T;
+  const Eigen::Quaterniond q(Eigen::Vector4d(u(gen), u(gen), u(gen), u(gen)).normalized());
+  return Rigid3d(q, Eigen::Vector3d(0.3 * u(gen), 0.3 * u(gen), 0.3 * u(gen) + 0.4));
 }
 
-std::vector<MarkerCandidate> Observe(const RigidBodyModel& model, const Eigen::Isometry3d& T) {
+std::vector<MarkerCandidate> Observe(const RigidBodyModel& model, const Rigid3d& T) {
   std::vector<MarkerCandidate> c;
   for (const auto& m : model.markers) c.push_back({m.colour, T * m.position_in_body});
   return c;
@@ -42,15 +39,15 @@ RigidBodyFitter MakeFitter(RigidBodyModel model, RigidBodyOptions options = {}) 
   return std::move(f).value();
 }
 
-double RotationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
-  return Eigen::AngleAxisd(a.linear().transpose() * b.linear()).angle();
+double RotationError(const Rigid3d& a, const Rigid3d& b) {
+  return a.rotation.angularDistance(b.rotation);
 }
 
 TEST(RigidBody, RecoversAnExactPose) {
   std::mt19937 gen(std::rand());
   const RigidBodyFitter fitter = MakeFitter(Head());
   for (int trial = 0; trial < 100; ++trial) {
-    const Eigen::Isometry3d T = RandomPose(gen);
+    const Rigid3d T = RandomPose(gen);
     auto c = Observe(Head(), T);
     c.push_back({7, {0.1, 0.2, 0.3}});  // another object's marker
     std::vector<int> perm(c.size());
@@ -62,7 +59,7 @@ TEST(RigidBody, RecoversAnExactPose) {
     ASSERT_TRUE(fit.ok()) << fit.status().ToString();
     EXPECT_EQ(fit->markers_used, 4);
     EXPECT_LT(fit->rms_m, 1e-12);
-    EXPECT_LT((fit->world_from_body.translation() - T.translation()).norm(), 1e-12);
+    EXPECT_LT((fit->world_from_body.translation - T.translation).norm(), 1e-12);
     EXPECT_LT(RotationError(fit->world_from_body, T), 1e-9);
     EXPECT_FALSE(fit->ambiguous);
     for (int m = 0; m < 4; ++m) EXPECT_EQ(perm[fit->candidate_of_marker[m]], m);
@@ -79,14 +76,14 @@ TEST(RigidBody, NoisyFitHasTheExpectedResidual) {
   const int kTrials = 1000;
   double mean_sq = 0, mean_pos = 0, mean_rot = 0;
   for (int trial = 0; trial < kTrials; ++trial) {
-    const Eigen::Isometry3d T = RandomPose(gen);
+    const Rigid3d T = RandomPose(gen);
     auto c = Observe(Head(), T);
     for (auto& m : c) m.point_in_world += Eigen::Vector3d(noise(gen), noise(gen), noise(gen));
     const auto fit = fitter.Fit(c);
     ASSERT_TRUE(fit.ok()) << fit.status().ToString();
     ASSERT_EQ(fit->markers_used, 4);
     mean_sq += fit->rms_m * fit->rms_m / kTrials;
-    mean_pos += (fit->world_from_body.translation() - T.translation()).norm() / kTrials;
+    mean_pos += (fit->world_from_body.translation - T.translation).norm() / kTrials;
     mean_rot += RotationError(fit->world_from_body, T) / kTrials;
   }
   const double expected = sigma * sigma * (3 * 4 - 6) / 4;
@@ -101,7 +98,7 @@ TEST(RigidBody, KabschAgreesWithEigenUmeyama) {
   const RigidBodyModel head = Head();
   for (int trial = 0; trial < 50; ++trial) {
     std::vector<Eigen::Vector3d> body, world;
-    const Eigen::Isometry3d T = RandomPose(gen);
+    const Rigid3d T = RandomPose(gen);
     Eigen::Matrix<double, 3, Eigen::Dynamic> src(3, 4), dst(3, 4);
     for (int i = 0; i < 4; ++i) {
       body.push_back(head.markers[i].position_in_body);
@@ -110,7 +107,9 @@ TEST(RigidBody, KabschAgreesWithEigenUmeyama) {
       dst.col(i) = world.back();
     }
     const Eigen::Matrix4d reference = Eigen::umeyama(src, dst, false);
-    EXPECT_LT((KabschFit(body, world).matrix() - reference).norm(), 1e-9);
+    const Rigid3d fit = KabschFit(body, world);
+    EXPECT_LT((fit.RotationMatrix() - reference.topLeftCorner<3, 3>()).norm(), 1e-9);
+    EXPECT_LT((fit.translation - reference.topRightCorner<3, 1>()).norm(), 1e-9);
   }
 }
 
@@ -118,14 +117,14 @@ TEST(RigidBody, ToleratesOneMissingMarker) {
   std::mt19937 gen(std::rand());
   const RigidBodyFitter fitter = MakeFitter(Head());
   for (int missing = 0; missing < 4; ++missing) {
-    const Eigen::Isometry3d T = RandomPose(gen);
+    const Rigid3d T = RandomPose(gen);
     auto c = Observe(Head(), T);
     c.erase(c.begin() + missing);
     const auto fit = fitter.Fit(c);
     ASSERT_TRUE(fit.ok()) << fit.status().ToString();
     EXPECT_EQ(fit->markers_used, 3);
     EXPECT_EQ(fit->candidate_of_marker[missing], -1);
-    EXPECT_LT((fit->world_from_body.translation() - T.translation()).norm(), 1e-12);
+    EXPECT_LT((fit->world_from_body.translation - T.translation).norm(), 1e-12);
     EXPECT_LT(RotationError(fit->world_from_body, T), 1e-9);
   }
   // Two missing leaves two: not a pose.
@@ -144,7 +143,7 @@ TEST(RigidBody, SharedColoursAreResolvedByDistances) {
        {std::vector<int>{0, 0, 1, 1}, std::vector<int>{5, 5, 5, 5}}) {
     const RigidBodyFitter fitter = MakeFitter(Head(colours));
     for (int trial = 0; trial < 20; ++trial) {
-      const Eigen::Isometry3d T = RandomPose(gen);
+      const Rigid3d T = RandomPose(gen);
       auto c = Observe(Head(colours), T);
       std::vector<int> perm = {0, 1, 2, 3};
       std::shuffle(perm.begin(), perm.end(), gen);
@@ -163,7 +162,7 @@ TEST(RigidBody, SharedColoursAreResolvedByDistances) {
 TEST(RigidBody, WrongAssignmentIsRejectedByTheDistanceCheck) {
   std::mt19937 gen(std::rand());
   const std::vector<int> colours = {0, 0, 1, 2};
-  const Eigen::Isometry3d T = RandomPose(gen);
+  const Rigid3d T = RandomPose(gen);
   auto c = Observe(Head(colours), T);
   // A ghost of colour 0 (e.g. a wrong stereo pair) 4 cm from marker 1 along
   // the body's z axis: taking it for either colour-0 marker breaks the

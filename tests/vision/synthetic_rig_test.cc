@@ -199,7 +199,7 @@ TEST(SyntheticRig, GroundTruthMarkersFollowTheirProp) {
 TEST(SyntheticRig, SubPixelCentroidMatchesTheProjectedSphere) {
   const Rig cams = MakeSyntheticCameras(Clean());
   const CameraModel& cam = cams.cameras[0];
-  const Eigen::Isometry3d world_from_camera = cam.camera_from_world.inverse();
+  const Rigid3d world_from_camera = cam.camera_from_world.Inverse();
   double worst_outline = 0, worst_centre = 0;
   for (const Eigen::Vector3d& pix_depth :
        {Eigen::Vector3d(319.5, 239.5, 1.5), Eigen::Vector3d(100.3, 80.7, 1.5),

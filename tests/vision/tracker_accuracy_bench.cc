@@ -45,7 +45,8 @@ void StaticMarker() {
   MeanSd e;
   Run(StaticMarkerScene(where), test::SingleMarkerOptions("red"), 300,
       [&](const GroundTruth&, const PoseFrame& p) {
-        if (p.objects[0].tracked) e.Add((p.objects[0].position_in_world - where).norm());
+        if (p.objects[0].tracked)
+          e.Add((p.objects[0].world_from_object.translation - where).norm());
       });
   std::printf("static marker at 1.5 m:   RMS 3D error %.3f mm over %d frames (target <= 1 mm)\n",
               e.rms() * 1e3, e.n);
@@ -57,7 +58,9 @@ void Bar(bool same_colour) {
   Run(BarScene(same_colour), test::BarOptions(same_colour), frames,
       [&](const GroundTruth&, const PoseFrame& p) {
         if (p.objects[0].tracked && p.objects[1].tracked)
-          d.Add((p.objects[0].position_in_world - p.objects[1].position_in_world).norm());
+          d.Add((p.objects[0].world_from_object.translation -
+                 p.objects[1].world_from_object.translation)
+                    .norm());
       });
   std::printf(
       "bar 0.30 m, %-14s %d/%d frames, mean %.5f m, error %.4f %% (target <= 0.1 %%), "
@@ -73,8 +76,9 @@ void Head() {
     const ObjectPose& h = p.objects[0];
     if (!h.tracked) return;
     ++tracked;
-    pos.Add((h.position_in_world - t.world_from_head.translation()).norm());
-    ang.Add(h.world_from_object.angularDistance(Eigen::Quaterniond(t.world_from_head.linear())));
+    pos.Add((h.world_from_object.translation - t.world_from_head.translation()).norm());
+    ang.Add(h.world_from_object.rotation.angularDistance(
+        Eigen::Quaterniond(t.world_from_head.linear())));
   });
   std::printf(
       "head (default scene):     tracked %d/%d, position RMS %.2f mm max %.2f mm, "

@@ -41,7 +41,7 @@ std::vector<Step> RunScene(const SyntheticScene& scene, const TrackerOptions& op
 
 double HeadError(const Step& s) {
   const ObjectPose* head = s.poses.Find("head");
-  return (head->position_in_world - s.truth.world_from_head.translation()).norm();
+  return (head->world_from_object.translation - s.truth.world_from_head.translation()).norm();
 }
 
 TEST(Tracker, StaticMarkerIsAccurateToAMillimetre) {
@@ -52,7 +52,7 @@ TEST(Tracker, StaticMarkerIsAccurateToAMillimetre) {
   for (const Step& s : steps) {
     const ObjectPose* p = s.poses.Find("ball");
     ASSERT_TRUE(p->tracked);
-    sq += (p->position_in_world - where).squaredNorm();
+    sq += (p->world_from_object.translation - where).squaredNorm();
   }
   const double rms = std::sqrt(sq / steps.size());
   std::printf("static marker: RMS 3D error %.3f mm over %zu frames\n", rms * 1e3, steps.size());
@@ -67,7 +67,7 @@ void BarTest(bool same_colour) {
     const ObjectPose* a = s.poses.Find("a");
     const ObjectPose* b = s.poses.Find("b");
     if (!a->tracked || !b->tracked) continue;
-    d.push_back((a->position_in_world - b->position_in_world).norm());
+    d.push_back((a->world_from_object.translation - b->world_from_object.translation).norm());
   }
   ASSERT_GE(d.size(), steps.size() * 95 / 100);
   double mean = 0, var = 0;
@@ -99,7 +99,7 @@ TEST(Tracker, HeadPoseFollowsTheMovingHead) {
     EXPECT_EQ(head->dof, 6);
     worst = std::max(worst, HeadError(s));
     const Eigen::Quaterniond truth(s.truth.world_from_head.linear());
-    const double angle = head->world_from_object.angularDistance(truth);
+    const double angle = head->world_from_object.rotation.angularDistance(truth);
     worst_angle = std::max(worst_angle, angle);
     sq_angle += angle * angle;
   }
@@ -127,7 +127,7 @@ TEST(Tracker, MarkerLeavingAndReenteringTheViewIsStaleThenRecovered) {
     if (t > 3.8) {
       EXPECT_TRUE(p->tracked) << "t=" << t;
       const Eigen::Vector3d truth = steps[k].truth.FindMarker("ball.green")->centre_in_world;
-      EXPECT_LT((p->position_in_world - truth).norm(), 0.003) << "t=" << t;
+      EXPECT_LT((p->world_from_object.translation - truth).norm(), 0.003) << "t=" << t;
     }
   }
   EXPECT_TRUE(was_stale);
@@ -186,7 +186,7 @@ TEST(Tracker, MarkerThatStopsMovingIsKept) {
     const ObjectPose* p = steps[k].poses.Find("ball");
     ASSERT_TRUE(p->tracked) << "frame " << k;
     const Eigen::Vector3d truth = steps[k].truth.FindMarker("ball.blue")->centre_in_world;
-    EXPECT_LT((p->position_in_world - truth).norm(), 0.003) << "frame " << k;
+    EXPECT_LT((p->world_from_object.translation - truth).norm(), 0.003) << "frame " << k;
   }
 }
 
@@ -195,9 +195,10 @@ TEST(Tracker, DeterministicBitForBit) {
   const std::vector<Step> b = RunScene(DefaultScene(), HeadOptions(), 20);
   for (size_t k = 0; k < a.size(); ++k) {
     for (size_t i = 0; i < a[k].poses.objects.size(); ++i) {
-      EXPECT_EQ(a[k].poses.objects[i].position_in_world, b[k].poses.objects[i].position_in_world);
-      EXPECT_EQ(a[k].poses.objects[i].world_from_object.coeffs(),
-                b[k].poses.objects[i].world_from_object.coeffs());
+      EXPECT_EQ(a[k].poses.objects[i].world_from_object.translation,
+                b[k].poses.objects[i].world_from_object.translation);
+      EXPECT_EQ(a[k].poses.objects[i].world_from_object.rotation.coeffs(),
+                b[k].poses.objects[i].world_from_object.rotation.coeffs());
     }
   }
 }
@@ -231,10 +232,11 @@ TEST(Tracker, HeadGivesBothEyesIpdApart) {
   const ObjectPose* right = p.Find("head.right_eye");
   ASSERT_TRUE(left && right);
   EXPECT_TRUE(left->tracked);
-  EXPECT_NEAR((right->position_in_world - left->position_in_world).norm(), 0.064, 1e-9);
+  EXPECT_NEAR((right->world_from_object.translation - left->world_from_object.translation).norm(),
+              0.064, 1e-9);
   const GroundTruth t = rig.Truth(0.5);
-  EXPECT_LT((left->position_in_world - t.left_eye_in_world).norm(), 0.005);
-  EXPECT_LT((right->position_in_world - t.right_eye_in_world).norm(), 0.005);
+  EXPECT_LT((left->world_from_object.translation - t.left_eye_in_world).norm(), 0.005);
+  EXPECT_LT((right->world_from_object.translation - t.right_eye_in_world).norm(), 0.005);
   EXPECT_EQ(tracker->Objects().size(), 4u);
 }
 
