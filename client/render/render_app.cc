@@ -1,15 +1,12 @@
 #include "client/render/render_app.h"
 
-#include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
-#include <iterator>
-#include <sstream>
 
 #include "client/pose/pose_client.h"
 #include "client/render/output_sink.h"
 #include "client/render/volume_renderer.h"
+#include "server/base/cli.h"
 #include "server/base/clock.h"
 #include "server/base/log.h"
 
@@ -21,52 +18,86 @@ constexpr double kDefaultCanvasHeightM = 0.3;
 // Where the head is assumed until the tracker reports it.
 const Eigen::Vector3d kDefaultHead(0.0, 0.0, 0.6);
 
-Result<double> ParseDouble(const std::string& flag, const std::string& text) {
-  char* end = nullptr;
-  double v = std::strtod(text.c_str(), &end);
-  if (text.empty() || *end != '\0' || !std::isfinite(v)) {
-    return InvalidArgument(flag + ": '" + text + "' is not a number");
-  }
-  return v;
+// "--connect: 'x' is not HOST:PORT".
+Result<cli::HostPort> ParseConnect(const std::string& text) {
+  cli::HostPort endpoint;
+  if (Status s = cli::ParseValue(text, &endpoint); !s.ok())
+    return InvalidArgument("--connect: " + s.message());
+  return endpoint;
 }
 
-Result<int> ParseInt(const std::string& flag, const std::string& text) {
-  char* end = nullptr;
-  long v = std::strtol(text.c_str(), &end, 10);
-  if (text.empty() || *end != '\0' || v < -(1L << 30) || v > (1L << 30)) {
-    return InvalidArgument(flag + ": '" + text + "' is not an integer");
-  }
-  return static_cast<int>(v);
-}
-
-Result<Eigen::Vector3d> ParseVec3(const std::string& flag, const std::string& text) {
-  Eigen::Vector3d v;
-  std::stringstream ss(text);
-  std::string part;
-  int n = 0;
-  while (std::getline(ss, part, ',')) {
-    if (n >= 3) break;
-    Result<double> x = ParseDouble(flag, part);
-    if (!x.ok()) return InvalidArgument(flag + ": '" + text + "' is not X,Y,Z");
-    v[n++] = *x;
-  }
-  if (n != 3 || ss.rdbuf()->in_avail() > 0)
-    return InvalidArgument(flag + ": '" + text + "' is not X,Y,Z");
-  return v;
-}
-
-Status SplitHostPort(const std::string& text, std::string* host, int* port) {
-  const size_t colon = text.rfind(':');
-  if (colon == std::string::npos || colon == 0) {
-    return InvalidArgument("--connect: '" + text + "' is not HOST:PORT");
-  }
-  *host = text.substr(0, colon);
-  Result<int> p = ParseInt("--connect", text.substr(colon + 1));
-  if (!p.ok() || *p < 1 || *p > 65535) {
-    return InvalidArgument("--connect: '" + text + "': port must be in [1, 65535]");
-  }
-  *port = *p;
-  return OkStatus();
+// cvbar-render's command line bound to *o. The raw volume's spec is kept in
+// *raw until the end, when --volume is known; --raw-dims sets *have_raw.
+cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool* have_raw) {
+  auto positive = [](double* out) {
+    return [out](const std::string& text) {
+      CVBAR_RETURN_IF_ERROR(cli::ParseValue(text, out));
+      return *out > 0 ? OkStatus() : InvalidArgument("must be > 0");
+    };
+  };
+  cli::CommandLine cl("cvbar-render",
+                      "Headless Vulkan stereo volume renderer: one PNG per eye per frame.");
+  cl.options()
+      .Value("connect", "HOST:PORT", "pose service of cvbar-trackd (default 127.0.0.1:7700)",
+             [o](const std::string& text) {
+               cli::HostPort endpoint;
+               CVBAR_RETURN_IF_ERROR(cli::ParseValue(text, &endpoint));
+               o->connect = text;
+               return OkStatus();
+             })
+      .Value("object", &o->object, "NAME",
+             "tracked object that is the viewer's head (default head)")
+      .Value("head", &o->head, "X,Y,Z", "fixed head position in metres; no pose service needed")
+      .Value("pose-timeout-ms", &o->pose_timeout_ms, "N",
+             "wait for a new pose before reusing the last (default 1000)")
+      .Value("volume", &o->volume_path, "PATH",
+             "NIfTI-1 .nii/.nii.gz or raw file\n(default " + std::string(kDefaultVolumePath) + ")")
+      .Value("raw-dims", "X,Y,Z", "read --volume as raw voxels of these dims",
+             [raw, have_raw](const std::string& text) {
+               Eigen::Vector3d d;
+               CVBAR_RETURN_IF_ERROR(cli::ParseValue(text, &d));
+               for (int a = 0; a < 3; ++a) {
+                 if (d[a] != std::floor(d[a]) || d[a] < 1 || d[a] > (1 << 20))
+                   return InvalidArgument("'" + text + "' is not X,Y,Z voxel counts");
+                 raw->dims[a] = static_cast<int>(d[a]);
+               }
+               *have_raw = true;
+               return OkStatus();
+             })
+      .Value("raw-type", "T", "raw voxel type u8|i16|u16|f32 (default u8)",
+             [raw](const std::string& text) {
+               CVBAR_ASSIGN_OR_RETURN(raw->type, ParseVoxelType(text));
+               return OkStatus();
+             })
+      .Value("raw-spacing-mm", "X,Y,Z", "raw voxel size in mm (default 1,1,1)",
+             [raw](const std::string& text) {
+               Eigen::Vector3d mm;
+               CVBAR_RETURN_IF_ERROR(cli::ParseValue(text, &mm));
+               raw->spacing_m = mm * 1e-3;
+               return OkStatus();
+             })
+      .Flag("raw-big-endian", &raw->big_endian, "raw voxels are big-endian")
+      .Value("volume-scale", &o->volume_scale, "S",
+             "scale of the volume box (default 1 = real size)")
+      .Value("volume-center", &o->volume_center, "X,Y,Z",
+             "centre of the volume box in metres (default 0,0,0:\n"
+             "half in front of, half behind the canvas)")
+      .Value("frames", &o->frames, "N", "stereo frames to render (default 1)")
+      .Value("out", &o->out_dir, "DIR", "output directory (default out)")
+      .Value("width", &o->width, "W", "pixels per eye (default 640)")
+      .Value("height", &o->height, "H", "pixels per eye (default 480)")
+      .Value("canvas-width", "M", "canvas width in metres (default: from the server, else 0.4)",
+             positive(&o->canvas_width_m))
+      .Value("canvas-height", "M", "canvas height in metres (default: from the server, else 0.3)",
+             positive(&o->canvas_height_m))
+      .Value("ipd", &o->ipd_m, "M", "interpupillary distance in metres (default 0.064)")
+      .Value("step", &o->dvr.step_voxels, "V", "ray step in voxels (default 1)")
+      .Flag(
+          "no-skip", [o] { o->dvr.empty_space_skipping = false; }, "disable empty-space skipping")
+      .Flag("shading", &o->dvr.shading, "gradient headlight shading (slower)")
+      .Value("log-level", "SPEC", "error|warn|info|debug, per module: info,render=debug",
+             cli::ParseLogLevel);
+  return cl;
 }
 
 // Pose input for the frame loop: a fixed position or the pose stream.
@@ -80,7 +111,9 @@ class HeadSource {
       return OkStatus();
     }
     PoseClient::Options po;
-    CVBAR_RETURN_IF_ERROR(SplitHostPort(options_.connect, &po.host, &po.port));
+    CVBAR_ASSIGN_OR_RETURN(const cli::HostPort endpoint, ParseConnect(options_.connect));
+    po.host = endpoint.host;
+    po.port = endpoint.port;
     po.client_name = "cvbar-render";
     client_ = std::make_unique<PoseClient>(po);
     if (Status s = client_->Connect(); !s.ok()) {
@@ -158,124 +191,44 @@ Status RenderAppOptions::Check() const {
   if (head && !(head->z() > 0))
     return InvalidArgument("--head: z must be > 0 (in front of the canvas)");
   if (raw) CVBAR_RETURN_IF_ERROR(raw->Check());
-  std::string host;
-  int port = 0;
-  CVBAR_RETURN_IF_ERROR(SplitHostPort(connect, &host, &port));
+  CVBAR_RETURN_IF_ERROR(ParseConnect(connect).status());
   return dvr.Check();
 }
 
 std::string RenderAppUsage() {
-  return "usage: cvbar-render [options]\n"
-         "Headless Vulkan stereo volume renderer: one PNG per eye per frame.\n"
-         "  --connect HOST:PORT   pose service of cvbar-trackd (default 127.0.0.1:7700)\n"
-         "  --object NAME         tracked object that is the viewer's head (default head)\n"
-         "  --head X,Y,Z          fixed head position in metres; no pose service needed\n"
-         "  --pose-timeout-ms N   wait for a new pose before reusing the last (default 1000)\n"
-         "  --volume PATH         NIfTI-1 .nii/.nii.gz or raw file\n"
-         "                        (default /usr/share/mricron/templates/ch2.nii.gz)\n"
-         "  --raw-dims X,Y,Z      read --volume as raw voxels of these dims\n"
-         "  --raw-type T          raw voxel type u8|i16|u16|f32 (default u8)\n"
-         "  --raw-spacing-mm X,Y,Z  raw voxel size in mm (default 1,1,1)\n"
-         "  --raw-big-endian      raw voxels are big-endian\n"
-         "  --volume-scale S      scale of the volume box (default 1 = real size)\n"
-         "  --volume-center X,Y,Z centre of the volume box in metres (default 0,0,0:\n"
-         "                        half in front of, half behind the canvas)\n"
-         "  --frames N            stereo frames to render (default 1)\n"
-         "  --out DIR             output directory (default out)\n"
-         "  --width W             pixels per eye (default 640)\n"
-         "  --height H            pixels per eye (default 480)\n"
-         "  --canvas-width M      canvas width in metres (default: from the server, else 0.4)\n"
-         "  --canvas-height M     canvas height in metres (default: from the server, else 0.3)\n"
-         "  --ipd M               interpupillary distance in metres (default 0.064)\n"
-         "  --step V              ray step in voxels (default 1)\n"
-         "  --no-skip             disable empty-space skipping\n"
-         "  --shading             gradient headlight shading (slower)\n"
-         "  --log-level SPEC      error|warn|info|debug, per module: info,render=debug\n"
-         "  --help                this text\n";
+  RenderAppOptions o;
+  RawVolumeSpec raw;
+  bool have_raw = false;
+  return RenderCommandLine(&o, &raw, &have_raw).Usage();
 }
 
 Result<RenderAppOptions> ParseRenderAppArgs(int argc, const char* const* argv) {
   RenderAppOptions o;
   RawVolumeSpec raw;
   bool have_raw = false;
-  for (int i = 1; i < argc; ++i) {
-    const std::string flag = argv[i];
-    auto value = [&]() -> Result<std::string> {
-      if (i + 1 >= argc) return InvalidArgument(flag + ": needs a value");
-      return std::string(argv[++i]);
-    };
-    if (flag == "--help" || flag == "-h") {
-      o.help = true;
-    } else if (flag == "--no-skip") {
-      o.dvr.empty_space_skipping = false;
-    } else if (flag == "--shading") {
-      o.dvr.shading = true;
-    } else if (flag == "--raw-big-endian") {
-      raw.big_endian = true;
-    } else {
-      static const char* const kValueFlags[] = {
-          "--connect",      "--object",        "--head",         "--pose-timeout-ms",
-          "--volume",       "--raw-dims",      "--raw-type",     "--raw-spacing-mm",
-          "--volume-scale", "--volume-center", "--frames",       "--out",
-          "--width",        "--height",        "--canvas-width", "--canvas-height",
-          "--ipd",          "--step",          "--log-level"};
-      if (std::find(std::begin(kValueFlags), std::end(kValueFlags), flag) ==
-          std::end(kValueFlags)) {
-        return InvalidArgument(flag + ": unknown option (see --help)");
-      }
-      CVBAR_ASSIGN_OR_RETURN(std::string v, value());
-      if (flag == "--connect") {
-        o.connect = v;
-      } else if (flag == "--object") {
-        o.object = v;
-      } else if (flag == "--head") {
-        CVBAR_ASSIGN_OR_RETURN(o.head, ParseVec3(flag, v));
-      } else if (flag == "--pose-timeout-ms") {
-        CVBAR_ASSIGN_OR_RETURN(o.pose_timeout_ms, ParseInt(flag, v));
-      } else if (flag == "--volume") {
-        o.volume_path = v;
-      } else if (flag == "--raw-dims") {
-        CVBAR_ASSIGN_OR_RETURN(Eigen::Vector3d d, ParseVec3(flag, v));
-        for (int a = 0; a < 3; ++a) raw.dims[a] = static_cast<int>(d[a]);
-        have_raw = true;
-      } else if (flag == "--raw-type") {
-        CVBAR_ASSIGN_OR_RETURN(raw.type, ParseVoxelType(v));
-      } else if (flag == "--raw-spacing-mm") {
-        CVBAR_ASSIGN_OR_RETURN(Eigen::Vector3d s, ParseVec3(flag, v));
-        raw.spacing_m = s * 1e-3;
-      } else if (flag == "--volume-scale") {
-        CVBAR_ASSIGN_OR_RETURN(o.volume_scale, ParseDouble(flag, v));
-      } else if (flag == "--volume-center") {
-        CVBAR_ASSIGN_OR_RETURN(o.volume_center, ParseVec3(flag, v));
-      } else if (flag == "--frames") {
-        CVBAR_ASSIGN_OR_RETURN(o.frames, ParseInt(flag, v));
-      } else if (flag == "--out") {
-        o.out_dir = v;
-      } else if (flag == "--width") {
-        CVBAR_ASSIGN_OR_RETURN(o.width, ParseInt(flag, v));
-      } else if (flag == "--height") {
-        CVBAR_ASSIGN_OR_RETURN(o.height, ParseInt(flag, v));
-      } else if (flag == "--canvas-width") {
-        CVBAR_ASSIGN_OR_RETURN(o.canvas_width_m, ParseDouble(flag, v));
-        if (o.canvas_width_m <= 0) return InvalidArgument("--canvas-width: must be > 0");
-      } else if (flag == "--canvas-height") {
-        CVBAR_ASSIGN_OR_RETURN(o.canvas_height_m, ParseDouble(flag, v));
-        if (o.canvas_height_m <= 0) return InvalidArgument("--canvas-height: must be > 0");
-      } else if (flag == "--ipd") {
-        CVBAR_ASSIGN_OR_RETURN(o.ipd_m, ParseDouble(flag, v));
-      } else if (flag == "--step") {
-        CVBAR_ASSIGN_OR_RETURN(o.dvr.step_voxels, ParseDouble(flag, v));
-      } else if (flag == "--log-level") {
-        if (!SetLogSpec(v)) return InvalidArgument("--log-level: unknown level in '" + v + "'");
-      }
-    }
+  CVBAR_ASSIGN_OR_RETURN(const cli::CommandLine::Parsed parsed,
+                         RenderCommandLine(&o, &raw, &have_raw).Parse(argc, argv));
+  if (parsed.help) {
+    o.help = true;
+    return o;
   }
   if (have_raw) {
     raw.path = o.volume_path;
     o.raw = raw;
   }
-  if (!o.help) CVBAR_RETURN_IF_ERROR(o.Check());
+  CVBAR_RETURN_IF_ERROR(o.Check());
   return o;
+}
+
+int RenderAppMain(int argc, const char* const* argv) {
+  InitLogFromEnv();
+  Result<RenderAppOptions> options = ParseRenderAppArgs(argc, argv);
+  if (!options.ok()) return cli::UsageError("cvbar-render", options.status());
+  if (options->help) {
+    std::fputs(RenderAppUsage().c_str(), stdout);
+    return 0;
+  }
+  return RunRenderApp(*options);
 }
 
 int RunRenderApp(const RenderAppOptions& options) {

@@ -7,10 +7,11 @@
 //   render: 10 stereo frames in 1.23 s = 8.13 stereo frames/s (640x480 per eye, device llvmpipe
 //   ...) render: last head position (0.000, 0.000, 0.600) m
 //
-//   Result<RenderAppOptions> o = ParseRenderAppArgs(argc, argv);
-//   if (!o.ok()) { fprintf(stderr, "cvbar-render: %s\n", o.status().message().c_str()); return 2; }
-//   if (o->help) { fputs(RenderAppUsage().c_str(), stdout); return 0; }
-//   return RunRenderApp(*o);
+//   int main(int argc, char** argv) { return cvbar::RenderAppMain(argc, argv); }
+//
+// RenderAppMain() is ParseRenderAppArgs() (the shared server/base/cli.h
+// layer: --help exits 0, a bad option is one line and exit 2), then
+// RunRenderApp().
 #pragma once
 
 #include <Eigen/Core>
@@ -50,12 +51,17 @@ struct RenderAppOptions {
   Status Check() const;
 };
 
-// Parses argv (argv[0] is skipped). kInvalidArgument naming the option.
+// Parses argv (argv[0] is skipped) and runs Check(). kInvalidArgument naming
+// the option ("--frames: 'x' is not an integer"); with --help, help = true
+// and nothing else is parsed.
 Result<RenderAppOptions> ParseRenderAppArgs(int argc, const char* const* argv);
 // The --help text, one line per option with its default.
 std::string RenderAppUsage();
 // Runs the whole thing; returns the process exit code (0 ok, 1 runtime
 // failure reported as one line on stderr, 2 bad options).
 int RunRenderApp(const RenderAppOptions& options);
+// cvbar-render's main: CVBAR_LOG, the command line, RunRenderApp(). "cvbar-
+// render: --flag: what is wrong (see --help)" and 2 on a bad option.
+int RenderAppMain(int argc, const char* const* argv);
 
 }  // namespace cvbar

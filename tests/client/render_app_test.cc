@@ -138,6 +138,33 @@ TEST(RenderAppArgs, HelpListsEveryOption) {
   }
 }
 
+TEST(RenderAppMain, HelpExitsZeroAndABadOptionIsOneLineAndExitTwo) {
+  auto run = [](std::vector<const char*> args, std::string* out, std::string* err) {
+    args.insert(args.begin(), "cvbar-render");
+    testing::internal::CaptureStdout();
+    testing::internal::CaptureStderr();
+    const int rc = RenderAppMain(static_cast<int>(args.size()), args.data());
+    *out = testing::internal::GetCapturedStdout();
+    *err = testing::internal::GetCapturedStderr();
+    return rc;
+  };
+  std::string out, err;
+  EXPECT_EQ(run({"--help"}, &out, &err), 0);
+  EXPECT_EQ(out, RenderAppUsage());
+  EXPECT_EQ(out.rfind("usage: cvbar-render [options]\n", 0), 0u) << out;
+  EXPECT_EQ(err, "");
+  EXPECT_EQ(run({"--frames", "2", "--frobnicate"}, &out, &err), 2);
+  EXPECT_EQ(err, "cvbar-render: --frobnicate: unknown option (see --help)\n");
+  EXPECT_EQ(out, "");
+  EXPECT_EQ(run({"--head", "1,2"}, &out, &err), 2);
+  EXPECT_EQ(err, "cvbar-render: --head: '1,2' is not X,Y,Z (see --help)\n");
+  EXPECT_EQ(run({"--frames", "0"}, &out, &err), 2);  // Check() after parsing
+  EXPECT_EQ(err, "cvbar-render: --frames: must be >= 1 (see --help)\n");
+  EXPECT_EQ(run({"--connect", "host:http"}, &out, &err), 2);
+  EXPECT_EQ(err,
+            "cvbar-render: --connect: 'host:http': the port must be in [1, 65535] (see --help)\n");
+}
+
 class TempDir {
  public:
   TempDir() {
