@@ -1,0 +1,69 @@
+#include "calib/calib_cli.h"
+
+#include <cstdio>
+#include <string>
+
+#include "calib/synthetic_export.h"
+#include "server/base/cli.h"
+#include "server/base/log.h"
+#include "server/vision/camera.h"
+
+namespace cvbar {
+namespace {
+
+int Fail(const Status& s) {
+  std::fprintf(stderr, "cvbar-calib: %s\n", s.message().c_str());
+  return 1;
+}
+
+int RunSynthetic(const SyntheticExportOptions& o) {
+  if (Status s = ExportSyntheticSequence(o); !s.ok()) return Fail(s);
+  std::printf("cvbar-calib: wrote %d frames to %s\n", o.frames, o.out_dir.c_str());
+  return 0;
+}
+
+int RunCheckRig(const std::string& path) {
+  Result<Rig> rig = LoadRig(path);
+  if (!rig.ok()) return Fail(rig.status());
+  for (const auto& c : rig->cameras) {
+    const Eigen::Vector3d p = c.CentreInWorld();
+    std::printf("%s: %dx%d f=%.1f px, centre (%.4f, %.4f, %.4f) m\n", c.name.c_str(), c.width,
+                c.height, c.K(0, 0), p.x(), p.y(), p.z());
+  }
+  if (rig->cameras.size() >= 2) {
+    std::printf("baseline %s-%s: %.4f m\n", rig->cameras[0].name.c_str(),
+                rig->cameras[1].name.c_str(),
+                (rig->cameras[0].CentreInWorld() - rig->cameras[1].CentreInWorld()).norm());
+  }
+  return 0;
+}
+
+}  // namespace
+
+int CalibMain(int argc, const char* const* argv) {
+  InitLogFromEnv();
+  SyntheticExportOptions synthetic;
+  std::string rig_path;
+  cli::CommandLine cl("cvbar-calib", "Offline calibration tools.");
+  cl.options().Value("log-level", "SPEC", "error|warn|info|debug, or e.g. info,calib=debug",
+                     cli::ParseLogLevel);
+  cl.AddCommand("synthetic",
+                "export the synthetic rig as image sequences + rig.yaml +\n"
+                "tracking.yaml + truth.jsonl")
+      .Value("out", &synthetic.out_dir, "DIR", "output directory")
+      .Required()
+      .Value("scenario", &synthetic.scenario, "NAME", "synthetic scenario (default default)")
+      .Value("frames", &synthetic.frames, "N", "frames to export (default 60)")
+      .Value("fps", &synthetic.fps, "F", "frame rate (default 30)");
+  cl.AddCommand("check-rig", "validate a rig calibration file and print its cameras")
+      .Arg("FILE", &rig_path);
+  std::string command;
+  if (std::optional<int> exit = cl.ParseOrExit(argc, argv, &command)) return *exit;
+  if (command == "synthetic") {
+    if (Status s = synthetic.Check(); !s.ok()) return cl.UsageError(s);
+    return RunSynthetic(synthetic);
+  }
+  return RunCheckRig(rig_path);
+}
+
+}  // namespace cvbar

@@ -1,0 +1,20 @@
+// cvbar-calib's command line and its one entry point.
+//
+//   cvbar-calib synthetic --out DIR [--scenario NAME] [--frames N] [--fps F]
+//       exports the synthetic rig as an image sequence with its exact
+//       calibration, a tracking config and ground truth (synthetic_export.h).
+//   cvbar-calib check-rig FILE
+//       loads a rig file and prints each camera's centre and the baseline.
+//
+// Exit status: 0 ok, 1 the tool failed (one line naming the file), 2 bad
+// usage (server/base/cli.h: "cvbar-calib: --frames: 'x' is not an integer
+// (see --help)").
+//
+//   int main(int argc, char** argv) { return cvbar::CalibMain(argc, argv); }
+#pragma once
+
+namespace cvbar {
+
+int CalibMain(int argc, const char* const* argv);
+
+}  // namespace cvbar
