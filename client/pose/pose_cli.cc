@@ -1,19 +1,15 @@
-// cvbar-pose: command-line client of cvbar-trackd's pose service, for
-// scripts and people. Human-readable output by default; --json prints one
-// JSON object per line. Exit status: 0 success, 1 the command failed (no
-// server, unknown object, server error), 2 bad usage.
-#include <cerrno>
+#include "client/pose/pose_cli.h"
+
 #include <cinttypes>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <map>
 #include <optional>
-#include <set>
 #include <string>
 #include <vector>
 
 #include "client/pose/pose_client.h"
+#include "server/base/cli.h"
 #include "server/base/json.h"
 #include "server/base/log.h"
 #include "server/base/pose_json.h"
@@ -21,47 +17,65 @@
 namespace cvbar {
 namespace {
 
-constexpr const char kUsage[] =
-    "usage: cvbar-pose [--connect HOST:PORT] [--timeout MS] [--log-level SPEC] COMMAND [ARGS]\n"
-    "\n"
-    "Queries cvbar-trackd's pose service (default 127.0.0.1:7700).\n"
-    "\n"
-    "commands:\n"
-    "  list [--json]                  tracked objects: name, kind, degrees of freedom\n"
-    "  get NAME [--json] [--at NS]    pose of one object (latest, or at CLOCK_MONOTONIC ns)\n"
-    "  watch [--count N] [--json]     stream PoseFrames (N frames; 0 = until interrupted)\n"
-    "  stats [--json]                 daemon figures (rates Hz, latencies ms, counters)\n"
-    "  world [--json]                 world model (scene graph) snapshot\n"
-    "  teach --camera I --rect X,Y,W,H --marker NAME [--json]\n"
-    "                                 teach a marker colour from an image rectangle\n"
-    "\n"
-    "options:\n"
-    "  --connect HOST:PORT  server address (default 127.0.0.1:7700)\n"
-    "  --timeout MS         connect and query timeout (default 2000)\n"
-    "  --log-level SPEC     e.g. debug or info,net=debug (also CVBAR_LOG)\n"
-    "  --json               one JSON object per line; metres, (w,x,y,z), ns\n"
-    "  -h, --help           this text\n"
-    "\n"
-    "exit status: 0 ok, 1 the command failed, 2 bad usage\n";
-
+// Everything the command line sets; the defaults are cvbar-pose's defaults.
 struct Args {
-  std::string host = "127.0.0.1";
-  int port = 7700;
-  int timeout_ms = 2000;
-  std::string command;
-  std::vector<std::string> positional;
-  std::map<std::string, std::string> options;  // "--at" -> "123"
-  std::set<std::string> flags;                 // "--json"
-  // Command values, validated before connecting:
+  cli::HostPort connect{"127.0.0.1", 7700};
+  int timeout_ms = 2000;  // connect and query timeout
   bool json = false;
-  std::optional<int64_t> at_ns;  // get --at
-  int count = 0;                 // watch --count
+  std::string command;
+  std::string name;              // get NAME
+  std::optional<int64_t> at_ns;  // get --at, CLOCK_MONOTONIC ns
+  int count = 0;                 // watch --count; 0 = until interrupted
   TeachRequest teach;            // teach --camera --rect --marker
+
+  // Names the wrong option ("--timeout: must be in [1, 3600000] ms").
+  Status Check() const {
+    if (timeout_ms < 1 || timeout_ms > 3600 * 1000)
+      return InvalidArgument("--timeout: must be in [1, 3600000] ms");
+    if (count < 0) return InvalidArgument("--count: must be >= 0");
+    if (command == "teach") {
+      if (teach.camera < 0 || teach.camera > 1024)
+        return InvalidArgument("--camera: must be in [0, 1024]");
+      if (teach.marker.empty()) return InvalidArgument("--marker: must not be empty");
+    }
+    return OkStatus();
+  }
 };
 
-int UsageError(const std::string& message) {
-  std::fprintf(stderr, "cvbar-pose: %s\n(see cvbar-pose --help)\n", message.c_str());
-  return 2;
+cli::CommandLine PoseCommandLine(Args* a) {
+  cli::CommandLine cl("cvbar-pose",
+                      "Queries cvbar-trackd's pose service (default 127.0.0.1:7700).");
+  cl.options()
+      .Value("connect", &a->connect, "HOST:PORT", "server address (default 127.0.0.1:7700)")
+      .Value("timeout", &a->timeout_ms, "MS", "connect and query timeout (default 2000)")
+      .Flag("json", &a->json, "one JSON object per line; metres, (w,x,y,z), ns")
+      .Value("log-level", "SPEC", "e.g. debug or info,net=debug (also CVBAR_LOG)",
+             cli::ParseLogLevel);
+  cl.AddCommand("list", "tracked objects: name, kind, degrees of freedom");
+  cl.AddCommand("get", "pose of one object (latest, or at a time)")
+      .Arg("NAME", &a->name)
+      .Value("at", &a->at_ns, "NS", "pose at this CLOCK_MONOTONIC time, ns");
+  cl.AddCommand("watch", "stream PoseFrames")
+      .Value("count", &a->count, "N", "frames to print (default 0: until interrupted)");
+  cl.AddCommand("stats", "daemon figures (rates Hz, latencies ms, counters)");
+  cl.AddCommand("world", "world model (scene graph) snapshot");
+  cl.AddCommand("teach", "teach a marker colour from an image rectangle")
+      .Value("camera", &a->teach.camera, "I", "camera index")
+      .Required()
+      .Value("rect", "X,Y,W,H", "image rectangle, pixels",
+             [a](const std::string& text) {
+               cli::Rect r;
+               CVBAR_RETURN_IF_ERROR(cli::ParseValue(text, &r));
+               a->teach.x = r.x;
+               a->teach.y = r.y;
+               a->teach.width = r.width;
+               a->teach.height = r.height;
+               return OkStatus();
+             })
+      .Required()
+      .Value("marker", &a->teach.marker, "NAME", "marker to teach")
+      .Required();
+  return cl;
 }
 
 int Fail(const std::string& command, const Status& status) {
@@ -70,168 +84,6 @@ int Fail(const std::string& command, const Status& status) {
   else
     std::fprintf(stderr, "cvbar-pose: %s: %s\n", command.c_str(), status.message().c_str());
   return 1;
-}
-
-bool ParseInt64(const std::string& s, int64_t* out) {
-  if (s.empty()) return false;
-  errno = 0;
-  char* end = nullptr;
-  const long long v = std::strtoll(s.c_str(), &end, 10);
-  if (errno != 0 || *end != '\0') return false;
-  *out = v;
-  return true;
-}
-
-bool ParseInt(const std::string& s, int lo, int hi, int* out) {
-  int64_t v;
-  if (!ParseInt64(s, &v) || v < lo || v > hi) return false;
-  *out = static_cast<int>(v);
-  return true;
-}
-
-// "host:port", "[::1]:7700".
-bool ParseHostPort(const std::string& s, std::string* host, int* port) {
-  const size_t colon = s.rfind(':');
-  if (colon == std::string::npos || colon == 0) return false;
-  std::string h = s.substr(0, colon);
-  if (h.size() >= 2 && h.front() == '[' && h.back() == ']') h = h.substr(1, h.size() - 2);
-  if (h.empty() || !ParseInt(s.substr(colon + 1), 1, 65535, port)) return false;
-  *host = h;
-  return true;
-}
-
-// Splits argv into global options, the command, its positional arguments and
-// its options. Options may come before or after the command.
-std::optional<int> ParseArgs(int argc, char** argv, Args* a) {
-  static const std::set<std::string> kValued = {
-      "--connect", "--timeout", "--log-level", "--at", "--count", "--camera", "--rect", "--marker"};
-  static const std::set<std::string> kFlags = {"--json", "--help", "-h"};
-  for (int i = 1; i < argc; ++i) {
-    std::string arg = argv[i];
-    if (arg.size() > 1 && arg[0] == '-') {
-      std::string value;
-      bool has_value = false;
-      if (const size_t eq = arg.find('='); arg.rfind("--", 0) == 0 && eq != std::string::npos) {
-        value = arg.substr(eq + 1);
-        arg = arg.substr(0, eq);
-        has_value = true;
-      }
-      if (kFlags.count(arg)) {
-        if (has_value) return UsageError(arg + ": takes no value");
-        a->flags.insert(arg == "-h" ? "--help" : arg);
-      } else if (kValued.count(arg)) {
-        if (!has_value) {
-          if (i + 1 >= argc) return UsageError(arg + ": missing value");
-          value = argv[++i];
-        }
-        a->options[arg] = value;
-      } else {
-        return UsageError("unknown option " + arg);
-      }
-    } else if (a->command.empty()) {
-      a->command = arg;
-    } else {
-      a->positional.push_back(arg);
-    }
-  }
-  if (a->flags.count("--help")) {
-    std::fputs(kUsage, stdout);
-    return 0;
-  }
-  if (auto it = a->options.find("--connect"); it != a->options.end()) {
-    if (!ParseHostPort(it->second, &a->host, &a->port))
-      return UsageError("--connect: expected HOST:PORT, got '" + it->second + "'");
-    a->options.erase(it);
-  }
-  if (auto it = a->options.find("--timeout"); it != a->options.end()) {
-    if (!ParseInt(it->second, 1, 3600 * 1000, &a->timeout_ms))
-      return UsageError("--timeout: expected milliseconds in [1, 3600000], got '" + it->second +
-                        "'");
-    a->options.erase(it);
-  }
-  if (auto it = a->options.find("--log-level"); it != a->options.end()) {
-    if (!SetLogSpec(it->second))
-      return UsageError("--log-level: invalid spec '" + it->second + "'");
-    a->options.erase(it);
-  }
-  if (a->command.empty()) return UsageError("missing command");
-  return std::nullopt;
-}
-
-// Rejects options the command does not take.
-std::optional<int> Allow(const Args& a, const std::set<std::string>& allowed, size_t positional) {
-  for (const auto& [k, v] : a.options)
-    if (!allowed.count(k)) return UsageError(a.command + ": unknown option " + k);
-  for (const auto& f : a.flags)
-    if (!allowed.count(f)) return UsageError(a.command + ": unknown option " + f);
-  if (a.positional.size() != positional)
-    return UsageError(a.command + ": expected " + std::to_string(positional) + " argument" +
-                      (positional == 1 ? "" : "s") + ", got " +
-                      std::to_string(a.positional.size()));
-  return std::nullopt;
-}
-
-// Checks the command's options and arguments and parses their values into
-// *a, so that usage errors show before any connection is made.
-std::optional<int> Validate(Args* a) {
-  static const std::map<std::string, std::pair<std::set<std::string>, size_t>> kSyntax = {
-      {"list", {{"--json"}, 0}},
-      {"get", {{"--json", "--at"}, 1}},
-      {"watch", {{"--json", "--count"}, 0}},
-      {"stats", {{"--json"}, 0}},
-      {"world", {{"--json"}, 0}},
-      {"teach", {{"--json", "--camera", "--rect", "--marker"}, 0}}};
-  auto syntax = kSyntax.find(a->command);
-  if (syntax == kSyntax.end()) return UsageError("unknown command '" + a->command + "'");
-  if (auto e = Allow(*a, syntax->second.first, syntax->second.second)) return e;
-  a->json = a->flags.count("--json") > 0;
-  auto value = [&](const char* k) -> const std::string* {
-    auto it = a->options.find(k);
-    return it == a->options.end() ? nullptr : &it->second;
-  };
-  if (const std::string* at = value("--at")) {
-    int64_t v;
-    if (!ParseInt64(*at, &v))
-      return UsageError("get: --at: expected nanoseconds, got '" + *at + "'");
-    a->at_ns = v;
-  }
-  if (const std::string* count = value("--count")) {
-    if (!ParseInt(*count, 0, 1 << 30, &a->count))
-      return UsageError("watch: --count: expected a frame count >= 0, got '" + *count + "'");
-  }
-  if (a->command == "teach") {
-    const std::string* camera = value("--camera");
-    const std::string* rect = value("--rect");
-    const std::string* marker = value("--marker");
-    if (!camera || !rect || !marker)
-      return UsageError("teach: needs --camera, --rect and --marker");
-    TeachRequest& req = a->teach;
-    if (!ParseInt(*camera, 0, 1024, &req.camera))
-      return UsageError("teach: --camera: expected a camera index, got '" + *camera + "'");
-    int v[4];
-    size_t pos = 0;
-    bool ok = true;
-    for (int i = 0; i < 4 && ok; ++i) {
-      const bool last = i == 3;
-      const size_t comma = rect->find(',', pos);
-      if (last != (comma == std::string::npos)) {
-        ok = false;
-      } else {
-        ok = ParseInt(rect->substr(pos, last ? std::string::npos : comma - pos), i < 2 ? 0 : 1,
-                      1 << 20, &v[i]);
-        pos = comma + 1;
-      }
-    }
-    if (!ok)
-      return UsageError("teach: --rect: expected X,Y,W,H pixels (W, H >= 1), got '" + *rect + "'");
-    req.x = v[0];
-    req.y = v[1];
-    req.width = v[2];
-    req.height = v[3];
-    req.marker = *marker;
-    if (req.marker.empty()) return UsageError("teach: --marker: must not be empty");
-  }
-  return std::nullopt;
 }
 
 void PrintLine(const JsonWriter& w) {
@@ -280,7 +132,7 @@ int RunList(PoseClient& c, const Args& a) {
 }
 
 int RunGet(PoseClient& c, const Args& a) {
-  Result<ObjectPose> r = c.GetPose(a.positional[0], a.at_ns);
+  Result<ObjectPose> r = c.GetPose(a.name, a.at_ns);
   if (!r.ok()) return Fail("get", r.status());
   const ObjectPose& p = *r;
   if (a.json) {
@@ -391,20 +243,23 @@ int RunTeach(PoseClient& c, const Args& a) {
   return 0;
 }
 
-int PoseMain(int argc, char** argv) {
+}  // namespace
+
+int PoseCliMain(int argc, const char* const* argv) {
   SetLogSpec("warn");  // a CLI stays quiet unless asked (CVBAR_LOG, --log-level)
   InitLogFromEnv();
   Args a;
-  if (std::optional<int> exit = ParseArgs(argc, argv, &a)) return *exit;
-  if (std::optional<int> exit = Validate(&a)) return *exit;
+  const cli::CommandLine cl = PoseCommandLine(&a);
+  if (std::optional<int> exit = cl.ParseOrExit(argc, argv, &a.command)) return *exit;
+  if (Status s = a.Check(); !s.ok()) return cl.UsageError(s);
   using Command = int (*)(PoseClient&, const Args&);
   static const std::map<std::string, Command> kCommands = {
       {"list", RunList},   {"get", RunGet},     {"watch", RunWatch},
       {"stats", RunStats}, {"world", RunWorld}, {"teach", RunTeach}};
   const Command run = kCommands.at(a.command);
 
-  PoseClient client({.host = a.host,
-                     .port = a.port,
+  PoseClient client({.host = a.connect.host,
+                     .port = a.connect.port,
                      .client_name = "cvbar-pose",
                      .connect_timeout_ms = a.timeout_ms,
                      .query_timeout_ms = a.timeout_ms});
@@ -412,7 +267,4 @@ int PoseMain(int argc, char** argv) {
   return run(client, a);
 }
 
-}  // namespace
 }  // namespace cvbar
-
-int main(int argc, char** argv) { return cvbar::PoseMain(argc, argv); }

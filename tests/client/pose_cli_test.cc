@@ -14,7 +14,9 @@
 #include <map>
 #include <memory>
 #include <sstream>
+#include <string>
 #include <thread>
+#include <utility>
 #include <variant>
 #include <vector>
 
@@ -410,6 +412,35 @@ TEST_F(PoseCliTest, UsageErrorsExitTwoWithoutConnecting) {
   CliRun help = RunPose("--help");
   EXPECT_EQ(help.exit_code, 0);
   EXPECT_NE(help.out.find("usage: cvbar-pose"), std::string::npos);
+  for (const char* text : {"list", "get NAME", "--at NS", "watch", "--count N", "stats", "world",
+                           "teach", "--camera I", "--rect X,Y,W,H", "--marker NAME",
+                           "--connect HOST:PORT", "--timeout MS", "--json", "--log-level SPEC"})
+    EXPECT_NE(help.out.find(text), std::string::npos) << text;
+}
+
+TEST_F(PoseCliTest, UsageErrorsAreOneLineNamingTheOption) {
+  server_->Stop();
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"list --frobnicate", "--frobnicate: unknown option"},
+      {"", "missing command"},
+      {"frobnicate", "'frobnicate': unknown command"},
+      {"get", "get: missing NAME"},
+      {"get head --count 3", "--count: not an option of 'get'"},
+      {"get head --at soon", "--at: 'soon' is not an integer"},
+      {"watch --count", "--count: needs a value"},
+      {"watch --count -1", "--count: must be >= 0"},
+      {"--connect nohostport list", "--connect: 'nohostport' is not HOST:PORT"},
+      {"--timeout 0 list", "--timeout: must be in [1, 3600000] ms"},
+      {"teach --camera 0 --rect 1,2,3 --marker r",
+       "--rect: '1,2,3' is not X,Y,W,H (pixels, W and H >= 1)"},
+      {"teach --camera 0 --rect 1,2,3,4", "--marker: required by 'teach'"},
+  };
+  for (const auto& [args, want] : cases) {
+    CliRun r = RunPose(args);
+    EXPECT_EQ(r.exit_code, 2) << args;
+    EXPECT_EQ(r.err, "cvbar-pose: " + want + " (see --help)\n") << args;
+    EXPECT_EQ(r.out, "") << args;
+  }
 }
 
 }  // namespace
