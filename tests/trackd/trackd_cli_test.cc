@@ -1,0 +1,84 @@
+// cvbar-trackd's command line, run in-process: help, usage errors and the
+// overrides that are checked before the daemon starts.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <string>
+#include <vector>
+
+#include "server/trackd/config.h"
+#include "server/trackd/daemon.h"
+
+namespace cvbar {
+namespace {
+
+struct Outcome {
+  int exit_code;
+  std::string out, err;
+};
+
+Outcome Trackd(std::vector<std::string> args) {
+  args.insert(args.begin(), "cvbar-trackd");
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  testing::internal::CaptureStdout();
+  testing::internal::CaptureStderr();
+  Outcome r;
+  r.exit_code = TrackdMain(static_cast<int>(argv.size()), argv.data());
+  r.out = testing::internal::GetCapturedStdout();
+  r.err = testing::internal::GetCapturedStderr();
+  return r;
+}
+
+TEST(TrackdCli, HelpListsEveryFlagAndExitsZero) {
+  Outcome r = Trackd({"--help"});
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_EQ(r.err, "");
+  EXPECT_EQ(r.out.rfind("usage: cvbar-trackd [options]\n", 0), 0u) << r.out;
+  for (const char* flag :
+       {"--config FILE", "--bind ADDR", "--port N", "--offline", "--dump-poses OUT.jsonl",
+        "--record FILE", "--replay FILE", "--frames N", "--stats-interval S", "--log-level SPEC",
+        "--print-config", "-h, --help"})
+    EXPECT_NE(r.out.find(flag), std::string::npos) << flag;
+}
+
+TEST(TrackdCli, PrintConfigPrintsTheEmbeddedDefault) {
+  Outcome r = Trackd({"--print-config"});
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_EQ(r.out, EmbeddedDefaultConfigYaml());
+}
+
+TEST(TrackdCli, UsageErrorsAreOneLineAndExitTwo) {
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {{"--frobnicate"}, "cvbar-trackd: --frobnicate: unknown option (see --help)\n"},
+      {{"--offline", "--frames"}, "cvbar-trackd: --frames: needs a value (see --help)\n"},
+      {{"--port", "--offline"}, "cvbar-trackd: --port: needs a value (see --help)\n"},
+      {{"--port", "http"}, "cvbar-trackd: --port: 'http' is not an integer (see --help)\n"},
+      {{"--offline=yes"}, "cvbar-trackd: --offline: takes no value (see --help)\n"},
+      {{"--frames", "-3"}, "cvbar-trackd: --frames: must be >= 0 (see --help)\n"},
+      {{"--stats-interval", "-1"}, "cvbar-trackd: --stats-interval: must be >= 0 (see --help)\n"},
+      {{"config.yaml"}, "cvbar-trackd: unexpected argument 'config.yaml' (see --help)\n"},
+      {{"--port", "1", "--port", "2"}, "cvbar-trackd: --port: given more than once (see --help)\n"},
+  };
+  for (const auto& [args, want] : cases) {
+    Outcome r = Trackd(args);
+    EXPECT_EQ(r.exit_code, 2) << want;
+    EXPECT_EQ(r.err, want);
+    EXPECT_EQ(r.out, "");
+  }
+  // The range check is the config's own, named by the flags that set it.
+  Outcome r = Trackd({"--port", "70000"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(r.err.rfind("cvbar-trackd: --bind/--port: ", 0), 0u) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+TEST(TrackdCli, AMissingConfigIsARuntimeFailure) {
+  Outcome r = Trackd({"--config", "/nonexistent/trackd.yaml", "--offline"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("/nonexistent/trackd.yaml"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+}  // namespace
+}  // namespace cvbar
