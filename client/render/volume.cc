@@ -1,5 +1,6 @@
 #include "client/render/volume.h"
 
+#include <sys/stat.h>
 #include <zlib.h>
 
 #include <Eigen/Geometry>
@@ -7,8 +8,12 @@
 #include <bit>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
+#include <fstream>
 #include <limits>
+#include <new>
+#include <optional>
 
 namespace cvbar {
 namespace {
@@ -142,12 +147,64 @@ std::vector<float> Decode(const std::vector<uint8_t>& bytes, size_t n, VoxelType
   return out;
 }
 
-Result<std::vector<uint8_t>> ReadVoxelBytes(GzReader& in, const std::string& path, size_t bytes) {
-  std::vector<uint8_t> data(bytes);
-  int64_t got = in.Read(data.data(), static_cast<int64_t>(bytes));
-  if (static_cast<size_t>(got) < bytes) {
+// What a volume file can hold, known before any header field is trusted:
+// its size on disk and whether it is gzip (zlib reads both through GzReader).
+struct FileFacts {
+  int64_t size = 0;
+  bool gzip = false;
+  // Upper bound on the bytes reading it can deliver: the size itself, or for
+  // gzip the most deflate can inflate that many bytes to (1032:1 at best).
+  int64_t max_content() const { return gzip ? size * 1032 + 1024 : size; }
+};
+
+Result<FileFacts> Inspect(const std::string& path) {
+  struct stat st;
+  if (::stat(path.c_str(), &st) != 0) {
+    return NotFound(path + ": cannot open: " + std::strerror(errno));
+  }
+  if (!S_ISREG(st.st_mode)) return InvalidArgument(path + ": not a regular file");
+  FileFacts f;
+  f.size = st.st_size;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return NotFound(path + ": cannot open: " + std::strerror(errno));
+  unsigned char magic[2] = {0, 0};
+  in.read(reinterpret_cast<char*>(magic), 2);
+  f.gzip = in.gcount() == 2 && magic[0] == 0x1f && magic[1] == 0x8b;
+  return f;
+}
+
+// "1e+30", "nan", "352": a float header field as a user would write it.
+std::string FloatText(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", x);
+  return buf;
+}
+
+// Reads exactly `bytes` voxel bytes. For a gzip stream the buffer grows only
+// as data arrives (never past `bytes`), so a header that lies about its size
+// costs no more memory than the stream really holds.
+Result<std::vector<uint8_t>> ReadVoxelBytes(GzReader& in, const std::string& path, size_t bytes,
+                                            bool grow) {
+  constexpr size_t kChunk = size_t{16} << 20;
+  std::vector<uint8_t> data;
+  size_t got = 0;
+  if (!grow) data.resize(bytes);
+  while (got < bytes) {
+    const size_t want = std::min(kChunk, bytes - got);
+    if (grow) {
+      if (got + want > data.capacity()) {
+        data.reserve(std::min(bytes, std::max(got + want, 2 * data.capacity())));
+      }
+      data.resize(got + want);
+    }
+    const int64_t n = in.Read(data.data() + got, static_cast<int64_t>(want));
+    got += static_cast<size_t>(n);
+    if (static_cast<size_t>(n) < want) break;
+  }
+  if (got < bytes) {
     return DataLoss(path + ": truncated: expected " + std::to_string(bytes) + " voxel bytes, got " +
-                    std::to_string(got) + (in.failed() ? " (" + in.Error() + ")" : ""));
+                    std::to_string(got) + " (" + std::to_string(bytes - got) + " missing)" +
+                    (in.failed() ? ": " + in.Error() : ""));
   }
   return data;
 }
@@ -168,14 +225,32 @@ bool EndsWith(const std::string& s, const std::string& suffix) {
          s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
-Status CheckDims(const std::string& path, const std::array<int, 3>& dims) {
+// dims[a] in [1, max_dim]; `field(a)` names the axis ("dim[1]", "raw.dims[0]").
+template <typename FieldName>
+Status CheckDims(const std::string& path, const std::array<int, 3>& dims, int max_dim,
+                 FieldName field) {
   for (int a = 0; a < 3; ++a) {
-    if (dims[a] < 1 || dims[a] > 16384) {
-      return InvalidArgument(path + ": dim[" + std::to_string(a + 1) +
-                             "] = " + std::to_string(dims[a]) + " is not in [1, 16384]");
+    if (dims[a] < 1) {
+      return InvalidArgument(path + ": " + field(a) + ": " + std::to_string(dims[a]) +
+                             " must be >= 1");
+    }
+    if (dims[a] > max_dim) {
+      return InvalidArgument(path + ": " + field(a) + ": " + std::to_string(dims[a]) +
+                             " exceeds the 3D image limit " + std::to_string(max_dim));
     }
   }
   return OkStatus();
+}
+
+// dims product x bytes per voxel, or nothing on overflow (not reachable with
+// dims <= 65536, but a size read from a file is never multiplied unchecked).
+std::optional<uint64_t> VoxelBytesOf(const std::array<int, 3>& dims, int bytes_per_voxel) {
+  uint64_t n = static_cast<uint64_t>(bytes_per_voxel);
+  for (int d : dims) {
+    if (__builtin_mul_overflow(n, static_cast<uint64_t>(d), &n)) return std::nullopt;
+  }
+  if (n > static_cast<uint64_t>(std::numeric_limits<int64_t>::max() / 2)) return std::nullopt;
+  return n;
 }
 
 }  // namespace
@@ -219,12 +294,21 @@ Status VolumeLoadOptions::Check() const {
     return InvalidArgument(
         "volume_load.low_percentile/high_percentile: need 0 <= low < high <= 100");
   }
+  if (max_image_dimension_3d < 1 || max_image_dimension_3d > 65536) {
+    return InvalidArgument("volume_load.max_image_dimension_3d: " +
+                           std::to_string(max_image_dimension_3d) + " is not in [1, 65536]");
+  }
   return OkStatus();
 }
 
 Status RawVolumeSpec::Check() const {
   if (path.empty()) return InvalidArgument("raw.path: must not be empty");
-  CVBAR_RETURN_IF_ERROR(CheckDims(path + ": raw.dims", dims));
+  for (int a = 0; a < 3; ++a) {
+    if (dims[a] < 1) {
+      return InvalidArgument(path + ": raw.dims[" + std::to_string(a) +
+                             "]: " + std::to_string(dims[a]) + " must be >= 1");
+    }
+  }
   if (!(spacing_m.minCoeff() > 0)) return InvalidArgument("raw.spacing: must be > 0");
   if (header_bytes < 0) return InvalidArgument("raw.header_bytes: must be >= 0");
   return OkStatus();
@@ -273,8 +357,11 @@ Volume NormaliseToU8(const std::vector<float>& values, std::array<int, 3> dims,
   return v;
 }
 
-Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& options) {
+namespace {
+
+Result<Volume> LoadNiftiUnguarded(const std::string& path, const VolumeLoadOptions& options) {
   CVBAR_RETURN_IF_ERROR(options.Check());
+  CVBAR_ASSIGN_OR_RETURN(const FileFacts facts, Inspect(path));
   GzReader in(path);
   if (!in.ok()) return NotFound(path + ": cannot open: " + std::strerror(errno));
   uint8_t h[kHeaderBytes];
@@ -306,11 +393,12 @@ Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& optio
   int16_t dim[8];
   for (int i = 0; i < 8; ++i) dim[i] = Load<int16_t>(h + kOffDim + 2 * i, swap);
   if (dim[0] < 3 || dim[0] > 7) {
-    return InvalidArgument(path + ": dim[0] = " + std::to_string(dim[0]) +
-                           ", need a 3D volume (3..7)");
+    return InvalidArgument(path + ": dim[0]: " + std::to_string(dim[0]) +
+                           " is not in [3, 7] (need a 3D volume)");
   }
   std::array<int, 3> dims = {dim[1], dim[2], dim[3]};
-  CVBAR_RETURN_IF_ERROR(CheckDims(path, dims));
+  CVBAR_RETURN_IF_ERROR(CheckDims(path, dims, options.max_image_dimension_3d,
+                                  [](int a) { return "dim[" + std::to_string(a + 1) + "]"; }));
   // Higher dimensions (time, components): the first 3D volume is used.
 
   const int datatype = Load<int16_t>(h + kOffDatatype, swap);
@@ -334,8 +422,10 @@ Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& optio
   }
   const int bitpix = Load<int16_t>(h + kOffBitpix, swap);
   if (bitpix != 8 * VoxelTypeBytes(type)) {
-    return InvalidArgument(path + ": bitpix " + std::to_string(bitpix) +
-                           " does not match datatype " + VoxelTypeName(type));
+    return InvalidArgument(path + ": bitpix: " + std::to_string(bitpix) +
+                           " does not match datatype " + std::to_string(datatype) + " (" +
+                           VoxelTypeName(type) + ", " + std::to_string(8 * VoxelTypeBytes(type)) +
+                           " bits)");
   }
 
   float pixdim[8];
@@ -354,10 +444,46 @@ Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& optio
     spacing[a] = s * unit_m;
   }
 
-  const float vox_offset = Load<float>(h + kOffVoxOffset, swap);
-  if (!(vox_offset >= kHeaderBytes) || !std::isfinite(vox_offset)) {
-    return InvalidArgument(path + ": vox_offset " + std::to_string(vox_offset) +
-                           " points into the header");
+  // vox_offset is a float: it is checked to be a whole byte offset inside the
+  // file before it becomes an integer (a float -> int cast out of range is UB).
+  const float vox_offset_f = Load<float>(h + kOffVoxOffset, swap);
+  if (!std::isfinite(vox_offset_f)) {
+    return InvalidArgument(path + ": vox_offset: " + FloatText(vox_offset_f) +
+                           " is not a finite number");
+  }
+  if (vox_offset_f < kHeaderBytes) {
+    return InvalidArgument(path + ": vox_offset: " + FloatText(vox_offset_f) +
+                           " points into the 348-byte header");
+  }
+  if (static_cast<double>(vox_offset_f) > static_cast<double>(facts.max_content())) {
+    return InvalidArgument(path + ": vox_offset: " + FloatText(vox_offset_f) +
+                           " is past the end of the file (" +
+                           (facts.gzip ? "at most " + std::to_string(facts.max_content()) +
+                                             " bytes inflated from " + std::to_string(facts.size)
+                                       : std::to_string(facts.size)) +
+                           " bytes)");
+  }
+  if (vox_offset_f != std::floor(vox_offset_f)) {
+    return InvalidArgument(path + ": vox_offset: " + FloatText(vox_offset_f) +
+                           " is not a whole byte offset");
+  }
+  const int64_t vox_offset = static_cast<int64_t>(vox_offset_f);
+  const std::optional<uint64_t> data_bytes = VoxelBytesOf(dims, VoxelTypeBytes(type));
+  if (!data_bytes) return InvalidArgument(path + ": dim[1..3]: the voxel count overflows");
+  // Header and voxels must fit in what the file can deliver.
+  const uint64_t needed = static_cast<uint64_t>(vox_offset) + *data_bytes;
+  if (needed > static_cast<uint64_t>(facts.max_content())) {
+    const std::string shape = std::to_string(dims[0]) + "x" + std::to_string(dims[1]) + "x" +
+                              std::to_string(dims[2]) + " " + VoxelTypeName(type);
+    if (facts.gzip) {
+      return DataLoss(path + ": truncated: vox_offset " + std::to_string(vox_offset) + " + " +
+                      std::to_string(*data_bytes) + " voxel bytes (" + shape +
+                      ") cannot inflate from a " + std::to_string(facts.size) + "-byte gzip file");
+    }
+    return DataLoss(path + ": truncated: vox_offset " + std::to_string(vox_offset) + " + " +
+                    std::to_string(*data_bytes) + " voxel bytes (" + shape + ") = " +
+                    std::to_string(needed) + " bytes, the file has " + std::to_string(facts.size) +
+                    " (" + std::to_string(needed - facts.size) + " missing)");
   }
   double slope = Load<float>(h + kOffSclSlope, swap);
   double inter = Load<float>(h + kOffSclInter, swap);
@@ -399,10 +525,10 @@ Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& optio
     anatomical = true;
   }
 
-  CVBAR_RETURN_IF_ERROR(Skip(in, path, static_cast<int64_t>(vox_offset) - kHeaderBytes));
+  CVBAR_RETURN_IF_ERROR(Skip(in, path, vox_offset - kHeaderBytes));
   const size_t n = size_t(dims[0]) * size_t(dims[1]) * size_t(dims[2]);
   CVBAR_ASSIGN_OR_RETURN(std::vector<uint8_t> bytes,
-                         ReadVoxelBytes(in, path, n * VoxelTypeBytes(type)));
+                         ReadVoxelBytes(in, path, *data_bytes, facts.gzip));
 
   Volume v;
   if (type == VoxelType::kU8 && slope == 1 && inter == 0 &&
@@ -429,21 +555,66 @@ Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& optio
   return v;
 }
 
-Result<Volume> LoadRawVolume(const RawVolumeSpec& spec, const VolumeLoadOptions& options) {
+Result<Volume> LoadRawVolumeUnguarded(const RawVolumeSpec& spec, const VolumeLoadOptions& options) {
   CVBAR_RETURN_IF_ERROR(spec.Check());
   CVBAR_RETURN_IF_ERROR(options.Check());
-  GzReader in(spec.path);
-  if (!in.ok()) return NotFound(spec.path + ": cannot open: " + std::strerror(errno));
-  CVBAR_RETURN_IF_ERROR(Skip(in, spec.path, spec.header_bytes));
+  const std::string& path = spec.path;
+  CVBAR_RETURN_IF_ERROR(CheckDims(path, spec.dims, options.max_image_dimension_3d,
+                                  [](int a) { return "raw.dims[" + std::to_string(a) + "]"; }));
+  CVBAR_ASSIGN_OR_RETURN(const FileFacts facts, Inspect(path));
+  const std::optional<uint64_t> data_bytes = VoxelBytesOf(spec.dims, VoxelTypeBytes(spec.type));
+  if (!data_bytes) return InvalidArgument(path + ": raw.dims: the voxel count overflows");
+  if (spec.header_bytes > facts.max_content()) {
+    return InvalidArgument(path + ": raw.header_bytes: " + std::to_string(spec.header_bytes) +
+                           " is past the end of the file (" + std::to_string(facts.size) +
+                           " bytes)");
+  }
+  const uint64_t needed = static_cast<uint64_t>(spec.header_bytes) + *data_bytes;
+  if (needed > static_cast<uint64_t>(facts.max_content())) {
+    const std::string shape = std::to_string(spec.dims[0]) + "x" + std::to_string(spec.dims[1]) +
+                              "x" + std::to_string(spec.dims[2]) + " " + VoxelTypeName(spec.type);
+    if (facts.gzip) {
+      return DataLoss(path + ": raw.dims: " + std::to_string(*data_bytes) + " voxel bytes (" +
+                      shape + ") cannot inflate from a " + std::to_string(facts.size) +
+                      "-byte gzip file");
+    }
+    return DataLoss(path + ": raw.dims: header_bytes " + std::to_string(spec.header_bytes) + " + " +
+                    std::to_string(*data_bytes) + " voxel bytes (" + shape + ") = " +
+                    std::to_string(needed) + " bytes, the file has " + std::to_string(facts.size) +
+                    " (" + std::to_string(needed - facts.size) + " missing)");
+  }
+  GzReader in(path);
+  if (!in.ok()) return NotFound(path + ": cannot open: " + std::strerror(errno));
+  CVBAR_RETURN_IF_ERROR(Skip(in, path, spec.header_bytes));
   const size_t n = size_t(spec.dims[0]) * size_t(spec.dims[1]) * size_t(spec.dims[2]);
   CVBAR_ASSIGN_OR_RETURN(std::vector<uint8_t> bytes,
-                         ReadVoxelBytes(in, spec.path, n * VoxelTypeBytes(spec.type)));
+                         ReadVoxelBytes(in, path, *data_bytes, facts.gzip));
   const bool host_big = std::endian::native == std::endian::big;
   Volume v = NormaliseToU8(Decode(bytes, n, spec.type, spec.big_endian != host_big, 1.0, 0.0),
                            spec.dims, spec.spacing_m, options);
   v.source_type = spec.type;
   v.source = spec.path;
   return v;
+}
+
+}  // namespace
+
+// A volume that passes every check can still be too big for this machine:
+// std::bad_alloc stops here as a Status instead of aborting the process.
+Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& options) {
+  try {
+    return LoadNiftiUnguarded(path, options);
+  } catch (const std::bad_alloc&) {
+    return ResourceExhausted(path + ": out of memory while loading the volume");
+  }
+}
+
+Result<Volume> LoadRawVolume(const RawVolumeSpec& spec, const VolumeLoadOptions& options) {
+  try {
+    return LoadRawVolumeUnguarded(spec, options);
+  } catch (const std::bad_alloc&) {
+    return ResourceExhausted(spec.path + ": out of memory while loading the volume");
+  }
 }
 
 Result<Volume> LoadVolume(const std::string& path, const VolumeLoadOptions& options) {

@@ -16,8 +16,13 @@
 //   Result<Volume> v = LoadVolume("/usr/share/mricron/templates/ch2.nii.gz");
 //   // v->dims == {181, 217, 181}, v->spacing_m == {0.001, 0.001, 0.001}
 //
-// Errors name the file and the problem:
-//   "ch2.nii.gz: truncated: expected 7109137 voxel bytes, got 12"
+// Every size read from a file is checked before anything is allocated: each
+// dimension against the 3D image limit, the voxel bytes and vox_offset against
+// the file size (for .nii.gz against the most a gzip file of that size can
+// inflate to; the voxel buffer then grows only as the stream delivers bytes).
+// Errors are one line naming the file and the field:
+//   "x.nii: dim[1]: 16384 exceeds the 3D image limit 2048"
+//   "ch2.nii.gz: truncated: expected 7109137 voxel bytes, got 12 (7109125 missing)"
 #pragma once
 
 #include <Eigen/Core>
@@ -63,13 +68,20 @@ struct Volume {
   }
 };
 
+// maxImageDimension3D that Mesa lavapipe reports; Vulkan guarantees >= 256.
+inline constexpr int kDefaultMaxImageDimension3D = 2048;
+
 struct VolumeLoadOptions {
   enum class Window { kMinMax, kPercentile };
+  // Largest accepted dimension along each axis (the device's
+  // maxImageDimension3D: the volume becomes one 3D image).
+  int max_image_dimension_3d = kDefaultMaxImageDimension3D;
   Window window = Window::kMinMax;
   // With kPercentile: data values at these percentiles map to 0 and 255.
   double low_percentile = 0.5;
   double high_percentile = 99.5;
-  // Checks 0 <= low_percentile < high_percentile <= 100.
+  // Checks 0 <= low_percentile < high_percentile <= 100 and
+  // max_image_dimension_3d in [1, 65536].
   Status Check() const;
 };
 
@@ -80,15 +92,19 @@ struct RawVolumeSpec {
   Eigen::Vector3d spacing_m = Eigen::Vector3d::Constant(0.001);
   bool big_endian = false;
   int64_t header_bytes = 0;  // skipped before the first voxel
-  // dims >= 1, spacing > 0, header_bytes >= 0 (names the field).
+  // dims >= 1, spacing > 0, header_bytes >= 0 (names the field). The upper
+  // limit on dims is VolumeLoadOptions::max_image_dimension_3d, checked on load.
   Status Check() const;
 };
 
 // NIfTI-1 .nii or .nii.gz. kNotFound (unreadable), kInvalidArgument (not
-// NIfTI-1, two-file "ni1" pair, bad dims/pixdim), kUnimplemented (other
-// datatypes), kDataLoss (truncated).
+// NIfTI-1, two-file "ni1" pair, bad dim/pixdim/bitpix/vox_offset, a dim over
+// the 3D image limit), kUnimplemented (other datatypes), kDataLoss (fewer
+// voxel bytes than the header declares), kResourceExhausted (out of memory).
 Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& options = {});
-// Raw voxels (optionally gzip-compressed; detected by content).
+// Raw voxels (optionally gzip-compressed; detected by content). The same
+// checks: dims against the 3D image limit, header_bytes + dims x type size
+// against the file, kDataLoss when it is shorter.
 Result<Volume> LoadRawVolume(const RawVolumeSpec& spec, const VolumeLoadOptions& options = {});
 // By extension: .nii / .nii.gz -> LoadNifti; anything else is
 // kInvalidArgument("use a raw volume spec").

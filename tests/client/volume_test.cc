@@ -32,6 +32,7 @@ class TempDir {
 
 // A NIfTI-1 header laid out by hand (nifti1.h offsets), independent of the loader.
 struct Header {
+  int16_t ndim = 3;
   int16_t dims[3] = {4, 3, 2};
   int16_t datatype = 4;  // int16
   int16_t bitpix = 16;
@@ -52,11 +53,14 @@ void Put(std::vector<uint8_t>& b, size_t off, T v, bool swap) {
   std::memcpy(&b[off], bytes, sizeof(T));
 }
 
+// The header padded to vox_offset (to 352 bytes when vox_offset is not a
+// plausible offset: the tests that forge it).
 std::vector<uint8_t> HeaderBytes(const Header& h) {
-  std::vector<uint8_t> b(static_cast<size_t>(h.vox_offset), 0);
+  const bool plausible = std::isfinite(h.vox_offset) && h.vox_offset >= 348 && h.vox_offset < 1e6;
+  std::vector<uint8_t> b(plausible ? static_cast<size_t>(h.vox_offset) : 352, 0);
   const bool s = h.big_endian;
   Put<int32_t>(b, 0, 348, s);
-  Put<int16_t>(b, 40, 3, s);
+  Put<int16_t>(b, 40, h.ndim, s);
   for (int i = 0; i < 3; ++i) Put<int16_t>(b, 42 + 2 * i, h.dims[i], s);
   for (int i = 3; i < 7; ++i) Put<int16_t>(b, 42 + 2 * i, 1, s);
   Put<int16_t>(b, 70, h.datatype, s);
@@ -209,7 +213,8 @@ TEST(Nifti, RejectsTruncatedFileNamingIt) {
   Result<Volume> v = LoadNifti(dir.File("short.nii.gz"));
   ASSERT_FALSE(v.ok());
   EXPECT_EQ(v.status().code(), StatusCode::kDataLoss);
-  EXPECT_NE(v.status().message().find("short.nii.gz: truncated: expected 48 voxel bytes, got 12"),
+  EXPECT_NE(v.status().message().find(
+                "short.nii.gz: truncated: expected 48 voxel bytes, got 12 (36 missing)"),
             std::string::npos)
       << v.status().message();
 }
@@ -265,6 +270,160 @@ TEST(Nifti, RejectsBadFiles) {
             std::string::npos);
 
   EXPECT_EQ(LoadVolume(dir.File("a.raw")).status().code(), StatusCode::kInvalidArgument);
+}
+
+// The message of a load that must fail with `code`; "" (and a test failure)
+// when it loaded.
+std::string FailureOf(const Result<Volume>& r, StatusCode code) {
+  EXPECT_FALSE(r.ok());
+  if (r.ok()) return "";
+  EXPECT_EQ(r.status().code(), code) << r.status().ToString();
+  EXPECT_EQ(r.status().message().find('\n'), std::string::npos) << "one line";
+  return r.status().message();
+}
+
+TEST(Nifti, RejectsDimsOverThe3DImageLimitBeforeAllocating) {
+  TempDir dir;
+  Header h;
+  h.dims[0] = h.dims[1] = h.dims[2] = 16384;  // 8 TiB of int16 from a 352-byte file
+  WritePlain(dir.File("huge.nii"), HeaderBytes(h));
+  EXPECT_EQ(FailureOf(LoadNifti(dir.File("huge.nii")), StatusCode::kInvalidArgument),
+            dir.File("huge.nii") + ": dim[1]: 16384 exceeds the 3D image limit 2048");
+
+  // The limit is the device's: a smaller one rejects a volume that fits 2048.
+  WritePlain(dir.File("ramp.nii"), Concat(HeaderBytes(Header{}), VoxelBytes(Ramp(), false)));
+  VolumeLoadOptions small;
+  small.max_image_dimension_3d = 3;
+  EXPECT_EQ(FailureOf(LoadNifti(dir.File("ramp.nii"), small), StatusCode::kInvalidArgument),
+            dir.File("ramp.nii") + ": dim[1]: 4 exceeds the 3D image limit 3");
+  small.max_image_dimension_3d = 0;
+  EXPECT_NE(FailureOf(LoadNifti(dir.File("ramp.nii"), small), StatusCode::kInvalidArgument)
+                .find("max_image_dimension_3d"),
+            std::string::npos);
+
+  Header negative;
+  negative.dims[1] = -3;
+  WritePlain(dir.File("neg.nii"), HeaderBytes(negative));
+  EXPECT_EQ(FailureOf(LoadNifti(dir.File("neg.nii")), StatusCode::kInvalidArgument),
+            dir.File("neg.nii") + ": dim[2]: -3 must be >= 1");
+
+  Header ndim;
+  ndim.ndim = 9;
+  WritePlain(dir.File("ndim.nii"), HeaderBytes(ndim));
+  EXPECT_NE(FailureOf(LoadNifti(dir.File("ndim.nii")), StatusCode::kInvalidArgument)
+                .find("ndim.nii: dim[0]: 9 is not in [3, 7]"),
+            std::string::npos);
+}
+
+TEST(Nifti, RejectsForgedVoxOffset) {
+  TempDir dir;
+  const std::vector<uint8_t> voxels = VoxelBytes(Ramp(), false);
+  struct Case {
+    float vox_offset;
+    const char* expected;
+  };
+  for (const Case& c : {Case{1e30f, "vox_offset: 1e+30 is past the end of the file (400 bytes)"},
+                        Case{std::nanf(""), "vox_offset: nan is not a finite number"},
+                        Case{INFINITY, "vox_offset: inf is not a finite number"},
+                        Case{-8, "vox_offset: -8 points into the 348-byte header"},
+                        Case{2e6f, "vox_offset: 2e+06 is past the end of the file (400 bytes)"},
+                        Case{352.5f, "vox_offset: 352.5 is not a whole byte offset"}}) {
+    Header h;
+    h.vox_offset = c.vox_offset;
+    WritePlain(dir.File("off.nii"), Concat(HeaderBytes(h), voxels));
+    EXPECT_EQ(FailureOf(LoadNifti(dir.File("off.nii")), StatusCode::kInvalidArgument),
+              dir.File("off.nii") + ": " + c.expected);
+  }
+  // In a .nii.gz the bound is what the compressed bytes can inflate to.
+  Header h;
+  h.vox_offset = 1e30f;
+  WriteGz(dir.File("off.nii.gz"), Concat(HeaderBytes(h), voxels));
+  EXPECT_NE(FailureOf(LoadNifti(dir.File("off.nii.gz")), StatusCode::kInvalidArgument)
+                .find("off.nii.gz: vox_offset: 1e+30 is past the end of the file"),
+            std::string::npos);
+}
+
+TEST(Nifti, RejectsBitpixThatContradictsTheDatatype) {
+  TempDir dir;
+  Header h;
+  h.bitpix = 8;  // datatype 4 is int16
+  WritePlain(dir.File("bitpix.nii"), Concat(HeaderBytes(h), VoxelBytes(Ramp(), false)));
+  EXPECT_EQ(FailureOf(LoadNifti(dir.File("bitpix.nii")), StatusCode::kInvalidArgument),
+            dir.File("bitpix.nii") + ": bitpix: 8 does not match datatype 4 (i16, 16 bits)");
+}
+
+TEST(Nifti, RejectsPlainFileShorterThanItsVoxels) {
+  TempDir dir;
+  std::vector<uint8_t> voxels = VoxelBytes(Ramp(), false);
+  voxels.resize(12);
+  WritePlain(dir.File("short.nii"), Concat(HeaderBytes(Header{}), voxels));
+  EXPECT_EQ(FailureOf(LoadNifti(dir.File("short.nii")), StatusCode::kDataLoss),
+            dir.File("short.nii") +
+                ": truncated: vox_offset 352 + 48 voxel bytes (4x3x2 i16) = 400 bytes, the file "
+                "has 364 (36 missing)");
+
+  // Dims within the limit whose voxels (16 GiB) no file of this size holds.
+  Header big;
+  big.dims[0] = big.dims[1] = big.dims[2] = 2048;
+  WritePlain(dir.File("big.nii"), Concat(HeaderBytes(big), voxels));
+  EXPECT_NE(FailureOf(LoadNifti(dir.File("big.nii")), StatusCode::kDataLoss)
+                .find("big.nii: truncated: vox_offset 352 + 17179869184 voxel bytes"),
+            std::string::npos);
+}
+
+TEST(Nifti, RejectsGzipThatCannotHoldItsVoxels) {
+  TempDir dir;
+  Header big;
+  big.dims[0] = big.dims[1] = big.dims[2] = 2048;
+  WriteGz(dir.File("big.nii.gz"), Concat(HeaderBytes(big), VoxelBytes(Ramp(), false)));
+  const std::string m = FailureOf(LoadNifti(dir.File("big.nii.gz")), StatusCode::kDataLoss);
+  EXPECT_NE(
+      m.find("big.nii.gz: truncated: vox_offset 352 + 17179869184 voxel bytes (2048x2048x2048 "
+             "i16) cannot inflate from a "),
+      std::string::npos)
+      << m;
+}
+
+TEST(Nifti, ShortGzipStreamNamesTheMissingBytes) {
+  TempDir dir;
+  // 2048 x 1024 x 4 int16 = 16 MiB declared; ~64 KiB of incompressible voxels
+  // delivered, so the gzip file is large enough to pass the inflation bound
+  // and the stream itself has to come up short.
+  Header h;
+  h.dims[0] = 2048;
+  h.dims[1] = 1024;
+  h.dims[2] = 4;
+  std::vector<int16_t> v(32768);
+  uint32_t x = 12345;
+  for (int16_t& s : v) s = static_cast<int16_t>((x = x * 1664525u + 1013904223u) >> 16);
+  WriteGz(dir.File("cut.nii.gz"), Concat(HeaderBytes(h), VoxelBytes(v, false)));
+  const std::string m = FailureOf(LoadNifti(dir.File("cut.nii.gz")), StatusCode::kDataLoss);
+  EXPECT_EQ(m, dir.File("cut.nii.gz") + ": truncated: expected 16777216 voxel bytes, got 65536 (" +
+                   std::to_string(16777216 - 65536) + " missing)");
+}
+
+TEST(RawVolume, ChecksDimsAgainstTheLimitAndTheFile) {
+  TempDir dir;
+  WritePlain(dir.File("v.raw"), std::vector<uint8_t>(64, 7));
+  RawVolumeSpec spec;
+  spec.path = dir.File("v.raw");
+  spec.type = VoxelType::kU16;
+  spec.dims = {65535, 65535, 1};
+  EXPECT_EQ(FailureOf(LoadRawVolume(spec), StatusCode::kInvalidArgument),
+            spec.path + ": raw.dims[0]: 65535 exceeds the 3D image limit 2048");
+  spec.dims = {2048, 2048, 2048};
+  EXPECT_EQ(FailureOf(LoadRawVolume(spec), StatusCode::kDataLoss),
+            spec.path +
+                ": raw.dims: header_bytes 0 + 17179869184 voxel bytes (2048x2048x2048 u16) = "
+                "17179869184 bytes, the file has 64 (17179869120 missing)");
+  spec.dims = {4, 4, 2};
+  spec.header_bytes = 100;
+  EXPECT_EQ(FailureOf(LoadRawVolume(spec), StatusCode::kInvalidArgument),
+            spec.path + ": raw.header_bytes: 100 is past the end of the file (64 bytes)");
+  spec.header_bytes = 0;
+  Result<Volume> fits = LoadRawVolume(spec);  // exactly 64 bytes
+  ASSERT_TRUE(fits.ok()) << fits.status().ToString();
+  EXPECT_EQ(fits->voxel_count(), 32u);
 }
 
 TEST(RawVolume, ReadsBigEndianU16) {
