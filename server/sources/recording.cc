@@ -24,6 +24,12 @@ constexpr uint32_t kRecordMarker = 0x46425643;  // "CVBF" little-endian
 constexpr size_t kMaxHeader = 1 << 20;
 constexpr uint64_t kMaxPayload = uint64_t{1} << 31;
 constexpr size_t kQueueLimit = 16;
+// Largest image side a recording may hold (a camera whose nominal size the
+// header does not know, or the nominal size itself): 16384 x 16384 x 3 bytes
+// is the most one frame can make the reader allocate.
+constexpr int kMaxSide = 16384;
+// LZ4 inflates a block by at most 255:1 (a match costs >= 1 byte per 255).
+constexpr uint64_t kLz4MaxRatio = 255;
 
 // Per-frame encodings. kZstdUp is zstd over the residuals of the PNG "Up"
 // predictor (residual = pixel - the pixel a row above, mod 256): sensor noise
@@ -134,6 +140,20 @@ class Cursor {
   const uint8_t* end_;
 };
 
+// Why a w x h frame cannot belong to `camera`, or "" when it can: never larger
+// than the header's nominal size (or kMaxSide where the header says 0).
+std::string FrameSizeProblem(const RecordingCamera& camera, int w, int h) {
+  const int max_w = camera.width > 0 ? camera.width : kMaxSide;
+  const int max_h = camera.height > 0 ? camera.height : kMaxSide;
+  if (w <= max_w && h <= max_h) return "";
+  const std::string size = std::to_string(w) + "x" + std::to_string(h);
+  if (camera.width > 0 && camera.height > 0) {
+    return size + " frame is larger than the recording's " + std::to_string(camera.width) + "x" +
+           std::to_string(camera.height) + " for '" + camera.name + "'";
+  }
+  return size + " frame is larger than " + std::to_string(kMaxSide) + " pixels a side";
+}
+
 }  // namespace
 
 RecordingHeader HeaderFor(const FrameSet& set, const std::vector<std::string>& names,
@@ -194,6 +214,14 @@ Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::stri
   PatchU32(&h, 12, static_cast<uint32_t>(h.size() + 4));
   PutU32(&h, Crc32(h.data(), h.size()));
   if (h.size() > kMaxHeader) return InvalidArgument(path + ": header too large (camera names?)");
+  for (size_t i = 0; i < header.cameras.size(); ++i) {
+    const RecordingCamera& c = header.cameras[i];
+    if (c.width < 0 || c.height < 0 || c.width > kMaxSide || c.height > kMaxSide) {
+      return InvalidArgument(path + ": camera " + std::to_string(i) + ": nominal size " +
+                             std::to_string(c.width) + "x" + std::to_string(c.height) +
+                             " is not in [0, " + std::to_string(kMaxSide) + "]");
+    }
+  }
 
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) return Unavailable(path + ": cannot create recording: " + std::strerror(errno));
@@ -236,6 +264,11 @@ Status RecordingWriter::Append(const FrameSet& set) {
     }
     if (f.image.type() != CV_8UC3) {
       return InvalidArgument(path_ + ": camera " + std::to_string(i) + ": image is not CV_8UC3");
+    }
+    // What the reader would refuse is not written.
+    if (const std::string why = FrameSizeProblem(header_.cameras[i], f.image.cols, f.image.rows);
+        !why.empty()) {
+      return InvalidArgument(path_ + ": camera " + std::to_string(i) + ": " + why);
     }
     const cv::Mat img = f.image.isContinuous() ? f.image : f.image.clone();
     const size_t raw = img.total() * 3;
@@ -351,6 +384,11 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
     const uint8_t* name;
     if (!cur.U32(&w) || !cur.U32(&hh) || !cur.U32(&len) || !cur.Bytes(len, &name))
       return fail("header camera list malformed");
+    if (w > kMaxSide || hh > kMaxSide) {
+      return fail("header camera " + std::to_string(i) + ": " + std::to_string(w) + "x" +
+                  std::to_string(hh) + " is larger than " + std::to_string(kMaxSide) +
+                  " pixels a side");
+    }
     header.cameras.push_back({std::string(reinterpret_cast<const char*>(name), len),
                               static_cast<int>(w), static_cast<int>(hh)});
   }
@@ -372,6 +410,10 @@ Result<FrameSet> RecordingReader::Next() {
   if (got < sizeof(pre)) return fail("truncated (record header cut short)");
   if (GetU32(pre) != kRecordMarker) return fail("corrupt (no record marker)");
   const uint64_t payload = GetU32(pre + 4);
+  if (payload > kMaxPayload) {
+    return fail("corrupt (payload size " + std::to_string(payload) + " over " +
+                std::to_string(kMaxPayload) + ")");
+  }
   // How much of the file is left, before trusting the size with an allocation.
   const long here = std::ftell(file_);  // NOLINT(runtime/int): ftell's type
   struct stat st;
@@ -413,8 +455,36 @@ Result<FrameSet> RecordingReader::Next() {
       set.frames.push_back(std::move(f));
       continue;
     }
-    if (uint64_t{w} * h * 3 != raw || w > 65535 || h > 65535)
-      return fail("camera " + std::to_string(c) + ": size does not match its pixels");
+    // Every declared size is checked before anything is allocated or
+    // decompressed: the CRC only proves the writer meant these bytes.
+    const std::string cam = "camera " + std::to_string(c) + ": ";
+    if (uint64_t{w} * h * 3 != raw)
+      return fail(cam + "size does not match its pixels (" + std::to_string(w) + "x" +
+                  std::to_string(h) + " x 3 != " + std::to_string(raw) + " bytes)");
+    if (const std::string why =
+            FrameSizeProblem(header_.cameras[c], static_cast<int>(w), static_cast<int>(h));
+        !why.empty()) {
+      return fail(cam + why);
+    }
+    if (enc == kRaw && stored != raw) {
+      return fail(cam + "raw image of " + std::to_string(raw) + " bytes stored in " +
+                  std::to_string(stored));
+    } else if (enc == kLz4 && uint64_t{raw} > kLz4MaxRatio * uint64_t{stored} + kLz4MaxRatio) {
+      return fail(cam + "LZ4 block of " + std::to_string(stored) + " bytes cannot hold " +
+                  std::to_string(raw));
+    } else if (enc == kZstdUp) {
+      const unsigned long long content = ZSTD_getFrameContentSize(data, stored);  // NOLINT
+      if (content == ZSTD_CONTENTSIZE_ERROR || content == ZSTD_CONTENTSIZE_UNKNOWN) {
+        return fail(cam + "zstd frame has no content size");
+      }
+      if (content != raw) {
+        return fail(cam + "zstd frame declares " + std::to_string(content) + " bytes, the " +
+                    std::to_string(w) + "x" + std::to_string(h) + " image needs " +
+                    std::to_string(raw));
+      }
+    } else if (enc != kRaw && enc != kLz4) {
+      return fail(cam + "unknown encoding " + std::to_string(enc));
+    }
     f.image.create(static_cast<int>(h), static_cast<int>(w), CV_8UC3);
     auto* dst = f.image.ptr<uint8_t>(0);
     bool ok = false;

@@ -29,6 +29,12 @@
 // earlier one (fsync_every > 0 bounds what a power cut can lose as well).
 // A reader returns every complete record of a damaged file, then DATA_LOSS
 // naming the file and the frame index ("rec.cvbrec: frame 57: truncated").
+// It trusts no size before checking it: a record's payload against the bytes
+// left in the file, each frame's width and height against its camera's
+// nominal size in the header (at most 16384 a side where that is 0), the
+// stored bytes against what the encoding can inflate to, and a zstd frame's
+// declared content size against width x height x 3 -- all before allocating
+// or decompressing, so a forged record costs no memory.
 //
 //   auto writer = RecordingWriter::Create("run.cvbrec", HeaderFor(set, names)).value();
 //   writer->Append(set);          // for every set
@@ -56,7 +62,9 @@ enum class RecordingCodec : uint32_t { kLz4 = 1, kZstd = 2 };
 
 struct RecordingCamera {
   std::string name;
-  int width = 0;  // nominal size (0 unknown); each frame carries its own
+  // Nominal size, in [0, 16384] (0 unknown); each frame carries its own,
+  // never larger than this (16384 where it is 0).
+  int width = 0;
   int height = 0;
 };
 
@@ -86,7 +94,8 @@ class RecordingWriter {
   ~RecordingWriter();  // closes (errors are logged)
 
   // Appends one set; its camera count must match the header (frames may be
-  // empty or of another size). Images must be CV_8UC3.
+  // empty or smaller than the nominal size, never larger: INVALID_ARGUMENT
+  // naming the camera). Images must be CV_8UC3.
   Status Append(const FrameSet& set);
   // Flushes, fsyncs and closes; later Appends fail.
   Status Close();

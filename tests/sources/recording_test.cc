@@ -1,8 +1,12 @@
 #include "server/sources/recording.h"
 
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 #include <unistd.h>
+#include <zlib.h>
+#include <zstd.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
@@ -209,6 +213,207 @@ TEST(Recording, CorruptSizeOrMarkerIsDetected) {
     fs::remove(path);
   }
 }
+
+// One frame of a record laid out by hand (the format in recording.h).
+struct ForgedFrame {
+  uint32_t width = 0, height = 0, encoding = 0, raw = 0;
+  std::vector<uint8_t> stored;
+};
+
+// Appends a record with a valid marker, size and CRC, so that only the frame
+// fields themselves are lies.
+void AppendForgedRecord(const std::string& path, uint64_t seq,
+                        const std::vector<ForgedFrame>& frames) {
+  std::vector<uint8_t> r;
+  auto u32 = [&](uint32_t v) {
+    for (int i = 0; i < 4; ++i) r.push_back(static_cast<uint8_t>(v >> (8 * i)));
+  };
+  auto u64 = [&](uint64_t v) {
+    for (int i = 0; i < 8; ++i) r.push_back(static_cast<uint8_t>(v >> (8 * i)));
+  };
+  u32(0x46425643);  // "CVBF"
+  u32(0);           // payload size, patched below
+  u64(seq);
+  u64(seq * 1000);
+  u32(static_cast<uint32_t>(frames.size()));
+  for (const ForgedFrame& f : frames) {
+    u64(seq);
+    u64(seq * 1000);
+    u32(f.width);
+    u32(f.height);
+    u32(f.encoding);
+    u32(f.raw);
+    u32(static_cast<uint32_t>(f.stored.size()));
+    r.insert(r.end(), f.stored.begin(), f.stored.end());
+  }
+  const uint32_t payload = static_cast<uint32_t>(r.size() - 8);
+  for (int i = 0; i < 4; ++i) r[4 + i] = static_cast<uint8_t>(payload >> (8 * i));
+  u32(static_cast<uint32_t>(crc32(0L, r.data(), static_cast<uInt>(r.size()))));
+  std::ofstream(path, std::ios::binary | std::ios::app)
+      .write(reinterpret_cast<const char*>(r.data()), static_cast<std::streamsize>(r.size()));
+}
+
+// A well-formed empty frame (the camera delivered nothing).
+ForgedFrame EmptyFrame() { return {}; }
+
+// Two good sets of the 320x240 rig, then one forged set 2 made of `first`
+// and an empty frame.
+std::string RecordingWithForgedSet(const ForgedFrame& first) {
+  auto source = SmallSynthetic("default", 2);
+  const std::string path = WriteRecording(Collect(source.get(), 2), RecordingCodec::kZstd);
+  AppendForgedRecord(path, 2, {first, EmptyFrame()});
+  return path;
+}
+
+// The message of the DATA_LOSS that ends reading `path` after its good sets.
+std::string DataLossAfterGoodSets(const std::string& path, int good_sets) {
+  auto reader = RecordingReader::Open(path).value();
+  for (int k = 0; k < good_sets; ++k) {
+    Result<FrameSet> set = reader->Next();
+    if (!set.ok()) return "set " + std::to_string(k) + " failed: " + set.status().ToString();
+  }
+  const Result<FrameSet> bad = reader->Next();
+  if (bad.ok()) return "the forged set loaded";
+  if (bad.status().code() != StatusCode::kDataLoss) return bad.status().ToString();
+  return bad.status().message();
+}
+
+TEST(Recording, ForgedFrameSizeIsRefusedBeforeAllocating) {
+  // 36000 x 36000 x 3 = 3.9 GB fits the u32 raw size; the header says 320x240.
+  ForgedFrame huge{36000, 36000, 1, 36000u * 36000u * 3u, std::vector<uint8_t>(16, 0)};
+  std::string path = RecordingWithForgedSet(huge);
+  EXPECT_EQ(DataLossAfterGoodSets(path, 2),
+            path +
+                ": frame 2: camera 0: 36000x36000 frame is larger than the recording's "
+                "320x240 for 'left'");
+  fs::remove(path);
+
+  // 65535 x 65535 x 3 overflows the u32 raw size: the sizes disagree.
+  ForgedFrame wrapped{65535, 65535, 1, static_cast<uint32_t>(65535ull * 65535ull * 3ull),
+                      std::vector<uint8_t>(16, 0)};
+  path = RecordingWithForgedSet(wrapped);
+  EXPECT_NE(DataLossAfterGoodSets(path, 2).find(
+                path + ": frame 2: camera 0: size does not match its pixels (65535x65535"),
+            std::string::npos);
+  fs::remove(path);
+
+  // Within the header's size, but 16 LZ4 bytes cannot inflate to 230400.
+  ForgedFrame lz4{320, 240, 1, 320 * 240 * 3, std::vector<uint8_t>(16, 0)};
+  path = RecordingWithForgedSet(lz4);
+  EXPECT_EQ(DataLossAfterGoodSets(path, 2),
+            path + ": frame 2: camera 0: LZ4 block of 16 bytes cannot hold 230400");
+  fs::remove(path);
+}
+
+TEST(Recording, ZstdContentSizeMustMatchTheFrame) {
+  // A real zstd frame of 1000 bytes where the 320x240 image needs 230400.
+  std::vector<uint8_t> zeros(1000, 0), z(ZSTD_compressBound(zeros.size()));
+  z.resize(ZSTD_compress(z.data(), z.size(), zeros.data(), zeros.size(), 1));
+  std::string path = RecordingWithForgedSet({320, 240, 2, 320 * 240 * 3, z});
+  EXPECT_EQ(DataLossAfterGoodSets(path, 2),
+            path +
+                ": frame 2: camera 0: zstd frame declares 1000 bytes, the 320x240 image "
+                "needs 230400");
+  fs::remove(path);
+
+  path = RecordingWithForgedSet({320, 240, 2, 320 * 240 * 3, std::vector<uint8_t>(40, 7)});
+  EXPECT_EQ(DataLossAfterGoodSets(path, 2),
+            path + ": frame 2: camera 0: zstd frame has no content size");
+  fs::remove(path);
+}
+
+TEST(Recording, HighlyCompressibleFramesStillReplay) {
+  // A black image is LZ4's best case (close to 255:1): the ratio bound holds.
+  FrameSet set;
+  set.frames.resize(2);
+  set.frames[0].image = cv::Mat::zeros(480, 640, CV_8UC3);
+  set.frames[1].image = cv::Mat(480, 640, CV_8UC3, cv::Scalar(255, 255, 255));
+  for (RecordingCodec codec : {RecordingCodec::kLz4, RecordingCodec::kZstd}) {
+    const std::string path = TempPath("black.cvbrec");
+    auto w = RecordingWriter::Create(path, HeaderFor(set, {"a", "b"}, codec)).value();
+    ASSERT_TRUE(w->Append(set).ok());
+    ASSERT_TRUE(w->Close().ok());
+    auto r = RecordingReader::Open(path).value();
+    Result<FrameSet> got = r->Next();
+    ASSERT_TRUE(got.ok()) << got.status().ToString();
+    ExpectSameSets(*got, set);
+    fs::remove(path);
+  }
+}
+
+TEST(Recording, WriterRefusesFramesLargerThanTheHeader) {
+  FrameSet set;
+  set.frames.resize(1);
+  set.frames[0].image = cv::Mat::zeros(24, 32, CV_8UC3);
+  const std::string path = TempPath("grow.cvbrec");
+  auto w = RecordingWriter::Create(path, HeaderFor(set, {"cam"})).value();
+  FrameSet bigger = set;
+  bigger.frames[0].image = cv::Mat::zeros(24, 33, CV_8UC3);
+  const Status st = w->Append(bigger);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(st.message(), path +
+                              ": camera 0: 33x24 frame is larger than the recording's 32x24 "
+                              "for 'cam'");
+  FrameSet smaller = set;
+  smaller.frames[0].image = cv::Mat::zeros(10, 10, CV_8UC3);
+  EXPECT_TRUE(w->Append(smaller).ok());
+  ASSERT_TRUE(w->Close().ok());
+  fs::remove(path);
+}
+
+#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+// Reads a forged, a truncated and a CRC-corrupt recording under an address
+// space limit of what the process already maps plus 256 MiB: a reader that
+// believed the forged 3.9 GB size would die here instead of exiting 0.
+// Returns the exit code: 0 when each ends in DATA_LOSS naming a frame.
+int ReadDamagedRecordingsWithLittleMemory(const std::vector<std::string>& paths) {
+  long pages = 0;  // NOLINT(runtime/int): statm's type
+  if (std::FILE* f = std::fopen("/proc/self/statm", "r")) {
+    if (std::fscanf(f, "%ld", &pages) != 1) pages = 0;
+    std::fclose(f);
+  }
+  if (pages <= 0) return 2;
+  const rlim_t limit =
+      static_cast<rlim_t>(pages) * static_cast<rlim_t>(::getpagesize()) + (rlim_t{256} << 20);
+  const rlimit rl{limit, limit};
+  if (::setrlimit(RLIMIT_AS, &rl) != 0) return 3;
+  for (const std::string& path : paths) {
+    auto reader = RecordingReader::Open(path);
+    if (!reader.ok()) return 4;
+    Result<FrameSet> set = (*reader)->Next();
+    while (set.ok()) set = (*reader)->Next();
+    if (set.status().code() != StatusCode::kDataLoss ||
+        set.status().message().find(": frame ") == std::string::npos) {
+      std::fprintf(stderr, "%s\n", set.status().ToString().c_str());
+      return 5;
+    }
+  }
+  return 0;
+}
+
+TEST(RecordingDeathTest, DamagedRecordingsNeedNoHugeAllocation) {
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  ForgedFrame huge{36000, 36000, 1, 36000u * 36000u * 3u, std::vector<uint8_t>(16, 0)};
+  const std::string forged = RecordingWithForgedSet(huge);
+  auto source = SmallSynthetic("default", 3);
+  const std::vector<FrameSet> sets = Collect(source.get(), 3);
+  const std::string truncated = WriteRecording(sets, RecordingCodec::kZstd);
+  fs::resize_file(truncated, RecordOffset(truncated, 2) + 100);
+  const std::string corrupt = WriteRecording(sets, RecordingCodec::kLz4);
+  FlipByte(corrupt, RecordOffset(corrupt, 1) + 300);
+  const std::vector<std::string> paths = {forged, truncated, corrupt};
+  EXPECT_EXIT(
+      {
+        const int rc = ReadDamagedRecordingsWithLittleMemory(paths);
+        for (const std::string& p : paths) fs::remove(p);
+        std::exit(rc);
+      },
+      testing::ExitedWithCode(0), "");
+  fs::remove(forged);
+  fs::remove(truncated);
+  fs::remove(corrupt);
+}
+#endif
 
 TEST(Recording, BadHeadersAreRejected) {
   const std::string path = TempPath("bad.cvbrec");
