@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <sstream>
 
@@ -18,6 +19,7 @@ struct LogState {
   LogLevel global = LogLevel::kInfo;
   std::map<std::string, LogLevel> per_module;
   int64_t start_ns = MonotonicNowNs();
+  std::shared_ptr<const LogSink> sink;  // test hook; null: stderr
 };
 
 LogState& State() {
@@ -98,8 +100,23 @@ void LogLine(LogLevel level, const char* module, const char* fmt, ...) {
   va_start(ap, fmt);
   std::vsnprintf(msg, sizeof msg, fmt, ap);
   va_end(ap);
+  std::shared_ptr<const LogSink> sink;
+  {
+    std::lock_guard<std::mutex> lock(State().mu);
+    sink = State().sink;
+  }
+  if (sink) {
+    (*sink)(level, module, msg);
+    return;
+  }
   double t = static_cast<double>(MonotonicNowNs() - State().start_ns) * 1e-9;
   std::fprintf(stderr, "[%.3f %s %s] %s\n", t, LevelName(level), module, msg);
+}
+
+void SetLogSinkForTest(LogSink sink) {
+  auto p = sink ? std::make_shared<const LogSink>(std::move(sink)) : nullptr;
+  std::lock_guard<std::mutex> lock(State().mu);
+  State().sink = std::move(p);
 }
 
 }  // namespace cvbar

@@ -9,6 +9,7 @@
 //   CVBAR_LOG(kInfo, "trackd", "listening on %s:%d", addr.c_str(), port);
 #pragma once
 
+#include <functional>
 #include <string>
 
 namespace cvbar {
@@ -23,6 +24,14 @@ void InitLogFromEnv();
 bool LogEnabled(LogLevel level, const char* module);
 void LogLine(LogLevel level, const char* module, const char* fmt, ...)
     __attribute__((format(printf, 3, 4)));
+
+// Test hook: while a sink is set, every line that passes the level filter
+// goes to it (the message without the time prefix) instead of stderr. An
+// empty function restores stderr. The sink runs on the logging thread and
+// must not log itself.
+using LogSink =
+    std::function<void(LogLevel level, const std::string& module, const std::string& message)>;
+void SetLogSinkForTest(LogSink sink);
 
 }  // namespace cvbar
 

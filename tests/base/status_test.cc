@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <string>
+#include <vector>
+
 #include "server/base/file_util.h"
 #include "server/base/log.h"
 
@@ -46,6 +49,19 @@ TEST(Log, SpecSetsLevelsPerModule) {
   EXPECT_TRUE(LogEnabled(LogLevel::kWarn, "trackd"));
   EXPECT_FALSE(SetLogSpec("loud"));
   ASSERT_TRUE(SetLogSpec("info"));
+}
+
+TEST(Log, TestSinkReceivesEnabledLinesOnly) {
+  ASSERT_TRUE(SetLogSpec("info"));
+  std::vector<std::string> lines;
+  SetLogSinkForTest([&](LogLevel level, const std::string& module, const std::string& msg) {
+    lines.push_back(std::to_string(static_cast<int>(level)) + " " + module + " " + msg);
+  });
+  CVBAR_LOG(kWarn, "vision", "frame %dx%d", 320, 240);
+  CVBAR_LOG(kDebug, "vision", "not enabled");
+  SetLogSinkForTest(nullptr);
+  CVBAR_LOG(kInfo, "vision", "to stderr again");
+  EXPECT_EQ(lines, std::vector<std::string>{"1 vision frame 320x240"});
 }
 
 }  // namespace
