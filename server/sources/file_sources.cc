@@ -167,20 +167,38 @@ Result<FrameSet> ImageSequenceSource::Next() {
   if (stop_.stopped()) return Status(StatusCode::kCancelled, "images: stopped");
   const int index = options_.start_index + static_cast<int>(k_);
   std::vector<std::string> paths;
-  bool any = false;
-  for (const auto& p : options_.patterns) {
-    paths.push_back(FormatFramePath(p, index));
-    any = any || FileExists(paths.back());
+  std::vector<bool> exists;
+  int present = 0, first_present = -1, first_missing = -1;
+  for (int c = 0; c < camera_count(); ++c) {
+    paths.push_back(FormatFramePath(options_.patterns[static_cast<size_t>(c)], index));
+    exists.push_back(FileExists(paths.back()));
+    if (exists.back()) {
+      ++present;
+      if (first_present < 0) first_present = c;
+    } else if (first_missing < 0) {
+      first_missing = c;
+    }
   }
-  if (!any) {
+  if (present == 0) {
     return OutOfRange("images: end of sequence at index " + std::to_string(index) + " (" +
                       paths[0] + " not found)");
+  }
+  // Nothing is returned for this index (k_ stays), so Next() repeats the error.
+  auto lost = [&](int c, const std::string& why) {
+    const std::string msg = paths[static_cast<size_t>(c)] + ": " + why;
+    board_.SetError(c, msg);
+    return DataLoss(msg);
+  };
+  if (first_missing >= 0) {
+    return lost(first_missing,
+                "missing while " + paths[static_cast<size_t>(first_present)] + " exists");
   }
   std::vector<int64_t> times(static_cast<size_t>(camera_count()));
   if (has_timestamps_) {
     const std::vector<int64_t>* t = timestamps_.Find(index);
     if (t == nullptr) {
-      return DataLoss(options_.timestamps_path + ": no entry for index " + std::to_string(index));
+      return DataLoss(options_.timestamps_path + ": no entry for index " + std::to_string(index) +
+                      " (" + paths[0] + ")");
     }
     times = *t;
   } else {
@@ -192,35 +210,29 @@ Result<FrameSet> ImageSequenceSource::Next() {
 
   FrameSet set;
   set.seq = static_cast<uint64_t>(k_);
-  int64_t sum = 0;
-  int n = 0;
-  const int64_t now = MonotonicNowNs();
   for (int c = 0; c < camera_count(); ++c) {
     CameraFrame f;
     f.seq = static_cast<uint64_t>(index);
     f.t_capture_ns = times[static_cast<size_t>(c)];
-    const std::string& path = paths[static_cast<size_t>(c)];
-    if (FileExists(path)) {
-      try {
-        const cv::Mat img = cv::imread(path, cv::IMREAD_UNCHANGED);
-        if (!img.empty()) f.image = ToBgr8(img);
-      } catch (const cv::Exception& e) {
-        CVBAR_LOG(kWarn, "sources", "%s: %s", path.c_str(), e.what());
-      }
-      if (f.image.empty()) board_.SetError(c, path + ": cannot decode image");
-    } else {
-      board_.SetError(c, path + ": missing");
+    f.origin = paths[static_cast<size_t>(c)];
+    std::string why = "cannot decode image";
+    try {
+      const cv::Mat img = cv::imread(f.origin, cv::IMREAD_UNCHANGED);
+      if (!img.empty()) f.image = ToBgr8(img);
+    } catch (const cv::Exception& e) {
+      why += " (" + e.err + ")";  // e.what() spans lines; err is the one-line cause
     }
-    if (f.ok()) {
-      board_.Delivered(c, now);
-      sum += f.t_capture_ns;
-      ++n;
-    } else {
-      board_.Dropped(c);
-    }
+    if (f.image.empty()) return lost(c, why);
     set.frames.push_back(std::move(f));
   }
-  set.t_capture_ns = n > 0 ? sum / n : times[0];
+  // Every camera delivered: only now is anything counted.
+  const int64_t now = MonotonicNowNs();
+  int64_t sum = 0;
+  for (int c = 0; c < camera_count(); ++c) {
+    board_.Delivered(c, now);
+    sum += set.frames[static_cast<size_t>(c)].t_capture_ns;
+  }
+  set.t_capture_ns = sum / camera_count();
   ++k_;
   return set;
 }
@@ -266,7 +278,6 @@ Status VideoFileSource::Start() {
     has_timestamps_ = true;
   }
   captures_.resize(options_.paths.size());
-  ended_.assign(options_.paths.size(), false);
   for (size_t i = 0; i < options_.paths.size(); ++i) {
     const std::string& path = options_.paths[i];
     if (!FileExists(path)) return NotFound(path + ": no such video file");
@@ -308,46 +319,57 @@ Result<FrameSet> VideoFileSource::Next() {
   } else {
     for (auto& t : times) t = std::llround(static_cast<double>(k_) * 1e9 / fps_);
   }
-  bool any = false;
+  if (!sticky_.ok()) return sticky_;
+  auto lost = [&](int c, const std::string& why) {
+    sticky_ = DataLoss(options_.paths[static_cast<size_t>(c)] + ": " + why);
+    board_.SetError(c, sticky_.message());
+    return sticky_;
+  };
+  int ended = 0, first_ended = -1, first_open = -1;
   for (int c = 0; c < camera_count(); ++c) {
     CameraFrame f;
     f.seq = static_cast<uint64_t>(k_);
     f.t_capture_ns = times[static_cast<size_t>(c)];
-    if (!ended_[static_cast<size_t>(c)]) {
-      cv::Mat img;
-      try {
-        if (captures_[static_cast<size_t>(c)].read(img) && !img.empty()) f.image = ToBgr8(img);
-      } catch (const cv::Exception& e) {
-        board_.SetError(c, options_.paths[static_cast<size_t>(c)] + ": " + e.what());
-      }
-      if (f.image.empty()) {
-        ended_[static_cast<size_t>(c)] = true;
-        board_.SetConnected(c, false);
-      }
+    f.origin = options_.paths[static_cast<size_t>(c)] + " frame " + std::to_string(k_);
+    cv::Mat img;
+    try {
+      if (captures_[static_cast<size_t>(c)].read(img) && !img.empty()) f.image = ToBgr8(img);
+    } catch (const cv::Exception& e) {
+      // A video cannot be re-read at the same frame: the error is sticky.
+      return lost(c, "cannot decode frame " + std::to_string(k_) + " (" + e.err + ")");
     }
-    any = any || f.ok();
+    if (f.image.empty()) {
+      ++ended;
+      if (first_ended < 0) first_ended = c;
+      board_.SetConnected(c, false);
+    } else if (first_open < 0) {
+      first_open = c;
+    }
     set.frames.push_back(std::move(f));
   }
-  if (!any) return OutOfRange("video: end of files after " + std::to_string(k_) + " frame sets");
+  if (ended == camera_count()) {
+    return OutOfRange("video: end of files after " + std::to_string(k_) + " frame sets");
+  }
+  if (ended > 0) {
+    return lost(first_ended, "ended after " + std::to_string(k_) + " frames while " +
+                                 options_.paths[static_cast<size_t>(first_open)] + " has frame " +
+                                 std::to_string(k_));
+  }
   if (has_timestamps_ && timestamps_.Find(k_) == nullptr) {
-    return DataLoss(options_.timestamps_path + ": no entry for frame " + std::to_string(k_));
+    sticky_ = DataLoss(options_.timestamps_path + ": no entry for frame " + std::to_string(k_) +
+                       " (" + options_.paths[0] + ")");
+    return sticky_;
   }
   if (k_ == 0) first_t_ns_ = times[0];
   if (options_.realtime && !stop_.SleepUntil(start_ns_ + (times[0] - first_t_ns_)))
     return Status(StatusCode::kCancelled, "video: stopped");
   const int64_t now = MonotonicNowNs();
   int64_t sum = 0;
-  int n = 0;
   for (int c = 0; c < camera_count(); ++c) {
-    if (set.frames[static_cast<size_t>(c)].ok()) {
-      board_.Delivered(c, now);
-      sum += set.frames[static_cast<size_t>(c)].t_capture_ns;
-      ++n;
-    } else {
-      board_.Dropped(c);
-    }
+    board_.Delivered(c, now);
+    sum += set.frames[static_cast<size_t>(c)].t_capture_ns;
   }
-  set.t_capture_ns = sum / n;
+  set.t_capture_ns = sum / camera_count();
   ++k_;
   return set;
 }

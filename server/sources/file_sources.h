@@ -3,20 +3,30 @@
 // Image sequences: each camera has a printf-style pattern with exactly one
 // integer conversion ("data/left_%04d.png"); set k reads index
 // start_index + k of every camera. The sequence ends (OUT_OF_RANGE) at the
-// first index for which no camera has a file; a file missing or unreadable
-// for some cameras only gives those cameras an empty frame, counted as
-// dropped. Images are read with cv::imread as 8-bit BGR (grey files are
-// expanded).
+// first index for which no camera has a file. An index where some cameras
+// have their file and others do not, or a file that does not decode, is
+// DATA_LOSS naming the file:
+//   "frames/left_0007.png: missing while frames/right_0007.png exists"
+//   "frames/left_0007.png: cannot decode image"
+// These sources are not live(): the daemon ends the run on that DATA_LOSS
+// (a gap in a recorded sequence would silently skew every later pose), and
+// Next() repeats it. Images are read with cv::imread as 8-bit BGR (grey files
+// are expanded). Each frame's origin is its file's path.
 //
-// Video files: cv::VideoCapture per camera, frame k of each; the source ends
-// when every file has ended, a file that ends early gives empty frames.
+// Video files: cv::VideoCapture per camera, frame k of each. The source ends
+// (OUT_OF_RANGE) when every file has ended at the same frame; a file that
+// ends while another still has frames, or that throws while decoding, is
+// DATA_LOSS naming it ("short.avi: ended after 3 frames while cam0.avi has
+// frame 3"). A frame's origin is "<path> frame <k>".
 //
 // Timestamps: frame k is stamped round(k * 1e9 / fps) unless a timestamps
 // file is given. Its format (text, '#' starts a comment line):
 //   <index> <t_ns>                  one time for every camera, or
 //   <index> <t_ns cam0> <t_ns cam1> ...
 // where <index> is the image index (images) or the frame number from 0
-// (video). A set whose index the file lacks fails with DATA_LOSS.
+// (video). A set whose index the file lacks fails with DATA_LOSS naming the
+// timestamps file and the index ("ts.txt: no entry for index 7 (frames/
+// left_0007.png)").
 //
 // realtime = true paces delivery: set k is returned no earlier than
 // Start() + (t_k - t_0) on CLOCK_MONOTONIC.
@@ -107,7 +117,7 @@ class VideoFileSource : public FrameSource {
   StopSignal stop_;
   std::mutex mu_;  // guards captures_ against a concurrent Stop()
   std::vector<cv::VideoCapture> captures_;
-  std::vector<bool> ended_;
+  Status sticky_;  // the DATA_LOSS that ended the files, repeated by Next()
   TimestampTable timestamps_;
   bool has_timestamps_ = false;
   bool started_ = false;

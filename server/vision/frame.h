@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <opencv2/core.hpp>
+#include <string>
 #include <vector>
 
 namespace cvbar {
@@ -11,6 +12,8 @@ struct CameraFrame {
   cv::Mat image;             // CV_8UC3, BGR; empty when the camera delivered nothing
   int64_t t_capture_ns = 0;  // mid-exposure, CLOCK_MONOTONIC (or the recording's clock)
   uint64_t seq = 0;          // the camera's own frame counter
+  // Where the frame came from, for messages: a file path; empty for cameras.
+  std::string origin;
   bool ok() const { return !image.empty(); }
 };
 

@@ -113,6 +113,7 @@ TEST(ImageSequenceSource, ReplaysTheFilesAndEndsCleanly) {
     for (int cam = 0; cam < 2; ++cam) {
       const CameraFrame& f = set->frames[static_cast<size_t>(cam)];
       EXPECT_EQ(f.seq, static_cast<uint64_t>(5 + k));
+      EXPECT_EQ(f.origin, FormatFramePath(c.cameras[static_cast<size_t>(cam)].pattern, 5 + k));
       ASSERT_TRUE(f.ok());
       EXPECT_EQ(cv::norm(f.image, written[static_cast<size_t>(k)][static_cast<size_t>(cam)],
                          cv::NORM_INF),
@@ -127,10 +128,31 @@ TEST(ImageSequenceSource, ReplaysTheFilesAndEndsCleanly) {
   EXPECT_EQ(st[1].frames_delivered, 4u);
 }
 
-TEST(ImageSequenceSource, MissingFrameOfOneCameraIsAnEmptyFrameAndCounted) {
+TEST(ImageSequenceSource, FileMissingForOneCameraIsDataLossNamingIt) {
   TempDir dir;
   WritePairs(dir, 0, 3);
   fs::remove(dir / "right_001.png");
+  ImageSequenceSource::Options o;
+  o.patterns = {dir / "left_%03d.png", dir / "right_%03d.png"};
+  ImageSequenceSource source(o);
+  ASSERT_TRUE(source.Start().ok());
+  ASSERT_TRUE(source.Next().ok());
+  const std::string expected =
+      dir / "right_001.png" + ": missing while " + dir / "left_001.png" + " exists";
+  for (int again = 0; again < 2; ++again) {  // not skipped: Next() repeats it
+    const Result<FrameSet> gap = source.Next();
+    EXPECT_EQ(gap.status().code(), StatusCode::kDataLoss);
+    EXPECT_EQ(gap.status().message(), expected);
+  }
+  const auto st = source.camera_status();
+  EXPECT_EQ(st[1].last_error, expected);
+  EXPECT_EQ(st[0].frames_delivered, 1u);
+  EXPECT_EQ(st[1].frames_delivered, 1u);
+}
+
+TEST(ImageSequenceSource, FileThatDoesNotDecodeIsDataLoss) {
+  TempDir dir;
+  WritePairs(dir, 0, 3);
   {
     std::ofstream f(dir / "left_002.png");
     f << "not a png";
@@ -139,20 +161,47 @@ TEST(ImageSequenceSource, MissingFrameOfOneCameraIsAnEmptyFrameAndCounted) {
   o.patterns = {dir / "left_%03d.png", dir / "right_%03d.png"};
   ImageSequenceSource source(o);
   ASSERT_TRUE(source.Start().ok());
-  const FrameSet s0 = source.Next().value();
-  const FrameSet s1 = source.Next().value();
-  const FrameSet s2 = source.Next().value();
-  EXPECT_TRUE(s0.frames[0].ok() && s0.frames[1].ok());
-  EXPECT_TRUE(s1.frames[0].ok());
-  EXPECT_FALSE(s1.frames[1].ok());
-  EXPECT_FALSE(s2.frames[0].ok());
-  EXPECT_TRUE(s2.frames[1].ok());
-  EXPECT_EQ(source.Next().status().code(), StatusCode::kOutOfRange);
-  const auto st = source.camera_status();
-  EXPECT_EQ(st[0].frames_dropped, 1u);
-  EXPECT_EQ(st[1].frames_dropped, 1u);
-  EXPECT_NE(st[0].last_error.find("cannot decode"), std::string::npos);
-  EXPECT_NE(st[1].last_error.find("right_001.png: missing"), std::string::npos);
+  ASSERT_TRUE(source.Next().ok());
+  ASSERT_TRUE(source.Next().ok());
+  const Result<FrameSet> bad = source.Next();
+  EXPECT_EQ(bad.status().code(), StatusCode::kDataLoss);
+  EXPECT_EQ(bad.status().message().rfind(dir / "left_002.png" + ": cannot decode image", 0), 0u)
+      << bad.status().message();
+  EXPECT_EQ(bad.status().message().find('\n'), std::string::npos) << "one line";
+}
+
+TEST(ImageSequenceSource, EndsWhereNoCameraHasAFile) {
+  TempDir dir;
+  WritePairs(dir, 0, 2);
+  WritePairs(dir, 3, 1);  // index 2 missing for both: the end, 3 is never read
+  ImageSequenceSource::Options o;
+  o.patterns = {dir / "left_%03d.png", dir / "right_%03d.png"};
+  ImageSequenceSource source(o);
+  ASSERT_TRUE(source.Start().ok());
+  ASSERT_TRUE(source.Next().ok());
+  ASSERT_TRUE(source.Next().ok());
+  const Result<FrameSet> end = source.Next();
+  EXPECT_EQ(end.status().code(), StatusCode::kOutOfRange);
+  EXPECT_NE(end.status().message().find("index 2"), std::string::npos);
+}
+
+TEST(ImageSequenceSource, TimestampsFileMissingAnIndexNamesFileAndIndex) {
+  TempDir dir;
+  WritePairs(dir, 0, 2);
+  {
+    std::ofstream f(dir / "ts.txt");
+    f << "0 1000000\n";
+  }
+  ImageSequenceSource::Options o;
+  o.patterns = {dir / "left_%03d.png", dir / "right_%03d.png"};
+  o.timestamps_path = dir / "ts.txt";
+  ImageSequenceSource source(o);
+  ASSERT_TRUE(source.Start().ok());
+  ASSERT_TRUE(source.Next().ok());
+  const Result<FrameSet> bad = source.Next();
+  EXPECT_EQ(bad.status().code(), StatusCode::kDataLoss);
+  EXPECT_EQ(bad.status().message(),
+            dir / "ts.txt" + ": no entry for index 1 (" + dir / "left_001.png" + ")");
 }
 
 TEST(ImageSequenceSource, TimestampsFileGivesTheTimes) {
@@ -205,7 +254,8 @@ TEST(VideoFileSource, ReadsOneFilePerCamera) {
       writers[static_cast<size_t>(c)].write(frames.back()[static_cast<size_t>(c)]);
   }
   for (auto& w : writers) w.release();
-  // Camera 1's file is shorter: it ends early, the other keeps going.
+  // Camera 1's file is shorter: where it ends while the other goes on, the
+  // set is DATA_LOSS naming it (not a silent run of empty frames).
   {
     cv::VideoWriter w(dir / "short.avi", cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30,
                       cv::Size(320, 240));
@@ -215,19 +265,34 @@ TEST(VideoFileSource, ReadsOneFilePerCamera) {
   vo.paths = {dir / "cam0.avi", dir / "short.avi"};
   VideoFileSource source(vo);
   ASSERT_TRUE(source.Start().ok());
-  for (int k = 0; k < 6; ++k) {
+  for (int k = 0; k < 3; ++k) {
     Result<FrameSet> set = source.Next();
     ASSERT_TRUE(set.ok()) << set.status().ToString();
     EXPECT_EQ(set->frames[0].t_capture_ns, std::llround(k * 1e9 / 30));  // the file's 30 Hz
     ASSERT_TRUE(set->frames[0].ok());
+    ASSERT_TRUE(set->frames[1].ok());
+    EXPECT_EQ(set->frames[1].origin, dir / "short.avi" + " frame " + std::to_string(k));
     cv::Mat diff;
     cv::absdiff(set->frames[0].image, frames[static_cast<size_t>(k)][0], diff);
     EXPECT_LT(cv::mean(diff)[0], 6.0) << "MJPEG is lossy, but not that lossy";
-    EXPECT_EQ(set->frames[1].ok(), k < 3);
   }
-  EXPECT_EQ(source.Next().status().code(), StatusCode::kOutOfRange);
-  EXPECT_EQ(source.camera_status()[1].frames_dropped, 3u);
+  const std::string expected =
+      dir / "short.avi" + ": ended after 3 frames while " + dir / "cam0.avi" + " has frame 3";
+  for (int again = 0; again < 2; ++again) {  // sticky
+    const Result<FrameSet> bad = source.Next();
+    EXPECT_EQ(bad.status().code(), StatusCode::kDataLoss);
+    EXPECT_EQ(bad.status().message(), expected);
+  }
+  EXPECT_EQ(source.camera_status()[1].last_error, expected);
   EXPECT_FALSE(source.camera_status()[1].connected);
+
+  // Files of the same length end cleanly.
+  VideoFileSource::Options same;
+  same.paths = {dir / "cam0.avi", dir / "cam1.avi"};
+  VideoFileSource both(same);
+  ASSERT_TRUE(both.Start().ok());
+  for (int k = 0; k < 6; ++k) ASSERT_TRUE(both.Next().ok()) << k;
+  EXPECT_EQ(both.Next().status().code(), StatusCode::kOutOfRange);
 }
 
 TEST(VideoFileSource, MissingFileFailsStartNamingIt) {

@@ -55,7 +55,8 @@ inline FrameSet RenderSet(const SyntheticRig& rig, double t_s, uint64_t k) {
   FrameSet set;
   set.seq = k;
   set.t_capture_ns = static_cast<int64_t>(std::llround(t_s * 1e9));
-  for (cv::Mat& img : rig.Render(t_s, k)) set.frames.push_back({img, set.t_capture_ns, set.seq});
+  for (cv::Mat& img : rig.Render(t_s, k))
+    set.frames.push_back({img, set.t_capture_ns, set.seq, ""});
   return set;
 }
 
