@@ -57,9 +57,13 @@ void CameraFrontEnd::Process(const cv::Mat& bgr, const std::vector<Eigen::Vector
                              std::vector<Blob>* blobs) {
   blobs->clear();
   timings_ = FrontEndTimings{};
-  if (bgr.type() != CV_8UC3 || bgr.cols != width_ || bgr.rows != height_) {
-    CVBAR_LOG(kWarn, "vision", "front end: frame %dx%d type %d, expected %dx%d BGR; skipped",
-              bgr.cols, bgr.rows, bgr.type(), width_, height_);
+  if (!Accepts(bgr)) {
+    if (!warned_bad_frame_) {
+      CVBAR_LOG(kWarn, "vision",
+                "front end: frame %dx%d type %d, expected %dx%d BGR; skipping such frames",
+                bgr.cols, bgr.rows, bgr.type(), width_, height_);
+      warned_bad_frame_ = true;
+    }
     return;
   }
   const cv::Rect bounds(0, 0, width_, height_);

@@ -81,8 +81,9 @@ class CameraFrontEnd {
 
   // Processes one frame (CV_8UC3 BGR, width x height). hint_px: last known or
   // predicted pixel positions of markers in this camera, may be empty.
-  // Returns the gated blobs, grouped by marker, largest first. A frame of the
-  // wrong size or type yields no blobs (logged) and changes no state.
+  // Returns the gated blobs, grouped by marker, largest first. A frame the
+  // front end does not Accept() yields no blobs and changes no state (warned
+  // about once per instance; the Tracker checks first and names the camera).
   void Process(const cv::Mat& bgr, const std::vector<Eigen::Vector2d>& hint_px,
                std::vector<Blob>* blobs);
   std::vector<Blob> Process(const cv::Mat& bgr, const std::vector<Eigen::Vector2d>& hint_px);
@@ -96,6 +97,10 @@ class CameraFrontEnd {
   // Forgets background and illumination (e.g. after the camera was moved).
   void Reset();
 
+  // True when bgr is CV_8UC3 of width() x height(): what Process() handles.
+  bool Accepts(const cv::Mat& bgr) const {
+    return bgr.type() == CV_8UC3 && bgr.cols == width_ && bgr.rows == height_;
+  }
   const FrontEndTimings& timings() const { return timings_; }
   // Current grey-world gains.
   const IlluminationGains& gains() const { return colour_.gains(); }
@@ -121,6 +126,7 @@ class CameraFrontEnd {
   std::vector<cv::Rect> cut_;
   FrontEndTimings timings_;
   uint64_t frame_count_ = 0;
+  bool warned_bad_frame_ = false;
 };
 
 }  // namespace cvbar

@@ -4,8 +4,10 @@
 #include <chrono>
 #include <limits>
 #include <optional>
+#include <string>
 
 #include "server/base/clock.h"
+#include "server/base/log.h"
 
 namespace cvbar {
 namespace {
@@ -137,6 +139,7 @@ Result<std::unique_ptr<Tracker>> Tracker::Create(const TrackerOptions& options, 
   }
   t->hints_.resize(rig.cameras.size());
   t->stats_.camera_missing_frames.assign(rig.cameras.size(), 0);
+  t->stats_.camera_bad_size_frames.assign(rig.cameras.size(), 0);
   CVBAR_ASSIGN_OR_RETURN(CorrespondenceMatcher matcher,
                          CorrespondenceMatcher::Create(rig, expected, options.correspondence));
   t->matcher_ = std::make_unique<CorrespondenceMatcher>(std::move(matcher));
@@ -194,6 +197,22 @@ PoseFrame Tracker::Process(const FrameSet& frames) {
   for (size_t c = 0; c < rig_.cameras.size(); ++c) {
     if (c >= n || !frames.frames[c].ok()) {
       ++stats_.camera_missing_frames[c];
+      continue;
+    }
+    const CameraFrame& frame = frames.frames[c];
+    if (!front_ends_[c].Accepts(frame.image)) {
+      // Once per camera: a source that switched resolution would otherwise
+      // log at the frame rate.
+      if (stats_.camera_bad_size_frames[c]++ == 0) {
+        const CameraModel& cam = rig_.cameras[c];
+        const std::string from = frame.origin.empty() ? "" : " (" + frame.origin + ")";
+        CVBAR_LOG(kWarn, "vision",
+                  "camera '%s': frame %dx%d%s%s is not the rig's %dx%d BGR; skipping such frames "
+                  "(counted in camera_bad_size_frames)",
+                  cam.name.c_str(), frame.image.cols, frame.image.rows,
+                  frame.image.type() == CV_8UC3 ? "" : " of another pixel type", from.c_str(),
+                  cam.width, cam.height);
+      }
       continue;
     }
     front_ends_[c].Process(frames.frames[c].image, hints_[c], &blobs_);

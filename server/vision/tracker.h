@@ -87,6 +87,9 @@ struct TrackerStats {
   int blobs = 0, matches = 0, points = 0;
   double reprojection_rms_px = 0;          // mean over this frame's triangulated markers
   std::vector<int> camera_missing_frames;  // frames a camera delivered nothing
+  // Frames of another size (or type) than the rig's camera: skipped, counted
+  // here, and warned about once per camera.
+  std::vector<int> camera_bad_size_frames;
 };
 
 class Tracker {
@@ -97,7 +100,8 @@ class Tracker {
   ~Tracker();
 
   // Runs the pipeline on one frame set (frames[i] from rig camera i; empty
-  // frames are skipped and counted). Poses are in the order of
+  // frames and frames of another size than the rig's camera are skipped and
+  // counted, see TrackerStats). Poses are in the order of
   // options.objects, followed by "<head>.left_eye" and "<head>.right_eye"
   // (3-DoF points) for every head object.
   PoseFrame Process(const FrameSet& frames);

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <opencv2/imgproc.hpp>
 
+#include "server/base/log.h"
 #include "tests/vision/test_balls.h"
 
 namespace cvbar {
@@ -236,8 +237,18 @@ TEST(CameraFrontEnd, TeachAddsOrReplacesAMarker) {
 TEST(CameraFrontEnd, WrongFrameIsSkipped) {
   Scene scene(7);
   CameraFrontEnd fe(FrontEndOptions{}, scene.markers(), kW, kH);
-  EXPECT_TRUE(fe.Process(cv::Mat(240, 320, CV_8UC3, cv::Scalar::all(0)), {}).empty());
+  int warnings = 0;
+  SetLogSinkForTest([&](LogLevel level, const std::string&, const std::string&) {
+    warnings += level == LogLevel::kWarn;
+  });
+  EXPECT_FALSE(fe.Accepts(cv::Mat(240, 320, CV_8UC3)));
+  EXPECT_FALSE(fe.Accepts(cv::Mat(kH, kW, CV_8UC1)));
+  for (int k = 0; k < 5; ++k) {
+    EXPECT_TRUE(fe.Process(cv::Mat(240, 320, CV_8UC3, cv::Scalar::all(0)), {}).empty());
+  }
   EXPECT_TRUE(fe.Process(cv::Mat(), {}).empty());
+  SetLogSinkForTest(nullptr);
+  EXPECT_EQ(warnings, 1) << "warned once, not once per frame";
   scene.MoveTo(0);
   EXPECT_EQ(fe.Process(scene.Render(), {}).size(), 4u);
 }

@@ -7,7 +7,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <opencv2/imgproc.hpp>
+#include <string>
+#include <vector>
 
+#include "server/base/log.h"
 #include "server/vision/synthetic_rig.h"
 #include "tests/vision/tracker_scenes.h"
 
@@ -236,6 +240,52 @@ TEST(Tracker, HeadGivesBothEyesIpdApart) {
   EXPECT_LT((left->position_in_world - t.left_eye_in_world).norm(), 0.005);
   EXPECT_LT((right->position_in_world - t.right_eye_in_world).norm(), 0.005);
   EXPECT_EQ(tracker->Objects().size(), 4u);
+}
+
+// Collects warnings while alive (SetLogSinkForTest), restores stderr after.
+class CapturedWarnings {
+ public:
+  CapturedWarnings() {
+    SetLogSinkForTest([this](LogLevel level, const std::string& module, const std::string& msg) {
+      if (level == LogLevel::kWarn) lines_.push_back(module + ": " + msg);
+    });
+  }
+  ~CapturedWarnings() { SetLogSinkForTest(nullptr); }
+  const std::vector<std::string>& lines() const { return lines_; }
+
+ private:
+  std::vector<std::string> lines_;
+};
+
+TEST(Tracker, WrongSizeFramesAreSkippedCountedAndWarnedOncePerCamera) {
+  SyntheticRig rig(SyntheticRigOptions{}, DefaultScene());
+  auto tracker = Tracker::Create(HeadOptions(), rig.rig()).value();
+  const CameraModel& right = rig.rig().cameras[1];
+  constexpr int kBad = 7;
+  CapturedWarnings warnings;
+  for (int k = 0; k < kBad + 3; ++k) {
+    FrameSet set = test::RenderSet(rig, k / kFps, static_cast<uint64_t>(k));
+    if (k < kBad) {  // camera 1 switched to half resolution for a while
+      cv::resize(set.frames[1].image, set.frames[1].image, cv::Size(), 0.5, 0.5);
+      set.frames[1].origin = "frames/right_" + std::to_string(k) + ".png";
+    }
+    tracker->Process(set);
+  }
+  EXPECT_EQ(tracker->stats().camera_bad_size_frames, (std::vector<int>{0, kBad}));
+  EXPECT_EQ(tracker->stats().camera_missing_frames, (std::vector<int>{0, 0}));
+  ASSERT_EQ(warnings.lines().size(), 1u);
+  const std::string& w = warnings.lines()[0];
+  for (const std::string& part :
+       {"camera '" + right.name + "'",
+        std::to_string(right.width / 2) + "x" + std::to_string(right.height / 2),
+        std::to_string(right.width) + "x" + std::to_string(right.height),
+        std::string("(frames/right_0.png)")}) {
+    EXPECT_NE(w.find(part), std::string::npos) << part << " not in: " << w;
+  }
+  // Once the size is right again the camera is used: the head is tracked.
+  const PoseFrame p =
+      tracker->Process(test::RenderSet(rig, (kBad + 3) / kFps, static_cast<uint64_t>(kBad + 3)));
+  EXPECT_TRUE(p.Find("head")->tracked);
 }
 
 }  // namespace
