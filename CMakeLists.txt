@@ -3,8 +3,9 @@ project(cvbar VERSION 0.1.0 LANGUAGES CXX)
 
 # Layer graph (a target may link only what is to its left; see README.md):
 #   cvbar_base → cvbar_vision → cvbar_sources → cvbar_trackd → cvbar-trackd
-#   cvbar_proto (generated protobuf + framing) ← cvbar_trackd (network layer),
-#                                              ← cvbar_poseclient
+#   cvbar_base → cvbar_proto → cvbar_net (server/net: PoseServer) → cvbar_trackd
+#   cvbar_proto (generated protobuf + framing) is linked privately, by
+#   cvbar_net and cvbar_poseclient only
 #   cvbar_base → cvbar_poseclient → cvbar-pose
 #   cvbar_base + cvbar_poseclient → cvbar_render → cvbar-render
 #   cvbar_vision + cvbar_sources → cvbar_calib → cvbar-calib (never the daemon)

@@ -1,6 +1,7 @@
 # Wire protocol: generated protobuf code + the framing codec + the plain-struct
-# conversions. Linked only by the network layers (server/trackd's PoseServer,
-# client/pose), always PRIVATELY, so no other target sees protobuf headers.
+# conversions. Linked only by the network layers (cvbar_net's PoseServer in
+# server/net, cvbar_poseclient in client/pose), always PRIVATELY, so no other
+# target sees protobuf headers.
 #
 # cvbar.proto is compiled by protoc at build time into
 # ${CMAKE_BINARY_DIR}/proto/cvbar.pb.{h,cc}; include it as "proto/cvbar.pb.h".

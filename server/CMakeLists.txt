@@ -1,4 +1,5 @@
 add_subdirectory(base)
 add_subdirectory(vision)
 add_subdirectory(sources)
+add_subdirectory(net)
 add_subdirectory(trackd)

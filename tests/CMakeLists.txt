@@ -29,7 +29,15 @@ cvbar_add_tests_in(base LINK_LIBS cvbar_base)
 cvbar_add_tests_in(vision LINK_LIBS cvbar_vision)
 cvbar_add_tests_in(sources LINK_LIBS cvbar_sources)
 cvbar_add_tests_in(proto LINK_LIBS cvbar_proto)
+cvbar_add_tests_in(net LINK_LIBS cvbar_net cvbar_poseclient cvbar_proto)
 cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd)
-cvbar_add_tests_in(client LINK_LIBS cvbar_poseclient cvbar_render)
+cvbar_add_tests_in(client LINK_LIBS cvbar_poseclient cvbar_net cvbar_render)
 cvbar_add_tests_in(calib LINK_LIBS cvbar_calib)
 cvbar_add_tests_in(integration LINK_LIBS cvbar_sources cvbar_trackd)
+
+# Beyond their folder's libraries: the fan-out benchmark runs a PoseServer and
+# PoseClients; the CLI test runs the cvbar-pose binary.
+if(TARGET framing_bench)
+  target_link_libraries(framing_bench PRIVATE cvbar_net cvbar_poseclient)
+endif()
+add_dependencies(test_client_pose_cli cvbar-pose)

@@ -13,7 +13,7 @@
 #include "server/base/log.h"
 #include "server/base/pose_json.h"
 #include "server/sources/recording.h"
-#include "server/trackd/pose_server.h"
+#include "server/net/pose_server.h"
 
 namespace cvbar {
 

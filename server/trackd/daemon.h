@@ -4,8 +4,8 @@
 //   tracking thread   source.Next() -> Tracker::Process -> world model,
 //                     pose histories -> PoseServer::Publish, pose dump,
 //                     recording; a health line every stats_interval_s
-//   network thread    PoseServer (Boost.Asio) answering queries through
-//                     this class's PoseService methods
+//   network thread    PoseServer (server/net, Boost.Asio) answering queries
+//                     through this class's PoseService methods
 //
 // A frame set in which a camera delivered nothing is tracked from the
 // cameras that did; a source that fails is retried (live) or ends the run
@@ -25,7 +25,7 @@
 #include <string>
 
 #include "server/trackd/config.h"
-#include "server/trackd/pose_service.h"
+#include "server/net/pose_service.h"
 #include "server/trackd/world_model.h"
 #include "server/vision/pose_history.h"
 

@@ -18,7 +18,7 @@
 #include <variant>
 #include <vector>
 
-#include "server/trackd/pose_server.h"
+#include "server/net/pose_server.h"
 #include "tests/proto/fake_pose_service.h"
 
 namespace cvbar {

@@ -10,7 +10,7 @@
 #include <memory>
 #include <thread>
 
-#include "server/trackd/pose_server.h"
+#include "server/net/pose_server.h"
 #include "tests/proto/fake_pose_service.h"
 
 namespace cvbar {

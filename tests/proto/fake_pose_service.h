@@ -18,7 +18,7 @@
 #include <string>
 #include <thread>
 
-#include "server/trackd/pose_service.h"
+#include "server/net/pose_service.h"
 
 namespace cvbar::nettest {
 

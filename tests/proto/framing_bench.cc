@@ -11,7 +11,7 @@
 #include "proto/convert.h"
 #include "proto/framing.h"
 #include "server/base/log.h"
-#include "server/trackd/pose_server.h"
+#include "server/net/pose_server.h"
 #include "tests/proto/fake_pose_service.h"
 
 namespace cvbar {

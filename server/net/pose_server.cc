@@ -1,4 +1,4 @@
-#include "server/trackd/pose_server.h"
+#include "server/net/pose_server.h"
 
 #include <array>
 #include <atomic>

@@ -1,6 +1,6 @@
-// PoseServer: the daemon's network face. Serves cvbar.v1 over TCP: streams
-// PoseFrames to subscribed clients and answers their queries through a
-// PoseService.
+// PoseServer: the daemon's network face (module server/net, target
+// cvbar_net). Serves cvbar.v1 over TCP: streams PoseFrames to subscribed
+// clients and answers their queries through a PoseService.
 //
 // Threading: one Boost.Asio io_context thread owns every socket, so sessions
 // need no locks. Publish() and PublishWorld() may be called from any thread
@@ -39,7 +39,7 @@
 #include "server/base/pose.h"
 #include "server/base/service_types.h"
 #include "server/base/status.h"
-#include "server/trackd/pose_service.h"
+#include "server/net/pose_service.h"
 
 namespace cvbar {
 
