@@ -174,6 +174,45 @@ Stats FromProto(const v1::Stats& stats) {
   return s;
 }
 
+std::map<std::string, double> FlattenStats(const DaemonStats& s) {
+  std::map<std::string, double> v;
+  auto count = [](uint64_t n) { return static_cast<double>(n); };
+  v["tracker.frames"] = count(s.frames);
+  v["tracker.rate_hz"] = s.rate_hz;
+  v["tracker.latency_ms"] = s.latency_ms;
+  v["tracker.reprojection_rms_px"] = s.reprojection_rms_px;
+  v["tracker.blobs"] = s.blobs;
+  v["tracker.points"] = s.points;
+  v["source.errors"] = count(s.source_errors);
+  const PipelineStats& p = s.pipeline;
+  v["pipeline.motion_ms"] = p.motion_ms;
+  v["pipeline.colour_ms"] = p.colour_ms;
+  v["pipeline.blob_ms"] = p.blob_ms;
+  v["pipeline.correspondence_ms"] = p.correspondence_ms;
+  v["pipeline.triangulation_ms"] = p.triangulation_ms;
+  v["pipeline.objects_ms"] = p.objects_ms;
+  v["pipeline.total_ms"] = p.total_ms;
+  for (size_t i = 0; i < s.cameras.size(); ++i) {
+    const CameraStats& c = s.cameras[i];
+    const std::string k = "camera." + std::to_string(i) + ".";
+    v[k + "fps"] = c.fps;
+    v[k + "frames"] = count(c.frames_delivered);
+    v[k + "dropped"] = count(c.frames_dropped);
+    v[k + "missing"] = count(c.frames_missing);
+    v[k + "bad_size"] = count(c.frames_bad_size);
+    v[k + "connected"] = c.connected ? 1.0 : 0.0;
+  }
+  for (const ObjectStats& o : s.objects) {
+    v["object." + o.name + ".tracked"] = o.tracked ? 1.0 : 0.0;
+    v["object." + o.name + ".stale_age_s"] = o.stale_age_s;
+  }
+  v["server.clients"] = count(s.server.clients);
+  v["server.frames_dropped"] = count(s.server.frames_dropped);
+  v["server.sessions_timed_out"] = count(s.server.sessions_timed_out);
+  v["server.sessions_rejected"] = count(s.server.sessions_rejected);
+  return v;
+}
+
 void ToProto(const WorldNode& node, v1::WorldNode* out) {
   out->set_name(node.name);
   out->set_kind(node.kind);

@@ -1,7 +1,7 @@
 // Conversions between the plain cvbar structs (server/base/pose.h,
 // server/base/service_types.h, server/base/status.h) and their cvbar.v1 wire
-// messages. Written once here and used by both network layers (the daemon's
-// PoseServer and the PoseClient), so the two sides cannot drift apart.
+// messages. Written once here and used by both network layers (PoseServer in
+// server/net and PoseClient in client/pose), so the two sides cannot drift apart.
 //
 // ToProto(plain, &msg) overwrites every field of msg that the plain struct
 // has. FromProto(msg) is total: absent sub-messages give the struct defaults
@@ -14,6 +14,8 @@
 //   PoseFrame back = FromProto(m.pose_frame());
 #pragma once
 
+#include <map>
+#include <string>
 #include <vector>
 
 #include "proto/cvbar.pb.h"
@@ -51,6 +53,12 @@ std::vector<ObjectInfo> FromProto(const v1::ObjectList& list);
 
 void ToProto(const Stats& stats, v1::Stats* out);
 Stats FromProto(const v1::Stats& stats);
+// The typed daemon health as the wire's named figures, once, here: the keys
+// are those named beside DaemonStats' fields (server/base/service_types.h),
+// e.g. "tracker.rate_hz", "pipeline.motion_ms", "camera.0.fps",
+// "object.head.tracked", "server.clients". Counters and flags become doubles
+// (flags 0 or 1).
+std::map<std::string, double> FlattenStats(const DaemonStats& stats);
 
 void ToProto(const WorldNode& node, v1::WorldNode* out);
 WorldNode FromProto(const v1::WorldNode& node);

@@ -1,5 +1,9 @@
 #include "server/net/pose_server.h"
 
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <sys/socket.h>
+
 #include <array>
 #include <atomic>
 #include <boost/asio.hpp>
@@ -7,6 +11,7 @@
 #include <chrono>
 #include <deque>
 #include <exception>
+#include <mutex>
 #include <optional>
 #include <set>
 #include <thread>
@@ -23,6 +28,7 @@ namespace {
 namespace asio = boost::asio;
 using tcp = asio::ip::tcp;
 using Buffer = std::shared_ptr<const std::string>;
+using Clock = std::chrono::steady_clock;
 
 // A client with this many replies (or other control messages) queued is not
 // read from until it drains them.
@@ -42,6 +48,28 @@ std::string EndpointText(const tcp::endpoint& ep) {
   return host + ":" + std::to_string(ep.port());
 }
 
+Status DeadlineExceeded(std::string m) {
+  return Status(StatusCode::kDeadlineExceeded, std::move(m));
+}
+
+// Lets a PoseService answer (Teach) from any thread, later: the answer is
+// posted onto the io thread while the server exists, and dropped afterwards.
+// Shared by the server and every pending callback.
+struct ReplyChannel {
+  std::mutex mu;
+  asio::io_context* io = nullptr;  // null once the server is destroyed
+
+  template <typename F>
+  void Post(F&& f) {
+    std::lock_guard<std::mutex> lock(mu);
+    if (io) asio::post(*io, std::forward<F>(f));
+  }
+  void Close() {
+    std::lock_guard<std::mutex> lock(mu);
+    io = nullptr;
+  }
+};
+
 class PoseSession;
 
 // Server state shared by the sessions (PoseServer::Impl is this).
@@ -57,13 +85,22 @@ struct ServerCore {
   std::atomic<size_t> clients{0};      // sessions in good standing
   std::atomic<size_t> subscribers{0};  // subscribed sessions in good standing
   std::atomic<uint64_t> dropped{0};
+  std::atomic<uint64_t> timed_out{0};  // sessions closed by a deadline
+  std::atomic<uint64_t> rejected{0};   // server full, broken framing
   std::atomic<int64_t> oversize_warned_ns{0};
+  std::shared_ptr<ReplyChannel> replies = std::make_shared<ReplyChannel>();
   // io thread only:
   std::set<std::shared_ptr<PoseSession>> sessions;
   Buffer last_world;
   std::optional<asio::executor_work_guard<asio::io_context::executor_type>> work;
 
-  ServerCore(PoseService* s, PoseServer::Options o) : service(s), options(std::move(o)) {}
+  ServerCore(PoseService* s, PoseServer::Options o) : service(s), options(std::move(o)) {
+    replies->io = &io;
+  }
+  ~ServerCore() { replies->Close(); }
+  ServerStats CurrentStats() const {
+    return {clients.load(), dropped.load(), timed_out.load(), rejected.load()};
+  }
   void Run();
   void DoAccept();
   void DoStop();
@@ -78,17 +115,35 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
       : core_(core),
         socket_(std::move(socket)),
         linger_(core->io),
+        watchdog_(core->io),
         decoder_(FrameDecoder::Options{core->options.max_frame_bytes}) {
+    const PoseServer::Options& o = core->options;
     boost::system::error_code ec;
     const tcp::endpoint ep = socket_.remote_endpoint(ec);
     peer_ = ec ? std::string("?") : EndpointText(ep);
     socket_.set_option(tcp::no_delay(true), ec);
-    if (core->options.send_buffer_bytes > 0)
-      socket_.set_option(asio::socket_base::send_buffer_size(core->options.send_buffer_bytes), ec);
+    if (o.send_buffer_bytes > 0)
+      socket_.set_option(asio::socket_base::send_buffer_size(o.send_buffer_bytes), ec);
+    if (o.keepalive_idle_s > 0) {
+      socket_.set_option(asio::socket_base::keep_alive(true), ec);
+      const int fd = socket_.native_handle();
+      const bool ok =
+          !ec &&
+          ::setsockopt(fd, IPPROTO_TCP, TCP_KEEPIDLE, &o.keepalive_idle_s, sizeof(int)) == 0 &&
+          ::setsockopt(fd, IPPROTO_TCP, TCP_KEEPINTVL, &o.keepalive_interval_s, sizeof(int)) == 0 &&
+          ::setsockopt(fd, IPPROTO_TCP, TCP_KEEPCNT, &o.keepalive_count, sizeof(int)) == 0;
+      if (!ok) CVBAR_LOG(kWarn, "net", "client %s: could not set TCP keepalive", peer_.c_str());
+    }
   }
 
-  // Registers, sends Hello and starts reading.
+  // Registers, sends Hello, arms the hello (and idle) deadline and starts
+  // reading.
   void Start() {
+    const PoseServer::Options& o = core_->options;
+    const Clock::time_point now = Clock::now();
+    hello_deadline_ = now + std::chrono::milliseconds(o.hello_timeout_ms);
+    if (o.idle_timeout_ms > 0) idle_deadline_ = now + std::chrono::milliseconds(o.idle_timeout_ms);
+    ArmWatchdog();
     counted_ = true;
     const size_t n = ++core_->clients;
     CVBAR_LOG(kInfo, "net", "client %s connected (%zu client%s)", peer_.c_str(), n,
@@ -108,6 +163,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   // Sends only an Error (e.g. the server is full), then closes.
   void Reject(const Status& why) {
     CVBAR_LOG(kWarn, "net", "client %s rejected: %s", peer_.c_str(), why.ToString().c_str());
+    ++core_->rejected;
     Fail(why);
   }
 
@@ -154,6 +210,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     socket_.shutdown(tcp::socket::shutdown_both, ec);
     socket_.close(ec);
     linger_.cancel();
+    watchdog_.cancel();
     queue_.clear();
     auto self = shared_from_this();
     core_->sessions.erase(self);
@@ -179,7 +236,67 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     if (subscribed_) --core_->subscribers;
   }
 
-  size_t queued_control() const { return queue_.size() - queued_frames_; }
+  // Replies queued or still being computed (Teach): reading pauses at
+  // kMaxQueuedControl.
+  size_t queued_control() const { return queue_.size() - queued_frames_ + pending_replies_; }
+
+  void MaybeResumeReading() {
+    if (read_paused_ && queued_control() < kMaxQueuedControl) {
+      read_paused_ = false;
+      ProcessInput();
+    }
+  }
+
+  // ---- deadlines: one timer per session, armed for the earliest one ----
+
+  // (Re)arms the watchdog when the earliest deadline is earlier than the one
+  // it waits for. Deadlines that move later need no re-arm: the watchdog
+  // wakes, finds nothing due and sleeps until the new earliest.
+  void ArmWatchdog() {
+    if (closed_) return;
+    std::optional<Clock::time_point> next;
+    for (const auto* d : {&hello_deadline_, &write_deadline_, &idle_deadline_})
+      if (*d && (!next || **d < *next)) next = **d;
+    if (!next || (watchdog_at_ && *watchdog_at_ <= *next)) return;
+    watchdog_at_ = *next;
+    watchdog_.expires_at(*next);  // cancels the previous wait
+    watchdog_.async_wait([self = shared_from_this()](const boost::system::error_code& ec) {
+      if (!ec) self->OnWatchdog();
+    });
+  }
+
+  void OnWatchdog() {
+    watchdog_at_.reset();
+    if (closed_) return;
+    const PoseServer::Options& o = core_->options;
+    const Clock::time_point now = Clock::now();
+    if (write_deadline_ && *write_deadline_ <= now) {
+      // The peer does not read (or vanished): an Error could not get out.
+      if (!failing_) CountTimeout();
+      CVBAR_LOG(kWarn, "net", "client %s%s: no write progress for %d ms; disconnecting",
+                peer_.c_str(), NameSuffix().c_str(), o.write_timeout_ms);
+      Close("write stalled for " + std::to_string(o.write_timeout_ms) + " ms");
+      return;
+    }
+    if (hello_deadline_ && *hello_deadline_ <= now) {
+      TimeOut(DeadlineExceeded("no message within hello_timeout_ms (" +
+                               std::to_string(o.hello_timeout_ms) + " ms) of connecting"));
+    } else if (idle_deadline_ && *idle_deadline_ <= now) {
+      TimeOut(DeadlineExceeded("nothing received within idle_timeout_ms (" +
+                               std::to_string(o.idle_timeout_ms) + " ms)"));
+    }
+    ArmWatchdog();
+  }
+
+  void CountTimeout() { ++core_->timed_out; }
+
+  // A silent client: one Error, then the usual half-close and linger.
+  void TimeOut(const Status& why) {
+    CVBAR_LOG(kWarn, "net", "client %s%s: %s; disconnecting", peer_.c_str(), NameSuffix().c_str(),
+              why.message().c_str());
+    CountTimeout();
+    Fail(why);
+  }
 
   void EnqueueControl(const Buffer& b) {
     if (failing_ || closed_ || !b) return;
@@ -194,6 +311,8 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     if (failing_ || closed_) return;
     failing_ = true;
     fail_reason_ = "after error: " + why.ToString();
+    hello_deadline_.reset();  // linger_ms bounds the rest; write_deadline_ stays
+    idle_deadline_.reset();
     Uncount();
     queue_.clear();
     queued_frames_ = 0;
@@ -227,25 +346,40 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     queue_.clear();
     queued_frames_ = 0;
     write_in_flight_ = true;
-    asio::async_write(socket_, buffers_,
-                      [self = shared_from_this()](const boost::system::error_code& ec, size_t) {
-                        self->OnWrite(ec);
-                      });
+    written_ = 0;
+    NoteWriteProgress();
+    ArmWatchdog();
+    // The completion condition sees every partial write: each one that moved
+    // bytes pushes the write deadline back.
+    asio::async_write(
+        socket_, buffers_,
+        [this](const boost::system::error_code& ec, size_t n) {
+          if (n > written_) {
+            written_ = n;
+            NoteWriteProgress();
+          }
+          return asio::transfer_all()(ec, n);
+        },
+        [self = shared_from_this()](const boost::system::error_code& ec, size_t) {
+          self->OnWrite(ec);
+        });
+  }
+
+  void NoteWriteProgress() {
+    write_deadline_ = Clock::now() + std::chrono::milliseconds(core_->options.write_timeout_ms);
   }
 
   void OnWrite(const boost::system::error_code& ec) {
     write_in_flight_ = false;
     writing_.clear();
+    write_deadline_.reset();
     if (closed_) return;
     if (ec) {
       Close("write failed: " + ErrorText(ec));
       return;
     }
     MaybeWrite();
-    if (read_paused_ && queued_control() < kMaxQueuedControl) {
-      read_paused_ = false;
-      ProcessInput();
-    }
+    MaybeResumeReading();
   }
 
   void DoRead() {
@@ -274,6 +408,8 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
       DoRead();
       return;
     }
+    if (core_->options.idle_timeout_ms > 0)
+      idle_deadline_ = Clock::now() + std::chrono::milliseconds(core_->options.idle_timeout_ms);
     decoder_.Feed(read_buf_.data(), n);
     ProcessInput();
   }
@@ -291,6 +427,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
       if (!got.ok()) {
         CVBAR_LOG(kWarn, "net", "client %s%s: %s; disconnecting", peer_.c_str(),
                   NameSuffix().c_str(), got.status().ToString().c_str());
+        ++core_->rejected;
         Fail(got.status());
         return;
       }
@@ -301,6 +438,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   }
 
   void Handle(const v1::Message& msg) {
+    hello_deadline_.reset();  // any message counts; the watchdog finds nothing due
     switch (msg.body_case()) {
       case v1::Message::kSubscribe:
         if (!subscribed_) {
@@ -347,20 +485,18 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
         case v1::Query::kListObjects:
           ToProto(svc->ListObjects(), reply->mutable_objects());
           break;
-        case v1::Query::kGetStats:
-          ToProto(svc->GetStats(), reply->mutable_stats());
+        case v1::Query::kGetStats: {
+          DaemonStats stats = svc->GetStats();
+          stats.server = core_->CurrentStats();
+          ToProto(Stats{FlattenStats(stats)}, reply->mutable_stats());
           break;
+        }
         case v1::Query::kGetWorld:
           ToProto(svc->GetWorld(), reply->mutable_world());
           break;
-        case v1::Query::kTeach: {
-          Result<TeachResult> r = svc->Teach(FromProto(q.teach()));
-          if (r.ok())
-            ToProto(*r, reply->mutable_teach());
-          else
-            status = r.status();
-          break;
-        }
+        case v1::Query::kTeach:
+          StartTeach(q);  // replies later, from FinishTeach
+          return;
         case v1::Query::KIND_NOT_SET:
           status = Unimplemented("query kind not supported by this server (protocol version " +
                                  std::to_string(kProtocolVersion) + ")");
@@ -372,21 +508,69 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
       status = Internal("pose service failed with an unknown exception");
     }
     if (!status.ok()) ToProto(status, reply->mutable_error());
-    Buffer b = core_->Encode(m);
-    if (!b) {  // reply larger than a frame
+    SendReply(&m);
+  }
+
+  // Encodes and queues a Reply; one too large for a frame becomes an error.
+  void SendReply(v1::Message* m) {
+    Buffer b = core_->Encode(*m);
+    if (!b) {
+      v1::Reply* reply = m->mutable_reply();
+      const uint64_t id = reply->request_id();
       reply->Clear();
-      reply->set_request_id(q.request_id());
+      reply->set_request_id(id);
       ToProto(ResourceExhausted("reply exceeds the maximum frame size of " +
                                 std::to_string(core_->options.max_frame_bytes) + " bytes"),
               reply->mutable_error());
-      b = core_->Encode(m);
+      b = core_->Encode(*m);
     }
     EnqueueControl(b);
+  }
+
+  // Teach may take long (pixels, the tracker, the config file), so the
+  // service answers through `done`, from any thread. The answer hops back to
+  // the io thread through the ReplyChannel and finds this session by a weak
+  // reference: a client that left meanwhile gets nothing.
+  void StartTeach(const v1::Query& q) {
+    ++pending_replies_;
+    auto called = std::make_shared<std::atomic<bool>>(false);
+    auto done = [channel = core_->replies, weak = weak_from_this(), id = q.request_id(),
+                 called](Result<TeachResult> r) {
+      if (called->exchange(true)) return;  // only the first answer counts
+      channel->Post([weak, id, r = std::move(r)]() mutable {
+        if (auto self = weak.lock()) self->FinishTeach(id, std::move(r));
+      });
+    };
+    Status threw;
+    try {
+      core_->service->Teach(FromProto(q.teach()), done);
+      return;
+    } catch (const std::exception& e) {
+      threw = Internal(std::string("pose service failed: ") + e.what());
+    } catch (...) {
+      threw = Internal("pose service failed with an unknown exception");
+    }
+    done(threw);  // no-op when the service answered before throwing
+  }
+
+  void FinishTeach(uint64_t request_id, Result<TeachResult> r) {
+    --pending_replies_;
+    if (closed_ || failing_) return;
+    v1::Message m;
+    v1::Reply* reply = m.mutable_reply();
+    reply->set_request_id(request_id);
+    if (r.ok())
+      ToProto(*r, reply->mutable_teach());
+    else
+      ToProto(r.status(), reply->mutable_error());
+    SendReply(&m);
+    MaybeResumeReading();
   }
 
   ServerCore* core_;
   tcp::socket socket_;
   asio::steady_timer linger_;
+  asio::steady_timer watchdog_;
   FrameDecoder decoder_;
   std::string peer_;
   std::string client_name_;
@@ -397,6 +581,11 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   std::vector<Buffer> writing_;  // keeps the in-flight buffers alive
   std::vector<asio::const_buffer> buffers_;
   uint64_t dropped_ = 0;
+  size_t pending_replies_ = 0;  // Teach calls not yet answered
+  size_t written_ = 0;          // bytes of the write in flight already sent
+  // Deadlines (empty: none) and when the watchdog timer fires (empty: idle).
+  std::optional<Clock::time_point> hello_deadline_, write_deadline_, idle_deadline_;
+  std::optional<Clock::time_point> watchdog_at_;
   bool counted_ = false;
   bool subscribed_ = false;
   bool read_in_flight_ = false;
@@ -487,6 +676,25 @@ Status PoseServer::Options::Check() const {
                            std::to_string(send_buffer_bytes));
   if (linger_ms < 0)
     return InvalidArgument("pose_server.linger_ms: must be >= 0, got " + std::to_string(linger_ms));
+  if (hello_timeout_ms < 1)
+    return InvalidArgument("pose_server.hello_timeout_ms: must be >= 1, got " +
+                           std::to_string(hello_timeout_ms));
+  if (write_timeout_ms < 1)
+    return InvalidArgument("pose_server.write_timeout_ms: must be >= 1, got " +
+                           std::to_string(write_timeout_ms));
+  if (idle_timeout_ms < 0)
+    return InvalidArgument("pose_server.idle_timeout_ms: must be >= 0 (0: none), got " +
+                           std::to_string(idle_timeout_ms));
+  // Linux limits: TCP_KEEPIDLE and TCP_KEEPINTVL <= 32767 s, TCP_KEEPCNT <= 127.
+  if (keepalive_idle_s < 0 || keepalive_idle_s > 32767)
+    return InvalidArgument("pose_server.keepalive_idle_s: must be in [0, 32767] (0: off), got " +
+                           std::to_string(keepalive_idle_s));
+  if (keepalive_idle_s > 0 && (keepalive_interval_s < 1 || keepalive_interval_s > 32767))
+    return InvalidArgument("pose_server.keepalive_interval_s: must be in [1, 32767], got " +
+                           std::to_string(keepalive_interval_s));
+  if (keepalive_idle_s > 0 && (keepalive_count < 1 || keepalive_count > 127))
+    return InvalidArgument("pose_server.keepalive_count: must be in [1, 127], got " +
+                           std::to_string(keepalive_count));
   return OkStatus();
 }
 
@@ -543,6 +751,7 @@ int PoseServer::port() const { return impl_->bound_port.load(); }
 bool PoseServer::running() const { return impl_->running.load(); }
 size_t PoseServer::client_count() const { return impl_->clients.load(); }
 uint64_t PoseServer::frames_dropped() const { return impl_->dropped.load(); }
+ServerStats PoseServer::stats() const { return impl_->CurrentStats(); }
 
 void PoseServer::Publish(const PoseFrame& frame) {
   Impl* d = impl_.get();

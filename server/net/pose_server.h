@@ -2,24 +2,41 @@
 // cvbar_net). Serves cvbar.v1 over TCP: streams PoseFrames to subscribed
 // clients and answers their queries through a PoseService.
 //
-// Threading: one Boost.Asio io_context thread owns every socket, so sessions
-// need no locks. Publish() and PublishWorld() may be called from any thread
-// (the tracker's): they encode the message once on the caller's thread, post
-// it to the io thread and return at once; the io thread appends the shared
-// buffer to each subscribed client's queue. A client that reads slower than
-// the tracker publishes keeps at most max_queued_frames PoseFrames queued --
-// the oldest are dropped, the tracker never waits. Replies are never dropped;
-// instead a client with many unanswered replies queued is not read from until
-// it catches up (TCP back-pressure), so memory per client stays bounded.
+// Threading: one Boost.Asio io_context thread owns every socket and timer, so
+// sessions need no locks. Publish() and PublishWorld() may be called from any
+// thread (the tracker's): they encode the message once on the caller's
+// thread, post it to the io thread and return at once; the io thread appends
+// the shared buffer to each subscribed client's queue. A client that reads
+// slower than the tracker publishes keeps at most max_queued_frames
+// PoseFrames queued -- the oldest are dropped, the tracker never waits.
+// Replies are never dropped; instead a client with many unanswered replies
+// queued (or Teach replies pending) is not read from until it catches up (TCP
+// back-pressure), so memory per client stays bounded.
 //
 // Session: accept -> Hello (from service->Info()) -> the client may Subscribe
 // and send Queries at any time; each Query gets one Reply with its request_id
-// (a failed Result becomes Reply.error, the connection stays). A client that
-// breaks the framing (unparseable payload, length over max_frame_bytes) gets
-// one Error message, its socket is half-closed and drained for linger_ms,
-// then closed; other clients are unaffected. Clients over max_clients get an
-// Error (RESOURCE_EXHAUSTED) instead of Hello. Connects and disconnects are
-// logged under module "net".
+// (a failed Result becomes Reply.error, the connection stays). Teach is
+// answered when the service calls back, possibly after later queries' replies.
+// A client that breaks the framing (unparseable payload, length over
+// max_frame_bytes) gets one Error message, its socket is half-closed and
+// drained for linger_ms, then closed; other clients are unaffected. Clients
+// over max_clients get an Error (RESOURCE_EXHAUSTED) instead of Hello.
+// Connects and disconnects are logged under module "net".
+//
+// Deadlines, so that silent, stalled or half-open peers cannot hold a slot
+// (each a steady_timer on the io thread; a session that hits one counts in
+// ServerStats::sessions_timed_out):
+//   hello_timeout_ms  the client's first message (normally Subscribe or a
+//                     Query) must arrive this long after accept: else one
+//                     Error (DEADLINE_EXCEEDED), then close
+//   write_timeout_ms  queued data that makes no progress into the socket for
+//                     this long: closed at once (an Error could not get out)
+//   idle_timeout_ms   optional (0: none), nothing received for this long:
+//                     one Error (DEADLINE_EXCEEDED), then close. Off by
+//                     default: a pure subscriber sends nothing after Subscribe
+//   keepalive_*       TCP keepalive on every accepted socket, so the kernel
+//                     finds peers that vanished (cable, power) even when
+//                     nothing is queued for them
 //
 // Teardown is two-phase: Stop() closes the acceptor and every socket on the io
 // thread and joins it (phase 1: no handler runs afterwards); the destructor
@@ -56,11 +73,21 @@ class PoseServer {
     // Frames already in the kernel cannot be dropped, so this bounds how
     // stale a slow client's stream can get (64 KiB: ~100 frames of 8 objects).
     int send_buffer_bytes = 64 * 1024;
+    int hello_timeout_ms = 5000;  // accept -> the client's first message; > 0
+    int write_timeout_ms = 2000;  // queued writes without progress; > 0
+    int idle_timeout_ms = 0;      // nothing received; 0: no limit
+    // TCP keepalive: first probe after keepalive_idle_s of silence, then every
+    // keepalive_interval_s; keepalive_count unanswered probes drop the
+    // connection (~16 s in all). keepalive_idle_s = 0: keepalive off.
+    int keepalive_idle_s = 10;
+    int keepalive_interval_s = 2;
+    int keepalive_count = 3;
     // INVALID_ARGUMENT naming the field ("pose_server.port: must be in [0, 65535], got -1").
     Status Check() const;
   };
 
-  // `service` must outlive the server; it is called from the io thread only.
+  // `service` must outlive the server; it is called from the io thread only
+  // (Teach's callback may come from any thread).
   PoseServer(PoseService* service, Options options);
   ~PoseServer();  // Stop(), then frees
   PoseServer(const PoseServer&) = delete;
@@ -93,6 +120,9 @@ class PoseServer {
   size_t client_count() const;
   // PoseFrames dropped for slow clients since construction, all clients.
   uint64_t frames_dropped() const;
+  // Thread-safe. The counters above, plus the sessions closed by a deadline
+  // and those rejected (server full, broken framing), since construction.
+  ServerStats stats() const;
 
  private:
   struct Impl;

@@ -1,8 +1,13 @@
-// The daemon's side of the pose service: what the network layer calls to
-// answer queries. Implemented by the daemon, called from the network thread;
-// implementations must be thread-safe and must not block for long.
+// PoseService: what the network layer (PoseServer, server/net) calls to
+// answer queries; the daemon implements it. Every method is called on the
+// server's io thread, so implementations must be thread-safe and must return
+// quickly: while one runs, no client is served. Work that takes long (Teach
+// reads pixels, takes the tracker and writes the config file) is therefore
+// asynchronous: it answers through a callback, from any thread, later.
 #pragma once
 
+#include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -20,9 +25,15 @@ class PoseService {
   // history or predicted forward (within the configured limit).
   virtual Result<ObjectPose> GetPose(const std::string& name, std::optional<int64_t> at_ns) = 0;
   virtual std::vector<ObjectInfo> ListObjects() = 0;
-  virtual Stats GetStats() = 0;
+  // The daemon's health, typed. `server` may be left empty: the server fills
+  // it from its own counters before the figures are flattened for the wire.
+  virtual DaemonStats GetStats() = 0;
   virtual WorldSnapshot GetWorld() = 0;
-  virtual Result<TeachResult> Teach(const TeachRequest& request) = 0;
+  // Starts teaching a marker's colour and returns at once. `done` must be
+  // called exactly once, from any thread, now or later (also after the server
+  // stopped: the reply is then dropped, as it is for a client that left).
+  virtual void Teach(const TeachRequest& request,
+                     std::function<void(Result<TeachResult>)> done) = 0;
 };
 
 }  // namespace cvbar

@@ -18,6 +18,8 @@ network:
   bind: 127.0.0.1
   port: 7700
   max_clients: 64
+  hello_timeout_s: 5   # a client's first message must come within this
+  write_timeout_s: 2   # a client whose writes stall this long is dropped
 canvas:            # the projection canvas, metres; the world frame's origin is its centre
   width_m: 0.6
   height_m: 0.45
@@ -354,6 +356,8 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
     CVBAR_RETURN_IF_ERROR(n.Get("bind", &c->network.bind_address));
     CVBAR_RETURN_IF_ERROR(n.Get("port", &c->network.port));
     CVBAR_RETURN_IF_ERROR(n.Get("max_clients", &c->network.max_clients));
+    CVBAR_RETURN_IF_ERROR(n.Get("hello_timeout_s", &c->network.hello_timeout_s));
+    CVBAR_RETURN_IF_ERROR(n.Get("write_timeout_s", &c->network.write_timeout_s));
     CVBAR_RETURN_IF_ERROR(n.NoOthers());
   }
   {
@@ -402,6 +406,11 @@ Status NetworkOptions::Check() const {
   if (port < 0 || port > 65535) return InvalidArgument("network.port: must be in [0, 65535]");
   if (max_clients < 1 || max_clients > 4096)
     return InvalidArgument("network.max_clients: must be in [1, 4096]");
+  // At least 1 ms (the server counts milliseconds), at most an hour.
+  if (!(hello_timeout_s >= 1e-3 && hello_timeout_s <= 3600))
+    return InvalidArgument("network.hello_timeout_s: must be in [0.001, 3600] seconds");
+  if (!(write_timeout_s >= 1e-3 && write_timeout_s <= 3600))
+    return InvalidArgument("network.write_timeout_s: must be in [0.001, 3600] seconds");
   return OkStatus();
 }
 

@@ -23,6 +23,11 @@ struct NetworkOptions {
   std::string bind_address = "127.0.0.1";
   int port = 7700;  // 0: any free port
   int max_clients = 64;
+  // A client must send its first message this long after connecting; a
+  // client whose queued data makes no progress for write_timeout_s is
+  // dropped (PoseServer::Options::hello_timeout_ms, write_timeout_ms).
+  double hello_timeout_s = 5.0;
+  double write_timeout_s = 2.0;
   Status Check() const;
 };
 

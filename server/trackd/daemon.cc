@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <boost/program_options.hpp>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
@@ -12,8 +13,8 @@
 #include "server/base/file_util.h"
 #include "server/base/log.h"
 #include "server/base/pose_json.h"
-#include "server/sources/recording.h"
 #include "server/net/pose_server.h"
+#include "server/sources/recording.h"
 
 namespace cvbar {
 
@@ -62,6 +63,8 @@ Status Daemon::Run() {
     so.bind_address = config_.network.bind_address;
     so.port = config_.network.port;
     so.max_clients = config_.network.max_clients;
+    so.hello_timeout_ms = static_cast<int>(std::lround(config_.network.hello_timeout_s * 1e3));
+    so.write_timeout_ms = static_cast<int>(std::lround(config_.network.write_timeout_s * 1e3));
     server_ = std::make_unique<PoseServer>(this, so);
     CVBAR_RETURN_IF_ERROR(server_->Start());
     port_ = server_->port();
@@ -203,14 +206,13 @@ void Daemon::OnFrame(const FrameSet& set, const PoseFrame& poses) {
 }
 
 void Daemon::LogHealth() {
-  Stats s = GetStats();
-  auto v = [&](const char* k) { return s.values.count(k) ? s.values.at(k) : 0.0; };
+  const DaemonStats s = GetStats();
   CVBAR_LOG(kInfo, "trackd",
             "%.1f frame sets/s, pipeline %.3f ms (motion %.3f colour %.3f blobs %.3f), "
             "latency %.2f ms, reprojection %.3f px, %d clients",
-            v("tracker.rate_hz"), v("pipeline.total_ms"), v("pipeline.motion_ms"),
-            v("pipeline.colour_ms"), v("pipeline.blob_ms"), v("tracker.latency_ms"),
-            v("tracker.reprojection_rms_px"), static_cast<int>(v("server.clients")));
+            s.rate_hz, s.pipeline.total_ms, s.pipeline.motion_ms, s.pipeline.colour_ms,
+            s.pipeline.blob_ms, s.latency_ms, s.reprojection_rms_px,
+            static_cast<int>(s.server.clients));
 }
 
 ServerInfo Daemon::Info() const {
@@ -255,46 +257,43 @@ std::vector<ObjectInfo> Daemon::ListObjects() { return tracker_->Objects(); }
 
 WorldSnapshot Daemon::GetWorld() { return world_.Snapshot(); }
 
-Stats Daemon::GetStats() {
-  Stats s;
+DaemonStats Daemon::GetStats() {
+  DaemonStats s;
   std::lock_guard<std::mutex> lock(mu_);
-  auto& v = s.values;
   const TrackerStats& t = tracker_stats_;
-  v["tracker.frames"] = static_cast<double>(frames_);
-  v["tracker.rate_hz"] = rate_hz_;
-  v["tracker.latency_ms"] = latency_ms_;
-  v["tracker.reprojection_rms_px"] = t.reprojection_rms_px;
-  v["tracker.blobs"] = t.blobs;
-  v["tracker.points"] = t.points;
-  v["pipeline.motion_ms"] = t.motion_ms;
-  v["pipeline.colour_ms"] = t.colour_ms;
-  v["pipeline.blob_ms"] = t.blob_ms;
-  v["pipeline.correspondence_ms"] = t.correspondence_ms;
-  v["pipeline.triangulation_ms"] = t.triangulation_ms;
-  v["pipeline.objects_ms"] = t.objects_ms;
-  v["pipeline.total_ms"] = t.total_ms;
-  v["source.errors"] = static_cast<double>(source_errors_);
+  s.frames = frames_;
+  s.rate_hz = rate_hz_;
+  s.latency_ms = latency_ms_;
+  s.reprojection_rms_px = t.reprojection_rms_px;
+  s.blobs = t.blobs;
+  s.points = t.points;
+  s.source_errors = source_errors_;
+  s.pipeline = {t.motion_ms,        t.colour_ms,  t.blob_ms, t.correspondence_ms,
+                t.triangulation_ms, t.objects_ms, t.total_ms};
   const std::vector<CameraStatus> cams = source_->camera_status();
+  s.cameras.resize(cams.size());
   for (size_t i = 0; i < cams.size(); ++i) {
-    const std::string k = "camera." + std::to_string(i) + ".";
-    v[k + "fps"] = cams[i].fps;
-    v[k + "frames"] = static_cast<double>(cams[i].frames_delivered);
-    v[k + "dropped"] = static_cast<double>(cams[i].frames_dropped);
-    v[k + "connected"] = cams[i].connected ? 1.0 : 0.0;
-    if (i < t.camera_missing_frames.size()) v[k + "missing"] = t.camera_missing_frames[i];
+    CameraStats& c = s.cameras[i];
+    c.fps = cams[i].fps;
+    c.frames_delivered = cams[i].frames_delivered;
+    c.frames_dropped = cams[i].frames_dropped;
+    c.connected = cams[i].connected;
+    if (i < t.camera_missing_frames.size())
+      c.frames_missing = static_cast<uint64_t>(t.camera_missing_frames[i]);
   }
-  for (const ObjectPose& p : latest_.objects) {
-    v["object." + p.name + ".tracked"] = p.tracked ? 1.0 : 0.0;
-    v["object." + p.name + ".stale_age_s"] = p.stale_age_s;
-  }
-  if (server_) {
-    v["server.clients"] = static_cast<double>(server_->client_count());
-    v["server.frames_dropped"] = static_cast<double>(server_->frames_dropped());
-  }
+  for (const ObjectPose& p : latest_.objects)
+    s.objects.push_back({p.name, p.tracked, p.stale_age_s});
+  if (server_) s.server = server_->stats();
   return s;
 }
 
-Result<TeachResult> Daemon::Teach(const TeachRequest& request) {
+// Runs on the network thread for now (it takes the tracker lock and writes the
+// config file); the interface lets it move to the tracking thread.
+void Daemon::Teach(const TeachRequest& request, std::function<void(Result<TeachResult>)> done) {
+  done(TeachNow(request));
+}
+
+Result<TeachResult> Daemon::TeachNow(const TeachRequest& request) {
   FrameSet frames;
   {
     std::lock_guard<std::mutex> lock(mu_);

@@ -18,14 +18,15 @@
 #pragma once
 
 #include <atomic>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
 
-#include "server/trackd/config.h"
 #include "server/net/pose_service.h"
+#include "server/trackd/config.h"
 #include "server/trackd/world_model.h"
 #include "server/vision/pose_history.h"
 
@@ -59,14 +60,15 @@ class Daemon final : public PoseService {
   ServerInfo Info() const override;
   Result<ObjectPose> GetPose(const std::string& name, std::optional<int64_t> at_ns) override;
   std::vector<ObjectInfo> ListObjects() override;
-  Stats GetStats() override;
+  DaemonStats GetStats() override;
   WorldSnapshot GetWorld() override;
-  Result<TeachResult> Teach(const TeachRequest& request) override;
+  void Teach(const TeachRequest& request, std::function<void(Result<TeachResult>)> done) override;
 
  private:
   Daemon(DaemonConfig config, RunOptions run);
   void OnFrame(const FrameSet& set, const PoseFrame& poses);
   void LogHealth();
+  Result<TeachResult> TeachNow(const TeachRequest& request);
   Result<ObjectPose> PoseAtLocked(const ObjectPose& latest, int64_t t_ns) const;
 
   DaemonConfig config_;

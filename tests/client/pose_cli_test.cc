@@ -338,7 +338,7 @@ TEST_F(PoseCliTest, ListStatsWorldTeachAsJson) {
   std::optional<Json> s = JsonParser(stats.out).Parse();
   ASSERT_TRUE(s.has_value()) << stats.out;
   EXPECT_NEAR((*s)["values"]["tracker.rate_hz"].num(), 59.94, 1e-9);
-  EXPECT_EQ((*s)["values"]["net.clients"].num(), 1);
+  EXPECT_EQ((*s)["values"]["server.clients"].num(), 1);  // filled in by the server
 
   CliRun world = RunPose(Connect() + "world --json");
   ASSERT_EQ(world.exit_code, 0) << world.err;
@@ -364,7 +364,7 @@ TEST_F(PoseCliTest, HumanStatsAreNameValueLines) {
   CliRun r = RunPose(Connect() + "stats");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("tracker.rate_hz 59.94\n"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("net.clients 1\n"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("server.clients 1\n"), std::string::npos) << r.out;
 }
 
 TEST_F(PoseCliTest, WatchJsonPrintsOneFramePerLine) {

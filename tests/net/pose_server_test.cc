@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "client/pose/pose_client.h"
+#include "proto/convert.h"
 #include "proto/framing.h"
 #include "tests/proto/fake_pose_service.h"
 
@@ -54,6 +55,13 @@ class RawClient {
   ~RawClient() { ::close(fd_); }
 
   bool connected() const { return connected_; }
+  int fd() const { return fd_; }
+  int local_port() const {
+    sockaddr_in a{};
+    socklen_t n = sizeof a;
+    if (::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &n) != 0) return -1;
+    return ntohs(a.sin_port);
+  }
 
   bool Send(std::string_view bytes) {
     while (!bytes.empty()) {
@@ -240,9 +248,17 @@ TEST_F(PoseServerTest, QueriesRoundTrip) {
   EXPECT_EQ((*list)[1].name, "wand");
   EXPECT_EQ((*list)[1].kind, "point");
 
+  // The service's typed figures, flattened once at the wire, with the
+  // server's own counters filled in.
   Result<Stats> stats = c.GetStats();
   ASSERT_TRUE(stats.ok());
-  EXPECT_EQ(stats->values, service_.GetStats().values);
+  DaemonStats want_stats = service_.GetStats();
+  want_stats.server.clients = 1;
+  EXPECT_EQ(stats->values, FlattenStats(want_stats));
+  EXPECT_EQ(stats->values.at("tracker.rate_hz"), 59.94);
+  EXPECT_EQ(stats->values.at("camera.1.dropped"), 3);
+  EXPECT_EQ(stats->values.at("object.wand.tracked"), 0);
+  EXPECT_EQ(stats->values.at("server.clients"), 1);
 
   Result<WorldSnapshot> world = c.GetWorld();
   ASSERT_TRUE(world.ok());
@@ -360,6 +376,7 @@ TEST_F(PoseServerTest, GarbageClientIsDroppedOthersUnaffected) {
     EXPECT_FALSE(raw.Read().has_value());
     EXPECT_TRUE(raw.eof());
     EXPECT_TRUE(WaitUntil([&] { return server_->client_count() == 1; }));
+    EXPECT_EQ(server_->stats().sessions_rejected, static_cast<uint64_t>(round + 1));
 
     const PoseFrame f = MakeFrame(100 + round);
     server_->Publish(f);
@@ -394,7 +411,9 @@ TEST_F(PoseServerTest, OversizeLengthGetsResourceExhaustedAndDisconnect) {
 }
 
 TEST_F(PoseServerTest, SlowClientLosesOldestFramesAndNeverBlocksPublish) {
-  StartServer({.max_queued_frames = 4});
+  // A long write deadline: this slow client stalls while the fast one drains,
+  // and must lose frames, not its connection.
+  StartServer({.max_queued_frames = 4, .write_timeout_ms = 120'000});
   auto fast = Subscribed();
   RawClient slow(server_->port(), /*rcvbuf=*/4096);
   ASSERT_TRUE(slow.Read().has_value());
@@ -446,6 +465,20 @@ TEST_F(PoseServerTest, OptionsCheckNamesTheField) {
   o.max_queued_frames = 0;
   EXPECT_NE(o.Check().message().find("pose_server.max_queued_frames"), std::string::npos);
   o = {};
+  o.hello_timeout_ms = 0;
+  EXPECT_NE(o.Check().message().find("pose_server.hello_timeout_ms"), std::string::npos);
+  o = {};
+  o.write_timeout_ms = -5;
+  EXPECT_NE(o.Check().message().find("pose_server.write_timeout_ms"), std::string::npos);
+  o = {};
+  o.idle_timeout_ms = -1;
+  EXPECT_NE(o.Check().message().find("pose_server.idle_timeout_ms"), std::string::npos);
+  o = {};
+  o.keepalive_count = 0;
+  EXPECT_NE(o.Check().message().find("pose_server.keepalive_count"), std::string::npos);
+  o.keepalive_idle_s = 0;  // keepalive off: the other keepalive fields do not matter
+  EXPECT_TRUE(o.Check().ok());
+  o = {};
   o.bind_address = "not-an-address";
   o.port = 0;
   PoseServer s(&service_, o);
@@ -464,6 +497,8 @@ TEST_F(PoseServerTest, ClientsBeyondMaxClientsAreRejected) {
   EXPECT_EQ(s.code(), StatusCode::kResourceExhausted) << s.ToString();
   EXPECT_NE(s.message().find("server is full"), std::string::npos) << s.message();
   EXPECT_EQ(server_->client_count(), 2u);
+  EXPECT_EQ(server_->stats().sessions_rejected, 1u);
+  EXPECT_EQ(server_->stats().sessions_timed_out, 0u);
   a.Close();
   ASSERT_TRUE(WaitUntil([&] { return server_->client_count() == 1; }));
   EXPECT_TRUE(c.Connect().ok());
@@ -502,6 +537,237 @@ TEST_F(PoseServerTest, StopDisconnectsClientsAndCanRestart) {
   ASSERT_TRUE(s.ok()) << s.ToString();
   EXPECT_TRUE(c->Reconnect().ok());
   EXPECT_TRUE(c->GetPose("head").ok());
+}
+
+// Reads a raw peer's stream to its end: the messages before end of stream.
+std::vector<v1::Message> ReadToEnd(RawClient& raw) {
+  std::vector<v1::Message> got;
+  while (std::optional<v1::Message> m = raw.Read()) got.push_back(*m);
+  return got;
+}
+
+// 64 peers that connect and never send would fill every slot for good. The
+// hello deadline closes them (each gets Hello, then one DEADLINE_EXCEEDED
+// Error), and a real client then gets in and receives frames.
+TEST_F(PoseServerTest, SilentPeersAreClosedAfterTheHelloTimeout) {
+  StartServer({.max_clients = 64, .linger_ms = 100, .hello_timeout_ms = 200});
+  std::vector<std::unique_ptr<RawClient>> silent;
+  for (int i = 0; i < 64; ++i) {
+    silent.push_back(std::make_unique<RawClient>(server_->port()));
+    ASSERT_TRUE(silent.back()->connected()) << i;
+  }
+  ASSERT_TRUE(WaitUntil([&] { return server_->stats().sessions_timed_out == 64; }, 20000))
+      << server_->stats().sessions_timed_out;
+  EXPECT_TRUE(WaitUntil([&] { return server_->client_count() == 0; }));
+  for (auto& peer : silent) {
+    const std::vector<v1::Message> got = ReadToEnd(*peer);
+    ASSERT_EQ(got.size(), 2u);
+    EXPECT_EQ(got[0].body_case(), v1::Message::kHello);
+    ASSERT_EQ(got[1].body_case(), v1::Message::kError);
+    EXPECT_EQ(got[1].error().code(), v1::ERROR_CODE_DEADLINE_EXCEEDED);
+    EXPECT_NE(got[1].error().message().find("hello_timeout_ms"), std::string::npos)
+        << got[1].error().message();
+    EXPECT_TRUE(peer->eof());
+  }
+  auto good = Subscribed();
+  server_->Publish(MakeFrame(5));
+  Result<PoseFrame> f = good->NextFrame(5000);
+  ASSERT_TRUE(f.ok()) << f.status().ToString();
+  EXPECT_EQ(f->seq, 5u);
+  EXPECT_EQ(server_->stats().sessions_rejected, 0u);
+  EXPECT_EQ(server_->stats().clients, 1u);
+}
+
+// A client whose first message arrives in time stays, even when it then
+// only listens (no idle limit by default).
+TEST_F(PoseServerTest, APureSubscriberOutlivesTheHelloTimeout) {
+  StartServer({.hello_timeout_ms = 200});
+  RawClient raw(server_->port());
+  ASSERT_TRUE(raw.Send(SubscribeMsg("listener")));  // at once, before reading the Hello
+  ASSERT_TRUE(raw.Send(ListQuery(1)));
+  ASSERT_TRUE(raw.ReadUntil(v1::Message::kReply).has_value());
+  // Frames until well past the hello deadline, measured by the server's
+  // own timer: a second, silent peer must time out first.
+  RawClient silent(server_->port());
+  ASSERT_TRUE(WaitUntil([&] { return server_->stats().sessions_timed_out == 1; }));
+  for (uint64_t seq = 1; seq <= 3; ++seq) {
+    server_->Publish(MakeFrame(seq));
+    std::optional<v1::Message> m = raw.ReadUntil(v1::Message::kPoseFrame);
+    ASSERT_TRUE(m.has_value());
+    EXPECT_EQ(m->pose_frame().seq(), seq);
+  }
+  EXPECT_EQ(server_->stats().sessions_timed_out, 1u);
+  EXPECT_EQ(server_->client_count(), 1u);
+}
+
+// A subscriber that stops reading (tiny receive buffer, so the kernel
+// buffers fill quickly) is closed by the write deadline; a good client
+// keeps receiving throughout and afterwards.
+TEST_F(PoseServerTest, StalledReaderIsClosedByTheWriteDeadline) {
+  StartServer({.max_queued_frames = 4, .send_buffer_bytes = 4096, .write_timeout_ms = 200});
+  auto good = Subscribed();
+  RawClient stalled(server_->port(), /*rcvbuf=*/4096);
+  ASSERT_TRUE(stalled.Read().has_value());  // Hello
+  ASSERT_TRUE(stalled.Send(SubscribeMsg("stalled")));
+  ASSERT_TRUE(stalled.Send(ListQuery(1)));
+  ASSERT_TRUE(stalled.ReadUntil(v1::Message::kReply).has_value());
+  ASSERT_TRUE(WaitUntil([&] { return server_->client_count() == 2; }));
+  // ~10 KB frames: a few fill the stalled peer's buffers. The good client
+  // reads every frame before the next is published.
+  uint64_t seq = 0;
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (server_->stats().sessions_timed_out == 0 && std::chrono::steady_clock::now() < give_up) {
+    server_->Publish(MakeFrame(++seq, 128));
+    Result<PoseFrame> f = good->NextFrame(5000);
+    ASSERT_TRUE(f.ok()) << f.status().ToString();
+    ASSERT_EQ(f->seq, seq);
+  }
+  ASSERT_EQ(server_->stats().sessions_timed_out, 1u);
+  EXPECT_TRUE(WaitUntil([&] { return server_->client_count() == 1; }));
+  // What the kernel had taken is delivered, then the stream ends.
+  ReadToEnd(stalled);
+  EXPECT_TRUE(stalled.eof());
+  for (int i = 0; i < 3; ++i) {
+    server_->Publish(MakeFrame(++seq, 128));
+    Result<PoseFrame> f = good->NextFrame(5000);
+    ASSERT_TRUE(f.ok()) << f.status().ToString();
+    EXPECT_EQ(f->seq, seq);
+  }
+  EXPECT_EQ(server_->stats().sessions_rejected, 0u);
+}
+
+TEST_F(PoseServerTest, IdleTimeoutClosesAClientThatFallsSilent) {
+  StartServer({.linger_ms = 100, .idle_timeout_ms = 200});
+  RawClient raw(server_->port());
+  ASSERT_TRUE(raw.Read().has_value());  // Hello
+  ASSERT_TRUE(raw.Send(ListQuery(4)));
+  std::optional<v1::Message> reply = raw.ReadUntil(v1::Message::kReply);
+  ASSERT_TRUE(reply.has_value());
+  EXPECT_EQ(reply->reply().request_id(), 4u);
+  const std::vector<v1::Message> rest = ReadToEnd(raw);  // silent from here on
+  ASSERT_EQ(rest.size(), 1u);
+  ASSERT_EQ(rest[0].body_case(), v1::Message::kError);
+  EXPECT_EQ(rest[0].error().code(), v1::ERROR_CODE_DEADLINE_EXCEEDED);
+  EXPECT_NE(rest[0].error().message().find("idle_timeout_ms"), std::string::npos);
+  EXPECT_TRUE(raw.eof());
+  EXPECT_EQ(server_->stats().sessions_timed_out, 1u);
+}
+
+// The server's end of the connection to `client`: this test shares the
+// process with the server, so the accepted socket is one of our descriptors
+// (local port = the server's, peer port = the client's).
+int ServerSideFd(int server_port, int client_port) {
+  for (int fd = 0; fd < 4096; ++fd) {
+    sockaddr_in local{}, peer{};
+    socklen_t n = sizeof local, m = sizeof peer;
+    if (::getsockname(fd, reinterpret_cast<sockaddr*>(&local), &n) != 0) continue;
+    if (local.sin_family != AF_INET || ntohs(local.sin_port) != server_port) continue;
+    if (::getpeername(fd, reinterpret_cast<sockaddr*>(&peer), &m) != 0) continue;
+    if (ntohs(peer.sin_port) == client_port) return fd;
+  }
+  return -1;
+}
+
+int IntSockOpt(int fd, int level, int name) {
+  int v = -1;
+  socklen_t n = sizeof v;
+  return ::getsockopt(fd, level, name, &v, &n) == 0 ? v : -1;
+}
+
+TEST_F(PoseServerTest, AcceptedSocketsHaveTcpKeepalive) {
+  StartServer({.keepalive_idle_s = 7, .keepalive_interval_s = 3, .keepalive_count = 4});
+  RawClient raw(server_->port());
+  ASSERT_TRUE(raw.Read().has_value());  // Hello: accepted and configured
+  const int fd = ServerSideFd(server_->port(), raw.local_port());
+  ASSERT_GE(fd, 0);
+  ASSERT_NE(fd, raw.fd());
+  EXPECT_EQ(IntSockOpt(fd, SOL_SOCKET, SO_KEEPALIVE), 1);
+  EXPECT_EQ(IntSockOpt(fd, IPPROTO_TCP, TCP_KEEPIDLE), 7);
+  EXPECT_EQ(IntSockOpt(fd, IPPROTO_TCP, TCP_KEEPINTVL), 3);
+  EXPECT_EQ(IntSockOpt(fd, IPPROTO_TCP, TCP_KEEPCNT), 4);
+  EXPECT_EQ(IntSockOpt(raw.fd(), SOL_SOCKET, SO_KEEPALIVE), 0);  // the probe tells them apart
+}
+
+v1::Message TeachQuery(uint64_t id, int camera, const std::string& marker) {
+  v1::Message m;
+  m.mutable_query()->set_request_id(id);
+  ToProto(
+      TeachRequest{.camera = camera, .x = 10, .y = 20, .width = 30, .height = 40, .marker = marker},
+      m.mutable_query()->mutable_teach());
+  return m;
+}
+
+// While a Teach is being computed, the io thread serves everyone (and this
+// client's later queries); the answer, given from another thread, arrives
+// with its request id.
+TEST_F(PoseServerTest, TeachIsAnsweredLaterWithoutBlockingOtherClients) {
+  service_.defer_teach = true;
+  StartServer();
+  RawClient raw(server_->port());
+  ASSERT_TRUE(raw.Read().has_value());  // Hello
+  ASSERT_TRUE(raw.Send(TeachQuery(21, 1, "red")));
+  ASSERT_TRUE(raw.Send(ListQuery(22)));
+  std::optional<v1::Message> m = raw.ReadUntil(v1::Message::kReply);
+  ASSERT_TRUE(m.has_value());
+  EXPECT_EQ(m->reply().request_id(), 22u);  // not held up behind the Teach
+  PoseClient other(ClientOptions());
+  ASSERT_TRUE(other.Connect().ok());
+  EXPECT_TRUE(other.GetPose("head").ok());
+  ASSERT_TRUE(WaitUntil([&] { return service_.pending_teaches() == 1; }));
+  std::thread answer([&] { service_.FinishTeaches(); });
+  answer.join();
+  m = raw.ReadUntil(v1::Message::kReply);
+  ASSERT_TRUE(m.has_value());
+  EXPECT_EQ(m->reply().request_id(), 21u);
+  ASSERT_EQ(m->reply().result_case(), v1::Reply::kTeach) << m->ShortDebugString();
+  EXPECT_EQ(m->reply().teach().hue_max(), 40);
+}
+
+TEST_F(PoseServerTest, TeachFailuresAndThrowsBecomeErrorReplies) {
+  service_.defer_teach = true;
+  StartServer();
+  RawClient raw(server_->port());
+  ASSERT_TRUE(raw.Read().has_value());
+  ASSERT_TRUE(raw.Send(TeachQuery(1, 9, "red")));  // OUT_OF_RANGE, later
+  ASSERT_TRUE(raw.Send(TeachQuery(2, 0, "throw")));
+  std::optional<v1::Message> m = raw.ReadUntil(v1::Message::kReply);
+  ASSERT_TRUE(m.has_value());
+  EXPECT_EQ(m->reply().request_id(), 2u);
+  EXPECT_EQ(m->reply().error().code(), v1::ERROR_CODE_INTERNAL);
+  EXPECT_NE(m->reply().error().message().find("synthetic teach failure"), std::string::npos);
+  ASSERT_TRUE(WaitUntil([&] { return service_.pending_teaches() == 1; }));
+  service_.FinishTeaches();
+  m = raw.ReadUntil(v1::Message::kReply);
+  ASSERT_TRUE(m.has_value());
+  EXPECT_EQ(m->reply().request_id(), 1u);
+  EXPECT_EQ(m->reply().error().code(), v1::ERROR_CODE_OUT_OF_RANGE);
+}
+
+// Answers for a client that left, or for a server that is gone, are dropped.
+TEST_F(PoseServerTest, TeachAnswerForAGoneClientOrServerIsDropped) {
+  service_.defer_teach = true;
+  StartServer();
+  {
+    RawClient leaver(server_->port());
+    ASSERT_TRUE(leaver.Read().has_value());
+    ASSERT_TRUE(leaver.Send(TeachQuery(1, 0, "red")));
+    ASSERT_TRUE(WaitUntil([&] { return service_.pending_teaches() == 1; }));
+  }  // closes
+  ASSERT_TRUE(WaitUntil([&] { return server_->client_count() == 0; }));
+  service_.FinishTeaches();
+  auto c = Subscribed();
+  EXPECT_TRUE(c->GetPose("head").ok());  // the server carries on
+
+  RawClient raw(server_->port());
+  ASSERT_TRUE(raw.Read().has_value());
+  ASSERT_TRUE(raw.Send(TeachQuery(2, 0, "red")));
+  ASSERT_TRUE(WaitUntil([&] { return service_.pending_teaches() == 1; }));
+  server_.reset();           // stopped and freed with the answer outstanding
+  service_.FinishTeaches();  // must not touch the freed server
+  EXPECT_EQ(service_.pending_teaches(), 0u);
+  const std::vector<v1::Message> rest = ReadToEnd(raw);
+  for (const v1::Message& msg : rest) EXPECT_NE(msg.body_case(), v1::Message::kReply);
+  EXPECT_TRUE(raw.eof());
 }
 
 }  // namespace

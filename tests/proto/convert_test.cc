@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <map>
 #include <random>
+#include <string>
 
 namespace cvbar {
 namespace {
@@ -182,6 +184,61 @@ TEST(Convert, ServiceTypesRoundTrip) {
   EXPECT_EQ(res2.hue_max, 8);
   EXPECT_EQ(res2.sat_min, 90);
   EXPECT_EQ(res2.val_min, 60);
+}
+
+// The wire's stats names are a contract (cvbar-pose stats, scripts): every
+// DaemonStats field lands under the name documented beside it.
+TEST(Convert, FlattenStatsUsesTheDocumentedNames) {
+  DaemonStats s;
+  s.frames = 1;
+  s.rate_hz = 2;
+  s.latency_ms = 3;
+  s.reprojection_rms_px = 4;
+  s.blobs = 5;
+  s.points = 6;
+  s.source_errors = 7;
+  s.pipeline = {8, 9, 10, 11, 12, 13, 14};
+  s.cameras.resize(2);
+  s.cameras[1] = {15, 16, 17, 18, 19, true};
+  s.objects = {{"head", true, 0.0}, {"wand", false, 20}};
+  s.server = {21, 22, 23, 24};
+  const std::map<std::string, double> want = {
+      {"tracker.frames", 1},
+      {"tracker.rate_hz", 2},
+      {"tracker.latency_ms", 3},
+      {"tracker.reprojection_rms_px", 4},
+      {"tracker.blobs", 5},
+      {"tracker.points", 6},
+      {"source.errors", 7},
+      {"pipeline.motion_ms", 8},
+      {"pipeline.colour_ms", 9},
+      {"pipeline.blob_ms", 10},
+      {"pipeline.correspondence_ms", 11},
+      {"pipeline.triangulation_ms", 12},
+      {"pipeline.objects_ms", 13},
+      {"pipeline.total_ms", 14},
+      {"camera.0.fps", 0},
+      {"camera.0.frames", 0},
+      {"camera.0.dropped", 0},
+      {"camera.0.missing", 0},
+      {"camera.0.bad_size", 0},
+      {"camera.0.connected", 0},
+      {"camera.1.fps", 15},
+      {"camera.1.frames", 16},
+      {"camera.1.dropped", 17},
+      {"camera.1.missing", 18},
+      {"camera.1.bad_size", 19},
+      {"camera.1.connected", 1},
+      {"object.head.tracked", 1},
+      {"object.head.stale_age_s", 0},
+      {"object.wand.tracked", 0},
+      {"object.wand.stale_age_s", 20},
+      {"server.clients", 21},
+      {"server.frames_dropped", 22},
+      {"server.sessions_timed_out", 23},
+      {"server.sessions_rejected", 24},
+  };
+  EXPECT_EQ(FlattenStats(s), want);
 }
 
 }  // namespace

@@ -6,17 +6,25 @@
 //   GetPose(name, at_ns): NOT_FOUND "no object named 'x'"; with at_ns the
 //     position is extrapolated by velocity * (at_ns - kRefNs)
 //   GetPose("slow"): sleeps slow_ms first; GetPose("throw"): throws
+//   GetStats: rate 59.94 Hz, latency 4.5 ms, two cameras, head tracked, wand
+//     not (the server adds server.*)
 //   Teach: OUT_OF_RANGE for camera >= 2, else echoes the rectangle into the
-//     thresholds (hue_min = x, hue_max = x + w, sat_min = y, val_min = h)
+//     thresholds (hue_min = x, hue_max = x + w, sat_min = y, val_min = h);
+//     answers at once, or, with defer_teach set, when the test calls
+//     FinishTeaches() (from its own thread, as a daemon would);
+//     marker "throw": throws before answering
 #pragma once
 
 #include <atomic>
 #include <chrono>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include "server/net/pose_service.h"
 
@@ -60,7 +68,16 @@ class FakePoseService : public PoseService {
     info_.canvas_height_m = 1.8;
     Set(MakePose("head", 0.0, 6, true));
     Set(MakePose("wand", 1.0, 3, false));
-    stats_.values = {{"tracker.rate_hz", 59.94}, {"tracker.latency_ms", 4.5}, {"net.clients", 1}};
+    stats_.rate_hz = 59.94;
+    stats_.latency_ms = 4.5;
+    stats_.frames = 1234;
+    stats_.pipeline.motion_ms = 0.75;
+    stats_.cameras.resize(2);
+    stats_.cameras[0].fps = 60;
+    stats_.cameras[0].connected = true;
+    stats_.cameras[1].fps = 59.5;
+    stats_.cameras[1].frames_dropped = 3;
+    stats_.objects = {{"head", true, 0.0}, {"wand", false, 0.5}};
     world_.version = 3;
     WorldNode n;
     n.name = "head_node";
@@ -116,7 +133,7 @@ class FakePoseService : public PoseService {
     return out;
   }
 
-  Stats GetStats() override {
+  DaemonStats GetStats() override {
     std::lock_guard<std::mutex> lock(mu_);
     return stats_;
   }
@@ -126,22 +143,50 @@ class FakePoseService : public PoseService {
     return world_;
   }
 
-  Result<TeachResult> Teach(const TeachRequest& r) override {
-    if (r.camera >= 2)
-      return OutOfRange("camera " + std::to_string(r.camera) + ": the rig has 2 cameras");
-    return TeachResult{r.marker, static_cast<double>(r.x), static_cast<double>(r.x + r.width),
-                       static_cast<double>(r.y), static_cast<double>(r.height)};
+  void Teach(const TeachRequest& r, std::function<void(Result<TeachResult>)> done) override {
+    if (r.marker == "throw") throw std::runtime_error("synthetic teach failure");
+    Result<TeachResult> result = TeachNow(r);
+    if (!defer_teach) {
+      done(std::move(result));
+      return;
+    }
+    std::lock_guard<std::mutex> lock(mu_);
+    deferred_.emplace_back(std::move(done), std::move(result));
+  }
+
+  // Teach calls waiting for FinishTeaches() (defer_teach).
+  size_t pending_teaches() const {
+    std::lock_guard<std::mutex> lock(mu_);
+    return deferred_.size();
+  }
+  // Answers every deferred Teach, on the caller's thread.
+  void FinishTeaches() {
+    std::vector<std::pair<std::function<void(Result<TeachResult>)>, Result<TeachResult>>> todo;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      todo.swap(deferred_);
+    }
+    for (auto& [done, result] : todo) done(std::move(result));
   }
 
   std::atomic<int> get_pose_calls{0};
   int slow_ms = 300;
+  std::atomic<bool> defer_teach{false};
 
  private:
   mutable std::mutex mu_;
   ServerInfo info_;
   std::map<std::string, ObjectPose> poses_;
-  Stats stats_;
+  DaemonStats stats_;
   WorldSnapshot world_;
+  std::vector<std::pair<std::function<void(Result<TeachResult>)>, Result<TeachResult>>> deferred_;
+
+  static Result<TeachResult> TeachNow(const TeachRequest& r) {
+    if (r.camera >= 2)
+      return OutOfRange("camera " + std::to_string(r.camera) + ": the rig has 2 cameras");
+    return TeachResult{r.marker, static_cast<double>(r.x), static_cast<double>(r.x + r.width),
+                       static_cast<double>(r.y), static_cast<double>(r.height)};
+  }
 };
 
 }  // namespace cvbar::nettest

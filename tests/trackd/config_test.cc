@@ -65,6 +65,23 @@ TEST(Config, TyposAndWrongTypesAreNamed) {
             "test.yaml: objects[0].kind: must be head, rigid or point, not 'hat'");
 }
 
+TEST(Config, NetworkTimeoutsAreReadAndChecked) {
+  const DaemonConfig d = DefaultConfig();
+  EXPECT_DOUBLE_EQ(d.network.hello_timeout_s, 5.0);
+  EXPECT_DOUBLE_EQ(d.network.write_timeout_s, 2.0);
+  Result<DaemonConfig> c =
+      ParseConfig(DefaultWith("hello_timeout_s: 5", "hello_timeout_s: 0.25"), "test.yaml");
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  EXPECT_DOUBLE_EQ(c->network.hello_timeout_s, 0.25);
+  c = ParseConfig(DefaultWith("write_timeout_s: 2", "write_timeout_s: 0.5"), "test.yaml");
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  EXPECT_DOUBLE_EQ(c->network.write_timeout_s, 0.5);
+  EXPECT_EQ(ErrorOf(DefaultWith("hello_timeout_s: 5", "hello_timeout_s: 0")),
+            "test.yaml: network.hello_timeout_s: must be in [0.001, 3600] seconds");
+  EXPECT_EQ(ErrorOf(DefaultWith("write_timeout_s: 2", "write_timeout_s: -1")),
+            "test.yaml: network.write_timeout_s: must be in [0.001, 3600] seconds");
+}
+
 TEST(Config, WorldNodesMustNameKnownObjects) {
   EXPECT_EQ(ErrorOf(DefaultWith("{name: viewer, kind: real, object: head}",
                                 "{name: viewer, kind: real, object: hed}")),
