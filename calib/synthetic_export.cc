@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "server/base/file_util.h"
-#include "server/vision/synthetic_rig.h"
+#include "server/sim/synthetic_rig.h"
 
 namespace cvbar {
 
@@ -98,7 +98,7 @@ Status ExportSyntheticSequence(const SyntheticExportOptions& o) {
     }
     truth += "}";
     if (gt.has_head) {
-      const Eigen::Vector3d h = gt.world_from_head.translation();
+      const Eigen::Vector3d h = gt.world_from_head.translation;
       std::snprintf(line, sizeof line, ",\"head\":[%.6f,%.6f,%.6f]", h.x(), h.y(), h.z());
       truth += line;
     }

@@ -1,4 +1,5 @@
 add_subdirectory(base)
 add_subdirectory(vision)
+add_subdirectory(sim)
 add_subdirectory(sources)
 add_subdirectory(trackd)

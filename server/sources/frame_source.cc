@@ -1,10 +1,10 @@
 #include "server/sources/frame_source.h"
 
+#include "server/sim/scenarios.h"
 #include "server/sources/file_sources.h"
 #include "server/sources/recording.h"
 #include "server/sources/synthetic_source.h"
 #include "server/sources/v4l2_source.h"
-#include "server/vision/synthetic_rig.h"
 
 namespace cvbar {
 

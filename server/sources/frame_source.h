@@ -4,7 +4,7 @@
 // per rig camera, stamped with its mid-exposure time (int64 ns; CLOCK_MONOTONIC
 // for live sources, the recorded or virtual clock for offline ones). The
 // kinds:
-//   synthetic  SyntheticSource: the synthetic rig (server/vision/synthetic_rig.h)
+//   synthetic  SyntheticSource: the synthetic rig (server/sim/synthetic_rig.h)
 //              rendered on a virtual clock or in real time, with ground truth
 //              (dynamic_cast<SyntheticSource*> for TruthFor(set))
 //   images     ImageSequenceSource: printf-style file patterns per camera
@@ -99,7 +99,7 @@ struct SourceCameraConfig {
 };
 
 struct SyntheticSourceConfig {
-  std::string scenario = "default";  // SceneNames() in synthetic_rig.h
+  std::string scenario = "default";  // SceneNames() in server/sim/scenarios.h
   int cameras = 2;                   // used when source.cameras is empty
   uint64_t seed = 1;                 // sensor noise
   int64_t frame_count = -1;          // < 0: endless; else OUT_OF_RANGE after this many sets

@@ -21,9 +21,9 @@
 
 #include <mutex>
 
+#include "server/sim/synthetic_rig.h"
 #include "server/sources/frame_source.h"
 #include "server/sources/source_util.h"
-#include "server/vision/synthetic_rig.h"
 
 namespace cvbar {
 

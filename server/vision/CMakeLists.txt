@@ -1,5 +1,5 @@
 # Vision and geometry: cameras, the tracking pipeline's stages, the tracker
-# that chains them, the synthetic rig. No I/O to devices, no network.
+# that chains them. No I/O to devices, no network.
 # Every .cc here belongs to the library (benchmarks live in tests/).
 file(GLOB CVBAR_VISION_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 cvbar_add_library(cvbar_vision

@@ -10,8 +10,8 @@
 #include <random>
 #include <sstream>
 
+#include "server/sim/synthetic_rig.h"
 #include "server/trackd/config.h"
-#include "server/vision/synthetic_rig.h"
 #include "tests/integration/process_util.h"
 
 namespace cvbar {
@@ -91,7 +91,7 @@ TEST_F(EndToEnd, HeadPoseMatchesGroundTruthAndStereoPairRenders) {
 
   SyntheticRig rig(SyntheticRigOptions{}, DefaultScene());
   const GroundTruth truth = rig.Truth(seq / 60.0);
-  const Eigen::Vector3d head_truth = truth.world_from_head.translation();
+  const Eigen::Vector3d head_truth = truth.world_from_head.translation;
   EXPECT_LT((Eigen::Vector3d(streamed[0], streamed[1], streamed[2]) - head_truth).norm(), 0.005)
       << watch.out;
 

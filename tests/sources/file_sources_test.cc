@@ -9,7 +9,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
-#include "server/vision/synthetic_rig.h"
+#include "server/sim/synthetic_rig.h"
 
 namespace cvbar {
 namespace {

@@ -73,8 +73,8 @@ void Head() {
     const ObjectPose& h = p.objects[0];
     if (!h.tracked) return;
     ++tracked;
-    pos.Add((h.position_in_world - t.world_from_head.translation()).norm());
-    ang.Add(h.world_from_object.angularDistance(Eigen::Quaterniond(t.world_from_head.linear())));
+    pos.Add((h.position_in_world - t.world_from_head.translation).norm());
+    ang.Add(h.world_from_object.angularDistance(t.world_from_head.rotation));
   });
   std::printf(
       "head (default scene):     tracked %d/%d, position RMS %.2f mm max %.2f mm, "

@@ -2,7 +2,7 @@
 // tracker's tests and benchmarks.
 #pragma once
 
-#include "server/vision/synthetic_rig.h"
+#include "server/sim/synthetic_rig.h"
 #include "server/vision/tracker.h"
 
 namespace cvbar::test {

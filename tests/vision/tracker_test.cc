@@ -8,7 +8,7 @@
 
 #include <cmath>
 
-#include "server/vision/synthetic_rig.h"
+#include "server/sim/synthetic_rig.h"
 #include "tests/vision/tracker_scenes.h"
 
 namespace cvbar {
@@ -41,7 +41,7 @@ std::vector<Step> RunScene(const SyntheticScene& scene, const TrackerOptions& op
 
 double HeadError(const Step& s) {
   const ObjectPose* head = s.poses.Find("head");
-  return (head->position_in_world - s.truth.world_from_head.translation()).norm();
+  return (head->position_in_world - s.truth.world_from_head.translation).norm();
 }
 
 TEST(Tracker, StaticMarkerIsAccurateToAMillimetre) {
@@ -98,7 +98,7 @@ TEST(Tracker, HeadPoseFollowsTheMovingHead) {
     ASSERT_TRUE(head->tracked);
     EXPECT_EQ(head->dof, 6);
     worst = std::max(worst, HeadError(s));
-    const Eigen::Quaterniond truth(s.truth.world_from_head.linear());
+    const Eigen::Quaterniond& truth = s.truth.world_from_head.rotation;
     const double angle = head->world_from_object.angularDistance(truth);
     worst_angle = std::max(worst_angle, angle);
     sq_angle += angle * angle;

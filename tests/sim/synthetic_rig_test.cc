@@ -1,4 +1,4 @@
-#include "server/vision/synthetic_rig.h"
+#include "server/sim/synthetic_rig.h"
 
 #include <gtest/gtest.h>
 
@@ -168,14 +168,14 @@ TEST(SyntheticRig, EyesAreIpdApartAroundTheHeadOrigin) {
       ASSERT_TRUE(gt.has_head);
       EXPECT_NEAR((gt.right_eye_in_world - gt.left_eye_in_world).norm(), ipd, 1e-12);
       EXPECT_NEAR(
-          ((gt.right_eye_in_world + gt.left_eye_in_world) / 2 - gt.world_from_head.translation())
+          ((gt.right_eye_in_world + gt.left_eye_in_world) / 2 - gt.world_from_head.translation)
               .norm(),
           0, 1e-12);
       // Facing the canvas: the head's -z axis points roughly along world -z,
       // the right eye is on world +x.
-      EXPECT_LT((gt.world_from_head.linear() * Eigen::Vector3d(0, 0, -1)).z(), -0.9);
+      EXPECT_LT((gt.world_from_head.rotation * Eigen::Vector3d(0, 0, -1)).z(), -0.9);
       EXPECT_GT(gt.right_eye_in_world.x(), gt.left_eye_in_world.x());
-      EXPECT_NEAR(gt.world_from_head.translation().z(), 1.5, 0.11);
+      EXPECT_NEAR(gt.world_from_head.translation.z(), 1.5, 0.11);
     }
   }
 }

@@ -1,0 +1,257 @@
+#include "server/sim/scenarios.h"
+
+#include <numbers>
+
+#include "server/sim/pixel_rays.h"
+
+namespace cvbar {
+
+namespace {
+
+using Vec3 = Eigen::Vector3d;
+
+constexpr double Deg(double d) { return d * std::numbers::pi / 180.0; }
+
+}  // namespace
+
+SyntheticProp HeadProp(Trajectory world_from_head) {
+  SyntheticProp p;
+  p.name = "head";
+  p.is_head = true;
+  p.world_from_prop = std::move(world_from_head);
+  p.markers = {{"head.red", {40, 40, 215}, {-0.07, 0.05, -0.02}, 0.015},
+               {"head.green", {60, 190, 40}, {0.07, 0.05, -0.02}, 0.015},
+               {"head.blue", {210, 90, 30}, {0.0, 0.09, -0.02}, 0.015}};
+  SyntheticBody skull;
+  skull.style = SyntheticBody::Style::kHead;
+  skull.colour_bgr = {125, 155, 210};  // skin
+  skull.centre_in_prop = {0.0, 0.015, 0.08};
+  skull.radii_m = {0.078, 0.115, 0.100};
+  SyntheticBody neck;
+  neck.colour_bgr = {115, 145, 200};
+  neck.centre_in_prop = {0.0, -0.11, 0.085};
+  neck.radii_m = {0.052, 0.07, 0.052};
+  p.bodies = {skull, neck};
+  return p;
+}
+
+SyntheticProp TorsoProp(Trajectory world_from_torso) {
+  SyntheticProp p;
+  p.name = "torso";
+  p.world_from_prop = std::move(world_from_torso);
+  SyntheticBody b;
+  b.colour_bgr = {120, 100, 88};  // a blue-grey shirt
+  b.radii_m = {0.21, 0.22, 0.12};
+  p.bodies = {b};
+  return p;
+}
+
+SyntheticProp WandProp(Trajectory world_from_wand) {
+  SyntheticProp p;
+  p.name = "wand";
+  p.world_from_prop = std::move(world_from_wand);
+  p.markers = {{"wand.yellow", {30, 215, 225}, {0, 0, 0}, 0.015}};
+  SyntheticBody stick;
+  stick.colour_bgr = {50, 50, 52};
+  stick.centre_in_prop = {0, -0.125, 0};
+  stick.radii_m = {0.007, 0.11, 0.007};
+  p.bodies = {stick};
+  return p;
+}
+
+SyntheticScene DefaultScene() {
+  LissajousMotion head;
+  head.centre_in_world = {0.0, 0.0, 1.5};
+  head.amplitude_m = {0.15, 0.06, 0.10};
+  head.frequency_hz = {1 / 7.0, 1 / 4.8, 1 / 11.0};
+  head.phase_rad = {0.0, 0.7, 1.3};
+  head.angle_amplitude_rad = {Deg(8), Deg(5), Deg(3)};
+  head.angle_frequency_hz = {1 / 9.0, 1 / 6.0, 1 / 14.0};
+  head.angle_phase_rad = {0.0, 0.4, 1.1};
+  const Trajectory head_traj = LissajousTrajectory(head);
+  // The torso follows the head's position (not its rotation), below and behind.
+  const Trajectory torso_traj = [head_traj](double t) {
+    return Rigid3d::Translation(head_traj(t).translation + Vec3(0.0, -0.36, 0.12));
+  };
+  LissajousMotion wand;
+  wand.centre_in_world = {0.25, -0.2, 1.2};
+  wand.amplitude_m = {0.12, 0.10, 0.08};
+  wand.frequency_hz = {1 / 3.1, 1 / 4.3, 1 / 5.7};
+  wand.phase_rad = {0.5, 0.0, 2.0};
+  wand.angle_amplitude_rad = {Deg(10), Deg(10), Deg(20)};
+  wand.angle_frequency_hz = {1 / 3.7, 1 / 2.9, 1 / 4.1};
+  SyntheticScene s;
+  s.name = "default";
+  s.props = {HeadProp(head_traj), TorsoProp(torso_traj), WandProp(LissajousTrajectory(wand))};
+  return s;
+}
+
+SyntheticScene StaticMarkerScene(const Eigen::Vector3d& position_in_world) {
+  SyntheticScene s;
+  s.name = "static";
+  SyntheticProp ball;
+  ball.name = "ball";
+  ball.world_from_prop = StaticTrajectory(Rigid3d::Translation(position_in_world));
+  ball.markers = {{"ball.red", {40, 40, 215}, {0, 0, 0}, 0.015}};
+  s.props = {ball};
+  return s;
+}
+
+SyntheticScene BarScene(bool same_colour) {
+  LissajousMotion m;
+  m.centre_in_world = {0.0, 0.0, 1.5};
+  m.amplitude_m = {0.15, 0.10, 0.10};
+  m.frequency_hz = {1 / 5.0, 1 / 3.7, 1 / 6.3};
+  m.phase_rad = {0.0, 1.0, 0.5};
+  m.angle_amplitude_rad = {Deg(35), Deg(10), Deg(25)};
+  m.angle_frequency_hz = {1 / 4.1, 1 / 5.3, 1 / 3.3};
+  m.angle_phase_rad = {0.3, 0.0, 1.7};
+  SyntheticProp bar;
+  bar.name = "bar";
+  bar.world_from_prop = LissajousTrajectory(m);
+  const cv::Vec3b red{40, 40, 215}, green{60, 190, 40};
+  bar.markers = {{"bar.a", red, {-0.15, 0, 0}, 0.015},
+                 {"bar.b", same_colour ? red : green, {0.15, 0, 0}, 0.015}};
+  SyntheticBody rod;
+  rod.colour_bgr = {60, 60, 62};
+  rod.radii_m = {0.16, 0.006, 0.006};
+  bar.bodies = {rod};
+  SyntheticScene s;
+  s.name = same_colour ? "bar_same" : "bar_different";
+  s.props = {bar};
+  return s;
+}
+
+SyntheticScene LeaveReenterScene() {
+  LissajousMotion m;
+  m.centre_in_world = {0.0, 0.0, 1.5};
+  m.amplitude_m = {1.2, 0.0, 0.0};
+  m.frequency_hz = {1 / 8.0, 0, 0};
+  SyntheticProp ball;
+  ball.name = "ball";
+  ball.world_from_prop = LissajousTrajectory(m);
+  ball.markers = {{"ball.green", {60, 190, 40}, {0, 0, 0}, 0.015}};
+  SyntheticScene s;
+  s.name = "leave_reenter";
+  s.props = {ball};
+  return s;
+}
+
+SyntheticScene OcclusionScene(int camera, double t_begin_s, double t_end_s) {
+  SyntheticScene s = DefaultScene();
+  s.name = "occlusion";
+  SyntheticOccluder o;
+  o.camera = camera;
+  o.t_begin_s = t_begin_s;
+  o.t_end_s = t_end_s;
+  o.follow_marker = "head.red";
+  o.rect_px = cv::Rect2d(0, 0, 40, 40);
+  s.occluders = {o};
+  return s;
+}
+
+SyntheticScene DistractorScene(const Rig& rig, int camera) {
+  CVBAR_CHECK(camera >= 0 && camera < static_cast<int>(rig.cameras.size()));
+  const CameraModel& cam = rig.cameras[static_cast<size_t>(camera)];
+  const Eigen::Isometry3d world_from_camera = cam.camera_from_world.inverse();
+  // Search the view's rim, nearest first, for a point only this camera sees
+  // with a margin of 30 px to every other image.
+  bool found = false;
+  Vec3 best = Vec3::Zero();
+  for (double depth = 0.5; depth <= 1.5 && !found; depth += 0.1) {
+    for (int step = 0; step < 8 && !found; ++step) {
+      const double frac = 0.08 + 0.02 * step;
+      for (const Eigen::Vector2d& uv :
+           {Eigen::Vector2d(frac * cam.width, 0.5 * cam.height),
+            Eigen::Vector2d((1 - frac) * cam.width, 0.5 * cam.height),
+            Eigen::Vector2d(0.5 * cam.width, frac * cam.height),
+            Eigen::Vector2d(0.5 * cam.width, (1 - frac) * cam.height)}) {
+        const Vec3 p = world_from_camera * (depth * RayInCamera(cam.K, uv.x(), uv.y()));
+        bool others_see = false;
+        for (size_t j = 0; j < rig.cameras.size(); ++j) {
+          if (static_cast<int>(j) == camera) continue;
+          const CameraModel& other = rig.cameras[j];
+          Eigen::Vector2d px;
+          if (other.Project(p, &px) && px.x() > -30 && px.x() < other.width + 30 && px.y() > -30 &&
+              px.y() < other.height + 30)
+            others_see = true;
+        }
+        if (!others_see) {
+          best = p;
+          found = true;
+          break;
+        }
+      }
+    }
+  }
+  CVBAR_CHECK(found);  // the rig's views overlap everywhere: no such place
+  SyntheticScene s = DefaultScene();
+  s.name = "distractor";
+  SyntheticProp ball;
+  ball.name = "distractor";
+  ball.world_from_prop = StaticTrajectory(Rigid3d::Translation(best));
+  ball.markers = {{"distractor.red", {40, 40, 215}, {0, 0, 0}, 0.015}};
+  s.props.push_back(ball);
+  return s;
+}
+
+SyntheticScene IlluminationScene(double t_gain_s, double gain, double t_cast_s,
+                                 cv::Vec3d cast_bgr) {
+  SyntheticScene s = DefaultScene();
+  s.name = "illumination";
+  s.illumination = {{0.0, 1.0, {1, 1, 1}}, {t_gain_s, gain, {1, 1, 1}}};
+  if (t_cast_s >= t_gain_s) {
+    s.illumination.push_back({t_cast_s, gain, cast_bgr});
+  } else {
+    s.illumination = {{0.0, 1.0, {1, 1, 1}}, {t_cast_s, 1.0, cast_bgr}, {t_gain_s, gain, cast_bgr}};
+  }
+  return s;
+}
+
+SyntheticScene StopScene(double t_stop_s) {
+  LissajousMotion m;
+  m.centre_in_world = {0.0, 0.0, 1.5};
+  m.amplitude_m = {0.15, 0.10, 0.05};
+  m.frequency_hz = {1 / 2.3, 1 / 1.7, 1 / 3.1};
+  m.phase_rad = {0.3, 0.0, 0.9};
+  SyntheticProp ball;
+  ball.name = "ball";
+  ball.world_from_prop = FreezeAfter(LissajousTrajectory(m), t_stop_s);
+  ball.markers = {{"ball.blue", {210, 90, 30}, {0, 0, 0}, 0.015}};
+  SyntheticScene s;
+  s.name = "stop";
+  s.props = {ball};
+  return s;
+}
+
+SyntheticScene EmptyScene() {
+  SyntheticScene s;
+  s.name = "empty";
+  return s;
+}
+
+std::vector<std::string> SceneNames() {
+  return {"default",   "static",     "bar_same",     "bar_different", "leave_reenter",
+          "occlusion", "distractor", "illumination", "stop",          "empty"};
+}
+
+Result<SyntheticScene> SceneByName(const std::string& name, const Rig& rig) {
+  if (name == "default") return DefaultScene();
+  if (name == "static") return StaticMarkerScene();
+  if (name == "bar_same") return BarScene(true);
+  if (name == "bar_different") return BarScene(false);
+  if (name == "leave_reenter") return LeaveReenterScene();
+  if (name == "occlusion") return OcclusionScene(rig.cameras.size() > 1 ? 1 : 0);
+  if (name == "distractor") {
+    if (rig.cameras.size() < 2) return InvalidArgument("scenario distractor: needs >= 2 cameras");
+    return DistractorScene(rig, 0);
+  }
+  if (name == "illumination") return IlluminationScene();
+  if (name == "stop") return StopScene();
+  if (name == "empty") return EmptyScene();
+  std::string known;
+  for (const auto& n : SceneNames()) known += (known.empty() ? "" : ", ") + n;
+  return NotFound("scenario \"" + name + "\": unknown (known: " + known + ")");
+}
+
+}  // namespace cvbar
