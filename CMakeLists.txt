@@ -2,7 +2,7 @@ cmake_minimum_required(VERSION 3.25)
 project(cvbar VERSION 0.1.0 LANGUAGES CXX)
 
 # Layer graph (a target may link only what is to its left; see README.md):
-#   cvbar_base → cvbar_vision → cvbar_sources → cvbar_trackd → cvbar-trackd
+#   cvbar_base → cvbar_vision → cvbar_sim → cvbar_sources → cvbar_trackd → cvbar-trackd
 #   cvbar_proto (generated protobuf + framing) ← cvbar_trackd (network layer),
 #                                              ← cvbar_poseclient
 #   cvbar_base → cvbar_poseclient → cvbar-pose

@@ -9,6 +9,7 @@
 #include <numbers>
 #include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
+#include <string>
 
 #include "server/sim/hash.h"
 #include "server/sim/pixel_rays.h"
@@ -229,6 +230,19 @@ Colour ShadeSphere(const SpherePrim& sp, const Vec3& d, double s, const Vec3& li
   return sp.albedo * (ambient + (1 - ambient) * std::max(0.0, n.dot(light)));
 }
 
+// The world centre of the scene's marker `name`, as the ground truth has it.
+bool FindMarkerCentre(const SyntheticScene& scene, const std::vector<Rigid3d>& world_from_props,
+                      const std::string& name, Vec3* centre_in_world) {
+  for (size_t i = 0; i < scene.props.size(); ++i) {
+    for (const SyntheticMarker& m : scene.props[i].markers) {
+      if (m.name != name) continue;
+      *centre_in_world = world_from_props[i] * m.position_in_prop;
+      return true;
+    }
+  }
+  return false;
+}
+
 inline uint8_t ToByte(double v) {  // round half up, saturate
   return static_cast<uint8_t>(v <= 0.0 ? 0 : v >= 254.5 ? 255 : static_cast<int>(v + 0.5));
 }
@@ -282,20 +296,11 @@ std::vector<PlacedCard> RayCaster::Cards(const SyntheticScene& scene,
     if (o.camera != camera_ || t_s < o.t_begin_s || t_s >= o.t_end_s) continue;
     double cx = o.rect_px.x + 0.5 * o.rect_px.width, cy = o.rect_px.y + 0.5 * o.rect_px.height;
     if (!o.follow_marker.empty()) {
-      const Vec3* centre = nullptr;
-      Vec3 found;
-      for (size_t i = 0; i < scene.props.size() && centre == nullptr; ++i) {
-        for (const SyntheticMarker& m : scene.props[i].markers) {
-          if (m.name != o.follow_marker) continue;
-          found = world_from_props[i] * m.position_in_prop;
-          centre = &found;
-          break;
-        }
-      }
+      Vec3 centre;
       Eigen::Vector2d pixel;
-      if (centre == nullptr || !((model_.camera_from_world * *centre).z() > 1e-6) ||
-          !model_.Project(*centre, &pixel))
-        continue;
+      if (!FindMarkerCentre(scene, world_from_props, o.follow_marker, &centre) ||
+          !((model_.camera_from_world * centre).z() > 1e-6) || !model_.Project(centre, &pixel))
+        continue;  // the marker is behind the camera: no card
       cx = pixel.x();
       cy = pixel.y();
     }
@@ -315,7 +320,7 @@ void RayCaster::Render(const SyntheticScene& scene, const std::vector<Rigid3d>& 
   const double ambient = options_.ambient;
   const double ipd = scene.ipd_m;
   // The passes below draw into a per-thread working image (no allocation per
-  // frame); blur and noise then write the pooled output image.
+  // frame); blur and noise then write *out_image.
   thread_local cv::Mat scratch;
   bg.copyTo(scratch);
   cv::Mat& img = scratch;

@@ -32,9 +32,8 @@
 // options, scene, poses, t, frame index). Render() is const and thread-safe
 // (its working buffers are per thread).
 //
-// Cost: ~2.5 ms per 640x480 view of the default scene on one core of the
-// build machine (~2 ms of it the head, torso and markers; see
-// tests/sources/sources_bench.cc).
+// Cost: most of a frame is the bodies and markers, in their bounding boxes
+// only; the figures are in synthetic_rig.h.
 //
 //   RayCaster camera(rig.cameras[0], /*camera=*/0, CachedRoom(rig.cameras[0], {}), {});
 //   cv::Mat image;
