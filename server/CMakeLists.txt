@@ -1,5 +1,6 @@
 add_subdirectory(base)
 add_subdirectory(vision)
+add_subdirectory(sim)
 add_subdirectory(sources)
 add_subdirectory(net)
 add_subdirectory(trackd)

@@ -51,6 +51,13 @@ struct Rigid3d {
   }
 
   Eigen::Matrix3d RotationMatrix() const { return rotation.toRotationMatrix(); }
+  // As an Eigen transform, for code that composes many points with a matrix.
+  Eigen::Isometry3d ToIsometry() const {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = RotationMatrix();
+    T.translation() = translation;
+    return T;
+  }
   // [R | t], 3x4, for projection matrices.
   Eigen::Matrix<double, 3, 4> ToMatrix3x4() const {
     Eigen::Matrix<double, 3, 4> m;

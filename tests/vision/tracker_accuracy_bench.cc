@@ -76,9 +76,8 @@ void Head() {
     const ObjectPose& h = p.objects[0];
     if (!h.tracked) return;
     ++tracked;
-    pos.Add((h.world_from_object.translation - t.world_from_head.translation()).norm());
-    ang.Add(h.world_from_object.rotation.angularDistance(
-        Eigen::Quaterniond(t.world_from_head.linear())));
+    pos.Add((h.world_from_object.translation - t.world_from_head.translation).norm());
+    ang.Add(h.world_from_object.rotation.angularDistance(t.world_from_head.rotation));
   });
   std::printf(
       "head (default scene):     tracked %d/%d, position RMS %.2f mm max %.2f mm, "
