@@ -40,7 +40,7 @@ objects:
     markers: [head.red, head.green, head.blue]
     positions: [[-0.07, 0.05, -0.02], [0.07, 0.05, -0.02], [0.0, 0.09, -0.02]]
     ipd_m: 0.064
-    filter: {kind: one_euro, one_euro_min_cutoff_hz: 1.0, one_euro_beta: 20.0}
+    filter: {kind: kalman}
   - name: wand
     kind: point
     markers: [wand.tip]
@@ -139,7 +139,7 @@ Status ParseRigidBody(const YamlFields& f, RigidBodyOptions* o) {
 }
 
 Status ParseFilter(const YamlFields& f, FilterOptions* o) {
-  std::string kind = "one_euro";
+  std::string kind = "kalman";
   CVBAR_RETURN_IF_ERROR(f.Get("kind", &kind));
   if (kind == "none")
     o->kind = FilterOptions::kNone;
@@ -160,6 +160,14 @@ Status ParseFilter(const YamlFields& f, FilterOptions* o) {
   CVBAR_RETURN_IF_ERROR(f.Get("kalman_measurement_sigma_m", &o->kalman_measurement_sigma_m));
   CVBAR_RETURN_IF_ERROR(
       f.Get("kalman_initial_velocity_sigma_mps", &o->kalman_initial_velocity_sigma_mps));
+  CVBAR_RETURN_IF_ERROR(f.Get("kalman_angular_accel_psd", &o->kalman_angular_accel_psd));
+  CVBAR_RETURN_IF_ERROR(f.Get("kalman_orientation_sigma_rad", &o->kalman_orientation_sigma_rad));
+  CVBAR_RETURN_IF_ERROR(f.Get("kalman_initial_angular_velocity_sigma_rps",
+                              &o->kalman_initial_angular_velocity_sigma_rps));
+  CVBAR_RETURN_IF_ERROR(f.Get("adaptive_gain", &o->adaptive_gain));
+  CVBAR_RETURN_IF_ERROR(f.Get("max_adaptive_gain", &o->max_adaptive_gain));
+  CVBAR_RETURN_IF_ERROR(f.Get("adaptive_frames", &o->adaptive_frames));
+  CVBAR_RETURN_IF_ERROR(f.Get("adaptive_threshold", &o->adaptive_threshold));
   CVBAR_RETURN_IF_ERROR(f.Get("reset_gap_s", &o->reset_gap_s));
   return f.NoOthers();
 }
@@ -472,29 +480,37 @@ DaemonConfig DefaultConfig() {
   return *c;
 }
 
-Status StoreMarkerColour(const std::string& path, const std::string& marker,
-                         const MarkerColour& colour) {
+Status StoreMarkerColours(const std::string& path, const std::vector<MarkerSpec>& markers) {
   YAML::Node root;
   try {
     root = YAML::LoadFile(path);
   } catch (const YAML::Exception& e) {
     return InvalidArgument(path + ": " + e.what());
   }
-  YAML::Node markers = root["markers"];
-  bool found = false;
-  for (size_t i = 0; markers && i < markers.size(); ++i) {
-    YAML::Node m = markers[i];
-    if (!m["name"] || m["name"].as<std::string>() != marker) continue;
-    m["colour"] = colour.name;
-    m["hue"] = std::vector<double>{colour.hue_min, colour.hue_max};
-    m["sat_min"] = colour.sat_min;
-    m["val_min"] = colour.val_min;
-    found = true;
+  YAML::Node list = root["markers"];
+  for (const MarkerSpec& spec : markers) {
+    bool found = false;
+    for (size_t i = 0; list && i < list.size(); ++i) {
+      YAML::Node m = list[i];
+      if (!m["name"] || m["name"].as<std::string>() != spec.name) continue;
+      const MarkerColour& c = spec.colour;
+      if (NamedMarkerColour(c.name).ok())
+        m["colour"] = c.name;
+      else
+        m.remove("colour");  // a range of its own, not a preset
+      m["hue"] = std::vector<double>{c.hue_min, c.hue_max};
+      m["sat_min"] = c.sat_min;
+      m["val_min"] = c.val_min;
+      found = true;
+    }
+    if (!found) return NotFound(path + ": markers: no marker named '" + spec.name + "'");
   }
-  if (!found) return NotFound(path + ": markers: no marker named '" + marker + "'");
   YAML::Emitter out;
   out << root;
-  return WriteFileAtomic(path, std::string(out.c_str()) + "\n");
+  return WriteFileAtomic(path, std::string(out.c_str()) + "\n", [](const std::string& written) {
+    Result<DaemonConfig> reread = LoadConfig(written);
+    return reread.ok() ? OkStatus() : reread.status();
+  });
 }
 
 }  // namespace cvbar

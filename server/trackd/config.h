@@ -67,9 +67,14 @@ Result<DaemonConfig> LoadConfig(const std::string& path);
 // The embedded default, parsed.
 DaemonConfig DefaultConfig();
 
-// Rewrites the colour of one marker in a config file (after teaching),
-// atomically, keeping every other field. Comments in the file are not kept.
-Status StoreMarkerColour(const std::string& path, const std::string& marker,
-                         const MarkerColour& colour);
+// Rewrites the colours of markers in a config file (after teaching: every
+// marker of the retuned colour class, so that they stay one class when the
+// file is read again), keeping every other field. A marker keeps a `colour:`
+// key only when its colour is a preset (the fitted range overrides it);
+// otherwise it is stored by `hue`, `sat_min` and `val_min` alone. The new
+// text is parsed by LoadConfig before it replaces the old file (atomically,
+// the file's mode kept); any error leaves the old file as it was. Comments in
+// the file are not kept. NOT_FOUND names a marker missing from the file.
+Status StoreMarkerColours(const std::string& path, const std::vector<MarkerSpec>& markers);
 
 }  // namespace cvbar

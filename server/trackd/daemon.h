@@ -1,43 +1,58 @@
-// The tracking daemon: a frame source feeding the tracker, the world model
-// and the pose server, on two threads.
+// The tracking daemon: a pipeline from a frame source through the tracker to
+// sinks (sink.h), and the pose service the network layer answers from.
 //
-//   tracking thread   source.Next() -> Tracker::Process -> world model,
-//                     pose histories -> PoseServer::Publish, pose dump,
-//                     recording; a health line every stats_interval_s
+//   tracking thread   source.Next() -> Tracker::Process -> fan-out:
+//                       frame-set sinks  recorder (--record), teach desk
+//                       tracker sinks    pose store (queries), world model,
+//                                        publisher (pose server), pose dump
+//                                        (--dump-poses), health log
+//                     and, between frame sets, the teach requests queued
 //   network thread    PoseServer (server/net, Boost.Asio) answering queries
-//                     through this class's PoseService methods
+//                     through this class's PoseService methods, which read
+//                     the sinks' state under their own short locks
+//   worker threads    the teach desk's store, the source's capture threads
 //
-// A frame set in which a camera delivered nothing is tracked from the
-// cameras that did; a source that fails is retried (live) or ends the run
-// (offline, at the end of a recording or sequence). Stop() (or SIGINT /
-// SIGTERM in TrackdMain) ends the run cleanly: the tracking thread stops
-// first, then the server, then everything is freed.
+// The tracker is touched only by the tracking thread: nothing waits on it.
 //
-// Offline mode runs the pipeline as fast as it can, without a server, and
-// writes one JSON line per frame set to --dump-poses (atomically at the end).
+// Errors of the source: OUT_OF_RANGE ends the run (exit 0); a source that is
+// not live (files, recordings, the synthetic rig) is damaged for good after
+// any other error, which ends the run with that error (the frame named, exit
+// non-zero) after the frame sets before it were tracked, dumped and
+// recorded; a live source (cameras) is retried, its errors counted and
+// logged once per distinct message and then every 10 s at most.
+//
+// Start order, so that no query can see a half-started source: the source
+// starts, then the sinks are built, then the server starts listening.
+// Stop() (or SIGINT / SIGTERM in TrackdMain) ends the run; teardown is
+// two-phase: the source stops, the server stops (no query runs after it),
+// the sinks stop in order (files closed, the teach desk's worker joined,
+// waiting teach requests answered CANCELLED); then everything is freed.
+//
+// Offline mode runs the pipeline as fast as it can, without a server.
 #pragma once
 
 #include <atomic>
 #include <functional>
-#include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "server/net/pose_service.h"
 #include "server/trackd/config.h"
+#include "server/trackd/sink.h"
 #include "server/trackd/world_model.h"
-#include "server/vision/pose_history.h"
 
 namespace cvbar {
 
+class HealthSink;
 class PoseServer;
-class RecordingWriter;
+class PoseStore;
+class TeachDesk;
 
 struct RunOptions {
   bool offline = false;    // no server; as fast as possible; ends with the source
-  std::string dump_poses;  // JSONL output, one line per frame set
+  std::string dump_poses;  // JSONL output, one line per frame set, streamed
   std::string record;      // record the raw frame sets to this file
   int64_t max_frames = 0;  // stop after this many frame sets; 0: no limit
 };
@@ -56,7 +71,7 @@ class Daemon final : public PoseService {
   // The server's port once Run() has started it (0 before, or offline).
   int port() const { return port_.load(); }
 
-  // PoseService
+  // PoseService (network thread; never blocks on the tracker or the disk)
   ServerInfo Info() const override;
   Result<ObjectPose> GetPose(const std::string& name, std::optional<int64_t> at_ns) override;
   std::vector<ObjectInfo> ListObjects() override;
@@ -66,35 +81,34 @@ class Daemon final : public PoseService {
 
  private:
   Daemon(DaemonConfig config, RunOptions run);
-  void OnFrame(const FrameSet& set, const PoseFrame& poses);
-  void LogHealth();
-  Result<TeachResult> TeachNow(const TeachRequest& request);
-  Result<ObjectPose> PoseAtLocked(const ObjectPose& latest, int64_t t_ns) const;
+  Status StartSinks();
+  Status Loop();
+  Status StopAll();
+  // A source error: OK to go on (live), or the status that ends the run.
+  Status OnSourceError(const Status& error);
 
   DaemonConfig config_;
   RunOptions run_;
   std::unique_ptr<FrameSource> source_;
-  std::unique_ptr<Tracker> tracker_;
-  std::unique_ptr<PoseServer> server_;
-  std::unique_ptr<RecordingWriter> recorder_;
+  std::unique_ptr<Tracker> tracker_;  // tracking thread only
   Rig rig_;
+  std::vector<ObjectInfo> objects_;  // what ListObjects answers; fixed at Create
   WorldModel world_;
+  std::unique_ptr<PoseServer> server_;
+  std::unique_ptr<PoseStore> store_;
+  std::unique_ptr<HealthSink> health_;
+  std::unique_ptr<TeachDesk> teach_;
+  std::vector<std::unique_ptr<FrameSetSink>> frame_sinks_;   // owned, besides teach_
+  std::vector<std::unique_ptr<TrackerSink>> tracker_sinks_;  // owned, besides store_, health_
+  std::vector<FrameSetSink*> frame_fanout_;                  // in push order
+  std::vector<TrackerSink*> tracker_fanout_;
   std::atomic<bool> stop_{false};
   std::atomic<int> port_{0};
-
-  // Guards everything below; held briefly by both threads.
-  mutable std::mutex mu_;
-  std::mutex tracker_mu_;  // the tracker runs under it; Teach takes it too
-  PoseFrame latest_;
-  FrameSet latest_frames_;
-  std::map<std::string, PoseHistory> history_;  // measured poses, for time queries
-  TrackerStats tracker_stats_;
-  uint64_t frames_ = 0;
-  uint64_t source_errors_ = 0;
-  double rate_hz_ = 0.0;
-  double latency_ms_ = 0.0;  // capture -> publish, smoothed
-  int64_t rate_window_start_ns_ = 0;
-  uint64_t rate_window_frames_ = 0;
+  std::atomic<bool> running_{false};  // the source has started and the sinks exist
+  std::atomic<uint64_t> source_errors_{0};
+  std::string last_source_error_;  // tracking thread only
+  int64_t last_source_log_ns_ = 0;
+  uint64_t unlogged_source_errors_ = 0;
 };
 
 // The cvbar-trackd command line: parses options, loads the config, runs.

@@ -2,6 +2,8 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
+
 #include "server/base/file_util.h"
 
 namespace cvbar {
@@ -143,6 +145,16 @@ Result<Rig> LoadRig(const std::string& path) {
     }
     CVBAR_RETURN_IF_ERROR(ReadVector(pose["t"], where + ".camera_from_world.t", 3, &v));
     cam.camera_from_world = Rigid3d::FromMatrix(R, Eigen::Vector3d(v[0], v[1], v[2]));
+    if (pose["q"]) {  // the exact rotation SaveRig wrote, so a rig round-trips bit for bit
+      std::vector<double> q;
+      CVBAR_RETURN_IF_ERROR(ReadVector(pose["q"], where + ".camera_from_world.q", 4, &q));
+      const Eigen::Quaterniond rotation(q[0], q[1], q[2], q[3]);
+      if (std::abs(rotation.norm() - 1.0) > 1e-9 ||
+          rotation.angularDistance(cam.camera_from_world.rotation) > 1e-6) {
+        return InvalidArgument(where + ".camera_from_world.q: not the rotation R describes");
+      }
+      cam.camera_from_world.rotation = rotation;
+    }
     rig.cameras.push_back(std::move(cam));
   }
   return rig;
@@ -173,6 +185,9 @@ Status SaveRig(const Rig& rig, const std::string& path) {
     const Eigen::Vector3d t = cam.camera_from_world.translation;
     out << YAML::Key << "t" << YAML::Value << YAML::Flow << YAML::BeginSeq << t.x() << t.y()
         << t.z() << YAML::EndSeq;
+    const Eigen::Quaterniond& q = cam.camera_from_world.rotation;
+    out << YAML::Key << "q" << YAML::Value << YAML::Flow << YAML::BeginSeq << q.w() << q.x()
+        << q.y() << q.z() << YAML::EndSeq;
     out << YAML::EndMap << YAML::EndMap;
   }
   out << YAML::EndSeq << YAML::EndMap;

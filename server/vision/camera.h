@@ -17,6 +17,8 @@
 //       camera_from_world:            # rotation as a row-major 3x3, t in metres
 //         R: [1, 0, 0, 0, -1, 0, 0, 0, -1]
 //         t: [0.15, 0, 1.5]
+//         q: [0, 1, 0, 0]             # optional: the same rotation as (w, x, y, z);
+//                                     # SaveRig writes it so a rig reloads bit for bit
 #pragma once
 
 #include <Eigen/Core>

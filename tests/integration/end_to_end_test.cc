@@ -35,7 +35,7 @@ std::string ReadAll(const std::string& path) {
 std::string UnfilteredConfig() {
   std::string s = EmbeddedDefaultConfigYaml();
   const std::string from =
-      "filter: {kind: one_euro, one_euro_min_cutoff_hz: 1.0, one_euro_beta: 20.0}";
+      "filter: {kind: kalman}";
   const size_t at = s.find(from);
   EXPECT_NE(at, std::string::npos);
   s.replace(at, from.size(), "filter: {kind: none}");

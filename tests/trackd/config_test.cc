@@ -116,12 +116,66 @@ TEST(Config, TaughtColourIsStoredAndReadBack) {
     f << EmbeddedDefaultConfigYaml();
   }
   MarkerColour c{"yellow", 20, 38, 90, 70};
-  ASSERT_TRUE(StoreMarkerColour(path, "wand.tip", c).ok());
+  ASSERT_TRUE(StoreMarkerColours(path, {{"wand.tip", c}}).ok());
   Result<DaemonConfig> back = LoadConfig(path);
   ASSERT_TRUE(back.ok()) << back.status().ToString();
   EXPECT_DOUBLE_EQ(back->tracker.markers[3].colour.hue_min, 20);
   EXPECT_DOUBLE_EQ(back->tracker.markers[3].colour.sat_min, 90);
-  EXPECT_EQ(StoreMarkerColour(path, "nope", c).code(), StatusCode::kNotFound);
+  EXPECT_EQ(back->tracker.markers[3].colour.name, "yellow");
+  EXPECT_EQ(StoreMarkerColours(path, {{"nope", c}}).code(), StatusCode::kNotFound);
+}
+
+// A marker defined by its hue alone has a colour named after itself, which is
+// no preset: storing it as `colour: <name>` made the next start fail.
+TEST(Config, TaughtHueOnlyMarkerIsStoredWithoutAPresetName) {
+  const std::string path = testing::TempDir() + "/teach_hue.yaml";
+  std::ofstream(path) << "markers:\n  - {name: ball, hue: [170, 8], sat_min: 120, val_min: 60}\n"
+                         "objects: [{name: ball, kind: point, markers: [ball]}]\n";
+  Result<DaemonConfig> before = LoadConfig(path);
+  ASSERT_TRUE(before.ok()) << before.status().ToString();
+  MarkerSpec taught = before->tracker.markers[0];
+  taught.colour.hue_min = 172;
+  taught.colour.sat_min = 140;
+  ASSERT_TRUE(StoreMarkerColours(path, {taught}).ok());
+  Result<DaemonConfig> back = LoadConfig(path);
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_DOUBLE_EQ(back->tracker.markers[0].colour.hue_min, 172);
+  EXPECT_DOUBLE_EQ(back->tracker.markers[0].colour.sat_min, 140);
+}
+
+// Markers sharing a colour form one class; teaching one retunes all of them,
+// and all must be stored or the reload finds the colour defined twice.
+TEST(Config, TaughtSharedColourIsStoredForEveryMarkerOfTheClass) {
+  const std::string path = testing::TempDir() + "/teach_shared.yaml";
+  std::ofstream(path) << "markers:\n  - {name: a, colour: green}\n  - {name: b, colour: green}\n"
+                         "objects: [{name: a, kind: point, markers: [a]},\n"
+                         "          {name: b, kind: point, markers: [b]}]\n";
+  Result<DaemonConfig> before = LoadConfig(path);
+  ASSERT_TRUE(before.ok()) << before.status().ToString();
+  std::vector<MarkerSpec> taught = before->tracker.markers;
+  for (MarkerSpec& m : taught) m.colour.hue_min += 3;
+  ASSERT_TRUE(StoreMarkerColours(path, taught).ok());
+  Result<DaemonConfig> back = LoadConfig(path);
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_DOUBLE_EQ(back->tracker.markers[0].colour.hue_min, taught[0].colour.hue_min);
+  EXPECT_DOUBLE_EQ(back->tracker.markers[1].colour.hue_min, taught[1].colour.hue_min);
+}
+
+// The new text is parsed before it replaces the file: a colour the parser
+// refuses leaves the old file, byte for byte.
+TEST(Config, StoredColourThatDoesNotParseLeavesTheFile) {
+  const std::string path = testing::TempDir() + "/teach_bad.yaml";
+  const std::string text =
+      "markers:\n  - {name: a, colour: green}\n"
+      "objects: [{name: a, kind: point, markers: [a]}]\n";
+  std::ofstream(path) << text;
+  MarkerColour bad{"green", 200, 30, 50, 50};  // hue beyond 180
+  const Status s = StoreMarkerColours(path, {{"a", bad}});
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("hue"), std::string::npos) << s.ToString();
+  std::ifstream f(path);
+  const std::string after((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(after, text);
 }
 
 }  // namespace
