@@ -178,7 +178,9 @@ TEST_F(EndToEnd, TeachingAColourUpdatesTheDaemonAndItsConfigFile) {
   // One red ball, still, at a known place: its pixels in camera 0 are known.
   std::ofstream(config_)
       << "source: {kind: synthetic, synthetic: {scenario: static}, realtime: true}\n"
-         "markers: [{name: ball, colour: red}]\n"
+         // A marker by hue alone, the case that used to be stored as an
+         // unknown preset and refused at the next start.
+         "markers: [{name: ball, hue: [172, 6], sat_min: 110, val_min: 60}]\n"
          "objects: [{name: ball, kind: point, markers: [ball]}]\n";
   auto daemon = std::make_unique<Child>(
       std::vector<std::string>{BinDir() + "/cvbar-trackd", "--config", config_, "--port",
@@ -212,6 +214,26 @@ TEST_F(EndToEnd, TeachingAColourUpdatesTheDaemonAndItsConfigFile) {
   testing_util::CommandResult wall =
       RunCommand(Pose("teach --camera 0 --rect 5,5,8,8 --marker ball"));
   EXPECT_NE(wall.exit_code, 0) << wall.out;
+  EXPECT_EQ(daemon->Stop(), 0);
+
+  // Teach -> restart -> the same tracking: the stored file starts the daemon
+  // again and the ball is tracked with the taught colour.
+  Result<DaemonConfig> stored_config = LoadConfig(config_);
+  ASSERT_TRUE(stored_config.ok()) << stored_config.status().ToString() << "\n" << stored;
+  ASSERT_EQ(stored_config->tracker.markers.size(), 1u);
+  const double taught_hue_min = std::atof(
+      teach.out.substr(teach.out.find("\"hue_min\":") + std::string("\"hue_min\":").size()).c_str());
+  EXPECT_NEAR(stored_config->tracker.markers[0].colour.hue_min, taught_hue_min, 1e-3);
+  daemon = std::make_unique<Child>(
+      std::vector<std::string>{BinDir() + "/cvbar-trackd", "--config", config_, "--port",
+                               std::to_string(port_), "--stats-interval", "0"},
+      dir_ + "/trackd2.log");
+  tracked = false;
+  for (int i = 0; i < 200 && !tracked && daemon->running(); ++i) {
+    tracked = RunCommand(Pose("get ball --json")).out.find("\"tracked\":true") != std::string::npos;
+    if (!tracked) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_TRUE(tracked) << ReadAll(dir_ + "/trackd2.log");
   EXPECT_EQ(daemon->Stop(), 0);
 }
 

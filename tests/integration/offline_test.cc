@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include "tests/integration/process_util.h"
 
@@ -74,6 +75,62 @@ TEST(Offline, ReplayOfARecordingGivesTheSamePosesBitForBit) {
   testing_util::CommandResult bad =
       RunCommand(trackd + " --replay " + d + "/run.cvbrec --dump-poses " + d + "/bad.jsonl");
   EXPECT_NE(bad.out.find("run.cvbrec"), std::string::npos) << bad.out;
+  // It ends the run with an error naming the frame, after tracking and
+  // dumping every frame set before the damage.
+  EXPECT_EQ(bad.exit_code, 1) << bad.out;
+  EXPECT_NE(bad.out.find("frame "), std::string::npos) << bad.out;
+  const std::vector<std::string> before_damage = Lines(d + "/bad.jsonl");
+  EXPECT_GT(before_damage.size(), 10u);
+  EXPECT_LT(before_damage.size(), 60u);
+  for (size_t i = 0; i < before_damage.size(); ++i) EXPECT_EQ(before_damage[i], live[i]);
+
+  // A live daemon (server on, paced in real time) on the same damaged file
+  // ends too, instead of retrying the same frame forever.
+  testing_util::Child daemon({BinDir() + "/cvbar-trackd", "--replay", d + "/run.cvbrec", "--port",
+                              "0", "--stats-interval", "0"},
+                             d + "/live_damaged.log");
+  EXPECT_TRUE(daemon.WaitExit(30)) << "a live daemon kept retrying a damaged recording";
+  EXPECT_EQ(daemon.Stop(), 1);
+}
+
+// An image missing in the middle of a sequence is named and ends the run
+// with an error, where the run used to end there silently with exit 0.
+TEST(Offline, ImageMissingInTheMiddleOfASequenceIsNamed) {
+  const std::string d = Dir("gap");
+  testing_util::CommandResult exp =
+      RunCommand(BinDir() + "/cvbar-calib synthetic --frames 20 --out " + d);
+  ASSERT_EQ(exp.exit_code, 0) << exp.out;
+  ASSERT_TRUE(std::filesystem::remove(d + "/frames/cam1_0012.png"));
+  testing_util::CommandResult run =
+      RunCommand(BinDir() + "/cvbar-trackd --config " + d +
+                 "/tracking.yaml --offline --dump-poses " + d + "/poses.jsonl --stats-interval 0");
+  EXPECT_EQ(run.exit_code, 1) << run.out;
+  EXPECT_NE(run.out.find("cam1_0012.png"), std::string::npos) << run.out;
+  EXPECT_EQ(Lines(d + "/poses.jsonl").size(), 12u) << run.out;
+}
+
+// A live --dump-poses is streamed: the lines are on disk while the daemon
+// runs, and a crash (SIGKILL) loses none of the finished ones.
+TEST(Offline, LivePoseDumpIsStreamedAndSurvivesACrash) {
+  const std::string d = Dir("stream");
+  testing_util::Child daemon({BinDir() + "/cvbar-trackd", "--port", "0", "--stats-interval", "0",
+                              "--dump-poses", d + "/live.jsonl"},
+                             d + "/trackd.log");
+  size_t lines = 0;
+  for (int i = 0; i < 400 && lines < 30 && daemon.running(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    lines = Lines(d + "/live.jsonl").size();
+  }
+  ASSERT_TRUE(daemon.running());
+  EXPECT_GE(lines, 30u) << "no pose lines on disk while the daemon runs";
+  daemon.Kill();
+  const std::vector<std::string> after = Lines(d + "/live.jsonl");
+  ASSERT_GE(after.size(), lines);
+  for (size_t i = 0; i < after.size(); ++i) {
+    if (i > 0) EXPECT_GT(JsonInt(after[i], "seq"), JsonInt(after[i - 1], "seq"));
+    ASSERT_GE(after[i].size(), 3u);
+    EXPECT_EQ(after[i].substr(after[i].size() - 3), "}]}") << "line " << i << " is cut";
+  }
 }
 
 TEST(Offline, ImageSequenceWithCalibrationTracksTheHead) {

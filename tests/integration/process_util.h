@@ -84,6 +84,24 @@ class Child {
     }
     return true;
   }
+  // Waits up to `seconds` for the child to exit by itself; true if it did.
+  bool WaitExit(double seconds) {
+    for (int i = 0; i < seconds * 20 && running(); ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    return !running();
+  }
+  int exit_code() const { return exit_code_; }
+  // SIGKILL, as a crash would end it; returns -9.
+  int Kill() {
+    if (pid_ > 0) {
+      kill(pid_, SIGKILL);
+      int status;
+      waitpid(pid_, &status, 0);
+      pid_ = -1;
+      exit_code_ = -9;
+    }
+    return exit_code_;
+  }
   // SIGTERM and wait (up to 10 s, then SIGKILL); returns the exit code.
   int Stop() {
     if (pid_ > 0) {
