@@ -230,6 +230,55 @@ SyntheticScene EmptyScene() {
   return s;
 }
 
+SyntheticScene LinearMarkerScene(double speed_mps, double gap_s) {
+  CVBAR_CHECK(speed_mps > 0 && gap_s >= 0);
+  const Vec3 line = kLagLineTo - kLagLineFrom;
+  const Trajectory pass =
+      LinearTrajectory(Rigid3d::Translation(kLagLineFrom), line.normalized() * speed_mps);
+  SyntheticScene s = StaticMarkerScene();
+  s.name = "linear_marker";
+  s.props[0].world_from_prop =
+      RepeatedPasses(pass, line.norm() / speed_mps, gap_s, Rigid3d::Translation({3.0, 0.0, 1.5}));
+  return s;
+}
+
+SyntheticScene StoppingMarkerScene(double speed_mps, double t_stop_s, bool reverse) {
+  const Vec3 line = kLagLineTo - kLagLineFrom;
+  CVBAR_CHECK(speed_mps > 0 && t_stop_s >= 0 && speed_mps * t_stop_s <= line.norm());
+  Trajectory moving =
+      LinearTrajectory(Rigid3d::Translation(kLagLineFrom), line.normalized() * speed_mps);
+  SyntheticScene s = StaticMarkerScene();
+  s.name = reverse ? "reversing_marker" : "stopping_marker";
+  s.props[0].world_from_prop = reverse ? FreezeAfter(ReverseAfter(moving, t_stop_s), 2 * t_stop_s)
+                                       : FreezeAfter(moving, t_stop_s);
+  return s;
+}
+
+SyntheticProp TetraBodyProp(Trajectory world_from_body) {
+  const double r = 0.08, h = 0.08 / std::numbers::sqrt2;
+  SyntheticProp p;
+  p.name = "body";
+  p.world_from_prop = std::move(world_from_body);
+  p.markers = {{"body.red", {40, 40, 215}, {r, h, 0}, 0.015},
+               {"body.green", {60, 190, 40}, {0, -h, r}, 0.015},
+               {"body.blue", {210, 90, 30}, {-r, h, 0}, 0.015},
+               {"body.yellow", {30, 215, 225}, {0, -h, -r}, 0.015}};
+  return p;
+}
+
+SyntheticScene TurningBodyScene(double rate_deg_s) {
+  // The prop's y axis along the turning axis: a turn about world x.
+  const Eigen::Quaterniond world_from_body_at_0 =
+      Eigen::Quaterniond::FromTwoVectors(Vec3::UnitY(), kLagTurnAxis);
+  SyntheticScene s;
+  s.name = rate_deg_s == 0 ? "still_body" : "turning_body";
+  s.props = {TetraBodyProp(TurningTrajectory(Rigid3d(world_from_body_at_0, Vec3(0, 0, 1.5)),
+                                             kLagTurnAxis, Deg(rate_deg_s)))};
+  return s;
+}
+
+SyntheticScene StillBodyScene() { return TurningBodyScene(0.0); }
+
 std::vector<std::string> SceneNames() {
   return {"default",   "static",     "bar_same",     "bar_different", "leave_reenter",
           "occlusion", "distractor", "illumination", "stop",          "empty"};

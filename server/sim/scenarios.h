@@ -66,6 +66,47 @@ SyntheticScene StopScene(double t_stop_s = 1.0);
 // "empty": the room only.
 SyntheticScene EmptyScene();
 
+// ---------------------------------------------------------------------------
+// Filter lag and jitter scenes (tests/vision/filter_lag.h measures them): one
+// object moving at a constant velocity or rate, still, or stopping dead, so
+// that a filter's lag, jitter and transients show against the exact truth.
+// Not in SceneByName: they take parameters.
+
+// The measuring line: from kLagLineFrom to kLagLineTo, 1.215 m mostly along
+// world x (a little up and away), in both views of the default rig with a
+// margin of >= 20 px all along.
+inline const Eigen::Vector3d kLagLineFrom{-0.6, -0.08, 1.45};
+inline const Eigen::Vector3d kLagLineTo{0.6, 0.08, 1.55};
+// One red marker "ball.red" (prop "ball", the marker at the prop origin)
+// crossing the measuring line at a constant speed_mps (> 0): each pass lasts
+// length / speed (6.1 s at 0.2 m/s, 1.2 s at 1 m/s) and starts over at
+// kLagLineFrom after gap_s (>= 0) parked out of every view, longer than a
+// filter's reset gap (0.5 s by default) so that each pass starts afresh.
+SyntheticScene LinearMarkerScene(double speed_mps, double gap_s = 1.0);
+// The marker of LinearMarkerScene leaving kLagLineFrom at speed_mps (> 0)
+// along the measuring line, then at t_stop_s stopping dead (still ever
+// after) or, when reverse, going back at the same speed (reaching
+// kLagLineFrom at 2 t_stop_s, still after that). speed_mps * t_stop_s must
+// not exceed the line's length (aborts otherwise).
+SyntheticScene StoppingMarkerScene(double speed_mps = 0.5, double t_stop_s = 1.5,
+                                   bool reverse = false);
+// A rigid body of four markers at the corners of a regular tetrahedron of
+// edge 0.16 m, one of each colour: "body.red" (0.08, h, 0), "body.green"
+// (0, -h, 0.08), "body.blue" (-0.08, h, 0), "body.yellow" (0, -h, -0.08),
+// h = 0.08 / sqrt(2), radius 1.5 cm, in the frame of prop "body", whose
+// origin is their centroid. No ellipsoid.
+SyntheticProp TetraBodyProp(Trajectory world_from_body);
+// The axis the tetrahedron turns about: world y tilted 15 deg towards the
+// cameras, (0, cos 15, -sin 15). About it no marker comes within ~22 px of
+// another in either view of the default rig, at any angle.
+inline const Eigen::Vector3d kLagTurnAxis{0.0, 0.96592582628906831, -0.25881904510252074};
+// The tetrahedron centred at (0, 0, 1.5), its prop y axis along
+// kLagTurnAxis, turning about that axis through its centroid at a constant
+// rate_deg_s (any sign; 0: still).
+SyntheticScene TurningBodyScene(double rate_deg_s);
+// TurningBodyScene(0): the tetrahedron held still.
+SyntheticScene StillBodyScene();
+
 // The scenario of that name (see above) with its default parameters; the rig
 // is needed by "distractor" (INVALID_ARGUMENT with fewer than 2 cameras).
 // NOT_FOUND lists the known names.

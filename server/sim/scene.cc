@@ -109,4 +109,38 @@ Trajectory FreezeAfter(Trajectory trajectory, double t_stop_s) {
   };
 }
 
+Trajectory LinearTrajectory(const Rigid3d& world_from_prop_at_0,
+                            const Eigen::Vector3d& velocity_in_world_mps) {
+  return [world_from_prop_at_0, velocity_in_world_mps](double t) {
+    return Rigid3d(world_from_prop_at_0.rotation,
+                   world_from_prop_at_0.translation + velocity_in_world_mps * t);
+  };
+}
+
+Trajectory TurningTrajectory(const Rigid3d& world_from_prop_at_0,
+                             const Eigen::Vector3d& axis_in_world, double rate_rad_s) {
+  CVBAR_CHECK(axis_in_world.norm() > 0);
+  const Eigen::Vector3d axis = axis_in_world.normalized();
+  return [world_from_prop_at_0, axis, rate_rad_s](double t) {
+    const Eigen::Quaterniond turn(Eigen::AngleAxisd(rate_rad_s * t, axis));
+    return Rigid3d((turn * world_from_prop_at_0.rotation).normalized(),
+                   world_from_prop_at_0.translation);
+  };
+}
+
+Trajectory RepeatedPasses(Trajectory pass, double pass_s, double gap_s, const Rigid3d& parked) {
+  CVBAR_CHECK(pass_s > 0 && gap_s >= 0);
+  return [pass = std::move(pass), pass_s, gap_s, parked](double t) {
+    const double period = pass_s + gap_s;
+    const double in_period = t - period * std::floor(t / period);  // in [0, period)
+    return in_period < pass_s ? pass(in_period) : parked;
+  };
+}
+
+Trajectory ReverseAfter(Trajectory trajectory, double t_turn_s) {
+  return [trajectory = std::move(trajectory), t_turn_s](double t) {
+    return trajectory(t <= t_turn_s ? t : 2 * t_turn_s - t);
+  };
+}
+
 }  // namespace cvbar

@@ -129,5 +129,21 @@ struct LissajousMotion {
 Trajectory LissajousTrajectory(const LissajousMotion& motion);
 // The trajectory, frozen at its pose of t_stop_s for all later times.
 Trajectory FreezeAfter(Trajectory trajectory, double t_stop_s);
+// Constant velocity, no turn: the origin moves by velocity_in_world_mps * t
+// from world_from_prop_at_0; the orientation is kept.
+Trajectory LinearTrajectory(const Rigid3d& world_from_prop_at_0,
+                            const Eigen::Vector3d& velocity_in_world_mps);
+// A turn at a constant rate about a world axis through the prop origin:
+// rotation AngleAxis(rate_rad_s * t, axis) * world_from_prop_at_0.rotation,
+// origin fixed. axis_in_world is normalised here (a zero axis aborts).
+Trajectory TurningTrajectory(const Rigid3d& world_from_prop_at_0,
+                             const Eigen::Vector3d& axis_in_world, double rate_rad_s);
+// The pass trajectory(t) for t in [0, pass_s), repeated every pass_s + gap_s
+// seconds (each pass starts over at trajectory(0)); between passes the prop
+// waits at `parked` (typically outside every view). pass_s > 0, gap_s >= 0.
+Trajectory RepeatedPasses(Trajectory pass, double pass_s, double gap_s, const Rigid3d& parked);
+// The trajectory up to t_turn_s, then retraced backwards at the same speed:
+// pose(t) = trajectory(2 t_turn_s - t) for t > t_turn_s (a sudden reversal).
+Trajectory ReverseAfter(Trajectory trajectory, double t_turn_s);
 
 }  // namespace cvbar

@@ -67,6 +67,46 @@ TEST(Scene, FreezeAfterHoldsThePoseOfTheStopTime) {
   EXPECT_EQ(frozen(7.0).translation.x(), 2.0);
 }
 
+TEST(Scene, LinearTrajectoryMovesAtConstantVelocityAndKeepsItsOrientation) {
+  const Eigen::Quaterniond q(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()));
+  const Trajectory line = LinearTrajectory(Rigid3d(q, {0.1, 0, 1.5}), {0.5, 0, -0.2});
+  EXPECT_NEAR((line(2.0).translation - Eigen::Vector3d(1.1, 0, 1.1)).norm(), 0, 1e-12);
+  EXPECT_NEAR((line(-1.0).translation - Eigen::Vector3d(-0.4, 0, 1.7)).norm(), 0, 1e-12);
+  EXPECT_NEAR(line(7.0).rotation.angularDistance(q), 0, 1e-12);
+}
+
+TEST(Scene, TurningTrajectoryTurnsAtItsRateAboutItsAxisThroughTheOrigin) {
+  const Eigen::Quaterniond q0(Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitX()));
+  const Trajectory turn =
+      TurningTrajectory(Rigid3d(q0, {0, 0, 1.5}), {0, 2, 0}, /*rate_rad_s=*/kPi / 2);
+  const Rigid3d p = turn(1.0);  // a quarter turn about world y
+  EXPECT_EQ(p.translation, Eigen::Vector3d(0, 0, 1.5));
+  const Eigen::Quaterniond expected =
+      Eigen::Quaterniond(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitY())) * q0;
+  EXPECT_NEAR(p.rotation.angularDistance(expected), 0, 1e-12);
+  EXPECT_NEAR(turn(0.5).rotation.angularDistance(turn(0.25).rotation), kPi / 8, 1e-12);
+}
+
+TEST(Scene, RepeatedPassesStartOverAfterEachGapAndParkBetween) {
+  const Trajectory pass = [](double t) { return Rigid3d::Translation({t, 0, 0}); };
+  const Rigid3d parked = Rigid3d::Translation({9, 9, 9});
+  const Trajectory passes = RepeatedPasses(pass, /*pass_s=*/2.0, /*gap_s=*/1.0, parked);
+  EXPECT_EQ(passes(0.5).translation.x(), 0.5);
+  EXPECT_EQ(passes(2.5).translation, parked.translation);
+  EXPECT_EQ(passes(3.0).translation.x(), 0.0);  // the second pass begins
+  EXPECT_NEAR(passes(4.75).translation.x(), 1.75, 1e-12);
+  EXPECT_EQ(passes(5.0).translation, parked.translation);
+}
+
+TEST(Scene, ReverseAfterRetracesThePathAtTheSameSpeed) {
+  const Trajectory moving = [](double t) { return Rigid3d::Translation({2 * t, 0, 0}); };
+  const Trajectory back = ReverseAfter(moving, 1.0);
+  EXPECT_EQ(back(0.5).translation.x(), 1.0);
+  EXPECT_EQ(back(1.0).translation.x(), 2.0);
+  EXPECT_EQ(back(1.5).translation.x(), 1.0);
+  EXPECT_EQ(back(3.0).translation.x(), -2.0);
+}
+
 TEST(Scene, CheckNamesTheBadField) {
   SyntheticScene s;
   SyntheticProp p;

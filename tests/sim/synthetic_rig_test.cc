@@ -379,6 +379,92 @@ TEST(SyntheticRig, StopScenarioHoldsStill) {
   EXPECT_LE(max_diff, 20);
 }
 
+// Pixel distance of the closest two markers of a truth in any camera.
+double ClosestMarkersPx(const GroundTruth& gt) {
+  double d = 1e9;
+  for (size_t i = 0; i < gt.markers.size(); ++i)
+    for (size_t j = i + 1; j < gt.markers.size(); ++j)
+      for (size_t c = 0; c < gt.markers[i].views.size(); ++c)
+        d = std::min(d, (gt.markers[i].views[c].pixel - gt.markers[j].views[c].pixel).norm());
+  return d;
+}
+
+// In the image with a margin of 20 px, and not hidden.
+bool WellInView(const MarkerView& v, const SyntheticRig& rig) {
+  return v.visible && v.pixel.x() >= 20 && v.pixel.y() >= 20 &&
+         v.pixel.x() <= rig.options().width - 21 && v.pixel.y() <= rig.options().height - 21;
+}
+
+TEST(SyntheticRig, LinearMarkerCrossesBothViewsAtItsSpeedAndParksOutOfView) {
+  const double length = (kLagLineTo - kLagLineFrom).norm();
+  for (double speed : {0.2, 1.0}) {
+    SyntheticRig rig(SyntheticRigOptions{}, LinearMarkerScene(speed, /*gap_s=*/1.0));
+    const double pass_s = length / speed;
+    EXPECT_NEAR((rig.Truth(0).markers[0].centre_in_world - kLagLineFrom).norm(), 0, 1e-12);
+    for (double t = 0; t < pass_s; t += 0.05) {
+      const MarkerTruth m = rig.Truth(t).markers[0];
+      EXPECT_NEAR((m.centre_in_world - kLagLineFrom).norm(), speed * t, 1e-9) << t;
+      for (const MarkerView& v : m.views) EXPECT_TRUE(WellInView(v, rig)) << "t " << t;
+    }
+    for (double t : {pass_s + 0.01, pass_s + 0.99}) {
+      for (const MarkerView& v : rig.Truth(t).markers[0].views) EXPECT_FALSE(v.in_image) << t;
+    }
+    // The next pass starts over.
+    EXPECT_NEAR((rig.Truth(pass_s + 1.0 + 0.1).markers[0].centre_in_world - kLagLineFrom).norm(),
+                0.1 * speed, 1e-9);
+  }
+}
+
+TEST(SyntheticRig, TurningBodyIsARegularTetrahedronSeenWholeAtEveryAngle) {
+  const double rate = 90.0;  // deg/s: a full turn in 4 s
+  SyntheticRig rig(SyntheticRigOptions{}, TurningBodyScene(rate));
+  for (double t = 0; t < 4.0; t += 0.02) {
+    const GroundTruth gt = rig.Truth(t);
+    ASSERT_EQ(gt.markers.size(), 4u);
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (const MarkerTruth& m : gt.markers) {
+      centroid += m.centre_in_world / 4;
+      for (const MarkerView& v : m.views) EXPECT_TRUE(WellInView(v, rig)) << m.name << " t " << t;
+    }
+    EXPECT_NEAR((centroid - Eigen::Vector3d(0, 0, 1.5)).norm(), 0, 1e-12);
+    EXPECT_NEAR((gt.props[0].world_from_prop.translation - centroid).norm(), 0, 1e-12);
+    for (size_t i = 0; i < 4; ++i)
+      for (size_t j = i + 1; j < 4; ++j)
+        EXPECT_NEAR((gt.markers[i].centre_in_world - gt.markers[j].centre_in_world).norm(), 0.16,
+                    1e-12);
+    // Never nearer than ~2 ball diameters in either image (no overlap).
+    EXPECT_GT(ClosestMarkersPx(gt), 20.0) << "t " << t;
+  }
+  // It turns about kLagTurnAxis at the rate.
+  const Eigen::Quaterniond q0 = rig.Truth(0).props[0].world_from_prop.rotation;
+  const Eigen::Quaterniond q1 = rig.Truth(0.5).props[0].world_from_prop.rotation;
+  const Eigen::AngleAxisd turn(q1 * q0.conjugate());
+  EXPECT_NEAR(turn.angle(), rate * 0.5 * M_PI / 180, 1e-9);
+  EXPECT_NEAR((turn.axis() - kLagTurnAxis).norm(), 0, 1e-9);
+  EXPECT_NEAR((q0 * Eigen::Vector3d::UnitY() - kLagTurnAxis).norm(), 0, 1e-12);
+  const GroundTruth still_0 = SyntheticRig(SyntheticRigOptions{}, StillBodyScene()).Truth(0);
+  const GroundTruth still_9 = SyntheticRig(SyntheticRigOptions{}, StillBodyScene()).Truth(9);
+  EXPECT_EQ(still_0.markers[2].centre_in_world, still_9.markers[2].centre_in_world);
+}
+
+TEST(SyntheticRig, StoppingMarkerStopsDeadOrComesBack) {
+  const Eigen::Vector3d dir = (kLagLineTo - kLagLineFrom).normalized();
+  SyntheticRig stop(SyntheticRigOptions{}, StoppingMarkerScene(0.5, 1.5, false));
+  SyntheticRig back(SyntheticRigOptions{}, StoppingMarkerScene(0.5, 1.5, true));
+  auto at = [](const SyntheticRig& rig, double t) {
+    return rig.Truth(t).markers[0].centre_in_world;
+  };
+  for (const SyntheticRig* rig : {&stop, &back}) {
+    EXPECT_NEAR((at(*rig, 1.0) - (kLagLineFrom + 0.5 * dir)).norm(), 0, 1e-12);
+    EXPECT_NEAR((at(*rig, 1.5) - (kLagLineFrom + 0.75 * dir)).norm(), 0, 1e-12);
+  }
+  EXPECT_EQ(at(stop, 1.6), at(stop, 1.5));
+  EXPECT_EQ(at(stop, 9.0), at(stop, 1.5));
+  EXPECT_NEAR((at(back, 2.0) - (kLagLineFrom + 0.5 * dir)).norm(), 0, 1e-12);
+  EXPECT_NEAR((at(back, 3.0) - kLagLineFrom).norm(), 0, 1e-12);
+  EXPECT_EQ(at(back, 5.0), at(back, 3.0));
+}
+
 TEST(SyntheticRig, BarMarkersAreThirtyCentimetresApart) {
   for (const bool same : {true, false}) {
     SyntheticRig rig(SyntheticRigOptions{}, BarScene(same));
