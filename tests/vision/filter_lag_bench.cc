@@ -94,9 +94,14 @@ void PrintCase(const LagCase& c, const std::vector<FilterOptions>& filters,
           break;
       }
       if (f.counted == 0 && q.target != Target::kNone) status = "MISSED";  // nothing measured
-      std::printf("%-20s %-10s %-8s %-30s %10s %10s  %-20s %s\n", first ? c.name.c_str() : "",
-                  first ? label.c_str() : "", first ? frames : "", q.name, Num(q.raw).c_str(),
-                  Num(q.filtered).c_str(), target.c_str(), status.c_str());
+      char line[256];
+      std::snprintf(line, sizeof line, "%-20s %-10s %-8s %-30s %10s %10s  %-20s %s",
+                    first ? c.name.c_str() : "", first ? label.c_str() : "", first ? frames : "",
+                    q.name, Num(q.raw).c_str(), Num(q.filtered).c_str(), target.c_str(),
+                    status.c_str());
+      std::string text = line;
+      text.erase(text.find_last_not_of(' ') + 1);
+      std::printf("%s\n", text.c_str());
       first = false;
     }
   }
