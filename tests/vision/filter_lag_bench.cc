@@ -155,8 +155,8 @@ int Run() {
       "2 x 640x480 at 30 Hz; errors against the truth of the capture time; the first 0.5 s in view "
       "skipped;\nframes: counted/in view; * the default filter; lag: error along the motion / "
       "speed\n");
-  std::printf("%-20s %-10s %-8s %-30s %10s %10s  %-20s %s\n", "case", "filter", "frames",
-              "quantity", "raw", "filtered", "target", "");
+  std::printf("%-20s %-10s %-8s %-30s %10s %10s  %s\n", "case", "filter", "frames", "quantity",
+              "raw", "filtered", "target");
   struct Spec {
     std::string name;
     SyntheticScene scene;
