@@ -19,16 +19,84 @@ if(_cvbar_sanitizers)
   add_link_options(-fsanitize=${_cvbar_san})
 endif()
 
-# cvbar_add_library(NAME SRCS a.cc b.cc PUBLIC_LINK_LIBS x PRIVATE_LINK_LIBS y)
+# Include surfaces: what a target may #include.
+#
+# Headers are always spelled from the source root ("server/vision/tracker.h"),
+# but no target gets the source root as an include folder. Each library owns
+# one folder, ${CVBAR_INCLUDE_ROOT}/<target>, holding a symlink named after its
+# module path (include/cvbar_vision/server/vision -> <source>/server/vision);
+# that folder is its only PUBLIC include directory. A compile line therefore
+# lists the surfaces of the target and of what it links PUBLICLY, transitively:
+# a PRIVATE link (cvbar_net -> cvbar_proto) reaches the linker, not consumers.
+# Including a module the target does not link fails to build with
+# "server/trackd/daemon.h: No such file or directory"; tests/layers proves it.
+# The links are made at configure time; a module's new headers appear through
+# its folder link at once.
+set(CVBAR_INCLUDE_ROOT ${CMAKE_BINARY_DIR}/include)
+
+# Makes LINK a symlink to ORIGIN, replacing whatever a previous configure left.
+function(_cvbar_symlink ORIGIN LINK)
+  if(IS_DIRECTORY ${LINK} AND NOT IS_SYMLINK ${LINK})
+    file(REMOVE_RECURSE ${LINK})
+  endif()
+  file(CREATE_LINK ${ORIGIN} ${LINK} RESULT result SYMBOLIC)
+  if(NOT result EQUAL 0)
+    message(FATAL_ERROR "include surface: cannot link ${LINK} -> ${ORIGIN}: ${result}")
+  endif()
+endfunction()
+
+# cvbar_include_surface(TARGET MODULE [SCOPE PUBLIC|INTERFACE] [FILES a.h b.h])
+# Gives TARGET the surface ${CVBAR_INCLUDE_ROOT}/TARGET showing the module
+# folder MODULE (relative to the source root). With FILES, only those headers
+# are linked one by one into a real folder, so that generated headers can sit
+# beside them (cvbar_proto: cvbar.pb.h next to framing.h).
+function(cvbar_include_surface TARGET MODULE)
+  cmake_parse_arguments(ARG "" "SCOPE" "FILES" ${ARGN})
+  if(NOT ARG_SCOPE)
+    set(ARG_SCOPE PUBLIC)
+  endif()
+  set(surface ${CVBAR_INCLUDE_ROOT}/${TARGET})
+  set(origin ${CMAKE_SOURCE_DIR}/${MODULE})
+  if(NOT IS_DIRECTORY ${origin})
+    message(FATAL_ERROR "include surface of ${TARGET}: no module folder ${origin}")
+  endif()
+  if(ARG_FILES)
+    if(IS_SYMLINK ${surface}/${MODULE})
+      file(REMOVE ${surface}/${MODULE})
+    endif()
+    file(MAKE_DIRECTORY ${surface}/${MODULE})
+    foreach(header ${ARG_FILES})
+      if(NOT EXISTS ${origin}/${header})
+        message(FATAL_ERROR "include surface of ${TARGET}: no header ${origin}/${header}")
+      endif()
+      _cvbar_symlink(${origin}/${header} ${surface}/${MODULE}/${header})
+    endforeach()
+  else()
+    get_filename_component(parent ${surface}/${MODULE} DIRECTORY)
+    file(MAKE_DIRECTORY ${parent})
+    _cvbar_symlink(${origin} ${surface}/${MODULE})
+  endif()
+  target_include_directories(${TARGET} ${ARG_SCOPE} ${surface})
+endfunction()
+
+# cvbar_add_library(NAME SRCS a.cc b.cc [HEADERS_DIR dir] [HEADERS a.h ...]
+#                   PUBLIC_LINK_LIBS x PRIVATE_LINK_LIBS y)
+# HEADERS_DIR is the module folder relative to the source root (default: the
+# calling CMakeLists.txt's folder); HEADERS as in cvbar_include_surface FILES.
 function(cvbar_add_library NAME)
-  cmake_parse_arguments(ARG "" "" "SRCS;PUBLIC_LINK_LIBS;PRIVATE_LINK_LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "" "HEADERS_DIR" "SRCS;HEADERS;PUBLIC_LINK_LIBS;PRIVATE_LINK_LIBS"
+                        ${ARGN})
+  if(NOT ARG_HEADERS_DIR)
+    file(RELATIVE_PATH ARG_HEADERS_DIR ${CMAKE_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
+  endif()
   add_library(${NAME} STATIC ${ARG_SRCS})
-  target_include_directories(${NAME} PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+  cvbar_include_surface(${NAME} ${ARG_HEADERS_DIR} FILES ${ARG_HEADERS})
   target_link_libraries(${NAME} PUBLIC ${ARG_PUBLIC_LINK_LIBS}
                         PRIVATE cvbar_warnings ${ARG_PRIVATE_LINK_LIBS})
 endfunction()
 
 # cvbar_add_executable(NAME SRCS main.cc LINK_LIBS lib)
+# An executable has no surface of its own: it sees only what it links.
 function(cvbar_add_executable NAME)
   cmake_parse_arguments(ARG "" "" "SRCS;LINK_LIBS" ${ARGN})
   add_executable(${NAME} ${ARG_SRCS})

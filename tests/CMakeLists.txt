@@ -1,9 +1,15 @@
 # tests/ mirrors the source tree. Every <dir>/<name>_test.cc is one gtest
 # binary registered with ctest as "<dir>/<name>"; benchmarks (*_bench.cc)
 # are Google Benchmark binaries run by scripts/bench, never by ctest.
+#
+# Test helpers are included as "tests/vision/tracker_scenes.h": the surface of
+# cvbar_test_headers shows the tests folder, and a test sees it plus the
+# surfaces of the libraries it links, never the whole source root.
+add_library(cvbar_test_headers INTERFACE)
+cvbar_include_surface(cvbar_test_headers tests SCOPE INTERFACE)
 add_library(cvbar_test_main STATIC gtest_main.cc)
-target_link_libraries(cvbar_test_main PUBLIC GTest::gtest GTest::gmock cvbar_base)
-target_include_directories(cvbar_test_main PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+target_link_libraries(cvbar_test_main PUBLIC GTest::gtest GTest::gmock cvbar_base
+                      cvbar_test_headers)
 
 # cvbar_add_tests_in(DIR LINK_LIBS libs...)
 function(cvbar_add_tests_in DIR)
@@ -19,22 +25,28 @@ function(cvbar_add_tests_in DIR)
     foreach(src ${benches})
       get_filename_component(name ${src} NAME_WE)
       add_executable(${name} ${src})
-      target_link_libraries(${name} PRIVATE cvbar_warnings benchmark::benchmark ${ARG_LINK_LIBS})
+      target_link_libraries(${name} PRIVATE cvbar_warnings cvbar_test_headers benchmark::benchmark
+                            ${ARG_LINK_LIBS})
       set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
     endforeach()
   endif()
 endfunction()
 
+# Each folder links what its tests include, third-party libraries they call
+# directly included (recording_test writes zstd frames with zlib CRCs).
 cvbar_add_tests_in(base LINK_LIBS cvbar_base)
-cvbar_add_tests_in(vision LINK_LIBS cvbar_vision cvbar_sim)
-cvbar_add_tests_in(sim LINK_LIBS cvbar_sim)
-cvbar_add_tests_in(sources LINK_LIBS cvbar_sources)
+cvbar_add_tests_in(vision LINK_LIBS cvbar_vision cvbar_sim opencv_imgproc)
+cvbar_add_tests_in(sim LINK_LIBS cvbar_sim opencv_imgproc)
+cvbar_add_tests_in(sources LINK_LIBS cvbar_sources opencv_imgcodecs opencv_imgproc
+                   PkgConfig::ZSTD ZLIB::ZLIB)
 cvbar_add_tests_in(proto LINK_LIBS cvbar_proto)
 cvbar_add_tests_in(net LINK_LIBS cvbar_net cvbar_poseclient cvbar_proto)
 cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd)
-cvbar_add_tests_in(client LINK_LIBS cvbar_poseclient cvbar_net cvbar_render)
+cvbar_add_tests_in(client LINK_LIBS cvbar_poseclient cvbar_net cvbar_render ZLIB::ZLIB)
 cvbar_add_tests_in(calib LINK_LIBS cvbar_calib)
-cvbar_add_tests_in(integration LINK_LIBS cvbar_sources cvbar_trackd)
+cvbar_add_tests_in(integration LINK_LIBS cvbar_sources cvbar_trackd opencv_imgcodecs
+                   opencv_imgproc)
+add_subdirectory(layers)
 
 # Beyond their folder's libraries: the fan-out benchmark runs a PoseServer and
 # PoseClients; the CLI test runs the cvbar-pose binary.

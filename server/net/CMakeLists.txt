@@ -2,4 +2,4 @@
 # interface it calls. Its public headers show only plain structs; the wire
 # protocol (cvbar_proto, protobuf) stays private.
 cvbar_add_library(cvbar_net SRCS pose_server.cc
-  PUBLIC_LINK_LIBS cvbar_base PRIVATE_LINK_LIBS cvbar_proto)
+  PUBLIC_LINK_LIBS cvbar_base PRIVATE_LINK_LIBS cvbar_proto Boost::headers)

@@ -4,4 +4,5 @@
 file(GLOB CVBAR_SIM_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 cvbar_add_library(cvbar_sim
   SRCS ${CVBAR_SIM_SRCS}
-  PUBLIC_LINK_LIBS cvbar_vision ${OpenCV_LIBS})
+  PUBLIC_LINK_LIBS cvbar_vision opencv_core
+  PRIVATE_LINK_LIBS opencv_imgproc)

@@ -3,5 +3,6 @@
 file(GLOB CVBAR_SOURCES_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 cvbar_add_library(cvbar_sources
   SRCS ${CVBAR_SOURCES_SRCS}
-  PUBLIC_LINK_LIBS cvbar_vision cvbar_sim Threads::Threads
-  PRIVATE_LINK_LIBS PkgConfig::LIBV4L2 PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB yaml-cpp)
+  PUBLIC_LINK_LIBS cvbar_vision cvbar_sim opencv_videoio Threads::Threads
+  PRIVATE_LINK_LIBS opencv_imgcodecs opencv_imgproc PkgConfig::LIBV4L2 PkgConfig::ZSTD
+                    PkgConfig::LZ4 ZLIB::ZLIB)

@@ -1,7 +1,6 @@
 #include "server/trackd/daemon.h"
 
 #include <algorithm>
-#include <boost/program_options.hpp>
 #include <cmath>
 #include <csignal>
 #include <cstdio>

@@ -1,0 +1,40 @@
+# Proof that include surfaces enforce the layer graph (see
+# cmake/CvbarHelpers.cmake). Each case is one tiny source compiled, on demand,
+# with exactly the include folders of a real target's own sources
+# ($<TARGET_PROPERTY:AS,INCLUDE_DIRECTORIES>: its surface and those of
+# everything it links). ctest "layers/<case>" runs `cmake --build` on it: a
+# DENIED case passes only if the build fails because DENIED is not found; a
+# control case (no DENIED) must build, which also proves the denied headers
+# exist under those spellings.
+
+# cvbar_layer_case(NAME AS target [DENIED header])
+function(cvbar_layer_case NAME)
+  cmake_parse_arguments(ARG "" "AS;DENIED" "" ${ARGN})
+  set(target layers_${NAME})
+  add_library(${target} OBJECT EXCLUDE_FROM_ALL ${NAME}.cc)
+  target_include_directories(${target} PRIVATE
+                             $<TARGET_PROPERTY:${ARG_AS},INCLUDE_DIRECTORIES>)
+  target_compile_options(${target} PRIVATE -w)  # only the include errors matter
+  add_dependencies(${target} ${ARG_AS})  # generated headers (cvbar.pb.h) first
+  add_test(NAME layers/${NAME}
+           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -DTARGET=${target}
+                   -DDENIED=${ARG_DENIED} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_layer.cmake)
+  # One build tool at a time in the build tree.
+  set_tests_properties(layers/${NAME} PROPERTIES RESOURCE_LOCK cvbar_build_tree TIMEOUT 300
+                       LABELS layers)
+endfunction()
+
+# Lower layers must not see upper ones.
+cvbar_layer_case(base_sees_vision AS cvbar_base DENIED server/vision/tracker.h)
+cvbar_layer_case(vision_sees_trackd AS cvbar_vision DENIED server/trackd/daemon.h)
+cvbar_layer_case(sim_sees_sources AS cvbar_sim DENIED server/sources/frame_source.h)
+# The wire protocol stays inside the network layers, even through their users.
+cvbar_layer_case(render_sees_protobuf AS cvbar_render DENIED proto/cvbar.pb.h)
+cvbar_layer_case(trackd_sees_framing AS cvbar_trackd DENIED proto/framing.h)
+# A client never sees the server; a library never sees the test helpers.
+cvbar_layer_case(poseclient_sees_net AS cvbar_poseclient DENIED server/net/pose_server.h)
+cvbar_layer_case(sources_sees_tests AS cvbar_sources DENIED tests/vision/tracker_scenes.h)
+# Controls: the same headers where the links allow them.
+cvbar_layer_case(trackd_allowed AS cvbar_trackd)
+cvbar_layer_case(net_allowed AS cvbar_net)
+cvbar_layer_case(tests_allowed AS test_vision_tracker)
