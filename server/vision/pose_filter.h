@@ -56,13 +56,20 @@ struct FilterOptions {
   Kind kind = kKalman;
   // Kalman on position: white-acceleration spectral density ((m/s^2)^2/Hz,
   // > 0), measurement sigma per axis (m, > 0), initial velocity sigma (m/s, > 0).
-  double kalman_accel_psd = 0.05;
-  double kalman_measurement_sigma_m = 0.0005;
+  // The defaults assume a still model (the manoeuvre adaptation follows real
+  // motion) and the per-axis frame-to-frame noise of a triangulated marker at
+  // 1.5 m with sub-pixel centroids; set the sigmas to your rig's (a larger
+  // true noise than the sigma only makes the adaptation engage sooner: less
+  // smoothing, never lag). Chosen by sweeping the figures of
+  // tests/vision/filter_lag_bench.cc at 30 Hz (lag-free in motion, jitter at
+  // rest more than halved, a dead stop from 0.5 m/s overshoots ~2 mm).
+  double kalman_accel_psd = 5e-5;
+  double kalman_measurement_sigma_m = 0.0002;
   double kalman_initial_velocity_sigma_mps = 1.0;
   // Kalman on orientation: angular-acceleration spectral density
   // ((rad/s^2)^2/Hz, > 0), measurement sigma per axis (rad, > 0), initial
   // angular velocity sigma (rad/s, > 0).
-  double kalman_angular_accel_psd = 2.0;
+  double kalman_angular_accel_psd = 0.01;
   double kalman_orientation_sigma_rad = 0.005;
   double kalman_initial_angular_velocity_sigma_rps = 3.0;
   // Manoeuvre adaptation of the Kalman process noise (see above): on/off,
@@ -71,8 +78,8 @@ struct FilterOptions {
   // noise is scaled (>= 1; 2 keeps noise alone from triggering it).
   bool adaptive_gain = true;
   double max_adaptive_gain = 400.0;
-  double adaptive_frames = 3.0;
-  double adaptive_threshold = 2.0;
+  double adaptive_frames = 2.0;
+  double adaptive_threshold = 1.5;
   // 1-euro on position: cutoff at rest (Hz, > 0), cutoff increase per m/s
   // of speed (Hz s/m, >= 0), cutoff of the speed estimate (Hz, > 0).
   double one_euro_min_cutoff_hz = 1.0;

@@ -19,6 +19,13 @@ FilterOptions Kind(FilterOptions::Kind kind) {
   return o;
 }
 
+// A Kalman filter told the noise the test adds (1 mm per axis by default).
+FilterOptions Kalman(double sigma_m = 0.001) {
+  FilterOptions o = Kind(FilterOptions::kKalman);
+  o.kalman_measurement_sigma_m = sigma_m;
+  return o;
+}
+
 double AngleBetween(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
   return Eigen::AngleAxisd(a.conjugate() * b).angle();
 }
@@ -149,10 +156,11 @@ TEST(PoseFilter, ReducesNoiseOnStaticAndSlowTargets) {
   // 22 % of the noise at rest and 69 % on the slow circle (lag dominates);
   // the Kalman filter about 69 % in both (it has no lag on slow motion).
   for (auto kind : {FilterOptions::kOneEuro, FilterOptions::kKalman}) {
-    const auto [raw_still, filt_still] = RawAndFilteredRms(Kind(kind), still, 0.001, 30.0);
+    const FilterOptions options = kind == FilterOptions::kKalman ? Kalman() : Kind(kind);
+    const auto [raw_still, filt_still] = RawAndFilteredRms(options, still, 0.001, 30.0);
     EXPECT_LT(filt_still, (kind == FilterOptions::kOneEuro ? 0.4 : 0.8) * raw_still)
         << "kind " << kind;
-    const auto [raw_slow, filt_slow] = RawAndFilteredRms(Kind(kind), slow, 0.001, 30.0);
+    const auto [raw_slow, filt_slow] = RawAndFilteredRms(options, slow, 0.001, 30.0);
     EXPECT_LT(filt_slow, 0.85 * raw_slow) << "kind " << kind;
   }
   // kNone is the raw measurement.
@@ -216,6 +224,49 @@ TEST(PoseFilter, AngularVelocityConvergesAndLagMatchesCutoff) {
   ASSERT_TRUE(no_q->dof == 6);
   EXPECT_NEAR(AngleBetween(no_q->world_from_object.rotation, last.world_from_object.rotation),
               w.norm() * kDt, 1e-6);
+}
+
+// The orientation filter's constant-rate model follows a steady turn with no
+// steady-state lag (the 1-euro filter lags it, see above).
+TEST(PoseFilter, KalmanFollowsAConstantRateTurnWithoutLag) {
+  const Eigen::Vector3d w(0.3, 2.0, -0.4);  // rad/s, about 120 deg/s
+  const Eigen::Quaterniond q0 = Eigen::Quaterniond(0.9, 0.1, -0.3, 0.2).normalized();
+  auto truth = [&](double t) { return RotationExp(w * t) * q0; };
+  PoseFilter f(Kind(FilterOptions::kKalman));
+  PoseSample last;
+  for (int k = 0; k < 300; ++k)
+    last = *f.Update(k * kStepNs, Rigid3d(truth(k * kDt), Eigen::Vector3d::Zero()), 6);
+  EXPECT_LT(AngleBetween(last.world_from_object.rotation, truth(2.99)), 1e-4);
+  EXPECT_LT((last.angular_velocity_in_world - w).norm(), 1e-3 * w.norm());
+  const auto ahead = f.Predict(299 * kStepNs + 20'000'000);
+  ASSERT_TRUE(ahead.ok());
+  EXPECT_LT(AngleBetween(ahead->world_from_object.rotation, truth(3.01)), 1e-4);
+}
+
+// A dead stop breaks the constant-velocity model: the normalised innovation
+// rises and the adaptation raises the gain, so the overshoot is a fraction of
+// what the same filter without adaptation makes.
+TEST(PoseFilter, AdaptationCutsTheOvershootOfADeadStop) {
+  auto peak_after_stop = [](bool adaptive) {
+    std::mt19937 gen(11);
+    std::normal_distribution<double> noise(0, 0.0002);
+    FilterOptions o = Kind(FilterOptions::kKalman);
+    o.adaptive_gain = adaptive;
+    PoseFilter f(o);
+    const Eigen::Vector3d v(0.5, 0, 0);
+    double peak = 0;
+    for (int k = 0; k < 300; ++k) {
+      const double t = std::min(k * kDt, 2.0);  // moving for 2 s, then still
+      const Eigen::Vector3d x = v * t;
+      const auto p = f.Update(
+          k * kStepNs,
+          Rigid3d::Translation(x + Eigen::Vector3d(noise(gen), noise(gen), noise(gen))), 3);
+      if (k * kDt > 2.0) peak = std::max(peak, (p->world_from_object.translation - x).norm());
+    }
+    return peak;
+  };
+  const double with = peak_after_stop(true), without = peak_after_stop(false);
+  EXPECT_LT(with, 0.6 * without) << "peak " << with * 1e3 << " mm vs " << without * 1e3 << " mm";
 }
 
 TEST(PoseFilter, RejectsOutOfOrderAndRestartsAfterAGap) {
