@@ -18,6 +18,18 @@ namespace cvbar {
 
 namespace {
 
+// Counts a complete set as delivered by every camera; returns its capture
+// time, the mean of the cameras'.
+int64_t DeliverAll(const FrameSet& set, StatusBoard* board) {
+  const int64_t now = MonotonicNowNs();
+  int64_t sum = 0;
+  for (size_t c = 0; c < set.frames.size(); ++c) {
+    board->Delivered(static_cast<int>(c), now);
+    sum += set.frames[c].t_capture_ns;
+  }
+  return sum / static_cast<int64_t>(set.frames.size());
+}
+
 bool FileExists(const std::string& path) {
   struct stat st;
   return ::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
@@ -226,13 +238,7 @@ Result<FrameSet> ImageSequenceSource::Next() {
     set.frames.push_back(std::move(f));
   }
   // Every camera delivered: only now is anything counted.
-  const int64_t now = MonotonicNowNs();
-  int64_t sum = 0;
-  for (int c = 0; c < camera_count(); ++c) {
-    board_.Delivered(c, now);
-    sum += set.frames[static_cast<size_t>(c)].t_capture_ns;
-  }
-  set.t_capture_ns = sum / camera_count();
+  set.t_capture_ns = DeliverAll(set, &board_);
   ++k_;
   return set;
 }
@@ -363,13 +369,7 @@ Result<FrameSet> VideoFileSource::Next() {
   if (k_ == 0) first_t_ns_ = times[0];
   if (options_.realtime && !stop_.SleepUntil(start_ns_ + (times[0] - first_t_ns_)))
     return Status(StatusCode::kCancelled, "video: stopped");
-  const int64_t now = MonotonicNowNs();
-  int64_t sum = 0;
-  for (int c = 0; c < camera_count(); ++c) {
-    board_.Delivered(c, now);
-    sum += set.frames[static_cast<size_t>(c)].t_capture_ns;
-  }
-  set.t_capture_ns = sum / camera_count();
+  set.t_capture_ns = DeliverAll(set, &board_);
   ++k_;
   return set;
 }

@@ -106,15 +106,7 @@ class Child {
   int Stop() {
     if (pid_ > 0) {
       kill(pid_, SIGTERM);
-      for (int i = 0; i < 200 && running(); ++i)
-        std::this_thread::sleep_for(std::chrono::milliseconds(50));
-      if (pid_ > 0) {
-        kill(pid_, SIGKILL);
-        int status;
-        waitpid(pid_, &status, 0);
-        pid_ = -1;
-        exit_code_ = -9;
-      }
+      if (!WaitExit(10)) return Kill();
     }
     return exit_code_;
   }
