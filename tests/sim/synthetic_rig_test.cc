@@ -407,7 +407,8 @@ TEST(SyntheticRig, LinearMarkerCrossesBothViewsAtItsSpeedAndParksOutOfView) {
       for (const MarkerView& v : m.views) EXPECT_TRUE(WellInView(v, rig)) << "t " << t;
     }
     for (double t : {pass_s + 0.01, pass_s + 0.99}) {
-      for (const MarkerView& v : rig.Truth(t).markers[0].views) EXPECT_FALSE(v.in_image) << t;
+      const GroundTruth parked = rig.Truth(t);  // a range-for would not keep a temporary alive
+      for (const MarkerView& v : parked.markers[0].views) EXPECT_FALSE(v.in_image) << t;
     }
     // The next pass starts over.
     EXPECT_NEAR((rig.Truth(pass_s + 1.0 + 0.1).markers[0].centre_in_world - kLagLineFrom).norm(),
