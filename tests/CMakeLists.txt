@@ -36,14 +36,14 @@ endfunction()
 # directly included (recording_test writes zstd frames with zlib CRCs).
 cvbar_add_tests_in(base LINK_LIBS cvbar_base)
 cvbar_add_tests_in(vision LINK_LIBS cvbar_vision cvbar_sim opencv_imgproc)
-cvbar_add_tests_in(sim LINK_LIBS cvbar_sim opencv_imgproc)
+cvbar_add_tests_in(sim LINK_LIBS cvbar_sim opencv_imgproc opencv_calib3d)
 cvbar_add_tests_in(sources LINK_LIBS cvbar_sources opencv_imgcodecs opencv_imgproc
                    PkgConfig::ZSTD ZLIB::ZLIB)
 cvbar_add_tests_in(proto LINK_LIBS cvbar_proto)
 cvbar_add_tests_in(net LINK_LIBS cvbar_net cvbar_poseclient cvbar_proto)
 cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd)
 cvbar_add_tests_in(client LINK_LIBS cvbar_poseclient cvbar_net cvbar_render ZLIB::ZLIB)
-cvbar_add_tests_in(calib LINK_LIBS cvbar_calib)
+cvbar_add_tests_in(calib LINK_LIBS cvbar_calib opencv_calib3d opencv_imgcodecs)
 cvbar_add_tests_in(integration LINK_LIBS cvbar_sources cvbar_trackd opencv_imgcodecs
                    opencv_imgproc)
 add_subdirectory(layers)

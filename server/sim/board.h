@@ -1,0 +1,97 @@
+// Synthetic chessboard views with exact ground truth, for calibration tests.
+//
+// A board has cols x rows inner corners on a grid of square_m metres. Its
+// frame: origin at the first inner corner, x along a row (cols), y along a
+// column (rows), z = 0 the printed plane, so corner (i, j) (i < cols,
+// j < rows, index j * cols + i, OpenCV's order) is at (i * s, j * s, 0). The
+// checker area spans (-s, -s)..(cols * s, rows * s) and a white margin of
+// margin_squares squares surrounds it; outside the board is mid grey.
+//
+// BoardRenderer draws the board at camera_from_board (x_in_camera =
+// camera_from_board * x_in_board) through a CameraModel (its K and 5
+// distortion coefficients; its own pose is ignored): each pixel is the mean
+// of supersample x supersample samples, each sample's ray found by inverting
+// the distortion once per renderer (cached), then Gaussian blur (sigma in
+// pixels) and sensor noise (sigma in grey levels), seeded, so a view is a
+// pure function of (camera, board, options, pose, seed). The truth is the
+// exact distorted projection of every inner corner.
+//
+//   BoardRenderer r(camera, BoardSpec{9, 6, 0.025}, BoardRenderOptions{});
+//   BoardView v = r.Render(camera_from_board, /*seed=*/7);
+//   // v.image: CV_8UC1; v.corners[j * 9 + i]: pixel of corner (i, j)
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <opencv2/core.hpp>
+#include <vector>
+
+#include "server/base/rigid3.h"
+#include "server/base/status.h"
+#include "server/vision/camera.h"
+
+namespace cvbar {
+
+struct BoardSpec {
+  int cols = 9;                 // inner corners along x
+  int rows = 6;                 // inner corners along y
+  double square_m = 0.025;      // edge of one square, metres
+  double margin_squares = 1.0;  // white border around the checker area, squares
+
+  // Inner corner (i, j) in the board frame, metres.
+  Eigen::Vector3d Corner(int i, int j) const { return {i * square_m, j * square_m, 0.0}; }
+  // All inner corners, row by row (OpenCV's order).
+  std::vector<Eigen::Vector3d> Corners() const;
+  // kInvalidArgument naming the field: cols, rows >= 2 and <= 100, square in
+  // (0, 10] m, margin in [0, 10] squares.
+  Status Check() const;
+};
+
+struct BoardRenderOptions {
+  int supersample = 4;                            // samples per pixel along each axis, [1, 8]
+  double blur_sigma_px = 0.7;                     // optics; 0: none
+  double noise_sigma = 2.0;                       // grey levels; 0: none
+  bool colour = false;                            // CV_8UC3 BGR (grey) instead of CV_8UC1
+  int black = 30, white = 220, background = 128;  // grey levels
+  Status Check() const;
+};
+
+struct BoardView {
+  cv::Mat image;                         // CV_8UC1 or CV_8UC3
+  std::vector<Eigen::Vector2d> corners;  // exact distorted pixel of each inner corner
+  std::vector<bool> corner_in_image;     // inside [0, width) x [0, height), in front
+  bool AllCornersInImage() const;
+};
+
+class BoardRenderer {
+ public:
+  // camera and board must pass their Check()s (asserted).
+  BoardRenderer(const CameraModel& camera, const BoardSpec& board,
+                const BoardRenderOptions& options = {});
+
+  BoardView Render(const Rigid3d& camera_from_board, uint64_t seed) const;
+  // Exact distorted pixels of the inner corners; false when behind the camera.
+  std::vector<Eigen::Vector2d> ProjectCorners(const Rigid3d& camera_from_board,
+                                              std::vector<bool>* in_image) const;
+
+  const CameraModel& camera() const { return camera_; }
+  const BoardSpec& board() const { return board_; }
+
+ private:
+  CameraModel camera_;
+  BoardSpec board_;
+  BoardRenderOptions options_;
+  // Ideal normalised ray (x/z, y/z) of every sample, row-major over the
+  // supersampled image: the distortion is inverted once, not per view.
+  std::vector<cv::Point2d> sample_rays_;
+};
+
+// n varied poses of the board in front of `camera`: distance 0.5-1.5 m (of
+// the board centre), tilts up to max_tilt_deg about x and y, in-plane turns
+// up to 30 degrees, the whole board (margin included) inside the image at
+// least 4 px from its edge. Deterministic in seed. kInvalidArgument when the
+// board cannot fit (too big for the view at these distances).
+Result<std::vector<Rigid3d>> VariedBoardPoses(const CameraModel& camera, const BoardSpec& board,
+                                              int n, uint64_t seed, double max_tilt_deg = 40.0);
+
+}  // namespace cvbar

@@ -1,0 +1,152 @@
+// Synthetic chessboard views: OpenCV's own detector finds the corners where
+// the renderer says they are, with and without noise; partial views say
+// which corners left the image; renders are deterministic.
+#include "server/sim/board.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace cvbar {
+namespace {
+
+CameraModel TestCamera() {
+  CameraModel c;
+  c.width = 640;
+  c.height = 480;
+  c.K << 600, 0, 320, 0, 600, 240, 0, 0, 1;
+  c.distortion << -0.2, 0.05, 0.001, -0.001, 0;
+  return c;
+}
+
+// RMS distance (px) between detected corners and the truth, or -1 when the
+// board is not found.
+double DetectionRms(const BoardView& view, const BoardSpec& board) {
+  std::vector<cv::Point2f> found;
+  if (!cv::findChessboardCornersSB(view.image, cv::Size(board.cols, board.rows), found,
+                                   cv::CALIB_CB_ACCURACY))
+    return -1;
+  // SB alone is within ~0.25 px on these views; cornerSubPix on the
+  // saddle brings it to the renderer's truth (what the calib detector does).
+  cv::Mat grey = view.image;
+  if (grey.channels() == 3) cv::cvtColor(grey, grey, cv::COLOR_BGR2GRAY);
+  cv::cornerSubPix(grey, found, cv::Size(5, 5), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-4));
+  // A chessboard looks the same turned by 180 degrees: the detector may
+  // start from either end, so the truth is compared in both orders.
+  double sum = 0, sum_reversed = 0;
+  const size_t n = found.size();
+  for (size_t k = 0; k < n; ++k) {
+    const Eigen::Vector2d p(found[k].x, found[k].y);
+    sum += (p - view.corners[k]).squaredNorm();
+    sum_reversed += (p - view.corners[n - 1 - k]).squaredNorm();
+  }
+  return std::sqrt(std::min(sum, sum_reversed) / n);
+}
+
+TEST(Board, DetectedCornersMatchTheTruthWithoutNoise) {
+  BoardSpec board;
+  board.square_m = 0.04;  // squares of 10+ px at 1.5 m: the detector's accuracy holds
+  BoardRenderOptions o;
+  o.noise_sigma = 0;
+  const BoardRenderer r(TestCamera(), board, o);
+  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(r.camera(), board, 6, 11);
+  ASSERT_TRUE(poses.ok()) << poses.status().message();
+  for (size_t v = 0; v < poses->size(); ++v) {
+    const BoardView view = r.Render((*poses)[v], v);
+    ASSERT_TRUE(view.AllCornersInImage());
+    const double rms = DetectionRms(view, board);
+    EXPECT_GE(rms, 0) << "view " << v << ": no board found";
+    EXPECT_LT(rms, 0.1) << "view " << v;
+    std::printf("view %zu: %.3f px RMS\n", v, rms);
+  }
+}
+
+TEST(Board, DetectedCornersMatchTheTruthWithNoise) {
+  BoardSpec board;
+  board.square_m = 0.04;  // squares of 10+ px at 1.5 m: the detector's accuracy holds
+  BoardRenderOptions o;
+  o.noise_sigma = 2;
+  o.colour = true;
+  const BoardRenderer r(TestCamera(), board, o);
+  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(r.camera(), board, 6, 12);
+  ASSERT_TRUE(poses.ok()) << poses.status().message();
+  for (size_t v = 0; v < poses->size(); ++v) {
+    const BoardView view = r.Render((*poses)[v], 100 + v);
+    EXPECT_EQ(view.image.type(), CV_8UC3);
+    const double rms = DetectionRms(view, board);
+    EXPECT_GE(rms, 0) << "view " << v << ": no board found";
+    EXPECT_LT(rms, 0.2) << "view " << v;
+    std::printf("view %zu: %.3f px RMS\n", v, rms);
+  }
+}
+
+TEST(Board, PosesKeepTheBoardInViewAtTheAskedDistanceAndTilt) {
+  BoardSpec board;
+  board.square_m = 0.04;  // squares of 10+ px at 1.5 m: the detector's accuracy holds
+  const CameraModel cam = TestCamera();
+  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(cam, board, 20, 3);
+  ASSERT_TRUE(poses.ok());
+  ASSERT_EQ(poses->size(), 20u);
+  const BoardRenderer r(cam, board, BoardRenderOptions{1, 0, 0});
+  for (const Rigid3d& p : *poses) {
+    const Eigen::Vector3d centre = p * Eigen::Vector3d(4 * 0.04, 2.5 * 0.04, 0);
+    EXPECT_GE(centre.norm(), 0.5 - 1e-9);
+    EXPECT_LE(centre.norm(), 1.5 + 1e-9);
+    const double tilt = std::acos((p.rotation * Eigen::Vector3d::UnitZ()).z()) * 180 / M_PI;
+    EXPECT_LE(tilt, 40.0 + 1e-6);
+    std::vector<bool> in;
+    r.ProjectCorners(p, &in);
+    for (bool b : in) EXPECT_TRUE(b);
+  }
+  // Deterministic in the seed.
+  Result<std::vector<Rigid3d>> again = VariedBoardPoses(cam, board, 20, 3);
+  EXPECT_EQ((*again)[7].translation, (*poses)[7].translation);
+}
+
+TEST(Board, PartlyOutOfViewReportsTheCornersOutside) {
+  BoardSpec board;
+  board.square_m = 0.04;  // squares of 10+ px at 1.5 m: the detector's accuracy holds
+  const BoardRenderer r(TestCamera(), board, BoardRenderOptions{2, 0.7, 0});
+  // Board facing the camera at 0.6 m, its first column left of the image.
+  const Rigid3d camera_from_board = Rigid3d::Translation(Eigen::Vector3d(-0.5, -0.1, 0.8));
+  const BoardView view = r.Render(camera_from_board, 1);
+  EXPECT_FALSE(view.AllCornersInImage());
+  int outside = 0;
+  for (size_t k = 0; k < view.corners.size(); ++k) {
+    const bool inside = view.corners[k].x() >= 0 && view.corners[k].x() <= 639;
+    EXPECT_EQ(view.corner_in_image[k], inside) << k;
+    outside += !view.corner_in_image[k];
+  }
+  EXPECT_GT(outside, 0);
+  EXPECT_LT(outside, 54);
+  std::vector<cv::Point2f> found;
+  EXPECT_FALSE(cv::findChessboardCornersSB(view.image, cv::Size(9, 6), found));
+}
+
+TEST(Board, RenderIsDeterministicInTheSeed) {
+  BoardSpec board;
+  board.square_m = 0.04;  // squares of 10+ px at 1.5 m: the detector's accuracy holds
+  const BoardRenderer r(TestCamera(), board, BoardRenderOptions{2, 0.7, 2});
+  const Rigid3d pose = Rigid3d::Translation(Eigen::Vector3d(-0.16, -0.1, 0.8));
+  const cv::Mat a = r.Render(pose, 5).image, b = r.Render(pose, 5).image,
+                c = r.Render(pose, 6).image;
+  EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0);
+  EXPECT_GT(cv::norm(a, c, cv::NORM_INF), 0);
+}
+
+TEST(Board, ChecksNameTheField) {
+  BoardSpec b;
+  b.cols = 1;
+  EXPECT_NE(b.Check().message().find("cols"), std::string::npos);
+  BoardRenderOptions o;
+  o.supersample = 0;
+  EXPECT_NE(o.Check().message().find("supersample"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace cvbar
