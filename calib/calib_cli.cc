@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <string>
 
+#include "calib/camera_calibration.h"
 #include "calib/synthetic_export.h"
 #include "server/base/cli.h"
 #include "server/base/log.h"
@@ -38,6 +39,21 @@ int RunCheckRig(const std::string& path) {
   return 0;
 }
 
+int RunCamera(const CameraCalibrationOptions& o) {
+  Result<CameraCalibration> c = RunCameraCalibration(o);
+  if (!c.ok()) return Fail(c.status());
+  for (const RejectedView& r : c->rejected)
+    std::printf("rejected %s: %s\n", r.name.c_str(), r.reason.c_str());
+  const cv::Mat& K = c->camera_matrix;
+  std::printf("%zu views, %dx%d: fx %.3f fy %.3f cx %.3f cy %.3f px\ndistortion", c->views.size(),
+              c->image_size.width, c->image_size.height, K.at<double>(0, 0), K.at<double>(1, 1),
+              K.at<double>(0, 2), K.at<double>(1, 2));
+  for (int k = 0; k < c->distortion_coefficients.cols; ++k)
+    std::printf(" %.6f", c->distortion_coefficients.at<double>(0, k));
+  std::printf("\nrms %.4f px\nwrote %s\n", c->rms, o.out.c_str());
+  return 0;
+}
+
 }  // namespace
 
 int CalibMain(int argc, const char* const* argv) {
@@ -55,6 +71,22 @@ int CalibMain(int argc, const char* const* argv) {
       .Value("scenario", &synthetic.scenario, "NAME", "synthetic scenario (default default)")
       .Value("frames", &synthetic.frames, "N", "frames to export (default 60)")
       .Value("fps", &synthetic.fps, "F", "frame rate (default 30)");
+  CameraCalibrationOptions camera;
+  cl.AddCommand("camera", "calibrate one camera (Zhang) from chessboard images")
+      .Value("images", &camera.images, "GLOB", "board images, e.g. 'views/*.png' (sorted)")
+      .Required()
+      .Value("board", "COLSxROWS", "inner corners of the chessboard (default 9x6)",
+             [&camera](const std::string& t) { return ParseBoardSize(t, &camera.board); })
+      .Value("square", &camera.board.square_m, "METRES", "square size (default 0.025)")
+      .Value("detector", "sb|classic", "chessboard detector (default sb)",
+             [&camera](const std::string& t) { return ParseDetector(t, &camera.board.detector); })
+      .Value("model", "5|rational8", "distortion model (default 5)",
+             [&camera](const std::string& t) { return ParseDistortionModel(t, &camera.model); })
+      .Value("max-view-error", &camera.max_view_error_px, "PX",
+             "views above max(PX, 3 x median view RMS) are rejected (default 1)")
+      .Value("out", &camera.out, "FILE", "camera.yml (OpenCV FileStorage)")
+      .Required()
+      .Value("report", &camera.report, "FILE", "PNG report: corner coverage, per-view errors");
   cl.AddCommand("check-rig", "validate a rig calibration file and print its cameras")
       .Arg("FILE", &rig_path);
   std::string command;
@@ -62,6 +94,10 @@ int CalibMain(int argc, const char* const* argv) {
   if (command == "synthetic") {
     if (Status s = synthetic.Check(); !s.ok()) return cl.UsageError(s);
     return RunSynthetic(synthetic);
+  }
+  if (command == "camera") {
+    if (Status s = camera.Check(); !s.ok()) return cl.UsageError(s);
+    return RunCamera(camera);
   }
   return RunCheckRig(rig_path);
 }

@@ -5,6 +5,9 @@
 //       calibration, a tracking config and ground truth (synthetic_export.h).
 //   cvbar-calib check-rig FILE
 //       loads a rig file and prints each camera's centre and the baseline.
+//   cvbar-calib camera --images GLOB --board 9x6 --square 0.025 [--model 5|rational8]
+//       [--detector sb|classic] [--max-view-error PX] --out camera.yml [--report r.png]
+//       calibrates one camera from chessboard images (camera_calibration.h).
 //
 // Exit status: 0 ok, 1 the tool failed (one line naming the file), 2 bad
 // usage (server/base/cli.h: "cvbar-calib: --frames: 'x' is not an integer

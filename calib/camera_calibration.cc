@@ -1,0 +1,280 @@
+#include "calib/camera_calibration.h"
+
+#include <glob.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "server/base/file_util.h"
+
+namespace cvbar {
+namespace {
+
+constexpr int kMaxImages = 10000;
+constexpr int kMaxRejectionRounds = 3;
+
+std::string SizeText(cv::Size s) {
+  return std::to_string(s.width) + "x" + std::to_string(s.height);
+}
+
+std::string BoardText(const BoardOptions& b) {
+  return std::to_string(b.cols) + "x" + std::to_string(b.rows);
+}
+
+Result<std::vector<std::string>> Glob(const std::string& pattern) {
+  glob_t g{};
+  const int rc = ::glob(pattern.c_str(), GLOB_ERR, nullptr, &g);  // sorted by glob(3)
+  std::vector<std::string> out;
+  if (rc == 0)
+    for (size_t k = 0; k < g.gl_pathc; ++k) out.emplace_back(g.gl_pathv[k]);
+  globfree(&g);
+  if (rc == GLOB_NOMATCH || (rc == 0 && out.empty()))
+    return NotFound("--images '" + pattern + "': no file matches");
+  if (rc != 0) return Unavailable("--images '" + pattern + "': cannot read the folder");
+  if (out.size() > static_cast<size_t>(kMaxImages))
+    return InvalidArgument("--images '" + pattern + "': " + std::to_string(out.size()) +
+                           " files, at most " + std::to_string(kMaxImages));
+  return out;
+}
+
+struct Fit {
+  cv::Mat K, D;
+  double rms = 0;
+  std::vector<double> per_view;
+};
+
+Fit Calibrate(const std::vector<const BoardObservation*>& views, cv::Size size,
+              const CameraCalibrationOptions& o) {
+  const std::vector<cv::Point3f> object = BoardObjectPoints(o.board);
+  std::vector<std::vector<cv::Point3f>> objects(views.size(), object);
+  std::vector<std::vector<cv::Point2f>> images;
+  for (const BoardObservation* v : views) images.push_back(v->corners);
+  Fit f;
+  f.K = cv::Mat::eye(3, 3, CV_64F);
+  f.D = cv::Mat::zeros(1, o.model == DistortionModel::kRational8 ? 8 : 5, CV_64F);
+  std::vector<cv::Mat> rvecs, tvecs;
+  const int flags = o.model == DistortionModel::kRational8 ? cv::CALIB_RATIONAL_MODEL : 0;
+  f.rms = cv::calibrateCamera(
+      objects, images, size, f.K, f.D, rvecs, tvecs, flags,
+      cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 100, 1e-12));
+  // OpenCV may hand back a column or a longer vector: keep 1 x n.
+  const int n = o.model == DistortionModel::kRational8 ? 8 : 5;
+  f.D = f.D.reshape(1, 1).colRange(0, std::min(n, static_cast<int>(f.D.total()))).clone();
+  for (size_t v = 0; v < views.size(); ++v) {
+    std::vector<cv::Point2f> projected;
+    cv::projectPoints(object, rvecs[v], tvecs[v], f.K, f.D, projected);
+    double sum = 0;
+    for (size_t k = 0; k < projected.size(); ++k) {
+      const cv::Point2f d = projected[k] - images[v][k];
+      sum += d.dot(d);
+    }
+    f.per_view.push_back(std::sqrt(sum / projected.size()));
+  }
+  return f;
+}
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+Status CheckWritten(const std::string& path) {
+  try {
+    cv::FileStorage fs(path, cv::FileStorage::READ);
+    if (!fs.isOpened()) return DataLoss("cannot parse the written YAML");
+    cv::Mat K, D;
+    fs["camera_matrix"] >> K;
+    if (K.rows != 3 || K.cols != 3 || K.type() != CV_64F)
+      return DataLoss("camera_matrix: not a 3x3 double matrix");
+    fs["distortion_coefficients"] >> D;
+    if (D.rows != 1 || (D.cols != 5 && D.cols != 8))
+      return DataLoss("distortion_coefficients: not 1x5 or 1x8");
+    for (const char* key : {"image_width", "image_height"})
+      if (!fs[key].isInt() || static_cast<int>(fs[key]) <= 0)
+        return DataLoss(std::string(key) + ": not a positive integer");
+    if (!fs["rms"].isReal()) return DataLoss("rms: not a number");
+    if (!fs["views"].isSeq()) return DataLoss("views: not a sequence");
+  } catch (const cv::Exception& e) {
+    return DataLoss(std::string("cannot parse the written YAML: ") + e.what());
+  }
+  return OkStatus();
+}
+
+}  // namespace
+
+Status ParseDistortionModel(const std::string& text, DistortionModel* out) {
+  if (text == "5") {
+    *out = DistortionModel::kFive;
+  } else if (text == "rational8") {
+    *out = DistortionModel::kRational8;
+  } else {
+    return InvalidArgument("'" + text + "' is not 5 or rational8");
+  }
+  return OkStatus();
+}
+
+Status CameraCalibrationOptions::Check() const {
+  CVBAR_RETURN_IF_ERROR(board.Check());
+  if (!(max_view_error_px > 0 && max_view_error_px <= 1000))
+    return InvalidArgument("--max-view-error: must be in (0, 1000] px");
+  if (min_views < 3) return InvalidArgument("min_views: must be >= 3");
+  return OkStatus();
+}
+
+Result<CameraCalibration> CalibrateCameraViews(const std::vector<BoardObservation>& views,
+                                               cv::Size image_size,
+                                               const CameraCalibrationOptions& o) {
+  CVBAR_RETURN_IF_ERROR(o.Check());
+  const size_t need = static_cast<size_t>(o.board.cols) * o.board.rows;
+  std::vector<const BoardObservation*> kept;
+  CameraCalibration c;
+  for (const BoardObservation& v : views) {
+    if (v.corners.size() == need) {
+      kept.push_back(&v);
+    } else {
+      c.rejected.push_back({v.name, "no " + BoardText(o.board) + " board found"});
+    }
+  }
+  if (kept.size() < static_cast<size_t>(o.min_views))
+    return FailedPrecondition("too few views: " + std::to_string(kept.size()) + " with a " +
+                              BoardText(o.board) + " board, need " + std::to_string(o.min_views));
+  Fit fit;
+  try {
+    for (int round = 0;; ++round) {
+      fit = Calibrate(kept, image_size, o);
+      const double limit = std::max(o.max_view_error_px, 3 * Median(fit.per_view));
+      // Worst first, and only as many as keep min_views.
+      std::vector<size_t> outliers;
+      for (size_t v = 0; v < kept.size(); ++v)
+        if (fit.per_view[v] > limit) outliers.push_back(v);
+      std::sort(outliers.begin(), outliers.end(),
+                [&](size_t a, size_t b) { return fit.per_view[a] > fit.per_view[b]; });
+      outliers.resize(std::min(outliers.size(), kept.size() - o.min_views));
+      if (outliers.empty() || round == kMaxRejectionRounds) break;
+      std::vector<bool> drop(kept.size(), false);
+      for (size_t v : outliers) {
+        drop[v] = true;
+        char reason[96];
+        std::snprintf(reason, sizeof reason, "view RMS %.2f px > %.2f px", fit.per_view[v], limit);
+        c.rejected.push_back({kept[v]->name, reason});
+      }
+      std::vector<const BoardObservation*> next;
+      for (size_t v = 0; v < kept.size(); ++v)
+        if (!drop[v]) next.push_back(kept[v]);
+      kept = std::move(next);
+    }
+  } catch (const cv::Exception& e) {
+    return Internal(std::string("calibrateCamera failed: ") + e.what());
+  }
+  c.image_size = image_size;
+  c.camera_matrix = fit.K;
+  c.distortion_coefficients = fit.D;
+  c.rms = fit.rms;
+  c.per_view_rms = fit.per_view;
+  for (const BoardObservation* v : kept) {
+    c.views.push_back(v->name);
+    c.corners.push_back(v->corners);
+  }
+  return c;
+}
+
+Result<CameraCalibration> RunCameraCalibration(const CameraCalibrationOptions& o) {
+  CVBAR_RETURN_IF_ERROR(o.Check());
+  Result<std::vector<std::string>> files = Glob(o.images);
+  if (!files.ok()) return files.status();
+  std::vector<BoardObservation> views;
+  cv::Size size;
+  std::string first, first_without;
+  for (const std::string& f : *files) {
+    cv::Mat image = cv::imread(f, cv::IMREAD_GRAYSCALE);
+    if (image.empty()) return DataLoss(f + ": cannot read the image");
+    if (first.empty()) {
+      first = f;
+      size = image.size();
+    } else if (image.size() != size) {
+      return InvalidArgument(f + ": " + SizeText(image.size()) + ", but " + first + " is " +
+                             SizeText(size));
+    }
+    Result<std::vector<cv::Point2f>> corners = DetectBoard(image, o.board, f);
+    if (!corners.ok() && corners.status().code() != StatusCode::kNotFound) return corners.status();
+    if (!corners.ok() && first_without.empty()) first_without = f;
+    views.push_back({f, corners.ok() ? *corners : std::vector<cv::Point2f>{}});
+  }
+  const size_t with_board =
+      std::count_if(views.begin(), views.end(), [](const auto& v) { return !v.corners.empty(); });
+  if (with_board < static_cast<size_t>(o.min_views))
+    return FailedPrecondition("too few views: " + std::to_string(with_board) + " of " +
+                              std::to_string(views.size()) + " images show a " +
+                              BoardText(o.board) + " board" +
+                              (first_without.empty() ? "" : " (none in " + first_without + ")") +
+                              ", need " + std::to_string(o.min_views));
+  Result<CameraCalibration> c = CalibrateCameraViews(views, size, o);
+  if (!c.ok()) return c.status();
+  if (!o.out.empty()) CVBAR_RETURN_IF_ERROR(WriteCameraCalibration(*c, o.out));
+  if (!o.report.empty()) CVBAR_RETURN_IF_ERROR(WriteCalibrationReport(*c, o.report));
+  return c;
+}
+
+Status WriteCameraCalibration(const CameraCalibration& c, const std::string& path) {
+  std::string yaml;
+  try {
+    cv::FileStorage fs(".yml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
+    fs << "camera_matrix" << c.camera_matrix;
+    fs << "distortion_coefficients" << c.distortion_coefficients;
+    fs << "image_width" << c.image_size.width;
+    fs << "image_height" << c.image_size.height;
+    fs << "rms" << c.rms;
+    fs << "per_view_rms" << cv::Mat(c.per_view_rms, true).reshape(1, 1);
+    fs << "views"
+       << "[";
+    for (const std::string& v : c.views) fs << v;
+    fs << "]";
+    yaml = fs.releaseAndGetString();
+  } catch (const cv::Exception& e) {
+    return Internal(path + ": cannot format the YAML: " + e.what());
+  }
+  return WriteFileAtomic(path, yaml, CheckWritten);
+}
+
+Status WriteCalibrationReport(const CameraCalibration& c, const std::string& path) {
+  // Top: the image area, every kept corner as a dot (one hue per view) and
+  // each board's outline; bottom: one bar per view, its RMS in px.
+  const int w = std::max(c.image_size.width, 320), h = c.image_size.height, bars = 160;
+  cv::Mat img(h + bars, w, CV_8UC3, cv::Scalar(24, 24, 24));
+  const size_t n = c.views.size();
+  double max_rms = 1e-9;
+  for (double r : c.per_view_rms) max_rms = std::max(max_rms, r);
+  for (size_t v = 0; v < n; ++v) {
+    cv::Mat hsv(1, 1, CV_8UC3,
+                cv::Scalar(static_cast<int>(180 * v / std::max<size_t>(n, 1)), 200, 255));
+    cv::Mat bgr;
+    cv::cvtColor(hsv, bgr, cv::COLOR_HSV2BGR);
+    const cv::Vec3b col = bgr.at<cv::Vec3b>(0, 0);
+    const cv::Scalar colour(col[0], col[1], col[2]);
+    for (const cv::Point2f& p : c.corners[v]) cv::circle(img, p, 2, colour, -1, cv::LINE_AA);
+    const int bw = std::max(1, (w - 20) / static_cast<int>(std::max<size_t>(n, 1)));
+    const int bh = static_cast<int>((bars - 30) * c.per_view_rms[v] / max_rms);
+    cv::rectangle(img, cv::Point(10 + v * bw, h + bars - 10 - bh),
+                  cv::Point(10 + (v + 1) * bw - 2, h + bars - 10), colour, -1);
+  }
+  char text[128];
+  std::snprintf(text, sizeof text, "%zu views, RMS %.3f px, worst view %.3f px, %zu rejected", n,
+                c.rms, max_rms, c.rejected.size());
+  cv::putText(img, text, cv::Point(10, h + 18), cv::FONT_HERSHEY_SIMPLEX, 0.45,
+              cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
+  std::vector<uchar> png;
+  try {
+    if (!cv::imencode(".png", img, png)) return Internal(path + ": cannot encode the PNG");
+  } catch (const cv::Exception& e) {
+    return Internal(path + ": cannot encode the PNG: " + e.what());
+  }
+  return WriteFileAtomic(path,
+                         std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+}
+
+}  // namespace cvbar

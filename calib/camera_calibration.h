@@ -1,0 +1,81 @@
+// `cvbar-calib camera`: one camera's intrinsics by Zhang's method.
+//
+// Views of a flat chessboard (board_detector.h) are calibrated with
+// cv::calibrateCamera; each view's reprojection RMS (px) is then compared to
+// max(max_view_error_px, 3 x the median view RMS), and views above it are
+// rejected by name and the rest recalibrated, for at most 3 rounds and never
+// below min_views. Views without a detected board are skipped by name.
+//
+// The output is OpenCV FileStorage YAML, readable by OpenCV's own tools:
+//   camera_matrix            3x3 double, K (px)
+//   distortion_coefficients  1x5 (k1 k2 p1 p2 k3) or 1x8 (+ k4 k5 k6, rational)
+//   image_width, image_height  int, px
+//   rms                      double, px: RMS reprojection error of kept views
+//   per_view_rms             1xN double, px, in the order of `views`
+//   views                    sequence of the kept image file names
+// written atomically and read back before the rename (file_util.h).
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "calib/board_detector.h"
+#include "server/base/status.h"
+
+namespace cvbar {
+
+enum class DistortionModel { kFive, kRational8 };
+Status ParseDistortionModel(const std::string& text, DistortionModel* out);  // "5" | "rational8"
+
+struct CameraCalibrationOptions {
+  std::string images;  // glob(3) pattern, matches sorted
+  BoardOptions board;
+  DistortionModel model = DistortionModel::kFive;
+  double max_view_error_px = 1.0;  // views above max(this, 3 x median) are outliers
+  int min_views = 5;
+  std::string out;     // camera.yml
+  std::string report;  // optional PNG
+  Status Check() const;
+};
+
+// One image's detected corners.
+struct BoardObservation {
+  std::string name;  // file name, for messages
+  std::vector<cv::Point2f> corners;
+};
+
+struct RejectedView {
+  std::string name, reason;  // reason: "no board found", "view RMS 4.1 px > 1.0 px"
+};
+
+struct CameraCalibration {
+  cv::Size image_size;
+  cv::Mat camera_matrix;            // 3x3 CV_64F
+  cv::Mat distortion_coefficients;  // 1x5 or 1x8 CV_64F
+  double rms = 0;                   // px, over kept views
+  std::vector<std::string> views;   // kept, in input order
+  std::vector<double> per_view_rms;
+  std::vector<std::vector<cv::Point2f>> corners;  // kept views' corners
+  std::vector<RejectedView> rejected;
+};
+
+// Calibrates from observations (all of image_size) with outlier rejection.
+// kFailedPrecondition "too few views: N with a board, need M" when fewer
+// than options.min_views remain.
+Result<CameraCalibration> CalibrateCameraViews(const std::vector<BoardObservation>& views,
+                                               cv::Size image_size,
+                                               const CameraCalibrationOptions& options);
+
+// The whole command: glob, load, detect, calibrate, write options.out (and
+// the report). Fails with one line naming the file; writes nothing then.
+Result<CameraCalibration> RunCameraCalibration(const CameraCalibrationOptions& options);
+
+// Writes the YAML above atomically, validated by reading it back.
+Status WriteCameraCalibration(const CameraCalibration& c, const std::string& path);
+
+// A PNG a person looks at: the image area with every kept corner (coverage,
+// one colour per view), rejected views' names, and per-view error bars.
+Status WriteCalibrationReport(const CameraCalibration& c, const std::string& path);
+
+}  // namespace cvbar
