@@ -4,6 +4,7 @@
 #include <string>
 
 #include "calib/camera_calibration.h"
+#include "calib/stereo_calibration.h"
 #include "calib/synthetic_export.h"
 #include "server/base/cli.h"
 #include "server/base/log.h"
@@ -54,6 +55,27 @@ int RunCamera(const CameraCalibrationOptions& o) {
   return 0;
 }
 
+int RunStereo(const StereoCalibrationOptions& o) {
+  Result<StereoCalibration> c = RunStereoCalibration(o);
+  if (!c.ok()) return Fail(c.status());
+  for (const RejectedView& r : c->rejected)
+    std::printf("rejected %s: %s\n", r.name.c_str(), r.reason.c_str());
+  for (int k = 0; k < 2; ++k) {
+    const cv::Mat& K = k == 0 ? c->K1 : c->K2;
+    std::printf("camera %d: fx %.3f fy %.3f cx %.3f cy %.3f px\n", k + 1, K.at<double>(0, 0),
+                K.at<double>(1, 1), K.at<double>(0, 2), K.at<double>(1, 2));
+  }
+  const double baseline = cv::norm(c->T);
+  std::printf("%zu pairs, %dx%d: baseline %.5f m, T (%.5f, %.5f, %.5f) m\n", c->left_views.size(),
+              c->image_size.width, c->image_size.height, baseline, c->T.at<double>(0),
+              c->T.at<double>(1), c->T.at<double>(2));
+  std::printf("rms %.4f px (intrinsics fixed %.4f px", c->rms, c->rms_fixed);
+  if (c->rms_joint >= 0) std::printf(", joint refinement %.4f px", c->rms_joint);
+  std::printf(")%s\nwrote %s\n", c->refined ? ", refined" : "", o.out.c_str());
+  if (!o.rig_out.empty()) std::printf("wrote %s (world = camera 1)\n", o.rig_out.c_str());
+  return 0;
+}
+
 }  // namespace
 
 int CalibMain(int argc, const char* const* argv) {
@@ -87,6 +109,27 @@ int CalibMain(int argc, const char* const* argv) {
       .Value("out", &camera.out, "FILE", "camera.yml (OpenCV FileStorage)")
       .Required()
       .Value("report", &camera.report, "FILE", "PNG report: corner coverage, per-view errors");
+  StereoCalibrationOptions stereo;
+  bool no_refine = false;
+  cl.AddCommand("stereo", "calibrate a camera pair from chessboard image pairs")
+      .Value("left", &stereo.left, "GLOB", "camera 1 images, e.g. 'left/*.png' (sorted)")
+      .Required()
+      .Value("right", &stereo.right, "GLOB", "camera 2 images, paired with --left in sorted order")
+      .Required()
+      .Value("board", "COLSxROWS", "inner corners of the chessboard (default 9x6)",
+             [&stereo](const std::string& t) { return ParseBoardSize(t, &stereo.board); })
+      .Value("square", &stereo.board.square_m, "METRES", "square size (default 0.025)")
+      .Value("detector", "sb|classic", "chessboard detector (default sb)",
+             [&stereo](const std::string& t) { return ParseDetector(t, &stereo.board.detector); })
+      .Value("model", "5|rational8", "distortion model (default 5)",
+             [&stereo](const std::string& t) { return ParseDistortionModel(t, &stereo.model); })
+      .Value("max-view-error", &stereo.max_view_error_px, "PX",
+             "pairs above max(PX, 3 x median pair RMS) are rejected (default 1)")
+      .Flag("no-refine", &no_refine, "keep the intrinsics fixed (no joint refinement)")
+      .Value("out", &stereo.out, "FILE", "stereo.yml (OpenCV FileStorage: K1 D1 K2 D2 R T E F)")
+      .Required()
+      .Value("rig-out", &stereo.rig_out, "FILE",
+             "also a cvbar rig file for cvbar-trackd (world = camera 1)");
   cl.AddCommand("check-rig", "validate a rig calibration file and print its cameras")
       .Arg("FILE", &rig_path);
   std::string command;
@@ -98,6 +141,11 @@ int CalibMain(int argc, const char* const* argv) {
   if (command == "camera") {
     if (Status s = camera.Check(); !s.ok()) return cl.UsageError(s);
     return RunCamera(camera);
+  }
+  if (command == "stereo") {
+    stereo.refine = !no_refine;
+    if (Status s = stereo.Check(); !s.ok()) return cl.UsageError(s);
+    return RunStereo(stereo);
   }
   return RunCheckRig(rig_path);
 }

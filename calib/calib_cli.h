@@ -8,6 +8,10 @@
 //   cvbar-calib camera --images GLOB --board 9x6 --square 0.025 [--model 5|rational8]
 //       [--detector sb|classic] [--max-view-error PX] --out camera.yml [--report r.png]
 //       calibrates one camera from chessboard images (camera_calibration.h).
+//   cvbar-calib stereo --left GLOB --right GLOB --board 9x6 --square 0.025 [--model 5|rational8]
+//       [--detector sb|classic] [--max-view-error PX] [--no-refine] --out stereo.yml
+//       [--rig-out rig.yaml]
+//       calibrates a camera pair from image pairs (stereo_calibration.h).
 //
 // Exit status: 0 ok, 1 the tool failed (one line naming the file), 2 bad
 // usage (server/base/cli.h: "cvbar-calib: --frames: 'x' is not an integer

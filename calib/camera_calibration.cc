@@ -21,26 +21,6 @@ std::string SizeText(cv::Size s) {
   return std::to_string(s.width) + "x" + std::to_string(s.height);
 }
 
-std::string BoardText(const BoardOptions& b) {
-  return std::to_string(b.cols) + "x" + std::to_string(b.rows);
-}
-
-Result<std::vector<std::string>> Glob(const std::string& pattern) {
-  glob_t g{};
-  const int rc = ::glob(pattern.c_str(), GLOB_ERR, nullptr, &g);  // sorted by glob(3)
-  std::vector<std::string> out;
-  if (rc == 0)
-    for (size_t k = 0; k < g.gl_pathc; ++k) out.emplace_back(g.gl_pathv[k]);
-  globfree(&g);
-  if (rc == GLOB_NOMATCH || (rc == 0 && out.empty()))
-    return NotFound("--images '" + pattern + "': no file matches");
-  if (rc != 0) return Unavailable("--images '" + pattern + "': cannot read the folder");
-  if (out.size() > static_cast<size_t>(kMaxImages))
-    return InvalidArgument("--images '" + pattern + "': " + std::to_string(out.size()) +
-                           " files, at most " + std::to_string(kMaxImages));
-  return out;
-}
-
 struct Fit {
   cv::Mat K, D;
   double rms = 0;
@@ -77,12 +57,6 @@ Fit Calibrate(const std::vector<const BoardObservation*>& views, cv::Size size,
   return f;
 }
 
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
 Status CheckWritten(const std::string& path) {
   try {
     cv::FileStorage fs(path, cv::FileStorage::READ);
@@ -106,6 +80,53 @@ Status CheckWritten(const std::string& path) {
 }
 
 }  // namespace
+
+std::string BoardText(const BoardOptions& b) {
+  return std::to_string(b.cols) + "x" + std::to_string(b.rows);
+}
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+Result<std::vector<std::string>> GlobImages(const std::string& flag, const std::string& pattern) {
+  glob_t g{};
+  const int rc = ::glob(pattern.c_str(), GLOB_ERR, nullptr, &g);  // sorted by glob(3)
+  std::vector<std::string> out;
+  if (rc == 0)
+    for (size_t k = 0; k < g.gl_pathc; ++k) out.emplace_back(g.gl_pathv[k]);
+  globfree(&g);
+  const std::string what = "--" + flag + " '" + pattern + "': ";
+  if (rc == GLOB_NOMATCH || (rc == 0 && out.empty())) return NotFound(what + "no file matches");
+  if (rc != 0) return Unavailable(what + "cannot read the folder");
+  if (out.size() > static_cast<size_t>(kMaxImages))
+    return InvalidArgument(what + std::to_string(out.size()) + " files, at most " +
+                           std::to_string(kMaxImages));
+  return out;
+}
+
+Result<std::vector<BoardObservation>> DetectBoardImages(const std::vector<std::string>& files,
+                                                        const BoardOptions& board, cv::Size* size) {
+  std::vector<BoardObservation> views;
+  std::string first;
+  for (const std::string& f : files) {
+    cv::Mat image = cv::imread(f, cv::IMREAD_GRAYSCALE);
+    if (image.empty()) return DataLoss(f + ": cannot read the image");
+    if (first.empty()) {
+      first = f;
+      *size = image.size();
+    } else if (image.size() != *size) {
+      return InvalidArgument(f + ": " + SizeText(image.size()) + ", but " + first + " is " +
+                             SizeText(*size));
+    }
+    Result<std::vector<cv::Point2f>> corners = DetectBoard(image, board, f);
+    if (!corners.ok() && corners.status().code() != StatusCode::kNotFound) return corners.status();
+    views.push_back({f, corners.ok() ? *corners : std::vector<cv::Point2f>{}});
+  }
+  return views;
+}
 
 Status ParseDistortionModel(const std::string& text, DistortionModel* out) {
   if (text == "5") {
@@ -185,26 +206,15 @@ Result<CameraCalibration> CalibrateCameraViews(const std::vector<BoardObservatio
 
 Result<CameraCalibration> RunCameraCalibration(const CameraCalibrationOptions& o) {
   CVBAR_RETURN_IF_ERROR(o.Check());
-  Result<std::vector<std::string>> files = Glob(o.images);
+  Result<std::vector<std::string>> files = GlobImages("images", o.images);
   if (!files.ok()) return files.status();
-  std::vector<BoardObservation> views;
   cv::Size size;
-  std::string first, first_without;
-  for (const std::string& f : *files) {
-    cv::Mat image = cv::imread(f, cv::IMREAD_GRAYSCALE);
-    if (image.empty()) return DataLoss(f + ": cannot read the image");
-    if (first.empty()) {
-      first = f;
-      size = image.size();
-    } else if (image.size() != size) {
-      return InvalidArgument(f + ": " + SizeText(image.size()) + ", but " + first + " is " +
-                             SizeText(size));
-    }
-    Result<std::vector<cv::Point2f>> corners = DetectBoard(image, o.board, f);
-    if (!corners.ok() && corners.status().code() != StatusCode::kNotFound) return corners.status();
-    if (!corners.ok() && first_without.empty()) first_without = f;
-    views.push_back({f, corners.ok() ? *corners : std::vector<cv::Point2f>{}});
-  }
+  Result<std::vector<BoardObservation>> detected = DetectBoardImages(*files, o.board, &size);
+  if (!detected.ok()) return detected.status();
+  const std::vector<BoardObservation>& views = *detected;
+  std::string first_without;
+  for (const BoardObservation& v : views)
+    if (v.corners.empty() && first_without.empty()) first_without = v.name;
   const size_t with_board =
       std::count_if(views.begin(), views.end(), [](const auto& v) { return !v.corners.empty(); });
   if (with_board < static_cast<size_t>(o.min_views))

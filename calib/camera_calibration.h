@@ -71,6 +71,18 @@ Result<CameraCalibration> CalibrateCameraViews(const std::vector<BoardObservatio
 // the report). Fails with one line naming the file; writes nothing then.
 Result<CameraCalibration> RunCameraCalibration(const CameraCalibrationOptions& options);
 
+// Shared by the camera and stereo commands.
+// The files matching a glob(3) pattern, sorted; errors name the option:
+// "--images 'v/*.png': no file matches".
+Result<std::vector<std::string>> GlobImages(const std::string& flag, const std::string& pattern);
+// Loads every file (grey) and detects the board; a view without a board has
+// no corners. Fails naming the file when one cannot be read or its size
+// differs from the first's (*size: the first image's size).
+Result<std::vector<BoardObservation>> DetectBoardImages(const std::vector<std::string>& files,
+                                                        const BoardOptions& board, cv::Size* size);
+std::string BoardText(const BoardOptions& board);  // "9x6"
+double Median(std::vector<double> v);              // of a non-empty vector
+
 // Writes the YAML above atomically, validated by reading it back.
 Status WriteCameraCalibration(const CameraCalibration& c, const std::string& path);
 

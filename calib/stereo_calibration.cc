@@ -1,0 +1,291 @@
+#include "calib/stereo_calibration.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <opencv2/calib3d.hpp>
+#include <set>
+
+#include "server/base/file_util.h"
+
+namespace cvbar {
+namespace {
+
+constexpr int kMaxRejectionRounds = 3;
+
+std::string PairName(const StereoObservation& p) { return p.left.name + " + " + p.right.name; }
+
+struct StereoFit {
+  cv::Mat K1, D1, K2, D2, R, T, E, F;
+  double rms = 0, rms_fixed = 0, rms_joint = -1;
+  bool refined = false;
+  std::vector<double> per_pair;
+};
+
+StereoFit FitPairs(const std::vector<const StereoObservation*>& pairs, cv::Size size,
+                   const CameraCalibration& left, const CameraCalibration& right,
+                   const StereoCalibrationOptions& o) {
+  const std::vector<cv::Point3f> object = BoardObjectPoints(o.board);
+  std::vector<std::vector<cv::Point3f>> objects(pairs.size(), object);
+  std::vector<std::vector<cv::Point2f>> l, r;
+  for (const StereoObservation* p : pairs) {
+    l.push_back(p->left.corners);
+    r.push_back(p->right.corners);
+  }
+  const cv::TermCriteria stop(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 100, 1e-12);
+  const int model = o.model == DistortionModel::kRational8 ? cv::CALIB_RATIONAL_MODEL : 0;
+  StereoFit f;
+  f.K1 = left.camera_matrix.clone();
+  f.D1 = left.distortion_coefficients.clone();
+  f.K2 = right.camera_matrix.clone();
+  f.D2 = right.distortion_coefficients.clone();
+  cv::Mat errors;
+  f.rms_fixed = cv::stereoCalibrate(objects, l, r, f.K1, f.D1, f.K2, f.D2, size, f.R, f.T, f.E, f.F,
+                                    errors, cv::CALIB_FIX_INTRINSIC | model, stop);
+  f.rms = f.rms_fixed;
+  if (o.refine) {
+    StereoFit j;
+    j.K1 = f.K1.clone();
+    j.D1 = f.D1.clone();
+    j.K2 = f.K2.clone();
+    j.D2 = f.D2.clone();
+    j.R = f.R.clone();
+    j.T = f.T.clone();
+    cv::Mat joint_errors;
+    f.rms_joint = cv::stereoCalibrate(
+        objects, l, r, j.K1, j.D1, j.K2, j.D2, size, j.R, j.T, j.E, j.F, joint_errors,
+        cv::CALIB_USE_INTRINSIC_GUESS | cv::CALIB_USE_EXTRINSIC_GUESS | model, stop);
+    if (f.rms_joint < f.rms_fixed) {
+      f.K1 = j.K1, f.D1 = j.D1, f.K2 = j.K2, f.D2 = j.D2;
+      f.R = j.R, f.T = j.T, f.E = j.E, f.F = j.F;
+      f.rms = f.rms_joint;
+      f.refined = true;
+      errors = joint_errors;
+    }
+  }
+  errors.convertTo(errors, CV_64F);
+  for (int v = 0; v < errors.rows; ++v) {
+    const double a = errors.at<double>(v, 0), b = errors.at<double>(v, 1);
+    f.per_pair.push_back(std::sqrt(0.5 * (a * a + b * b)));
+  }
+  // Keep 1 x n distortion, as the camera command writes it.
+  f.D1 = f.D1.reshape(1, 1).clone();
+  f.D2 = f.D2.reshape(1, 1).clone();
+  f.T = f.T.reshape(1, 3).clone();
+  return f;
+}
+
+Status CheckMat(const cv::FileStorage& fs, const char* key, int rows, int cols_a, int cols_b) {
+  cv::Mat m;
+  fs[key] >> m;
+  if (m.type() != CV_64F || m.rows != rows || (m.cols != cols_a && m.cols != cols_b))
+    return DataLoss(std::string(key) + ": not a " + std::to_string(rows) + "x" +
+                    std::to_string(cols_a) + " double matrix");
+  return OkStatus();
+}
+
+Status CheckWritten(const std::string& path) {
+  try {
+    cv::FileStorage fs(path, cv::FileStorage::READ);
+    if (!fs.isOpened()) return DataLoss("cannot parse the written YAML");
+    for (const char* key : {"K1", "K2", "R", "E", "F"})
+      CVBAR_RETURN_IF_ERROR(CheckMat(fs, key, 3, 3, 3));
+    for (const char* key : {"D1", "D2"}) CVBAR_RETURN_IF_ERROR(CheckMat(fs, key, 1, 5, 8));
+    CVBAR_RETURN_IF_ERROR(CheckMat(fs, "T", 3, 1, 1));
+    for (const char* key : {"image_width", "image_height"})
+      if (!fs[key].isInt() || static_cast<int>(fs[key]) <= 0)
+        return DataLoss(std::string(key) + ": not a positive integer");
+    if (!fs["rms"].isReal()) return DataLoss("rms: not a number");
+  } catch (const cv::Exception& e) {
+    return DataLoss(std::string("cannot parse the written YAML: ") + e.what());
+  }
+  return OkStatus();
+}
+
+}  // namespace
+
+Status StereoCalibrationOptions::Check() const {
+  CameraCalibrationOptions camera;
+  camera.board = board;
+  camera.max_view_error_px = max_view_error_px;
+  camera.min_views = min_views;
+  CVBAR_RETURN_IF_ERROR(camera.Check());
+  if (!rig_out.empty() && model != DistortionModel::kFive)
+    return InvalidArgument("--rig-out: a rig file holds the 5-coefficient model only (--model 5)");
+  return OkStatus();
+}
+
+Result<StereoCalibration> CalibrateStereoPairs(const std::vector<StereoObservation>& pairs,
+                                               cv::Size image_size,
+                                               const StereoCalibrationOptions& o) {
+  CVBAR_RETURN_IF_ERROR(o.Check());
+  const size_t need = static_cast<size_t>(o.board.cols) * o.board.rows;
+  StereoCalibration c;
+  std::vector<const StereoObservation*> both;
+  for (const StereoObservation& p : pairs) {
+    const bool l = p.left.corners.size() == need, r = p.right.corners.size() == need;
+    if (l && r) {
+      both.push_back(&p);
+    } else {
+      c.rejected.push_back({PairName(p), std::string("no ") + BoardText(o.board) + " board in " +
+                                             (l   ? "the right image"
+                                              : r ? "the left image"
+                                                  : "either image")});
+    }
+  }
+  if (both.size() < static_cast<size_t>(o.min_views))
+    return FailedPrecondition("too few pairs: " + std::to_string(both.size()) + " of " +
+                              std::to_string(pairs.size()) + " with a " + BoardText(o.board) +
+                              " board in both, need " + std::to_string(o.min_views));
+  // Intrinsics, each camera from its own views of the usable pairs.
+  CameraCalibrationOptions co;
+  co.board = o.board;
+  co.model = o.model;
+  co.max_view_error_px = o.max_view_error_px;
+  co.min_views = o.min_views;
+  std::vector<BoardObservation> lv, rv;
+  for (const StereoObservation* p : both) {
+    lv.push_back(p->left);
+    rv.push_back(p->right);
+  }
+  Result<CameraCalibration> left = CalibrateCameraViews(lv, image_size, co);
+  if (!left.ok()) return Status(left.status().code(), "left: " + left.status().message());
+  Result<CameraCalibration> right = CalibrateCameraViews(rv, image_size, co);
+  if (!right.ok()) return Status(right.status().code(), "right: " + right.status().message());
+  const std::set<std::string> left_kept(left->views.begin(), left->views.end());
+  const std::set<std::string> right_kept(right->views.begin(), right->views.end());
+  std::vector<const StereoObservation*> kept;
+  for (const StereoObservation* p : both) {
+    if (!left_kept.count(p->left.name)) {
+      c.rejected.push_back({PairName(*p), "left view rejected by the camera calibration"});
+    } else if (!right_kept.count(p->right.name)) {
+      c.rejected.push_back({PairName(*p), "right view rejected by the camera calibration"});
+    } else {
+      kept.push_back(p);
+    }
+  }
+  if (kept.size() < static_cast<size_t>(o.min_views))
+    return FailedPrecondition("too few pairs: " + std::to_string(kept.size()) +
+                              " kept by both camera calibrations, need " +
+                              std::to_string(o.min_views));
+  StereoFit fit;
+  try {
+    for (int round = 0;; ++round) {
+      fit = FitPairs(kept, image_size, *left, *right, o);
+      const double limit = std::max(o.max_view_error_px, 3 * Median(fit.per_pair));
+      std::vector<size_t> outliers;
+      for (size_t v = 0; v < kept.size(); ++v)
+        if (fit.per_pair[v] > limit) outliers.push_back(v);
+      std::sort(outliers.begin(), outliers.end(),
+                [&](size_t a, size_t b) { return fit.per_pair[a] > fit.per_pair[b]; });
+      outliers.resize(std::min(outliers.size(), kept.size() - o.min_views));
+      if (outliers.empty() || round == kMaxRejectionRounds) break;
+      std::vector<bool> drop(kept.size(), false);
+      for (size_t v : outliers) {
+        drop[v] = true;
+        char reason[96];
+        std::snprintf(reason, sizeof reason, "pair RMS %.2f px > %.2f px", fit.per_pair[v], limit);
+        c.rejected.push_back({PairName(*kept[v]), reason});
+      }
+      std::vector<const StereoObservation*> next;
+      for (size_t v = 0; v < kept.size(); ++v)
+        if (!drop[v]) next.push_back(kept[v]);
+      kept = std::move(next);
+    }
+  } catch (const cv::Exception& e) {
+    return Internal(std::string("stereoCalibrate failed: ") + e.what());
+  }
+  c.image_size = image_size;
+  c.K1 = fit.K1, c.D1 = fit.D1, c.K2 = fit.K2, c.D2 = fit.D2;
+  c.R = fit.R, c.T = fit.T, c.E = fit.E, c.F = fit.F;
+  c.rms = fit.rms;
+  c.rms_fixed = fit.rms_fixed;
+  c.rms_joint = fit.rms_joint;
+  c.refined = fit.refined;
+  c.per_pair_rms = fit.per_pair;
+  for (const StereoObservation* p : kept) {
+    c.left_views.push_back(p->left.name);
+    c.right_views.push_back(p->right.name);
+  }
+  return c;
+}
+
+Result<StereoCalibration> RunStereoCalibration(const StereoCalibrationOptions& o) {
+  CVBAR_RETURN_IF_ERROR(o.Check());
+  Result<std::vector<std::string>> left_files = GlobImages("left", o.left);
+  if (!left_files.ok()) return left_files.status();
+  Result<std::vector<std::string>> right_files = GlobImages("right", o.right);
+  if (!right_files.ok()) return right_files.status();
+  if (left_files->size() != right_files->size())
+    return InvalidArgument("--left matches " + std::to_string(left_files->size()) +
+                           " files but --right matches " + std::to_string(right_files->size()) +
+                           ": pairs are matched in sorted order");
+  cv::Size left_size, right_size;
+  Result<std::vector<BoardObservation>> left = DetectBoardImages(*left_files, o.board, &left_size);
+  if (!left.ok()) return left.status();
+  Result<std::vector<BoardObservation>> right =
+      DetectBoardImages(*right_files, o.board, &right_size);
+  if (!right.ok()) return right.status();
+  if (left_size != right_size)
+    return InvalidArgument((*right_files)[0] + ": " + std::to_string(right_size.width) + "x" +
+                           std::to_string(right_size.height) + ", but " + (*left_files)[0] +
+                           " is " + std::to_string(left_size.width) + "x" +
+                           std::to_string(left_size.height));
+  std::vector<StereoObservation> pairs;
+  for (size_t k = 0; k < left->size(); ++k) pairs.push_back({(*left)[k], (*right)[k]});
+  Result<StereoCalibration> c = CalibrateStereoPairs(pairs, left_size, o);
+  if (!c.ok()) return c.status();
+  Result<Rig> rig = Rig{};
+  if (!o.rig_out.empty()) {
+    rig = StereoRig(*c);
+    if (!rig.ok()) return rig.status();
+  }
+  CVBAR_RETURN_IF_ERROR(WriteStereoCalibration(*c, o.out));
+  if (!o.rig_out.empty()) {
+    if (Status s = SaveRig(*rig, o.rig_out); !s.ok()) return s;
+  }
+  return c;
+}
+
+Status WriteStereoCalibration(const StereoCalibration& c, const std::string& path) {
+  std::string yaml;
+  try {
+    cv::FileStorage fs(".yml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
+    fs << "K1" << c.K1 << "D1" << c.D1 << "K2" << c.K2 << "D2" << c.D2;
+    fs << "R" << c.R << "T" << c.T << "E" << c.E << "F" << c.F;
+    fs << "image_width" << c.image_size.width << "image_height" << c.image_size.height;
+    fs << "rms" << c.rms;
+    yaml = fs.releaseAndGetString();
+  } catch (const cv::Exception& e) {
+    return Internal(path + ": cannot format the YAML: " + e.what());
+  }
+  return WriteFileAtomic(path, yaml, CheckWritten);
+}
+
+Result<Rig> StereoRig(const StereoCalibration& c) {
+  if (c.D1.total() != 5 || c.D2.total() != 5)
+    return FailedPrecondition("rig file: holds the 5-coefficient distortion model only");
+  Rig rig;
+  for (int k = 0; k < 2; ++k) {
+    const cv::Mat& K = k == 0 ? c.K1 : c.K2;
+    const cv::Mat& D = k == 0 ? c.D1 : c.D2;
+    CameraModel cam;
+    cam.name = k == 0 ? "left" : "right";
+    cam.width = c.image_size.width;
+    cam.height = c.image_size.height;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) cam.K(i, j) = K.at<double>(i, j);
+    for (int i = 0; i < 5; ++i) cam.distortion(i) = D.at<double>(0, i);
+    if (k == 1) {
+      Eigen::Matrix3d R;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) R(i, j) = c.R.at<double>(i, j);
+      const Eigen::Vector3d t(c.T.at<double>(0), c.T.at<double>(1), c.T.at<double>(2));
+      cam.camera_from_world = Rigid3d::FromMatrix(R, t);  // world = camera 1
+    }
+    rig.cameras.push_back(cam);
+  }
+  return rig;
+}
+
+}  // namespace cvbar
