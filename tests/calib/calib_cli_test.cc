@@ -47,8 +47,9 @@ class TempDir {
 TEST(CalibCli, HelpListsTheCommandsAndExitsZero) {
   Outcome r = Calib({"--help"});
   EXPECT_EQ(r.exit_code, 0);
-  for (const char* text : {"usage: cvbar-calib COMMAND", "synthetic", "--out DIR",
-                           "--scenario NAME", "--frames N", "--fps F", "check-rig FILE"})
+  for (const char* text :
+       {"usage: cvbar-calib COMMAND", "synthetic", "--out DIR", "--scenario NAME", "--frames N",
+        "--fps F", "check-rig FILE", "stereo", "--left GLOB", "--rig-out FILE"})
     EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
   EXPECT_EQ(Calib({"check-rig", "--help"}).exit_code, 0);
 }
@@ -67,6 +68,12 @@ TEST(CalibCli, UsageErrorsAreOneLineAndExitTwo) {
       {{"check-rig", "--out", "x"},
        "cvbar-calib: --out: not an option of 'check-rig' (see --help)\n"},
       {{"check-rig"}, "cvbar-calib: check-rig: missing FILE (see --help)\n"},
+      {{"stereo", "--right", "r/*.png", "--out", "s.yml"},
+       "cvbar-calib: --left: required by 'stereo' (see --help)\n"},
+      {{"stereo", "--left", "l", "--right", "r", "--out", "s.yml", "--model", "rational8",
+        "--rig-out", "rig.yaml"},
+       "cvbar-calib: --rig-out: a rig file holds the 5-coefficient model only (--model 5) (see "
+       "--help)\n"},
       {{"check-rig", "a.yaml", "b.yaml"},
        "cvbar-calib: check-rig: unexpected argument 'b.yaml' (see --help)\n"},
   };
