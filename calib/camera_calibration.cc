@@ -225,8 +225,10 @@ Result<CameraCalibration> RunCameraCalibration(const CameraCalibrationOptions& o
                               ", need " + std::to_string(o.min_views));
   Result<CameraCalibration> c = CalibrateCameraViews(views, size, o);
   if (!c.ok()) return c.status();
-  if (!o.out.empty()) CVBAR_RETURN_IF_ERROR(WriteCameraCalibration(*c, o.out));
+  // The report first: if it cannot be written, no calibration file is left
+  // behind either (each file is atomic on its own, the pair is not).
   if (!o.report.empty()) CVBAR_RETURN_IF_ERROR(WriteCalibrationReport(*c, o.report));
+  if (!o.out.empty()) CVBAR_RETURN_IF_ERROR(WriteCameraCalibration(*c, o.out));
   return c;
 }
 

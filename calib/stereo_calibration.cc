@@ -240,10 +240,10 @@ Result<StereoCalibration> RunStereoCalibration(const StereoCalibrationOptions& o
     rig = StereoRig(*c);
     if (!rig.ok()) return rig.status();
   }
+  // The rig first: if it cannot be written, no stereo file is left behind
+  // either (each file is atomic on its own, the pair is not).
+  if (!o.rig_out.empty()) CVBAR_RETURN_IF_ERROR(SaveRig(*rig, o.rig_out));
   CVBAR_RETURN_IF_ERROR(WriteStereoCalibration(*c, o.out));
-  if (!o.rig_out.empty()) {
-    if (Status s = SaveRig(*rig, o.rig_out); !s.ok()) return s;
-  }
   return c;
 }
 
