@@ -15,7 +15,6 @@ namespace cvbar {
 namespace {
 
 constexpr int kMaxImages = 10000;
-constexpr int kMaxRejectionRounds = 3;
 
 std::string SizeText(cv::Size s) {
   return std::to_string(s.width) + "x" + std::to_string(s.height);
@@ -89,6 +88,18 @@ double Median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   const size_t n = v.size();
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+std::vector<size_t> OutlierViews(const std::vector<double>& rms, double floor_px, int min_views,
+                                 double* limit) {
+  *limit = std::max(floor_px, 3 * Median(rms));
+  std::vector<size_t> outliers;
+  for (size_t v = 0; v < rms.size(); ++v)
+    if (rms[v] > *limit) outliers.push_back(v);
+  std::sort(outliers.begin(), outliers.end(), [&](size_t a, size_t b) { return rms[a] > rms[b]; });
+  const size_t spare = rms.size() > static_cast<size_t>(min_views) ? rms.size() - min_views : 0;
+  outliers.resize(std::min(outliers.size(), spare));
+  return outliers;
 }
 
 Result<std::vector<std::string>> GlobImages(const std::string& flag, const std::string& pattern) {
@@ -168,26 +179,16 @@ Result<CameraCalibration> CalibrateCameraViews(const std::vector<BoardObservatio
   try {
     for (int round = 0;; ++round) {
       fit = Calibrate(kept, image_size, o);
-      const double limit = std::max(o.max_view_error_px, 3 * Median(fit.per_view));
-      // Worst first, and only as many as keep min_views.
-      std::vector<size_t> outliers;
-      for (size_t v = 0; v < kept.size(); ++v)
-        if (fit.per_view[v] > limit) outliers.push_back(v);
-      std::sort(outliers.begin(), outliers.end(),
-                [&](size_t a, size_t b) { return fit.per_view[a] > fit.per_view[b]; });
-      outliers.resize(std::min(outliers.size(), kept.size() - o.min_views));
+      double limit;
+      const std::vector<size_t> outliers =
+          OutlierViews(fit.per_view, o.max_view_error_px, o.min_views, &limit);
       if (outliers.empty() || round == kMaxRejectionRounds) break;
-      std::vector<bool> drop(kept.size(), false);
       for (size_t v : outliers) {
-        drop[v] = true;
         char reason[96];
         std::snprintf(reason, sizeof reason, "view RMS %.2f px > %.2f px", fit.per_view[v], limit);
         c.rejected.push_back({kept[v]->name, reason});
       }
-      std::vector<const BoardObservation*> next;
-      for (size_t v = 0; v < kept.size(); ++v)
-        if (!drop[v]) next.push_back(kept[v]);
-      kept = std::move(next);
+      kept = WithoutIndices(kept, outliers);
     }
   } catch (const cv::Exception& e) {
     return Internal(std::string("calibrateCamera failed: ") + e.what());

@@ -83,6 +83,25 @@ Result<std::vector<BoardObservation>> DetectBoardImages(const std::vector<std::s
 std::string BoardText(const BoardOptions& board);  // "9x6"
 double Median(std::vector<double> v);              // of a non-empty vector
 
+// One round of outlier rejection over views (or pairs) with these RMS
+// errors: the indices above max(floor_px, 3 x median), worst first, no more
+// than would leave min_views. *limit: the threshold used.
+std::vector<size_t> OutlierViews(const std::vector<double>& rms, double floor_px, int min_views,
+                                 double* limit);
+// Rounds of rejection at most, in the camera and the stereo calibration.
+inline constexpr int kMaxRejectionRounds = 3;
+
+// v without the elements at `drop` (indices into v).
+template <typename T>
+std::vector<T> WithoutIndices(const std::vector<T>& v, const std::vector<size_t>& drop) {
+  std::vector<bool> dropped(v.size(), false);
+  for (size_t i : drop) dropped[i] = true;
+  std::vector<T> out;
+  for (size_t i = 0; i < v.size(); ++i)
+    if (!dropped[i]) out.push_back(v[i]);
+  return out;
+}
+
 // Writes the YAML above atomically, validated by reading it back.
 Status WriteCameraCalibration(const CameraCalibration& c, const std::string& path);
 

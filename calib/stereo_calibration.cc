@@ -11,8 +11,6 @@
 namespace cvbar {
 namespace {
 
-constexpr int kMaxRejectionRounds = 3;
-
 std::string PairName(const StereoObservation& p) { return p.left.name + " + " + p.right.name; }
 
 struct StereoFit {
@@ -172,25 +170,16 @@ Result<StereoCalibration> CalibrateStereoPairs(const std::vector<StereoObservati
   try {
     for (int round = 0;; ++round) {
       fit = FitPairs(kept, image_size, *left, *right, o);
-      const double limit = std::max(o.max_view_error_px, 3 * Median(fit.per_pair));
-      std::vector<size_t> outliers;
-      for (size_t v = 0; v < kept.size(); ++v)
-        if (fit.per_pair[v] > limit) outliers.push_back(v);
-      std::sort(outliers.begin(), outliers.end(),
-                [&](size_t a, size_t b) { return fit.per_pair[a] > fit.per_pair[b]; });
-      outliers.resize(std::min(outliers.size(), kept.size() - o.min_views));
+      double limit;
+      const std::vector<size_t> outliers =
+          OutlierViews(fit.per_pair, o.max_view_error_px, o.min_views, &limit);
       if (outliers.empty() || round == kMaxRejectionRounds) break;
-      std::vector<bool> drop(kept.size(), false);
       for (size_t v : outliers) {
-        drop[v] = true;
         char reason[96];
         std::snprintf(reason, sizeof reason, "pair RMS %.2f px > %.2f px", fit.per_pair[v], limit);
         c.rejected.push_back({PairName(*kept[v]), reason});
       }
-      std::vector<const StereoObservation*> next;
-      for (size_t v = 0; v < kept.size(); ++v)
-        if (!drop[v]) next.push_back(kept[v]);
-      kept = std::move(next);
+      kept = WithoutIndices(kept, outliers);
     }
   } catch (const cv::Exception& e) {
     return Internal(std::string("stereoCalibrate failed: ") + e.what());
