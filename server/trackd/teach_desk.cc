@@ -51,12 +51,8 @@ void TeachDesk::Serve(Tracker* tracker) {
     const MarkerColour* taught = nullptr;
     for (const MarkerSpec& m : markers)
       if (m.name == p.request.marker) taught = &m.colour;
-    for (const MarkerSpec& m : markers) {
-      if (taught && m.colour.name == taught->name && m.colour.hue_min == taught->hue_min &&
-          m.colour.hue_max == taught->hue_max && m.colour.sat_min == taught->sat_min &&
-          m.colour.val_min == taught->val_min)
-        retuned.push_back(m);
-    }
+    for (const MarkerSpec& m : markers)
+      if (taught && m.colour == *taught) retuned.push_back(m);
     std::lock_guard<std::mutex> lock(mu_);
     jobs_.push_back([this, result = *r, retuned = std::move(retuned), done = std::move(p.done)] {
       Status s = store_ ? store_(retuned) : OkStatus();

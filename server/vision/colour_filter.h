@@ -48,6 +48,8 @@ struct MarkerColour {
   bool Contains(double h, double s, double v) const;
   // Names the wrong field: "marker 'red'.hue_min: must be in [0, 180]".
   Status Check() const;
+  // Same name and range: markers whose colours compare equal form one class.
+  bool operator==(const MarkerColour&) const = default;
 };
 
 // Presets for markers of plain, saturated colours: red, orange, yellow, green,

@@ -114,11 +114,7 @@ Result<std::unique_ptr<Tracker>> Tracker::Create(const TrackerOptions& options, 
   for (const MarkerSpec& m : options.markers) {
     int cls = -1;
     for (size_t c = 0; c < t->colours_.size(); ++c) {
-      const MarkerColour& k = t->colours_[c];
-      if (k.name == m.colour.name && k.hue_min == m.colour.hue_min &&
-          k.hue_max == m.colour.hue_max && k.sat_min == m.colour.sat_min &&
-          k.val_min == m.colour.val_min)
-        cls = static_cast<int>(c);
+      if (t->colours_[c] == m.colour) cls = static_cast<int>(c);
     }
     if (cls < 0) {
       for (const MarkerColour& k : t->colours_)

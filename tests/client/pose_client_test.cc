@@ -18,15 +18,7 @@ namespace {
 
 using nettest::FakePoseService;
 using nettest::MakeFrame;
-
-bool WaitUntil(const std::function<bool()>& cond, int timeout_ms = 5000) {
-  const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-  while (!cond()) {
-    if (std::chrono::steady_clock::now() > end) return false;
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-  return true;
-}
+using nettest::WaitUntil;
 
 // A port nobody listens on: bound by a server that then stops.
 int DeadPort(PoseService* service) {

@@ -34,8 +34,7 @@ std::string ReadAll(const std::string& path) {
 // frame's pose can be compared with the ground truth of its instant.
 std::string UnfilteredConfig() {
   std::string s = EmbeddedDefaultConfigYaml();
-  const std::string from =
-      "filter: {kind: kalman}";
+  const std::string from = "filter: {kind: kalman}";
   const size_t at = s.find(from);
   EXPECT_NE(at, std::string::npos);
   s.replace(at, from.size(), "filter: {kind: none}");
@@ -222,7 +221,8 @@ TEST_F(EndToEnd, TeachingAColourUpdatesTheDaemonAndItsConfigFile) {
   ASSERT_TRUE(stored_config.ok()) << stored_config.status().ToString() << "\n" << stored;
   ASSERT_EQ(stored_config->tracker.markers.size(), 1u);
   const double taught_hue_min = std::atof(
-      teach.out.substr(teach.out.find("\"hue_min\":") + std::string("\"hue_min\":").size()).c_str());
+      teach.out.substr(teach.out.find("\"hue_min\":") + std::string("\"hue_min\":").size())
+          .c_str());
   EXPECT_NEAR(stored_config->tracker.markers[0].colour.hue_min, taught_hue_min, 1e-3);
   daemon = std::make_unique<Child>(
       std::vector<std::string>{BinDir() + "/cvbar-trackd", "--config", config_, "--port",

@@ -26,15 +26,7 @@ namespace {
 
 using nettest::FakePoseService;
 using nettest::MakeFrame;
-
-bool WaitUntil(const std::function<bool()>& cond, int timeout_ms = 5000) {
-  const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-  while (!cond()) {
-    if (std::chrono::steady_clock::now() > end) return false;
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-  return true;
-}
+using nettest::WaitUntil;
 
 // A client on a plain POSIX socket, for what PoseClient would never send.
 class RawClient {

@@ -32,6 +32,16 @@ namespace cvbar::nettest {
 
 inline constexpr int64_t kRefNs = 1'000'000'000;
 
+// Polls `cond` every millisecond until it holds (true) or timeout_ms passes.
+inline bool WaitUntil(const std::function<bool()>& cond, int timeout_ms = 5000) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  while (!cond()) {
+    if (std::chrono::steady_clock::now() > end) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  return true;
+}
+
 inline ObjectPose MakePose(const std::string& name, double k, int dof, bool tracked) {
   ObjectPose p;
   p.name = name;
