@@ -31,7 +31,7 @@ option(CVBAR_TSAN "Build with ThreadSanitizer" OFF)
 option(CVBAR_BUILD_TESTS "Build tests" ON)
 option(CVBAR_BUILD_BENCHMARKS "Build benchmarks" ON)
 
-list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/scripts/cmake)
 include(CvbarHelpers)
 include(SpirV)
 
@@ -47,6 +47,7 @@ pkg_check_modules(LIBV4L2 REQUIRED IMPORTED_TARGET libv4l2)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
 find_package(yaml-cpp REQUIRED)
+find_package(Ceres 2.1 REQUIRED)
 find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
 
 if(CVBAR_BUILD_TESTS)

@@ -4,6 +4,7 @@
 #include <string>
 
 #include "calib/camera_calibration.h"
+#include "calib/rig_calibration.h"
 #include "calib/stereo_calibration.h"
 #include "calib/synthetic_export.h"
 #include "server/base/cli.h"
@@ -76,6 +77,36 @@ int RunStereo(const StereoCalibrationOptions& o) {
   return 0;
 }
 
+int RunRig(const RigCalibrationOptions& o) {
+  Result<RigCalibration> c = RunRigCalibration(o);
+  if (!c.ok()) return Fail(c.status());
+  const BaResult& ba = c->ba;
+  for (const std::string& r : c->rejected) std::printf("rejected %s\n", r.c_str());
+  for (const BaCamera& cam : ba.cameras) {
+    const Eigen::Vector3d centre = cam.camera_from_rig.Inverse().translation;
+    std::printf("%s: fx %.3f fy %.3f cx %.3f cy %.3f px, centre (%.5f, %.5f, %.5f) m\n",
+                cam.name.c_str(), cam.intrinsics(0), cam.intrinsics(1), cam.intrinsics(2),
+                cam.intrinsics(3), centre.x(), centre.y(), centre.z());
+  }
+  std::printf(
+      "bundle adjustment: rms %.4f px (start %.4f px), %d corners, %d outliers, %d rounds, "
+      "%d iterations\n",
+      ba.rms_after_px, ba.rms_before_px, ba.corners_used, ba.corners_rejected, ba.rounds,
+      ba.iterations);
+  std::printf("board warp: x %.3f mm, y %.3f mm\n", ba.warp.x * 1e3, ba.warp.y * 1e3);
+  if (c->opencv_rms_px >= 0)
+    std::printf("same corners: bundle adjustment %.4f px, cv::stereoCalibrate %.4f px\n",
+                c->ba_rms_on_opencv_views_px, c->opencv_rms_px);
+  for (size_t k = 0; k < c->working_points.size(); ++k)
+    std::printf("triangulation 1-sigma at %.1f m: %.3f mm (worst axis %.3f mm)\n",
+                kWorkingDistancesM[k], c->working_points[k].RadiusMm(),
+                c->working_points[k].WorstAxisMm());
+  std::printf(
+      "time: intrinsics %.2f s, bundle adjustment %.2f s, total %.2f s\nwrote %s (world = %s)\n",
+      c->seconds[0], c->seconds[1], c->seconds[2], o.out.c_str(), ba.cameras[0].name.c_str());
+  return 0;
+}
+
 }  // namespace
 
 int CalibMain(int argc, const char* const* argv) {
@@ -130,6 +161,25 @@ int CalibMain(int argc, const char* const* argv) {
       .Required()
       .Value("rig-out", &stereo.rig_out, "FILE",
              "also a cvbar rig file for cvbar-trackd (world = camera 1)");
+  RigCalibrationOptions rig;
+  bool no_warp = false;
+  cl.AddCommand("rig", "calibrate N >= 2 cameras together (Ceres bundle adjustment)")
+      .Value("images", &rig.images, "DIR",
+             "one subfolder per camera (its name); images matched by file name")
+      .Required()
+      .Value("board", "COLSxROWS", "inner corners of the chessboard (default 9x6)",
+             [&rig](const std::string& t) { return ParseBoardSize(t, &rig.board); })
+      .Value("square", &rig.board.square_m, "METRES", "square size (default 0.025)")
+      .Value("detector", "sb|classic", "chessboard detector (default sb)",
+             [&rig](const std::string& t) { return ParseDetector(t, &rig.board.detector); })
+      .Value("loss-scale", &rig.ba.loss_scale_px, "PX", "robust (Cauchy) loss scale (default 1)")
+      .Value("outlier-sigmas", &rig.ba.outlier_sigmas, "K",
+             "corners beyond K robust sigmas are outliers (default 4)")
+      .Flag("no-warp", &no_warp, "treat the board as flat (no warp estimate)")
+      .Value("out", &rig.out, "FILE", "rig.yaml for cvbar-trackd (world = the first camera)")
+      .Required()
+      .Value("report", &rig.report, "FILE",
+             "PNG report: residual vectors, projection uncertainty, figures");
   cl.AddCommand("check-rig", "validate a rig calibration file and print its cameras")
       .Arg("FILE", &rig_path);
   std::string command;
@@ -146,6 +196,11 @@ int CalibMain(int argc, const char* const* argv) {
     stereo.refine = !no_refine;
     if (Status s = stereo.Check(); !s.ok()) return cl.UsageError(s);
     return RunStereo(stereo);
+  }
+  if (command == "rig") {
+    rig.ba.estimate_warp = !no_warp;
+    if (Status s = rig.Check(); !s.ok()) return cl.UsageError(s);
+    return RunRig(rig);
   }
   return RunCheckRig(rig_path);
 }

@@ -20,6 +20,7 @@
 
 #include "server/sim/board.h"
 #include "server/sim/synthetic_rig.h"
+#include "tests/calib/rig_scenes.h"
 #include "tests/integration/process_util.h"
 
 namespace cvbar {
@@ -55,25 +56,6 @@ Rig TruthRig() {
 Rigid3d TruthCamera2FromCamera1() {
   const Rig rig = TruthRig();
   return rig.cameras[1].camera_from_world * rig.cameras[0].camera_from_world.Inverse();
-}
-
-// The whole board (margin included) inside camera's image, 4 px from the edge.
-bool BoardFits(CameraModel camera, const BoardSpec& b, const Rigid3d& camera_from_board) {
-  camera.camera_from_world = camera_from_board;
-  const double s = b.square_m, m = b.margin_squares * s;
-  const double x0 = -s - m, y0 = -s - m, x1 = b.cols * s + m, y1 = b.rows * s + m;
-  for (int k = 0; k <= 16; ++k) {
-    const double f = k / 16.0;
-    for (const Eigen::Vector3d& p :
-         {Eigen::Vector3d(x0 + f * (x1 - x0), y0, 0), Eigen::Vector3d(x0 + f * (x1 - x0), y1, 0),
-          Eigen::Vector3d(x0, y0 + f * (y1 - y0), 0), Eigen::Vector3d(x1, y0 + f * (y1 - y0), 0)}) {
-      Eigen::Vector2d px;
-      if (!camera.Project(p, &px) || px.x() < 4 || px.y() < 4 || px.x() > camera.width - 5 ||
-          px.y() > camera.height - 5)
-        return false;
-    }
-  }
-  return true;
 }
 
 double RotationErrorDeg(const cv::Mat& R, const Rigid3d& truth) {
@@ -363,6 +345,51 @@ TEST_F(StereoCalibrationTest, TheBinaryCalibratesPngPairs) {
   r = testing_util::RunCommand(bin + " stereo --left a --right b --model 7 --out x.yml");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_EQ(r.out, "cvbar-calib: --model: '7' is not 5 or rational8 (see --help)\n");
+}
+
+// The same PNGs through `cvbar-calib rig` (left/ and right/ are its camera
+// subfolders, views matched by file name): the bundle adjustment recovers
+// the pair, is no worse than cv::stereoCalibrate on the same corners, and
+// writes a rig the tracker loads and a report.
+TEST_F(StereoCalibrationTest, TheRigCommandBundleAdjustsTheSamePngPairs) {
+  TempDir d;
+  const std::string bin = testing_util::BinDir() + "/cvbar-calib";
+  const std::string rig = d.path() + "/rig.yaml", report = d.path() + "/rig.png";
+  testing_util::CommandResult r =
+      testing_util::RunCommand(bin + " rig --images " + dir_->path() +
+                               " --board 9x6 --square 0.04 --out " + rig + " --report " + report);
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  std::printf("%s", r.out.c_str());
+  double ba = -1, opencv = -1;
+  const size_t at = r.out.find("same corners: bundle adjustment ");
+  ASSERT_NE(at, std::string::npos) << r.out;
+  ASSERT_EQ(std::sscanf(r.out.c_str() + at,
+                        "same corners: bundle adjustment %lf px, cv::stereoCalibrate %lf px", &ba,
+                        &opencv),
+            2);
+  EXPECT_LE(ba, opencv + 1e-4);
+  EXPECT_LT(ba, 0.3);
+  Result<Rig> loaded = LoadRig(rig);
+  ASSERT_TRUE(loaded.ok()) << loaded.status().message();
+  ASSERT_EQ(loaded->cameras.size(), 2u);
+  EXPECT_EQ(loaded->cameras[0].name, "left");
+  const Rigid3d got =
+      loaded->cameras[1].camera_from_world * loaded->cameras[0].camera_from_world.Inverse();
+  const Rigid3d want = TruthCamera2FromCamera1();
+  EXPECT_NEAR(got.translation.norm() / want.translation.norm(), 1.0, 0.002);
+  EXPECT_LT(got.rotation.angularDistance(want.rotation) * 180 / M_PI, 0.05);
+  const cv::Mat png = cv::imread(report);
+  EXPECT_GT(png.cols, 600);
+  // A folder with a single camera subfolder is one line, exit 1, no rig.
+  fs::create_directory(d.path() + "/one");
+  fs::create_directory(d.path() + "/one/left");
+  fs::copy_file(ViewPath("left", 0), d.path() + "/one/left/view_00.png");
+  r = testing_util::RunCommand(bin + " rig --images " + d.path() + "/one --square 0.04 --out " +
+                               d.path() + "/r2.yaml");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.out, "cvbar-calib: --images " + d.path() +
+                       "/one: 1 camera subfolders, need 2 or more (one per camera)\n");
+  EXPECT_FALSE(fs::exists(d.path() + "/r2.yaml"));
 }
 
 }  // namespace

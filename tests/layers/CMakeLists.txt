@@ -1,5 +1,5 @@
 # Proof that include surfaces enforce the layer graph (see
-# cmake/CvbarHelpers.cmake). Each case is one tiny source compiled, on demand,
+# scripts/cmake/CvbarHelpers.cmake). Each case is one tiny source compiled, on demand,
 # with exactly the include folders of a real target's own sources
 # ($<TARGET_PROPERTY:AS,INCLUDE_DIRECTORIES>: its surface and those of
 # everything it links). ctest "layers/<case>" runs `cmake --build` on it: a
