@@ -352,10 +352,14 @@ Status WriteRigReport(const RigCalibration& c, const std::string& path) {
     const cv::Size size(kPanelWidth, static_cast<int>(std::lround(bc.image_size.height * s)));
     // Uncertainty map at 1.5 m as the background, colour-coded 0..max.
     const cv::Mat map = ProjectionUncertaintyMap(ba, static_cast<int>(cam), 1.5, 16);
+    // Colour scale clipped at 4 x the median, so the well-covered middle
+    // shows its structure next to the extrapolated corners.
     double max_px = 0;
     cv::minMaxLoc(map, nullptr, &max_px);
+    std::vector<double> cells(map.begin<float>(), map.end<float>());
+    const double scale = std::min(max_px, 4 * Median(cells));
     cv::Mat grey, colour;
-    map.convertTo(grey, CV_8U, max_px > 0 ? 255.0 / max_px : 0);
+    map.convertTo(grey, CV_8U, scale > 0 ? 255.0 / scale : 0);
     cv::resize(grey, grey, size, 0, 0, cv::INTER_LINEAR);
     cv::applyColorMap(grey, colour, cv::COLORMAP_VIRIDIS);
     cv::Mat panel = colour * 0.45;
@@ -374,8 +378,9 @@ Status WriteRigReport(const RigCalibration& c, const std::string& path) {
       }
     }
     char line[160];
-    std::snprintf(line, sizeof line, "%s  fx %.1f  cx %.1f cy %.1f  proj. sigma <= %.3f px @1.5 m",
-                  bc.name.c_str(), bc.intrinsics(0), bc.intrinsics(2), bc.intrinsics(3), max_px);
+    std::snprintf(line, sizeof line, "%s  f %.1f  c (%.1f, %.1f)  sigma@1.5m %.3f..%.3f px",
+                  bc.name.c_str(), bc.intrinsics(0), bc.intrinsics(2), bc.intrinsics(3),
+                  *std::min_element(cells.begin(), cells.end()), max_px);
     cv::putText(panel, line, {6, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.42, {255, 255, 255}, 1,
                 cv::LINE_AA);
     panels.push_back(panel);
@@ -404,7 +409,9 @@ Status WriteRigReport(const RigCalibration& c, const std::string& path) {
                   u.WorstAxisMm(), u.cameras);
     text.push_back(line);
   }
-  text.push_back("residual vectors x200 (yellow), outliers red; background: projection sigma");
+  text.push_back(
+      "residual vectors x200 (yellow), outliers red; background: projection 1-sigma, "
+      "clipped at 4 x median");
   const int cols = std::min<int>(2, static_cast<int>(panels.size()));
   const int rows = (static_cast<int>(panels.size()) + cols - 1) / cols;
   const int panel_h = panels[0].rows;
