@@ -1,0 +1,191 @@
+// `cvbar-calib canvas`: projector-canvas calibration (seed section 2.4).
+//
+// Each projector in turn shows full-screen patterns that a calibrated camera
+// films; the others stay black. From the captures, per camera pixel, the
+// projector pixel (u, v) that lit it is decoded; the camera's pose in the
+// canvas frame (world) maps canvas points to camera pixels; so every canvas
+// point gets its projector pixel, and the maps below follow.
+//
+// Patterns (PatternSet), per axis (col: u, row: v):
+//   white, black                 validity (shadow, contrast) per camera pixel
+//   gray_{col,row}_BB, _BB_inv   Gray code of floor(u / quantum), bit BB
+//                                (00 = most significant) and its inverse: the
+//                                coarse position, quantum = period / 4 px
+//   phase_{col,row}_K            sinusoid 0.5 + 0.5 cos(2 pi u / period -
+//                                2 pi K / steps): the sub-pixel position
+//                                within one period
+// The phase gives u modulo the period to a few hundredths of a pixel; the
+// Gray code picks the period (robust to a Gray error below period / 2). Why
+// not OpenCV's structured_light GrayCodePattern: it decodes whole projector
+// pixels only, and the 0.3 px target needs the phase anyway.
+//
+// Capture files (--captures DIR): "p<I>_<pattern>.png" for projector I, e.g.
+// p0_white.png, p0_gray_col_03_inv.png, p1_phase_row_2.png; 8-bit grey (or
+// colour, converted), all of the camera's size. --patterns-out writes the
+// projector images as "<pattern>.png" (the same set for every projector).
+//
+// Geometry. Canvas points are points of the plane z = 0 of the canvas frame
+// (origin at the canvas centre, x right, y up, z towards the viewer,
+// metres). A curved canvas is treated as seen from the camera: the point of
+// the plane on the camera's line of sight stands for the surface point
+// behind it (exact for a viewer at the camera, the usual single-camera
+// assumption; the error elsewhere grows with the bulge and the parallax).
+//
+// Maps, per projector:
+//   canvas_to_projector  grid over the usable rectangle at pixels_per_metre;
+//                        cell (r, c) centre at x = x0 + (c + 0.5) / ppm,
+//                        y = y1 - (r + 0.5) / ppm (row 0 at the top); value:
+//                        the projector pixel (u, v) that lands there (pixel
+//                        centres at integers). Found by a robust local affine
+//                        fit of the decoded (u, v) over the camera pixels
+//                        around the cell's camera pixel (the inversion by
+//                        interpolation of the seed); small holes filled by a
+//                        wider fit; cells the projector does not reach are 0
+//                        in canvas_valid.
+//   projector_to_canvas  per projector pixel, the canvas point (x, y) in
+//                        metres (what the renderer's warp pass samples);
+//                        the piecewise-linear inverse of the full-footprint
+//                        grid; NaN and 0 in projector_valid where it does not
+//                        land on the seen canvas.
+// The usable area is the largest axis-aligned rectangle of the plane covered
+// by every projector (maximal rectangle on the coverage grid).
+//
+// File (OpenCV FileStorage YAML; matrices stored base64 so 1024x768 maps
+// stay a few MB; OpenCV's own FileStorage reads it):
+//   format             "cvbar.canvas.v1"
+//   corners_in_world   4x3 double, metres: the usable rectangle's corners,
+//                      top-left, top-right, bottom-right, bottom-left (z = 0)
+//   size_m             1x2 double: width, height of the usable rectangle
+//   pixels_per_metre   double: grid resolution of canvas_to_projector
+//   grid_cols, grid_rows  int: its size
+//   projector_count    int
+//   projectors         sequence of maps, one per projector:
+//     name, width, height            string, int px, int px
+//     canvas_to_projector            grid_rows x grid_cols CV_32FC2 (u, v)
+//     canvas_valid                   grid_rows x grid_cols CV_8U (0 | 1)
+//     projector_to_canvas            height x width CV_32FC2 (x, y) metres
+//     projector_valid                height x width CV_8U (0 | 1)
+// written atomically and read back with LoadCanvasCalibration before the
+// rename.
+#pragma once
+
+#include <functional>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "server/base/status.h"
+#include "server/vision/camera.h"
+
+namespace cvbar {
+
+struct PatternSet {
+  int width = 1024, height = 768;  // projector px
+  int period_px = 32;              // phase period
+  int phase_steps = 4;             // >= 3
+  int quantum_px() const { return period_px / 4; }
+  int Bits(int extent) const;  // Gray bits to cover extent / quantum stripes
+  // Pattern names in capture order (header); the images in the same order.
+  std::vector<std::string> Names() const;
+  std::vector<cv::Mat> Images() const;  // CV_8UC1 width x height
+  Status Check() const;
+};
+
+// Capture file name of a pattern: "p0_gray_col_03.png".
+std::string CaptureName(int projector, const std::string& pattern);
+
+struct DecodeOptions {
+  double min_contrast = 25;     // grey levels, white - black
+  double min_modulation = 0.2;  // phase amplitude / (white - black)
+};
+
+// Per camera pixel: projector pixel (CV_32FC2) and valid mask (CV_8U 0|1).
+struct DecodedProjector {
+  cv::Mat uv, valid;
+};
+
+// captures in PatternSet::Names() order, all CV_8UC1 of one size (asserted
+// by the caller: LoadCaptures checks files).
+DecodedProjector DecodePatterns(const std::vector<cv::Mat>& captures, const PatternSet& set,
+                                const DecodeOptions& options = {});
+
+// Loads p<projector>_<name>.png for every pattern; fails naming the file
+// when it is missing, unreadable, or not camera_size.
+Result<std::vector<cv::Mat>> LoadCaptures(const std::string& dir, int projector,
+                                          const PatternSet& set, cv::Size camera_size);
+
+struct ProjectorCalibration {
+  std::string name;
+  int width = 0, height = 0;
+  cv::Mat canvas_to_projector, canvas_valid;  // grid (header)
+  cv::Mat projector_to_canvas, projector_valid;
+};
+
+struct CanvasCalibration {
+  double x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // usable rectangle, metres, x0 < x1, y0 < y1
+  double pixels_per_metre = 0;
+  std::vector<ProjectorCalibration> projectors;
+  double width_m() const { return x1 - x0; }
+  double height_m() const { return y1 - y0; }
+  double area_m2() const { return width_m() * height_m(); }
+  cv::Mat CornersInWorld() const;  // 4x3 CV_64F, order in the header
+  // Centre of grid cell (r, c), metres.
+  cv::Point2d CellCentre(int r, int c) const {
+    return {x0 + (c + 0.5) / pixels_per_metre, y1 - (r + 0.5) / pixels_per_metre};
+  }
+};
+
+struct CanvasOptions {
+  double pixels_per_metre = 0;  // 0: the projectors' median resolution on the canvas
+  int fit_radius_px = 3;        // camera px around a cell's camera pixel
+  int fill_radius_px = 8;       // wider fit for holes
+};
+
+// Largest axis-aligned all-nonzero rectangle of a CV_8U mask (histogram
+// stack, O(rows x cols)); empty when none.
+cv::Rect MaxRectangle(const cv::Mat& mask);
+
+// The maps and usable area from the decoded captures of every projector.
+// camera: world = canvas frame. sizes[i]: projector i's (width, height).
+// kFailedPrecondition when no area is covered by all projectors.
+Result<CanvasCalibration> ComputeCanvasCalibration(
+    const CameraModel& camera, const std::vector<DecodedProjector>& decoded,
+    const std::vector<cv::Size>& sizes, const CanvasOptions& options,
+    const std::function<void(const std::string&)>& progress = {});
+
+Status WriteCanvasCalibration(const CanvasCalibration& c, const std::string& path);
+// Rejects a missing, truncated, wrong-typed or wrong-sized key with one line
+// "<path>: <key>: <why>".
+Result<CanvasCalibration> LoadCanvasCalibration(const std::string& path);
+
+// The report PNG: the usable area over the camera image, each projector's
+// canvas_to_projector field (u red, v green, invalid dark) and valid mask.
+Status WriteCanvasReport(const CanvasCalibration& c, const CameraModel& camera,
+                         const cv::Mat& camera_image, const std::string& path);
+
+// The whole command.
+struct CanvasCommandOptions {
+  std::string captures;      // DIR of real captures, or with simulate: where to write them
+  bool simulate = false;     // render the built-in rig's captures into `captures`
+  std::string patterns_out;  // DIR: write the projector pattern images
+  std::string camera;        // rig.yaml (world = canvas frame); simulate writes one
+  std::string camera_name;   // camera in it (default: the first)
+  int projectors = 2;        // real captures: count and size
+  cv::Size projector_size{1024, 768};
+  std::string out;     // canvas.yml
+  std::string report;  // PNG
+  CanvasOptions canvas;
+  // Simulated rig sizes (tests use small ones).
+  cv::Size sim_camera_size{1280, 960};
+  Status Check() const;
+};
+// Writes the pattern images as DIR/<pattern>.png (created if missing).
+Status WritePatterns(const PatternSet& set, const std::string& dir);
+// Patterns (if patterns_out), simulation (if simulate), decoding, maps,
+// report, then the file; progress gets one line per long step. Fails with
+// one line naming the file or option; writes no canvas file then.
+Result<CanvasCalibration> RunCanvasCalibration(
+    const CanvasCommandOptions& options,
+    const std::function<void(const std::string&)>& progress = {});
+
+}  // namespace cvbar
