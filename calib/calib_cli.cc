@@ -4,6 +4,7 @@
 #include <string>
 
 #include "calib/camera_calibration.h"
+#include "calib/canvas_calibration.h"
 #include "calib/stereo_calibration.h"
 #include "calib/synthetic_export.h"
 #include "server/base/cli.h"
@@ -76,6 +77,32 @@ int RunStereo(const StereoCalibrationOptions& o) {
   return 0;
 }
 
+// "WxH", both in [1, 16384].
+Status ParseSize(const std::string& text, cv::Size* out) {
+  int w = 0, h = 0;
+  char x = 0, rest = 0;
+  if (std::sscanf(text.c_str(), "%d%c%d%c", &w, &x, &h, &rest) != 3 || x != 'x' || w < 1 || h < 1 ||
+      w > 16384 || h > 16384)
+    return InvalidArgument("'" + text + "' is not WIDTHxHEIGHT");
+  *out = cv::Size(w, h);
+  return OkStatus();
+}
+
+int RunCanvas(const CanvasCommandOptions& o) {
+  Result<CanvasCalibration> c = RunCanvasCalibration(o, [](const std::string& line) {
+    std::printf("canvas: %s\n", line.c_str());
+    std::fflush(stdout);
+  });
+  if (!c.ok()) return Fail(c.status());
+  std::printf("usable area %.4f x %.4f m at (%.4f, %.4f)..(%.4f, %.4f) m, %.0f px/m\n",
+              c->width_m(), c->height_m(), c->x0, c->y0, c->x1, c->y1, c->pixels_per_metre);
+  for (const ProjectorCalibration& p : c->projectors)
+    std::printf("%s: %dx%d, %d of %d canvas cells valid\n", p.name.c_str(), p.width, p.height,
+                cv::countNonZero(p.canvas_valid), p.canvas_valid.rows * p.canvas_valid.cols);
+  std::printf("wrote %s\n", o.out.c_str());
+  return 0;
+}
+
 }  // namespace
 
 int CalibMain(int argc, const char* const* argv) {
@@ -130,6 +157,28 @@ int CalibMain(int argc, const char* const* argv) {
       .Required()
       .Value("rig-out", &stereo.rig_out, "FILE",
              "also a cvbar rig file for cvbar-trackd (world = camera 1)");
+  CanvasCommandOptions canvas;
+  bool patterns_only = false;
+  cl.AddCommand("canvas",
+                "projector-canvas calibration: usable area and per-projector\n"
+                "canvas<->projector maps from Gray-code + phase-shift captures")
+      .Value("captures", &canvas.captures, "DIR",
+             "captures p<I>_<pattern>.png (with --simulate: written there)")
+      .Flag("simulate", &canvas.simulate, "render the captures with the built-in simulated rig")
+      .Value("patterns-out", &canvas.patterns_out, "DIR", "write the pattern images to project")
+      .Flag("patterns-only", &patterns_only, "only write --patterns-out, calibrate nothing")
+      .Value("camera", &canvas.camera, "FILE",
+             "rig file with the camera, world = canvas frame (simulate: its own)")
+      .Value("camera-name", &canvas.camera_name, "NAME", "camera in --camera (default the first)")
+      .Value("projectors", &canvas.projectors, "N", "projector count (default 2)")
+      .Value("projector-size", "WxH", "projector resolution (default 1024x768)",
+             [&canvas](const std::string& t) { return ParseSize(t, &canvas.projector_size); })
+      .Value("sim-camera-size", "WxH", "simulated camera resolution (default 1280x960)",
+             [&canvas](const std::string& t) { return ParseSize(t, &canvas.sim_camera_size); })
+      .Value("pixels-per-metre", &canvas.canvas.pixels_per_metre, "PPM",
+             "canvas grid resolution (default 0: the projectors' own)")
+      .Value("out", &canvas.out, "FILE", "canvas.yml (OpenCV FileStorage)")
+      .Value("report", &canvas.report, "FILE", "PNG report: usable area, displacement fields");
   cl.AddCommand("check-rig", "validate a rig calibration file and print its cameras")
       .Arg("FILE", &rig_path);
   std::string command;
@@ -146,6 +195,21 @@ int CalibMain(int argc, const char* const* argv) {
     stereo.refine = !no_refine;
     if (Status s = stereo.Check(); !s.ok()) return cl.UsageError(s);
     return RunStereo(stereo);
+  }
+  if (command == "canvas") {
+    if (patterns_only) {
+      PatternSet set;
+      set.width = canvas.projector_size.width;
+      set.height = canvas.projector_size.height;
+      if (canvas.patterns_out.empty())
+        return cl.UsageError(InvalidArgument("--patterns-only: needs --patterns-out"));
+      if (Status s = set.Check(); !s.ok()) return cl.UsageError(s);
+      if (Status s = WritePatterns(set, canvas.patterns_out); !s.ok()) return Fail(s);
+      std::printf("wrote %zu patterns to %s\n", set.Names().size(), canvas.patterns_out.c_str());
+      return 0;
+    }
+    if (Status s = canvas.Check(); !s.ok()) return cl.UsageError(s);
+    return RunCanvas(canvas);
   }
   return RunCheckRig(rig_path);
 }

@@ -532,8 +532,16 @@ Status WriteCanvasCalibration(const CanvasCalibration& c, const std::string& pat
                        cv::FileStorage::WRITE | cv::FileStorage::MEMORY | cv::FileStorage::BASE64);
     fs << "format"
        << "cvbar.canvas.v1";
-    fs << "corners_in_world" << c.CornersInWorld();
-    fs << "size_m" << (cv::Mat_<double>(1, 2) << c.width_m(), c.height_m());
+    // Small values as plain YAML sequences, so a person reads them; the
+    // maps as base64 matrices.
+    const cv::Mat k = c.CornersInWorld();
+    fs << "corners_in_world"
+       << "[";
+    for (int r = 0; r < 4; ++r)
+      fs << "[:" << k.at<double>(r, 0) << k.at<double>(r, 1) << k.at<double>(r, 2) << "]";
+    fs << "]";
+    fs << "size_m"
+       << "[:" << c.width_m() << c.height_m() << "]";
     fs << "pixels_per_metre" << c.pixels_per_metre;
     const int rows = c.projectors.empty() ? 0 : c.projectors[0].canvas_to_projector.rows;
     const int cols = c.projectors.empty() ? 0 : c.projectors[0].canvas_to_projector.cols;
@@ -641,9 +649,26 @@ Result<CanvasCalibration> LoadCanvasCalibration(const std::string& path) {
     const cv::FileNode root = fs.root();
     if (!root["format"].isString() || static_cast<std::string>(root["format"]) != "cvbar.canvas.v1")
       return DataLoss(where + "format: missing or not cvbar.canvas.v1");
-    cv::Mat corners, size;
-    CVBAR_RETURN_IF_ERROR(ReadMat(root, where, "corners_in_world", 4, 3, CV_64F, &corners));
-    CVBAR_RETURN_IF_ERROR(ReadMat(root, where, "size_m", 1, 2, CV_64F, &size));
+    cv::Mat corners(4, 3, CV_64F), size(1, 2, CV_64F);
+    const cv::FileNode cn = root["corners_in_world"];
+    if (!cn.isSeq() || cn.size() != 4)
+      return DataLoss(where + "corners_in_world: missing or not 4 [x, y, z] points");
+    for (int r = 0; r < 4; ++r) {
+      const cv::FileNode p = cn[r];
+      if (!p.isSeq() || p.size() != 3)
+        return DataLoss(where + "corners_in_world: missing or not 4 [x, y, z] points");
+      for (int k = 0; k < 3; ++k) {
+        if (!p[k].isReal() && !p[k].isInt())
+          return DataLoss(where + "corners_in_world: not a number");
+        corners.at<double>(r, k) = static_cast<double>(p[k]);
+      }
+    }
+    const cv::FileNode sn = root["size_m"];
+    if (!sn.isSeq() || sn.size() != 2 || !(sn[0].isReal() || sn[0].isInt()) ||
+        !(sn[1].isReal() || sn[1].isInt()))
+      return DataLoss(where + "size_m: missing or not [width, height]");
+    size.at<double>(0) = static_cast<double>(sn[0]);
+    size.at<double>(1) = static_cast<double>(sn[1]);
     if (!root["pixels_per_metre"].isReal())
       return DataLoss(where + "pixels_per_metre: missing or not a number");
     c.pixels_per_metre = static_cast<double>(root["pixels_per_metre"]);
@@ -839,8 +864,11 @@ Result<CanvasCalibration> RunCanvasCalibration(
     }
     if (camera_path.empty()) {
       camera_path = (std::filesystem::path(o.captures) / "camera_rig.yaml").string();
+      // A rig file holds at least two cameras: the filming camera first,
+      // then the projectors' exact pinholes (the simulation's truth).
       Rig r;
       r.cameras.push_back(rig.camera());
+      for (const CameraModel& p : rig.projectors()) r.cameras.push_back(p);
       CVBAR_RETURN_IF_ERROR(SaveRig(r, camera_path));
       camera_name = rig.camera().name;
     }

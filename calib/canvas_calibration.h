@@ -50,12 +50,14 @@
 // The usable area is the largest axis-aligned rectangle of the plane covered
 // by every projector (maximal rectangle on the coverage grid).
 //
-// File (OpenCV FileStorage YAML; matrices stored base64 so 1024x768 maps
-// stay a few MB; OpenCV's own FileStorage reads it):
+// File (OpenCV FileStorage YAML; the maps are !!opencv-matrix stored
+// base64, so 2 x 1024x768 projectors make ~40 MB, not ~150 MB of text;
+// OpenCV's own FileStorage reads it):
 //   format             "cvbar.canvas.v1"
-//   corners_in_world   4x3 double, metres: the usable rectangle's corners,
-//                      top-left, top-right, bottom-right, bottom-left (z = 0)
-//   size_m             1x2 double: width, height of the usable rectangle
+//   corners_in_world   4 x [x, y, z] (a YAML sequence of 4 points), metres:
+//                      the usable rectangle's corners, top-left, top-right,
+//                      bottom-right, bottom-left (z = 0)
+//   size_m             [width, height] of the usable rectangle, metres
 //   pixels_per_metre   double: grid resolution of canvas_to_projector
 //   grid_cols, grid_rows  int: its size
 //   projector_count    int
@@ -168,7 +170,9 @@ struct CanvasCommandOptions {
   std::string captures;      // DIR of real captures, or with simulate: where to write them
   bool simulate = false;     // render the built-in rig's captures into `captures`
   std::string patterns_out;  // DIR: write the projector pattern images
-  std::string camera;        // rig.yaml (world = canvas frame); simulate writes one
+  std::string camera;        // rig.yaml (world = canvas frame); simulate writes
+                             // captures/camera_rig.yaml: its camera, then the
+                             // projectors' pinholes p0, p1, ...
   std::string camera_name;   // camera in it (default: the first)
   int projectors = 2;        // real captures: count and size
   cv::Size projector_size{1024, 768};

@@ -16,6 +16,7 @@
 
 #include "server/base/file_util.h"
 #include "server/sim/canvas_rig.h"
+#include "tests/integration/process_util.h"
 
 namespace cvbar {
 namespace {
@@ -265,6 +266,59 @@ TEST(CanvasCalibration, MissingOrWrongSizedCaptureIsNamed) {
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().message(),
             dir / CaptureName(0, names[5]) + ": image is 320x240, the camera is 640x480");
+}
+
+TEST(CanvasCli, SimulatedRunWritesALoadableFileAndBadCapturesFailInOneLine) {
+  TempDir d;
+  const std::string bin = testing_util::BinDir() + "/cvbar-calib";
+  const std::string caps = d / "caps", out = d / "canvas.yml", report = d / "canvas.png";
+  testing_util::CommandResult r = testing_util::RunCommand(
+      bin + " canvas --simulate --captures " + caps +
+      " --projector-size 256x192 --sim-camera-size 480x360 --patterns-out " + (d / "patterns") +
+      " --out " + out + " --report " + report);
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("canvas: decoding projector 1"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("usable area 1.3"), std::string::npos) << r.out;
+  Result<CanvasCalibration> c = LoadCanvasCalibration(out);
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  EXPECT_EQ(c->projectors.size(), 2u);
+  EXPECT_EQ(c->projectors[0].projector_to_canvas.size(), cv::Size(256, 192));
+  EXPECT_FALSE(cv::imread(report).empty());
+  EXPECT_EQ(cv::imread(d / "patterns/gray_row_00_inv.png", cv::IMREAD_UNCHANGED).size(),
+            cv::Size(256, 192));
+  // The real-capture path on the same files, then with one missing: one
+  // line naming it, exit 1, the old canvas.yml untouched.
+  const std::string rig = caps + "/camera_rig.yaml";
+  r = testing_util::RunCommand(bin + " canvas --captures " + caps + " --camera " + rig +
+                               " --projector-size 256x192 --out " + (d / "real.yml"));
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_TRUE(LoadCanvasCalibration(d / "real.yml").ok());
+  std::filesystem::remove(caps + "/p1_phase_col_2.png");
+  const std::string before = *ReadFile(out);
+  r = testing_util::RunCommand(bin + " canvas --captures " + caps + " --camera " + rig +
+                               " --projector-size 256x192 --out " + out);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.out.find("cvbar-calib: " + caps +
+                       "/p1_phase_col_2.png: missing capture of "
+                       "pattern phase_col_2\n"),
+            std::string::npos)
+      << r.out;
+  EXPECT_EQ(*ReadFile(out), before);
+  // A camera of another resolution than the captures.
+  Result<Rig> cam = LoadRig(rig);
+  ASSERT_TRUE(cam.ok());
+  cam->cameras[0].width = 640;
+  cam->cameras[0].height = 480;
+  ASSERT_TRUE(SaveRig(*cam, d / "other.yaml").ok());
+  r = testing_util::RunCommand(bin + " canvas --captures " + caps + " --camera " +
+                               (d / "other.yaml") + " --projector-size 256x192 --out " + out);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.out.find("p0_white.png: image is 480x360, the camera is 640x480"), std::string::npos)
+      << r.out;
+  // Usage error: exit 2.
+  r = testing_util::RunCommand(bin + " canvas --captures " + caps + " --out " + out);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(r.out, "cvbar-calib: --camera: required with real captures (see --help)\n");
 }
 
 }  // namespace
