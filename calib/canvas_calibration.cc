@@ -19,6 +19,8 @@ constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 // the blur mixes them with the dark outside, which shifts their decoded
 // phase inwards (the lit part's centroid), by up to a camera pixel.
 constexpr int kEdgeErosionPx = 2;
+// The fit's window is at most (2 x 16 + 1)^2 camera pixels (stack arrays).
+constexpr int kMaxFitRadiusPx = 16;
 
 std::string TwoDigits(int b) {
   char s[16];
@@ -130,6 +132,7 @@ DecodedProjector DecodePatterns(const std::vector<cv::Mat>& captures, const Patt
                                 const DecodeOptions& options) {
   CVBAR_CHECK(captures.size() == set.Names().size());
   const cv::Size size = captures[0].size();
+  for (const cv::Mat& m : captures) CVBAR_CHECK(m.type() == CV_8UC1 && m.size() == size);
   DecodedProjector d;
   d.uv = cv::Mat(size, CV_32FC2, cv::Scalar(kNaN, kNaN));
   d.valid = cv::Mat::zeros(size, CV_8U);
@@ -242,6 +245,16 @@ cv::Rect MaxRectangle(const cv::Mat& mask) {
     }
   }
   return rect;
+}
+
+Status CanvasOptions::Check() const {
+  if (pixels_per_metre != 0 && !(pixels_per_metre >= 10 && pixels_per_metre <= 10000))
+    return InvalidArgument("pixels_per_metre: must be 0 (auto) or in [10, 10000]");
+  if (fit_radius_px < 1 || fit_radius_px > kMaxFitRadiusPx)
+    return InvalidArgument("fit_radius_px: must be in [1, 16]");
+  if (fill_radius_px < fit_radius_px || fill_radius_px > kMaxFitRadiusPx)
+    return InvalidArgument("fill_radius_px: must be in [fit_radius_px, 16]");
+  return OkStatus();
 }
 
 namespace {
@@ -401,6 +414,7 @@ Result<CanvasCalibration> ComputeCanvasCalibration(
     const std::vector<cv::Size>& sizes, const CanvasOptions& options,
     const std::function<void(const std::string&)>& progress) {
   CVBAR_CHECK(decoded.size() == sizes.size() && !decoded.empty());
+  CVBAR_RETURN_IF_ERROR(options.Check());
   auto say = [&](const std::string& s) {
     if (progress) progress(s);
   };

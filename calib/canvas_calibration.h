@@ -141,6 +141,9 @@ struct CanvasOptions {
   double pixels_per_metre = 0;  // 0: the projectors' median resolution on the canvas
   int fit_radius_px = 3;        // camera px around a cell's camera pixel
   int fill_radius_px = 8;       // wider fit for holes
+  // kInvalidArgument naming the field: ppm 0 or in [10, 10000], radii in
+  // [1, 16] with fill >= fit.
+  Status Check() const;
 };
 
 // Largest axis-aligned all-nonzero rectangle of a CV_8U mask (histogram
@@ -149,7 +152,8 @@ cv::Rect MaxRectangle(const cv::Mat& mask);
 
 // The maps and usable area from the decoded captures of every projector.
 // camera: world = canvas frame. sizes[i]: projector i's (width, height).
-// kFailedPrecondition when no area is covered by all projectors.
+// kInvalidArgument when options fail Check(); kFailedPrecondition when no
+// area is covered by all projectors.
 Result<CanvasCalibration> ComputeCanvasCalibration(
     const CameraModel& camera, const std::vector<DecodedProjector>& decoded,
     const std::vector<cv::Size>& sizes, const CanvasOptions& options,

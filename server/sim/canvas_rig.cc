@@ -212,6 +212,13 @@ bool CanvasRig::ProjectorPixelAt(int projector, const Eigen::Vector2d& point_on_
   return InProjector(projectors_[projector], hit, pixel);
 }
 
+bool CanvasRig::ProjectorPixelAtSurface(int projector, const Eigen::Vector2d& xy,
+                                        Eigen::Vector2d* pixel) const {
+  const CanvasSurface& c = options_.canvas;
+  if (std::abs(xy.x()) > c.width_m / 2 || std::abs(xy.y()) > c.height_m / 2) return false;
+  return InProjector(projectors_[projector], Eigen::Vector3d(xy.x(), xy.y(), c.Z(xy.x())), pixel);
+}
+
 bool CanvasRig::PlanePointOfProjectorPixel(int projector, const Eigen::Vector2d& pixel,
                                            Eigen::Vector2d* point_on_plane) const {
   const CameraModel& p = projectors_[projector];

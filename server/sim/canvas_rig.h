@@ -86,6 +86,11 @@ class CanvasRig {
   // canvas or outside the projector's image.
   bool ProjectorPixelAt(int projector, const Eigen::Vector2d& point_on_plane,
                         Eigen::Vector2d* pixel) const;
+  // Truth without the single-camera assumption: the projector pixel lighting
+  // the surface point (x, y, z(x)) itself; false as above. It differs from
+  // ProjectorPixelAt by the bulge's parallax from the camera.
+  bool ProjectorPixelAtSurface(int projector, const Eigen::Vector2d& xy,
+                               Eigen::Vector2d* pixel) const;
   // Truth: where projector pixel (u, v) lands, as the plane point (z = 0)
   // seen from the camera; false when it misses the canvas.
   bool PlanePointOfProjectorPixel(int projector, const Eigen::Vector2d& pixel,

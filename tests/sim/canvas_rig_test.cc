@@ -61,6 +61,24 @@ TEST(CanvasRig, TruthRoundTripsBetweenPlaneAndProjector) {
   EXPECT_GT((a - b).norm(), 10.0);
 }
 
+TEST(CanvasRig, BulgeParallaxSeparatesTheTwoTruths) {
+  // Flat: the point seen from the camera is the surface point itself.
+  CanvasRigOptions flat = SmallRig();
+  flat.canvas.bulge_m = 0;
+  CanvasRig f(flat);
+  Eigen::Vector2d a, b;
+  ASSERT_TRUE(f.ProjectorPixelAt(0, {0.3, 0.2}, &a));
+  ASSERT_TRUE(f.ProjectorPixelAtSurface(0, {0.3, 0.2}, &b));
+  EXPECT_LT((a - b).norm(), 1e-9);
+  // A 1 cm bulge seen off-axis moves the seen point by millimetres: a
+  // fraction of a pixel of these 256-px projectors, but not zero.
+  CanvasRig curved(SmallRig());
+  ASSERT_TRUE(curved.ProjectorPixelAt(0, {0.3, 0.2}, &a));
+  ASSERT_TRUE(curved.ProjectorPixelAtSurface(0, {0.3, 0.2}, &b));
+  EXPECT_GT((a - b).norm(), 0.05);
+  EXPECT_LT((a - b).norm(), 3.0);
+}
+
 TEST(CanvasRig, WhitePatternLightsExactlyTheTrueFootprint) {
   CanvasRig rig(SmallRig());
   const cv::Mat white(192, 256, CV_8UC1, cv::Scalar(255));
