@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <limits>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -762,28 +763,72 @@ Status WriteCanvasReport(const CanvasCalibration& c, const CameraModel& camera,
                 c.height_m(), c.pixels_per_metre, c.projectors.size());
   cv::putText(top, text, cv::Point(10, 24), cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 220, 0), 1,
               cv::LINE_AA);
-  // Below: per projector its field (u -> red, v -> green) and valid mask.
-  const int tile_w = top.cols / static_cast<int>(2 * std::max<size_t>(1, c.projectors.size()));
-  cv::Mat bottom(0, top.cols, CV_8UC3);
+  // Below, per projector: its canvas -> projector map (u -> red, v ->
+  // green), the displacement from the map's best-fit homography (what a
+  // flat canvas and ideal optics would give; hue: direction, brightness:
+  // length, up to the printed maximum) and the valid mask (invalid red).
+  const int per = 3;
+  const int tile_w = top.cols / static_cast<int>(per * std::max<size_t>(1, c.projectors.size()));
   std::vector<cv::Mat> tiles;
   for (const ProjectorCalibration& p : c.projectors) {
-    cv::Mat field(p.canvas_to_projector.size(), CV_8UC3, cv::Scalar(0, 0, 0));
-    for (int r = 0; r < field.rows; ++r)
-      for (int col = 0; col < field.cols; ++col) {
-        const cv::Vec2f uv = p.canvas_to_projector.at<cv::Vec2f>(r, col);
+    const cv::Mat& m = p.canvas_to_projector;
+    cv::Mat field(m.size(), CV_8UC3, cv::Scalar(0, 0, 0));
+    std::vector<cv::Point2f> from, to;
+    const int stride = std::max(1, std::min(m.rows, m.cols) / 40);
+    for (int r = 0; r < m.rows; ++r)
+      for (int col = 0; col < m.cols; ++col) {
+        const cv::Vec2f uv = m.at<cv::Vec2f>(r, col);
         if (!p.canvas_valid.at<uchar>(r, col) || std::isnan(uv[0])) continue;
         field.at<cv::Vec3b>(r, col) =
             cv::Vec3b(64, cv::saturate_cast<uchar>(255.0 * uv[1] / p.height),
                       cv::saturate_cast<uchar>(255.0 * uv[0] / p.width));
+        if (r % stride == 0 && col % stride == 0) {
+          from.emplace_back(static_cast<float>(col), static_cast<float>(r));
+          to.emplace_back(uv[0], uv[1]);
+        }
       }
-    cv::Mat mask;
-    cv::cvtColor(p.canvas_valid * 255, mask, cv::COLOR_GRAY2BGR);
-    for (cv::Mat* m : {&field, &mask}) {
+    cv::Mat displacement(m.size(), CV_8UC3, cv::Scalar(0, 0, 0));
+    double max_px = 0;
+    if (from.size() >= 4) {
+      const cv::Mat H = cv::findHomography(from, to, 0);
+      if (!H.empty()) {
+        cv::Mat d(m.size(), CV_32FC2, cv::Scalar(0, 0));
+        for (int r = 0; r < m.rows; ++r)
+          for (int col = 0; col < m.cols; ++col) {
+            const cv::Vec2f uv = m.at<cv::Vec2f>(r, col);
+            if (!p.canvas_valid.at<uchar>(r, col) || std::isnan(uv[0])) continue;
+            const cv::Mat x = H * (cv::Mat_<double>(3, 1) << col, r, 1);
+            const double w = x.at<double>(2);
+            const cv::Vec2f e(static_cast<float>(uv[0] - x.at<double>(0) / w),
+                              static_cast<float>(uv[1] - x.at<double>(1) / w));
+            d.at<cv::Vec2f>(r, col) = e;
+            max_px = std::max<double>(max_px, std::hypot(e[0], e[1]));
+          }
+        for (int r = 0; r < m.rows; ++r)
+          for (int col = 0; col < m.cols; ++col) {
+            const cv::Vec2f e = d.at<cv::Vec2f>(r, col);
+            const double len = std::hypot(e[0], e[1]);
+            if (len == 0 || max_px == 0) continue;
+            const double hue = (std::atan2(e[1], e[0]) + M_PI) / (2 * M_PI) * 179;
+            displacement.at<cv::Vec3b>(r, col) = cv::Vec3b(
+                cv::saturate_cast<uchar>(hue), 255, cv::saturate_cast<uchar>(255 * len / max_px));
+          }
+        cv::cvtColor(displacement, displacement, cv::COLOR_HSV2BGR);
+      }
+    }
+    cv::Mat mask(m.size(), CV_8UC3, cv::Scalar(180, 180, 180));
+    mask.setTo(cv::Scalar(0, 0, 200), p.canvas_valid == 0);
+    char label[96];
+    std::snprintf(label, sizeof label, " vs homography, max %.2f px", max_px);
+    const std::string labels[per] = {p.name + " canvas->projector", p.name + label,
+                                     p.name + " valid"};
+    const cv::Mat* images[per] = {&field, &displacement, &mask};
+    for (int k = 0; k < per; ++k) {
       cv::Mat t;
-      const int h = std::max(1, field.rows * tile_w / std::max(1, field.cols));
-      cv::resize(*m, t, cv::Size(tile_w, h), 0, 0, cv::INTER_AREA);
-      cv::putText(t, p.name + (m == &field ? " canvas->projector" : " valid"), cv::Point(6, 18),
-                  cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
+      const int h = std::max(1, m.rows * tile_w / std::max(1, m.cols));
+      cv::resize(*images[k], t, cv::Size(tile_w, h), 0, 0, cv::INTER_AREA);
+      cv::putText(t, labels[k], cv::Point(6, 16), cv::FONT_HERSHEY_SIMPLEX, 0.4,
+                  cv::Scalar(255, 0, 255), 1, cv::LINE_AA);
       tiles.push_back(t);
     }
   }
