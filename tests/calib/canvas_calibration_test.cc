@@ -195,6 +195,42 @@ TEST(CanvasCalibration, ProjectorToCanvasMapWithinAMillimetre) {
   }
 }
 
+TEST(CanvasCalibration, DropoutsAreFilledWithoutShrinkingTheArea) {
+  // A 4 x 4 camera-pixel dropout (dust, a specular spot) in the middle of
+  // projector 0's captures: the coverage closes over it, the wider fit fills
+  // its cells, and the usable rectangle stays the same.
+  const Calibrated& c = Shared();
+  std::vector<DecodedProjector> decoded = c.decoded;
+  decoded[0].valid = decoded[0].valid.clone();
+  const cv::Rect hole(318, 238, 4, 4);
+  decoded[0].valid(hole).setTo(0);
+  Result<CanvasCalibration> r = ComputeCanvasCalibration(
+      c.rig->camera(), decoded, {cv::Size(384, 288), cv::Size(384, 288)}, CanvasOptions{});
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_DOUBLE_EQ(r->area_m2(), c.calibration.area_m2());
+  const ProjectorCalibration& pc = r->projectors[0];
+  EXPECT_EQ(cv::countNonZero(pc.canvas_valid), pc.canvas_valid.rows * pc.canvas_valid.cols);
+  // The cells over the hole: within the target of the truth.
+  double worst = 0;
+  int n = 0;
+  for (int row = 0; row < pc.canvas_to_projector.rows; ++row)
+    for (int col = 0; col < pc.canvas_to_projector.cols; ++col) {
+      const cv::Point2d x = r->CellCentre(row, col);
+      Eigen::Vector2d cam, truth;
+      ASSERT_TRUE(c.rig->camera().Project({x.x, x.y, 0}, &cam));
+      if (!hole.contains(cv::Point(static_cast<int>(std::lround(cam.x())),
+                                   static_cast<int>(std::lround(cam.y())))))
+        continue;
+      ASSERT_TRUE(c.rig->ProjectorPixelAt(0, {x.x, x.y}, &truth));
+      const cv::Vec2f uv = pc.canvas_to_projector.at<cv::Vec2f>(row, col);
+      worst = std::max(worst, std::hypot(uv[0] - truth.x(), uv[1] - truth.y()));
+      ++n;
+    }
+  std::printf("%d cells over the dropout, worst error %.3f px\n", n, worst);
+  EXPECT_GT(n, 4);
+  EXPECT_LE(worst, 0.3);
+}
+
 TEST(CanvasCalibration, FileRoundTripsAndRejectsBadData) {
   const Calibrated& c = Shared();
   TempDir dir;
