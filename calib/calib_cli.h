@@ -12,11 +12,6 @@
 //       [--detector sb|classic] [--max-view-error PX] [--no-refine] --out stereo.yml
 //       [--rig-out rig.yaml]
 //       calibrates a camera pair from image pairs (stereo_calibration.h).
-//   cvbar-calib canvas (--simulate | --camera rig.yaml [--camera-name NAME])
-//       --captures DIR [--projectors N] [--projector-size 1024x768]
-//       [--patterns-out DIR] [--pixels-per-metre PPM] --out canvas.yml [--report r.png]
-//   cvbar-calib canvas --patterns-only --patterns-out DIR [--projector-size WxH]
-//       projector-canvas calibration: usable area and maps (canvas_calibration.h).
 //
 // Exit status: 0 ok, 1 the tool failed (one line naming the file), 2 bad
 // usage (server/base/cli.h: "cvbar-calib: --frames: 'x' is not an integer
