@@ -1,5 +1,10 @@
 // `cvbar-calib canvas`: projector-canvas calibration (seed section 2.4).
 //
+//   cvbar-calib canvas (--simulate | --camera rig.yaml [--camera-name NAME])
+//       --captures DIR [--projectors N] [--projector-size 1024x768]
+//       [--patterns-out DIR] [--pixels-per-metre PPM] --out canvas.yml [--report r.png]
+//   cvbar-calib canvas --patterns-only --patterns-out DIR [--projector-size WxH]
+//
 // Each projector in turn shows full-screen patterns that a calibrated camera
 // films; the others stay black. From the captures, per camera pixel, the
 // projector pixel (u, v) that lit it is decoded; the camera's pose in the
