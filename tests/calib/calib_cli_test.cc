@@ -49,7 +49,8 @@ TEST(CalibCli, HelpListsTheCommandsAndExitsZero) {
   EXPECT_EQ(r.exit_code, 0);
   for (const char* text :
        {"usage: cvbar-calib COMMAND", "synthetic", "--out DIR", "--scenario NAME", "--frames N",
-        "--fps F", "check-rig FILE", "stereo", "--left GLOB", "--rig-out FILE"})
+        "--fps F", "check-rig FILE", "stereo", "--left GLOB", "--rig-out FILE", "rig",
+        "--images DIR", "--no-warp", "canvas"})
     EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
   EXPECT_EQ(Calib({"check-rig", "--help"}).exit_code, 0);
 }
