@@ -1,5 +1,8 @@
 #include "calib/board_detector.h"
 
+#include <algorithm>
+#include <map>
+#include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
@@ -7,22 +10,111 @@
 #include "server/base/cli.h"
 
 namespace cvbar {
+namespace {
+
+struct Dictionary {
+  const char* name;
+  cv::aruco::PREDEFINED_DICTIONARY_NAME id;
+  int size;  // markers in it
+};
+
+constexpr Dictionary kDictionaries[] = {
+    {"4X4_50", cv::aruco::DICT_4X4_50, 50},
+    {"4X4_100", cv::aruco::DICT_4X4_100, 100},
+    {"4X4_250", cv::aruco::DICT_4X4_250, 250},
+    {"4X4_1000", cv::aruco::DICT_4X4_1000, 1000},
+    {"5X5_50", cv::aruco::DICT_5X5_50, 50},
+    {"5X5_100", cv::aruco::DICT_5X5_100, 100},
+    {"5X5_250", cv::aruco::DICT_5X5_250, 250},
+    {"5X5_1000", cv::aruco::DICT_5X5_1000, 1000},
+    {"6X6_50", cv::aruco::DICT_6X6_50, 50},
+    {"6X6_100", cv::aruco::DICT_6X6_100, 100},
+    {"6X6_250", cv::aruco::DICT_6X6_250, 250},
+    {"6X6_1000", cv::aruco::DICT_6X6_1000, 1000},
+    {"7X7_50", cv::aruco::DICT_7X7_50, 50},
+    {"7X7_100", cv::aruco::DICT_7X7_100, 100},
+    {"7X7_250", cv::aruco::DICT_7X7_250, 250},
+    {"7X7_1000", cv::aruco::DICT_7X7_1000, 1000},
+    {"ARUCO_ORIGINAL", cv::aruco::DICT_ARUCO_ORIGINAL, 1024},
+};
+
+const Dictionary* FindDictionary(const std::string& name) {
+  for (const Dictionary& d : kDictionaries)
+    if (name == d.name) return &d;
+  return nullptr;
+}
+
+std::string Names() {
+  std::string out;
+  for (const std::string& n : ArucoDictionaryNames()) out += (out.empty() ? "" : ", ") + n;
+  return out;
+}
+
+// Markers on a ChArUco board: one in every white square.
+int MarkerCount(const BoardOptions& b) { return b.cols * b.rows / 2; }
+
+cv::Ptr<cv::aruco::CharucoBoard> MakeCharuco(const BoardOptions& b) {
+  return cv::aruco::CharucoBoard::create(
+      b.cols, b.rows, static_cast<float>(b.square_m), static_cast<float>(b.marker_m),
+      cv::aruco::getPredefinedDictionary(FindDictionary(b.dictionary)->id));
+}
+
+std::string BoardName(const BoardOptions& b) {
+  return std::string(b.kind == BoardKind::kCharuco ? "charuco:" : "") + std::to_string(b.cols) +
+         "x" + std::to_string(b.rows);
+}
+
+}  // namespace
+
+const std::vector<std::string>& ArucoDictionaryNames() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> v;
+    for (const Dictionary& d : kDictionaries) v.emplace_back(d.name);
+    return v;
+  }();
+  return names;
+}
 
 Status BoardOptions::Check() const {
-  if (cols < 2 || cols > 100 || rows < 2 || rows > 100)
-    return InvalidArgument("--board: inner corners must be in [2, 100] each");
+  const int lo = kind == BoardKind::kCharuco ? 3 : 2;
+  if (cols < lo || cols > 100 || rows < lo || rows > 100)
+    return InvalidArgument(kind == BoardKind::kCharuco
+                               ? "--board: ChArUco squares must be in [3, 100] each"
+                               : "--board: inner corners must be in [2, 100] each");
   if (!(square_m > 0 && square_m <= 10)) return InvalidArgument("--square: must be in (0, 10] m");
+  if (kind == BoardKind::kChessboard) return OkStatus();
+  if (!(marker_m > 0 && marker_m < square_m))
+    return InvalidArgument("--marker: a ChArUco board needs a marker size in (0, --square) m");
+  const Dictionary* d = FindDictionary(dictionary);
+  if (!d) return InvalidArgument("--dictionary: '" + dictionary + "' is not one of " + Names());
+  if (MarkerCount(*this) > d->size)
+    return InvalidArgument("--dictionary: a " + BoardName(*this) + " board needs " +
+                           std::to_string(MarkerCount(*this)) + " markers, " + dictionary +
+                           " has " + std::to_string(d->size));
+  if (min_corners < 4) return InvalidArgument("min_corners: must be >= 4");
   return OkStatus();
 }
 
+int BoardOptions::CornerCount() const {
+  return kind == BoardKind::kCharuco ? (cols - 1) * (rows - 1) : cols * rows;
+}
+
 Status ParseBoardSize(const std::string& text, BoardOptions* out) {
-  const size_t x = text.find('x');
+  const std::string prefix = "charuco:";
+  const bool charuco = text.rfind(prefix, 0) == 0;
+  const std::string size = charuco ? text.substr(prefix.size()) : text;
+  const size_t x = size.find('x');
   int cols = 0, rows = 0;
-  if (x == std::string::npos || !cli::ParseValue(text.substr(0, x), &cols).ok() ||
-      !cli::ParseValue(text.substr(x + 1), &rows).ok())
-    return InvalidArgument("'" + text + "' is not COLSxROWS");
-  if (cols < 2 || cols > 100 || rows < 2 || rows > 100)
-    return InvalidArgument("'" + text + "': inner corners must be in [2, 100] each");
+  if (x == std::string::npos || !cli::ParseValue(size.substr(0, x), &cols).ok() ||
+      !cli::ParseValue(size.substr(x + 1), &rows).ok())
+    return InvalidArgument("'" + text +
+                           (charuco ? "' is not charuco:COLSxROWS" : "' is not COLSxROWS"));
+  const int lo = charuco ? 3 : 2;
+  if (cols < lo || cols > 100 || rows < lo || rows > 100)
+    return InvalidArgument("'" + text + "': " +
+                           (charuco ? "ChArUco squares must be in [3, 100] each"
+                                    : "inner corners must be in [2, 100] each"));
+  out->kind = charuco ? BoardKind::kCharuco : BoardKind::kChessboard;
   out->cols = cols;
   out->rows = rows;
   return OkStatus();
@@ -41,38 +133,129 @@ Status ParseDetector(const std::string& text, BoardDetectorKind* out) {
 
 std::vector<cv::Point3f> BoardObjectPoints(const BoardOptions& board) {
   std::vector<cv::Point3f> out;
-  for (int j = 0; j < board.rows; ++j)
-    for (int i = 0; i < board.cols; ++i)
-      out.emplace_back(static_cast<float>(i * board.square_m),
-                       static_cast<float>(j * board.square_m), 0.0f);
+  // ChArUco's corner (c, r) sits one square in from the board's outer edge.
+  const int n = board.kind == BoardKind::kCharuco ? board.cols - 1 : board.cols;
+  const int m = board.kind == BoardKind::kCharuco ? board.rows - 1 : board.rows;
+  const int first = board.kind == BoardKind::kCharuco ? 1 : 0;
+  for (int j = 0; j < m; ++j)
+    for (int i = 0; i < n; ++i)
+      out.emplace_back(static_cast<float>((i + first) * board.square_m),
+                       static_cast<float>((j + first) * board.square_m), 0.0f);
   return out;
+}
+
+std::vector<cv::Point3f> ObjectPointsOf(const BoardOptions& board, const BoardObservation& view) {
+  std::vector<cv::Point3f> all = BoardObjectPoints(board);
+  if (view.ids.empty()) return all;
+  std::vector<cv::Point3f> out;
+  out.reserve(view.ids.size());
+  for (int id : view.ids) out.push_back(all.at(static_cast<size_t>(id)));
+  return out;
+}
+
+bool ViewUsable(const BoardOptions& board, const BoardObservation& view) {
+  const int n = board.CornerCount();
+  if (view.ids.empty()) return static_cast<int>(view.corners.size()) == n;
+  if (view.ids.size() != view.corners.size() ||
+      static_cast<int>(view.ids.size()) < board.min_corners)
+    return false;
+  std::vector<bool> seen(n, false);
+  for (int id : view.ids) {
+    if (id < 0 || id >= n || seen[id]) return false;
+    seen[id] = true;
+  }
+  return true;
+}
+
+void CommonCorners(const BoardObservation& a, const BoardObservation& b, std::vector<int>* ids,
+                   std::vector<cv::Point2f>* in_a, std::vector<cv::Point2f>* in_b) {
+  ids->clear();
+  in_a->clear();
+  in_b->clear();
+  auto id_of = [](const BoardObservation& v, size_t k) {
+    return v.ids.empty() ? static_cast<int>(k) : v.ids[k];
+  };
+  std::map<int, size_t> where;
+  for (size_t k = 0; k < b.corners.size(); ++k) where[id_of(b, k)] = k;
+  for (size_t k = 0; k < a.corners.size(); ++k) {
+    auto it = where.find(id_of(a, k));
+    if (it == where.end()) continue;
+    ids->push_back(it->first);
+    in_a->push_back(a.corners[k]);
+    in_b->push_back(b.corners[it->second]);
+  }
+}
+
+Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardOptions& board,
+                                         const std::string& name) {
+  CVBAR_RETURN_IF_ERROR(board.Check());
+  cv::Mat grey = image;
+  if (image.channels() == 3) cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  if (grey.type() != CV_8UC1) return InvalidArgument(name + ": not an 8-bit grey or colour image");
+  BoardObservation view;
+  view.name = name;
+  try {
+    if (board.kind == BoardKind::kCharuco) {
+      const cv::Ptr<cv::aruco::CharucoBoard> charuco = MakeCharuco(board);
+      std::vector<std::vector<cv::Point2f>> markers;
+      std::vector<int> marker_ids;
+      cv::aruco::detectMarkers(grey, charuco->dictionary, markers, marker_ids);
+      int n = 0;
+      if (!marker_ids.empty())
+        n = cv::aruco::interpolateCornersCharuco(markers, marker_ids, grey, charuco, view.corners,
+                                                 view.ids);
+      if (n < board.min_corners || !ViewUsable(board, view))
+        return NotFound(name + ": no " + BoardName(board) + " board found (" + std::to_string(n) +
+                        " corners, need " + std::to_string(board.min_corners) + ")");
+      return view;
+    }
+    const cv::Size size(board.cols, board.rows);
+    bool found = false;
+    if (board.detector == BoardDetectorKind::kSectorBased) {
+      found = cv::findChessboardCornersSB(grey, size, view.corners, cv::CALIB_CB_ACCURACY);
+    } else {
+      found = cv::findChessboardCorners(
+          grey, size, view.corners, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
+    }
+    if (found)
+      cv::cornerSubPix(grey, view.corners, cv::Size(5, 5), cv::Size(-1, -1),
+                       cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-4));
+    if (!found || view.corners.size() != static_cast<size_t>(board.cols) * board.rows)
+      return NotFound(name + ": no " + BoardName(board) + " board found");
+  } catch (const cv::Exception& e) {
+    return InvalidArgument(name + ": board detection failed: " + e.what());
+  }
+  return view;
 }
 
 Result<std::vector<cv::Point2f>> DetectBoard(const cv::Mat& image, const BoardOptions& board,
                                              const std::string& name) {
-  cv::Mat grey = image;
-  if (image.channels() == 3) cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
-  if (grey.type() != CV_8UC1) return InvalidArgument(name + ": not an 8-bit grey or colour image");
-  const cv::Size size(board.cols, board.rows);
-  std::vector<cv::Point2f> corners;
-  bool found = false;
+  Result<BoardObservation> view = DetectBoardView(image, board, name);
+  if (!view.ok()) return view.status();
+  if (view->ids.empty()) return view->corners;
+  if (static_cast<int>(view->ids.size()) != board.CornerCount())
+    return NotFound(name + ": only " + std::to_string(view->ids.size()) + " of " +
+                    std::to_string(board.CornerCount()) + " " + BoardName(board) +
+                    " corners found");
+  std::vector<cv::Point2f> sorted(view->corners.size());
+  for (size_t k = 0; k < view->ids.size(); ++k) sorted[view->ids[k]] = view->corners[k];
+  return sorted;
+}
+
+Result<cv::Mat> DrawCharucoBoard(const BoardOptions& board, int px_per_square, int margin_px) {
+  if (board.kind != BoardKind::kCharuco) return InvalidArgument("--board: not a ChArUco board");
+  CVBAR_RETURN_IF_ERROR(board.Check());
+  if (px_per_square < 8 || px_per_square > 1000 || margin_px < 0 || margin_px > 10000)
+    return InvalidArgument("ChArUco drawing: px_per_square in [8, 1000], margin in [0, 10000]");
+  cv::Mat out;
   try {
-    if (board.detector == BoardDetectorKind::kSectorBased) {
-      found = cv::findChessboardCornersSB(grey, size, corners, cv::CALIB_CB_ACCURACY);
-    } else {
-      found = cv::findChessboardCorners(
-          grey, size, corners, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
-    }
-    if (found)
-      cv::cornerSubPix(grey, corners, cv::Size(5, 5), cv::Size(-1, -1),
-                       cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-4));
+    MakeCharuco(board)->draw(cv::Size(board.cols * px_per_square + 2 * margin_px,
+                                      board.rows * px_per_square + 2 * margin_px),
+                             out, margin_px, 1);
   } catch (const cv::Exception& e) {
-    return InvalidArgument(name + ": board detection failed: " + e.what());
+    return Internal(std::string("ChArUco drawing failed: ") + e.what());
   }
-  if (!found || corners.size() != static_cast<size_t>(board.cols) * board.rows)
-    return NotFound(name + ": no " + std::to_string(board.cols) + "x" + std::to_string(board.rows) +
-                    " board found");
-  return corners;
+  return out;
 }
 
 }  // namespace cvbar

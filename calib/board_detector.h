@@ -1,11 +1,21 @@
-// Chessboard detection for calibration: --board COLSxROWS (inner corners)
-// --square METRES [--detector sb|classic].
+// Calibration boards: --board COLSxROWS | charuco:COLSxROWS --square METRES
+// [--marker METRES --dictionary 4X4_50] [--detector sb|classic].
 //
-// sb (default): findChessboardCornersSB (OpenCV's sector-based detector,
-// robust to blur and perspective); classic: findChessboardCorners with
-// adaptive thresholds. Both are refined by cornerSubPix on the saddle, which
-// brings corners to ~0.05 px on synthetic views (tests/sim/board_test.cc).
-// Corners come back row by row, the order of BoardObjectPoints().
+// Chessboard (default): COLSxROWS counts *inner corners*. sb (default):
+// findChessboardCornersSB (OpenCV's sector-based detector, robust to blur and
+// perspective); classic: findChessboardCorners with adaptive thresholds. Both
+// are refined by cornerSubPix on the saddle, which brings corners to ~0.05 px
+// on synthetic views (tests/sim/board_test.cc). The whole board must be seen;
+// corners come back row by row, the order of BoardObjectPoints().
+//
+// ChArUco (charuco:COLSxROWS): COLSxROWS counts *squares* (OpenCV's
+// squaresX x squaresY), so the board has (COLS-1) x (ROWS-1) inner corners,
+// corner id = r * (COLS-1) + c at ((c+1) s, (r+1) s, 0) in the board frame
+// (OpenCV's chessboardCorners). Its ArUco markers (marker_m wide, from the
+// dictionary) name the squares, so a view that shows only part of the board
+// still says which corners it holds: partial views count when they hold at
+// least min_corners (default 6) corners. Markers by cv::aruco::detectMarkers,
+// corners by interpolateCornersCharuco (local homographies + cornerSubPix).
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -17,26 +27,66 @@
 namespace cvbar {
 
 enum class BoardDetectorKind { kSectorBased, kClassic };
+enum class BoardKind { kChessboard, kCharuco };
 
 struct BoardOptions {
-  int cols = 9, rows = 6;  // inner corners
+  BoardKind kind = BoardKind::kChessboard;
+  int cols = 9, rows = 6;  // chessboard: inner corners; ChArUco: squares
   double square_m = 0.025;
-  BoardDetectorKind detector = BoardDetectorKind::kSectorBased;
-  // kInvalidArgument "--board: ..." / "--square: ...".
+  BoardDetectorKind detector = BoardDetectorKind::kSectorBased;  // chessboard only
+  double marker_m = 0;                // ChArUco marker edge, metres, < square_m
+  std::string dictionary = "4X4_50";  // ChArUco: ArucoDictionaryNames()
+  int min_corners = 6;                // ChArUco: fewer in a view: no board found
+  // kInvalidArgument "--board: ..." / "--square: ..." / "--marker: ..." /
+  // "--dictionary: ...".
   Status Check() const;
+  // Corners of the whole board: cols * rows, or (cols-1) * (rows-1).
+  int CornerCount() const;
 };
 
-// "9x6" -> cols 9, rows 6 (each in [2, 100]).
+// One view's detected corners.
+struct BoardObservation {
+  std::string name;  // file name or "video.mp4#frame 120", for messages
+  std::vector<cv::Point2f> corners;
+  // Empty: the whole board, corner i is board corner i (row by row, the
+  // chessboard case). Else corner i is board corner ids[i] (ChArUco, partial).
+  std::vector<int> ids;
+};
+
+// "9x6" -> chessboard, cols 9, rows 6 (each in [2, 100]); "charuco:7x5" ->
+// ChArUco of 7x5 squares (each in [3, 100]).
 Status ParseBoardSize(const std::string& text, BoardOptions* out);
 // "sb" | "classic".
 Status ParseDetector(const std::string& text, BoardDetectorKind* out);
+// The dictionary names --dictionary accepts: "4X4_50", "4X4_100", ...
+const std::vector<std::string>& ArucoDictionaryNames();
 
-// The corners in the board frame (z = 0), metres, row by row.
+// Every corner in the board frame (z = 0), metres, in id order.
 std::vector<cv::Point3f> BoardObjectPoints(const BoardOptions& board);
+// The board-frame points of one observation's corners (ids or the whole
+// board); what every calibration builds its object points from.
+std::vector<cv::Point3f> ObjectPointsOf(const BoardOptions& board, const BoardObservation& view);
+// True when the view can enter a calibration: the whole chessboard, or at
+// least min_corners ChArUco corners with valid, distinct ids.
+bool ViewUsable(const BoardOptions& board, const BoardObservation& view);
+// The corners two views of the same board share, in a's order (ids-less
+// views: all). For stereo pairs and near-duplicate tests.
+void CommonCorners(const BoardObservation& a, const BoardObservation& b, std::vector<int>* ids,
+                   std::vector<cv::Point2f>* in_a, std::vector<cv::Point2f>* in_b);
 
-// The inner corners of the board in a CV_8UC1 or CV_8UC3 image; kNotFound
-// "<name>: no 9x6 board found" when the detector finds none.
+// The board in a CV_8UC1 or CV_8UC3 image. Chessboard: the whole board or
+// kNotFound "<name>: no 9x6 board found"; ChArUco: the corners seen, or
+// kNotFound "<name>: no charuco:7x5 board found (3 corners, need 6)".
+Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardOptions& board,
+                                         const std::string& name);
+// The whole board's corners in id order (a partial ChArUco view: kNotFound).
 Result<std::vector<cv::Point2f>> DetectBoard(const cv::Mat& image, const BoardOptions& board,
                                              const std::string& name);
+
+// The printable ChArUco board (CharucoBoard::draw): px_per_square pixels per
+// square, a white margin of margin_px; board point (X, Y) is at texture
+// coordinate (margin_px + X / s * px_per_square, same for Y), texel k
+// covering [k, k + 1). kInvalidArgument for a chessboard or a bad size.
+Result<cv::Mat> DrawCharucoBoard(const BoardOptions& board, int px_per_square, int margin_px);
 
 }  // namespace cvbar

@@ -40,6 +40,19 @@ int RunCheckRig(const std::string& path) {
   return 0;
 }
 
+// --board, --square, --detector, --marker, --dictionary, for both commands.
+void AddBoardOptions(cli::OptionList& cmd, BoardOptions* board) {
+  cmd.Value("board", "COLSxROWS",
+            "chessboard inner corners (default 9x6), or charuco:COLSxROWS squares",
+            [board](const std::string& t) { return ParseBoardSize(t, board); })
+      .Value("square", &board->square_m, "METRES", "square size (default 0.025)")
+      .Value("detector", "sb|classic", "chessboard detector (default sb)",
+             [board](const std::string& t) { return ParseDetector(t, &board->detector); })
+      .Value("marker", &board->marker_m, "METRES", "ChArUco marker size (< --square)")
+      .Value("dictionary", &board->dictionary, "NAME",
+             "ChArUco markers: 4X4_50 (default), 5X5_100, 6X6_250, ...");
+}
+
 int RunCamera(const CameraCalibrationOptions& o) {
   Result<CameraCalibration> c = RunCameraCalibration(o);
   if (!c.ok()) return Fail(c.status());
@@ -94,14 +107,17 @@ int CalibMain(int argc, const char* const* argv) {
       .Value("frames", &synthetic.frames, "N", "frames to export (default 60)")
       .Value("fps", &synthetic.fps, "F", "frame rate (default 30)");
   CameraCalibrationOptions camera;
-  cl.AddCommand("camera", "calibrate one camera (Zhang) from chessboard images")
-      .Value("images", &camera.images, "GLOB", "board images, e.g. 'views/*.png' (sorted)")
-      .Required()
-      .Value("board", "COLSxROWS", "inner corners of the chessboard (default 9x6)",
-             [&camera](const std::string& t) { return ParseBoardSize(t, &camera.board); })
-      .Value("square", &camera.board.square_m, "METRES", "square size (default 0.025)")
-      .Value("detector", "sb|classic", "chessboard detector (default sb)",
-             [&camera](const std::string& t) { return ParseDetector(t, &camera.board.detector); })
+  cli::OptionList& camera_cmd =
+      cl.AddCommand("camera", "calibrate one camera (Zhang) from board views")
+          .Value("images", &camera.images, "GLOB", "board images, e.g. 'views/*.png' (sorted)")
+          .Value("video", &camera.video, "FILE", "board views from a video file")
+          .Value("every", &camera.every, "N", "--video: every Nth frame (default 1)")
+          .Value("device", &camera.device, "DEV", "board views from a live V4L2 camera")
+          .Value("views", &camera.views, "N", "--device: views to keep (default 20)")
+          .Value("recording", &camera.recording, "FILE", "a cvbar-trackd --record recording")
+          .Value("camera", &camera.camera, "NAME", "--recording: its camera to calibrate");
+  AddBoardOptions(camera_cmd, &camera.board);
+  camera_cmd
       .Value("model", "5|rational8", "distortion model (default 5)",
              [&camera](const std::string& t) { return ParseDistortionModel(t, &camera.model); })
       .Value("max-view-error", &camera.max_view_error_px, "PX",
@@ -111,16 +127,16 @@ int CalibMain(int argc, const char* const* argv) {
       .Value("report", &camera.report, "FILE", "PNG report: corner coverage, per-view errors");
   StereoCalibrationOptions stereo;
   bool no_refine = false;
-  cl.AddCommand("stereo", "calibrate a camera pair from chessboard image pairs")
-      .Value("left", &stereo.left, "GLOB", "camera 1 images, e.g. 'left/*.png' (sorted)")
-      .Required()
-      .Value("right", &stereo.right, "GLOB", "camera 2 images, paired with --left in sorted order")
-      .Required()
-      .Value("board", "COLSxROWS", "inner corners of the chessboard (default 9x6)",
-             [&stereo](const std::string& t) { return ParseBoardSize(t, &stereo.board); })
-      .Value("square", &stereo.board.square_m, "METRES", "square size (default 0.025)")
-      .Value("detector", "sb|classic", "chessboard detector (default sb)",
-             [&stereo](const std::string& t) { return ParseDetector(t, &stereo.board.detector); })
+  cli::OptionList& stereo_cmd =
+      cl.AddCommand("stereo", "calibrate a camera pair from board image pairs or a recording")
+          .Value("left", &stereo.left, "GLOB", "camera 1 images, e.g. 'left/*.png' (sorted)")
+          .Value("right", &stereo.right, "GLOB",
+                 "camera 2 images, paired with --left in sorted order")
+          .Value("recording", &stereo.recording, "FILE",
+                 "pairs from a cvbar-trackd --record recording")
+          .Value("cameras", &stereo.cameras, "A,B", "--recording: its two cameras");
+  AddBoardOptions(stereo_cmd, &stereo.board);
+  stereo_cmd
       .Value("model", "5|rational8", "distortion model (default 5)",
              [&stereo](const std::string& t) { return ParseDistortionModel(t, &stereo.model); })
       .Value("max-view-error", &stereo.max_view_error_px, "PX",
@@ -140,11 +156,13 @@ int CalibMain(int argc, const char* const* argv) {
   }
   if (command == "camera") {
     if (Status s = camera.Check(); !s.ok()) return cl.UsageError(s);
+    if (Status s = camera.CheckInput(); !s.ok()) return cl.UsageError(s);
     return RunCamera(camera);
   }
   if (command == "stereo") {
     stereo.refine = !no_refine;
     if (Status s = stereo.Check(); !s.ok()) return cl.UsageError(s);
+    if (Status s = stereo.CheckInput(); !s.ok()) return cl.UsageError(s);
     return RunStereo(stereo);
   }
   return RunCheckRig(rig_path);

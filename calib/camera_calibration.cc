@@ -1,7 +1,5 @@
 #include "calib/camera_calibration.h"
 
-#include <glob.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -14,12 +12,6 @@
 namespace cvbar {
 namespace {
 
-constexpr int kMaxImages = 10000;
-
-std::string SizeText(cv::Size s) {
-  return std::to_string(s.width) + "x" + std::to_string(s.height);
-}
-
 struct Fit {
   cv::Mat K, D;
   double rms = 0;
@@ -28,10 +20,12 @@ struct Fit {
 
 Fit Calibrate(const std::vector<const BoardObservation*>& views, cv::Size size,
               const CameraCalibrationOptions& o) {
-  const std::vector<cv::Point3f> object = BoardObjectPoints(o.board);
-  std::vector<std::vector<cv::Point3f>> objects(views.size(), object);
+  std::vector<std::vector<cv::Point3f>> objects;
   std::vector<std::vector<cv::Point2f>> images;
-  for (const BoardObservation* v : views) images.push_back(v->corners);
+  for (const BoardObservation* v : views) {
+    objects.push_back(ObjectPointsOf(o.board, *v));
+    images.push_back(v->corners);
+  }
   Fit f;
   f.K = cv::Mat::eye(3, 3, CV_64F);
   f.D = cv::Mat::zeros(1, o.model == DistortionModel::kRational8 ? 8 : 5, CV_64F);
@@ -45,7 +39,7 @@ Fit Calibrate(const std::vector<const BoardObservation*>& views, cv::Size size,
   f.D = f.D.reshape(1, 1).colRange(0, std::min(n, static_cast<int>(f.D.total()))).clone();
   for (size_t v = 0; v < views.size(); ++v) {
     std::vector<cv::Point2f> projected;
-    cv::projectPoints(object, rvecs[v], tvecs[v], f.K, f.D, projected);
+    cv::projectPoints(objects[v], rvecs[v], tvecs[v], f.K, f.D, projected);
     double sum = 0;
     for (size_t k = 0; k < projected.size(); ++k) {
       const cv::Point2f d = projected[k] - images[v][k];
@@ -81,7 +75,8 @@ Status CheckWritten(const std::string& path) {
 }  // namespace
 
 std::string BoardText(const BoardOptions& b) {
-  return std::to_string(b.cols) + "x" + std::to_string(b.rows);
+  return std::string(b.kind == BoardKind::kCharuco ? "charuco:" : "") + std::to_string(b.cols) +
+         "x" + std::to_string(b.rows);
 }
 
 double Median(std::vector<double> v) {
@@ -100,43 +95,6 @@ std::vector<size_t> OutlierViews(const std::vector<double>& rms, double floor_px
   const size_t spare = rms.size() > static_cast<size_t>(min_views) ? rms.size() - min_views : 0;
   outliers.resize(std::min(outliers.size(), spare));
   return outliers;
-}
-
-Result<std::vector<std::string>> GlobImages(const std::string& flag, const std::string& pattern) {
-  glob_t g{};
-  const int rc = ::glob(pattern.c_str(), GLOB_ERR, nullptr, &g);  // sorted by glob(3)
-  std::vector<std::string> out;
-  if (rc == 0)
-    for (size_t k = 0; k < g.gl_pathc; ++k) out.emplace_back(g.gl_pathv[k]);
-  globfree(&g);
-  const std::string what = "--" + flag + " '" + pattern + "': ";
-  if (rc == GLOB_NOMATCH || (rc == 0 && out.empty())) return NotFound(what + "no file matches");
-  if (rc != 0) return Unavailable(what + "cannot read the folder");
-  if (out.size() > static_cast<size_t>(kMaxImages))
-    return InvalidArgument(what + std::to_string(out.size()) + " files, at most " +
-                           std::to_string(kMaxImages));
-  return out;
-}
-
-Result<std::vector<BoardObservation>> DetectBoardImages(const std::vector<std::string>& files,
-                                                        const BoardOptions& board, cv::Size* size) {
-  std::vector<BoardObservation> views;
-  std::string first;
-  for (const std::string& f : files) {
-    cv::Mat image = cv::imread(f, cv::IMREAD_GRAYSCALE);
-    if (image.empty()) return DataLoss(f + ": cannot read the image");
-    if (first.empty()) {
-      first = f;
-      *size = image.size();
-    } else if (image.size() != *size) {
-      return InvalidArgument(f + ": " + SizeText(image.size()) + ", but " + first + " is " +
-                             SizeText(*size));
-    }
-    Result<std::vector<cv::Point2f>> corners = DetectBoard(image, board, f);
-    if (!corners.ok() && corners.status().code() != StatusCode::kNotFound) return corners.status();
-    views.push_back({f, corners.ok() ? *corners : std::vector<cv::Point2f>{}});
-  }
-  return views;
 }
 
 Status ParseDistortionModel(const std::string& text, DistortionModel* out) {
@@ -158,15 +116,50 @@ Status CameraCalibrationOptions::Check() const {
   return OkStatus();
 }
 
+Status CameraCalibrationOptions::CheckInput() const {
+  const int inputs = !images.empty() + !video.empty() + !device.empty() + !recording.empty();
+  if (inputs != 1)
+    return InvalidArgument("give exactly one of --images, --video, --device, --recording (" +
+                           std::to_string(inputs) + " given)");
+  if (!camera.empty() && recording.empty())
+    return InvalidArgument("--camera: only with --recording");
+  if (every < 1) return InvalidArgument("--every: must be >= 1");
+  if (views < 1 || views > 1000) return InvalidArgument("--views: must be in [1, 1000]");
+  return OkStatus();
+}
+
+namespace {
+
+// The views of whichever input the options name (CheckInput passed).
+Result<std::vector<BoardObservation>> LoadViews(const CameraCalibrationOptions& o, cv::Size* size) {
+  if (!o.video.empty()) {
+    VideoViewOptions v;
+    v.every = o.every;
+    return DetectBoardVideo(o.video, v, o.board, size);
+  }
+  if (!o.device.empty()) {
+    LiveViewOptions l;
+    l.views = o.views;
+    return DetectBoardDevice(o.device, l, o.board, size, [](const std::string& line) {
+      std::fprintf(stderr, "cvbar-calib: kept %s\n", line.c_str());
+    });
+  }
+  if (!o.recording.empty()) return DetectBoardRecording(o.recording, o.camera, o.board, size);
+  Result<std::vector<std::string>> files = GlobImages("images", o.images);
+  if (!files.ok()) return files.status();
+  return DetectBoardImages(*files, o.board, size);
+}
+
+}  // namespace
+
 Result<CameraCalibration> CalibrateCameraViews(const std::vector<BoardObservation>& views,
                                                cv::Size image_size,
                                                const CameraCalibrationOptions& o) {
   CVBAR_RETURN_IF_ERROR(o.Check());
-  const size_t need = static_cast<size_t>(o.board.cols) * o.board.rows;
   std::vector<const BoardObservation*> kept;
   CameraCalibration c;
   for (const BoardObservation& v : views) {
-    if (v.corners.size() == need) {
+    if (ViewUsable(o.board, v)) {
       kept.push_back(&v);
     } else {
       c.rejected.push_back({v.name, "no " + BoardText(o.board) + " board found"});
@@ -207,10 +200,9 @@ Result<CameraCalibration> CalibrateCameraViews(const std::vector<BoardObservatio
 
 Result<CameraCalibration> RunCameraCalibration(const CameraCalibrationOptions& o) {
   CVBAR_RETURN_IF_ERROR(o.Check());
-  Result<std::vector<std::string>> files = GlobImages("images", o.images);
-  if (!files.ok()) return files.status();
+  CVBAR_RETURN_IF_ERROR(o.CheckInput());
   cv::Size size;
-  Result<std::vector<BoardObservation>> detected = DetectBoardImages(*files, o.board, &size);
+  Result<std::vector<BoardObservation>> detected = LoadViews(o, &size);
   if (!detected.ok()) return detected.status();
   const std::vector<BoardObservation>& views = *detected;
   std::string first_without;
@@ -219,11 +211,11 @@ Result<CameraCalibration> RunCameraCalibration(const CameraCalibrationOptions& o
   const size_t with_board =
       std::count_if(views.begin(), views.end(), [](const auto& v) { return !v.corners.empty(); });
   if (with_board < static_cast<size_t>(o.min_views))
-    return FailedPrecondition("too few views: " + std::to_string(with_board) + " of " +
-                              std::to_string(views.size()) + " images show a " +
-                              BoardText(o.board) + " board" +
-                              (first_without.empty() ? "" : " (none in " + first_without + ")") +
-                              ", need " + std::to_string(o.min_views));
+    return FailedPrecondition(
+        "too few views: " + std::to_string(with_board) + " of " + std::to_string(views.size()) +
+        (o.images.empty() ? " views" : " images") + " show a " + BoardText(o.board) + " board" +
+        (first_without.empty() ? "" : " (none in " + first_without + ")") + ", need " +
+        std::to_string(o.min_views));
   Result<CameraCalibration> c = CalibrateCameraViews(views, size, o);
   if (!c.ok()) return c.status();
   // The report first: if it cannot be written, no calibration file is left

@@ -1,6 +1,7 @@
 // `cvbar-calib camera`: one camera's intrinsics by Zhang's method.
 //
-// Views of a flat chessboard (board_detector.h) are calibrated with
+// Views of a flat board (board_detector.h; ChArUco views may be partial,
+// their object points from ObjectPointsOf) are calibrated with
 // cv::calibrateCamera; each view's reprojection RMS (px) is then compared to
 // max(max_view_error_px, 3 x the median view RMS), and views above it are
 // rejected by name and the rest recalibrated, for at most 3 rounds and never
@@ -21,6 +22,7 @@
 #include <vector>
 
 #include "calib/board_detector.h"
+#include "calib/board_views.h"
 #include "server/base/status.h"
 
 namespace cvbar {
@@ -29,7 +31,15 @@ enum class DistortionModel { kFive, kRational8 };
 Status ParseDistortionModel(const std::string& text, DistortionModel* out);  // "5" | "rational8"
 
 struct CameraCalibrationOptions {
+  // The views: exactly one of images, video, device, recording
+  // (board_views.h).
   std::string images;  // glob(3) pattern, matches sorted
+  std::string video;   // a video file, every `every`-th frame
+  int every = 1;
+  std::string device;  // a live V4L2 camera, until `views` views are kept
+  int views = 20;
+  std::string recording;  // a cvbar-trackd --record file ...
+  std::string camera;     // ... and its camera (empty: its only one)
   BoardOptions board;
   DistortionModel model = DistortionModel::kFive;
   double max_view_error_px = 1.0;  // views above max(this, 3 x median) are outliers
@@ -37,12 +47,9 @@ struct CameraCalibrationOptions {
   std::string out;     // camera.yml
   std::string report;  // optional PNG
   Status Check() const;
-};
-
-// One image's detected corners.
-struct BoardObservation {
-  std::string name;  // file name, for messages
-  std::vector<cv::Point2f> corners;
+  // Exactly one input, and --camera only with --recording: kInvalidArgument
+  // "give exactly one of --images, --video, --device, --recording".
+  Status CheckInput() const;
 };
 
 struct RejectedView {
@@ -67,20 +74,13 @@ Result<CameraCalibration> CalibrateCameraViews(const std::vector<BoardObservatio
                                                cv::Size image_size,
                                                const CameraCalibrationOptions& options);
 
-// The whole command: glob, load, detect, calibrate, write options.out (and
-// the report). Fails with one line naming the file; writes nothing then.
+// The whole command: load the views of the input, detect, calibrate, write
+// options.out (and the report). Fails with one line naming the file; writes
+// nothing then.
 Result<CameraCalibration> RunCameraCalibration(const CameraCalibrationOptions& options);
 
 // Shared by the camera and stereo commands.
-// The files matching a glob(3) pattern, sorted; errors name the option:
-// "--images 'v/*.png': no file matches".
-Result<std::vector<std::string>> GlobImages(const std::string& flag, const std::string& pattern);
-// Loads every file (grey) and detects the board; a view without a board has
-// no corners. Fails naming the file when one cannot be read or its size
-// differs from the first's (*size: the first image's size).
-Result<std::vector<BoardObservation>> DetectBoardImages(const std::vector<std::string>& files,
-                                                        const BoardOptions& board, cv::Size* size);
-std::string BoardText(const BoardOptions& board);  // "9x6"
+std::string BoardText(const BoardOptions& board);  // "9x6", "charuco:7x5"
 double Median(std::vector<double> v);              // of a non-empty vector
 
 // One round of outlier rejection over views (or pairs) with these RMS

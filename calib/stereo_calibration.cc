@@ -23,12 +23,16 @@ struct StereoFit {
 StereoFit FitPairs(const std::vector<const StereoObservation*>& pairs, cv::Size size,
                    const CameraCalibration& left, const CameraCalibration& right,
                    const StereoCalibrationOptions& o) {
-  const std::vector<cv::Point3f> object = BoardObjectPoints(o.board);
-  std::vector<std::vector<cv::Point3f>> objects(pairs.size(), object);
+  // A pair uses the corners both views hold (all of a chessboard).
+  std::vector<std::vector<cv::Point3f>> objects;
   std::vector<std::vector<cv::Point2f>> l, r;
   for (const StereoObservation* p : pairs) {
-    l.push_back(p->left.corners);
-    r.push_back(p->right.corners);
+    BoardObservation common;
+    l.emplace_back();
+    r.emplace_back();
+    CommonCorners(p->left, p->right, &common.ids, &l.back(), &r.back());
+    if (p->left.ids.empty()) common.ids.clear();  // chessboard: the whole board, in order
+    objects.push_back(ObjectPointsOf(o.board, common));
   }
   const cv::TermCriteria stop(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 100, 1e-12);
   const int model = o.model == DistortionModel::kRational8 ? cv::CALIB_RATIONAL_MODEL : 0;
@@ -117,18 +121,25 @@ Result<StereoCalibration> CalibrateStereoPairs(const std::vector<StereoObservati
                                                cv::Size image_size,
                                                const StereoCalibrationOptions& o) {
   CVBAR_RETURN_IF_ERROR(o.Check());
-  const size_t need = static_cast<size_t>(o.board.cols) * o.board.rows;
   StereoCalibration c;
   std::vector<const StereoObservation*> both;
   for (const StereoObservation& p : pairs) {
-    const bool l = p.left.corners.size() == need, r = p.right.corners.size() == need;
-    if (l && r) {
+    const bool l = ViewUsable(o.board, p.left), r = ViewUsable(o.board, p.right);
+    std::vector<int> ids;
+    std::vector<cv::Point2f> a, b;
+    if (l && r) CommonCorners(p.left, p.right, &ids, &a, &b);
+    const bool shared = l && r && static_cast<int>(ids.size()) >= o.board.min_corners;
+    if (shared) {
       both.push_back(&p);
     } else {
-      c.rejected.push_back({PairName(p), std::string("no ") + BoardText(o.board) + " board in " +
-                                             (l   ? "the right image"
-                                              : r ? "the left image"
-                                                  : "either image")});
+      c.rejected.push_back(
+          {PairName(p), l && r
+                            ? std::to_string(ids.size()) + " corners seen in both images, need " +
+                                  std::to_string(o.board.min_corners)
+                            : std::string("no ") + BoardText(o.board) + " board in " +
+                                  (l   ? "the right image"
+                                   : r ? "the left image"
+                                       : "either image")});
     }
   }
   if (both.size() < static_cast<size_t>(o.min_views))
@@ -199,8 +210,10 @@ Result<StereoCalibration> CalibrateStereoPairs(const std::vector<StereoObservati
   return c;
 }
 
-Result<StereoCalibration> RunStereoCalibration(const StereoCalibrationOptions& o) {
-  CVBAR_RETURN_IF_ERROR(o.Check());
+namespace {
+
+Status ImagePairs(const StereoCalibrationOptions& o, std::vector<StereoObservation>* pairs,
+                  cv::Size* size) {
   Result<std::vector<std::string>> left_files = GlobImages("left", o.left);
   if (!left_files.ok()) return left_files.status();
   Result<std::vector<std::string>> right_files = GlobImages("right", o.right);
@@ -220,9 +233,53 @@ Result<StereoCalibration> RunStereoCalibration(const StereoCalibrationOptions& o
                            std::to_string(right_size.height) + ", but " + (*left_files)[0] +
                            " is " + std::to_string(left_size.width) + "x" +
                            std::to_string(left_size.height));
+  for (size_t k = 0; k < left->size(); ++k) pairs->push_back({(*left)[k], (*right)[k]});
+  *size = left_size;
+  return OkStatus();
+}
+
+// The pairs of two cameras of a recording (--cameras A,B; default: its only
+// two), every set where either sees the board.
+Status RecordingPairs(const StereoCalibrationOptions& o, std::vector<StereoObservation>* pairs,
+                      cv::Size* size) {
+  std::vector<std::string> names;
+  if (!o.cameras.empty()) {
+    Result<std::vector<std::string>> split = SplitNames("cameras", o.cameras);
+    if (!split.ok()) return split.status();
+    names = *split;
+    if (names.size() != 2)
+      return InvalidArgument("--cameras '" + o.cameras + "': name two cameras, A,B");
+  }
+  Result<BoardViewSets> sets = LoadRecordingViewSets(o.recording, names, o.board);
+  if (!sets.ok()) return sets.status();
+  if (sets->cameras.size() != 2) {
+    std::string all;
+    for (const std::string& n : sets->cameras) all += (all.empty() ? "" : ", ") + n;
+    return InvalidArgument("--recording " + o.recording + ": " +
+                           std::to_string(sets->cameras.size()) + " cameras (" + all +
+                           "): pick two with --cameras A,B");
+  }
+  if (sets->sizes[0] != sets->sizes[1])
+    return InvalidArgument("--recording " + o.recording + ": " + sets->cameras[0] + " and " +
+                           sets->cameras[1] + " differ in image size");
+  for (std::vector<BoardObservation>& s : sets->sets) pairs->push_back({s[0], s[1]});
+  *size = sets->sizes[0];
+  return OkStatus();
+}
+
+}  // namespace
+
+Result<StereoCalibration> RunStereoCalibration(const StereoCalibrationOptions& o) {
+  CVBAR_RETURN_IF_ERROR(o.Check());
+  CVBAR_RETURN_IF_ERROR(o.CheckInput());
   std::vector<StereoObservation> pairs;
-  for (size_t k = 0; k < left->size(); ++k) pairs.push_back({(*left)[k], (*right)[k]});
-  Result<StereoCalibration> c = CalibrateStereoPairs(pairs, left_size, o);
+  cv::Size size;
+  if (!o.recording.empty()) {
+    CVBAR_RETURN_IF_ERROR(RecordingPairs(o, &pairs, &size));
+  } else {
+    CVBAR_RETURN_IF_ERROR(ImagePairs(o, &pairs, &size));
+  }
+  Result<StereoCalibration> c = CalibrateStereoPairs(pairs, size, o);
   if (!c.ok()) return c.status();
   Result<Rig> rig = Rig{};
   if (!o.rig_out.empty()) {
@@ -234,6 +291,18 @@ Result<StereoCalibration> RunStereoCalibration(const StereoCalibrationOptions& o
   if (!o.rig_out.empty()) CVBAR_RETURN_IF_ERROR(SaveRig(*rig, o.rig_out));
   CVBAR_RETURN_IF_ERROR(WriteStereoCalibration(*c, o.out));
   return c;
+}
+
+Status StereoCalibrationOptions::CheckInput() const {
+  const bool images = !left.empty() || !right.empty();
+  if (images == !recording.empty())
+    return InvalidArgument("give either --left and --right, or --recording");
+  if (images && (left.empty() || right.empty()))
+    return InvalidArgument(left.empty() ? "--left: required by 'stereo'"
+                                        : "--right: required by 'stereo'");
+  if (!cameras.empty() && recording.empty())
+    return InvalidArgument("--cameras: only with --recording");
+  return OkStatus();
 }
 
 Status WriteStereoCalibration(const StereoCalibration& c, const std::string& path) {

@@ -1,9 +1,10 @@
 // `cvbar-calib stereo`: a calibrated camera pair from chessboard image pairs.
 //
-// Left and right images are paired in sorted order (equal counts required);
-// a pair is used only when the board is found in both (others are skipped by
-// name). Each camera's intrinsics come from its own views by Zhang's method
-// (camera_calibration.h; a view it rejects drops its pair), then
+// Left and right images are paired in sorted order (equal counts required),
+// or a recording's sets give the pairs; a pair is used only when the board
+// is found in both (others are skipped by name), with the corners both views
+// hold (ChArUco: at least the board's min_corners). Each camera's intrinsics come from its own
+// views by Zhang's method (camera_calibration.h; a view it rejects drops its pair), then
 // cv::stereoCalibrate finds camera 2's pose in camera 1's frame with the
 // intrinsics fixed, and, with refine, once more jointly refining everything
 // from there (CALIB_USE_INTRINSIC_GUESS); the lower RMS wins. Pairs whose
@@ -36,7 +37,10 @@
 namespace cvbar {
 
 struct StereoCalibrationOptions {
+  // The pairs: left and right, or recording (board_views.h).
   std::string left, right;  // glob(3) patterns, matches sorted
+  std::string recording;    // a cvbar-trackd --record file: its synchronised sets
+  std::string cameras;      // "A,B" of the recording (empty: its only two)
   BoardOptions board;
   DistortionModel model = DistortionModel::kFive;
   double max_view_error_px = 1.0;  // pairs above max(this, 3 x median) are outliers
@@ -45,6 +49,9 @@ struct StereoCalibrationOptions {
   std::string out;      // stereo.yml
   std::string rig_out;  // optional cvbar rig file (5-coefficient model only)
   Status Check() const;
+  // --left and --right, or --recording [--cameras]: kInvalidArgument naming
+  // the flag.
+  Status CheckInput() const;
 };
 
 // One pair's detected corners (either may be empty: no board found).
@@ -71,7 +78,8 @@ Result<StereoCalibration> CalibrateStereoPairs(const std::vector<StereoObservati
                                                cv::Size image_size,
                                                const StereoCalibrationOptions& options);
 
-// The whole command: glob both, pair, detect, calibrate, write options.out
+// The whole command: glob both (or read the recording), pair, detect,
+// calibrate, write options.out
 // (and options.rig_out). One line naming the file on failure; writes nothing.
 Result<StereoCalibration> RunStereoCalibration(const StereoCalibrationOptions& options);
 
