@@ -74,10 +74,32 @@ bool BoardView::AllCornersInImage() const {
   return true;
 }
 
+Status TexturedBoard::Check() const {
+  if (texture.empty() || texture.type() != CV_8UC1) return Bad("texture", "must be CV_8UC1");
+  if (!(metres_per_texel > 0 && metres_per_texel < 1))
+    return Bad("metres_per_texel", "must be in (0, 1)");
+  if (!origin_texel.allFinite()) return Bad("origin_texel", "must be finite");
+  return OkStatus();
+}
+
 BoardRenderer::BoardRenderer(const CameraModel& camera, const BoardSpec& board,
                              const BoardRenderOptions& options)
     : camera_(camera), board_(board), options_(options) {
-  assert(board_.Check().ok() && options_.Check().ok());
+  assert(board_.Check().ok());
+  corners_ = board_.Corners();
+  PrecomputeRays();
+}
+
+BoardRenderer::BoardRenderer(const CameraModel& camera, TexturedBoard board,
+                             const BoardRenderOptions& options)
+    : camera_(camera), options_(options), textured_(true), texture_(std::move(board)) {
+  assert(texture_.Check().ok());
+  corners_ = texture_.corners;
+  PrecomputeRays();
+}
+
+void BoardRenderer::PrecomputeRays() {
+  assert(options_.Check().ok());
   assert(camera_.width > 0 && camera_.height > 0);
   const int s = options_.supersample;
   const int w = camera_.width * s, h = camera_.height * s;
@@ -101,7 +123,7 @@ std::vector<Eigen::Vector2d> BoardRenderer::ProjectCorners(const Rigid3d& camera
                                                            std::vector<bool>* in_image) const {
   std::vector<Eigen::Vector2d> out;
   if (in_image) in_image->clear();
-  for (const Eigen::Vector3d& c : board_.Corners()) {
+  for (const Eigen::Vector3d& c : corners_) {
     const Eigen::Vector3d p = camera_from_board * c;
     Eigen::Vector2d px(-1, -1);
     bool inside = false;
@@ -130,6 +152,10 @@ BoardView BoardRenderer::Render(const Rigid3d& camera_from_board, uint64_t seed)
   const double sq = board_.square_m, m = board_.margin_squares * sq;
   const double x_end = board_.cols * sq, y_end = board_.rows * sq;
   const float black = options_.black, white = options_.white, bg = options_.background;
+  // Textured boards: grey level of texel value t is black + t * tex_scale.
+  const float tex_scale = (white - black) / 255.0f;
+  const double inv_mpt = textured_ ? 1.0 / texture_.metres_per_texel : 0.0;
+  const int tw = texture_.texture.cols, th = texture_.texture.rows;
 
   cv::Mat grey(h, w, CV_32F);
   const float inv_n = 1.0f / (s * s);
@@ -142,7 +168,13 @@ BoardView BoardRenderer::Render(const Rigid3d& camera_from_board, uint64_t seed)
         for (int sx = 0; sx < s; ++sx) {
           const Eigen::Vector3d b = Hinv * Eigen::Vector3d(rays[sx].x, rays[sx].y, 1.0);
           float g = bg;
-          if (b.z() > 0) {  // in front of the camera
+          if (b.z() > 0 && textured_) {
+            const double tx = b.x() / b.z() * inv_mpt + texture_.origin_texel.x();
+            const double ty = b.y() / b.z() * inv_mpt + texture_.origin_texel.y();
+            if (tx >= 0 && ty >= 0 && tx < tw && ty < th)
+              g = black + tex_scale * texture_.texture.at<uint8_t>(static_cast<int>(ty),
+                                                                   static_cast<int>(tx));
+          } else if (b.z() > 0) {  // in front of the camera
             const double X = b.x() / b.z(), Y = b.y() / b.z();
             if (X >= -sq && X < x_end && Y >= -sq && Y < y_end) {
               const int a = static_cast<int>(std::floor(X / sq)) + 1;

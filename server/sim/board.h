@@ -19,6 +19,10 @@
 //   BoardRenderer r(camera, BoardSpec{9, 6, 0.025}, BoardRenderOptions{});
 //   BoardView v = r.Render(camera_from_board, /*seed=*/7);
 //   // v.image: CV_8UC1; v.corners[j * 9 + i]: pixel of corner (i, j)
+//
+// Any other planar board (a ChArUco board from CharucoBoard::draw, a
+// printed pattern) renders the same way from a TexturedBoard: its picture
+// with its metric size and the board points whose truth is wanted.
 #pragma once
 
 #include <Eigen/Core>
@@ -47,6 +51,20 @@ struct BoardSpec {
   Status Check() const;
 };
 
+// A board given as a picture. Texel (x, y) (x right, y down) covers
+// [x, x + 1) x [y, y + 1) in texture coordinates; texture coordinate t shows
+// board point ((t - origin_texel) * metres_per_texel, 0): board x right, y
+// down the picture. Outside the picture is the background. Grey 0 renders
+// as options.black, 255 as options.white (linear between); lookups are
+// nearest-texel, so an edge on a texel boundary stays exact.
+struct TexturedBoard {
+  cv::Mat texture;              // CV_8UC1
+  double metres_per_texel = 0;  // > 0
+  Eigen::Vector2d origin_texel{0, 0};
+  std::vector<Eigen::Vector3d> corners;  // the board points with truth, board frame, metres
+  Status Check() const;                  // kInvalidArgument naming the field
+};
+
 struct BoardRenderOptions {
   int supersample = 4;                            // samples per pixel along each axis, [1, 8]
   double blur_sigma_px = 0.7;                     // optics; 0: none
@@ -68,9 +86,14 @@ class BoardRenderer {
   // camera and board must pass their Check()s (asserted).
   BoardRenderer(const CameraModel& camera, const BoardSpec& board,
                 const BoardRenderOptions& options = {});
+  // A textured board (must pass its Check(), asserted); board() is then the
+  // default BoardSpec and unused.
+  BoardRenderer(const CameraModel& camera, TexturedBoard board,
+                const BoardRenderOptions& options = {});
 
   BoardView Render(const Rigid3d& camera_from_board, uint64_t seed) const;
-  // Exact distorted pixels of the inner corners; false when behind the camera.
+  // Exact distorted pixels of the inner corners (or the textured board's
+  // corners); *in_image false when behind the camera or outside the image.
   std::vector<Eigen::Vector2d> ProjectCorners(const Rigid3d& camera_from_board,
                                               std::vector<bool>* in_image) const;
 
@@ -78,9 +101,14 @@ class BoardRenderer {
   const BoardSpec& board() const { return board_; }
 
  private:
+  void PrecomputeRays();
+
   CameraModel camera_;
   BoardSpec board_;
   BoardRenderOptions options_;
+  std::vector<Eigen::Vector3d> corners_;  // board frame, the truth's points
+  bool textured_ = false;
+  TexturedBoard texture_;
   // Ideal normalised ray (x/z, y/z) of every sample, row-major over the
   // supersampled image: the distortion is inverted once, not per view.
   std::vector<cv::Point2d> sample_rays_;

@@ -150,3 +150,59 @@ TEST(Board, ChecksNameTheField) {
 
 }  // namespace
 }  // namespace cvbar
+
+namespace cvbar {
+namespace {
+
+// The chessboard of `board` as a picture, `texels` per square, its margin
+// white: what a user would print.
+TexturedBoard ChessboardTexture(const BoardSpec& board, int texels) {
+  const int margin = static_cast<int>(board.margin_squares * texels);
+  const int w = (board.cols + 1) * texels + 2 * margin, h = (board.rows + 1) * texels + 2 * margin;
+  TexturedBoard t;
+  t.texture = cv::Mat(h, w, CV_8UC1, cv::Scalar(255));
+  for (int r = 0; r <= board.rows; ++r)
+    for (int c = 0; c <= board.cols; ++c)
+      if ((r + c) % 2 == 0)
+        t.texture(cv::Rect(margin + c * texels, margin + r * texels, texels, texels)) = 0;
+  t.metres_per_texel = board.square_m / texels;
+  t.origin_texel = Eigen::Vector2d(margin + texels, margin + texels);  // inner corner (0, 0)
+  t.corners = board.Corners();
+  return t;
+}
+
+TEST(Board, ATexturedBoardRendersLikeTheChessboardAndItsCornersAreExact) {
+  BoardSpec board;
+  board.square_m = 0.04;
+  BoardRenderOptions o;
+  o.noise_sigma = 0;
+  const BoardRenderer chess(TestCamera(), board, o);
+  const BoardRenderer textured(TestCamera(), ChessboardTexture(board, 64), o);
+  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(chess.camera(), board, 4, 21);
+  ASSERT_TRUE(poses.ok()) << poses.status().message();
+  for (size_t v = 0; v < poses->size(); ++v) {
+    const BoardView a = chess.Render((*poses)[v], v), b = textured.Render((*poses)[v], v);
+    // Same picture, same geometry: the images agree to rounding at edges.
+    cv::Mat diff;
+    cv::absdiff(a.image, b.image, diff);
+    EXPECT_LT(cv::mean(diff)[0], 0.05) << "view " << v;
+    ASSERT_EQ(b.corners.size(), a.corners.size());
+    for (size_t k = 0; k < a.corners.size(); ++k)
+      EXPECT_LT((a.corners[k] - b.corners[k]).norm(), 1e-9);
+    const double rms = DetectionRms(b, board);
+    ASSERT_GE(rms, 0) << "view " << v << ": no board found";
+    EXPECT_LT(rms, 0.1) << "view " << v;
+  }
+}
+
+TEST(Board, TexturedBoardCheckNamesTheField) {
+  TexturedBoard t;
+  EXPECT_EQ(t.Check().message(), "texture: must be CV_8UC1");
+  t.texture = cv::Mat(4, 4, CV_8UC1, cv::Scalar(0));
+  EXPECT_EQ(t.Check().message(), "metres_per_texel: must be in (0, 1)");
+  t.metres_per_texel = 0.001;
+  EXPECT_TRUE(t.Check().ok());
+}
+
+}  // namespace
+}  // namespace cvbar
