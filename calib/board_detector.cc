@@ -64,6 +64,29 @@ std::string BoardName(const BoardOptions& b) {
          "x" + std::to_string(b.rows);
 }
 
+// The half-size (px) of the cornerSubPix window for a ChArUco view: the
+// window must stay inside the two squares' white border around the marker,
+// (square - marker) / 2 wide, less ~1 px of blur; in [2, 5] (5: the
+// chessboard's). The scale comes from the median spacing of neighbours.
+int SubPixHalfWindow(const BoardOptions& b, const BoardObservation& v) {
+  std::map<int, cv::Point2f> at;
+  for (size_t k = 0; k < v.ids.size(); ++k) at[v.ids[k]] = v.corners[k];
+  const int per_row = b.cols - 1;
+  std::vector<double> spacing;
+  for (const auto& [id, p] : at) {
+    auto right = at.find(id + 1);
+    if (id % per_row != per_row - 1 && right != at.end())
+      spacing.push_back(cv::norm(right->second - p));
+    auto below = at.find(id + per_row);
+    if (below != at.end()) spacing.push_back(cv::norm(below->second - p));
+  }
+  if (spacing.empty()) return 2;
+  std::nth_element(spacing.begin(), spacing.begin() + spacing.size() / 2, spacing.end());
+  const double px_per_m = spacing[spacing.size() / 2] / b.square_m;
+  const double border_px = 0.5 * (b.square_m - b.marker_m) * px_per_m;
+  return std::clamp(static_cast<int>(border_px - 1.0), 2, 5);
+}
+
 }  // namespace
 
 const std::vector<std::string>& ArucoDictionaryNames() {
@@ -204,6 +227,15 @@ Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardOption
       if (!marker_ids.empty())
         n = cv::aruco::interpolateCornersCharuco(markers, marker_ids, grey, charuco, view.corners,
                                                  view.ids);
+      // interpolateCornersCharuco's own refinement leaves ~0.5 px biases on
+      // blurred views; a saddle refinement as for the chessboard brings the
+      // corners to ~0.1 px, with its window kept off the markers' edges.
+      if (n > 0) {
+        const int half = SubPixHalfWindow(board, view);
+        cv::cornerSubPix(
+            grey, view.corners, cv::Size(half, half), cv::Size(-1, -1),
+            cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-4));
+      }
       if (n < board.min_corners || !ViewUsable(board, view))
         return NotFound(name + ": no " + BoardName(board) + " board found (" + std::to_string(n) +
                         " corners, need " + std::to_string(board.min_corners) + ")");

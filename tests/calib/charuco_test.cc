@@ -1,0 +1,225 @@
+// ChArUco boards on synthetic views with exact truth: the board picture from
+// CharucoBoard::draw rendered through a distorted 640x480 camera (f 600 px)
+// with blur 0.7 px and noise 2 grey levels. Corners land on the truth,
+// partial views (the board partly out of the image) say which corners they
+// hold and enter the calibration, which recovers the intrinsics; bad board
+// options are one line naming the option.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <map>
+
+#include "calib/board_detector.h"
+#include "calib/camera_calibration.h"
+#include "server/sim/board.h"
+
+namespace cvbar {
+namespace {
+
+constexpr int kTexelsPerSquare = 100;
+
+CameraModel TestCamera() {
+  CameraModel c;
+  c.width = 640;
+  c.height = 480;
+  c.K << 600, 0, 320, 0, 600, 240, 0, 0, 1;
+  c.distortion << -0.2, 0.05, 0.001, -0.001, 0;
+  return c;
+}
+
+BoardOptions Charuco() {
+  BoardOptions b;
+  EXPECT_TRUE(ParseBoardSize("charuco:8x6", &b).ok());
+  b.square_m = 0.06;
+  b.marker_m = 0.04;
+  b.dictionary = "4X4_50";
+  return b;
+}
+
+// The printed board as the renderer's texture, one square of white margin;
+// its truth is every inner corner, in id order.
+TexturedBoard CharucoTexture(const BoardOptions& b) {
+  Result<cv::Mat> picture = DrawCharucoBoard(b, kTexelsPerSquare, kTexelsPerSquare);
+  EXPECT_TRUE(picture.ok()) << picture.status().message();
+  TexturedBoard t;
+  t.texture = *picture;
+  t.metres_per_texel = b.square_m / kTexelsPerSquare;
+  t.origin_texel = Eigen::Vector2d(kTexelsPerSquare, kTexelsPerSquare);
+  for (const cv::Point3f& p : BoardObjectPoints(b)) t.corners.emplace_back(p.x, p.y, p.z);
+  return t;
+}
+
+// Varied whole-board poses: VariedBoardPoses for the chessboard of the same
+// inner corners, whose origin is ChArUco corner 0 at (s, s).
+std::vector<Rigid3d> CharucoPoses(const BoardOptions& b, int n, uint64_t seed) {
+  BoardSpec spec;
+  spec.cols = b.cols - 1;
+  spec.rows = b.rows - 1;
+  spec.square_m = b.square_m;
+  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(TestCamera(), spec, n, seed);
+  EXPECT_TRUE(poses.ok()) << poses.status().message();
+  std::vector<Rigid3d> out;
+  for (const Rigid3d& p : *poses)
+    out.push_back(p * Rigid3d::Translation(Eigen::Vector3d(-b.square_m, -b.square_m, 0)));
+  return out;
+}
+
+// The same pose moved sideways in the camera frame until the board's centre
+// is at the image's left (side < 0) or right edge: about half of it out.
+Rigid3d AtTheEdge(const BoardOptions& b, Rigid3d pose, int side) {
+  const Eigen::Vector3d centre =
+      pose * Eigen::Vector3d(b.cols * b.square_m / 2, b.rows * b.square_m / 2, 0);
+  const double edge_x = side * 320.0 / 600.0 * centre.z();  // the ray through the edge column
+  pose.translation.x() += edge_x - centre.x();
+  return pose;
+}
+
+struct Errors {
+  double rms = 0, max = 0;
+};
+Errors CornerErrors(const BoardObservation& v, const BoardView& truth) {
+  Errors e;
+  for (size_t k = 0; k < v.ids.size(); ++k) {
+    const Eigen::Vector2d d =
+        Eigen::Vector2d(v.corners[k].x, v.corners[k].y) - truth.corners[v.ids[k]];
+    e.rms += d.squaredNorm();
+    e.max = std::max(e.max, d.norm());
+  }
+  e.rms = std::sqrt(e.rms / std::max<size_t>(v.ids.size(), 1));
+  return e;
+}
+
+TEST(Charuco, DetectedCornersMatchTheTruth) {
+  const BoardOptions b = Charuco();
+  const BoardRenderer r(TestCamera(), CharucoTexture(b));
+  const std::vector<Rigid3d> poses = CharucoPoses(b, 8, 5);
+  double worst_rms = 0;
+  int whole = 0;
+  double sum_sq = 0;
+  for (size_t v = 0; v < poses.size(); ++v) {
+    const BoardView truth = r.Render(poses[v], 100 + v);
+    Result<BoardObservation> found = DetectBoardView(truth.image, b, "view");
+    ASSERT_TRUE(found.ok()) << v << ": " << found.status().message();
+    // Far views may lose a marker or two (2.5 px per marker bit at 1.5 m).
+    EXPECT_GE(found->ids.size(), 0.7 * b.CornerCount()) << "view " << v;
+    const Errors e = CornerErrors(*found, truth);
+    EXPECT_LT(e.rms, 0.15) << "view " << v;
+    EXPECT_LT(e.max, 0.35) << "view " << v;
+    worst_rms = std::max(worst_rms, e.rms);
+    sum_sq += e.rms * e.rms;
+    // The whole board also comes back in id order from DetectBoard.
+    Result<std::vector<cv::Point2f>> all = DetectBoard(truth.image, b, "view");
+    if (static_cast<int>(found->ids.size()) < b.CornerCount()) {
+      EXPECT_EQ(all.status().code(), StatusCode::kNotFound);
+      continue;
+    }
+    ++whole;
+    ASSERT_TRUE(all.ok()) << all.status().message();
+    for (size_t k = 0; k < all->size(); ++k)
+      EXPECT_LT((Eigen::Vector2d((*all)[k].x, (*all)[k].y) - truth.corners[k]).norm(), 0.35);
+  }
+  EXPECT_GE(whole, 3);
+  const double rms = std::sqrt(sum_sq / poses.size());
+  EXPECT_LT(rms, 0.1);
+  std::printf("ChArUco corners against the truth: RMS %.4f px, worst view %.4f px\n", rms,
+              worst_rms);
+}
+
+TEST(Charuco, PartialViewsSayWhichCornersTheyHold) {
+  const BoardOptions b = Charuco();
+  const BoardRenderer r(TestCamera(), CharucoTexture(b));
+  const std::vector<Rigid3d> poses = CharucoPoses(b, 8, 9);
+  int partial = 0;
+  for (size_t v = 0; v < poses.size(); ++v) {
+    // Push the board towards the image's right edge until some corners leave.
+    const BoardView truth = r.Render(AtTheEdge(b, poses[v], v % 2 ? 1 : -1), 200 + v);
+    int inside = 0;
+    for (bool in : truth.corner_in_image) inside += in;
+    if (inside == b.CornerCount() || inside < 12) continue;
+    Result<BoardObservation> found = DetectBoardView(truth.image, b, "view");
+    if (!found.ok()) {  // a far board at the edge may show too few markers
+      EXPECT_EQ(found.status().code(), StatusCode::kNotFound);
+      continue;
+    }
+    EXPECT_LT(static_cast<int>(found->ids.size()), b.CornerCount());
+    EXPECT_GE(static_cast<int>(found->ids.size()), b.min_corners);
+    for (int id : found->ids) EXPECT_TRUE(truth.corner_in_image[id]) << "corner " << id;
+    const Errors e = CornerErrors(*found, truth);
+    EXPECT_LT(e.rms, 0.15) << "view " << v;
+    EXPECT_TRUE(ViewUsable(b, *found));
+    EXPECT_EQ(ObjectPointsOf(b, *found).size(), found->ids.size());
+    // A partial view is no whole board.
+    EXPECT_EQ(DetectBoard(truth.image, b, "v.png").status().code(), StatusCode::kNotFound);
+    ++partial;
+  }
+  EXPECT_GE(partial, 4);
+}
+
+TEST(Charuco, CalibratesTheCameraFromWholeAndPartialViews) {
+  const BoardOptions b = Charuco();
+  const BoardRenderer r(TestCamera(), CharucoTexture(b));
+  const std::vector<Rigid3d> poses = CharucoPoses(b, 20, 13);
+  std::vector<BoardObservation> views;
+  int partial = 0;
+  for (size_t v = 0; v < poses.size(); ++v) {
+    // Every fourth view half out of the image, to the left or the right.
+    const Rigid3d pose = v % 4 == 0 ? AtTheEdge(b, poses[v], v % 8 == 0 ? 1 : -1) : poses[v];
+    Result<BoardObservation> found =
+        DetectBoardView(r.Render(pose, 300 + v).image, b, "view " + std::to_string(v));
+    if (!found.ok()) continue;
+    partial += static_cast<int>(found->ids.size()) < b.CornerCount();
+    views.push_back(*found);
+  }
+  ASSERT_GE(views.size(), 18u);
+  EXPECT_GE(partial, 3);
+  CameraCalibrationOptions o;
+  o.board = b;
+  Result<CameraCalibration> c = CalibrateCameraViews(views, cv::Size(640, 480), o);
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  const cv::Mat& K = c->camera_matrix;
+  const double fx = K.at<double>(0, 0), fy = K.at<double>(1, 1);
+  std::printf("ChArUco: %zu views (%d partial): fx %.3f fy %.3f cx %.3f cy %.3f rms %.4f px\n",
+              c->views.size(), partial, fx, fy, K.at<double>(0, 2), K.at<double>(1, 2), c->rms);
+  EXPECT_NEAR(fx, 600, 600 * 0.002);
+  EXPECT_NEAR(fy, 600, 600 * 0.002);
+  EXPECT_NEAR(K.at<double>(0, 2), 320, 1.0);
+  EXPECT_NEAR(K.at<double>(1, 2), 240, 1.0);
+  EXPECT_NEAR(c->distortion_coefficients.at<double>(0, 0), -0.2, 0.02);
+  int kept_partial = 0;
+  for (const std::vector<cv::Point2f>& corners : c->corners)
+    kept_partial += static_cast<int>(corners.size()) < b.CornerCount();
+  EXPECT_GE(kept_partial, 3) << "partial views must count";
+}
+
+TEST(Charuco, BadBoardOptionsAreOneLineNamingTheOption) {
+  BoardOptions b = Charuco();
+  b.dictionary = "9X9_7";
+  EXPECT_EQ(b.Check().message().rfind("--dictionary: '9X9_7' is not one of 4X4_50, 4X4_100", 0), 0u)
+      << b.Check().message();
+  b = Charuco();
+  b.marker_m = 0.06;
+  EXPECT_EQ(b.Check().message(),
+            "--marker: a ChArUco board needs a marker size in (0, --square) m");
+  b = Charuco();
+  b.cols = 12;
+  b.rows = 10;
+  EXPECT_EQ(b.Check().message(),
+            "--dictionary: a charuco:12x10 board needs 60 markers, 4X4_50 has 50");
+  EXPECT_EQ(ParseBoardSize("charuco:2x5", &b).message(),
+            "'charuco:2x5': ChArUco squares must be in [3, 100] each");
+  EXPECT_EQ(ParseBoardSize("charuco:7", &b).message(), "'charuco:7' is not charuco:COLSxROWS");
+  // The detector refuses a bad board instead of guessing.
+  b = Charuco();
+  b.dictionary = "nope";
+  EXPECT_EQ(DetectBoardView(cv::Mat(48, 64, CV_8UC1, cv::Scalar(128)), b, "x.png").status().code(),
+            StatusCode::kInvalidArgument);
+  // A grey image holds no board: NOT_FOUND naming the file and the count.
+  EXPECT_EQ(DetectBoardView(cv::Mat(48, 64, CV_8UC1, cv::Scalar(128)), Charuco(), "x.png")
+                .status()
+                .message(),
+            "x.png: no charuco:8x6 board found (0 corners, need 6)");
+}
+
+}  // namespace
+}  // namespace cvbar
