@@ -1,6 +1,7 @@
 #include "calib/board_views.h"
 
 #include <glob.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
@@ -96,8 +97,11 @@ Result<std::vector<BoardObservation>> DetectBoardVideo(const std::string& path,
                                                        const BoardOptions& board, cv::Size* size) {
   if (o.every < 1) return InvalidArgument("--every: must be >= 1");
   cv::VideoCapture capture;
+  // FFmpeg only: the other backends would take a missing file for an image
+  // sequence pattern or a GStreamer URI, and print their own warnings.
   try {
-    if (!capture.open(path)) return NotFound("--video " + path + ": cannot open");
+    if (access(path.c_str(), R_OK) != 0 || !capture.open(path, cv::CAP_FFMPEG))
+      return NotFound("--video " + path + ": cannot open");
   } catch (const cv::Exception& e) {
     return NotFound("--video " + path + ": cannot open: " + e.what());
   }
@@ -249,17 +253,30 @@ Result<BoardViewSets> LoadRecordingViewSets(const std::string& path,
   return out;
 }
 
+Result<std::vector<std::string>> RecordingCameraNames(const std::string& path) {
+  Result<std::unique_ptr<RecordingReader>> reader = RecordingReader::Open(path);
+  if (!reader.ok()) return reader.status();
+  std::vector<std::string> names;
+  for (const RecordingCamera& c : (*reader)->header().cameras) names.push_back(c.name);
+  return names;
+}
+
 Result<std::vector<BoardObservation>> DetectBoardRecording(const std::string& path,
                                                            const std::string& camera,
                                                            const BoardOptions& board,
                                                            cv::Size* size) {
   std::vector<std::string> names;
-  if (!camera.empty()) names.push_back(camera);
+  if (!camera.empty()) {
+    names.push_back(camera);
+  } else {
+    Result<std::vector<std::string>> all = RecordingCameraNames(path);
+    if (!all.ok()) return all.status();
+    if (all->size() != 1)
+      return InvalidArgument("--recording " + path + ": " + std::to_string(all->size()) +
+                             " cameras (" + Join(*all) + "): pick one with --camera");
+  }
   Result<BoardViewSets> sets = LoadRecordingViewSets(path, names, board);
   if (!sets.ok()) return sets.status();
-  if (sets->cameras.size() != 1)
-    return InvalidArgument("--recording " + path + ": " + std::to_string(sets->cameras.size()) +
-                           " cameras (" + Join(sets->cameras) + "): pick one with --camera");
   std::vector<BoardObservation> views;
   for (std::vector<BoardObservation>& s : sets->sets)
     if (!s[0].corners.empty()) views.push_back(std::move(s[0]));

@@ -100,6 +100,8 @@ struct BoardViewSets {
 Result<BoardViewSets> LoadRecordingViewSets(const std::string& path,
                                             const std::vector<std::string>& cameras,
                                             const BoardOptions& board, double min_motion_px = 3.0);
+// The camera names in a recording's header (errors of RecordingReader::Open).
+Result<std::vector<std::string>> RecordingCameraNames(const std::string& path);
 // One camera of a recording: its views with a board (cameras empty: the
 // recording must have exactly one).
 Result<std::vector<BoardObservation>> DetectBoardRecording(const std::string& path,

@@ -249,16 +249,18 @@ Status RecordingPairs(const StereoCalibrationOptions& o, std::vector<StereoObser
     names = *split;
     if (names.size() != 2)
       return InvalidArgument("--cameras '" + o.cameras + "': name two cameras, A,B");
+  } else {
+    Result<std::vector<std::string>> all = RecordingCameraNames(o.recording);
+    if (!all.ok()) return all.status();
+    if (all->size() != 2) {
+      std::string list;
+      for (const std::string& n : *all) list += (list.empty() ? "" : ", ") + n;
+      return InvalidArgument("--recording " + o.recording + ": " + std::to_string(all->size()) +
+                             " cameras (" + list + "): pick two with --cameras A,B");
+    }
   }
   Result<BoardViewSets> sets = LoadRecordingViewSets(o.recording, names, o.board);
   if (!sets.ok()) return sets.status();
-  if (sets->cameras.size() != 2) {
-    std::string all;
-    for (const std::string& n : sets->cameras) all += (all.empty() ? "" : ", ") + n;
-    return InvalidArgument("--recording " + o.recording + ": " +
-                           std::to_string(sets->cameras.size()) + " cameras (" + all +
-                           "): pick two with --cameras A,B");
-  }
   if (sets->sizes[0] != sets->sizes[1])
     return InvalidArgument("--recording " + o.recording + ": " + sets->cameras[0] + " and " +
                            sets->cameras[1] + " differ in image size");
