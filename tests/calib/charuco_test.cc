@@ -12,7 +12,9 @@
 
 #include "calib/board_detector.h"
 #include "calib/camera_calibration.h"
+#include "calib/stereo_calibration.h"
 #include "server/sim/board.h"
+#include "server/sim/synthetic_rig.h"
 
 namespace cvbar {
 namespace {
@@ -190,6 +192,78 @@ TEST(Charuco, CalibratesTheCameraFromWholeAndPartialViews) {
   for (const std::vector<cv::Point2f>& corners : c->corners)
     kept_partial += static_cast<int>(corners.size()) < b.CornerCount();
   EXPECT_GE(kept_partial, 3) << "partial views must count";
+}
+
+TEST(Charuco, CommonCornersPairTheSameIds) {
+  BoardObservation a, b;
+  a.ids = {3, 7, 9, 12};
+  a.corners = {{3, 0}, {7, 0}, {9, 0}, {12, 0}};
+  b.ids = {12, 9, 4, 3};
+  b.corners = {{12, 1}, {9, 1}, {4, 1}, {3, 1}};
+  std::vector<int> ids;
+  std::vector<cv::Point2f> in_a, in_b;
+  CommonCorners(a, b, &ids, &in_a, &in_b);
+  EXPECT_EQ(ids, (std::vector<int>{3, 9, 12}));
+  for (size_t k = 0; k < ids.size(); ++k) {
+    EXPECT_EQ(in_a[k].x, ids[k]);
+    EXPECT_EQ(in_b[k], cv::Point2f(ids[k], 1));
+  }
+  BoardObservation common;
+  common.ids = ids;
+  const std::vector<cv::Point3f> object = ObjectPointsOf(Charuco(), common);
+  // Corner 9 of charuco:8x6 (7 per row): column 2, row 1 -> (3 s, 2 s).
+  EXPECT_FLOAT_EQ(object[1].x, 3 * 0.06f);
+  EXPECT_FLOAT_EQ(object[1].y, 2 * 0.06f);
+}
+
+// The stereo rig of stereo_calibration_test.cc seeing a ChArUco board, some
+// views partly out of camera 2's image: pairs use the corners both hold.
+TEST(Charuco, StereoPairsUseTheCornersSeenInBoth) {
+  Rig rig = MakeSyntheticCameras(SyntheticRigOptions{});
+  rig.cameras[0].distortion << -0.2, 0.05, 0.001, -0.001, 0;
+  rig.cameras[1].distortion << -0.15, 0.03, -0.0008, 0.0005, 0;
+  const Rigid3d c2_from_c1 =
+      rig.cameras[1].camera_from_world * rig.cameras[0].camera_from_world.Inverse();
+  const BoardOptions b = Charuco();
+  const BoardRenderer left(rig.cameras[0], CharucoTexture(b)),
+      right(rig.cameras[1], CharucoTexture(b));
+  BoardSpec spec;
+  spec.cols = b.cols - 1;
+  spec.rows = b.rows - 1;
+  spec.square_m = b.square_m;
+  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(rig.cameras[0], spec, 60, 17);
+  ASSERT_TRUE(poses.ok());
+  std::vector<StereoObservation> pairs;
+  int partial = 0;
+  for (size_t v = 0; v < poses->size() && pairs.size() < 20; ++v) {
+    const Rigid3d c1_from_board =
+        (*poses)[v] * Rigid3d::Translation(Eigen::Vector3d(-b.square_m, -b.square_m, 0));
+    std::vector<bool> in;
+    right.ProjectCorners(c2_from_c1 * c1_from_board, &in);
+    int inside = 0;
+    for (bool i : in) inside += i;
+    if (inside < 20) continue;
+    Result<BoardObservation> l = DetectBoardView(left.Render(c1_from_board, 400 + v).image, b, "l");
+    Result<BoardObservation> r =
+        DetectBoardView(right.Render(c2_from_c1 * c1_from_board, 500 + v).image, b, "r");
+    if (!l.ok() || !r.ok()) continue;
+    l->name = "left " + std::to_string(v);
+    r->name = "right " + std::to_string(v);
+    partial += l->ids != r->ids;
+    pairs.push_back({*l, *r});
+  }
+  ASSERT_EQ(pairs.size(), 20u);
+  EXPECT_GE(partial, 3);
+  StereoCalibrationOptions o;
+  o.board = b;
+  Result<StereoCalibration> c = CalibrateStereoPairs(pairs, cv::Size(640, 480), o);
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  const double baseline = cv::norm(c->T);
+  std::printf(
+      "ChArUco stereo: %zu pairs (%d with different corners): baseline %.5f m, rms %.4f px\n",
+      c->left_views.size(), partial, baseline, c->rms);
+  EXPECT_NEAR(baseline, 0.30, 0.30 * 0.002);
+  EXPECT_LT(c->rms, 0.3);
 }
 
 TEST(Charuco, BadBoardOptionsAreOneLineNamingTheOption) {
