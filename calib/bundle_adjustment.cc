@@ -58,6 +58,23 @@ CameraModel CameraModelOf(const BaCamera& c) {
   return m;
 }
 
+Eigen::Vector2d BaBoard::Normalised(int id) const {
+  Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);
+  for (const Eigen::Vector3d& c : corners) {
+    lo = lo.cwiseMin(c.head<2>());
+    hi = hi.cwiseMax(c.head<2>());
+  }
+  const Eigen::Vector2d extent = (hi - lo).cwiseMax(1e-12);
+  return 2.0 * (corners[id].head<2>() - lo).cwiseQuotient(extent) - Eigen::Vector2d::Ones();
+}
+
+BaBoard BaBoard::Grid(int cols, int rows, double square_m) {
+  BaBoard b;
+  for (int j = 0; j < rows; ++j)
+    for (int i = 0; i < cols; ++i) b.corners.emplace_back(i * square_m, j * square_m, 0.0);
+  return b;
+}
+
 Status BaOptions::Check() const {
   if (!(loss_scale_px > 0)) return InvalidArgument("loss scale: must be > 0 px");
   if (!(outlier_sigmas >= 2)) return InvalidArgument("outlier sigmas: must be >= 2");
@@ -87,11 +104,13 @@ struct CornerCost {
     return true;
   }
 
+  CornerCost(const BaBoard& board, int id, const Eigen::Vector2d& observed)
+      : CornerCost(observed, board.corners[id], board.Normalised(id).x(),
+                   board.Normalised(id).y()) {}
+
   static ceres::CostFunction* Create(const BaBoard& board, int id, const Eigen::Vector2d& px) {
-    const double u = 2.0 * (id % board.cols) / (board.cols - 1) - 1.0;
-    const double v = 2.0 * (id / board.cols) / (board.rows - 1) - 1.0;
     return new ceres::AutoDiffCostFunction<CornerCost, 2, kIntrinsicCount, kPoseCount, kPoseCount,
-                                           2>(new CornerCost(px, board.Corner(id), u, v));
+                                           2>(new CornerCost(board, id, px));
   }
 
   Eigen::Vector2d observed;
@@ -123,9 +142,7 @@ struct Parameters {
   }
 
   Eigen::Vector2d Residual(const BaBoard& board, const BaObservation& o, size_t i) const {
-    const CornerCost cost(o.pixels[i], board.Corner(o.ids[i]),
-                          2.0 * (o.ids[i] % board.cols) / (board.cols - 1) - 1.0,
-                          2.0 * (o.ids[i] / board.cols) / (board.rows - 1) - 1.0);
+    const CornerCost cost(board, o.ids[i], o.pixels[i]);
     Eigen::Vector2d r;
     if (!cost(intrinsics[o.camera].data(), camera_from_rig[o.camera].data(),
               rig_from_board[o.view].data(), warp.data(), r.data()))
@@ -252,7 +269,7 @@ Status Covariance(ceres::Problem* problem, Parameters* p, double sigma2, Eigen::
 
 Status CheckObservations(const BaBoard& board, size_t cameras, size_t views,
                          const std::vector<BaObservation>& obs) {
-  const int corners = board.cols * board.rows;
+  const int corners = static_cast<int>(board.corners.size());
   for (const BaObservation& o : obs) {
     if (o.camera < 0 || static_cast<size_t>(o.camera) >= cameras)
       return InvalidArgument(o.name + ": camera " + std::to_string(o.camera) + " out of range");

@@ -6,10 +6,10 @@
 // and the board's own flatness error. Residual: corner pixel minus projection
 // (px), 2 per corner. The board square fixes the scale.
 //
-// Board warp (mrcal's model of a printed board that is not flat): corner
-// (i, j) sits at z = warp.x (1 - u^2) + warp.y (1 - v^2) in the board frame,
-// u = 2 i / (cols - 1) - 1 and v = 2 j / (rows - 1) - 1 spanning [-1, 1]:
-// a bend along each axis, zero at the edges, warp.x + warp.y at the centre.
+// Board warp (mrcal's model of a printed board that is not flat): a corner
+// sits at z = warp.x (1 - u^2) + warp.y (1 - v^2) in the board frame, u and v
+// its x and y scaled to [-1, 1] across the corners (BaBoard::Normalised): a
+// bend along each axis, zero at the edges, warp.x + warp.y at the centre.
 //
 // The solve, in rounds (at most max_rounds):
 //   1. a robust solve (Cauchy loss of scale loss_scale_px), so a bad corner
@@ -46,12 +46,14 @@
 
 namespace cvbar {
 
+// The board's corners by id, in its frame (z = 0), metres: a chessboard's
+// or a ChArUco board's inner corners (board_detector.h's ObjectPointsOf).
 struct BaBoard {
-  int cols = 9, rows = 6;  // inner corners
-  double square_m = 0.025;
-  Eigen::Vector3d Corner(int id) const {
-    return {(id % cols) * square_m, (id / cols) * square_m, 0.0};
-  }
+  std::vector<Eigen::Vector3d> corners;
+  // u, v in [-1, 1] across the corners' extent (the warp's coordinates).
+  Eigen::Vector2d Normalised(int id) const;
+  // A cols x rows grid of square_m, row by row.
+  static BaBoard Grid(int cols, int rows, double square_m);
 };
 
 struct BoardWarp {

@@ -70,7 +70,11 @@ std::vector<int> AllIds(size_t n) {
   return ids;
 }
 
-BaBoard BaBoardOf(const BoardOptions& b) { return BaBoard{b.cols, b.rows, b.square_m}; }
+BaBoard BaBoardOf(const BoardOptions& b) {
+  BaBoard out;
+  for (const cv::Point3f& p : BoardObjectPoints(b)) out.corners.emplace_back(p.x, p.y, p.z);
+  return out;
+}
 
 // cv::stereoCalibrate from the Zhang intrinsics on the sets both cameras
 // kept, then its RMS on the bundle adjustment's inlier corners of those sets
@@ -82,9 +86,7 @@ void CompareWithOpenCv(const BoardOptions& board, const std::vector<BaCamera>& s
   const std::vector<BaObservation>& obs = c.observations;
   std::map<int, std::array<int, 2>> by_view;  // view -> observation of camera 0 and 1
   for (size_t k = 0; k < obs.size(); ++k) {
-    if (!ba.observation_kept[k] ||
-        obs[k].pixels.size() != static_cast<size_t>(board.cols * board.rows))
-      continue;
+    if (!ba.observation_kept[k] || obs[k].ids != AllIds(board.CornerCount())) continue;
     auto [it, fresh] = by_view.try_emplace(obs[k].view, std::array<int, 2>{-1, -1});
     it->second[obs[k].camera] = static_cast<int>(k);
   }
@@ -148,7 +150,10 @@ void CompareWithOpenCv(const BoardOptions& board, const std::vector<BaCamera>& s
 }  // namespace
 
 Status RigCalibrationOptions::Check() const {
-  if (images.empty()) return InvalidArgument("--images: a folder of per-camera subfolders");
+  if (images.empty() == recording.empty())
+    return InvalidArgument(
+        "--images or --recording: exactly one (a folder of per-camera subfolders, or a "
+        "cvbar-trackd --record file)");
   if (out.empty()) return InvalidArgument("--out: required");
   CVBAR_RETURN_IF_ERROR(board.Check());
   if (min_views < 3) return InvalidArgument("--min-views: must be >= 3");
@@ -211,7 +216,6 @@ Result<RigCalibration> CalibrateRig(const RigViews& views, const RigCalibrationO
   if (n_cam < 2 || views.sizes.size() != n_cam)
     return InvalidArgument("rig: needs 2 or more cameras, each with its image size");
   const size_t n_sets = views.sets.size();
-  const std::vector<cv::Point3f> object = BoardObjectPoints(o.board);
 
   // 1-2. Intrinsics per camera, then every kept view's board pose.
   std::vector<BaCamera> cameras(n_cam);
@@ -221,7 +225,7 @@ Result<RigCalibration> CalibrateRig(const RigViews& views, const RigCalibrationO
   for (size_t c = 0; c < n_cam; ++c) {
     std::vector<BoardObservation> mine;
     for (const auto& set : views.sets)
-      if (set.size() == n_cam && !set[c].corners.empty()) mine.push_back(set[c]);
+      if (set.size() == n_cam && ViewUsable(o.board, set[c])) mine.push_back(set[c]);
     CameraCalibrationOptions co;
     co.board = o.board;
     co.max_view_error_px = o.max_view_error_px;
@@ -239,10 +243,10 @@ Result<RigCalibration> CalibrateRig(const RigViews& views, const RigCalibrationO
       zhang_rejected.push_back(r.name + ": intrinsics: " + r.reason);
     for (size_t k = 0; k < n_sets; ++k) {
       const BoardObservation& b = views.sets[k][c];
-      if (b.corners.empty() || !kept.count(b.name)) continue;
+      if (!ViewUsable(o.board, b) || !kept.count(b.name)) continue;
       cv::Mat rvec, tvec;
-      if (cv::solvePnP(object, b.corners, zhang->camera_matrix, zhang->distortion_coefficients,
-                       rvec, tvec))
+      if (cv::solvePnP(ObjectPointsOf(o.board, b), b.corners, zhang->camera_matrix,
+                       zhang->distortion_coefficients, rvec, tvec))
         camera_from_board[k][c] = FromRvecTvec(rvec, tvec);
     }
   }
@@ -290,8 +294,11 @@ Result<RigCalibration> CalibrateRig(const RigViews& views, const RigCalibrationO
         rig_from_board[k] = cameras[c].camera_from_rig.Inverse() * *camera_from_board[k][c];
       have = true;
       const BoardObservation& b = views.sets[k][c];
-      BaObservation ob{
-          b.name, static_cast<int>(c), static_cast<int>(k), AllIds(b.corners.size()), {}};
+      BaObservation ob{b.name,
+                       static_cast<int>(c),
+                       static_cast<int>(k),
+                       b.ids.empty() ? AllIds(b.corners.size()) : b.ids,
+                       {}};
       for (const cv::Point2f& p : b.corners) ob.pixels.emplace_back(p.x, p.y);
       result.observations.push_back(std::move(ob));
     }
@@ -331,7 +338,9 @@ Rig RigOf(const BaResult& ba) {
 
 Result<RigCalibration> RunRigCalibration(const RigCalibrationOptions& o) {
   CVBAR_RETURN_IF_ERROR(o.Check());
-  Result<RigViews> views = LoadRigViews(o.images, o.board);
+  Result<RigViews> views = o.recording.empty()
+                               ? LoadRigViews(o.images, o.board)
+                               : LoadRecordingViewSets(o.recording, o.cameras, o.board);
   if (!views.ok()) return views.status();
   Result<RigCalibration> c = CalibrateRig(*views, o);
   if (!c.ok()) return c.status();

@@ -3,8 +3,10 @@
 // Input: board views in sets (one instant, every camera), from a folder with
 // one subfolder per camera (the camera's name), whose images are matched
 // across cameras by file name:  views/left/0001.png, views/right/0001.png,
-// views/top/0001.png, ... A camera that lacks a file, or did not see the
-// board in it, simply has no view of that set.
+// views/top/0001.png, ... or from a `cvbar-trackd --record` recording (its
+// synchronised sets; board_views.h). A camera that lacks a file, or did not
+// see the board in it, simply has no view of that set. Chessboards and
+// ChArUco boards (partial views count) alike.
 //
 // The calibration:
 //   1. each camera's intrinsics by Zhang's method on its own views
@@ -31,6 +33,7 @@
 #include <string>
 #include <vector>
 
+#include "calib/board_views.h"
 #include "calib/bundle_adjustment.h"
 #include "calib/camera_calibration.h"
 #include "calib/rig_uncertainty.h"
@@ -40,7 +43,9 @@
 namespace cvbar {
 
 struct RigCalibrationOptions {
-  std::string images;  // folder of per-camera subfolders
+  std::string images;                // folder of per-camera subfolders, or
+  std::string recording;             // a .cvbrec recording
+  std::vector<std::string> cameras;  // of the recording (empty: all)
   BoardOptions board;
   double max_view_error_px = 1.0;  // the per-camera Zhang step's outlier floor
   int min_views = 5;               // per camera
@@ -52,11 +57,7 @@ struct RigCalibrationOptions {
 
 // Board views of N cameras: sets[k][c] is camera c's view of set k (no
 // corners: not seen). All of one camera's images have sizes[c].
-struct RigViews {
-  std::vector<std::string> cameras;
-  std::vector<cv::Size> sizes;
-  std::vector<std::vector<BoardObservation>> sets;
-};
+using RigViews = BoardViewSets;
 
 struct RigCalibration {
   BaResult ba;                              // cameras in the rig frame (camera 0)
