@@ -176,6 +176,40 @@ TEST_F(RigCalibrationTest, RejectsOutlierCornersAndAMisdetectedViewByName) {
     EXPECT_NEAR(ba.cameras[k].intrinsics(0) / rig3_->cameras[k].K(0, 0), 1.0, 0.002);
 }
 
+// Partial views (ChArUco's, or a board half out of the image) carry corner
+// ids: a third of one camera's views keep only some columns, and the rig is
+// still recovered with every corner used.
+TEST_F(RigCalibrationTest, PartialViewsCountThroughTheirCornerIds) {
+  RigViews views = CornerViews(*rig3_, Board(), *poses3_, kNoisePx, 8);
+  size_t expected = 0;
+  for (size_t k = 0; k < views.sets.size(); ++k) {
+    for (size_t c = 0; c < 3; ++c) {
+      BoardObservation& o = views.sets[k][c];
+      if (k % 3 == c) {  // keep columns 3..8 only
+        std::vector<cv::Point2f> kept;
+        for (int id = 0; id < 54; ++id)
+          if (id % 9 >= 3) {
+            kept.push_back(o.corners[id]);
+            o.ids.push_back(id);
+          }
+        o.corners = kept;
+      }
+      expected += o.corners.size();
+    }
+  }
+  Result<RigCalibration> c = CalibrateRig(views, Options());
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  EXPECT_EQ(static_cast<size_t>(c->ba.corners_used), expected);
+  EXPECT_NEAR(c->ba.rms_after_px, kNoisePx, 0.2 * kNoisePx);
+  for (size_t k = 0; k < 3; ++k) {
+    EXPECT_NEAR(c->ba.cameras[k].intrinsics(0) / rig3_->cameras[k].K(0, 0), 1.0, 0.002);
+    const Rigid3d want = TruthCameraFromCamera0(*rig3_, k);
+    EXPECT_LT((c->ba.cameras[k].camera_from_rig.Inverse().translation - want.Inverse().translation)
+                  .norm(),
+              1e-3);
+  }
+}
+
 // The covariance is honest: over repeated noisy calibrations, the actual
 // scatter of a point triangulated at 1.5 m (its exact pixels, each run's
 // cameras) matches the predicted 1-sigma radius within a factor of 1.5.
