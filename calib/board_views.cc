@@ -3,12 +3,15 @@
 #include <glob.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
+#include <thread>
 
 #include "server/sources/recording.h"
 #include "server/sources/v4l2_source.h"
@@ -59,21 +62,43 @@ Result<std::vector<std::string>> GlobImages(const std::string& flag, const std::
 
 Result<std::vector<BoardObservation>> DetectBoardImages(const std::vector<std::string>& files,
                                                         const BoardOptions& board, cv::Size* size) {
-  std::vector<BoardObservation> views;
-  std::string first;
-  for (const std::string& f : files) {
-    cv::Mat image = cv::imread(f, cv::IMREAD_GRAYSCALE);
-    if (image.empty()) return DataLoss(f + ": cannot read the image");
-    if (first.empty()) {
-      first = f;
-      *size = image.size();
-    } else if (image.size() != *size) {
-      return InvalidArgument(f + ": " + SizeText(image.size()) + ", but " + first + " is " +
-                             SizeText(*size));
+  // Detection dominates a calibration's time and each image is independent:
+  // one worker per core, results in file order, and the first failing file
+  // in that order is the one reported.
+  struct Slot {
+    cv::Size size;
+    Result<BoardObservation> view = Status(StatusCode::kInternal, "not detected");
+  };
+  std::vector<Slot> slots(files.size());
+  std::atomic<size_t> next{0};
+  auto work = [&] {
+    for (size_t k; (k = next.fetch_add(1)) < files.size();) {
+      cv::Mat image = cv::imread(files[k], cv::IMREAD_GRAYSCALE);
+      if (image.empty()) {
+        slots[k].view = DataLoss(files[k] + ": cannot read the image");
+        continue;
+      }
+      slots[k].size = image.size();
+      slots[k].view = DetectOrEmpty(image, board, files[k]);
     }
-    Result<BoardObservation> v = DetectOrEmpty(image, board, f);
-    if (!v.ok()) return v.status();
-    views.push_back(std::move(*v));
+  };
+  const size_t workers =
+      std::min<size_t>(files.size(), std::max(1u, std::thread::hardware_concurrency()));
+  std::vector<std::thread> pool;
+  for (size_t w = 1; w < workers; ++w) pool.emplace_back(work);
+  work();
+  for (std::thread& t : pool) t.join();
+
+  std::vector<BoardObservation> views;
+  for (size_t k = 0; k < files.size(); ++k) {
+    if (!slots[k].view.ok()) return slots[k].view.status();
+    if (k == 0) {
+      *size = slots[k].size;
+    } else if (slots[k].size != *size) {
+      return InvalidArgument(files[k] + ": " + SizeText(slots[k].size) + ", but " + files[0] +
+                             " is " + SizeText(*size));
+    }
+    views.push_back(std::move(*slots[k].view));
   }
   return views;
 }
