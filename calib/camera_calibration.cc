@@ -9,6 +9,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "calib/calibration_files.h"
 #include "server/base/file_util.h"
 
 namespace cvbar {
@@ -56,27 +57,7 @@ Fit Calibrate(const std::vector<const BoardObservation*>& views, cv::Size size,
   return f;
 }
 
-Status CheckWritten(const std::string& path) {
-  try {
-    cv::FileStorage fs(path, cv::FileStorage::READ);
-    if (!fs.isOpened()) return DataLoss("cannot parse the written YAML");
-    cv::Mat K, D;
-    fs["camera_matrix"] >> K;
-    if (K.rows != 3 || K.cols != 3 || K.type() != CV_64F)
-      return DataLoss("camera_matrix: not a 3x3 double matrix");
-    fs["distortion_coefficients"] >> D;
-    if (D.rows != 1 || (D.cols != 5 && D.cols != 8))
-      return DataLoss("distortion_coefficients: not 1x5 or 1x8");
-    for (const char* key : {"image_width", "image_height"})
-      if (!fs[key].isInt() || static_cast<int>(fs[key]) <= 0)
-        return DataLoss(std::string(key) + ": not a positive integer");
-    if (!fs["rms"].isReal()) return DataLoss("rms: not a number");
-    if (!fs["views"].isSeq()) return DataLoss("views: not a sequence");
-  } catch (const cv::Exception& e) {
-    return DataLoss(std::string("cannot parse the written YAML: ") + e.what());
-  }
-  return OkStatus();
-}
+Status CheckWritten(const std::string& path) { return LoadCameraCalibration(path).status(); }
 
 }  // namespace
 

@@ -6,6 +6,7 @@
 #include <opencv2/calib3d.hpp>
 #include <set>
 
+#include "calib/calibration_files.h"
 #include "server/base/file_util.h"
 
 namespace cvbar {
@@ -73,32 +74,7 @@ StereoFit FitPairs(const std::vector<const StereoObservation*>& pairs, cv::Size 
   return f;
 }
 
-Status CheckMat(const cv::FileStorage& fs, const char* key, int rows, int cols_a, int cols_b) {
-  cv::Mat m;
-  fs[key] >> m;
-  if (m.type() != CV_64F || m.rows != rows || (m.cols != cols_a && m.cols != cols_b))
-    return DataLoss(std::string(key) + ": not a " + std::to_string(rows) + "x" +
-                    std::to_string(cols_a) + " double matrix");
-  return OkStatus();
-}
-
-Status CheckWritten(const std::string& path) {
-  try {
-    cv::FileStorage fs(path, cv::FileStorage::READ);
-    if (!fs.isOpened()) return DataLoss("cannot parse the written YAML");
-    for (const char* key : {"K1", "K2", "R", "E", "F"})
-      CVBAR_RETURN_IF_ERROR(CheckMat(fs, key, 3, 3, 3));
-    for (const char* key : {"D1", "D2"}) CVBAR_RETURN_IF_ERROR(CheckMat(fs, key, 1, 5, 8));
-    CVBAR_RETURN_IF_ERROR(CheckMat(fs, "T", 3, 1, 1));
-    for (const char* key : {"image_width", "image_height"})
-      if (!fs[key].isInt() || static_cast<int>(fs[key]) <= 0)
-        return DataLoss(std::string(key) + ": not a positive integer");
-    if (!fs["rms"].isReal()) return DataLoss("rms: not a number");
-  } catch (const cv::Exception& e) {
-    return DataLoss(std::string("cannot parse the written YAML: ") + e.what());
-  }
-  return OkStatus();
-}
+Status CheckWritten(const std::string& path) { return LoadStereoCalibration(path).status(); }
 
 }  // namespace
 
@@ -254,27 +230,23 @@ Status WriteStereoCalibration(const StereoCalibration& c, const std::string& pat
 Result<Rig> StereoRig(const StereoCalibration& c) {
   if (c.D1.total() != 5 || c.D2.total() != 5)
     return FailedPrecondition("rig file: holds the 5-coefficient distortion model only");
-  Rig rig;
-  for (int k = 0; k < 2; ++k) {
-    const cv::Mat& K = k == 0 ? c.K1 : c.K2;
-    const cv::Mat& D = k == 0 ? c.D1 : c.D2;
-    CameraModel cam;
-    cam.name = k == 0 ? "left" : "right";
-    cam.width = c.image_size.width;
-    cam.height = c.image_size.height;
-    for (int i = 0; i < 3; ++i)
-      for (int j = 0; j < 3; ++j) cam.K(i, j) = K.at<double>(i, j);
-    for (int i = 0; i < 5; ++i) cam.distortion(i) = D.at<double>(0, i);
-    if (k == 1) {
-      Eigen::Matrix3d R;
-      for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 3; ++j) R(i, j) = c.R.at<double>(i, j);
-      const Eigen::Vector3d t(c.T.at<double>(0), c.T.at<double>(1), c.T.at<double>(2));
-      cam.camera_from_world = Rigid3d::FromMatrix(R, t);  // world = camera 1
-    }
-    rig.cameras.push_back(cam);
-  }
-  return rig;
+  // One conversion, shared with cvbar-trackd's reading of stereo.yml.
+  OpenCvStereoFile f;
+  f.width = c.image_size.width;
+  f.height = c.image_size.height;
+  const auto matrix = [](const cv::Mat& m) {
+    Eigen::MatrixXd out(m.rows, m.cols);
+    for (int i = 0; i < m.rows; ++i)
+      for (int j = 0; j < m.cols; ++j) out(i, j) = m.at<double>(i, j);
+    return out;
+  };
+  f.K1 = matrix(c.K1);
+  f.K2 = matrix(c.K2);
+  f.D1 = matrix(c.D1.reshape(1, 5));
+  f.D2 = matrix(c.D2.reshape(1, 5));
+  f.R = matrix(c.R);
+  f.T = matrix(c.T.reshape(1, 3));
+  return RigFromStereoFile(f);
 }
 
 }  // namespace cvbar

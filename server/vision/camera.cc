@@ -3,6 +3,8 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cmath>
+#include <fstream>
+#include <opencv2/core.hpp>
 
 #include "server/base/file_util.h"
 
@@ -192,6 +194,208 @@ Status SaveRig(const Rig& rig, const std::string& path) {
   }
   out << YAML::EndSeq << YAML::EndMap;
   return WriteFileAtomic(path, std::string(out.c_str()) + "\n");
+}
+
+namespace {
+
+constexpr int kMaxImageSide = 32768;
+
+// One FileStorage file's keys, every error "<path>: <key>: <what>".
+class FileStorageReader {
+ public:
+  explicit FileStorageReader(std::string path) : path_(std::move(path)) {}
+
+  Status Open() {
+    std::ifstream probe(path_);
+    if (!probe) return NotFound(path_ + ": cannot read the file");
+    try {
+      if (!fs_.open(path_, cv::FileStorage::READ))
+        return InvalidArgument(path_ + ": not an OpenCV FileStorage file");
+      if (!fs_.root().isMap())
+        return InvalidArgument(path_ + ": no keys (an empty or truncated file?)");
+    } catch (const cv::Exception& e) {
+      return InvalidArgument(path_ + ": cannot parse: " + FirstLine(e.what()));
+    }
+    return OkStatus();
+  }
+
+  // A rows x cols matrix; cols_alt (when > 0) is also accepted, and with
+  // vector set a 1xN or Nx1 matrix of N = cols or cols_alt.
+  Status Matrix(const char* key, int rows, int cols, Eigen::MatrixXd* out, int cols_alt = 0,
+                bool vector = false) {
+    const cv::FileNode n = Node(key);
+    const std::string shape =
+        vector
+            ? (cols_alt > 0
+                   ? "a 1x" + std::to_string(cols) + " or 1x" + std::to_string(cols_alt) + " vector"
+                   : "a 1x" + std::to_string(cols) + " vector")
+            : "a " + std::to_string(rows) + "x" + std::to_string(cols) + " matrix";
+    if (n.empty() || n.isNone()) return Error(key, "missing");
+    if (!n.isMap() || !n["rows"].isInt() || !n["cols"].isInt() || !n["data"].isSeq())
+      return Error(key, "expected " + shape);
+    const int r = static_cast<int>(n["rows"]), c = static_cast<int>(n["cols"]);
+    bool fits = (r == rows && (c == cols || (cols_alt > 0 && c == cols_alt)));
+    if (vector) {
+      const int len = r == 1 ? c : (c == 1 ? r : -1);
+      fits = len == cols || (cols_alt > 0 && len == cols_alt);
+    }
+    if (!fits)
+      return Error(key,
+                   "expected " + shape + ", got " + std::to_string(r) + "x" + std::to_string(c));
+    // Sizes are checked: reading allocates at most 3x3 or 1x8.
+    if (n["data"].size() != static_cast<size_t>(r) * c)
+      return Error(key, "expected " + std::to_string(r * c) + " numbers, got " +
+                            std::to_string(n["data"].size()));
+    cv::Mat m;
+    try {
+      n >> m;
+    } catch (const cv::Exception& e) {
+      return Error(key, "expected " + shape + ": " + FirstLine(e.what()));
+    }
+    if (m.rows != r || m.cols != c || m.channels() != 1 ||
+        (m.depth() != CV_64F && m.depth() != CV_32F))
+      return Error(key, "expected " + shape + " of numbers");
+    m.convertTo(m, CV_64F);
+    out->resize(r, c);
+    for (int i = 0; i < r; ++i)
+      for (int j = 0; j < c; ++j) {
+        const double v = m.at<double>(i, j);
+        if (!std::isfinite(v)) return Error(key, "not a finite number");
+        (*out)(i, j) = v;
+      }
+    if (vector) {
+      Eigen::MatrixXd flat = *out;
+      flat.resize(r * c, 1);
+      *out = flat;
+    }
+    return OkStatus();
+  }
+
+  Status Size(const char* key, int* out) {
+    const cv::FileNode n = Node(key);
+    if (n.empty() || n.isNone()) return Error(key, "missing");
+    if (!n.isInt()) return Error(key, "expected an integer (px)");
+    const int v = static_cast<int>(n);
+    if (v < 1 || v > kMaxImageSide)
+      return Error(key,
+                   std::to_string(v) + " px is outside [1, " + std::to_string(kMaxImageSide) + "]");
+    *out = v;
+    return OkStatus();
+  }
+
+  Status Real(const char* key, double* out) {
+    const cv::FileNode n = Node(key);
+    if (n.empty() || n.isNone()) return Error(key, "missing");
+    if (!n.isReal() && !n.isInt()) return Error(key, "expected a number");
+    *out = static_cast<double>(n);
+    if (!std::isfinite(*out) || *out < 0) return Error(key, "expected a finite number >= 0");
+    return OkStatus();
+  }
+
+  // The key's node; an empty node when it is missing.
+  cv::FileNode Node(const char* key) const {
+    try {
+      return fs_[key];
+    } catch (const cv::Exception&) {
+      return cv::FileNode();
+    }
+  }
+  Status Error(const std::string& key, const std::string& what) const {
+    return InvalidArgument(path_ + ": " + key + ": " + what);
+  }
+
+ private:
+  static std::string FirstLine(const std::string& s) { return s.substr(0, s.find('\n')); }
+  std::string path_;
+  cv::FileStorage fs_;
+};
+
+}  // namespace
+
+bool IsOpenCvFileStorage(const std::string& path) {
+  std::ifstream in(path);
+  std::string head(9, '\0');
+  in.read(head.data(), 9);
+  return in && (head == "%YAML:1.0" || head == "%YAML 1.0");
+}
+
+Result<OpenCvCameraFile> LoadOpenCvCamera(const std::string& path) {
+  FileStorageReader r(path);
+  CVBAR_RETURN_IF_ERROR(r.Open());
+  OpenCvCameraFile f;
+  Eigen::MatrixXd m;
+  CVBAR_RETURN_IF_ERROR(r.Matrix("camera_matrix", 3, 3, &m));
+  f.K = m;
+  CVBAR_RETURN_IF_ERROR(r.Matrix("distortion_coefficients", 1, 5, &m, 8, true));
+  f.distortion = m;
+  CVBAR_RETURN_IF_ERROR(r.Size("image_width", &f.width));
+  CVBAR_RETURN_IF_ERROR(r.Size("image_height", &f.height));
+  CVBAR_RETURN_IF_ERROR(r.Real("rms", &f.rms));
+  const cv::FileNode views = r.Node("views");
+  if (!views.empty() && !views.isNone()) {
+    if (!views.isSeq()) return r.Error("views", "expected a sequence of file names");
+    for (const cv::FileNode& v : views)
+      if (!v.isString()) return r.Error("views", "expected a sequence of file names");
+    const cv::FileNode per_view = r.Node("per_view_rms");
+    if (!per_view.empty() && !per_view.isNone() && views.size() > 0)
+      CVBAR_RETURN_IF_ERROR(r.Matrix("per_view_rms", 1, static_cast<int>(views.size()), &m));
+  }
+  return f;
+}
+
+Result<OpenCvStereoFile> LoadOpenCvStereo(const std::string& path) {
+  FileStorageReader r(path);
+  CVBAR_RETURN_IF_ERROR(r.Open());
+  OpenCvStereoFile f;
+  Eigen::MatrixXd m;
+  CVBAR_RETURN_IF_ERROR(r.Matrix("K1", 3, 3, &m));
+  f.K1 = m;
+  CVBAR_RETURN_IF_ERROR(r.Matrix("D1", 1, 5, &m, 8, true));
+  f.D1 = m;
+  CVBAR_RETURN_IF_ERROR(r.Matrix("K2", 3, 3, &m));
+  f.K2 = m;
+  CVBAR_RETURN_IF_ERROR(r.Matrix("D2", 1, 5, &m, 8, true));
+  f.D2 = m;
+  CVBAR_RETURN_IF_ERROR(r.Matrix("R", 3, 3, &m));
+  f.R = m;
+  if (!(f.R * f.R.transpose()).isApprox(Eigen::Matrix3d::Identity(), 1e-6) || f.R.determinant() < 0)
+    return r.Error("R", "not a rotation matrix");
+  CVBAR_RETURN_IF_ERROR(r.Matrix("T", 3, 1, &m));
+  f.T = m;
+  CVBAR_RETURN_IF_ERROR(r.Matrix("E", 3, 3, &m));
+  f.E = m;
+  CVBAR_RETURN_IF_ERROR(r.Matrix("F", 3, 3, &m));
+  f.F = m;
+  CVBAR_RETURN_IF_ERROR(r.Size("image_width", &f.width));
+  CVBAR_RETURN_IF_ERROR(r.Size("image_height", &f.height));
+  CVBAR_RETURN_IF_ERROR(r.Real("rms", &f.rms));
+  return f;
+}
+
+Result<Rig> RigFromStereoFile(const OpenCvStereoFile& s, const StereoRigOptions& o) {
+  for (int k = 0; k < 2; ++k) {
+    const Eigen::VectorXd& d = k == 0 ? s.D1 : s.D2;
+    if (d.size() != 5)
+      return FailedPrecondition(std::string(k == 0 ? "D1" : "D2") + ": " +
+                                std::to_string(d.size()) +
+                                " distortion coefficients (rational model): a rig holds the "
+                                "5-coefficient model only (calibrate with --model 5)");
+  }
+  // x_in_camera1 = camera1_from_world * x; x_in_camera2 = (R, T) * x_in_camera1.
+  const Rigid3d camera1_from_world = o.world_from_camera1.Inverse();
+  const Rigid3d camera2_from_camera1 = Rigid3d::FromMatrix(s.R, s.T);
+  Rig rig;
+  for (int k = 0; k < 2; ++k) {
+    CameraModel cam;
+    cam.name = o.names[k];
+    cam.width = s.width;
+    cam.height = s.height;
+    cam.K = k == 0 ? s.K1 : s.K2;
+    cam.distortion = k == 0 ? s.D1 : s.D2;
+    cam.camera_from_world = k == 0 ? camera1_from_world : camera2_from_camera1 * camera1_from_world;
+    rig.cameras.push_back(cam);
+  }
+  return rig;
 }
 
 }  // namespace cvbar

@@ -23,6 +23,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <array>
 #include <string>
 #include <vector>
 
@@ -65,6 +66,53 @@ Eigen::Matrix3d FundamentalMatrix(const CameraModel& a, const CameraModel& b);
 Result<Rig> LoadRig(const std::string& path);
 // Writes a rig atomically (temp file + rename).
 Status SaveRig(const Rig& rig, const std::string& path);
+
+// ---- OpenCV FileStorage calibration files (cvbar-calib camera / stereo,
+// readable by OpenCV's own tools; calib/camera_calibration.h and
+// calib/stereo_calibration.h document every key). Matrices are
+// !!opencv-matrix nodes of doubles (floats accepted); a distortion vector
+// is 1xN or Nx1 with N = 5 (k1 k2 p1 p2 k3) or 8 (rational: + k4 k5 k6).
+// Image sizes must lie in [1, 32768] px. Every error is one line naming the
+// file and the key, e.g. "stereo.yml: K1: expected a 3x3 matrix, got 3x2";
+// a matrix's rows and cols are checked before anything is allocated.
+
+// camera.yml: camera_matrix, distortion_coefficients, image_width,
+// image_height, rms; per_view_rms and views are optional (checked when there).
+struct OpenCvCameraFile {
+  int width = 0, height = 0;  // px
+  Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
+  Eigen::VectorXd distortion;  // 5 or 8 coefficients
+  double rms = 0;              // px
+};
+Result<OpenCvCameraFile> LoadOpenCvCamera(const std::string& path);
+
+// stereo.yml: K1 D1 K2 D2 R T E F image_width image_height rms, with
+// x_in_camera2 = R * x_in_camera1 + T (metres).
+struct OpenCvStereoFile {
+  int width = 0, height = 0;  // px, both cameras
+  Eigen::Matrix3d K1 = Eigen::Matrix3d::Identity(), K2 = Eigen::Matrix3d::Identity();
+  Eigen::VectorXd D1, D2;  // 5 or 8 coefficients each
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d T = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d E = Eigen::Matrix3d::Zero(), F = Eigen::Matrix3d::Zero();
+  double rms = 0;  // px
+};
+Result<OpenCvStereoFile> LoadOpenCvStereo(const std::string& path);
+
+// True when the file begins with OpenCV FileStorage's YAML header
+// ("%YAML:1.0" or "%YAML 1.0"), which a cvbar rig file never has.
+bool IsOpenCvFileStorage(const std::string& path);
+
+// How a stereo file becomes a rig: the two cameras' names and where camera
+// 1 is in the world (identity: camera 1's frame is the world).
+struct StereoRigOptions {
+  std::array<std::string, 2> names{"left", "right"};
+  Rigid3d world_from_camera1;
+};
+// The two-camera rig of a stereo file. kFailedPrecondition "D1: 8
+// distortion coefficients (rational model): ..." for a rational file: the
+// rig holds the 5-coefficient model only.
+Result<Rig> RigFromStereoFile(const OpenCvStereoFile& stereo, const StereoRigOptions& options = {});
 
 // A camera looking from centre_in_world at target_in_world, with the image's
 // up direction along up_in_world. Used by the synthetic rig and tests.
