@@ -1,9 +1,13 @@
 #include "calib/calib_cli.h"
 
+#include <Eigen/Core>
 #include <cstdio>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "calib/camera_calibration.h"
+#include "calib/extrinsics.h"
 #include "calib/stereo_calibration.h"
 #include "calib/synthetic_export.h"
 #include "server/base/cli.h"
@@ -76,6 +80,52 @@ int RunStereo(const StereoCalibrationOptions& o) {
   return 0;
 }
 
+int RunExtrinsicsCommand(const ExtrinsicsOptions& o) {
+  Result<ExtrinsicsResult> r = RunExtrinsics(o);
+  if (!r.ok()) return Fail(r.status());
+  std::printf("%s mode written; board %s at (%.4f, %.4f, %.4f) m in the canvas frame\n",
+              o.independent ? "independent" : "joint", BoardText(o.board).c_str(),
+              o.Placement().centre_in_canvas.x(), o.Placement().centre_in_canvas.y(),
+              o.Placement().centre_in_canvas.z());
+  for (const ExtrinsicsCamera& c : r->cameras) {
+    std::printf("camera %s: centre (%.5f, %.5f, %.5f) m", c.name.c_str(), c.centre_in_canvas.x(),
+                c.centre_in_canvas.y(), c.centre_in_canvas.z());
+    if (c.rms_px < 0) {
+      std::printf(", no image (carried by the rig)\n");
+      continue;
+    }
+    std::printf(", rms %.4f px (independent %.4f px), joint vs independent %.3f mm %.4f deg\n",
+                c.rms_px, c.independent_rms_px, c.disagreement_m * 1e3, c.disagreement_deg);
+  }
+  std::printf("rms %.4f px\nwrote %s\n", r->rms_px, o.out.c_str());
+  return 0;
+}
+
+// "a,b,c" -> {a, b, c}.
+Status ParseList(const std::string& text, std::vector<std::string>* out) {
+  std::vector<std::string> items;
+  size_t start = 0;
+  while (true) {
+    const size_t comma = text.find(',', start);
+    items.push_back(text.substr(start, comma - start));
+    if (items.back().empty()) return InvalidArgument("'" + text + "': an empty entry");
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  *out = items;
+  return OkStatus();
+}
+
+Status ParseXY(const std::string& text, std::optional<Eigen::Vector2d>* out) {
+  const size_t comma = text.find(',');
+  double x = 0, y = 0;
+  if (comma == std::string::npos || !cli::ParseValue(text.substr(0, comma), &x).ok() ||
+      !cli::ParseValue(text.substr(comma + 1), &y).ok())
+    return InvalidArgument("'" + text + "' is not X,Y");
+  *out = Eigen::Vector2d(x, y);
+  return OkStatus();
+}
+
 }  // namespace
 
 int CalibMain(int argc, const char* const* argv) {
@@ -130,6 +180,31 @@ int CalibMain(int argc, const char* const* argv) {
       .Required()
       .Value("rig-out", &stereo.rig_out, "FILE",
              "also a cvbar rig file for cvbar-trackd (world = camera 1)");
+  ExtrinsicsOptions extr;
+  cl.AddCommand("extrinsics",
+                "place a calibrated rig in the canvas frame from one board image per camera")
+      .Value("rig", &extr.rig, "FILE", "rig.yaml (intrinsics and relative poses), or")
+      .Value("stereo", &extr.stereo, "FILE",
+             "stereo.yml from cvbar-calib stereo (cameras left, right)")
+      .Value("images", "LIST", "NAME=FILE,... per camera, or FILE,... in the rig's camera order",
+             [&extr](const std::string& t) { return ParseList(t, &extr.images); })
+      .Required()
+      .Value("board", "COLSxROWS", "inner corners of the chessboard (default 9x6)",
+             [&extr](const std::string& t) { return ParseBoardSize(t, &extr.board); })
+      .Value("square", &extr.board.square_m, "METRES", "square size (default 0.025)")
+      .Value("detector", "sb|classic", "chessboard detector (default sb)",
+             [&extr](const std::string& t) { return ParseDetector(t, &extr.board.detector); })
+      .Value("board-on-canvas", "X,Y",
+             "board flat on the canvas, centre at (X, Y, 0) m, facing the viewer, or",
+             [&extr](const std::string& t) { return ParseXY(t, &extr.board_on_canvas); })
+      .Value("board-at", &extr.board_at, "X,Y,Z",
+             "board parallel to the canvas at z = Z, centre (X, Y, Z) m, facing the canvas")
+      .Value("board-rotation", &extr.board_rotation_deg, "DEG",
+             "in-plane turn about canvas +z (default 0)")
+      .Flag("independent", &extr.independent,
+            "write each camera's own solvePnP pose (default: the rig moved rigidly)")
+      .Value("out", &extr.out, "FILE", "rig.yaml in the canvas frame")
+      .Required();
   cl.AddCommand("check-rig", "validate a rig calibration file and print its cameras")
       .Arg("FILE", &rig_path);
   std::string command;
@@ -146,6 +221,10 @@ int CalibMain(int argc, const char* const* argv) {
     stereo.refine = !no_refine;
     if (Status s = stereo.Check(); !s.ok()) return cl.UsageError(s);
     return RunStereo(stereo);
+  }
+  if (command == "extrinsics") {
+    if (Status s = extr.Check(); !s.ok()) return cl.UsageError(s);
+    return RunExtrinsicsCommand(extr);
   }
   return RunCheckRig(rig_path);
 }

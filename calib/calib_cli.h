@@ -3,6 +3,10 @@
 //   cvbar-calib synthetic --out DIR [--scenario NAME] [--frames N] [--fps F]
 //       exports the synthetic rig as an image sequence with its exact
 //       calibration, a tracking config and ground truth (synthetic_export.h).
+//   cvbar-calib extrinsics (--rig rig.yaml | --stereo stereo.yml) --images NAME=FILE,...
+//       --board 9x6 --square 0.04 (--board-on-canvas X,Y | --board-at X,Y,Z)
+//       [--board-rotation DEG] [--independent] --out rig.yaml
+//       places the calibrated rig in the canvas frame (extrinsics.h).
 //   cvbar-calib check-rig FILE
 //       loads a rig file and prints each camera's centre and the baseline.
 //   cvbar-calib camera --images GLOB --board 9x6 --square 0.025 [--model 5|rational8]

@@ -74,6 +74,31 @@ Status ReadVec3(const YAML::Node& node, const std::string& where, Eigen::Vector3
   return OkStatus();
 }
 
+// {R: [9 numbers, row-major rotation], t: [x, y, z] metres}.
+Status ParsePose(const YAML::Node& node, const std::string& where, Rigid3d* out) {
+  YamlFields f(node, where);
+  CVBAR_RETURN_IF_ERROR(f.ok());
+  const YAML::Node r = f.Node("R");
+  if (!r || !r.IsSequence() || r.size() != 9)
+    return InvalidArgument(where + ".R: expected 9 numbers (a row-major rotation matrix)");
+  Eigen::Matrix3d R;
+  try {
+    for (int i = 0; i < 9; ++i) R(i / 3, i % 3) = r[i].as<double>();
+  } catch (const YAML::Exception&) {
+    return InvalidArgument(where + ".R: expected numbers");
+  }
+  if (!R.allFinite() || !(R * R.transpose()).isApprox(Eigen::Matrix3d::Identity(), 1e-6) ||
+      R.determinant() < 0)
+    return InvalidArgument(where + ".R: not a rotation matrix (orthonormal, determinant +1)");
+  Eigen::Vector3d t;
+  if (!f.Node("t")) return InvalidArgument(where + ".t: missing");
+  CVBAR_RETURN_IF_ERROR(ReadVec3(f.Node("t"), where + ".t", &t));
+  if (!t.allFinite()) return InvalidArgument(where + ".t: expected finite numbers");
+  CVBAR_RETURN_IF_ERROR(f.NoOthers());
+  *out = Rigid3d::FromMatrix(R, t);
+  return OkStatus();
+}
+
 Status ParseMotion(const YamlFields& f, MotionFilterOptions* o) {
   CVBAR_RETURN_IF_ERROR(f.Get("history_x", &o->history_x));
   CVBAR_RETURN_IF_ERROR(f.Get("still_y", &o->still_y));
@@ -377,6 +402,14 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
   CVBAR_RETURN_IF_ERROR(ParseSource(YamlFields(f.Node("source"), "source"), base_dir, &c->source));
   CVBAR_RETURN_IF_ERROR(f.Get("calibration", &c->calibration));
   c->calibration = Resolve(base_dir, c->calibration);
+  if (f.Has("calibration_canvas_from_camera1")) {
+    Rigid3d pose;
+    CVBAR_RETURN_IF_ERROR(ParsePose(f.Node("calibration_canvas_from_camera1"),
+                                    "calibration_canvas_from_camera1", &pose));
+    if (c->calibration.empty())
+      return InvalidArgument("calibration_canvas_from_camera1: needs calibration: a stereo file");
+    c->calibration_canvas_from_camera1 = pose;
+  }
   CVBAR_RETURN_IF_ERROR(ParseList(f, "markers", &c->tracker.markers, ParseMarker));
   CVBAR_RETURN_IF_ERROR(ParseList(f, "objects", &c->tracker.objects, ParseObject));
   CVBAR_RETURN_IF_ERROR(ParseList(f, "world", &c->world, ParseWorldNode));
@@ -408,6 +441,27 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
 }
 
 }  // namespace
+
+Result<Rig> LoadCalibrationRig(const DaemonConfig& c) {
+  if (!IsOpenCvFileStorage(c.calibration)) {
+    if (c.calibration_canvas_from_camera1)
+      return InvalidArgument(c.path +
+                             ": calibration_canvas_from_camera1: only for an OpenCV stereo file, "
+                             "but " +
+                             c.calibration + " is a rig file");
+    return LoadRig(c.calibration);
+  }
+  Result<OpenCvStereoFile> stereo = LoadOpenCvStereo(c.calibration);
+  if (!stereo.ok()) return stereo.status();
+  StereoRigOptions o;
+  if (c.source.cameras.size() == 2 && !c.source.cameras[0].name.empty() &&
+      !c.source.cameras[1].name.empty())
+    o.names = {c.source.cameras[0].name, c.source.cameras[1].name};
+  if (c.calibration_canvas_from_camera1) o.world_from_camera1 = *c.calibration_canvas_from_camera1;
+  Result<Rig> rig = RigFromStereoFile(*stereo, o);
+  if (!rig.ok()) return Status(rig.status().code(), c.calibration + ": " + rig.status().message());
+  return rig;
+}
 
 Status NetworkOptions::Check() const {
   if (bind_address.empty()) return InvalidArgument("network.bind: must not be empty");

@@ -9,6 +9,7 @@
 //   "trackd.yaml: network.prot: unknown field"
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -43,9 +44,17 @@ struct DaemonConfig {
   NetworkOptions network;
   CanvasOptions canvas;
   SourceConfig source;
-  // Camera rig calibration file (see server/vision/camera.h); empty: the
+  // Camera rig calibration file: a cvbar rig file (server/vision/camera.h)
+  // or an OpenCV stereo file (cvbar-calib stereo's stereo.yml, told apart by
+  // its "%YAML:1.0" header), which becomes a two-camera rig named after
+  // source.cameras (when it names two), else "left", "right". Empty: the
   // source's own rig (the synthetic rig knows its exact calibration).
   std::string calibration;
+  // For a stereo file: where camera 1 is in the world (canvas) frame,
+  //   calibration_canvas_from_camera1: {R: [9 numbers, row-major], t: [x, y, z]}
+  // (x_in_canvas = R * x_in_camera1 + t, metres); absent: camera 1's frame
+  // is the world. Refused with a rig file (it is in its own world already).
+  std::optional<Rigid3d> calibration_canvas_from_camera1;
   TrackerOptions tracker;
   std::vector<WorldNode> world;
   // Pose history kept for time queries, and how far past the newest
@@ -62,6 +71,9 @@ const std::string& EmbeddedDefaultConfigYaml();
 // in the config (calibration, source patterns) are resolved against base_dir.
 Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& where,
                                  const std::string& base_dir = ".");
+// The rig of config.calibration (above). Errors name the config or the
+// calibration file and the key: "stereo.yml: K1: expected a 3x3 matrix".
+Result<Rig> LoadCalibrationRig(const DaemonConfig& config);
 // Reads and parses a file; NOT_FOUND naming the file when it cannot be read.
 Result<DaemonConfig> LoadConfig(const std::string& path);
 // The embedded default, parsed.

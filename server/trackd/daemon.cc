@@ -31,7 +31,7 @@ Result<std::unique_ptr<Daemon>> Daemon::Create(DaemonConfig config, RunOptions r
   CVBAR_ASSIGN_OR_RETURN(d->source_, MakeFrameSource(d->config_.source));
   Rig rig;
   if (!c.calibration.empty()) {
-    CVBAR_ASSIGN_OR_RETURN(rig, LoadRig(c.calibration));
+    CVBAR_ASSIGN_OR_RETURN(rig, LoadCalibrationRig(c));
   } else if (std::optional<Rig> own = d->source_->BuiltinRig()) {
     rig = *own;
   } else if (c.source.kind == "recording" &&

@@ -193,7 +193,9 @@ Status SaveRig(const Rig& rig, const std::string& path) {
     out << YAML::EndMap << YAML::EndMap;
   }
   out << YAML::EndSeq << YAML::EndMap;
-  return WriteFileAtomic(path, std::string(out.c_str()) + "\n");
+  // Read back with the real parser before it replaces the old file.
+  return WriteFileAtomic(path, std::string(out.c_str()) + "\n",
+                         [](const std::string& written) { return LoadRig(written).status(); });
 }
 
 namespace {

@@ -64,7 +64,7 @@ Eigen::Matrix3d FundamentalMatrix(const CameraModel& a, const CameraModel& b);
 
 // Loads a rig from YAML; errors name the file and the field.
 Result<Rig> LoadRig(const std::string& path);
-// Writes a rig atomically (temp file + rename).
+// Writes a rig atomically (temp file + rename), read back with LoadRig first.
 Status SaveRig(const Rig& rig, const std::string& path);
 
 // ---- OpenCV FileStorage calibration files (cvbar-calib camera / stereo,
