@@ -216,7 +216,9 @@ class FileStorageReader {
       if (!fs_.root().isMap())
         return InvalidArgument(path_ + ": no keys (an empty or truncated file?)");
     } catch (const cv::Exception& e) {
-      return InvalidArgument(path_ + ": cannot parse: " + FirstLine(e.what()));
+      // A parse error's place and reason are in e.func ("file(11): Missing ':'").
+      return InvalidArgument(path_ + ": cannot parse the YAML: " +
+                             FirstLine(e.code == cv::Error::StsParseError ? e.func : e.err));
     }
     return OkStatus();
   }

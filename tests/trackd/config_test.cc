@@ -1,9 +1,12 @@
 #include "server/trackd/config.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <opencv2/core.hpp>
 
 namespace cvbar {
 namespace {
@@ -176,6 +179,113 @@ TEST(Config, StoredColourThatDoesNotParseLeavesTheFile) {
   std::ifstream f(path);
   const std::string after((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
   EXPECT_EQ(after, text);
+}
+
+// ---- calibration: an OpenCV stereo file (cvbar-calib stereo's stereo.yml).
+
+class StereoCalibrationConfig : public testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::testing::TempDir() + "/cvbar_config_stereo_" + std::to_string(getpid());
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  // What cvbar-calib stereo writes: camera 2 is 0.3 m along camera 1's +x
+  // (T = -R * centre), turned 0.1 rad about y; `coefficients` per D.
+  std::string WriteStereo(int coefficients = 5) const {
+    const std::string path = dir_ + "/stereo.yml";
+    cv::FileStorage fs(path, cv::FileStorage::WRITE);
+    const double a = 0.1;
+    const cv::Mat R = (cv::Mat_<double>(3, 3) << std::cos(a), 0, std::sin(a), 0, 1, 0, -std::sin(a),
+                       0, std::cos(a));
+    const cv::Mat c2 = (cv::Mat_<double>(3, 1) << 0.3, 0, 0);
+    const cv::Mat K = (cv::Mat_<double>(3, 3) << 600, 0, 319.5, 0, 600, 239.5, 0, 0, 1);
+    fs << "K1" << K << "D1" << cv::Mat::zeros(1, coefficients, CV_64F) << "K2" << K << "D2"
+       << cv::Mat::zeros(1, coefficients, CV_64F);
+    fs << "R" << R << "T" << cv::Mat(-R * c2) << "E" << cv::Mat::eye(3, 3, CV_64F) << "F"
+       << cv::Mat::eye(3, 3, CV_64F);
+    fs << "image_width" << 640 << "image_height" << 480 << "rms" << 0.2;
+    return path;
+  }
+  Result<DaemonConfig> Parse(const std::string& extra) const {
+    return ParseConfig(
+        "source:\n  kind: images\n  cameras:\n    - {name: east, pattern: e_%04d.png}\n"
+        "    - {name: west, pattern: w_%04d.png}\ncalibration: stereo.yml\n" +
+            extra,
+        "trackd.yaml", dir_);
+  }
+  std::string dir_;
+};
+
+TEST_F(StereoCalibrationConfig, BecomesATwoCameraRigNamedAfterTheSource) {
+  WriteStereo();
+  Result<DaemonConfig> c = Parse("");
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  Result<Rig> rig = LoadCalibrationRig(*c);
+  ASSERT_TRUE(rig.ok()) << rig.status().message();
+  ASSERT_EQ(rig->cameras.size(), 2u);
+  EXPECT_EQ(rig->cameras[0].name, "east");
+  EXPECT_EQ(rig->cameras[1].name, "west");
+  // Camera 1's frame is the world.
+  EXPECT_NEAR(rig->cameras[0].CentreInWorld().norm(), 0, 1e-12);
+  EXPECT_NEAR((rig->cameras[1].CentreInWorld() - Eigen::Vector3d(0.3, 0, 0)).norm(), 0, 1e-12);
+  EXPECT_EQ(rig->cameras[1].width, 640);
+  EXPECT_EQ(rig->cameras[1].K(0, 0), 600);
+}
+
+TEST_F(StereoCalibrationConfig, CanvasPoseOfCameraOnePlacesTheRig) {
+  WriteStereo();
+  // Camera 1 at (-0.15, 0.25, 0.05) looking along canvas +z, image up = +y.
+  Result<DaemonConfig> c = Parse(
+      "calibration_canvas_from_camera1: {R: [-1, 0, 0, 0, -1, 0, 0, 0, 1], "
+      "t: [-0.15, 0.25, 0.05]}\n");
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  Result<Rig> rig = LoadCalibrationRig(*c);
+  ASSERT_TRUE(rig.ok()) << rig.status().message();
+  EXPECT_NEAR((rig->cameras[0].CentreInWorld() - Eigen::Vector3d(-0.15, 0.25, 0.05)).norm(), 0,
+              1e-12);
+  // 0.3 m along camera 1's +x, which is canvas -x.
+  EXPECT_NEAR((rig->cameras[1].CentreInWorld() - Eigen::Vector3d(-0.45, 0.25, 0.05)).norm(), 0,
+              1e-12);
+}
+
+TEST_F(StereoCalibrationConfig, BadInputIsNamed) {
+  EXPECT_EQ(Parse("calibration_canvas_from_camera1: {R: [1, 0, 0, 0, 1, 0, 0, 0, 2], t: [0, 0, "
+                  "0]}\n")
+                .status()
+                .message(),
+            "trackd.yaml: calibration_canvas_from_camera1.R: not a rotation matrix (orthonormal, "
+            "determinant +1)");
+  EXPECT_EQ(Parse("calibration_canvas_from_camera1: {R: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\n")
+                .status()
+                .message(),
+            "trackd.yaml: calibration_canvas_from_camera1.t: missing");
+  EXPECT_EQ(Parse("calibration_canvas_from_camera1: {R: [1, 0, 0, 0, 1, 0, 0, 0, 1], t: [0, 0, "
+                  "0], q: 1}\n")
+                .status()
+                .message(),
+            "trackd.yaml: calibration_canvas_from_camera1.q: unknown field");
+  // A rational stereo file cannot be a rig.
+  WriteStereo(8);
+  Result<DaemonConfig> c = Parse("");
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(LoadCalibrationRig(*c).status().message(),
+            c->calibration +
+                ": D1: 8 distortion coefficients (rational model): a rig holds the "
+                "5-coefficient model only (calibrate with --model 5)");
+  // A truncated one names the file and the key.
+  WriteStereo();
+  std::filesystem::resize_file(dir_ + "/stereo.yml", 200);
+  const std::string m = LoadCalibrationRig(*c).status().message();
+  EXPECT_EQ(m.rfind(c->calibration + ": ", 0), 0u) << m;
+  EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+  // A canvas pose is for stereo files only.
+  std::ofstream(dir_ + "/stereo.yml") << "cameras: []\n";
+  c = Parse("calibration_canvas_from_camera1: {R: [1, 0, 0, 0, 1, 0, 0, 0, 1], t: [0, 0, 0]}\n");
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(LoadCalibrationRig(*c).status().message(),
+            "trackd.yaml: calibration_canvas_from_camera1: only for an OpenCV stereo file, but " +
+                c->calibration + " is a rig file");
 }
 
 }  // namespace
