@@ -57,3 +57,5 @@ add_dependencies(test_client_pose_cli cvbar-pose)
 add_dependencies(test_calib_camera_calibration cvbar-calib)
 add_dependencies(test_calib_stereo_calibration cvbar-calib)
 add_dependencies(test_calib_extrinsics cvbar-calib)
+# The calibrated-rig test renders boards (sim) and runs cvbar-calib and cvbar-trackd.
+add_dependencies(test_integration_calibrated_rig cvbar-calib cvbar-trackd)
