@@ -56,15 +56,20 @@ cv::Mat CvD(const CameraModel& c) {
 }
 
 // camera_from_board by solvePnP (iterative) then Levenberg-Marquardt.
-Rigid3d SolveView(const CameraModel& camera, const BoardOptions& board,
-                  const std::vector<cv::Point2f>& corners) {
+Result<Rigid3d> SolveView(const CameraModel& camera, const BoardOptions& board,
+                          const std::vector<cv::Point2f>& corners, const std::string& image) {
   const std::vector<cv::Point3f> object = BoardObjectPoints(board);
   const cv::Mat K = CvK(camera), D = CvD(camera);
   cv::Mat rvec, tvec;
-  cv::solvePnP(object, corners, K, D, rvec, tvec, false, cv::SOLVEPNP_ITERATIVE);
-  cv::solvePnPRefineLM(
-      object, corners, K, D, rvec, tvec,
-      cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-12));
+  try {
+    if (!cv::solvePnP(object, corners, K, D, rvec, tvec, false, cv::SOLVEPNP_ITERATIVE))
+      return FailedPrecondition(image + ": no board pose fits its corners");
+    cv::solvePnPRefineLM(
+        object, corners, K, D, rvec, tvec,
+        cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-12));
+  } catch (const cv::Exception& e) {
+    return FailedPrecondition(image + ": no board pose fits its corners: " + e.err);
+  }
   cv::Mat R;
   cv::Rodrigues(rvec, R);
   Eigen::Matrix3d r;
@@ -191,6 +196,13 @@ Result<ExtrinsicsResult> EstimateExtrinsics(const Rig& rig,
         v.corners.size() != n)
       return InvalidArgument(v.image + ": not a view of a rig camera with " + std::to_string(n) +
                              " corners");
+  std::vector<bool> seen(rig.cameras.size(), false);
+  for (const ExtrinsicsView& v : views) {
+    if (seen[v.camera])
+      return InvalidArgument(v.image + ": a second view of camera '" + rig.cameras[v.camera].name +
+                             "'");
+    seen[v.camera] = true;
+  }
   const Rigid3d canvas_from_board = CanvasFromBoard(placement, board);
   const Rigid3d board_from_canvas = canvas_from_board.Inverse();
   std::vector<Eigen::Vector3d> object;
@@ -202,21 +214,20 @@ Result<ExtrinsicsResult> EstimateExtrinsics(const Rig& rig,
   // Independent: each view's own PnP.
   std::vector<Rigid3d> camera_from_canvas(rig.cameras.size());
   for (const ExtrinsicsView& v : views) {
-    const Rigid3d camera_from_board = SolveView(rig.cameras[v.camera], board, v.corners);
+    Result<Rigid3d> solved = SolveView(rig.cameras[v.camera], board, v.corners, v.image);
+    if (!solved.ok()) return solved.status();
+    const Rigid3d camera_from_board = *solved;
     camera_from_canvas[v.camera] = camera_from_board * board_from_canvas;
     r.independent.cameras[v.camera].camera_from_world = camera_from_canvas[v.camera];
     Eigen::VectorXd res(2 * n);
     Residuals(rig.cameras[v.camera], camera_from_board, object, v.corners, &res, 0);
     r.cameras[v.camera].independent_rms_px = Rms(res);
   }
-  if (independent && views.size() != rig.cameras.size())
-    for (size_t k = 0; k < rig.cameras.size(); ++k) {
-      bool seen = false;
-      for (const ExtrinsicsView& v : views) seen |= static_cast<size_t>(v.camera) == k;
-      if (!seen)
+  if (independent)
+    for (size_t k = 0; k < rig.cameras.size(); ++k)
+      if (!seen[k])
         return InvalidArgument("extrinsics: camera '" + rig.cameras[k].name +
                                "' has no image (the independent mode needs one per camera)");
-    }
 
   // Joint: x_in_camera_k = camera_k_from_rig * rig_from_canvas * x_in_canvas,
   // camera_k_from_rig being the calibration's camera_from_world. Start from

@@ -241,6 +241,10 @@ TEST_F(ExtrinsicsTest, JointCarriesACameraWithoutAnImage) {
   std::vector<ExtrinsicsView> views = Views();
   ASSERT_EQ(views.size(), 2u);
   views.pop_back();
+  EXPECT_EQ(EstimateExtrinsics(*calibrated_, {views[0], views[0]}, Board(), Placement(), false)
+                .status()
+                .message(),
+            views[0].image + ": a second view of camera 'left'");
   Result<ExtrinsicsResult> joint =
       EstimateExtrinsics(*calibrated_, views, Board(), Placement(), false);
   ASSERT_TRUE(joint.ok()) << joint.status().message();
