@@ -58,3 +58,6 @@ add_dependencies(test_calib_camera_calibration cvbar-calib)
 add_dependencies(test_calib_stereo_calibration cvbar-calib)
 add_dependencies(test_calib_canvas_calibration cvbar-calib)
 add_dependencies(test_calib_board_views cvbar-calib)
+add_dependencies(test_calib_extrinsics cvbar-calib)
+# The calibrated-rig test renders boards (sim) and runs cvbar-calib and cvbar-trackd.
+add_dependencies(test_integration_calibrated_rig cvbar-calib cvbar-trackd)
