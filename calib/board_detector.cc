@@ -209,6 +209,42 @@ void CommonCorners(const BoardObservation& a, const BoardObservation& b, std::ve
   }
 }
 
+namespace {
+
+// Mean grey level of the 5x5 patch around p.
+double Patch(const cv::Mat& grey, cv::Point2f p) {
+  const int x = std::clamp(static_cast<int>(std::lround(p.x)) - 2, 0, grey.cols - 5);
+  const int y = std::clamp(static_cast<int>(std::lround(p.y)) - 2, 0, grey.rows - 5);
+  return cv::mean(grey(cv::Rect(x, y, 5, 5)))[0];
+}
+
+}  // namespace
+
+void OrderBoardCorners(const cv::Mat& grey, const BoardOptions& board,
+                       std::vector<cv::Point2f>* corners) {
+  if (corners->size() != static_cast<size_t>(board.cols) * board.rows) return;
+  // The square diagonally outside the first corner, against the one inside:
+  // the outside one must be black (darker).
+  // Detectors may hand back the grid mirrored: seen from its printed side,
+  // the row direction turns clockwise (image y down) onto the column one.
+  const int cols = board.cols;
+  const cv::Point2f u = (*corners)[1] - (*corners)[0], v = (*corners)[cols] - (*corners)[0];
+  if (u.x * v.y - u.y * v.x < 0)
+    for (int j = 0; j < board.rows; ++j)
+      std::reverse(corners->begin() + j * cols, corners->begin() + (j + 1) * cols);
+  // The square between the first four corners has the colour of the one
+  // diagonally outside the first corner; its neighbour along the row (or
+  // the column, for a 2-wide grid) has the other colour.
+  const auto square = [&](int i, int j) {
+    const std::vector<cv::Point2f>& c = *corners;
+    return Patch(grey, 0.25f * (c[j * cols + i] + c[j * cols + i + 1] + c[(j + 1) * cols + i] +
+                                c[(j + 1) * cols + i + 1]));
+  };
+  if (cols < 3 && board.rows < 3) return;  // no neighbour to compare with
+  const double first = square(0, 0), neighbour = cols >= 3 ? square(1, 0) : square(0, 1);
+  if (first > neighbour) std::reverse(corners->begin(), corners->end());
+}
+
 Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardOptions& board,
                                          const std::string& name) {
   CVBAR_RETURN_IF_ERROR(board.Check());
@@ -254,6 +290,7 @@ Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardOption
                        cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-4));
     if (!found || view.corners.size() != static_cast<size_t>(board.cols) * board.rows)
       return NotFound(name + ": no " + BoardName(board) + " board found");
+    OrderBoardCorners(grey, board, &view.corners);
   } catch (const cv::Exception& e) {
     return InvalidArgument(name + ": board detection failed: " + e.what());
   }

@@ -89,4 +89,15 @@ Result<std::vector<cv::Point2f>> DetectBoard(const cv::Mat& image, const BoardOp
 // covering [k, k + 1). kInvalidArgument for a chessboard or a bad size.
 Result<cv::Mat> DrawCharucoBoard(const BoardOptions& board, int px_per_square, int margin_px);
 
+// Puts detected corners in one order whatever the view: a mirrored grid (rows
+// turning anticlockwise onto columns in the image) is unmirrored, then the
+// grid is turned by 180 degrees when the square between the first four
+// corners (the colour of the first corner's outside diagonal square) is
+// lighter than its neighbour (sampled in the grey image). So the first
+// corner is the one whose outside diagonal square is black, and every
+// camera of a set reports a board's corners alike. DetectBoard applies it
+// to chessboards; ChArUco corners carry their ids already.
+void OrderBoardCorners(const cv::Mat& grey, const BoardOptions& board,
+                       std::vector<cv::Point2f>* corners);
+
 }  // namespace cvbar

@@ -80,12 +80,6 @@ Result<Rigid3d> SolveView(const CameraModel& camera, const BoardOptions& board,
 }
 
 // Grey mean of a 5x5 patch around p (clamped to the image).
-double Patch(const cv::Mat& grey, cv::Point2f p) {
-  const int x = std::clamp(static_cast<int>(std::lround(p.x)) - 2, 0, grey.cols - 5);
-  const int y = std::clamp(static_cast<int>(std::lround(p.y)) - 2, 0, grey.rows - 5);
-  return cv::mean(grey(cv::Rect(x, y, 5, 5)))[0];
-}
-
 Status ParseImages(const ExtrinsicsOptions& o, const Rig& rig, const std::string& source,
                    std::vector<std::string>* files) {
   files->assign(rig.cameras.size(), "");
@@ -158,31 +152,6 @@ BoardPlacement ExtrinsicsOptions::Placement() const {
   }
   p.rotation_deg = board_rotation_deg;
   return p;
-}
-
-void OrderBoardCorners(const cv::Mat& grey, const BoardOptions& board,
-                       std::vector<cv::Point2f>* corners) {
-  if (corners->size() != static_cast<size_t>(board.cols) * board.rows) return;
-  // The square diagonally outside the first corner, against the one inside:
-  // the outside one must be black (darker).
-  // Detectors may hand back the grid mirrored: seen from its printed side,
-  // the row direction turns clockwise (image y down) onto the column one.
-  const int cols = board.cols;
-  const cv::Point2f u = (*corners)[1] - (*corners)[0], v = (*corners)[cols] - (*corners)[0];
-  if (u.x * v.y - u.y * v.x < 0)
-    for (int j = 0; j < board.rows; ++j)
-      std::reverse(corners->begin() + j * cols, corners->begin() + (j + 1) * cols);
-  // The square between the first four corners has the colour of the one
-  // diagonally outside the first corner; its neighbour along the row (or
-  // the column, for a 2-wide grid) has the other colour.
-  const auto square = [&](int i, int j) {
-    const std::vector<cv::Point2f>& c = *corners;
-    return Patch(grey, 0.25f * (c[j * cols + i] + c[j * cols + i + 1] + c[(j + 1) * cols + i] +
-                                c[(j + 1) * cols + i + 1]));
-  };
-  if (cols < 3 && board.rows < 3) return;  // no neighbour to compare with
-  const double first = square(0, 0), neighbour = cols >= 3 ? square(1, 0) : square(0, 1);
-  if (first > neighbour) std::reverse(corners->begin(), corners->end());
 }
 
 Result<ExtrinsicsResult> EstimateExtrinsics(const Rig& rig,
@@ -338,7 +307,6 @@ Result<ExtrinsicsResult> RunExtrinsics(const ExtrinsicsOptions& o) {
     if (!corners.ok())
       return Status(corners.status().code(),
                     corners.status().message() + " (camera '" + c.name + "')");
-    OrderBoardCorners(grey, o.board, &*corners);
     views.push_back({static_cast<int>(k), files[k], *corners});
   }
   Result<ExtrinsicsResult> r =

@@ -8,7 +8,8 @@
 // OpenCV's (board_detector.h): origin at the first inner corner, x along a
 // row of corners, y down the columns, z into the board (away from its
 // printed side). The board's first inner corner is the one whose outside
-// diagonal square is black; detected corners are put in that order, so a
+// diagonal square is black; detected corners are put in that order
+// (OrderBoardCorners, board_detector.h), so a
 // board whose squares are not 180-degree symmetric (cols and rows of
 // different parity, e.g. 9x6) has one pose, not two.
 //
@@ -105,14 +106,6 @@ Result<ExtrinsicsResult> EstimateExtrinsics(const Rig& rig,
                                             const std::vector<ExtrinsicsView>& views,
                                             const BoardOptions& board,
                                             const BoardPlacement& placement, bool independent);
-
-// Puts detected corners in the order of the header: a mirrored grid (rows
-// turning anticlockwise onto columns in the image) is unmirrored, then the
-// grid is turned by 180 degrees when the square between the first four
-// corners (the colour of the first corner's outside diagonal square) is
-// lighter than its neighbour (sampled in the grey image).
-void OrderBoardCorners(const cv::Mat& grey, const BoardOptions& board,
-                       std::vector<cv::Point2f>* corners);
 
 // The whole command: read the calibration, load and check each image
 // (size, board), estimate, write options.out. One line naming the file or

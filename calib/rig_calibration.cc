@@ -353,7 +353,10 @@ Result<RigCalibration> RunRigCalibration(const RigCalibrationOptions& o) {
 Status WriteRigReport(const RigCalibration& c, const std::string& path) {
   const BaResult& ba = c.ba;
   constexpr int kPanelWidth = 480;
-  constexpr double kResidualScale = 200;
+  // Residual vectors drawn ~10 px long at the RMS: x200 for synthetic
+  // corners, x50 for a real board's.
+  const double kResidualScale =
+      std::clamp(std::round(10.0 / std::max(ba.rms_after_px, 1e-3) / 10) * 10, 10.0, 500.0);
   std::vector<cv::Mat> panels;
   for (size_t cam = 0; cam < ba.cameras.size(); ++cam) {
     const BaCamera& bc = ba.cameras[cam];
@@ -418,9 +421,11 @@ Status WriteRigReport(const RigCalibration& c, const std::string& path) {
                   u.WorstAxisMm(), u.cameras);
     text.push_back(line);
   }
-  text.push_back(
-      "residual vectors x200 (yellow), outliers red; background: projection 1-sigma, "
-      "clipped at 4 x median");
+  std::snprintf(line, sizeof line,
+                "residual vectors x%.0f (yellow), outliers red; background: projection 1-sigma, "
+                "clipped at 4 x median",
+                kResidualScale);
+  text.push_back(line);
   const int cols = std::min<int>(2, static_cast<int>(panels.size()));
   const int rows = (static_cast<int>(panels.size()) + cols - 1) / cols;
   const int panel_h = panels[0].rows;

@@ -89,7 +89,7 @@ Result<RigCalibration> RunRigCalibration(const RigCalibrationOptions& options);
 Rig RigOf(const BaResult& ba);
 
 // A PNG a person looks at: per camera the corner coverage with residual
-// vectors (x 200), the projection uncertainty map at 1.5 m, and a text panel
+// vectors (scaled to ~10 px at the RMS), the projection uncertainty map at 1.5 m, and a text panel
 // with RMS before/after, OpenCV's RMS, the warp and the working-point
 // uncertainties.
 Status WriteRigReport(const RigCalibration& c, const std::string& path);

@@ -9,6 +9,10 @@
 // It also writes the detected corners as mrcal's corners.vnl and the truth
 // beside them (argv[1], default /tmp/cvbar-bench-calib), so scripts/bench
 // can run mrcal-calibrate-cameras on exactly the same corners.
+// With argv[2], a folder with left/ and right/ photographs of a real 9x6
+// board (OpenCV's sample pairs, from Debian's opencv-doc), it also
+// calibrates those: RMS, OpenCV's RMS on the same corners, and Table 3 in
+// percent (the square size of those photos is not known).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -49,7 +53,8 @@ void PrintPair(const Rigid3d& got, const Rigid3d& want) {
 
 // The seed's Table 3: corners 6 squares apart along each board row,
 // triangulated by the calibrated pair in every view; mean error and sd, mm.
-void PrintTable3(const std::vector<BaCamera>& cameras, const RigViews& views) {
+void PrintTable3(const std::vector<BaCamera>& cameras, const RigViews& views,
+                 double square_m = kSquare) {
   double sum = 0, sq = 0;
   int n = 0;
   for (const auto& set : views.sets) {
@@ -61,7 +66,7 @@ void PrintTable3(const std::vector<BaCamera>& cameras, const RigViews& views) {
         const cv::Point2f a = set[0].corners[id], b = set[1].corners[id];
         p[k] = TriangulatePixels(cameras, {0, 1}, {{a.x, a.y}, {b.x, b.y}}).value();
       }
-      const double err = ((p[1] - p[0]).norm() - 6 * kSquare) * 1e3;
+      const double err = ((p[1] - p[0]).norm() - 6 * square_m) * 1e3;
       sum += err;
       sq += err * err;
       ++n;
@@ -70,6 +75,40 @@ void PrintTable3(const std::vector<BaCamera>& cameras, const RigViews& views) {
   const double mean = sum / n, sd = std::sqrt(std::max(0.0, sq / n - mean * mean));
   std::printf("  Table 3 (%d distances of 240 mm): mean error %+.4f mm (%+.4f %%), sd %.4f mm\n", n,
               mean, 100 * mean / 240, sd);
+}
+
+// Real photographs: the same two calibrations, figures only.
+int Real(const std::string& folder) {
+  BoardOptions board;
+  board.square_m = 0.025;  // nominal: lengths below scale with it, ratios do not
+  RigCalibrationOptions o;
+  o.images = folder;
+  o.board = board;
+  o.out = "unused";
+  Result<RigViews> views = LoadRigViews(folder, board);
+  if (!views.ok()) {
+    std::fprintf(stderr, "real: %s\n", views.status().message().c_str());
+    return 1;
+  }
+  const auto t0 = Clock::now();
+  Result<RigCalibration> c = CalibrateRig(*views, o);
+  if (!c.ok()) {
+    std::fprintf(stderr, "real: %s\n", c.status().message().c_str());
+    return 1;
+  }
+  const BaResult& ba = c->ba;
+  std::printf(
+      "real pairs %s: %zu sets, calibration %.2f s, rms %.4f px (start %.4f px), %d "
+      "outlier corners, %zu views rejected\n",
+      folder.c_str(), views->sets.size(), Since(t0), ba.rms_after_px, ba.rms_before_px,
+      ba.corners_rejected, c->rejected.size());
+  std::printf("  same corners: bundle adjustment %.5f px, cv::stereoCalibrate %.5f px\n",
+              c->ba_rms_on_opencv_views_px, c->opencv_rms_px);
+  std::printf("  board warp %.4f (x) %.4f (y) squares\n", ba.warp.x / board.square_m,
+              ba.warp.y / board.square_m);
+  PrintTable3(ba.cameras, *views, board.square_m);
+  (void)WriteRigReport(*c, folder + "/../real_report.png");
+  return 0;
 }
 
 int Main(const std::string& dir) {
@@ -183,5 +222,7 @@ int Main(const std::string& dir) {
 }  // namespace cvbar
 
 int main(int argc, char** argv) {
-  return cvbar::Main(argc > 1 ? argv[1] : "/tmp/cvbar-bench-calib");
+  const int rc = cvbar::Main(argc > 1 ? argv[1] : "/tmp/cvbar-bench-calib");
+  if (rc != 0 || argc < 3) return rc;
+  return cvbar::Real(argv[2]);
 }
