@@ -30,6 +30,8 @@ cvbar_layer_case(vision_sees_trackd AS cvbar_vision DENIED server/trackd/daemon.
 cvbar_layer_case(sim_sees_sources AS cvbar_sim DENIED server/sources/frame_source.h)
 # The wire protocol stays inside the network layers, even through their users.
 cvbar_layer_case(render_sees_protobuf AS cvbar_render DENIED proto/cvbar.pb.h)
+# The renderer links the canvas file library, not the calibration.
+cvbar_layer_case(render_sees_calib AS cvbar_render DENIED calib/canvas_calibration.h)
 cvbar_layer_case(trackd_sees_framing AS cvbar_trackd DENIED proto/framing.h)
 # A client never sees the server; a library never sees the test helpers.
 cvbar_layer_case(poseclient_sees_net AS cvbar_poseclient DENIED server/net/pose_server.h)
