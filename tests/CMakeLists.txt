@@ -57,3 +57,5 @@ add_dependencies(test_client_pose_cli cvbar-pose)
 add_dependencies(test_calib_camera_calibration cvbar-calib)
 add_dependencies(test_calib_stereo_calibration cvbar-calib)
 add_dependencies(test_calib_canvas_calibration cvbar-calib)
+# The warp test loads the canvas file of `cvbar-calib canvas --simulate`.
+add_dependencies(test_client_warp cvbar-calib)

@@ -88,6 +88,19 @@ Status VolumeRenderer::AppendStage(std::unique_ptr<RenderStage> stage) {
   device_.WaitIdle();
   CVBAR_RETURN_IF_ERROR(stage->Bind(targets_));
   stages_.push_back(std::move(stage));
+  // A stage may have pointed `output` at an image of another size (the warp:
+  // the projector's); the readback buffer follows the image read back.
+  for (ViewportTarget& t : targets_) {
+    CVBAR_CHECK(t.output != nullptr);
+    const VkDeviceSize bytes =
+        VkDeviceSize(t.output->extent().width) * t.output->extent().height * 4;
+    if (t.readback.size() == bytes) continue;
+    CVBAR_ASSIGN_OR_RETURN(t.readback, VulkanBufferBuilder(device_)
+                                           .Size(bytes)
+                                           .Usage(VK_BUFFER_USAGE_TRANSFER_DST_BIT)
+                                           .HostVisible(/*for_readback=*/true)
+                                           .Build());
+  }
   return Record();
 }
 
@@ -121,7 +134,7 @@ Status VolumeRenderer::Record() {
                             VK_PIPELINE_STAGE_TRANSFER_BIT, VK_ACCESS_TRANSFER_READ_BIT);
     VkBufferImageCopy copy{};
     copy.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
-    copy.imageExtent = {uint32_t(t.width_px), uint32_t(t.height_px), 1};
+    copy.imageExtent = {t.output->extent().width, t.output->extent().height, 1};
     vkCmdCopyImageToBuffer(cmd_, t.output->handle(), VK_IMAGE_LAYOUT_GENERAL, t.readback.handle(),
                            1, &copy);
   }
@@ -169,9 +182,9 @@ Status VolumeRenderer::RenderFrame(const StereoFrame& frame, const SceneState& s
     const ViewportTarget& t = targets_[v];
     CVBAR_RETURN_IF_ERROR(t.readback.InvalidateForHost());
     RgbaImageView image;
-    image.width = t.width_px;
-    image.height = t.height_px;
-    image.stride_bytes = size_t(t.width_px) * 4;
+    image.width = static_cast<int>(t.output->extent().width);
+    image.height = static_cast<int>(t.output->extent().height);
+    image.stride_bytes = size_t(image.width) * 4;
     image.pixels = static_cast<const uint8_t*>(t.readback.mapped());
     CVBAR_RETURN_IF_ERROR(sink->Consume(frame, static_cast<int>(v), image));
   }

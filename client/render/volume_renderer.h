@@ -60,9 +60,12 @@ class VolumeRenderer {
   // from the options; a sink's error is returned as is.
   Status RenderFrame(const StereoFrame& frame, const SceneState& scene, OutputSink* sink);
 
-  // Appends a stage after the existing ones (binds it, re-records). Set-up only.
+  // Appends a stage after the existing ones (binds it, re-records). Set-up
+  // only. A stage that points a target's output at an image of another size
+  // gets a readback buffer of that size; the sink then sees that size.
   Status AppendStage(std::unique_ptr<RenderStage> stage);
 
+  const VulkanDevice& device() const { return device_; }  // for stages (AppendStage)
   const std::string& device_name() const { return device_.name(); }
   const VolumeInfo& volume_info() const { return source_->info(); }
   double occupied_fraction() const { return source_->occupied_fraction(); }
