@@ -5,7 +5,7 @@ list(FILTER CVBAR_RENDER_SRCS EXCLUDE REGEX "main\\.cc$")
 cvbar_add_library(cvbar_render
   SRCS ${CVBAR_RENDER_SRCS}
   PUBLIC_LINK_LIBS cvbar_base cvbar_poseclient cvbar_canvas_file Vulkan::Vulkan
-  PRIVATE_LINK_LIBS ZLIB::ZLIB)
+  PRIVATE_LINK_LIBS ZLIB::ZLIB yaml-cpp)
 # OpenCV only for PNG encoding (core + imgcodecs), kept private.
 target_include_directories(cvbar_render SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(cvbar_render PRIVATE opencv_core opencv_imgcodecs)

@@ -1,11 +1,14 @@
 #include "client/render/render_app.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
 #include "client/pose/pose_client.h"
 #include "client/render/output_sink.h"
+#include "client/render/screen_config.h"
 #include "client/render/volume_renderer.h"
+#include "client/render/warp_stage.h"
 #include "server/base/cli.h"
 #include "server/base/clock.h"
 #include "server/base/log.h"
@@ -95,6 +98,17 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
       .Flag(
           "no-skip", [o] { o->dvr.empty_space_skipping = false; }, "disable empty-space skipping")
       .Flag("shading", &o->dvr.shading, "gradient headlight shading (slower)")
+      .Value("canvas", &o->canvas_path, "FILE",
+             "canvas file of cvbar-calib canvas: render its usable area and warp\n"
+             "into its projectors (2 projectors: p0 left eye, p1 right; else both\n"
+             "eyes per projector)")
+      .Value("config", &o->config_path, "FILE",
+             "screens and projectors (YAML: canvas, outputs with projector, eye,\n"
+             "offset, size; see README)")
+      .Flag("list-devices", &o->list_devices, "list the Vulkan devices and exit")
+      .Value("device", &o->device, "NAME|INDEX",
+             "Vulkan device by name substring or --list-devices index (default:\n"
+             "discrete GPU, else integrated, else CPU)")
       .Value("log-level", "SPEC", "error|warn|info|debug, per module: info,render=debug",
              cli::ParseLogLevel);
   return cl;
@@ -191,6 +205,10 @@ Status RenderAppOptions::Check() const {
   if (head && !(head->z() > 0))
     return InvalidArgument("--head: z must be > 0 (in front of the canvas)");
   if (raw) CVBAR_RETURN_IF_ERROR(raw->Check());
+  if (!config_path.empty() && !canvas_path.empty())
+    return InvalidArgument("--config/--canvas: give one (the config names its canvas file)");
+  if ((!config_path.empty() || !canvas_path.empty()) && canvas_width_m > 0)
+    return InvalidArgument("--canvas-width/--canvas-height: the canvas file gives the canvas");
   CVBAR_RETURN_IF_ERROR(ParseConnect(connect).status());
   return dvr.Check();
 }
@@ -240,6 +258,32 @@ int RunRenderApp(const RenderAppOptions& options) {
     std::fprintf(stderr, "cvbar-render: %s\n", s.message().c_str());
     return 1;
   };
+  if (options.list_devices) {
+    Result<VulkanInstance> instance = VulkanInstanceBuilder().AppName("cvbar-render").Build();
+    if (!instance.ok()) return fail(instance.status());
+    Result<std::vector<PhysicalDeviceInfo>> devices = ListPhysicalDevices(*instance);
+    if (!devices.ok()) return fail(devices.status());
+    if (devices->empty())
+      return fail(
+          Unavailable("no Vulkan device (looked for the Vulkan loader's drivers; is Mesa "
+                      "lavapipe (mesa-vulkan-drivers) installed?)"));
+    std::fputs(FormatPhysicalDevices(*devices).c_str(), stdout);
+    return 0;
+  }
+  // Projectors: the canvas file and the warp maps, before the volume.
+  std::optional<Screens> screens;
+  if (!options.config_path.empty() || !options.canvas_path.empty()) {
+    auto load = [&options]() -> Result<Screens> {
+      if (options.canvas_path.empty()) {
+        CVBAR_ASSIGN_OR_RETURN(const ScreenConfig config, LoadScreenConfig(options.config_path));
+        return LoadScreens(config);
+      }
+      return LoadDefaultScreens(options.canvas_path);
+    };
+    Result<Screens> s = load();
+    if (!s.ok()) return fail(s.status());
+    screens = std::move(s).value();
+  }
 
   // Cheap checks first: a missing daemon or an unwritable output directory is
   // reported before the volume is read and the device is set up.
@@ -255,20 +299,39 @@ int RunRenderApp(const RenderAppOptions& options) {
     canvas_w = options.canvas_width_m;
     canvas_h = options.canvas_height_m;
   }
+  if (screens) {
+    canvas_w = screens->rect.x1 - screens->rect.x0;
+    canvas_h = screens->rect.y1 - screens->rect.y0;
+  }
   CVBAR_LOG(kInfo, "render", "canvas %.3f x %.3f m, head from %s", canvas_w, canvas_h,
             options.head ? "--head" : options.connect.c_str());
 
   RendererOptions ro;
-  ro.viewports = 2;
+  ro.viewports = screens ? static_cast<int>(screens->config.outputs.size()) : 2;
   ro.width_px = options.width;
   ro.height_px = options.height;
   ro.dvr = options.dvr;
+  ro.device = options.device;
   Result<std::unique_ptr<VolumeRenderer>> renderer =
       VolumeRenderer::Create(ro, std::move(volume).value(), TransferFunction::MriHead());
   if (!renderer.ok()) return fail(renderer.status());
+  WarpStage* warp = nullptr;  // owned by the renderer
+  if (screens) {
+    Result<std::unique_ptr<WarpStage>> stage =
+        WarpStage::Create((*renderer)->device(), screens->maps, screens->rect);
+    if (!stage.ok()) return fail(stage.status());
+    warp = stage->get();
+    if (Status s = (*renderer)->AppendStage(std::move(stage).value()); !s.ok()) return fail(s);
+    for (size_t i = 0; i < screens->config.outputs.size(); ++i) {
+      const ScreenOutput& o = screens->config.outputs[i];
+      CVBAR_LOG(kInfo, "render", "output %zu: projector %d, %s eye, %dx%d at +%d+%d", i,
+                o.projector, EyeName(o.eye), screens->maps[i].width_px, screens->maps[i].height_px,
+                o.offset_x_px, o.offset_y_px);
+    }
+  }
 
   StereoRigOptions rig;
-  rig.canvas = CanvasGeometry::Centered(canvas_w, canvas_h);
+  rig.canvas = screens ? screens->rect.Geometry() : CanvasGeometry::Centered(canvas_w, canvas_h);
   rig.width_px = options.width;
   rig.height_px = options.height;
   rig.ipd_m = options.ipd_m;
@@ -276,8 +339,12 @@ int RunRenderApp(const RenderAppOptions& options) {
   scene.volume.center_in_world = options.volume_center;
   scene.volume.scale = options.volume_scale;
 
-  StereoFrame frame;
+  StereoFrame frame;  // the eyes: {left, right}
   frame.viewports.reserve(2);
+  // With projectors: one viewport per output, a copy of its eye's view.
+  StereoFrame outputs;
+  if (screens) outputs.viewports.resize(screens->config.outputs.size());
+  int64_t warp_ns = 0;
   bool have_frame = false;
   const int64_t t0 = MonotonicNowNs();
   for (int f = 0; f < options.frames; ++f) {
@@ -290,13 +357,30 @@ int RunRenderApp(const RenderAppOptions& options) {
                 s.message().c_str());
     }
     have_frame = true;
-    if (Status r = (*renderer)->RenderFrame(frame, scene, sink->get()); !r.ok()) return fail(r);
+    if (!screens) {
+      if (Status r = (*renderer)->RenderFrame(frame, scene, sink->get()); !r.ok()) return fail(r);
+      continue;
+    }
+    outputs.index = frame.index;
+    outputs.t_pose_ns = frame.t_pose_ns;
+    outputs.head_in_world = frame.head_in_world;
+    for (size_t i = 0; i < outputs.viewports.size(); ++i) {
+      const ScreenOutput& o = screens->config.outputs[i];
+      outputs.viewports[i] = frame.viewports[o.eye == Eye::kRight ? 1 : 0];
+      outputs.viewports[i].projector = o.projector;
+    }
+    if (Status r = (*renderer)->RenderFrame(outputs, scene, sink->get()); !r.ok()) return fail(r);
+    warp_ns += std::max<int64_t>(0, warp->LastFrameNs());
   }
   const double seconds = NsToSeconds(MonotonicNowNs() - t0);
+  char warp_text[64] = "";
+  if (warp != nullptr)
+    std::snprintf(warp_text, sizeof warp_text, "; warp %.3f ms/frame",
+                  1e-6 * double(warp_ns) / options.frames);
   std::printf(
-      "render: %d stereo frames in %.2f s = %.2f stereo frames/s (%dx%d per eye, device %s)\n",
+      "render: %d stereo frames in %.2f s = %.2f stereo frames/s (%dx%d per eye, device %s)%s\n",
       options.frames, seconds, options.frames / seconds, options.width, options.height,
-      (*renderer)->device_name().c_str());
+      (*renderer)->device_name().c_str(), warp_text);
   std::printf("render: last head position (%.3f, %.3f, %.3f) m, images in %s/\n",
               frame.head_in_world.x(), frame.head_in_world.y(), frame.head_in_world.z(),
               options.out_dir.c_str());

@@ -5,7 +5,18 @@
 // from a fixed --head or from the newest PoseFrame of cvbar-trackd's pose
 // stream (the object named by --object). At the end it prints
 //   render: 10 stereo frames in 1.23 s = 8.13 stereo frames/s (640x480 per eye, device llvmpipe
-//   ...) render: last head position (0.000, 0.000, 0.600) m
+//   ...)[; warp 0.42 ms/frame]
+//   render: last head position (0.000, 0.000, 0.600) m
+//
+// Projectors: `--canvas canvas.yml` (a `cvbar-calib canvas` file) or
+// `--config render.yaml` (screens and projectors, client/render/screen_config.h)
+// render the canvas file's usable rectangle per eye at --width x --height
+// and warp each output into its projector's pixels (WarpStage); the exit
+// line then gives the warp pass's GPU time per frame. Without either, the
+// two eye images of the canvas are written as before.
+//
+// Devices: --list-devices prints every Vulkan device (index, name, type,
+// driver) and exits 0; --device NAME|INDEX picks one (name substring or index).
 //
 //   int main(int argc, char** argv) { return cvbar::RenderAppMain(argc, argv); }
 //
@@ -46,6 +57,12 @@ struct RenderAppOptions {
   double canvas_height_m = 0;
   double ipd_m = 0.064;
   DvrOptions dvr;
+  // Projectors (at most one of the two).
+  std::string config_path;  // --config render.yaml
+  std::string canvas_path;  // --canvas canvas.yml, DefaultScreenConfig()
+  // Vulkan device.
+  bool list_devices = false;
+  std::string device;  // NAME substring or INDEX; "" the default rule
 
   // Names the wrong option ("--frames: must be >= 1").
   Status Check() const;

@@ -29,7 +29,8 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
                                            .AppName("cvbar-render")
                                            .RequireApiVersion(VK_API_VERSION_1_2)
                                            .Build());
-  CVBAR_ASSIGN_OR_RETURN(r->device_, VulkanDeviceBuilder(r->instance_).Build());
+  CVBAR_ASSIGN_OR_RETURN(r->device_,
+                         VulkanDeviceBuilder(r->instance_).Select(options.device).Build());
   const VulkanDevice& device = r->device_;
   CVBAR_ASSIGN_OR_RETURN(
       r->source_, TextureVolumeSource::Create(device, std::move(volume), options.brick_size));

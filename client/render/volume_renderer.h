@@ -40,6 +40,8 @@ struct RendererOptions {
   int width_px = 640;  // per viewport
   int height_px = 480;
   int brick_size = 8;  // empty-space grid brick edge, voxels
+  std::string
+      device;  // "" default rule, else NAME substring or INDEX (VulkanDeviceBuilder::Select)
   DvrOptions dvr;
   // viewports in [1, 16], sizes in [1, 16384], brick_size in [2, 64], dvr.Check().
   Status Check() const;

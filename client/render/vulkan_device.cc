@@ -1,5 +1,6 @@
 #include "client/render/vulkan_device.h"
 
+#include <algorithm>
 #include <cstdlib>
 #include <vector>
 
@@ -39,7 +40,75 @@ int ComputeQueueFamily(VkPhysicalDevice physical) {
   return any;
 }
 
+const char* TypeName(VkPhysicalDeviceType type) {
+  switch (type) {
+    case VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU:
+      return "discrete GPU";
+    case VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU:
+      return "integrated GPU";
+    case VK_PHYSICAL_DEVICE_TYPE_VIRTUAL_GPU:
+      return "virtual GPU";
+    case VK_PHYSICAL_DEVICE_TYPE_CPU:
+      return "CPU";
+    default:
+      return "other";
+  }
+}
+
+std::string VersionString(uint32_t v) {
+  return std::to_string(VK_API_VERSION_MAJOR(v)) + "." + std::to_string(VK_API_VERSION_MINOR(v)) +
+         "." + std::to_string(VK_API_VERSION_PATCH(v));
+}
+
+bool IsIndex(const std::string& s) {
+  return !s.empty() && s.size() <= 4 &&
+         std::all_of(s.begin(), s.end(), [](char c) { return c >= '0' && c <= '9'; });
+}
+
 }  // namespace
+
+Result<std::vector<PhysicalDeviceInfo>> ListPhysicalDevices(const VulkanInstance& instance) {
+  CVBAR_CHECK(instance.handle() != VK_NULL_HANDLE);
+  uint32_t count = 0;
+  CVBAR_VK_RETURN_IF_ERROR(vkEnumeratePhysicalDevices(instance.handle(), &count, nullptr));
+  std::vector<VkPhysicalDevice> physicals(count);
+  CVBAR_VK_RETURN_IF_ERROR(vkEnumeratePhysicalDevices(instance.handle(), &count, physicals.data()));
+  std::vector<PhysicalDeviceInfo> out;
+  for (uint32_t i = 0; i < count; ++i) {
+    VkPhysicalDeviceProperties props;
+    vkGetPhysicalDeviceProperties(physicals[i], &props);
+    PhysicalDeviceInfo d;
+    d.index = static_cast<int>(i);
+    d.name = props.deviceName;
+    d.type = TypeName(props.deviceType);
+    d.api = VersionString(props.apiVersion);
+    d.usable = props.apiVersion >= instance.api_version() && ComputeQueueFamily(physicals[i]) >= 0;
+    if (props.apiVersion >= VK_API_VERSION_1_2) {
+      // Driver properties are core in Vulkan 1.2.
+      VkPhysicalDeviceDriverProperties driver{};
+      driver.sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_DRIVER_PROPERTIES;
+      VkPhysicalDeviceProperties2 props2{};
+      props2.sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PROPERTIES_2;
+      props2.pNext = &driver;
+      vkGetPhysicalDeviceProperties2(physicals[i], &props2);
+      d.driver = driver.driverName;
+      if (driver.driverInfo[0] != '\0') d.driver += std::string(" ") + driver.driverInfo;
+    }
+    out.push_back(std::move(d));
+  }
+  return out;
+}
+
+std::string FormatPhysicalDevices(const std::vector<PhysicalDeviceInfo>& devices) {
+  std::string s;
+  for (const PhysicalDeviceInfo& d : devices) {
+    s += std::to_string(d.index) + ": " + d.name + " [" + d.type;
+    if (!d.driver.empty()) s += ", driver " + d.driver;
+    s +=
+        ", Vulkan " + d.api + (d.usable ? "" : ", not usable: no compute queue or too old") + "]\n";
+  }
+  return s;
+}
 
 VulkanDevice::~VulkanDevice() { Reset(); }
 
@@ -149,6 +218,17 @@ VulkanDeviceBuilder& VulkanDeviceBuilder::NameContains(std::string substring) {
   return *this;
 }
 
+VulkanDeviceBuilder& VulkanDeviceBuilder::Select(std::string name_or_index) {
+  index_ = -1;
+  if (IsIndex(name_or_index)) {
+    index_ = std::stoi(name_or_index);
+    name_contains_.clear();
+  } else if (!name_or_index.empty()) {
+    name_contains_ = std::move(name_or_index);
+  }
+  return *this;
+}
+
 Result<VulkanDevice> VulkanDeviceBuilder::Build() const {
   CVBAR_CHECK(instance_.handle() != VK_NULL_HANDLE);
   uint32_t count = 0;
@@ -160,7 +240,9 @@ Result<VulkanDevice> VulkanDeviceBuilder::Build() const {
   VkPhysicalDevice best = VK_NULL_HANDLE;
   int best_rank = -1;
   int best_family = -1;
-  for (VkPhysicalDevice p : physicals) {
+  for (uint32_t i = 0; i < count; ++i) {
+    VkPhysicalDevice p = physicals[i];
+    if (index_ >= 0 && static_cast<int>(i) != index_) continue;
     VkPhysicalDeviceProperties props;
     vkGetPhysicalDeviceProperties(p, &props);
     if (props.apiVersion < api_version_) continue;
@@ -179,8 +261,18 @@ Result<VulkanDevice> VulkanDeviceBuilder::Build() const {
     std::string what = "no Vulkan device with compute and Vulkan " +
                        std::to_string(VK_API_VERSION_MAJOR(api_version_)) + "." +
                        std::to_string(VK_API_VERSION_MINOR(api_version_));
-    if (!name_contains_.empty()) what += " named like '" + name_contains_ + "'";
-    return Unavailable(what + " (" + std::to_string(count) + " devices found)");
+    std::string looked = "the Vulkan loader's drivers";
+    if (!name_contains_.empty()) looked = "a name containing '" + name_contains_ + "'";
+    if (index_ >= 0) looked = "device index " + std::to_string(index_);
+    std::string found;
+    for (uint32_t i = 0; i < count; ++i) {
+      VkPhysicalDeviceProperties props;
+      vkGetPhysicalDeviceProperties(physicals[i], &props);
+      found += (i == 0 ? ": " : ", ") + std::to_string(i) + " " + props.deviceName;
+    }
+    if (count == 0) found = "; is Mesa lavapipe (mesa-vulkan-drivers) installed?";
+    return Unavailable(what + " (looked for " + looked + "; " + std::to_string(count) +
+                       " devices found" + found + ")");
   }
 
   VulkanDevice device;

@@ -4,8 +4,9 @@
 // Selection: a discrete GPU if one exists, else an integrated or virtual GPU,
 // else a CPU device (Mesa lavapipe, "llvmpipe"); among equals the first one
 // enumerated. CVBAR_VK_DEVICE=<substring> picks the first device whose name
-// contains it instead. The device must support the required API version and
-// have a queue family with compute; graphics is not needed.
+// contains it instead; Select("NAME|INDEX") (cvbar-render --device) picks
+// by name substring or by the index ListPhysicalDevices() prints. The device must support the
+// required API version and have a queue family with compute; graphics is not needed.
 //
 //   Result<VulkanDevice> device = VulkanDeviceBuilder(instance).Build();
 //   device->name();  // "llvmpipe (LLVM 15.0.6, 256 bits)"
@@ -18,6 +19,7 @@
 
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "client/render/vulkan_instance.h"
 #include "server/base/status.h"
@@ -69,6 +71,20 @@ class VulkanDevice {
   std::string name_;
 };
 
+// One physical device as cvbar-render --list-devices shows it.
+struct PhysicalDeviceInfo {
+  int index = 0;        // enumeration order, what --device INDEX picks
+  std::string name;     // "llvmpipe (LLVM 15.0.6, 256 bits)"
+  std::string type;     // "discrete GPU", "integrated GPU", "virtual GPU", "CPU", "other"
+  std::string driver;   // driver name and info ("llvmpipe Mesa 22.3.6"), "" when not reported
+  std::string api;      // "1.3.230"
+  bool usable = false;  // has a compute queue and the instance's API version
+};
+// Every physical device of the instance (possibly none).
+Result<std::vector<PhysicalDeviceInfo>> ListPhysicalDevices(const VulkanInstance& instance);
+// One line per device: "0: llvmpipe (...) [CPU, driver llvmpipe Mesa 22.3.6, Vulkan 1.3.230]".
+std::string FormatPhysicalDevices(const std::vector<PhysicalDeviceInfo>& devices);
+
 class VulkanDeviceBuilder {
  public:
   explicit VulkanDeviceBuilder(const VulkanInstance& instance);
@@ -79,9 +95,13 @@ class VulkanDeviceBuilder {
   // Picks the first device whose name contains `substring` (empty: any).
   // Default: $CVBAR_VK_DEVICE.
   VulkanDeviceBuilder& NameContains(std::string substring);
+  // "" (the default rule), a decimal index into ListPhysicalDevices(), or a
+  // name substring; overrides NameContains.
+  VulkanDeviceBuilder& Select(std::string name_or_index);
 
-  // kUnavailable "no Vulkan device with compute and Vulkan 1.2" when nothing
-  // fits; kInternal when vkCreateDevice fails.
+  // kUnavailable "no Vulkan device with compute and Vulkan 1.2 (looked for
+  // ...; 1 device found: ...)" when nothing fits; kInternal when
+  // vkCreateDevice fails.
   Result<VulkanDevice> Build() const;
 
  private:
@@ -89,6 +109,7 @@ class VulkanDeviceBuilder {
   bool prefer_discrete_ = true;
   uint32_t api_version_;
   std::string name_contains_;
+  int index_ = -1;  // Select() with a number
 };
 
 }  // namespace cvbar
