@@ -7,7 +7,11 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <vector>
+
+#include "calib/canvas_file.h"
+#include "client/render/screen_config.h"
 
 namespace cvbar {
 namespace {
@@ -104,6 +108,23 @@ TEST(RenderAppArgs, NamesTheBadOption) {
   EXPECT_NE(message({"--canvas-width", "1"}).find("give both"), std::string::npos);
   EXPECT_NE(message({"--raw-dims", "4,4,4", "--raw-type", "q8"}).find("q8"), std::string::npos);
   EXPECT_NE(message({"--ipd", "2"}).find("--ipd"), std::string::npos);
+  EXPECT_EQ(message({"--config", "r.yaml", "--canvas", "c.yml"}),
+            "--config/--canvas: give one (the config names its canvas file)");
+  EXPECT_EQ(message({"--canvas", "c.yml", "--canvas-width", "1", "--canvas-height", "1"}),
+            "--canvas-width/--canvas-height: the canvas file gives the canvas");
+}
+
+TEST(RenderAppArgs, ParsesProjectorAndDeviceOptions) {
+  Result<RenderAppOptions> o = Parse({"--canvas", "c.yml", "--device", "llvm", "--list-devices"});
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  EXPECT_EQ(o->canvas_path, "c.yml");
+  EXPECT_EQ(o->device, "llvm");
+  EXPECT_TRUE(o->list_devices);
+  o = Parse({"--config", "render.yaml", "--device", "0"});
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  EXPECT_EQ(o->config_path, "render.yaml");
+  EXPECT_EQ(o->device, "0");
+  EXPECT_FALSE(o->list_devices);
 }
 
 TEST(RenderAppArgs, HelpListsEveryOption) {
@@ -133,7 +154,11 @@ TEST(RenderAppArgs, HelpListsEveryOption) {
                            "--no-skip",
                            "--shading",
                            "--pose-timeout-ms",
-                           "--log-level"}) {
+                           "--log-level",
+                           "--canvas",
+                           "--config",
+                           "--list-devices",
+                           "--device"}) {
     EXPECT_NE(usage.find(flag), std::string::npos) << flag;
   }
 }
@@ -233,6 +258,190 @@ TEST(RenderApp, FailsWithOneLineNamingTheProblem) {
   err = testing::internal::GetCapturedStderr();
   EXPECT_NE(err.find("cvbar-render: cannot connect to cvbar-trackd"), std::string::npos) << err;
   EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+}
+
+// A canvas file of two 64x48 projectors, each showing the rectangle
+// [-0.2, 0.2] x [-0.15, 0.15] m as an affine grid (projector 1 shifted a little).
+void WriteTestCanvas(const std::string& path) {
+  CanvasCalibration c;
+  c.x0 = -0.2;
+  c.x1 = 0.2;
+  c.y0 = -0.15;
+  c.y1 = 0.15;
+  c.pixels_per_metre = 100;
+  for (int p = 0; p < 2; ++p) {
+    ProjectorCalibration pc;
+    pc.name = "p" + std::to_string(p);
+    pc.width = 64;
+    pc.height = 48;
+    pc.canvas_to_projector = cv::Mat(30, 40, CV_32FC2, cv::Scalar(0, 0));
+    pc.canvas_valid = cv::Mat(30, 40, CV_8U, cv::Scalar(0));
+    pc.projector_to_canvas = cv::Mat(48, 64, CV_32FC2);
+    pc.projector_valid = cv::Mat(48, 64, CV_8U, cv::Scalar(1));
+    for (int v = 0; v < 48; ++v)
+      for (int u = 0; u < 64; ++u)
+        pc.projector_to_canvas.at<cv::Vec2f>(v, u) = cv::Vec2f(
+            float(-0.2 + 0.4 * (u + 0.5) / 64 + 0.01 * p), float(0.15 - 0.3 * (v + 0.5) / 48));
+    c.projectors.push_back(std::move(pc));
+  }
+  ASSERT_TRUE(WriteCanvasCalibration(c, path).ok());
+}
+
+// A 16^3 raw u8 volume: a bright cube in a dim box.
+std::string WriteTestVolume(const std::string& dir) {
+  std::string voxels(16 * 16 * 16, char(20));
+  for (int k = 4; k < 12; ++k)
+    for (int j = 4; j < 12; ++j)
+      for (int i = 4; i < 12; ++i) voxels[i + 16 * (j + 16 * k)] = char(200);
+  const std::string path = dir + "/cube.raw";
+  std::ofstream(path, std::ios::binary) << voxels;
+  return path;
+}
+
+// The PNG's IHDR width and height.
+std::pair<int, int> PngSize(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  unsigned char h[24] = {};
+  f.read(reinterpret_cast<char*>(h), 24);
+  auto be32 = [&](int at) {
+    return (h[at] << 24) | (h[at + 1] << 16) | (h[at + 2] << 8) | h[at + 3];
+  };
+  return {be32(16), be32(20)};
+}
+
+struct RunOutput {
+  int rc = 0;
+  std::string out, err;
+};
+
+// Runs the app; err keeps stderr without the log lines ("[0.000 info ...").
+RunOutput RunApp(const RenderAppOptions& o) {
+  testing::internal::CaptureStdout();
+  testing::internal::CaptureStderr();
+  RunOutput r;
+  r.rc = RunRenderApp(o);
+  r.out = testing::internal::GetCapturedStdout();
+  std::istringstream err(testing::internal::GetCapturedStderr());
+  for (std::string line; std::getline(err, line);)
+    if (line.rfind("[", 0) != 0) r.err += line + "\n";
+  return r;
+}
+
+// Needs the Vulkan device (lavapipe): fails without one.
+TEST(RenderApp, CanvasFileWarpsIntoProjectorImagesAndPrintsTheWarpTime) {
+  TempDir dir;
+  const std::string canvas = dir.path() + "/canvas.yml", out = dir.path() + "/frames";
+  WriteTestCanvas(canvas);
+  const std::string volume = WriteTestVolume(dir.path());
+  Result<RenderAppOptions> o =
+      Parse({"--head", "0.02,0.01,0.6", "--frames", "2", "--width", "80", "--height", "60",
+             "--volume", volume.c_str(), "--raw-dims", "16,16,16", "--raw-spacing-mm", "8,8,8",
+             "--canvas", canvas.c_str(), "--out", out.c_str()});
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  RunOutput r = RunApp(*o);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("render: 2 stereo frames in "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(" ms/frame\n"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("; warp "), std::string::npos) << r.out;
+  // Two projectors: passive stereo, p0 left, p1 right, each its projector's size.
+  for (const char* name : {"frame_0000_left.png", "frame_0000_p1_right.png", "frame_0001_left.png",
+                           "frame_0001_p1_right.png"}) {
+    EXPECT_EQ(PngSize(out + "/" + name), std::make_pair(64, 48)) << name;
+  }
+  EXPECT_FALSE(std::filesystem::exists(out + "/frame_0000_right.png"));
+
+  // The same through a config: projector 0 with both eyes.
+  const std::string config = dir.path() + "/render.yaml";
+  std::ofstream(config) << "canvas: canvas.yml\noutputs:\n"
+                           "  - {projector: 0, eye: left, size: [64, 48]}\n"
+                           "  - {projector: 0, eye: right, offset: [64, 0]}\n";
+  o->canvas_path.clear();
+  o->config_path = config;
+  o->out_dir = dir.path() + "/config_frames";
+  r = RunApp(*o);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_EQ(PngSize(o->out_dir + "/frame_0000_left.png"), std::make_pair(64, 48));
+  EXPECT_EQ(PngSize(o->out_dir + "/frame_0000_right.png"), std::make_pair(64, 48));
+}
+
+TEST(RenderApp, BadScreenConfigsFailInOneLineNamingTheField) {
+  TempDir dir;
+  const std::string canvas = dir.path() + "/canvas.yml";
+  WriteTestCanvas(canvas);
+  const std::string volume = WriteTestVolume(dir.path());
+  const std::string config = dir.path() + "/render.yaml";
+  auto run_with = [&](const std::string& yaml) {
+    std::ofstream(config) << yaml;
+    Result<RenderAppOptions> o =
+        Parse({"--head", "0,0,0.6", "--volume", volume.c_str(), "--raw-dims", "16,16,16",
+               "--config", config.c_str(), "--out", (dir.path() + "/f").c_str()});
+    EXPECT_TRUE(o.ok());
+    RunOutput r = RunApp(*o);
+    EXPECT_EQ(r.rc, 1) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    return r.err;
+  };
+  const std::string p = "cvbar-render: " + config + ": ";
+  EXPECT_EQ(run_with("canvas: missing.yml\noutputs:\n  - {projector: 0, eye: left}\n")
+                .rfind(p + "canvas: " + dir.path() + "/missing.yml: ", 0),
+            0u);
+  EXPECT_EQ(run_with("canvas: canvas.yml\noutputs:\n  - {projector: 0, eye: left}\n"
+                     "  - {projector: 2, eye: right}\n"),
+            p + "outputs[1].projector: 2 is out of range (" + canvas + " has 2 projectors)\n");
+  EXPECT_EQ(
+      run_with("canvas: canvas.yml\noutputs:\n  - {projector: 1, eye: left, size: [800, 600]}\n"),
+      p + "outputs[0].size: 800x600, projector 1 of " + canvas + " is 64x48\n");
+  EXPECT_EQ(run_with("canvas: canvas.yml\noutputs:\n  - {projector: 0, eye: middle}\n"),
+            p + "outputs[0].eye: 'middle' is not left or right\n");
+  EXPECT_EQ(run_with("canvas: canvas.yml\noutputs:\n  - {projector: 0, eye: left}\n"
+                     "  - {projector: 0, eye: left}\n"),
+            p + "outputs[1]: projector 0 left is listed twice\n");
+  EXPECT_EQ(run_with("canvas: canvas.yml\noutputs:\n  - {projector: 0, eye: left, zoom: 2}\n"),
+            p + "outputs[0].zoom: unknown field (projector, eye, offset, size)\n");
+  EXPECT_EQ(run_with("canvas: canvas.yml\noutputs: []\n"),
+            p + "outputs: needs 1 to 16 outputs, has 0\n");
+  EXPECT_NE(run_with("canvas: [unclosed\n").find(p + "not YAML: line "), std::string::npos);
+
+  // A missing config file, and a --canvas file that is not one.
+  Result<RenderAppOptions> o =
+      Parse({"--head", "0,0,0.6", "--config", (dir.path() + "/no.yaml").c_str()});
+  ASSERT_TRUE(o.ok());
+  RunOutput r = RunApp(*o);
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_EQ(r.err.rfind("cvbar-render: " + dir.path() + "/no.yaml: ", 0), 0u) << r.err;
+  const std::string not_canvas = dir.path() + "/not_canvas.yml";
+  std::ofstream(not_canvas) << "%YAML:1.0\na: 1\n";
+  o = Parse({"--head", "0,0,0.6", "--canvas", not_canvas.c_str()});
+  ASSERT_TRUE(o.ok());
+  r = RunApp(*o);
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_EQ(r.err, "cvbar-render: " + not_canvas + ": format: missing or not cvbar.canvas.v1\n");
+}
+
+TEST(RenderApp, ListsDevicesAndRejectsAnUnknownDevice) {
+  Result<RenderAppOptions> o = Parse({"--list-devices"});
+  ASSERT_TRUE(o.ok());
+  RunOutput r = RunApp(*o);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_EQ(r.out.rfind("0: ", 0), 0u) << r.out;  // at least lavapipe
+  EXPECT_NE(r.out.find(", driver "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(", Vulkan 1."), std::string::npos) << r.out;
+
+  TempDir dir;
+  const std::string volume = WriteTestVolume(dir.path());
+  for (const char* device : {"99", "no-such-gpu"}) {
+    o = Parse({"--head", "0,0,0.6", "--volume", volume.c_str(), "--raw-dims", "16,16,16",
+               "--device", device, "--out", dir.path().c_str()});
+    ASSERT_TRUE(o.ok());
+    r = RunApp(*o);
+    EXPECT_EQ(r.rc, 1);
+    EXPECT_EQ(
+        r.err.rfind("cvbar-render: no Vulkan device with compute and Vulkan 1.2 (looked for ", 0),
+        0u)
+        << r.err;
+    EXPECT_NE(r.err.find(device), std::string::npos) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  }
 }
 
 }  // namespace
