@@ -345,6 +345,7 @@ int RunRenderApp(const RenderAppOptions& options) {
   StereoFrame outputs;
   if (screens) outputs.viewports.resize(screens->config.outputs.size());
   int64_t warp_ns = 0;
+  int warp_frames = 0;
   bool have_frame = false;
   const int64_t t0 = MonotonicNowNs();
   for (int f = 0; f < options.frames; ++f) {
@@ -370,13 +371,18 @@ int RunRenderApp(const RenderAppOptions& options) {
       outputs.viewports[i].projector = o.projector;
     }
     if (Status r = (*renderer)->RenderFrame(outputs, scene, sink->get()); !r.ok()) return fail(r);
-    warp_ns += std::max<int64_t>(0, warp->LastFrameNs());
+    // The first frame pays the driver's shader compilation (lavapipe
+    // compiles on first dispatch): left out of the average when there are more.
+    if (f > 0 || options.frames == 1) {
+      warp_ns += std::max<int64_t>(0, warp->LastFrameNs());
+      ++warp_frames;
+    }
   }
   const double seconds = NsToSeconds(MonotonicNowNs() - t0);
   char warp_text[64] = "";
   if (warp != nullptr)
     std::snprintf(warp_text, sizeof warp_text, "; warp %.3f ms/frame",
-                  1e-6 * double(warp_ns) / options.frames);
+                  1e-6 * double(warp_ns) / std::max(1, warp_frames));
   std::printf(
       "render: %d stereo frames in %.2f s = %.2f stereo frames/s (%dx%d per eye, device %s)%s\n",
       options.frames, seconds, options.frames / seconds, options.width, options.height,

@@ -12,7 +12,8 @@
 // `--config render.yaml` (screens and projectors, client/render/screen_config.h)
 // render the canvas file's usable rectangle per eye at --width x --height
 // and warp each output into its projector's pixels (WarpStage); the exit
-// line then gives the warp pass's GPU time per frame. Without either, the
+// line then gives the warp pass's GPU time per frame (timestamp queries;
+// the mean over frames 2..N when N > 1, the first pays shader compilation). Without either, the
 // two eye images of the canvas are written as before.
 //
 // Devices: --list-devices prints every Vulkan device (index, name, type,
