@@ -150,8 +150,9 @@ Status WarpStage::Bind(std::vector<ViewportTarget>& targets) {
     PerViewport& pv = viewports_[v];
     const WarpMap& m = maps_[v];
     CVBAR_CHECK(targets[v].output != nullptr);
-    pv.src_width = targets[v].width_px;
-    pv.src_height = targets[v].height_px;
+    // The source is what the previous stage produced (the DVR image).
+    pv.src_width = static_cast<int>(targets[v].output->extent().width);
+    pv.src_height = static_cast<int>(targets[v].output->extent().height);
     CVBAR_ASSIGN_OR_RETURN(pv.output, VulkanImageBuilder(device_)
                                           .Extent2D(m.width_px, m.height_px)
                                           .Format(VK_FORMAT_R8G8B8A8_UNORM)
