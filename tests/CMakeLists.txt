@@ -61,3 +61,5 @@ add_dependencies(test_calib_board_views cvbar-calib)
 add_dependencies(test_calib_extrinsics cvbar-calib)
 # The calibrated-rig test renders boards (sim) and runs cvbar-calib and cvbar-trackd.
 add_dependencies(test_integration_calibrated_rig cvbar-calib cvbar-trackd)
+# The warp test loads the canvas file of `cvbar-calib canvas --simulate`.
+add_dependencies(test_client_warp cvbar-calib)
