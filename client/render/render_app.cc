@@ -92,6 +92,13 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
              positive(&o->canvas_height_m))
       .Value("ipd", &o->ipd_m, "M", "interpupillary distance in metres (default 0.064)")
       .Value("step", &o->dvr.step_voxels, "V", "ray step in voxels (default 1)")
+      .Value("method", "M",
+             "raymarch (compute ray marcher) or slices (view-aligned texture\n"
+             "slices, graphics pipeline); default raymarch",
+             [o](const std::string& text) {
+               CVBAR_ASSIGN_OR_RETURN(o->method, ParseDvrMethod(text));
+               return OkStatus();
+             })
       .Flag(
           "no-skip", [o] { o->dvr.empty_space_skipping = false; }, "disable empty-space skipping")
       .Flag("shading", &o->dvr.shading, "gradient headlight shading (slower)")
@@ -263,6 +270,7 @@ int RunRenderApp(const RenderAppOptions& options) {
   ro.width_px = options.width;
   ro.height_px = options.height;
   ro.dvr = options.dvr;
+  ro.method = options.method;
   Result<std::unique_ptr<VolumeRenderer>> renderer =
       VolumeRenderer::Create(ro, std::move(volume).value(), TransferFunction::MriHead());
   if (!renderer.ok()) return fail(renderer.status());
@@ -297,6 +305,10 @@ int RunRenderApp(const RenderAppOptions& options) {
       "render: %d stereo frames in %.2f s = %.2f stereo frames/s (%dx%d per eye, device %s)\n",
       options.frames, seconds, options.frames / seconds, options.width, options.height,
       (*renderer)->device_name().c_str());
+  if (options.method == DvrMethod::kSlices) {
+    std::printf("render: method slices, %d slices in the last left view (spacing %.2f voxels)\n",
+                (*renderer)->last_slice_count(0), options.dvr.step_voxels);
+  }
   std::printf("render: last head position (%.3f, %.3f, %.3f) m, images in %s/\n",
               frame.head_in_world.x(), frame.head_in_world.y(), frame.head_in_world.z(),
               options.out_dir.c_str());

@@ -20,6 +20,7 @@
 
 #include "client/render/dvr_stage.h"
 #include "client/render/volume.h"
+#include "client/render/volume_renderer.h"
 #include "server/base/status.h"
 
 namespace cvbar {
@@ -46,6 +47,7 @@ struct RenderAppOptions {
   double canvas_height_m = 0;
   double ipd_m = 0.064;
   DvrOptions dvr;
+  DvrMethod method = DvrMethod::kRaymarch;  // --method raymarch|slices
 
   // Names the wrong option ("--frames: must be >= 1").
   Status Check() const;

@@ -6,6 +6,16 @@
 
 namespace cvbar {
 
+const char* DvrMethodName(DvrMethod method) {
+  return method == DvrMethod::kSlices ? "slices" : "raymarch";
+}
+
+Result<DvrMethod> ParseDvrMethod(const std::string& name) {
+  if (name == "raymarch") return DvrMethod::kRaymarch;
+  if (name == "slices") return DvrMethod::kSlices;
+  return InvalidArgument("'" + name + "' is not raymarch|slices");
+}
+
 Status RendererOptions::Check() const {
   if (viewports < 1 || viewports > 16)
     return InvalidArgument("renderer.viewports: must be in [1, 16]");
@@ -33,18 +43,26 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
   const VulkanDevice& device = r->device_;
   CVBAR_ASSIGN_OR_RETURN(
       r->source_, TextureVolumeSource::Create(device, std::move(volume), options.brick_size));
-  CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<DvrStage> dvr,
-                         DvrStage::Create(device, r->source_.get(), tf, options.dvr));
+  std::unique_ptr<RenderStage> dvr;
+  if (options.method == DvrMethod::kSlices) {
+    CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<SliceStage> slices,
+                           SliceStage::Create(device, r->source_.get(), tf, options.dvr));
+    r->slices_ = slices.get();
+    dvr = std::move(slices);
+  } else {
+    CVBAR_ASSIGN_OR_RETURN(dvr, DvrStage::Create(device, r->source_.get(), tf, options.dvr));
+  }
 
   r->targets_.resize(options.viewports);
   for (ViewportTarget& t : r->targets_) {
     t.width_px = options.width_px;
     t.height_px = options.height_px;
-    CVBAR_ASSIGN_OR_RETURN(t.color, VulkanImageBuilder(device)
-                                        .Extent2D(options.width_px, options.height_px)
-                                        .Format(VK_FORMAT_R8G8B8A8_UNORM)
-                                        .Usage(VK_IMAGE_USAGE_STORAGE_BIT)
-                                        .Build());
+    CVBAR_ASSIGN_OR_RETURN(
+        t.color, VulkanImageBuilder(device)
+                     .Extent2D(options.width_px, options.height_px)
+                     .Format(VK_FORMAT_R8G8B8A8_UNORM)
+                     .Usage(VK_IMAGE_USAGE_STORAGE_BIT | VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT)
+                     .Build());
     CVBAR_RETURN_IF_ERROR(t.color.TransitionNow(device, VK_IMAGE_LAYOUT_GENERAL));
     CVBAR_ASSIGN_OR_RETURN(t.readback,
                            VulkanBufferBuilder(device)
@@ -68,11 +86,15 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
 
   CVBAR_RETURN_IF_ERROR(r->AppendStage(std::move(dvr)));
   CVBAR_LOG(kInfo, "render",
-            "volume %dx%dx%d on %s, %d viewports of %dx%d, %.1f%% of bricks visible",
+            "volume %dx%dx%d on %s, %d viewports of %dx%d, %.1f%% of bricks visible, %s",
             r->volume_info().dims[0], r->volume_info().dims[1], r->volume_info().dims[2],
             device.name().c_str(), options.viewports, options.width_px, options.height_px,
-            100.0 * r->occupied_fraction());
+            100.0 * r->occupied_fraction(), DvrMethodName(options.method));
   return r;
+}
+
+int VolumeRenderer::last_slice_count(int viewport) const {
+  return slices_ != nullptr ? slices_->slice_count(viewport) : 0;
 }
 
 VolumeRenderer::~VolumeRenderer() {

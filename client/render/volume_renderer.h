@@ -1,11 +1,11 @@
 // VolumeRenderer: headless Vulkan stereo direct volume rendering of one volume.
 //
 // Owns the Vulkan instance and device, the volume (through a VolumeSource),
-// the stage list ({DvrStage} today) and one ViewportTarget per viewport. The
-// frame's command buffer is recorded once at creation; RenderFrame() writes
-// the per-viewport uniforms, submits, waits on a fence and hands every
-// viewport's image to an OutputSink. The per-frame path creates no Vulkan
-// object and allocates nothing itself (a PNG sink allocates for encoding).
+// the stage list ({DvrStage} or {SliceStage} by RendererOptions::method) and one ViewportTarget per
+// viewport. The frame's command buffer is recorded once at creation; RenderFrame() writes the
+// per-viewport uniforms, submits, waits on a fence and hands every viewport's image to an
+// OutputSink. The per-frame path creates no Vulkan object and allocates nothing itself (a PNG sink
+// allocates for encoding).
 //
 //   RendererOptions opt;  // 2 viewports, 640 x 480, 8^3 bricks, DvrOptions{}
 //   Result<std::unique_ptr<VolumeRenderer>> r =
@@ -25,6 +25,7 @@
 #include "client/render/dvr_stage.h"
 #include "client/render/output_sink.h"
 #include "client/render/render_stage.h"
+#include "client/render/slice_stage.h"
 #include "client/render/transfer_function.h"
 #include "client/render/viewport.h"
 #include "client/render/volume.h"
@@ -35,12 +36,23 @@
 
 namespace cvbar {
 
+// Which DVR pass renders the volume: the compute ray marcher (DvrStage) or
+// the seed's view-aligned texture slices (SliceStage). Both take the same
+// DvrOptions (step_voxels is the ray step or the slice spacing), transfer
+// function, background and placement.
+enum class DvrMethod { kRaymarch, kSlices };
+// "raymarch", "slices".
+const char* DvrMethodName(DvrMethod method);
+// Parses the names above; kInvalidArgument "'x' is not raymarch|slices".
+Result<DvrMethod> ParseDvrMethod(const std::string& name);
+
 struct RendererOptions {
   int viewports = 2;   // images per frame (stereo: 2)
   int width_px = 640;  // per viewport
   int height_px = 480;
   int brick_size = 8;  // empty-space grid brick edge, voxels
   DvrOptions dvr;
+  DvrMethod method = DvrMethod::kRaymarch;
   // viewports in [1, 16], sizes in [1, 16384], brick_size in [2, 64], dvr.Check().
   Status Check() const;
 };
@@ -66,6 +78,8 @@ class VolumeRenderer {
   const std::string& device_name() const { return device_.name(); }
   const VolumeInfo& volume_info() const { return source_->info(); }
   double occupied_fraction() const { return source_->occupied_fraction(); }
+  // Slices drawn for `viewport` in the last frame; 0 with the ray marcher.
+  int last_slice_count(int viewport = 0) const;
   // Submit-to-fence time of the last frame, ns (GPU work incl. readback copy).
   int64_t last_gpu_ns() const { return last_gpu_ns_; }
 
@@ -78,6 +92,7 @@ class VolumeRenderer {
   VulkanDevice device_;
   std::unique_ptr<VolumeSource> source_;
   std::vector<std::unique_ptr<RenderStage>> stages_;
+  const SliceStage* slices_ = nullptr;  // stages_[0] with DvrMethod::kSlices
   std::vector<ViewportTarget> targets_;
   VkCommandBuffer cmd_ = VK_NULL_HANDLE;
   VkFence fence_ = VK_NULL_HANDLE;

@@ -1,0 +1,102 @@
+// SliceStage: direct volume rendering by view-aligned texture slices, the
+// seed's method (shaders/slice.vert + slice.frag, a Vulkan graphics pipeline).
+//
+// Per frame and viewport, planes perpendicular to the direction from the
+// eye to the volume centre, spaced by DvrOptions::step_voxels times the
+// smallest voxel edge (the ray marcher's step), are cut with the volume box
+// on the CPU into polygons (3 to 6 corners, fanned into triangles) in a
+// persistently mapped vertex buffer; an indirect draw picks up the frame's
+// vertex count, so the command buffer is recorded once. The planes are drawn
+// far to near with premultiplied "over" blending onto the viewport's image
+// cleared to the background (alpha 0), which gives the ray marcher's
+// front-to-back sum without early termination. The slices are blended in a
+// 16-bit-per-channel image and blitted into the viewport's RGBA8 image:
+// hundreds of faint slices blended at 8 bits lose up to half a grey level
+// each (measured: 6 grey levels darker on Colin27 with 270 slices). One plane always passes
+// through the box centre, so the slices do not crawl when the eye moves
+// along the view direction. Same transfer function (corrected for the
+// spacing, then per fragment for the ray's angle to the slices), same
+// trilinear 3D texture and the same off-axis projection through the canvas
+// rectangle as DvrStage. Not done: shading and empty-space skipping
+// (options.shading and empty_space_skipping are ignored here).
+//
+//   Result<std::unique_ptr<SliceStage>> stage = SliceStage::Create(device, source, tf, dvr);
+//   stage->slice_count(0);  // slices drawn for viewport 0 in the last frame
+#pragma once
+
+#include <Eigen/Core>
+#include <memory>
+#include <vector>
+
+#include "client/render/dvr_stage.h"
+#include "client/render/graphics_pipeline.h"
+#include "client/render/render_stage.h"
+#include "client/render/transfer_function.h"
+#include "client/render/volume_source.h"
+#include "client/render/vulkan_buffer.h"
+#include "client/render/vulkan_descriptor_pool.h"
+#include "client/render/vulkan_device.h"
+
+namespace cvbar {
+
+class SliceStage : public RenderStage {
+ public:
+  // Builds the pipeline and uploads the transfer function corrected for the
+  // slice spacing; calls source->SetTransferFunction(tf). kNotFound naming
+  // slice.vert.spv / slice.frag.spv when missing. The targets' images need
+  // VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT.
+  static Result<std::unique_ptr<SliceStage>> Create(const VulkanDevice& device,
+                                                    VolumeSource* source,
+                                                    const TransferFunction& tf,
+                                                    const DvrOptions& options);
+  ~SliceStage() override;
+
+  const char* name() const override { return "slices"; }
+  Status Bind(std::vector<ViewportTarget>& targets) override;
+  Status Update(const StereoFrame& frame, const SceneState& scene) override;
+  void Record(VkCommandBuffer cmd, int viewport) const override;
+
+  // Slices drawn for `viewport` in the last Update (0 before the first).
+  int slice_count(int viewport) const { return viewports_[viewport].slices; }
+  // Most slices any view can need: box diagonal / spacing + 2.
+  int max_slices() const { return max_slices_; }
+  // Slice spacing in metres for a placement (as DvrStage::StepMetres).
+  double SpacingMetres(const VolumePlacement& placement) const;
+
+ private:
+  SliceStage(const VulkanDevice& device, VolumeSource* source, const DvrOptions& options)
+      : device_(device), source_(source), options_(options) {}
+  const VulkanDevice& device_;
+  VolumeSource* source_;
+  DvrOptions options_;
+  GraphicsPipeline pipeline_;
+  VulkanBuffer tf_buffer_;
+  VulkanDescriptorPool pool_;
+  int max_slices_ = 0;
+  struct PerViewport {
+    VulkanBuffer params;
+    VulkanBuffer vertices;  // max_slices * 12 vec3, host-visible, mapped
+    VulkanBuffer indirect;  // one VkDrawIndirectCommand, host-visible, mapped
+    // 16-bit RGBA blend target, device-local, owned here.
+    VkImage accum = VK_NULL_HANDLE;
+    VkDeviceMemory accum_memory = VK_NULL_HANDLE;
+    VkImageView accum_view = VK_NULL_HANDLE;
+    VkFramebuffer framebuffer = VK_NULL_HANDLE;
+    VkImage target = VK_NULL_HANDLE;  // the viewport's RGBA8 image
+    VkDescriptorSet set = VK_NULL_HANDLE;
+    int width = 0, height = 0;
+    int slices = 0;
+  };
+  std::vector<PerViewport> viewports_;
+  VkFormat accum_format_ = VK_FORMAT_UNDEFINED;
+  Status CreateAccumImage(PerViewport& pv);
+  void Release(PerViewport& pv);
+};
+
+// Cuts the plane {x : normal . x = d} with a box given by its world_from_texture
+// map (unit cube [0,1]^3 -> world). Writes the polygon's corners in order
+// around it (0 or 3..6 of them) into `out` and returns their count.
+int SliceBox(const Eigen::Matrix4d& world_from_texture, const Eigen::Vector3d& normal, double d,
+             Eigen::Vector3d out[6]);
+
+}  // namespace cvbar

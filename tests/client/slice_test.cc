@@ -1,0 +1,255 @@
+// The seed's texture-slicing DVR (SliceStage) against the compute ray
+// marcher (DvrStage) on the local Vulkan device (Mesa lavapipe; these tests
+// fail, not skip, without it): the same volume, transfer function, head and
+// placement must give the same image within a measured tolerance, and more
+// slices must bring the slices closer to a finely sampled ray marcher.
+// On a failure the two images and their difference are written as PNGs.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <vector>
+
+#include "client/render/output_sink.h"
+#include "client/render/slice_stage.h"
+#include "client/render/volume.h"
+#include "client/render/volume_renderer.h"
+
+namespace cvbar {
+namespace {
+
+constexpr int kW = 160, kH = 120;
+
+class CaptureSink : public OutputSink {
+ public:
+  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override {
+    images.resize(frame.viewports.size());
+    std::vector<uint8_t>& dst = images[viewport];
+    dst.resize(size_t(image.width) * image.height * 4);
+    for (int y = 0; y < image.height; ++y)
+      std::copy(image.row(y), image.row(y) + image.width * 4, &dst[size_t(y) * image.width * 4]);
+    return OkStatus();
+  }
+  std::vector<std::vector<uint8_t>> images;
+};
+
+RgbaImageView View(const std::vector<uint8_t>& im) {
+  return RgbaImageView{kW, kH, size_t(kW) * 4, im.data()};
+}
+
+// A 64 x 56 x 48 volume of 3 mm voxels (unequal axes catch swapped axes)
+// holding a ball of radius 7 cm whose value falls from 0.55 at the centre to
+// 0.2 at its surface: under MriHead a faint rind around a dense shell.
+Volume GradientBall() {
+  Volume v;
+  v.dims = {64, 56, 48};
+  v.spacing_m = Eigen::Vector3d::Constant(0.003);
+  v.voxels.assign(v.voxel_count(), 0);
+  v.source = "gradient ball";
+  const Eigen::Vector3d c = 0.5 * v.extent_m();
+  for (int k = 0; k < v.dims[2]; ++k)
+    for (int j = 0; j < v.dims[1]; ++j)
+      for (int i = 0; i < v.dims[0]; ++i) {
+        const Eigen::Vector3d p =
+            (Eigen::Vector3d(i, j, k) + Eigen::Vector3d::Constant(0.5)) * 0.003;
+        const double r = (p - c).norm() / 0.07;
+        if (r < 1)
+          v.voxels[i + size_t(v.dims[0]) * (j + size_t(v.dims[1]) * k)] =
+              uint8_t(std::lround(255 * (0.55 - 0.35 * r)));
+      }
+  return v;
+}
+
+struct Rendered {
+  std::vector<std::vector<uint8_t>> images;  // left, right
+  double ms_per_frame = 0;                   // submit-to-fence, mean of the timed frames
+  int slices = 0;                            // left viewport, slices only
+};
+
+// Renders a stereo pair from a head off the canvas axis. Asserts the
+// renderer comes up: no Vulkan device is a failure here.
+Rendered Render(DvrMethod method, const Volume& volume, const DvrOptions& dvr) {
+  RendererOptions opt;
+  opt.width_px = kW;
+  opt.height_px = kH;
+  opt.dvr = dvr;
+  opt.method = method;
+  Result<std::unique_ptr<VolumeRenderer>> r =
+      VolumeRenderer::Create(opt, volume, TransferFunction::MriHead());
+  Rendered out;
+  EXPECT_TRUE(r.ok()) << "needs a Vulkan device (lavapipe): " << r.status().ToString();
+  if (!r.ok()) return out;
+  StereoRigOptions rig;
+  rig.width_px = kW;
+  rig.height_px = kH;
+  StereoFrame frame;
+  EXPECT_TRUE(
+      UpdateStereoFrame(rig, {0.05, 0.03, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
+  SceneState scene;
+  scene.volume.center_in_world = {0.01, -0.005, -0.04};
+  scene.volume.world_from_volume = Eigen::AngleAxisd(0.3, Eigen::Vector3d(0, 1, 0.2).normalized());
+  CaptureSink sink;
+  constexpr int kFrames = 3;  // one warm-up, then timed
+  double ns = 0;
+  for (int f = 0; f <= kFrames; ++f) {
+    Status s = (*r)->RenderFrame(frame, scene, &sink);
+    EXPECT_TRUE(s.ok()) << s.ToString();
+    if (f > 0) ns += double((*r)->last_gpu_ns());
+  }
+  out.images = sink.images;
+  out.ms_per_frame = ns / kFrames * 1e-6;
+  out.slices = (*r)->last_slice_count(0);
+  return out;
+}
+
+struct Diff {
+  double mean = 0;  // mean |a - b| per RGB channel over pixels covered in either image
+  double p99 = 0;   // 99th percentile of the same
+  double coverage_a = 0, coverage_b = 0;
+};
+
+Diff Compare(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
+  std::vector<int> d;
+  for (size_t p = 0; p < a.size(); p += 4) {
+    if (a[p + 3] <= 8 && b[p + 3] <= 8) continue;
+    for (int c = 0; c < 3; ++c) d.push_back(std::abs(int(a[p + c]) - int(b[p + c])));
+  }
+  Diff out;
+  out.coverage_a = ComputeImageStats(View(a)).coverage;
+  out.coverage_b = ComputeImageStats(View(b)).coverage;
+  if (d.empty()) return out;
+  double sum = 0;
+  for (int x : d) sum += x;
+  out.mean = sum / double(d.size());
+  const size_t k = std::min(d.size() - 1, size_t(0.99 * double(d.size())));
+  std::nth_element(d.begin(), d.begin() + k, d.end());
+  out.p99 = d[k];
+  return out;
+}
+
+// Writes a, b and 8 x |a - b| under the test temp dir; returns the directory.
+std::string WriteFailureImages(const std::string& name, const std::vector<uint8_t>& a,
+                               const std::vector<uint8_t>& b) {
+  const std::string dir = ::testing::TempDir() + "/slice_test_" + name;
+  std::vector<uint8_t> diff(a.size());
+  for (size_t p = 0; p < a.size(); ++p)
+    diff[p] = (p % 4 == 3) ? 255 : uint8_t(std::min(255, 8 * std::abs(int(a[p]) - int(b[p]))));
+  Result<std::unique_ptr<PngSink>> png = PngSink::Create(dir);
+  if (!png.ok()) return "(cannot write " + dir + ")";
+  StereoFrame frame;
+  frame.viewports.resize(1);
+  const std::vector<uint8_t>* images[3] = {&a, &b, &diff};
+  for (int i = 0; i < 3; ++i) {
+    frame.index = uint64_t(i);  // 0: slices, 1: ray marcher, 2: difference x8
+    (void)(*png)->Consume(frame, 0, View(*images[i]));
+  }
+  return dir;
+}
+
+void ExpectAgree(const std::string& name, const Rendered& slices, const Rendered& ray,
+                 double max_mean, double max_p99) {
+  ASSERT_EQ(slices.images.size(), 2u);
+  ASSERT_EQ(ray.images.size(), 2u);
+  for (int e = 0; e < 2; ++e) {
+    const Diff d = Compare(slices.images[e], ray.images[e]);
+    std::printf(
+        "%s eye %d: mean |diff| %.2f, p99 %.0f grey levels, coverage %.3f (slices) vs %.3f\n",
+        name.c_str(), e, d.mean, d.p99, d.coverage_a, d.coverage_b);
+    EXPECT_GT(d.coverage_b, 0.05) << "the volume must be visible";
+    EXPECT_NEAR(d.coverage_a, d.coverage_b, 0.02 + 0.05 * d.coverage_b) << name << " eye " << e;
+    EXPECT_LT(d.mean, max_mean) << name << " eye " << e;
+    EXPECT_LE(d.p99, max_p99) << name << " eye " << e;
+    if (::testing::Test::HasFailure()) {
+      std::printf("images in %s\n",
+                  WriteFailureImages(name, slices.images[e], ray.images[e]).c_str());
+    }
+  }
+}
+
+TEST(SliceBox, CutsTheUnitCubeIntoOrderedPolygons) {
+  const Eigen::Matrix4d unit = Eigen::Matrix4d::Identity();
+  Eigen::Vector3d poly[6];
+  // Axis-aligned plane: a square of area 1.
+  ASSERT_EQ(SliceBox(unit, {0, 0, 1}, 0.5, poly), 4);
+  // Through the centre perpendicular to the diagonal: a regular hexagon,
+  // area (3 sqrt 3 / 2) s^2 with side s = sqrt(2) / 2.
+  const Eigen::Vector3d diag = Eigen::Vector3d::Ones().normalized();
+  ASSERT_EQ(SliceBox(unit, diag, diag.dot(Eigen::Vector3d::Constant(0.5)), poly), 6);
+  Eigen::Vector3d area = Eigen::Vector3d::Zero();
+  for (int i = 0; i < 6; ++i) area += poly[i].cross(poly[(i + 1) % 6]);
+  EXPECT_NEAR(0.5 * area.norm(), 1.5 * std::sqrt(3.0) * 0.5, 1e-9) << "corners out of order";
+  // Near a corner: a triangle; outside: nothing.
+  EXPECT_EQ(SliceBox(unit, diag, 0.1, poly), 3);
+  EXPECT_EQ(SliceBox(unit, diag, -0.1, poly), 0);
+  EXPECT_EQ(SliceBox(unit, diag, 2.0, poly), 0);
+}
+
+// Tolerance, measured on lavapipe (see the printed figures): the two methods
+// sample at different points (planes vs steps along each ray, the ray
+// marcher jittered and stopping at alpha 0.95), which moves pixels on the
+// dense shell's silhouette by a few grey levels; the bulk agrees to ~1.
+TEST(SliceStage, AgreesWithTheRayMarcherOnAGradientBall) {
+  const Volume ball = GradientBall();
+  DvrOptions dvr;
+  const Rendered ray = Render(DvrMethod::kRaymarch, ball, dvr);
+  const Rendered slices = Render(DvrMethod::kSlices, ball, dvr);
+  std::printf("ball %dx%d stereo: ray marcher %.2f ms/frame, slices %.2f ms/frame (%d slices)\n",
+              kW, kH, ray.ms_per_frame, slices.ms_per_frame, slices.slices);
+  EXPECT_GT(slices.slices, 40);
+  ExpectAgree("ball", slices, ray, 3.0, 12);
+}
+
+// Fewer slices, larger error: against a ray marcher at a quarter voxel
+// (no jitter, no early stop), the error shrinks as the slice count grows,
+// and halving the spacing doubles the count.
+TEST(SliceStage, MoreSlicesConvergeToTheFineRayMarcher) {
+  const Volume ball = GradientBall();
+  DvrOptions fine;
+  fine.step_voxels = 0.25;
+  fine.jitter = 0;
+  fine.termination_alpha = 1.0;
+  const Rendered ref = Render(DvrMethod::kRaymarch, ball, fine);
+  ASSERT_EQ(ref.images.size(), 2u);
+  double last_error = 1e9;
+  int last_slices = 0;
+  for (double step : {4.0, 2.0, 1.0}) {
+    DvrOptions dvr;
+    dvr.step_voxels = step;
+    const Rendered s = Render(DvrMethod::kSlices, ball, dvr);
+    ASSERT_EQ(s.images.size(), 2u);
+    const Diff d = Compare(s.images[0], ref.images[0]);
+    std::printf("spacing %.1f voxels: %d slices, mean |diff| %.2f, p99 %.0f\n", step, s.slices,
+                d.mean, d.p99);
+    EXPECT_LT(d.mean, last_error) << "spacing " << step;
+    if (last_slices > 0) EXPECT_NEAR(s.slices, 2 * last_slices, 3) << "spacing " << step;
+    last_error = d.mean;
+    last_slices = s.slices;
+  }
+}
+
+TEST(SliceStage, AgreesWithTheRayMarcherOnColin27) {
+  ASSERT_TRUE(std::filesystem::exists(kDefaultVolumePath)) << kDefaultVolumePath << " missing";
+  Result<Volume> v = LoadVolume(kDefaultVolumePath);
+  ASSERT_TRUE(v.ok()) << v.status().ToString();
+  DvrOptions dvr;
+  const Rendered ray = Render(DvrMethod::kRaymarch, *v, dvr);
+  const Rendered slices = Render(DvrMethod::kSlices, *v, dvr);
+  std::printf(
+      "Colin27 1 mm %dx%d stereo: ray marcher %.2f ms/frame, slices %.2f ms/frame (%d slices)\n",
+      kW, kH, ray.ms_per_frame, slices.ms_per_frame, slices.slices);
+  ExpectAgree("colin27", slices, ray, 3.0, 12);
+}
+
+TEST(DvrMethod, ParsesItsNames) {
+  EXPECT_EQ(*ParseDvrMethod("slices"), DvrMethod::kSlices);
+  EXPECT_EQ(*ParseDvrMethod("raymarch"), DvrMethod::kRaymarch);
+  EXPECT_STREQ(DvrMethodName(DvrMethod::kSlices), "slices");
+  Result<DvrMethod> bad = ParseDvrMethod("rays");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("'rays'"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace cvbar
