@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "client/render/output_sink.h"
+#include "client/render/render_app.h"
 #include "client/render/slice_stage.h"
 #include "client/render/volume.h"
 #include "client/render/volume_renderer.h"
@@ -186,10 +187,10 @@ TEST(SliceBox, CutsTheUnitCubeIntoOrderedPolygons) {
   EXPECT_EQ(SliceBox(unit, diag, 2.0, poly), 0);
 }
 
-// Tolerance, measured on lavapipe (see the printed figures): the two methods
-// sample at different points (planes vs steps along each ray, the ray
-// marcher jittered and stopping at alpha 0.95), which moves pixels on the
-// dense shell's silhouette by a few grey levels; the bulk agrees to ~1.
+// Default options for both (the ray marcher jittered, stopping at alpha
+// 0.95). Measured on lavapipe: mean |diff| 0.30, p99 2 grey levels, the same
+// coverage; tolerances ~3x (planes and ray steps sample different points,
+// which moves the dense shell's silhouette by a grey level or two).
 TEST(SliceStage, AgreesWithTheRayMarcherOnAGradientBall) {
   const Volume ball = GradientBall();
   DvrOptions dvr;
@@ -198,7 +199,7 @@ TEST(SliceStage, AgreesWithTheRayMarcherOnAGradientBall) {
   std::printf("ball %dx%d stereo: ray marcher %.2f ms/frame, slices %.2f ms/frame (%d slices)\n",
               kW, kH, ray.ms_per_frame, slices.ms_per_frame, slices.slices);
   EXPECT_GT(slices.slices, 40);
-  ExpectAgree("ball", slices, ray, 3.0, 12);
+  ExpectAgree("ball", slices, ray, 1.0, 5);
 }
 
 // Fewer slices, larger error: against a ray marcher at a quarter voxel
@@ -229,17 +230,34 @@ TEST(SliceStage, MoreSlicesConvergeToTheFineRayMarcher) {
   }
 }
 
+// Colin27 at 1 mm is dense (many rays reach the ray marcher's early stop at
+// alpha 0.95, which back-to-front slices cannot have: that alone is a mean of
+// ~3.5 grey levels, so the comparison turns it off) and full of fine structure
+// under MriHead's narrow white-matter peak, where planes and ray steps hit
+// different points. Measured on lavapipe: at 1 voxel mean 2.5, p99 15-17;
+// at half a voxel mean 0.84, p99 5 -- the difference is sampling error that
+// shrinks with the step, not a systematic one. Tolerances ~1.3x those.
 TEST(SliceStage, AgreesWithTheRayMarcherOnColin27) {
   ASSERT_TRUE(std::filesystem::exists(kDefaultVolumePath)) << kDefaultVolumePath << " missing";
   Result<Volume> v = LoadVolume(kDefaultVolumePath);
   ASSERT_TRUE(v.ok()) << v.status().ToString();
-  DvrOptions dvr;
-  const Rendered ray = Render(DvrMethod::kRaymarch, *v, dvr);
-  const Rendered slices = Render(DvrMethod::kSlices, *v, dvr);
-  std::printf(
-      "Colin27 1 mm %dx%d stereo: ray marcher %.2f ms/frame, slices %.2f ms/frame (%d slices)\n",
-      kW, kH, ray.ms_per_frame, slices.ms_per_frame, slices.slices);
-  ExpectAgree("colin27", slices, ray, 3.0, 12);
+  for (double step : {1.0, 0.5}) {
+    DvrOptions dvr;
+    dvr.step_voxels = step;
+    DvrOptions no_early_stop = dvr;
+    no_early_stop.termination_alpha = 1.0;
+    const Rendered ray = Render(DvrMethod::kRaymarch, *v, no_early_stop);
+    const Rendered slices = Render(DvrMethod::kSlices, *v, dvr);
+    std::printf(
+        "Colin27 1 mm %dx%d stereo, step %.1f voxel: ray marcher (no early stop) %.2f ms/frame, "
+        "slices %.2f ms/frame (%d slices)\n",
+        kW, kH, step, ray.ms_per_frame, slices.ms_per_frame, slices.slices);
+    if (step == 1.0) {
+      ExpectAgree("colin27_step1", slices, ray, 3.3, 20);
+    } else {
+      ExpectAgree("colin27_step0.5", slices, ray, 1.2, 7);
+    }
+  }
 }
 
 TEST(DvrMethod, ParsesItsNames) {
@@ -249,6 +267,21 @@ TEST(DvrMethod, ParsesItsNames) {
   Result<DvrMethod> bad = ParseDvrMethod("rays");
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("'rays'"), std::string::npos);
+}
+
+TEST(DvrMethod, IsChosenOnTheRenderCommandLine) {
+  const char* slices[] = {"cvbar-render", "--method", "slices", "--head", "0,0,0.6"};
+  Result<RenderAppOptions> o = ParseRenderAppArgs(5, slices);
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  EXPECT_EQ(o->method, DvrMethod::kSlices);
+  const char* plain[] = {"cvbar-render", "--head", "0,0,0.6"};
+  o = ParseRenderAppArgs(3, plain);
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  EXPECT_EQ(o->method, DvrMethod::kRaymarch);
+  const char* bad[] = {"cvbar-render", "--method", "rays"};
+  o = ParseRenderAppArgs(3, bad);
+  ASSERT_FALSE(o.ok());
+  EXPECT_NE(o.status().message().find("--method"), std::string::npos) << o.status().message();
 }
 
 }  // namespace
