@@ -1,13 +1,14 @@
 // Texture-slicing DVR, fragment stage: one trilinear sample of the volume
 // per slice and pixel, classified by the ray marcher's transfer function
-// (256 RGBA unorm16, straight colour, alpha already corrected for one slice
-// spacing), written premultiplied for back-to-front "over" blending.
+// (256 entries, straight colour), written premultiplied for back-to-front
+// "over" blending.
 //
-// Opacity correction: the table's alpha is for a path of one slice spacing
-// s. A ray at angle theta to the slice normal crosses the slices every
-// s / cos(theta), so its alpha is 1 - (1 - a)^(1 / cos(theta)); without this
-// the image darkens towards the edges of a wide field of view, where the ray
-// marcher (fixed steps along each ray) does not.
+// Opacity correction: the table's alpha a is for a path of one slice
+// spacing s. A ray at angle theta to the slice normal crosses the slices
+// every s / cos(theta), so its alpha is 1 - (1 - a)^(1 / cos(theta)) (the ray
+// marcher steps a fixed length along each ray and needs none of this). The
+// table holds the optical depth tau = -log2(1 - a) instead of a, so that this
+// costs one exp2 per fragment: alpha = 1 - exp2(-tau / cos(theta)).
 #version 450
 
 layout(binding = 0, std140) uniform SliceParams {
@@ -22,18 +23,21 @@ layout(binding = 0, std140) uniform SliceParams {
 } u;
 
 layout(binding = 1) uniform sampler3D volume_tex;
+// Per entry: (r, g) unorm16, (b unorm16, tau half float).
 layout(binding = 2, std430) readonly buffer TransferFunction { uvec2 tf[256]; };
 
 layout(location = 0) in vec3 point_texture;
-layout(location = 1) in vec3 ray_world;
+layout(location = 1) in vec3 ray_world;  // eye -> fragment
 layout(location = 0) out vec4 out_color;
 
 void main() {
   float v = textureLod(volume_tex, point_texture, 0.0).r;
   uvec2 e = tf[int(v * 255.0 + 0.5)];
-  vec4 c = vec4(unpackUnorm2x16(e.x), unpackUnorm2x16(e.y));
-  if (c.a <= 0.0) discard;
-  float cos_theta = abs(dot(normalize(ray_world), u.slice_normal.xyz));
-  float a = 1.0 - pow(1.0 - c.a, 1.0 / max(cos_theta, 0.05));
-  out_color = vec4(c.rgb * a, a);
+  float tau = unpackHalf2x16(e.y).y;
+  if (tau <= 0.0) discard;
+  vec3 rgb = vec3(unpackUnorm2x16(e.x), unpackUnorm2x16(e.y).x);
+  float len = length(ray_world);
+  float path_scale = len / max(abs(dot(ray_world, u.slice_normal.xyz)), 0.05 * len);  // 1 / cos
+  float a = 1.0 - exp2(-tau * path_scale);
+  out_color = vec4(rgb * a, a);
 }

@@ -23,7 +23,9 @@ layout(binding = 0, std140) uniform SliceParams {
 
 layout(location = 0) in vec3 point_world;
 layout(location = 0) out vec3 point_texture;
-layout(location = 1) out vec3 ray_world;  // eye -> point, for the opacity correction
+// eye -> point, for the opacity correction: linear over a slice, so it
+// interpolates exactly (1 / cos(theta) itself does not: |r| is convex).
+layout(location = 1) out vec3 ray_world;
 
 void main() {
   vec3 r = point_world - u.eye_world.xyz;

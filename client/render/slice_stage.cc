@@ -32,6 +32,26 @@ constexpr VkFormat kAccumFormats[] = {VK_FORMAT_R16G16B16A16_UNORM, VK_FORMAT_R1
 constexpr VkFormatFeatureFlags kAccumFeatures =
     VK_FORMAT_FEATURE_COLOR_ATTACHMENT_BLEND_BIT | VK_FORMAT_FEATURE_BLIT_SRC_BIT;
 
+// IEEE half-float bits of a finite x in [0, 65504] (round to nearest);
+// values below the smallest normal half (6.1e-5) become subnormals.
+uint16_t HalfBits(float x) {
+  if (!(x > 0)) return 0;
+  int exp = 0;
+  const double m = std::frexp(double(x), &exp);  // x = m 2^exp, m in [0.5, 1)
+  int e = exp - 1 + 15;                          // biased exponent for 1.f x 2^(exp-1)
+  if (e >= 31) return 0x7bff;                    // largest finite
+  if (e <= 0) {                                  // subnormal: x / 2^-24
+    return static_cast<uint16_t>(std::lround(std::ldexp(double(x), 24)));
+  }
+  long frac = std::lround((2 * m - 1) * 1024.0);
+  if (frac == 1024) {  // rounded up to the next power of two
+    frac = 0;
+    ++e;
+    if (e >= 31) return 0x7bff;
+  }
+  return static_cast<uint16_t>((e << 10) | frac);
+}
+
 void Put3(float* dst, const Eigen::Vector3d& v, float w = 0) {
   dst[0] = float(v.x());
   dst[1] = float(v.y());
@@ -117,7 +137,9 @@ Result<std::unique_ptr<SliceStage>> SliceStage::Create(const VulkanDevice& devic
           .Build());
 
   CVBAR_RETURN_IF_ERROR(source->SetTransferFunction(tf));
-  // The same table as DvrStage: unorm16 RGBA, alpha for one slice spacing.
+  // The transfer function for one slice spacing: straight colour as unorm16
+  // and, instead of alpha, the optical depth -log2(1 - alpha) as a half
+  // float (slice.frag), capped where alpha rounds to 1 anyway.
   const TransferFunction stepped = tf.ForStep(options.step_voxels);
   std::vector<uint32_t> entries(2 * TransferFunction::kEntries);
   auto unorm16 = [](float x) {
@@ -125,8 +147,10 @@ Result<std::unique_ptr<SliceStage>> SliceStage::Create(const VulkanDevice& devic
   };
   for (int i = 0; i < TransferFunction::kEntries; ++i) {
     const Eigen::Vector4f& e = stepped.entries()[i];
+    const double alpha = std::clamp<double>(e[3], 0.0, 1.0);
+    const float tau = alpha <= 0 ? 0.0f : float(std::min(-std::log2(1.0 - alpha), 24.0));
     entries[2 * i] = unorm16(e[0]) | (unorm16(e[1]) << 16);
-    entries[2 * i + 1] = unorm16(e[2]) | (unorm16(e[3]) << 16);
+    entries[2 * i + 1] = unorm16(e[2]) | (uint32_t(HalfBits(tau)) << 16);
   }
   const size_t bytes = entries.size() * sizeof(uint32_t);
   CVBAR_ASSIGN_OR_RETURN(

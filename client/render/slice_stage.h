@@ -15,7 +15,7 @@
 // each (measured: 6 grey levels darker on Colin27 with 270 slices). One plane always passes
 // through the box centre, so the slices do not crawl when the eye moves
 // along the view direction. Same transfer function (corrected for the
-// spacing, then per fragment for the ray's angle to the slices), same
+// spacing, then for the ray's angle to the slices: slice.frag), same
 // trilinear 3D texture and the same off-axis projection through the canvas
 // rectangle as DvrStage. Not done: shading and empty-space skipping
 // (options.shading and empty_space_skipping are ignored here).
