@@ -71,7 +71,9 @@ struct Rendered {
 
 // Renders a stereo pair from a head off the canvas axis. Asserts the
 // renderer comes up: no Vulkan device is a failure here.
-Rendered Render(DvrMethod method, const Volume& volume, const DvrOptions& dvr) {
+Rendered Render(DvrMethod method, const Volume& volume, const DvrOptions& dvr,
+                const Eigen::Vector3d& head = {0.05, 0.03, 0.6}, double scale = 1.0,
+                const Eigen::Vector3d& center = {0.01, -0.005, -0.04}) {
   RendererOptions opt;
   opt.width_px = kW;
   opt.height_px = kH;
@@ -86,10 +88,10 @@ Rendered Render(DvrMethod method, const Volume& volume, const DvrOptions& dvr) {
   rig.width_px = kW;
   rig.height_px = kH;
   StereoFrame frame;
-  EXPECT_TRUE(
-      UpdateStereoFrame(rig, {0.05, 0.03, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
+  EXPECT_TRUE(UpdateStereoFrame(rig, head, Eigen::Quaterniond::Identity(), &frame).ok());
   SceneState scene;
-  scene.volume.center_in_world = {0.01, -0.005, -0.04};
+  scene.volume.center_in_world = center;
+  scene.volume.scale = scale;
   scene.volume.world_from_volume = Eigen::AngleAxisd(0.3, Eigen::Vector3d(0, 1, 0.2).normalized());
   CaptureSink sink;
   constexpr int kFrames = 3;  // one warm-up, then timed
@@ -200,6 +202,20 @@ TEST(SliceStage, AgreesWithTheRayMarcherOnAGradientBall) {
               kW, kH, ray.ms_per_frame, slices.ms_per_frame, slices.slices);
   EXPECT_GT(slices.slices, 40);
   ExpectAgree("ball", slices, ray, 1.0, 5);
+}
+
+// A viewer 0.2 m from the canvas before the ball scaled 3x (radius 21 cm):
+// rays cross the slices at up to ~45 degrees, where the spacing along a ray
+// is 1.4 times the plane spacing. The per-fragment opacity correction keeps
+// the agreement of the distant view (measured: mean 0.3, p99 2); without it
+// mean 3.1, p99 7 and 2 % less coverage.
+TEST(SliceStage, CorrectsOpacityForObliqueRays) {
+  const Volume ball = GradientBall();
+  DvrOptions dvr;
+  const Eigen::Vector3d head(0.03, 0.02, 0.2), center(0, 0, -0.1);
+  const Rendered ray = Render(DvrMethod::kRaymarch, ball, dvr, head, 3.0, center);
+  const Rendered slices = Render(DvrMethod::kSlices, ball, dvr, head, 3.0, center);
+  ExpectAgree("ball_oblique", slices, ray, 1.0, 5);
 }
 
 // Fewer slices, larger error: against a ray marcher at a quarter voxel
