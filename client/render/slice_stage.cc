@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "client/render/compute_pipeline.h"
+#include "client/render/occupancy_grid.h"
 #include "client/render/vulkan_check.h"
 
 namespace cvbar {
@@ -60,6 +61,29 @@ void Put3(float* dst, const Eigen::Vector3d& v, float w = 0) {
 }
 
 }  // namespace
+
+Eigen::AlignedBox3d VisibleTextureBox(const Volume& volume, const TransferFunction& tf,
+                                      int brick_size) {
+  const OccupancyGrid grid = OccupancyGrid::Build(volume, brick_size);
+  const std::vector<uint8_t> occupied = grid.Occupied(tf);
+  const std::array<int, 3>& g = grid.dims();
+  Eigen::AlignedBox3d box;  // empty
+  for (int k = 0; k < g[2]; ++k)
+    for (int j = 0; j < g[1]; ++j)
+      for (int i = 0; i < g[0]; ++i) {
+        if (!occupied[i + size_t(g[0]) * (j + size_t(g[1]) * k)]) continue;
+        box.extend(Eigen::Vector3d(i, j, k));
+        box.extend(Eigen::Vector3d(i + 1, j + 1, k + 1));
+      }
+  if (box.isEmpty()) return box;
+  // Bricks -> voxels -> texture coordinates, clipped to the cube.
+  for (int a = 0; a < 3; ++a) {
+    const double to_texture = double(brick_size) / volume.dims[a];
+    box.min()[a] = std::clamp(box.min()[a] * to_texture, 0.0, 1.0);
+    box.max()[a] = std::clamp(box.max()[a] * to_texture, 0.0, 1.0);
+  }
+  return box;
+}
 
 int SliceBox(const Eigen::Matrix4d& world_from_texture, const Eigen::Vector3d& normal, double d,
              Eigen::Vector3d out[6]) {
@@ -282,6 +306,14 @@ Status SliceStage::Update(const StereoFrame& frame, const SceneState& scene) {
   const Eigen::Matrix4f texture_from_world = world_from_texture.inverse().cast<float>();
   const Eigen::Vector3d center = (world_from_texture * Eigen::Vector4d(0.5, 0.5, 0.5, 1)).head<3>();
   const double spacing = SpacingMetres(scene.volume);
+  // world_from_texture restricted to the visible box (unit cube -> box -> world).
+  Eigen::Matrix4d texture_from_visible = Eigen::Matrix4d::Identity();
+  const bool anything = !visible_.isEmpty();
+  if (anything) {
+    texture_from_visible.diagonal().head<3>() = visible_.sizes();
+    texture_from_visible.col(3).head<3>() = visible_.min();
+  }
+  const Eigen::Matrix4d world_from_visible = world_from_texture * texture_from_visible;
   for (size_t v = 0; v < viewports_.size(); ++v) {
     const Viewport& vp = frame.viewports[v];
     PerViewport& pv = viewports_[v];
@@ -316,8 +348,11 @@ Status SliceStage::Update(const StereoFrame& frame, const SceneState& scene) {
 
     // Planes normal . x = d_c + k * spacing through the box, far to near,
     // only those in front of the eye.
+    // The planes are cut with the visible part of the box only.
     double d_min = 1e300, d_max = -1e300;
-    for (const Eigen::Vector3d& c : BoxCorners(info, scene.volume)) {
+    for (int i = 0; i < 8; ++i) {
+      const Eigen::Vector3d c =
+          (world_from_visible * Eigen::Vector4d(i & 1, (i >> 1) & 1, (i >> 2) & 1, 1.0)).head<3>();
       d_min = std::min(d_min, normal.dot(c));
       d_max = std::max(d_max, normal.dot(c));
     }
@@ -328,10 +363,10 @@ Status SliceStage::Update(const StereoFrame& frame, const SceneState& scene) {
     float* out = static_cast<float*>(pv.vertices.mapped());
     int vertices = 0, slices = 0;
     Eigen::Vector3d poly[6];
-    for (long k = k_max; k >= k_min && slices < max_slices_; --k) {
+    for (long k = k_max; anything && k >= k_min && slices < max_slices_; --k) {
       const double d = d_center + double(k) * spacing;
       if (d <= d_eye) break;
-      const int n = SliceBox(world_from_texture, normal, d, poly);
+      const int n = SliceBox(world_from_visible, normal, d, poly);
       if (n < 3) continue;
       for (int i = 1; i + 1 < n; ++i) {  // a fan of n - 2 triangles
         for (const Eigen::Vector3d* q : {&poly[0], &poly[i], &poly[i + 1]}) {

@@ -25,6 +25,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <memory>
 #include <vector>
 
@@ -32,6 +33,7 @@
 #include "client/render/graphics_pipeline.h"
 #include "client/render/render_stage.h"
 #include "client/render/transfer_function.h"
+#include "client/render/volume.h"
 #include "client/render/volume_source.h"
 #include "client/render/vulkan_buffer.h"
 #include "client/render/vulkan_descriptor_pool.h"
@@ -56,6 +58,12 @@ class SliceStage : public RenderStage {
   Status Update(const StereoFrame& frame, const SceneState& scene) override;
   void Record(VkCommandBuffer cmd, int viewport) const override;
 
+  // Restricts the slices to this part of the unit texture cube (default the
+  // whole cube): every sample outside it must be transparent, as outside
+  // VisibleTextureBox(). The planes stay where they were, so the image does
+  // not change; fewer fragments are drawn. An empty box draws nothing. Set-up only.
+  void SetVisibleBox(const Eigen::AlignedBox3d& box_in_texture) { visible_ = box_in_texture; }
+
   // Slices drawn for `viewport` in the last Update (0 before the first).
   int slice_count(int viewport) const { return viewports_[viewport].slices; }
   // Most slices any view can need: box diagonal / spacing + 2.
@@ -73,6 +81,7 @@ class SliceStage : public RenderStage {
   VulkanBuffer tf_buffer_;
   VulkanDescriptorPool pool_;
   int max_slices_ = 0;
+  Eigen::AlignedBox3d visible_{Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones()};
   struct PerViewport {
     VulkanBuffer params;
     VulkanBuffer vertices;  // max_slices * 12 vec3, host-visible, mapped
@@ -92,6 +101,13 @@ class SliceStage : public RenderStage {
   Status CreateAccumImage(PerViewport& pv);
   void Release(PerViewport& pv);
 };
+
+// The bounding box, in texture coordinates [0,1]^3, of the bricks of
+// `brick_size` voxels (OccupancyGrid: value range with a one-voxel border)
+// where tf has alpha > 0; trilinear samples outside it are transparent.
+// Empty when no brick is visible. O(voxels).
+Eigen::AlignedBox3d VisibleTextureBox(const Volume& volume, const TransferFunction& tf,
+                                      int brick_size);
 
 // Cuts the plane {x : normal . x = d} with a box given by its world_from_texture
 // map (unit cube [0,1]^3 -> world). Writes the polygon's corners in order

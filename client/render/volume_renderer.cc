@@ -41,12 +41,18 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
                                            .Build());
   CVBAR_ASSIGN_OR_RETURN(r->device_, VulkanDeviceBuilder(r->instance_).Build());
   const VulkanDevice& device = r->device_;
+  // Slices are cut with the box of visible bricks only (the ray marcher
+  // skips empty bricks through the source's distance grid instead).
+  Eigen::AlignedBox3d visible(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
+  if (options.method == DvrMethod::kSlices)
+    visible = VisibleTextureBox(volume, tf, options.brick_size);
   CVBAR_ASSIGN_OR_RETURN(
       r->source_, TextureVolumeSource::Create(device, std::move(volume), options.brick_size));
   std::unique_ptr<RenderStage> dvr;
   if (options.method == DvrMethod::kSlices) {
     CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<SliceStage> slices,
                            SliceStage::Create(device, r->source_.get(), tf, options.dvr));
+    slices->SetVisibleBox(visible);
     r->slices_ = slices.get();
     dvr = std::move(slices);
   } else {

@@ -189,6 +189,23 @@ TEST(SliceBox, CutsTheUnitCubeIntoOrderedPolygons) {
   EXPECT_EQ(SliceBox(unit, diag, 2.0, poly), 0);
 }
 
+TEST(SliceStage, VisibleBoxHoldsTheBallAndNoMoreThanABrickAround) {
+  const Volume ball = GradientBall();
+  const Eigen::AlignedBox3d box = VisibleTextureBox(ball, TransferFunction::MriHead(), 8);
+  ASSERT_FALSE(box.isEmpty());
+  for (int a = 0; a < 3; ++a) {
+    // The ball (radius 7 cm, centred) in texture coordinates, and one brick
+    // plus the one-voxel border as the most the box may add around it.
+    const double r = 0.07 / ball.extent_m()[a];
+    const double slack = (8.0 + 1.0) / ball.dims[a];
+    EXPECT_LE(box.min()[a], 0.5 - r + 1e-9) << "axis " << a;
+    EXPECT_GE(box.min()[a], std::max(0.0, 0.5 - r - slack)) << "axis " << a;
+    EXPECT_GE(box.max()[a], 0.5 + r - 1e-9) << "axis " << a;
+    EXPECT_LE(box.max()[a], std::min(1.0, 0.5 + r + slack)) << "axis " << a;
+  }
+  EXPECT_TRUE(VisibleTextureBox(ball, TransferFunction(), 8).isEmpty());
+}
+
 // Default options for both (the ray marcher jittered, stopping at alpha
 // 0.95). Measured on lavapipe: mean |diff| 0.30, p99 2 grey levels, the same
 // coverage; tolerances ~3x (planes and ray steps sample different points,
