@@ -46,7 +46,7 @@ class SliceStage : public RenderStage {
   // Builds the pipeline and uploads the transfer function corrected for the
   // slice spacing; calls source->SetTransferFunction(tf). kNotFound naming
   // slice.vert.spv / slice.frag.spv when missing. The targets' images need
-  // VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT.
+  // VK_IMAGE_USAGE_TRANSFER_DST_BIT (the blit from the 16-bit image).
   static Result<std::unique_ptr<SliceStage>> Create(const VulkanDevice& device,
                                                     VolumeSource* source,
                                                     const TransferFunction& tf,

@@ -53,22 +53,26 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
     CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<SliceStage> slices,
                            SliceStage::Create(device, r->source_.get(), tf, options.dvr));
     slices->SetVisibleBox(visible);
+    CVBAR_LOG(kInfo, "render", "method slices: at most %d slices of %.2f voxels per view",
+              slices->max_slices(), options.dvr.step_voxels);
     r->slices_ = slices.get();
     dvr = std::move(slices);
   } else {
     CVBAR_ASSIGN_OR_RETURN(dvr, DvrStage::Create(device, r->source_.get(), tf, options.dvr));
   }
 
+  // Storage for compute stages; SliceStage blits its result in.
+  constexpr VkImageUsageFlags kTargetUsage =
+      VK_IMAGE_USAGE_STORAGE_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT;
   r->targets_.resize(options.viewports);
   for (ViewportTarget& t : r->targets_) {
     t.width_px = options.width_px;
     t.height_px = options.height_px;
-    CVBAR_ASSIGN_OR_RETURN(
-        t.color, VulkanImageBuilder(device)
-                     .Extent2D(options.width_px, options.height_px)
-                     .Format(VK_FORMAT_R8G8B8A8_UNORM)
-                     .Usage(VK_IMAGE_USAGE_STORAGE_BIT | VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT)
-                     .Build());
+    CVBAR_ASSIGN_OR_RETURN(t.color, VulkanImageBuilder(device)
+                                        .Extent2D(options.width_px, options.height_px)
+                                        .Format(VK_FORMAT_R8G8B8A8_UNORM)
+                                        .Usage(kTargetUsage)
+                                        .Build());
     CVBAR_RETURN_IF_ERROR(t.color.TransitionNow(device, VK_IMAGE_LAYOUT_GENERAL));
     CVBAR_ASSIGN_OR_RETURN(t.readback,
                            VulkanBufferBuilder(device)
@@ -92,10 +96,10 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
 
   CVBAR_RETURN_IF_ERROR(r->AppendStage(std::move(dvr)));
   CVBAR_LOG(kInfo, "render",
-            "volume %dx%dx%d on %s, %d viewports of %dx%d, %.1f%% of bricks visible, %s",
+            "volume %dx%dx%d on %s, %d viewports of %dx%d, %.1f%% of bricks visible",
             r->volume_info().dims[0], r->volume_info().dims[1], r->volume_info().dims[2],
             device.name().c_str(), options.viewports, options.width_px, options.height_px,
-            100.0 * r->occupied_fraction(), DvrMethodName(options.method));
+            100.0 * r->occupied_fraction());
   return r;
 }
 

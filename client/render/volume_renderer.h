@@ -1,11 +1,12 @@
 // VolumeRenderer: headless Vulkan stereo direct volume rendering of one volume.
 //
 // Owns the Vulkan instance and device, the volume (through a VolumeSource),
-// the stage list ({DvrStage} or {SliceStage} by RendererOptions::method) and one ViewportTarget per
-// viewport. The frame's command buffer is recorded once at creation; RenderFrame() writes the
-// per-viewport uniforms, submits, waits on a fence and hands every viewport's image to an
-// OutputSink. The per-frame path creates no Vulkan object and allocates nothing itself (a PNG sink
-// allocates for encoding).
+// the stage list ({DvrStage}, or {SliceStage} with DvrMethod::kSlices) and
+// one ViewportTarget per viewport. The frame's command buffer is recorded
+// once at creation; RenderFrame() writes the per-viewport uniforms, submits,
+// waits on a fence and hands every viewport's image to an OutputSink. The
+// per-frame path creates no Vulkan object and allocates nothing itself (a
+// PNG sink allocates for encoding).
 //
 //   RendererOptions opt;  // 2 viewports, 640 x 480, 8^3 bricks, DvrOptions{}
 //   Result<std::unique_ptr<VolumeRenderer>> r =
