@@ -9,7 +9,11 @@
 // marcher steps a fixed length along each ray and needs none of this). The
 // table holds the optical depth tau = -log2(1 - a) instead of a, so that this
 // costs one exp2 per fragment: alpha = 1 - exp2(-tau / cos(theta)).
+// Shading (a specialization constant, as in dvr.comp): the same central-
+// difference gradient headlight as the ray marcher.
 #version 450
+
+layout(constant_id = 1) const bool kShading = false;
 
 layout(binding = 0, std140) uniform SliceParams {
   mat4 texture_from_world;
@@ -19,6 +23,7 @@ layout(binding = 0, std140) uniform SliceParams {
   vec4 pixel_dy_dual;
   vec4 canvas_normal;
   vec4 slice_normal;
+  vec4 voxel_size;
   ivec4 image_size;
 } u;
 
@@ -39,5 +44,19 @@ void main() {
   float len = length(ray_world);
   float path_scale = len / max(abs(dot(ray_world, u.slice_normal.xyz)), 0.05 * len);  // 1 / cos
   float a = 1.0 - exp2(-tau * path_scale);
+  if (kShading) {
+    vec3 p = point_texture;
+    vec3 h = u.voxel_size.xyz;
+    vec3 g = vec3(textureLod(volume_tex, p + vec3(h.x, 0, 0), 0.0).r -
+                      textureLod(volume_tex, p - vec3(h.x, 0, 0), 0.0).r,
+                  textureLod(volume_tex, p + vec3(0, h.y, 0), 0.0).r -
+                      textureLod(volume_tex, p - vec3(0, h.y, 0), 0.0).r,
+                  textureLod(volume_tex, p + vec3(0, 0, h.z), 0.0).r -
+                      textureLod(volume_tex, p - vec3(0, 0, h.z), 0.0).r);
+    // Normals transform with the transpose of texture_from_world.
+    vec3 n = transpose(mat3(u.texture_from_world)) * (g / (2.0 * h));
+    float n_len = length(n);
+    if (n_len > 1e-3) rgb *= 0.45 + 0.55 * abs(dot(n / n_len, ray_world / len));
+  }
   out_color = vec4(rgb * a, a);
 }

@@ -18,6 +18,7 @@ layout(binding = 0, std140) uniform SliceParams {
   vec4 pixel_dy_dual;  // xyz: dy / |dy|^2 (pixels down)
   vec4 canvas_normal;  // xyz: unit, away from the eye; w: eye distance to the canvas (m)
   vec4 slice_normal;   // xyz: unit, eye -> volume centre (the slices' normal)
+  vec4 voxel_size;     // xyz: one voxel in texture coordinates
   ivec4 image_size;    // xy pixels
 } u;
 

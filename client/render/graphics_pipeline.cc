@@ -79,6 +79,17 @@ GraphicsPipelineBuilder& GraphicsPipelineBuilder::VertexVec3(uint32_t stride_byt
   return *this;
 }
 
+GraphicsPipelineBuilder& GraphicsPipelineBuilder::Specialization(uint32_t constant_id,
+                                                                 uint32_t value) {
+  VkSpecializationMapEntry e{};
+  e.constantID = constant_id;
+  e.offset = static_cast<uint32_t>(spec_values_.size() * sizeof(uint32_t));
+  e.size = sizeof(uint32_t);
+  spec_entries_.push_back(e);
+  spec_values_.push_back(value);
+  return *this;
+}
+
 GraphicsPipelineBuilder& GraphicsPipelineBuilder::ColorFormat(VkFormat format) {
   format_ = format;
   return *this;
@@ -149,10 +160,16 @@ Result<GraphicsPipeline> GraphicsPipelineBuilder::Build() const {
     vkDestroyShaderModule(dev, vs, nullptr);
     return fs.status();
   }
+  VkSpecializationInfo spec{};
+  spec.mapEntryCount = static_cast<uint32_t>(spec_entries_.size());
+  spec.pMapEntries = spec_entries_.data();
+  spec.dataSize = spec_values_.size() * sizeof(uint32_t);
+  spec.pData = spec_values_.data();
   std::array<VkPipelineShaderStageCreateInfo, 2> stages{};
   for (auto& s : stages) {
     s.sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO;
     s.pName = "main";
+    s.pSpecializationInfo = spec_entries_.empty() ? nullptr : &spec;
   }
   stages[0].stage = VK_SHADER_STAGE_VERTEX_BIT;
   stages[0].module = vs;

@@ -65,6 +65,8 @@ class GraphicsPipelineBuilder {
                                    VkShaderStageFlags stages);
   // One vertex buffer (binding 0) with a vec3 at location 0. Default: none.
   GraphicsPipelineBuilder& VertexVec3(uint32_t stride_bytes);
+  // uint32 specialization constant (by constant_id) for both stages.
+  GraphicsPipelineBuilder& Specialization(uint32_t constant_id, uint32_t value);
   // Colour attachment format (default R8G8B8A8_UNORM).
   GraphicsPipelineBuilder& ColorFormat(VkFormat format);
 
@@ -76,6 +78,8 @@ class GraphicsPipelineBuilder {
   std::vector<VkDescriptorSetLayoutBinding> bindings_;
   uint32_t vertex_stride_ = 0;
   VkFormat format_ = VK_FORMAT_R8G8B8A8_UNORM;
+  std::vector<VkSpecializationMapEntry> spec_entries_;
+  std::vector<uint32_t> spec_values_;
 };
 
 // A framebuffer of `view` (a width x height colour attachment of the

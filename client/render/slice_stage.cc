@@ -20,9 +20,10 @@ struct alignas(16) SliceParams {
   float pixel_dy_dual[4];
   float canvas_normal[4];
   float slice_normal[4];
+  float voxel_size[4];
   int32_t image_size[4];
 };
-static_assert(sizeof(SliceParams) == 64 + 7 * 16, "std140 layout of SliceParams");
+static_assert(sizeof(SliceParams) == 64 + 8 * 16, "std140 layout of SliceParams");
 
 constexpr int kVerticesPerSlice = 12;  // a hexagon at most: 4 triangles
 constexpr uint32_t kVertexBytes = 3 * sizeof(float);
@@ -157,6 +158,7 @@ Result<std::unique_ptr<SliceStage>> SliceStage::Create(const VulkanDevice& devic
           .Binding(1, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_SHADER_STAGE_FRAGMENT_BIT)
           .Binding(2, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, VK_SHADER_STAGE_FRAGMENT_BIT)
           .VertexVec3(kVertexBytes)
+          .Specialization(1, options.shading ? 1 : 0)
           .ColorFormat(stage->accum_format_)
           .Build());
 
@@ -341,6 +343,7 @@ Status SliceStage::Update(const StereoFrame& frame, const SceneState& scene) {
     Eigen::Vector3d normal = center - eye;
     normal = normal.norm() > 1e-9 ? Eigen::Vector3d(normal.normalized()) : canvas_normal;
     Put3(p.slice_normal, normal);
+    for (int a = 0; a < 3; ++a) p.voxel_size[a] = 1.0f / float(info.dims[a]);
     p.image_size[0] = vp.width_px;
     p.image_size[1] = vp.height_px;
     std::memcpy(pv.params.mapped(), &p, sizeof(p));

@@ -17,8 +17,9 @@
 // along the view direction. Same transfer function (corrected for the
 // spacing, then for the ray's angle to the slices: slice.frag), same
 // trilinear 3D texture and the same off-axis projection through the canvas
-// rectangle as DvrStage. Not done: shading and empty-space skipping
-// (options.shading and empty_space_skipping are ignored here).
+// rectangle as DvrStage, and its gradient headlight with options.shading.
+// Instead of empty-space skipping the planes are cut with the box of
+// visible bricks (SetVisibleBox); there is no early termination.
 //
 //   Result<std::unique_ptr<SliceStage>> stage = SliceStage::Create(device, source, tf, dvr);
 //   stage->slice_count(0);  // slices drawn for viewport 0 in the last frame

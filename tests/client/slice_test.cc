@@ -221,6 +221,22 @@ TEST(SliceStage, AgreesWithTheRayMarcherOnAGradientBall) {
   ExpectAgree("ball", slices, ray, 1.0, 5);
 }
 
+// Gradient headlight shading on both: the same normals and light.
+TEST(SliceStage, AgreesWithTheRayMarcherWhenShaded) {
+  const Volume ball = GradientBall();
+  DvrOptions dvr;
+  dvr.shading = true;
+  const Rendered ray = Render(DvrMethod::kRaymarch, ball, dvr);
+  const Rendered slices = Render(DvrMethod::kSlices, ball, dvr);
+  DvrOptions flat;
+  const Rendered unshaded = Render(DvrMethod::kSlices, ball, flat);
+  ASSERT_EQ(unshaded.images.size(), 2u);
+  const Diff effect = Compare(slices.images[0], unshaded.images[0]);
+  std::printf("shading changes the slices' image by mean %.2f grey levels\n", effect.mean);
+  EXPECT_GT(effect.mean, 3.0) << "shading must show";
+  ExpectAgree("ball_shaded", slices, ray, 1.0, 5);
+}
+
 // A viewer 0.2 m from the canvas before the ball scaled 3x (radius 21 cm):
 // rays cross the slices at up to ~45 degrees, where the spacing along a ray
 // is 1.4 times the plane spacing. The per-fragment opacity correction keeps
