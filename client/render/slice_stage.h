@@ -3,23 +3,26 @@
 //
 // Per frame and viewport, planes perpendicular to the direction from the
 // eye to the volume centre, spaced by DvrOptions::step_voxels times the
-// smallest voxel edge (the ray marcher's step), are cut with the volume box
-// on the CPU into polygons (3 to 6 corners, fanned into triangles) in a
-// persistently mapped vertex buffer; an indirect draw picks up the frame's
-// vertex count, so the command buffer is recorded once. The planes are drawn
-// far to near with premultiplied "over" blending onto the viewport's image
-// cleared to the background (alpha 0), which gives the ray marcher's
-// front-to-back sum without early termination. The slices are blended in a
-// 16-bit-per-channel image and blitted into the viewport's RGBA8 image:
-// hundreds of faint slices blended at 8 bits lose up to half a grey level
-// each (measured: 6 grey levels darker on Colin27 with 270 slices). One plane always passes
-// through the box centre, so the slices do not crawl when the eye moves
-// along the view direction. Same transfer function (corrected for the
-// spacing, then for the ray's angle to the slices: slice.frag), same
-// trilinear 3D texture and the same off-axis projection through the canvas
-// rectangle as DvrStage, and its gradient headlight with options.shading.
-// Instead of empty-space skipping the planes are cut with the box of
-// visible bricks (SetVisibleBox); there is no early termination.
+// smallest voxel edge (the ray marcher's step), are cut with the box of
+// visible bricks on the CPU into polygons (3 to 6 corners, fanned into
+// triangles) in a persistently mapped vertex buffer; an indirect draw picks
+// up the frame's vertex count, so the command buffer is recorded once. One
+// plane always passes through the box centre, so the slices do not crawl
+// when the eye moves along the view direction.
+//
+// The planes are drawn far to near with premultiplied "over" blending onto
+// a 16-bit-per-channel image cleared to the background (alpha 0), which is
+// then blitted into the viewport's RGBA8 image: the ray marcher's
+// front-to-back sum without its early termination. At 8 bits every blend
+// rounds, and hundreds of faint slices drift (gradient ball, 67 slices:
+// 3.2 grey levels from a fine ray marcher at 8 bits, 0.25 at 16, and the
+// 8-bit error grew with the slice count).
+//
+// Same transfer function (corrected for the spacing, then for the ray's
+// angle to the slices: slice.frag), same trilinear 3D texture, the same
+// off-axis projection through the canvas rectangle as DvrStage, and its
+// gradient headlight with options.shading; empty_space_skipping,
+// termination_alpha and jitter do not apply.
 //
 //   Result<std::unique_ptr<SliceStage>> stage = SliceStage::Create(device, source, tf, dvr);
 //   stage->slice_count(0);  // slices drawn for viewport 0 in the last frame
@@ -46,8 +49,9 @@ class SliceStage : public RenderStage {
  public:
   // Builds the pipeline and uploads the transfer function corrected for the
   // slice spacing; calls source->SetTransferFunction(tf). kNotFound naming
-  // slice.vert.spv / slice.frag.spv when missing. The targets' images need
-  // VK_IMAGE_USAGE_TRANSFER_DST_BIT (the blit from the 16-bit image).
+  // slice.vert.spv / slice.frag.spv when missing, kFailedPrecondition when
+  // the device cannot blend 16-bit RGBA or blit it to RGBA8. The targets'
+  // images need VK_IMAGE_USAGE_TRANSFER_DST_BIT (the blit from 16 bits).
   static Result<std::unique_ptr<SliceStage>> Create(const VulkanDevice& device,
                                                     VolumeSource* source,
                                                     const TransferFunction& tf,
@@ -62,7 +66,8 @@ class SliceStage : public RenderStage {
   // Restricts the slices to this part of the unit texture cube (default the
   // whole cube): every sample outside it must be transparent, as outside
   // VisibleTextureBox(). The planes stay where they were, so the image does
-  // not change; fewer fragments are drawn. An empty box draws nothing. Set-up only.
+  // not change; fewer fragments are drawn. An empty box draws nothing.
+  // Set-up only.
   void SetVisibleBox(const Eigen::AlignedBox3d& box_in_texture) { visible_ = box_in_texture; }
 
   // Slices drawn for `viewport` in the last Update (0 before the first).
