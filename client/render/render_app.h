@@ -32,6 +32,7 @@
 
 #include "client/render/dvr_stage.h"
 #include "client/render/volume.h"
+#include "client/render/volume_renderer.h"
 #include "server/base/status.h"
 
 namespace cvbar {
@@ -64,6 +65,7 @@ struct RenderAppOptions {
   // Vulkan device.
   bool list_devices = false;
   std::string device;  // NAME substring or INDEX; "" the default rule
+  DvrMethod method = DvrMethod::kRaymarch;  // --method raymarch|slices
 
   // Names the wrong option ("--frames: must be >= 1").
   Status Check() const;

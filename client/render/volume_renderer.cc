@@ -6,6 +6,16 @@
 
 namespace cvbar {
 
+const char* DvrMethodName(DvrMethod method) {
+  return method == DvrMethod::kSlices ? "slices" : "raymarch";
+}
+
+Result<DvrMethod> ParseDvrMethod(const std::string& name) {
+  if (name == "raymarch") return DvrMethod::kRaymarch;
+  if (name == "slices") return DvrMethod::kSlices;
+  return InvalidArgument("'" + name + "' is not raymarch|slices");
+}
+
 Status RendererOptions::Check() const {
   if (viewports < 1 || viewports > 16)
     return InvalidArgument("renderer.viewports: must be in [1, 16]");
@@ -32,11 +42,29 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
   CVBAR_ASSIGN_OR_RETURN(r->device_,
                          VulkanDeviceBuilder(r->instance_).Select(options.device).Build());
   const VulkanDevice& device = r->device_;
+  // Slices are cut with the box of visible bricks only (the ray marcher
+  // skips empty bricks through the source's distance grid instead).
+  Eigen::AlignedBox3d visible(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
+  if (options.method == DvrMethod::kSlices)
+    visible = VisibleTextureBox(volume, tf, options.brick_size);
   CVBAR_ASSIGN_OR_RETURN(
       r->source_, TextureVolumeSource::Create(device, std::move(volume), options.brick_size));
-  CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<DvrStage> dvr,
-                         DvrStage::Create(device, r->source_.get(), tf, options.dvr));
+  std::unique_ptr<RenderStage> dvr;
+  if (options.method == DvrMethod::kSlices) {
+    CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<SliceStage> slices,
+                           SliceStage::Create(device, r->source_.get(), tf, options.dvr));
+    slices->SetVisibleBox(visible);
+    CVBAR_LOG(kInfo, "render", "method slices: at most %d slices of %.2f voxels per view",
+              slices->max_slices(), options.dvr.step_voxels);
+    r->slices_ = slices.get();
+    dvr = std::move(slices);
+  } else {
+    CVBAR_ASSIGN_OR_RETURN(dvr, DvrStage::Create(device, r->source_.get(), tf, options.dvr));
+  }
 
+  // Storage for compute stages; SliceStage blits its result in.
+  constexpr VkImageUsageFlags kTargetUsage =
+      VK_IMAGE_USAGE_STORAGE_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT;
   r->targets_.resize(options.viewports);
   for (ViewportTarget& t : r->targets_) {
     t.width_px = options.width_px;
@@ -44,7 +72,7 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
     CVBAR_ASSIGN_OR_RETURN(t.color, VulkanImageBuilder(device)
                                         .Extent2D(options.width_px, options.height_px)
                                         .Format(VK_FORMAT_R8G8B8A8_UNORM)
-                                        .Usage(VK_IMAGE_USAGE_STORAGE_BIT)
+                                        .Usage(kTargetUsage)
                                         .Build());
     CVBAR_RETURN_IF_ERROR(t.color.TransitionNow(device, VK_IMAGE_LAYOUT_GENERAL));
     CVBAR_ASSIGN_OR_RETURN(t.readback,
@@ -74,6 +102,10 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
             device.name().c_str(), options.viewports, options.width_px, options.height_px,
             100.0 * r->occupied_fraction());
   return r;
+}
+
+int VolumeRenderer::last_slice_count(int viewport) const {
+  return slices_ != nullptr ? slices_->slice_count(viewport) : 0;
 }
 
 VolumeRenderer::~VolumeRenderer() {
