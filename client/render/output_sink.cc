@@ -62,6 +62,75 @@ Status PngSink::Consume(const StereoFrame& frame, int viewport, const RgbaImageV
       path, std::string_view(reinterpret_cast<const char*>(encoded_.data()), encoded_.size()));
 }
 
+namespace {
+void PutU32(uint8_t* p, uint32_t v) {
+  for (int i = 0; i < 4; ++i) p[i] = uint8_t(v >> (8 * i));
+}
+}  // namespace
+
+Result<std::unique_ptr<RawSink>> RawSink::Create(const std::string& path) {
+  if (path.empty()) return InvalidArgument("--out: the raw sink needs a file, pipe or FIFO path");
+  std::FILE* f = path == "-" ? stdout : std::fopen(path.c_str(), "wb");
+  if (f == nullptr) {
+    const int e = errno;
+    return Status(e == EACCES ? StatusCode::kPermissionDenied : StatusCode::kNotFound,
+                  path + ": cannot open for raw frames: " + std::strerror(e));
+  }
+  return std::unique_ptr<RawSink>(new RawSink(path, f));
+}
+
+RawSink::~RawSink() {
+  if (file_ != nullptr && file_ != stdout) std::fclose(file_);
+}
+
+Status RawSink::Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) {
+  uint8_t h[kHeaderBytes] = {'C', 'V', 'B', 'F'};
+  PutU32(h + 4, kHeaderBytes);
+  PutU32(h + 8, uint32_t(frame.index));
+  PutU32(h + 12, uint32_t(frame.index >> 32));
+  PutU32(h + 16, uint32_t(viewport));
+  PutU32(h + 20, uint32_t(image.width));
+  PutU32(h + 24, uint32_t(image.height));
+  const size_t row = size_t(image.width) * 4;
+  PutU32(h + 28, uint32_t(row));
+  bool ok = std::fwrite(h, 1, sizeof(h), file_) == sizeof(h);
+  for (int y = 0; ok && y < image.height; ++y) {
+    ok = std::fwrite(image.row(y), 1, row, file_) == row;
+  }
+  if (!ok) return Unavailable(path_ + ": writing raw frame failed: " + std::strerror(errno));
+  return OkStatus();
+}
+
+Status RawSink::EndFrame(const StereoFrame&) {
+  if (std::fflush(file_) != 0) {
+    return Unavailable(path_ + ": flushing raw frame failed: " + std::strerror(errno));
+  }
+  return OkStatus();
+}
+
+Result<SinkKind> ParseSinkKind(const std::string& text) {
+  if (text == "png") return SinkKind::kPng;
+  if (text == "raw") return SinkKind::kRaw;
+  if (text == "null") return SinkKind::kNull;
+  return InvalidArgument("--sink: '" + text + "' is not png, raw or null");
+}
+
+Result<std::unique_ptr<OutputSink>> CreateSink(SinkKind kind, const std::string& out) {
+  switch (kind) {
+    case SinkKind::kPng: {
+      CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PngSink> s, PngSink::Create(out));
+      return std::unique_ptr<OutputSink>(std::move(s));
+    }
+    case SinkKind::kRaw: {
+      CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<RawSink> s, RawSink::Create(out));
+      return std::unique_ptr<OutputSink>(std::move(s));
+    }
+    case SinkKind::kNull:
+      return std::unique_ptr<OutputSink>(std::make_unique<NullSink>());
+  }
+  return InvalidArgument("unknown sink");
+}
+
 ImageStats ComputeImageStats(const RgbaImageView& image, int alpha_threshold) {
   ImageStats s;
   double covered = 0, wsum = 0, wx = 0, wy = 0, luma = 0;

@@ -13,6 +13,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 #include <memory>
 #include <string>
 #include <vector>
@@ -62,6 +63,39 @@ class PngSink : public OutputSink {
   std::vector<uint8_t> bgr_;      // reused conversion buffer
   std::vector<uint8_t> encoded_;  // reused PNG bytes
 };
+
+// Writes every viewport as one raw RGBA8 record to a file, pipe or FIFO
+// (a projector display process reads it). Record layout, little-endian:
+//   offset 0  char[4]  magic "CVBF"
+//          4  uint32   header bytes (32)
+//          8  uint64   frame index
+//         16  uint32   viewport index (0 left, 1 right, ...)
+//         20  uint32   width px
+//         24  uint32   height px
+//         28  uint32   stride bytes (= 4 * width)
+//         32  height * stride bytes of RGBA8, row 0 at the top
+// "-" is stdout. A FIFO blocks at Create() until a reader opens it.
+class RawSink : public OutputSink {
+ public:
+  static constexpr uint32_t kHeaderBytes = 32;
+  // Opens (creates or truncates) `path`. kNotFound/kPermissionDenied naming it.
+  static Result<std::unique_ptr<RawSink>> Create(const std::string& path);
+  ~RawSink() override;
+  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override;
+  // Flushes the frame's records (a reader sees whole frames).
+  Status EndFrame(const StereoFrame& frame) override;
+
+ private:
+  RawSink(std::string path, std::FILE* file) : path_(std::move(path)), file_(file) {}
+  std::string path_;
+  std::FILE* file_;
+};
+
+enum class SinkKind { kPng, kRaw, kNull };
+// "png" | "raw" | "null"; kInvalidArgument naming the text otherwise.
+Result<SinkKind> ParseSinkKind(const std::string& text);
+// png: `out` is a directory; raw: a file, pipe or FIFO ("-" = stdout); null: unused.
+Result<std::unique_ptr<OutputSink>> CreateSink(SinkKind kind, const std::string& out);
 
 // Coverage and the alpha-weighted centroid of an image (pixels whose alpha
 // exceeds alpha_threshold count as covered; centroid in pixel coordinates,

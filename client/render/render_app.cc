@@ -83,7 +83,23 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
              "centre of the volume box in metres (default 0,0,0:\n"
              "half in front of, half behind the canvas)")
       .Value("frames", &o->frames, "N", "stereo frames to render (default 1)")
-      .Value("out", &o->out_dir, "DIR", "output directory (default out)")
+      .Value("head-path", "PATH", "orbit: a fixed viewer on a repeatable path (no pose service)",
+             [o](const std::string& text) {
+               if (text != "orbit") return InvalidArgument("'" + text + "' is not orbit");
+               o->head_path = text;
+               return OkStatus();
+             })
+      .Value("sink", "KIND", "png | raw | null (default png)",
+             [o](const std::string& text) {
+               Result<SinkKind> k = ParseSinkKind(text);
+               if (!k.ok()) return InvalidArgument("'" + text + "' is not png, raw or null");
+               o->sink = *k;
+               return OkStatus();
+             })
+      .Value("out", &o->out_dir, "PATH",
+             "png: output directory; raw: file, pipe or FIFO, - = stdout (default out)")
+      .Value("target-fps", &o->target_fps, "F",
+             "adaptive sampling: hold F stereo frames/s (default 0 = fixed sampling)")
       .Value("width", &o->width, "W", "pixels per eye (default 640)")
       .Value("height", &o->height, "H", "pixels per eye (default 480)")
       .Value("canvas-width", "M", "canvas width in metres (default: from the server, else 0.4)",
@@ -106,6 +122,10 @@ class HeadSource {
   explicit HeadSource(const RenderAppOptions& o) : options_(o) {}
 
   Status Open(double* canvas_w, double* canvas_h) {
+    if (!options_.head_path.empty()) {
+      position_ = OrbitHeadPosition(0);
+      return OkStatus();
+    }
     if (options_.head) {
       position_ = *options_.head;
       return OkStatus();
@@ -132,6 +152,10 @@ class HeadSource {
 
   // Updates the head pose from the newest PoseFrame (or keeps the last one).
   Status Next(StereoFrame* frame) {
+    if (!options_.head_path.empty()) {
+      position_ = OrbitHeadPosition(static_cast<int>(frame->index));
+      return OkStatus();
+    }
     if (!client_) return OkStatus();
     Result<PoseFrame> pf = client_->NextFrame(options_.pose_timeout_ms);
     if (!pf.ok()) {
@@ -172,7 +196,34 @@ class HeadSource {
   bool warned_missing_ = false;
 };
 
+// Passes images on and measures the covered share of every 8th frame (the
+// share of output pixels the volume made non-black).
+class CoverageTap : public OutputSink {
+ public:
+  explicit CoverageTap(OutputSink* next) : next_(next) {}
+  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override {
+    if (frame.index % 8 == 0) {
+      sum_ += ComputeImageStats(image).coverage;
+      ++count_;
+    }
+    return next_->Consume(frame, viewport, image);
+  }
+  Status EndFrame(const StereoFrame& frame) override { return next_->EndFrame(frame); }
+  double coverage() const { return count_ > 0 ? sum_ / count_ : 0; }
+
+ private:
+  OutputSink* next_;
+  double sum_ = 0;
+  int count_ = 0;
+};
+
 }  // namespace
+
+Eigen::Vector3d OrbitHeadPosition(int frame) {
+  constexpr double kTwoPi = 6.283185307179586;
+  const double theta = kTwoPi * (frame % 240) / 240.0;
+  return {0.12 * std::sin(theta), 0.04 * std::sin(2 * theta), 0.6 + 0.05 * std::cos(theta)};
+}
 
 Status RenderAppOptions::Check() const {
   if (frames < 1) return InvalidArgument("--frames: must be >= 1");
@@ -187,6 +238,10 @@ Status RenderAppOptions::Check() const {
   if (!(volume_scale > 0)) return InvalidArgument("--volume-scale: must be > 0");
   if (object.empty()) return InvalidArgument("--object: must not be empty");
   if (out_dir.empty()) return InvalidArgument("--out: must not be empty");
+  if (!(target_fps >= 0 && target_fps <= 1000))
+    return InvalidArgument("--target-fps: must be in [0, 1000] (0 = fixed sampling)");
+  if (!head_path.empty() && head)
+    return InvalidArgument("--head-path: give it or --head, not both");
   if (pose_timeout_ms < 1) return InvalidArgument("--pose-timeout-ms: must be >= 1");
   if (head && !(head->z() > 0))
     return InvalidArgument("--head: z must be > 0 (in front of the canvas)");
@@ -246,8 +301,9 @@ int RunRenderApp(const RenderAppOptions& options) {
   double canvas_w = kDefaultCanvasWidthM, canvas_h = kDefaultCanvasHeightM;
   HeadSource head(options);
   if (Status s = head.Open(&canvas_w, &canvas_h); !s.ok()) return fail(s);
-  Result<std::unique_ptr<PngSink>> sink = PngSink::Create(options.out_dir);
+  Result<std::unique_ptr<OutputSink>> sink = CreateSink(options.sink, options.out_dir);
   if (!sink.ok()) return fail(sink.status());
+  CoverageTap tap(sink->get());
   Result<Volume> volume =
       options.raw ? LoadRawVolume(*options.raw) : LoadVolume(options.volume_path);
   if (!volume.ok()) return fail(volume.status());
@@ -256,7 +312,9 @@ int RunRenderApp(const RenderAppOptions& options) {
     canvas_h = options.canvas_height_m;
   }
   CVBAR_LOG(kInfo, "render", "canvas %.3f x %.3f m, head from %s", canvas_w, canvas_h,
-            options.head ? "--head" : options.connect.c_str());
+            !options.head_path.empty() ? "--head-path"
+            : options.head             ? "--head"
+                                       : options.connect.c_str());
 
   RendererOptions ro;
   ro.viewports = 2;
@@ -279,6 +337,7 @@ int RunRenderApp(const RenderAppOptions& options) {
   StereoFrame frame;
   frame.viewports.reserve(2);
   bool have_frame = false;
+  int64_t volume_ns = 0, frame_ns = 0;
   const int64_t t0 = MonotonicNowNs();
   for (int f = 0; f < options.frames; ++f) {
     if (Status s = head.Next(&frame); !s.ok()) return fail(s);
@@ -290,16 +349,24 @@ int RunRenderApp(const RenderAppOptions& options) {
                 s.message().c_str());
     }
     have_frame = true;
-    if (Status r = (*renderer)->RenderFrame(frame, scene, sink->get()); !r.ok()) return fail(r);
+    const int64_t f0 = MonotonicNowNs();
+    if (Status r = (*renderer)->RenderFrame(frame, scene, &tap); !r.ok()) return fail(r);
+    frame_ns += MonotonicNowNs() - f0;
+    volume_ns += (*renderer)->last_gpu_ns();
   }
   const double seconds = NsToSeconds(MonotonicNowNs() - t0);
+  const double n = options.frames;
+  // volume: submit to fence (the DVR pass and the image-to-buffer copy);
+  // readback: the rest of RenderFrame (uniforms, mapping, the sink).
   std::printf(
-      "render: %d stereo frames in %.2f s = %.2f stereo frames/s (%dx%d per eye, device %s)\n",
-      options.frames, seconds, options.frames / seconds, options.width, options.height,
+      "render: %d stereo frames, %.2f stereo frames/s, coverage %.1f%%, volume %.1f ms, readback "
+      "%.1f ms per stereo frame (%dx%d per eye, device %s)\n",
+      options.frames, n / seconds, 100.0 * tap.coverage(), 1e-6 * volume_ns / n,
+      1e-6 * (frame_ns - volume_ns) / n, options.width, options.height,
       (*renderer)->device_name().c_str());
-  std::printf("render: last head position (%.3f, %.3f, %.3f) m, images in %s/\n",
+  std::printf("render: last head position (%.3f, %.3f, %.3f) m, output %s\n",
               frame.head_in_world.x(), frame.head_in_world.y(), frame.head_in_world.z(),
-              options.out_dir.c_str());
+              options.sink == SinkKind::kNull ? "none (null sink)" : options.out_dir.c_str());
   return 0;
 }
 

@@ -1,11 +1,12 @@
 // cvbar-render's application: options, parsing, and the one entry point.
 //
 // RunRenderApp() loads the volume, creates the renderer, and renders
-// `frames` stereo frames into PNG files, taking the head position either
-// from a fixed --head or from the newest PoseFrame of cvbar-trackd's pose
-// stream (the object named by --object). At the end it prints
-//   render: 10 stereo frames in 1.23 s = 8.13 stereo frames/s (640x480 per eye, device llvmpipe
-//   ...) render: last head position (0.000, 0.000, 0.600) m
+// `frames` stereo frames into a sink (PNG files, raw RGBA records, or
+// nothing), taking the head position from a fixed --head, the orbit path,
+// or the newest PoseFrame of cvbar-trackd's pose stream (the object named
+// by --object). At the end it prints
+//   render: 10 stereo frames, 8.13 stereo frames/s, coverage 31.0%, volume 110.2 ms,
+//   readback 4.1 ms per stereo frame (800x600 per eye, device llvmpipe ...)
 //
 //   int main(int argc, char** argv) { return cvbar::RenderAppMain(argc, argv); }
 //
@@ -19,6 +20,7 @@
 #include <string>
 
 #include "client/render/dvr_stage.h"
+#include "client/render/output_sink.h"
 #include "client/render/volume.h"
 #include "server/base/status.h"
 
@@ -36,9 +38,12 @@ struct RenderAppOptions {
   std::optional<RawVolumeSpec> raw;  // set by --raw-dims; path is volume_path
   double volume_scale = 1.0;
   Eigen::Vector3d volume_center = Eigen::Vector3d::Zero();
+  // Head path: "" (fixed --head or the pose stream) or "orbit".
+  std::string head_path;
   // Output.
   int frames = 1;
-  std::string out_dir = "out";
+  SinkKind sink = SinkKind::kPng;
+  std::string out_dir = "out";  // png: directory; raw: file, pipe or FIFO ("-" stdout)
   int width = 640;
   int height = 480;
   // Canvas: 0 = from the server's ServerInfo, else 0.4 x 0.3 m.
@@ -46,10 +51,16 @@ struct RenderAppOptions {
   double canvas_height_m = 0;
   double ipd_m = 0.064;
   DvrOptions dvr;
+  // Adaptive sampling: 0 = fixed sampling, else the stereo frame rate to hold.
+  double target_fps = 0;
 
   // Names the wrong option ("--frames: must be >= 1").
   Status Check() const;
 };
+
+// --head-path orbit: the head at frame f of a repeatable path in front of
+// the canvas (metres): a horizontal figure of eight 0.6 m out, period 240 frames.
+Eigen::Vector3d OrbitHeadPosition(int frame);
 
 // Parses argv (argv[0] is skipped) and runs Check(). kInvalidArgument naming
 // the option ("--frames: 'x' is not an integer"); with --help, help = true

@@ -193,8 +193,9 @@ TEST(RenderApp, RendersPngPairsWithAFixedHead) {
   const std::string stderr_text = testing::internal::GetCapturedStderr();
   if (rc != 0 && stderr_text.find("no Vulkan") != std::string::npos) GTEST_SKIP() << stderr_text;
   ASSERT_EQ(rc, 0) << stderr_text;
-  EXPECT_NE(stdout_text.find("render: 2 stereo frames in "), std::string::npos) << stdout_text;
-  EXPECT_NE(stdout_text.find("stereo frames/s (64x48 per eye, device "), std::string::npos);
+  EXPECT_NE(stdout_text.find("render: 2 stereo frames, "), std::string::npos) << stdout_text;
+  EXPECT_NE(stdout_text.find("stereo frames/s, coverage "), std::string::npos) << stdout_text;
+  EXPECT_NE(stdout_text.find(" ms per stereo frame (64x48 per eye, device "), std::string::npos);
   EXPECT_NE(stdout_text.find("(0.020, 0.010, 0.600)"), std::string::npos) << stdout_text;
   for (const char* name : {"frame_0000_left.png", "frame_0000_right.png", "frame_0001_left.png",
                            "frame_0001_right.png"}) {
