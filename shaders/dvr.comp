@@ -5,7 +5,8 @@
 // clipped to the volume box, marched front to back in fixed world steps with
 // trilinear samples of the 3D texture, classified by the transfer function
 // and composited until the opacity reaches the termination threshold.
-// Empty-space skipping: a per-brick Chebyshev distance (in bricks) to the
+// Empty-space skipping: the ray is clipped to the box of visible bricks,
+// then a per-brick Chebyshev distance (in bricks) to the
 // nearest brick the transfer function makes visible lets a ray jump over the
 // empty cube around it; samples stay on the ray's step grid so skipping does
 // not change the image.
@@ -14,7 +15,8 @@
 // [0,1]^3 in normalised texture coordinates, texture_from_world affine.
 #version 450
 
-layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
+// Workgroup shape from the stage (specialization constants 2 and 3).
+layout(local_size_x_id = 2, local_size_y_id = 3, local_size_z = 1) in;
 
 layout(constant_id = 0) const bool kSkipEmpty = true;
 layout(constant_id = 1) const bool kShading = false;
@@ -31,6 +33,8 @@ layout(binding = 1, std140) uniform ViewParams {
   vec4 voxel_size;      // xyz: one voxel in texture coords
   vec4 march;           // x: step (m), y: termination alpha, z: jitter 0..1
   vec4 background;      // rgb, a
+  vec4 box_lo;          // xyz: texture-space box of the visible bricks
+  vec4 box_hi;
   ivec4 image_size;     // xy pixels
   ivec4 grid_dims;      // xyz bricks
 } u;
@@ -74,18 +78,27 @@ void main() {
   vec3 tmin = min(ta, tb);
   vec3 tmax = max(ta, tb);
   float t_near = max(max(tmin.x, tmin.y), max(tmin.z, 0.0));
-  float t_far = min(min(tmax.x, tmax.y), tmax.z);
+  // The step grid is anchored on the whole box's entry; the march itself is
+  // clipped to the box of visible bricks (outside it nothing contributes).
+  vec3 lo = kSkipEmpty ? u.box_lo.xyz : vec3(0.0);
+  vec3 hi = kSkipEmpty ? u.box_hi.xyz : vec3(1.0);
+  vec3 ca = (lo - o) * inv;
+  vec3 cb = (hi - o) * inv;
+  vec3 cmin = min(ca, cb);
+  vec3 cmax = max(ca, cb);
+  float t_clip = max(max(cmin.x, cmin.y), max(cmin.z, t_near));
+  float t_far = min(min(min(tmax.x, tmax.y), tmax.z), min(min(cmax.x, cmax.y), cmax.z));
 
   vec4 acc = vec4(0.0);
-  if (t_near < t_far) {
+  if (t_clip < t_far) {
     float dt = u.march.x;
     float inv_dt = 1.0 / dt;
     // The ray in brick coordinates, for the empty-space leaps.
     vec3 ob = o * u.grid_scale.xyz;
     vec3 invb = inv / u.grid_scale.xyz;
     float base = t_near + u.march.z * Hash(uvec2(px)) * dt;
-    float k = 0.0;  // step index: samples sit at t = base + k * dt
-    float t = base;
+    float k = max(0.0, ceil((t_clip - base) * inv_dt));  // samples sit at t = base + k * dt
+    float t = base + k * dt;
     bool done = false;
     while (t < t_far && !done) {
       // The brick grid is consulted once per brick (or per empty cube), not

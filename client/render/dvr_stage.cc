@@ -18,10 +18,12 @@ struct alignas(16) ViewParams {
   float voxel_size[4];
   float march[4];
   float background[4];
+  float box_lo[4];  // xyz: occupied box in texture coords
+  float box_hi[4];
   int32_t image_size[4];
   int32_t grid_dims[4];
 };
-static_assert(sizeof(ViewParams) == 64 + 8 * 16 + 2 * 16, "std140 layout of ViewParams");
+static_assert(sizeof(ViewParams) == 64 + 10 * 16 + 2 * 16, "std140 layout of ViewParams");
 
 void Put3(float* dst, const Eigen::Vector3d& v, float w = 0) {
   dst[0] = float(v.x());
@@ -61,6 +63,8 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
                              .Binding(4, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER)
                              .Specialization(0, options.empty_space_skipping ? 1 : 0)
                              .Specialization(1, options.shading ? 1 : 0)
+                             .Specialization(2, uint32_t(stage->group_w_))
+                             .Specialization(3, uint32_t(stage->group_h_))
                              .Build());
 
   // The skip grid is built from the uncorrected alphas: a value is visible
@@ -151,6 +155,10 @@ Status DvrStage::Update(const StereoFrame& frame, const SceneState& scene) {
     p.march[2] = float(options_.jitter);
     for (int c = 0; c < 3; ++c) p.background[c] = options_.background[c];
     p.background[3] = 1.0f;
+    for (int a = 0; a < 3; ++a) {
+      p.box_lo[a] = vb.occupied_box[a];
+      p.box_hi[a] = vb.occupied_box[3 + a];
+    }
     p.image_size[0] = vp.width_px;
     p.image_size[1] = vp.height_px;
     std::memcpy(pv.params.mapped(), &p, sizeof(p));
@@ -164,7 +172,8 @@ void DvrStage::Record(VkCommandBuffer cmd, int viewport) const {
   vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.handle());
   vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.layout(), 0, 1, &pv.set, 0,
                           nullptr);
-  vkCmdDispatch(cmd, (pv.width + 7) / 8, (pv.height + 7) / 8, 1);
+  vkCmdDispatch(cmd, (pv.width + group_w_ - 1) / group_w_, (pv.height + group_h_ - 1) / group_h_,
+                1);
 }
 
 }  // namespace cvbar

@@ -61,6 +61,9 @@ class DvrStage : public RenderStage {
   const VulkanDevice& device_;
   VolumeSource* source_;
   DvrOptions options_;
+  // Workgroup shape in pixels. Measured on llvmpipe (2x800x600, ch2better):
+  // 8x8 ahead of 16x4, 8x1 and 32x1 (square groups keep a SIMD row's rays coherent).
+  int group_w_ = 8, group_h_ = 8;
   ComputePipeline pipeline_;
   VulkanBuffer tf_buffer_;
   VulkanDescriptorPool pool_;

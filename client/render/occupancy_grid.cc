@@ -52,6 +52,31 @@ std::vector<uint8_t> OccupancyGrid::EmptyDistance(const TransferFunction& tf) co
   return ChebyshevDistance(Occupied(tf), dims_);
 }
 
+std::array<float, 6> OccupancyGrid::OccupiedBounds(const TransferFunction& tf,
+                                                   const std::array<int, 3>& volume_dims) const {
+  const std::vector<uint8_t> occ = Occupied(tf);
+  std::array<int, 3> lo = dims_, hi = {-1, -1, -1};
+  for (int z = 0; z < dims_[2]; ++z)
+    for (int y = 0; y < dims_[1]; ++y)
+      for (int x = 0; x < dims_[0]; ++x) {
+        if (!occ[x + size_t(dims_[0]) * (y + size_t(dims_[1]) * z)]) continue;
+        const int c[3] = {x, y, z};
+        for (int a = 0; a < 3; ++a) {
+          lo[a] = std::min(lo[a], c[a]);
+          hi[a] = std::max(hi[a], c[a]);
+        }
+      }
+  std::array<float, 6> box = {1, 1, 1, 0, 0, 0};  // empty
+  if (hi[0] < 0) return box;
+  for (int a = 0; a < 3; ++a) {
+    // A brick covers voxels [b s, (b + 1) s); a trilinear sample reads one
+    // voxel beyond, which the brick's bordered range already includes.
+    box[a] = float(lo[a] * brick_size_) / float(volume_dims[a]);
+    box[3 + a] = std::min(1.0f, float((hi[a] + 1) * brick_size_) / float(volume_dims[a]));
+  }
+  return box;
+}
+
 double OccupancyGrid::OccupiedFraction(const TransferFunction& tf) const {
   std::vector<uint8_t> occ = Occupied(tf);
   size_t n = std::count(occ.begin(), occ.end(), uint8_t{1});

@@ -40,6 +40,11 @@ class OccupancyGrid {
   // Chebyshev distance to the nearest occupied brick (0 = occupied); 255
   // everywhere when nothing is occupied.
   std::vector<uint8_t> EmptyDistance(const TransferFunction& tf) const;
+  // Bounding box of the occupied bricks in texture coordinates [0,1]^3
+  // (lo, hi per axis): every sample outside it contributes nothing, so rays
+  // are clipped to it. lo > hi (an empty box) when nothing is occupied.
+  std::array<float, 6> OccupiedBounds(const TransferFunction& tf,
+                                      const std::array<int, 3>& volume_dims) const;
   // Fraction of bricks occupied under tf (for logs and benchmarks).
   double OccupiedFraction(const TransferFunction& tf) const;
 

@@ -1,5 +1,7 @@
 #include "client/render/render_app.h"
 
+#include <sys/resource.h>
+
 #include <cmath>
 #include <cstdio>
 
@@ -217,6 +219,14 @@ class CoverageTap : public OutputSink {
   int count_ = 0;
 };
 
+// CPU seconds of the whole process (all llvmpipe threads): on a shared
+// machine steadier than wall time.
+double ProcessCpuSeconds() {
+  rusage u;
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 }  // namespace
 
 Eigen::Vector3d OrbitHeadPosition(int frame) {
@@ -338,6 +348,7 @@ int RunRenderApp(const RenderAppOptions& options) {
   frame.viewports.reserve(2);
   bool have_frame = false;
   int64_t volume_ns = 0, frame_ns = 0;
+  const double cpu0 = ProcessCpuSeconds();
   const int64_t t0 = MonotonicNowNs();
   for (int f = 0; f < options.frames; ++f) {
     if (Status s = head.Next(&frame); !s.ok()) return fail(s);
@@ -355,14 +366,15 @@ int RunRenderApp(const RenderAppOptions& options) {
     volume_ns += (*renderer)->last_gpu_ns();
   }
   const double seconds = NsToSeconds(MonotonicNowNs() - t0);
+  const double cpu_seconds = ProcessCpuSeconds() - cpu0;
   const double n = options.frames;
   // volume: submit to fence (the DVR pass and the image-to-buffer copy);
   // readback: the rest of RenderFrame (uniforms, mapping, the sink).
   std::printf(
       "render: %d stereo frames, %.2f stereo frames/s, coverage %.1f%%, volume %.1f ms, readback "
-      "%.1f ms per stereo frame (%dx%d per eye, device %s)\n",
+      "%.1f ms, cpu %.3f s per stereo frame (%dx%d per eye, device %s)\n",
       options.frames, n / seconds, 100.0 * tap.coverage(), 1e-6 * volume_ns / n,
-      1e-6 * (frame_ns - volume_ns) / n, options.width, options.height,
+      1e-6 * (frame_ns - volume_ns) / n, cpu_seconds / n, options.width, options.height,
       (*renderer)->device_name().c_str());
   std::printf("render: last head position (%.3f, %.3f, %.3f) m, output %s\n",
               frame.head_in_world.x(), frame.head_in_world.y(), frame.head_in_world.z(),

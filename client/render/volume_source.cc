@@ -81,6 +81,7 @@ Result<std::unique_ptr<TextureVolumeSource>> TextureVolumeSource::Create(const V
 Status TextureVolumeSource::SetTransferFunction(const TransferFunction& tf) {
   std::vector<uint8_t> dist = grid_.EmptyDistance(tf);
   occupied_fraction_ = grid_.OccupiedFraction(tf);
+  occupied_box_ = grid_.OccupiedBounds(tf, info_.dims);
   CVBAR_LOG(kDebug, "render", "empty-space grid %dx%dx%d bricks of %d^3, %.1f%% visible",
             grid_.dims()[0], grid_.dims()[1], grid_.dims()[2], grid_.brick_size(),
             100.0 * occupied_fraction_);
@@ -95,6 +96,7 @@ VolumeBindings TextureVolumeSource::bindings() const {
   b.distance_sampler = nearest_.handle();
   b.grid_dims = grid_.dims();
   b.brick_size = grid_.brick_size();
+  b.occupied_box = occupied_box_;
   return b;
 }
 

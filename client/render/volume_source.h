@@ -68,6 +68,9 @@ struct VolumeBindings {
   VkSampler distance_sampler = VK_NULL_HANDLE;
   std::array<int, 3> grid_dims = {1, 1, 1};
   int brick_size = 8;
+  // Texture-space box of the visible bricks (lo xyz, hi xyz); rays are
+  // clipped to it. The whole volume until a transfer function is set.
+  std::array<float, 6> occupied_box = {0, 0, 0, 1, 1, 1};
 };
 
 class VolumeSource {
@@ -106,6 +109,7 @@ class TextureVolumeSource : public VolumeSource {
   VulkanSampler linear_;
   VulkanSampler nearest_;
   double occupied_fraction_ = 0;
+  std::array<float, 6> occupied_box_ = {0, 0, 0, 1, 1, 1};
 };
 
 }  // namespace cvbar

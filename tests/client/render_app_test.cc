@@ -195,7 +195,7 @@ TEST(RenderApp, RendersPngPairsWithAFixedHead) {
   ASSERT_EQ(rc, 0) << stderr_text;
   EXPECT_NE(stdout_text.find("render: 2 stereo frames, "), std::string::npos) << stdout_text;
   EXPECT_NE(stdout_text.find("stereo frames/s, coverage "), std::string::npos) << stdout_text;
-  EXPECT_NE(stdout_text.find(" ms per stereo frame (64x48 per eye, device "), std::string::npos);
+  EXPECT_NE(stdout_text.find(" s per stereo frame (64x48 per eye, device "), std::string::npos);
   EXPECT_NE(stdout_text.find("(0.020, 0.010, 0.600)"), std::string::npos) << stdout_text;
   for (const char* name : {"frame_0000_left.png", "frame_0000_right.png", "frame_0001_left.png",
                            "frame_0001_right.png"}) {

@@ -108,5 +108,26 @@ TEST(TransferFunction, InterpolatesAndCorrectsOpacity) {
   EXPECT_GT(head.MaxAlpha(100, 120), head.MaxAlpha(40, 60));
 }
 
+TEST(OccupancyGrid, OccupiedBoundsCoverTheVisibleBricksOnly) {
+  Volume v = MakeVolume({32, 24, 20});
+  v.voxels[12 + 32 * (5 + 24 * 17)] = 200;  // brick (1, 0, 2); border of none other
+  v.voxels[20 + 32 * (9 + 24 * 3)] = 200;   // brick (2, 1, 0)
+  OccupancyGrid g = OccupancyGrid::Build(v, 8);
+  const TransferFunction tf = TransferFunction::FromPoints(
+      {{0.0, {1, 1, 1, 0}}, {150 / 255.0, {1, 1, 1, 0}}, {151 / 255.0, {1, 1, 1, 1}}});
+  const std::array<float, 6> box = g.OccupiedBounds(tf, v.dims);
+  EXPECT_FLOAT_EQ(box[0], 8.0f / 32);  // x: bricks 1..2 -> voxels 8..24
+  EXPECT_FLOAT_EQ(box[3], 24.0f / 32);
+  EXPECT_FLOAT_EQ(box[1], 0.0f);  // y: bricks 0..1 -> voxels 0..16
+  EXPECT_FLOAT_EQ(box[4], 16.0f / 24);
+  EXPECT_FLOAT_EQ(box[2], 0.0f);  // z: bricks 0..2 -> voxels 0..20 (clamped to the volume)
+  EXPECT_FLOAT_EQ(box[5], 1.0f);
+  // Nothing visible: an empty box (lo > hi), so every ray misses.
+  const TransferFunction none = TransferFunction::FromPoints(
+      {{0.0, {1, 1, 1, 0}}, {250 / 255.0, {1, 1, 1, 0}}, {251 / 255.0, {1, 1, 1, 1}}});
+  const std::array<float, 6> empty = g.OccupiedBounds(none, v.dims);
+  for (int a = 0; a < 3; ++a) EXPECT_GT(empty[a], empty[3 + a]);
+}
+
 }  // namespace
 }  // namespace cvbar
