@@ -52,7 +52,7 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
                                                    const DvrOptions& options) {
   CVBAR_CHECK(source != nullptr);
   CVBAR_RETURN_IF_ERROR(options.Check());
-  std::unique_ptr<DvrStage> stage(new DvrStage(device, source, options));
+  std::unique_ptr<DvrStage> stage(new DvrStage(device, source, tf, options));
   CVBAR_ASSIGN_OR_RETURN(stage->pipeline_,
                          ComputePipelineBuilder(device)
                              .ShaderFile(ShaderPath("dvr.comp.spv"))
@@ -70,23 +70,68 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
   // The skip grid is built from the uncorrected alphas: a value is visible
   // at any step exactly when its reference alpha is > 0.
   CVBAR_RETURN_IF_ERROR(source->SetTransferFunction(tf));
-  const TransferFunction stepped = tf.ForStep(options.step_voxels);
+  // Host-visible: SetStepVoxels() rewrites it between frames (2 KiB).
+  const size_t bytes = 2 * TransferFunction::kEntries * sizeof(uint32_t);
+  CVBAR_ASSIGN_OR_RETURN(stage->tf_buffer_, VulkanBufferBuilder(device)
+                                                .Size(bytes)
+                                                .Usage(VK_BUFFER_USAGE_STORAGE_BUFFER_BIT)
+                                                .HostVisible()
+                                                .Build());
+  stage->WriteTransferFunction();
+  CVBAR_RETURN_IF_ERROR(stage->tf_buffer_.FlushForDevice());
+  return stage;
+}
+
+void DvrStage::WriteTransferFunction() {
+  const TransferFunction stepped = tf_.ForStep(options_.step_voxels);
   // unorm16 RGBA, two uint32 per entry, as dvr.comp's unpackUnorm2x16 reads them.
-  std::vector<uint32_t> entries(2 * TransferFunction::kEntries);
   auto unorm16 = [](float x) {
     return static_cast<uint32_t>(std::lround(std::clamp(x, 0.0f, 1.0f) * 65535.0f));
   };
+  uint32_t* entries = static_cast<uint32_t*>(tf_buffer_.mapped());
   for (int i = 0; i < TransferFunction::kEntries; ++i) {
     const Eigen::Vector4f& e = stepped.entries()[i];
     entries[2 * i] = unorm16(e[0]) | (unorm16(e[1]) << 16);
     entries[2 * i + 1] = unorm16(e[2]) | (unorm16(e[3]) << 16);
   }
-  const size_t bytes = entries.size() * sizeof(uint32_t);
-  CVBAR_ASSIGN_OR_RETURN(
-      stage->tf_buffer_,
-      VulkanBufferBuilder(device).Size(bytes).Usage(VK_BUFFER_USAGE_STORAGE_BUFFER_BIT).Build());
-  CVBAR_RETURN_IF_ERROR(stage->tf_buffer_.Upload(device, entries.data(), bytes));
-  return stage;
+}
+
+Status DvrStage::SetStepVoxels(double step_voxels) {
+  if (!(step_voxels > 0 && step_voxels <= 16))
+    return InvalidArgument("dvr.step_voxels: must be in (0, 16]");
+  if (step_voxels == options_.step_voxels) return OkStatus();
+  options_.step_voxels = step_voxels;
+  WriteTransferFunction();
+  return tf_buffer_.FlushForDevice();
+}
+
+AdaptiveSampling::AdaptiveSampling(const Options& options) : options_(options) {
+  CVBAR_CHECK(options.target_fps > 0 && options.slow_frames >= 1 && options.fast_frames >= 1);
+  CVBAR_CHECK(options.headroom > 0 && options.headroom < 1);
+}
+
+double AdaptiveSampling::Observe(double frame_seconds) {
+  ++frames_at_level_[level_];
+  const double budget = 1.0 / options_.target_fps;
+  if (frame_seconds > budget) {
+    fast_ = 0;
+    if (++slow_ >= options_.slow_frames && level_ + 1 < kLevels) {
+      ++level_;
+      slow_ = 0;
+    }
+    return step();
+  }
+  slow_ = 0;
+  // Time at the next finer level: samples grow as 1 / step.
+  const bool room = level_ > 0 && frame_seconds * kSteps[level_] / kSteps[level_ - 1] <=
+                                      options_.headroom * budget;
+  if (!room) {
+    fast_ = 0;
+  } else if (++fast_ >= options_.fast_frames) {
+    --level_;
+    fast_ = 0;
+  }
+  return step();
 }
 
 Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {

@@ -52,14 +52,22 @@ class DvrStage : public RenderStage {
   Status Update(const StereoFrame& frame, const SceneState& scene) override;
   void Record(VkCommandBuffer cmd, int viewport) const override;
 
+  // Changes the ray step between frames (adaptive sampling): rewrites the
+  // step-corrected transfer function in place. kInvalidArgument outside (0, 16].
+  Status SetStepVoxels(double step_voxels);
+  double step_voxels() const { return options_.step_voxels; }
+
   // Step length in metres for a placement (the smallest voxel edge times scale times step).
   double StepMetres(const VolumePlacement& placement) const;
 
  private:
-  DvrStage(const VulkanDevice& device, VolumeSource* source, const DvrOptions& options)
-      : device_(device), source_(source), options_(options) {}
+  DvrStage(const VulkanDevice& device, VolumeSource* source, const TransferFunction& tf,
+           const DvrOptions& options)
+      : device_(device), source_(source), tf_(tf), options_(options) {}
+  void WriteTransferFunction();
   const VulkanDevice& device_;
   VolumeSource* source_;
+  TransferFunction tf_;  // per reference step (one voxel)
   DvrOptions options_;
   // Workgroup shape in pixels. Measured on llvmpipe (2x800x600, ch2better):
   // 8x8 ahead of 16x4, 8x1 and 32x1 (square groups keep a SIMD row's rays coherent).
@@ -73,6 +81,42 @@ class DvrStage : public RenderStage {
     int width = 0, height = 0;
   };
   std::vector<PerViewport> viewports_;
+};
+
+// The seed's real-time rule: measure every frame; below the target rate
+// lower the sampling (a larger ray step), raise it back when there is room.
+// Levels are step multipliers {1, 1.5, 2, 3, 4} of the base step. Hysteresis
+// keeps it from flapping: a level goes coarser after `slow_frames`
+// consecutive frames slower than the budget, and finer only after
+// `fast_frames` consecutive frames whose time, scaled to the finer level's
+// samples (time ~ 1 / step), fits in `headroom` of the budget.
+//
+//   AdaptiveSampling adapt({.target_fps = 20});
+//   double step = adapt.Observe(frame_seconds);  // base-step multiplier for the next frame
+class AdaptiveSampling {
+ public:
+  struct Options {
+    double target_fps = 20;  // stereo frames per second to hold, > 0
+    int slow_frames = 2;     // >= 1
+    int fast_frames = 8;     // >= 1
+    double headroom = 0.8;   // in (0, 1)
+  };
+  static constexpr int kLevels = 5;
+  static constexpr double kSteps[kLevels] = {1.0, 1.5, 2.0, 3.0, 4.0};
+
+  explicit AdaptiveSampling(const Options& options);
+  // One frame's time in seconds; returns the step multiplier for the next frame.
+  double Observe(double frame_seconds);
+  int level() const { return level_; }
+  double step() const { return kSteps[level_]; }
+  // Frames rendered at each level so far.
+  const int* frames_at_level() const { return frames_at_level_; }
+
+ private:
+  Options options_;
+  int level_ = 0;
+  int slow_ = 0, fast_ = 0;
+  int frames_at_level_[kLevels] = {};
 };
 
 }  // namespace cvbar

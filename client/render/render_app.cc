@@ -347,6 +347,9 @@ int RunRenderApp(const RenderAppOptions& options) {
   StereoFrame frame;
   frame.viewports.reserve(2);
   bool have_frame = false;
+  std::optional<AdaptiveSampling> adapt;
+  if (options.target_fps > 0)
+    adapt.emplace(AdaptiveSampling::Options{.target_fps = options.target_fps});
   int64_t volume_ns = 0, frame_ns = 0;
   const double cpu0 = ProcessCpuSeconds();
   const int64_t t0 = MonotonicNowNs();
@@ -362,8 +365,19 @@ int RunRenderApp(const RenderAppOptions& options) {
     have_frame = true;
     const int64_t f0 = MonotonicNowNs();
     if (Status r = (*renderer)->RenderFrame(frame, scene, &tap); !r.ok()) return fail(r);
-    frame_ns += MonotonicNowNs() - f0;
+    const int64_t took = MonotonicNowNs() - f0;
+    frame_ns += took;
     volume_ns += (*renderer)->last_gpu_ns();
+    if (adapt) {
+      const int before = adapt->level();
+      const double step = options.dvr.step_voxels * adapt->Observe(NsToSeconds(took));
+      if (adapt->level() != before) {
+        CVBAR_LOG(kInfo, "render", "frame %d: %.1f ms, step now %.2f voxels", f, 1e-6 * took, step);
+        if (Status r = (*renderer)->SetStepVoxels(step); !r.ok()) return fail(r);
+      }
+      CVBAR_LOG(kDebug, "render", "frame %d: %.1f ms at step %.2f voxels", f, 1e-6 * took,
+                (*renderer)->step_voxels());
+    }
   }
   const double seconds = NsToSeconds(MonotonicNowNs() - t0);
   const double cpu_seconds = ProcessCpuSeconds() - cpu0;
@@ -376,6 +390,22 @@ int RunRenderApp(const RenderAppOptions& options) {
       options.frames, n / seconds, 100.0 * tap.coverage(), 1e-6 * volume_ns / n,
       1e-6 * (frame_ns - volume_ns) / n, cpu_seconds / n, options.width, options.height,
       (*renderer)->device_name().c_str());
+  if (adapt) {
+    // Frames at each step of the adaptive rule, finest first.
+    std::string levels;
+    for (int l = 0; l < AdaptiveSampling::kLevels; ++l) {
+      if (adapt->frames_at_level()[l] == 0) continue;
+      char part[64];
+      std::snprintf(part, sizeof(part), "%s%d at step %.2f", levels.empty() ? "" : ", ",
+                    adapt->frames_at_level()[l],
+                    options.dvr.step_voxels * AdaptiveSampling::kSteps[l]);
+      levels += part;
+    }
+    std::printf("render: adaptive sampling to %.1f stereo frames/s: %s voxels; last step %.2f\n",
+                options.target_fps, levels.c_str(), (*renderer)->step_voxels());
+  } else {
+    std::printf("render: fixed sampling, step %.2f voxels\n", options.dvr.step_voxels);
+  }
   std::printf("render: last head position (%.3f, %.3f, %.3f) m, output %s\n",
               frame.head_in_world.x(), frame.head_in_world.y(), frame.head_in_world.z(),
               options.sink == SinkKind::kNull ? "none (null sink)" : options.out_dir.c_str());

@@ -66,6 +66,7 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
   fence.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO;
   CVBAR_VK_RETURN_IF_ERROR(vkCreateFence(device.handle(), &fence, nullptr, &r->fence_));
 
+  r->dvr_ = dvr.get();
   CVBAR_RETURN_IF_ERROR(r->AppendStage(std::move(dvr)));
   CVBAR_LOG(kInfo, "render",
             "volume %dx%dx%d on %s, %d viewports of %dx%d, %.1f%% of bricks visible",

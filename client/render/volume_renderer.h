@@ -63,6 +63,11 @@ class VolumeRenderer {
   // Appends a stage after the existing ones (binds it, re-records). Set-up only.
   Status AppendStage(std::unique_ptr<RenderStage> stage);
 
+  // Adaptive sampling: the DVR stage's ray step in voxels from the next
+  // frame on (see AdaptiveSampling). kInvalidArgument outside (0, 16].
+  Status SetStepVoxels(double step_voxels) { return dvr_->SetStepVoxels(step_voxels); }
+  double step_voxels() const { return dvr_->step_voxels(); }
+
   const std::string& device_name() const { return device_.name(); }
   const VolumeInfo& volume_info() const { return source_->info(); }
   double occupied_fraction() const { return source_->occupied_fraction(); }
@@ -78,6 +83,7 @@ class VolumeRenderer {
   VulkanDevice device_;
   std::unique_ptr<VolumeSource> source_;
   std::vector<std::unique_ptr<RenderStage>> stages_;
+  DvrStage* dvr_ = nullptr;  // owned by stages_
   std::vector<ViewportTarget> targets_;
   VkCommandBuffer cmd_ = VK_NULL_HANDLE;
   VkFence fence_ = VK_NULL_HANDLE;

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <vector>
 
 namespace cvbar {
@@ -212,6 +213,81 @@ TEST(RenderApp, RendersPngPairsWithAFixedHead) {
     ++files;
   }
   EXPECT_EQ(files, 4);
+}
+
+TEST(RenderAppArgs, SinkOrbitAndTargetFps) {
+  Result<RenderAppOptions> o = Parse(
+      {"--sink", "raw", "--out", "/tmp/x.rgba", "--head-path", "orbit", "--target-fps", "20"});
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  EXPECT_EQ(o->sink, SinkKind::kRaw);
+  EXPECT_EQ(o->head_path, "orbit");
+  EXPECT_DOUBLE_EQ(o->target_fps, 20);
+  EXPECT_EQ(Parse({}).value().sink, SinkKind::kPng);
+  EXPECT_EQ(Parse({}).value().target_fps, 0);
+  EXPECT_EQ(Parse({"--sink", "jpeg"}).status().message(), "--sink: 'jpeg' is not png, raw or null");
+  EXPECT_EQ(Parse({"--head-path", "spiral"}).status().message(),
+            "--head-path: 'spiral' is not orbit");
+  EXPECT_EQ(Parse({"--target-fps", "-1"}).status().message(),
+            "--target-fps: must be in [0, 1000] (0 = fixed sampling)");
+  EXPECT_EQ(Parse({"--head-path", "orbit", "--head", "0,0,0.6"}).status().message(),
+            "--head-path: give it or --head, not both");
+}
+
+TEST(RenderApp, OrbitIsRepeatableAndInFrontOfTheCanvas) {
+  for (int f = 0; f < 240; ++f) {
+    const Eigen::Vector3d p = OrbitHeadPosition(f);
+    EXPECT_GT(p.z(), 0.5) << f;
+    EXPECT_EQ(p, OrbitHeadPosition(f + 240)) << f;
+  }
+  EXPECT_GT((OrbitHeadPosition(60) - OrbitHeadPosition(0)).norm(), 0.1);
+}
+
+// Raw sink: one 32-byte header and width * height * 4 bytes per viewport.
+TEST(RenderApp, RawSinkWritesHeaderedFramesOnTheOrbit) {
+  if (!std::filesystem::exists(kDefaultVolumePath))
+    GTEST_SKIP() << kDefaultVolumePath << " missing";
+  TempDir dir;
+  const std::string out = dir.path() + "/frames.rgba";
+  Result<RenderAppOptions> o =
+      Parse({"--head-path", "orbit", "--frames", "3", "--width", "40", "--height", "30", "--sink",
+             "raw", "--out", out.c_str(), "--target-fps", "1000"});
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  testing::internal::CaptureStdout();
+  testing::internal::CaptureStderr();
+  const int rc = RunRenderApp(*o);
+  const std::string stdout_text = testing::internal::GetCapturedStdout();
+  const std::string stderr_text = testing::internal::GetCapturedStderr();
+  ASSERT_EQ(rc, 0) << stderr_text;
+  EXPECT_NE(stdout_text.find("render: adaptive sampling to 1000.0 stereo frames/s: "),
+            std::string::npos)
+      << stdout_text;
+  std::ifstream f(out, std::ios::binary);
+  std::vector<char> bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const size_t record = RawSink::kHeaderBytes + 40 * 30 * 4;
+  ASSERT_EQ(bytes.size(), 3 * 2 * record);
+  auto u32 = [&](size_t at) {
+    uint32_t v = 0;
+    for (int i = 3; i >= 0; --i) v = (v << 8) | uint8_t(bytes[at + i]);
+    return v;
+  };
+  for (int r = 0; r < 6; ++r) {
+    const size_t at = r * record;
+    EXPECT_EQ(std::string(&bytes[at], 4), "CVBF");
+    EXPECT_EQ(u32(at + 4), RawSink::kHeaderBytes);
+    EXPECT_EQ(u32(at + 8), uint32_t(r / 2));   // frame index
+    EXPECT_EQ(u32(at + 16), uint32_t(r % 2));  // viewport
+    EXPECT_EQ(u32(at + 20), 40u);
+    EXPECT_EQ(u32(at + 24), 30u);
+    EXPECT_EQ(u32(at + 28), 160u);
+  }
+}
+
+TEST(RenderApp, RawSinkNamesAnUnwritablePath) {
+  Result<std::unique_ptr<RawSink>> s = RawSink::Create("/nonexistent-dir/x.rgba");
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.status().message().find("/nonexistent-dir/x.rgba: cannot open for raw frames"),
+            std::string::npos)
+      << s.status().message();
 }
 
 TEST(RenderApp, FailsWithOneLineNamingTheProblem) {

@@ -216,6 +216,33 @@ TEST_F(Colin27, EmptySpaceSkippingDoesNotChangeTheImage) {
   }
 }
 
+// Adaptive sampling changes the step of a running renderer: the image must
+// be the one a renderer built with that step draws.
+TEST_F(Colin27, ChangingTheStepMatchesARendererBuiltWithIt) {
+  DvrOptions coarse;
+  coarse.step_voxels = 2.0;
+  std::unique_ptr<VolumeRenderer> a = MakeRenderer(*volume_, TransferFunction::MriHead(), coarse);
+  if (!a) GTEST_SKIP() << "no Vulkan device";
+  std::unique_ptr<VolumeRenderer> b = MakeRenderer(*volume_, TransferFunction::MriHead());
+  ASSERT_NE(b, nullptr);
+  const StereoFrame frame = MakeFrame(SmallRig(), {0.05, 0.02, 0.6});
+  SceneState scene;
+  CaptureSink sa, fine, sb;
+  ASSERT_TRUE(a->RenderFrame(frame, scene, &sa).ok());
+  ASSERT_TRUE(b->RenderFrame(frame, scene, &fine).ok());
+  ASSERT_TRUE(b->SetStepVoxels(2.0).ok());
+  EXPECT_EQ(b->step_voxels(), 2.0);
+  ASSERT_TRUE(b->RenderFrame(frame, scene, &sb).ok());
+  EXPECT_NE(fine.images[0], sb.images[0]) << "the step change must reach the shader";
+  for (int v = 0; v < 2; ++v) {
+    int worst = 0;
+    for (size_t i = 0; i < sa.images[v].size(); ++i)
+      worst = std::max(worst, std::abs(int(sa.images[v][i]) - int(sb.images[v][i])));
+    EXPECT_LE(worst, 1) << "viewport " << v;
+  }
+  EXPECT_EQ(b->SetStepVoxels(0).code(), StatusCode::kInvalidArgument);
+}
+
 TEST_F(Colin27, RejectsMismatchedFrames) {
   std::unique_ptr<VolumeRenderer> r = MakeRenderer(*volume_, TransferFunction::MriHead());
   if (!r) GTEST_SKIP() << "no Vulkan device";
