@@ -31,7 +31,7 @@ layout(binding = 1, std140) uniform ViewParams {
   vec4 pixel_dy_world;  // one pixel down
   vec4 grid_scale;      // xyz: texture coords -> brick coords (voxel dims / brick size)
   vec4 voxel_size;      // xyz: one voxel in texture coords
-  vec4 march;           // x: step (m), y: termination alpha, z: jitter 0..1
+  vec4 march;           // x: step (m), y: termination alpha, z: jitter 0..1, w: pixel stride
   vec4 background;      // rgb, a
   vec4 box_lo;          // xyz: texture-space box of the visible bricks
   vec4 box_hi;
@@ -60,12 +60,18 @@ float Hash(uvec2 p) {
 }
 
 void main() {
-  ivec2 px = ivec2(gl_GlobalInvocationID.xy);
+  // Lower internal resolution (adaptive sampling): one ray per block of
+  // stride x stride pixels, through the block's centre, stored to the whole
+  // block (nearest upscaling). Invocations past the image exit at once.
+  int stride = int(u.march.w);
+  ivec2 cell = ivec2(gl_GlobalInvocationID.xy);
+  ivec2 px = cell * stride;
   if (px.x >= u.image_size.x || px.y >= u.image_size.y) return;
 
   vec3 eye = u.eye_world.xyz;
-  vec3 on_canvas = u.pixel00_world.xyz + float(px.x) * u.pixel_dx_world.xyz +
-                   float(px.y) * u.pixel_dy_world.xyz;
+  float centre = 0.5 * float(stride - 1);
+  vec3 on_canvas = u.pixel00_world.xyz + (float(px.x) + centre) * u.pixel_dx_world.xyz +
+                   (float(px.y) + centre) * u.pixel_dy_world.xyz;
   vec3 dir_world = normalize(on_canvas - eye);
   // t is metres along the ray in the world; o + t * d is the texture position.
   vec3 o = (u.texture_from_world * vec4(eye, 1.0)).xyz;
@@ -96,7 +102,7 @@ void main() {
     // The ray in brick coordinates, for the empty-space leaps.
     vec3 ob = o * u.grid_scale.xyz;
     vec3 invb = inv / u.grid_scale.xyz;
-    float base = t_near + u.march.z * Hash(uvec2(px)) * dt;
+    float base = t_near + u.march.z * Hash(uvec2(cell)) * dt;
     float k = max(0.0, ceil((t_clip - base) * inv_dt));  // samples sit at t = base + k * dt
     float t = base + k * dt;
     bool done = false;
@@ -156,5 +162,7 @@ void main() {
     }
   }
   vec3 rgb = acc.rgb + (1.0 - acc.a) * u.background.rgb * u.background.a;
-  imageStore(out_image, px, vec4(rgb, acc.a));
+  ivec2 end = min(px + stride, u.image_size.xy);
+  for (int y = px.y; y < end.y; ++y)
+    for (int x = px.x; x < end.x; ++x) imageStore(out_image, ivec2(x, y), vec4(rgb, acc.a));
 }

@@ -110,7 +110,7 @@ AdaptiveSampling::AdaptiveSampling(const Options& options) : options_(options) {
   CVBAR_CHECK(options.headroom > 0 && options.headroom < 1);
 }
 
-double AdaptiveSampling::Observe(double frame_seconds) {
+bool AdaptiveSampling::Observe(double frame_seconds) {
   ++frames_at_level_[level_];
   const double budget = 1.0 / options_.target_fps;
   if (frame_seconds > budget) {
@@ -118,20 +118,27 @@ double AdaptiveSampling::Observe(double frame_seconds) {
     if (++slow_ >= options_.slow_frames && level_ + 1 < kLevels) {
       ++level_;
       slow_ = 0;
+      return true;
     }
-    return step();
+    return false;
   }
   slow_ = 0;
-  // Time at the next finer level: samples grow as 1 / step.
-  const bool room = level_ > 0 && frame_seconds * kSteps[level_] / kSteps[level_ - 1] <=
-                                      options_.headroom * budget;
+  const bool room =
+      level_ > 0 && frame_seconds * Cost(level_ - 1) / Cost(level_) <= options_.headroom * budget;
   if (!room) {
     fast_ = 0;
   } else if (++fast_ >= options_.fast_frames) {
     --level_;
     fast_ = 0;
+    return true;
   }
-  return step();
+  return false;
+}
+
+Status DvrStage::SetPixelStride(int stride) {
+  if (stride < 1 || stride > 8) return InvalidArgument("dvr pixel stride: must be in [1, 8]");
+  stride_ = stride;
+  return OkStatus();
 }
 
 Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
@@ -198,6 +205,7 @@ Status DvrStage::Update(const StereoFrame& frame, const SceneState& scene) {
     p.march[0] = float(step_m);
     p.march[1] = float(options_.termination_alpha);
     p.march[2] = float(options_.jitter);
+    p.march[3] = float(stride_);
     for (int c = 0; c < 3; ++c) p.background[c] = options_.background[c];
     p.background[3] = 1.0f;
     for (int a = 0; a < 3; ++a) {

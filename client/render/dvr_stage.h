@@ -56,6 +56,10 @@ class DvrStage : public RenderStage {
   // step-corrected transfer function in place. kInvalidArgument outside (0, 16].
   Status SetStepVoxels(double step_voxels);
   double step_voxels() const { return options_.step_voxels; }
+  // Lower internal resolution (adaptive sampling): one ray per stride x
+  // stride pixels, upscaled by nearest. stride in [1, 8]; 1 = full resolution.
+  Status SetPixelStride(int stride);
+  int pixel_stride() const { return stride_; }
 
   // Step length in metres for a placement (the smallest voxel edge times scale times step).
   double StepMetres(const VolumePlacement& placement) const;
@@ -72,6 +76,7 @@ class DvrStage : public RenderStage {
   // Workgroup shape in pixels. Measured on llvmpipe (2x800x600, ch2better):
   // 8x8 ahead of 16x4, 8x1 and 32x1 (square groups keep a SIMD row's rays coherent).
   int group_w_ = 8, group_h_ = 8;
+  int stride_ = 1;
   ComputePipeline pipeline_;
   VulkanBuffer tf_buffer_;
   VulkanDescriptorPool pool_;
@@ -84,15 +89,18 @@ class DvrStage : public RenderStage {
 };
 
 // The seed's real-time rule: measure every frame; below the target rate
-// lower the sampling (a larger ray step), raise it back when there is room.
-// Levels are step multipliers {1, 1.5, 2, 3, 4} of the base step. Hysteresis
-// keeps it from flapping: a level goes coarser after `slow_frames`
-// consecutive frames slower than the budget, and finer only after
-// `fast_frames` consecutive frames whose time, scaled to the finer level's
-// samples (time ~ 1 / step), fits in `headroom` of the budget.
+// lower the sampling (a larger ray step, then a lower internal resolution
+// upscaled), raise it back when there is room. Levels, finest first, are
+// (step multiplier of the base step, pixel stride):
+//   (1,1) (1.5,1) (2,1) (3,1) (3,2) (3,3) (3,4)
+// A frame's cost is modelled as proportional to 1 / (step * stride^2).
+// Hysteresis keeps it from flapping: a level goes coarser after
+// `slow_frames` consecutive frames slower than the budget, and finer only
+// after `fast_frames` consecutive frames whose time, scaled to the finer
+// level's cost, fits in `headroom` of the budget.
 //
 //   AdaptiveSampling adapt({.target_fps = 20});
-//   double step = adapt.Observe(frame_seconds);  // base-step multiplier for the next frame
+//   adapt.Observe(frame_seconds);  // then adapt.step(), adapt.stride() for the next frame
 class AdaptiveSampling {
  public:
   struct Options {
@@ -101,18 +109,28 @@ class AdaptiveSampling {
     int fast_frames = 8;     // >= 1
     double headroom = 0.8;   // in (0, 1)
   };
-  static constexpr int kLevels = 5;
-  static constexpr double kSteps[kLevels] = {1.0, 1.5, 2.0, 3.0, 4.0};
+  struct Level {
+    double step;  // multiplier of the base ray step
+    int stride;   // pixels per ray along x and y
+  };
+  static constexpr int kLevels = 7;
+  static constexpr Level kLevelTable[kLevels] = {{1.0, 1}, {1.5, 1}, {2.0, 1}, {3.0, 1},
+                                                 {3.0, 2}, {3.0, 3}, {3.0, 4}};
 
   explicit AdaptiveSampling(const Options& options);
-  // One frame's time in seconds; returns the step multiplier for the next frame.
-  double Observe(double frame_seconds);
+  // One frame's time in seconds; returns true when the level changed.
+  bool Observe(double frame_seconds);
   int level() const { return level_; }
-  double step() const { return kSteps[level_]; }
+  double step() const { return kLevelTable[level_].step; }
+  int stride() const { return kLevelTable[level_].stride; }
   // Frames rendered at each level so far.
   const int* frames_at_level() const { return frames_at_level_; }
 
  private:
+  static double Cost(int level) {
+    const Level& l = kLevelTable[level];
+    return 1.0 / (l.step * l.stride * l.stride);
+  }
   Options options_;
   int level_ = 0;
   int slow_ = 0, fast_ = 0;

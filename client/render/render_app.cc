@@ -369,14 +369,15 @@ int RunRenderApp(const RenderAppOptions& options) {
     frame_ns += took;
     volume_ns += (*renderer)->last_gpu_ns();
     if (adapt) {
-      const int before = adapt->level();
-      const double step = options.dvr.step_voxels * adapt->Observe(NsToSeconds(took));
-      if (adapt->level() != before) {
-        CVBAR_LOG(kInfo, "render", "frame %d: %.1f ms, step now %.2f voxels", f, 1e-6 * took, step);
+      if (adapt->Observe(NsToSeconds(took))) {
+        const double step = options.dvr.step_voxels * adapt->step();
+        CVBAR_LOG(kInfo, "render", "frame %d: %.1f ms, now step %.2f voxels, %d px per ray", f,
+                  1e-6 * took, step, adapt->stride());
         if (Status r = (*renderer)->SetStepVoxels(step); !r.ok()) return fail(r);
+        if (Status r = (*renderer)->SetPixelStride(adapt->stride()); !r.ok()) return fail(r);
       }
-      CVBAR_LOG(kDebug, "render", "frame %d: %.1f ms at step %.2f voxels", f, 1e-6 * took,
-                (*renderer)->step_voxels());
+      CVBAR_LOG(kDebug, "render", "frame %d: %.1f ms at step %.2f voxels, %d px per ray", f,
+                1e-6 * took, (*renderer)->step_voxels(), (*renderer)->pixel_stride());
     }
   }
   const double seconds = NsToSeconds(MonotonicNowNs() - t0);
@@ -396,13 +397,17 @@ int RunRenderApp(const RenderAppOptions& options) {
     for (int l = 0; l < AdaptiveSampling::kLevels; ++l) {
       if (adapt->frames_at_level()[l] == 0) continue;
       char part[64];
-      std::snprintf(part, sizeof(part), "%s%d at step %.2f", levels.empty() ? "" : ", ",
+      std::snprintf(part, sizeof(part), "%s%d at step %.2f/%dpx", levels.empty() ? "" : ", ",
                     adapt->frames_at_level()[l],
-                    options.dvr.step_voxels * AdaptiveSampling::kSteps[l]);
+                    options.dvr.step_voxels * AdaptiveSampling::kLevelTable[l].step,
+                    AdaptiveSampling::kLevelTable[l].stride);
       levels += part;
     }
-    std::printf("render: adaptive sampling to %.1f stereo frames/s: %s voxels; last step %.2f\n",
-                options.target_fps, levels.c_str(), (*renderer)->step_voxels());
+    std::printf(
+        "render: adaptive sampling to %.1f stereo frames/s: frames at step (voxels)/pixels per "
+        "ray: %s; last %.2f/%dpx\n",
+        options.target_fps, levels.c_str(), (*renderer)->step_voxels(),
+        (*renderer)->pixel_stride());
   } else {
     std::printf("render: fixed sampling, step %.2f voxels\n", options.dvr.step_voxels);
   }

@@ -67,6 +67,9 @@ class VolumeRenderer {
   // frame on (see AdaptiveSampling). kInvalidArgument outside (0, 16].
   Status SetStepVoxels(double step_voxels) { return dvr_->SetStepVoxels(step_voxels); }
   double step_voxels() const { return dvr_->step_voxels(); }
+  // One ray per stride x stride pixels (nearest upscaling); [1, 8].
+  Status SetPixelStride(int stride) { return dvr_->SetPixelStride(stride); }
+  int pixel_stride() const { return dvr_->pixel_stride(); }
 
   const std::string& device_name() const { return device_.name(); }
   const VolumeInfo& volume_info() const { return source_->info(); }

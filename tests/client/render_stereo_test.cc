@@ -243,6 +243,35 @@ TEST_F(Colin27, ChangingTheStepMatchesARendererBuiltWithIt) {
   EXPECT_EQ(b->SetStepVoxels(0).code(), StatusCode::kInvalidArgument);
 }
 
+// Lower internal resolution: one ray per 2x2 block, every pixel of the
+// block the same, and the image close to the full-resolution one.
+TEST_F(Colin27, PixelStrideRendersBlocksCloseToTheFullImage) {
+  std::unique_ptr<VolumeRenderer> r = MakeRenderer(*volume_, TransferFunction::MriHead());
+  if (!r) GTEST_SKIP() << "no Vulkan device";
+  const StereoFrame frame = MakeFrame(SmallRig(), {0.0, 0.0, 0.6});
+  SceneState scene;
+  CaptureSink full, half;
+  ASSERT_TRUE(r->RenderFrame(frame, scene, &full).ok());
+  ASSERT_TRUE(r->SetPixelStride(2).ok());
+  ASSERT_TRUE(r->RenderFrame(frame, scene, &half).ok());
+  const RgbaImageView h = half.View(0);
+  int blocks_uniform = 0, blocks = 0;
+  for (int y = 0; y + 1 < h.height; y += 2)
+    for (int x = 0; x + 1 < h.width; x += 2) {
+      ++blocks;
+      const uint8_t* p = h.row(y) + 4 * x;
+      // (x+1, y) equals (x, y), and row y+1's two pixels equal row y's.
+      blocks_uniform += std::equal(p, p + 4, p + 4) && std::equal(p, p + 8, h.row(y + 1) + 4 * x);
+    }
+  EXPECT_EQ(blocks_uniform, blocks);
+  const ImageStats a = ComputeImageStats(full.View(0)), b = ComputeImageStats(h);
+  EXPECT_NEAR(a.coverage, b.coverage, 0.02);
+  EXPECT_NEAR(a.centroid_x, b.centroid_x, 1.0);
+  EXPECT_NEAR(a.centroid_y, b.centroid_y, 1.0);
+  EXPECT_NEAR(a.mean_luma, b.mean_luma, 0.05 * a.mean_luma);
+  EXPECT_EQ(r->SetPixelStride(0).code(), StatusCode::kInvalidArgument);
+}
+
 TEST_F(Colin27, RejectsMismatchedFrames) {
   std::unique_ptr<VolumeRenderer> r = MakeRenderer(*volume_, TransferFunction::MriHead());
   if (!r) GTEST_SKIP() << "no Vulkan device";
