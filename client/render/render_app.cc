@@ -3,6 +3,7 @@
 #include <sys/resource.h>
 
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 
 #include "client/pose/pose_client.h"
@@ -311,6 +312,9 @@ int RunRenderApp(const RenderAppOptions& options) {
   double canvas_w = kDefaultCanvasWidthM, canvas_h = kDefaultCanvasHeightM;
   HeadSource head(options);
   if (Status s = head.Open(&canvas_w, &canvas_h); !s.ok()) return fail(s);
+  // A raw-frame reader that goes away must end the run with a one-line
+  // error (EPIPE from the write), not kill the process with SIGPIPE.
+  if (options.sink == SinkKind::kRaw) std::signal(SIGPIPE, SIG_IGN);
   Result<std::unique_ptr<OutputSink>> sink = CreateSink(options.sink, options.out_dir);
   if (!sink.ok()) return fail(sink.status());
   CoverageTap tap(sink->get());

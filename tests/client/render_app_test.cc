@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -288,6 +289,28 @@ TEST(RenderApp, RawSinkNamesAnUnwritablePath) {
   EXPECT_NE(s.status().message().find("/nonexistent-dir/x.rgba: cannot open for raw frames"),
             std::string::npos)
       << s.status().message();
+}
+
+// A display process that goes away: the write fails with a message naming
+// the pipe (SIGPIPE ignored, as RunRenderApp does for the raw sink).
+TEST(RenderApp, RawSinkReportsAClosedReader) {
+  std::signal(SIGPIPE, SIG_IGN);
+  int fds[2];
+  ASSERT_EQ(pipe(fds), 0);
+  const std::string path = "/dev/fd/" + std::to_string(fds[1]);
+  Result<std::unique_ptr<RawSink>> sink = RawSink::Create(path);
+  ASSERT_TRUE(sink.ok()) << sink.status().ToString();
+  close(fds[0]);
+  close(fds[1]);
+  std::vector<uint8_t> pixels(8 * 4 * 4, 7);
+  RgbaImageView image{8, 4, 8 * 4, pixels.data()};
+  StereoFrame frame;
+  frame.viewports.resize(2);
+  Status s = (*sink)->Consume(frame, 0, image);
+  if (s.ok()) s = (*sink)->EndFrame(frame);  // buffered until the flush
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.message().rfind(path + ": ", 0), 0u) << s.message();
+  EXPECT_NE(s.message().find("Broken pipe"), std::string::npos) << s.message();
 }
 
 TEST(RenderApp, FailsWithOneLineNamingTheProblem) {
