@@ -5,7 +5,10 @@
 // viewport's output image, that buffer, the VolumeSource's 3D texture and
 // empty-space grid, and the transfer function (an SSBO of 256 RGBA unorm16
 // entries, alpha already corrected for the step, looked up at the nearest
-// entry). One 8x8 workgroup per 8x8 pixels.
+// entry). One 8x8 workgroup per 8x8 rays; a ray per pixel, or per stride x
+// stride block when adaptive sampling lowers the resolution. Rays are clipped
+// to the box of visible bricks. The step and the stride may change between
+// frames (SetStepVoxels, SetPixelStride); the command buffer stays as recorded.
 // Empty-space skipping and gradient shading are specialization constants,
 // fixed when the pipeline is built.
 //
