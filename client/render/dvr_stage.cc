@@ -18,10 +18,12 @@ struct alignas(16) ViewParams {
   float voxel_size[4];
   float march[4];
   float background[4];
+  float box_lo[4];  // xyz: occupied box in texture coords
+  float box_hi[4];
   int32_t image_size[4];
   int32_t grid_dims[4];
 };
-static_assert(sizeof(ViewParams) == 64 + 8 * 16 + 2 * 16, "std140 layout of ViewParams");
+static_assert(sizeof(ViewParams) == 64 + 10 * 16 + 2 * 16, "std140 layout of ViewParams");
 
 void Put3(float* dst, const Eigen::Vector3d& v, float w = 0) {
   dst[0] = float(v.x());
@@ -50,7 +52,7 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
                                                    const DvrOptions& options) {
   CVBAR_CHECK(source != nullptr);
   CVBAR_RETURN_IF_ERROR(options.Check());
-  std::unique_ptr<DvrStage> stage(new DvrStage(device, source, options));
+  std::unique_ptr<DvrStage> stage(new DvrStage(device, source, tf, options));
   CVBAR_ASSIGN_OR_RETURN(stage->pipeline_,
                          ComputePipelineBuilder(device)
                              .ShaderFile(ShaderPath("dvr.comp.spv"))
@@ -61,28 +63,82 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
                              .Binding(4, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER)
                              .Specialization(0, options.empty_space_skipping ? 1 : 0)
                              .Specialization(1, options.shading ? 1 : 0)
+                             .Specialization(2, uint32_t(stage->group_w_))
+                             .Specialization(3, uint32_t(stage->group_h_))
                              .Build());
 
   // The skip grid is built from the uncorrected alphas: a value is visible
   // at any step exactly when its reference alpha is > 0.
   CVBAR_RETURN_IF_ERROR(source->SetTransferFunction(tf));
-  const TransferFunction stepped = tf.ForStep(options.step_voxels);
+  // Host-visible: SetStepVoxels() rewrites it between frames (2 KiB).
+  const size_t bytes = 2 * TransferFunction::kEntries * sizeof(uint32_t);
+  CVBAR_ASSIGN_OR_RETURN(stage->tf_buffer_, VulkanBufferBuilder(device)
+                                                .Size(bytes)
+                                                .Usage(VK_BUFFER_USAGE_STORAGE_BUFFER_BIT)
+                                                .HostVisible()
+                                                .Build());
+  stage->WriteTransferFunction();
+  CVBAR_RETURN_IF_ERROR(stage->tf_buffer_.FlushForDevice());
+  return stage;
+}
+
+void DvrStage::WriteTransferFunction() {
+  const TransferFunction stepped = tf_.ForStep(options_.step_voxels);
   // unorm16 RGBA, two uint32 per entry, as dvr.comp's unpackUnorm2x16 reads them.
-  std::vector<uint32_t> entries(2 * TransferFunction::kEntries);
   auto unorm16 = [](float x) {
     return static_cast<uint32_t>(std::lround(std::clamp(x, 0.0f, 1.0f) * 65535.0f));
   };
+  uint32_t* entries = static_cast<uint32_t*>(tf_buffer_.mapped());
   for (int i = 0; i < TransferFunction::kEntries; ++i) {
     const Eigen::Vector4f& e = stepped.entries()[i];
     entries[2 * i] = unorm16(e[0]) | (unorm16(e[1]) << 16);
     entries[2 * i + 1] = unorm16(e[2]) | (unorm16(e[3]) << 16);
   }
-  const size_t bytes = entries.size() * sizeof(uint32_t);
-  CVBAR_ASSIGN_OR_RETURN(
-      stage->tf_buffer_,
-      VulkanBufferBuilder(device).Size(bytes).Usage(VK_BUFFER_USAGE_STORAGE_BUFFER_BIT).Build());
-  CVBAR_RETURN_IF_ERROR(stage->tf_buffer_.Upload(device, entries.data(), bytes));
-  return stage;
+}
+
+Status DvrStage::SetStepVoxels(double step_voxels) {
+  if (!(step_voxels > 0 && step_voxels <= 16))
+    return InvalidArgument("dvr.step_voxels: must be in (0, 16]");
+  if (step_voxels == options_.step_voxels) return OkStatus();
+  options_.step_voxels = step_voxels;
+  WriteTransferFunction();
+  return tf_buffer_.FlushForDevice();
+}
+
+AdaptiveSampling::AdaptiveSampling(const Options& options) : options_(options) {
+  CVBAR_CHECK(options.target_fps > 0 && options.slow_frames >= 1 && options.fast_frames >= 1);
+  CVBAR_CHECK(options.headroom > 0 && options.headroom < 1);
+}
+
+bool AdaptiveSampling::Observe(double frame_seconds) {
+  ++frames_at_level_[level_];
+  const double budget = 1.0 / options_.target_fps;
+  if (frame_seconds > budget) {
+    fast_ = 0;
+    if (++slow_ >= options_.slow_frames && level_ + 1 < kLevels) {
+      ++level_;
+      slow_ = 0;
+      return true;
+    }
+    return false;
+  }
+  slow_ = 0;
+  const bool room =
+      level_ > 0 && frame_seconds * Cost(level_ - 1) / Cost(level_) <= options_.headroom * budget;
+  if (!room) {
+    fast_ = 0;
+  } else if (++fast_ >= options_.fast_frames) {
+    --level_;
+    fast_ = 0;
+    return true;
+  }
+  return false;
+}
+
+Status DvrStage::SetPixelStride(int stride) {
+  if (stride < 1 || stride > 8) return InvalidArgument("dvr pixel stride: must be in [1, 8]");
+  stride_ = stride;
+  return OkStatus();
 }
 
 Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
@@ -149,8 +205,13 @@ Status DvrStage::Update(const StereoFrame& frame, const SceneState& scene) {
     p.march[0] = float(step_m);
     p.march[1] = float(options_.termination_alpha);
     p.march[2] = float(options_.jitter);
+    p.march[3] = float(stride_);
     for (int c = 0; c < 3; ++c) p.background[c] = options_.background[c];
     p.background[3] = 1.0f;
+    for (int a = 0; a < 3; ++a) {
+      p.box_lo[a] = vb.occupied_box[a];
+      p.box_hi[a] = vb.occupied_box[3 + a];
+    }
     p.image_size[0] = vp.width_px;
     p.image_size[1] = vp.height_px;
     std::memcpy(pv.params.mapped(), &p, sizeof(p));
@@ -164,7 +225,8 @@ void DvrStage::Record(VkCommandBuffer cmd, int viewport) const {
   vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.handle());
   vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.layout(), 0, 1, &pv.set, 0,
                           nullptr);
-  vkCmdDispatch(cmd, (pv.width + 7) / 8, (pv.height + 7) / 8, 1);
+  vkCmdDispatch(cmd, (pv.width + group_w_ - 1) / group_w_, (pv.height + group_h_ - 1) / group_h_,
+                1);
 }
 
 }  // namespace cvbar

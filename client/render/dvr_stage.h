@@ -5,7 +5,10 @@
 // viewport's output image, that buffer, the VolumeSource's 3D texture and
 // empty-space grid, and the transfer function (an SSBO of 256 RGBA unorm16
 // entries, alpha already corrected for the step, looked up at the nearest
-// entry). One 8x8 workgroup per 8x8 pixels.
+// entry). One 8x8 workgroup per 8x8 rays; a ray per pixel, or per stride x
+// stride block when adaptive sampling lowers the resolution. Rays are clipped
+// to the box of visible bricks. The step and the stride may change between
+// frames (SetStepVoxels, SetPixelStride); the command buffer stays as recorded.
 // Empty-space skipping and gradient shading are specialization constants,
 // fixed when the pipeline is built.
 //
@@ -52,15 +55,31 @@ class DvrStage : public RenderStage {
   Status Update(const StereoFrame& frame, const SceneState& scene) override;
   void Record(VkCommandBuffer cmd, int viewport) const override;
 
+  // Changes the ray step between frames (adaptive sampling): rewrites the
+  // step-corrected transfer function in place. kInvalidArgument outside (0, 16].
+  Status SetStepVoxels(double step_voxels);
+  double step_voxels() const { return options_.step_voxels; }
+  // Lower internal resolution (adaptive sampling): one ray per stride x
+  // stride pixels, upscaled by nearest. stride in [1, 8]; 1 = full resolution.
+  Status SetPixelStride(int stride);
+  int pixel_stride() const { return stride_; }
+
   // Step length in metres for a placement (the smallest voxel edge times scale times step).
   double StepMetres(const VolumePlacement& placement) const;
 
  private:
-  DvrStage(const VulkanDevice& device, VolumeSource* source, const DvrOptions& options)
-      : device_(device), source_(source), options_(options) {}
+  DvrStage(const VulkanDevice& device, VolumeSource* source, const TransferFunction& tf,
+           const DvrOptions& options)
+      : device_(device), source_(source), tf_(tf), options_(options) {}
+  void WriteTransferFunction();
   const VulkanDevice& device_;
   VolumeSource* source_;
+  TransferFunction tf_;  // per reference step (one voxel)
   DvrOptions options_;
+  // Workgroup shape in pixels. Measured on llvmpipe (2x800x600, ch2better):
+  // 8x8 ahead of 16x4, 8x1 and 32x1 (square groups keep a SIMD row's rays coherent).
+  int group_w_ = 8, group_h_ = 8;
+  int stride_ = 1;
   ComputePipeline pipeline_;
   VulkanBuffer tf_buffer_;
   VulkanDescriptorPool pool_;
@@ -70,6 +89,55 @@ class DvrStage : public RenderStage {
     int width = 0, height = 0;
   };
   std::vector<PerViewport> viewports_;
+};
+
+// The seed's real-time rule: measure every frame; below the target rate
+// lower the sampling (a larger ray step, then a lower internal resolution
+// upscaled), raise it back when there is room. Levels, finest first, are
+// (step multiplier of the base step, pixel stride):
+//   (1,1) (1.5,1) (2,1) (3,1) (3,2) (3,3) (3,4)
+// A frame's cost is modelled as proportional to 1 / (step * stride^2).
+// Hysteresis keeps it from flapping: a level goes coarser after
+// `slow_frames` consecutive frames slower than the budget, and finer only
+// after `fast_frames` consecutive frames whose time, scaled to the finer
+// level's cost, fits in `headroom` of the budget.
+//
+//   AdaptiveSampling adapt({.target_fps = 20});
+//   adapt.Observe(frame_seconds);  // then adapt.step(), adapt.stride() for the next frame
+class AdaptiveSampling {
+ public:
+  struct Options {
+    double target_fps = 20;  // stereo frames per second to hold, > 0
+    int slow_frames = 2;     // >= 1
+    int fast_frames = 8;     // >= 1
+    double headroom = 0.8;   // in (0, 1)
+  };
+  struct Level {
+    double step;  // multiplier of the base ray step
+    int stride;   // pixels per ray along x and y
+  };
+  static constexpr int kLevels = 7;
+  static constexpr Level kLevelTable[kLevels] = {{1.0, 1}, {1.5, 1}, {2.0, 1}, {3.0, 1},
+                                                 {3.0, 2}, {3.0, 3}, {3.0, 4}};
+
+  explicit AdaptiveSampling(const Options& options);
+  // One frame's time in seconds; returns true when the level changed.
+  bool Observe(double frame_seconds);
+  int level() const { return level_; }
+  double step() const { return kLevelTable[level_].step; }
+  int stride() const { return kLevelTable[level_].stride; }
+  // Frames rendered at each level so far.
+  const int* frames_at_level() const { return frames_at_level_; }
+
+ private:
+  static double Cost(int level) {
+    const Level& l = kLevelTable[level];
+    return 1.0 / (l.step * l.stride * l.stride);
+  }
+  Options options_;
+  int level_ = 0;
+  int slow_ = 0, fast_ = 0;
+  int frames_at_level_[kLevels] = {};
 };
 
 }  // namespace cvbar

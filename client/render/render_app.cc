@@ -1,7 +1,10 @@
 #include "client/render/render_app.h"
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 
 #include "client/pose/pose_client.h"
@@ -86,7 +89,23 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
              "centre of the volume box in metres (default 0,0,0:\n"
              "half in front of, half behind the canvas)")
       .Value("frames", &o->frames, "N", "stereo frames to render (default 1)")
-      .Value("out", &o->out_dir, "DIR", "output directory (default out)")
+      .Value("head-path", "PATH", "orbit: a fixed viewer on a repeatable path (no pose service)",
+             [o](const std::string& text) {
+               if (text != "orbit") return InvalidArgument("'" + text + "' is not orbit");
+               o->head_path = text;
+               return OkStatus();
+             })
+      .Value("sink", "KIND", "png | raw | null (default png)",
+             [o](const std::string& text) {
+               Result<SinkKind> k = ParseSinkKind(text);
+               if (!k.ok()) return InvalidArgument("'" + text + "' is not png, raw or null");
+               o->sink = *k;
+               return OkStatus();
+             })
+      .Value("out", &o->out_dir, "PATH",
+             "png: output directory; raw: file, pipe or FIFO, - = stdout (default out)")
+      .Value("target-fps", &o->target_fps, "F",
+             "adaptive sampling: hold F stereo frames/s (default 0 = fixed sampling)")
       .Value("width", &o->width, "W", "pixels per eye (default 640)")
       .Value("height", &o->height, "H", "pixels per eye (default 480)")
       .Value("canvas-width", "M", "canvas width in metres (default: from the server, else 0.4)",
@@ -127,6 +146,10 @@ class HeadSource {
   explicit HeadSource(const RenderAppOptions& o) : options_(o) {}
 
   Status Open(double* canvas_w, double* canvas_h) {
+    if (!options_.head_path.empty()) {
+      position_ = OrbitHeadPosition(0);
+      return OkStatus();
+    }
     if (options_.head) {
       position_ = *options_.head;
       return OkStatus();
@@ -153,6 +176,10 @@ class HeadSource {
 
   // Updates the head pose from the newest PoseFrame (or keeps the last one).
   Status Next(StereoFrame* frame) {
+    if (!options_.head_path.empty()) {
+      position_ = OrbitHeadPosition(static_cast<int>(frame->index));
+      return OkStatus();
+    }
     if (!client_) return OkStatus();
     Result<PoseFrame> pf = client_->NextFrame(options_.pose_timeout_ms);
     if (!pf.ok()) {
@@ -193,7 +220,42 @@ class HeadSource {
   bool warned_missing_ = false;
 };
 
+// Passes images on and measures the covered share of every 8th frame (the
+// share of output pixels the volume made non-black).
+class CoverageTap : public OutputSink {
+ public:
+  explicit CoverageTap(OutputSink* next) : next_(next) {}
+  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override {
+    if (frame.index % 8 == 0) {
+      sum_ += ComputeImageStats(image).coverage;
+      ++count_;
+    }
+    return next_->Consume(frame, viewport, image);
+  }
+  Status EndFrame(const StereoFrame& frame) override { return next_->EndFrame(frame); }
+  double coverage() const { return count_ > 0 ? sum_ / count_ : 0; }
+
+ private:
+  OutputSink* next_;
+  double sum_ = 0;
+  int count_ = 0;
+};
+
+// CPU seconds of the whole process (all llvmpipe threads): on a shared
+// machine steadier than wall time.
+double ProcessCpuSeconds() {
+  rusage u;
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 }  // namespace
+
+Eigen::Vector3d OrbitHeadPosition(int frame) {
+  constexpr double kTwoPi = 6.283185307179586;
+  const double theta = kTwoPi * (frame % 240) / 240.0;
+  return {0.12 * std::sin(theta), 0.04 * std::sin(2 * theta), 0.6 + 0.05 * std::cos(theta)};
+}
 
 Status RenderAppOptions::Check() const {
   if (frames < 1) return InvalidArgument("--frames: must be >= 1");
@@ -208,6 +270,13 @@ Status RenderAppOptions::Check() const {
   if (!(volume_scale > 0)) return InvalidArgument("--volume-scale: must be > 0");
   if (object.empty()) return InvalidArgument("--object: must not be empty");
   if (out_dir.empty()) return InvalidArgument("--out: must not be empty");
+  if (!(target_fps >= 0 && target_fps <= 1000))
+    return InvalidArgument("--target-fps: must be in [0, 1000] (0 = fixed sampling)");
+  if (target_fps > 0 && method == DvrMethod::kSlices)
+    return InvalidArgument(
+        "--target-fps: adaptive sampling is the ray marcher's (--method raymarch)");
+  if (!head_path.empty() && head)
+    return InvalidArgument("--head-path: give it or --head, not both");
   if (pose_timeout_ms < 1) return InvalidArgument("--pose-timeout-ms: must be >= 1");
   if (head && !(head->z() > 0))
     return InvalidArgument("--head: z must be > 0 (in front of the canvas)");
@@ -297,8 +366,12 @@ int RunRenderApp(const RenderAppOptions& options) {
   double canvas_w = kDefaultCanvasWidthM, canvas_h = kDefaultCanvasHeightM;
   HeadSource head(options);
   if (Status s = head.Open(&canvas_w, &canvas_h); !s.ok()) return fail(s);
-  Result<std::unique_ptr<PngSink>> sink = PngSink::Create(options.out_dir);
+  // A raw-frame reader that goes away must end the run with a one-line
+  // error (EPIPE from the write), not kill the process with SIGPIPE.
+  if (options.sink == SinkKind::kRaw) std::signal(SIGPIPE, SIG_IGN);
+  Result<std::unique_ptr<OutputSink>> sink = CreateSink(options.sink, options.out_dir);
   if (!sink.ok()) return fail(sink.status());
+  CoverageTap tap(sink->get());
   Result<Volume> volume =
       options.raw ? LoadRawVolume(*options.raw) : LoadVolume(options.volume_path);
   if (!volume.ok()) return fail(volume.status());
@@ -311,7 +384,9 @@ int RunRenderApp(const RenderAppOptions& options) {
     canvas_h = screens->rect.y1 - screens->rect.y0;
   }
   CVBAR_LOG(kInfo, "render", "canvas %.3f x %.3f m, head from %s", canvas_w, canvas_h,
-            options.head ? "--head" : options.connect.c_str());
+            !options.head_path.empty() ? "--head-path"
+            : options.head             ? "--head"
+                                       : options.connect.c_str());
 
   RendererOptions ro;
   ro.viewports = screens ? static_cast<int>(screens->config.outputs.size()) : 2;
@@ -355,6 +430,11 @@ int RunRenderApp(const RenderAppOptions& options) {
   int64_t warp_ns = 0;
   int warp_frames = 0;
   bool have_frame = false;
+  std::optional<AdaptiveSampling> adapt;
+  if (options.target_fps > 0)
+    adapt.emplace(AdaptiveSampling::Options{.target_fps = options.target_fps});
+  int64_t volume_ns = 0, frame_ns = 0;
+  const double cpu0 = ProcessCpuSeconds();
   const int64_t t0 = MonotonicNowNs();
   for (int f = 0; f < options.frames; ++f) {
     if (Status s = head.Next(&frame); !s.ok()) return fail(s);
@@ -366,42 +446,84 @@ int RunRenderApp(const RenderAppOptions& options) {
                 s.message().c_str());
     }
     have_frame = true;
-    if (!screens) {
-      if (Status r = (*renderer)->RenderFrame(frame, scene, sink->get()); !r.ok()) return fail(r);
-      continue;
+    const StereoFrame* submit = &frame;
+    if (screens) {
+      outputs.index = frame.index;
+      outputs.t_pose_ns = frame.t_pose_ns;
+      outputs.head_in_world = frame.head_in_world;
+      for (size_t i = 0; i < outputs.viewports.size(); ++i) {
+        const ScreenOutput& o = screens->config.outputs[i];
+        outputs.viewports[i] = frame.viewports[o.eye == Eye::kRight ? 1 : 0];
+        outputs.viewports[i].projector = o.projector;
+      }
+      submit = &outputs;
     }
-    outputs.index = frame.index;
-    outputs.t_pose_ns = frame.t_pose_ns;
-    outputs.head_in_world = frame.head_in_world;
-    for (size_t i = 0; i < outputs.viewports.size(); ++i) {
-      const ScreenOutput& o = screens->config.outputs[i];
-      outputs.viewports[i] = frame.viewports[o.eye == Eye::kRight ? 1 : 0];
-      outputs.viewports[i].projector = o.projector;
-    }
-    if (Status r = (*renderer)->RenderFrame(outputs, scene, sink->get()); !r.ok()) return fail(r);
+    const int64_t f0 = MonotonicNowNs();
+    if (Status r = (*renderer)->RenderFrame(*submit, scene, &tap); !r.ok()) return fail(r);
+    const int64_t took = MonotonicNowNs() - f0;
+    frame_ns += took;
+    volume_ns += (*renderer)->last_gpu_ns();
     // The first frame pays the driver's shader compilation (lavapipe
-    // compiles on first dispatch): left out of the average when there are more.
-    if (f > 0 || options.frames == 1) {
+    // compiles on first dispatch): left out of the warp average when there are more.
+    if (warp != nullptr && (f > 0 || options.frames == 1)) {
       warp_ns += std::max<int64_t>(0, warp->LastFrameNs());
       ++warp_frames;
     }
+    if (adapt) {
+      if (adapt->Observe(NsToSeconds(took))) {
+        const double step = options.dvr.step_voxels * adapt->step();
+        CVBAR_LOG(kInfo, "render", "frame %d: %.1f ms, now step %.2f voxels, %d px per ray", f,
+                  1e-6 * took, step, adapt->stride());
+        if (Status r = (*renderer)->SetStepVoxels(step); !r.ok()) return fail(r);
+        if (Status r = (*renderer)->SetPixelStride(adapt->stride()); !r.ok()) return fail(r);
+      }
+      CVBAR_LOG(kDebug, "render", "frame %d: %.1f ms at step %.2f voxels, %d px per ray", f,
+                1e-6 * took, (*renderer)->step_voxels(), (*renderer)->pixel_stride());
+    }
   }
   const double seconds = NsToSeconds(MonotonicNowNs() - t0);
+  const double cpu_seconds = ProcessCpuSeconds() - cpu0;
+  const double n = options.frames;
   char warp_text[64] = "";
   if (warp != nullptr)
-    std::snprintf(warp_text, sizeof warp_text, "; warp %.3f ms/frame",
+    std::snprintf(warp_text, sizeof warp_text, ", warp %.3f ms",
                   1e-6 * double(warp_ns) / std::max(1, warp_frames));
+  // volume: submit to fence (the passes and the image-to-buffer copy; the
+  // warp's own GPU time is also given apart); readback: the rest of
+  // RenderFrame (uniforms, mapping, the sink).
   std::printf(
-      "render: %d stereo frames in %.2f s = %.2f stereo frames/s (%dx%d per eye, device %s)%s\n",
-      options.frames, seconds, options.frames / seconds, options.width, options.height,
-      (*renderer)->device_name().c_str(), warp_text);
+      "render: %d stereo frames, %.2f stereo frames/s, coverage %.1f%%, volume %.1f ms%s, "
+      "readback %.1f ms, cpu %.3f s per stereo frame (%dx%d per eye, device %s)\n",
+      options.frames, n / seconds, 100.0 * tap.coverage(), 1e-6 * volume_ns / n, warp_text,
+      1e-6 * (frame_ns - volume_ns) / n, cpu_seconds / n, options.width, options.height,
+      (*renderer)->device_name().c_str());
   if (options.method == DvrMethod::kSlices) {
     std::printf("render: method slices, %d slices in the last left view (spacing %.2f voxels)\n",
                 (*renderer)->last_slice_count(0), options.dvr.step_voxels);
   }
-  std::printf("render: last head position (%.3f, %.3f, %.3f) m, images in %s/\n",
+  if (adapt) {
+    // Frames at each step of the adaptive rule, finest first.
+    std::string levels;
+    for (int l = 0; l < AdaptiveSampling::kLevels; ++l) {
+      if (adapt->frames_at_level()[l] == 0) continue;
+      char part[64];
+      std::snprintf(part, sizeof(part), "%s%d at step %.2f/%dpx", levels.empty() ? "" : ", ",
+                    adapt->frames_at_level()[l],
+                    options.dvr.step_voxels * AdaptiveSampling::kLevelTable[l].step,
+                    AdaptiveSampling::kLevelTable[l].stride);
+      levels += part;
+    }
+    std::printf(
+        "render: adaptive sampling to %.1f stereo frames/s: frames at step (voxels)/pixels per "
+        "ray: %s; last %.2f/%dpx\n",
+        options.target_fps, levels.c_str(), (*renderer)->step_voxels(),
+        (*renderer)->pixel_stride());
+  } else {
+    std::printf("render: fixed sampling, step %.2f voxels\n", options.dvr.step_voxels);
+  }
+  std::printf("render: last head position (%.3f, %.3f, %.3f) m, output %s\n",
               frame.head_in_world.x(), frame.head_in_world.y(), frame.head_in_world.z(),
-              options.out_dir.c_str());
+              options.sink == SinkKind::kNull ? "none (null sink)" : options.out_dir.c_str());
   return 0;
 }
 

@@ -59,7 +59,10 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
     r->slices_ = slices.get();
     dvr = std::move(slices);
   } else {
-    CVBAR_ASSIGN_OR_RETURN(dvr, DvrStage::Create(device, r->source_.get(), tf, options.dvr));
+    CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<DvrStage> marcher,
+                           DvrStage::Create(device, r->source_.get(), tf, options.dvr));
+    r->dvr_ = marcher.get();
+    dvr = std::move(marcher);
   }
 
   // Storage for compute stages; SliceStage blits its result in.

@@ -81,6 +81,21 @@ class VolumeRenderer {
   Status AppendStage(std::unique_ptr<RenderStage> stage);
 
   const VulkanDevice& device() const { return device_; }  // for stages (AppendStage)
+  // Adaptive sampling: the DVR stage's ray step in voxels from the next
+  // frame on (see AdaptiveSampling). kInvalidArgument outside (0, 16].
+  // The ray marcher's only: kFailedPrecondition with --method slices.
+  Status SetStepVoxels(double step_voxels) {
+    if (dvr_ == nullptr) return FailedPrecondition("adaptive sampling: ray marcher only");
+    return dvr_->SetStepVoxels(step_voxels);
+  }
+  double step_voxels() const { return dvr_ ? dvr_->step_voxels() : options_.dvr.step_voxels; }
+  // One ray per stride x stride pixels (nearest upscaling); [1, 8].
+  Status SetPixelStride(int stride) {
+    if (dvr_ == nullptr) return FailedPrecondition("adaptive sampling: ray marcher only");
+    return dvr_->SetPixelStride(stride);
+  }
+  int pixel_stride() const { return dvr_ ? dvr_->pixel_stride() : 1; }
+
   const std::string& device_name() const { return device_.name(); }
   const VolumeInfo& volume_info() const { return source_->info(); }
   double occupied_fraction() const { return source_->occupied_fraction(); }
@@ -99,6 +114,7 @@ class VolumeRenderer {
   std::unique_ptr<VolumeSource> source_;
   std::vector<std::unique_ptr<RenderStage>> stages_;
   const SliceStage* slices_ = nullptr;  // stages_[0] with DvrMethod::kSlices
+  DvrStage* dvr_ = nullptr;             // owned by stages_; null with DvrMethod::kSlices
   std::vector<ViewportTarget> targets_;
   VkCommandBuffer cmd_ = VK_NULL_HANDLE;
   VkFence fence_ = VK_NULL_HANDLE;
