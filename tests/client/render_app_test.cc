@@ -207,7 +207,7 @@ class TempDir {
 
 TEST(RenderApp, RendersPngPairsWithAFixedHead) {
   if (!std::filesystem::exists(kDefaultVolumePath))
-    GTEST_SKIP() << kDefaultVolumePath << " missing";
+    GTEST_FAIL() << kDefaultVolumePath << " missing";
   TempDir dir;
   const std::string out = dir.path() + "/frames";
   Result<RenderAppOptions> o = Parse({"--head", "0.02,0.01,0.6", "--frames", "2", "--width", "64",
@@ -218,7 +218,7 @@ TEST(RenderApp, RendersPngPairsWithAFixedHead) {
   const int rc = RunRenderApp(*o);
   const std::string stdout_text = testing::internal::GetCapturedStdout();
   const std::string stderr_text = testing::internal::GetCapturedStderr();
-  if (rc != 0 && stderr_text.find("no Vulkan") != std::string::npos) GTEST_SKIP() << stderr_text;
+  if (rc != 0 && stderr_text.find("no Vulkan") != std::string::npos) GTEST_FAIL() << stderr_text;
   ASSERT_EQ(rc, 0) << stderr_text;
   EXPECT_NE(stdout_text.find("render: 2 stereo frames, "), std::string::npos) << stdout_text;
   EXPECT_NE(stdout_text.find("stereo frames/s, coverage "), std::string::npos) << stdout_text;
@@ -271,7 +271,7 @@ TEST(RenderApp, OrbitIsRepeatableAndInFrontOfTheCanvas) {
 // Raw sink: one 32-byte header and width * height * 4 bytes per viewport.
 TEST(RenderApp, RawSinkWritesHeaderedFramesOnTheOrbit) {
   if (!std::filesystem::exists(kDefaultVolumePath))
-    GTEST_SKIP() << kDefaultVolumePath << " missing";
+    GTEST_FAIL() << kDefaultVolumePath << " missing";
   TempDir dir;
   const std::string out = dir.path() + "/frames.rgba";
   Result<RenderAppOptions> o =

@@ -112,7 +112,7 @@ class Colin27 : public ::testing::Test {
     volume_ = nullptr;
   }
   void SetUp() override {
-    if (volume_ == nullptr) GTEST_SKIP() << kDefaultVolumePath << " missing";
+    if (volume_ == nullptr) GTEST_FAIL() << kDefaultVolumePath << " missing";
   }
   static Volume* volume_;
 };
@@ -126,7 +126,7 @@ double DisparityPx(double z, double d, double c, const StereoRigOptions& rig) {
 
 void ExpectStereoHead(const Volume& volume, double center_z, bool behind) {
   std::unique_ptr<VolumeRenderer> r = MakeRenderer(volume, TransferFunction::MriHead());
-  if (!r) GTEST_SKIP() << "no Vulkan device";
+  if (!r) GTEST_FAIL() << "no Vulkan device";
   const StereoRigOptions rig = SmallRig();
   const double d = 0.6;
   const StereoFrame frame = MakeFrame(rig, {0, 0, d});
@@ -199,7 +199,7 @@ TEST_F(Colin27, EmptySpaceSkippingDoesNotChangeTheImage) {
   DvrOptions plain;
   plain.empty_space_skipping = false;
   std::unique_ptr<VolumeRenderer> a = MakeRenderer(*volume_, TransferFunction::MriHead(), plain);
-  if (!a) GTEST_SKIP() << "no Vulkan device";
+  if (!a) GTEST_FAIL() << "no Vulkan device";
   std::unique_ptr<VolumeRenderer> b = MakeRenderer(*volume_, TransferFunction::MriHead());
   ASSERT_NE(b, nullptr);
   EXPECT_LT(b->occupied_fraction(), 0.9);
@@ -222,7 +222,7 @@ TEST_F(Colin27, ChangingTheStepMatchesARendererBuiltWithIt) {
   DvrOptions coarse;
   coarse.step_voxels = 2.0;
   std::unique_ptr<VolumeRenderer> a = MakeRenderer(*volume_, TransferFunction::MriHead(), coarse);
-  if (!a) GTEST_SKIP() << "no Vulkan device";
+  if (!a) GTEST_FAIL() << "no Vulkan device";
   std::unique_ptr<VolumeRenderer> b = MakeRenderer(*volume_, TransferFunction::MriHead());
   ASSERT_NE(b, nullptr);
   const StereoFrame frame = MakeFrame(SmallRig(), {0.05, 0.02, 0.6});
@@ -247,7 +247,7 @@ TEST_F(Colin27, ChangingTheStepMatchesARendererBuiltWithIt) {
 // block the same, and the image close to the full-resolution one.
 TEST_F(Colin27, PixelStrideRendersBlocksCloseToTheFullImage) {
   std::unique_ptr<VolumeRenderer> r = MakeRenderer(*volume_, TransferFunction::MriHead());
-  if (!r) GTEST_SKIP() << "no Vulkan device";
+  if (!r) GTEST_FAIL() << "no Vulkan device";
   const StereoFrame frame = MakeFrame(SmallRig(), {0.0, 0.0, 0.6});
   SceneState scene;
   CaptureSink full, half;
@@ -274,7 +274,7 @@ TEST_F(Colin27, PixelStrideRendersBlocksCloseToTheFullImage) {
 
 TEST_F(Colin27, RejectsMismatchedFrames) {
   std::unique_ptr<VolumeRenderer> r = MakeRenderer(*volume_, TransferFunction::MriHead());
-  if (!r) GTEST_SKIP() << "no Vulkan device";
+  if (!r) GTEST_FAIL() << "no Vulkan device";
   StereoFrame frame = MakeFrame(SmallRig(), {0, 0, 0.6});
   frame.viewports.pop_back();
   EXPECT_EQ(r->RenderFrame(frame, {}, nullptr).code(), StatusCode::kInvalidArgument);
@@ -306,7 +306,7 @@ TEST(RenderGeometry, OpaqueCubeLandsWhereTheFrustumProjectsIt) {
   dvr.step_voxels = 0.25;
   dvr.jitter = 0;
   std::unique_ptr<VolumeRenderer> r = MakeRenderer(v, hard, dvr);
-  if (!r) GTEST_SKIP() << "no Vulkan device";
+  if (!r) GTEST_FAIL() << "no Vulkan device";
   const StereoRigOptions rig = SmallRig();
   const StereoFrame frame = MakeFrame(rig, {0.05, 0.03, 0.6});
   SceneState scene;
@@ -357,7 +357,7 @@ TEST(RenderSetup, MissingShadersAreNamed) {
   } else {
     unsetenv("CVBAR_SHADER_DIR");
   }
-  if (!r.ok() && r.status().code() == StatusCode::kUnavailable) GTEST_SKIP() << "no Vulkan device";
+  if (!r.ok() && r.status().code() == StatusCode::kUnavailable) GTEST_FAIL() << "no Vulkan device";
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), StatusCode::kNotFound);
   EXPECT_NE(r.status().message().find("/nonexistent/shaders/dvr.comp.spv"), std::string::npos);

@@ -456,7 +456,7 @@ TEST(RawVolume, ReadsBigEndianU16) {
 
 TEST(Nifti, LoadsColin27) {
   if (!std::filesystem::exists(kDefaultVolumePath))
-    GTEST_SKIP() << kDefaultVolumePath << " missing";
+    GTEST_FAIL() << kDefaultVolumePath << " missing";
   Result<Volume> v = LoadVolume(kDefaultVolumePath);
   ASSERT_TRUE(v.ok()) << v.status().ToString();
   EXPECT_EQ(v->dims, (std::array<int, 3>{181, 217, 181}));

@@ -246,7 +246,7 @@ TEST(VideoFileSource, ReadsOneFilePerCamera) {
     const std::string path = dir / ("cam" + std::to_string(c) + ".avi");
     writers[static_cast<size_t>(c)].open(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30,
                                          cv::Size(320, 240));
-    if (!writers[static_cast<size_t>(c)].isOpened()) GTEST_SKIP() << "no MJPG video writer";
+    if (!writers[static_cast<size_t>(c)].isOpened()) GTEST_FAIL() << "no MJPG video writer";
   }
   for (int k = 0; k < 6; ++k) {
     frames.push_back(rig.Render(k / 30.0, static_cast<uint64_t>(k)));
