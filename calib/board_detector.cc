@@ -280,7 +280,12 @@ Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardOption
     const cv::Size size(board.cols, board.rows);
     bool found = false;
     if (board.detector == BoardDetectorKind::kSectorBased) {
-      found = cv::findChessboardCornersSB(grey, size, view.corners, cv::CALIB_CB_ACCURACY);
+      // The plain sector-based pass is ~5x faster than with
+      // CALIB_CB_ACCURACY and the saddle refinement below sets the final
+      // corners either way; the slower, more sensitive pass runs only where
+      // the plain one finds nothing (low contrast, strong blur).
+      found = cv::findChessboardCornersSB(grey, size, view.corners) ||
+              cv::findChessboardCornersSB(grey, size, view.corners, cv::CALIB_CB_ACCURACY);
     } else {
       found = cv::findChessboardCorners(
           grey, size, view.corners, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
