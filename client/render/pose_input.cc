@@ -211,6 +211,7 @@ void StreamPoseInput::Run() {
       std::lock_guard<std::mutex> lock(mu_);
       latest_ = std::move(f).value();
       latest_received_ns_ = MonotonicNowNs();
+      got_frame_.notify_all();
       continue;
     }
     if (f.status().code() == StatusCode::kDeadlineExceeded) continue;
@@ -221,6 +222,13 @@ void StreamPoseInput::Run() {
     connected_ = false;
     last_error_ = f.status().message();
   }
+}
+
+bool StreamPoseInput::WaitForPose(int timeout_ms) {
+  std::unique_lock<std::mutex> lock(mu_);
+  return got_frame_.wait_for(lock, std::chrono::milliseconds(timeout_ms), [this] {
+    return latest_ && latest_->Find(options_.object) != nullptr;
+  });
 }
 
 Result<ViewerPose> StreamPoseInput::Sample(uint64_t, int64_t t_display_ns) {
@@ -258,6 +266,27 @@ Result<ViewerPose> StreamPoseInput::Sample(uint64_t, int64_t t_display_ns) {
   }
   v.warning = std::move(warning);
   return v;
+}
+
+Status UpdateStereoFrame(const StereoRigOptions& rig, const ViewerPose& viewer,
+                         StereoFrame* frame) {
+  Result<Frustum> fl = OffAxisFrustum(rig.canvas, viewer.left_eye_in_world, rig.near_m, rig.far_m);
+  if (!fl.ok()) return fl.status();
+  Result<Frustum> fr = OffAxisFrustum(rig.canvas, viewer.right_eye_in_world, rig.near_m, rig.far_m);
+  if (!fr.ok()) return fr.status();
+  frame->head_in_world = viewer.head_in_world;
+  frame->t_pose_ns = viewer.t_pose_ns;
+  frame->viewports.resize(2);
+  for (int i = 0; i < 2; ++i) {
+    Viewport& vp = frame->viewports[i];
+    vp.projector = 0;
+    vp.eye = i == 0 ? Eye::kLeft : Eye::kRight;
+    vp.width_px = rig.width_px;
+    vp.height_px = rig.height_px;
+    vp.canvas = rig.canvas;
+    vp.frustum = i == 0 ? *fl : *fr;
+  }
+  return OkStatus();
 }
 
 // ---------------------------------------------------------------- replay

@@ -30,6 +30,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <memory>
 #include <mutex>
@@ -39,6 +40,7 @@
 #include <vector>
 
 #include "client/pose/pose_client.h"
+#include "client/render/viewport.h"
 #include "server/base/pose.h"
 #include "server/base/service_types.h"
 #include "server/base/status.h"
@@ -107,6 +109,9 @@ class StreamPoseInput final : public PoseInput {
 
   Result<ViewerPose> Sample(uint64_t frame_index, int64_t t_display_ns) override;
   std::string Describe() const override;
+  // Waits up to timeout_ms for the first frame with the head (the first
+  // rendered frame should show the tracked viewer). False on timeout.
+  bool WaitForPose(int timeout_ms);
   const ServerInfo& server_info() const { return server_info_; }
   int reconnects() const { return reconnects_.load(); }  // successful re-dials
   uint64_t frames_received() const { return frames_received_.load(); }
@@ -124,6 +129,7 @@ class StreamPoseInput final : public PoseInput {
   std::atomic<int> reconnects_{0};
   std::atomic<uint64_t> frames_received_{0};
   std::mutex mu_;  // guards the fields below
+  std::condition_variable got_frame_;
   std::optional<PoseFrame> latest_;
   int64_t latest_received_ns_ = 0;
   bool connected_ = true;
@@ -150,6 +156,11 @@ class ReplayPoseInput final : public PoseInput {
   std::vector<PoseFrame> frames_;
   ViewerPose last_;  // the last step that had the head
 };
+
+// UpdateStereoFrame() with the viewer's own eyes (the daemon's, or --ipd's):
+// {left, right} viewports of the rig, head and t_pose_ns from the viewer.
+// kInvalidArgument (frame unchanged) when an eye is not in front of the canvas.
+Status UpdateStereoFrame(const StereoRigOptions& rig, const ViewerPose& viewer, StereoFrame* frame);
 
 // One dump line as a PoseFrame (the inverse of PoseFrameJson).
 // kInvalidArgument naming the field ("objects[1].position: ...").

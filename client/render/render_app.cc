@@ -6,6 +6,7 @@
 
 #include "client/pose/pose_client.h"
 #include "client/render/output_sink.h"
+#include "client/render/pose_input.h"
 #include "client/render/screen_config.h"
 #include "client/render/volume_renderer.h"
 #include "client/render/warp_stage.h"
@@ -52,7 +53,11 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
              "tracked object that is the viewer's head (default head)")
       .Value("head", &o->head, "X,Y,Z", "fixed head position in metres; no pose service needed")
       .Value("pose-timeout-ms", &o->pose_timeout_ms, "N",
-             "wait for a new pose before reusing the last (default 1000)")
+             "wait for the first pose before rendering (default 1000)")
+      .Value("poses", &o->poses_path, "FILE.jsonl",
+             "replay a cvbar-trackd --dump-poses file: frame k is its k-th step")
+      .Value("latency", &o->latency_ms, "MS",
+             "predict the streamed head pose to now + MS (default 16)")
       .Value("volume", &o->volume_path, "PATH",
              "NIfTI-1 .nii/.nii.gz or raw file\n(default " + std::string(kDefaultVolumePath) + ")")
       .Value("raw-dims", "X,Y,Z", "read --volume as raw voxels of these dims",
@@ -121,77 +126,38 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
   return cl;
 }
 
-// Pose input for the frame loop: a fixed position or the pose stream.
-class HeadSource {
- public:
-  explicit HeadSource(const RenderAppOptions& o) : options_(o) {}
-
-  Status Open(double* canvas_w, double* canvas_h) {
-    if (options_.head) {
-      position_ = *options_.head;
-      return OkStatus();
-    }
-    PoseClient::Options po;
-    CVBAR_ASSIGN_OR_RETURN(const cli::HostPort endpoint, ParseConnect(options_.connect));
-    po.host = endpoint.host;
-    po.port = endpoint.port;
-    po.client_name = "cvbar-render";
-    client_ = std::make_unique<PoseClient>(po);
-    if (Status s = client_->Connect(); !s.ok()) {
-      return Unavailable("cannot connect to cvbar-trackd: " + s.message());
-    }
-    const ServerInfo& info = client_->server_info();
-    if (info.canvas_width_m > 0 && info.canvas_height_m > 0) {
-      *canvas_w = info.canvas_width_m;
-      *canvas_h = info.canvas_height_m;
-    }
-    if (Status s = client_->Subscribe(); !s.ok()) {
-      return Unavailable("cannot subscribe to poses at " + options_.connect + ": " + s.message());
-    }
-    return OkStatus();
+// The pose input of --head, --poses or --connect; *canvas_w/h from the
+// server's Hello when it gives them.
+Result<std::unique_ptr<PoseInput>> OpenPoseInput(const RenderAppOptions& o, double* canvas_w,
+                                                 double* canvas_h) {
+  if (o.head) return std::unique_ptr<PoseInput>(new FixedPoseInput(*o.head, o.ipd_m));
+  PoseInputOptions pi;
+  pi.object = o.object;
+  pi.ipd_m = o.ipd_m;
+  pi.default_head = kDefaultHead;
+  if (!o.poses_path.empty()) {
+    CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<ReplayPoseInput> replay,
+                           ReplayPoseInput::Load(o.poses_path, pi));
+    return std::unique_ptr<PoseInput>(std::move(replay));
   }
-
-  // Updates the head pose from the newest PoseFrame (or keeps the last one).
-  Status Next(StereoFrame* frame) {
-    if (!client_) return OkStatus();
-    Result<PoseFrame> pf = client_->NextFrame(options_.pose_timeout_ms);
-    if (!pf.ok()) {
-      if (pf.status().code() == StatusCode::kDeadlineExceeded) {
-        if (!warned_timeout_) {
-          CVBAR_LOG(kWarn, "render", "no PoseFrame within %d ms; reusing the last head pose",
-                    options_.pose_timeout_ms);
-          warned_timeout_ = true;
-        }
-        return OkStatus();
-      }
-      return Unavailable("pose stream from " + options_.connect + ": " + pf.status().message());
-    }
-    frame->t_pose_ns = pf->t_capture_ns;
-    const ObjectPose* o = pf->Find(options_.object);
-    if (o == nullptr) {
-      if (!warned_missing_) {
-        CVBAR_LOG(kWarn, "render", "PoseFrame has no object '%s'; keeping the last head pose",
-                  options_.object.c_str());
-        warned_missing_ = true;
-      }
-      return OkStatus();
-    }
-    position_ = o->world_from_object.translation;
-    orientation_ = o->dof >= 6 ? o->world_from_object.rotation : Eigen::Quaterniond::Identity();
-    return OkStatus();
+  PoseClient::Options po;
+  CVBAR_ASSIGN_OR_RETURN(const cli::HostPort endpoint, ParseConnect(o.connect));
+  po.host = endpoint.host;
+  po.port = endpoint.port;
+  po.client_name = "cvbar-render";
+  CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<StreamPoseInput> stream, StreamPoseInput::Create(po, pi));
+  const ServerInfo& info = stream->server_info();
+  if (info.canvas_width_m > 0 && info.canvas_height_m > 0) {
+    *canvas_w = info.canvas_width_m;
+    *canvas_h = info.canvas_height_m;
   }
-
-  const Eigen::Vector3d& position() const { return position_; }
-  const Eigen::Quaterniond& orientation() const { return orientation_; }
-
- private:
-  const RenderAppOptions& options_;
-  std::unique_ptr<PoseClient> client_;
-  Eigen::Vector3d position_ = kDefaultHead;
-  Eigen::Quaterniond orientation_ = Eigen::Quaterniond::Identity();
-  bool warned_timeout_ = false;
-  bool warned_missing_ = false;
-};
+  if (!stream->WaitForPose(o.pose_timeout_ms)) {
+    CVBAR_LOG(kWarn, "render", "no pose of '%s' within %d ms; starting from (%.2f, %.2f, %.2f)",
+              o.object.c_str(), o.pose_timeout_ms, kDefaultHead.x(), kDefaultHead.y(),
+              kDefaultHead.z());
+  }
+  return std::unique_ptr<PoseInput>(std::move(stream));
+}
 
 }  // namespace
 
@@ -209,6 +175,9 @@ Status RenderAppOptions::Check() const {
   if (object.empty()) return InvalidArgument("--object: must not be empty");
   if (out_dir.empty()) return InvalidArgument("--out: must not be empty");
   if (pose_timeout_ms < 1) return InvalidArgument("--pose-timeout-ms: must be >= 1");
+  if (head && !poses_path.empty()) return InvalidArgument("--head/--poses: give one");
+  if (!(latency_ms >= 0 && latency_ms <= 1000))
+    return InvalidArgument("--latency: must be in [0, 1000] ms");
   if (head && !(head->z() > 0))
     return InvalidArgument("--head: z must be > 0 (in front of the canvas)");
   if (raw) CVBAR_RETURN_IF_ERROR(raw->Check());
@@ -295,8 +264,8 @@ int RunRenderApp(const RenderAppOptions& options) {
   // Cheap checks first: a missing daemon or an unwritable output directory is
   // reported before the volume is read and the device is set up.
   double canvas_w = kDefaultCanvasWidthM, canvas_h = kDefaultCanvasHeightM;
-  HeadSource head(options);
-  if (Status s = head.Open(&canvas_w, &canvas_h); !s.ok()) return fail(s);
+  Result<std::unique_ptr<PoseInput>> poses = OpenPoseInput(options, &canvas_w, &canvas_h);
+  if (!poses.ok()) return fail(poses.status());
   Result<std::unique_ptr<PngSink>> sink = PngSink::Create(options.out_dir);
   if (!sink.ok()) return fail(sink.status());
   Result<Volume> volume =
@@ -311,7 +280,7 @@ int RunRenderApp(const RenderAppOptions& options) {
     canvas_h = screens->rect.y1 - screens->rect.y0;
   }
   CVBAR_LOG(kInfo, "render", "canvas %.3f x %.3f m, head from %s", canvas_w, canvas_h,
-            options.head ? "--head" : options.connect.c_str());
+            (*poses)->Describe().c_str());
 
   RendererOptions ro;
   ro.viewports = screens ? static_cast<int>(screens->config.outputs.size()) : 2;
@@ -355,11 +324,21 @@ int RunRenderApp(const RenderAppOptions& options) {
   int64_t warp_ns = 0;
   int warp_frames = 0;
   bool have_frame = false;
+  int stale_frames = 0;      // rendered with an old pose (stream lost or quiet)
+  std::string last_warning;  // logged when it changes
   const int64_t t0 = MonotonicNowNs();
   for (int f = 0; f < options.frames; ++f) {
-    if (Status s = head.Next(&frame); !s.ok()) return fail(s);
+    const int64_t t_display_ns = MonotonicNowNs() + std::llround(options.latency_ms * 1e6);
+    Result<ViewerPose> viewer = (*poses)->Sample(static_cast<uint64_t>(f), t_display_ns);
+    if (!viewer.ok()) return fail(viewer.status());
+    if (viewer->stale) ++stale_frames;
+    if (viewer->warning != last_warning) {
+      if (!viewer->warning.empty())
+        CVBAR_LOG(kWarn, "render", "frame %d: %s", f, viewer->warning.c_str());
+      last_warning = viewer->warning;
+    }
     frame.index = static_cast<uint64_t>(f);
-    Status s = UpdateStereoFrame(rig, head.position(), head.orientation(), &frame);
+    Status s = UpdateStereoFrame(rig, *viewer, &frame);
     if (!s.ok()) {
       if (!have_frame) return fail(s);
       CVBAR_LOG(kWarn, "render", "frame %d: %s; reusing the last eye positions", f,
@@ -399,6 +378,7 @@ int RunRenderApp(const RenderAppOptions& options) {
     std::printf("render: method slices, %d slices in the last left view (spacing %.2f voxels)\n",
                 (*renderer)->last_slice_count(0), options.dvr.step_voxels);
   }
+  if (stale_frames > 0) std::printf("render: %d frames with a stale pose\n", stale_frames);
   std::printf("render: last head position (%.3f, %.3f, %.3f) m, images in %s/\n",
               frame.head_in_world.x(), frame.head_in_world.y(), frame.head_in_world.z(),
               options.out_dir.c_str());

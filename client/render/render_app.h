@@ -21,6 +21,11 @@
 //
 //   int main(int argc, char** argv) { return cvbar::RenderAppMain(argc, argv); }
 //
+// Poses (client/render/pose_input.h): --head, --connect (predicted to the
+// display time now + --latency ms, eyes from the daemon's eye objects, a
+// lost connection keeps the last pose and reconnects in the background), or
+// --poses FILE.jsonl (a cvbar-trackd --dump-poses file, frame by frame).
+//
 // RenderAppMain() is ParseRenderAppArgs() (the shared server/base/cli.h
 // layer: --help exits 0, a bad option is one line and exit 2), then
 // RunRenderApp().
@@ -43,7 +48,10 @@ struct RenderAppOptions {
   std::optional<Eigen::Vector3d> head;  // metres, world frame
   std::string connect = "127.0.0.1:7700";
   std::string object = "head";
-  int pose_timeout_ms = 1000;  // wait for a new PoseFrame before reusing the last pose
+  int pose_timeout_ms = 1000;  // wait for the first PoseFrame; later ones never block
+  std::string poses_path;      // --poses FILE.jsonl: frame k from the dump's k-th step
+  // --latency: each frame's head pose is predicted to now + this (ms).
+  double latency_ms = 16;
   // Volume.
   std::string volume_path = kDefaultVolumePath;
   std::optional<RawVolumeSpec> raw;  // set by --raw-dims; path is volume_path
@@ -64,7 +72,7 @@ struct RenderAppOptions {
   std::string canvas_path;  // --canvas canvas.yml, DefaultScreenConfig()
   // Vulkan device.
   bool list_devices = false;
-  std::string device;  // NAME substring or INDEX; "" the default rule
+  std::string device;                       // NAME substring or INDEX; "" the default rule
   DvrMethod method = DvrMethod::kRaymarch;  // --method raymarch|slices
 
   // Names the wrong option ("--frames: must be >= 1").

@@ -8,6 +8,8 @@
 #include <fstream>
 #include <memory>
 
+#include "client/render/render_app.h"
+#include "server/base/file_util.h"
 #include "server/base/pose_json.h"
 #include "server/net/pose_server.h"
 #include "tests/proto/fake_pose_service.h"
@@ -303,6 +305,80 @@ TEST(ReplayPoseInputTest, BadDumpsNameTheFileAndLine) {
       ReplayPoseInput::Load(dir.path() + "/missing.jsonl", PoseInputOptions{}).status().code(),
       StatusCode::kNotFound);
   EXPECT_TRUE(ReplayPoseInput::Load(write("good.jsonl", good + "\n"), PoseInputOptions{}).ok());
+}
+
+// cvbar-render --poses re-renders a dump frame by frame: frame k is the
+// image a fixed --head at the dump's k-th head position gives.
+TEST(ReplayPoseInputTest, RenderAppReplaysADumpFrameByFrame) {
+  TempDir dir;
+  // A 16^3 raw volume: a bright ball, 16 cm across at --volume-scale 10.
+  std::string voxels(16 * 16 * 16, '\0');
+  for (int z = 0; z < 16; ++z)
+    for (int y = 0; y < 16; ++y)
+      for (int x = 0; x < 16; ++x)
+        if ((Eigen::Vector3d(x, y, z) - Eigen::Vector3d::Constant(7.5)).norm() < 7)
+          voxels[(z * 16 + y) * 16 + x] = static_cast<char>(220);
+  const std::string volume = dir.path() + "/ball.raw";
+  ASSERT_TRUE(WriteFileAtomic(volume, voxels).ok());
+  const std::vector<Eigen::Vector3d> heads = {{-0.08, 0.0, 0.5}, {0.0, 0.02, 0.6}, {0.08, 0, 0.7}};
+  const std::string dump = dir.path() + "/poses.jsonl";
+  {
+    std::ofstream out(dump);
+    for (size_t k = 0; k < heads.size(); ++k) {
+      PoseFrame f;
+      f.seq = k;
+      f.t_capture_ns = static_cast<int64_t>(k) * 33'333'333;
+      f.objects.push_back(Pose("head", heads[k], 3));
+      out << PoseFrameJson(f, false) << "\n";
+    }
+  }
+  auto render = [&](std::vector<std::string> args, const std::string& out) {
+    std::vector<std::string> all = {"cvbar-render",
+                                    "--volume",
+                                    volume,
+                                    "--raw-dims",
+                                    "16,16,16",
+                                    "--volume-scale",
+                                    "10",
+                                    "--width",
+                                    "48",
+                                    "--height",
+                                    "36",
+                                    "--out",
+                                    out};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<const char*> argv;
+    for (const std::string& a : all) argv.push_back(a.c_str());
+    Result<RenderAppOptions> o = ParseRenderAppArgs(static_cast<int>(argv.size()), argv.data());
+    EXPECT_TRUE(o.ok()) << o.status().ToString();
+    testing::internal::CaptureStdout();
+    const int rc = o.ok() ? RunRenderApp(*o) : -1;
+    testing::internal::GetCapturedStdout();
+    return rc;
+  };
+  ASSERT_EQ(render({"--poses", dump, "--frames", "3"}, dir.path() + "/replay"), 0);
+  auto image = [](const std::string& path) {
+    Result<std::string> bytes = ReadFile(path);
+    EXPECT_TRUE(bytes.ok()) << path;
+    return bytes.ok() ? *bytes : std::string();
+  };
+  for (size_t k = 0; k < heads.size(); ++k) {
+    const std::string fixed = dir.path() + "/fixed" + std::to_string(k);
+    char head[64];
+    std::snprintf(head, sizeof head, "%g,%g,%g", heads[k].x(), heads[k].y(), heads[k].z());
+    ASSERT_EQ(render({"--head", head}, fixed), 0);
+    for (const char* eye : {"left", "right"}) {
+      char name[64];
+      std::snprintf(name, sizeof name, "/frame_%04zu_%s.png", k, eye);
+      EXPECT_EQ(image(dir.path() + "/replay" + name),
+                image(fixed + "/frame_0000_" + std::string(eye) + ".png"))
+          << "frame " << k << " " << eye;
+    }
+  }
+  // The viewer moved: the frames differ.
+  EXPECT_NE(image(dir.path() + "/replay/frame_0000_left.png"),
+            image(dir.path() + "/replay/frame_0002_left.png"));
+  EXPECT_NE(render({"--poses", dir.path() + "/missing.jsonl"}, dir.path() + "/x"), 0);
 }
 
 }  // namespace
