@@ -6,6 +6,7 @@
 
 #include "client/pose/pose_client.h"
 #include "client/render/output_sink.h"
+#include "client/render/overlay_stage.h"
 #include "client/render/pose_input.h"
 #include "client/render/screen_config.h"
 #include "client/render/volume_renderer.h"
@@ -58,6 +59,9 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
              "replay a cvbar-trackd --dump-poses file: frame k is its k-th step")
       .Value("latency", &o->latency_ms, "MS",
              "predict the streamed head pose to now + MS (default 16)")
+      .Flag("overlay", &o->overlay,
+            "status panel (frame rate, pose age, tracked, warnings) in each\n"
+            "output's top-left corner")
       .Value("volume", &o->volume_path, "PATH",
              "NIfTI-1 .nii/.nii.gz or raw file\n(default " + std::string(kDefaultVolumePath) + ")")
       .Value("raw-dims", "X,Y,Z", "read --volume as raw voxels of these dims",
@@ -307,6 +311,14 @@ int RunRenderApp(const RenderAppOptions& options) {
     }
   }
 
+  OverlayStage* overlay = nullptr;  // owned by the renderer; the last stage
+  if (options.overlay) {
+    Result<std::unique_ptr<OverlayStage>> stage = OverlayStage::Create((*renderer)->device());
+    if (!stage.ok()) return fail(stage.status());
+    overlay = stage->get();
+    if (Status s = (*renderer)->AppendStage(std::move(stage).value()); !s.ok()) return fail(s);
+  }
+
   StereoRigOptions rig;
   rig.canvas = screens ? screens->rect.Geometry() : CanvasGeometry::Centered(canvas_w, canvas_h);
   rig.width_px = options.width;
@@ -336,6 +348,20 @@ int RunRenderApp(const RenderAppOptions& options) {
       if (!viewer->warning.empty())
         CVBAR_LOG(kWarn, "render", "frame %d: %s", f, viewer->warning.c_str());
       last_warning = viewer->warning;
+    }
+    if (overlay != nullptr) {
+      // Rate over the frames so far (the first frame: not yet known).
+      const double elapsed = NsToSeconds(MonotonicNowNs() - t0);
+      char rate[48], pose[48], eyes[48];
+      std::snprintf(rate, sizeof rate, "%.1f FPS  FRAME %d", f > 0 ? f / elapsed : 0.0, f);
+      if (options.head) {
+        std::snprintf(pose, sizeof pose, "POSE FIXED (--HEAD)");
+      } else {
+        std::snprintf(pose, sizeof pose, "POSE %.0f MS %s%s", 1e3 * viewer->pose_age_s,
+                      viewer->tracked ? "TRACKED" : "NOT TRACKED", viewer->stale ? " STALE" : "");
+      }
+      std::snprintf(eyes, sizeof eyes, "EYES %s", viewer->eyes_from_tracker ? "TRACKER" : "IPD");
+      overlay->SetLines({rate, pose, eyes, viewer->warning});
     }
     frame.index = static_cast<uint64_t>(f);
     Status s = UpdateStereoFrame(rig, *viewer, &frame);

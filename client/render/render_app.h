@@ -52,6 +52,7 @@ struct RenderAppOptions {
   std::string poses_path;      // --poses FILE.jsonl: frame k from the dump's k-th step
   // --latency: each frame's head pose is predicted to now + this (ms).
   double latency_ms = 16;
+  bool overlay = false;  // --overlay: status panel in each output's top-left corner
   // Volume.
   std::string volume_path = kDefaultVolumePath;
   std::optional<RawVolumeSpec> raw;  // set by --raw-dims; path is volume_path
