@@ -9,6 +9,8 @@
 
 #include "client/pose/pose_client.h"
 #include "client/render/output_sink.h"
+#include "client/render/overlay_stage.h"
+#include "client/render/pose_input.h"
 #include "client/render/screen_config.h"
 #include "client/render/volume_renderer.h"
 #include "client/render/warp_stage.h"
@@ -55,7 +57,14 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
              "tracked object that is the viewer's head (default head)")
       .Value("head", &o->head, "X,Y,Z", "fixed head position in metres; no pose service needed")
       .Value("pose-timeout-ms", &o->pose_timeout_ms, "N",
-             "wait for a new pose before reusing the last (default 1000)")
+             "wait for the first pose before rendering (default 1000)")
+      .Value("poses", &o->poses_path, "FILE.jsonl",
+             "replay a cvbar-trackd --dump-poses file: frame k is its k-th step")
+      .Value("latency", &o->latency_ms, "MS",
+             "predict the streamed head pose to now + MS (default 16)")
+      .Flag("overlay", &o->overlay,
+            "status panel (frame rate, pose age, tracked, warnings) in each\n"
+            "output's top-left corner")
       .Value("volume", &o->volume_path, "PATH",
              "NIfTI-1 .nii/.nii.gz or raw file\n(default " + std::string(kDefaultVolumePath) + ")")
       .Value("raw-dims", "X,Y,Z", "read --volume as raw voxels of these dims",
@@ -140,85 +149,54 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
   return cl;
 }
 
-// Pose input for the frame loop: a fixed position or the pose stream.
-class HeadSource {
+// --head-path orbit: a fixed viewer moved along OrbitHeadPosition, frame by
+// frame (repeatable, so runs compare).
+class OrbitPoseInput final : public PoseInput {
  public:
-  explicit HeadSource(const RenderAppOptions& o) : options_(o) {}
-
-  Status Open(double* canvas_w, double* canvas_h) {
-    if (!options_.head_path.empty()) {
-      position_ = OrbitHeadPosition(0);
-      return OkStatus();
-    }
-    if (options_.head) {
-      position_ = *options_.head;
-      return OkStatus();
-    }
-    PoseClient::Options po;
-    CVBAR_ASSIGN_OR_RETURN(const cli::HostPort endpoint, ParseConnect(options_.connect));
-    po.host = endpoint.host;
-    po.port = endpoint.port;
-    po.client_name = "cvbar-render";
-    client_ = std::make_unique<PoseClient>(po);
-    if (Status s = client_->Connect(); !s.ok()) {
-      return Unavailable("cannot connect to cvbar-trackd: " + s.message());
-    }
-    const ServerInfo& info = client_->server_info();
-    if (info.canvas_width_m > 0 && info.canvas_height_m > 0) {
-      *canvas_w = info.canvas_width_m;
-      *canvas_h = info.canvas_height_m;
-    }
-    if (Status s = client_->Subscribe(); !s.ok()) {
-      return Unavailable("cannot subscribe to poses at " + options_.connect + ": " + s.message());
-    }
-    return OkStatus();
+  explicit OrbitPoseInput(double ipd_m) : ipd_m_(ipd_m) {}
+  Result<ViewerPose> Sample(uint64_t frame_index, int64_t t_display_ns) override {
+    return FixedPoseInput(OrbitHeadPosition(static_cast<int>(frame_index)), ipd_m_)
+        .Sample(frame_index, t_display_ns);
   }
-
-  // Updates the head pose from the newest PoseFrame (or keeps the last one).
-  Status Next(StereoFrame* frame) {
-    if (!options_.head_path.empty()) {
-      position_ = OrbitHeadPosition(static_cast<int>(frame->index));
-      return OkStatus();
-    }
-    if (!client_) return OkStatus();
-    Result<PoseFrame> pf = client_->NextFrame(options_.pose_timeout_ms);
-    if (!pf.ok()) {
-      if (pf.status().code() == StatusCode::kDeadlineExceeded) {
-        if (!warned_timeout_) {
-          CVBAR_LOG(kWarn, "render", "no PoseFrame within %d ms; reusing the last head pose",
-                    options_.pose_timeout_ms);
-          warned_timeout_ = true;
-        }
-        return OkStatus();
-      }
-      return Unavailable("pose stream from " + options_.connect + ": " + pf.status().message());
-    }
-    frame->t_pose_ns = pf->t_capture_ns;
-    const ObjectPose* o = pf->Find(options_.object);
-    if (o == nullptr) {
-      if (!warned_missing_) {
-        CVBAR_LOG(kWarn, "render", "PoseFrame has no object '%s'; keeping the last head pose",
-                  options_.object.c_str());
-        warned_missing_ = true;
-      }
-      return OkStatus();
-    }
-    position_ = o->world_from_object.translation;
-    orientation_ = o->dof >= 6 ? o->world_from_object.rotation : Eigen::Quaterniond::Identity();
-    return OkStatus();
-  }
-
-  const Eigen::Vector3d& position() const { return position_; }
-  const Eigen::Quaterniond& orientation() const { return orientation_; }
+  std::string Describe() const override { return "--head-path orbit"; }
 
  private:
-  const RenderAppOptions& options_;
-  std::unique_ptr<PoseClient> client_;
-  Eigen::Vector3d position_ = kDefaultHead;
-  Eigen::Quaterniond orientation_ = Eigen::Quaterniond::Identity();
-  bool warned_timeout_ = false;
-  bool warned_missing_ = false;
+  double ipd_m_;
 };
+
+// The pose input of --head, --poses or --connect; *canvas_w/h from the
+// server's Hello when it gives them.
+Result<std::unique_ptr<PoseInput>> OpenPoseInput(const RenderAppOptions& o, double* canvas_w,
+                                                 double* canvas_h) {
+  if (o.head) return std::unique_ptr<PoseInput>(new FixedPoseInput(*o.head, o.ipd_m));
+  if (!o.head_path.empty()) return std::unique_ptr<PoseInput>(new OrbitPoseInput(o.ipd_m));
+  PoseInputOptions pi;
+  pi.object = o.object;
+  pi.ipd_m = o.ipd_m;
+  pi.default_head = kDefaultHead;
+  if (!o.poses_path.empty()) {
+    CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<ReplayPoseInput> replay,
+                           ReplayPoseInput::Load(o.poses_path, pi));
+    return std::unique_ptr<PoseInput>(std::move(replay));
+  }
+  PoseClient::Options po;
+  CVBAR_ASSIGN_OR_RETURN(const cli::HostPort endpoint, ParseConnect(o.connect));
+  po.host = endpoint.host;
+  po.port = endpoint.port;
+  po.client_name = "cvbar-render";
+  CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<StreamPoseInput> stream, StreamPoseInput::Create(po, pi));
+  const ServerInfo& info = stream->server_info();
+  if (info.canvas_width_m > 0 && info.canvas_height_m > 0) {
+    *canvas_w = info.canvas_width_m;
+    *canvas_h = info.canvas_height_m;
+  }
+  if (!stream->WaitForPose(o.pose_timeout_ms)) {
+    CVBAR_LOG(kWarn, "render", "no pose of '%s' within %d ms; starting from (%.2f, %.2f, %.2f)",
+              o.object.c_str(), o.pose_timeout_ms, kDefaultHead.x(), kDefaultHead.y(),
+              kDefaultHead.z());
+  }
+  return std::unique_ptr<PoseInput>(std::move(stream));
+}
 
 // Passes images on and measures the covered share of every 8th frame (the
 // share of output pixels the volume made non-black).
@@ -278,6 +256,11 @@ Status RenderAppOptions::Check() const {
   if (!head_path.empty() && head)
     return InvalidArgument("--head-path: give it or --head, not both");
   if (pose_timeout_ms < 1) return InvalidArgument("--pose-timeout-ms: must be >= 1");
+  if (head && !poses_path.empty()) return InvalidArgument("--head/--poses: give one");
+  if (!head_path.empty() && !poses_path.empty())
+    return InvalidArgument("--head-path/--poses: give one");
+  if (!(latency_ms >= 0 && latency_ms <= 1000))
+    return InvalidArgument("--latency: must be in [0, 1000] ms");
   if (head && !(head->z() > 0))
     return InvalidArgument("--head: z must be > 0 (in front of the canvas)");
   if (raw) CVBAR_RETURN_IF_ERROR(raw->Check());
@@ -364,8 +347,8 @@ int RunRenderApp(const RenderAppOptions& options) {
   // Cheap checks first: a missing daemon or an unwritable output directory is
   // reported before the volume is read and the device is set up.
   double canvas_w = kDefaultCanvasWidthM, canvas_h = kDefaultCanvasHeightM;
-  HeadSource head(options);
-  if (Status s = head.Open(&canvas_w, &canvas_h); !s.ok()) return fail(s);
+  Result<std::unique_ptr<PoseInput>> poses = OpenPoseInput(options, &canvas_w, &canvas_h);
+  if (!poses.ok()) return fail(poses.status());
   // A raw-frame reader that goes away must end the run with a one-line
   // error (EPIPE from the write), not kill the process with SIGPIPE.
   if (options.sink == SinkKind::kRaw) std::signal(SIGPIPE, SIG_IGN);
@@ -384,9 +367,7 @@ int RunRenderApp(const RenderAppOptions& options) {
     canvas_h = screens->rect.y1 - screens->rect.y0;
   }
   CVBAR_LOG(kInfo, "render", "canvas %.3f x %.3f m, head from %s", canvas_w, canvas_h,
-            !options.head_path.empty() ? "--head-path"
-            : options.head             ? "--head"
-                                       : options.connect.c_str());
+            (*poses)->Describe().c_str());
 
   RendererOptions ro;
   ro.viewports = screens ? static_cast<int>(screens->config.outputs.size()) : 2;
@@ -413,6 +394,14 @@ int RunRenderApp(const RenderAppOptions& options) {
     }
   }
 
+  OverlayStage* overlay = nullptr;  // owned by the renderer; the last stage
+  if (options.overlay) {
+    Result<std::unique_ptr<OverlayStage>> stage = OverlayStage::Create((*renderer)->device());
+    if (!stage.ok()) return fail(stage.status());
+    overlay = stage->get();
+    if (Status s = (*renderer)->AppendStage(std::move(stage).value()); !s.ok()) return fail(s);
+  }
+
   StereoRigOptions rig;
   rig.canvas = screens ? screens->rect.Geometry() : CanvasGeometry::Centered(canvas_w, canvas_h);
   rig.width_px = options.width;
@@ -435,11 +424,35 @@ int RunRenderApp(const RenderAppOptions& options) {
     adapt.emplace(AdaptiveSampling::Options{.target_fps = options.target_fps});
   int64_t volume_ns = 0, frame_ns = 0;
   const double cpu0 = ProcessCpuSeconds();
+  int stale_frames = 0;      // rendered with an old pose (stream lost or quiet)
+  std::string last_warning;  // logged when it changes
   const int64_t t0 = MonotonicNowNs();
   for (int f = 0; f < options.frames; ++f) {
-    if (Status s = head.Next(&frame); !s.ok()) return fail(s);
+    const int64_t t_display_ns = MonotonicNowNs() + std::llround(options.latency_ms * 1e6);
+    Result<ViewerPose> viewer = (*poses)->Sample(static_cast<uint64_t>(f), t_display_ns);
+    if (!viewer.ok()) return fail(viewer.status());
+    if (viewer->stale) ++stale_frames;
+    if (viewer->warning != last_warning) {
+      if (!viewer->warning.empty())
+        CVBAR_LOG(kWarn, "render", "frame %d: %s", f, viewer->warning.c_str());
+      last_warning = viewer->warning;
+    }
+    if (overlay != nullptr) {
+      // Rate over the frames so far (the first frame: not yet known).
+      const double elapsed = NsToSeconds(MonotonicNowNs() - t0);
+      char rate[48], pose[48], eyes[48];
+      std::snprintf(rate, sizeof rate, "%.1f FPS  FRAME %d", f > 0 ? f / elapsed : 0.0, f);
+      if (options.head) {
+        std::snprintf(pose, sizeof pose, "POSE FIXED (--HEAD)");
+      } else {
+        std::snprintf(pose, sizeof pose, "POSE %.0f MS %s%s", 1e3 * viewer->pose_age_s,
+                      viewer->tracked ? "TRACKED" : "NOT TRACKED", viewer->stale ? " STALE" : "");
+      }
+      std::snprintf(eyes, sizeof eyes, "EYES %s", viewer->eyes_from_tracker ? "TRACKER" : "IPD");
+      overlay->SetLines({rate, pose, eyes, viewer->warning});
+    }
     frame.index = static_cast<uint64_t>(f);
-    Status s = UpdateStereoFrame(rig, head.position(), head.orientation(), &frame);
+    Status s = UpdateStereoFrame(rig, *viewer, &frame);
     if (!s.ok()) {
       if (!have_frame) return fail(s);
       CVBAR_LOG(kWarn, "render", "frame %d: %s; reusing the last eye positions", f,
@@ -521,6 +534,7 @@ int RunRenderApp(const RenderAppOptions& options) {
   } else {
     std::printf("render: fixed sampling, step %.2f voxels\n", options.dvr.step_voxels);
   }
+  if (stale_frames > 0) std::printf("render: %d frames with a stale pose\n", stale_frames);
   std::printf("render: last head position (%.3f, %.3f, %.3f) m, output %s\n",
               frame.head_in_world.x(), frame.head_in_world.y(), frame.head_in_world.z(),
               options.sink == SinkKind::kNull ? "none (null sink)" : options.out_dir.c_str());
