@@ -116,6 +116,27 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
       .Value("device", &o->device, "NAME|INDEX",
              "Vulkan device by name substring or --list-devices index (default:\n"
              "discrete GPU, else integrated, else CPU)")
+      .Value("preset", "NAME",
+             "transfer function: auto (from the histogram; default), mri-head,\n"
+             "mri-brain, ct-soft-tissue, ct-bone",
+             [o](const std::string& text) {
+               CVBAR_ASSIGN_OR_RETURN(o->look.preset, ParseTfPreset(text));
+               return OkStatus();
+             })
+      .Value("tf", &o->look.tf_path, "FILE",
+             "transfer function table: lines 'value r g b a' (see README)")
+      .Value("window", "LO,HI", "data values the transfer function spans (default: preset's)",
+             [o](const std::string& text) {
+               const size_t comma = text.find(',');
+               double lo = 0, hi = 0;
+               if (comma == std::string::npos ||
+                   !cli::ParseValue(text.substr(0, comma), &lo).ok() ||
+                   !cli::ParseValue(text.substr(comma + 1), &hi).ok())
+                 return InvalidArgument("'" + text + "' is not LO,HI");
+               if (!(lo < hi)) return InvalidArgument("'" + text + "': need LO < HI");
+               o->look.window = std::array<double, 2>{lo, hi};
+               return OkStatus();
+             })
       .Value("log-level", "SPEC", "error|warn|info|debug, per module: info,render=debug",
              cli::ParseLogLevel);
   return cl;
@@ -320,8 +341,11 @@ int RunRenderApp(const RenderAppOptions& options) {
   ro.dvr = options.dvr;
   ro.device = options.device;
   ro.method = options.method;
+  Result<Look> look = ChooseLook(*volume, options.look);
+  if (!look.ok()) return fail(look.status());
+  std::printf("render: %s\n", look->Describe().c_str());
   Result<std::unique_ptr<VolumeRenderer>> renderer =
-      VolumeRenderer::Create(ro, std::move(volume).value(), TransferFunction::MriHead());
+      VolumeRenderer::Create(ro, std::move(volume).value(), look->tf);
   if (!renderer.ok()) return fail(renderer.status());
   WarpStage* warp = nullptr;  // owned by the renderer
   if (screens) {

@@ -31,6 +31,7 @@
 #include <string>
 
 #include "client/render/dvr_stage.h"
+#include "client/render/transfer_function.h"
 #include "client/render/volume.h"
 #include "client/render/volume_renderer.h"
 #include "server/base/status.h"
@@ -64,8 +65,10 @@ struct RenderAppOptions {
   std::string canvas_path;  // --canvas canvas.yml, DefaultScreenConfig()
   // Vulkan device.
   bool list_devices = false;
-  std::string device;  // NAME substring or INDEX; "" the default rule
+  std::string device;                       // NAME substring or INDEX; "" the default rule
   DvrMethod method = DvrMethod::kRaymarch;  // --method raymarch|slices
+  // Appearance (client/render/transfer_function.h): --preset, --tf, --window.
+  LookOptions look;
 
   // Names the wrong option ("--frames: must be >= 1").
   Status Check() const;

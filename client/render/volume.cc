@@ -315,7 +315,8 @@ Status RawVolumeSpec::Check() const {
 }
 
 Volume NormaliseToU8(const std::vector<float>& values, std::array<int, 3> dims,
-                     const Eigen::Vector3d& spacing_m, const VolumeLoadOptions& options) {
+                     const Eigen::Vector3d& spacing_m, const VolumeLoadOptions& options,
+                     bool keep_16_bits) {
   Volume v;
   v.dims = dims;
   v.spacing_m = spacing_m;
@@ -353,6 +354,15 @@ Volume NormaliseToU8(const std::vector<float>& values, std::array<int, 3> dims,
     double x = values[i];
     double u = std::isfinite(x) ? (x - lo) * scale : 0.0;
     v.voxels[i] = static_cast<uint8_t>(std::clamp(std::lround(u), 0L, 255L));
+  }
+  if (keep_16_bits) {
+    v.voxels16.resize(values.size());
+    const double scale16 = 65535.0 / (hi - lo);
+    for (size_t i = 0; i < values.size(); ++i) {
+      double x = values[i];
+      double u = std::isfinite(x) ? (x - lo) * scale16 : 0.0;
+      v.voxels16[i] = static_cast<uint16_t>(std::clamp(std::lround(u), 0L, 65535L));
+    }
   }
   return v;
 }
@@ -546,7 +556,8 @@ Result<Volume> LoadNiftiUnguarded(const std::string& path, const VolumeLoadOptio
     }
     v.voxels = std::move(bytes);
   } else {
-    v = NormaliseToU8(Decode(bytes, n, type, swap, slope, inter), dims, spacing, options);
+    v = NormaliseToU8(Decode(bytes, n, type, swap, slope, inter), dims, spacing, options,
+                      type != VoxelType::kU8);
   }
   v.ras_from_index = ras_from_index;
   v.anatomical = anatomical;
@@ -591,7 +602,7 @@ Result<Volume> LoadRawVolumeUnguarded(const RawVolumeSpec& spec, const VolumeLoa
                          ReadVoxelBytes(in, path, *data_bytes, facts.gzip));
   const bool host_big = std::endian::native == std::endian::big;
   Volume v = NormaliseToU8(Decode(bytes, n, spec.type, spec.big_endian != host_big, 1.0, 0.0),
-                           spec.dims, spec.spacing_m, options);
+                           spec.dims, spec.spacing_m, options, spec.type != VoxelType::kU8);
   v.source_type = spec.type;
   v.source = spec.path;
   return v;

@@ -53,6 +53,10 @@ struct Volume {
   // for raw volumes, whose index axes are displayed as world x, y, z.
   bool anatomical = false;
   std::vector<uint8_t> voxels;  // normalised, dims product entries
+  // 16-bit volumes (i16, u16, f32 sources): the same window onto 0..65535,
+  // uploaded as R16_UNORM so Hounsfield data keeps its precision on the GPU;
+  // empty for u8 sources. `voxels` (8 bits) stays for the CPU-side grids.
+  std::vector<uint16_t> voxels16;
   // Data values (after scl_slope/inter) that map to 0 and 255.
   double window_low = 0, window_high = 255;
   VoxelType source_type = VoxelType::kU8;
@@ -111,8 +115,10 @@ Result<Volume> LoadRawVolume(const RawVolumeSpec& spec, const VolumeLoadOptions&
 Result<Volume> LoadVolume(const std::string& path, const VolumeLoadOptions& options = {});
 
 // Normalises already-decoded data values (i fastest) into a Volume.
-// values.size() must equal the dims product (a bug otherwise).
+// values.size() must equal the dims product (a bug otherwise). With
+// keep_16_bits, voxels16 is filled too.
 Volume NormaliseToU8(const std::vector<float>& values, std::array<int, 3> dims,
-                     const Eigen::Vector3d& spacing_m, const VolumeLoadOptions& options);
+                     const Eigen::Vector3d& spacing_m, const VolumeLoadOptions& options,
+                     bool keep_16_bits = false);
 
 }  // namespace cvbar

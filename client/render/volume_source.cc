@@ -56,13 +56,21 @@ Result<std::unique_ptr<TextureVolumeSource>> TextureVolumeSource::Create(const V
   src->info_.name = volume.source;
   src->grid_ = OccupancyGrid::Build(volume, brick_size);
 
+  // 16-bit sources stay 16 bits (R16_UNORM); the shader samples either as
+  // a normalised float.
+  const bool wide = volume.voxels16.size() == volume.voxel_count();
   CVBAR_ASSIGN_OR_RETURN(src->texture_,
                          VulkanImageBuilder(device)
                              .Extent3D(volume.dims[0], volume.dims[1], volume.dims[2])
-                             .Format(VK_FORMAT_R8_UNORM)
+                             .Format(wide ? VK_FORMAT_R16_UNORM : VK_FORMAT_R8_UNORM)
                              .Usage(VK_IMAGE_USAGE_SAMPLED_BIT)
                              .Build());
-  CVBAR_RETURN_IF_ERROR(src->texture_.Upload(device, volume.voxels.data(), volume.voxels.size()));
+  if (wide) {
+    CVBAR_RETURN_IF_ERROR(src->texture_.Upload(device, volume.voxels16.data(),
+                                               volume.voxels16.size() * sizeof(uint16_t)));
+  } else {
+    CVBAR_RETURN_IF_ERROR(src->texture_.Upload(device, volume.voxels.data(), volume.voxels.size()));
+  }
   const auto& g = src->grid_.dims();
   CVBAR_ASSIGN_OR_RETURN(src->distance_, VulkanImageBuilder(device)
                                              .Extent3D(g[0], g[1], g[2])

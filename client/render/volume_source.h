@@ -86,7 +86,8 @@ class VolumeSource {
 
 class TextureVolumeSource : public VolumeSource {
  public:
-  // Uploads the voxels as an R8_UNORM 3D texture and builds the brick grid.
+  // Uploads the voxels as an R8_UNORM 3D texture (R16_UNORM from voxels16
+  // when the volume has them) and builds the brick grid.
   // kFailedPrecondition when the device cannot hold the texture.
   static Result<std::unique_ptr<TextureVolumeSource>> Create(const VulkanDevice& device,
                                                              Volume volume, int brick_size = 8);
