@@ -96,6 +96,8 @@ class TextureVolumeSource : public VolumeSource {
   Status SetTransferFunction(const TransferFunction& tf) override;
   VolumeBindings bindings() const override;
   double occupied_fraction() const override { return occupied_fraction_; }
+  // R8_UNORM, or R16_UNORM for a volume with voxels16.
+  VkFormat texture_format() const { return texture_.format(); }
 
  private:
   TextureVolumeSource(const VulkanDevice& device) : device_(device) {}

@@ -26,6 +26,7 @@
 #include "client/render/transfer_function.h"
 #include "client/render/volume.h"
 #include "client/render/volume_renderer.h"
+#include "client/render/volume_source.h"
 
 namespace cvbar {
 namespace {
@@ -174,6 +175,69 @@ TEST(Look, HalfMillimetreDefaultIsNotWashedOut) {
   EXPECT_GT(d.luma_sd, 15);
   // The metric sees the old look as washed out.
   EXPECT_GT(w.pale_fraction, 0.5);
+}
+
+// A 32^3 CT-like ball (i16 Hounsfield: air -1000, soft tissue 40, a bone
+// shell 1200) of 4 mm voxels, kept 16 bits (voxels16) or not.
+Volume CtBall(bool keep_16_bits) {
+  const int n = 32;
+  std::vector<float> hu(size_t(n) * n * n);
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        const double r = std::hypot(i - 15.5, j - 15.5, k - 15.5);
+        hu[i + n * (j + n * k)] = r < 10 ? 40.0f + float(r) : r < 13 ? 1200.0f : -1000.0f;
+      }
+  Volume v = NormaliseToU8(hu, {n, n, n}, Eigen::Vector3d::Constant(0.004), {}, keep_16_bits);
+  v.source = "ct-ball";
+  return v;
+}
+
+cv::Mat RenderVolumeLeft(Volume volume, const TransferFunction& tf) {
+  RendererOptions opt;
+  opt.width_px = kW;
+  opt.height_px = kH;
+  opt.dvr.jitter = 0;
+  Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create(opt, std::move(volume), tf);
+  EXPECT_TRUE(r.ok()) << "needs a Vulkan device (Mesa lavapipe): " << r.status().ToString();
+  if (!r.ok()) return {};
+  StereoRigOptions rig;
+  rig.canvas = CanvasGeometry::Centered(0.4, 0.3);
+  rig.width_px = kW;
+  rig.height_px = kH;
+  StereoFrame frame;
+  EXPECT_TRUE(UpdateStereoFrame(rig, {0, 0, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
+  LeftSink sink;
+  EXPECT_TRUE((*r)->RenderFrame(frame, SceneState{}, &sink).ok());
+  return sink.rgba;
+}
+
+// 16-bit voxels go to the GPU as R16_UNORM and sample as the same
+// normalised value as their 8-bit version: the two images agree.
+TEST(Look, SixteenBitVolumeUploadsAsR16AndRendersLikeEightBit) {
+  const Volume wide = CtBall(true);
+  ASSERT_EQ(wide.voxels16.size(), wide.voxel_count());
+  Result<Look> look = ChooseLook(wide);
+  ASSERT_TRUE(look.ok());
+  EXPECT_EQ(look->preset, TfPreset::kCtBone);
+  const cv::Mat a = RenderVolumeLeft(wide, look->tf);
+  ASSERT_FALSE(a.empty());
+  Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create({}, CtBall(false), look->tf);
+  ASSERT_TRUE(r.ok());
+  Result<std::unique_ptr<TextureVolumeSource>> s16 =
+      TextureVolumeSource::Create((*r)->device(), CtBall(true));
+  Result<std::unique_ptr<TextureVolumeSource>> s8 =
+      TextureVolumeSource::Create((*r)->device(), CtBall(false));
+  ASSERT_TRUE(s16.ok() && s8.ok()) << s16.status().ToString();
+  EXPECT_EQ((*s16)->texture_format(), VK_FORMAT_R16_UNORM);
+  EXPECT_EQ((*s8)->texture_format(), VK_FORMAT_R8_UNORM);
+  const cv::Mat b = RenderVolumeLeft(CtBall(false), look->tf);
+  ASSERT_FALSE(b.empty());
+  const Paleness pa = Measure(a);
+  EXPECT_GT(pa.covered, 500);  // the bone shell is there
+  cv::Mat diff;
+  cv::absdiff(Rgb(a), Rgb(b), diff);
+  EXPECT_LE(cv::mean(diff.reshape(1))[0], 2.0);
 }
 
 }  // namespace
