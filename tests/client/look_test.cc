@@ -16,6 +16,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
@@ -23,6 +24,7 @@
 
 #include "client/render/frustum.h"
 #include "client/render/output_sink.h"
+#include "client/render/render_app.h"
 #include "client/render/transfer_function.h"
 #include "client/render/volume.h"
 #include "client/render/volume_renderer.h"
@@ -175,6 +177,45 @@ TEST(Look, HalfMillimetreDefaultIsNotWashedOut) {
   EXPECT_GT(d.luma_sd, 15);
   // The metric sees the old look as washed out.
   EXPECT_GT(w.pale_fraction, 0.5);
+}
+
+TEST(LookOptions, CommandLine) {
+  const char* ok[] = {"cvbar-render", "--preset", "ct-bone", "--window",
+                      "-100,300.5",   "--tf",     "a.tf"};
+  Result<RenderAppOptions> o = ParseRenderAppArgs(7, ok);
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  EXPECT_EQ(o->look.preset, TfPreset::kCtBone);
+  ASSERT_TRUE(o->look.window.has_value());
+  EXPECT_EQ((*o->look.window)[0], -100);
+  EXPECT_EQ((*o->look.window)[1], 300.5);
+  EXPECT_EQ(o->look.tf_path, "a.tf");
+  const char* defaults[] = {"cvbar-render"};
+  EXPECT_EQ(ParseRenderAppArgs(1, defaults)->look.preset, TfPreset::kAuto);
+  const char* bad_window[] = {"cvbar-render", "--window", "300,-100"};
+  Result<RenderAppOptions> w = ParseRenderAppArgs(3, bad_window);
+  ASSERT_FALSE(w.ok());
+  EXPECT_NE(w.status().message().find("--window"), std::string::npos) << w.status().message();
+  const char* not_pair[] = {"cvbar-render", "--window", "5"};
+  EXPECT_FALSE(ParseRenderAppArgs(3, not_pair).ok());
+  const char* bad_preset[] = {"cvbar-render", "--preset", "bone"};
+  Result<RenderAppOptions> p = ParseRenderAppArgs(3, bad_preset);
+  ASSERT_FALSE(p.ok());
+  EXPECT_NE(p.status().message().find("'bone' is not auto|"), std::string::npos);
+}
+
+// A bad --tf file stops cvbar-render with exit 1 before it renders.
+TEST(LookOptions, BadTableFileIsExitOne) {
+  const std::string dir = ::testing::TempDir();
+  const std::string tf = dir + "/bad_look.tf";
+  std::ofstream(tf) << "0 0 0 0 0\n0.5 1 1\n";
+  RenderAppOptions o;
+  o.head = Eigen::Vector3d(0, 0, 0.6);
+  o.out_dir = dir + "/bad_look_out";
+  o.width = 32;
+  o.height = 24;
+  o.look.tf_path = tf;
+  EXPECT_EQ(RunRenderApp(o), 1);
+  EXPECT_FALSE(std::filesystem::exists(o.out_dir + "/frame_0000_left.png"));
 }
 
 // A 32^3 CT-like ball (i16 Hounsfield: air -1000, soft tissue 40, a bone
