@@ -3,7 +3,10 @@
 // RunRenderApp() loads the volume, creates the renderer, and renders
 // `frames` stereo frames into PNG files, taking the head position either
 // from a fixed --head or from the newest PoseFrame of cvbar-trackd's pose
-// stream (the object named by --object). At the end it prints
+// stream (the object named by --object). The look (--preset, --tf,
+// --window; ChooseLook) is printed before rendering:
+//   render: look mri-brain (MRI, histogram: ...), window 62.2..119.8 data units
+// At the end it prints
 //   render: 10 stereo frames in 1.23 s = 8.13 stereo frames/s (640x480 per eye, device llvmpipe
 //   ...)[; warp 0.42 ms/frame]
 //   render: last head position (0.000, 0.000, 0.600) m

@@ -1,5 +1,5 @@
-// TransferFunction: maps a normalised voxel value (0..1, the Volume's u8
-// divided by 255) to emitted colour and opacity.
+// TransferFunction: maps a normalised voxel value (0..1 of the Volume's data
+// range: its u8 / 255, or voxels16 / 65535) to emitted colour and opacity.
 //
 // 256 entries, one per u8 voxel value (the shader takes the nearest entry of
 // the trilinearly filtered value); colours are straight (not
