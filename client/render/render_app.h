@@ -3,8 +3,11 @@
 // RunRenderApp() loads the volume, creates the renderer, and renders
 // `frames` stereo frames into a sink (PNG files, raw RGBA records, or
 // nothing), taking the head position from a fixed --head, the orbit path,
-// or the newest PoseFrame of cvbar-trackd's pose stream (the object named
-// by --object). At the end it prints
+// a pose dump (--poses) or the newest PoseFrame of cvbar-trackd's pose
+// stream (the object named by --object). The look (--preset, --tf,
+// --window; ChooseLook) is printed before rendering:
+//   render: look mri-brain (MRI, histogram: ...), window 62.2..119.8 data units
+// At the end it prints
 //   render: 10 stereo frames, 8.13 stereo frames/s, coverage 31.0%, volume 110.2 ms[, warp
 //   0.42 ms], readback 4.1 ms per stereo frame (800x600 per eye, device llvmpipe ...)
 //
@@ -37,6 +40,7 @@
 
 #include "client/render/dvr_stage.h"
 #include "client/render/output_sink.h"
+#include "client/render/transfer_function.h"
 #include "client/render/volume.h"
 #include "client/render/volume_renderer.h"
 #include "server/base/status.h"
@@ -81,6 +85,8 @@ struct RenderAppOptions {
   DvrMethod method = DvrMethod::kRaymarch;  // --method raymarch|slices
   // Adaptive sampling: 0 = fixed sampling, else the stereo frame rate to hold.
   double target_fps = 0;
+  // Appearance (client/render/transfer_function.h): --preset, --tf, --window.
+  LookOptions look;
 
   // Names the wrong option ("--frames: must be >= 1").
   Status Check() const;

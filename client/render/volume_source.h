@@ -89,7 +89,8 @@ class VolumeSource {
 
 class TextureVolumeSource : public VolumeSource {
  public:
-  // Uploads the voxels as an R8_UNORM 3D texture and builds the brick grid.
+  // Uploads the voxels as an R8_UNORM 3D texture (R16_UNORM from voxels16
+  // when the volume has them) and builds the brick grid.
   // kFailedPrecondition when the device cannot hold the texture.
   static Result<std::unique_ptr<TextureVolumeSource>> Create(const VulkanDevice& device,
                                                              Volume volume, int brick_size = 8);
@@ -98,6 +99,8 @@ class TextureVolumeSource : public VolumeSource {
   Status SetTransferFunction(const TransferFunction& tf) override;
   VolumeBindings bindings() const override;
   double occupied_fraction() const override { return occupied_fraction_; }
+  // R8_UNORM, or R16_UNORM for a volume with voxels16.
+  VkFormat texture_format() const { return texture_.format(); }
 
  private:
   TextureVolumeSource(const VulkanDevice& device) : device_(device) {}
