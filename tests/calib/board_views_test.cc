@@ -30,6 +30,7 @@
 #include "server/sim/synthetic_rig.h"
 #include "server/sources/recording.h"
 #include "tests/integration/process_util.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
@@ -38,18 +39,7 @@ namespace fs = std::filesystem;
 
 constexpr double kSquare = 0.04;
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/cvbar_board_views_test_XXXXXX";
-    path_ = mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using cvbar::testing_util::TempDir;
 
 BoardOptions Board() {
   BoardOptions b;

@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "tests/temp_dir.h"
+
 namespace cvbar {
 namespace {
 
@@ -31,18 +33,7 @@ Outcome Calib(std::vector<std::string> args) {
   return r;
 }
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/cvbar_calib_cli_test_XXXXXX";
-    path_ = mkdtemp(tmpl);
-  }
-  ~TempDir() { std::filesystem::remove_all(path_); }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using cvbar::testing_util::TempDir;
 
 TEST(CalibCli, HelpListsTheCommandsAndExitsZero) {
   Outcome r = Calib({"--help"});

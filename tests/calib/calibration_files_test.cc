@@ -15,24 +15,14 @@
 #include <string>
 
 #include "server/vision/camera.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
 
 namespace fs = std::filesystem;
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/cvbar_calibration_files_test_XXXXXX";
-    path_ = mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  std::string path_;
-};
+using cvbar::testing_util::TempDir;
 
 std::string Read(const std::string& path) {
   std::ifstream in(path);

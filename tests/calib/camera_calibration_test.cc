@@ -18,6 +18,7 @@
 
 #include "server/sim/board.h"
 #include "tests/integration/process_util.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
@@ -39,18 +40,7 @@ BoardOptions Board() {
   return b;
 }
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/cvbar_camera_calib_test_XXXXXX";
-    path_ = mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using cvbar::testing_util::TempDir;
 
 // The 20 views, rendered once for every test; also written as PNGs.
 class CameraCalibrationTest : public testing::Test {

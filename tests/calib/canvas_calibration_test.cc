@@ -17,23 +17,12 @@
 #include "server/base/file_util.h"
 #include "server/sim/canvas_rig.h"
 #include "tests/integration/process_util.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/cvbar_canvas_test_XXXXXX";
-    path_ = mkdtemp(tmpl);
-  }
-  ~TempDir() { std::filesystem::remove_all(path_); }
-  std::string operator/(const std::string& name) const { return path_ + "/" + name; }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using cvbar::testing_util::TempDir;
 
 // A small rig (2 x 384x288 projectors, 640x480 camera) so the whole suite
 // stays fast; the full-size run is tests/calib/canvas_bench.cc.

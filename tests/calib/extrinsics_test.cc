@@ -24,6 +24,7 @@
 #include "server/sim/synthetic_rig.h"
 #include "tests/calib/synthetic_boards.h"
 #include "tests/integration/process_util.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
@@ -34,18 +35,7 @@ using testing_util::RunCommand;
 
 constexpr double kSquare = 0.04;
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/cvbar_extrinsics_test_XXXXXX";
-    path_ = mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  std::string path_;
-};
+using cvbar::testing_util::TempDir;
 
 Rig TruthRig() {
   Rig rig = MakeSyntheticCameras(SyntheticRigOptions{});

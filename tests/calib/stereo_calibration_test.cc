@@ -22,6 +22,7 @@
 #include "server/sim/synthetic_rig.h"
 #include "tests/calib/rig_scenes.h"
 #include "tests/integration/process_util.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
@@ -31,18 +32,7 @@ namespace fs = std::filesystem;
 constexpr int kPairs = 20;
 constexpr double kSquare = 0.04;
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/cvbar_stereo_calib_test_XXXXXX";
-    path_ = mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using cvbar::testing_util::TempDir;
 
 // The synthetic rig's pair, with different lens distortion on each.
 Rig TruthRig() {

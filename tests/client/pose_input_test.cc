@@ -13,6 +13,7 @@
 #include "server/base/pose_json.h"
 #include "server/net/pose_server.h"
 #include "tests/proto/fake_pose_service.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
@@ -20,18 +21,7 @@ namespace {
 using nettest::FakePoseService;
 using nettest::WaitUntil;
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/cvbar_pose_input_test_XXXXXX";
-    path_ = mkdtemp(tmpl);
-  }
-  ~TempDir() { std::filesystem::remove_all(path_); }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using cvbar::testing_util::TempDir;
 
 constexpr int64_t kT0 = 5'000'000'000;  // capture time of the test frames, ns
 

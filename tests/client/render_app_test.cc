@@ -8,12 +8,13 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 #include <iterator>
+#include <sstream>
 #include <vector>
 
 #include "calib/canvas_file.h"
 #include "client/render/screen_config.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
@@ -192,18 +193,7 @@ TEST(RenderAppMain, HelpExitsZeroAndABadOptionIsOneLineAndExitTwo) {
             "cvbar-render: --connect: 'host:http': the port must be in [1, 65535] (see --help)\n");
 }
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/cvbar_render_app_test_XXXXXX";
-    path_ = mkdtemp(tmpl);
-  }
-  ~TempDir() { std::filesystem::remove_all(path_); }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using cvbar::testing_util::TempDir;
 
 TEST(RenderApp, RendersPngPairsWithAFixedHead) {
   if (!std::filesystem::exists(kDefaultVolumePath))

@@ -15,22 +15,12 @@
 #include <vector>
 
 #include "client/render/transfer_function.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/cvbar_volume_test_XXXXXX";
-    path_ = mkdtemp(tmpl);
-  }
-  ~TempDir() { std::filesystem::remove_all(path_); }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  std::string path_;
-};
+using cvbar::testing_util::TempDir;
 
 // A NIfTI-1 header laid out by hand (nifti1.h offsets), independent of the loader.
 struct Header {

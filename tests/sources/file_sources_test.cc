@@ -10,26 +10,14 @@
 #include <opencv2/videoio.hpp>
 
 #include "server/sim/synthetic_rig.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
 
 namespace fs = std::filesystem;
 
-class TempDir {
- public:
-  TempDir() {
-    static int counter = 0;
-    path_ = fs::path(testing::TempDir()) /
-            ("cvbar_files_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::create_directories(path_);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string operator/(const std::string& name) const { return (path_ / name).string(); }
-
- private:
-  fs::path path_;
-};
+using cvbar::testing_util::TempDir;
 
 // Renders n synthetic pairs into dir as left_%03d.png / right_%03d.png
 // starting at index `first`; returns the images.
