@@ -253,7 +253,8 @@ int CalibMain(int argc, const char* const* argv) {
       .Value("out", &stereo.out, "FILE", "stereo.yml (OpenCV FileStorage: K1 D1 K2 D2 R T E F)")
       .Required()
       .Value("rig-out", &stereo.rig_out, "FILE",
-             "also a cvbar rig file for cvbar-trackd (world = camera 1)");
+             "also a cvbar rig file for cvbar-trackd (world = camera 1)")
+      .Value("report", &stereo.report, "FILE", "PNG report: both cameras' coverage, pair errors");
   RigCalibrationOptions rig;
   bool no_warp = false;
   cli::OptionList& rig_cmd =

@@ -227,7 +227,22 @@ Status WriteCameraCalibration(const CameraCalibration& c, const std::string& pat
   return WriteFileAtomic(path, yaml, CheckWritten);
 }
 
+Status WritePngAtomic(const cv::Mat& image, const std::string& path) {
+  std::vector<uchar> png;
+  try {
+    if (!cv::imencode(".png", image, png)) return Internal(path + ": cannot encode the PNG");
+  } catch (const cv::Exception& e) {
+    return Internal(path + ": cannot encode the PNG: " + e.what());
+  }
+  return WriteFileAtomic(path,
+                         std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+}
+
 Status WriteCalibrationReport(const CameraCalibration& c, const std::string& path) {
+  return WritePngAtomic(DrawCalibrationReport(c), path);
+}
+
+cv::Mat DrawCalibrationReport(const CameraCalibration& c) {
   // Top: the image area, every kept corner as a dot (one hue per view) and
   // each board's outline; bottom: one bar per view, its RMS in px.
   const int w = std::max(c.image_size.width, 320), h = c.image_size.height, bars = 160;
@@ -253,14 +268,7 @@ Status WriteCalibrationReport(const CameraCalibration& c, const std::string& pat
                 c.rms, max_rms, c.rejected.size());
   cv::putText(img, text, cv::Point(10, h + 18), cv::FONT_HERSHEY_SIMPLEX, 0.45,
               cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
-  std::vector<uchar> png;
-  try {
-    if (!cv::imencode(".png", img, png)) return Internal(path + ": cannot encode the PNG");
-  } catch (const cv::Exception& e) {
-    return Internal(path + ": cannot encode the PNG: " + e.what());
-  }
-  return WriteFileAtomic(path,
-                         std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+  return img;
 }
 
 }  // namespace cvbar

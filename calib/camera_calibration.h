@@ -108,5 +108,10 @@ Status WriteCameraCalibration(const CameraCalibration& c, const std::string& pat
 // A PNG a person looks at: the image area with every kept corner (coverage,
 // one colour per view), rejected views' names, and per-view error bars.
 Status WriteCalibrationReport(const CameraCalibration& c, const std::string& path);
+// The same picture, for a report that puts several side by side.
+cv::Mat DrawCalibrationReport(const CameraCalibration& c);
+
+// Encodes a PNG and writes it atomically (every calibration report).
+Status WritePngAtomic(const cv::Mat& image, const std::string& path);
 
 }  // namespace cvbar

@@ -440,14 +440,7 @@ Status WriteRigReport(const RigCalibration& c, const std::string& path) {
   for (size_t t = 0; t < text.size(); ++t)
     cv::putText(report, text[t], {8, rows * panel_h + 20 + 22 * static_cast<int>(t)},
                 cv::FONT_HERSHEY_SIMPLEX, 0.45, {230, 230, 230}, 1, cv::LINE_AA);
-  std::vector<uchar> png;
-  try {
-    if (!cv::imencode(".png", report, png)) return Internal(path + ": cannot encode the PNG");
-  } catch (const cv::Exception& e) {
-    return Internal(path + ": cannot encode the PNG: " + e.what());
-  }
-  return WriteFileAtomic(path,
-                         std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+  return WritePngAtomic(report, path);
 }
 
 }  // namespace cvbar

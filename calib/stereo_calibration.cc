@@ -4,7 +4,9 @@
 #include <cmath>
 #include <cstdio>
 #include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
 #include <set>
+#include <string>
 
 #include "calib/calibration_files.h"
 #include "server/base/file_util.h"
@@ -182,8 +184,40 @@ Result<StereoCalibration> CalibrateStereoPairs(const std::vector<StereoObservati
   for (const StereoObservation* p : kept) {
     c.left_views.push_back(p->left.name);
     c.right_views.push_back(p->right.name);
+    c.left_corners.push_back(p->left.corners);
+    c.right_corners.push_back(p->right.corners);
   }
   return c;
+}
+
+Status WriteStereoReport(const StereoCalibration& c, const std::string& path) {
+  cv::Mat panels[2];
+  for (int k = 0; k < 2; ++k) {
+    CameraCalibration side;
+    side.image_size = c.image_size;
+    side.views = k == 0 ? c.left_views : c.right_views;
+    side.corners = k == 0 ? c.left_corners : c.right_corners;
+    side.per_view_rms = c.per_pair_rms;
+    side.rms = c.rms;
+    side.rejected = c.rejected;
+    panels[k] = DrawCalibrationReport(side);
+    cv::putText(panels[k], k == 0 ? "camera 1 (left)" : "camera 2 (right)", cv::Point(10, 20),
+                cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
+  }
+  cv::Mat both;
+  cv::hconcat(panels[0], panels[1], both);
+  cv::Mat report(both.rows + 30, both.cols, CV_8UC3, cv::Scalar(24, 24, 24));
+  both.copyTo(report(cv::Rect(0, 0, both.cols, both.rows)));
+  char joint[32] = "not run";
+  if (c.rms_joint >= 0) std::snprintf(joint, sizeof joint, "%.4f px", c.rms_joint);
+  char text[200];
+  std::snprintf(text, sizeof text,
+                "%zu pairs: baseline %.5f m, RMS %.4f px (intrinsics fixed %.4f px, joint %s), "
+                "%zu rejected",
+                c.left_views.size(), cv::norm(c.T), c.rms, c.rms_fixed, joint, c.rejected.size());
+  cv::putText(report, text, cv::Point(10, both.rows + 20), cv::FONT_HERSHEY_SIMPLEX, 0.45,
+              cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
+  return WritePngAtomic(report, path);
 }
 
 namespace {
@@ -264,8 +298,9 @@ Result<StereoCalibration> RunStereoCalibration(const StereoCalibrationOptions& o
     rig = StereoRig(*c);
     if (!rig.ok()) return rig.status();
   }
-  // The rig first: if it cannot be written, no stereo file is left behind
-  // either (each file is atomic on its own, the pair is not).
+  // The report and the rig first: if one cannot be written, no stereo file
+  // is left behind either (each file is atomic on its own, the set is not).
+  if (!o.report.empty()) CVBAR_RETURN_IF_ERROR(WriteStereoReport(*c, o.report));
   if (!o.rig_out.empty()) CVBAR_RETURN_IF_ERROR(SaveRig(*rig, o.rig_out));
   CVBAR_RETURN_IF_ERROR(WriteStereoCalibration(*c, o.out));
   return c;

@@ -48,6 +48,7 @@ struct StereoCalibrationOptions {
   bool refine = true;   // try the joint refinement after CALIB_FIX_INTRINSIC
   std::string out;      // stereo.yml
   std::string rig_out;  // optional cvbar rig file (5-coefficient model only)
+  std::string report;   // optional PNG: both cameras' coverage and per-pair errors
   Status Check() const;
   // --left and --right, or --recording [--cameras]: kInvalidArgument naming
   // the flag.
@@ -69,7 +70,8 @@ struct StereoCalibration {
   bool refined = false;                              // the joint refinement was kept
   std::vector<std::string> left_views, right_views;  // kept pairs, in input order
   std::vector<double> per_pair_rms;                  // px, sqrt of the mean of both cameras'
-  std::vector<RejectedView> rejected;                // named "left + right"
+  std::vector<std::vector<cv::Point2f>> left_corners, right_corners;  // kept pairs'
+  std::vector<RejectedView> rejected;                                 // named "left + right"
 };
 
 // Calibrates from observations (all of image_size). kFailedPrecondition "too
@@ -82,6 +84,11 @@ Result<StereoCalibration> CalibrateStereoPairs(const std::vector<StereoObservati
 // calibrate, write options.out
 // (and options.rig_out). One line naming the file on failure; writes nothing.
 Result<StereoCalibration> RunStereoCalibration(const StereoCalibrationOptions& options);
+
+// A PNG a person looks at: each camera's corner coverage over its image
+// (one hue per pair), per-pair error bars, and the pair's figures
+// (baseline, RMS fixed / joint, rejected pairs).
+Status WriteStereoReport(const StereoCalibration& c, const std::string& path);
 
 // Writes the YAML above atomically, validated by reading it back.
 Status WriteStereoCalibration(const StereoCalibration& c, const std::string& path);

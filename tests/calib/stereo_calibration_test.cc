@@ -310,14 +310,19 @@ TEST_F(StereoCalibrationTest, TheBinaryCalibratesPngPairs) {
   TempDir d;
   const std::string bin = testing_util::BinDir() + "/cvbar-calib";
   const std::string out = d.path() + "/stereo.yml", rig = d.path() + "/rig.yaml";
-  testing_util::CommandResult r = testing_util::RunCommand(
-      bin + " stereo --left '" + dir_->path() + "/left/*.png' --right '" + dir_->path() +
-      "/right/*.png' --board 9x6 --square 0.04 --out " + out + " --rig-out " + rig);
+  testing_util::CommandResult r =
+      testing_util::RunCommand(bin + " stereo --left '" + dir_->path() + "/left/*.png' --right '" +
+                               dir_->path() + "/right/*.png' --board 9x6 --square 0.04 --out " +
+                               out + " --rig-out " + rig + " --report " + d.path() + "/stereo.png");
   EXPECT_EQ(r.exit_code, 0) << r.out;
   EXPECT_NE(r.out.find("20 pairs, 640x480: baseline 0.3"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("rms 0."), std::string::npos) << r.out;
   EXPECT_TRUE(fs::exists(out));
   EXPECT_TRUE(LoadRig(rig).ok());
+  // The report: both cameras side by side.
+  const cv::Mat report = cv::imread(d.path() + "/stereo.png");
+  EXPECT_EQ(report.cols, 2 * 640);
+  EXPECT_GT(report.rows, 480);
   // The rig checks out with the tool's own check-rig.
   r = testing_util::RunCommand(bin + " check-rig " + rig);
   EXPECT_EQ(r.exit_code, 0) << r.out;
