@@ -315,7 +315,9 @@ Result<std::vector<std::string>> SplitNames(const std::string& flag, const std::
   for (;;) {
     const size_t comma = text.find(',', start);
     const std::string item = text.substr(start, comma - start);
-    if (item.empty()) return InvalidArgument("--" + flag + " '" + text + "': an empty name");
+    if (item.empty())
+      return InvalidArgument((flag.empty() ? "" : "--" + flag + " ") + "'" + text +
+                             "': an empty name");
     out.push_back(item);
     if (comma == std::string::npos) break;
     start = comma + 1;

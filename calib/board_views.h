@@ -109,7 +109,9 @@ Result<std::vector<BoardObservation>> DetectBoardRecording(const std::string& pa
                                                            const BoardOptions& board,
                                                            cv::Size* size);
 
-// "A,B" -> {"A", "B"}; empty items are an error naming the flag.
+// "A,B" -> {"A", "B"}; empty items are an error naming the flag ("--flag
+// 'A,,B': an empty name"), or only the text when flag is empty (for the
+// command-line layer, which names the flag itself).
 Result<std::vector<std::string>> SplitNames(const std::string& flag, const std::string& text);
 
 }  // namespace cvbar

@@ -172,18 +172,12 @@ int RunExtrinsicsCommand(const ExtrinsicsOptions& o) {
   return 0;
 }
 
-// "a,b,c" -> {a, b, c}.
+// "a,b,c" -> {a, b, c} for a list option (SplitNames, the flag named by
+// the command-line layer).
 Status ParseList(const std::string& text, std::vector<std::string>* out) {
-  std::vector<std::string> items;
-  size_t start = 0;
-  while (true) {
-    const size_t comma = text.find(',', start);
-    items.push_back(text.substr(start, comma - start));
-    if (items.back().empty()) return InvalidArgument("'" + text + "': an empty entry");
-    if (comma == std::string::npos) break;
-    start = comma + 1;
-  }
-  *out = items;
+  Result<std::vector<std::string>> items = SplitNames("", text);
+  if (!items.ok()) return items.status();
+  *out = *std::move(items);
   return OkStatus();
 }
 
@@ -264,12 +258,7 @@ int CalibMain(int argc, const char* const* argv) {
           .Value("recording", &rig.recording, "FILE",
                  "or the sets of a cvbar-trackd --record recording")
           .Value("cameras", "A,B,...", "--recording: its cameras (default all)",
-                 [&rig](const std::string& t) -> Status {
-                   Result<std::vector<std::string>> names = SplitNames("cameras", t);
-                   if (!names.ok()) return names.status();
-                   rig.cameras = *names;
-                   return OkStatus();
-                 });
+                 [&rig](const std::string& t) { return ParseList(t, &rig.cameras); });
   AddBoardOptions(rig_cmd, &rig.board);
   rig_cmd.Value("loss-scale", &rig.ba.loss_scale_px, "PX", "robust (Cauchy) loss scale (default 1)")
       .Value("outlier-sigmas", &rig.ba.outlier_sigmas, "K",

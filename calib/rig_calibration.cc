@@ -85,8 +85,9 @@ void CompareWithOpenCv(const BoardOptions& board, const std::vector<BaCamera>& s
   const BaResult& ba = c.ba;
   const std::vector<BaObservation>& obs = c.observations;
   std::map<int, std::array<int, 2>> by_view;  // view -> observation of camera 0 and 1
+  const std::vector<int> whole = AllIds(board.CornerCount());  // a full view's ids
   for (size_t k = 0; k < obs.size(); ++k) {
-    if (!ba.observation_kept[k] || obs[k].ids != AllIds(board.CornerCount())) continue;
+    if (!ba.observation_kept[k] || obs[k].ids != whole) continue;
     auto [it, fresh] = by_view.try_emplace(obs[k].view, std::array<int, 2>{-1, -1});
     it->second[obs[k].camera] = static_cast<int>(k);
   }

@@ -175,16 +175,12 @@ Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
   return OkStatus();
 }
 
-double DvrStage::StepMetres(const VolumePlacement& placement) const {
-  return source_->info().spacing_m.minCoeff() * placement.scale * options_.step_voxels;
-}
-
 Status DvrStage::Update(const StereoFrame& frame, const SceneState& scene) {
   CVBAR_CHECK(frame.viewports.size() == viewports_.size());
   const VolumeInfo& info = source_->info();
   const VolumeBindings vb = source_->bindings();
   const Eigen::Matrix4d texture_from_world = WorldFromTexture(info, scene.volume).inverse();
-  const double step_m = StepMetres(scene.volume);
+  const double step_m = StepMetres(info, scene.volume, options_.step_voxels);
   for (size_t v = 0; v < viewports_.size(); ++v) {
     const Viewport& vp = frame.viewports[v];
     PerViewport& pv = viewports_[v];

@@ -64,9 +64,6 @@ class DvrStage : public RenderStage {
   Status SetPixelStride(int stride);
   int pixel_stride() const { return stride_; }
 
-  // Step length in metres for a placement (the smallest voxel edge times scale times step).
-  double StepMetres(const VolumePlacement& placement) const;
-
  private:
   DvrStage(const VulkanDevice& device, VolumeSource* source, const TransferFunction& tf,
            const DvrOptions& options)

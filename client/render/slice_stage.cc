@@ -297,17 +297,13 @@ Status SliceStage::Bind(std::vector<ViewportTarget>& targets) {
   return OkStatus();
 }
 
-double SliceStage::SpacingMetres(const VolumePlacement& placement) const {
-  return source_->info().spacing_m.minCoeff() * placement.scale * options_.step_voxels;
-}
-
 Status SliceStage::Update(const StereoFrame& frame, const SceneState& scene) {
   CVBAR_CHECK(frame.viewports.size() == viewports_.size());
   const VolumeInfo& info = source_->info();
   const Eigen::Matrix4d world_from_texture = WorldFromTexture(info, scene.volume);
   const Eigen::Matrix4f texture_from_world = world_from_texture.inverse().cast<float>();
   const Eigen::Vector3d center = (world_from_texture * Eigen::Vector4d(0.5, 0.5, 0.5, 1)).head<3>();
-  const double spacing = SpacingMetres(scene.volume);
+  const double spacing = StepMetres(info, scene.volume, options_.step_voxels);
   // world_from_texture restricted to the visible box (unit cube -> box -> world).
   Eigen::Matrix4d texture_from_visible = Eigen::Matrix4d::Identity();
   const bool anything = !visible_.isEmpty();

@@ -74,8 +74,6 @@ class SliceStage : public RenderStage {
   int slice_count(int viewport) const { return viewports_[viewport].slices; }
   // Most slices any view can need: box diagonal / spacing + 2.
   int max_slices() const { return max_slices_; }
-  // Slice spacing in metres for a placement (as DvrStage::StepMetres).
-  double SpacingMetres(const VolumePlacement& placement) const;
 
  private:
   SliceStage(const VulkanDevice& device, VolumeSource* source, const DvrOptions& options)

@@ -12,6 +12,10 @@ Status VolumePlacement::Check() const {
   return OkStatus();
 }
 
+double StepMetres(const VolumeInfo& info, const VolumePlacement& placement, double step_voxels) {
+  return info.spacing_m.minCoeff() * placement.scale * step_voxels;
+}
+
 Eigen::Matrix4d WorldFromTexture(const VolumeInfo& info, const VolumePlacement& placement) {
   // Index axes -> world directions.
   Eigen::Matrix3d world_from_index = Eigen::Matrix3d::Identity();

@@ -56,6 +56,9 @@ struct VolumePlacement {
 
 // Affine map of the unit texture cube [0,1]^3 onto the placed box in the world.
 Eigen::Matrix4d WorldFromTexture(const VolumeInfo& info, const VolumePlacement& placement);
+// A ray step (or slice spacing) of step_voxels in metres: the smallest voxel
+// edge times the placement's scale times step_voxels.
+double StepMetres(const VolumeInfo& info, const VolumePlacement& placement, double step_voxels);
 // The eight corners of the placed box, world frame.
 std::array<Eigen::Vector3d, 8> BoxCorners(const VolumeInfo& info, const VolumePlacement& placement);
 

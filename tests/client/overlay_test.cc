@@ -12,24 +12,12 @@
 #include "client/render/output_sink.h"
 #include "client/render/overlay_stage.h"
 #include "client/render/volume_renderer.h"
+#include "tests/client/capture_sink.h"
 
 namespace cvbar {
 namespace {
 
 constexpr int kW = 320, kH = 120;  // wider than the panel, taller than it
-
-class CaptureSink : public OutputSink {
- public:
-  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override {
-    images.resize(frame.viewports.size());
-    std::vector<uint8_t>& dst = images[viewport];
-    dst.resize(size_t(image.width) * image.height * 4);
-    for (int y = 0; y < image.height; ++y)
-      std::copy(image.row(y), image.row(y) + image.width * 4, &dst[size_t(y) * image.width * 4]);
-    return OkStatus();
-  }
-  std::vector<std::vector<uint8_t>> images;
-};
 
 // A bright 32^3 block filling most of the view, so the panel lies on volume.
 Volume Block() {

@@ -14,30 +14,12 @@
 #include "client/render/output_sink.h"
 #include "client/render/volume.h"
 #include "client/render/volume_renderer.h"
+#include "tests/client/capture_sink.h"
 
 namespace cvbar {
 namespace {
 
 constexpr int kW = 160, kH = 120;
-
-class CaptureSink : public OutputSink {
- public:
-  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override {
-    images.resize(frame.viewports.size());
-    std::vector<uint8_t>& dst = images[viewport];
-    dst.resize(size_t(image.width) * image.height * 4);
-    for (int y = 0; y < image.height; ++y)
-      std::copy(image.row(y), image.row(y) + image.width * 4, &dst[size_t(y) * image.width * 4]);
-    width = image.width;
-    height = image.height;
-    return OkStatus();
-  }
-  RgbaImageView View(int v) const {
-    return RgbaImageView{width, height, size_t(width) * 4, images[v].data()};
-  }
-  std::vector<std::vector<uint8_t>> images;
-  int width = 0, height = 0;
-};
 
 // Pixel-edge bounding box of pixels with alpha > 127: {x0, x1, y0, y1}.
 std::array<double, 4> CoveredBox(const RgbaImageView& im) {

@@ -17,24 +17,12 @@
 #include "client/render/slice_stage.h"
 #include "client/render/volume.h"
 #include "client/render/volume_renderer.h"
+#include "tests/client/capture_sink.h"
 
 namespace cvbar {
 namespace {
 
 constexpr int kW = 160, kH = 120;
-
-class CaptureSink : public OutputSink {
- public:
-  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override {
-    images.resize(frame.viewports.size());
-    std::vector<uint8_t>& dst = images[viewport];
-    dst.resize(size_t(image.width) * image.height * 4);
-    for (int y = 0; y < image.height; ++y)
-      std::copy(image.row(y), image.row(y) + image.width * 4, &dst[size_t(y) * image.width * 4]);
-    return OkStatus();
-  }
-  std::vector<std::vector<uint8_t>> images;
-};
 
 RgbaImageView View(const std::vector<uint8_t>& im) {
   return RgbaImageView{kW, kH, size_t(kW) * 4, im.data()};

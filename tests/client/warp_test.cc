@@ -18,6 +18,7 @@
 #include "client/render/output_sink.h"
 #include "client/render/volume_renderer.h"
 #include "client/render/warp_stage.h"
+#include "tests/client/capture_sink.h"
 #include "tests/integration/process_util.h"
 
 namespace cvbar {
@@ -26,25 +27,6 @@ namespace {
 constexpr int kW = 160, kH = 120;   // DVR image per eye
 constexpr int kPW = 96, kPH = 72;   // projector
 constexpr int kInvalidColumns = 8;  // projector columns marked invalid
-
-class CaptureSink : public OutputSink {
- public:
-  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override {
-    images.resize(frame.viewports.size());
-    sizes.resize(frame.viewports.size());
-    std::vector<uint8_t>& dst = images[viewport];
-    dst.resize(size_t(image.width) * image.height * 4);
-    for (int y = 0; y < image.height; ++y)
-      std::copy(image.row(y), image.row(y) + image.width * 4, &dst[size_t(y) * image.width * 4]);
-    sizes[viewport] = {image.width, image.height};
-    return OkStatus();
-  }
-  RgbaImageView View(int v) const {
-    return RgbaImageView{sizes[v][0], sizes[v][1], size_t(sizes[v][0]) * 4, images[v].data()};
-  }
-  std::vector<std::vector<uint8_t>> images;
-  std::vector<std::array<int, 2>> sizes;
-};
 
 // A 32^3 checkerboard of 8-voxel cubes, two grey levels: sharp edges, so a
 // misplaced sample shows.
