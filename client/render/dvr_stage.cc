@@ -163,6 +163,11 @@ Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
                                           .HostVisible()
                                           .Build());
     std::memset(pv.params.mapped(), 0, sizeof(ViewParams));
+    CVBAR_ASSIGN_OR_RETURN(pv.dispatch, VulkanBufferBuilder(device_)
+                                            .Size(sizeof(VkDispatchIndirectCommand))
+                                            .Usage(VK_BUFFER_USAGE_INDIRECT_BUFFER_BIT)
+                                            .HostVisible()
+                                            .Build());
     CVBAR_ASSIGN_OR_RETURN(pv.set, pool_.Allocate(pipeline_.set_layout()));
     DescriptorWriter(pv.set)
         .StorageImage(0, targets[v].color.view())
@@ -212,6 +217,13 @@ Status DvrStage::Update(const StereoFrame& frame, const SceneState& scene) {
     p.image_size[1] = vp.height_px;
     std::memcpy(pv.params.mapped(), &p, sizeof(p));
     CVBAR_RETURN_IF_ERROR(pv.params.FlushForDevice());
+    // One invocation per ray: ceil(size / stride) cells per axis.
+    const int cells_x = (pv.width + stride_ - 1) / stride_;
+    const int cells_y = (pv.height + stride_ - 1) / stride_;
+    const VkDispatchIndirectCommand groups = {uint32_t((cells_x + group_w_ - 1) / group_w_),
+                                              uint32_t((cells_y + group_h_ - 1) / group_h_), 1};
+    std::memcpy(pv.dispatch.mapped(), &groups, sizeof(groups));
+    CVBAR_RETURN_IF_ERROR(pv.dispatch.FlushForDevice());
   }
   return OkStatus();
 }
@@ -221,8 +233,8 @@ void DvrStage::Record(VkCommandBuffer cmd, int viewport) const {
   vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.handle());
   vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.layout(), 0, 1, &pv.set, 0,
                           nullptr);
-  vkCmdDispatch(cmd, (pv.width + group_w_ - 1) / group_w_, (pv.height + group_h_ - 1) / group_h_,
-                1);
+  const int cw = (pv.width + stride_ - 1) / stride_, ch = (pv.height + stride_ - 1) / stride_;
+  vkCmdDispatch(cmd, (cw + group_w_ - 1) / group_w_, (ch + group_h_ - 1) / group_h_, 1);
 }
 
 }  // namespace cvbar

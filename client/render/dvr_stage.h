@@ -82,6 +82,10 @@ class DvrStage : public RenderStage {
   VulkanDescriptorPool pool_;
   struct PerViewport {
     VulkanBuffer params;
+    // VkDispatchIndirectCommand: the workgroups for the current stride, so
+    // a coarser level launches fewer invocations (on lavapipe an invocation
+    // costs ~30 ns even when it exits at once) without re-recording.
+    VulkanBuffer dispatch;
     VkDescriptorSet set = VK_NULL_HANDLE;
     int width = 0, height = 0;
   };
