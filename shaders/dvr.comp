@@ -20,6 +20,8 @@ layout(local_size_x_id = 2, local_size_y_id = 3, local_size_z = 1) in;
 
 layout(constant_id = 0) const bool kSkipEmpty = true;
 layout(constant_id = 1) const bool kShading = false;
+// Maximum intensity projection instead of compositing (DvrMode::kMip).
+layout(constant_id = 4) const bool kMip = false;
 
 layout(binding = 0, rgba8) uniform writeonly image2D out_image;
 
@@ -37,6 +39,7 @@ layout(binding = 1, std140) uniform ViewParams {
   vec4 box_hi;
   ivec4 image_size;     // xy pixels
   ivec4 grid_dims;      // xyz bricks
+  vec4 clip;            // clipping plane (n, w): world x with n . x + w > 0 is cut away
 } u;
 
 layout(binding = 2) uniform sampler3D volume_tex;
@@ -94,8 +97,19 @@ void main() {
   vec3 cmax = max(ca, cb);
   float t_clip = max(max(cmin.x, cmin.y), max(cmin.z, t_near));
   float t_far = min(min(min(tmax.x, tmax.y), tmax.z), min(min(cmax.x, cmax.y), cmax.z));
+  // The clipping plane keeps one interval of the ray: s(t) = s0 + t sd <= 0.
+  float s0 = dot(u.clip.xyz, eye) + u.clip.w;
+  float sd = dot(u.clip.xyz, dir_world);
+  if (sd > 0.0) {
+    t_far = min(t_far, -s0 / sd);
+  } else if (sd < 0.0) {
+    t_clip = max(t_clip, -s0 / sd);
+  } else if (s0 > 0.0) {
+    t_far = -1.0;
+  }
 
   vec4 acc = vec4(0.0);
+  float v_max = -1.0;  // MIP: the largest visible value so far
   if (t_clip < t_far) {
     float dt = u.march.x;
     float inv_dt = 1.0 / dt;
@@ -129,8 +143,11 @@ void main() {
       }
       // March this brick; always take the sample at t, so every pass advances.
       do {
-        vec4 c = Classify(textureLod(volume_tex, o + t * d, 0.0).r);
-        if (c.a > 0.0) {
+        float v = textureLod(volume_tex, o + t * d, 0.0).r;
+        vec4 c = Classify(v);
+        if (kMip) {
+          if (c.a > 0.0) v_max = max(v_max, v);
+        } else if (c.a > 0.0) {
           if (kShading) {
             vec3 p = o + t * d;
             vec3 h = u.voxel_size.xyz;
@@ -161,6 +178,7 @@ void main() {
       } while (t < t_end);
     }
   }
+  if (kMip && v_max >= 0.0) acc = vec4(Classify(v_max).rgb, 1.0);
   vec3 rgb = acc.rgb + (1.0 - acc.a) * u.background.rgb * u.background.a;
   ivec2 end = min(px + stride, u.image_size.xy);
   for (int y = px.y; y < end.y; ++y)

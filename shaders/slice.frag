@@ -25,6 +25,7 @@ layout(binding = 0, std140) uniform SliceParams {
   vec4 slice_normal;
   vec4 voxel_size;
   ivec4 image_size;
+  vec4 clip;  // clipping plane (n, w): world x with n . x + w > 0 is cut away
 } u;
 
 layout(binding = 1) uniform sampler3D volume_tex;
@@ -36,6 +37,7 @@ layout(location = 1) in vec3 ray_world;  // eye -> fragment
 layout(location = 0) out vec4 out_color;
 
 void main() {
+  if (dot(u.clip.xyz, u.eye_world.xyz + ray_world) + u.clip.w > 0.0) discard;
   float v = textureLod(volume_tex, point_texture, 0.0).r;
   uvec2 e = tf[int(v * 255.0 + 0.5)];
   float tau = unpackHalf2x16(e.y).y;

@@ -22,8 +22,9 @@ struct alignas(16) ViewParams {
   float box_hi[4];
   int32_t image_size[4];
   int32_t grid_dims[4];
+  float clip[4];  // plane (n, w): n . x + w > 0 is cut away
 };
-static_assert(sizeof(ViewParams) == 64 + 10 * 16 + 2 * 16, "std140 layout of ViewParams");
+static_assert(sizeof(ViewParams) == 64 + 11 * 16 + 2 * 16, "std140 layout of ViewParams");
 
 void Put3(float* dst, const Eigen::Vector3d& v, float w = 0) {
   dst[0] = float(v.x());
@@ -33,6 +34,14 @@ void Put3(float* dst, const Eigen::Vector3d& v, float w = 0) {
 }
 
 }  // namespace
+
+const char* DvrModeName(DvrMode mode) { return mode == DvrMode::kMip ? "mip" : "composite"; }
+
+Result<DvrMode> ParseDvrMode(const std::string& name) {
+  if (name == "composite") return DvrMode::kComposite;
+  if (name == "mip") return DvrMode::kMip;
+  return InvalidArgument("'" + name + "' is not composite|mip");
+}
 
 Status DvrOptions::Check() const {
   if (!(step_voxels > 0 && step_voxels <= 16))
@@ -65,6 +74,7 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
                              .Specialization(1, options.shading ? 1 : 0)
                              .Specialization(2, uint32_t(stage->group_w_))
                              .Specialization(3, uint32_t(stage->group_h_))
+                             .Specialization(4, options.mode == DvrMode::kMip ? 1 : 0)
                              .Build());
 
   // The skip grid is built from the uncorrected alphas: a value is visible
@@ -83,7 +93,9 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
 }
 
 void DvrStage::WriteTransferFunction() {
-  const TransferFunction stepped = tf_.ForStep(options_.step_voxels);
+  // MIP shows one value per ray: its colour and opacity are the table's own.
+  const TransferFunction stepped =
+      options_.mode == DvrMode::kMip ? tf_ : tf_.ForStep(options_.step_voxels);
   // unorm16 RGBA, two uint32 per entry, as dvr.comp's unpackUnorm2x16 reads them.
   auto unorm16 = [](float x) {
     return static_cast<uint32_t>(std::lround(std::clamp(x, 0.0f, 1.0f) * 65535.0f));
@@ -215,6 +227,8 @@ Status DvrStage::Update(const StereoFrame& frame, const SceneState& scene) {
     }
     p.image_size[0] = vp.width_px;
     p.image_size[1] = vp.height_px;
+    const Eigen::Vector4d clip = ClipCoefficients(scene.clip);
+    for (int c = 0; c < 4; ++c) p.clip[c] = float(clip[c]);
     std::memcpy(pv.params.mapped(), &p, sizeof(p));
     CVBAR_RETURN_IF_ERROR(pv.params.FlushForDevice());
     // One invocation per ray: ceil(size / stride) cells per axis.

@@ -18,6 +18,7 @@
 
 #include <Eigen/Core>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "client/render/compute_pipeline.h"
@@ -30,7 +31,17 @@
 
 namespace cvbar {
 
+// Composite: emission and absorption front to back (the default). MIP:
+// the transfer function's colour of the largest value a ray meets among the
+// values the transfer function shows (alpha > 0), opaque where there is one.
+enum class DvrMode { kComposite, kMip };
+// "composite", "mip".
+const char* DvrModeName(DvrMode mode);
+// Parses the names above; kInvalidArgument "'x' is not composite|mip".
+Result<DvrMode> ParseDvrMode(const std::string& name);
+
 struct DvrOptions {
+  DvrMode mode = DvrMode::kComposite;
   double step_voxels = 1.0;         // ray step in units of the smallest voxel edge
   double termination_alpha = 0.95;  // early ray termination
   bool empty_space_skipping = true;

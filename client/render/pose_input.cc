@@ -88,6 +88,20 @@ Status PoseInputOptions::Check() const {
   return OkStatus();
 }
 
+namespace {
+
+// An object's pose at capture + horizon_s: constant velocity and angular
+// velocity (rotation only for dof 6).
+Rigid3d Predict(const ObjectPose& o, double horizon_s) {
+  const Eigen::Quaterniond q0 =
+      o.dof >= 6 ? o.world_from_object.rotation : Eigen::Quaterniond::Identity();
+  return Rigid3d(
+      o.dof >= 6 ? (RotationOver(o.angular_velocity_in_world, horizon_s) * q0).normalized() : q0,
+      o.world_from_object.translation + o.velocity_in_world * horizon_s);
+}
+
+}  // namespace
+
 Result<ViewerPose> ViewerFromFrame(const PoseFrame& frame, const PoseInputOptions& options,
                                    double horizon_s) {
   const ObjectPose* head = frame.Find(options.object);
@@ -100,11 +114,7 @@ Result<ViewerPose> ViewerFromFrame(const PoseFrame& frame, const PoseInputOption
   const Rigid3d world_from_head = head->world_from_object;  // at capture
   const Eigen::Quaterniond q0 =
       head->dof >= 6 ? world_from_head.rotation : Eigen::Quaterniond::Identity();
-  // Constant velocity and angular velocity over the horizon.
-  Rigid3d predicted(
-      head->dof >= 6 ? (RotationOver(head->angular_velocity_in_world, horizon_s) * q0).normalized()
-                     : q0,
-      world_from_head.translation + head->velocity_in_world * horizon_s);
+  const Rigid3d predicted = Predict(*head, horizon_s);
   v.head_in_world = predicted.translation;
   v.world_from_head = predicted.rotation;
   const ObjectPose* left = frame.Find(options.object + ".left_eye");
@@ -119,6 +129,12 @@ Result<ViewerPose> ViewerFromFrame(const PoseFrame& frame, const PoseInputOption
   } else {
     v.left_eye_in_world = predicted * Eigen::Vector3d(-0.5 * options.ipd_m, 0, 0);
     v.right_eye_in_world = predicted * Eigen::Vector3d(0.5 * options.ipd_m, 0, 0);
+  }
+  if (!options.tool.empty()) {
+    if (const ObjectPose* tool = frame.Find(options.tool)) {
+      const Rigid3d t = Predict(*tool, horizon_s);
+      v.tool = ToolPose{t.translation, t.rotation, tool->dof, tool->tracked};
+    }
   }
   return v;
 }

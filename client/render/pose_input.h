@@ -49,13 +49,23 @@ namespace cvbar {
 
 struct PoseInputOptions {
   std::string object = "head";  // the viewer's head in the stream or dump
-  double ipd_m = 0.064;         // eye distance when the eyes are not published
-  double max_horizon_s = 0.1;   // prediction is clamped to this far ahead
+  // A tracked tool (the slicing tool's object) predicted like the head; "" none.
+  std::string tool;
+  double ipd_m = 0.064;        // eye distance when the eyes are not published
+  double max_horizon_s = 0.1;  // prediction is clamped to this far ahead
   // The stream: a pose whose newest frame is older than this is stale.
   int stale_after_ms = 500;
   Eigen::Vector3d default_head = Eigen::Vector3d(0, 0, 0.6);  // before any pose
   // ipd in [0, 0.5] m, horizon in [0, 1] s, stale_after_ms >= 1, object named.
   Status Check() const;
+};
+
+// A tracked tool at the display time (predicted like the head).
+struct ToolPose {
+  Eigen::Vector3d position_in_world = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond world_from_tool = Eigen::Quaterniond::Identity();  // dof 6
+  int dof = 3;
+  bool tracked = true;
 };
 
 // The viewer at one display time.
@@ -73,6 +83,7 @@ struct ViewerPose {
   double pose_age_s = 0;           // display time - capture time (0: fixed)
   double horizon_s = 0;            // how far the pose was predicted
   std::string warning;             // "" or one line for the overlay / log
+  std::optional<ToolPose> tool;    // PoseInputOptions::tool, when the frame has it
 };
 
 // Eyes and head from one PoseFrame, predicted by horizon_s (not clamped

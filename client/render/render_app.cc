@@ -6,6 +6,8 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <sstream>
+#include <vector>
 
 #include "client/pose/pose_client.h"
 #include "client/render/output_sink.h"
@@ -133,6 +135,31 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
       .Flag(
           "no-skip", [o] { o->dvr.empty_space_skipping = false; }, "disable empty-space skipping")
       .Flag("shading", &o->dvr.shading, "gradient headlight shading (slower)")
+      .Value("mode", "MODE",
+             "composite (default) or mip: maximum intensity projection (ray marcher)",
+             [o](const std::string& text) {
+               CVBAR_ASSIGN_OR_RETURN(o->dvr.mode, ParseDvrMode(text));
+               return OkStatus();
+             })
+      .Value("clip-plane", "X,Y,Z,NX,NY,NZ",
+             "cut the volume away beyond the plane through X,Y,Z (m) with normal N",
+             [o](const std::string& text) {
+               std::vector<double> v;
+               std::stringstream parts(text);
+               bool ok = true;
+               for (std::string part; std::getline(parts, part, ',');) {
+                 v.push_back(0);
+                 ok = ok && cli::ParseValue(part, &v.back()).ok();
+               }
+               if (!ok || v.size() != 6 || !(Eigen::Vector3d(v[3], v[4], v[5]).norm() > 1e-9))
+                 return InvalidArgument("'" + text + "' is not X,Y,Z,NX,NY,NZ with a nonzero N");
+               o->clip_plane = ClipPlane{Eigen::Vector3d(v[0], v[1], v[2]),
+                                         Eigen::Vector3d(v[3], v[4], v[5]).normalized()};
+               return OkStatus();
+             })
+      .Value("clip-object", &o->clip_object, "NAME",
+             "tracked tool whose pose carries the clipping plane (--connect or\n"
+             "--poses): a rigid body cuts along its +z axis, a point faces the viewer")
       .Value("canvas", &o->canvas_path, "FILE",
              "canvas file of cvbar-calib canvas: render its usable area and warp\n"
              "into its projectors (2 projectors: p0 left eye, p1 right; else both\n"
@@ -195,6 +222,7 @@ Result<std::unique_ptr<PoseInput>> OpenPoseInput(const RenderAppOptions& o, doub
   pi.object = o.object;
   pi.ipd_m = o.ipd_m;
   pi.default_head = kDefaultHead;
+  pi.tool = o.clip_object;
   if (!o.poses_path.empty()) {
     CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<ReplayPoseInput> replay,
                            ReplayPoseInput::Load(o.poses_path, pi));
@@ -256,6 +284,16 @@ Eigen::Vector3d OrbitHeadPosition(int frame) {
   return {0.12 * std::sin(theta), 0.04 * std::sin(2 * theta), 0.6 + 0.05 * std::cos(theta)};
 }
 
+ClipPlane ClipPlaneFromTool(const ToolPose& tool, const Eigen::Vector3d& viewer_in_world) {
+  ClipPlane plane;
+  plane.point_in_world = tool.position_in_world;
+  Eigen::Vector3d n = tool.dof >= 6
+                          ? Eigen::Vector3d(tool.world_from_tool * Eigen::Vector3d::UnitZ())
+                          : Eigen::Vector3d(viewer_in_world - tool.position_in_world);
+  plane.normal_in_world = n.norm() > 1e-9 ? n.normalized() : Eigen::Vector3d::UnitZ();
+  return plane;
+}
+
 Status RenderAppOptions::Check() const {
   if (frames < 1) return InvalidArgument("--frames: must be >= 1");
   if (width < 1 || width > 16384) return InvalidArgument("--width: must be in [1, 16384]");
@@ -289,6 +327,13 @@ Status RenderAppOptions::Check() const {
     return InvalidArgument("--config/--canvas: give one (the config names its canvas file)");
   if ((!config_path.empty() || !canvas_path.empty()) && canvas_width_m > 0)
     return InvalidArgument("--canvas-width/--canvas-height: the canvas file gives the canvas");
+  if (clip_plane && !clip_object.empty())
+    return InvalidArgument("--clip-plane/--clip-object: give one");
+  if (!clip_object.empty() && (head || !head_path.empty()))
+    return InvalidArgument("--clip-object: the tool's pose comes from --connect or --poses");
+  if (dvr.mode == DvrMode::kMip && method == DvrMethod::kSlices)
+    return InvalidArgument(
+        "--mode mip: maximum intensity is the ray marcher's (--method raymarch)");
   CVBAR_RETURN_IF_ERROR(ParseConnect(connect).status());
   return dvr.Check();
 }
@@ -434,6 +479,7 @@ int RunRenderApp(const RenderAppOptions& options) {
   SceneState scene;
   scene.volume.center_in_world = options.volume_center;
   scene.volume.scale = options.volume_scale;
+  scene.clip = options.clip_plane;
 
   StereoFrame frame;  // the eyes: {left, right}
   frame.viewports.reserve(2);
@@ -475,6 +521,8 @@ int RunRenderApp(const RenderAppOptions& options) {
       std::snprintf(eyes, sizeof eyes, "EYES %s", viewer->eyes_from_tracker ? "TRACKER" : "IPD");
       overlay->SetLines({rate, pose, eyes, viewer->warning});
     }
+    // The tool's plane; a frame without the tool keeps the last one.
+    if (viewer->tool) scene.clip = ClipPlaneFromTool(*viewer->tool, viewer->head_in_world);
     frame.index = static_cast<uint64_t>(f);
     Status s = UpdateStereoFrame(rig, *viewer, &frame);
     if (!s.ok()) {

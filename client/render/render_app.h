@@ -40,6 +40,8 @@
 
 #include "client/render/dvr_stage.h"
 #include "client/render/output_sink.h"
+#include "client/render/pose_input.h"
+#include "client/render/render_stage.h"
 #include "client/render/transfer_function.h"
 #include "client/render/volume.h"
 #include "client/render/volume_renderer.h"
@@ -87,10 +89,20 @@ struct RenderAppOptions {
   double target_fps = 0;
   // Appearance (client/render/transfer_function.h): --preset, --tf, --window.
   LookOptions look;
+  // Clipping: a fixed plane (--clip-plane) or one a tracked tool carries
+  // (--clip-object NAME, from the pose stream or dump; see ClipPlaneFromTool).
+  std::optional<ClipPlane> clip_plane;
+  std::string clip_object;
 
   // Names the wrong option ("--frames: must be >= 1").
   Status Check() const;
 };
+
+// The slicing tool's plane: through the tool's position; normal = the
+// tool's +z axis for a rigid body (dof 6), else the direction from the tool
+// to the viewer. What lies beyond the plane towards the normal (for a point
+// tool: between it and the viewer) is cut away.
+ClipPlane ClipPlaneFromTool(const ToolPose& tool, const Eigen::Vector3d& viewer_in_world);
 
 // --head-path orbit: the head at frame f of a repeatable path in front of
 // the canvas (metres): a horizontal figure of eight 0.6 m out, period 240 frames.

@@ -16,6 +16,7 @@
 
 #include <vulkan/vulkan.h>
 
+#include <optional>
 #include <vector>
 
 #include "client/render/viewport.h"
@@ -36,9 +37,29 @@ struct ViewportTarget {
   VulkanImage* output = nullptr;
 };
 
-// Per-frame scene state beyond the viewer: where the volume sits.
+// A clipping plane (the seed's tracked slicing tool): the volume on the side
+// the normal points to is cut away, the side behind it stays. World frame,
+// metres; `normal_in_world` unit length.
+struct ClipPlane {
+  Eigen::Vector3d point_in_world = Eigen::Vector3d::Zero();
+  Eigen::Vector3d normal_in_world = Eigen::Vector3d::UnitZ();
+  // The plane as (n, -n . p): a world point x is cut away when n . x + w > 0.
+  Eigen::Vector4d Coefficients() const {
+    return {normal_in_world.x(), normal_in_world.y(), normal_in_world.z(),
+            -normal_in_world.dot(point_in_world)};
+  }
+};
+// (n, w) of `clip`, or (0, 0, 0, -1) (nothing cut) without one: what the
+// DVR shaders read.
+inline Eigen::Vector4d ClipCoefficients(const std::optional<ClipPlane>& clip) {
+  return clip ? clip->Coefficients() : Eigen::Vector4d(0, 0, 0, -1);
+}
+
+// Per-frame scene state beyond the viewer: where the volume sits and what
+// cuts it.
 struct SceneState {
   VolumePlacement volume;
+  std::optional<ClipPlane> clip;
 };
 
 class RenderStage {

@@ -22,8 +22,9 @@ struct alignas(16) SliceParams {
   float slice_normal[4];
   float voxel_size[4];
   int32_t image_size[4];
+  float clip[4];  // plane (n, w): n . x + w > 0 is cut away
 };
-static_assert(sizeof(SliceParams) == 64 + 8 * 16, "std140 layout of SliceParams");
+static_assert(sizeof(SliceParams) == 64 + 9 * 16, "std140 layout of SliceParams");
 
 constexpr int kVerticesPerSlice = 12;  // a hexagon at most: 4 triangles
 constexpr uint32_t kVertexBytes = 3 * sizeof(float);
@@ -132,6 +133,10 @@ Result<std::unique_ptr<SliceStage>> SliceStage::Create(const VulkanDevice& devic
                                                        const DvrOptions& options) {
   CVBAR_CHECK(source != nullptr);
   CVBAR_RETURN_IF_ERROR(options.Check());
+  if (options.mode != DvrMode::kComposite) {
+    return InvalidArgument(std::string("slices: --mode ") + DvrModeName(options.mode) +
+                           " is rendered by the ray marcher only (--method raymarch)");
+  }
   std::unique_ptr<SliceStage> stage(new SliceStage(device, source, options));
   for (VkFormat f : kAccumFormats) {
     VkFormatProperties props;
@@ -342,6 +347,8 @@ Status SliceStage::Update(const StereoFrame& frame, const SceneState& scene) {
     for (int a = 0; a < 3; ++a) p.voxel_size[a] = 1.0f / float(info.dims[a]);
     p.image_size[0] = vp.width_px;
     p.image_size[1] = vp.height_px;
+    const Eigen::Vector4d clip = ClipCoefficients(scene.clip);
+    for (int c = 0; c < 4; ++c) p.clip[c] = float(clip[c]);
     std::memcpy(pv.params.mapped(), &p, sizeof(p));
     CVBAR_RETURN_IF_ERROR(pv.params.FlushForDevice());
 
