@@ -30,8 +30,13 @@ option(CVBAR_UBSAN "Build with UndefinedBehaviorSanitizer" OFF)
 option(CVBAR_TSAN "Build with ThreadSanitizer" OFF)
 option(CVBAR_BUILD_TESTS "Build tests" ON)
 option(CVBAR_BUILD_BENCHMARKS "Build benchmarks" ON)
+option(CVBAR_FUZZ "Build only the libFuzzer targets (tests/fuzz; clang; see scripts/fuzz)" OFF)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/scripts/cmake)
+if(CVBAR_FUZZ)
+  include(CvbarFuzz)  # a separate, small build: protocol layers + fuzz targets
+  return()
+endif()
 include(CvbarHelpers)
 include(SpirV)
 

@@ -1,0 +1,67 @@
+// Helpers shared by the libFuzzer targets in tests/fuzz.
+//
+// FUZZ_ASSERT(cond, fmt, ...) states an invariant of the code under test: when
+// it fails, the target prints one line naming it and aborts, which libFuzzer
+// reports as a crash and saves the input (crash-<sha1>). Sanitizer reports
+// (ASan, UBSan without recovery) end the run the same way.
+#pragma once
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
+#include "proto/cvbar.pb.h"
+
+#define FUZZ_ASSERT(cond, ...)                                                                \
+  do {                                                                                        \
+    if (!(cond)) {                                                                            \
+      std::fprintf(stderr, "fuzz invariant failed (%s:%d): %s: ", __FILE__, __LINE__, #cond); \
+      std::fprintf(stderr, __VA_ARGS__);                                                      \
+      std::fputc('\n', stderr);                                                               \
+      std::abort();                                                                           \
+    }                                                                                         \
+  } while (0)
+
+namespace cvbar::fuzz {
+
+// Serialisation with sorted map keys, so two equal messages give equal bytes
+// (plain SerializeAsString orders a map by its hash table).
+inline std::string DeterministicBytes(const google::protobuf::Message& m) {
+  std::string out;
+  {
+    google::protobuf::io::StringOutputStream stream(&out);
+    google::protobuf::io::CodedOutputStream coded(&stream);
+    coded.SetSerializationDeterministic(true);
+    m.SerializeToCodedStream(&coded);
+  }
+  return out;
+}
+
+// A blocking TCP socket connected to 127.0.0.1:port, -1 on failure.
+inline int ConnectLoopback(int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) return -1;
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) != 0) {
+    ::close(fd);
+    return -1;
+  }
+  return fd;
+}
+
+// Makes close() send a reset instead of FIN: no TIME_WAIT is left behind, so
+// thousands of connections a second do not exhaust loopback ports.
+inline void ResetOnClose(int fd) {
+  const linger l{1, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_LINGER, &l, sizeof l);
+}
+
+}  // namespace cvbar::fuzz
