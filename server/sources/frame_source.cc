@@ -2,6 +2,7 @@
 
 #include "server/sim/scenarios.h"
 #include "server/sources/file_sources.h"
+#include "server/sources/pose_generator.h"
 #include "server/sources/recording.h"
 #include "server/sources/synthetic_source.h"
 #include "server/sources/v4l2_source.h"
@@ -24,10 +25,10 @@ std::vector<std::string> Names(const SourceConfig& c) {
 
 Status SourceConfig::Check() const {
   const bool files = kind == "images" || kind == "video";
-  if (kind != "synthetic" && !files && kind != "v4l2" && kind != "recording") {
+  if (kind != "synthetic" && !files && kind != "v4l2" && kind != "recording" && kind != "poses") {
     return InvalidArgument(
-        "source.kind: must be one of synthetic, images, video, v4l2, recording (got \"" + kind +
-        "\")");
+        "source.kind: must be one of synthetic, images, video, v4l2, recording, poses (got \"" +
+        kind + "\")");
   }
   if (kind == "video" ? !(fps >= 0) : !(fps > 0 && fps <= 10000))
     return InvalidArgument(kind == "video" ? "source.fps: must be >= 0 (0: the file's rate)"
@@ -74,6 +75,8 @@ Status SourceConfig::Check() const {
   }
   if (kind == "recording" && recording.path.empty())
     return InvalidArgument("source.recording.path: missing");
+  if (kind == "poses" && !(objects >= 1 && objects <= 1000))
+    return InvalidArgument("source.objects: must be in [1, 1000], got " + std::to_string(objects));
   return OkStatus();
 }
 
@@ -109,6 +112,13 @@ Result<std::unique_ptr<FrameSource>> MakeFrameSource(const SourceConfig& config)
     o.v4l2 = config.v4l2;
     o.fps = config.fps;
     return std::unique_ptr<FrameSource>(std::make_unique<V4l2Source>(std::move(o)));
+  }
+  if (config.kind == "poses") {
+    PoseGeneratorSource::Options o;
+    o.objects = config.objects;
+    o.fps = config.fps;
+    o.realtime = config.realtime;
+    return std::unique_ptr<FrameSource>(std::make_unique<PoseGeneratorSource>(o));
   }
   RecordingSource::Options o;
   o.path = config.recording.path;

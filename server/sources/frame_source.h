@@ -12,6 +12,8 @@
 //   v4l2       V4l2Source: live cameras through libv4l2
 //   recording  RecordingSource: deterministic replay of a cvbar recording
 //              (server/sources/recording.h, which also has the writer)
+//   poses      PoseGeneratorSource (pose_generator.h): no cameras, N objects
+//              on known paths, for loading the pose service alone
 //
 // Contract of every source:
 //   - Start() once, then Next() repeatedly from one consumer thread; Next()
@@ -123,7 +125,7 @@ struct RecordingSourceConfig {
 };
 
 struct SourceConfig {
-  std::string kind = "synthetic";  // synthetic | images | video | v4l2 | recording
+  std::string kind = "synthetic";  // synthetic | images | video | v4l2 | recording | poses
   std::vector<SourceCameraConfig> cameras;
   double fps = 60.0;      // synthetic/images: the clock; v4l2: requested; video: 0 = the file's
   bool realtime = false;  // pace delivery at the (recorded) rate against CLOCK_MONOTONIC
@@ -132,6 +134,7 @@ struct SourceConfig {
   SyntheticSourceConfig synthetic;
   V4l2SourceConfig v4l2;
   RecordingSourceConfig recording;
+  int objects = 8;  // poses: how many objects, [1, 1000]
 
   // Names the first bad field: "source.cameras[1].pattern: missing".
   Status Check() const;

@@ -24,7 +24,7 @@ canvas:            # the projection canvas, metres; the world frame's origin is 
   width_m: 0.6
   height_m: 0.45
 source:
-  kind: synthetic  # synthetic | images | video | v4l2 | recording
+  kind: synthetic  # synthetic | images | video | v4l2 | recording | poses
   synthetic: {scenario: default}
   fps: 60
   realtime: true
@@ -211,6 +211,7 @@ Status ParseSource(const YamlFields& f, const std::string& base_dir, SourceConfi
   c->timestamps_path = Resolve(base_dir, c->timestamps_path);
   CVBAR_RETURN_IF_ERROR(f.Get("path", &c->recording.path));
   c->recording.path = Resolve(base_dir, c->recording.path);
+  CVBAR_RETURN_IF_ERROR(f.Get("objects", &c->objects));  // kind poses: the load generator
   if (f.Has("cameras")) {
     const YAML::Node cams = f.Node("cameras");
     if (!cams.IsSequence()) return InvalidArgument(f.Where("cameras") + ": expected a list");

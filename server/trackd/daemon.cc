@@ -9,6 +9,7 @@
 #include "server/base/clock.h"
 #include "server/base/log.h"
 #include "server/net/pose_server.h"
+#include "server/sources/pose_generator.h"
 #include "server/trackd/health_sink.h"
 #include "server/trackd/pose_dump_sink.h"
 #include "server/trackd/pose_store.h"
@@ -29,6 +30,19 @@ Result<std::unique_ptr<Daemon>> Daemon::Create(DaemonConfig config, RunOptions r
   const DaemonConfig& c = d->config_;
   if (d->run_.offline) d->config_.source.realtime = false;
   CVBAR_ASSIGN_OR_RETURN(d->source_, MakeFrameSource(d->config_.source));
+  // source.kind poses: the generator's poses go straight to the sinks, no
+  // rig and no tracker (Loop() asks poses_ instead of tracker_).
+  d->poses_ = dynamic_cast<const PoseGeneratorSource*>(d->source_.get());
+  if (d->poses_) {
+    if (!d->run_.record.empty())
+      return InvalidArgument(c.path + ": source.kind poses has no images to --record");
+    d->objects_ = d->poses_->Objects();
+    for (const WorldNode& n : c.world) {
+      Status s = d->world_.AddNode(n);
+      if (!s.ok()) return InvalidArgument(c.path + ": world: " + s.message());
+    }
+    return d;
+  }
   Rig rig;
   if (!c.calibration.empty()) {
     CVBAR_ASSIGN_OR_RETURN(rig, LoadCalibrationRig(c));
@@ -130,7 +144,7 @@ Status Daemon::Run() {
   if (result.ok()) result = Loop();
   const double elapsed_s = NsToSeconds(MonotonicNowNs() - t_start);
   const uint64_t frames = health_ ? health_->frames() : 0;
-  const double pipeline_ms = tracker_->stats().total_ms;
+  const double pipeline_ms = tracker_ ? tracker_->stats().total_ms : 0.0;
   Status stopped = StopAll();
   if (result.ok()) result = stopped;
   std::fprintf(stderr,
@@ -144,7 +158,7 @@ Status Daemon::Run() {
 Status Daemon::Loop() {
   uint64_t frames = 0;
   while (!stop_) {
-    teach_->Serve(tracker_.get());  // between frame sets: the tracker is idle
+    if (tracker_) teach_->Serve(tracker_.get());  // between frame sets: the tracker is idle
     Result<FrameSet> set = source_->Next();
     if (!set.ok()) {
       if (set.status().code() == StatusCode::kOutOfRange) {
@@ -155,10 +169,11 @@ Status Daemon::Loop() {
       CVBAR_RETURN_IF_ERROR(OnSourceError(set.status()));
       continue;
     }
-    PoseFrame poses = tracker_->Process(*set);
+    PoseFrame poses = poses_ ? poses_->Poses(*set) : tracker_->Process(*set);
     poses.t_publish_ns = MonotonicNowNs();
     for (FrameSetSink* sink : frame_fanout_) CVBAR_RETURN_IF_ERROR(sink->Push(*set));
-    const TrackerOutput out{*set, poses, tracker_->stats()};
+    static const TrackerStats kNoPipeline;  // source.kind poses
+    const TrackerOutput out{*set, poses, tracker_ ? tracker_->stats() : kNoPipeline};
     for (TrackerSink* sink : tracker_fanout_) CVBAR_RETURN_IF_ERROR(sink->Push(out));
     if (run_.max_frames > 0 && static_cast<int64_t>(++frames) >= run_.max_frames) break;
   }
@@ -246,6 +261,10 @@ DaemonStats Daemon::GetStats() {
 void Daemon::Teach(const TeachRequest& request, std::function<void(Result<TeachResult>)> done) {
   if (!running_) {
     done(Unavailable("teach: the daemon is not running"));
+    return;
+  }
+  if (!tracker_) {
+    done(FailedPrecondition("teach: source.kind poses has no images to teach from"));
     return;
   }
   teach_->Submit(request, std::move(done));

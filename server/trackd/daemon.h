@@ -29,6 +29,11 @@
 // waiting teach requests answered CANCELLED); then everything is freed.
 //
 // Offline mode runs the pipeline as fast as it can, without a server.
+//
+// source.kind poses (server/sources/pose_generator.h) replaces the tracker:
+// the generator's known paths are pushed to the same tracker sinks, so the
+// pose store, the stream and --dump-poses see them as tracked objects; there
+// are no images to --record or teach from.
 #pragma once
 
 #include <atomic>
@@ -46,6 +51,7 @@
 namespace cvbar {
 
 class HealthSink;
+class PoseGeneratorSource;
 class PoseServer;
 class PoseStore;
 class TeachDesk;
@@ -90,7 +96,8 @@ class Daemon final : public PoseService {
   DaemonConfig config_;
   RunOptions run_;
   std::unique_ptr<FrameSource> source_;
-  std::unique_ptr<Tracker> tracker_;  // tracking thread only
+  std::unique_ptr<Tracker> tracker_;            // tracking thread only; null for source.kind poses
+  const PoseGeneratorSource* poses_ = nullptr;  // source_ when it is the load generator
   Rig rig_;
   std::vector<ObjectInfo> objects_;  // what ListObjects answers; fixed at Create
   WorldModel world_;

@@ -1,0 +1,79 @@
+// The daemon with source.kind poses: the generator's poses reach the pose
+// store, the pose dump and ListObjects without a rig or a tracker.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <string>
+
+#include "server/sources/pose_generator.h"
+#include "server/trackd/config.h"
+#include "server/trackd/daemon.h"
+#include "tests/integration/process_util.h"
+#include "tests/temp_dir.h"
+
+namespace cvbar {
+namespace {
+
+using testing_util::JsonArray;
+using testing_util::JsonInt;
+
+Result<DaemonConfig> PosesConfig(const std::string& source) {
+  return ParseConfig("source: {" + source + "}\nstats_interval_s: 0\n", "poses.yaml");
+}
+
+TEST(PoseSource, OfflineDumpIsTheGeneratorsTruth) {
+  testing_util::TempDir dir;
+  Result<DaemonConfig> c = PosesConfig("kind: poses, objects: 5, fps: 1000");
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  RunOptions run;
+  run.offline = true;
+  run.max_frames = 20;
+  run.dump_poses = dir / "poses.jsonl";
+  Result<std::unique_ptr<Daemon>> d = Daemon::Create(*c, run);
+  ASSERT_TRUE(d.ok()) << d.status().ToString();
+  const std::vector<ObjectInfo> objects = (*d)->ListObjects();
+  ASSERT_EQ(objects.size(), 5u);
+  EXPECT_EQ(objects[0].name, "head");
+  ASSERT_TRUE((*d)->Run().ok());
+
+  PoseGenerator truth(5);
+  std::ifstream in(run.dump_poses);
+  std::string line;
+  int lines = 0;
+  while (std::getline(in, line)) {
+    const int64_t t_ns = JsonInt(line, "t_capture_ns");
+    EXPECT_EQ(t_ns, lines * 1'000'000LL);  // virtual clock, 1 kHz
+    for (int i = 0; i < 5; ++i) {
+      const size_t at = line.find("\"name\":\"" + truth.Info(i).name + "\"");
+      ASSERT_NE(at, std::string::npos) << line;
+      const std::vector<double> p = JsonArray(line, "position", at);
+      ASSERT_EQ(p.size(), 3u) << line;
+      const Eigen::Vector3d want = truth.Pose(i, t_ns).world_from_object.translation;
+      EXPECT_NEAR(p[0], want.x(), 1e-6);
+      EXPECT_NEAR(p[1], want.y(), 1e-6);
+      EXPECT_NEAR(p[2], want.z(), 1e-6);
+    }
+    ++lines;
+  }
+  EXPECT_EQ(lines, 20);
+}
+
+TEST(PoseSource, ConfigErrorsNameTheKeyAndRecordIsRefused) {
+  Result<DaemonConfig> bad = PosesConfig("kind: poses, objects: 0");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().message(), "poses.yaml: source.objects: must be in [1, 1000], got 0");
+  Result<DaemonConfig> typo = PosesConfig("kind: poses, objets: 3");
+  ASSERT_FALSE(typo.ok());
+  EXPECT_NE(typo.status().message().find("source.objets"), std::string::npos);
+
+  Result<DaemonConfig> c = PosesConfig("kind: poses");
+  ASSERT_TRUE(c.ok());
+  RunOptions run;
+  run.record = "/tmp/never.cvbrec";
+  Result<std::unique_ptr<Daemon>> d = Daemon::Create(*c, run);
+  ASSERT_FALSE(d.ok());
+  EXPECT_NE(d.status().message().find("--record"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace cvbar
