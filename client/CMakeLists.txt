@@ -1,2 +1,3 @@
 add_subdirectory(pose)
 add_subdirectory(render)
+add_subdirectory(python)

@@ -63,3 +63,11 @@ add_dependencies(test_calib_extrinsics cvbar-calib)
 add_dependencies(test_integration_calibrated_rig cvbar-calib cvbar-trackd)
 # The warp test loads the canvas file of `cvbar-calib canvas --simulate`.
 add_dependencies(test_client_warp cvbar-calib)
+
+# The Python module (client/python) against a real cvbar-trackd, run by
+# Debian's /usr/bin/python3 on the protoc-generated build/python/cvbar_proto.
+add_test(NAME python/client
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python/client_test.py
+                 --trackd $<TARGET_FILE:cvbar-trackd>)
+set_tests_properties(python/client PROPERTIES
+                     ENVIRONMENT "CVBAR_PROTO_PYTHONPATH=${CMAKE_BINARY_DIR}/python")
