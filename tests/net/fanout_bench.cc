@@ -1,0 +1,326 @@
+// Fan-out benchmark (issue 9, "Measured"): a cvbar-trackd process with
+// `source.kind: poses` (8 objects at 1 kHz by default) and N subscribers on
+// loopback, each a raw socket reader in its own thread. Prints, per phase:
+//   - publish -> receive latency p50 / p99 / max over all subscribers
+//     (PoseFrame.t_publish_ns and the reader's receive time are both
+//     CLOCK_MONOTONIC on this host);
+//   - frames received and lost per subscriber (lost: gaps in PoseFrame.seq,
+//     i.e. frames the server dropped for a slow reader);
+//   - the daemon's CPU (utime + stime from /proc/<pid>/stat over the phase)
+//     as % of one core, and per subscriber;
+//   - its peak RSS (VmHWM from /proc/<pid>/status).
+// Phases on one daemon: 1 subscriber (the base), N subscribers, then N plus
+// one stalled subscriber (subscribes, never reads, 4 KiB SO_RCVBUF). The
+// bench config raises network.write_timeout_s so the stalled client stays for
+// the whole phase instead of being dropped after 2 s.
+//
+//   build/bench/fanout_bench [--seconds 5] [--subscribers 64] [--fps 1000]
+//                            [--objects 8] [--trackd build/bin/cvbar-trackd]
+// A plain main, not Google Benchmark: one long run with its own figures.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "proto/framing.h"
+#include "server/base/clock.h"
+#include "tests/integration/process_util.h"
+#include "tests/temp_dir.h"
+
+namespace cvbar {
+namespace {
+
+struct Args {
+  double seconds = 5.0;
+  int subscribers = 64;
+  double fps = 1000;
+  int objects = 8;
+  std::string trackd = testing_util::BinDir() + "/cvbar-trackd";
+};
+
+int Dial(int port, int rcvbuf) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return -1;
+  if (rcvbuf > 0) setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &rcvbuf, sizeof rcvbuf);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = htons(static_cast<uint16_t>(port));
+  if (connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+    close(fd);
+    return -1;
+  }
+  const int one = 1;
+  setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+  timeval tv{0, 100'000};  // recv wakes every 100 ms to see the stop flag
+  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  return fd;
+}
+
+bool SendSubscribe(int fd, const std::string& name) {
+  v1::Message m;
+  m.mutable_subscribe()->set_client_name(name);
+  Result<std::string> frame = EncodeFrame(m);
+  return frame.ok() && send(fd, frame->data(), frame->size(), MSG_NOSIGNAL) ==
+                           static_cast<ssize_t>(frame->size());
+}
+
+// One subscriber: reads frames until stop; records latencies while `record`.
+struct Reader {
+  std::vector<int64_t> latency_ns;
+  uint64_t received = 0, lost = 0;
+  std::string error;
+  std::atomic<bool> subscribed{false};
+
+  void Run(int port, int id, const std::atomic<bool>& record, const std::atomic<bool>& stop) {
+    const int fd = Dial(port, 0);
+    if (fd < 0) {
+      error = "connect failed";
+      return;
+    }
+    if (!SendSubscribe(fd, "fanout-" + std::to_string(id))) error = "subscribe failed";
+    subscribed = true;
+    FrameDecoder dec;
+    v1::Message msg;
+    std::vector<char> buf(1 << 16);
+    uint64_t last_seq = 0;
+    while (!stop && error.empty()) {
+      const ssize_t n = recv(fd, buf.data(), buf.size(), 0);
+      if (n == 0) error = "server closed the connection";
+      if (n <= 0) continue;  // timeout: look at stop
+      const int64_t now = MonotonicNowNs();
+      dec.Feed(buf.data(), static_cast<size_t>(n));
+      for (;;) {
+        Result<bool> got = dec.Next(&msg);
+        if (!got.ok()) {
+          error = got.status().ToString();
+          break;
+        }
+        if (!*got) break;
+        if (!msg.has_pose_frame()) continue;
+        const v1::PoseFrame& f = msg.pose_frame();
+        if (!record) {
+          last_seq = f.seq();
+          continue;
+        }
+        ++received;
+        if (last_seq != 0 && f.seq() > last_seq + 1) lost += f.seq() - last_seq - 1;
+        last_seq = f.seq();
+        latency_ns.push_back(now - f.t_publish_ns());
+      }
+    }
+    close(fd);
+  }
+};
+
+// The daemon under test, its output to a log file; SIGTERM when destroyed.
+// (testing_util::Child does not expose the pid that /proc needs.)
+struct Trackd {
+  pid_t pid = -1;
+  Trackd(const std::vector<std::string>& argv, const std::string& log_path) {
+    std::vector<char*> a;
+    for (const std::string& s : argv) a.push_back(const_cast<char*>(s.c_str()));
+    a.push_back(nullptr);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 1, log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_adddup2(&fa, 1, 2);
+    if (posix_spawn(&pid, a[0], &fa, nullptr, a.data(), environ) != 0) pid = -1;
+    posix_spawn_file_actions_destroy(&fa);
+  }
+  ~Trackd() { Stop(); }
+  int Stop() {
+    if (pid <= 0) return -1;
+    kill(pid, SIGTERM);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    pid = -1;
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+};
+
+struct ProcStat {
+  double cpu_s = 0;  // utime + stime
+  long hwm_kb = 0, rss_kb = 0;
+};
+
+ProcStat ReadProc(int pid) {
+  ProcStat p;
+  std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
+  std::string all((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
+  const size_t close_paren = all.rfind(')');
+  if (close_paren != std::string::npos) {
+    std::istringstream rest(all.substr(close_paren + 2));
+    std::vector<std::string> f;
+    for (std::string s; rest >> s;) f.push_back(s);
+    // Fields after the name start at 3 (state); utime is 14, stime 15.
+    if (f.size() > 12)
+      p.cpu_s = (std::stod(f[11]) + std::stod(f[12])) / static_cast<double>(sysconf(_SC_CLK_TCK));
+  }
+  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("VmHWM:", 0) == 0) p.hwm_kb = std::atol(line.c_str() + 6);
+    if (line.rfind("VmRSS:", 0) == 0) p.rss_kb = std::atol(line.c_str() + 6);
+  }
+  return p;
+}
+
+struct PhaseResult {
+  double p50_ms = 0, p99_ms = 0, max_ms = 0;
+  double cpu_percent = 0;  // of one core
+  ProcStat after;
+};
+
+PhaseResult RunPhase(const Args& args, int port, int pid, int subscribers, bool stalled,
+                     const char* title) {
+  int stall_fd = -1;
+  if (stalled) {  // subscribes, then never reads: the server's queue for it fills
+    stall_fd = Dial(port, 4096);
+    if (stall_fd < 0 || !SendSubscribe(stall_fd, "fanout-stalled"))
+      std::fprintf(stderr, "fanout_bench: the stalled subscriber could not subscribe\n");
+  }
+  std::atomic<bool> record{false}, stop{false};
+  std::vector<Reader> readers(subscribers);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < subscribers; ++i) {
+    readers[i].latency_ns.reserve(static_cast<size_t>(args.seconds * args.fps * 1.2) + 64);
+    threads.emplace_back([&, i] { readers[i].Run(port, i, record, stop); });
+  }
+  for (Reader& r : readers)
+    while (!r.subscribed) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // every stream flowing
+  const ProcStat before = ReadProc(pid);
+  const int64_t t0 = MonotonicNowNs();
+  record = true;
+  std::this_thread::sleep_for(std::chrono::duration<double>(args.seconds));
+  record = false;
+  const ProcStat after = ReadProc(pid);
+  const double wall_s = NsToSeconds(MonotonicNowNs() - t0);
+  stop = true;
+  for (std::thread& t : threads) t.join();
+  if (stall_fd >= 0) close(stall_fd);
+
+  std::vector<int64_t> all;
+  uint64_t rmin = UINT64_MAX, rmax = 0, lmin = UINT64_MAX, lmax = 0, ltotal = 0;
+  int failed = 0;
+  for (const Reader& r : readers) {
+    all.insert(all.end(), r.latency_ns.begin(), r.latency_ns.end());
+    rmin = std::min(rmin, r.received), rmax = std::max(rmax, r.received);
+    lmin = std::min(lmin, r.lost), lmax = std::max(lmax, r.lost), ltotal += r.lost;
+    if (!r.error.empty()) {
+      if (failed++ == 0) std::printf("  a subscriber failed: %s\n", r.error.c_str());
+    }
+  }
+  PhaseResult res;
+  res.after = after;
+  res.cpu_percent = 100.0 * (after.cpu_s - before.cpu_s) / wall_s;
+  std::sort(all.begin(), all.end());
+  auto pct = [&all](double q) {
+    return all.empty() ? 0.0
+                       : all[std::min(all.size() - 1, static_cast<size_t>(q * all.size()))] * 1e-6;
+  };
+  res.p50_ms = pct(0.50), res.p99_ms = pct(0.99), res.max_ms = all.empty() ? 0 : all.back() * 1e-6;
+  std::printf("== %s: %d subscriber%s%s, %d objects at %g Hz, %.1f s\n", title, subscribers,
+              subscribers == 1 ? "" : "s", stalled ? " + 1 stalled" : "", args.objects, args.fps,
+              wall_s);
+  std::printf("  publish -> receive latency: p50 %.3f ms  p99 %.3f ms  max %.3f ms  (%zu frames)\n",
+              res.p50_ms, res.p99_ms, res.max_ms, all.size());
+  std::printf(
+      "  frames per subscriber: received %llu..%llu (expected ~%.0f), lost %llu..%llu "
+      "(total %llu)%s\n",
+      static_cast<unsigned long long>(rmin), static_cast<unsigned long long>(rmax),
+      wall_s * args.fps, static_cast<unsigned long long>(lmin),
+      static_cast<unsigned long long>(lmax), static_cast<unsigned long long>(ltotal),
+      failed ? (", " + std::to_string(failed) + " failed").c_str() : "");
+  std::printf(
+      "  daemon CPU: %.1f %% of a core = %.3f %% per subscriber; VmHWM %ld kB, VmRSS %ld "
+      "kB\n",
+      res.cpu_percent, res.cpu_percent / subscribers, after.hwm_kb, after.rss_kb);
+  std::fflush(stdout);
+  return res;
+}
+
+int Main(int argc, char** argv) {
+  Args args;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string k = argv[i], v = argv[i + 1];
+    if (k == "--seconds")
+      args.seconds = std::stod(v);
+    else if (k == "--subscribers")
+      args.subscribers = std::stoi(v);
+    else if (k == "--fps")
+      args.fps = std::stod(v);
+    else if (k == "--objects")
+      args.objects = std::stoi(v);
+    else if (k == "--trackd")
+      args.trackd = v;
+    else {
+      std::fprintf(stderr, "fanout_bench: unknown option %s\n", k.c_str());
+      return 2;
+    }
+  }
+  if (!(args.seconds > 0) || args.subscribers < 1 || args.subscribers > 1000) {
+    std::fprintf(stderr, "fanout_bench: --seconds must be > 0, --subscribers in [1, 1000]\n");
+    return 2;
+  }
+  testing_util::TempDir dir;
+  const int port = testing_util::FreePort();
+  {
+    std::ofstream cfg(dir / "fanout.yaml");
+    cfg << "source: {kind: poses, objects: " << args.objects << ", fps: " << args.fps
+        << ", realtime: true}\n"
+        << "network: {port: " << port << ", max_clients: " << args.subscribers + 8
+        << ", write_timeout_s: " << args.seconds * 4 + 30 << "}\n"
+        << "stats_interval_s: 0\n";
+  }
+  Trackd trackd({args.trackd, "--config", dir / "fanout.yaml", "--log-level", "warn"},
+                dir / "trackd.log");
+  int probe = -1;
+  for (int i = 0; i < 200 && probe < 0 && trackd.pid > 0; ++i) {
+    probe = Dial(port, 0);
+    if (probe < 0) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  if (probe < 0) {
+    std::fprintf(stderr, "fanout_bench: %s did not start listening on port %d (log: %s)\n",
+                 args.trackd.c_str(), port,
+                 testing_util::RunCommand("cat " + dir / "trackd.log").out.c_str());
+    return 1;
+  }
+  close(probe);
+  const int pid = trackd.pid;
+  const ProcStat start = ReadProc(pid);
+  std::printf("fanout_bench: cvbar-trackd pid %d, VmHWM at start %ld kB\n", pid, start.hwm_kb);
+  const PhaseResult base = RunPhase(args, port, pid, 1, false, "base");
+  const PhaseResult fan = RunPhase(args, port, pid, args.subscribers, false, "fan-out");
+  const PhaseResult stall =
+      RunPhase(args, port, pid, args.subscribers, true, "fan-out, one stalled");
+  std::printf("== summary\n");
+  std::printf(
+      "  p99 %.3f ms with %d subscribers (target < 1 ms); %.3f ms with one stalled "
+      "(%+.1f %%, target within 10 %%)\n",
+      fan.p99_ms, args.subscribers, stall.p99_ms,
+      fan.p99_ms > 0 ? 100.0 * (stall.p99_ms - fan.p99_ms) / fan.p99_ms : 0.0);
+  std::printf(
+      "  daemon CPU per extra subscriber: %.3f %% of a core ((%.1f - %.1f) / %d)\n",
+      args.subscribers > 1 ? (fan.cpu_percent - base.cpu_percent) / (args.subscribers - 1) : 0.0,
+      fan.cpu_percent, base.cpu_percent, args.subscribers - 1);
+  std::printf("  daemon VmHWM: %ld kB before the stalled phase, %ld kB after\n", fan.after.hwm_kb,
+              stall.after.hwm_kb);
+  return trackd.Stop() == 0 ? 0 : 1;  // exit status 0: a clean SIGTERM shutdown
+}
+
+}  // namespace
+}  // namespace cvbar
+
+int main(int argc, char** argv) { return cvbar::Main(argc, argv); }
