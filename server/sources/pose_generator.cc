@@ -8,6 +8,7 @@
 #include <cstdio>
 
 #include "server/base/clock.h"
+#include "server/base/log.h"
 
 namespace cvbar {
 
@@ -82,6 +83,15 @@ Status PoseGeneratorSource::Start() {
   return OkStatus();
 }
 
+void PoseGeneratorSource::Stop() {
+  stop_ = true;
+  if (missed_ > 0 && !reported_.exchange(true))
+    CVBAR_LOG(kWarn, "sources",
+              "poses source: %llu of %llu deadlines missed (the consumer was late)",
+              static_cast<unsigned long long>(missed_.load()),
+              static_cast<unsigned long long>(missed_.load() + delivered_.load()));
+}
+
 std::vector<ObjectInfo> PoseGeneratorSource::Objects() const {
   std::vector<ObjectInfo> v;
   for (int i = 0; i < generator_.objects(); ++i) v.push_back(generator_.Info(i));
@@ -90,8 +100,8 @@ std::vector<ObjectInfo> PoseGeneratorSource::Objects() const {
 
 Result<FrameSet> PoseGeneratorSource::Next() {
   if (!started_) return FailedPrecondition("poses source: Next() before Start()");
-  if (options_.max_frames >= 0 && static_cast<int64_t>(delivered_) >= options_.max_frames)
-    return OutOfRange("poses source: " + std::to_string(delivered_) + " frame sets delivered");
+  if (options_.max_frames >= 0 && static_cast<int64_t>(delivered_.load()) >= options_.max_frames)
+    return OutOfRange("poses source: " + std::to_string(delivered_.load()) + " frame sets delivered");
   // Deadline k: t0 + k / fps, computed from k (not by adding periods) so
   // rounding never accumulates.
   auto deadline = [this](uint64_t k) {

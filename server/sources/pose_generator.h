@@ -75,7 +75,8 @@ class PoseGeneratorSource final : public FrameSource {
   // Stop() (which wakes a sleeping Next() within 50 ms).
   Result<FrameSet> Next() override;
   std::vector<CameraStatus> camera_status() const override { return {}; }
-  void Stop() override { stop_ = true; }
+  // Also logs the missed deadlines, once, if there were any.
+  void Stop() override;
   // No cameras: an empty rig, so no calibration file is needed.
   std::optional<Rig> BuiltinRig() const override { return Rig{}; }
 
@@ -90,11 +91,12 @@ class PoseGeneratorSource final : public FrameSource {
   Options options_;
   PoseGenerator generator_;
   std::atomic<bool> stop_{false};
+  std::atomic<bool> reported_{false};
   bool started_ = false;
   int64_t t0_ns_ = 0;
   int64_t period_ns_ = 0;
-  uint64_t k_ = 0;  // index of the next deadline
-  uint64_t delivered_ = 0;
+  uint64_t k_ = 0;                      // index of the next deadline
+  std::atomic<uint64_t> delivered_{0};  // written by Next(), read by Stop()
   std::atomic<uint64_t> missed_{0};
 };
 
