@@ -22,6 +22,9 @@ layout(constant_id = 0) const bool kSkipEmpty = true;
 layout(constant_id = 1) const bool kShading = false;
 // Maximum intensity projection instead of compositing (DvrMode::kMip).
 layout(constant_id = 4) const bool kMip = false;
+// A colour volume (RGBA texture): the colour is the voxel's RGB, the
+// transfer function gives the opacity of the scalar in A.
+layout(constant_id = 5) const bool kColour = false;
 
 layout(binding = 0, rgba8) uniform writeonly image2D out_image;
 
@@ -52,6 +55,12 @@ layout(binding = 4, std430) readonly buffer TransferFunction { uvec2 tf[256]; };
 vec4 Classify(float v) {
   uvec2 e = tf[int(v * 255.0 + 0.5)];
   return vec4(unpackUnorm2x16(e.x), unpackUnorm2x16(e.y));
+}
+
+// The scalar the transfer function classifies, trilinear at texture position p.
+float Scalar(vec3 p) {
+  vec4 s = textureLod(volume_tex, p, 0.0);
+  return kColour ? s.a : s.r;
 }
 
 float Hash(uvec2 p) {
@@ -110,6 +119,7 @@ void main() {
 
   vec4 acc = vec4(0.0);
   float v_max = -1.0;  // MIP: the largest visible value so far
+  vec3 rgb_max = vec3(0.0);  // MIP of a colour volume: that voxel's colour
   if (t_clip < t_far) {
     float dt = u.march.x;
     float inv_dt = 1.0 / dt;
@@ -143,20 +153,25 @@ void main() {
       }
       // March this brick; always take the sample at t, so every pass advances.
       do {
-        float v = textureLod(volume_tex, o + t * d, 0.0).r;
+        vec4 s = textureLod(volume_tex, o + t * d, 0.0);
+        float v = kColour ? s.a : s.r;
         vec4 c = Classify(v);
+        if (kColour) c.rgb = s.rgb;
         if (kMip) {
-          if (c.a > 0.0) v_max = max(v_max, v);
+          if (c.a > 0.0 && v > v_max) {
+            v_max = v;
+            rgb_max = s.rgb;
+          }
         } else if (c.a > 0.0) {
           if (kShading) {
             vec3 p = o + t * d;
             vec3 h = u.voxel_size.xyz;
-            vec3 g = vec3(textureLod(volume_tex, p + vec3(h.x, 0, 0), 0.0).r -
-                              textureLod(volume_tex, p - vec3(h.x, 0, 0), 0.0).r,
-                          textureLod(volume_tex, p + vec3(0, h.y, 0), 0.0).r -
-                              textureLod(volume_tex, p - vec3(0, h.y, 0), 0.0).r,
-                          textureLod(volume_tex, p + vec3(0, 0, h.z), 0.0).r -
-                              textureLod(volume_tex, p - vec3(0, 0, h.z), 0.0).r);
+            vec3 g = vec3(Scalar(p + vec3(h.x, 0, 0)) -
+                              Scalar(p - vec3(h.x, 0, 0)),
+                          Scalar(p + vec3(0, h.y, 0)) -
+                              Scalar(p - vec3(0, h.y, 0)),
+                          Scalar(p + vec3(0, 0, h.z)) -
+                              Scalar(p - vec3(0, 0, h.z)));
             // Normals transform with the transpose of texture_from_world.
             vec3 n = transpose(mat3(u.texture_from_world)) * (g / (2.0 * h));
             float len = length(n);
@@ -178,7 +193,7 @@ void main() {
       } while (t < t_end);
     }
   }
-  if (kMip && v_max >= 0.0) acc = vec4(Classify(v_max).rgb, 1.0);
+  if (kMip && v_max >= 0.0) acc = vec4(kColour ? rgb_max : Classify(v_max).rgb, 1.0);
   vec3 rgb = acc.rgb + (1.0 - acc.a) * u.background.rgb * u.background.a;
   ivec2 end = min(px + stride, u.image_size.xy);
   for (int y = px.y; y < end.y; ++y)

@@ -14,6 +14,8 @@
 #version 450
 
 layout(constant_id = 1) const bool kShading = false;
+// A colour volume (RGBA texture): colour from RGB, opacity from the scalar in A.
+layout(constant_id = 2) const bool kColour = false;
 
 layout(binding = 0, std140) uniform SliceParams {
   mat4 texture_from_world;
@@ -36,25 +38,31 @@ layout(location = 0) in vec3 point_texture;
 layout(location = 1) in vec3 ray_world;  // eye -> fragment
 layout(location = 0) out vec4 out_color;
 
+float Scalar(vec3 p) {
+  vec4 s = textureLod(volume_tex, p, 0.0);
+  return kColour ? s.a : s.r;
+}
+
 void main() {
   if (dot(u.clip.xyz, u.eye_world.xyz + ray_world) + u.clip.w > 0.0) discard;
-  float v = textureLod(volume_tex, point_texture, 0.0).r;
+  vec4 s = textureLod(volume_tex, point_texture, 0.0);
+  float v = kColour ? s.a : s.r;
   uvec2 e = tf[int(v * 255.0 + 0.5)];
   float tau = unpackHalf2x16(e.y).y;
   if (tau <= 0.0) discard;
-  vec3 rgb = vec3(unpackUnorm2x16(e.x), unpackUnorm2x16(e.y).x);
+  vec3 rgb = kColour ? s.rgb : vec3(unpackUnorm2x16(e.x), unpackUnorm2x16(e.y).x);
   float len = length(ray_world);
   float path_scale = len / max(abs(dot(ray_world, u.slice_normal.xyz)), 0.05 * len);  // 1 / cos
   float a = 1.0 - exp2(-tau * path_scale);
   if (kShading) {
     vec3 p = point_texture;
     vec3 h = u.voxel_size.xyz;
-    vec3 g = vec3(textureLod(volume_tex, p + vec3(h.x, 0, 0), 0.0).r -
-                      textureLod(volume_tex, p - vec3(h.x, 0, 0), 0.0).r,
-                  textureLod(volume_tex, p + vec3(0, h.y, 0), 0.0).r -
-                      textureLod(volume_tex, p - vec3(0, h.y, 0), 0.0).r,
-                  textureLod(volume_tex, p + vec3(0, 0, h.z), 0.0).r -
-                      textureLod(volume_tex, p - vec3(0, 0, h.z), 0.0).r);
+    vec3 g = vec3(Scalar(p + vec3(h.x, 0, 0)) -
+                      Scalar(p - vec3(h.x, 0, 0)),
+                  Scalar(p + vec3(0, h.y, 0)) -
+                      Scalar(p - vec3(0, h.y, 0)),
+                  Scalar(p + vec3(0, 0, h.z)) -
+                      Scalar(p - vec3(0, 0, h.z)));
     // Normals transform with the transpose of texture_from_world.
     vec3 n = transpose(mat3(u.texture_from_world)) * (g / (2.0 * h));
     float n_len = length(n);

@@ -75,6 +75,7 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
                              .Specialization(2, uint32_t(stage->group_w_))
                              .Specialization(3, uint32_t(stage->group_h_))
                              .Specialization(4, options.mode == DvrMode::kMip ? 1 : 0)
+                             .Specialization(5, source->bindings().colour ? 1 : 0)
                              .Build());
 
   // The skip grid is built from the uncorrected alphas: a value is visible

@@ -81,7 +81,7 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
                *have_raw = true;
                return OkStatus();
              })
-      .Value("raw-type", "T", "raw voxel type u8|i16|u16|f32 (default u8)",
+      .Value("raw-type", "T", "raw voxel type u8|i16|u16|f32|rgb8|rgba8 (default u8)",
              [raw](const std::string& text) {
                CVBAR_ASSIGN_OR_RETURN(raw->type, ParseVoxelType(text));
                return OkStatus();

@@ -164,6 +164,7 @@ Result<std::unique_ptr<SliceStage>> SliceStage::Create(const VulkanDevice& devic
           .Binding(2, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, VK_SHADER_STAGE_FRAGMENT_BIT)
           .VertexVec3(kVertexBytes)
           .Specialization(1, options.shading ? 1 : 0)
+          .Specialization(2, source->bindings().colour ? 1 : 0)
           .ColorFormat(stage->accum_format_)
           .Build());
 

@@ -34,7 +34,37 @@ constexpr int kOffQuatern = 256;
 constexpr int kOffSrow = 280;
 constexpr int kOffMagic = 344;
 
-constexpr int kDtU8 = 2, kDtI16 = 4, kDtF32 = 16, kDtU16 = 512;
+constexpr int kDtU8 = 2, kDtI16 = 4, kDtF32 = 16, kDtRgb24 = 128, kDtU16 = 512, kDtRgba32 = 2304;
+
+bool IsColour(VoxelType type) { return type == VoxelType::kRgb8 || type == VoxelType::kRgba8; }
+
+// A colour volume from its packed bytes (RGB or RGBA, i fastest): colour
+// kept as is, the scalar is alpha or, for RGB, the luma. No windowing: the
+// bytes are already display values.
+Volume ColourVolume(const std::vector<uint8_t>& bytes, size_t n, VoxelType type,
+                    const std::array<int, 3>& dims, const Eigen::Vector3d& spacing) {
+  Volume v;
+  v.dims = dims;
+  v.spacing_m = spacing;
+  v.voxels.resize(n);
+  v.rgba.resize(4 * n);
+  const int step = VoxelTypeBytes(type);
+  const uint8_t* p = bytes.data();
+  for (size_t i = 0; i < n; ++i, p += step) {
+    const uint8_t s =
+        type == VoxelType::kRgba8
+            ? p[3]
+            : static_cast<uint8_t>((299 * p[0] + 587 * p[1] + 114 * p[2] + 500) / 1000);
+    v.rgba[4 * i] = p[0];
+    v.rgba[4 * i + 1] = p[1];
+    v.rgba[4 * i + 2] = p[2];
+    v.rgba[4 * i + 3] = s;
+    v.voxels[i] = s;
+  }
+  v.window_low = 0;
+  v.window_high = 255;
+  return v;
+}
 
 std::string DatatypeName(int dt) {
   switch (dt) {
@@ -140,6 +170,10 @@ std::vector<float> Decode(const std::vector<uint8_t>& bytes, size_t n, VoxelType
         break;
       case VoxelType::kF32:
         raw = Load<float>(p, swap);
+        break;
+      case VoxelType::kRgb8:  // colour never reaches Decode (ColourVolume)
+      case VoxelType::kRgba8:
+        raw = p[0];
         break;
     }
     out[i] = static_cast<float>(slope * raw + inter);
@@ -265,15 +299,20 @@ const char* VoxelTypeName(VoxelType type) {
       return "u16";
     case VoxelType::kF32:
       return "f32";
+    case VoxelType::kRgb8:
+      return "rgb8";
+    case VoxelType::kRgba8:
+      return "rgba8";
   }
   return "?";
 }
 
 Result<VoxelType> ParseVoxelType(const std::string& name) {
-  for (VoxelType t : {VoxelType::kU8, VoxelType::kI16, VoxelType::kU16, VoxelType::kF32}) {
+  for (VoxelType t : {VoxelType::kU8, VoxelType::kI16, VoxelType::kU16, VoxelType::kF32,
+                      VoxelType::kRgb8, VoxelType::kRgba8}) {
     if (name == VoxelTypeName(t)) return t;
   }
-  return InvalidArgument("voxel type '" + name + "': use u8, i16, u16 or f32");
+  return InvalidArgument("voxel type '" + name + "': use u8, i16, u16, f32, rgb8 or rgba8");
 }
 
 int VoxelTypeBytes(VoxelType type) {
@@ -284,7 +323,10 @@ int VoxelTypeBytes(VoxelType type) {
     case VoxelType::kU16:
       return 2;
     case VoxelType::kF32:
+    case VoxelType::kRgba8:
       return 4;
+    case VoxelType::kRgb8:
+      return 3;
   }
   return 1;
 }
@@ -426,9 +468,16 @@ Result<Volume> LoadNiftiUnguarded(const std::string& path, const VolumeLoadOptio
     case kDtF32:
       type = VoxelType::kF32;
       break;
+    case kDtRgb24:
+      type = VoxelType::kRgb8;
+      break;
+    case kDtRgba32:
+      type = VoxelType::kRgba8;
+      break;
     default:
       return Unimplemented(path + ": datatype " + std::to_string(datatype) + " (" +
-                           DatatypeName(datatype) + ") is not supported; use u8, i16, u16 or f32");
+                           DatatypeName(datatype) +
+                           ") is not supported; use u8, i16, u16, f32, rgb24 or rgba32");
   }
   const int bitpix = Load<int16_t>(h + kOffBitpix, swap);
   if (bitpix != 8 * VoxelTypeBytes(type)) {
@@ -541,8 +590,10 @@ Result<Volume> LoadNiftiUnguarded(const std::string& path, const VolumeLoadOptio
                          ReadVoxelBytes(in, path, *data_bytes, facts.gzip));
 
   Volume v;
-  if (type == VoxelType::kU8 && slope == 1 && inter == 0 &&
-      options.window == VolumeLoadOptions::Window::kMinMax) {
+  if (IsColour(type)) {
+    v = ColourVolume(bytes, n, type, dims, spacing);
+  } else if (type == VoxelType::kU8 && slope == 1 && inter == 0 &&
+             options.window == VolumeLoadOptions::Window::kMinMax) {
     // Fast path (the common MRI template case): stretch min..max in integers.
     auto [mn, mx] = std::minmax_element(bytes.begin(), bytes.end());
     int lo = *mn, hi = *mx > *mn ? *mx : *mn + 1;
@@ -601,8 +652,10 @@ Result<Volume> LoadRawVolumeUnguarded(const RawVolumeSpec& spec, const VolumeLoa
   CVBAR_ASSIGN_OR_RETURN(std::vector<uint8_t> bytes,
                          ReadVoxelBytes(in, path, *data_bytes, facts.gzip));
   const bool host_big = std::endian::native == std::endian::big;
-  Volume v = NormaliseToU8(Decode(bytes, n, spec.type, spec.big_endian != host_big, 1.0, 0.0),
-                           spec.dims, spec.spacing_m, options, spec.type != VoxelType::kU8);
+  Volume v = IsColour(spec.type)
+                 ? ColourVolume(bytes, n, spec.type, spec.dims, spec.spacing_m)
+                 : NormaliseToU8(Decode(bytes, n, spec.type, spec.big_endian != host_big, 1.0, 0.0),
+                                 spec.dims, spec.spacing_m, options, spec.type != VoxelType::kU8);
   v.source_type = spec.type;
   v.source = spec.path;
   return v;

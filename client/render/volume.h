@@ -38,8 +38,12 @@ namespace cvbar {
 // Colin27 (181 x 217 x 181, 1 mm, u8), Debian package mricron-data.
 inline constexpr const char* kDefaultVolumePath = "/usr/share/mricron/templates/ch2.nii.gz";
 
-enum class VoxelType { kU8, kI16, kU16, kF32 };
-// "u8", "i16", "u16", "f32".
+// Scalars, or colour: kRgb8 / kRgba8 (NIfTI RGB24 / RGBA32, e.g. colour
+// cryosections) keep their colour for the renderer, and their scalar (for
+// the transfer function's opacity, the grids and the histogram) is the alpha
+// channel, or for RGB the luma (Rec. 601).
+enum class VoxelType { kU8, kI16, kU16, kF32, kRgb8, kRgba8 };
+// "u8", "i16", "u16", "f32", "rgb8", "rgba8".
 const char* VoxelTypeName(VoxelType type);
 // Parses the names above. kInvalidArgument otherwise.
 Result<VoxelType> ParseVoxelType(const std::string& name);
@@ -57,6 +61,9 @@ struct Volume {
   // uploaded as R16_UNORM so Hounsfield data keeps its precision on the GPU;
   // empty for u8 sources. `voxels` (8 bits) stays for the CPU-side grids.
   std::vector<uint16_t> voxels16;
+  // Colour volumes (rgb8, rgba8): 4 bytes per voxel, R G B and the scalar
+  // (= voxels) in A; uploaded as R8G8B8A8_UNORM. Empty for scalar sources.
+  std::vector<uint8_t> rgba;
   // Data values (after scl_slope/inter) that map to 0 and 255.
   double window_low = 0, window_high = 255;
   VoxelType source_type = VoxelType::kU8;

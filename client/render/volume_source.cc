@@ -63,13 +63,18 @@ Result<std::unique_ptr<TextureVolumeSource>> TextureVolumeSource::Create(const V
   // 16-bit sources stay 16 bits (R16_UNORM); the shader samples either as
   // a normalised float.
   const bool wide = volume.voxels16.size() == volume.voxel_count();
+  const bool colour = volume.rgba.size() == 4 * volume.voxel_count();
   CVBAR_ASSIGN_OR_RETURN(src->texture_,
                          VulkanImageBuilder(device)
                              .Extent3D(volume.dims[0], volume.dims[1], volume.dims[2])
-                             .Format(wide ? VK_FORMAT_R16_UNORM : VK_FORMAT_R8_UNORM)
+                             .Format(colour ? VK_FORMAT_R8G8B8A8_UNORM
+                                     : wide ? VK_FORMAT_R16_UNORM
+                                            : VK_FORMAT_R8_UNORM)
                              .Usage(VK_IMAGE_USAGE_SAMPLED_BIT)
                              .Build());
-  if (wide) {
+  if (colour) {
+    CVBAR_RETURN_IF_ERROR(src->texture_.Upload(device, volume.rgba.data(), volume.rgba.size()));
+  } else if (wide) {
     CVBAR_RETURN_IF_ERROR(src->texture_.Upload(device, volume.voxels16.data(),
                                                volume.voxels16.size() * sizeof(uint16_t)));
   } else {
@@ -109,6 +114,7 @@ VolumeBindings TextureVolumeSource::bindings() const {
   b.grid_dims = grid_.dims();
   b.brick_size = grid_.brick_size();
   b.occupied_box = occupied_box_;
+  b.colour = texture_.format() == VK_FORMAT_R8G8B8A8_UNORM;
   return b;
 }
 

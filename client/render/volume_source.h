@@ -74,6 +74,9 @@ struct VolumeBindings {
   // Texture-space box of the visible bricks (lo xyz, hi xyz); rays are
   // clipped to it. The whole volume until a transfer function is set.
   std::array<float, 6> occupied_box = {0, 0, 0, 1, 1, 1};
+  // The volume texture is RGBA (a colour volume): colour in RGB, the scalar
+  // the transfer function classifies in A. Else the scalar is in R.
+  bool colour = false;
 };
 
 class VolumeSource {
@@ -93,7 +96,8 @@ class VolumeSource {
 class TextureVolumeSource : public VolumeSource {
  public:
   // Uploads the voxels as an R8_UNORM 3D texture (R16_UNORM from voxels16
-  // when the volume has them) and builds the brick grid.
+  // when the volume has them, R8G8B8A8_UNORM from rgba for colour volumes)
+  // and builds the brick grid.
   // kFailedPrecondition when the device cannot hold the texture.
   static Result<std::unique_ptr<TextureVolumeSource>> Create(const VulkanDevice& device,
                                                              Volume volume, int brick_size = 8);
@@ -102,7 +106,7 @@ class TextureVolumeSource : public VolumeSource {
   Status SetTransferFunction(const TransferFunction& tf) override;
   VolumeBindings bindings() const override;
   double occupied_fraction() const override { return occupied_fraction_; }
-  // R8_UNORM, or R16_UNORM for a volume with voxels16.
+  // R8_UNORM, R16_UNORM for a volume with voxels16, R8G8B8A8_UNORM for colour.
   VkFormat texture_format() const { return texture_.format(); }
 
  private:

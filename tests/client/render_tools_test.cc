@@ -145,6 +145,34 @@ TEST(RenderMip, SlicesRefuseIt) {
   EXPECT_NE(r.status().message().find("ray marcher"), std::string::npos) << r.status().ToString();
 }
 
+// A colour volume (rgba8): a cube whose left half is red and right half
+// blue, opaque through the scalar in A. Both methods show the voxels'
+// colours, not the transfer function's (white here).
+TEST(RenderColour, VoxelColoursReachTheImage) {
+  Volume v = BlockVolume(0, 255);
+  v.rgba.assign(4 * v.voxel_count(), 0);
+  for (size_t i = 0; i < v.voxel_count(); ++i) {
+    const bool left = int(i % 32) < 16;
+    v.rgba[4 * i] = left ? 255 : 0;
+    v.rgba[4 * i + 2] = left ? 0 : 255;
+    v.rgba[4 * i + 3] = v.voxels[i];
+  }
+  for (DvrMethod method : {DvrMethod::kRaymarch, DvrMethod::kSlices}) {
+    SCOPED_TRACE(DvrMethodName(method));
+    std::unique_ptr<VolumeRenderer> r = MakeRenderer(v, kOpaqueAboveMid, method);
+    if (!r) GTEST_FAIL() << "no Vulkan device";
+    CaptureSink c;
+    ASSERT_TRUE(r->RenderFrame(CentreFrame(), {}, &c).ok());
+    const uint8_t* left = c.View(0).row(kH / 2) + 4 * (kW / 2 - 4);
+    const uint8_t* right = c.View(0).row(kH / 2) + 4 * (kW / 2 + 4);
+    EXPECT_GT(left[0], 200);
+    EXPECT_LT(left[2], 30);
+    EXPECT_GT(right[2], 200);
+    EXPECT_LT(right[0], 30);
+    EXPECT_LT(left[1] + right[1], 30);  // no white from the transfer function
+  }
+}
+
 TEST(ClipTool, RigidToolCutsAlongItsZAxisAPointToolFacesTheViewer) {
   ToolPose rigid;
   rigid.dof = 6;

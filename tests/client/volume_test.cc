@@ -156,6 +156,49 @@ TEST(Nifti, BigEndianFloatWithSlopeOffsetAndExtensionGap) {
   ExpectRampNormalised(*v);
 }
 
+// RGB24 and RGBA32 keep their colour; the scalar is the luma (RGB) or the
+// alpha (RGBA), unwindowed.
+TEST(Nifti, ReadsColourVolumes) {
+  TempDir dir;
+  Header h;
+  h.datatype = 128;  // RGB24
+  h.bitpix = 24;
+  std::vector<uint8_t> rgb(24 * 3);
+  for (int i = 0; i < 24; ++i) {
+    rgb[3 * i] = static_cast<uint8_t>(10 * i);
+    rgb[3 * i + 1] = 200;
+    rgb[3 * i + 2] = static_cast<uint8_t>(255 - i);
+  }
+  WritePlain(dir.File("rgb.nii"), Concat(HeaderBytes(h), rgb));
+  Result<Volume> a = LoadNifti(dir.File("rgb.nii"));
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  EXPECT_EQ(a->source_type, VoxelType::kRgb8);
+  ASSERT_EQ(a->rgba.size(), 4u * 24);
+  for (int i = 0; i < 24; ++i) {
+    const int luma = (299 * 10 * i + 587 * 200 + 114 * (255 - i) + 500) / 1000;
+    EXPECT_EQ(a->rgba[4 * i], 10 * i);
+    EXPECT_EQ(a->rgba[4 * i + 2], 255 - i);
+    EXPECT_EQ(a->rgba[4 * i + 3], luma);
+    EXPECT_EQ(a->voxels[i], luma);
+  }
+
+  h.datatype = 2304;  // RGBA32
+  h.bitpix = 32;
+  std::vector<uint8_t> rgba(24 * 4, 7);
+  for (int i = 0; i < 24; ++i) rgba[4 * i + 3] = static_cast<uint8_t>(i);
+  WritePlain(dir.File("rgba.nii"), Concat(HeaderBytes(h), rgba));
+  Result<Volume> b = LoadNifti(dir.File("rgba.nii"));
+  ASSERT_TRUE(b.ok()) << b.status().ToString();
+  EXPECT_EQ(b->rgba, rgba);
+  for (int i = 0; i < 24; ++i) EXPECT_EQ(b->voxels[i], i);  // alpha, not stretched
+
+  h.bitpix = 24;  // RGBA32 with 24 bits per voxel
+  WritePlain(dir.File("bad.nii"), Concat(HeaderBytes(h), rgba));
+  Result<Volume> c = LoadNifti(dir.File("bad.nii"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("bitpix"), std::string::npos) << c.status().ToString();
+}
+
 TEST(Nifti, ReadsU8AndU16) {
   TempDir dir;
   Header h;
