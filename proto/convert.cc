@@ -80,6 +80,7 @@ void ToProto(const ServerInfo& info, v1::Hello* out) {
   for (const auto& c : info.capabilities) out->add_capabilities(c);
   out->set_canvas_width_m(info.canvas_width_m);
   out->set_canvas_height_m(info.canvas_height_m);
+  out->set_auth_required(info.auth_required);
 }
 
 ServerInfo FromProto(const v1::Hello& hello) {
@@ -89,6 +90,7 @@ ServerInfo FromProto(const v1::Hello& hello) {
   info.capabilities.assign(hello.capabilities().begin(), hello.capabilities().end());
   info.canvas_width_m = hello.canvas_width_m();
   info.canvas_height_m = hello.canvas_height_m();
+  info.auth_required = hello.auth_required();
   return info;
 }
 
@@ -219,6 +221,8 @@ std::map<std::string, double> FlattenStats(const DaemonStats& s) {
   v["server.frames_dropped"] = count(s.server.frames_dropped);
   v["server.sessions_timed_out"] = count(s.server.sessions_timed_out);
   v["server.sessions_rejected"] = count(s.server.sessions_rejected);
+  v["server.auth_failures"] = count(s.server.auth_failures);
+  v["server.permission_denied"] = count(s.server.permission_denied);
   return v;
 }
 
@@ -300,6 +304,28 @@ TeachResult FromProto(const v1::TeachResult& result) {
   r.sat_min = result.sat_min();
   r.val_min = result.val_min();
   return r;
+}
+
+void ToProto(const Parameter& parameter, v1::Parameter* out) {
+  out->set_key(parameter.key);
+  out->set_value(parameter.value);
+  out->set_help(parameter.help);
+}
+
+Parameter FromProto(const v1::Parameter& parameter) {
+  return {parameter.key(), parameter.value(), parameter.help()};
+}
+
+void ToProto(const std::vector<Parameter>& parameters, v1::ParameterList* out) {
+  out->clear_parameters();
+  for (const Parameter& p : parameters) ToProto(p, out->add_parameters());
+}
+
+std::vector<Parameter> FromProto(const v1::ParameterList& list) {
+  std::vector<Parameter> out;
+  out.reserve(list.parameters_size());
+  for (const v1::Parameter& p : list.parameters()) out.push_back(FromProto(p));
+  return out;
 }
 
 }  // namespace cvbar

@@ -70,4 +70,9 @@ TeachRequest FromProto(const v1::Query::Teach& teach);
 void ToProto(const TeachResult& result, v1::TeachResult* out);
 TeachResult FromProto(const v1::TeachResult& result);
 
+void ToProto(const Parameter& parameter, v1::Parameter* out);
+Parameter FromProto(const v1::Parameter& parameter);
+void ToProto(const std::vector<Parameter>& parameters, v1::ParameterList* out);
+std::vector<Parameter> FromProto(const v1::ParameterList& list);
+
 }  // namespace cvbar

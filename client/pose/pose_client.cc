@@ -5,7 +5,10 @@
 #include <boost/asio.hpp>
 #include <cctype>
 #include <chrono>
+#include <cstdlib>
+#include <fstream>
 #include <functional>
+#include <sstream>
 
 #include "proto/convert.h"
 #include "proto/framing.h"
@@ -74,6 +77,7 @@ struct PoseClient::Impl {
   bool want_subscription = false;  // Reconnect() restores it
   bool got_hello = false;
   ServerInfo info;
+  std::string role;     // granted by the server's AuthResult
   Status server_error;  // a top-level Error the server sent before closing
   Status lost_reason;   // why the last connection ended
 
@@ -123,6 +127,7 @@ struct PoseClient::Impl {
     decoder.Reset();
     got_hello = false;
     info = ServerInfo{};
+    role.clear();
     server_error = OkStatus();
     pending_id = 0;
     reply.reset();
@@ -193,6 +198,47 @@ struct PoseClient::Impl {
     }
     CVBAR_LOG(kDebug, "net", "connected to %s ('%s', protocol %u)", where.c_str(),
               info.server_name.c_str(), info.protocol_version);
+    if (!info.auth_required) {
+      role = "control";
+      return OkStatus();
+    }
+    if (Status a = Authenticate(deadline); !a.ok()) {
+      CloseSocket();
+      lost_reason = a;
+      return a;
+    }
+    return OkStatus();
+  }
+
+  // Sends Options::token and waits for the AuthResult (by hand, not through
+  // Call: that could dial again).
+  Status Authenticate(Clock::time_point deadline) {
+    const std::string prefix = "cannot connect to " + where + ": ";
+    if (options.token.empty())
+      return Status(StatusCode::kUnauthenticated,
+                    prefix + "the server requires a token (--token-file FILE or CVBAR_TOKEN)");
+    v1::Message m;
+    v1::Query* q = m.mutable_query();
+    q->set_request_id(next_request_id++);
+    q->mutable_authenticate()->set_token(options.token);
+    pending_id = q->request_id();
+    reply.reset();
+    Status s = Send(m, deadline);
+    if (s.ok()) s = WaitFor([&] { return reply.has_value() || !server_error.ok(); }, deadline);
+    pending_id = 0;
+    if (!s.ok() || !reply) {
+      if (!server_error.ok()) return Status(server_error.code(), prefix + server_error.message());
+      return Status(s.code(), prefix + "authenticating: " + s.message());
+    }
+    v1::Reply r = std::move(*reply);
+    reply.reset();
+    if (r.result_case() == v1::Reply::kError) {
+      const Status e = FromProto(r.error());
+      return Status(e.code(), prefix + e.message());
+    }
+    if (r.result_case() != v1::Reply::kAuth) return WrongKind("Authenticate", r);
+    role = r.auth().role();
+    CVBAR_LOG(kDebug, "net", "authenticated to %s: role %s", where.c_str(), role.c_str());
     return OkStatus();
   }
 
@@ -466,6 +512,44 @@ Result<TeachResult> PoseClient::Teach(const TeachRequest& request) {
   CVBAR_ASSIGN_OR_RETURN(v1::Reply r, impl_->Call(std::move(q), "Teach"));
   if (r.result_case() != v1::Reply::kTeach) return Impl::WrongKind("Teach", r);
   return FromProto(r.teach());
+}
+
+Result<Parameter> PoseClient::SetParameter(const std::string& key, const std::string& value) {
+  v1::Query q;
+  q.mutable_set_parameter()->set_key(key);
+  q.mutable_set_parameter()->set_value(value);
+  CVBAR_ASSIGN_OR_RETURN(v1::Reply r, impl_->Call(std::move(q), "SetParameter"));
+  if (r.result_case() != v1::Reply::kParameter) return Impl::WrongKind("SetParameter", r);
+  return FromProto(r.parameter());
+}
+
+Result<std::vector<Parameter>> PoseClient::ListParameters() {
+  v1::Query q;
+  q.mutable_list_parameters();
+  CVBAR_ASSIGN_OR_RETURN(v1::Reply r, impl_->Call(std::move(q), "ListParameters"));
+  if (r.result_case() != v1::Reply::kParameters) return Impl::WrongKind("ListParameters", r);
+  return FromProto(r.parameters());
+}
+
+const std::string& PoseClient::role() const { return impl_->role; }
+
+Result<std::string> ReadClientToken(const std::string& token_file) {
+  if (token_file.empty()) {
+    const char* env = std::getenv("CVBAR_TOKEN");
+    return std::string(env ? env : "");
+  }
+  std::ifstream f(token_file);
+  if (!f) return NotFound(token_file + ": cannot read the token file");
+  std::string line;
+  for (int n = 0; n < 10000 && std::getline(f, line); ++n) {
+    if (const size_t hash = line.find('#'); hash != std::string::npos) line.resize(hash);
+    std::istringstream words(line);
+    std::string first, second;
+    if (!(words >> first)) continue;
+    if ((first == "read" || first == "control") && words >> second) return second;
+    return first;
+  }
+  return InvalidArgument(token_file + ": no token in it");
 }
 
 }  // namespace cvbar

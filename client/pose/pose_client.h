@@ -19,6 +19,11 @@
 // message unchanged (kNotFound "no object named 'foo'"). With auto_reconnect a
 // call that finds the connection lost dials once and retries once.
 //
+// Access: when the server's Hello says auth_required, Connect() (and every
+// reconnect) sends Options::token at once; a missing or refused token fails
+// Connect() with UNAUTHENTICATED naming the server. Teach and SetParameter
+// with a read token return the server's PERMISSION_DENIED.
+//
 // Not thread-safe: use one client per thread.
 #pragma once
 
@@ -43,6 +48,9 @@ class PoseClient {
     int connect_timeout_ms = 2000;
     int query_timeout_ms = 2000;
     bool auto_reconnect = false;
+    // Access token (server/net/access.h), sent when the server requires one.
+    // Travels in clear: see README, Security model.
+    std::string token;
     // Largest frame accepted from the server (bytes); must be in [1, 2^30].
     size_t max_frame_bytes = size_t{1} << 20;
     // INVALID_ARGUMENT naming the field ("pose_client.port: ..."); Connect() runs it.
@@ -72,6 +80,13 @@ class PoseClient {
   Result<Stats> GetStats();
   Result<WorldSnapshot> GetWorld();
   Result<TeachResult> Teach(const TeachRequest& request);
+  // Changes a run-time tracking parameter (control token); returns it as now
+  // in force. NOT_FOUND: unknown key; INVALID_ARGUMENT: refused value.
+  Result<Parameter> SetParameter(const std::string& key, const std::string& value);
+  Result<std::vector<Parameter>> ListParameters();
+  // The role the server granted ("read", "control"); "control" when it
+  // requires no token; empty before Connect().
+  const std::string& role() const;
 
   // The newest WorldSnapshot the server pushed to this subscribed
   // connection (on Subscribe and whenever the world changes); updated by any
@@ -82,5 +97,11 @@ class PoseClient {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// The token a client presents: the first token of `token_file` when given
+// (a line `ROLE TOKEN [NAME]` of a server token file, or a line holding only
+// the token; `#` comments skipped), else the CVBAR_TOKEN environment
+// variable, else empty. Errors name the file: "tokens: no token in it".
+Result<std::string> ReadClientToken(const std::string& token_file);
 
 }  // namespace cvbar

@@ -19,6 +19,9 @@ struct ServerInfo {
   std::vector<std::string> capabilities;  // e.g. "pose-stream", "get-pose", "teach"
   double canvas_width_m = 0.0;            // the world frame's canvas, metres
   double canvas_height_m = 0.0;
+  // The client must authenticate (Query.authenticate) before anything else;
+  // set by the server (it has a token file), not by the PoseService.
+  bool auth_required = false;
 };
 
 struct ObjectInfo {
@@ -72,6 +75,8 @@ struct ServerStats {
   uint64_t frames_dropped = 0;      // server.frames_dropped (slow subscribers)
   uint64_t sessions_timed_out = 0;  // server.sessions_timed_out (stalled or silent peers)
   uint64_t sessions_rejected = 0;   // server.sessions_rejected (over max_clients, bad framing)
+  uint64_t auth_failures = 0;       // server.auth_failures (wrong tokens)
+  uint64_t permission_denied = 0;   // server.permission_denied (read role asked for control)
 };
 
 struct DaemonStats {
@@ -92,6 +97,15 @@ struct DaemonStats {
 // in ms, counters), the names given beside DaemonStats' fields.
 struct Stats {
   std::map<std::string, double> values;
+};
+
+// A tracking parameter that may be changed at run time (SetParameter).
+// `key` is its path in the config file ("pipeline.motion.delta1"), `value`
+// its text as the config file would spell it ("12", "0.5", "true").
+struct Parameter {
+  std::string key;
+  std::string value;
+  std::string help;  // one line: meaning, unit and range
 };
 
 // Teaching a marker's colour from pixels of one camera's latest frame.

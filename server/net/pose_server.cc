@@ -21,6 +21,7 @@
 #include "proto/framing.h"
 #include "server/base/clock.h"
 #include "server/base/log.h"
+#include "server/net/access.h"
 
 namespace cvbar {
 namespace {
@@ -89,6 +90,13 @@ struct ServerCore {
   std::atomic<uint64_t> rejected{0};   // server full, broken framing
   std::atomic<int64_t> oversize_warned_ns{0};
   std::shared_ptr<ReplyChannel> replies = std::make_shared<ReplyChannel>();
+  // Access control: tokens set by Start() before the io thread runs (empty:
+  // none, everyone is control); the counters; the peer addresses already
+  // logged (io thread only, bounded).
+  std::optional<TokenTable> tokens;
+  std::atomic<uint64_t> auth_failures{0};
+  std::atomic<uint64_t> permission_denied{0};
+  std::set<std::string> auth_logged, denied_logged;
   // io thread only:
   std::set<std::shared_ptr<PoseSession>> sessions;
   Buffer last_world;
@@ -99,7 +107,10 @@ struct ServerCore {
   }
   ~ServerCore() { replies->Close(); }
   ServerStats CurrentStats() const {
-    return {clients.load(), dropped.load(), timed_out.load(), rejected.load()};
+    ServerStats st{clients.load(), dropped.load(), timed_out.load(), rejected.load()};
+    st.auth_failures = auth_failures.load();
+    st.permission_denied = permission_denied.load();
+    return st;
   }
   void Run();
   void DoAccept();
@@ -121,6 +132,8 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     boost::system::error_code ec;
     const tcp::endpoint ep = socket_.remote_endpoint(ec);
     peer_ = ec ? std::string("?") : EndpointText(ep);
+    peer_address_ = ec ? std::string("?") : ep.address().to_string();
+    role_ = core->tokens ? Role::kNone : Role::kControl;
     socket_.set_option(tcp::no_delay(true), ec);
     if (o.send_buffer_bytes > 0)
       socket_.set_option(asio::socket_base::send_buffer_size(o.send_buffer_bytes), ec);
@@ -156,6 +169,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     }
     if (hello.hello().protocol_version() == 0)
       hello.mutable_hello()->set_protocol_version(kProtocolVersion);
+    hello.mutable_hello()->set_auth_required(core_->tokens.has_value());
     EnqueueControl(core_->Encode(hello));
     ProcessInput();
   }
@@ -439,6 +453,11 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
 
   void Handle(const v1::Message& msg) {
     hello_deadline_.reset();  // any message counts; the watchdog finds nothing due
+    if (msg.body_case() == v1::Message::kSubscribe && role_ == Role::kNone) {
+      Fail(Status(StatusCode::kUnauthenticated,
+                  "subscribe: authenticate first (the server requires a token)"));
+      return;
+    }
     switch (msg.body_case()) {
       case v1::Message::kSubscribe:
         if (!subscribed_) {
@@ -465,6 +484,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   }
 
   void Answer(const v1::Query& q) {
+    if (AnswerAccess(q)) return;  // Authenticate, or refused for this session's role
     v1::Message m;
     v1::Reply* reply = m.mutable_reply();
     reply->set_request_id(q.request_id());
@@ -497,6 +517,23 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
         case v1::Query::kTeach:
           StartTeach(q);  // replies later, from FinishTeach
           return;
+        case v1::Query::kAuthenticate:  // answered by AnswerAccess
+          break;
+        case v1::Query::kSetParameter: {
+          const v1::Query::SetParameter& sp = q.set_parameter();
+          Result<Parameter> r = svc->SetParameter(sp.key(), sp.value());
+          if (r.ok()) {
+            CVBAR_LOG(kInfo, "net", "client %s%s set %s = %s", peer_.c_str(), NameSuffix().c_str(),
+                      r->key.c_str(), r->value.c_str());
+            ToProto(*r, reply->mutable_parameter());
+          } else {
+            status = r.status();
+          }
+          break;
+        }
+        case v1::Query::kListParameters:
+          ToProto(svc->ListParameters(), reply->mutable_parameters());
+          break;
         case v1::Query::KIND_NOT_SET:
           status = Unimplemented("query kind not supported by this server (protocol version " +
                                  std::to_string(kProtocolVersion) + ")");
@@ -509,6 +546,71 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     }
     if (!status.ok()) ToProto(status, reply->mutable_error());
     SendReply(&m);
+  }
+
+  // ---- access control (server/net/access.h) ----
+
+  static constexpr int kMaxAuthFailures = 5;  // wrong tokens per session before it is closed
+  static constexpr size_t kMaxLoggedPeers = 4096;
+
+  static bool NeedsControl(const v1::Query& q) {
+    return q.kind_case() == v1::Query::kTeach || q.kind_case() == v1::Query::kSetParameter;
+  }
+
+  // True (and logs) the first time `peer_address_` is seen in `logged`.
+  bool FirstFromPeer(std::set<std::string>* logged) const {
+    if (logged->count(peer_address_)) return false;
+    if (logged->size() < kMaxLoggedPeers) logged->insert(peer_address_);
+    return true;
+  }
+
+  // Answers Query.authenticate, and refuses queries the session's role may
+  // not make. False: the query is the usual handlers' to answer.
+  bool AnswerAccess(const v1::Query& q) {
+    const bool authenticate = q.kind_case() == v1::Query::kAuthenticate;
+    if (!authenticate && role_ != Role::kNone && (role_ == Role::kControl || !NeedsControl(q)))
+      return false;
+    v1::Message m;
+    v1::Reply* reply = m.mutable_reply();
+    reply->set_request_id(q.request_id());
+    Status status;
+    if (authenticate && !core_->tokens) {
+      reply->mutable_auth()->set_role(RoleName(role_));  // no tokens: everyone is control
+    } else if (authenticate) {
+      if (const AccessToken* t = MatchToken(*core_->tokens, q.authenticate().token())) {
+        role_ = t->role;
+        CVBAR_LOG(kInfo, "net", "client %s authenticated: role %s%s", peer_.c_str(),
+                  RoleName(role_), t->name.empty() ? "" : (", token '" + t->name + "'").c_str());
+        reply->mutable_auth()->set_role(RoleName(role_));
+      } else {
+        ++core_->auth_failures;
+        ++auth_failures_;
+        if (FirstFromPeer(&core_->auth_logged))
+          CVBAR_LOG(kWarn, "net", "client %s: wrong token (further failures from %s not logged)",
+                    peer_.c_str(), peer_address_.c_str());
+        status = Status(StatusCode::kUnauthenticated,
+                        "authenticate: token not accepted (" + std::to_string(auth_failures_) +
+                            " of " + std::to_string(kMaxAuthFailures) + " attempts)");
+      }
+    } else if (role_ == Role::kNone) {
+      status = Status(StatusCode::kUnauthenticated,
+                      "authenticate first: the server requires a token (Query.authenticate)");
+    } else {
+      ++core_->permission_denied;
+      const char* what = q.kind_case() == v1::Query::kTeach ? "teach" : "set parameter";
+      if (FirstFromPeer(&core_->denied_logged))
+        CVBAR_LOG(kWarn, "net",
+                  "client %s%s: %s refused to a read token (further refusals to %s not logged)",
+                  peer_.c_str(), NameSuffix().c_str(), what, peer_address_.c_str());
+      status = Status(StatusCode::kPermissionDenied,
+                      std::string(what) + ": needs a control token, this session has role read");
+    }
+    if (!status.ok()) ToProto(status, reply->mutable_error());
+    SendReply(&m);
+    if (auth_failures_ >= kMaxAuthFailures)
+      Fail(Status(StatusCode::kUnauthenticated,
+                  std::to_string(kMaxAuthFailures) + " wrong tokens: closing the connection"));
+    return true;
   }
 
   // Encodes and queues a Reply; one too large for a frame becomes an error.
@@ -573,6 +675,9 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   asio::steady_timer watchdog_;
   FrameDecoder decoder_;
   std::string peer_;
+  std::string peer_address_;  // without the port: what "once per peer" counts
+  Role role_ = Role::kNone;   // kControl without tokens; else set by Authenticate
+  int auth_failures_ = 0;     // wrong tokens in this session
   std::string client_name_;
   std::string fail_reason_;
   std::array<char, kReadChunkBytes> read_buf_;
@@ -720,6 +825,17 @@ Status PoseServer::Start() {
                            "' is not an IP address");
   const tcp::endpoint endpoint(address, static_cast<uint16_t>(d.options.port));
   const std::string where = EndpointText(endpoint);
+  d.tokens.reset();
+  if (!d.options.token_file.empty()) {
+    Result<TokenTable> tokens = LoadTokenFile(d.options.token_file);
+    if (!tokens.ok())
+      return Status(tokens.status().code(), "pose_server.token_file: " + tokens.status().message());
+    d.tokens = std::move(tokens).value();
+  } else if (!address.is_loopback()) {
+    return InvalidArgument("pose_server.token_file: required to bind " + d.options.bind_address +
+                           " (not a loopback address): without tokens any host could teach or "
+                           "retune the tracker");
+  }
   auto fail = [&](const std::string& what) {
     boost::system::error_code ignored;
     d.acceptor.close(ignored);
@@ -744,6 +860,10 @@ Status PoseServer::Start() {
   CVBAR_LOG(
       kInfo, "net", "pose server listening on %s",
       EndpointText(tcp::endpoint(address, static_cast<uint16_t>(d.bound_port.load()))).c_str());
+  if (d.tokens)
+    CVBAR_LOG(kInfo, "net", "clients must authenticate: %zu token%s from %s",
+              d.tokens->tokens.size(), d.tokens->tokens.size() == 1 ? "" : "s",
+              d.options.token_file.c_str());
   return OkStatus();
 }
 

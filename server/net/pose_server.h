@@ -23,6 +23,17 @@
 // over max_clients get an Error (RESOURCE_EXHAUSTED) instead of Hello.
 // Connects and disconnects are logged under module "net".
 //
+// Access (server/net/access.h): with no token_file every client may do
+// everything, which Start() allows only on a loopback bind address. With a
+// token_file (required for any other bind address) Hello says
+// auth_required and every client, loopback ones included, must first send
+// Query.authenticate{token}: until then Subscribe gets a fatal Error and
+// other queries Reply.error, both UNAUTHENTICATED. A wrong token gets
+// UNAUTHENTICATED (ServerStats::auth_failures); the 5th wrong token in a
+// session closes it. A `read` token asking for Teach or SetParameter gets
+// PERMISSION_DENIED (ServerStats::permission_denied). Both are logged once
+// per peer address, not per request.
+//
 // Deadlines, so that silent, stalled or half-open peers cannot hold a slot
 // (each a steady_timer on the io thread; a session that hits one counts in
 // ServerStats::sessions_timed_out):
@@ -82,6 +93,10 @@ class PoseServer {
     int keepalive_idle_s = 10;
     int keepalive_interval_s = 2;
     int keepalive_count = 3;
+    // Token file (server/net/access.h), read by Start(). Empty: no tokens,
+    // every client has the control role -- allowed only when bind_address is
+    // a loopback address.
+    std::string token_file;
     // INVALID_ARGUMENT naming the field ("pose_server.port: must be in [0, 65535], got -1").
     Status Check() const;
   };
@@ -94,7 +109,9 @@ class PoseServer {
   PoseServer& operator=(const PoseServer&) = delete;
 
   // Checks the options, binds, listens and starts the io thread.
-  // INVALID_ARGUMENT: bad options or bind address; UNAVAILABLE:
+  // INVALID_ARGUMENT: bad options or bind address, or a non-loopback
+  // bind_address without token_file; the token file's errors (NOT_FOUND,
+  // PERMISSION_DENIED, INVALID_ARGUMENT naming file:line); UNAVAILABLE:
   // "127.0.0.1:7700: address already in use" (and other bind/listen failures);
   // FAILED_PRECONDITION: already started. May be called again after Stop().
   Status Start();

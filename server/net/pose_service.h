@@ -34,6 +34,16 @@ class PoseService {
   // stopped: the reply is then dropped, as it is for a client that left).
   virtual void Teach(const TeachRequest& request,
                      std::function<void(Result<TeachResult>)> done) = 0;
+  // Changes a tracking parameter at run time (the server lets only the
+  // control role call it). Returns the parameter as now in force. NOT_FOUND:
+  // unknown key; INVALID_ARGUMENT naming key and value: refused by the same
+  // checks as the config file. The default: UNIMPLEMENTED.
+  virtual Result<Parameter> SetParameter(const std::string& key, const std::string& value) {
+    (void)value;
+    return Status(StatusCode::kUnimplemented, "set parameter '" + key + "': not supported");
+  }
+  // The parameters SetParameter accepts, with their values now. Default: none.
+  virtual std::vector<Parameter> ListParameters() { return {}; }
 };
 
 }  // namespace cvbar

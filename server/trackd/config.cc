@@ -1,5 +1,7 @@
 #include "server/trackd/config.h"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <yaml-cpp/yaml.h>
 
 #include <filesystem>
@@ -20,6 +22,7 @@ network:
   max_clients: 64
   hello_timeout_s: 5   # a client's first message must come within this
   write_timeout_s: 2   # a client whose writes stall this long is dropped
+  # token_file: tokens  # required unless bind is loopback (README: Security model)
 canvas:            # the projection canvas, metres; the world frame's origin is its centre
   width_m: 0.6
   height_m: 0.45
@@ -195,6 +198,16 @@ Status ParseFilter(const YamlFields& f, FilterOptions* o) {
   CVBAR_RETURN_IF_ERROR(f.Get("adaptive_threshold", &o->adaptive_threshold));
   CVBAR_RETURN_IF_ERROR(f.Get("reset_gap_s", &o->reset_gap_s));
   return f.NoOthers();
+}
+
+// 127.0.0.0/8 or ::1 (also v4-mapped); anything else, names included, is not.
+bool IsLoopbackAddress(const std::string& address) {
+  in_addr v4{};
+  if (::inet_pton(AF_INET, address.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
+  in6_addr v6{};
+  if (::inet_pton(AF_INET6, address.c_str(), &v6) != 1) return false;
+  if (IN6_IS_ADDR_LOOPBACK(&v6)) return true;
+  return IN6_IS_ADDR_V4MAPPED(&v6) && v6.s6_addr[12] == 127;
 }
 
 std::string Resolve(const std::string& base_dir, const std::string& p) {
@@ -391,6 +404,8 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
     CVBAR_RETURN_IF_ERROR(n.Get("max_clients", &c->network.max_clients));
     CVBAR_RETURN_IF_ERROR(n.Get("hello_timeout_s", &c->network.hello_timeout_s));
     CVBAR_RETURN_IF_ERROR(n.Get("write_timeout_s", &c->network.write_timeout_s));
+    CVBAR_RETURN_IF_ERROR(n.Get("token_file", &c->network.token_file));
+    c->network.token_file = Resolve(base_dir, c->network.token_file);
     CVBAR_RETURN_IF_ERROR(n.NoOthers());
   }
   {
@@ -463,6 +478,14 @@ Result<Rig> LoadCalibrationRig(const DaemonConfig& c) {
   return rig;
 }
 
+Status CheckTrackerOptions(const TrackerOptions& t) {
+  CVBAR_RETURN_IF_ERROR(PipelineError(t.front_end.Check()));
+  CVBAR_RETURN_IF_ERROR(PipelineError(t.correspondence.Check()));
+  CVBAR_RETURN_IF_ERROR(PipelineError(t.triangulation.Check()));
+  CVBAR_RETURN_IF_ERROR(PipelineError(t.rigid_body.Check()));
+  return t.Check();
+}
+
 Status NetworkOptions::Check() const {
   if (bind_address.empty()) return InvalidArgument("network.bind: must not be empty");
   if (port < 0 || port > 65535) return InvalidArgument("network.port: must be in [0, 65535]");
@@ -473,6 +496,9 @@ Status NetworkOptions::Check() const {
     return InvalidArgument("network.hello_timeout_s: must be in [0.001, 3600] seconds");
   if (!(write_timeout_s >= 1e-3 && write_timeout_s <= 3600))
     return InvalidArgument("network.write_timeout_s: must be in [0.001, 3600] seconds");
+  if (token_file.empty() && !IsLoopbackAddress(bind_address))
+    return InvalidArgument("network.token_file: required when network.bind is " + bind_address +
+                           " (not a loopback address); see README, Security model");
   return OkStatus();
 }
 

@@ -29,6 +29,10 @@ struct NetworkOptions {
   // dropped (PoseServer::Options::hello_timeout_ms, write_timeout_ms).
   double hello_timeout_s = 5.0;
   double write_timeout_s = 2.0;
+  // Token file of the pose service (server/net/access.h: `ROLE TOKEN [NAME]`
+  // lines, mode 0600). Required when bind_address is not a loopback address;
+  // when given, every client must authenticate. Relative to the config file.
+  std::string token_file;
   Status Check() const;
 };
 
@@ -74,6 +78,10 @@ Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& whe
 // The rig of config.calibration (above). Errors name the config or the
 // calibration file and the key: "stereo.yml: K1: expected a 3x3 matrix".
 Result<Rig> LoadCalibrationRig(const DaemonConfig& config);
+// The checks the config file applies to the tracking options, with its
+// messages ("pipeline.motion.delta1: must be in [1, 255]",
+// "objects[0].filter.reset_gap_s: must be > 0"); SetParameter reuses them.
+Status CheckTrackerOptions(const TrackerOptions& options);
 // Reads and parses a file; NOT_FOUND naming the file when it cannot be read.
 Result<DaemonConfig> LoadConfig(const std::string& path);
 // The embedded default, parsed.

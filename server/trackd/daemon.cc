@@ -10,6 +10,7 @@
 #include "server/base/log.h"
 #include "server/net/pose_server.h"
 #include "server/trackd/health_sink.h"
+#include "server/trackd/parameters.h"
 #include "server/trackd/pose_dump_sink.h"
 #include "server/trackd/pose_store.h"
 #include "server/trackd/publish_sink.h"
@@ -46,6 +47,7 @@ Result<std::unique_ptr<Daemon>> Daemon::Create(DaemonConfig config, RunOptions r
   if (!tracker.ok())
     return Status(tracker.status().code(), c.path + ": " + tracker.status().message());
   d->tracker_ = std::move(tracker).value();
+  d->params_ = c.tracker;
   d->objects_ = d->tracker_->Objects();
   for (const WorldNode& n : c.world) {
     Status s = d->world_.AddNode(n);
@@ -114,6 +116,7 @@ Status Daemon::Run() {
     so.max_clients = config_.network.max_clients;
     so.hello_timeout_ms = static_cast<int>(std::lround(config_.network.hello_timeout_s * 1e3));
     so.write_timeout_ms = static_cast<int>(std::lround(config_.network.write_timeout_s * 1e3));
+    so.token_file = config_.network.token_file;
     server_ = std::make_unique<PoseServer>(this, so);
   }
   Status result = StartSinks();
@@ -144,6 +147,7 @@ Status Daemon::Run() {
 Status Daemon::Loop() {
   uint64_t frames = 0;
   while (!stop_) {
+    ApplyParameters();              // between frame sets: the tracker is idle
     teach_->Serve(tracker_.get());  // between frame sets: the tracker is idle
     Result<FrameSet> set = source_->Next();
     if (!set.ok()) {
@@ -249,6 +253,42 @@ void Daemon::Teach(const TeachRequest& request, std::function<void(Result<TeachR
     return;
   }
   teach_->Submit(request, std::move(done));
+}
+
+Result<Parameter> Daemon::SetParameter(const std::string& key, const std::string& value) {
+  std::lock_guard<std::mutex> lock(params_mu_);
+  Parameter now;
+  CVBAR_RETURN_IF_ERROR(SetTrackerParameter(key, value, &params_, &now));
+  pending_params_.emplace_back(now.key, now.value);
+  CVBAR_LOG(kInfo, "trackd", "parameter %s = %s (applied from the next frame set; not stored)",
+            now.key.c_str(), now.value.c_str());
+  return now;
+}
+
+std::vector<Parameter> Daemon::ListParameters() {
+  std::lock_guard<std::mutex> lock(params_mu_);
+  return ListTrackerParameters(params_);
+}
+
+void Daemon::ApplyParameters() {
+  std::vector<std::pair<std::string, std::string>> changes;
+  {
+    std::lock_guard<std::mutex> lock(params_mu_);
+    if (pending_params_.empty()) return;
+    changes.swap(pending_params_);
+  }
+  // On top of the live options, so that colours taught meanwhile are kept.
+  TrackerOptions options = tracker_->options();
+  for (const auto& [key, value] : changes) {
+    if (Status s = SetTrackerParameter(key, value, &options); !s.ok())
+      CVBAR_LOG(kWarn, "trackd", "parameter not applied: %s", s.ToString().c_str());
+  }
+  Result<std::unique_ptr<Tracker>> rebuilt = Tracker::Create(options, rig_);
+  if (!rebuilt.ok()) {
+    CVBAR_LOG(kWarn, "trackd", "parameters not applied: %s", rebuilt.status().ToString().c_str());
+    return;
+  }
+  tracker_ = std::move(rebuilt).value();
 }
 
 }  // namespace cvbar

@@ -34,8 +34,10 @@
 #include <atomic>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "server/net/pose_service.h"
@@ -78,12 +80,21 @@ class Daemon final : public PoseService {
   DaemonStats GetStats() override;
   WorldSnapshot GetWorld() override;
   void Teach(const TeachRequest& request, std::function<void(Result<TeachResult>)> done) override;
+  // Run-time tracking parameters (server/trackd/parameters.h): validated
+  // here by the config file's checks, then handed to the tracking thread,
+  // which rebuilds the tracker with them between frame sets (the filters and
+  // the motion background restart; taught colours are kept). Not written to
+  // the config file.
+  Result<Parameter> SetParameter(const std::string& key, const std::string& value) override;
+  std::vector<Parameter> ListParameters() override;
 
  private:
   Daemon(DaemonConfig config, RunOptions run);
   Status StartSinks();
   Status Loop();
   Status StopAll();
+  // Tracking thread, between frame sets: applies the parameters set since.
+  void ApplyParameters();
   // A source error: OK to go on (live), or the status that ends the run.
   Status OnSourceError(const Status& error);
 
@@ -103,6 +114,11 @@ class Daemon final : public PoseService {
   std::vector<FrameSetSink*> frame_fanout_;                  // in push order
   std::vector<TrackerSink*> tracker_fanout_;
   std::atomic<bool> stop_{false};
+  // SetParameter: the options as set (what ListParameters shows) and the
+  // changes the tracking thread has not applied yet, under params_mu_.
+  std::mutex params_mu_;
+  TrackerOptions params_;
+  std::vector<std::pair<std::string, std::string>> pending_params_;
   std::atomic<int> port_{0};
   std::atomic<bool> running_{false};  // the source has started and the sinks exist
   std::atomic<uint64_t> source_errors_{0};

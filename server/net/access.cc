@@ -1,0 +1,104 @@
+#include "server/net/access.h"
+
+#include <sys/stat.h>
+
+#include <cstdint>
+#include <cstdio>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+namespace cvbar {
+
+const char* RoleName(Role role) {
+  switch (role) {
+    case Role::kNone:
+      return "none";
+    case Role::kRead:
+      return "read";
+    case Role::kControl:
+      return "control";
+  }
+  return "none";
+}
+
+Result<TokenTable> ParseTokens(const std::string& text, const std::string& where) {
+  TokenTable table;
+  table.path = where;
+  std::set<std::string> seen;
+  std::istringstream in(text);
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    if (const size_t hash = line.find('#'); hash != std::string::npos) line.resize(hash);
+    std::istringstream words(line);
+    std::string role, token, name, extra;
+    if (!(words >> role)) continue;  // blank or comment
+    const std::string at = where + ":" + std::to_string(n) + ": ";
+    AccessToken t;
+    if (role == "read") {
+      t.role = Role::kRead;
+    } else if (role == "control") {
+      t.role = Role::kControl;
+    } else {
+      return InvalidArgument(at + "role must be 'read' or 'control', got '" + role + "'");
+    }
+    if (!(words >> token)) return InvalidArgument(at + "missing token after the role");
+    if (token.size() < kMinTokenChars)  // the token itself is never echoed
+      return InvalidArgument(at + "token too short (" + std::to_string(token.size()) +
+                             " characters, need >= " + std::to_string(kMinTokenChars) + ")");
+    if (words >> name && words >> extra)
+      return InvalidArgument(at + "expected 'ROLE TOKEN [NAME]', got more words");
+    if (!seen.insert(token).second) return InvalidArgument(at + "token listed twice");
+    t.token = std::move(token);
+    t.name = std::move(name);
+    table.tokens.push_back(std::move(t));
+  }
+  if (table.tokens.empty())
+    return InvalidArgument(where + ": no tokens (expected 'ROLE TOKEN [NAME]' lines)");
+  return table;
+}
+
+Result<TokenTable> LoadTokenFile(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) return NotFound(path + ": cannot read the token file");
+  if (!S_ISREG(st.st_mode)) return InvalidArgument(path + ": not a regular file");
+  if ((st.st_mode & 0077) != 0) {
+    char mode[8];
+    std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    return Status(StatusCode::kPermissionDenied,
+                  path + ": mode " + mode + " lets group or others read it; chmod 600 " + path);
+  }
+  std::ifstream f(path, std::ios::binary);
+  if (!f) return NotFound(path + ": cannot read the token file");
+  // A token file is a few lines; anything large is not one.
+  constexpr std::streamoff kMaxBytes = 1 << 20;
+  if (st.st_size > kMaxBytes)
+    return InvalidArgument(path + ": larger than 1 MiB, not a token file");
+  std::ostringstream text;
+  text << f.rdbuf();
+  return ParseTokens(text.str(), path);
+}
+
+bool ConstantTimeEquals(std::string_view a, std::string_view b) {
+  // Walk the longer length; bytes past the end of the shorter string read
+  // as 0 and the length difference is folded in, so there is no early exit.
+  const size_t n = a.size() > b.size() ? a.size() : b.size();
+  volatile uint8_t diff = a.size() == b.size() ? 0 : 1;
+  for (size_t i = 0; i < n; ++i) {
+    const uint8_t x = i < a.size() ? static_cast<uint8_t>(a[i]) : 0;
+    const uint8_t y = i < b.size() ? static_cast<uint8_t>(b[i]) : 0;
+    diff = diff | static_cast<uint8_t>(x ^ y);
+  }
+  return diff == 0;
+}
+
+const AccessToken* MatchToken(const TokenTable& table, std::string_view presented) {
+  const AccessToken* found = nullptr;
+  for (const AccessToken& t : table.tokens) {  // no break: every entry costs the same
+    const bool eq = ConstantTimeEquals(t.token, presented);
+    if (eq) found = &t;
+  }
+  return found;
+}
+
+}  // namespace cvbar
