@@ -27,6 +27,8 @@ struct Args {
   std::optional<int64_t> at_ns;  // get --at, CLOCK_MONOTONIC ns
   int count = 0;                 // watch --count; 0 = until interrupted
   TeachRequest teach;            // teach --camera --rect --marker
+  std::string token_file;        // --token-file; empty: CVBAR_TOKEN
+  std::string key, value;        // set KEY VALUE
 
   // Names the wrong option ("--timeout: must be in [1, 3600000] ms").
   Status Check() const {
@@ -49,6 +51,8 @@ cli::CommandLine PoseCommandLine(Args* a) {
       .Value("connect", &a->connect, "HOST:PORT", "server address (default 127.0.0.1:7700)")
       .Value("timeout", &a->timeout_ms, "MS", "connect and query timeout (default 2000)")
       .Flag("json", &a->json, "one JSON object per line; metres, (w,x,y,z), ns")
+      .Value("token-file", &a->token_file, "FILE",
+             "access token: the first token in FILE (default: $CVBAR_TOKEN)")
       .Value("log-level", "SPEC", "e.g. debug or info,net=debug (also CVBAR_LOG)",
              cli::ParseLogLevel);
   cl.AddCommand("list", "tracked objects: name, kind, degrees of freedom");
@@ -75,6 +79,10 @@ cli::CommandLine PoseCommandLine(Args* a) {
       .Required()
       .Value("marker", &a->teach.marker, "NAME", "marker to teach")
       .Required();
+  cl.AddCommand("set", "set a run-time tracking parameter (control token; not saved)")
+      .Arg("KEY", &a->key)
+      .Arg("VALUE", &a->value);
+  cl.AddCommand("params", "run-time tracking parameters: key, value, meaning");
   return cl;
 }
 
@@ -246,6 +254,34 @@ int RunTeach(PoseClient& c, const Args& a) {
   return 0;
 }
 
+int RunSet(PoseClient& c, const Args& a) {
+  Result<Parameter> r = c.SetParameter(a.key, a.value);
+  if (!r.ok()) return Fail("set", r.status());
+  if (a.json) {
+    JsonWriter w;
+    w.BeginObject().Key("key").String(r->key).Key("value").String(r->value);
+    PrintLine(w.EndObject());
+    return 0;
+  }
+  std::printf("%s = %s\n", r->key.c_str(), r->value.c_str());
+  return 0;
+}
+
+int RunParams(PoseClient& c, const Args& a) {
+  Result<std::vector<Parameter>> r = c.ListParameters();
+  if (!r.ok()) return Fail("params", r.status());
+  for (const Parameter& p : *r) {
+    if (a.json) {
+      JsonWriter w;
+      w.BeginObject().Key("key").String(p.key).Key("value").String(p.value);
+      PrintLine(w.Key("help").String(p.help).EndObject());
+    } else {
+      std::printf("%-48s %-12s %s\n", p.key.c_str(), p.value.c_str(), p.help.c_str());
+    }
+  }
+  return 0;
+}
+
 }  // namespace
 
 int PoseCliMain(int argc, const char* const* argv) {
@@ -257,15 +293,19 @@ int PoseCliMain(int argc, const char* const* argv) {
   if (Status s = a.Check(); !s.ok()) return cl.UsageError(s);
   using Command = int (*)(PoseClient&, const Args&);
   static const std::map<std::string, Command> kCommands = {
-      {"list", RunList},   {"get", RunGet},     {"watch", RunWatch},
-      {"stats", RunStats}, {"world", RunWorld}, {"teach", RunTeach}};
+      {"list", RunList},   {"get", RunGet},     {"watch", RunWatch}, {"stats", RunStats},
+      {"world", RunWorld}, {"teach", RunTeach}, {"set", RunSet},     {"params", RunParams}};
   const Command run = kCommands.at(a.command);
+  Result<std::string> token = ReadClientToken(a.token_file);
+  if (!token.ok())
+    return cl.UsageError(InvalidArgument("--token-file: " + token.status().message()));
 
   PoseClient client({.host = a.connect.host,
                      .port = a.connect.port,
                      .client_name = "cvbar-pose",
                      .connect_timeout_ms = a.timeout_ms,
-                     .query_timeout_ms = a.timeout_ms});
+                     .query_timeout_ms = a.timeout_ms,
+                     .token = *token});
   if (Status s = client.Connect(); !s.ok()) return Fail("", s);
   return run(client, a);
 }

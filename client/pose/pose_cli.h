@@ -3,7 +3,8 @@
 //
 //   cvbar-pose [--connect HOST:PORT] [--timeout MS] COMMAND [ARGS] [--json]
 //     list | get NAME [--at NS] | watch [--count N] | stats | world |
-//     teach --camera I --rect X,Y,W,H --marker NAME
+//     teach --camera I --rect X,Y,W,H --marker NAME | set KEY VALUE | params
+//   [--token-file FILE] (else $CVBAR_TOKEN): the token a server may require
 //
 // Human-readable output by default; --json prints one JSON object per line
 // (metres, quaternions (w,x,y,z), CLOCK_MONOTONIC ns). Usage errors show

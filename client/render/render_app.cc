@@ -53,6 +53,8 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
                o->connect = text;
                return OkStatus();
              })
+      .Value("token-file", &o->token_file, "FILE",
+             "pose service token: the first token in FILE (default: $CVBAR_TOKEN)")
       .Value("object", &o->object, "NAME",
              "tracked object that is the viewer's head (default head)")
       .Value("head", &o->head, "X,Y,Z", "fixed head position in metres; no pose service needed")
@@ -205,6 +207,7 @@ Result<std::unique_ptr<PoseInput>> OpenPoseInput(const RenderAppOptions& o, doub
   po.host = endpoint.host;
   po.port = endpoint.port;
   po.client_name = "cvbar-render";
+  CVBAR_ASSIGN_OR_RETURN(po.token, ReadClientToken(o.token_file));
   CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<StreamPoseInput> stream, StreamPoseInput::Create(po, pi));
   const ServerInfo& info = stream->server_info();
   if (info.canvas_width_m > 0 && info.canvas_height_m > 0) {

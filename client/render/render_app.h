@@ -52,6 +52,7 @@ struct RenderAppOptions {
   // Pose source: a fixed head position, or the pose service.
   std::optional<Eigen::Vector3d> head;  // metres, world frame
   std::string connect = "127.0.0.1:7700";
+  std::string token_file;  // --token-file: the pose service's token (else $CVBAR_TOKEN)
   std::string object = "head";
   int pose_timeout_ms = 1000;  // wait for the first PoseFrame; later ones never block
   std::string poses_path;      // --poses FILE.jsonl: frame k from the dump's k-th step

@@ -17,6 +17,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdlib>
 #include <functional>
 #include <map>
 #include <mutex>
@@ -166,6 +167,22 @@ class FakePoseService : public PoseService {
     deferred_.emplace_back(std::move(done), std::move(result));
   }
 
+  // One parameter, "filter.beta", a number >= 0 (as a daemon would check it).
+  Result<Parameter> SetParameter(const std::string& key, const std::string& value) override {
+    if (key != "filter.beta") return NotFound("no parameter '" + key + "'");
+    char* end = nullptr;
+    const double v = std::strtod(value.c_str(), &end);
+    if (value.empty() || *end != '\0' || !(v >= 0))
+      return InvalidArgument(key + " = '" + value + "': must be a number >= 0");
+    std::lock_guard<std::mutex> lock(mu_);
+    beta_ = value;
+    return Parameter{key, beta_, "filter gain (>= 0)"};
+  }
+  std::vector<Parameter> ListParameters() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    return {{"filter.beta", beta_, "filter gain (>= 0)"}};
+  }
+
   // Teach calls waiting for FinishTeaches() (defer_teach).
   size_t pending_teaches() const {
     std::lock_guard<std::mutex> lock(mu_);
@@ -191,6 +208,7 @@ class FakePoseService : public PoseService {
   std::map<std::string, ObjectPose> poses_;
   DaemonStats stats_;
   WorldSnapshot world_;
+  std::string beta_ = "40";
   std::vector<std::pair<std::function<void(Result<TeachResult>)>, Result<TeachResult>>> deferred_;
 
   static Result<TeachResult> TeachNow(const TeachRequest& r) {
