@@ -443,5 +443,54 @@ TEST_F(PoseCliTest, UsageErrorsAreOneLineNamingTheOption) {
   }
 }
 
+TEST_F(PoseCliTest, SetAndParams) {
+  CliRun set = RunPose(Connect() + "set filter.beta 7.5");
+  EXPECT_EQ(set.exit_code, 0) << set.err;
+  EXPECT_EQ(set.out, "filter.beta = 7.5\n");
+  CliRun params = RunPose(Connect() + "params --json");
+  EXPECT_EQ(params.exit_code, 0) << params.err;
+  EXPECT_EQ(params.out,
+            "{\"key\":\"filter.beta\",\"value\":\"7.5\",\"help\":\"filter gain (>= 0)\"}\n");
+  CliRun bad = RunPose(Connect() + "set filter.beta x");
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_EQ(bad.err, "cvbar-pose: set: filter.beta = 'x': must be a number >= 0\n");
+  CliRun unknown = RunPose(Connect() + "set nope 1");
+  EXPECT_EQ(unknown.exit_code, 1);
+  EXPECT_EQ(unknown.err, "cvbar-pose: set: no parameter 'nope'\n");
+}
+
+TEST(PoseCliTokens, TokenFileAuthenticatesAndReadRoleIsRefused) {
+  ::unsetenv("CVBAR_TOKEN");  // the child inherits the environment
+  const std::string dir = (std::filesystem::temp_directory_path() /
+                           ("cvbar_pose_cli_tokens_" + std::to_string(::getpid())))
+                              .string();
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir + "/tokens")
+      << "read read-token-0123456789\ncontrol control-token-0123456789\n";
+  std::filesystem::permissions(
+      dir + "/tokens", std::filesystem::perms::owner_read | std::filesystem::perms::owner_write);
+  std::ofstream(dir + "/read") << "read-token-0123456789\n";
+  std::ofstream(dir + "/control") << "control control-token-0123456789 operator\n";
+  FakePoseService service;
+  PoseServer::Options o{.bind_address = "0.0.0.0", .port = 0};
+  o.token_file = dir + "/tokens";
+  PoseServer server(&service, o);
+  ASSERT_TRUE(server.Start().ok());
+  const std::string c = "--connect 127.0.0.1:" + std::to_string(server.port()) + " ";
+  CliRun no_token = RunPose(c + "list");
+  EXPECT_EQ(no_token.exit_code, 1);
+  EXPECT_NE(no_token.err.find("the server requires a token"), std::string::npos) << no_token.err;
+  CliRun read_set = RunPose(c + "--token-file " + dir + "/read set filter.beta 1");
+  EXPECT_EQ(read_set.exit_code, 1);
+  EXPECT_EQ(read_set.err,
+            "cvbar-pose: set: set parameter: needs a control token, this session has role read\n");
+  CliRun read_list = RunPose(c + "--token-file " + dir + "/read list");
+  EXPECT_EQ(read_list.exit_code, 0) << read_list.err;
+  CliRun control_set = RunPose(c + "--token-file " + dir + "/control set filter.beta 1");
+  EXPECT_EQ(control_set.exit_code, 0) << control_set.err;
+  EXPECT_EQ(server.stats().permission_denied, 1u);
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace cvbar
