@@ -155,6 +155,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     const PoseServer::Options& o = core_->options;
     const Clock::time_point now = Clock::now();
     hello_deadline_ = now + std::chrono::milliseconds(o.hello_timeout_ms);
+    auth_deadline_ = *hello_deadline_;
     if (o.idle_timeout_ms > 0) idle_deadline_ = now + std::chrono::milliseconds(o.idle_timeout_ms);
     ArmWatchdog();
     counted_ = true;
@@ -607,6 +608,12 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     }
     if (!status.ok()) ToProto(status, reply->mutable_error());
     SendReply(&m);
+    if (role_ == Role::kNone) {
+      // Messages do not buy an unauthenticated client time: it must succeed
+      // within hello_timeout_ms of connecting, or it leaves its slot.
+      hello_deadline_ = auth_deadline_;
+      ArmWatchdog();
+    }
     if (auth_failures_ >= kMaxAuthFailures)
       Fail(Status(StatusCode::kUnauthenticated,
                   std::to_string(kMaxAuthFailures) + " wrong tokens: closing the connection"));
@@ -691,6 +698,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   // Deadlines (empty: none) and when the watchdog timer fires (empty: idle).
   std::optional<Clock::time_point> hello_deadline_, write_deadline_, idle_deadline_;
   std::optional<Clock::time_point> watchdog_at_;
+  Clock::time_point auth_deadline_;  // accept + hello_timeout_ms: authenticate by then
   bool counted_ = false;
   bool subscribed_ = false;
   bool read_in_flight_ = false;

@@ -10,8 +10,10 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <fstream>
 #include <optional>
+#include <thread>
 
 #include "client/pose/pose_client.h"
 #include "proto/convert.h"
@@ -319,6 +321,34 @@ TEST_F(TokenServer, ControlTokenMaySetParameters) {
   EXPECT_EQ(c.SetParameter("nope", "1").status().code(), StatusCode::kNotFound);
   EXPECT_TRUE(c.Teach({.camera = 0, .marker = "head.red"}).ok());
   EXPECT_EQ(server_->stats().permission_denied, 0u);
+}
+
+// Refused queries do not keep an unauthenticated client's slot: it must
+// authenticate within hello_timeout_ms of connecting.
+TEST(Access, UnauthenticatedClientLeavesAfterTheHelloTimeout) {
+  TempDir dir;
+  FakePoseService svc;
+  PoseServer::Options o{.bind_address = "0.0.0.0", .port = 0, .hello_timeout_ms = 100};
+  o.token_file = GoodTokens(dir);
+  PoseServer server(&svc, o);
+  ASSERT_TRUE(server.Start().ok());
+  Raw raw(server.port());
+  ASSERT_TRUE(raw.Read().has_value());  // Hello
+  std::optional<v1::Message> m;
+  for (int i = 1; i < 1000; ++i) {  // a query every few ms, each refused
+    v1::Message q;
+    q.mutable_query()->set_request_id(i);
+    q.mutable_query()->mutable_list_objects();
+    raw.Send(q);
+    m = raw.Read();
+    if (!m || !m->has_reply()) break;
+    EXPECT_EQ(m->reply().error().code(), v1::ERROR_CODE_UNAUTHENTICATED);
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_TRUE(m.has_value());
+  ASSERT_TRUE(m->has_error());
+  EXPECT_EQ(m->error().code(), v1::ERROR_CODE_DEADLINE_EXCEEDED);
+  EXPECT_EQ(server.stats().sessions_timed_out, 1u);
 }
 
 TEST(ClientToken, ReadsTheFirstTokenOfAFile) {

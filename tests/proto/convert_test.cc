@@ -203,6 +203,8 @@ TEST(Convert, FlattenStatsUsesTheDocumentedNames) {
   s.cameras[1] = {15, 16, 17, 18, 19, true};
   s.objects = {{"head", true, 0.0}, {"wand", false, 20}};
   s.server = {21, 22, 23, 24};
+  s.server.auth_failures = 25;
+  s.server.permission_denied = 26;
   const std::map<std::string, double> want = {
       {"tracker.frames", 1},
       {"tracker.rate_hz", 2},
@@ -238,8 +240,29 @@ TEST(Convert, FlattenStatsUsesTheDocumentedNames) {
       {"server.frames_dropped", 22},
       {"server.sessions_timed_out", 23},
       {"server.sessions_rejected", 24},
+      {"server.auth_failures", 25},
+      {"server.permission_denied", 26},
   };
   EXPECT_EQ(FlattenStats(s), want);
+}
+
+TEST(Convert, AccessAndParametersRoundTrip) {
+  ServerInfo info;
+  info.auth_required = true;
+  v1::Hello hello;
+  ToProto(info, &hello);
+  EXPECT_TRUE(hello.auth_required());
+  EXPECT_TRUE(FromProto(hello).auth_required);
+  const std::vector<Parameter> params = {{"pipeline.motion.delta1", "10", "grey levels"},
+                                         {"objects.head.filter.kind", "kalman", ""}};
+  v1::ParameterList list;
+  ToProto(params, &list);
+  const std::vector<Parameter> back = FromProto(list);
+  ASSERT_EQ(back.size(), 2u);
+  EXPECT_EQ(back[0].key, "pipeline.motion.delta1");
+  EXPECT_EQ(back[0].value, "10");
+  EXPECT_EQ(back[0].help, "grey levels");
+  EXPECT_EQ(back[1].value, "kalman");
 }
 
 }  // namespace
