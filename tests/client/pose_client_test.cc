@@ -3,9 +3,11 @@
 #include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <functional>
 #include <memory>
 #include <thread>
@@ -189,6 +191,48 @@ TEST_F(PoseClientTest, CloseThenConnectStartsAFreshSession) {
   ASSERT_TRUE(c.Connect().ok());
   EXPECT_EQ(c.NextFrame(10).status().code(), StatusCode::kFailedPrecondition);
   EXPECT_TRUE(WaitUntil([&] { return server_->client_count() == 1; }));
+}
+
+// With tokens in force the client authenticates on every dial, so a daemon
+// restart stays hidden behind auto_reconnect, subscription included.
+TEST(PoseClientAuth, ReconnectAuthenticatesAgain) {
+  const std::string path =
+      ::testing::TempDir() + "/pose_client_tokens_" + std::to_string(::getpid());
+  std::remove(path.c_str());
+  std::FILE* f = std::fopen(path.c_str(), "w");
+  ASSERT_NE(f, nullptr);
+  std::fputs("read read-token-0123456789 viewer\n", f);
+  std::fclose(f);
+  ::chmod(path.c_str(), 0600);
+  FakePoseService service;
+  PoseServer::Options so{.bind_address = "0.0.0.0", .port = 0};
+  so.token_file = path;
+  auto server = std::make_unique<PoseServer>(&service, so);
+  ASSERT_TRUE(server->Start().ok());
+  so.port = server->port();
+  PoseClient c({.host = "127.0.0.1",
+                .port = so.port,
+                .auto_reconnect = true,
+                .token = "read-token-0123456789"});
+  ASSERT_TRUE(c.Connect().ok());
+  EXPECT_TRUE(c.server_info().auth_required);
+  EXPECT_EQ(c.role(), "read");
+  ASSERT_TRUE(c.Subscribe().ok());
+  server.reset();
+  server = std::make_unique<PoseServer>(&service, so);
+  ASSERT_TRUE(server->Start().ok());
+  Result<ObjectPose> head = c.GetPose("head");  // dials and authenticates again
+  ASSERT_TRUE(head.ok()) << head.status().ToString();
+  EXPECT_EQ(c.role(), "read");
+  ASSERT_TRUE(WaitUntil([&] { return server->client_count() == 1; }));
+  Result<PoseFrame> frame = Status(StatusCode::kDeadlineExceeded, "");
+  for (uint64_t seq = 1; seq < 500 && !frame.ok(); ++seq) {  // until the Subscribe is in
+    server->Publish(MakeFrame(seq));
+    frame = c.NextFrame(10);
+  }
+  EXPECT_TRUE(frame.ok()) << frame.status().ToString();
+  EXPECT_EQ(server->stats().auth_failures, 0u);
+  std::remove(path.c_str());
 }
 
 }  // namespace

@@ -85,6 +85,23 @@ TEST(Config, NetworkTimeoutsAreReadAndChecked) {
             "test.yaml: network.write_timeout_s: must be in [0.001, 3600] seconds");
 }
 
+TEST(Config, NonLoopbackBindNeedsATokenFile) {
+  EXPECT_EQ(ErrorOf(DefaultWith("bind: 127.0.0.1", "bind: 0.0.0.0")),
+            "test.yaml: network.token_file: required when network.bind is 0.0.0.0 (not a "
+            "loopback address); see README, Security model");
+  EXPECT_EQ(
+      ErrorOf(DefaultWith("bind: 127.0.0.1", "bind: 192.168.1.20")).find("network.token_file"),
+      std::string("test.yaml: ").size());
+  EXPECT_EQ(ErrorOf(DefaultWith("bind: 127.0.0.1", "bind: 127.0.0.2")), "OK");
+  EXPECT_EQ(ErrorOf(DefaultWith("bind: 127.0.0.1", "bind: '::1'")), "OK");
+  EXPECT_NE(ErrorOf(DefaultWith("bind: 127.0.0.1", "bind: '::'")), "OK");
+  Result<DaemonConfig> c =
+      ParseConfig(DefaultWith("bind: 127.0.0.1", "bind: 0.0.0.0\n  token_file: secrets/tokens"),
+                  "test.yaml", "/etc/cvbar");
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  EXPECT_EQ(c->network.token_file, "/etc/cvbar/secrets/tokens");  // beside the config
+}
+
 TEST(Config, WorldNodesMustNameKnownObjects) {
   EXPECT_EQ(ErrorOf(DefaultWith("{name: viewer, kind: real, object: head}",
                                 "{name: viewer, kind: real, object: hed}")),
