@@ -50,7 +50,7 @@ class PoseClient {
     bool auto_reconnect = false;
     // Access token (server/net/access.h), sent when the server requires one.
     // Travels in clear: see README, Security model.
-    std::string token;
+    std::string token = "";
     // Largest frame accepted from the server (bytes); must be in [1, 2^30].
     size_t max_frame_bytes = size_t{1} << 20;
     // INVALID_ARGUMENT naming the field ("pose_client.port: ..."); Connect() runs it.

@@ -96,7 +96,7 @@ class PoseServer {
     // Token file (server/net/access.h), read by Start(). Empty: no tokens,
     // every client has the control role -- allowed only when bind_address is
     // a loopback address.
-    std::string token_file;
+    std::string token_file = "";
     // INVALID_ARGUMENT naming the field ("pose_server.port: must be in [0, 65535], got -1").
     Status Check() const;
   };
