@@ -606,6 +606,12 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
       status = Status(StatusCode::kPermissionDenied,
                       std::string(what) + ": needs a control token, this session has role read");
     }
+    if (auth_failures_ >= kMaxAuthFailures) {
+      // The last wrong token is answered by the fatal Error alone.
+      Fail(Status(StatusCode::kUnauthenticated,
+                  std::to_string(kMaxAuthFailures) + " wrong tokens: closing the connection"));
+      return true;
+    }
     if (!status.ok()) ToProto(status, reply->mutable_error());
     SendReply(&m);
     if (role_ == Role::kNone) {
@@ -614,9 +620,6 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
       hello_deadline_ = auth_deadline_;
       ArmWatchdog();
     }
-    if (auth_failures_ >= kMaxAuthFailures)
-      Fail(Status(StatusCode::kUnauthenticated,
-                  std::to_string(kMaxAuthFailures) + " wrong tokens: closing the connection"));
     return true;
   }
 
