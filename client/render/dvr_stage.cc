@@ -1,6 +1,7 @@
 #include "client/render/dvr_stage.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 
@@ -69,44 +70,44 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
                              .Binding(1, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER)
                              .Binding(2, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
                              .Binding(3, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
-                             .Binding(4, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER)
+                             .Binding(4, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
                              .Specialization(0, options.empty_space_skipping ? 1 : 0)
                              .Specialization(1, options.shading ? 1 : 0)
                              .Specialization(2, uint32_t(stage->group_w_))
                              .Specialization(3, uint32_t(stage->group_h_))
                              .Specialization(4, options.mode == DvrMode::kMip ? 1 : 0)
                              .Specialization(5, source->bindings().colour ? 1 : 0)
+                             .Specialization(6, source->bindings().wide ? 1 : 0)
                              .Build());
 
   // The skip grid is built from the uncorrected alphas: a value is visible
   // at any step exactly when its reference alpha is > 0.
   CVBAR_RETURN_IF_ERROR(source->SetTransferFunction(tf));
-  // Host-visible: SetStepVoxels() rewrites it between frames (2 KiB).
-  const size_t bytes = 2 * TransferFunction::kEntries * sizeof(uint32_t);
-  CVBAR_ASSIGN_OR_RETURN(stage->tf_buffer_, VulkanBufferBuilder(device)
-                                                .Size(bytes)
-                                                .Usage(VK_BUFFER_USAGE_STORAGE_BUFFER_BIT)
-                                                .HostVisible()
-                                                .Build());
-  stage->WriteTransferFunction();
-  CVBAR_RETURN_IF_ERROR(stage->tf_buffer_.FlushForDevice());
+  // A 256 x 1 RGBA16 texture (linear sampler: 16-bit volumes interpolate
+  // it, 8-bit ones texelFetch the nearest entry). SetStepVoxels() re-uploads
+  // it (2 KiB).
+  CVBAR_ASSIGN_OR_RETURN(stage->tf_image_, VulkanImageBuilder(device)
+                                               .Extent2D(TransferFunction::kEntries, 1)
+                                               .Format(VK_FORMAT_R16G16B16A16_UNORM)
+                                               .Usage(VK_IMAGE_USAGE_SAMPLED_BIT)
+                                               .Build());
+  CVBAR_ASSIGN_OR_RETURN(stage->tf_sampler_, VulkanSamplerBuilder(device).Linear(true).Build());
+  CVBAR_RETURN_IF_ERROR(stage->WriteTransferFunction());
   return stage;
 }
 
-void DvrStage::WriteTransferFunction() {
+Status DvrStage::WriteTransferFunction() {
   // MIP shows one value per ray: its colour and opacity are the table's own.
   const TransferFunction stepped =
       options_.mode == DvrMode::kMip ? tf_ : tf_.ForStep(options_.step_voxels);
-  // unorm16 RGBA, two uint32 per entry, as dvr.comp's unpackUnorm2x16 reads them.
-  auto unorm16 = [](float x) {
-    return static_cast<uint32_t>(std::lround(std::clamp(x, 0.0f, 1.0f) * 65535.0f));
-  };
-  uint32_t* entries = static_cast<uint32_t*>(tf_buffer_.mapped());
+  std::array<uint16_t, 4 * TransferFunction::kEntries> texels;
   for (int i = 0; i < TransferFunction::kEntries; ++i) {
-    const Eigen::Vector4f& e = stepped.entries()[i];
-    entries[2 * i] = unorm16(e[0]) | (unorm16(e[1]) << 16);
-    entries[2 * i + 1] = unorm16(e[2]) | (unorm16(e[3]) << 16);
+    for (int c = 0; c < 4; ++c) {
+      const float x = std::clamp(stepped.entries()[i][c], 0.0f, 1.0f);
+      texels[4 * i + c] = static_cast<uint16_t>(std::lround(x * 65535.0f));
+    }
   }
+  return tf_image_.Upload(device_, texels.data(), sizeof(texels));
 }
 
 Status DvrStage::SetStepVoxels(double step_voxels) {
@@ -114,8 +115,7 @@ Status DvrStage::SetStepVoxels(double step_voxels) {
     return InvalidArgument("dvr.step_voxels: must be in (0, 16]");
   if (step_voxels == options_.step_voxels) return OkStatus();
   options_.step_voxels = step_voxels;
-  WriteTransferFunction();
-  return tf_buffer_.FlushForDevice();
+  return WriteTransferFunction();
 }
 
 AdaptiveSampling::AdaptiveSampling(const Options& options) : options_(options) {
@@ -160,8 +160,7 @@ Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
                                     .MaxSets(n)
                                     .Capacity(VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, n)
                                     .Capacity(VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, n)
-                                    .Capacity(VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 2 * n)
-                                    .Capacity(VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, n)
+                                    .Capacity(VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 3 * n)
                                     .Build());
   viewports_.clear();
   viewports_.resize(n);
@@ -187,7 +186,7 @@ Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
         .UniformBuffer(1, pv.params.handle(), sizeof(ViewParams))
         .SampledImage(2, vb.volume_view, vb.volume_sampler)
         .SampledImage(3, vb.distance_view, vb.distance_sampler)
-        .StorageBuffer(4, tf_buffer_.handle(), tf_buffer_.size())
+        .SampledImage(4, tf_image_.view(), tf_sampler_.handle())
         .Commit(device_);
   }
   return OkStatus();

@@ -3,9 +3,11 @@
 // Per viewport: one uniform buffer of ViewParams (eye, canvas pixel grid,
 // texture_from_world, march parameters) and one descriptor set binding the
 // viewport's output image, that buffer, the VolumeSource's 3D texture and
-// empty-space grid, and the transfer function (an SSBO of 256 RGBA unorm16
-// entries, alpha already corrected for the step, looked up at the nearest
-// entry). One 8x8 workgroup per 8x8 rays; a ray per pixel, or per stride x
+// empty-space grid, and the transfer function (a 256 x 1 RGBA16 texture,
+// alpha already corrected for the step, read at the nearest entry for 8-bit
+// volumes and interpolated for 16-bit ones, whose values fall between
+// entries; a texel fetch is cheaper than a storage-buffer load on lavapipe).
+// One 8x8 workgroup per 8x8 rays; a ray per pixel, or per stride x
 // stride block when adaptive sampling lowers the resolution. Rays are clipped
 // to the box of visible bricks. The step and the stride may change between
 // frames (SetStepVoxels, SetPixelStride); the command buffer stays as recorded.
@@ -28,6 +30,8 @@
 #include "client/render/vulkan_buffer.h"
 #include "client/render/vulkan_descriptor_pool.h"
 #include "client/render/vulkan_device.h"
+#include "client/render/vulkan_image.h"
+#include "client/render/vulkan_sampler.h"
 
 namespace cvbar {
 
@@ -79,7 +83,7 @@ class DvrStage : public RenderStage {
   DvrStage(const VulkanDevice& device, VolumeSource* source, const TransferFunction& tf,
            const DvrOptions& options)
       : device_(device), source_(source), tf_(tf), options_(options) {}
-  void WriteTransferFunction();
+  Status WriteTransferFunction();  // uploads tf_ corrected for the step
   const VulkanDevice& device_;
   VolumeSource* source_;
   TransferFunction tf_;  // per reference step (one voxel)
@@ -89,7 +93,8 @@ class DvrStage : public RenderStage {
   int group_w_ = 8, group_h_ = 8;
   int stride_ = 1;
   ComputePipeline pipeline_;
-  VulkanBuffer tf_buffer_;
+  VulkanImage tf_image_;
+  VulkanSampler tf_sampler_;
   VulkanDescriptorPool pool_;
   struct PerViewport {
     VulkanBuffer params;

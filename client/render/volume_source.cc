@@ -115,6 +115,7 @@ VolumeBindings TextureVolumeSource::bindings() const {
   b.brick_size = grid_.brick_size();
   b.occupied_box = occupied_box_;
   b.colour = texture_.format() == VK_FORMAT_R8G8B8A8_UNORM;
+  b.wide = texture_.format() == VK_FORMAT_R16_UNORM;
   return b;
 }
 

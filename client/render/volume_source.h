@@ -77,6 +77,8 @@ struct VolumeBindings {
   // The volume texture is RGBA (a colour volume): colour in RGB, the scalar
   // the transfer function classifies in A. Else the scalar is in R.
   bool colour = false;
+  // The scalar has 16 bits (R16): the transfer function is interpolated.
+  bool wide = false;
 };
 
 class VolumeSource {

@@ -18,6 +18,8 @@ uint32_t TexelBytes(VkFormat format) {
       return 2;
     case VK_FORMAT_R8G8B8A8_UNORM:
       return 4;
+    case VK_FORMAT_R16G16B16A16_UNORM:
+      return 8;
     default:
       return 0;
   }
@@ -33,6 +35,8 @@ const char* FormatName(VkFormat format) {
       return "R16_UNORM";
     case VK_FORMAT_R8G8B8A8_UNORM:
       return "R8G8B8A8_UNORM";
+    case VK_FORMAT_R16G16B16A16_UNORM:
+      return "R16G16B16A16_UNORM";
     default:
       return "?";
   }

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <memory>
+#include <set>
 
 #include "client/render/pose_input.h"
 #include "client/render/render_app.h"
@@ -171,6 +172,44 @@ TEST(RenderColour, VoxelColoursReachTheImage) {
     EXPECT_LT(right[0], 30);
     EXPECT_LT(left[1] + right[1], 30);  // no white from the transfer function
   }
+}
+
+// 16-bit voxels keep their precision through the transfer function: a
+// ramp of values that all lie between two of the table's 256 entries, from
+// black (entry 127) to white (entry 128), renders as a smooth ramp, not as
+// the two colours of the nearest entries.
+TEST(Render16Bit, ValuesBetweenTwoEntriesStayDistinct) {
+  Volume v = BlockVolume(255, 255);
+  v.voxels16.resize(v.voxel_count());
+  for (size_t i = 0; i < v.voxel_count(); ++i) {
+    const double x = (int(i % 32) + 0.5) / 32.0;  // 0..1 across the box
+    const double value = (127.0 + x) / 255.0;     // between entries 127 and 128
+    v.voxels16[i] = static_cast<uint16_t>(std::lround(value * 65535));
+  }
+  std::vector<TransferFunction::Point> points = {{0.0, {0, 0, 0, 1}},
+                                                 {127 / 255.0, {0, 0, 0, 1}},
+                                                 {128 / 255.0, {1, 1, 1, 1}},
+                                                 {1.0, {1, 1, 1, 1}}};
+  std::unique_ptr<VolumeRenderer> r =
+      MakeRenderer(v, TransferFunction::FromPoints(points), DvrMethod::kRaymarch);
+  if (!r) GTEST_FAIL() << "no Vulkan device";
+  CaptureSink c;
+  ASSERT_TRUE(r->RenderFrame(CentreFrame(), {}, &c).ok());
+  std::set<int> levels;
+  double previous = -1;
+  int rising = 0, steps = 0;
+  for (int x = 0; x < kW; ++x) {
+    if (c.View(0).row(kH / 2)[4 * x + 3] < 250) continue;  // outside the box
+    const double luma = Luma(c.View(0), x, kH / 2);
+    levels.insert(int(luma));
+    if (previous >= 0) {
+      ++steps;
+      if (luma >= previous) ++rising;
+    }
+    previous = luma;
+  }
+  EXPECT_GT(levels.size(), 20u);  // nearest entries would give 2
+  EXPECT_EQ(rising, steps);       // and it rises left to right
 }
 
 TEST(ClipTool, RigidToolCutsAlongItsZAxisAPointToolFacesTheViewer) {
