@@ -9,6 +9,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "client/render/shm_sink.h"
 #include "server/base/file_util.h"
 
 namespace cvbar {
@@ -112,7 +113,8 @@ Result<SinkKind> ParseSinkKind(const std::string& text) {
   if (text == "png") return SinkKind::kPng;
   if (text == "raw") return SinkKind::kRaw;
   if (text == "null") return SinkKind::kNull;
-  return InvalidArgument("--sink: '" + text + "' is not png, raw or null");
+  if (text == "shm") return SinkKind::kShm;
+  return InvalidArgument("--sink: '" + text + "' is not png, raw, shm or null");
 }
 
 Result<std::unique_ptr<OutputSink>> CreateSink(SinkKind kind, const std::string& out) {
@@ -123,6 +125,10 @@ Result<std::unique_ptr<OutputSink>> CreateSink(SinkKind kind, const std::string&
     }
     case SinkKind::kRaw: {
       CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<RawSink> s, RawSink::Create(out));
+      return std::unique_ptr<OutputSink>(std::move(s));
+    }
+    case SinkKind::kShm: {
+      CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<ShmSink> s, ShmSink::Create(out));
       return std::unique_ptr<OutputSink>(std::move(s));
     }
     case SinkKind::kNull:

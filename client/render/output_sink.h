@@ -91,10 +91,11 @@ class RawSink : public OutputSink {
   std::FILE* file_;
 };
 
-enum class SinkKind { kPng, kRaw, kNull };
-// "png" | "raw" | "null"; kInvalidArgument naming the text otherwise.
+enum class SinkKind { kPng, kRaw, kShm, kNull };
+// "png" | "raw" | "shm" | "null"; kInvalidArgument naming the text otherwise.
 Result<SinkKind> ParseSinkKind(const std::string& text);
-// png: `out` is a directory; raw: a file, pipe or FIFO ("-" = stdout); null: unused.
+// png: `out` is a directory; raw: a file, pipe or FIFO ("-" = stdout); shm:
+// a shared-memory name (shm_sink.h); null: unused.
 Result<std::unique_ptr<OutputSink>> CreateSink(SinkKind kind, const std::string& out);
 
 // Coverage and the alpha-weighted centroid of an image (pixels whose alpha

@@ -50,7 +50,7 @@ namespace cvbar {
 struct PoseInputOptions {
   std::string object = "head";  // the viewer's head in the stream or dump
   // A tracked tool (the slicing tool's object) predicted like the head; "" none.
-  std::string tool;
+  std::string tool = {};
   double ipd_m = 0.064;        // eye distance when the eyes are not published
   double max_horizon_s = 0.1;  // prediction is clamped to this far ahead
   // The stream: a pose whose newest frame is older than this is stale.

@@ -108,15 +108,16 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
                o->head_path = text;
                return OkStatus();
              })
-      .Value("sink", "KIND", "png | raw | null (default png)",
+      .Value("sink", "KIND", "png | raw | shm | null (default png)",
              [o](const std::string& text) {
                Result<SinkKind> k = ParseSinkKind(text);
-               if (!k.ok()) return InvalidArgument("'" + text + "' is not png, raw or null");
+               if (!k.ok()) return InvalidArgument("'" + text + "' is not png, raw, shm or null");
                o->sink = *k;
                return OkStatus();
              })
       .Value("out", &o->out_dir, "PATH",
-             "png: output directory; raw: file, pipe or FIFO, - = stdout (default out)")
+             "png: output directory; raw: file, pipe or FIFO, - = stdout; shm:\n"
+             "shared-memory name (/dev/shm/NAME) (default out)")
       .Value("target-fps", &o->target_fps, "F",
              "adaptive sampling: hold F stereo frames/s (default 0 = fixed sampling)")
       .Value("width", &o->width, "W", "pixels per eye (default 640)")

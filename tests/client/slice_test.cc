@@ -261,7 +261,9 @@ TEST(SliceStage, MoreSlicesConvergeToTheFineRayMarcher) {
     std::printf("spacing %.1f voxels: %d slices, mean |diff| %.2f, p99 %.0f\n", step, s.slices,
                 d.mean, d.p99);
     EXPECT_LT(d.mean, last_error) << "spacing " << step;
-    if (last_slices > 0) EXPECT_NEAR(s.slices, 2 * last_slices, 3) << "spacing " << step;
+    if (last_slices > 0) {
+      EXPECT_NEAR(s.slices, 2 * last_slices, 3) << "spacing " << step;
+    }
     last_error = d.mean;
     last_slices = s.slices;
   }
