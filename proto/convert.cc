@@ -80,6 +80,8 @@ void ToProto(const ServerInfo& info, v1::Hello* out) {
   for (const auto& c : info.capabilities) out->add_capabilities(c);
   out->set_canvas_width_m(info.canvas_width_m);
   out->set_canvas_height_m(info.canvas_height_m);
+  out->set_server_time_ns(info.server_time_ns);
+  out->set_udp_available(info.udp_available);
 }
 
 ServerInfo FromProto(const v1::Hello& hello) {
@@ -89,6 +91,8 @@ ServerInfo FromProto(const v1::Hello& hello) {
   info.capabilities.assign(hello.capabilities().begin(), hello.capabilities().end());
   info.canvas_width_m = hello.canvas_width_m();
   info.canvas_height_m = hello.canvas_height_m();
+  info.server_time_ns = hello.server_time_ns();
+  info.udp_available = hello.udp_available();
   return info;
 }
 
@@ -164,6 +168,25 @@ void ToProto(const std::vector<ObjectInfo>& objects, v1::ObjectList* out) {
   for (const auto& o : objects) ToProto(o, out->add_objects());
 }
 
+void ToProto(const ObjectInfo& info, uint32_t id, v1::ObjectDescription* out) {
+  out->set_id(id);
+  out->set_name(info.name);
+  out->set_kind(info.kind);
+  out->set_dof(info.dof);
+  out->clear_markers_in_object();
+  for (const auto& m : info.markers_in_object) ToProto(m, out->add_markers_in_object());
+}
+
+ObjectInfo FromProto(const v1::ObjectDescription& d) {
+  ObjectInfo o;
+  o.name = d.name();
+  o.kind = d.kind();
+  o.dof = d.dof();
+  o.markers_in_object.reserve(d.markers_in_object_size());
+  for (const auto& m : d.markers_in_object()) o.markers_in_object.push_back(FromProto(m));
+  return o;
+}
+
 std::vector<ObjectInfo> FromProto(const v1::ObjectList& list) {
   std::vector<ObjectInfo> v;
   v.reserve(list.objects_size());
@@ -219,6 +242,8 @@ std::map<std::string, double> FlattenStats(const DaemonStats& s) {
   v["server.frames_dropped"] = count(s.server.frames_dropped);
   v["server.sessions_timed_out"] = count(s.server.sessions_timed_out);
   v["server.sessions_rejected"] = count(s.server.sessions_rejected);
+  v["server.frames_rate_limited"] = count(s.server.frames_rate_limited);
+  v["server.udp_datagrams"] = count(s.server.udp_datagrams);
   return v;
 }
 

@@ -50,6 +50,9 @@ void ToProto(const ObjectInfo& info, v1::ObjectInfo* out);
 ObjectInfo FromProto(const v1::ObjectInfo& info);
 void ToProto(const std::vector<ObjectInfo>& objects, v1::ObjectList* out);
 std::vector<ObjectInfo> FromProto(const v1::ObjectList& list);
+// ObjectDescriptions (by_id subscriptions): an ObjectInfo and the id frames use.
+void ToProto(const ObjectInfo& info, uint32_t id, v1::ObjectDescription* out);
+ObjectInfo FromProto(const v1::ObjectDescription& description);  // the id is the caller's
 
 void ToProto(const Stats& stats, v1::Stats* out);
 Stats FromProto(const v1::Stats& stats);

@@ -5,10 +5,13 @@
 #include <boost/asio.hpp>
 #include <cctype>
 #include <chrono>
+#include <cmath>
 #include <functional>
+#include <map>
 
 #include "proto/convert.h"
 #include "proto/framing.h"
+#include "server/base/clock.h"
 #include "server/base/log.h"
 
 // Design: no background thread. Every call drives the client's own
@@ -23,6 +26,7 @@ namespace {
 
 namespace asio = boost::asio;
 using tcp = asio::ip::tcp;
+using udp = asio::ip::udp;
 using Clock = std::chrono::steady_clock;
 
 constexpr size_t kReadChunkBytes = 64 * 1024;
@@ -52,6 +56,23 @@ Status PoseClient::Options::Check() const {
   if (max_frame_bytes < 1 || max_frame_bytes > (size_t{1} << 30))
     return InvalidArgument("pose_client.max_frame_bytes: must be in [1, 2^30], got " +
                            std::to_string(max_frame_bytes));
+  if (!std::isfinite(max_rate_hz) || max_rate_hz < 0)
+    return InvalidArgument("pose_client.max_rate_hz: must be finite and >= 0 (0: every frame), got " +
+                           std::to_string(max_rate_hz));
+  for (const std::string& o : objects)
+    if (o.empty()) return InvalidArgument("pose_client.objects: empty object name");
+  if (udp_port < 0 || udp_port > 65535)
+    return InvalidArgument("pose_client.udp_port: must be in [0, 65535], got " +
+                           std::to_string(udp_port));
+  if (udp_fallback_ms < 1)
+    return InvalidArgument("pose_client.udp_fallback_ms: must be >= 1, got " +
+                           std::to_string(udp_fallback_ms));
+  if (clock_sync_burst < 0 || clock_sync_burst > 64)
+    return InvalidArgument("pose_client.clock_sync_burst: must be in [0, 64], got " +
+                           std::to_string(clock_sync_burst));
+  if (clock_sync_interval_ms < 0)
+    return InvalidArgument("pose_client.clock_sync_interval_ms: must be >= 0 (0: never), got " +
+                           std::to_string(clock_sync_interval_ms));
   return OkStatus();
 }
 
@@ -86,6 +107,25 @@ struct PoseClient::Impl {
   uint64_t frames_returned = 0;  // frames_received when NextFrame last returned
   std::optional<WorldSnapshot> world;
 
+  // Clock sync: exchanges in flight (request id -> t0) and the filter.
+  ClockSync sync;
+  std::map<uint64_t, int64_t> clock_pending;
+  bool clock_unsupported = false;  // the server answered ClockSync with an error
+  Clock::time_point next_clock_sync;
+  int64_t connected_ns = 0;  // client clock when the TCP connect completed (Hello's t0)
+
+  // Subscription state: by_id names, stream accounting, UDP.
+  std::map<uint32_t, std::string> id_names;
+  uint64_t descriptions_version = 0;
+  uint64_t last_stream_seq = 0;
+  PoseClient::StreamStats stream;
+  udp::socket usock{io};
+  udp::endpoint usender;
+  std::array<char, 65536> ubuf;
+  std::optional<Clock::time_point> udp_fallback_at;  // set while no datagram came yet
+
+  int64_t Now() const { return options.now_ns ? options.now_ns() : MonotonicNowNs(); }
+
   // Runs the io_context until `done` or the deadline; on timeout `cancel` is
   // called and the aborted handler is run to completion. True when done.
   bool RunUntil(const bool& done, Clock::time_point deadline, const std::function<void()>& cancel) {
@@ -105,6 +145,9 @@ struct PoseClient::Impl {
       socket.shutdown(tcp::socket::shutdown_both, ec);
       socket.close(ec);
     }
+    if (usock.is_open()) usock.close(ec);
+    udp_fallback_at.reset();
+    stream.udp_active = false;
     connected = false;
     subscribed = false;
   }
@@ -129,6 +172,13 @@ struct PoseClient::Impl {
     newest.Clear();
     frames_received = frames_returned = 0;
     world.reset();
+    sync.Reset();
+    clock_pending.clear();
+    clock_unsupported = false;
+    id_names.clear();
+    descriptions_version = 0;
+    last_stream_seq = 0;
+    stream = PoseClient::StreamStats{};
   }
 
   Status Dial() {
@@ -176,6 +226,7 @@ struct PoseClient::Impl {
     socket.set_option(tcp::no_delay(true), ec);
     socket.non_blocking(true, ec);  // for Drain(); async operations are unaffected
     connected = true;
+    connected_ns = Now();
 
     Status s = WaitFor([&] { return got_hello || !server_error.ok(); }, deadline);
     if (!server_error.ok()) {  // e.g. RESOURCE_EXHAUSTED: server is full
@@ -193,7 +244,157 @@ struct PoseClient::Impl {
     }
     CVBAR_LOG(kDebug, "net", "connected to %s ('%s', protocol %u)", where.c_str(),
               info.server_name.c_str(), info.protocol_version);
+    next_clock_sync = DeadlineAfter(options.clock_sync_interval_ms);  // not during the burst
+    if (options.clock_sync_burst > 0) {
+      if (Status cs = SyncClock(options.clock_sync_burst); !cs.ok())
+        CVBAR_LOG(kDebug, "net", "%s: no clock sync: %s", where.c_str(), cs.ToString().c_str());
+    }
+    next_clock_sync = DeadlineAfter(options.clock_sync_interval_ms);
     return OkStatus();
+  }
+
+  // ---- clock sync
+
+  Status SendClockSync(uint64_t* id) {
+    v1::Message m;
+    *id = next_request_id++;
+    m.mutable_query()->set_request_id(*id);
+    const int64_t t0 = Now();
+    m.mutable_query()->mutable_clock_sync()->set_client_send_ns(t0);
+    clock_pending[*id] = t0;
+    return Send(m, DeadlineAfter(options.query_timeout_ms));
+  }
+
+  // Blocking exchanges, one after the other.
+  Status SyncClock(int exchanges) {
+    for (int i = 0; i < exchanges && !clock_unsupported; ++i) {
+      uint64_t id = 0;
+      CVBAR_RETURN_IF_ERROR(SendClockSync(&id));
+      Status s = WaitFor([&] { return clock_pending.count(id) == 0; },
+                         DeadlineAfter(options.query_timeout_ms));
+      if (!s.ok()) {
+        clock_pending.erase(id);
+        return s;
+      }
+    }
+    if (clock_unsupported) return Unimplemented("server " + where + " does not answer ClockSync");
+    return OkStatus();
+  }
+
+  // The periodic exchange: sent now, answered whenever a later read sees it.
+  void MaybeSyncClock() {
+    if (!connected || clock_unsupported || options.clock_sync_interval_ms <= 0) return;
+    if (Clock::now() < next_clock_sync) return;
+    next_clock_sync = DeadlineAfter(options.clock_sync_interval_ms);
+    if (clock_pending.size() > 4) clock_pending.clear();  // unanswered: forget them
+    uint64_t id = 0;
+    (void)SendClockSync(&id);  // a failed send marks the connection lost
+  }
+
+  // A Reply to one of our ClockSyncs: one sample (t3 = now).
+  void OnClockReply(const v1::Reply& r, int64_t t0) {
+    if (r.result_case() != v1::Reply::kClock) {
+      clock_unsupported = true;
+      return;
+    }
+    const int64_t t3 = Now();
+    const v1::ClockSyncResult& c = r.clock();
+    if (c.client_send_ns() != t0) return;  // not our stamp: ignore
+    (void)sync.Add({t0, c.server_receive_ns(), c.server_send_ns(), t3});
+  }
+
+  // ---- frames
+
+  // Counts stream_seq gaps; false for a frame older than one already taken.
+  bool TakeStreamSeq(uint64_t seq) {
+    if (seq == 0) return true;  // an older server: no stream_seq
+    if (seq <= last_stream_seq) {
+      ++stream.frames_stale;
+      return false;
+    }
+    stream.frames_lost += seq - last_stream_seq - 1;
+    last_stream_seq = seq;
+    return true;
+  }
+
+  void TakeFrame(v1::PoseFrame* f) {
+    if (!TakeStreamSeq(f->stream_seq())) return;
+    newest.Swap(f);
+    ++frames_received;
+    ++stream.frames_received;
+  }
+
+  void TakeDescriptions(const v1::ObjectDescriptions& d) {
+    if (d.version() < descriptions_version) return;
+    descriptions_version = d.version();
+    id_names.clear();
+    for (const auto& o : d.objects()) id_names[o.id()] = o.name();
+  }
+
+  // The newest frame as plain structs, ids resolved to names.
+  PoseFrame NewestFrame() const {
+    PoseFrame f = FromProto(newest);
+    for (int i = 0; i < newest.objects_size() && i < static_cast<int>(f.objects.size()); ++i) {
+      const v1::ObjectPose& o = newest.objects(i);
+      if (!o.name().empty() || o.id() == 0) continue;
+      auto it = id_names.find(o.id());
+      f.objects[i].name = it != id_names.end() ? it->second : "#" + std::to_string(o.id());
+    }
+    return f;
+  }
+
+  // One datagram: a Message with a pose_frame, from the server's address.
+  void TakeDatagram(size_t n) {
+    boost::system::error_code ec;
+    const tcp::endpoint peer = socket.remote_endpoint(ec);
+    if (ec || usender.address() != peer.address()) return;  // not from our server
+    v1::Message m;
+    if (!m.ParseFromArray(ubuf.data(), static_cast<int>(n)) || !m.has_pose_frame()) return;
+    if (options.drop_datagram_for_test &&
+        options.drop_datagram_for_test(m.pose_frame().stream_seq()))
+      return;
+    udp_fallback_at.reset();  // UDP works
+    const uint64_t before = frames_received;
+    TakeFrame(m.mutable_pose_frame());
+    if (frames_received > before) ++stream.udp_datagrams;
+  }
+
+  void DrainUdp() {
+    if (!usock.is_open()) return;
+    for (int i = 0; i < kMaxDrainChunks * 4; ++i) {
+      boost::system::error_code ec;
+      const size_t n = usock.receive_from(asio::buffer(ubuf), usender, 0, ec);
+      if (ec) return;  // would_block, or an ICMP error: nothing to read
+      TakeDatagram(n);
+    }
+  }
+
+  Status OpenUdp() {
+    if (usock.is_open()) return OkStatus();
+    boost::system::error_code ec;
+    const tcp::endpoint local = socket.local_endpoint(ec);
+    if (ec) return Unavailable("UDP: " + ErrorText(ec));
+    const udp::endpoint bind_to(local.address(), static_cast<uint16_t>(options.udp_port));
+    usock.open(bind_to.protocol(), ec);
+    if (!ec) usock.bind(bind_to, ec);
+    if (!ec) usock.non_blocking(true, ec);
+    if (!ec) usock.set_option(asio::socket_base::receive_buffer_size(1 << 20), ec);
+    if (ec) {
+      boost::system::error_code ig;
+      usock.close(ig);
+      return Unavailable("cannot open UDP port " + std::to_string(options.udp_port) + " on " +
+                         local.address().to_string() + ": " + ErrorText(ec));
+    }
+    return OkStatus();
+  }
+
+  // No datagram within udp_fallback_ms of subscribing: back to TCP.
+  Status MaybeFallBackToTcp() {
+    if (!udp_fallback_at || Clock::now() < *udp_fallback_at || !connected) return OkStatus();
+    CVBAR_LOG(kWarn, "net", "no UDP datagram from %s within %d ms; streaming over TCP",
+              where.c_str(), options.udp_fallback_ms);
+    ++stream.udp_fallbacks;
+    return SendSubscribe(/*udp=*/false);
   }
 
   // Handles every complete frame in the decoder.
@@ -207,16 +408,24 @@ struct PoseClient::Impl {
         case v1::Message::kHello:
           info = FromProto(m.hello());
           got_hello = true;
+          if (info.server_time_ns != 0)  // a first, coarse sample: t1 = t2 = the send
+            (void)sync.Add({connected_ns, info.server_time_ns, info.server_time_ns, Now()});
           break;
         case v1::Message::kPoseFrame:
-          newest.Swap(m.mutable_pose_frame());
-          ++frames_received;
+          TakeFrame(m.mutable_pose_frame());
+          break;
+        case v1::Message::kDescriptions:
+          TakeDescriptions(m.descriptions());
           break;
         case v1::Message::kWorld:
           world = FromProto(m.world());
           break;
         case v1::Message::kReply:
-          if (pending_id != 0 && m.reply().request_id() == pending_id) {
+          if (auto it = clock_pending.find(m.reply().request_id()); it != clock_pending.end()) {
+            const int64_t t0 = it->second;
+            clock_pending.erase(it);
+            OnClockReply(m.reply(), t0);
+          } else if (pending_id != 0 && m.reply().request_id() == pending_id) {
             reply.emplace();
             reply->Swap(m.mutable_reply());
           }  // else: the answer to a query that already timed out
@@ -243,11 +452,48 @@ struct PoseClient::Impl {
       decoder.Feed(buf.data(), n);
       CVBAR_RETURN_IF_ERROR(Process());
     }
+    DrainUdp();
     return OkStatus();
   }
 
-  // Waits for one read (or the deadline) and handles what arrived.
+  // Waits for a read on the TCP socket or the UDP socket (or the deadline)
+  // and handles what arrived.
   Status ReadOnce(Clock::time_point deadline) {
+    if (!usock.is_open()) return ReadTcpOnce(deadline);
+    if (Clock::now() >= deadline) return Status(StatusCode::kDeadlineExceeded, "timed out");
+    bool tcp_done = false, udp_done = false;
+    boost::system::error_code ec, uec;
+    size_t n = 0, un = 0;
+    socket.async_read_some(asio::buffer(buf), [&](const boost::system::error_code& e, size_t k) {
+      ec = e;
+      n = k;
+      tcp_done = true;
+    });
+    usock.async_receive_from(asio::buffer(ubuf), usender,
+                             [&](const boost::system::error_code& e, size_t k) {
+                               uec = e;
+                               un = k;
+                               udp_done = true;
+                             });
+    io.restart();
+    while (!tcp_done && !udp_done && Clock::now() < deadline) io.run_one_until(deadline);
+    boost::system::error_code ig;
+    if (!tcp_done) socket.cancel(ig);
+    if (!udp_done) usock.cancel(ig);
+    io.restart();
+    io.run();  // the cancelled handler completes (possibly with data after all)
+    if (!uec && un > 0) TakeDatagram(un);
+    if (ec == asio::error::operation_aborted)  // the datagram (if any) woke us, or the deadline
+      return udp_done && uec != asio::error::operation_aborted
+                 ? OkStatus()
+                 : Status(StatusCode::kDeadlineExceeded, "timed out");
+    if (ec == asio::error::eof) return Lost("server closed the connection");
+    if (ec) return Lost(ErrorText(ec));
+    decoder.Feed(buf.data(), n);
+    return Process();
+  }
+
+  Status ReadTcpOnce(Clock::time_point deadline) {
     if (Clock::now() >= deadline) return Status(StatusCode::kDeadlineExceeded, "timed out");
     bool done = false;
     boost::system::error_code ec;
@@ -269,9 +515,21 @@ struct PoseClient::Impl {
     return Process();
   }
 
+  // Meanwhile sends the periodic ClockSync and falls back from UDP to TCP
+  // when no datagram came.
   Status WaitFor(const std::function<bool()>& ready, Clock::time_point deadline) {
     CVBAR_RETURN_IF_ERROR(Drain());
-    while (!ready()) CVBAR_RETURN_IF_ERROR(ReadOnce(deadline));
+    while (!ready()) {
+      MaybeSyncClock();
+      CVBAR_RETURN_IF_ERROR(MaybeFallBackToTcp());
+      Clock::time_point until = deadline;
+      if (udp_fallback_at && *udp_fallback_at < until) until = *udp_fallback_at;
+      if (options.clock_sync_interval_ms > 0 && next_clock_sync < until && !clock_unsupported)
+        until = std::max(next_clock_sync, Clock::now());
+      Status s = ReadOnce(until);
+      if (s.code() == StatusCode::kDeadlineExceeded && until < deadline) continue;  // a chore is due
+      CVBAR_RETURN_IF_ERROR(s);
+    }
     return OkStatus();
   }
 
@@ -295,12 +553,29 @@ struct PoseClient::Impl {
     return OkStatus();
   }
 
-  Status SendSubscribe() {
+  Status SendSubscribe(bool udp = true) {
     v1::Message m;
-    m.mutable_subscribe()->set_client_name(options.client_name);
+    v1::Subscribe* sub = m.mutable_subscribe();
+    sub->set_client_name(options.client_name);
+    sub->set_max_rate_hz(options.max_rate_hz);
+    for (const std::string& o : options.objects) sub->add_objects(o);
+    sub->set_by_id(options.by_id);
+    const bool use_udp = udp && options.udp && info.udp_available;
+    if (udp && options.udp && !info.udp_available)
+      CVBAR_LOG(kWarn, "net", "%s offers no UDP stream; streaming over TCP", where.c_str());
+    if (use_udp) {
+      CVBAR_RETURN_IF_ERROR(OpenUdp());
+      boost::system::error_code ec;
+      sub->set_udp_port(usock.local_endpoint(ec).port());
+    }
     CVBAR_RETURN_IF_ERROR(Send(m, DeadlineAfter(options.query_timeout_ms)));
     subscribed = true;
     want_subscription = true;
+    stream.udp_active = use_udp;
+    if (use_udp)
+      udp_fallback_at = DeadlineAfter(options.udp_fallback_ms);
+    else
+      udp_fallback_at.reset();
     return OkStatus();
   }
 
@@ -416,7 +691,7 @@ Result<PoseFrame> PoseClient::NextFrame(int timeout_ms) {
     if (last.ok()) {
       (void)d.Drain();  // take anything that arrived with it; a loss shows on the next call
       d.frames_returned = d.frames_received;
-      return FromProto(d.newest);
+      return d.NewestFrame();
     }
     if (last.code() == StatusCode::kDeadlineExceeded)
       return Status(StatusCode::kDeadlineExceeded, "NextFrame: no PoseFrame from " + d.where +
@@ -434,6 +709,39 @@ Result<ObjectPose> PoseClient::GetPose(const std::string& name, std::optional<in
   CVBAR_ASSIGN_OR_RETURN(v1::Reply r, impl_->Call(std::move(q), "GetPose"));
   if (r.result_case() != v1::Reply::kPose) return Impl::WrongKind("GetPose", r);
   return FromProto(r.pose());
+}
+
+Result<ObjectPose> PoseClient::GetPoseAtClientTime(const std::string& name, int64_t client_ns) {
+  if (!impl_->sync.Estimate(client_ns).valid())
+    return FailedPrecondition("GetPoseAtClientTime: no clock estimate for " + impl_->where +
+                              " yet (connect first; the server must answer ClockSync)");
+  return GetPose(name, ToDaemonTime(client_ns));
+}
+
+ClockEstimate PoseClient::clock() const { return impl_->sync.Estimate(impl_->Now()); }
+
+Status PoseClient::SyncClock(int exchanges) {
+  CVBAR_RETURN_IF_ERROR(impl_->Ensure());
+  return impl_->SyncClock(exchanges);
+}
+
+int64_t PoseClient::ToDaemonTime(int64_t client_ns) const {
+  return client_ns + impl_->sync.Estimate(client_ns).offset_ns;
+}
+
+int64_t PoseClient::ToClientTime(int64_t daemon_ns) const {
+  return daemon_ns - impl_->sync.Estimate(impl_->Now()).offset_ns;
+}
+
+int64_t PoseClient::NowNs() const { return impl_->Now(); }
+
+PoseClient::StreamStats PoseClient::stream_stats() const { return impl_->stream; }
+
+int PoseClient::udp_local_port() const {
+  if (!impl_->usock.is_open()) return 0;
+  boost::system::error_code ec;
+  const udp::endpoint ep = impl_->usock.local_endpoint(ec);
+  return ec ? 0 : ep.port();
 }
 
 Result<std::vector<ObjectInfo>> PoseClient::ListObjects() {

@@ -19,15 +19,33 @@
 // message unchanged (kNotFound "no object named 'foo'"). With auto_reconnect a
 // call that finds the connection lost dials once and retries once.
 //
+// Clock sync: Connect() runs clock_sync_burst NTP-style exchanges
+// (client/pose/clock_sync.h), and later calls send one more every
+// clock_sync_interval_ms (a reply that waited in the socket until the next
+// call has a long round trip and loses in the minimum-delay filter). clock()
+// says daemon = client + offset_ns, within uncertainty_ns; GetPoseAtClientTime
+// takes a time on this client's clock (Options::now_ns).
+//
+// Subscription options (Options::max_rate_hz, objects, by_id, udp) go with
+// Subscribe(). by_id frames carry ids; the client maps them back to names
+// from the server's descriptions, so callers always see names. With udp the
+// frames arrive as datagrams on a local UDP port; when none arrives within
+// udp_fallback_ms the client subscribes again over TCP (and logs it).
+// stream_stats() counts frames lost (gaps in the server's per-subscriber
+// stream_seq, UDP or TCP) and stale ones (older or repeated stream_seq:
+// ignored).
+//
 // Not thread-safe: use one client per thread.
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "client/pose/clock_sync.h"
 #include "server/base/pose.h"
 #include "server/base/service_types.h"
 #include "server/base/status.h"
@@ -45,8 +63,31 @@ class PoseClient {
     bool auto_reconnect = false;
     // Largest frame accepted from the server (bytes); must be in [1, 2^30].
     size_t max_frame_bytes = size_t{1} << 20;
+    // Subscription (sent with Subscribe()).
+    double max_rate_hz = 0;            // at most this many frames/s, newest wins; 0: every frame
+    std::vector<std::string> objects{};  // only these objects; empty: all
+    bool by_id = false;                // compact frames: ids on the wire, names resolved here
+    bool udp = false;                  // frames as UDP datagrams; TCP for the rest
+    int udp_port = 0;                  // with udp: local port to bind; 0: ephemeral
+    int udp_fallback_ms = 1000;        // no datagram this long after Subscribe: TCP
+    // Clock sync.
+    int clock_sync_burst = 8;           // exchanges on connect; 0: none
+    int clock_sync_interval_ms = 1000;  // one more this often, during calls; 0: never
+    std::function<int64_t()> now_ns{};  // the client's clock, ns; empty: CLOCK_MONOTONIC
+    // Tests: sees each datagram's stream_seq; true drops it as if lost.
+    std::function<bool(uint64_t stream_seq)> drop_datagram_for_test{};
     // INVALID_ARGUMENT naming the field ("pose_client.port: ..."); Connect() runs it.
     Status Check() const;
+  };
+
+  // Frame stream accounting, this connection.
+  struct StreamStats {
+    uint64_t frames_received = 0;  // frames taken (TCP and UDP)
+    uint64_t frames_lost = 0;      // stream_seq gaps
+    uint64_t frames_stale = 0;     // older or repeated stream_seq (late/duplicate datagrams)
+    uint64_t udp_datagrams = 0;    // frames taken from datagrams
+    uint64_t udp_fallbacks = 0;    // times no datagram came and TCP took over
+    bool udp_active = false;       // frames are expected over UDP now
   };
 
   explicit PoseClient(Options options);
@@ -68,6 +109,20 @@ class PoseClient {
   Result<PoseFrame> NextFrame(int timeout_ms);
 
   Result<ObjectPose> GetPose(const std::string& name, std::optional<int64_t> at_ns = {});
+  // GetPose at `client_ns` on this client's clock (Options::now_ns), mapped
+  // to the daemon's. FAILED_PRECONDITION when there is no clock estimate.
+  Result<ObjectPose> GetPoseAtClientTime(const std::string& name, int64_t client_ns);
+
+  // The daemon's clock as seen from here (samples 0: no estimate yet).
+  ClockEstimate clock() const;
+  // Runs `exchanges` clock exchanges now (blocking, query_timeout_ms each).
+  Status SyncClock(int exchanges);
+  int64_t ToDaemonTime(int64_t client_ns) const;  // client_ns + offset
+  int64_t ToClientTime(int64_t daemon_ns) const;  // daemon_ns - offset
+  int64_t NowNs() const;                          // this client's clock
+
+  StreamStats stream_stats() const;
+  int udp_local_port() const;  // the bound UDP port; 0: none
   Result<std::vector<ObjectInfo>> ListObjects();
   Result<Stats> GetStats();
   Result<WorldSnapshot> GetWorld();

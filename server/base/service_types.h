@@ -19,12 +19,17 @@ struct ServerInfo {
   std::vector<std::string> capabilities;  // e.g. "pose-stream", "get-pose", "teach"
   double canvas_width_m = 0.0;            // the world frame's canvas, metres
   double canvas_height_m = 0.0;
+  int64_t server_time_ns = 0;  // daemon CLOCK_MONOTONIC when it said Hello; 0: not sent
+  bool udp_available = false;  // the server streams PoseFrames over UDP on request
 };
 
 struct ObjectInfo {
   std::string name;
   std::string kind;  // "head", "point", "rigid"
   int dof = 3;
+  // Rigid bodies: the marker positions in the object frame, metres, when the
+  // service knows them (else empty).
+  std::vector<Eigen::Vector3d> markers_in_object{};
 };
 
 // One node of the world model (scene graph).
@@ -72,6 +77,8 @@ struct ServerStats {
   uint64_t frames_dropped = 0;      // server.frames_dropped (slow subscribers)
   uint64_t sessions_timed_out = 0;  // server.sessions_timed_out (stalled or silent peers)
   uint64_t sessions_rejected = 0;   // server.sessions_rejected (over max_clients, bad framing)
+  uint64_t frames_rate_limited = 0;  // server.frames_rate_limited (replaced by a newer frame)
+  uint64_t udp_datagrams = 0;        // server.udp_datagrams (PoseFrames sent over UDP)
 };
 
 struct DaemonStats {

@@ -21,12 +21,15 @@
 #include "proto/framing.h"
 #include "server/base/clock.h"
 #include "server/base/log.h"
+#include "server/net/subscription.h"
+#include "server/net/udp_sender.h"
 
 namespace cvbar {
 namespace {
 
 namespace asio = boost::asio;
 using tcp = asio::ip::tcp;
+using udp = asio::ip::udp;
 using Buffer = std::shared_ptr<const std::string>;
 using Clock = std::chrono::steady_clock;
 
@@ -88,19 +91,33 @@ struct ServerCore {
   std::atomic<uint64_t> timed_out{0};  // sessions closed by a deadline
   std::atomic<uint64_t> rejected{0};   // server full, broken framing
   std::atomic<int64_t> oversize_warned_ns{0};
+  std::atomic<uint64_t> rate_limited{0};   // frames replaced by a newer one (max_rate_hz)
+  std::atomic<uint64_t> udp_datagrams{0};  // PoseFrames sent as datagrams
   std::shared_ptr<ReplyChannel> replies = std::make_shared<ReplyChannel>();
   // io thread only:
   std::set<std::shared_ptr<PoseSession>> sessions;
   Buffer last_world;
   std::optional<asio::executor_work_guard<asio::io_context::executor_type>> work;
+  // Subscription options (io thread only): the run's object ids and the UDP
+  // socket of the by-datagram subscribers.
+  ObjectIds object_ids;
+  UdpSender udp{io, options.max_frame_bytes};
+  int64_t udp_oversize_warned_ns = 0;
 
   ServerCore(PoseService* s, PoseServer::Options o) : service(s), options(std::move(o)) {
     replies->io = &io;
   }
   ~ServerCore() { replies->Close(); }
   ServerStats CurrentStats() const {
-    return {clients.load(), dropped.load(), timed_out.load(), rejected.load()};
+    ServerStats st{clients.load(), dropped.load(), timed_out.load(), rejected.load()};
+    st.frames_rate_limited = rate_limited.load();
+    st.udp_datagrams = udp_datagrams.load();
+    return st;
   }
+  // Subscriptions: one published frame to every subscriber; descriptions.
+  void DeliverFrame(FrameEncodings& encodings);
+  void BroadcastDescriptions();
+  Buffer DescriptionsMessage();
   void Run();
   void DoAccept();
   void DoStop();
@@ -116,7 +133,8 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
         socket_(std::move(socket)),
         linger_(core->io),
         watchdog_(core->io),
-        decoder_(FrameDecoder::Options{core->options.max_frame_bytes}) {
+        decoder_(FrameDecoder::Options{core->options.max_frame_bytes}),
+        rate_timer_(core->io) {
     const PoseServer::Options& o = core->options;
     boost::system::error_code ec;
     const tcp::endpoint ep = socket_.remote_endpoint(ec);
@@ -156,6 +174,8 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     }
     if (hello.hello().protocol_version() == 0)
       hello.mutable_hello()->set_protocol_version(kProtocolVersion);
+    hello.mutable_hello()->set_udp_available(true);
+    hello.mutable_hello()->set_server_time_ns(MonotonicNowNs());  // last: nearest the send
     EnqueueControl(core_->Encode(hello));
     ProcessInput();
   }
@@ -189,6 +209,38 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     MaybeWrite();
   }
 
+  const SubscriptionOptions& subscription() const { return sub_; }
+
+  // One published frame: rate gate (latest wins), then TCP queue or datagram.
+  void OfferFrame(FrameEncodings& encodings, int64_t now_ns) {
+    if (failing_ || closed_) return;
+    SharedBytes payload = encodings.For(sub_, core_->object_ids);
+    if (!payload) return;
+    if (pending_) {  // superseded before its slot came
+      pending_.reset();
+      ++core_->rate_limited;
+    }
+    if (!gate_.Admit(now_ns)) {
+      pending_ = std::move(payload);
+      ArmRateTimer(now_ns);
+      return;
+    }
+    SendFrame(*payload);
+  }
+
+  // Descriptions replace an older unsent copy (only the newest matters).
+  void EnqueueDescriptions(const Buffer& b) {
+    if (failing_ || closed_ || !b) return;
+    for (auto it = queue_.begin(); it != queue_.end(); ++it) {
+      if (it->kind == Kind::kDescriptions) {
+        queue_.erase(it);
+        break;
+      }
+    }
+    queue_.push_back({Kind::kDescriptions, b});
+    MaybeWrite();
+  }
+
   void EnqueueWorld(const Buffer& world) {
     if (failing_ || closed_) return;
     for (auto it = queue_.begin(); it != queue_.end(); ++it) {
@@ -211,6 +263,8 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     socket_.close(ec);
     linger_.cancel();
     watchdog_.cancel();
+    rate_timer_.cancel();
+    pending_.reset();
     queue_.clear();
     auto self = shared_from_this();
     core_->sessions.erase(self);
@@ -221,7 +275,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   }
 
  private:
-  enum class Kind { kControl, kFrame, kWorld };
+  enum class Kind { kControl, kFrame, kWorld, kDescriptions };
   struct Out {
     Kind kind;
     Buffer data;
@@ -296,6 +350,87 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
               why.message().c_str());
     CountTimeout();
     Fail(why);
+  }
+
+  // Subscribe: takes its options (a bad one is fatal, naming the field).
+  // False when the session failed.
+  bool ApplySubscription(const v1::Subscribe& s) {
+    SubscriptionOptions o = SubscriptionOptions::FromProto(s);
+    if (Status st = o.Check(); !st.ok()) {
+      CVBAR_LOG(kWarn, "net", "client %s: %s; disconnecting", peer_.c_str(), st.ToString().c_str());
+      ++core_->rejected;
+      Fail(st);
+      return false;
+    }
+    udp_to_.reset();
+    if (o.udp_port != 0) {
+      boost::system::error_code ec;
+      const tcp::endpoint ep = socket_.remote_endpoint(ec);
+      if (!ec) udp_to_ = udp::endpoint(ep.address(), static_cast<uint16_t>(o.udp_port));
+    }
+    sub_ = std::move(o);
+    gate_ = RateGate(sub_.max_rate_hz);
+    pending_.reset();
+    return true;
+  }
+
+  // by_id: the ids of what the service lists now, then this subscriber's
+  // first descriptions (everyone's, when the set grew).
+  void SendDescriptionsOnSubscribe() {
+    std::vector<std::string> names;
+    try {
+      for (const ObjectInfo& o : core_->service->ListObjects()) names.push_back(o.name);
+    } catch (...) {
+    }
+    if (core_->object_ids.Register(names))
+      core_->BroadcastDescriptions();
+    else
+      EnqueueDescriptions(core_->DescriptionsMessage());
+  }
+
+  void ArmRateTimer(int64_t now_ns) {
+    if (rate_timer_armed_) return;
+    rate_timer_armed_ = true;
+    rate_timer_.expires_after(std::chrono::nanoseconds(gate_.next_slot_ns() - now_ns));
+    rate_timer_.async_wait(
+        [self = shared_from_this()](const boost::system::error_code& ec) { self->OnRateTimer(ec); });
+  }
+
+  void OnRateTimer(const boost::system::error_code& ec) {
+    rate_timer_armed_ = false;
+    if (ec || closed_ || failing_ || !pending_) return;
+    const int64_t now = MonotonicNowNs();
+    if (!gate_.Admit(now)) {
+      ArmRateTimer(now);
+      return;
+    }
+    SharedBytes p = std::move(pending_);
+    pending_.reset();
+    SendFrame(*p);
+  }
+
+  // Numbers the frame for this subscriber (stream_seq) and sends it.
+  void SendFrame(const std::string& payload) {
+    const std::string tail = StreamSeqTail(++stream_seq_);
+    if (!udp_to_) {
+      EnqueueFrame(std::make_shared<const std::string>(FrameWithTail(payload, tail)));
+      return;
+    }
+    std::string datagram;
+    datagram.reserve(payload.size() + tail.size());
+    datagram.append(payload).append(tail);
+    const uint64_t oversize = core_->udp.oversize();
+    if (core_->udp.Send(*udp_to_, datagram)) {
+      ++core_->udp_datagrams;
+      return;
+    }
+    ++core_->dropped;  // the receiver sees the gap in stream_seq
+    const int64_t now = MonotonicNowNs();
+    if (core_->udp.oversize() > oversize && now - core_->udp_oversize_warned_ns > 1'000'000'000) {
+      core_->udp_oversize_warned_ns = now;
+      CVBAR_LOG(kWarn, "net", "client %s%s: PoseFrame of %zu bytes is too large for a datagram",
+                peer_.c_str(), NameSuffix().c_str(), datagram.size());
+    }
   }
 
   void EnqueueControl(const Buffer& b) {
@@ -441,6 +576,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     hello_deadline_.reset();  // any message counts; the watchdog finds nothing due
     switch (msg.body_case()) {
       case v1::Message::kSubscribe:
+        if (!ApplySubscription(msg.subscribe())) break;
         if (!subscribed_) {
           subscribed_ = true;
           ++core_->subscribers;
@@ -448,6 +584,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
         client_name_ = msg.subscribe().client_name();
         CVBAR_LOG(kInfo, "net", "client %s%s subscribed", peer_.c_str(), NameSuffix().c_str());
         if (core_->last_world) EnqueueWorld(core_->last_world);
+        if (sub_.by_id) SendDescriptionsOnSubscribe();
         break;
       case v1::Message::kQuery:
         Answer(msg.query());
@@ -468,6 +605,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     v1::Message m;
     v1::Reply* reply = m.mutable_reply();
     reply->set_request_id(q.request_id());
+    const int64_t received_ns = MonotonicNowNs();  // ClockSync's t1
     Status status;
     PoseService* svc = core_->service;
     try {
@@ -497,6 +635,12 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
         case v1::Query::kTeach:
           StartTeach(q);  // replies later, from FinishTeach
           return;
+        case v1::Query::kClockSync: {
+          v1::ClockSyncResult* c = reply->mutable_clock();
+          c->set_client_send_ns(q.clock_sync().client_send_ns());
+          c->set_server_receive_ns(received_ns);
+          break;
+        }
         case v1::Query::KIND_NOT_SET:
           status = Unimplemented("query kind not supported by this server (protocol version " +
                                  std::to_string(kProtocolVersion) + ")");
@@ -508,6 +652,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
       status = Internal("pose service failed with an unknown exception");
     }
     if (!status.ok()) ToProto(status, reply->mutable_error());
+    if (reply->has_clock()) reply->mutable_clock()->set_server_send_ns(MonotonicNowNs());  // t2
     SendReply(&m);
   }
 
@@ -586,6 +731,14 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   // Deadlines (empty: none) and when the watchdog timer fires (empty: idle).
   std::optional<Clock::time_point> hello_deadline_, write_deadline_, idle_deadline_;
   std::optional<Clock::time_point> watchdog_at_;
+  // Subscription options and their state.
+  SubscriptionOptions sub_;
+  RateGate gate_;
+  SharedBytes pending_;  // newest frame waiting for its rate slot
+  asio::steady_timer rate_timer_;
+  bool rate_timer_armed_ = false;
+  uint64_t stream_seq_ = 0;         // frames sent to this subscriber
+  std::optional<udp::endpoint> udp_to_;  // set: frames go as datagrams
   bool counted_ = false;
   bool subscribed_ = false;
   bool read_in_flight_ = false;
@@ -603,6 +756,40 @@ Buffer ServerCore::Encode(const v1::Message& m) const {
     return nullptr;
   }
   return out;
+}
+
+Buffer ServerCore::DescriptionsMessage() {
+  std::vector<ObjectInfo> known;
+  try {
+    known = service->ListObjects();
+  } catch (const std::exception& e) {
+    CVBAR_LOG(kError, "net", "PoseService::ListObjects threw: %s", e.what());
+  } catch (...) {
+  }
+  v1::Message m;
+  BuildDescriptions(object_ids, known, m.mutable_descriptions());
+  return Encode(m);
+}
+
+void ServerCore::BroadcastDescriptions() {
+  Buffer b = DescriptionsMessage();
+  for (const auto& s : sessions)
+    if (s->subscribed() && s->subscription().by_id) s->EnqueueDescriptions(b);
+}
+
+void ServerCore::DeliverFrame(FrameEncodings& encodings) {
+  // by_id frames need ids for every name first; a new name is a new object
+  // set, so by_id subscribers get descriptions before the frame.
+  bool by_id = false;
+  for (const auto& s : sessions) by_id = by_id || (s->subscribed() && s->subscription().by_id);
+  if (by_id) {
+    std::vector<std::string> names;
+    for (const v1::ObjectPose& o : encodings.frame().objects()) names.push_back(o.name());
+    if (object_ids.Register(names)) BroadcastDescriptions();
+  }
+  const int64_t now = MonotonicNowNs();
+  for (const auto& s : sessions)
+    if (s->subscribed()) s->OfferFrame(encodings, now);
 }
 
 void ServerCore::Run() {
@@ -650,6 +837,7 @@ void ServerCore::DoStop() {
   auto copy = sessions;
   for (const auto& s : copy) s->Close("server stopping");
   sessions.clear();
+  udp.Close();
   last_world.reset();
   work.reset();
 }
@@ -758,8 +946,14 @@ void PoseServer::Publish(const PoseFrame& frame) {
   if (!d->running.load() || d->subscribers.load() == 0) return;
   v1::Message m;
   ToProto(frame, m.mutable_pose_frame());
-  auto out = std::make_shared<std::string>();
-  if (Status s = AppendFrame(m, out.get(), d->options.max_frame_bytes); !s.ok()) {
+  // Serialised once here, unframed: subscribers with options share the
+  // io thread's encodings (FrameEncodings), and each adds its stream_seq.
+  Status s;
+  if (m.ByteSizeLong() > d->options.max_frame_bytes)
+    s = ResourceExhausted("frame of " + std::to_string(m.ByteSizeLong()) +
+                          " bytes exceeds the maximum frame size of " +
+                          std::to_string(d->options.max_frame_bytes) + " bytes");
+  if (!s.ok()) {
     const int64_t now = MonotonicNowNs();
     int64_t last = d->oversize_warned_ns.load();
     if (now - last > 1'000'000'000 && d->oversize_warned_ns.compare_exchange_strong(last, now))
@@ -767,11 +961,10 @@ void PoseServer::Publish(const PoseFrame& frame) {
                 static_cast<unsigned long long>(frame.seq), s.ToString().c_str());
     return;
   }
-  Buffer buf = std::move(out);
-  asio::post(d->io, [d, buf] {
-    for (const auto& s : d->sessions)
-      if (s->subscribed()) s->EnqueueFrame(buf);
-  });
+  auto all = std::make_shared<const std::string>(m.SerializeAsString());
+  auto encodings = std::make_shared<FrameEncodings>(std::move(*m.mutable_pose_frame()),
+                                                    std::move(all), d->options.max_frame_bytes);
+  asio::post(d->io, [d, encodings] { d->DeliverFrame(*encodings); });
 }
 
 void PoseServer::PublishWorld(const WorldSnapshot& world) {

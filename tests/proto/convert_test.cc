@@ -203,6 +203,8 @@ TEST(Convert, FlattenStatsUsesTheDocumentedNames) {
   s.cameras[1] = {15, 16, 17, 18, 19, true};
   s.objects = {{"head", true, 0.0}, {"wand", false, 20}};
   s.server = {21, 22, 23, 24};
+  s.server.frames_rate_limited = 25;
+  s.server.udp_datagrams = 26;
   const std::map<std::string, double> want = {
       {"tracker.frames", 1},
       {"tracker.rate_hz", 2},
@@ -238,6 +240,8 @@ TEST(Convert, FlattenStatsUsesTheDocumentedNames) {
       {"server.frames_dropped", 22},
       {"server.sessions_timed_out", 23},
       {"server.sessions_rejected", 24},
+      {"server.frames_rate_limited", 25},
+      {"server.udp_datagrams", 26},
   };
   EXPECT_EQ(FlattenStats(s), want);
 }
