@@ -112,7 +112,7 @@ struct PoseClient::Impl {
   std::map<uint64_t, int64_t> clock_pending;
   bool clock_unsupported = false;  // the server answered ClockSync with an error
   Clock::time_point next_clock_sync;
-  int64_t connected_ns = 0;  // client clock when the TCP connect completed (Hello's t0)
+  int64_t connected_ns = 0;  // client clock when the TCP connect began (Hello's t0)
 
   // Subscription state: by_id names, stream accounting, UDP.
   std::map<uint32_t, std::string> id_names;
@@ -203,6 +203,9 @@ struct PoseClient::Impl {
       return Unavailable(prefix + "name lookup timed out");
     if (ec) return Unavailable(prefix + ErrorText(ec));
 
+    // The Hello's t0: the server cannot send it before the connect began
+    // (taken after, it could postdate the Hello and break the bound).
+    connected_ns = Now();
     bool dialled = false;
     asio::async_connect(socket, endpoints,
                         [&](const boost::system::error_code& e, const tcp::endpoint&) {
@@ -226,7 +229,7 @@ struct PoseClient::Impl {
     socket.set_option(tcp::no_delay(true), ec);
     socket.non_blocking(true, ec);  // for Drain(); async operations are unaffected
     connected = true;
-    connected_ns = Now();
+    next_clock_sync = DeadlineAfter(options.clock_sync_interval_ms);  // not before the burst
 
     Status s = WaitFor([&] { return got_hello || !server_error.ok(); }, deadline);
     if (!server_error.ok()) {  // e.g. RESOURCE_EXHAUSTED: server is full

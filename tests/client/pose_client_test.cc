@@ -6,10 +6,12 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <functional>
 #include <memory>
 #include <thread>
 
+#include "server/base/clock.h"
 #include "server/net/pose_server.h"
 #include "tests/proto/fake_pose_service.h"
 
@@ -189,6 +191,85 @@ TEST_F(PoseClientTest, CloseThenConnectStartsAFreshSession) {
   ASSERT_TRUE(c.Connect().ok());
   EXPECT_EQ(c.NextFrame(10).status().code(), StatusCode::kFailedPrecondition);
   EXPECT_TRUE(WaitUntil([&] { return server_->client_count() == 1; }));
+}
+
+// A client whose clock runs `offset_ns` ahead of the daemon's (same host, so
+// the truth is known exactly): daemon = client - offset_ns.
+PoseClient::Options ShiftedClock(PoseClient::Options o, int64_t offset_ns) {
+  o.now_ns = [offset_ns] { return MonotonicNowNs() + offset_ns; };
+  return o;
+}
+
+TEST_F(PoseClientTest, ClockOffsetIsRecoveredWithinTwoTenthsOfAMillisecond) {
+  StartServer();
+  for (const int64_t shift : {int64_t{3'700'000'000}, int64_t{-250'000'000}}) {
+    PoseClient c(ShiftedClock(Opts(), shift));
+    ASSERT_TRUE(c.Connect().ok());
+    const ClockEstimate e = c.clock();
+    ASSERT_TRUE(e.valid());
+    EXPECT_EQ(e.samples, 9);  // Hello + the burst of 8
+    const int64_t error = e.offset_ns - (-shift);
+    EXPECT_LE(std::llabs(error), 200'000) << "shift " << shift << ": offset " << e.offset_ns;
+    EXPECT_LE(std::llabs(error), e.uncertainty_ns + 1) << "the bound must hold";
+    EXPECT_GE(e.rtt_ns, 0);
+    // The helpers invert each other and map to the daemon's clock.
+    const int64_t client_now = c.NowNs();
+    EXPECT_EQ(c.ToClientTime(c.ToDaemonTime(client_now)), client_now);
+    EXPECT_LE(c.ToDaemonTime(client_now), MonotonicNowNs() + 200'000);  // not in the future
+  }
+}
+
+TEST_F(PoseClientTest, GetPoseAtClientTimeMapsToTheDaemonClock) {
+  StartServer();
+  const int64_t shift = 3'700'000'000;
+  PoseClient c(ShiftedClock(Opts(), shift));
+  ASSERT_TRUE(c.Connect().ok());
+  // The fake extrapolates with velocity from kRefNs: the same daemon time,
+  // asked on either clock, gives the same position (within 0.2 ms of motion).
+  const int64_t daemon_t = nettest::kRefNs + 2'000'000'000;
+  Result<ObjectPose> direct = c.GetPose("head", daemon_t);
+  Result<ObjectPose> mapped = c.GetPoseAtClientTime("head", daemon_t + shift);
+  ASSERT_TRUE(direct.ok() && mapped.ok());
+  const double speed = direct->velocity_in_world.norm();
+  EXPECT_LE((mapped->world_from_object.translation - direct->world_from_object.translation).norm(),
+            speed * 0.2e-3 + 1e-12);
+  // Unmapped, the 3.7 s shift would be 3.7 s of motion.
+  Result<ObjectPose> wrong = c.GetPose("head", daemon_t + shift);
+  ASSERT_TRUE(wrong.ok());
+  EXPECT_GT((wrong->world_from_object.translation - direct->world_from_object.translation).norm(),
+            speed * 3.0);
+}
+
+TEST_F(PoseClientTest, ClockSyncRepeatsWhileTheCallerWaits) {
+  StartServer();
+  PoseClient::Options o = Opts();
+  o.clock_sync_burst = 2;
+  o.clock_sync_interval_ms = 20;
+  PoseClient c(o);
+  ASSERT_TRUE(c.Connect().ok());
+  EXPECT_EQ(c.clock().samples, 3);
+  ASSERT_TRUE(c.Subscribe().ok());
+  // Nothing is published: NextFrame waits, and meanwhile exchanges go on.
+  EXPECT_TRUE(WaitUntil([&] {
+    (void)c.NextFrame(30);
+    return c.clock().samples > 5;
+  }));
+  EXPECT_TRUE(c.connected());
+}
+
+TEST_F(PoseClientTest, NewOptionsAreChecked) {
+  PoseClient::Options o;
+  o.max_rate_hz = -1;
+  EXPECT_NE(o.Check().message().find("pose_client.max_rate_hz"), std::string::npos);
+  o = {};
+  o.udp_port = 65536;
+  EXPECT_NE(o.Check().message().find("pose_client.udp_port"), std::string::npos);
+  o = {};
+  o.objects = {""};
+  EXPECT_NE(o.Check().message().find("pose_client.objects"), std::string::npos);
+  o = {};
+  o.clock_sync_interval_ms = -1;
+  EXPECT_NE(o.Check().message().find("pose_client.clock_sync_interval_ms"), std::string::npos);
 }
 
 }  // namespace
