@@ -26,6 +26,10 @@ struct Args {
   std::string name;              // get NAME
   std::optional<int64_t> at_ns;  // get --at, CLOCK_MONOTONIC ns
   int count = 0;                 // watch --count; 0 = until interrupted
+  double rate_hz = 0;            // watch --rate; 0 = every frame
+  std::vector<std::string> objects;  // watch --objects
+  bool udp = false;                  // watch --udp
+  bool by_id = false;                // watch --by-id
   TeachRequest teach;            // teach --camera --rect --marker
 
   // Names the wrong option ("--timeout: must be in [1, 3600000] ms").
@@ -33,6 +37,7 @@ struct Args {
     if (timeout_ms < 1 || timeout_ms > 3600 * 1000)
       return InvalidArgument("--timeout: must be in [1, 3600000] ms");
     if (count < 0) return InvalidArgument("--count: must be >= 0");
+    if (rate_hz < 0) return InvalidArgument("--rate: must be >= 0 Hz (0: every frame)");
     if (command == "teach") {
       if (teach.camera < 0 || teach.camera > 1024)
         return InvalidArgument("--camera: must be in [0, 1024]");
@@ -41,6 +46,20 @@ struct Args {
     return OkStatus();
   }
 };
+
+// "a,b" -> {"a", "b"}; an empty name is an error naming the option.
+Status ParseNames(const std::string& text, std::vector<std::string>* out) {
+  out->clear();
+  size_t start = 0;
+  for (;;) {
+    const size_t comma = text.find(',', start);
+    const std::string name = text.substr(start, comma == std::string::npos ? comma : comma - start);
+    if (name.empty()) return InvalidArgument("--objects: empty object name in '" + text + "'");
+    out->push_back(name);
+    if (comma == std::string::npos) return OkStatus();
+    start = comma + 1;
+  }
+}
 
 cli::CommandLine PoseCommandLine(Args* a) {
   cli::CommandLine cl("cvbar-pose",
@@ -56,7 +75,13 @@ cli::CommandLine PoseCommandLine(Args* a) {
       .Arg("NAME", &a->name)
       .Value("at", &a->at_ns, "NS", "pose at this CLOCK_MONOTONIC time, ns");
   cl.AddCommand("watch", "stream PoseFrames")
-      .Value("count", &a->count, "N", "frames to print (default 0: until interrupted)");
+      .Value("count", &a->count, "N", "frames to print (default 0: until interrupted)")
+      .Value("rate", &a->rate_hz, "HZ", "at most HZ frames/s, newest wins (default 0: all)")
+      .Value("objects", "A,B", "only these objects (default: all)",
+             [a](const std::string& text) { return ParseNames(text, &a->objects); })
+      .Flag("udp", &a->udp, "frames as UDP datagrams (TCP if none arrive within 1 s)")
+      .Flag("by-id", &a->by_id, "compact frames: object ids on the wire, names resolved here");
+  cl.AddCommand("clock", "the daemon's clock: offset, uncertainty, round trip, samples");
   cl.AddCommand("stats", "daemon figures (rates Hz, latencies ms, counters)");
   cl.AddCommand("world", "world model (scene graph) snapshot");
   cl.AddCommand("teach", "teach a marker colour from an image rectangle")
@@ -182,6 +207,33 @@ int RunWatch(PoseClient& c, const Args& a) {
     std::printf("\n");
     std::fflush(stdout);
   }
+  if (a.udp) {
+    const PoseClient::StreamStats s = c.stream_stats();
+    std::fprintf(stderr,
+                 "cvbar-pose: watch: %" PRIu64 " frames (%" PRIu64 " by UDP), %" PRIu64
+                 " lost, %" PRIu64 " late%s\n",
+                 s.frames_received, s.udp_datagrams, s.frames_lost, s.frames_stale,
+                 s.udp_fallbacks ? ", fell back to TCP" : "");
+  }
+  return 0;
+}
+
+// Offset and uncertainty from the exchanges Connect() ran (NTP-style).
+int RunClock(PoseClient& c, const Args& a) {
+  const ClockEstimate e = c.clock();
+  if (!e.valid())
+    return Fail("clock", FailedPrecondition("the server answered no clock exchange"));
+  if (a.json) {
+    JsonWriter w;
+    w.BeginObject().Key("offset_ns").Int(e.offset_ns).Key("uncertainty_ns").Int(e.uncertainty_ns);
+    w.Key("rtt_ns").Int(e.rtt_ns).Key("samples").Int(e.samples);
+    PrintLine(w.EndObject());
+    return 0;
+  }
+  std::printf("offset       %+.6f ms (daemon = client + offset)\n", e.offset_ns * 1e-6);
+  std::printf("uncertainty  %.6f ms\n", e.uncertainty_ns * 1e-6);
+  std::printf("rtt          %.6f ms\n", e.rtt_ns * 1e-6);
+  std::printf("samples      %d\n", e.samples);
   return 0;
 }
 
@@ -258,14 +310,19 @@ int PoseCliMain(int argc, const char* const* argv) {
   using Command = int (*)(PoseClient&, const Args&);
   static const std::map<std::string, Command> kCommands = {
       {"list", RunList},   {"get", RunGet},     {"watch", RunWatch},
-      {"stats", RunStats}, {"world", RunWorld}, {"teach", RunTeach}};
+      {"stats", RunStats}, {"world", RunWorld}, {"teach", RunTeach},
+      {"clock", RunClock}};
   const Command run = kCommands.at(a.command);
 
   PoseClient client({.host = a.connect.host,
                      .port = a.connect.port,
                      .client_name = "cvbar-pose",
                      .connect_timeout_ms = a.timeout_ms,
-                     .query_timeout_ms = a.timeout_ms});
+                     .query_timeout_ms = a.timeout_ms,
+                     .max_rate_hz = a.rate_hz,
+                     .objects = a.objects,
+                     .by_id = a.by_id,
+                     .udp = a.udp});
   if (Status s = client.Connect(); !s.ok()) return Fail("", s);
   return run(client, a);
 }

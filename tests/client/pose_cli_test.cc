@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cmath>
 #include <cctype>
 #include <cstdio>
 #include <cstdlib>
@@ -441,6 +442,48 @@ TEST_F(PoseCliTest, UsageErrorsAreOneLineNamingTheOption) {
     EXPECT_EQ(r.err, "cvbar-pose: " + want + " (see --help)\n") << args;
     EXPECT_EQ(r.out, "") << args;
   }
+}
+
+TEST_F(PoseCliTest, ClockPrintsOffsetUncertaintyRttAndSamples) {
+  CliRun r = RunPose(Connect() + "clock --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::optional<Json> j = JsonParser(Lines(r.out).at(0)).Parse();
+  ASSERT_TRUE(j.has_value()) << r.out;
+  // Same host, same clock: the offset is within its own uncertainty of zero.
+  EXPECT_LE(std::fabs((*j)["offset_ns"].num()), (*j)["uncertainty_ns"].num() + 1) << r.out;
+  EXPECT_GE((*j)["rtt_ns"].num(), 0);
+  EXPECT_EQ((*j)["samples"].num(), 9);  // the Hello and the burst of 8
+  CliRun human = RunPose(Connect() + "clock");
+  ASSERT_EQ(human.exit_code, 0) << human.err;
+  for (const char* key : {"offset ", "uncertainty ", "rtt ", "samples "})
+    EXPECT_NE(human.out.find(key), std::string::npos) << human.out;
+}
+
+TEST_F(PoseCliTest, WatchWithRateObjectsUdpAndById) {
+  std::atomic<bool> stop{false};
+  std::thread publisher([&] {
+    for (uint64_t seq = 1; !stop; ++seq) {
+      server_->Publish(MakeFrame(seq));
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  });
+  CliRun r = RunPose(Connect() + "watch --count 3 --json --rate 50 --objects obj2,obj0 --udp --by-id");
+  stop = true;
+  publisher.join();
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::vector<std::string> lines = Lines(r.out);
+  ASSERT_EQ(lines.size(), 3u) << r.out;
+  for (const std::string& line : lines) {
+    std::optional<Json> j = JsonParser(line).Parse();
+    ASSERT_TRUE(j.has_value()) << line;
+    ASSERT_EQ((*j)["objects"].size(), 2u) << line;
+    EXPECT_EQ((*j)["objects"][0]["name"].str(), "obj0");  // ids resolved to names
+    EXPECT_EQ((*j)["objects"][1]["name"].str(), "obj2");
+  }
+  EXPECT_NE(r.err.find("3 frames (3 by UDP)"), std::string::npos) << r.err;
+  EXPECT_EQ(RunPose(Connect() + "watch --objects a,,b").exit_code, 2);
+  EXPECT_NE(RunPose(Connect() + "watch --rate -1").err.find("--rate: must be >= 0"),
+            std::string::npos);
 }
 
 }  // namespace
