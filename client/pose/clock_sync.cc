@@ -50,8 +50,7 @@ ClockEstimate ClockSync::Estimate(int64_t client_now_ns) const {
       best = &s;
     }
   }
-  const double age_ns =
-      std::max(0.0, static_cast<double>(client_now_ns - best->client_receive_ns));
+  const double age_ns = std::max(0.0, static_cast<double>(client_now_ns - best->client_receive_ns));
   e.offset_ns = Offset(*best);
   e.rtt_ns = best_delay;
   e.uncertainty_ns =

@@ -23,14 +23,14 @@ struct Args {
   int timeout_ms = 2000;  // connect and query timeout
   bool json = false;
   std::string command;
-  std::string name;              // get NAME
-  std::optional<int64_t> at_ns;  // get --at, CLOCK_MONOTONIC ns
-  int count = 0;                 // watch --count; 0 = until interrupted
-  double rate_hz = 0;            // watch --rate; 0 = every frame
+  std::string name;                  // get NAME
+  std::optional<int64_t> at_ns;      // get --at, CLOCK_MONOTONIC ns
+  int count = 0;                     // watch --count; 0 = until interrupted
+  double rate_hz = 0;                // watch --rate; 0 = every frame
   std::vector<std::string> objects;  // watch --objects
   bool udp = false;                  // watch --udp
   bool by_id = false;                // watch --by-id
-  TeachRequest teach;            // teach --camera --rect --marker
+  TeachRequest teach;                // teach --camera --rect --marker
 
   // Names the wrong option ("--timeout: must be in [1, 3600000] ms").
   Status Check() const {
@@ -221,8 +221,7 @@ int RunWatch(PoseClient& c, const Args& a) {
 // Offset and uncertainty from the exchanges Connect() ran (NTP-style).
 int RunClock(PoseClient& c, const Args& a) {
   const ClockEstimate e = c.clock();
-  if (!e.valid())
-    return Fail("clock", FailedPrecondition("the server answered no clock exchange"));
+  if (!e.valid()) return Fail("clock", FailedPrecondition("the server answered no clock exchange"));
   if (a.json) {
     JsonWriter w;
     w.BeginObject().Key("offset_ns").Int(e.offset_ns).Key("uncertainty_ns").Int(e.uncertainty_ns);
@@ -309,9 +308,8 @@ int PoseCliMain(int argc, const char* const* argv) {
   if (Status s = a.Check(); !s.ok()) return cl.UsageError(s);
   using Command = int (*)(PoseClient&, const Args&);
   static const std::map<std::string, Command> kCommands = {
-      {"list", RunList},   {"get", RunGet},     {"watch", RunWatch},
-      {"stats", RunStats}, {"world", RunWorld}, {"teach", RunTeach},
-      {"clock", RunClock}};
+      {"list", RunList},   {"get", RunGet},     {"watch", RunWatch}, {"stats", RunStats},
+      {"world", RunWorld}, {"teach", RunTeach}, {"clock", RunClock}};
   const Command run = kCommands.at(a.command);
 
   PoseClient client({.host = a.connect.host,

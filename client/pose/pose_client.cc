@@ -57,8 +57,9 @@ Status PoseClient::Options::Check() const {
     return InvalidArgument("pose_client.max_frame_bytes: must be in [1, 2^30], got " +
                            std::to_string(max_frame_bytes));
   if (!std::isfinite(max_rate_hz) || max_rate_hz < 0)
-    return InvalidArgument("pose_client.max_rate_hz: must be finite and >= 0 (0: every frame), got " +
-                           std::to_string(max_rate_hz));
+    return InvalidArgument(
+        "pose_client.max_rate_hz: must be finite and >= 0 (0: every frame), got " +
+        std::to_string(max_rate_hz));
   for (const std::string& o : objects)
     if (o.empty()) return InvalidArgument("pose_client.objects: empty object name");
   if (udp_port < 0 || udp_port > 65535)
@@ -530,7 +531,8 @@ struct PoseClient::Impl {
       if (options.clock_sync_interval_ms > 0 && next_clock_sync < until && !clock_unsupported)
         until = std::max(next_clock_sync, Clock::now());
       Status s = ReadOnce(until);
-      if (s.code() == StatusCode::kDeadlineExceeded && until < deadline) continue;  // a chore is due
+      if (s.code() == StatusCode::kDeadlineExceeded && until < deadline)
+        continue;  // a chore is due
       CVBAR_RETURN_IF_ERROR(s);
     }
     return OkStatus();

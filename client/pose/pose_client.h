@@ -64,12 +64,12 @@ class PoseClient {
     // Largest frame accepted from the server (bytes); must be in [1, 2^30].
     size_t max_frame_bytes = size_t{1} << 20;
     // Subscription (sent with Subscribe()).
-    double max_rate_hz = 0;            // at most this many frames/s, newest wins; 0: every frame
+    double max_rate_hz = 0;              // at most this many frames/s, newest wins; 0: every frame
     std::vector<std::string> objects{};  // only these objects; empty: all
-    bool by_id = false;                // compact frames: ids on the wire, names resolved here
-    bool udp = false;                  // frames as UDP datagrams; TCP for the rest
-    int udp_port = 0;                  // with udp: local port to bind; 0: ephemeral
-    int udp_fallback_ms = 1000;        // no datagram this long after Subscribe: TCP
+    bool by_id = false;                  // compact frames: ids on the wire, names resolved here
+    bool udp = false;                    // frames as UDP datagrams; TCP for the rest
+    int udp_port = 0;                    // with udp: local port to bind; 0: ephemeral
+    int udp_fallback_ms = 1000;          // no datagram this long after Subscribe: TCP
     // Clock sync.
     int clock_sync_burst = 8;           // exchanges on connect; 0: none
     int clock_sync_interval_ms = 1000;  // one more this often, during calls; 0: never

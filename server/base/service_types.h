@@ -73,10 +73,10 @@ struct PipelineStats {  // last frame set, ms; per-camera stages summed over cam
 };
 
 struct ServerStats {
-  uint64_t clients = 0;             // server.clients
-  uint64_t frames_dropped = 0;      // server.frames_dropped (slow subscribers)
-  uint64_t sessions_timed_out = 0;  // server.sessions_timed_out (stalled or silent peers)
-  uint64_t sessions_rejected = 0;   // server.sessions_rejected (over max_clients, bad framing)
+  uint64_t clients = 0;              // server.clients
+  uint64_t frames_dropped = 0;       // server.frames_dropped (slow subscribers)
+  uint64_t sessions_timed_out = 0;   // server.sessions_timed_out (stalled or silent peers)
+  uint64_t sessions_rejected = 0;    // server.sessions_rejected (over max_clients, bad framing)
   uint64_t frames_rate_limited = 0;  // server.frames_rate_limited (replaced by a newer frame)
   uint64_t udp_datagrams = 0;        // server.udp_datagrams (PoseFrames sent over UDP)
 };

@@ -392,8 +392,9 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     if (rate_timer_armed_) return;
     rate_timer_armed_ = true;
     rate_timer_.expires_after(std::chrono::nanoseconds(gate_.next_slot_ns() - now_ns));
-    rate_timer_.async_wait(
-        [self = shared_from_this()](const boost::system::error_code& ec) { self->OnRateTimer(ec); });
+    rate_timer_.async_wait([self = shared_from_this()](const boost::system::error_code& ec) {
+      self->OnRateTimer(ec);
+    });
   }
 
   void OnRateTimer(const boost::system::error_code& ec) {
@@ -737,7 +738,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   SharedBytes pending_;  // newest frame waiting for its rate slot
   asio::steady_timer rate_timer_;
   bool rate_timer_armed_ = false;
-  uint64_t stream_seq_ = 0;         // frames sent to this subscriber
+  uint64_t stream_seq_ = 0;              // frames sent to this subscriber
   std::optional<udp::endpoint> udp_to_;  // set: frames go as datagrams
   bool counted_ = false;
   bool subscribed_ = false;

@@ -38,6 +38,16 @@
 //                     finds peers that vanished (cable, power) even when
 //                     nothing is queued for them
 //
+// Subscribe options (server/net/subscription.h), per subscriber: max_rate_hz
+// (latest wins: only the newest pending frame waits for the next slot, the
+// others count in frames_rate_limited), an object filter, by_id (frames carry
+// ids, ObjectDescriptions go out on Subscribe and whenever a new object name
+// appears) and udp_port (frames as datagrams to the TCP peer's address, from
+// one non-blocking UDP socket on the io thread; a full socket buffer drops the
+// datagram). Each frame is serialised once per distinct (filter, by_id) and
+// each subscriber appends its own stream_seq. ClockSync queries are answered
+// with the io thread's receive and send times (CLOCK_MONOTONIC).
+//
 // Teardown is two-phase: Stop() closes the acceptor and every socket on the io
 // thread and joins it (phase 1: no handler runs afterwards); the destructor
 // then frees sessions and the io_context (phase 2).
@@ -103,9 +113,9 @@ class PoseServer {
   bool running() const;
 
   // Thread-safe, non-blocking. Sends `frame` to every subscribed client
-  // (a Subscribe counts once the io thread has read it). No-op when not
-  // running or nobody is subscribed; a frame that does not fit
-  // max_frame_bytes is dropped with a warning.
+  // (a Subscribe counts once the io thread has read it), as each one's
+  // options ask. No-op when not running or nobody is subscribed; a frame that
+  // does not fit max_frame_bytes is dropped with a warning.
   void Publish(const PoseFrame& frame);
   // Thread-safe, non-blocking. Pushes `world` to subscribed clients (a client
   // that has not yet received the previous snapshot gets only the newest) and

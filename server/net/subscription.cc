@@ -116,7 +116,8 @@ SharedBytes FrameEncodings::For(const SubscriptionOptions& options, const Object
   v1::Message m;
   FilterFrame(frame_, options, ids, m.mutable_pose_frame());
   SharedBytes bytes;
-  if (m.ByteSizeLong() <= max_bytes_) bytes = std::make_shared<const std::string>(m.SerializeAsString());
+  if (m.ByteSizeLong() <= max_bytes_)
+    bytes = std::make_shared<const std::string>(m.SerializeAsString());
   cache_.emplace(key, bytes);
   return bytes;
 }

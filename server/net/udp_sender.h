@@ -10,9 +10,10 @@
 #include <cstddef>
 #include <cstdint>
 #include <string_view>
-#include <utility>  // before Asio: its awaitable.hpp needs std::exchange
-
+// clang-format off
+#include <utility>  // before Asio: its awaitable.hpp uses std::exchange unincluded
 #include <boost/asio.hpp>
+// clang-format on
 
 namespace cvbar {
 

@@ -11,8 +11,7 @@ namespace {
 
 // One exchange against a daemon whose clock is client + offset: the query
 // takes `out_ns` on the wire, the daemon `hold_ns`, the answer `back_ns`.
-ClockSample Exchange(int64_t t0, int64_t offset, int64_t out_ns, int64_t hold_ns,
-                     int64_t back_ns) {
+ClockSample Exchange(int64_t t0, int64_t offset, int64_t out_ns, int64_t hold_ns, int64_t back_ns) {
   const int64_t t1 = t0 + out_ns + offset;
   const int64_t t2 = t1 + hold_ns;
   const int64_t t3 = t0 + out_ns + hold_ns + back_ns;

@@ -5,8 +5,8 @@
 #include <unistd.h>
 
 #include <atomic>
-#include <cmath>
 #include <cctype>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -467,7 +467,8 @@ TEST_F(PoseCliTest, WatchWithRateObjectsUdpAndById) {
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
   });
-  CliRun r = RunPose(Connect() + "watch --count 3 --json --rate 50 --objects obj2,obj0 --udp --by-id");
+  CliRun r =
+      RunPose(Connect() + "watch --count 3 --json --rate 50 --objects obj2,obj0 --udp --by-id");
   stop = true;
   publisher.join();
   ASSERT_EQ(r.exit_code, 0) << r.err;

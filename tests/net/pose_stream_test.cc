@@ -138,7 +138,8 @@ TEST_F(PoseStreamTest, RateLimitedSubscriberGetsTheNewestFrameAndNeverMore) {
   // Every frame either went to the limited client or was replaced there.
   EXPECT_TRUE(WaitUntil([&] {
     return ls.frames_received + server_->stats().frames_rate_limited == kFrames;
-  })) << ls.frames_received << " + " << server_->stats().frames_rate_limited;
+  })) << ls.frames_received
+      << " + " << server_->stats().frames_rate_limited;
   // The unlimited subscriber got (or saw the gap of) every one.
   const PoseClient::StreamStats fs = full->stream_stats();
   EXPECT_EQ(fs.frames_received + fs.frames_lost, kFrames);
@@ -290,9 +291,9 @@ TEST_F(PoseStreamTest, LateAndDuplicateDatagramsAreIgnored) {
     ToProto(MakeFrame(seq), m.mutable_pose_frame());
     m.mutable_pose_frame()->set_stream_seq(stream_seq);
     const std::string bytes = m.SerializeAsString();
-    ASSERT_EQ(::sendto(fd, bytes.data(), bytes.size(), 0, reinterpret_cast<sockaddr*>(&to),
-                       sizeof to),
-              static_cast<ssize_t>(bytes.size()));
+    ASSERT_EQ(
+        ::sendto(fd, bytes.data(), bytes.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof to),
+        static_cast<ssize_t>(bytes.size()));
   };
   send(5, 105);
   send(3, 103);  // late
