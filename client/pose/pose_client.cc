@@ -447,6 +447,7 @@ struct PoseClient::Impl {
   Status Drain() {
     if (!connected)
       return lost_reason.ok() ? Unavailable("not connected to " + where) : lost_reason;
+    DrainUdp();
     for (int i = 0; i < kMaxDrainChunks; ++i) {
       boost::system::error_code ec;
       const size_t n = socket.read_some(asio::buffer(buf), ec);
@@ -456,7 +457,6 @@ struct PoseClient::Impl {
       decoder.Feed(buf.data(), n);
       CVBAR_RETURN_IF_ERROR(Process());
     }
-    DrainUdp();
     return OkStatus();
   }
 

@@ -253,6 +253,19 @@ TEST_F(PoseStreamTest, UdpStreamDeliversFramesWithStreamSeq) {
   EXPECT_EQ(server_->stats().udp_datagrams, kFrames);
 }
 
+TEST_F(PoseStreamTest, DatagramsAlreadyQueuedAreTakenWithoutWaiting) {
+  StartServer();
+  PoseClient::Options o = Opts();
+  o.udp = true;
+  auto c = Subscribed(o);
+  for (uint64_t seq = 1; seq <= 5; ++seq) server_->Publish(MakeFrame(seq));
+  // On loopback a datagram is in the receiver's queue when sendto returns.
+  ASSERT_TRUE(WaitUntil([&] { return server_->stats().udp_datagrams == 5; }));
+  Result<PoseFrame> f = c->NextFrame(0);  // no waiting: only what is queued
+  ASSERT_TRUE(f.ok()) << f.status().ToString();
+  EXPECT_EQ(f->seq, 5u);
+}
+
 TEST_F(PoseStreamTest, UdpLossIsCountedExactlyFromStreamSeqGaps) {
   StartServer();
   PoseClient::Options o = Opts();
