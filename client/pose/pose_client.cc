@@ -19,7 +19,9 @@
 // completes or returns kDeadlineExceeded, and nothing runs between calls.
 // Before waiting, each call drains whatever the socket already holds
 // (non-blocking reads) so PoseFrames never pile up behind a slow caller: only
-// the newest one is kept (as a proto, converted when returned).
+// the newest one is kept (as a proto, converted when returned). The chores a
+// background thread would do -- the periodic ClockSync, the UDP-to-TCP
+// fallback -- run inside whichever call is waiting when they fall due.
 
 namespace cvbar {
 namespace {

@@ -32,8 +32,8 @@ Status SubscriptionOptions::Check() const {
 
 std::string SubscriptionOptions::EncodingKey() const {
   if (objects.empty() && !by_id) return {};
-  // Sorted and deduplicated: the filter is a set. '\n' cannot start a key
-  // part ambiguously because names are length-prefixed.
+  // Sorted and deduplicated (the filter is a set); each name is
+  // length-prefixed so that no two filters give the same key.
   std::set<std::string> names(objects.begin(), objects.end());
   std::string key = by_id ? "id;" : "name;";
   for (const std::string& n : names) key += std::to_string(n.size()) + ":" + n;
