@@ -82,6 +82,7 @@ void ToProto(const ServerInfo& info, v1::Hello* out) {
   out->set_canvas_height_m(info.canvas_height_m);
   out->set_server_time_ns(info.server_time_ns);
   out->set_udp_available(info.udp_available);
+  out->set_auth_required(info.auth_required);
 }
 
 ServerInfo FromProto(const v1::Hello& hello) {
@@ -93,6 +94,7 @@ ServerInfo FromProto(const v1::Hello& hello) {
   info.canvas_height_m = hello.canvas_height_m();
   info.server_time_ns = hello.server_time_ns();
   info.udp_available = hello.udp_available();
+  info.auth_required = hello.auth_required();
   return info;
 }
 
@@ -244,6 +246,8 @@ std::map<std::string, double> FlattenStats(const DaemonStats& s) {
   v["server.sessions_rejected"] = count(s.server.sessions_rejected);
   v["server.frames_rate_limited"] = count(s.server.frames_rate_limited);
   v["server.udp_datagrams"] = count(s.server.udp_datagrams);
+  v["server.auth_failures"] = count(s.server.auth_failures);
+  v["server.permission_denied"] = count(s.server.permission_denied);
   return v;
 }
 
@@ -325,6 +329,28 @@ TeachResult FromProto(const v1::TeachResult& result) {
   r.sat_min = result.sat_min();
   r.val_min = result.val_min();
   return r;
+}
+
+void ToProto(const Parameter& parameter, v1::Parameter* out) {
+  out->set_key(parameter.key);
+  out->set_value(parameter.value);
+  out->set_help(parameter.help);
+}
+
+Parameter FromProto(const v1::Parameter& parameter) {
+  return {parameter.key(), parameter.value(), parameter.help()};
+}
+
+void ToProto(const std::vector<Parameter>& parameters, v1::ParameterList* out) {
+  out->clear_parameters();
+  for (const Parameter& p : parameters) ToProto(p, out->add_parameters());
+}
+
+std::vector<Parameter> FromProto(const v1::ParameterList& list) {
+  std::vector<Parameter> out;
+  out.reserve(list.parameters_size());
+  for (const v1::Parameter& p : list.parameters()) out.push_back(FromProto(p));
+  return out;
 }
 
 }  // namespace cvbar

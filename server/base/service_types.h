@@ -21,6 +21,9 @@ struct ServerInfo {
   double canvas_height_m = 0.0;
   int64_t server_time_ns = 0;  // daemon CLOCK_MONOTONIC when it said Hello; 0: not sent
   bool udp_available = false;  // the server streams PoseFrames over UDP on request
+  // The client must authenticate (Query.authenticate) before anything else;
+  // set by the server (it has a token file), not by the PoseService.
+  bool auth_required = false;
 };
 
 struct ObjectInfo {
@@ -79,6 +82,8 @@ struct ServerStats {
   uint64_t sessions_rejected = 0;    // server.sessions_rejected (over max_clients, bad framing)
   uint64_t frames_rate_limited = 0;  // server.frames_rate_limited (replaced by a newer frame)
   uint64_t udp_datagrams = 0;        // server.udp_datagrams (PoseFrames sent over UDP)
+  uint64_t auth_failures = 0;        // server.auth_failures (wrong tokens)
+  uint64_t permission_denied = 0;    // server.permission_denied (read role asked for control)
 };
 
 struct DaemonStats {
@@ -99,6 +104,15 @@ struct DaemonStats {
 // in ms, counters), the names given beside DaemonStats' fields.
 struct Stats {
   std::map<std::string, double> values;
+};
+
+// A tracking parameter that may be changed at run time (SetParameter).
+// `key` is its path in the config file ("pipeline.motion.delta1"), `value`
+// its text as the config file would spell it ("12", "0.5", "true").
+struct Parameter {
+  std::string key;
+  std::string value;
+  std::string help;  // one line: meaning, unit and range
 };
 
 // Teaching a marker's colour from pixels of one camera's latest frame.

@@ -1,6 +1,6 @@
 // RawClient: a cvbar.v1 client on a plain POSIX TCP socket, for what
 // PoseClient would never send and for reading the wire exactly as sent.
-// (The same class as in pose_server_test.cc, which can include this.)
+// (Shared by pose_server_test.cc, access_test.cc and pose_stream_test.cc.)
 #pragma once
 
 #include <arpa/inet.h>
