@@ -384,6 +384,13 @@ struct PoseClient::Impl {
     for (const auto& o : d.objects()) id_names[o.id()] = o.name();
   }
 
+  // True when the newest frame carries an id no description has named yet.
+  bool NewestHasUnknownIds() const {
+    for (const v1::ObjectPose& o : newest.objects())
+      if (o.name().empty() && o.id() != 0 && !id_names.count(o.id())) return true;
+    return false;
+  }
+
   // The newest frame as plain structs, ids resolved to names.
   PoseFrame NewestFrame() const {
     PoseFrame f = FromProto(newest);
@@ -744,6 +751,11 @@ Result<PoseFrame> PoseClient::NextFrame(int timeout_ms) {
       last = d.WaitFor([&] { return d.frames_received > d.frames_returned; }, deadline);
     if (last.ok()) {
       (void)d.Drain();  // take anything that arrived with it; a loss shows on the next call
+      // The server sends descriptions (TCP) before a frame with new ids, but a
+      // datagram can overtake them: wait for the TCP side (a loss shows later).
+      if (d.NewestHasUnknownIds())
+        (void)d.WaitFor([&] { return !d.NewestHasUnknownIds(); },
+                        DeadlineAfter(d.options.query_timeout_ms));
       d.frames_returned = d.frames_received;
       return d.NewestFrame();
     }

@@ -321,6 +321,47 @@ TEST_F(PoseStreamTest, LateAndDuplicateDatagramsAreIgnored) {
   EXPECT_EQ(s.frames_lost, 4u);  // 1..4 never came (3 came too late to count)
 }
 
+// A datagram can overtake the descriptions (TCP) sent before it: the client
+// waits for them rather than hand out an unnamed object.
+TEST_F(PoseStreamTest, ByIdDatagramBeforeItsDescriptionsStillResolvesToNames) {
+  StartServer();
+  PoseClient::Options o = Opts();
+  o.udp = true;
+  o.by_id = true;
+  o.udp_fallback_ms = 60'000;
+  o.query_timeout_ms = 10'000;  // the bound on the wait for descriptions
+  auto c = Subscribed(o);       // described: head 1, wand 2 (ListObjects)
+  const int port = c->udp_local_port();
+  ASSERT_GT(port, 0);
+  // Id 3: obj0, the first new name the next Publish registers.
+  v1::Message m;
+  v1::PoseFrame* f = m.mutable_pose_frame();
+  f->set_seq(1);
+  f->set_stream_seq(1);
+  f->add_objects()->set_id(3);
+  const std::string bytes = m.SerializeAsString();
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(static_cast<uint16_t>(port));
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(
+      ::sendto(fd, bytes.data(), bytes.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof to),
+      static_cast<ssize_t>(bytes.size()));
+  ::close(fd);
+  // The descriptions come later (ordering only, nothing is timed).
+  std::thread publisher([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    server_->Publish(MakeFrame(1));
+  });
+  Result<PoseFrame> got = c->NextFrame(5000);
+  publisher.join();
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  ASSERT_EQ(got->objects.size(), 1u);
+  EXPECT_EQ(got->objects[0].name, "obj0");
+}
+
 TEST_F(PoseStreamTest, NoDatagramsMeansTcpFallback) {
   StartServer();
   PoseClient::Options o = Opts();
