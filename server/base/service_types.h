@@ -19,6 +19,8 @@ struct ServerInfo {
   std::vector<std::string> capabilities;  // e.g. "pose-stream", "get-pose", "teach"
   double canvas_width_m = 0.0;            // the world frame's canvas, metres
   double canvas_height_m = 0.0;
+  int64_t server_time_ns = 0;  // daemon CLOCK_MONOTONIC when it said Hello; 0: not sent
+  bool udp_available = false;  // the server streams PoseFrames over UDP on request
   // The client must authenticate (Query.authenticate) before anything else;
   // set by the server (it has a token file), not by the PoseService.
   bool auth_required = false;
@@ -28,6 +30,9 @@ struct ObjectInfo {
   std::string name;
   std::string kind;  // "head", "point", "rigid"
   int dof = 3;
+  // Rigid bodies: the marker positions in the object frame, metres, when the
+  // service knows them (else empty).
+  std::vector<Eigen::Vector3d> markers_in_object{};
 };
 
 // One node of the world model (scene graph).
@@ -71,12 +76,14 @@ struct PipelineStats {  // last frame set, ms; per-camera stages summed over cam
 };
 
 struct ServerStats {
-  uint64_t clients = 0;             // server.clients
-  uint64_t frames_dropped = 0;      // server.frames_dropped (slow subscribers)
-  uint64_t sessions_timed_out = 0;  // server.sessions_timed_out (stalled or silent peers)
-  uint64_t sessions_rejected = 0;   // server.sessions_rejected (over max_clients, bad framing)
-  uint64_t auth_failures = 0;       // server.auth_failures (wrong tokens)
-  uint64_t permission_denied = 0;   // server.permission_denied (read role asked for control)
+  uint64_t clients = 0;              // server.clients
+  uint64_t frames_dropped = 0;       // server.frames_dropped (slow subscribers)
+  uint64_t sessions_timed_out = 0;   // server.sessions_timed_out (stalled or silent peers)
+  uint64_t sessions_rejected = 0;    // server.sessions_rejected (over max_clients, bad framing)
+  uint64_t frames_rate_limited = 0;  // server.frames_rate_limited (replaced by a newer frame)
+  uint64_t udp_datagrams = 0;        // server.udp_datagrams (PoseFrames sent over UDP)
+  uint64_t auth_failures = 0;        // server.auth_failures (wrong tokens)
+  uint64_t permission_denied = 0;    // server.permission_denied (read role asked for control)
 };
 
 struct DaemonStats {

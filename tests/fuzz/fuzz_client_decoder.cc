@@ -3,8 +3,9 @@
 // A raw loopback acceptor plays the server: per input it accepts one
 // connection, writes the input's stream, half-closes and drains what the
 // client sends until the client closes. Byte 0 picks which call the client
-// makes first after Connect() and Subscribe() (its request id is 1, so a
-// seed Reply with id 1 reaches the matching result converter); the rest of
+// makes first after Connect() and Subscribe() (its request id is 1, or 2
+// after an Authenticate, so a seed Reply with that id reaches the matching
+// result converter; Connect's clock burst is off); the rest of
 // the calls follow in a fixed order. The client must never crash, and:
 //   - every failed call names its problem (a non-empty message);
 //   - once the server's bytes are used up the client reports the lost
@@ -80,7 +81,7 @@ void CheckFailure(const Status& s, const char* call) {
 
 // One call of the client, chosen by index.
 Status Call(PoseClient& c, int which) {
-  switch (which % 6) {
+  switch (which % 9) {
     case 0:
       return c.GetPose("head").status();
     case 1:
@@ -91,6 +92,12 @@ Status Call(PoseClient& c, int which) {
       return c.GetWorld().status();
     case 4:
       return c.Teach(TeachRequest{0, 1, 2, 3, 4, "red"}).status();
+    case 5:
+      return c.SetParameter("filter.beta", "2").status();
+    case 6:
+      return c.ListParameters().status();
+    case 7:
+      return c.SyncClock(1);
     default:
       return c.NextFrame(0).status();
   }
@@ -119,6 +126,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   o.connect_timeout_ms = 2000;
   o.query_timeout_ms = 2000;
   o.max_frame_bytes = 64 * 1024;
+  o.token = "fuzz-token-0123456789";  // sent when the Hello says auth_required
+  o.clock_sync_burst = 0;             // no exchanges on Connect: the chosen call is id 1
+  o.clock_sync_interval_ms = 0;       // (unless the Hello asks for authentication)
   PoseClient client(o);
   Status s = client.Connect();
   CheckFailure(s, "Connect");

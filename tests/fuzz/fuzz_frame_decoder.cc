@@ -94,8 +94,21 @@ void CheckConvert(const v1::Message& m) {
       FUZZ_ASSERT(back.server_name() == m.hello().server_name(), "Hello name changed");
       FUZZ_ASSERT(back.capabilities_size() == m.hello().capabilities_size(),
                   "Hello capabilities changed");
+      FUZZ_ASSERT(back.server_time_ns() == m.hello().server_time_ns() &&
+                      back.auth_required() == m.hello().auth_required() &&
+                      back.udp_available() == m.hello().udp_available(),
+                  "Hello clock, auth or UDP fields changed");
       break;
     }
+    case v1::Message::kDescriptions:
+      for (const v1::ObjectDescription& d : m.descriptions().objects()) {
+        const ObjectInfo info = FromProto(d);
+        v1::ObjectDescription back;
+        ToProto(info, d.id(), &back);
+        FUZZ_ASSERT(back.id() == d.id() && back.name() == d.name(),
+                    "ObjectDescription id or name changed");
+      }
+      break;
     case v1::Message::kPoseFrame: {
       const v1::PoseFrame& wire = m.pose_frame();
       const PoseFrame f = FromProto(wire);
@@ -142,6 +155,18 @@ void CheckConvert(const v1::Message& m) {
           break;
         case v1::Reply::kTeach:
           FUZZ_ASSERT(FromProto(r.teach()).marker == r.teach().marker(), "TeachResult changed");
+          break;
+        case v1::Reply::kParameter: {
+          v1::Parameter back;
+          ToProto(FromProto(r.parameter()), &back);
+          FUZZ_ASSERT(back.key() == r.parameter().key() && back.value() == r.parameter().value(),
+                      "Parameter changed");
+          break;
+        }
+        case v1::Reply::kParameters:
+          FUZZ_ASSERT(FromProto(r.parameters()).size() ==
+                          static_cast<size_t>(r.parameters().parameters_size()),
+                      "ParameterList count changed");
           break;
         case v1::Reply::kError:
           CheckError(r.error());

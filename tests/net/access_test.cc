@@ -19,6 +19,7 @@
 #include "proto/convert.h"
 #include "proto/framing.h"
 #include "server/net/pose_server.h"
+#include "tests/net/raw_client.h"
 #include "tests/proto/fake_pose_service.h"
 #include "tests/temp_dir.h"
 
@@ -159,42 +160,7 @@ TEST(Access, LoopbackWithoutTokensNeedsNothing) {
 }
 
 // A raw cvbar.v1 connection, for an unauthenticated client.
-class Raw {
- public:
-  explicit Raw(int port) {
-    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
-    timeval tv{5, 0};
-    ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    a.sin_port = htons(static_cast<uint16_t>(port));
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    ok_ = ::connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
-  }
-  ~Raw() { ::close(fd_); }
-  bool ok() const { return ok_; }
-  void Send(const v1::Message& m) {
-    const std::string b = *EncodeFrame(m);
-    ASSERT_EQ(::send(fd_, b.data(), b.size(), MSG_NOSIGNAL), static_cast<ssize_t>(b.size()));
-  }
-  std::optional<v1::Message> Read() {
-    v1::Message m;
-    for (;;) {
-      Result<bool> r = decoder_.Next(&m);
-      if (!r.ok()) return std::nullopt;
-      if (*r) return m;
-      char buf[4096];
-      const ssize_t n = ::recv(fd_, buf, sizeof buf, 0);
-      if (n <= 0) return std::nullopt;
-      decoder_.Feed(buf, static_cast<size_t>(n));
-    }
-  }
-
- private:
-  int fd_ = -1;
-  bool ok_ = false;
-  FrameDecoder decoder_;
-};
+using Raw = nettest::RawClient;
 
 class TokenServer : public ::testing::Test {
  protected:
@@ -214,23 +180,32 @@ class TokenServer : public ::testing::Test {
 
 TEST_F(TokenServer, UnauthenticatedQueriesAndSubscribeAreRefused) {
   Raw raw(server_->port());
-  ASSERT_TRUE(raw.ok());
+  ASSERT_TRUE(raw.connected());
   std::optional<v1::Message> hello = raw.Read();
   ASSERT_TRUE(hello && hello->has_hello());
   EXPECT_TRUE(hello->hello().auth_required());  // loopback peers too, on a non-loopback bind
   v1::Message q;
   q.mutable_query()->set_request_id(4);
   q.mutable_query()->mutable_get_pose()->set_name("head");
-  raw.Send(q);
+  ASSERT_TRUE(raw.Send(q));
   std::optional<v1::Message> r = raw.Read();
   ASSERT_TRUE(r && r->has_reply());
   EXPECT_EQ(r->reply().request_id(), 4u);
   ASSERT_TRUE(r->reply().has_error());
   EXPECT_EQ(r->reply().error().code(), v1::ERROR_CODE_UNAUTHENTICATED);
   EXPECT_EQ(svc_.get_pose_calls.load(), 0);
+  v1::Message clock;  // ClockSync is a read query like the others
+  clock.mutable_query()->set_request_id(5);
+  clock.mutable_query()->mutable_clock_sync()->set_client_send_ns(1);
+  ASSERT_TRUE(raw.Send(clock));
+  std::optional<v1::Message> c = raw.Read();
+  ASSERT_TRUE(c && c->has_reply());
+  EXPECT_EQ(c->reply().request_id(), 5u);
+  ASSERT_TRUE(c->reply().has_error());
+  EXPECT_EQ(c->reply().error().code(), v1::ERROR_CODE_UNAUTHENTICATED);
   v1::Message sub;
   sub.mutable_subscribe()->set_client_name("sneaky");
-  raw.Send(sub);
+  ASSERT_TRUE(raw.Send(sub));
   std::optional<v1::Message> e = raw.Read();
   ASSERT_TRUE(e && e->has_error());  // fatal
   EXPECT_EQ(e->error().code(), v1::ERROR_CODE_UNAUTHENTICATED);
@@ -266,7 +241,7 @@ TEST_F(TokenServer, FiveWrongTokensCloseTheSession) {
     q.mutable_query()->set_request_id(i);
     q.mutable_query()->mutable_authenticate()->set_token("guess-" + std::to_string(i) +
                                                          "-0123456789");
-    raw.Send(q);
+    ASSERT_TRUE(raw.Send(q));
   }
   int replies = 0;
   std::optional<v1::Message> m;
@@ -339,7 +314,7 @@ TEST(Access, UnauthenticatedClientLeavesAfterTheHelloTimeout) {
     v1::Message q;
     q.mutable_query()->set_request_id(i);
     q.mutable_query()->mutable_list_objects();
-    raw.Send(q);
+    ASSERT_TRUE(raw.Send(q));
     m = raw.Read();
     if (!m || !m->has_reply()) break;
     EXPECT_EQ(m->reply().error().code(), v1::ERROR_CODE_UNAUTHENTICATED);
