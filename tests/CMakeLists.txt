@@ -43,6 +43,8 @@ cvbar_add_tests_in(proto LINK_LIBS cvbar_proto)
 cvbar_add_tests_in(net LINK_LIBS cvbar_net cvbar_poseclient cvbar_proto)
 cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd)
 cvbar_add_tests_in(client LINK_LIBS cvbar_poseclient cvbar_net cvbar_render ZLIB::ZLIB)
+# brick_store_test patches headers (zlib CRCs); brick_bench reads Colin27.
+cvbar_add_tests_in(brick LINK_LIBS cvbar_brick cvbar_volume ZLIB::ZLIB)
 cvbar_add_tests_in(calib LINK_LIBS cvbar_calib opencv_calib3d opencv_imgcodecs)
 cvbar_add_tests_in(integration LINK_LIBS cvbar_sources cvbar_trackd opencv_imgcodecs
                    opencv_imgproc)

@@ -1,10 +1,15 @@
+# cvbar_volume: the volume readers (NIfTI, raw) alone, without Vulkan, so the
+# brick preprocessor (client/brick) reads volumes without the renderer.
+cvbar_add_library(cvbar_volume SRCS volume.cc HEADERS volume.h
+  PUBLIC_LINK_LIBS cvbar_base
+  PRIVATE_LINK_LIBS ZLIB::ZLIB)
 # cvbar_render: headless Vulkan stereo DVR (layer: cvbar_base + cvbar_poseclient +
 # cvbar_canvas_file → cvbar_render; never cvbar_calib).
 file(GLOB CVBAR_RENDER_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
-list(FILTER CVBAR_RENDER_SRCS EXCLUDE REGEX "main\\.cc$")
+list(FILTER CVBAR_RENDER_SRCS EXCLUDE REGEX "(main|/volume)\\.cc$")
 cvbar_add_library(cvbar_render
   SRCS ${CVBAR_RENDER_SRCS}
-  PUBLIC_LINK_LIBS cvbar_base cvbar_poseclient cvbar_canvas_file Vulkan::Vulkan
+  PUBLIC_LINK_LIBS cvbar_base cvbar_volume cvbar_poseclient cvbar_canvas_file Vulkan::Vulkan
   PRIVATE_LINK_LIBS ZLIB::ZLIB yaml-cpp)
 # OpenCV only for PNG encoding (core + imgcodecs), kept private.
 target_include_directories(cvbar_render SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -1,0 +1,113 @@
+#include "client/brick/brick_app.h"
+
+#include <sys/resource.h>
+
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+
+#include "client/brick/brick_writer.h"
+#include "client/render/volume.h"
+#include "server/base/cli.h"
+#include "server/base/log.h"
+
+namespace cvbar {
+
+int BrickAppMain(int argc, char** argv) {
+  InitLogFromEnv();
+  BrickWriterOptions o;
+  o.progress = true;
+  std::string in, out;
+  int procedural = 0;
+  bool quiet = false, have_raw = false;
+  RawVolumeSpec raw;
+  cli::CommandLine cl(
+      "cvbar-brick",
+      "Cuts a volume into a brick store: power-of-2 bricks with shared borders,\n"
+      "a resolution pyramid, black/white classification, per-brick codec and CRC.\n"
+      "IN is a NIfTI .nii/.nii.gz, a raw file (--raw-dims), or - with --procedural.");
+  cl.options()
+      .Arg("IN", &in)
+      .Arg("OUT.cvbs", &out)
+      .Value("brick", &o.brick_edge, "N", "brick edge, a power of 2 (default 64)")
+      .Value("codec", "C", "lz4|zstd|png|none (default lz4)",
+             [&o](const std::string& text) {
+               CVBAR_ASSIGN_OR_RETURN(o.codec, ParseBrickCodec(text));
+               return OkStatus();
+             })
+      .Value("zstd-level", &o.zstd_level, "L", "zstd level 1..19 (default 3)")
+      .Value("black", &o.black, "F", "black below this mean, fraction of full scale (default 0.01)")
+      .Value("white", &o.white, "F", "white above this mean, fraction of full scale (default 0.99)")
+      .Value("procedural", "SIZE", "the procedural SIZE^3 u8 volume instead of IN (IN is -)",
+             [&procedural](const std::string& text) {
+               CVBAR_RETURN_IF_ERROR(cli::ParseValue(text, &procedural));
+               return procedural >= 1 && procedural <= (1 << 16)
+                          ? OkStatus()
+                          : InvalidArgument("must be in [1, 65536]");
+             })
+      .Value("raw-dims", "X,Y,Z", "read IN as raw voxels of these dims (streamed by slices)",
+             [&raw, &have_raw](const std::string& text) {
+               Eigen::Vector3d d;
+               CVBAR_RETURN_IF_ERROR(cli::ParseValue(text, &d));
+               for (int a = 0; a < 3; ++a) {
+                 if (d[a] != std::floor(d[a]) || d[a] < 1 || d[a] > (1 << 20))
+                   return InvalidArgument("'" + text + "' is not X,Y,Z voxel counts");
+                 raw.dims[a] = static_cast<int>(d[a]);
+               }
+               have_raw = true;
+               return OkStatus();
+             })
+      .Value("raw-type", "T", "raw voxel type u8|u16 (default u8)",
+             [&raw](const std::string& text) {
+               CVBAR_ASSIGN_OR_RETURN(raw.type, ParseVoxelType(text));
+               return OkStatus();
+             })
+      .Value("raw-spacing-mm", "X,Y,Z", "raw voxel size in mm (default 1,1,1)",
+             [&raw](const std::string& text) {
+               Eigen::Vector3d mm;
+               CVBAR_RETURN_IF_ERROR(cli::ParseValue(text, &mm));
+               raw.spacing_m = mm * 1e-3;
+               return OkStatus();
+             })
+      .Value("raw-header-bytes", &raw.header_bytes, "B", "bytes before the first voxel (default 0)")
+      .Flag("raw-big-endian", &raw.big_endian, "raw voxels are big-endian")
+      .Flag("quiet", &quiet, "no progress bar");
+  if (std::optional<int> exit = cl.ParseOrExit(argc, argv)) return *exit;
+  if (Status s = o.Check(); !s.ok()) return cl.UsageError(s);
+  if ((procedural > 0) != (in == "-")) {
+    return cl.UsageError(InvalidArgument("IN is - exactly when --procedural is given"));
+  }
+  o.progress = !quiet;
+
+  std::unique_ptr<SliceSource> source;
+  if (procedural > 0) {
+    source = MakeProceduralSource(procedural);
+  } else if (have_raw) {
+    raw.path = in;
+    Result<std::unique_ptr<SliceSource>> r = MakeRawSource(raw);
+    if (!r.ok()) {
+      std::cerr << "cvbar-brick: " << r.status().message() << "\n";
+      return 1;
+    }
+    source = std::move(r).value();
+  } else {
+    Result<Volume> v = LoadVolume(in);
+    if (!v.ok()) {
+      std::cerr << "cvbar-brick: " << v.status().message() << "\n";
+      return 1;
+    }
+    source = MakeVolumeSource(std::move(v).value());
+  }
+  Result<BrickWriteStats> st = WriteBrickStore(*source, out, o);
+  if (!st.ok()) {
+    std::cerr << "cvbar-brick: " << st.status().message() << "\n";
+    return 1;
+  }
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  std::printf("cvbar-brick: %s: %s (%s, N=%d), peak RSS %.1f MB\n", out.c_str(),
+              st->Summary().c_str(), BrickCodecName(o.codec), o.brick_edge, ru.ru_maxrss / 1e3);
+  return 0;
+}
+
+}  // namespace cvbar

@@ -1,0 +1,14 @@
+// cvbar-brick: the brick store preprocessor's command line (see README.md).
+//
+//   cvbar-brick IN OUT.cvbs [--brick N] [--codec lz4|zstd|png|none] ...
+//   cvbar-brick --procedural 2048 - big.cvbs
+//
+// Exit status 0 on success, 1 on a runtime failure (one line naming the file),
+// 2 on a usage error.
+#pragma once
+
+namespace cvbar {
+
+int BrickAppMain(int argc, char** argv);
+
+}  // namespace cvbar

@@ -1,0 +1,351 @@
+#include "client/brick/brick_store.h"
+
+#include <fcntl.h>
+#include <lz4.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zlib.h>
+#include <zstd.h>
+
+#include <algorithm>
+#include <bit>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+namespace cvbar {
+
+static_assert(std::endian::native == std::endian::little, "the store format is little-endian");
+
+uint32_t BrickCrc32(const void* data, size_t bytes, uint32_t crc_so_far) {
+  uLong crc = crc_so_far;
+  const auto* p = static_cast<const Bytef*>(data);
+  while (bytes > 0) {  // zlib's crc32 takes a uInt length
+    const uInt n = uInt(std::min<size_t>(bytes, 1u << 30));
+    crc = crc32(crc, p, n);
+    p += n;
+    bytes -= n;
+  }
+  return uint32_t(crc);
+}
+
+namespace {
+
+std::string Field(const std::string& path, const std::string& field, const std::string& what) {
+  return path + ": " + field + ": " + what;
+}
+
+}  // namespace
+
+const char* BrickCodecName(BrickCodec codec) {
+  switch (codec) {
+    case BrickCodec::kNone:
+      return "none";
+    case BrickCodec::kLz4:
+      return "lz4";
+    case BrickCodec::kZstd:
+      return "zstd";
+    case BrickCodec::kPng:
+      return "png";
+  }
+  return "?";
+}
+
+Result<BrickCodec> ParseBrickCodec(const std::string& name) {
+  for (BrickCodec c : {BrickCodec::kNone, BrickCodec::kLz4, BrickCodec::kZstd, BrickCodec::kPng}) {
+    if (name == BrickCodecName(c)) return c;
+  }
+  return InvalidArgument("'" + name + "' is not a codec (lz4, zstd, png, none)");
+}
+
+std::string BrickName(const std::string& path, int level, int x, int y, int z) {
+  return path + ": brick (level " + std::to_string(level) + ", " + std::to_string(x) + ", " +
+         std::to_string(y) + ", " + std::to_string(z) + ")";
+}
+
+std::vector<std::array<int, 3>> BrickLevelDims(std::array<int, 3> dims, int edge) {
+  std::vector<std::array<int, 3>> levels = {dims};
+  while (std::max({dims[0], dims[1], dims[2]}) > edge) {
+    for (int& d : dims) d = (d + 1) / 2;
+    levels.push_back(dims);
+  }
+  return levels;
+}
+
+Status EncodeBrick(BrickCodec codec, const uint8_t* raw, size_t raw_bytes, int edge_with_border,
+                   BrickVoxelType type, int zstd_level, std::vector<uint8_t>* out) {
+  out->clear();
+  switch (codec) {
+    case BrickCodec::kNone:
+      out->assign(raw, raw + raw_bytes);
+      return OkStatus();
+    case BrickCodec::kLz4: {
+      out->resize(size_t(LZ4_compressBound(int(raw_bytes))));
+      const int n = LZ4_compress_default(reinterpret_cast<const char*>(raw),
+                                         reinterpret_cast<char*>(out->data()), int(raw_bytes),
+                                         int(out->size()));
+      if (n <= 0) return Internal("lz4: compression failed");
+      out->resize(size_t(n));
+      return OkStatus();
+    }
+    case BrickCodec::kZstd: {
+      out->resize(ZSTD_compressBound(raw_bytes));
+      const size_t n = ZSTD_compress(out->data(), out->size(), raw, raw_bytes, zstd_level);
+      if (ZSTD_isError(n)) return Internal(std::string("zstd: ") + ZSTD_getErrorName(n));
+      out->resize(n);
+      return OkStatus();
+    }
+    case BrickCodec::kPng: {
+      const int e = edge_with_border;
+      const cv::Mat image(e * e, e, type == BrickVoxelType::kU16 ? CV_16UC1 : CV_8UC1,
+                          const_cast<uint8_t*>(raw));
+      if (!cv::imencode(".png", image, *out)) return Internal("png: encoding failed");
+      return OkStatus();
+    }
+  }
+  return InvalidArgument("unknown codec");
+}
+
+Status DecodeBrick(BrickCodec codec, const uint8_t* data, size_t bytes, int edge_with_border,
+                   BrickVoxelType type, uint8_t* out, size_t raw_bytes) {
+  switch (codec) {
+    case BrickCodec::kNone:
+      if (bytes != raw_bytes) return DataLoss("raw brick of " + std::to_string(bytes) + " bytes");
+      std::memcpy(out, data, raw_bytes);
+      return OkStatus();
+    case BrickCodec::kLz4: {
+      const int n = LZ4_decompress_safe(reinterpret_cast<const char*>(data),
+                                        reinterpret_cast<char*>(out), int(bytes), int(raw_bytes));
+      if (n != int(raw_bytes)) return DataLoss("lz4: corrupt brick");
+      return OkStatus();
+    }
+    case BrickCodec::kZstd: {
+      const size_t n = ZSTD_decompress(out, raw_bytes, data, bytes);
+      if (ZSTD_isError(n)) return DataLoss(std::string("zstd: ") + ZSTD_getErrorName(n));
+      if (n != raw_bytes) return DataLoss("zstd: " + std::to_string(n) + " bytes decoded");
+      return OkStatus();
+    }
+    case BrickCodec::kPng: {
+      const int e = edge_with_border;
+      const int cv_type = type == BrickVoxelType::kU16 ? CV_16UC1 : CV_8UC1;
+      // Decoded straight into `out`: a Mat header over the caller's buffer.
+      cv::Mat dst(e * e, e, cv_type, out);
+      const cv::Mat src(1, int(bytes), CV_8UC1, const_cast<uint8_t*>(data));
+      cv::Mat decoded = cv::imdecode(src, cv::IMREAD_UNCHANGED, &dst);
+      if (decoded.empty() || decoded.type() != cv_type || decoded.cols != e ||
+          decoded.rows != e * e) {
+        return DataLoss("png: corrupt brick");
+      }
+      if (decoded.data != out) decoded.copyTo(dst);
+      return OkStatus();
+    }
+  }
+  return DataLoss("unknown codec");
+}
+
+BrickStore::~BrickStore() {
+  if (map_ != nullptr) munmap(const_cast<uint8_t*>(map_), map_bytes_);
+  if (fd_ >= 0) close(fd_);
+}
+
+size_t BrickStore::brick_raw_bytes() const {
+  const size_t e = size_t(header_->brick_edge) + 2;
+  return e * e * e * size_t(BrickVoxelBytes(voxel_type()));
+}
+
+Result<std::unique_ptr<BrickStore>> BrickStore::Open(const std::string& path) {
+  std::unique_ptr<BrickStore> s(new BrickStore());
+  s->path_ = path;
+  s->fd_ = open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (s->fd_ < 0) return NotFound(path + ": cannot open: " + std::strerror(errno));
+  struct stat st {};
+  if (fstat(s->fd_, &st) != 0) return NotFound(path + ": cannot stat: " + std::strerror(errno));
+  const uint64_t size = uint64_t(st.st_size);
+  if (size < sizeof(FileHeader)) {
+    return DataLoss(path + ": truncated: " + std::to_string(size) + " bytes, the header needs 256");
+  }
+  void* map = mmap(nullptr, size, PROT_READ, MAP_SHARED, s->fd_, 0);
+  if (map == MAP_FAILED) return Unavailable(path + ": mmap: " + std::strerror(errno));
+  s->map_ = static_cast<const uint8_t*>(map);
+  s->map_bytes_ = size;
+  const FileHeader& h = *reinterpret_cast<const FileHeader*>(s->map_);
+  s->header_ = &h;
+
+  if (std::memcmp(h.magic, kBrickStoreMagic, 4) != 0) {
+    return InvalidArgument(path + ": not a brick store (magic is not CVBS)");
+  }
+  if (h.version != kBrickStoreVersion) {
+    return InvalidArgument(Field(path, "version", std::to_string(h.version) + " (expected 1)"));
+  }
+  if (BrickCrc32(&h, offsetof(FileHeader, header_crc)) != h.header_crc) {
+    return DataLoss(path + ": header checksum mismatch");
+  }
+  if (h.file_bytes != size) {
+    return DataLoss(path + ": truncated: " + std::to_string(size) + " of " +
+                    std::to_string(h.file_bytes) + " bytes");
+  }
+  if (h.header_bytes != sizeof(FileHeader)) {
+    return InvalidArgument(Field(path, "header_bytes", std::to_string(h.header_bytes)));
+  }
+  if (h.voxel_type > uint32_t(BrickVoxelType::kU16)) {
+    return InvalidArgument(Field(path, "voxel_type", std::to_string(h.voxel_type)));
+  }
+  for (int a = 0; a < 3; ++a) {
+    if (h.dims[a] < 1 || h.dims[a] > (1 << 24)) {
+      return InvalidArgument(Field(path, "dims[" + std::to_string(a) + "]",
+                                   std::to_string(h.dims[a]) + " is not in [1, 2^24]"));
+    }
+    if (!(h.spacing_m[a] > 0) || !std::isfinite(h.spacing_m[a])) {
+      return InvalidArgument(Field(path, "spacing_m[" + std::to_string(a) + "]", "not > 0"));
+    }
+  }
+  if (h.brick_edge < 4 || h.brick_edge > 512 || !std::has_single_bit(h.brick_edge)) {
+    return InvalidArgument(Field(
+        path, "brick_edge", std::to_string(h.brick_edge) + " is not a power of 2 in [4, 512]"));
+  }
+  if (h.border != 1) return InvalidArgument(Field(path, "border", std::to_string(h.border)));
+  if (h.entry_bytes != sizeof(BrickEntry)) {
+    return InvalidArgument(Field(path, "entry_bytes", std::to_string(h.entry_bytes)));
+  }
+  if (h.payload_alignment != kBrickPayloadAlignment) {
+    return InvalidArgument(Field(path, "payload_alignment", std::to_string(h.payload_alignment)));
+  }
+  const std::vector<std::array<int, 3>> dims =
+      BrickLevelDims({h.dims[0], h.dims[1], h.dims[2]}, int(h.brick_edge));
+  if (h.level_count != dims.size()) {
+    return InvalidArgument(Field(path, "level_count",
+                                 std::to_string(h.level_count) + " does not match the dims (" +
+                                     std::to_string(dims.size()) + " levels)"));
+  }
+  const uint64_t levels_end = sizeof(FileHeader) + uint64_t(h.level_count) * sizeof(LevelEntry);
+  uint64_t expected_bricks = 0;
+  std::vector<uint64_t> first(dims.size());
+  for (size_t l = 0; l < dims.size(); ++l) {
+    first[l] = expected_bricks;
+    uint64_t n = 1;
+    for (int a = 0; a < 3; ++a) n *= uint64_t((dims[l][a] + h.brick_edge - 1) / h.brick_edge);
+    expected_bricks += n;
+  }
+  if (h.brick_count != expected_bricks) {
+    return InvalidArgument(Field(path, "brick_count",
+                                 std::to_string(h.brick_count) + " does not match the dims (" +
+                                     std::to_string(expected_bricks) + " bricks)"));
+  }
+  if (h.index_offset % 64 != 0 || h.index_offset < levels_end || h.index_offset > size ||
+      (size - h.index_offset) / sizeof(BrickEntry) < h.brick_count) {
+    return InvalidArgument(Field(path, "index_offset",
+                                 std::to_string(h.index_offset) + ": the index of " +
+                                     std::to_string(h.brick_count) +
+                                     " entries does not fit the file"));
+  }
+  const uint64_t index_end = h.index_offset + h.brick_count * sizeof(BrickEntry);
+  if (h.payload_offset % kBrickPayloadAlignment != 0 || h.payload_offset < index_end ||
+      h.payload_offset > size) {
+    return InvalidArgument(Field(path, "payload_offset", std::to_string(h.payload_offset)));
+  }
+  // The level table and the index share one checksum.
+  uint32_t crc = BrickCrc32(s->map_ + sizeof(FileHeader), levels_end - sizeof(FileHeader));
+  crc = BrickCrc32(s->map_ + h.index_offset, index_end - h.index_offset, crc);
+  if (crc != h.index_crc) return DataLoss(path + ": index checksum mismatch");
+
+  s->levels_ = reinterpret_cast<const LevelEntry*>(s->map_ + sizeof(FileHeader));
+  s->entries_ = reinterpret_cast<const BrickEntry*>(s->map_ + h.index_offset);
+  const int n = int(h.brick_edge);
+  for (size_t l = 0; l < dims.size(); ++l) {
+    const LevelEntry& le = s->levels_[l];
+    for (int a = 0; a < 3; ++a) {
+      if (le.dims[a] != dims[l][a] || le.grid[a] != (dims[l][a] + n - 1) / n) {
+        return InvalidArgument(Field(path, "level " + std::to_string(l), "dims do not match"));
+      }
+    }
+    if (le.first_brick != first[l]) {
+      return InvalidArgument(Field(path, "level " + std::to_string(l), "first_brick"));
+    }
+  }
+  const uint32_t raw = uint32_t(s->brick_raw_bytes());
+  for (size_t l = 0; l < dims.size(); ++l) {
+    const LevelEntry& le = s->levels_[l];
+    uint64_t i = le.first_brick;
+    for (int z = 0; z < le.grid[2]; ++z) {
+      for (int y = 0; y < le.grid[1]; ++y) {
+        for (int x = 0; x < le.grid[0]; ++x, ++i) {
+          const BrickEntry& e = s->entries_[i];
+          const std::string name = BrickName(path, int(l), x, y, z);
+          if (e.level != l || e.x != uint32_t(x) || e.y != uint32_t(y) || e.z != uint32_t(z)) {
+            return InvalidArgument(name + ": index entry " + std::to_string(i) +
+                                   " names another brick");
+          }
+          if (e.codec > uint8_t(BrickCodec::kPng)) {
+            return InvalidArgument(name + ": codec " + std::to_string(e.codec));
+          }
+          if (e.raw_bytes != raw) {
+            return InvalidArgument(name + ": raw_bytes " + std::to_string(e.raw_bytes) +
+                                   " (expected " + std::to_string(raw) + ")");
+          }
+          if (e.flags & (kBrickBlack | kBrickWhite)) {
+            if (e.compressed_bytes != 0)
+              return InvalidArgument(name + ": payload on a black/white brick");
+            continue;
+          }
+          if (e.compressed_bytes == 0 || e.offset % kBrickPayloadAlignment != 0 ||
+              e.offset < h.payload_offset || e.offset > size ||
+              size - e.offset < e.compressed_bytes) {
+            return InvalidArgument(name + ": payload (offset " + std::to_string(e.offset) + ", " +
+                                   std::to_string(e.compressed_bytes) + " bytes) outside the file");
+          }
+        }
+      }
+    }
+  }
+  return s;
+}
+
+const BrickEntry* BrickStore::Info(int level, int x, int y, int z) const {
+  if (level < 0 || level >= level_count()) return nullptr;
+  const LevelEntry& le = levels_[level];
+  if (x < 0 || y < 0 || z < 0 || x >= le.grid[0] || y >= le.grid[1] || z >= le.grid[2]) {
+    return nullptr;
+  }
+  return &entries_[le.first_brick + uint64_t(x) +
+                   uint64_t(le.grid[0]) * (uint64_t(y) + uint64_t(le.grid[1]) * uint64_t(z))];
+}
+
+Status BrickStore::ReadBrick(int level, int x, int y, int z, std::vector<uint8_t>* out) const {
+  const BrickEntry* e = Info(level, x, y, z);
+  if (e == nullptr) return OutOfRange(BrickName(path_, level, x, y, z) + ": outside the grid");
+  out->resize(e->raw_bytes);
+  if (e->flags & (kBrickBlack | kBrickWhite)) {
+    const long v = std::lround(e->mean);
+    if (voxel_type() == BrickVoxelType::kU16) {
+      std::fill_n(reinterpret_cast<uint16_t*>(out->data()), out->size() / 2, uint16_t(v));
+    } else {
+      std::fill(out->begin(), out->end(), uint8_t(v));
+    }
+    return OkStatus();
+  }
+  const uint8_t* payload = map_ + e->offset;
+  if (BrickCrc32(payload, e->compressed_bytes) != e->checksum) {
+    return DataLoss(BrickName(path_, level, x, y, z) + ": checksum mismatch");
+  }
+  Status st = DecodeBrick(BrickCodec(e->codec), payload, e->compressed_bytes, brick_edge() + 2,
+                          voxel_type(), out->data(), out->size());
+  if (!st.ok()) return DataLoss(BrickName(path_, level, x, y, z) + ": " + st.message());
+  return OkStatus();
+}
+
+Status BrickStore::VerifyChecksums() const {
+  for (uint64_t i = 0; i < header_->brick_count; ++i) {
+    const BrickEntry& e = entries_[i];
+    if (e.compressed_bytes == 0) continue;
+    if (BrickCrc32(map_ + e.offset, e.compressed_bytes) != e.checksum) {
+      return DataLoss(BrickName(path_, e.level, int(e.x), int(e.y), int(e.z)) +
+                      ": checksum mismatch");
+    }
+  }
+  return OkStatus();
+}
+
+}  // namespace cvbar

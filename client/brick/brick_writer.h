@@ -1,0 +1,92 @@
+// The brick store writer: a volume, read slice by slice in z order, becomes a
+// BrickStore file (format in brick_store.h) with bounded memory.
+//
+// Streaming: each level keeps only the slices its current row of bricks needs
+// (N+2: the row and its two border planes) plus, for the next coarser level,
+// the pair of slices it is averaging; every two slices of level k make one
+// slice of level k+1, pushed down at once. So the writer holds about
+// (N+2) * dx * dy * voxel bytes * 4/3 whatever the depth of the volume, and a
+// volume larger than RAM is bricked from a raw file or the procedural
+// generator. Payloads go to the file in the order they are made (each at a
+// 4 KiB boundary), entries straight to their slot in the preallocated index.
+// The file is written under a temporary name, read back with BrickStore::Open
+// and every checksum checked, then renamed over the output.
+//
+//   std::unique_ptr<SliceSource> src = MakeProceduralSource(256);
+//   Result<BrickWriteStats> st = WriteBrickStore(*src, "p.cvbs", {});
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "client/brick/brick_store.h"
+#include "client/render/volume.h"
+#include "server/base/status.h"
+
+namespace cvbar {
+
+struct BrickWriterOptions {
+  int brick_edge = 64;                  // N, a power of 2 in [4, 512] (why 64: README)
+  BrickCodec codec = BrickCodec::kLz4;  // per-brick compression
+  int zstd_level = 3;                   // 1..19, zstd only
+  double black = 0.01;                  // mean below this fraction of full scale: black
+  double white = 0.99;                  // mean above this fraction of full scale: white
+  bool progress = false;                // the one-line progress bar on stderr
+  // Names the field: brick_edge, zstd_level, black, white (0 <= black <= white <= 1).
+  Status Check() const;
+};
+
+// Where the voxels come from: z slices (x fastest, then y) of u8 or u16.
+class SliceSource {
+ public:
+  struct Meta {
+    std::array<int, 3> dims = {0, 0, 0};
+    BrickVoxelType type = BrickVoxelType::kU8;
+    Eigen::Vector3d spacing_m = Eigen::Vector3d::Constant(0.001);
+    Eigen::Matrix3d ras_from_index = Eigen::Matrix3d::Identity();
+    bool anatomical = false;
+    double window_low = 0, window_high = 255;
+    std::string name;
+  };
+  virtual ~SliceSource() = default;
+  virtual const Meta& meta() const = 0;
+  // Slice z (0 <= z < dims[2]) into out: dims[0] * dims[1] * voxel bytes.
+  virtual Status ReadSlice(int z, uint8_t* out) = 0;
+};
+
+// A loaded volume (16 bits when it has voxels16, else its 8-bit voxels).
+std::unique_ptr<SliceSource> MakeVolumeSource(Volume volume);
+// A raw u8 or u16 file read slice by slice with pread (never whole): dims,
+// header_bytes and byte order from the spec. Voxels are stored as they are
+// (window 0..full scale). kInvalidArgument for other types or a bad spec,
+// kNotFound (cannot open), kDataLoss (the file is shorter than the spec).
+Result<std::unique_ptr<SliceSource>> MakeRawSource(const RawVolumeSpec& spec);
+// The deterministic procedural volume of size^3 u8 voxels (1 mm).
+std::unique_ptr<SliceSource> MakeProceduralSource(int size);
+// Its voxel: a pure function of (x, y, z, size). Zero outside the inscribed
+// ball (radius size/2), a solid 255 core (radius size/4: white bricks), between them shells of
+// 60 and 200 alternating in r^2, plus hashed noise in [0, 32).
+uint8_t ProceduralVoxel(int x, int y, int z, int size);
+
+struct BrickWriteStats {
+  std::vector<int64_t> bricks_per_level;
+  int64_t black = 0, white = 0, empty = 0;  // empty bricks are also black
+  uint64_t raw_bytes = 0;                   // (N+2)^3 * voxel bytes of every brick with payload
+  uint64_t payload_bytes = 0;               // their compressed bytes
+  uint64_t file_bytes = 0;
+  uint64_t input_bytes = 0;      // level 0 voxels read
+  size_t peak_buffer_bytes = 0;  // the writer's own buffers at their largest
+  double seconds = 0;
+  // "bricks per level 64 8 1, black 20, white 3, ratio 3.1 (raw 12.0 MB -> 3.9 MB), 0.4 s"
+  std::string Summary() const;
+};
+
+// Writes the store (above). Errors name the output file, or the source.
+Result<BrickWriteStats> WriteBrickStore(SliceSource& source, const std::string& path,
+                                        const BrickWriterOptions& options);
+
+}  // namespace cvbar

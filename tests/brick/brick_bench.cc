@@ -1,0 +1,148 @@
+// Brick decode speed on one core: LZ4, zstd (level 3) and PNG (the seed's
+// baseline) for 32^3, 64^3 and 128^3 bricks (plus the one-voxel border) of
+// Colin27 (ch2better.nii.gz, 301 x 370 x 316 u8). Black bricks (mean < 1 %)
+// are left out, as the store leaves them out. MB/s counts decoded bytes.
+// After the runs a table prints the ratios and the border overhead.
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <map>
+#include <vector>
+
+#include "client/brick/brick_store.h"
+#include "client/render/volume.h"
+
+namespace cvbar {
+namespace {
+
+constexpr const char* kColin = "/usr/share/mricron/templates/ch2better.nii.gz";
+
+const Volume& Colin() {
+  static const Volume v = [] {
+    Result<Volume> r = LoadVolume(kColin);
+    if (!r.ok()) {
+      std::fprintf(stderr, "brick_bench: %s\n", r.status().ToString().c_str());
+      std::exit(1);
+    }
+    return std::move(r).value();
+  }();
+  return v;
+}
+
+struct Encoded {
+  std::vector<std::vector<uint8_t>> bricks;
+  size_t raw_bytes = 0, compressed_bytes = 0;  // over all bricks
+};
+
+// The non-black level-0 bricks of edge n (with border), encoded.
+const Encoded& Bricks(BrickCodec codec, int n) {
+  static std::map<std::pair<int, int>, Encoded> cache;
+  auto [it, fresh] = cache.try_emplace({int(codec), n});
+  if (!fresh) return it->second;
+  const Volume& v = Colin();
+  const int e = n + 2;
+  std::vector<uint8_t> raw(size_t(e) * e * e);
+  for (int bz = 0; bz * n < v.dims[2]; ++bz)
+    for (int by = 0; by * n < v.dims[1]; ++by)
+      for (int bx = 0; bx * n < v.dims[0]; ++bx) {
+        size_t i = 0, sum = 0;
+        for (int w = 0; w < e; ++w)
+          for (int q = 0; q < e; ++q)
+            for (int u = 0; u < e; ++u) {
+              raw[i] = v.at(std::clamp(bx * n - 1 + u, 0, v.dims[0] - 1),
+                            std::clamp(by * n - 1 + q, 0, v.dims[1] - 1),
+                            std::clamp(bz * n - 1 + w, 0, v.dims[2] - 1));
+              sum += raw[i++];
+            }
+        if (double(sum) / double(raw.size()) < 0.01 * 255) continue;
+        std::vector<uint8_t> out;
+        if (!EncodeBrick(codec, raw.data(), raw.size(), e, BrickVoxelType::kU8, 3, &out).ok()) {
+          std::fprintf(stderr, "brick_bench: encoding failed\n");
+          std::exit(1);
+        }
+        it->second.raw_bytes += raw.size();
+        it->second.compressed_bytes += out.size();
+        it->second.bricks.push_back(std::move(out));
+      }
+  return it->second;
+}
+
+struct Figure {
+  double mb_per_s = 0, ratio = 0;
+  size_t bricks = 0;
+};
+std::map<std::pair<int, int>, Figure> figures;
+
+void BM_Decode(benchmark::State& state, BrickCodec codec) {
+  const int n = int(state.range(0));
+  const Encoded& enc = Bricks(codec, n);
+  const int e = n + 2;
+  std::vector<uint8_t> out(size_t(e) * e * e);
+  size_t bytes = 0;
+  const auto start = std::chrono::steady_clock::now();
+  for (auto _ : state) {
+    for (const auto& b : enc.bricks) {
+      if (!DecodeBrick(codec, b.data(), b.size(), e, BrickVoxelType::kU8, out.data(), out.size())
+               .ok()) {
+        state.SkipWithError("decode failed");
+        return;
+      }
+      benchmark::DoNotOptimize(out.data());
+      bytes += out.size();
+    }
+  }
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  state.SetBytesProcessed(int64_t(bytes));
+  const double ratio = double(enc.raw_bytes) / double(enc.compressed_bytes);
+  state.counters["ratio"] = ratio;
+  state.counters["bricks"] = double(enc.bricks.size());
+  figures[{int(codec), n}] = {bytes / s / 1e6, ratio, enc.bricks.size()};
+}
+
+BENCHMARK_CAPTURE(BM_Decode, lz4, BrickCodec::kLz4)
+    ->Arg(32)
+    ->Arg(64)
+    ->Arg(128)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Decode, zstd, BrickCodec::kZstd)
+    ->Arg(32)
+    ->Arg(64)
+    ->Arg(128)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Decode, png, BrickCodec::kPng)
+    ->Arg(32)
+    ->Arg(64)
+    ->Arg(128)
+    ->Unit(benchmark::kMillisecond);
+
+void PrintSummary() {
+  std::printf(
+      "\nbrick decode, one core, Colin27 ch2better (non-black bricks; MB/s of decoded voxels)\n");
+  std::printf(
+      "   N  bricks  border  |  lz4 MB/s ratio | zstd MB/s ratio | png MB/s ratio | lz4/png "
+      "speed\n");
+  for (int n : {32, 64, 128}) {
+    const Figure l = figures[{int(BrickCodec::kLz4), n}], z = figures[{int(BrickCodec::kZstd), n}],
+                 p = figures[{int(BrickCodec::kPng), n}];
+    if (l.mb_per_s == 0) continue;
+    const double border = double(n + 2) * (n + 2) * (n + 2) / (double(n) * n * n);
+    std::printf("%4d  %6zu   %4.2fx  | %9.0f %5.2f | %9.0f %5.2f | %8.0f %5.2f | %6.1fx%s\n", n,
+                l.bricks, border, l.mb_per_s, l.ratio, z.mb_per_s, z.ratio, p.mb_per_s, p.ratio,
+                p.mb_per_s > 0 ? l.mb_per_s / p.mb_per_s : 0.0,
+                l.mb_per_s >= 1000 ? "  (lz4 >= 1 GB/s: met)" : "  (lz4 >= 1 GB/s: NOT met)");
+  }
+}
+
+}  // namespace
+}  // namespace cvbar
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  cvbar::PrintSummary();
+  return 0;
+}
