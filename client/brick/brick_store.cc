@@ -131,6 +131,17 @@ Status DecodeBrick(BrickCodec codec, const uint8_t* data, size_t bytes, int edge
     case BrickCodec::kPng: {
       const int e = edge_with_border;
       const int cv_type = type == BrickVoxelType::kU16 ? CV_16UC1 : CV_8UC1;
+      // The image size from the IHDR chunk, checked before the decoder allocates.
+      static constexpr uint8_t kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+      auto be32 = [data](size_t at) {
+        return uint32_t(data[at]) << 24 | uint32_t(data[at + 1]) << 16 |
+               uint32_t(data[at + 2]) << 8 | uint32_t(data[at + 3]);
+      };
+      if (bytes < 24 || std::memcmp(data, kSignature, 8) != 0 || be32(16) != uint32_t(e) ||
+          be32(20) != uint32_t(e) * uint32_t(e)) {
+        return DataLoss("png: not a " + std::to_string(e) + " x " + std::to_string(e * e) +
+                        " image");
+      }
       // Decoded straight into `out`: a Mat header over the caller's buffer.
       cv::Mat dst(e * e, e, cv_type, out);
       const cv::Mat src(1, int(bytes), CV_8UC1, const_cast<uint8_t*>(data));
@@ -284,6 +295,10 @@ Result<std::unique_ptr<BrickStore>> BrickStore::Open(const std::string& path) {
           if (e.raw_bytes != raw) {
             return InvalidArgument(name + ": raw_bytes " + std::to_string(e.raw_bytes) +
                                    " (expected " + std::to_string(raw) + ")");
+          }
+          const double full = h.voxel_type == uint32_t(BrickVoxelType::kU16) ? 65535 : 255;
+          if (!(e.mean >= 0 && e.mean <= full) || e.min > e.max || e.max > full) {
+            return InvalidArgument(name + ": stats out of range");
           }
           if (e.flags & (kBrickBlack | kBrickWhite)) {
             if (e.compressed_bytes != 0)

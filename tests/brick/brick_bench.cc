@@ -6,8 +6,8 @@
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <map>
 #include <vector>
 
@@ -69,6 +69,12 @@ const Encoded& Bricks(BrickCodec codec, int n) {
   return it->second;
 }
 
+double ThreadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+}
+
 struct Figure {
   double mb_per_s = 0, ratio = 0;
   size_t bricks = 0;
@@ -81,7 +87,8 @@ void BM_Decode(benchmark::State& state, BrickCodec codec) {
   const int e = n + 2;
   std::vector<uint8_t> out(size_t(e) * e * e);
   size_t bytes = 0;
-  const auto start = std::chrono::steady_clock::now();
+  // CPU time of this thread: one core's decode rate, not the host's load.
+  const double start = ThreadCpuSeconds();
   for (auto _ : state) {
     for (const auto& b : enc.bricks) {
       if (!DecodeBrick(codec, b.data(), b.size(), e, BrickVoxelType::kU8, out.data(), out.size())
@@ -93,7 +100,7 @@ void BM_Decode(benchmark::State& state, BrickCodec codec) {
       bytes += out.size();
     }
   }
-  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double s = ThreadCpuSeconds() - start;
   state.SetBytesProcessed(int64_t(bytes));
   const double ratio = double(enc.raw_bytes) / double(enc.compressed_bytes);
   state.counters["ratio"] = ratio;
@@ -119,18 +126,19 @@ BENCHMARK_CAPTURE(BM_Decode, png, BrickCodec::kPng)
 
 void PrintSummary() {
   std::printf(
-      "\nbrick decode, one core, Colin27 ch2better (non-black bricks; MB/s of decoded voxels)\n");
+      "\nbrick decode, one core, Colin27 ch2better (non-black bricks; MB/s of decoded voxels per "
+      "CPU second)\n");
   std::printf(
       "   N  bricks  border  |  lz4 MB/s ratio | zstd MB/s ratio | png MB/s ratio | lz4/png "
       "speed\n");
   for (int n : {32, 64, 128}) {
     const Figure l = figures[{int(BrickCodec::kLz4), n}], z = figures[{int(BrickCodec::kZstd), n}],
                  p = figures[{int(BrickCodec::kPng), n}];
-    if (l.mb_per_s == 0) continue;
+    if (l.mb_per_s == 0 || z.mb_per_s == 0 || p.mb_per_s == 0) continue;  // filtered out
     const double border = double(n + 2) * (n + 2) * (n + 2) / (double(n) * n * n);
     std::printf("%4d  %6zu   %4.2fx  | %9.0f %5.2f | %9.0f %5.2f | %8.0f %5.2f | %6.1fx%s\n", n,
                 l.bricks, border, l.mb_per_s, l.ratio, z.mb_per_s, z.ratio, p.mb_per_s, p.ratio,
-                p.mb_per_s > 0 ? l.mb_per_s / p.mb_per_s : 0.0,
+                l.mb_per_s / p.mb_per_s,
                 l.mb_per_s >= 1000 ? "  (lz4 >= 1 GB/s: met)" : "  (lz4 >= 1 GB/s: NOT met)");
   }
 }

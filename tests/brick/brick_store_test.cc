@@ -475,5 +475,32 @@ TEST(BrickStore, RawSourceStreamsSlicesAndChecksTheSize) {
   EXPECT_EQ(MakeRawSource(spec).status().code(), StatusCode::kDataLoss);
 }
 
+// A decoder is handed the brick size the index promises; a payload of any
+// other size is refused (PNG: from its header, before decoding).
+TEST(BrickCodecs, WrongSizedPayloadsAreRefused) {
+  std::vector<uint8_t> raw(10 * 10 * 10);
+  for (size_t i = 0; i < raw.size(); ++i) raw[i] = uint8_t(i * 7);
+  std::vector<uint8_t> out(12 * 12 * 12), enc;
+  ASSERT_TRUE(
+      EncodeBrick(BrickCodec::kPng, raw.data(), raw.size(), 10, BrickVoxelType::kU8, 3, &enc).ok());
+  Status st = DecodeBrick(BrickCodec::kPng, enc.data(), enc.size(), 12, BrickVoxelType::kU8,
+                          out.data(), out.size());
+  EXPECT_EQ(st.message(), "png: not a 12 x 144 image");
+  out.resize(raw.size());
+  ASSERT_TRUE(DecodeBrick(BrickCodec::kPng, enc.data(), enc.size(), 10, BrickVoxelType::kU8,
+                          out.data(), out.size())
+                  .ok());
+  EXPECT_EQ(out, raw);
+  for (BrickCodec c : {BrickCodec::kLz4, BrickCodec::kZstd}) {
+    ASSERT_TRUE(EncodeBrick(c, raw.data(), raw.size(), 10, BrickVoxelType::kU8, 3, &enc).ok());
+    std::vector<uint8_t> big(12 * 12 * 12);
+    EXPECT_EQ(
+        DecodeBrick(c, enc.data(), enc.size(), 12, BrickVoxelType::kU8, big.data(), big.size())
+            .code(),
+        StatusCode::kDataLoss)
+        << BrickCodecName(c);
+  }
+}
+
 }  // namespace
 }  // namespace cvbar
