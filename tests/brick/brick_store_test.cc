@@ -21,11 +21,19 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string TempPath(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("cvbar_brick_test_" + std::to_string(getpid()));
-  fs::create_directories(dir);
-  return (dir / name).string();
+fs::path TempDir() {
+  return fs::temp_directory_path() / ("cvbar_brick_test_" + std::to_string(getpid()));
 }
+std::string TempPath(const std::string& name) {
+  fs::create_directories(TempDir());
+  return (TempDir() / name).string();
+}
+// Removes the test's stores when the binary ends.
+class TempDirCleanup : public ::testing::Environment {
+ public:
+  void TearDown() override { fs::remove_all(TempDir()); }
+};
+const auto* const kCleanup = ::testing::AddGlobalTestEnvironment(new TempDirCleanup);
 
 // A level of the reference pyramid: voxels with clamped access.
 template <typename T>
