@@ -130,7 +130,7 @@ TEST_F(EndToEnd, HeadPoseMatchesGroundTruthAndStereoPairRenders) {
   double d = 1.5;
   const size_t at = render.out.find("last head position (");
   ASSERT_NE(at, std::string::npos) << render.out;
-  std::sscanf(render.out.c_str() + at, "last head position (%*lf, %*lf, %lf)", &d);
+  std::sscanf(render.out.c_str() + at, "last head position (%*f, %*f, %lf)", &d);
   const double predicted_px = 0.064 * 0.15 / (d + 0.15) * canvas_px_per_m;
   const double measured_px = centroid_x(right) - centroid_x(left);
   std::printf("stereo disparity: measured %.2f px, predicted %.2f px (eye distance %.3f m)\n",
