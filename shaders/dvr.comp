@@ -53,6 +53,9 @@ layout(binding = 3) uniform usampler3D empty_distance;
 // 256 entries keep their precision (17 % dearer per sample on lavapipe).
 layout(binding = 4) uniform sampler2D tf_tex;
 layout(constant_id = 6) const bool kTfLinear = false;
+// The pixel stride (adaptive sampling) as a constant, so the block's store
+// loop has fixed bounds; 0: read it from the uniforms.
+layout(constant_id = 7) const int kStride = 0;
 
 vec4 Classify(float v) {
   if (kTfLinear) return textureLod(tf_tex, vec2((v * 255.0 + 0.5) / 256.0, 0.5), 0.0);
@@ -77,7 +80,7 @@ void main() {
   // Lower internal resolution (adaptive sampling): one ray per block of
   // stride x stride pixels, through the block's centre, stored to the whole
   // block (nearest upscaling). Invocations past the image exit at once.
-  int stride = int(u.march.w);
+  int stride = kStride > 0 ? kStride : int(u.march.w);
   ivec2 cell = ivec2(gl_GlobalInvocationID.xy);
   ivec2 px = cell * stride;
   if (px.x >= u.image_size.x || px.y >= u.image_size.y) return;

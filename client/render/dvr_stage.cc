@@ -63,22 +63,7 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
   CVBAR_CHECK(source != nullptr);
   CVBAR_RETURN_IF_ERROR(options.Check());
   std::unique_ptr<DvrStage> stage(new DvrStage(device, source, tf, options));
-  CVBAR_ASSIGN_OR_RETURN(stage->pipeline_,
-                         ComputePipelineBuilder(device)
-                             .ShaderFile(ShaderPath("dvr.comp.spv"))
-                             .Binding(0, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE)
-                             .Binding(1, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER)
-                             .Binding(2, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
-                             .Binding(3, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
-                             .Binding(4, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
-                             .Specialization(0, options.empty_space_skipping ? 1 : 0)
-                             .Specialization(1, options.shading ? 1 : 0)
-                             .Specialization(2, uint32_t(stage->group_w_))
-                             .Specialization(3, uint32_t(stage->group_h_))
-                             .Specialization(4, options.mode == DvrMode::kMip ? 1 : 0)
-                             .Specialization(5, source->bindings().colour ? 1 : 0)
-                             .Specialization(6, source->bindings().wide ? 1 : 0)
-                             .Build());
+  CVBAR_ASSIGN_OR_RETURN(stage->pipelines_[1], stage->BuildPipeline(1));
 
   // The skip grid is built from the uncorrected alphas: a value is visible
   // at any step exactly when its reference alpha is > 0.
@@ -94,6 +79,25 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
   CVBAR_ASSIGN_OR_RETURN(stage->tf_sampler_, VulkanSamplerBuilder(device).Linear(true).Build());
   CVBAR_RETURN_IF_ERROR(stage->WriteTransferFunction());
   return stage;
+}
+
+Result<ComputePipeline> DvrStage::BuildPipeline(int stride) const {
+  return ComputePipelineBuilder(device_)
+      .ShaderFile(ShaderPath("dvr.comp.spv"))
+      .Binding(0, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE)
+      .Binding(1, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER)
+      .Binding(2, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
+      .Binding(3, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
+      .Binding(4, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
+      .Specialization(0, options_.empty_space_skipping ? 1 : 0)
+      .Specialization(1, options_.shading ? 1 : 0)
+      .Specialization(2, uint32_t(group_w_))
+      .Specialization(3, uint32_t(group_h_))
+      .Specialization(4, options_.mode == DvrMode::kMip ? 1 : 0)
+      .Specialization(5, source_->bindings().colour ? 1 : 0)
+      .Specialization(6, source_->bindings().wide ? 1 : 0)
+      .Specialization(7, uint32_t(stride))
+      .Build();
 }
 
 Status DvrStage::WriteTransferFunction() {
@@ -149,7 +153,11 @@ bool AdaptiveSampling::Observe(double frame_seconds) {
 }
 
 Status DvrStage::SetPixelStride(int stride) {
-  if (stride < 1 || stride > 8) return InvalidArgument("dvr pixel stride: must be in [1, 8]");
+  if (stride < 1 || stride > kMaxStride)
+    return InvalidArgument("dvr pixel stride: must be in [1, " + std::to_string(kMaxStride) + "]");
+  if (!pipelines_[stride].handle()) {
+    CVBAR_ASSIGN_OR_RETURN(pipelines_[stride], BuildPipeline(stride));
+  }
   stride_ = stride;
   return OkStatus();
 }
@@ -180,7 +188,7 @@ Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
                                             .Usage(VK_BUFFER_USAGE_INDIRECT_BUFFER_BIT)
                                             .HostVisible()
                                             .Build());
-    CVBAR_ASSIGN_OR_RETURN(pv.set, pool_.Allocate(pipeline_.set_layout()));
+    CVBAR_ASSIGN_OR_RETURN(pv.set, pool_.Allocate(pipelines_[1].set_layout()));
     DescriptorWriter(pv.set)
         .StorageImage(0, targets[v].color.view())
         .UniformBuffer(1, pv.params.handle(), sizeof(ViewParams))
@@ -244,8 +252,9 @@ Status DvrStage::Update(const StereoFrame& frame, const SceneState& scene) {
 
 void DvrStage::Record(VkCommandBuffer cmd, int viewport) const {
   const PerViewport& pv = viewports_[viewport];
-  vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.handle());
-  vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.layout(), 0, 1, &pv.set, 0,
+  const ComputePipeline& pipeline = pipelines_[stride_];
+  vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline.handle());
+  vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline.layout(), 0, 1, &pv.set, 0,
                           nullptr);
   const int cw = (pv.width + stride_ - 1) / stride_, ch = (pv.height + stride_ - 1) / stride_;
   vkCmdDispatch(cmd, (cw + group_w_ - 1) / group_w_, (ch + group_h_ - 1) / group_h_, 1);

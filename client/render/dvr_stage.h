@@ -75,7 +75,12 @@ class DvrStage : public RenderStage {
   Status SetStepVoxels(double step_voxels);
   double step_voxels() const { return options_.step_voxels; }
   // Lower internal resolution (adaptive sampling): one ray per stride x
-  // stride pixels, upscaled by nearest. stride in [1, 8]; 1 = full resolution.
+  // stride pixels, upscaled by nearest. stride in [1, kMaxStride]; 1 = full
+  // resolution. Each stride has its own pipeline (the stride a
+  // specialization constant: lavapipe runs the fixed-size block loop 2.4x
+  // faster than one bounded by a uniform), built at its first use; the
+  // caller re-records the command buffer (VolumeRenderer does).
+  static constexpr int kMaxStride = 8;
   Status SetPixelStride(int stride);
   int pixel_stride() const { return stride_; }
 
@@ -84,6 +89,7 @@ class DvrStage : public RenderStage {
            const DvrOptions& options)
       : device_(device), source_(source), tf_(tf), options_(options) {}
   Status WriteTransferFunction();  // uploads tf_ corrected for the step
+  Result<ComputePipeline> BuildPipeline(int stride) const;
   const VulkanDevice& device_;
   VolumeSource* source_;
   TransferFunction tf_;  // per reference step (one voxel)
@@ -92,7 +98,7 @@ class DvrStage : public RenderStage {
   // 8x8 ahead of 16x4, 8x1 and 32x1 (square groups keep a SIMD row's rays coherent).
   int group_w_ = 8, group_h_ = 8;
   int stride_ = 1;
-  ComputePipeline pipeline_;
+  ComputePipeline pipelines_[kMaxStride + 1];  // by stride; built when first used
   VulkanImage tf_image_;
   VulkanSampler tf_sampler_;
   VulkanDescriptorPool pool_;

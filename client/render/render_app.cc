@@ -501,6 +501,8 @@ int RunRenderApp(const RenderAppOptions& options) {
   int stale_frames = 0;      // rendered with an old pose (stream lost or quiet)
   std::string last_warning;  // logged when it changes
   const int64_t t0 = MonotonicNowNs();
+  int64_t level_t0 = t0, level_ns = 0;
+  int level_frames = 0;
   for (int f = 0; f < options.frames; ++f) {
     const int64_t t_display_ns = MonotonicNowNs() + std::llround(options.latency_ms * 1e6);
     Result<ViewerPose> viewer = (*poses)->Sample(static_cast<uint64_t>(f), t_display_ns);
@@ -559,7 +561,13 @@ int RunRenderApp(const RenderAppOptions& options) {
       ++warp_frames;
     }
     if (adapt) {
+      // The last level's run: its frames and their wall time (the rate held).
+      ++level_frames;
+      level_ns += MonotonicNowNs() - level_t0;
+      level_t0 = MonotonicNowNs();
       if (adapt->Observe(NsToSeconds(took))) {
+        level_frames = 0;
+        level_ns = 0;
         const double step = options.dvr.step_voxels * adapt->step();
         CVBAR_LOG(kInfo, "render", "frame %d: %.1f ms, now step %.2f voxels, %d px per ray", f,
                   1e-6 * took, step, adapt->stride());
@@ -604,9 +612,9 @@ int RunRenderApp(const RenderAppOptions& options) {
     }
     std::printf(
         "render: adaptive sampling to %.1f stereo frames/s: frames at step (voxels)/pixels per "
-        "ray: %s; last %.2f/%dpx\n",
-        options.target_fps, levels.c_str(), (*renderer)->step_voxels(),
-        (*renderer)->pixel_stride());
+        "ray: %s; last %.2f/%dpx, held for its last %d frames at %.2f stereo frames/s\n",
+        options.target_fps, levels.c_str(), (*renderer)->step_voxels(), (*renderer)->pixel_stride(),
+        level_frames, level_ns > 0 ? level_frames / NsToSeconds(level_ns) : 0.0);
   } else {
     std::printf("render: fixed sampling, step %.2f voxels\n", options.dvr.step_voxels);
   }

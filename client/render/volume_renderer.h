@@ -90,9 +90,13 @@ class VolumeRenderer {
   }
   double step_voxels() const { return dvr_ ? dvr_->step_voxels() : options_.dvr.step_voxels; }
   // One ray per stride x stride pixels (nearest upscaling); [1, 8].
+  // A new stride re-records the frame's command buffer (set-up cost: the
+  // first use of a stride also builds its pipeline).
   Status SetPixelStride(int stride) {
     if (dvr_ == nullptr) return FailedPrecondition("adaptive sampling: ray marcher only");
-    return dvr_->SetPixelStride(stride);
+    if (stride == dvr_->pixel_stride()) return OkStatus();
+    CVBAR_RETURN_IF_ERROR(dvr_->SetPixelStride(stride));
+    return Record();
   }
   int pixel_stride() const { return dvr_ ? dvr_->pixel_stride() : 1; }
 

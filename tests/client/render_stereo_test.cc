@@ -252,6 +252,11 @@ TEST_F(Colin27, PixelStrideRendersBlocksCloseToTheFullImage) {
   EXPECT_NEAR(a.centroid_y, b.centroid_y, 1.0);
   EXPECT_NEAR(a.mean_luma, b.mean_luma, 0.05 * a.mean_luma);
   EXPECT_EQ(r->SetPixelStride(0).code(), StatusCode::kInvalidArgument);
+  // Back to full resolution (its pipeline kept): the very same image.
+  CaptureSink again;
+  ASSERT_TRUE(r->SetPixelStride(1).ok());
+  ASSERT_TRUE(r->RenderFrame(frame, scene, &again).ok());
+  EXPECT_EQ(again.images[0], full.images[0]);
 }
 
 TEST_F(Colin27, RejectsMismatchedFrames) {
