@@ -9,8 +9,10 @@
 //   - the daemon's CPU (utime + stime from /proc/<pid>/stat over the phase)
 //     as % of one core, and per subscriber;
 //   - its peak RSS (VmHWM from /proc/<pid>/status).
-// Phases on one daemon: 1 subscriber (the base), N subscribers, then N plus
-// one stalled subscriber (subscribes, never reads, 4 KiB SO_RCVBUF). The
+// Phases on one daemon: 1 subscriber (the base), 1 subscriber taking its
+// frames as UDP datagrams (Subscribe.udp_port; loss from stream_seq gaps),
+// N subscribers, then N plus one stalled subscriber (subscribes, never
+// reads, 4 KiB SO_RCVBUF). The
 // bench config raises network.write_timeout_s so the stalled client stays for
 // the whole phase instead of being dropped after 2 s.
 //
@@ -68,9 +70,10 @@ int Dial(int port, int rcvbuf) {
   return fd;
 }
 
-bool SendSubscribe(int fd, const std::string& name) {
+bool SendSubscribe(int fd, const std::string& name, int udp_port = 0) {
   v1::Message m;
   m.mutable_subscribe()->set_client_name(name);
+  m.mutable_subscribe()->set_udp_port(static_cast<uint32_t>(udp_port));
   Result<std::string> frame = EncodeFrame(m);
   return frame.ok() && send(fd, frame->data(), frame->size(), MSG_NOSIGNAL) ==
                            static_cast<ssize_t>(frame->size());
@@ -82,6 +85,45 @@ struct Reader {
   uint64_t received = 0, lost = 0;
   std::string error;
   std::atomic<bool> subscribed{false};
+
+  // UDP: the TCP connection subscribes (and stays open, for control); the
+  // frames arrive as datagrams, one Message each, on a loopback socket.
+  void RunUdp(int port, const std::atomic<bool>& record, const std::atomic<bool>& stop) {
+    const int udp = socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    socklen_t len = sizeof a;
+    timeval tv{0, 100'000};
+    setsockopt(udp, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+    if (udp < 0 || bind(udp, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 ||
+        getsockname(udp, reinterpret_cast<sockaddr*>(&a), &len) != 0) {
+      error = "udp socket failed";
+      subscribed = true;
+      return;
+    }
+    const int fd = Dial(port, 0);
+    if (fd < 0 || !SendSubscribe(fd, "fanout-udp", ntohs(a.sin_port))) error = "subscribe failed";
+    subscribed = true;
+    std::vector<char> buf(1 << 16);
+    v1::Message msg;
+    uint64_t last = 0;
+    while (!stop && error.empty()) {
+      const ssize_t n = recv(udp, buf.data(), buf.size(), 0);
+      if (n <= 0) continue;
+      const int64_t now = MonotonicNowNs();
+      if (!msg.ParseFromArray(buf.data(), static_cast<int>(n)) || !msg.has_pose_frame()) continue;
+      const v1::PoseFrame& f = msg.pose_frame();
+      if (record) {
+        ++received;
+        if (last != 0 && f.stream_seq() > last + 1) lost += f.stream_seq() - last - 1;
+        latency_ns.push_back(now - f.t_publish_ns());
+      }
+      last = std::max<uint64_t>(last, f.stream_seq());
+    }
+    if (fd >= 0) close(fd);
+    close(udp);
+  }
 
   void Run(int port, int id, const std::atomic<bool>& record, const std::atomic<bool>& stop) {
     const int fd = Dial(port, 0);
@@ -183,7 +225,7 @@ struct PhaseResult {
 };
 
 PhaseResult RunPhase(const Args& args, int port, int pid, int subscribers, bool stalled,
-                     const char* title) {
+                     const char* title, bool udp = false) {
   int stall_fd = -1;
   if (stalled) {  // subscribes, then never reads: the server's queue for it fills
     stall_fd = Dial(port, 4096);
@@ -195,7 +237,13 @@ PhaseResult RunPhase(const Args& args, int port, int pid, int subscribers, bool 
   std::vector<std::thread> threads;
   for (int i = 0; i < subscribers; ++i) {
     readers[i].latency_ns.reserve(static_cast<size_t>(args.seconds * args.fps * 1.2) + 64);
-    threads.emplace_back([&, i] { readers[i].Run(port, i, record, stop); });
+    threads.emplace_back([&, i] {
+      if (udp) {
+        readers[i].RunUdp(port, record, stop);
+      } else {
+        readers[i].Run(port, i, record, stop);
+      }
+    });
   }
   for (Reader& r : readers)
     while (!r.subscribed) std::this_thread::sleep_for(std::chrono::milliseconds(5));
@@ -302,10 +350,13 @@ int Main(int argc, char** argv) {
   const ProcStat start = ReadProc(pid);
   std::printf("fanout_bench: cvbar-trackd pid %d, VmHWM at start %ld kB\n", pid, start.hwm_kb);
   const PhaseResult base = RunPhase(args, port, pid, 1, false, "base");
+  const PhaseResult udp = RunPhase(args, port, pid, 1, false, "base over UDP", /*udp=*/true);
   const PhaseResult fan = RunPhase(args, port, pid, args.subscribers, false, "fan-out");
   const PhaseResult stall =
       RunPhase(args, port, pid, args.subscribers, true, "fan-out, one stalled");
   std::printf("== summary\n");
+  std::printf("  one subscriber: TCP p50 %.3f / p99 %.3f ms, UDP p50 %.3f / p99 %.3f ms\n",
+              base.p50_ms, base.p99_ms, udp.p50_ms, udp.p99_ms);
   std::printf(
       "  p99 %.3f ms with %d subscribers (target < 1 ms); %.3f ms with one stalled "
       "(%+.1f %%, target within 10 %%)\n",
