@@ -1,6 +1,6 @@
 // Fan-out benchmark (issue 9, "Measured"): a cvbar-trackd process with
 // `source.kind: poses` (8 objects at 1 kHz by default) and N subscribers on
-// loopback, each a raw socket reader in its own thread. Prints, per phase:
+// loopback, raw sockets read by a few epoll threads. Prints, per phase:
 //   - publish -> receive latency p50 / p99 / max over all subscribers
 //     (PoseFrame.t_publish_ns and the reader's receive time are both
 //     CLOCK_MONOTONIC on this host);
@@ -17,11 +17,14 @@
 // the whole phase instead of being dropped after 2 s.
 //
 //   build/bench/fanout_bench [--seconds 5] [--subscribers 64] [--fps 1000]
-//                            [--objects 8] [--trackd build/bin/cvbar-trackd]
+//                            [--objects 8] [--reader-threads 2]
+//                            [--trackd build/bin/cvbar-trackd]
+// The subscribers' sockets are read by --reader-threads epoll loops.
 // A plain main, not Google Benchmark: one long run with its own figures.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
+#include <sys/epoll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -48,6 +51,7 @@ struct Args {
   int subscribers = 64;
   double fps = 1000;
   int objects = 8;
+  int reader_threads = 2;  // epoll threads reading the subscribers' sockets
   std::string trackd = testing_util::BinDir() + "/cvbar-trackd";
 };
 
@@ -125,46 +129,76 @@ struct Reader {
     close(udp);
   }
 
-  void Run(int port, int id, const std::atomic<bool>& record, const std::atomic<bool>& stop) {
-    const int fd = Dial(port, 0);
+  // TCP: connects and subscribes; Pump() then reads what has arrived.
+  int fd = -1;
+  FrameDecoder dec;
+  uint64_t last_seq = 0;
+  bool Open(int port, int id) {
+    fd = Dial(port, 0);
     if (fd < 0) {
       error = "connect failed";
-      return;
+    } else if (!SendSubscribe(fd, "fanout-" + std::to_string(id))) {
+      error = "subscribe failed";
     }
-    if (!SendSubscribe(fd, "fanout-" + std::to_string(id))) error = "subscribe failed";
     subscribed = true;
-    FrameDecoder dec;
+    return error.empty();
+  }
+  // One recv (blocking up to the socket's 100 ms timeout, or not at all
+  // when epoll said it is readable), then every whole frame in the buffer.
+  void Pump(const std::atomic<bool>& record, std::vector<char>& buf) {
     v1::Message msg;
-    std::vector<char> buf(1 << 16);
-    uint64_t last_seq = 0;
-    while (!stop && error.empty()) {
-      const ssize_t n = recv(fd, buf.data(), buf.size(), 0);
-      if (n == 0) error = "server closed the connection";
-      if (n <= 0) continue;  // timeout: look at stop
-      const int64_t now = MonotonicNowNs();
-      dec.Feed(buf.data(), static_cast<size_t>(n));
-      for (;;) {
-        Result<bool> got = dec.Next(&msg);
-        if (!got.ok()) {
-          error = got.status().ToString();
-          break;
-        }
-        if (!*got) break;
-        if (!msg.has_pose_frame()) continue;
-        const v1::PoseFrame& f = msg.pose_frame();
-        if (!record) {
-          last_seq = f.seq();
-          continue;
-        }
-        ++received;
-        if (last_seq != 0 && f.seq() > last_seq + 1) lost += f.seq() - last_seq - 1;
-        last_seq = f.seq();
-        latency_ns.push_back(now - f.t_publish_ns());
+    const ssize_t n = recv(fd, buf.data(), buf.size(), MSG_DONTWAIT);
+    if (n == 0) error = "server closed the connection";
+    if (n <= 0) return;
+    const int64_t now = MonotonicNowNs();
+    dec.Feed(buf.data(), static_cast<size_t>(n));
+    for (;;) {
+      Result<bool> got = dec.Next(&msg);
+      if (!got.ok()) {
+        error = got.status().ToString();
+        break;
       }
+      if (!*got) break;
+      if (!msg.has_pose_frame()) continue;
+      const v1::PoseFrame& f = msg.pose_frame();
+      if (!record) {
+        last_seq = f.seq();
+        continue;
+      }
+      ++received;
+      if (last_seq != 0 && f.seq() > last_seq + 1) lost += f.seq() - last_seq - 1;
+      last_seq = f.seq();
+      latency_ns.push_back(now - f.t_publish_ns());
     }
-    close(fd);
   }
 };
+
+// Reads a share of the subscribers' sockets with one epoll loop, as a host
+// with many clients would (a thread per socket on 2 cores would measure the
+// scheduler, not the server).
+void ServeReaders(std::vector<Reader*> readers, const std::atomic<bool>& record,
+                  const std::atomic<bool>& stop) {
+  const int ep = epoll_create1(0);
+  for (size_t i = 0; i < readers.size(); ++i) {
+    epoll_event e{};
+    e.events = EPOLLIN;
+    e.data.u64 = i;
+    if (readers[i]->fd >= 0) epoll_ctl(ep, EPOLL_CTL_ADD, readers[i]->fd, &e);
+  }
+  std::vector<char> buf(1 << 16);
+  std::vector<epoll_event> ready(readers.size() + 1);
+  while (!stop) {
+    const int n = epoll_wait(ep, ready.data(), static_cast<int>(ready.size()), 100);
+    for (int k = 0; k < n; ++k) {
+      Reader* r = readers[ready[k].data.u64];
+      r->Pump(record, buf);
+      if (!r->error.empty()) epoll_ctl(ep, EPOLL_CTL_DEL, r->fd, nullptr);
+    }
+  }
+  for (Reader* r : readers)
+    if (r->fd >= 0) close(r->fd);
+  close(ep);
+}
 
 // The daemon under test, its output to a log file; SIGTERM when destroyed.
 // (testing_util::Child does not expose the pid that /proc needs.)
@@ -235,15 +269,18 @@ PhaseResult RunPhase(const Args& args, int port, int pid, int subscribers, bool 
   std::atomic<bool> record{false}, stop{false};
   std::vector<Reader> readers(subscribers);
   std::vector<std::thread> threads;
-  for (int i = 0; i < subscribers; ++i) {
+  for (int i = 0; i < subscribers; ++i)
     readers[i].latency_ns.reserve(static_cast<size_t>(args.seconds * args.fps * 1.2) + 64);
-    threads.emplace_back([&, i] {
-      if (udp) {
-        readers[i].RunUdp(port, record, stop);
-      } else {
-        readers[i].Run(port, i, record, stop);
-      }
-    });
+  if (udp) {
+    threads.emplace_back([&] { readers[0].RunUdp(port, record, stop); });
+  } else {
+    for (int i = 0; i < subscribers; ++i) readers[i].Open(port, i);
+    const int t_count = std::min(subscribers, args.reader_threads);
+    for (int t = 0; t < t_count; ++t) {
+      std::vector<Reader*> share;
+      for (int i = t; i < subscribers; i += t_count) share.push_back(&readers[i]);
+      threads.emplace_back([share, &record, &stop] { ServeReaders(share, record, stop); });
+    }
   }
   for (Reader& r : readers)
     while (!r.subscribed) std::this_thread::sleep_for(std::chrono::milliseconds(5));
@@ -311,6 +348,8 @@ int Main(int argc, char** argv) {
       args.fps = std::stod(v);
     else if (k == "--objects")
       args.objects = std::stoi(v);
+    else if (k == "--reader-threads")
+      args.reader_threads = std::max(1, std::stoi(v));
     else if (k == "--trackd")
       args.trackd = v;
     else {
