@@ -169,13 +169,7 @@ Status ParseRigidBody(const YamlFields& f, RigidBodyOptions* o) {
 Status ParseFilter(const YamlFields& f, FilterOptions* o) {
   std::string kind = "kalman";
   CVBAR_RETURN_IF_ERROR(f.Get("kind", &kind));
-  if (kind == "none")
-    o->kind = FilterOptions::kNone;
-  else if (kind == "one_euro")
-    o->kind = FilterOptions::kOneEuro;
-  else if (kind == "kalman")
-    o->kind = FilterOptions::kKalman;
-  else
+  if (!ParseFilterKind(kind, &o->kind))
     return InvalidArgument(f.Where("kind") + ": must be none, one_euro or kalman, not '" + kind +
                            "'");
   CVBAR_RETURN_IF_ERROR(f.Get("one_euro_min_cutoff_hz", &o->one_euro_min_cutoff_hz));

@@ -113,25 +113,10 @@ std::vector<Def> Defs(const TrackerOptions& options) {
     kind.key = p + "kind";
     kind.help = "pose filter: none, one_euro or kalman";
     kind.get = [i](const TrackerOptions& o) -> std::string {
-      switch (o.objects[i].filter.kind) {
-        case FilterOptions::kNone:
-          return "none";
-        case FilterOptions::kOneEuro:
-          return "one_euro";
-        case FilterOptions::kKalman:
-          return "kalman";
-      }
-      return "?";
+      return FilterKindName(o.objects[i].filter.kind);
     };
     kind.set = [i, key = kind.key](const std::string& v, TrackerOptions* o) {
-      FilterOptions& fo = o->objects[i].filter;
-      if (v == "none")
-        fo.kind = FilterOptions::kNone;
-      else if (v == "one_euro")
-        fo.kind = FilterOptions::kOneEuro;
-      else if (v == "kalman")
-        fo.kind = FilterOptions::kKalman;
-      else
+      if (!ParseFilterKind(v, &o->objects[i].filter.kind))
         return InvalidArgument(key + " = '" + v + "': must be none, one_euro or kalman");
       return OkStatus();
     };

@@ -18,6 +18,29 @@ double Alpha(double cutoff_hz, double dt) {
 
 }  // namespace
 
+const char* FilterKindName(FilterOptions::Kind kind) {
+  switch (kind) {
+    case FilterOptions::kNone:
+      return "none";
+    case FilterOptions::kOneEuro:
+      return "one_euro";
+    case FilterOptions::kKalman:
+      return "kalman";
+  }
+  return "?";
+}
+
+bool ParseFilterKind(const std::string& name, FilterOptions::Kind* kind) {
+  for (FilterOptions::Kind k :
+       {FilterOptions::kNone, FilterOptions::kOneEuro, FilterOptions::kKalman}) {
+    if (name == FilterKindName(k)) {
+      *kind = k;
+      return true;
+    }
+  }
+  return false;
+}
+
 Eigen::Vector3d RotationLog(const Eigen::Quaterniond& q) {
   const double s = q.vec().norm();
   const double sign = q.w() < 0 ? -1.0 : 1.0;  // q and -q are the same rotation

@@ -44,6 +44,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <string>
 
 #include "server/base/pose.h"
 #include "server/base/rigid3.h"
@@ -94,6 +95,11 @@ struct FilterOptions {
   // Names the first wrong field, e.g. "filter.one_euro_min_cutoff_hz: must be > 0".
   Status Check() const;
 };
+
+// "none", "one_euro", "kalman": the config file's and SetParameter's names.
+const char* FilterKindName(FilterOptions::Kind kind);
+// The names above; false (and *kind untouched) for anything else.
+bool ParseFilterKind(const std::string& name, FilterOptions::Kind* kind);
 
 class PoseFilter {
  public:

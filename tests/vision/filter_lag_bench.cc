@@ -21,18 +21,6 @@ using test::LagFigures;
 
 constexpr double kSeconds = 6.0;  // per case (the manoeuvres: 3 s)
 
-const char* KindName(FilterOptions::Kind kind) {
-  switch (kind) {
-    case FilterOptions::kNone:
-      return "none";
-    case FilterOptions::kOneEuro:
-      return "one_euro";
-    case FilterOptions::kKalman:
-      return "kalman";
-  }
-  return "?";
-}
-
 // The filters compared: the default first, then the two other kinds with
 // their default parameters.
 std::vector<FilterOptions> Filters() {
@@ -71,7 +59,7 @@ void PrintCase(const LagCase& c, const std::vector<FilterOptions>& filters,
     const LagFigures& f = figures[i];
     char frames[32];
     std::snprintf(frames, sizeof frames, "%d/%d", f.counted, f.in_view);
-    std::string label = KindName(filters[i].kind);
+    std::string label = FilterKindName(filters[i].kind);
     if (i == 0) label += "*";
     bool first = true;
     for (const Quantity& q : quantities(f)) {
