@@ -50,12 +50,19 @@ def near(a, b, tol=1e-9):
 
 
 class Daemon:
-    def __init__(self):
+    def __init__(self, tokens=None):
         self.dir = tempfile.TemporaryDirectory(prefix='cvbar_py_')
         cfg = os.path.join(self.dir.name, 'poses.yaml')
+        network = 'port: 0'
+        if tokens:  # a token file, mode 0600 as the daemon demands
+            path = os.path.join(self.dir.name, 'tokens')
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o600)
+            os.write(fd, ''.join('%s %s\n' % (role, t) for role, t in tokens).encode())
+            os.close(fd)
+            network += ', token_file: ' + path
         with open(cfg, 'w') as f:
             f.write('source: {kind: poses, objects: %d, fps: %d, realtime: true}\n'
-                    'network: {port: 0}\nstats_interval_s: 0\n' % (OBJECTS, FPS))
+                    'network: {%s}\nstats_interval_s: 0\n' % (OBJECTS, FPS, network))
         self.log_path = os.path.join(self.dir.name, 'trackd.log')
         self.log = open(self.log_path, 'w')
         self.proc = subprocess.Popen([TRACKD, '--config', cfg], stdout=self.log,
@@ -168,16 +175,41 @@ class ClientAgainstDaemon(unittest.TestCase):
         self.assertGreater(s['tracker.frames'], 0)
         self.assertGreaterEqual(s['server.clients'], 1)
 
-    def test_clock_offset_or_a_clear_unimplemented(self):
+    def test_clock_offset(self):
         c = self.client()
-        try:
-            offset, uncertainty = c.clock_offset()
-        except CvbarError as e:  # the server side of clock sync is not there yet
-            self.assertEqual(e.code, 'UNIMPLEMENTED')
-            self.assertIn('clock', str(e))
-            return
+        offset, uncertainty = c.clock_offset()
         # Loopback, one CLOCK_MONOTONIC: the offset is within the round trip.
         self.assertLess(abs(offset), max(uncertainty, 1) + 200_000)
+        self.assertGreater(uncertainty, 0)
+
+
+READ_TOKEN = 'read-token-0123456789abcdef'
+
+
+class ClientWithTokens(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.daemon = Daemon(tokens=[('read', READ_TOKEN)])
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.daemon.stop()
+
+    def test_read_token_authenticates(self):
+        c = PoseClient('127.0.0.1', self.daemon.port, timeout=5.0, token=READ_TOKEN)
+        c.connect()
+        self.addCleanup(c.close)
+        self.assertTrue(c.hello.auth_required)
+        self.assertEqual(c.role, 'read')
+        self.assertEqual(c.get_pose('head').name, 'head')
+
+    def test_no_token_and_a_wrong_token_are_refused(self):
+        for token in ('', 'wrong-token-0123456789abcdef'):
+            c = PoseClient('127.0.0.1', self.daemon.port, timeout=5.0, token=token)
+            with self.assertRaises(CvbarError) as e:
+                c.connect()
+            self.assertEqual(e.exception.code, 'UNAUTHENTICATED', token)
+            c.close()
 
 
 class BadServer(unittest.TestCase):

@@ -89,8 +89,12 @@ class PoseClient:
     """One TCP connection to cvbar-trackd. connect() reads the server's Hello."""
 
     def __init__(self, host='127.0.0.1', port=7700, timeout=5.0, client_name='cvbar-python',
-                 max_frame_bytes=MAX_FRAME_BYTES):
+                 max_frame_bytes=MAX_FRAME_BYTES, token=None):
         self.host, self.port, self.timeout = host, port, timeout
+        # The access token (README, Security model): sent after the Hello when
+        # the server requires one; None reads $CVBAR_TOKEN.
+        self.token = token if token is not None else os.environ.get('CVBAR_TOKEN')
+        self.role = None  # 'read' or 'control' once authenticated
         self.client_name = client_name
         self.max_frame_bytes = max_frame_bytes
         self.hello = None  # cvbar.v1.Hello once connected
@@ -118,6 +122,18 @@ class PoseClient:
             self.close()
             raise FrameError('expected Hello as the first message, got %s' % kind)
         self.hello = msg.hello
+        if _has_field(type(self.hello), 'auth_required') and self.hello.auth_required:
+            if not self.token:
+                self.close()
+                raise CvbarError('UNAUTHENTICATED', '%s:%d requires a token (token= or $CVBAR_TOKEN)'
+                                 % (self.host, self.port))
+            token = self.token
+            try:
+                reply = self._query(lambda q: setattr(q.authenticate, 'token', token))
+            except CvbarError:
+                self.close()
+                raise
+            self.role = reply.auth.role
         return self.hello
 
     def close(self):
