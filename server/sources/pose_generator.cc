@@ -101,7 +101,8 @@ std::vector<ObjectInfo> PoseGeneratorSource::Objects() const {
 Result<FrameSet> PoseGeneratorSource::Next() {
   if (!started_) return FailedPrecondition("poses source: Next() before Start()");
   if (options_.max_frames >= 0 && static_cast<int64_t>(delivered_.load()) >= options_.max_frames)
-    return OutOfRange("poses source: " + std::to_string(delivered_.load()) + " frame sets delivered");
+    return OutOfRange("poses source: " + std::to_string(delivered_.load()) +
+                      " frame sets delivered");
   // Deadline k: t0 + k / fps, computed from k (not by adding periods) so
   // rounding never accumulates.
   auto deadline = [this](uint64_t k) {

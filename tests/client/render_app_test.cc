@@ -240,7 +240,8 @@ TEST(RenderAppArgs, SinkOrbitAndTargetFps) {
   EXPECT_DOUBLE_EQ(o->target_fps, 20);
   EXPECT_EQ(Parse({}).value().sink, SinkKind::kPng);
   EXPECT_EQ(Parse({}).value().target_fps, 0);
-  EXPECT_EQ(Parse({"--sink", "jpeg"}).status().message(), "--sink: 'jpeg' is not png, raw, shm or null");
+  EXPECT_EQ(Parse({"--sink", "jpeg"}).status().message(),
+            "--sink: 'jpeg' is not png, raw, shm or null");
   EXPECT_EQ(Parse({"--head-path", "spiral"}).status().message(),
             "--head-path: 'spiral' is not orbit");
   EXPECT_EQ(Parse({"--target-fps", "-1"}).status().message(),
