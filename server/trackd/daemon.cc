@@ -229,8 +229,9 @@ Status Daemon::StopAll() {
 ServerInfo Daemon::Info() const {
   ServerInfo info;
   info.server_name = config_.name;
-  info.capabilities = {"pose-stream", "get-pose", "get-pose-at", "list-objects",
-                       "get-stats",   "world",    "teach"};
+  info.capabilities = {
+      "pose-stream", "get-pose",      "get-pose-at", "list-objects", "get-stats",        "world",
+      "teach",       "set-parameter", "clock-sync",  "udp-stream",   "subscribe-options"};
   info.canvas_width_m = config_.canvas.width_m;
   info.canvas_height_m = config_.canvas.height_m;
   return info;

@@ -383,8 +383,11 @@ Result<TeachResult> Tracker::Teach(const FrameSet& frames, const TeachRequest& r
 
 std::vector<ObjectInfo> Tracker::Objects() const {
   std::vector<ObjectInfo> out;
-  for (const ObjectState& o : objects_)
-    out.push_back({o.spec.name, ObjectKindName(o.spec.kind), o.fitter ? 6 : 3});
+  for (const ObjectState& o : objects_) {
+    // Rigid bodies (fitted from >= 3 markers) describe their marker layout.
+    out.push_back({o.spec.name, ObjectKindName(o.spec.kind), o.fitter ? 6 : 3,
+                   o.fitter ? o.spec.positions : std::vector<Eigen::Vector3d>{}});
+  }
   for (const ObjectState& o : objects_) {
     if (o.spec.kind != ObjectSpec::Kind::kHead) continue;
     out.push_back({o.spec.name + ".left_eye", "eye", 3});

@@ -2,6 +2,7 @@
 // store, the pose dump and ListObjects without a rig or a tracker.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <string>
 
@@ -34,6 +35,10 @@ TEST(PoseSource, OfflineDumpIsTheGeneratorsTruth) {
   const std::vector<ObjectInfo> objects = (*d)->ListObjects();
   ASSERT_EQ(objects.size(), 5u);
   EXPECT_EQ(objects[0].name, "head");
+  // The Hello advertises the pose service's features.
+  const std::vector<std::string> caps = (*d)->Info().capabilities;
+  for (const char* c : {"clock-sync", "set-parameter", "udp-stream", "subscribe-options"})
+    EXPECT_NE(std::find(caps.begin(), caps.end(), c), caps.end()) << c;
   ASSERT_TRUE((*d)->Run().ok());
 
   PoseGenerator truth(5);

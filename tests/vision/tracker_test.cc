@@ -241,7 +241,16 @@ TEST(Tracker, HeadGivesBothEyesIpdApart) {
   const GroundTruth t = rig.Truth(0.5);
   EXPECT_LT((left->world_from_object.translation - t.left_eye_in_world).norm(), 0.005);
   EXPECT_LT((right->world_from_object.translation - t.right_eye_in_world).norm(), 0.005);
-  EXPECT_EQ(tracker->Objects().size(), 4u);
+  const std::vector<ObjectInfo> objects = tracker->Objects();
+  ASSERT_EQ(objects.size(), 4u);
+  // The head is a rigid body: its description carries the marker layout.
+  const TrackerOptions options = HeadOptions();
+  const ObjectSpec& spec = options.objects[0];
+  EXPECT_EQ(objects[0].dof, 6);
+  ASSERT_EQ(objects[0].markers_in_object.size(), spec.positions.size());
+  for (size_t i = 0; i < spec.positions.size(); ++i)
+    EXPECT_TRUE(objects[0].markers_in_object[i].isApprox(spec.positions[i]));
+  EXPECT_TRUE(objects[2].markers_in_object.empty());  // an eye
 }
 
 // Collects warnings while alive (SetLogSinkForTest), restores stderr after.
