@@ -23,7 +23,7 @@ int TrackdMain(int argc, char** argv) {
   InitLogFromEnv();
   // What the command line overrides in the config; unset: the config's value.
   struct {
-    std::string config_path, bind, replay;
+    std::string config_path, bind, replay, token_file;
     std::optional<int> port;
     std::optional<double> stats_interval_s;
     bool print_config = false;
@@ -38,6 +38,8 @@ int TrackdMain(int argc, char** argv) {
       .Flag("print-config", &flags.print_config, "print the embedded default config and exit")
       .Value("bind", &flags.bind, "ADDR", "address to listen on (default 127.0.0.1)")
       .Value("port", &flags.port, "N", "TCP port (default 7700; 0: any free port)")
+      .Value("token-file", &flags.token_file, "FILE",
+             "access tokens (network.token_file; needed with a non-loopback --bind)")
       .Flag("offline", &run.offline,
             "no server: run the pipeline as fast as possible until\nthe source ends")
       .Value("dump-poses", &run.dump_poses, "OUT.jsonl",
@@ -69,6 +71,7 @@ int TrackdMain(int argc, char** argv) {
   }
   if (!flags.bind.empty()) config->network.bind_address = flags.bind;
   if (flags.port) config->network.port = *flags.port;
+  if (!flags.token_file.empty()) config->network.token_file = flags.token_file;
   if (flags.stats_interval_s) config->stats_interval_s = *flags.stats_interval_s;
   if (!flags.replay.empty()) {
     config->source = SourceConfig{};
@@ -76,7 +79,7 @@ int TrackdMain(int argc, char** argv) {
     config->source.recording.path = flags.replay;
   }
   if (Status s = config->network.Check(); !s.ok())
-    return cl.UsageError(InvalidArgument("--bind/--port: " + s.message()));
+    return cl.UsageError(InvalidArgument("--bind/--port/--token-file: " + s.message()));
   if (run.offline && config->source.kind == "synthetic" && run.max_frames == 0) {
     run.max_frames = 1000;  // the synthetic rig never ends on its own
   }

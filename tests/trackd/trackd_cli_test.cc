@@ -36,9 +36,9 @@ TEST(TrackdCli, HelpListsEveryFlagAndExitsZero) {
   EXPECT_EQ(r.err, "");
   EXPECT_EQ(r.out.rfind("usage: cvbar-trackd [options]\n", 0), 0u) << r.out;
   for (const char* flag :
-       {"--config FILE", "--bind ADDR", "--port N", "--offline", "--dump-poses OUT.jsonl",
-        "--record FILE", "--replay FILE", "--frames N", "--stats-interval S", "--log-level SPEC",
-        "--print-config", "-h, --help"})
+       {"--config FILE", "--bind ADDR", "--port N", "--token-file FILE", "--offline",
+        "--dump-poses OUT.jsonl", "--record FILE", "--replay FILE", "--frames N",
+        "--stats-interval S", "--log-level SPEC", "--print-config", "-h, --help"})
     EXPECT_NE(r.out.find(flag), std::string::npos) << flag;
 }
 
@@ -69,8 +69,12 @@ TEST(TrackdCli, UsageErrorsAreOneLineAndExitTwo) {
   // The range check is the config's own, named by the flags that set it.
   Outcome r = Trackd({"--port", "70000"});
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_EQ(r.err.rfind("cvbar-trackd: --bind/--port: ", 0), 0u) << r.err;
+  EXPECT_EQ(r.err.rfind("cvbar-trackd: --bind/--port/--token-file: ", 0), 0u) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  // A non-loopback bind without tokens names the missing option.
+  Outcome open = Trackd({"--bind", "0.0.0.0", "--port", "0", "--offline"});
+  EXPECT_EQ(open.exit_code, 2);
+  EXPECT_NE(open.err.find("network.token_file: required"), std::string::npos) << open.err;
 }
 
 TEST(TrackdCli, AMissingConfigIsARuntimeFailure) {
