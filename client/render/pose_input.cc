@@ -286,22 +286,9 @@ Result<ViewerPose> StreamPoseInput::Sample(uint64_t, int64_t t_display_ns) {
 
 Status UpdateStereoFrame(const StereoRigOptions& rig, const ViewerPose& viewer,
                          StereoFrame* frame) {
-  Result<Frustum> fl = OffAxisFrustum(rig.canvas, viewer.left_eye_in_world, rig.near_m, rig.far_m);
-  if (!fl.ok()) return fl.status();
-  Result<Frustum> fr = OffAxisFrustum(rig.canvas, viewer.right_eye_in_world, rig.near_m, rig.far_m);
-  if (!fr.ok()) return fr.status();
-  frame->head_in_world = viewer.head_in_world;
+  CVBAR_RETURN_IF_ERROR(UpdateStereoFrameForEyes(
+      rig, viewer.left_eye_in_world, viewer.right_eye_in_world, viewer.head_in_world, frame));
   frame->t_pose_ns = viewer.t_pose_ns;
-  frame->viewports.resize(2);
-  for (int i = 0; i < 2; ++i) {
-    Viewport& vp = frame->viewports[i];
-    vp.projector = 0;
-    vp.eye = i == 0 ? Eye::kLeft : Eye::kRight;
-    vp.width_px = rig.width_px;
-    vp.height_px = rig.height_px;
-    vp.canvas = rig.canvas;
-    vp.frustum = i == 0 ? *fl : *fr;
-  }
   return OkStatus();
 }
 

@@ -108,9 +108,12 @@ Status ShmSink::Map(const std::vector<std::array<int, 2>>& sizes) {
   return OkStatus();
 }
 
+uint8_t* ShmSink::CurrentSlot() const {
+  return base_ + Get32(base_ + 8) + size_t(slot_) * Get32(base_ + 20);
+}
+
 void ShmSink::Write(int viewport, const RgbaImageView& image) {
-  const size_t header = Get32(base_ + 8), slot_bytes = Get32(base_ + 20);
-  uint8_t* slot = base_ + header + slot_ * slot_bytes;
+  uint8_t* slot = CurrentSlot();
   if (!writing_) {
     // Odd: a reader that catches this slot now retries.
     Word(slot).store(++sequence_ | 1, std::memory_order_relaxed);
@@ -162,8 +165,7 @@ Status ShmSink::EndFrame(const StereoFrame& frame) {
     staged_.shrink_to_fit();
   }
   if (!writing_) return OkStatus();
-  const size_t header = Get32(base_ + 8), slot_bytes = Get32(base_ + 20);
-  uint8_t* slot = base_ + header + slot_ * slot_bytes;
+  uint8_t* slot = CurrentSlot();
   std::memcpy(slot + 8, &frame.index, 8);
   sequence_ = (sequence_ | 1) + 1;  // even: whole
   Word(slot).store(sequence_, std::memory_order_release);

@@ -58,6 +58,7 @@ class ShmSink : public OutputSink {
   Status Map(const std::vector<std::array<int, 2>>& sizes);
   // Copies one viewport into the slot being written (marking it odd first).
   void Write(int viewport, const RgbaImageView& image);
+  uint8_t* CurrentSlot() const;  // the slot this frame is written to
   std::string name_;
   // The first frame is staged (its viewports' sizes are known at its end).
   std::vector<std::vector<uint8_t>> staged_;

@@ -32,9 +32,15 @@ Status StereoRigOptions::Check() const {
 Status UpdateStereoFrame(const StereoRigOptions& rig, const Eigen::Vector3d& head_in_world,
                          const Eigen::Quaterniond& world_from_head, StereoFrame* frame) {
   auto [left, right] = EyePositions(head_in_world, world_from_head, rig.ipd_m);
-  Result<Frustum> fl = OffAxisFrustum(rig.canvas, left, rig.near_m, rig.far_m);
+  return UpdateStereoFrameForEyes(rig, left, right, head_in_world, frame);
+}
+
+Status UpdateStereoFrameForEyes(const StereoRigOptions& rig, const Eigen::Vector3d& left_eye,
+                                const Eigen::Vector3d& right_eye,
+                                const Eigen::Vector3d& head_in_world, StereoFrame* frame) {
+  Result<Frustum> fl = OffAxisFrustum(rig.canvas, left_eye, rig.near_m, rig.far_m);
   if (!fl.ok()) return fl.status();
-  Result<Frustum> fr = OffAxisFrustum(rig.canvas, right, rig.near_m, rig.far_m);
+  Result<Frustum> fr = OffAxisFrustum(rig.canvas, right_eye, rig.near_m, rig.far_m);
   if (!fr.ok()) return fr.status();
   frame->head_in_world = head_in_world;
   frame->viewports.resize(2);

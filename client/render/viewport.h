@@ -62,5 +62,10 @@ struct StereoRigOptions {
 // the canvas.
 Status UpdateStereoFrame(const StereoRigOptions& rig, const Eigen::Vector3d& head_in_world,
                          const Eigen::Quaterniond& world_from_head, StereoFrame* frame);
+// The same for eyes given directly (the tracker's eye objects); head_in_world
+// is recorded in the frame.
+Status UpdateStereoFrameForEyes(const StereoRigOptions& rig, const Eigen::Vector3d& left_eye,
+                                const Eigen::Vector3d& right_eye,
+                                const Eigen::Vector3d& head_in_world, StereoFrame* frame);
 
 }  // namespace cvbar
