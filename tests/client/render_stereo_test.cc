@@ -1,6 +1,6 @@
 // End-to-end stereo rendering on the local Vulkan device (Mesa lavapipe in
 // CI): the Colin27 head and a synthetic opaque cube, checked against the
-// off-axis geometry. Skipped when no Vulkan device exists.
+// off-axis geometry. Fails when no Vulkan device exists (setup installs lavapipe).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -66,7 +66,7 @@ StereoRigOptions SmallRig() {
   return rig;
 }
 
-// nullptr (and the test skipped) when there is no Vulkan device.
+// nullptr when there is no Vulkan device; the caller then fails the test.
 std::unique_ptr<VolumeRenderer> MakeRenderer(Volume volume, const TransferFunction& tf,
                                              const DvrOptions& dvr = {}) {
   RendererOptions opt;
