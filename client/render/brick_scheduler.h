@@ -1,0 +1,76 @@
+// BrickScheduler: the VoxelCache's outer strategy. From the head pose and
+// both eyes' frusta it decides which bricks of a BrickStore a frame needs,
+// at which resolution, and how urgently.
+//
+// Concepts
+// - Screen-space error: a brick at level L has voxels 2^L times the level-0
+//   voxel. Seen from an eye at distance r (metres, to the brick's nearest
+//   point), one voxel spans about voxel_m * 2^L / r radians; a viewport's
+//   pixel (times the pixel stride) spans pixel_m / eye_distance radians. The
+//   level a brick needs is the coarsest whose voxel spans at most
+//   `pixel_error` pixels in every viewport that sees it.
+// - Selection is an octree walk from the coarsest level down: a brick that
+//   no viewport's frustum touches, or that the transfer function makes
+//   invisible (its [min, max] maps to alpha 0 everywhere), stops the walk;
+//   a brick whose error is small enough is a leaf (wanted); else its
+//   children are visited. Black and white bricks are leaves at any level
+//   (they need no voxels).
+// - Tiers: leaves and the rays' misses are kVisible; the next finer level of
+//   each leaf and the leaves for the head predicted `predict_s` ahead (from
+//   the head's velocity between frames) are kPrefetch; bricks wanted in the
+//   last `recent_frames` frames and not now are kRecent. Within a tier a
+//   larger screen-space error comes first.
+//
+// Not thread-safe (the render thread owns it).
+//
+//   BrickScheduler sched(store, {});
+//   sched.SetTransferFunction(tf);
+//   sched.Plan(frame, info, placement, /*stride=*/1, misses, &requests);
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "client/brick/brick_cache.h"
+#include "client/brick/brick_store.h"
+#include "client/render/transfer_function.h"
+#include "client/render/viewport.h"
+#include "client/render/volume_source.h"
+
+namespace cvbar {
+
+struct BrickSchedulerOptions {
+  double pixel_error = 1.0;  // voxel footprint allowed, pixels (> 0)
+  double predict_s = 0.1;    // head prediction for prefetch, seconds (>= 0)
+  int recent_frames = 30;    // frames a brick stays kRecent (>= 0)
+  Status Check() const;
+};
+
+class BrickScheduler {
+ public:
+  BrickScheduler(const BrickStore& store, const BrickSchedulerOptions& options);
+  // Per-brick visibility from each brick's stored [min, max] (no voxels read).
+  void SetTransferFunction(const TransferFunction& tf);
+  bool visible_under_tf(BrickId id) const;
+  // Replaces *out with this frame's requests (unsorted; BrickCache orders
+  // them). misses: bricks the rays wanted last frame but did not find.
+  void Plan(const StereoFrame& frame, const VolumeInfo& info, const VolumePlacement& placement,
+            int pixel_stride, std::span<const BrickId> misses, std::vector<BrickRequest>* out);
+  // The level each level-0 brick wants after the last Plan() (-1: not
+  // needed), level-0 grid order: for tests and the overlay.
+  const std::vector<int8_t>& wanted_level() const { return wanted_level_; }
+
+ private:
+  const BrickStore& store_;
+  BrickSchedulerOptions options_;
+  std::vector<uint8_t> tf_visible_;  // per brick
+  std::vector<int8_t> wanted_level_;
+  std::vector<uint32_t> last_wanted_frame_;  // per brick, frame counter
+  uint32_t frame_counter_ = 0;
+  bool have_last_head_ = false;
+  Eigen::Vector3d last_head_ = Eigen::Vector3d::Zero();
+  int64_t last_t_ns_ = 0;
+};
+
+}  // namespace cvbar
