@@ -328,6 +328,15 @@ const BrickEntry* BrickStore::Info(int level, int x, int y, int z) const {
                    uint64_t(le.grid[0]) * (uint64_t(y) + uint64_t(le.grid[1]) * uint64_t(z))];
 }
 
+void BrickStore::ReleasePages(uint64_t offset, uint64_t bytes) const {
+  // Payloads start on page boundaries (kBrickPayloadAlignment); the last
+  // page may be shared with nothing else. MADV_DONTNEED on a read-only
+  // shared file mapping only unmaps: the page cache keeps the data.
+  const uint64_t end = std::min<uint64_t>(offset + bytes, map_bytes_);
+  const uint64_t begin = offset & ~uint64_t(kBrickPayloadAlignment - 1);
+  if (end > begin) madvise(const_cast<uint8_t*>(map_) + begin, end - begin, MADV_DONTNEED);
+}
+
 Status BrickStore::ReadBrick(int level, int x, int y, int z, std::vector<uint8_t>* out) const {
   const BrickEntry* e = Info(level, x, y, z);
   if (e == nullptr) return OutOfRange(BrickName(path_, level, x, y, z) + ": outside the grid");
@@ -347,6 +356,7 @@ Status BrickStore::ReadBrick(int level, int x, int y, int z, std::vector<uint8_t
   }
   Status st = DecodeBrick(BrickCodec(e->codec), payload, e->compressed_bytes, brick_edge() + 2,
                           voxel_type(), out->data(), out->size());
+  ReleasePages(e->offset, e->compressed_bytes);
   if (!st.ok()) return DataLoss(BrickName(path_, level, x, y, z) + ": " + st.message());
   return OkStatus();
 }
@@ -355,7 +365,9 @@ Status BrickStore::VerifyChecksums() const {
   for (uint64_t i = 0; i < header_->brick_count; ++i) {
     const BrickEntry& e = entries_[i];
     if (e.compressed_bytes == 0) continue;
-    if (BrickCrc32(map_ + e.offset, e.compressed_bytes) != e.checksum) {
+    const bool ok = BrickCrc32(map_ + e.offset, e.compressed_bytes) == e.checksum;
+    ReleasePages(e.offset, e.compressed_bytes);
+    if (!ok) {
       return DataLoss(BrickName(path_, e.level, int(e.x), int(e.y), int(e.z)) +
                       ": checksum mismatch");
     }

@@ -168,6 +168,9 @@ class BrickStore {
 
  private:
   BrickStore() = default;
+  // Drops a payload's pages from this process's mapping once read, so the
+  // resident set holds decoded bricks (the cache's budget), not the file.
+  void ReleasePages(uint64_t offset, uint64_t bytes) const;
   std::string path_;
   int fd_ = -1;
   const uint8_t* map_ = nullptr;

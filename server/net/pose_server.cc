@@ -152,6 +152,9 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     peer_address_ = ec ? std::string("?") : ep.address().to_string();
     role_ = core->tokens ? Role::kNone : Role::kControl;
     socket_.set_option(tcp::no_delay(true), ec);
+    // Synchronous writes return would_block instead of waiting (MaybeWrite's
+    // fast path); asynchronous operations are unaffected.
+    socket_.non_blocking(true, ec);
     if (o.send_buffer_bytes > 0)
       socket_.set_option(asio::socket_base::send_buffer_size(o.send_buffer_bytes), ec);
     if (o.keepalive_idle_s > 0) {
@@ -495,6 +498,30 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     }
     queue_.clear();
     queued_frames_ = 0;
+    // Fast path: on a socket whose buffer has room (every live subscriber,
+    // nearly always) one non-blocking sendmsg moves the whole queue, with
+    // no asynchronous operation to start, complete and dispatch. 64
+    // subscribers at 1 kHz are 64,000 writes a second on one io thread, so
+    // the last subscriber of a frame waits for the 63 before it.
+    boost::system::error_code ec;
+    size_t sent = socket_.write_some(buffers_, ec);
+    if (!ec && sent == asio::buffer_size(buffers_)) {
+      writing_.clear();
+      buffers_.clear();
+      if (failing_ && !shut_send_) {
+        shut_send_ = true;
+        socket_.shutdown(tcp::socket::shutdown_send, ec);
+      }
+      // Not from here: MaybeWrite runs inside the input loop and the fan-out.
+      if (read_paused_)
+        asio::post(core_->io, [self = shared_from_this()] { self->MaybeResumeReading(); });
+      return;
+    }
+    // The rest asynchronously: would_block, a partial write, or an error
+    // (the asynchronous write reports it; closing here would pull the
+    // session out of the set the fan-out is walking).
+    if (ec) sent = 0;
+    ConsumeFront(sent);
     write_in_flight_ = true;
     written_ = 0;
     NoteWriteProgress();
@@ -513,6 +540,18 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
         [self = shared_from_this()](const boost::system::error_code& ec, size_t) {
           self->OnWrite(ec);
         });
+  }
+
+  // Drops the first n bytes of buffers_ (already sent by the fast path).
+  void ConsumeFront(size_t n) {
+    size_t i = 0;
+    while (n > 0 && i < buffers_.size()) {
+      const size_t take = std::min(n, buffers_[i].size());
+      buffers_[i] += take;
+      n -= take;
+      if (buffers_[i].size() == 0) ++i;
+    }
+    buffers_.erase(buffers_.begin(), buffers_.begin() + static_cast<std::ptrdiff_t>(i));
   }
 
   void NoteWriteProgress() {
