@@ -135,6 +135,7 @@ ObjectPose FromProto(const v1::ObjectPose& pose) {
 void ToProto(const PoseFrame& frame, v1::PoseFrame* out) {
   out->set_seq(frame.seq);
   out->set_t_capture_ns(frame.t_capture_ns);
+  out->set_t_receive_ns(frame.t_receive_ns);
   out->set_t_publish_ns(frame.t_publish_ns);
   out->clear_objects();
   out->mutable_objects()->Reserve(static_cast<int>(frame.objects.size()));
@@ -145,6 +146,7 @@ PoseFrame FromProto(const v1::PoseFrame& frame) {
   PoseFrame f;
   f.seq = frame.seq();
   f.t_capture_ns = frame.t_capture_ns();
+  f.t_receive_ns = frame.t_receive_ns();
   f.t_publish_ns = frame.t_publish_ns();
   f.objects.reserve(frame.objects_size());
   for (const auto& o : frame.objects()) f.objects.push_back(FromProto(o));

@@ -45,6 +45,7 @@ struct ObjectPose {
 struct PoseFrame {
   uint64_t seq = 0;
   int64_t t_capture_ns = 0;  // mid-exposure of the camera frames used
+  int64_t t_receive_ns = 0;  // when the daemon had those frames (0: unknown)
   int64_t t_publish_ns = 0;  // when the daemon sent this frame
   std::vector<ObjectPose> objects;
 

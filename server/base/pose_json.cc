@@ -21,7 +21,10 @@ void WritePoseFrameJson(JsonWriter& w, const PoseFrame& f, bool with_publish_tim
   w.BeginObject();
   w.Key("seq").Uint(f.seq);
   w.Key("t_capture_ns").Int(f.t_capture_ns);
-  if (with_publish_time) w.Key("t_publish_ns").Int(f.t_publish_ns);
+  if (with_publish_time) {
+    w.Key("t_receive_ns").Int(f.t_receive_ns);
+    w.Key("t_publish_ns").Int(f.t_publish_ns);
+  }
   w.Key("objects").BeginArray();
   for (const ObjectPose& o : f.objects) WriteObjectPoseJson(w, o);
   w.EndArray().EndObject();

@@ -17,8 +17,8 @@
 namespace cvbar {
 
 void WriteObjectPoseJson(JsonWriter& w, const ObjectPose& pose);
-// with_publish_time=false leaves out t_publish_ns (offline dumps, where it
-// would break bit-for-bit reproducibility).
+// with_publish_time=false leaves out t_receive_ns and t_publish_ns (offline
+// dumps, where host times would break bit-for-bit reproducibility).
 void WritePoseFrameJson(JsonWriter& w, const PoseFrame& frame, bool with_publish_time = true);
 
 std::string ObjectPoseJson(const ObjectPose& pose);

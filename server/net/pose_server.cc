@@ -22,6 +22,7 @@
 #include "server/base/clock.h"
 #include "server/base/log.h"
 #include "server/net/access.h"
+#include "server/net/send_pool.h"
 #include "server/net/subscription.h"
 #include "server/net/udp_sender.h"
 
@@ -110,6 +111,12 @@ struct ServerCore {
   // socket of the by-datagram subscribers.
   ObjectIds object_ids;
   UdpSender udp{io, options.max_frame_bytes};
+  // Fan-out (io thread only): while DeliverFrame offers a frame, sessions
+  // add their sends to `batch` instead of sending; the pool sends them.
+  SendPool send_pool{options.send_threads};
+  bool batching = false;
+  std::vector<std::shared_ptr<PoseSession>> batch;
+  std::vector<SendJob> batch_jobs;
   int64_t udp_oversize_warned_ns = 0;
 
   ServerCore(PoseService* s, PoseServer::Options o) : service(s), options(std::move(o)) {
@@ -137,6 +144,8 @@ struct ServerCore {
 // One client connection. Lives in Impl::sessions and in the handlers it has
 // in flight; every member is touched on the io thread only.
 class PoseSession : public std::enable_shared_from_this<PoseSession> {
+  friend struct ServerCore;  // the fan-out's batch: PendingSend, FinishSend
+
  public:
   PoseSession(ServerCore* core, tcp::socket socket)
       : core_(core),
@@ -152,9 +161,6 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     peer_address_ = ec ? std::string("?") : ep.address().to_string();
     role_ = core->tokens ? Role::kNone : Role::kControl;
     socket_.set_option(tcp::no_delay(true), ec);
-    // Synchronous writes return would_block instead of waiting (MaybeWrite's
-    // fast path); asynchronous operations are unaffected.
-    socket_.non_blocking(true, ec);
     if (o.send_buffer_bytes > 0)
       socket_.set_option(asio::socket_base::send_buffer_size(o.send_buffer_bytes), ec);
     if (o.keepalive_idle_s > 0) {
@@ -492,37 +498,51 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     }
     writing_.clear();
     buffers_.clear();
+    iov_.clear();
     for (auto& o : queue_) {
       buffers_.emplace_back(o.data->data(), o.data->size());
+      iov_.push_back({const_cast<char*>(o.data->data()), o.data->size()});
       writing_.push_back(std::move(o.data));
     }
     queue_.clear();
     queued_frames_ = 0;
+    write_in_flight_ = true;
     // Fast path: on a socket whose buffer has room (every live subscriber,
     // nearly always) one non-blocking sendmsg moves the whole queue, with
-    // no asynchronous operation to start, complete and dispatch. 64
-    // subscribers at 1 kHz are 64,000 writes a second on one io thread, so
-    // the last subscriber of a frame waits for the 63 before it.
-    boost::system::error_code ec;
-    size_t sent = socket_.write_some(buffers_, ec);
-    if (!ec && sent == asio::buffer_size(buffers_)) {
+    // no asynchronous operation to start, complete and dispatch. During a
+    // fan-out the send joins the frame's batch (ServerCore::DeliverFrame),
+    // which the io thread and the SendPool's helpers share.
+    if (core_->batching) {
+      core_->batch.push_back(shared_from_this());
+      return;
+    }
+    SendJob job = PendingSend();
+    SendPool::Send(job);
+    FinishSend(job);
+  }
+
+  // The sendmsg of the write MaybeWrite gathered.
+  SendJob PendingSend() {
+    return {socket_.native_handle(), iov_.data(), static_cast<int>(iov_.size())};
+  }
+
+  // After the fast path's sendmsg: done, or the rest asynchronously
+  // (EAGAIN, a partial write, or an error: the asynchronous write reports
+  // it; closing here would pull the session out of the set the fan-out is
+  // walking).
+  void FinishSend(const SendJob& job) {
+    if (closed_) return;
+    if (job.error == 0 && job.sent == asio::buffer_size(buffers_)) {
+      write_in_flight_ = false;
       writing_.clear();
       buffers_.clear();
-      if (failing_ && !shut_send_) {
-        shut_send_ = true;
-        socket_.shutdown(tcp::socket::shutdown_send, ec);
-      }
-      // Not from here: MaybeWrite runs inside the input loop and the fan-out.
+      MaybeWrite();  // what was queued meanwhile, or the shutdown of a failing session
+      // Not from here: FinishSend runs inside the input loop and the fan-out.
       if (read_paused_)
         asio::post(core_->io, [self = shared_from_this()] { self->MaybeResumeReading(); });
       return;
     }
-    // The rest asynchronously: would_block, a partial write, or an error
-    // (the asynchronous write reports it; closing here would pull the
-    // session out of the set the fan-out is walking).
-    if (ec) sent = 0;
-    ConsumeFront(sent);
-    write_in_flight_ = true;
+    ConsumeFront(job.error == 0 ? job.sent : 0);
     written_ = 0;
     NoteWriteProgress();
     ArmWatchdog();
@@ -879,6 +899,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   size_t queued_frames_ = 0;
   std::vector<Buffer> writing_;  // keeps the in-flight buffers alive
   std::vector<asio::const_buffer> buffers_;
+  std::vector<iovec> iov_;  // buffers_ for the fast path's sendmsg
   uint64_t dropped_ = 0;
   size_t pending_replies_ = 0;  // Teach calls not yet answered
   size_t written_ = 0;          // bytes of the write in flight already sent
@@ -943,8 +964,16 @@ void ServerCore::DeliverFrame(FrameEncodings& encodings) {
     if (object_ids.Register(names)) BroadcastDescriptions();
   }
   const int64_t now = MonotonicNowNs();
+  batching = send_pool.helpers() > 0;
   for (const auto& s : sessions)
     if (s->subscribed()) s->OfferFrame(encodings, now);
+  batching = false;
+  if (batch.empty()) return;
+  batch_jobs.clear();
+  for (const auto& s : batch) batch_jobs.push_back(s->PendingSend());
+  send_pool.Run(batch_jobs);
+  for (size_t i = 0; i < batch.size(); ++i) batch[i]->FinishSend(batch_jobs[i]);
+  batch.clear();
 }
 
 void ServerCore::Run() {
@@ -1017,6 +1046,9 @@ Status PoseServer::Options::Check() const {
   if (send_buffer_bytes < 0)
     return InvalidArgument("pose_server.send_buffer_bytes: must be >= 0 (0: OS default), got " +
                            std::to_string(send_buffer_bytes));
+  if (send_threads < 0 || send_threads > 16)
+    return InvalidArgument("pose_server.send_threads: must be in [0, 16], got " +
+                           std::to_string(send_threads));
   if (linger_ms < 0)
     return InvalidArgument("pose_server.linger_ms: must be >= 0, got " + std::to_string(linger_ms));
   if (hello_timeout_ms < 1)

@@ -94,6 +94,9 @@ class PoseServer {
     // Frames already in the kernel cannot be dropped, so this bounds how
     // stale a slow client's stream can get (64 KiB: ~100 frames of 8 objects).
     int send_buffer_bytes = 64 * 1024;
+    // Threads that share a published frame's socket writes with the io
+    // thread (SendPool), so the last of many subscribers waits less.
+    int send_threads = 1;
     int hello_timeout_ms = 5000;  // accept -> the client's first message; > 0
     int write_timeout_ms = 2000;  // queued writes without progress; > 0
     int idle_timeout_ms = 0;      // nothing received; 0: no limit

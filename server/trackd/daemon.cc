@@ -175,7 +175,9 @@ Status Daemon::Loop() {
       CVBAR_RETURN_IF_ERROR(OnSourceError(set.status()));
       continue;
     }
+    set->t_receive_ns = MonotonicNowNs();
     PoseFrame poses = poses_ ? poses_->Poses(*set) : tracker_->Process(*set);
+    poses.t_receive_ns = set->t_receive_ns;
     poses.t_publish_ns = MonotonicNowNs();
     for (FrameSetSink* sink : frame_fanout_) CVBAR_RETURN_IF_ERROR(sink->Push(*set));
     static const TrackerStats kNoPipeline;  // source.kind poses

@@ -21,6 +21,9 @@ struct CameraFrame {
 struct FrameSet {
   uint64_t seq = 0;
   int64_t t_capture_ns = 0;  // mean of the frames' capture times
+  // When the daemon had the whole set (the source returned it),
+  // CLOCK_MONOTONIC; 0 until the daemon takes it.
+  int64_t t_receive_ns = 0;
   std::vector<CameraFrame> frames;
 };
 

@@ -393,6 +393,7 @@ TEST_F(PoseCliTest, WatchJsonPrintsOneFramePerLine) {
     prev = seq;
     const PoseFrame want = MakeFrame(static_cast<uint64_t>(seq));
     EXPECT_EQ((*j)["t_capture_ns"].num(), static_cast<double>(want.t_capture_ns));
+    EXPECT_EQ((*j)["t_receive_ns"].num(), static_cast<double>(want.t_receive_ns));
     EXPECT_EQ((*j)["t_publish_ns"].num(), static_cast<double>(want.t_publish_ns));
     ASSERT_EQ((*j)["objects"].size(), want.objects.size());
     EXPECT_EQ((*j)["objects"][2]["name"].str(), "obj2");

@@ -83,6 +83,13 @@ TEST_F(EndToEnd, HeadPoseMatchesGroundTruthAndStereoPairRenders) {
   const long long seq = JsonInt(watch.out, "seq");
   const long long t_capture_ns = JsonInt(watch.out, "t_capture_ns");
   ASSERT_GE(seq, 0) << watch.out;
+  // The frame's three host times, one clock: mid-exposure, then the daemon
+  // has the set (after the exposure ends), then it is sent.
+  const long long t_receive_ns = JsonInt(watch.out, "t_receive_ns");
+  const long long t_publish_ns = JsonInt(watch.out, "t_publish_ns");
+  EXPECT_GT(t_capture_ns, 0) << watch.out;
+  EXPECT_GT(t_receive_ns, t_capture_ns) << watch.out;
+  EXPECT_GE(t_publish_ns, t_receive_ns) << watch.out;
   const size_t head_at = watch.out.find("\"name\":\"head\"");
   ASSERT_NE(head_at, std::string::npos) << watch.out;
   const std::vector<double> streamed = JsonArray(watch.out, "position", head_at);

@@ -27,6 +27,7 @@ TEST(Convert, PoseFrameRoundTripsBitExactly) {
   PoseFrame f;
   f.seq = 77;
   f.t_capture_ns = 1'000'000'123;
+  f.t_receive_ns = 1'003'500'123;
   f.t_publish_ns = 1'004'000'456;
   for (int i = 0; i < 8; ++i) {
     ObjectPose p;
@@ -48,6 +49,7 @@ TEST(Convert, PoseFrameRoundTripsBitExactly) {
   const PoseFrame g = FromProto(parsed);
   EXPECT_EQ(g.seq, f.seq);
   EXPECT_EQ(g.t_capture_ns, f.t_capture_ns);
+  EXPECT_EQ(g.t_receive_ns, f.t_receive_ns);
   EXPECT_EQ(g.t_publish_ns, f.t_publish_ns);
   ASSERT_EQ(g.objects.size(), f.objects.size());
   for (size_t i = 0; i < f.objects.size(); ++i) {

@@ -63,6 +63,7 @@ inline PoseFrame MakeFrame(uint64_t seq, int objects = 3) {
   PoseFrame f;
   f.seq = seq;
   f.t_capture_ns = kRefNs + static_cast<int64_t>(seq) * 16'666'667;
+  f.t_receive_ns = f.t_capture_ns + 1'000'000;
   f.t_publish_ns = f.t_capture_ns + 3'000'000;
   for (int i = 0; i < objects; ++i)
     f.objects.push_back(
