@@ -69,17 +69,17 @@ struct BrickCacheOptions {
 
 struct BrickCacheStats {
   size_t ram_bytes = 0;       // decoded bytes resident now (<= budget)
-  size_t ram_peak_bytes = 0;  // the most ever resident
+  size_t ram_peak_bytes = 0;  // the most ever resident or reserved for a decode
   size_t ram_budget_bytes = 0;
-  uint64_t ram_bricks = 0;       // bricks resident now
-  uint64_t wanted = 0;           // bricks in the last Request() with payload
-  uint64_t wanted_missing = 0;   // of those, not in RAM (yet)
-  uint64_t loaded = 0;           // bricks decoded since Create()
-  uint64_t evicted = 0;          // bricks evicted since Create()
-  uint64_t failed = 0;           // bricks that failed (never retried)
-  uint64_t read_bytes = 0;       // compressed bytes read from the store
-  uint64_t decoded_bytes = 0;    // raw bytes produced
-  double decode_seconds = 0;     // worker time reading + decoding, summed over workers
+  uint64_t ram_bricks = 0;      // bricks resident now
+  uint64_t wanted = 0;          // bricks in the last Request() with payload
+  uint64_t wanted_missing = 0;  // of those, not in RAM (yet)
+  uint64_t loaded = 0;          // bricks decoded since Create()
+  uint64_t evicted = 0;         // bricks evicted since Create()
+  uint64_t failed = 0;          // bricks that failed (never retried)
+  uint64_t read_bytes = 0;      // compressed bytes read from the store
+  uint64_t decoded_bytes = 0;   // raw bytes produced
+  double decode_seconds = 0;    // worker time reading + decoding, summed over workers
   // decoded_bytes / decode_seconds in MB/s (0 before the first brick).
   double decode_mb_per_s() const;
 };

@@ -9,7 +9,7 @@ file(GLOB CVBAR_RENDER_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 list(FILTER CVBAR_RENDER_SRCS EXCLUDE REGEX "(main|/volume)\\.cc$")
 cvbar_add_library(cvbar_render
   SRCS ${CVBAR_RENDER_SRCS}
-  PUBLIC_LINK_LIBS cvbar_base cvbar_volume cvbar_poseclient cvbar_canvas_file Vulkan::Vulkan
+  PUBLIC_LINK_LIBS cvbar_base cvbar_volume cvbar_brick cvbar_poseclient cvbar_canvas_file Vulkan::Vulkan
   PRIVATE_LINK_LIBS ZLIB::ZLIB yaml-cpp)
 # OpenCV only for PNG encoding (core + imgcodecs), kept private.
 target_include_directories(cvbar_render SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
