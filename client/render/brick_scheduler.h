@@ -28,8 +28,10 @@
 //   sched.Plan(frame, info, placement, /*stride=*/1, misses, &requests);
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <span>
+#include <utility>
 #include <vector>
 
 #include "client/brick/brick_cache.h"
@@ -62,6 +64,26 @@ class BrickScheduler {
   const std::vector<int8_t>& wanted_level() const { return wanted_level_; }
 
  private:
+  // One viewport as the walk sees it.
+  struct View {
+    Eigen::Matrix4d clip_from_world;
+    Eigen::Vector3d eye_in_world;
+    double rad_per_px = 0;  // one (strided) pixel's angle at the canvas
+  };
+  struct Node {
+    int level, x, y, z;  // a brick by its level and grid position
+  };
+  // Screen-space error (pixels) of one voxel of brick (level, x, y, z): the
+  // largest over the views whose frustum touches its box (any view when
+  // `cull` is false); false when none does.
+  bool Error(const std::vector<View>& views, int level, int x, int y, int z, bool cull,
+             double* error_px) const;
+  // The octree walk for `views`: emits its leaves with payload in `tier`;
+  // the visible pass also records wanted_level_ and leaves_.
+  void Walk(const std::vector<View>& views, BrickPriority tier, std::vector<BrickRequest>* out);
+  void Emit(BrickId id, BrickPriority tier, float score, std::vector<BrickRequest>* out);
+  bool HasPayload(BrickId id) const;
+
   const BrickStore& store_;
   BrickSchedulerOptions options_;
   std::vector<uint8_t> tf_visible_;  // per brick
@@ -71,6 +93,15 @@ class BrickScheduler {
   bool have_last_head_ = false;
   Eigen::Vector3d last_head_ = Eigen::Vector3d::Zero();
   int64_t last_t_ns_ = 0;
+  // Per frame, reused (no allocation in steady state).
+  Eigen::Matrix4d world_from_texture_ = Eigen::Matrix4d::Identity();
+  Eigen::Matrix3d texture_from_world_ = Eigen::Matrix3d::Identity();
+  double voxel_m_ = 0;             // largest level-0 voxel edge in the world, metres
+  std::vector<uint32_t> emitted_;  // per brick: the frame it was last emitted in
+  std::vector<View> views_, predicted_views_;
+  std::vector<Node> stack_;
+  std::vector<std::pair<BrickId, float>> leaves_;  // visible leaves and their error
+  std::vector<BrickId> recent_, recent_next_;
 };
 
 }  // namespace cvbar
