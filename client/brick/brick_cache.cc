@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <limits>
 #include <mutex>
@@ -238,7 +239,10 @@ Result<std::unique_ptr<BrickCache>> BrickCache::Create(std::shared_ptr<const Bri
 const BrickStore& BrickCache::store() const { return *impl_->store; }
 
 void BrickCache::Request(std::vector<BrickRequest> wanted) {
-  // Order outside the lock: tier, then score (larger first), then id.
+  // Order outside the lock: tier, then score (larger first; NaN last), then id.
+  for (BrickRequest& r : wanted) {
+    if (std::isnan(r.score)) r.score = -std::numeric_limits<float>::infinity();
+  }
   std::sort(wanted.begin(), wanted.end(), [](const BrickRequest& a, const BrickRequest& b) {
     if (a.tier != b.tier) return a.tier < b.tier;
     if (a.score != b.score) return a.score > b.score;

@@ -3,6 +3,11 @@
 // Colin27 (ch2better.nii.gz, 301 x 370 x 316 u8). Black bricks (mean < 1 %)
 // are left out, as the store leaves them out. MB/s counts decoded bytes.
 // After the runs a table prints the ratios and the border overhead.
+// BM_Cache: BrickCache throughput with 1 and 2 workers on a procedural 256^3
+// store (LZ4, N = 32 and 64): every brick with payload at every level is
+// requested and the workers read, check and decode them into RAM; bricks/s
+// and MB/s of decoded voxels per wall second (plus the cache's own MB/s per
+// worker second).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -11,8 +16,11 @@
 #include <map>
 #include <vector>
 
+#include "client/brick/brick_cache.h"
 #include "client/brick/brick_store.h"
+#include "client/brick/brick_writer.h"
 #include "client/render/volume.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
@@ -107,6 +115,75 @@ void BM_Decode(benchmark::State& state, BrickCodec codec) {
   state.counters["bricks"] = double(enc.bricks.size());
   figures[{int(codec), n}] = {bytes / s / 1e6, ratio, enc.bricks.size()};
 }
+
+// The procedural 256^3 store of edge n, written once per run.
+std::shared_ptr<const BrickStore> ProceduralStore(int n) {
+  static testing_util::TempDir dir;
+  static std::map<int, std::shared_ptr<const BrickStore>> stores;
+  auto [it, fresh] = stores.try_emplace(n);
+  if (!fresh) return it->second;
+  const std::string path = dir / ("procedural256_n" + std::to_string(n) + ".cvbs");
+  auto src = MakeProceduralSource(256);
+  BrickWriterOptions o;
+  o.brick_edge = n;
+  Result<BrickWriteStats> w = WriteBrickStore(*src, path, o);
+  Result<std::unique_ptr<BrickStore>> s =
+      w.ok() ? BrickStore::Open(path) : Result<std::unique_ptr<BrickStore>>(w.status());
+  if (!s.ok()) {
+    std::fprintf(stderr, "brick_bench: %s\n", s.status().ToString().c_str());
+    std::exit(1);
+  }
+  it->second = std::move(s).value();
+  return it->second;
+}
+
+void BM_Cache(benchmark::State& state) {
+  const int workers = int(state.range(0)), n = int(state.range(1));
+  std::shared_ptr<const BrickStore> store = ProceduralStore(n);
+  std::vector<BrickRequest> all;
+  for (uint64_t i = 0; i < store->brick_count(); ++i) {
+    const BrickEntry& e = store->entry(i);
+    if (e.compressed_bytes > 0) all.push_back({BrickId(i), BrickPriority::kVisible, float(i)});
+  }
+  const size_t budget = (all.size() + 1) * store->brick_raw_bytes();
+  uint64_t bricks = 0, bytes = 0;
+  double worker_seconds = 0;  // read + decode time, summed over the workers
+  for (auto _ : state) {
+    state.PauseTiming();  // Create() decodes the pinned coarsest level itself
+    auto cache = BrickCache::Create(store, {.ram_budget_bytes = budget, .workers = workers});
+    if (!cache.ok()) {
+      state.SkipWithError(cache.status().ToString().c_str());
+      return;
+    }
+    const BrickCacheStats before = (*cache)->stats();
+    state.ResumeTiming();
+    (*cache)->Request(all);
+    if (!(*cache)->WaitIdle(600)) {
+      state.SkipWithError("WaitIdle timed out");
+      return;
+    }
+    state.PauseTiming();
+    const BrickCacheStats after = (*cache)->stats();
+    bricks += after.loaded - before.loaded;
+    bytes += after.decoded_bytes - before.decoded_bytes;
+    worker_seconds += after.decode_seconds - before.decode_seconds;
+    cache->reset();  // joins the workers, untimed
+    state.ResumeTiming();
+  }
+  state.SetBytesProcessed(int64_t(bytes));
+  state.SetItemsProcessed(int64_t(bricks));
+  state.counters["bricks"] = double(all.size());
+  state.counters["worker_MB/s"] = worker_seconds > 0 ? double(bytes) / worker_seconds / 1e6 : 0;
+}
+
+BENCHMARK(BM_Cache)
+    ->ArgNames({"workers", "N"})
+    ->Args({1, 32})
+    ->Args({2, 32})
+    ->Args({1, 64})
+    ->Args({2, 64})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 
 BENCHMARK_CAPTURE(BM_Decode, lz4, BrickCodec::kLz4)
     ->Arg(32)

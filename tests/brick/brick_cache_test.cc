@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <iterator>
 #include <set>
@@ -209,8 +210,13 @@ TEST(BrickCache, NeverEvictsABrickWantedAhead) {
   ASSERT_NE(cache, nullptr);
   const std::vector<BrickId> l0 = PayloadBricks(*store, 0);
   const BrickId a = l0[0], b = l0[1], c = l0[2];
-  cache->Request({{a, BrickPriority::kVisible, 2}, {b, BrickPriority::kVisible, 1}});
+  cache->Request({{a, BrickPriority::kVisible, 2},
+                  {b, BrickPriority::kVisible, 1},
+                  {c, BrickPriority::kVisible, std::nanf("")}});  // NaN sorts last: no room
   ASSERT_TRUE(cache->WaitIdle(kWait));
+  EXPECT_TRUE(cache->resident(a));
+  EXPECT_TRUE(cache->resident(b));
+  EXPECT_FALSE(cache->resident(c));
   // c is wanted behind both (prefetch): it waits, they stay.
   cache->Request({{c, BrickPriority::kPrefetch, 100},
                   {a, BrickPriority::kVisible, 2},
