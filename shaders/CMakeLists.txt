@@ -1,3 +1,5 @@
 file(GLOB CVBAR_SHADER_SRCS CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}
      *.comp *.vert *.frag)
-cvbar_add_shaders(TARGET cvbar_shaders SOURCES ${CVBAR_SHADER_SRCS})
+# dvr_paged: the ray marcher over a brick store's atlas and page table.
+cvbar_add_shaders(TARGET cvbar_shaders SOURCES ${CVBAR_SHADER_SRCS}
+                  VARIANTS dvr.comp:PAGED:dvr_paged.comp)

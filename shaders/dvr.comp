@@ -13,6 +13,15 @@
 //
 // Frames: world = canvas frame (metres); "texture" = the volume box as
 // [0,1]^3 in normalised texture coordinates, texture_from_world affine.
+//
+// PAGED (compiled a second time with -DPAGED into dvr_paged.comp.spv): the
+// volume is a VoxelCache brick store (PagedVolumeSource). volume_tex is then
+// the brick atlas: equal slots of (N+2)^3 texels (one border voxel each
+// side), and a page table maps each brick (level, bx, by, bz) to its slot.
+// Per level-0 brick cell the ray picks the level its pixel footprint needs
+// at that distance, looks the brick up, and falls back to coarser levels
+// while it is missing (recording the miss for the scheduler); inside the
+// cell every sample is one affine map texture -> atlas, as cheap as before.
 #version 450
 
 // Workgroup shape from the stage (specialization constants 2 and 3).
@@ -43,6 +52,7 @@ layout(binding = 1, std140) uniform ViewParams {
   ivec4 image_size;     // xy pixels
   ivec4 grid_dims;      // xyz bricks
   vec4 clip;            // clipping plane (n, w): world x with n . x + w > 0 is cut away
+  vec4 lod;             // paged: x = pixel_error / level-0 voxel edge (m), y = coarsest level
 } u;
 
 layout(binding = 2) uniform sampler3D volume_tex;
@@ -56,6 +66,25 @@ layout(constant_id = 6) const bool kTfLinear = false;
 // The pixel stride (adaptive sampling) as a constant, so the block's store
 // loop has fixed bounds; 0: read it from the uniforms.
 layout(constant_id = 7) const int kStride = 0;
+
+#ifdef PAGED
+// Page table entries (uint, indexed by BrickId = the store's entry index):
+const uint kPageMissing = 0u;             // not resident: fall back, record a miss
+const uint kPageResident = 0x80000000u;   // | slot index (bits 0..23)
+const uint kPageConstant = 0x40000000u;   // | value (bits 0..15, voxel units): white brick
+const uint kPageSkip = 0x20000000u;       // black or invisible under the TF: nothing to draw
+const uint kPageFailed = 0x10000000u;     // unreadable: fall back without a miss
+layout(binding = 5, std430) readonly buffer PageTable { uint page[]; };
+// One bit per brick the rays wanted and did not find; the CPU reads and
+// clears it after the frame's fence.
+layout(binding = 6, std430) buffer Misses { uint miss[]; };
+layout(binding = 7, std140) uniform Paged {
+  ivec4 slots;      // xyz: slots per atlas axis, w: brick edge N (voxels)
+  vec4 atlas_inv;   // xyz: 1 / atlas size (texels), w: 1 / full scale (255 or 65535)
+  vec4 dims0;       // xyz: level-0 dims (voxels)
+  ivec4 level[16];  // xyz: brick grid of level L, w: BrickId of its first brick
+} pg;
+#endif
 
 vec4 Classify(float v) {
   if (kTfLinear) return textureLod(tf_tex, vec2((v * 255.0 + 0.5) / 256.0, 0.5), 0.0);
@@ -90,6 +119,10 @@ void main() {
   vec3 on_canvas = u.pixel00_world.xyz + (float(px.x) + centre) * u.pixel_dx_world.xyz +
                    (float(px.y) + centre) * u.pixel_dy_world.xyz;
   vec3 dir_world = normalize(on_canvas - eye);
+#ifdef PAGED
+  // A ray cell's footprint per metre along the ray (radians per cell).
+  float footprint = length(u.pixel_dx_world.xyz) * float(stride) / length(on_canvas - eye);
+#endif
   // t is metres along the ray in the world; o + t * d is the texture position.
   vec3 o = (u.texture_from_world * vec4(eye, 1.0)).xyz;
   vec3 d = (u.texture_from_world * vec4(dir_world, 0.0)).xyz;
@@ -139,10 +172,19 @@ void main() {
       // The brick grid is consulted once per brick (or per empty cube), not
       // per sample: texel fetches are as dear as volume samples on a CPU.
       float t_end = t_far;
-      if (kSkipEmpty) {
+#ifdef PAGED
+      // The cell's texture -> atlas map (p * sa + oa), or its constant value.
+      vec3 sa = vec3(0.0), oa = vec3(0.0), lo_a = vec3(0.0), hi_a = vec3(0.0);
+      bool constant = false;
+      float value = 0.0;
+      const bool kCells = true;  // the page table is read per level-0 brick
+#else
+      const bool kCells = kSkipEmpty;
+#endif
+      if (kCells) {
         vec3 pb = ob + t * (d * u.grid_scale.xyz);
         ivec3 b = clamp(ivec3(pb), ivec3(0), u.grid_dims.xyz - 1);
-        int dist = int(texelFetch(empty_distance, b, 0).r);
+        int dist = kSkipEmpty ? int(texelFetch(empty_distance, b, 0).r) : 0;
         int r = max(dist - 1, 0);
         vec3 ea = (vec3(b - r) - ob) * invb;
         vec3 eb = (vec3(b + r + 1) - ob) * invb;
@@ -155,10 +197,58 @@ void main() {
           continue;
         }
         t_end = min(t_exit, t_far);
+#ifdef PAGED
+        // The level this distance needs: a level-L voxel (2^L level-0
+        // voxels) may span pixel_error pixels of footprint.
+        int coarsest = int(u.lod.y);
+        int level = clamp(int(floor(log2(max(t * footprint * u.lod.x, 1e-30)))), 0, coarsest);
+        uint entry = kPageSkip;
+        ivec3 bl = b;
+        bool first = true;
+        for (; level <= coarsest; ++level) {
+          bl = b >> level;
+          ivec4 lv = pg.level[level];
+          uint id = uint(lv.w + bl.x + lv.x * (bl.y + lv.y * bl.z));
+          entry = page[id];
+          if (entry == kPageMissing && first) {
+            uint bit = 1u << (id & 31u);
+            if ((miss[id >> 5] & bit) == 0u) atomicOr(miss[id >> 5], bit);
+          }
+          if (entry != kPageMissing && entry != kPageFailed) break;
+          first = false;
+        }
+        if (level > coarsest || (entry & (kPageSkip | kPageFailed)) != 0u || entry == 0u) {
+          k = max(k + 1.0, ceil((t_exit - base) * inv_dt));
+          t = base + k * dt;
+          continue;
+        }
+        if ((entry & kPageConstant) != 0u) {
+          constant = true;
+          value = float(entry & 0xffffu) * pg.atlas_inv.w;
+        } else {
+          // Level-L voxel coords v = p * dims0 / 2^L; the slot holds
+          // voxels bl * N - 1 .. bl * N + N, so local texel = v - bl * N + 1.
+          int slot = int(entry & 0xffffffu);
+          ivec3 sc = ivec3(slot % pg.slots.x, (slot / pg.slots.x) % pg.slots.y,
+                           slot / (pg.slots.x * pg.slots.y));
+          vec3 origin = vec3(sc * (pg.slots.w + 2));
+          sa = pg.dims0.xyz * exp2(-float(level)) * pg.atlas_inv.xyz;
+          oa = (origin + 1.0 - vec3(bl * pg.slots.w)) * pg.atlas_inv.xyz;
+          lo_a = (origin + 0.5) * pg.atlas_inv.xyz;
+          hi_a = (origin + float(pg.slots.w) + 1.5) * pg.atlas_inv.xyz;
+        }
+#endif
       }
+#ifdef PAGED
+      vec3 oat = o * sa + oa, dat = d * sa;  // the ray in atlas coordinates
+#endif
       // March this brick; always take the sample at t, so every pass advances.
       do {
+#ifdef PAGED
+        vec4 s = constant ? vec4(value) : textureLod(volume_tex, oat + t * dat, 0.0);
+#else
         vec4 s = textureLod(volume_tex, o + t * d, 0.0);
+#endif
         float v = kColour ? s.a : s.r;
         vec4 c = Classify(v);
         if (kColour) c.rgb = s.rgb;
@@ -171,12 +261,19 @@ void main() {
           if (kShading) {
             vec3 p = o + t * d;
             vec3 h = u.voxel_size.xyz;
+#ifdef PAGED
+            // Within the cell's slot (clamped to its border voxels).
+#define Scalar(q) (constant ? value : textureLod(volume_tex, clamp((q) * sa + oa, lo_a, hi_a), 0.0).r)
+#endif
             vec3 g = vec3(Scalar(p + vec3(h.x, 0, 0)) -
                               Scalar(p - vec3(h.x, 0, 0)),
                           Scalar(p + vec3(0, h.y, 0)) -
                               Scalar(p - vec3(0, h.y, 0)),
                           Scalar(p + vec3(0, 0, h.z)) -
                               Scalar(p - vec3(0, 0, h.z)));
+#ifdef PAGED
+#undef Scalar
+#endif
             // Normals transform with the transpose of texture_from_world.
             vec3 n = transpose(mat3(u.texture_from_world)) * (g / (2.0 * h));
             float len = length(n);

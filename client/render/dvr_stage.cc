@@ -24,8 +24,9 @@ struct alignas(16) ViewParams {
   int32_t image_size[4];
   int32_t grid_dims[4];
   float clip[4];  // plane (n, w): n . x + w > 0 is cut away
+  float lod[4];   // paged: x = pixel_error / level-0 voxel edge (m), y = coarsest level
 };
-static_assert(sizeof(ViewParams) == 64 + 11 * 16 + 2 * 16, "std140 layout of ViewParams");
+static_assert(sizeof(ViewParams) == 64 + 12 * 16 + 2 * 16, "std140 layout of ViewParams");
 
 void Put3(float* dst, const Eigen::Vector3d& v, float w = 0) {
   dst[0] = float(v.x());
@@ -82,14 +83,20 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
 }
 
 Result<ComputePipeline> DvrStage::BuildPipeline(int stride) const {
-  return ComputePipelineBuilder(device_)
-      .ShaderFile(ShaderPath("dvr.comp.spv"))
+  const bool paged = source_->bindings().paged();
+  ComputePipelineBuilder builder(device_);
+  builder.ShaderFile(ShaderPath(paged ? "dvr_paged.comp.spv" : "dvr.comp.spv"))
       .Binding(0, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE)
       .Binding(1, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER)
       .Binding(2, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
       .Binding(3, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
-      .Binding(4, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER)
-      .Specialization(0, options_.empty_space_skipping ? 1 : 0)
+      .Binding(4, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER);
+  if (paged) {
+    builder.Binding(5, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER)
+        .Binding(6, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER)
+        .Binding(7, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER);
+  }
+  return builder.Specialization(0, options_.empty_space_skipping ? 1 : 0)
       .Specialization(1, options_.shading ? 1 : 0)
       .Specialization(2, uint32_t(group_w_))
       .Specialization(3, uint32_t(group_h_))
@@ -167,7 +174,8 @@ Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
   CVBAR_ASSIGN_OR_RETURN(pool_, VulkanDescriptorPoolBuilder(device_)
                                     .MaxSets(n)
                                     .Capacity(VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, n)
-                                    .Capacity(VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, n)
+                                    .Capacity(VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 2 * n)
+                                    .Capacity(VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 2 * n)
                                     .Capacity(VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 3 * n)
                                     .Build());
   viewports_.clear();
@@ -189,13 +197,18 @@ Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
                                             .HostVisible()
                                             .Build());
     CVBAR_ASSIGN_OR_RETURN(pv.set, pool_.Allocate(pipelines_[1].set_layout()));
-    DescriptorWriter(pv.set)
-        .StorageImage(0, targets[v].color.view())
+    DescriptorWriter writer(pv.set);
+    writer.StorageImage(0, targets[v].color.view())
         .UniformBuffer(1, pv.params.handle(), sizeof(ViewParams))
         .SampledImage(2, vb.volume_view, vb.volume_sampler)
         .SampledImage(3, vb.distance_view, vb.distance_sampler)
-        .SampledImage(4, tf_image_.view(), tf_sampler_.handle())
-        .Commit(device_);
+        .SampledImage(4, tf_image_.view(), tf_sampler_.handle());
+    if (vb.paged()) {
+      writer.StorageBuffer(5, vb.page_table, vb.page_table_bytes)
+          .StorageBuffer(6, vb.misses, vb.misses_bytes)
+          .UniformBuffer(7, vb.paged_params, vb.paged_params_bytes);
+    }
+    writer.Commit(device_);
   }
   return OkStatus();
 }
@@ -237,6 +250,8 @@ Status DvrStage::Update(const StereoFrame& frame, const SceneState& scene) {
     p.image_size[1] = vp.height_px;
     const Eigen::Vector4d clip = ClipCoefficients(scene.clip);
     for (int c = 0; c < 4; ++c) p.clip[c] = float(clip[c]);
+    p.lod[0] = float(vb.pixel_error / StepMetres(info, scene.volume, 1.0));
+    p.lod[1] = float(vb.levels - 1);
     std::memcpy(pv.params.mapped(), &p, sizeof(p));
     CVBAR_RETURN_IF_ERROR(pv.params.FlushForDevice());
     // One invocation per ray: ceil(size / stride) cells per axis.
@@ -258,6 +273,17 @@ void DvrStage::Record(VkCommandBuffer cmd, int viewport) const {
                           nullptr);
   const int cw = (pv.width + stride_ - 1) / stride_, ch = (pv.height + stride_ - 1) / stride_;
   vkCmdDispatch(cmd, (cw + group_w_ - 1) / group_w_, (ch + group_h_ - 1) / group_h_, 1);
+  if (source_->bindings().paged()) {
+    // The miss bits: the next viewport's atomics after these, and the
+    // host's read after the frame's fence.
+    VkMemoryBarrier mb{};
+    mb.sType = VK_STRUCTURE_TYPE_MEMORY_BARRIER;
+    mb.srcAccessMask = VK_ACCESS_SHADER_WRITE_BIT;
+    mb.dstAccessMask = VK_ACCESS_SHADER_READ_BIT | VK_ACCESS_SHADER_WRITE_BIT | VK_ACCESS_HOST_READ_BIT;
+    vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
+                         VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT | VK_PIPELINE_STAGE_HOST_BIT, 0, 1,
+                         &mb, 0, nullptr, 0, nullptr);
+  }
 }
 
 }  // namespace cvbar

@@ -79,7 +79,23 @@ struct VolumeBindings {
   bool colour = false;
   // The scalar has 16 bits (R16): the transfer function is interpolated.
   bool wide = false;
+  // Paged sources (PagedVolumeSource) only, else null: volume_view is the
+  // brick atlas, and the DVR stage builds dvr_paged.comp.spv with the page
+  // table (binding 5, storage), the miss bits (6, storage) and the paged
+  // constants (7, uniform). `levels`: the store's level count.
+  VkBuffer page_table = VK_NULL_HANDLE;
+  VkDeviceSize page_table_bytes = 0;
+  VkBuffer misses = VK_NULL_HANDLE;
+  VkDeviceSize misses_bytes = 0;
+  VkBuffer paged_params = VK_NULL_HANDLE;
+  VkDeviceSize paged_params_bytes = 0;
+  int levels = 1;
+  // Rays pick the level whose voxel spans at most this many pixels.
+  double pixel_error = 1.0;
+  bool paged() const { return page_table != VK_NULL_HANDLE; }
 };
+
+struct SceneState;
 
 class VolumeSource {
  public:
@@ -88,8 +104,13 @@ class VolumeSource {
   // Recomputes which bricks are visible under tf (alpha per reference step)
   // and uploads the distance grid. Set-up path: may allocate and wait.
   virtual Status SetTransferFunction(const TransferFunction& tf) = 0;
-  // Once per frame before recording. Steady state allocates nothing.
-  virtual Status PrepareFrame(const StereoFrame& frame) { return OkStatus(); }
+  // Once per frame, before the frame's submission (the renderer waited on
+  // the previous frame's fence): a streaming source plans for the frame's
+  // viewports, placement and pixel stride and submits its uploads on the
+  // same queue. Steady state allocates nothing. The texture source: no-op.
+  virtual Status PrepareFrame(const StereoFrame& frame, const SceneState& scene, int pixel_stride) {
+    return OkStatus();
+  }
   virtual VolumeBindings bindings() const = 0;
   // Fraction of bricks visible under the last transfer function.
   virtual double occupied_fraction() const = 0;
