@@ -17,23 +17,26 @@ namespace {
 
 // std140 mirror of dvr.comp's Paged block.
 struct alignas(16) PagedParams {
-  int32_t slots[4];     // xyz slots per atlas axis, w: N
-  float atlas_inv[4];   // xyz: 1 / atlas texels, w: 1 / full scale
-  float dims0[4];       // level-0 dims
+  int32_t slots[4];                   // xyz slots per atlas axis, w: N
+  float atlas_inv[4];                 // xyz: 1 / atlas texels, w: 1 / full scale
+  float dims0[4];                     // level-0 dims
   int32_t level[kMaxPagedLevels][4];  // grid xyz, first BrickId
 };
 
 constexpr size_t kStagingAlign = 256;  // >= every optimalBufferCopyOffsetAlignment seen
 
+// "4.3 MiB", or "5.7 KiB" below 1 MiB (so a small need is not "0.0 MiB").
 std::string MiB(size_t bytes) {
   char text[32];
-  std::snprintf(text, sizeof text, "%.1f MiB", bytes / 1048576.0);
+  if (bytes < (size_t(1) << 20)) {
+    std::snprintf(text, sizeof text, "%.1f KiB", bytes / 1024.0);
+  } else {
+    std::snprintf(text, sizeof text, "%.1f MiB", bytes / 1048576.0);
+  }
   return text;
 }
 
-bool HasPayload(const BrickEntry& e) {
-  return (e.flags & (kBrickBlack | kBrickWhite)) == 0;
-}
+bool HasPayload(const BrickEntry& e) { return (e.flags & (kBrickBlack | kBrickWhite)) == 0; }
 
 // Half the budget of the largest device-local heap (VK_EXT_memory_budget);
 // 0 without the extension or on a CPU device (its "heap" is system RAM).
@@ -96,8 +99,8 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
   p->edge_ = store.brick_edge() + 2;
   p->slot_bytes_ = SlotBytes(store);
   if (staging_bytes < p->slot_bytes_) {
-    return InvalidArgument("--upload-budget: " + MiB(staging_bytes) + " is smaller than one brick (" +
-                           MiB(p->slot_bytes_) + ")");
+    return InvalidArgument("--upload-budget: " + MiB(staging_bytes) +
+                           " is smaller than one brick (" + MiB(p->slot_bytes_) + ")");
   }
   const uint64_t n = store.brick_count();
   // Slots needed: the coarsest level (pinned) and, at most, every payload brick.
@@ -117,8 +120,8 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
   // Slot grid: x first, then y, then z, each within maxImageDimension3D.
   const int max_dim = int(device.properties().limits.maxImageDimension3D);
   const size_t per_axis = size_t(std::max(1, max_dim / p->edge_));
-  size_t want = std::min<size_t>((gpu_budget_bytes - fixed) / p->slot_bytes_,
-                                 std::max<size_t>(payload, 1));
+  size_t want =
+      std::min<size_t>((gpu_budget_bytes - fixed) / p->slot_bytes_, std::max<size_t>(payload, 1));
   want = std::min<size_t>(want, size_t(1) << 24);
   const size_t sx = std::min(want, per_axis);
   const size_t sy = std::min(want / sx, per_axis);
@@ -147,12 +150,11 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
                                            .Build());
   CVBAR_ASSIGN_OR_RETURN(p->linear_, VulkanSamplerBuilder(device).Linear(true).Build());
   CVBAR_ASSIGN_OR_RETURN(p->nearest_, VulkanSamplerBuilder(device).Linear(false).Build());
-  CVBAR_ASSIGN_OR_RETURN(p->table_gpu_,
-                         VulkanBufferBuilder(device)
-                             .Size(n * 4)
-                             .Usage(VK_BUFFER_USAGE_STORAGE_BUFFER_BIT |
-                                    VK_BUFFER_USAGE_TRANSFER_DST_BIT)
-                             .Build());
+  CVBAR_ASSIGN_OR_RETURN(p->table_gpu_, VulkanBufferBuilder(device)
+                                            .Size(n * 4)
+                                            .Usage(VK_BUFFER_USAGE_STORAGE_BUFFER_BIT |
+                                                   VK_BUFFER_USAGE_TRANSFER_DST_BIT)
+                                            .Build());
   CVBAR_ASSIGN_OR_RETURN(p->misses_, VulkanBufferBuilder(device)
                                          .Size(((n + 31) / 32) * 4)
                                          .Usage(VK_BUFFER_USAGE_STORAGE_BUFFER_BIT)
@@ -199,6 +201,8 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
   p->slot_of_.assign(n, -1);
   p->fixed_.assign(n, 0);
   p->table_.assign(n, 0);
+  // The device buffer starts undefined: every entry "missing" until set.
+  CVBAR_RETURN_IF_ERROR(p->table_gpu_.Upload(device, p->table_.data(), n * 4));
   p->dirty_flag_.assign(n, 0);
   p->dirty_.reserve(1024);
   p->copies_.reserve(staging_bytes / p->slot_bytes_ + 1);
@@ -213,8 +217,7 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
   fence.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO;
   CVBAR_VK_RETURN_IF_ERROR(vkCreateFence(device.handle(), &fence, nullptr, &p->fence_));
   CVBAR_LOG(kInfo, "render", "brick pool: %zu slots of %d^3 (%zux%zux%zu), %s of %s GPU budget",
-            slots, p->edge_, sx, sy, sz, MiB(p->gpu_bytes_).c_str(),
-            MiB(gpu_budget_bytes).c_str());
+            slots, p->edge_, sx, sy, sz, MiB(p->gpu_bytes_).c_str(), MiB(gpu_budget_bytes).c_str());
   return p;
 }
 
@@ -243,8 +246,14 @@ void BrickPool::SetEntry(BrickId id) {
 
 void BrickPool::Unlink(int s) {
   Slot& sl = slots_[s];
-  if (sl.prev >= 0) slots_[sl.prev].next = sl.next; else if (lru_head_ == s) lru_head_ = sl.next;
-  if (sl.next >= 0) slots_[sl.next].prev = sl.prev; else if (lru_tail_ == s) lru_tail_ = sl.prev;
+  if (sl.prev >= 0)
+    slots_[sl.prev].next = sl.next;
+  else if (lru_head_ == s)
+    lru_head_ = sl.next;
+  if (sl.next >= 0)
+    slots_[sl.next].prev = sl.prev;
+  else if (lru_tail_ == s)
+    lru_tail_ = sl.prev;
   sl.prev = sl.next = -1;
 }
 
@@ -252,7 +261,10 @@ void BrickPool::PushBack(int s) {
   Slot& sl = slots_[s];
   sl.prev = lru_tail_;
   sl.next = -1;
-  if (lru_tail_ >= 0) slots_[lru_tail_].next = s; else lru_head_ = s;
+  if (lru_tail_ >= 0)
+    slots_[lru_tail_].next = s;
+  else
+    lru_head_ = s;
   lru_tail_ = s;
 }
 
@@ -463,9 +475,8 @@ std::string PagedVolumeStats::Summary() const {
                 "requested %llu, resident RAM %llu / GPU %llu bricks (%.1f / %.1f MiB of %.0f / "
                 "%.0f MiB), uploaded %.2f MB/frame, misses %.1f/frame, decode %.0f MB/s, %s",
                 (unsigned long long)requested, (unsigned long long)ram_bricks,
-                (unsigned long long)gpu_bricks, ram_peak_bytes / 1048576.0,
-                gpu_bytes / 1048576.0, ram_budget_bytes / 1048576.0,
-                gpu_budget_bytes / 1048576.0,
+                (unsigned long long)gpu_bricks, ram_peak_bytes / 1048576.0, gpu_bytes / 1048576.0,
+                ram_budget_bytes / 1048576.0, gpu_budget_bytes / 1048576.0,
                 frames ? 1e-6 * double(uploaded_bytes_total) / double(frames) : 0.0,
                 frames ? double(misses_total) / double(frames) : 0.0, decode_mb_per_s,
                 complete_since >= 0
@@ -490,13 +501,13 @@ Result<std::unique_ptr<PagedVolumeSource>> PagedVolumeSource::Create(
   const FileHeader& h = store->header();
   src->info_.dims = store->dims();
   src->info_.spacing_m = Eigen::Vector3d(h.spacing_m[0], h.spacing_m[1], h.spacing_m[2]);
-  src->info_.ras_from_index = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(
-      h.ras_from_index);
+  src->info_.ras_from_index =
+      Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(h.ras_from_index);
   src->info_.anatomical = h.anatomical != 0;
   src->info_.name = store->path();
   // The pool first: a budget it refuses is named before the cache loads anything.
-  CVBAR_ASSIGN_OR_RETURN(src->pool_, BrickPool::Create(device, *store, gpu_budget,
-                                                       options.upload_budget_bytes));
+  CVBAR_ASSIGN_OR_RETURN(
+      src->pool_, BrickPool::Create(device, *store, gpu_budget, options.upload_budget_bytes));
   CVBAR_ASSIGN_OR_RETURN(src->cache_,
                          BrickCache::Create(store, {.ram_budget_bytes = options.ram_budget_bytes,
                                                     .workers = options.workers}));
@@ -603,7 +614,8 @@ Status PagedVolumeSource::PrepareFrame(const StereoFrame& frame, const SceneStat
   if (uploaded > 0 && staged_ns > 0) {
     // Host staging bandwidth, smoothed (bytes per ms).
     const double rate = double(uploaded) / (1e-6 * double(staged_ns));
-    upload_bytes_per_ms_ = upload_bytes_per_ms_ > 0 ? 0.8 * upload_bytes_per_ms_ + 0.2 * rate : rate;
+    upload_bytes_per_ms_ =
+        upload_bytes_per_ms_ > 0 ? 0.8 * upload_bytes_per_ms_ + 0.2 * rate : rate;
   }
   stats_.uploaded_bytes_last = uploaded;
   stats_.uploaded_bytes_total += uploaded;

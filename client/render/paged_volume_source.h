@@ -76,8 +76,8 @@ class BrickPool {
   // kResourceExhausted "--gpu-budget: 1.0 MiB is smaller than the coarsest
   // level (4.3 MiB needed)"; staging_bytes must hold one brick.
   static Result<std::unique_ptr<BrickPool>> Create(const VulkanDevice& device,
-                                                   const BrickStore& store,
-                                                   size_t gpu_budget_bytes, size_t staging_bytes);
+                                                   const BrickStore& store, size_t gpu_budget_bytes,
+                                                   size_t staging_bytes);
   ~BrickPool();
   BrickPool(const BrickPool&) = delete;
   BrickPool& operator=(const BrickPool&) = delete;
@@ -128,9 +128,9 @@ class BrickPool {
   VulkanImage distance_;
   VulkanSampler linear_, nearest_;
   VulkanBuffer table_gpu_, misses_, params_, staging_;
-  std::vector<uint32_t> table_;       // host mirror
-  std::vector<uint32_t> fixed_;       // per brick: skip / constant / failed, else 0
-  std::vector<int32_t> slot_of_;      // per brick: its slot or -1
+  std::vector<uint32_t> table_;   // host mirror
+  std::vector<uint32_t> fixed_;   // per brick: skip / constant / failed, else 0
+  std::vector<int32_t> slot_of_;  // per brick: its slot or -1
   struct Slot {
     int64_t brick = -1;
     uint64_t last_use = 0;
@@ -157,16 +157,16 @@ class BrickPool {
 
 struct PagedVolumeStats {
   uint64_t frames = 0;
-  uint64_t requested = 0;           // bricks the last plan asked for
-  uint64_t visible_missing = 0;     // of its visible ones, not on the GPU yet
+  uint64_t requested = 0;        // bricks the last plan asked for
+  uint64_t visible_missing = 0;  // of its visible ones, not on the GPU yet
   uint64_t ram_bricks = 0, ram_bytes = 0, ram_peak_bytes = 0, ram_budget_bytes = 0;
   uint64_t gpu_bricks = 0, gpu_slots = 0, gpu_bytes = 0, gpu_budget_bytes = 0;
   uint64_t uploaded_bytes_last = 0, uploaded_bytes_total = 0, uploaded_bricks_total = 0;
-  uint64_t upload_peak_bytes = 0;   // the most one frame uploaded
+  uint64_t upload_peak_bytes = 0;  // the most one frame uploaded
   uint64_t misses_last = 0, misses_total = 0;
   uint64_t failed = 0;
   double decode_mb_per_s = 0;
-  double upload_mb_per_s = 0;       // measured host staging bandwidth
+  double upload_mb_per_s = 0;  // measured host staging bandwidth
   // The frame from which on no visible brick was missing (-1: one is missing now).
   int64_t complete_since = -1;
   // "requested 120, resident RAM 300 / GPU 250 bricks, uploaded 2.1 MB/frame, misses 3/frame,
@@ -186,8 +186,7 @@ class PagedVolumeSource : public VolumeSource {
   const VolumeInfo& info() const override { return info_; }
   Status SetTransferFunction(const TransferFunction& tf) override;
   // Reads the last frame's misses, plans, requests, uploads within budget.
-  Status PrepareFrame(const StereoFrame& frame, const SceneState& scene,
-                      int pixel_stride) override;
+  Status PrepareFrame(const StereoFrame& frame, const SceneState& scene, int pixel_stride) override;
   VolumeBindings bindings() const override;
   double occupied_fraction() const override { return pool_->occupied_fraction(); }
 

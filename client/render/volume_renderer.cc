@@ -49,6 +49,37 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
     visible = VisibleTextureBox(volume, tf, options.brick_size);
   CVBAR_ASSIGN_OR_RETURN(
       r->source_, TextureVolumeSource::Create(device, std::move(volume), options.brick_size));
+  CVBAR_RETURN_IF_ERROR(r->Finish(tf, visible));
+  return r;
+}
+
+Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOptions& options,
+                                                               const SourceFactory& make_source,
+                                                               const TransferFunction& tf) {
+  CVBAR_RETURN_IF_ERROR(options.Check());
+  std::unique_ptr<VolumeRenderer> r(new VolumeRenderer());
+  r->options_ = options;
+  CVBAR_ASSIGN_OR_RETURN(r->instance_, VulkanInstanceBuilder()
+                                           .AppName("cvbar-render")
+                                           .RequireApiVersion(VK_API_VERSION_1_2)
+                                           .Build());
+  CVBAR_ASSIGN_OR_RETURN(r->device_,
+                         VulkanDeviceBuilder(r->instance_).Select(options.device).Build());
+  CVBAR_ASSIGN_OR_RETURN(r->source_, make_source(r->device_));
+  if (options.method == DvrMethod::kSlices && r->source_->bindings().paged()) {
+    return FailedPrecondition("--method slices: " + r->source_->info().name +
+                              " is a brick store, which only the ray marcher renders (--method "
+                              "raymarch)");
+  }
+  CVBAR_RETURN_IF_ERROR(
+      r->Finish(tf, Eigen::AlignedBox3d(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones())));
+  return r;
+}
+
+Status VolumeRenderer::Finish(const TransferFunction& tf, const Eigen::AlignedBox3d& visible) {
+  const RendererOptions& options = options_;
+  VolumeRenderer* r = this;
+  const VulkanDevice& device = device_;
   std::unique_ptr<RenderStage> dvr;
   if (options.method == DvrMethod::kSlices) {
     CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<SliceStage> slices,
@@ -104,7 +135,7 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
             r->volume_info().dims[0], r->volume_info().dims[1], r->volume_info().dims[2],
             device.name().c_str(), options.viewports, options.width_px, options.height_px,
             100.0 * r->occupied_fraction());
-  return r;
+  return OkStatus();
 }
 
 int VolumeRenderer::last_slice_count(int viewport) const {
@@ -200,7 +231,7 @@ Status VolumeRenderer::RenderFrame(const StereoFrame& frame, const SceneState& s
     }
   }
   CVBAR_RETURN_IF_ERROR(scene.volume.Check());
-  CVBAR_RETURN_IF_ERROR(source_->PrepareFrame(frame));
+  CVBAR_RETURN_IF_ERROR(source_->PrepareFrame(frame, scene, pixel_stride()));
   for (auto& stage : stages_) CVBAR_RETURN_IF_ERROR(stage->Update(frame, scene));
 
   const int64_t t0 = MonotonicNowNs();

@@ -19,6 +19,7 @@
 #include <vulkan/vulkan.h>
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -66,6 +67,14 @@ class VolumeRenderer {
   // when the shaders are missing, kResourceExhausted when the volume does not fit.
   static Result<std::unique_ptr<VolumeRenderer>> Create(const RendererOptions& options,
                                                         Volume volume, const TransferFunction& tf);
+  // The same with a source made on the renderer's device (a brick store:
+  // PagedVolumeSource). --method slices refuses a paged source
+  // (kFailedPrecondition naming the volume).
+  using SourceFactory =
+      std::function<Result<std::unique_ptr<VolumeSource>>(const VulkanDevice& device)>;
+  static Result<std::unique_ptr<VolumeRenderer>> Create(const RendererOptions& options,
+                                                        const SourceFactory& make_source,
+                                                        const TransferFunction& tf);
   ~VolumeRenderer();
   VolumeRenderer(const VolumeRenderer&) = delete;
   VolumeRenderer& operator=(const VolumeRenderer&) = delete;
@@ -102,6 +111,7 @@ class VolumeRenderer {
 
   const std::string& device_name() const { return device_.name(); }
   const VolumeInfo& volume_info() const { return source_->info(); }
+  VolumeSource* source() const { return source_.get(); }
   double occupied_fraction() const { return source_->occupied_fraction(); }
   // Slices drawn for `viewport` in the last frame; 0 with the ray marcher.
   int last_slice_count(int viewport = 0) const;
@@ -111,6 +121,8 @@ class VolumeRenderer {
  private:
   VolumeRenderer() = default;
   Status Record();
+  // Everything after the source: the DVR stage, targets, command buffer.
+  Status Finish(const TransferFunction& tf, const Eigen::AlignedBox3d& visible);
 
   RendererOptions options_;
   VulkanInstance instance_;

@@ -1,0 +1,356 @@
+// Rendering a brick store through PagedVolumeSource (atlas, page table,
+// in-shader fallback) against the TextureVolumeSource rendering of the same
+// volume, on the local Vulkan device (lavapipe in CI).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "client/brick/brick_store.h"
+#include "client/brick/brick_writer.h"
+#include "client/render/paged_volume_source.h"
+#include "client/render/volume_renderer.h"
+#include "tests/client/capture_sink.h"
+
+namespace cvbar {
+namespace {
+
+constexpr int kW = 128, kH = 96;
+constexpr int kEdge = 16;  // brick edge N
+
+// A ball of smooth shells (values 0..230): structure in every brick.
+Volume BallVolume(int size) {
+  Volume v;
+  v.dims = {size, size, size};
+  v.voxels.resize(v.voxel_count());
+  const double c = 0.5 * size;
+  for (int z = 0; z < size; ++z)
+    for (int y = 0; y < size; ++y)
+      for (int x = 0; x < size; ++x) {
+        const double r = std::sqrt((x - c) * (x - c) + (y - c) * (y - c) + (z - c) * (z - c));
+        const double val = r < 0.45 * size ? 130 + 100 * std::sin(0.35 * r + 0.2 * x) : 0;
+        v.voxels[x + size * (y + size * size_t(z))] = uint8_t(std::clamp(val, 0.0, 255.0));
+      }
+  v.source = "ball";
+  return v;
+}
+
+// Stripes along x: 255 in the second half of every 2N voxels, 0 elsewhere
+// (a sharp edge on every brick border of level 0).
+Volume StripeVolume(int size) {
+  Volume v;
+  v.dims = {size, size, size};
+  v.voxels.resize(v.voxel_count());
+  for (int z = 0; z < size; ++z)
+    for (int y = 0; y < size; ++y)
+      for (int x = 0; x < size; ++x)
+        v.voxels[x + size * (y + size * size_t(z))] = (x % (2 * kEdge)) >= kEdge ? 255 : 0;
+  v.source = "stripes";
+  return v;
+}
+
+// No black/white classification: every brick keeps its voxels, so the store
+// holds exactly the volume and the paged image can match the texture's.
+std::string WriteStore(const Volume& v, const std::string& name) {
+  const std::string path = ::testing::TempDir() + "/" + name + ".cvbs";
+  BrickWriterOptions wo;
+  wo.brick_edge = kEdge;
+  wo.black = 0;
+  wo.white = 1;
+  Result<BrickWriteStats> st = WriteBrickStore(*MakeVolumeSource(v), path, wo);
+  EXPECT_TRUE(st.ok()) << st.status().ToString();
+  return path;
+}
+
+TransferFunction Ramp() {
+  return TransferFunction::FromPoints(
+      {{0.0, {0, 0, 0, 0}}, {0.15, {0.2f, 0.1f, 0.0f, 0}}, {1.0, {1, 0.9f, 0.7f, 0.25f}}});
+}
+
+RendererOptions Options() {
+  RendererOptions opt;
+  opt.width_px = kW;
+  opt.height_px = kH;
+  return opt;
+}
+
+StereoFrame Frame() {
+  StereoRigOptions rig;
+  rig.canvas = CanvasGeometry::Centered(0.4, 0.3);
+  rig.width_px = kW;
+  rig.height_px = kH;
+  StereoFrame frame;
+  EXPECT_TRUE(
+      UpdateStereoFrame(rig, {0.02, 0.01, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
+  return frame;
+}
+
+SceneState Scene() {
+  SceneState s;
+  s.volume.scale = 2.0;  // 96 mm -> 0.19 m: most of the canvas
+  s.volume.world_from_volume = Eigen::AngleAxisd(0.4, Eigen::Vector3d(0.3, 1, 0.2).normalized());
+  return s;
+}
+
+std::unique_ptr<VolumeRenderer> TextureRenderer(Volume v) {
+  Result<std::unique_ptr<VolumeRenderer>> r =
+      VolumeRenderer::Create(Options(), std::move(v), Ramp());
+  EXPECT_TRUE(r.ok()) << r.status().ToString();
+  return r.ok() ? std::move(r).value() : nullptr;
+}
+
+// The paged renderer; *src points at its source (owned by the renderer).
+Result<std::unique_ptr<VolumeRenderer>> PagedRenderer(const std::string& path,
+                                                      PagedVolumeOptions po,
+                                                      PagedVolumeSource** src) {
+  Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(path);
+  if (!opened.ok()) return opened.status();
+  std::shared_ptr<const BrickStore> store(std::move(opened).value());
+  return VolumeRenderer::Create(
+      Options(),
+      [&](const VulkanDevice& device) -> Result<std::unique_ptr<VolumeSource>> {
+        CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PagedVolumeSource> p,
+                               PagedVolumeSource::Create(device, store, po));
+        *src = p.get();
+        return std::unique_ptr<VolumeSource>(std::move(p));
+      },
+      Ramp());
+}
+
+std::vector<uint8_t> Render(VolumeRenderer& r) {
+  CaptureSink sink;
+  Status s = r.RenderFrame(Frame(), Scene(), &sink);
+  EXPECT_TRUE(s.ok()) << s.ToString();
+  return s.ok() ? sink.images[0] : std::vector<uint8_t>();
+}
+
+// Frames until the source reports nothing missing (the cache finishes its
+// loads between frames), at most max_frames; returns the last image.
+std::vector<uint8_t> RenderUntilComplete(VolumeRenderer& r, PagedVolumeSource& src, int max_frames,
+                                         int* frames, const PagedVolumeOptions& po) {
+  std::vector<uint8_t> image;
+  for (*frames = 0; *frames < max_frames; ++*frames) {
+    image = Render(r);
+    const PagedVolumeStats st = src.stats();
+    // (f) budgets hold on every frame.
+    EXPECT_LE(st.gpu_bytes, st.gpu_budget_bytes);
+    EXPECT_LE(st.ram_peak_bytes, po.ram_budget_bytes);
+    EXPECT_LE(st.upload_peak_bytes,
+              std::max<uint64_t>(po.upload_budget_bytes, BrickPool::SlotBytes(src.store())));
+    if (st.complete_since >= 0 && *frames >= 2) break;
+    src.cache().WaitIdle(5.0);
+  }
+  return image;
+}
+
+struct Diff {
+  int max = 0;
+  double mean = 0;
+  double coverage = 0;  // of the reference: share of pixels with alpha > 0
+};
+
+Diff Compare(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
+  Diff d;
+  EXPECT_EQ(a.size(), b.size());
+  if (a.size() != b.size() || a.empty()) return d;
+  double sum = 0;
+  size_t covered = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const int e = std::abs(int(a[i]) - int(b[i]));
+    d.max = std::max(d.max, e);
+    sum += e;
+    if (i % 4 == 3 && b[i] > 0) ++covered;
+  }
+  d.mean = sum / double(a.size());
+  d.coverage = double(covered) / double(a.size() / 4);
+  return d;
+}
+
+PagedVolumeOptions RoomyOptions() {
+  PagedVolumeOptions po;
+  po.ram_budget_bytes = size_t(8) << 20;
+  po.gpu_budget_bytes = size_t(4) << 20;
+  po.pixel_error = 0.5;  // level 0 everywhere at this size
+  return po;
+}
+
+TEST(RenderPaged, FullyResidentMatchesTheTextureSource) {
+  const Volume v = BallVolume(96);
+  const std::string path = WriteStore(v, "ball");
+  std::unique_ptr<VolumeRenderer> ref = TextureRenderer(v);
+  ASSERT_NE(ref, nullptr);
+  const std::vector<uint8_t> want = Render(*ref);
+  PagedVolumeSource* src = nullptr;
+  const PagedVolumeOptions po = RoomyOptions();
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  int frames = 0;
+  const std::vector<uint8_t> got = RenderUntilComplete(**r, *src, 40, &frames, po);
+  const PagedVolumeStats st = src->stats();
+  EXPECT_GE(st.complete_since, 0) << st.Summary();
+  const Diff d = Compare(got, want);
+  std::printf("paged vs texture: max %d, mean %.4f per channel, coverage %.3f, %d frames\n", d.max,
+              d.mean, d.coverage, frames);
+  EXPECT_GT(d.coverage, 0.2);
+  EXPECT_LE(d.max, 2) << "after " << frames << " frames; " << st.Summary();
+  EXPECT_LT(d.mean, 0.1);
+}
+
+TEST(RenderPaged, SharpEdgesAcrossBrickBordersShowNoSeams) {
+  const Volume v = StripeVolume(96);
+  const std::string path = WriteStore(v, "stripes");
+  std::unique_ptr<VolumeRenderer> ref = TextureRenderer(v);
+  ASSERT_NE(ref, nullptr);
+  const std::vector<uint8_t> want = Render(*ref);
+  PagedVolumeSource* src = nullptr;
+  const PagedVolumeOptions po = RoomyOptions();
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  int frames = 0;
+  const std::vector<uint8_t> got = RenderUntilComplete(**r, *src, 40, &frames, po);
+  // The middle row crosses every stripe (a brick border at each edge).
+  const int y = kH / 2;
+  int row_max = 0;
+  for (int x = 0; x < kW * 4; ++x) {
+    const size_t i = size_t(y) * kW * 4 + x;
+    row_max = std::max(row_max, std::abs(int(got[i]) - int(want[i])));
+  }
+  EXPECT_LE(row_max, 2);
+  EXPECT_LE(Compare(got, want).max, 2);
+}
+
+TEST(RenderPaged, SmallPoolDrawsCoarseLevelsAndRecordsMisses) {
+  const Volume v = BallVolume(96);
+  const std::string path = WriteStore(v, "ball_small");
+  Result<std::unique_ptr<BrickStore>> store = BrickStore::Open(path);
+  ASSERT_TRUE(store.ok());
+  PagedVolumeOptions po = RoomyOptions();
+  // The coarsest level and 4 more slots.
+  po.gpu_budget_bytes = BrickPool::FixedBytes(**store) + 5 * BrickPool::SlotBytes(**store);
+  PagedVolumeSource* src = nullptr;
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  const std::vector<uint8_t> first = Render(**r);
+  Render(**r);  // reads the first frame's misses
+  // Drawn from the coarsest level: about the full image's coverage.
+  std::unique_ptr<VolumeRenderer> ref = TextureRenderer(v);
+  ASSERT_NE(ref, nullptr);
+  const double full = Compare(Render(*ref), Render(*ref)).coverage;
+  EXPECT_GT(Compare(first, first).coverage, 0.8 * full);
+  EXPECT_GT(src->stats().misses_last, 0u);
+  for (int f = 0; f < 6; ++f) {
+    src->cache().WaitIdle(5.0);
+    Render(**r);
+    EXPECT_LE(src->stats().gpu_bricks, 5u);
+    EXPECT_LE(src->stats().gpu_bytes, po.gpu_budget_bytes);
+  }
+  EXPECT_GT(src->stats().uploaded_bricks_total, 0u);
+}
+
+TEST(RenderPaged, OneBrickAFrameConvergesToTheFullImage) {
+  const Volume v = BallVolume(96);
+  const std::string path = WriteStore(v, "ball_slow");
+  std::unique_ptr<VolumeRenderer> ref = TextureRenderer(v);
+  ASSERT_NE(ref, nullptr);
+  const std::vector<uint8_t> want = Render(*ref);
+  PagedVolumeOptions po = RoomyOptions();
+  po.upload_budget_bytes = 8192;  // one 18^3 brick a frame
+  PagedVolumeSource* src = nullptr;
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  const std::vector<uint8_t> first = Render(**r);
+  src->cache().WaitIdle(5.0);
+  Render(**r);
+  EXPECT_GT(src->stats().misses_last, 0u);
+  EXPECT_GT(Compare(first, want).max, 2);  // coarse at first
+  int frames = 0;
+  const std::vector<uint8_t> got = RenderUntilComplete(**r, *src, 400, &frames, po);
+  EXPECT_GE(src->stats().complete_since, 0) << src->stats().Summary();
+  EXPECT_EQ(src->stats().misses_last, 0u);
+  EXPECT_LE(Compare(got, want).max, 2) << "after " << frames << " frames";
+  EXPECT_LE(src->stats().upload_peak_bytes, 8192u);
+}
+
+TEST(RenderPaged, BudgetBelowTheCoarsestLevelIsRefusedWithTheNumber) {
+  const std::string path = WriteStore(BallVolume(96), "ball_budget");
+  PagedVolumeOptions po = RoomyOptions();
+  po.gpu_budget_bytes = 1024;
+  PagedVolumeSource* src = nullptr;
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_NE(r.status().message().find("--gpu-budget: 1.0 KiB is smaller than the coarsest level ("),
+            std::string::npos)
+      << r.status().message();
+  EXPECT_NE(r.status().message().find("KiB needed)"), std::string::npos) << r.status().message();
+}
+
+TEST(RenderPaged, CorruptBrickIsReportedAndItsCoarserLevelDrawn) {
+  const std::string path = WriteStore(BallVolume(96), "ball_corrupt");
+  // Flip a payload byte of level-0 brick (2, 2, 2): the middle of the ball.
+  uint64_t offset = 0;
+  {
+    Result<std::unique_ptr<BrickStore>> s = BrickStore::Open(path);
+    ASSERT_TRUE(s.ok());
+    const BrickEntry* e = (*s)->Info(0, 2, 2, 2);
+    ASSERT_NE(e, nullptr);
+    ASSERT_GT(e->compressed_bytes, 0u);
+    offset = e->offset + e->compressed_bytes / 2;
+  }
+  {
+    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekg(std::streamoff(offset));
+    char c = 0;
+    f.read(&c, 1);
+    c = char(c ^ 0x5a);
+    f.seekp(std::streamoff(offset));
+    f.write(&c, 1);
+  }
+  PagedVolumeSource* src = nullptr;
+  const PagedVolumeOptions po = RoomyOptions();
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  std::vector<Status> failures;
+  std::vector<uint8_t> image;
+  for (int f = 0; f < 30; ++f) {
+    image = Render(**r);
+    for (Status& s : src->TakeFailures()) failures.push_back(s);
+    src->cache().WaitIdle(5.0);
+  }
+  ASSERT_EQ(failures.size(), 1u);
+  EXPECT_NE(failures[0].message().find("brick (level 0, 2, 2, 2)"), std::string::npos)
+      << failures[0].message();
+  const BrickId id = BrickId(src->store().Info(0, 2, 2, 2) - &src->store().entry(0));
+  EXPECT_EQ(src->pool().entry(id), kPageFailed);
+  EXPECT_GT(Compare(image, image).coverage, 0.2);  // still drawn
+  EXPECT_EQ(src->stats().misses_last, 0u);         // the failed brick is not missed forever
+}
+
+TEST(RenderPaged, SlicesRefuseABrickStore) {
+  const std::string path = WriteStore(BallVolume(32), "ball_slices");
+  Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(path);
+  ASSERT_TRUE(opened.ok());
+  std::shared_ptr<const BrickStore> store(std::move(opened).value());
+  RendererOptions opt = Options();
+  opt.method = DvrMethod::kSlices;
+  Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create(
+      opt,
+      [&](const VulkanDevice& device) -> Result<std::unique_ptr<VolumeSource>> {
+        CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PagedVolumeSource> p,
+                               PagedVolumeSource::Create(device, store, RoomyOptions()));
+        return std::unique_ptr<VolumeSource>(std::move(p));
+      },
+      Ramp());
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(r.status().message().find("--method slices"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace cvbar
