@@ -9,9 +9,11 @@
 #include <sstream>
 #include <vector>
 
+#include "client/brick/brick_store.h"
 #include "client/pose/pose_client.h"
 #include "client/render/output_sink.h"
 #include "client/render/overlay_stage.h"
+#include "client/render/paged_volume_source.h"
 #include "client/render/pose_input.h"
 #include "client/render/screen_config.h"
 #include "client/render/volume_renderer.h"
@@ -70,7 +72,19 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
             "status panel (frame rate, pose age, tracked, warnings) in each\n"
             "output's top-left corner")
       .Value("volume", &o->volume_path, "PATH",
-             "NIfTI-1 .nii/.nii.gz or raw file\n(default " + std::string(kDefaultVolumePath) + ")")
+             "NIfTI-1 .nii/.nii.gz, raw file or cvbar-brick store (.cvbs)\n(default " +
+                 std::string(kDefaultVolumePath) + ")")
+      .Value("ram-budget", "MIB", "brick store: decoded bricks in RAM (default 512)",
+             positive(&o->ram_budget_mib))
+      .Value("gpu-budget", "MIB",
+             "brick store: brick pool and page table on the GPU (default: half\n"
+             "the VK_EXT_memory_budget heap budget, else 256)",
+             positive(&o->gpu_budget_mib))
+      .Value("upload-budget", "MIB", "brick store: bricks uploaded per frame (default 32)",
+             positive(&o->upload_budget_mib))
+      .Value("pixel-error", "PX",
+             "brick store: voxel footprint allowed before a finer level is\nneeded (default 1)",
+             positive(&o->pixel_error))
       .Value("raw-dims", "X,Y,Z", "read --volume as raw voxels of these dims",
              [raw, have_raw](const std::string& text) {
                Eigen::Vector3d d;
@@ -102,6 +116,8 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
              "centre of the volume box in metres (default 0,0,0:\n"
              "half in front of, half behind the canvas)")
       .Value("frames", &o->frames, "N", "stereo frames to render (default 1)")
+      .Value("hold-after", &o->hold_after, "N",
+             "--head-path orbit: the head stops at frame N (default: never)")
       .Value("head-path", "PATH", "orbit: a fixed viewer on a repeatable path (no pose service)",
              [o](const std::string& text) {
                if (text != "orbit") return InvalidArgument("'" + text + "' is not orbit");
@@ -204,15 +220,17 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
 // frame (repeatable, so runs compare).
 class OrbitPoseInput final : public PoseInput {
  public:
-  explicit OrbitPoseInput(double ipd_m) : ipd_m_(ipd_m) {}
+  OrbitPoseInput(double ipd_m, int hold_after) : ipd_m_(ipd_m), hold_after_(hold_after) {}
   Result<ViewerPose> Sample(uint64_t frame_index, int64_t t_display_ns) override {
-    return FixedPoseInput(OrbitHeadPosition(static_cast<int>(frame_index)), ipd_m_)
-        .Sample(frame_index, t_display_ns);
+    int f = static_cast<int>(frame_index);
+    if (hold_after_ >= 0) f = std::min(f, hold_after_);
+    return FixedPoseInput(OrbitHeadPosition(f), ipd_m_).Sample(frame_index, t_display_ns);
   }
   std::string Describe() const override { return "--head-path orbit"; }
 
  private:
   double ipd_m_;
+  int hold_after_ = -1;
 };
 
 // The pose input of --head, --poses or --connect; *canvas_w/h from the
@@ -220,7 +238,8 @@ class OrbitPoseInput final : public PoseInput {
 Result<std::unique_ptr<PoseInput>> OpenPoseInput(const RenderAppOptions& o, double* canvas_w,
                                                  double* canvas_h) {
   if (o.head) return std::unique_ptr<PoseInput>(new FixedPoseInput(*o.head, o.ipd_m));
-  if (!o.head_path.empty()) return std::unique_ptr<PoseInput>(new OrbitPoseInput(o.ipd_m));
+  if (!o.head_path.empty())
+    return std::unique_ptr<PoseInput>(new OrbitPoseInput(o.ipd_m, o.hold_after));
   PoseInputOptions pi;
   pi.object = o.object;
   pi.ipd_m = o.ipd_m;
@@ -319,6 +338,9 @@ Status RenderAppOptions::Check() const {
   if (!head_path.empty() && head)
     return InvalidArgument("--head-path: give it or --head, not both");
   if (pose_timeout_ms < 1) return InvalidArgument("--pose-timeout-ms: must be >= 1");
+  if (hold_after < -1) return InvalidArgument("--hold-after: must be >= 0");
+  if (hold_after >= 0 && head_path.empty())
+    return InvalidArgument("--hold-after: needs --head-path orbit");
   if (head && !poses_path.empty()) return InvalidArgument("--head/--poses: give one");
   if (!head_path.empty() && !poses_path.empty())
     return InvalidArgument("--head-path/--poses: give one");
@@ -425,8 +447,16 @@ int RunRenderApp(const RenderAppOptions& options) {
   Result<std::unique_ptr<OutputSink>> sink = CreateSink(options.sink, options.out_dir);
   if (!sink.ok()) return fail(sink.status());
   CoverageTap tap(sink->get());
-  Result<Volume> volume =
-      options.raw ? LoadRawVolume(*options.raw) : LoadVolume(options.volume_path);
+  // A brick store: opened (mmap), its coarsest level read for the look.
+  std::shared_ptr<const BrickStore> store;
+  if (!options.raw && IsBrickStorePath(options.volume_path)) {
+    Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(options.volume_path);
+    if (!opened.ok()) return fail(opened.status());
+    store = std::move(opened).value();
+  }
+  Result<Volume> volume = store         ? ReadCoarsestLevel(*store)
+                          : options.raw ? LoadRawVolume(*options.raw)
+                                        : LoadVolume(options.volume_path);
   if (!volume.ok()) return fail(volume.status());
   if (options.canvas_width_m > 0) {
     canvas_w = options.canvas_width_m;
@@ -449,8 +479,26 @@ int RunRenderApp(const RenderAppOptions& options) {
   Result<Look> look = ChooseLook(*volume, options.look);
   if (!look.ok()) return fail(look.status());
   std::printf("render: %s\n", look->Describe().c_str());
-  Result<std::unique_ptr<VolumeRenderer>> renderer =
-      VolumeRenderer::Create(ro, std::move(volume).value(), look->tf);
+  PagedVolumeSource* paged = nullptr;  // owned by the renderer
+  Result<std::unique_ptr<VolumeRenderer>> renderer = Internal("no renderer");
+  if (store) {
+    PagedVolumeOptions po;
+    po.ram_budget_bytes = size_t(options.ram_budget_mib * 1048576.0);
+    po.gpu_budget_bytes = size_t(options.gpu_budget_mib * 1048576.0);
+    po.upload_budget_bytes = size_t(options.upload_budget_mib * 1048576.0);
+    po.pixel_error = options.pixel_error;
+    renderer = VolumeRenderer::Create(
+        ro,
+        [&](const VulkanDevice& device) -> Result<std::unique_ptr<VolumeSource>> {
+          CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PagedVolumeSource> src,
+                                 PagedVolumeSource::Create(device, store, po));
+          paged = src.get();
+          return std::unique_ptr<VolumeSource>(std::move(src));
+        },
+        look->tf);
+  } else {
+    renderer = VolumeRenderer::Create(ro, std::move(volume).value(), look->tf);
+  }
   if (!renderer.ok()) return fail(renderer.status());
   WarpStage* warp = nullptr;  // owned by the renderer
   if (screens) {
@@ -525,7 +573,16 @@ int RunRenderApp(const RenderAppOptions& options) {
                       viewer->tracked ? "TRACKED" : "NOT TRACKED", viewer->stale ? " STALE" : "");
       }
       std::snprintf(eyes, sizeof eyes, "EYES %s", viewer->eyes_from_tracker ? "TRACKER" : "IPD");
-      overlay->SetLines({rate, pose, eyes, viewer->warning});
+      char bricks[48] = "";
+      if (paged != nullptr && viewer->warning.empty()) {
+        // The brick counters where no warning needs the line.
+        const PagedVolumeStats st = paged->stats();
+        std::snprintf(bricks, sizeof bricks, "REQ %llu RAM %llu GPU %llu MISS %llu UP %.1fMB",
+                      (unsigned long long)st.requested, (unsigned long long)st.ram_bricks,
+                      (unsigned long long)st.gpu_bricks, (unsigned long long)st.misses_last,
+                      1e-6 * double(st.uploaded_bytes_last));
+      }
+      overlay->SetLines({rate, pose, eyes, bricks[0] ? bricks : viewer->warning});
     }
     // The tool's plane; a frame without the tool keeps the last one.
     if (viewer->tool) scene.clip = ClipPlaneFromTool(*viewer->tool, viewer->head_in_world);
@@ -619,6 +676,11 @@ int RunRenderApp(const RenderAppOptions& options) {
     std::printf("render: fixed sampling, step %.2f voxels\n", options.dvr.step_voxels);
   }
   if (stale_frames > 0) std::printf("render: %d frames with a stale pose\n", stale_frames);
+  if (paged != nullptr) {
+    for (const Status& s : paged->TakeFailures())
+      std::printf("render: %s (its coarser level drawn)\n", s.message().c_str());
+    std::printf("render: bricks: %s\n", paged->stats().Summary().c_str());
+  }
   std::printf("render: last head position (%.3f, %.3f, %.3f) m, output %s\n",
               frame.head_in_world.x(), frame.head_in_world.y(), frame.head_in_world.z(),
               options.sink == SinkKind::kNull ? "none (null sink)" : options.out_dir.c_str());

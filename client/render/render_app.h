@@ -7,6 +7,10 @@
 // stream (the object named by --object). The look (--preset, --tf,
 // --window; ChooseLook) is printed before rendering:
 //   render: look mri-brain (MRI, histogram: ...), window 62.2..119.8 data units
+// A brick store (--volume X.cvbs, by extension or magic) renders through
+// PagedVolumeSource with --ram-budget, --gpu-budget, --upload-budget (MiB);
+// its look comes from the coarsest level, and the end adds a line
+//   render: bricks: requested 120, resident RAM 300 / GPU 250 bricks ..., complete since frame 12
 // At the end it prints
 //   render: 10 stereo frames, 8.13 stereo frames/s, coverage 31.0%, volume 110.2 ms[, warp
 //   0.42 ms], readback 4.1 ms per stereo frame (800x600 per eye, device llvmpipe ...)
@@ -68,6 +72,15 @@ struct RenderAppOptions {
   Eigen::Vector3d volume_center = Eigen::Vector3d::Zero();
   // Head path: "" (fixed --head or the pose stream) or "orbit".
   std::string head_path;
+  // --hold-after N: the orbit stops at frame N (the head holds still), so a
+  // brick store's refinement after the movement is measured. -1: never.
+  int hold_after = -1;
+  // Brick stores (--volume X.cvbs): budgets in MiB (0: the default rule
+  // of PagedVolumeOptions for the GPU) and the screen-space error.
+  double ram_budget_mib = 512;
+  double gpu_budget_mib = 0;
+  double upload_budget_mib = 32;
+  double pixel_error = 1.0;
   // Output.
   int frames = 1;
   SinkKind sink = SinkKind::kPng;
@@ -106,7 +119,8 @@ struct RenderAppOptions {
 ClipPlane ClipPlaneFromTool(const ToolPose& tool, const Eigen::Vector3d& viewer_in_world);
 
 // --head-path orbit: the head at frame f of a repeatable path in front of
-// the canvas (metres): a horizontal figure of eight 0.6 m out, period 240 frames.
+// the canvas (metres): a horizontal figure of eight 0.6 m out, period 240
+// frames. With --hold-after N, frames after N stay at frame N's position.
 Eigen::Vector3d OrbitHeadPosition(int frame);
 
 // Parses argv (argv[0] is skipped) and runs Check(). kInvalidArgument naming

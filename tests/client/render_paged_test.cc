@@ -15,6 +15,7 @@
 #include "client/brick/brick_store.h"
 #include "client/brick/brick_writer.h"
 #include "client/render/paged_volume_source.h"
+#include "client/render/transfer_function.h"
 #include "client/render/volume_renderer.h"
 #include "tests/client/capture_sink.h"
 
@@ -351,6 +352,86 @@ TEST(RenderPaged, SlicesRefuseABrickStore) {
   EXPECT_EQ(r.status().code(), StatusCode::kFailedPrecondition);
   EXPECT_NE(r.status().message().find("--method slices"), std::string::npos);
 }
+
+}  // namespace
+}  // namespace cvbar
+
+namespace cvbar {
+namespace {
+
+// Colin27 (ch2better) from its brick store against the texture rendering
+// of the same file: exact (no black/white classification: max 2/255), and
+// with cvbar-brick's defaults (1 % black bricks are skipped, so faint voxels
+// in them go: the mean stays tiny; measured max 44/255 on a few pixels).
+void ExpectColin27(bool classify) {
+  const char* kPath = "/usr/share/mricron/templates/ch2better.nii.gz";
+  if (!std::filesystem::exists(kPath)) GTEST_FAIL() << kPath << " missing";
+  Result<Volume> v = LoadVolume(kPath);
+  ASSERT_TRUE(v.ok()) << v.status().ToString();
+  Result<Look> look = ChooseLook(*v);
+  ASSERT_TRUE(look.ok());
+  const std::string path = ::testing::TempDir() + "/colin27.cvbs";
+  BrickWriterOptions wo;
+  wo.brick_edge = 32;
+  if (!classify) {
+    wo.black = 0;
+    wo.white = 1;
+  }
+  ASSERT_TRUE(WriteBrickStore(*MakeVolumeSource(*v), path, wo).ok());
+  RendererOptions opt;
+  opt.width_px = 256;
+  opt.height_px = 192;
+  StereoRigOptions rig;
+  rig.canvas = CanvasGeometry::Centered(0.4, 0.3);
+  rig.width_px = opt.width_px;
+  rig.height_px = opt.height_px;
+  StereoFrame frame;
+  ASSERT_TRUE(
+      UpdateStereoFrame(rig, {0.03, 0.02, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
+  SceneState scene;
+  Result<std::unique_ptr<VolumeRenderer>> ref = VolumeRenderer::Create(opt, *v, look->tf);
+  ASSERT_TRUE(ref.ok()) << ref.status().ToString();
+  CaptureSink want;
+  ASSERT_TRUE((*ref)->RenderFrame(frame, scene, &want).ok());
+
+  Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(path);
+  ASSERT_TRUE(opened.ok());
+  std::shared_ptr<const BrickStore> store(std::move(opened).value());
+  PagedVolumeOptions po;
+  po.ram_budget_bytes = size_t(64) << 20;
+  po.gpu_budget_bytes = size_t(64) << 20;
+  po.pixel_error = 0.5;
+  PagedVolumeSource* src = nullptr;
+  Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create(
+      opt,
+      [&](const VulkanDevice& device) -> Result<std::unique_ptr<VolumeSource>> {
+        CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PagedVolumeSource> p,
+                               PagedVolumeSource::Create(device, store, po));
+        src = p.get();
+        return std::unique_ptr<VolumeSource>(std::move(p));
+      },
+      look->tf);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  CaptureSink got;
+  int f = 0;
+  for (; f < 30; ++f) {
+    ASSERT_TRUE((*r)->RenderFrame(frame, scene, &got).ok());
+    if (src->stats().complete_since >= 0 && f >= 2) break;
+    src->cache().WaitIdle(10.0);
+  }
+  EXPECT_GE(src->stats().complete_since, 0) << src->stats().Summary();
+  for (int e = 0; e < 2; ++e) {
+    const Diff d = Compare(got.images[e], want.images[e]);
+    std::printf("colin27 (%s) eye %d: max %d, mean %.4f, coverage %.3f after %d frames\n",
+                classify ? "1% black" : "exact", e, d.max, d.mean, d.coverage, f + 1);
+    EXPECT_GT(d.coverage, 0.1);
+    if (!classify) EXPECT_LE(d.max, 2);
+    EXPECT_LT(d.mean, classify ? 0.05 : 0.01);
+  }
+}
+
+TEST(RenderPaged, Colin27FromAnExactStoreMatchesTheTextureRendering) { ExpectColin27(false); }
+TEST(RenderPaged, Colin27WithBlackBricksStaysCloseToTheTextureRendering) { ExpectColin27(true); }
 
 }  // namespace
 }  // namespace cvbar
