@@ -661,8 +661,8 @@ std::vector<Status> PagedVolumeSource::TakeFailures() {
   return out;
 }
 
-Result<Volume> ReadCoarsestLevel(const BrickStore& store) {
-  const int top = store.level_count() - 1;
+Result<Volume> ReadLevel(const BrickStore& store, int top) {
+  CVBAR_CHECK(top >= 0 && top < store.level_count());
   const LevelEntry& le = store.level(top);
   const int n = store.brick_edge(), e = n + 2;
   const bool wide = store.voxel_type() == BrickVoxelType::kU16;
@@ -701,6 +701,16 @@ Result<Volume> ReadCoarsestLevel(const BrickStore& store) {
             }
       }
   return v;
+}
+
+Result<Volume> ReadLookLevel(const BrickStore& store, size_t max_voxels) {
+  int level = store.level_count() - 1;
+  while (level > 0) {
+    const LevelEntry& le = store.level(level - 1);
+    if (size_t(le.dims[0]) * le.dims[1] * le.dims[2] > max_voxels) break;
+    --level;
+  }
+  return ReadLevel(store, level);
 }
 
 bool IsBrickStorePath(const std::string& path) {

@@ -447,14 +447,15 @@ int RunRenderApp(const RenderAppOptions& options) {
   Result<std::unique_ptr<OutputSink>> sink = CreateSink(options.sink, options.out_dir);
   if (!sink.ok()) return fail(sink.status());
   CoverageTap tap(sink->get());
-  // A brick store: opened (mmap), its coarsest level read for the look.
+  // A brick store: opened (mmap), its finest level of at most 64 M voxels read
+  // for the look, then dropped (the RAM budget is the cache's).
   std::shared_ptr<const BrickStore> store;
   if (!options.raw && IsBrickStorePath(options.volume_path)) {
     Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(options.volume_path);
     if (!opened.ok()) return fail(opened.status());
     store = std::move(opened).value();
   }
-  Result<Volume> volume = store         ? ReadCoarsestLevel(*store)
+  Result<Volume> volume = store         ? ReadLookLevel(*store)
                           : options.raw ? LoadRawVolume(*options.raw)
                                         : LoadVolume(options.volume_path);
   if (!volume.ok()) return fail(volume.status());
@@ -479,6 +480,7 @@ int RunRenderApp(const RenderAppOptions& options) {
   Result<Look> look = ChooseLook(*volume, options.look);
   if (!look.ok()) return fail(look.status());
   std::printf("render: %s\n", look->Describe().c_str());
+  if (store) *volume = Volume();
   PagedVolumeSource* paged = nullptr;  // owned by the renderer
   Result<std::unique_ptr<VolumeRenderer>> renderer = Internal("no renderer");
   if (store) {
@@ -679,7 +681,22 @@ int RunRenderApp(const RenderAppOptions& options) {
   if (paged != nullptr) {
     for (const Status& s : paged->TakeFailures())
       std::printf("render: %s (its coarser level drawn)\n", s.message().c_str());
-    std::printf("render: bricks: %s\n", paged->stats().Summary().c_str());
+    const PagedVolumeStats st = paged->stats();
+    rusage u;
+    getrusage(RUSAGE_SELF, &u);
+    char held[96] = "";
+    if (options.hold_after >= 0 && options.hold_after < options.frames) {
+      if (st.complete_since >= 0) {
+        std::snprintf(held, sizeof held, ", full resolution %lld frames after the head stopped",
+                      (long long)std::max<int64_t>(0, st.complete_since - options.hold_after));
+      } else {
+        std::snprintf(held, sizeof held,
+                      ", not at full resolution %d frames after the head stopped",
+                      options.frames - 1 - options.hold_after);
+      }
+    }
+    std::printf("render: bricks: %s%s, upload %.0f MB/s, peak RSS %.1f MiB\n", st.Summary().c_str(),
+                held, st.upload_mb_per_s, u.ru_maxrss / 1024.0);
   }
   std::printf("render: last head position (%.3f, %.3f, %.3f) m, output %s\n",
               frame.head_in_world.x(), frame.head_in_world.y(), frame.head_in_world.z(),

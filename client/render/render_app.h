@@ -9,7 +9,8 @@
 //   render: look mri-brain (MRI, histogram: ...), window 62.2..119.8 data units
 // A brick store (--volume X.cvbs, by extension or magic) renders through
 // PagedVolumeSource with --ram-budget, --gpu-budget, --upload-budget (MiB);
-// its look comes from the coarsest level, and the end adds a line
+// its look comes from its finest level of at most 64 M voxels (ReadLookLevel),
+// and the end adds a line
 //   render: bricks: requested 120, resident RAM 300 / GPU 250 bricks ..., complete since frame 12
 // At the end it prints
 //   render: 10 stereo frames, 8.13 stereo frames/s, coverage 31.0%, volume 110.2 ms[, warp
