@@ -12,7 +12,11 @@
 // to the box of visible bricks. The step and the stride may change between
 // frames (SetStepVoxels, SetPixelStride); the command buffer stays as recorded.
 // Empty-space skipping and gradient shading are specialization constants,
-// fixed when the pipeline is built.
+// fixed when the pipeline is built. A paged source (VolumeBindings::paged(),
+// a brick store) gets dvr_paged.comp.spv, the same shader built with
+// -DPAGED, with its page table, miss bits and constants bound at 5..7; each
+// dispatch is then followed by a barrier making the miss bits visible to the
+// next viewport and to the host.
 //
 //   DvrOptions dvr;  // 1 voxel steps, stop at alpha 0.95, skipping on
 //   Result<std::unique_ptr<DvrStage>> stage = DvrStage::Create(device, source, tf, dvr);

@@ -3,7 +3,8 @@
 // Owns the Vulkan instance and device, the volume (through a VolumeSource),
 // the stage list ({DvrStage}, or {SliceStage} with DvrMethod::kSlices) and
 // one ViewportTarget per viewport. The frame's command buffer is recorded
-// once at creation; RenderFrame() writes the per-viewport uniforms, submits,
+// once at creation; RenderFrame() lets the source prepare the frame (a brick
+// store plans and submits its uploads), writes the per-viewport uniforms, submits,
 // waits on a fence and hands every viewport's image to an OutputSink. The
 // per-frame path creates no Vulkan object and allocates nothing itself (a
 // PNG sink allocates for encoding).

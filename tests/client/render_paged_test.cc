@@ -15,6 +15,7 @@
 #include "client/brick/brick_store.h"
 #include "client/brick/brick_writer.h"
 #include "client/render/paged_volume_source.h"
+#include "client/render/render_app.h"
 #include "client/render/transfer_function.h"
 #include "client/render/volume_renderer.h"
 #include "tests/client/capture_sink.h"
@@ -353,11 +354,6 @@ TEST(RenderPaged, SlicesRefuseABrickStore) {
   EXPECT_NE(r.status().message().find("--method slices"), std::string::npos);
 }
 
-}  // namespace
-}  // namespace cvbar
-
-namespace cvbar {
-namespace {
 
 // Colin27 (ch2better) from its brick store against the texture rendering
 // of the same file: exact (no black/white classification: max 2/255), and
@@ -432,6 +428,42 @@ void ExpectColin27(bool classify) {
 
 TEST(RenderPaged, Colin27FromAnExactStoreMatchesTheTextureRendering) { ExpectColin27(false); }
 TEST(RenderPaged, Colin27WithBlackBricksStaysCloseToTheTextureRendering) { ExpectColin27(true); }
+
+
+TEST(RenderPagedApp, BudgetAndHoldOptionsAreChecked) {
+  const char* ok[] = {"cvbar-render", "--head-path",     "orbit", "--hold-after",
+                      "10",           "--gpu-budget",    "64",    "--ram-budget",
+                      "128",          "--upload-budget", "8"};
+  Result<RenderAppOptions> o = ParseRenderAppArgs(11, ok);
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  EXPECT_EQ(o->hold_after, 10);
+  EXPECT_EQ(o->gpu_budget_mib, 64);
+  EXPECT_EQ(o->ram_budget_mib, 128);
+  EXPECT_EQ(o->upload_budget_mib, 8);
+  const char* no_orbit[] = {"cvbar-render", "--head", "0,0,0.6", "--hold-after", "3"};
+  Result<RenderAppOptions> bad = ParseRenderAppArgs(5, no_orbit);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("--hold-after"), std::string::npos);
+  const char* zero[] = {"cvbar-render", "--gpu-budget", "0"};
+  Result<RenderAppOptions> z = ParseRenderAppArgs(3, zero);
+  ASSERT_FALSE(z.ok());
+  EXPECT_NE(z.status().message().find("--gpu-budget"), std::string::npos);
+}
+
+TEST(RenderPagedApp, StoresAreRecognisedByExtensionOrMagic) {
+  const std::string path = WriteStore(BallVolume(32), "ball_magic");
+  EXPECT_TRUE(IsBrickStorePath(path));
+  const std::string renamed = ::testing::TempDir() + "/ball_magic.bin";
+  std::filesystem::copy_file(path, renamed, std::filesystem::copy_options::overwrite_existing);
+  EXPECT_TRUE(IsBrickStorePath(renamed));
+  EXPECT_FALSE(IsBrickStorePath("/usr/share/mricron/templates/ch2better.nii.gz"));
+  // The look level is the full volume here (it fits), the same voxels.
+  Result<std::unique_ptr<BrickStore>> s = BrickStore::Open(path);
+  ASSERT_TRUE(s.ok());
+  Result<Volume> level0 = ReadLookLevel(**s);
+  ASSERT_TRUE(level0.ok());
+  EXPECT_EQ(level0->voxels, BallVolume(32).voxels);
+}
 
 }  // namespace
 }  // namespace cvbar
