@@ -204,6 +204,30 @@ TEST(RenderPaged, FullyResidentMatchesTheTextureSource) {
   EXPECT_LT(d.mean, 0.1);
 }
 
+TEST(RenderPaged, SixteenBitStoreMatchesTheTextureSource) {
+  Volume v = BallVolume(64);
+  v.voxels16.resize(v.voxel_count());
+  for (size_t i = 0; i < v.voxel_count(); ++i)
+    v.voxels16[i] = uint16_t(v.voxels[i] * 257 + (i * 2654435761u >> 24) % 200);
+  const std::string path = WriteStore(v, "ball16");
+  Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(path);
+  ASSERT_TRUE(opened.ok());
+  ASSERT_EQ((*opened)->voxel_type(), BrickVoxelType::kU16);
+  std::unique_ptr<VolumeRenderer> ref = TextureRenderer(v);
+  ASSERT_NE(ref, nullptr);
+  const std::vector<uint8_t> want = Render(*ref);
+  PagedVolumeSource* src = nullptr;
+  const PagedVolumeOptions po = RoomyOptions();
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  int frames = 0;
+  const std::vector<uint8_t> got = RenderUntilComplete(**r, *src, 40, &frames, po);
+  const Diff d = Compare(got, want);
+  EXPECT_GT(d.coverage, 0.05);  // 64^3: a smaller box
+  EXPECT_LE(d.max, 2);
+  EXPECT_LT(d.mean, 0.1);
+}
+
 TEST(RenderPaged, SharpEdgesAcrossBrickBordersShowNoSeams) {
   const Volume v = StripeVolume(96);
   const std::string path = WriteStore(v, "stripes");
@@ -354,7 +378,6 @@ TEST(RenderPaged, SlicesRefuseABrickStore) {
   EXPECT_NE(r.status().message().find("--method slices"), std::string::npos);
 }
 
-
 // Colin27 (ch2better) from its brick store against the texture rendering
 // of the same file: exact (no black/white classification: max 2/255), and
 // with cvbar-brick's defaults (1 % black bricks are skipped, so faint voxels
@@ -428,7 +451,6 @@ void ExpectColin27(bool classify) {
 
 TEST(RenderPaged, Colin27FromAnExactStoreMatchesTheTextureRendering) { ExpectColin27(false); }
 TEST(RenderPaged, Colin27WithBlackBricksStaysCloseToTheTextureRendering) { ExpectColin27(true); }
-
 
 TEST(RenderPagedApp, BudgetAndHoldOptionsAreChecked) {
   const char* ok[] = {"cvbar-render", "--head-path",     "orbit", "--hold-after",
