@@ -120,8 +120,14 @@ void main() {
                    (float(px.y) + centre) * u.pixel_dy_world.xyz;
   vec3 dir_world = normalize(on_canvas - eye);
 #ifdef PAGED
-  // A ray cell's footprint per metre along the ray (radians per cell).
-  float footprint = length(u.pixel_dx_world.xyz) * float(stride) / length(on_canvas - eye);
+  // A ray cell's footprint per metre along the ray (radians per cell), as
+  // the scheduler reckons it: a pixel over the eye's distance from the
+  // canvas plane, the same for every ray, so the rays never want a finer
+  // level than the one it planned for their brick.
+  vec3 canvas_n = normalize(cross(u.pixel_dx_world.xyz, u.pixel_dy_world.xyz));
+  float eye_distance = abs(dot(eye - u.pixel00_world.xyz, canvas_n));
+  float footprint = max(length(u.pixel_dx_world.xyz), length(u.pixel_dy_world.xyz)) *
+                    float(stride) / max(eye_distance, 1e-6);
 #endif
   // t is metres along the ray in the world; o + t * d is the texture position.
   vec3 o = (u.texture_from_world * vec4(eye, 1.0)).xyz;
@@ -178,8 +184,13 @@ void main() {
       bool constant = false;
       float value = 0.0;
       const bool kCells = true;  // the page table is read per level-0 brick
+      // Steps per sample in this cell: 2^L for the level L the distance
+      // needs, so a coarse region costs what its resolution is worth (the
+      // samples stay on the ray's step grid; alpha is corrected below).
+      float kstep = 1.0;
 #else
       const bool kCells = kSkipEmpty;
+      const float kstep = 1.0;
 #endif
       if (kCells) {
         vec3 pb = ob + t * (d * u.grid_scale.xyz);
@@ -202,6 +213,7 @@ void main() {
         // voxels) may span pixel_error pixels of footprint.
         int coarsest = int(u.lod.y);
         int level = clamp(int(floor(log2(max(t * footprint * u.lod.x, 1e-30)))), 0, coarsest);
+        kstep = exp2(float(level));
         uint entry = kPageSkip;
         ivec3 bl = b;
         bool first = true;
@@ -252,6 +264,10 @@ void main() {
         float v = kColour ? s.a : s.r;
         vec4 c = Classify(v);
         if (kColour) c.rgb = s.rgb;
+#ifdef PAGED
+        // The table's alpha is per step; kstep steps: 1 - (1 - a)^kstep.
+        if (kstep > 1.0) c.a = 1.0 - pow(1.0 - c.a, kstep);
+#endif
         if (kMip) {
           if (c.a > 0.0 && v > v_max) {
             v_max = v;
@@ -290,7 +306,7 @@ void main() {
             break;
           }
         }
-        k += 1.0;
+        k += kstep;
         t = base + k * dt;
       } while (t < t_end);
     }

@@ -118,9 +118,11 @@ void BrickScheduler::Emit(BrickId id, BrickPriority tier, float score,
   if (tier == BrickPriority::kVisible) last_wanted_frame_[id] = frame_counter_;
 }
 
-void BrickScheduler::Walk(const std::vector<View>& views, BrickPriority tier,
-                          std::vector<BrickRequest>* out) {
-  const bool visible_pass = tier == BrickPriority::kVisible;
+size_t BrickScheduler::Walk(const std::vector<View>& views, BrickPriority tier, double threshold,
+                            std::vector<BrickRequest>* out) {
+  const bool count_only = out == nullptr;
+  const bool visible_pass = tier == BrickPriority::kVisible && !count_only;
+  size_t leaves = 0;
   const int top = store_.level_count() - 1;
   const LevelEntry& tl = store_.level(top);
   stack_.clear();
@@ -139,8 +141,12 @@ void BrickScheduler::Walk(const std::vector<View>& views, BrickPriority tier,
     if (!Error(views, n.level, n.x, n.y, n.z, /*cull=*/true, &err)) continue;
     const BrickEntry& e = store_.entry(id);
     const bool no_voxels = (e.flags & (kBrickBlack | kBrickWhite)) != 0;
-    if (n.level == 0 || no_voxels || err <= options_.pixel_error) {
+    if (n.level == 0 || no_voxels || err <= threshold) {
       // A leaf.
+      if (count_only) {
+        leaves += HasPayload(id) ? 1 : 0;
+        continue;
+      }
       if (visible_pass) {
         const int s = 1 << n.level;  // level-0 bricks per axis under it
         for (int z = n.z * s; z < std::min((n.z + 1) * s, l0.grid[2]); ++z)
@@ -150,6 +156,7 @@ void BrickScheduler::Walk(const std::vector<View>& views, BrickPriority tier,
                   int8_t(n.level);
       }
       if (HasPayload(id)) {
+        ++leaves;
         Emit(id, tier, float(err), out);
         if (visible_pass && n.level > 0) leaves_.push_back({id, float(err)});
       }
@@ -162,6 +169,7 @@ void BrickScheduler::Walk(const std::vector<View>& views, BrickPriority tier,
         stack_.push_back({n.level - 1, cx, cy, cz});
     }
   }
+  return leaves;
 }
 
 void BrickScheduler::Plan(const StereoFrame& frame, const VolumeInfo& info,
@@ -188,8 +196,17 @@ void BrickScheduler::Plan(const StereoFrame& frame, const VolumeInfo& info,
                       pixel_m / std::max(vp.frustum.eye_distance, 1e-9)});
   }
 
-  // kVisible: the walk's leaves, then the rays' misses.
-  Walk(views_, BrickPriority::kVisible, out);
+  // kVisible: the walk's leaves (at a larger error when they would not fit
+  // the budget), then the rays' misses.
+  double threshold = options_.pixel_error;
+  if (options_.max_visible_bricks > 0) {
+    for (int i = 0; i < 24 && Walk(views_, BrickPriority::kVisible, threshold, nullptr) >
+                                  options_.max_visible_bricks;
+         ++i)
+      threshold *= 1.25;
+  }
+  effective_pixel_error_ = threshold;
+  Walk(views_, BrickPriority::kVisible, threshold, out);
   for (BrickId id : misses) {
     if (id >= store_.brick_count() || !tf_visible_[id] || !HasPayload(id)) continue;
     const BrickEntry& e = store_.entry(id);
@@ -226,7 +243,7 @@ void BrickScheduler::Plan(const StereoFrame& frame, const VolumeInfo& info,
             {f->clip_from_world(), f->eye_in_world,
              views_[i].rad_per_px * vp.frustum.eye_distance / std::max(f->eye_distance, 1e-9)});
       }
-      Walk(predicted_views_, BrickPriority::kPrefetch, out);
+      Walk(predicted_views_, BrickPriority::kPrefetch, threshold, out);
     }
   }
   if (frame.t_pose_ns != 0) {

@@ -46,6 +46,13 @@ struct BrickSchedulerOptions {
   double pixel_error = 1.0;  // voxel footprint allowed, pixels (> 0)
   double predict_s = 0.1;    // head prediction for prefetch, seconds (>= 0)
   int recent_frames = 30;    // frames a brick stays kRecent (>= 0)
+  // The most payload bricks the visible tier may hold (0: no limit): the
+  // smaller of the GPU pool and the RAM tier, less a margin. When the view
+  // needs more at pixel_error, the walk is repeated with a larger error
+  // (x1.25 each time) until the leaves fit, so what is wanted can become
+  // resident instead of evicting itself; effective_pixel_error() says what
+  // was used (the ray marcher's level choice follows it).
+  size_t max_visible_bricks = 0;
   Status Check() const;
 };
 
@@ -62,6 +69,9 @@ class BrickScheduler {
   // The level each level-0 brick wants after the last Plan() (-1: not
   // needed), level-0 grid order: for tests and the overlay.
   const std::vector<int8_t>& wanted_level() const { return wanted_level_; }
+  // The pixel error the last Plan() used: options.pixel_error, or larger
+  // when the view needed more than max_visible_bricks.
+  double effective_pixel_error() const { return effective_pixel_error_; }
 
  private:
   // One viewport as the walk sees it.
@@ -80,12 +90,16 @@ class BrickScheduler {
              double* error_px) const;
   // The octree walk for `views`: emits its leaves with payload in `tier`;
   // the visible pass also records wanted_level_ and leaves_.
-  void Walk(const std::vector<View>& views, BrickPriority tier, std::vector<BrickRequest>* out);
+  // threshold: the pixel error a leaf may have. With out null, only counts
+  // the payload leaves (returned) and records nothing.
+  size_t Walk(const std::vector<View>& views, BrickPriority tier, double threshold,
+              std::vector<BrickRequest>* out);
   void Emit(BrickId id, BrickPriority tier, float score, std::vector<BrickRequest>* out);
   bool HasPayload(BrickId id) const;
 
   const BrickStore& store_;
   BrickSchedulerOptions options_;
+  double effective_pixel_error_ = 0;
   std::vector<uint8_t> tf_visible_;  // per brick
   std::vector<int8_t> wanted_level_;
   std::vector<uint32_t> last_wanted_frame_;  // per brick, frame counter

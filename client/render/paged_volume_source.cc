@@ -123,9 +123,15 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
   size_t want =
       std::min<size_t>((gpu_budget_bytes - fixed) / p->slot_bytes_, std::max<size_t>(payload, 1));
   want = std::min<size_t>(want, size_t(1) << 24);
+  // Rows and layers rounded up when that stays inside the budget (a full
+  // last row), else down.
   const size_t sx = std::min(want, per_axis);
-  const size_t sy = std::min(want / sx, per_axis);
-  const size_t sz = std::min(want / (sx * sy), per_axis);
+  size_t sy = std::min((want + sx - 1) / sx, per_axis);
+  size_t sz = std::min((want + sx * sy - 1) / (sx * sy), per_axis);
+  if (fixed + sx * sy * sz * p->slot_bytes_ > gpu_budget_bytes) {
+    sy = std::min(want / sx, per_axis);
+    sz = std::min(want / (sx * sy), per_axis);
+  }
   p->slot_grid_ = {int(sx), int(sy), int(sz)};
   const size_t slots = sx * sy * sz;
   if (slots < coarsest) {
@@ -277,7 +283,8 @@ void BrickPool::Touch(BrickId id, uint64_t frame) {
   PushBack(s);
 }
 
-bool BrickPool::Stage(BrickId id, const uint8_t* voxels, bool pin, uint64_t frame) {
+bool BrickPool::Stage(BrickId id, const uint8_t* voxels, bool pin, uint64_t frame,
+                      uint64_t evict_before) {
   CVBAR_CHECK(id < slot_of_.size());
   if (slot_of_[id] >= 0) return true;
   // The ring: bricks from the start, the page table's words after them.
@@ -290,7 +297,7 @@ bool BrickPool::Stage(BrickId id, const uint8_t* voxels, bool pin, uint64_t fram
     free_.pop_back();
   } else {
     // The least recently used slot, never one this frame uses.
-    if (lru_head_ < 0 || slots_[lru_head_].last_use >= frame) return false;
+    if (lru_head_ < 0 || slots_[lru_head_].last_use >= std::min(frame, evict_before)) return false;
     s = lru_head_;
     Unlink(s);
     const BrickId old = BrickId(slots_[s].brick);
@@ -470,11 +477,12 @@ void BrickPool::FillBindings(VolumeBindings* b) const {
 // -------------------------------------------------------- PagedVolumeSource
 
 std::string PagedVolumeStats::Summary() const {
-  char text[400];
+  char text[440];
   std::snprintf(text, sizeof text,
-                "requested %llu, resident RAM %llu / GPU %llu bricks (%.1f / %.1f MiB of %.0f / "
+                "pixel error %.2f, requested %llu, resident RAM %llu / GPU %llu bricks (%.1f / "
+                "%.1f MiB of %.0f / "
                 "%.0f MiB), uploaded %.2f MB/frame, misses %.1f/frame, decode %.0f MB/s, %s",
-                (unsigned long long)requested, (unsigned long long)ram_bricks,
+                pixel_error, (unsigned long long)requested, (unsigned long long)ram_bricks,
                 (unsigned long long)gpu_bricks, ram_peak_bytes / 1048576.0, gpu_bytes / 1048576.0,
                 ram_budget_bytes / 1048576.0, gpu_budget_bytes / 1048576.0,
                 frames ? 1e-6 * double(uploaded_bytes_total) / double(frames) : 0.0,
@@ -513,6 +521,19 @@ Result<std::unique_ptr<PagedVolumeSource>> PagedVolumeSource::Create(
                                                     .workers = options.workers}));
   BrickSchedulerOptions so;
   so.pixel_error = options.pixel_error;
+  // The visible set must fit both tiers, with a quarter left for prefetch
+  // and for the bricks a moving head is trading in.
+  {
+    const LevelEntry& top = store->level(store->level_count() - 1);
+    const size_t pinned = size_t(top.grid[0]) * top.grid[1] * top.grid[2];
+    const size_t ram_bricks = options.ram_budget_bytes / store->brick_raw_bytes();
+    const size_t room = std::min(size_t(src->pool_->slot_count()), ram_bricks);
+    size_t payload = 0;
+    for (uint64_t i = 0; i < store->brick_count(); ++i) payload += HasPayload(store->entry(i));
+    // Room for every brick: no limit (the pool is never larger than that).
+    if (options.fit_budget && room < payload)
+      so.max_visible_bricks = std::max<size_t>(1, (room - std::min(room, pinned)) * 3 / 4);
+  }
   src->scheduler_ = std::make_unique<BrickScheduler>(*store, so);
   // The coarsest level, pinned (the cache loaded it in Create).
   const LevelEntry& top = store->level(store->level_count() - 1);
@@ -528,10 +549,10 @@ Result<std::unique_ptr<PagedVolumeSource>> PagedVolumeSource::Create(
                                 int(store->entry(id).y), int(store->entry(id).z)) +
                       ": coarsest brick not in RAM after the cache started");
     }
-    if (!src->pool_->Stage(id, data->voxels.data(), /*pin=*/true, 0)) {
+    if (!src->pool_->Stage(id, data->voxels.data(), /*pin=*/true, 0, 0)) {
       CVBAR_RETURN_IF_ERROR(src->pool_->Submit());
       CVBAR_RETURN_IF_ERROR(src->pool_->BeginFrame(&dummy));
-      CVBAR_CHECK(src->pool_->Stage(id, data->voxels.data(), true, 0));
+      CVBAR_CHECK(src->pool_->Stage(id, data->voxels.data(), true, 0, 0));
     }
   }
   CVBAR_RETURN_IF_ERROR(src->pool_->Submit());
@@ -551,6 +572,9 @@ Status PagedVolumeSource::SetTransferFunction(const TransferFunction& tf) {
   CVBAR_RETURN_IF_ERROR(pool_->Submit());
   return pool_->BeginFrame(&dummy);
 }
+
+// Frames a slot must have gone unused before a prefetched brick may take it.
+constexpr uint64_t kPrefetchEvictAge = 30;
 
 Status PagedVolumeSource::PrepareFrame(const StereoFrame& frame, const SceneState& scene,
                                        int pixel_stride) {
@@ -581,7 +605,9 @@ Status PagedVolumeSource::PrepareFrame(const StereoFrame& frame, const SceneStat
   const int64_t t0 = MonotonicNowNs();
   for (const BrickRequest& r : order_) {
     if (pool_->resident(r.id)) {
-      pool_->Touch(r.id, f);
+      // Only what the view draws now is protected from this frame's
+      // evictions; a resident prefetched or recent brick keeps its age.
+      if (r.tier == BrickPriority::kVisible) pool_->Touch(r.id, f);
       continue;
     }
     const uint32_t e = pool_->entry(r.id);
@@ -599,8 +625,14 @@ Status PagedVolumeSource::PrepareFrame(const StereoFrame& frame, const SceneStat
     }
     std::shared_ptr<const BrickData> data = cache_->Get(r.id);
     if (data == nullptr) continue;
-    if (!pool_->Stage(r.id, data->voxels.data(), false, f)) {
-      room = false;
+    // A prefetched brick takes a free slot or one unused for
+    // kPrefetchEvictAge frames, never one the view drew lately: measured on
+    // the 2048^3 store, prefetch that evicted by plain LRU kept the held
+    // view from ever completing.
+    const bool visible = r.tier == BrickPriority::kVisible;
+    const uint64_t evict_before = visible ? f : (f > kPrefetchEvictAge ? f - kPrefetchEvictAge : 0);
+    if (!pool_->Stage(r.id, data->voxels.data(), false, f, evict_before)) {
+      if (visible) room = false;
       continue;
     }
     uploaded += brick;
@@ -634,7 +666,9 @@ Status PagedVolumeSource::PrepareFrame(const StereoFrame& frame, const SceneStat
 VolumeBindings PagedVolumeSource::bindings() const {
   VolumeBindings b;
   pool_->FillBindings(&b);
-  b.pixel_error = options_.pixel_error;
+  // The error the scheduler could afford this frame, so the rays ask for
+  // the levels it is bringing in.
+  b.pixel_error = std::max(options_.pixel_error, scheduler_->effective_pixel_error());
   return b;
 }
 
@@ -652,6 +686,7 @@ PagedVolumeStats PagedVolumeSource::stats() const {
   s.gpu_bytes = pool_->gpu_bytes();
   s.gpu_budget_bytes = options_.gpu_budget_bytes;
   s.upload_mb_per_s = upload_bytes_per_ms_ * 1e-3;
+  s.pixel_error = std::max(options_.pixel_error, scheduler_->effective_pixel_error());
   return s;
 }
 

@@ -66,6 +66,12 @@ struct PagedVolumeOptions {
   double upload_budget_ms = 4;                    // per frame at the measured bandwidth
   double pixel_error = 1.0;                       // voxel footprint allowed, pixels
   int workers = 2;                                // decode threads
+  // Raise the pixel error until the visible bricks fit 3/4 of the smaller
+  // tier (BrickSchedulerOptions::max_visible_bricks), so a view that needs
+  // more than the budgets hold settles at a coarser level instead of
+  // evicting what it draws. Off: rays keep asking for pixel_error's levels
+  // and draw coarser ones where those do not fit.
+  bool fit_budget = true;
   // Names the field: budgets > 0, upload_budget_ms > 0, pixel_error > 0.
   Status Check() const;
 };
@@ -93,9 +99,10 @@ class BrickPool {
   // Marks a use in `frame` (keeps the slot from eviction this frame).
   void Touch(BrickId id, uint64_t frame);
   // Queues one brick's voxels ((N+2)^3 * voxel bytes) into a slot: a free
-  // one, else the one used least recently before `frame` (not pinned).
-  // false when the staging ring or the pool has no room now.
-  bool Stage(BrickId id, const uint8_t* voxels, bool pin, uint64_t frame);
+  // one, else the one used least recently, if that was before
+  // `evict_before` (not pinned); `frame` is the new brick's use. false when
+  // the staging ring or the pool has no room now.
+  bool Stage(BrickId id, const uint8_t* voxels, bool pin, uint64_t frame, uint64_t evict_before);
   // The transfer function's and the store's fixed entries (skip, constant);
   // rewrites the empty-space grid. Set-up path (waits).
   Status SetTransferFunction(const TransferFunction& tf);
@@ -167,6 +174,9 @@ struct PagedVolumeStats {
   uint64_t failed = 0;
   double decode_mb_per_s = 0;
   double upload_mb_per_s = 0;  // measured host staging bandwidth
+  // The pixel error the last plan could afford (> the option when the view
+  // needed more bricks than the budgets hold).
+  double pixel_error = 0;
   // The frame from which on no visible brick was missing (-1: one is missing now).
   int64_t complete_since = -1;
   // "requested 120, resident RAM 300 / GPU 250 bricks, uploaded 2.1 MB/frame, misses 3/frame,

@@ -257,8 +257,9 @@ TEST(RenderPaged, SmallPoolDrawsCoarseLevelsAndRecordsMisses) {
   Result<std::unique_ptr<BrickStore>> store = BrickStore::Open(path);
   ASSERT_TRUE(store.ok());
   PagedVolumeOptions po = RoomyOptions();
-  // The coarsest level and 4 more slots.
+  // The coarsest level and 4 more slots; the rays keep asking for level 0.
   po.gpu_budget_bytes = BrickPool::FixedBytes(**store) + 5 * BrickPool::SlotBytes(**store);
+  po.fit_budget = false;
   PagedVolumeSource* src = nullptr;
   Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
@@ -277,6 +278,32 @@ TEST(RenderPaged, SmallPoolDrawsCoarseLevelsAndRecordsMisses) {
     EXPECT_LE(src->stats().gpu_bytes, po.gpu_budget_bytes);
   }
   EXPECT_GT(src->stats().uploaded_bricks_total, 0u);
+}
+
+// The same small pool with the budget fitted: the scheduler settles on a
+// pixel error whose bricks fit, so the view completes (nothing it wants is
+// missing) instead of trading bricks forever, and the rays follow it.
+TEST(RenderPaged, SmallPoolSettlesAtTheLevelItCanHold) {
+  const Volume v = BallVolume(96);
+  const std::string path = WriteStore(v, "ball_fit");
+  Result<std::unique_ptr<BrickStore>> store = BrickStore::Open(path);
+  ASSERT_TRUE(store.ok());
+  PagedVolumeOptions po = RoomyOptions();
+  po.gpu_budget_bytes = BrickPool::FixedBytes(**store) + 9 * BrickPool::SlotBytes(**store);
+  PagedVolumeSource* src = nullptr;
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  int frames = 0;
+  RenderUntilComplete(**r, *src, 40, &frames, po);
+  const PagedVolumeStats st = src->stats();
+  EXPECT_GE(st.complete_since, 0) << st.Summary();
+  EXPECT_GT(st.pixel_error, po.pixel_error) << st.Summary();
+  EXPECT_LE(st.requested, st.gpu_slots) << st.Summary();
+  // Held still, it stays complete: no brick it draws is evicted.
+  const uint64_t uploaded = st.uploaded_bricks_total;
+  for (int f = 0; f < 5; ++f) Render(**r);
+  EXPECT_EQ(src->stats().misses_last, 0u) << src->stats().Summary();
+  EXPECT_EQ(src->stats().uploaded_bricks_total, uploaded) << src->stats().Summary();
 }
 
 TEST(RenderPaged, OneBrickAFrameConvergesToTheFullImage) {
