@@ -187,6 +187,31 @@ TEST(BrickScheduler, CloseVolumeWantsLevel0NearTheEyes) {
   for (size_t i = 0; i < fine.size(); ++i) EXPECT_GE(sched.wanted_level()[i], fine[i]) << i;
 }
 
+// A view that needs more bricks than max_visible_bricks settles on a larger
+// pixel error whose leaves fit; without the limit it keeps the option's.
+TEST(BrickScheduler, VisibleSetIsFittedToTheBudget) {
+  TempDir dir;
+  auto store = WriteStore(dir);
+  ASSERT_NE(store, nullptr);
+  const StereoFrame f = Frame({0, 0, 0.6});
+  const VolumePlacement p = At(0, 0, 0.35);
+  std::vector<BrickRequest> out;
+  BrickScheduler free_sched(*store, {});
+  free_sched.Plan(f, Info(*store), p, 1, {}, &out);
+  const int unlimited = Count(out, BrickPriority::kVisible);
+  EXPECT_EQ(free_sched.effective_pixel_error(), 1.0);
+  ASSERT_GT(unlimited, 8);
+  BrickSchedulerOptions o;
+  o.max_visible_bricks = size_t(unlimited / 3);
+  BrickScheduler sched(*store, o);
+  sched.Plan(f, Info(*store), p, 1, {}, &out);
+  EXPECT_LE(Count(out, BrickPriority::kVisible), unlimited / 3);
+  EXPECT_GT(Count(out, BrickPriority::kVisible), 0);
+  EXPECT_GT(sched.effective_pixel_error(), 1.0);
+  // The front brick, level 0 without the limit, is now coarser.
+  EXPECT_GT(sched.wanted_level()[Level0(3, 3, 7)], free_sched.wanted_level()[Level0(3, 3, 7)]);
+}
+
 TEST(BrickScheduler, MovingTheHeadCloserRefines) {
   TempDir dir;
   auto store = WriteStore(dir);
