@@ -213,15 +213,7 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
   p->dirty_.reserve(1024);
   p->copies_.reserve(staging_bytes / p->slot_bytes_ + 1);
 
-  VkCommandBufferAllocateInfo alloc{};
-  alloc.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO;
-  alloc.commandPool = device.command_pool();
-  alloc.level = VK_COMMAND_BUFFER_LEVEL_PRIMARY;
-  alloc.commandBufferCount = 1;
-  CVBAR_VK_RETURN_IF_ERROR(vkAllocateCommandBuffers(device.handle(), &alloc, &p->cmd_));
-  VkFenceCreateInfo fence{};
-  fence.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateFence(device.handle(), &fence, nullptr, &p->fence_));
+  CVBAR_RETURN_IF_ERROR(device.CreateCommandBufferAndFence(&p->cmd_, &p->fence_));
   CVBAR_LOG(kInfo, "render", "brick pool: %zu slots of %d^3 (%zux%zux%zu), %s of %s GPU budget",
             slots, p->edge_, sx, sy, sz, MiB(p->gpu_bytes_).c_str(), MiB(gpu_budget_bytes).c_str());
   return p;

@@ -29,9 +29,7 @@ Status RendererOptions::Check() const {
   return dvr.Check();
 }
 
-Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOptions& options,
-                                                               Volume volume,
-                                                               const TransferFunction& tf) {
+Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::WithDevice(const RendererOptions& options) {
   CVBAR_RETURN_IF_ERROR(options.Check());
   std::unique_ptr<VolumeRenderer> r(new VolumeRenderer());
   r->options_ = options;
@@ -41,6 +39,13 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
                                            .Build());
   CVBAR_ASSIGN_OR_RETURN(r->device_,
                          VulkanDeviceBuilder(r->instance_).Select(options.device).Build());
+  return r;
+}
+
+Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOptions& options,
+                                                               Volume volume,
+                                                               const TransferFunction& tf) {
+  CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<VolumeRenderer> r, WithDevice(options));
   const VulkanDevice& device = r->device_;
   // Slices are cut with the box of visible bricks only (the ray marcher
   // skips empty bricks through the source's distance grid instead).
@@ -56,15 +61,7 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOpt
 Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::Create(const RendererOptions& options,
                                                                const SourceFactory& make_source,
                                                                const TransferFunction& tf) {
-  CVBAR_RETURN_IF_ERROR(options.Check());
-  std::unique_ptr<VolumeRenderer> r(new VolumeRenderer());
-  r->options_ = options;
-  CVBAR_ASSIGN_OR_RETURN(r->instance_, VulkanInstanceBuilder()
-                                           .AppName("cvbar-render")
-                                           .RequireApiVersion(VK_API_VERSION_1_2)
-                                           .Build());
-  CVBAR_ASSIGN_OR_RETURN(r->device_,
-                         VulkanDeviceBuilder(r->instance_).Select(options.device).Build());
+  CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<VolumeRenderer> r, WithDevice(options));
   CVBAR_ASSIGN_OR_RETURN(r->source_, make_source(r->device_));
   if (options.method == DvrMethod::kSlices && r->source_->bindings().paged()) {
     return FailedPrecondition("--method slices: " + r->source_->info().name +
@@ -118,16 +115,7 @@ Status VolumeRenderer::Finish(const TransferFunction& tf, const Eigen::AlignedBo
     t.output = &t.color;
   }
 
-  VkCommandBufferAllocateInfo alloc{};
-
-  alloc.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO;
-  alloc.commandPool = device.command_pool();
-  alloc.level = VK_COMMAND_BUFFER_LEVEL_PRIMARY;
-  alloc.commandBufferCount = 1;
-  CVBAR_VK_RETURN_IF_ERROR(vkAllocateCommandBuffers(device.handle(), &alloc, &r->cmd_));
-  VkFenceCreateInfo fence{};
-  fence.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateFence(device.handle(), &fence, nullptr, &r->fence_));
+  CVBAR_RETURN_IF_ERROR(device.CreateCommandBufferAndFence(&r->cmd_, &r->fence_));
 
   CVBAR_RETURN_IF_ERROR(r->AppendStage(std::move(dvr)));
   CVBAR_LOG(kInfo, "render",

@@ -121,6 +121,8 @@ class VolumeRenderer {
 
  private:
   VolumeRenderer() = default;
+  // Checks the options, creates the instance and picks the device.
+  static Result<std::unique_ptr<VolumeRenderer>> WithDevice(const RendererOptions& options);
   Status Record();
   // Everything after the source: the DVR stage, targets, command buffer.
   Status Finish(const TransferFunction& tf, const Eigen::AlignedBox3d& visible);

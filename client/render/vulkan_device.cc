@@ -155,6 +155,19 @@ Result<uint32_t> VulkanDevice::FindMemoryType(uint32_t type_bits, VkMemoryProper
   return static_cast<uint32_t>(found);
 }
 
+Status VulkanDevice::CreateCommandBufferAndFence(VkCommandBuffer* cmd, VkFence* fence) const {
+  VkCommandBufferAllocateInfo alloc{};
+  alloc.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO;
+  alloc.commandPool = command_pool_;
+  alloc.level = VK_COMMAND_BUFFER_LEVEL_PRIMARY;
+  alloc.commandBufferCount = 1;
+  CVBAR_VK_RETURN_IF_ERROR(vkAllocateCommandBuffers(device_, &alloc, cmd));
+  VkFenceCreateInfo info{};
+  info.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO;
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateFence(device_, &info, nullptr, fence));
+  return OkStatus();
+}
+
 Status VulkanDevice::SubmitAndWait(const std::function<void(VkCommandBuffer)>& record) const {
   VkCommandBufferAllocateInfo alloc{};
   alloc.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO;

@@ -55,6 +55,11 @@ class VulkanDevice {
   // path never calls it.
   Status SubmitAndWait(const std::function<void(VkCommandBuffer)>& record) const;
 
+  // A primary command buffer from the device's pool and an unsignalled
+  // fence, for a submission recorded once and replayed every frame; the
+  // caller frees them (vkFreeCommandBuffers, vkDestroyFence).
+  Status CreateCommandBufferAndFence(VkCommandBuffer* cmd, VkFence* fence) const;
+
   // Waits until the queue is idle (teardown, tests).
   void WaitIdle() const;
 
