@@ -182,21 +182,36 @@ PagedVolumeOptions RoomyOptions() {
   return po;
 }
 
-TEST(RenderPaged, FullyResidentMatchesTheTextureSource) {
-  const Volume v = BallVolume(96);
-  const std::string path = WriteStore(v, "ball");
-  std::unique_ptr<VolumeRenderer> ref = TextureRenderer(v);
-  ASSERT_NE(ref, nullptr);
-  const std::vector<uint8_t> want = Render(*ref);
-  PagedVolumeSource* src = nullptr;
-  const PagedVolumeOptions po = RoomyOptions();
-  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
-  ASSERT_TRUE(r.ok()) << r.status().ToString();
+// The texture rendering of v and the paged rendering of its store (written
+// as `name`) once nothing visible is missing, at most 40 frames.
+struct BothRenderings {
+  std::vector<uint8_t> want, got;
+  PagedVolumeStats stats;
   int frames = 0;
-  const std::vector<uint8_t> got = RenderUntilComplete(**r, *src, 40, &frames, po);
-  const PagedVolumeStats st = src->stats();
+};
+BothRenderings RenderBoth(const Volume& v, const std::string& name, const PagedVolumeOptions& po) {
+  BothRenderings b;
+  const std::string path = WriteStore(v, name);
+  std::unique_ptr<VolumeRenderer> ref = TextureRenderer(v);
+  if (ref == nullptr) return b;
+  b.want = Render(*ref);
+  PagedVolumeSource* src = nullptr;
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
+  if (!r.ok()) {
+    ADD_FAILURE() << r.status().ToString();
+    return b;
+  }
+  b.got = RenderUntilComplete(**r, *src, 40, &b.frames, po);
+  b.stats = src->stats();
+  return b;
+}
+
+TEST(RenderPaged, FullyResidentMatchesTheTextureSource) {
+  const BothRenderings b = RenderBoth(BallVolume(96), "ball", RoomyOptions());
+  const PagedVolumeStats& st = b.stats;
+  const int frames = b.frames;
   EXPECT_GE(st.complete_since, 0) << st.Summary();
-  const Diff d = Compare(got, want);
+  const Diff d = Compare(b.got, b.want);
   std::printf("paged vs texture: max %d, mean %.4f per channel, coverage %.3f, %d frames\n", d.max,
               d.mean, d.coverage, frames);
   EXPECT_GT(d.coverage, 0.2);
@@ -209,37 +224,22 @@ TEST(RenderPaged, SixteenBitStoreMatchesTheTextureSource) {
   v.voxels16.resize(v.voxel_count());
   for (size_t i = 0; i < v.voxel_count(); ++i)
     v.voxels16[i] = uint16_t(v.voxels[i] * 257 + (i * 2654435761u >> 24) % 200);
-  const std::string path = WriteStore(v, "ball16");
-  Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(path);
+  const BothRenderings b = RenderBoth(v, "ball16", RoomyOptions());
+  Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(WriteStore(v, "ball16"));
   ASSERT_TRUE(opened.ok());
   ASSERT_EQ((*opened)->voxel_type(), BrickVoxelType::kU16);
-  std::unique_ptr<VolumeRenderer> ref = TextureRenderer(v);
-  ASSERT_NE(ref, nullptr);
-  const std::vector<uint8_t> want = Render(*ref);
-  PagedVolumeSource* src = nullptr;
-  const PagedVolumeOptions po = RoomyOptions();
-  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
-  ASSERT_TRUE(r.ok()) << r.status().ToString();
-  int frames = 0;
-  const std::vector<uint8_t> got = RenderUntilComplete(**r, *src, 40, &frames, po);
-  const Diff d = Compare(got, want);
+  const Diff d = Compare(b.got, b.want);
   EXPECT_GT(d.coverage, 0.05);  // 64^3: a smaller box
   EXPECT_LE(d.max, 2);
   EXPECT_LT(d.mean, 0.1);
 }
 
 TEST(RenderPaged, SharpEdgesAcrossBrickBordersShowNoSeams) {
-  const Volume v = StripeVolume(96);
-  const std::string path = WriteStore(v, "stripes");
-  std::unique_ptr<VolumeRenderer> ref = TextureRenderer(v);
-  ASSERT_NE(ref, nullptr);
-  const std::vector<uint8_t> want = Render(*ref);
-  PagedVolumeSource* src = nullptr;
-  const PagedVolumeOptions po = RoomyOptions();
-  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
-  ASSERT_TRUE(r.ok()) << r.status().ToString();
-  int frames = 0;
-  const std::vector<uint8_t> got = RenderUntilComplete(**r, *src, 40, &frames, po);
+  const BothRenderings b = RenderBoth(StripeVolume(96), "stripes", RoomyOptions());
+  const std::vector<uint8_t>& got = b.got;
+  const std::vector<uint8_t>& want = b.want;
+  ASSERT_EQ(got.size(), want.size());
+  ASSERT_FALSE(got.empty());
   // The middle row crosses every stripe (a brick border at each edge).
   const int y = kH / 2;
   int row_max = 0;
@@ -471,7 +471,9 @@ void ExpectColin27(bool classify) {
     std::printf("colin27 (%s) eye %d: max %d, mean %.4f, coverage %.3f after %d frames\n",
                 classify ? "1% black" : "exact", e, d.max, d.mean, d.coverage, f + 1);
     EXPECT_GT(d.coverage, 0.1);
-    if (!classify) EXPECT_LE(d.max, 2);
+    if (!classify) {
+      EXPECT_LE(d.max, 2);
+    }
     EXPECT_LT(d.mean, classify ? 0.05 : 0.01);
   }
 }
