@@ -83,7 +83,11 @@ layout(binding = 7, std140) uniform Paged {
   vec4 atlas_inv;   // xyz: 1 / atlas size (texels), w: 1 / full scale (255 or 65535)
   vec4 dims0;       // xyz: level-0 dims (voxels)
   ivec4 level[16];  // xyz: brick grid of level L, w: BrickId of its first brick
+  ivec4 blocks;     // x: blocks per brick axis B, y: block edge (voxels), z: words per slot
 } pg;
+// Per slot, one bit per block (B^3, x fastest) that the transfer function
+// shows somewhere in the voxels a sample inside it reads.
+layout(binding = 8, std430) readonly buffer Occupancy { uint occ[]; };
 #endif
 
 vec4 Classify(float v) {
@@ -188,6 +192,11 @@ void main() {
       // needs, so a coarse region costs what its resolution is worth (the
       // samples stay on the ray's step grid; alpha is corrected below).
       float kstep = 1.0;
+      // The ray in the brick's own level-L voxels, for its block bits.
+      bool blocks = false;
+      vec3 ol = vec3(0.0), invl = vec3(0.0);
+      uint occ_base = 0u;
+      float t_block = -1.0;  // where the current block ends
 #else
       const bool kCells = kSkipEmpty;
       const float kstep = 1.0;
@@ -241,13 +250,19 @@ void main() {
           // Level-L voxel coords v = p * dims0 / 2^L; the slot holds
           // voxels bl * N - 1 .. bl * N + N, so local texel = v - bl * N + 1.
           int slot = int(entry & 0xffffffu);
-          ivec3 sc = ivec3(slot % pg.slots.x, (slot / pg.slots.x) % pg.slots.y,
-                           slot / (pg.slots.x * pg.slots.y));
+          // Slots fill the atlas x first, then z, then y.
+          ivec3 sc = ivec3(slot % pg.slots.x, slot / (pg.slots.x * pg.slots.z),
+                           (slot / pg.slots.x) % pg.slots.z);
           vec3 origin = vec3(sc * (pg.slots.w + 2));
           sa = pg.dims0.xyz * exp2(-float(level)) * pg.atlas_inv.xyz;
           oa = (origin + 1.0 - vec3(bl * pg.slots.w)) * pg.atlas_inv.xyz;
           lo_a = (origin + 0.5) * pg.atlas_inv.xyz;
           hi_a = (origin + float(pg.slots.w) + 1.5) * pg.atlas_inv.xyz;
+          vec3 sl = pg.dims0.xyz * exp2(-float(level));
+          ol = o * sl - vec3(bl * pg.slots.w);
+          invl = 1.0 / (d * sl);
+          occ_base = uint(slot * pg.blocks.z);
+          blocks = pg.blocks.x > 1;
         }
 #endif
       }
@@ -257,6 +272,22 @@ void main() {
       // March this brick; always take the sample at t, so every pass advances.
       do {
 #ifdef PAGED
+        if (blocks && t >= t_block) {
+          // Entering a block: its bit, and where it ends along the ray.
+          float e = float(pg.blocks.y);
+          vec3 vl = ol + t / invl;
+          ivec3 sb = clamp(ivec3(floor(vl / e)), ivec3(0), ivec3(pg.blocks.x - 1));
+          uint bi = uint(sb.x + pg.blocks.x * (sb.y + pg.blocks.x * sb.z));
+          vec3 xa = (vec3(sb) * e - ol) * invl, xb = (vec3(sb + 1) * e - ol) * invl;
+          vec3 xe = max(xa, xb);
+          t_block = min(min(xe.x, xe.y), xe.z);
+          if ((occ[occ_base + (bi >> 5)] & (1u << (bi & 31u))) == 0u) {
+            // Nothing shows in this block: to the first step after it.
+            k = max(k + 1.0, ceil((t_block - base) * inv_dt));
+            t = base + k * dt;
+            continue;
+          }
+        }
         vec4 s = constant ? vec4(value) : textureLod(volume_tex, oat + t * dat, 0.0);
 #else
         vec4 s = textureLod(volume_tex, o + t * d, 0.0);

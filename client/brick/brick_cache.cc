@@ -54,7 +54,7 @@ struct BrickCache::Impl {
 
   std::shared_ptr<const BrickStore> store;
   BrickCacheOptions options;
-  size_t brick_bytes = 0;  // (N+2)^3 * voxel bytes
+  size_t brick_bytes = 0;  // (N+2)^3 * voxel bytes and the block ranges
 
   mutable std::mutex mu;
   std::condition_variable work_cv;  // workers: a new Request() or stop
@@ -79,6 +79,9 @@ struct BrickCache::Impl {
     const auto t0 = std::chrono::steady_clock::now();
     out->id = id;
     Status st = store->ReadBrick(e.level, int(e.x), int(e.y), int(e.z), &out->voxels);
+    if (st.ok())
+      BrickBlockRanges(out->voxels.data(), store->brick_edge(), store->voxel_type(),
+                       &out->block_ranges);
     *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return st;
   }
@@ -147,7 +150,7 @@ struct BrickCache::Impl {
     ++stats.ram_bricks;
     ++stats.loaded;
     stats.read_bytes += store->entry(id).compressed_bytes;
-    stats.decoded_bytes += brick_bytes;
+    stats.decoded_bytes += store->brick_raw_bytes();
   }
 
   void Worker() {
@@ -193,6 +196,11 @@ BrickCache::~BrickCache() {
   for (std::thread& t : impl_->threads) t.join();
 }
 
+size_t BrickCache::BrickBytes(const BrickStore& store) {
+  const size_t b = size_t(BrickBlocksPerAxis(store.brick_edge()));
+  return store.brick_raw_bytes() + 4 * b * b * b;
+}
+
 Result<std::unique_ptr<BrickCache>> BrickCache::Create(std::shared_ptr<const BrickStore> store,
                                                        const BrickCacheOptions& options) {
   CVBAR_RETURN_IF_ERROR(options.Check());
@@ -200,7 +208,7 @@ Result<std::unique_ptr<BrickCache>> BrickCache::Create(std::shared_ptr<const Bri
   auto impl = std::make_unique<Impl>();
   impl->store = store;
   impl->options = options;
-  impl->brick_bytes = store->brick_raw_bytes();
+  impl->brick_bytes = BrickBytes(*store);
   impl->slots.resize(store->brick_count());
   impl->stats.ram_budget_bytes = options.ram_budget_bytes;
 

@@ -58,6 +58,8 @@ struct BrickRequest {
 struct BrickData {
   BrickId id = 0;
   std::vector<uint8_t> voxels;
+  // BrickBlockRanges of the voxels: the renderer's skipping inside a brick.
+  std::vector<uint16_t> block_ranges;
 };
 
 struct BrickCacheOptions {
@@ -94,6 +96,10 @@ class BrickCache {
   ~BrickCache();  // stops and joins the workers
   BrickCache(const BrickCache&) = delete;
   BrickCache& operator=(const BrickCache&) = delete;
+
+  // RAM one resident brick takes (what the budget counts): its (N+2)^3
+  // voxels and its block ranges.
+  static size_t BrickBytes(const BrickStore& store);
 
   const BrickStore& store() const;
   // Replaces the wanted list; need not be sorted (the cache orders it by

@@ -361,6 +361,33 @@ Status BrickStore::ReadBrick(int level, int x, int y, int z, std::vector<uint8_t
   return OkStatus();
 }
 
+void BrickBlockRanges(const uint8_t* voxels, int edge, BrickVoxelType type,
+                      std::vector<uint16_t>* out) {
+  const int b = BrickBlocksPerAxis(edge), e = edge / b, s = edge + 2;
+  const bool wide = type == BrickVoxelType::kU16;
+  out->assign(size_t(2) * b * b * b, 0);
+  for (int bz = 0; bz < b; ++bz)
+    for (int by = 0; by < b; ++by)
+      for (int bx = 0; bx < b; ++bx) {
+        // Own voxels [b*e, b*e + e) sit at stored [b*e + 1, b*e + e + 1);
+        // with the margin, stored [b*e, b*e + e + 1].
+        int lo = wide ? 65535 : 255, hi = 0;
+        for (int z = bz * e; z <= bz * e + e + 1; ++z)
+          for (int y = by * e; y <= by * e + e + 1; ++y) {
+            const size_t row = (size_t(z) * s + y) * s;
+            for (int x = bx * e; x <= bx * e + e + 1; ++x) {
+              const int v =
+                  wide ? reinterpret_cast<const uint16_t*>(voxels)[row + x] : voxels[row + x];
+              lo = std::min(lo, v);
+              hi = std::max(hi, v);
+            }
+          }
+        const size_t i = size_t(bx) + size_t(b) * (by + size_t(b) * bz);
+        (*out)[2 * i] = uint16_t(lo);
+        (*out)[2 * i + 1] = uint16_t(hi);
+      }
+}
+
 Status BrickStore::VerifyChecksums() const {
   for (uint64_t i = 0; i < header_->brick_count; ++i) {
     const BrickEntry& e = entries_[i];

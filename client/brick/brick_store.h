@@ -180,6 +180,15 @@ class BrickStore {
   const BrickEntry* entries_ = nullptr;
 };
 
+// Sub-blocks of a brick for empty-space skipping inside it: B = max(1, N/8)
+// blocks per axis, each (N/B)^3 of the brick's own voxels.
+inline int BrickBlocksPerAxis(int edge) { return edge >= 8 ? edge / 8 : 1; }
+// Per block (x fastest), [min, max] over its own voxels and a one-voxel
+// margin (what trilinear samples inside the block read), voxel units: 2 B^3
+// values, min first. voxels: a decoded brick, (N+2)^3 with its border.
+void BrickBlockRanges(const uint8_t* voxels, int edge, BrickVoxelType type,
+                      std::vector<uint16_t>* out);
+
 // zlib's crc32 of `bytes`, continuing crc_so_far (0 to start).
 uint32_t BrickCrc32(const void* data, size_t bytes, uint32_t crc_so_far = 0);
 

@@ -94,7 +94,8 @@ Result<ComputePipeline> DvrStage::BuildPipeline(int stride) const {
   if (paged) {
     builder.Binding(5, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER)
         .Binding(6, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER)
-        .Binding(7, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER);
+        .Binding(7, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER)
+        .Binding(8, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER);
   }
   return builder.Specialization(0, options_.empty_space_skipping ? 1 : 0)
       .Specialization(1, options_.shading ? 1 : 0)
@@ -175,7 +176,7 @@ Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
                                     .MaxSets(n)
                                     .Capacity(VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, n)
                                     .Capacity(VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 2 * n)
-                                    .Capacity(VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 2 * n)
+                                    .Capacity(VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 3 * n)
                                     .Capacity(VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 3 * n)
                                     .Build());
   viewports_.clear();
@@ -206,7 +207,8 @@ Status DvrStage::Bind(std::vector<ViewportTarget>& targets) {
     if (vb.paged()) {
       writer.StorageBuffer(5, vb.page_table, vb.page_table_bytes)
           .StorageBuffer(6, vb.misses, vb.misses_bytes)
-          .UniformBuffer(7, vb.paged_params, vb.paged_params_bytes);
+          .UniformBuffer(7, vb.paged_params, vb.paged_params_bytes)
+          .StorageBuffer(8, vb.occupancy, vb.occupancy_bytes);
     }
     writer.Commit(device_);
   }

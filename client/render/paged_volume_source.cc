@@ -21,7 +21,14 @@ struct alignas(16) PagedParams {
   float atlas_inv[4];                 // xyz: 1 / atlas texels, w: 1 / full scale
   float dims0[4];                     // level-0 dims
   int32_t level[kMaxPagedLevels][4];  // grid xyz, first BrickId
+  int32_t blocks[4];                  // x: blocks per axis, y: block edge, z: words per slot
 };
+
+// Occupancy words per slot: one bit per block.
+size_t BlockWords(const BrickStore& store) {
+  const size_t b = size_t(BrickBlocksPerAxis(store.brick_edge()));
+  return (b * b * b + 31) / 32;
+}
 
 constexpr size_t kStagingAlign = 256;  // >= every optimalBufferCopyOffsetAlignment seen
 
@@ -81,8 +88,12 @@ size_t BrickPool::SlotBytes(const BrickStore& store) { return store.brick_raw_by
 size_t BrickPool::FixedBytes(const BrickStore& store) {
   const LevelEntry& l0 = store.level(0);
   const size_t grid = size_t(l0.grid[0]) * l0.grid[1] * l0.grid[2];
+  // The occupancy bits are sized for the slots, and never more slots than
+  // payload bricks are made: counted here for every payload brick.
+  size_t payload = 0;
+  for (uint64_t i = 0; i < store.brick_count(); ++i) payload += HasPayload(store.entry(i));
   return store.brick_count() * 4 + ((store.brick_count() + 31) / 32) * 4 + grid +
-         sizeof(PagedParams);
+         sizeof(PagedParams) + payload * BlockWords(store) * 4;
 }
 
 Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
@@ -117,7 +128,13 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
     return ResourceExhausted("--gpu-budget: " + MiB(gpu_budget_bytes) +
                              " is smaller than the coarsest level (" + MiB(need) + " needed)");
   }
-  // Slot grid: x first, then y, then z, each within maxImageDimension3D.
+  // Slot grid: x first, then z, then y, each within maxImageDimension3D.
+  // In a linear image (lavapipe's) a trilinear sample reads two slices one
+  // slice stride apart: with y second the stride was a whole atlas face
+  // (4 MB at 62 x 15 slots of 66^3) and Colin27 drew at 5.2 stereo
+  // frames/s, with z second it is one row of slots high (270 KB): 6.5. A
+  // narrow atlas (z first) was as fast but lavapipe pads rows to 64
+  // texels, doubling a 66-wide atlas's memory.
   const int max_dim = int(device.properties().limits.maxImageDimension3D);
   const size_t per_axis = size_t(std::max(1, max_dim / p->edge_));
   size_t want =
@@ -125,12 +142,15 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
   want = std::min<size_t>(want, size_t(1) << 24);
   // Rows and layers rounded up when that stays inside the budget (a full
   // last row), else down.
-  const size_t sx = std::min(want, per_axis);
-  size_t sy = std::min((want + sx - 1) / sx, per_axis);
-  size_t sz = std::min((want + sx * sy - 1) / (sx * sy), per_axis);
+  // Full rows when they fit the budget; else rows of equal length, so at
+  // most one slot per row is lost to the box shape.
+  size_t sx = std::min(want, per_axis);
+  const size_t rows = (want + sx - 1) / sx;
+  size_t sz = std::min(rows, per_axis);
+  size_t sy = std::min((rows + sz - 1) / sz, per_axis);
   if (fixed + sx * sy * sz * p->slot_bytes_ > gpu_budget_bytes) {
-    sy = std::min(want / sx, per_axis);
-    sz = std::min(want / (sx * sy), per_axis);
+    sx = std::max<size_t>(1, want / rows);
+    if (sy > 1) sz = std::max<size_t>(1, rows / sy);
   }
   p->slot_grid_ = {int(sx), int(sy), int(sz)};
   const size_t slots = sx * sy * sz;
@@ -168,6 +188,18 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
                                          .Build());
   std::memset(p->misses_.mapped(), 0, p->misses_.size());
   CVBAR_RETURN_IF_ERROR(p->misses_.FlushForDevice());
+  p->blocks_ = BrickBlocksPerAxis(store.brick_edge());
+  p->block_words_ = int(BlockWords(store));
+  CVBAR_ASSIGN_OR_RETURN(p->occupancy_, VulkanBufferBuilder(device)
+                                            .Size(slots * size_t(p->block_words_) * 4)
+                                            .Usage(VK_BUFFER_USAGE_STORAGE_BUFFER_BIT)
+                                            .HostVisible()
+                                            .Build());
+  // Until a brick arrives every block counts as shown.
+  std::memset(p->occupancy_.mapped(), 0xff, p->occupancy_.size());
+  CVBAR_RETURN_IF_ERROR(p->occupancy_.FlushForDevice());
+  p->slot_ranges_.assign(slots * size_t(2) * p->blocks_ * p->blocks_ * p->blocks_, 0);
+  for (int i = 0; i <= 256; ++i) p->tf_prefix_[i] = i;  // every entry shown
   CVBAR_ASSIGN_OR_RETURN(p->params_, VulkanBufferBuilder(device)
                                          .Size(sizeof(PagedParams))
                                          .Usage(VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT)
@@ -198,6 +230,9 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
     for (int a = 0; a < 3; ++a) pp.level[l][a] = le.grid[a];
     pp.level[l][3] = int32_t(le.first_brick);
   }
+  pp.blocks[0] = p->blocks_;
+  pp.blocks[1] = store.brick_edge() / p->blocks_;
+  pp.blocks[2] = p->block_words_;
   std::memcpy(p->params_.mapped(), &pp, sizeof(pp));
   CVBAR_RETURN_IF_ERROR(p->params_.FlushForDevice());
 
@@ -275,8 +310,22 @@ void BrickPool::Touch(BrickId id, uint64_t frame) {
   PushBack(s);
 }
 
-bool BrickPool::Stage(BrickId id, const uint8_t* voxels, bool pin, uint64_t frame,
-                      uint64_t evict_before) {
+void BrickPool::WriteOccupancy(int s) {
+  const int n = blocks_ * blocks_ * blocks_;
+  const uint16_t* r = &slot_ranges_[size_t(s) * 2 * n];
+  uint32_t* words = static_cast<uint32_t*>(occupancy_.mapped()) + size_t(s) * block_words_;
+  std::fill_n(words, block_words_, 0u);
+  const int shift = store_.voxel_type() == BrickVoxelType::kU16 ? 8 : 0;
+  for (int i = 0; i < n; ++i) {
+    const int a = r[2 * i] >> shift;
+    const int b = std::min(255, (r[2 * i + 1] + (1 << shift) - 1) >> shift);
+    if (tf_prefix_[b + 1] - tf_prefix_[a] > 0) words[i >> 5] |= 1u << (i & 31);
+  }
+  occupancy_dirty_ = true;
+}
+
+bool BrickPool::Stage(BrickId id, const uint8_t* voxels, const std::vector<uint16_t>& ranges,
+                      bool pin, uint64_t frame, uint64_t evict_before) {
   CVBAR_CHECK(id < slot_of_.size());
   if (slot_of_[id] >= 0) return true;
   // The ring: bricks from the start, the page table's words after them.
@@ -305,13 +354,21 @@ bool BrickPool::Stage(BrickId id, const uint8_t* voxels, bool pin, uint64_t fram
   slot_of_[id] = s;
   ++used_slots_;
   std::memcpy(static_cast<uint8_t*>(staging_.mapped()) + offset, voxels, slot_bytes_);
+  const size_t range_count = size_t(2) * blocks_ * blocks_ * blocks_;
+  if (ranges.size() == range_count) {
+    std::copy(ranges.begin(), ranges.end(), slot_ranges_.begin() + size_t(s) * range_count);
+  } else {  // no ranges: every block shown
+    std::fill_n(slot_ranges_.begin() + size_t(s) * range_count, range_count, uint16_t(0));
+    for (size_t i = 1; i < range_count; i += 2) slot_ranges_[size_t(s) * range_count + i] = 65535;
+  }
+  WriteOccupancy(s);
   staged_bytes_ = offset + slot_bytes_;
   VkBufferImageCopy c{};
   c.bufferOffset = offset;
   c.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
-  const int sx = slot_grid_[0], sy = slot_grid_[1];
-  c.imageOffset = {int32_t((s % sx) * edge_), int32_t(((s / sx) % sy) * edge_),
-                   int32_t((s / (sx * sy)) * edge_)};
+  const int sx = slot_grid_[0], sz = slot_grid_[2];
+  c.imageOffset = {int32_t((s % sx) * edge_), int32_t((s / (sx * sz)) * edge_),
+                   int32_t(((s / sx) % sz) * edge_)};
   c.imageExtent = {uint32_t(edge_), uint32_t(edge_), uint32_t(edge_)};
   copies_.push_back(c);
   SetEntry(id);
@@ -324,6 +381,10 @@ void BrickPool::MarkFailed(BrickId id) {
 }
 
 Status BrickPool::SetTransferFunction(const TransferFunction& tf) {
+  tf_prefix_[0] = 0;
+  for (int i = 0; i < 256; ++i) tf_prefix_[i + 1] = tf_prefix_[i] + (tf.MaxAlpha(i, i) > 0 ? 1 : 0);
+  for (size_t s = 0; s < slots_.size(); ++s)
+    if (slots_[s].brick >= 0) WriteOccupancy(int(s));
   const uint64_t n = table_.size();
   const bool wide = store_.voxel_type() == BrickVoxelType::kU16;
   const int shift = wide ? 8 : 0;
@@ -391,6 +452,12 @@ Status BrickPool::BeginFrame(std::vector<BrickId>* misses) {
 }
 
 Status BrickPool::Submit() {
+  if (occupancy_dirty_) {
+    // Host-visible, read by the next frame's dispatch (the last one's fence
+    // has been waited for).
+    CVBAR_RETURN_IF_ERROR(occupancy_.FlushForDevice());
+    occupancy_dirty_ = false;
+  }
   if (copies_.empty() && dirty_.empty()) return OkStatus();
   // The page table's changed words, in runs, after the bricks in the ring.
   std::sort(dirty_.begin(), dirty_.end());
@@ -461,6 +528,8 @@ void BrickPool::FillBindings(VolumeBindings* b) const {
   b->page_table_bytes = table_gpu_.size();
   b->misses = misses_.handle();
   b->misses_bytes = misses_.size();
+  b->occupancy = occupancy_.handle();
+  b->occupancy_bytes = occupancy_.size();
   b->paged_params = params_.handle();
   b->paged_params_bytes = sizeof(PagedParams);
   b->levels = store_.level_count();
@@ -518,7 +587,7 @@ Result<std::unique_ptr<PagedVolumeSource>> PagedVolumeSource::Create(
   {
     const LevelEntry& top = store->level(store->level_count() - 1);
     const size_t pinned = size_t(top.grid[0]) * top.grid[1] * top.grid[2];
-    const size_t ram_bricks = options.ram_budget_bytes / store->brick_raw_bytes();
+    const size_t ram_bricks = options.ram_budget_bytes / BrickCache::BrickBytes(*store);
     const size_t room = std::min(size_t(src->pool_->slot_count()), ram_bricks);
     size_t payload = 0;
     for (uint64_t i = 0; i < store->brick_count(); ++i) payload += HasPayload(store->entry(i));
@@ -541,10 +610,10 @@ Result<std::unique_ptr<PagedVolumeSource>> PagedVolumeSource::Create(
                                 int(store->entry(id).y), int(store->entry(id).z)) +
                       ": coarsest brick not in RAM after the cache started");
     }
-    if (!src->pool_->Stage(id, data->voxels.data(), /*pin=*/true, 0, 0)) {
+    if (!src->pool_->Stage(id, data->voxels.data(), data->block_ranges, /*pin=*/true, 0, 0)) {
       CVBAR_RETURN_IF_ERROR(src->pool_->Submit());
       CVBAR_RETURN_IF_ERROR(src->pool_->BeginFrame(&dummy));
-      CVBAR_CHECK(src->pool_->Stage(id, data->voxels.data(), true, 0, 0));
+      CVBAR_CHECK(src->pool_->Stage(id, data->voxels.data(), data->block_ranges, true, 0, 0));
     }
   }
   CVBAR_RETURN_IF_ERROR(src->pool_->Submit());
@@ -623,7 +692,7 @@ Status PagedVolumeSource::PrepareFrame(const StereoFrame& frame, const SceneStat
     // view from ever completing.
     const bool visible = r.tier == BrickPriority::kVisible;
     const uint64_t evict_before = visible ? f : (f > kPrefetchEvictAge ? f - kPrefetchEvictAge : 0);
-    if (!pool_->Stage(r.id, data->voxels.data(), false, f, evict_before)) {
+    if (!pool_->Stage(r.id, data->voxels.data(), data->block_ranges, false, f, evict_before)) {
       if (visible) room = false;
       continue;
     }

@@ -102,7 +102,10 @@ class BrickPool {
   // one, else the one used least recently, if that was before
   // `evict_before` (not pinned); `frame` is the new brick's use. false when
   // the staging ring or the pool has no room now.
-  bool Stage(BrickId id, const uint8_t* voxels, bool pin, uint64_t frame, uint64_t evict_before);
+  // ranges: the brick's BrickBlockRanges, which give the slot's block
+  // occupancy bits under the transfer function.
+  bool Stage(BrickId id, const uint8_t* voxels, const std::vector<uint16_t>& ranges, bool pin,
+             uint64_t frame, uint64_t evict_before);
   // The transfer function's and the store's fixed entries (skip, constant);
   // rewrites the empty-space grid. Set-up path (waits).
   Status SetTransferFunction(const TransferFunction& tf);
@@ -123,6 +126,8 @@ class BrickPool {
   explicit BrickPool(const VulkanDevice& device, const BrickStore& store)
       : device_(device), store_(store) {}
   uint32_t Entry(BrickId id) const;
+  // Writes slot s's occupancy words from its block ranges and tf_prefix_.
+  void WriteOccupancy(int s);
   void SetEntry(BrickId id);
   void Unlink(int slot);
   void PushBack(int slot);
@@ -135,6 +140,15 @@ class BrickPool {
   VulkanImage distance_;
   VulkanSampler linear_, nearest_;
   VulkanBuffer table_gpu_, misses_, params_, staging_;
+  // Empty-space skipping inside resident bricks: per slot, one bit per
+  // block (BrickBlocksPerAxis^3) that the transfer function shows, in a
+  // host-visible storage buffer written between frames; the ranges behind
+  // them, kept to redo the bits when the transfer function changes.
+  int blocks_ = 1, block_words_ = 1;
+  VulkanBuffer occupancy_;
+  std::vector<uint16_t> slot_ranges_;
+  std::array<int, 257> tf_prefix_{};  // entries 0..i-1 with alpha > 0
+  bool occupancy_dirty_ = false;
   std::vector<uint32_t> table_;   // host mirror
   std::vector<uint32_t> fixed_;   // per brick: skip / constant / failed, else 0
   std::vector<int32_t> slot_of_;  // per brick: its slot or -1

@@ -82,13 +82,16 @@ struct VolumeBindings {
   // Paged sources (PagedVolumeSource) only, else null: volume_view is the
   // brick atlas, and the DVR stage builds dvr_paged.comp.spv with the page
   // table (binding 5, storage), the miss bits (6, storage) and the paged
-  // constants (7, uniform). `levels`: the store's level count.
+  // constants (7, uniform) and each slot's block occupancy bits (8,
+  // storage). `levels`: the store's level count.
   VkBuffer page_table = VK_NULL_HANDLE;
   VkDeviceSize page_table_bytes = 0;
   VkBuffer misses = VK_NULL_HANDLE;
   VkDeviceSize misses_bytes = 0;
   VkBuffer paged_params = VK_NULL_HANDLE;
   VkDeviceSize paged_params_bytes = 0;
+  VkBuffer occupancy = VK_NULL_HANDLE;
+  VkDeviceSize occupancy_bytes = 0;
   int levels = 1;
   // Rays pick the level whose voxel spans at most this many pixels.
   double pixel_error = 1.0;

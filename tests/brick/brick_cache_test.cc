@@ -139,7 +139,7 @@ TEST(BrickCache, EveryRequestedBrickArrivesAndEqualsTheStore) {
   EXPECT_EQ(s.wanted, wanted.size());
   EXPECT_EQ(s.wanted_missing, 0u);
   EXPECT_EQ(s.decoded_bytes, expected.size() * store->brick_raw_bytes());
-  EXPECT_EQ(s.ram_bytes, s.decoded_bytes);
+  EXPECT_EQ(s.ram_bytes, expected.size() * BrickCache::BrickBytes(*store));
   EXPECT_GT(s.read_bytes, 0u);
   EXPECT_GT(s.decode_mb_per_s(), 0);
   EXPECT_EQ(s.evicted, 0u);
@@ -149,7 +149,7 @@ TEST(BrickCache, RamNeverExceedsTheBudget) {
   TempDir dir;
   auto store = Open(WriteProcedural(dir));
   ASSERT_NE(store, nullptr);
-  const size_t brick = store->brick_raw_bytes();
+  const size_t brick = BrickCache::BrickBytes(*store);
   const size_t budget = 5 * brick + brick / 2;  // the pinned top and 4 more
   auto cache = MakeCache(store, budget, 3);
   ASSERT_NE(cache, nullptr);
@@ -181,7 +181,7 @@ TEST(BrickCache, EvictsTheLeastRecentlyUsed) {
   auto store = Open(WritePattern(dir, "p.cvbs"));
   ASSERT_NE(store, nullptr);
   // Room for the pinned top brick and K = 2 more.
-  auto cache = MakeCache(store, 3 * store->brick_raw_bytes());
+  auto cache = MakeCache(store, 3 * BrickCache::BrickBytes(*store));
   ASSERT_NE(cache, nullptr);
   const std::vector<BrickId> l0 = PayloadBricks(*store, 0);
   const BrickId a = l0[0], b = l0[1], c = l0[2];
@@ -206,7 +206,7 @@ TEST(BrickCache, NeverEvictsABrickWantedAhead) {
   TempDir dir;
   auto store = Open(WritePattern(dir, "p.cvbs"));
   ASSERT_NE(store, nullptr);
-  auto cache = MakeCache(store, 3 * store->brick_raw_bytes());
+  auto cache = MakeCache(store, 3 * BrickCache::BrickBytes(*store));
   ASSERT_NE(cache, nullptr);
   const std::vector<BrickId> l0 = PayloadBricks(*store, 0);
   const BrickId a = l0[0], b = l0[1], c = l0[2];
@@ -243,7 +243,7 @@ TEST(BrickCache, CoarsestLevelStaysUnderPressure) {
   const BrickId top = TopBrick(*store);
   ASSERT_TRUE(HasPayload(store->entry(top)));
   // Room for the top brick and one more: every request evicts.
-  auto cache = MakeCache(store, 2 * store->brick_raw_bytes());
+  auto cache = MakeCache(store, 2 * BrickCache::BrickBytes(*store));
   ASSERT_NE(cache, nullptr);
   const std::vector<BrickId> l0 = PayloadBricks(*store, 0);
   for (size_t i = 0; i < 10; ++i) {
@@ -261,8 +261,9 @@ TEST(BrickCache, BudgetBelowTheCoarsestLevelIsRefused) {
   TempDir dir;
   auto store = Open(WritePattern(dir, "p.cvbs"));
   ASSERT_NE(store, nullptr);
-  const size_t need = store->brick_raw_bytes();  // one top brick, 18^3
-  ASSERT_EQ(need, 18u * 18 * 18);
+  // One top brick: 18^3 voxels and its two block ranges (N = 16: 2^3 blocks).
+  const size_t need = BrickCache::BrickBytes(*store);
+  ASSERT_EQ(need, 18u * 18 * 18 + 4 * 8);
   auto c = BrickCache::Create(store, {.ram_budget_bytes = need - 1});
   ASSERT_FALSE(c.ok());
   EXPECT_EQ(c.status().code(), StatusCode::kResourceExhausted);
@@ -358,7 +359,7 @@ TEST(BrickCache, DestructionWithWorkPendingJoins) {
     all.insert(all.end(), ids.begin(), ids.end());
   }
   for (int round = 0; round < 5; ++round) {
-    auto cache = MakeCache(store, 3 * store->brick_raw_bytes() * (round + 1), 4);
+    auto cache = MakeCache(store, 3 * BrickCache::BrickBytes(*store) * (round + 1), 4);
     ASSERT_NE(cache, nullptr);
     cache->Request(Visible(all));
     cache->Get(all[0]);
