@@ -512,3 +512,36 @@ TEST(BrickCodecs, WrongSizedPayloadsAreRefused) {
 
 }  // namespace
 }  // namespace cvbar
+
+namespace cvbar {
+namespace {
+
+// A block's range covers its own voxels and the one-voxel margin a
+// trilinear sample inside it reads, no more.
+TEST(BrickBlockRanges, CoverOwnVoxelsAndTheMargin) {
+  const int n = 16, s = n + 2;  // 2 x 2 x 2 blocks of 8^3
+  ASSERT_EQ(BrickBlocksPerAxis(n), 2);
+  std::vector<uint8_t> brick(size_t(s) * s * s, 10);
+  // Stored (9, 1, 1) is own voxel (8, 0, 0): block x = 1, and in block
+  // x = 0's margin (its samples reach stored x = 9).
+  brick[9 + s * (1 + s * 1)] = 200;
+  std::vector<uint16_t> r;
+  BrickBlockRanges(brick.data(), n, BrickVoxelType::kU8, &r);
+  ASSERT_EQ(r.size(), 16u);
+  auto max_of = [&](int x, int y, int z) { return r[2 * (x + 2 * (y + 2 * z)) + 1]; };
+  EXPECT_EQ(max_of(0, 0, 0), 200);
+  EXPECT_EQ(max_of(1, 0, 0), 200);
+  EXPECT_EQ(max_of(0, 1, 0), 10);
+  EXPECT_EQ(max_of(1, 0, 1), 10);
+  for (size_t i = 0; i < r.size(); i += 2) EXPECT_EQ(r[i], 10);
+  // 16 bits, and a 4-voxel brick is one block.
+  std::vector<uint16_t> wide(size_t(6) * 6 * 6, 1000);
+  wide[3 + 6 * (3 + 6 * 3)] = 60000;
+  BrickBlockRanges(reinterpret_cast<const uint8_t*>(wide.data()), 4, BrickVoxelType::kU16, &r);
+  ASSERT_EQ(r.size(), 2u);
+  EXPECT_EQ(r[0], 1000);
+  EXPECT_EQ(r[1], 60000);
+}
+
+}  // namespace
+}  // namespace cvbar
