@@ -57,7 +57,8 @@ layout(binding = 1, std140) uniform ViewParams {
 
 layout(binding = 2) uniform sampler3D volume_tex;
 layout(binding = 3) uniform usampler3D empty_distance;
-// 256 x 1 texels of RGBA16 unorm, straight colour, alpha already corrected
+// 256 x rows texels of RGBA16 unorm (row r for 2^r steps, one row unless
+// PAGED), straight colour, alpha already corrected
 // for the step. 8-bit volumes look up the nearest entry (a texel fetch);
 // 16-bit volumes interpolate between entries, so values between two of the
 // 256 entries keep their precision (17 % dearer per sample on lavapipe).
@@ -90,10 +91,17 @@ layout(binding = 7, std140) uniform Paged {
 layout(binding = 8, std430) readonly buffer Occupancy { uint occ[]; };
 #endif
 
-vec4 Classify(float v) {
-  if (kTfLinear) return textureLod(tf_tex, vec2((v * 255.0 + 0.5) / 256.0, 0.5), 0.0);
-  return texelFetch(tf_tex, ivec2(int(v * 255.0 + 0.5), 0), 0);
+// Row r of the table is corrected for 2^r steps (the paged marcher's
+// coarse levels); row 0 for one step.
+vec4 ClassifyRow(float v, int row) {
+  if (kTfLinear)
+    return textureLod(tf_tex,
+                      vec2((v * 255.0 + 0.5) / 256.0,
+                           (float(row) + 0.5) / float(textureSize(tf_tex, 0).y)),
+                      0.0);
+  return texelFetch(tf_tex, ivec2(int(v * 255.0 + 0.5), row), 0);
 }
+vec4 Classify(float v) { return ClassifyRow(v, 0); }
 
 // The scalar the transfer function classifies, trilinear at texture position p.
 float Scalar(vec3 p) {
@@ -192,6 +200,7 @@ void main() {
       // needs, so a coarse region costs what its resolution is worth (the
       // samples stay on the ray's step grid; alpha is corrected below).
       float kstep = 1.0;
+      int tf_row = 0;  // log2(kstep): the table row corrected for kstep steps
       // The ray in the brick's own level-L voxels, for its block bits.
       bool blocks = false;
       vec3 ol = vec3(0.0), invl = vec3(0.0);
@@ -200,6 +209,7 @@ void main() {
 #else
       const bool kCells = kSkipEmpty;
       const float kstep = 1.0;
+      const int tf_row = 0;
 #endif
       if (kCells) {
         vec3 pb = ob + t * (d * u.grid_scale.xyz);
@@ -223,6 +233,7 @@ void main() {
         int coarsest = int(u.lod.y);
         int level = clamp(int(floor(log2(max(t * footprint * u.lod.x, 1e-30)))), 0, coarsest);
         kstep = exp2(float(level));
+        tf_row = level;
         uint entry = kPageSkip;
         ivec3 bl = b;
         bool first = true;
@@ -293,12 +304,9 @@ void main() {
         vec4 s = textureLod(volume_tex, o + t * d, 0.0);
 #endif
         float v = kColour ? s.a : s.r;
-        vec4 c = Classify(v);
+        // The table's row tf_row has alpha for kstep steps: 1 - (1 - a)^kstep.
+        vec4 c = ClassifyRow(v, tf_row);
         if (kColour) c.rgb = s.rgb;
-#ifdef PAGED
-        // The table's alpha is per step; kstep steps: 1 - (1 - a)^kstep.
-        if (kstep > 1.0) c.a = 1.0 - pow(1.0 - c.a, kstep);
-#endif
         if (kMip) {
           if (c.a > 0.0 && v > v_max) {
             v_max = v;

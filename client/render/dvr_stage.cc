@@ -69,14 +69,17 @@ Result<std::unique_ptr<DvrStage>> DvrStage::Create(const VulkanDevice& device, V
   // The skip grid is built from the uncorrected alphas: a value is visible
   // at any step exactly when its reference alpha is > 0.
   CVBAR_RETURN_IF_ERROR(source->SetTransferFunction(tf));
-  // A 256 x 1 RGBA16 texture (linear sampler: 16-bit volumes interpolate
+  // A 256 x rows RGBA16 texture (linear sampler: 16-bit volumes interpolate
   // it, 8-bit ones texelFetch the nearest entry). SetStepVoxels() re-uploads
   // it (2 KiB).
-  CVBAR_ASSIGN_OR_RETURN(stage->tf_image_, VulkanImageBuilder(device)
-                                               .Extent2D(TransferFunction::kEntries, 1)
-                                               .Format(VK_FORMAT_R16G16B16A16_UNORM)
-                                               .Usage(VK_IMAGE_USAGE_SAMPLED_BIT)
-                                               .Build());
+  // One row per level a paged store's rays may step at, else one.
+  stage->tf_rows_ = source->bindings().paged() ? std::max(1, source->bindings().levels) : 1;
+  CVBAR_ASSIGN_OR_RETURN(stage->tf_image_,
+                         VulkanImageBuilder(device)
+                             .Extent2D(TransferFunction::kEntries, uint32_t(stage->tf_rows_))
+                             .Format(VK_FORMAT_R16G16B16A16_UNORM)
+                             .Usage(VK_IMAGE_USAGE_SAMPLED_BIT)
+                             .Build());
   CVBAR_ASSIGN_OR_RETURN(stage->tf_sampler_, VulkanSamplerBuilder(device).Linear(true).Build());
   CVBAR_RETURN_IF_ERROR(stage->WriteTransferFunction());
   return stage;
@@ -109,17 +112,23 @@ Result<ComputePipeline> DvrStage::BuildPipeline(int stride) const {
 }
 
 Status DvrStage::WriteTransferFunction() {
-  // MIP shows one value per ray: its colour and opacity are the table's own.
-  const TransferFunction stepped =
-      options_.mode == DvrMode::kMip ? tf_ : tf_.ForStep(options_.step_voxels);
-  std::array<uint16_t, 4 * TransferFunction::kEntries> texels;
-  for (int i = 0; i < TransferFunction::kEntries; ++i) {
-    for (int c = 0; c < 4; ++c) {
-      const float x = std::clamp(stepped.entries()[i][c], 0.0f, 1.0f);
-      texels[4 * i + c] = static_cast<uint16_t>(std::lround(x * 65535.0f));
+  // Row r: corrected for 2^r steps (a paged store's level-r regions take
+  // every 2^r-th step; a table row is as cheap as a texel fetch, pow per
+  // sample was dearer than the samples it saved). MIP shows one value per
+  // ray: its colour and opacity are the table's own.
+  std::vector<uint16_t> texels(size_t(4) * TransferFunction::kEntries * tf_rows_);
+  for (int r = 0; r < tf_rows_; ++r) {
+    const TransferFunction stepped =
+        options_.mode == DvrMode::kMip ? tf_ : tf_.ForStep(options_.step_voxels * double(1 << r));
+    for (int i = 0; i < TransferFunction::kEntries; ++i) {
+      for (int c = 0; c < 4; ++c) {
+        const float x = std::clamp(stepped.entries()[i][c], 0.0f, 1.0f);
+        texels[4 * (size_t(r) * TransferFunction::kEntries + i) + c] =
+            static_cast<uint16_t>(std::lround(x * 65535.0f));
+      }
     }
   }
-  return tf_image_.Upload(device_, texels.data(), sizeof(texels));
+  return tf_image_.Upload(device_, texels.data(), texels.size() * sizeof(uint16_t));
 }
 
 Status DvrStage::SetStepVoxels(double step_voxels) {

@@ -103,6 +103,7 @@ class DvrStage : public RenderStage {
   int group_w_ = 8, group_h_ = 8;
   int stride_ = 1;
   ComputePipeline pipelines_[kMaxStride + 1];  // by stride; built when first used
+  int tf_rows_ = 1;                            // the table's rows: row r corrected for 2^r steps
   VulkanImage tf_image_;
   VulkanSampler tf_sampler_;
   VulkanDescriptorPool pool_;
