@@ -502,12 +502,7 @@ Status BrickPool::Submit() {
   vkCmdPipelineBarrier(cmd_, VK_PIPELINE_STAGE_TRANSFER_BIT, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
                        0, 1, &mb, 0, nullptr, 0, nullptr);
   CVBAR_VK_RETURN_IF_ERROR(vkEndCommandBuffer(cmd_));
-  CVBAR_VK_RETURN_IF_ERROR(vkResetFences(device_.handle(), 1, &fence_));
-  VkSubmitInfo submit{};
-  submit.sType = VK_STRUCTURE_TYPE_SUBMIT_INFO;
-  submit.commandBufferCount = 1;
-  submit.pCommandBuffers = &cmd_;
-  CVBAR_VK_RETURN_IF_ERROR(vkQueueSubmit(device_.queue(), 1, &submit, fence_));
+  CVBAR_RETURN_IF_ERROR(device_.Submit(cmd_, fence_));
   pending_ = true;
   copies_.clear();
   staged_bytes_ = 0;

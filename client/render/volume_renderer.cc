@@ -223,12 +223,7 @@ Status VolumeRenderer::RenderFrame(const StereoFrame& frame, const SceneState& s
   for (auto& stage : stages_) CVBAR_RETURN_IF_ERROR(stage->Update(frame, scene));
 
   const int64_t t0 = MonotonicNowNs();
-  CVBAR_VK_RETURN_IF_ERROR(vkResetFences(device_.handle(), 1, &fence_));
-  VkSubmitInfo submit{};
-  submit.sType = VK_STRUCTURE_TYPE_SUBMIT_INFO;
-  submit.commandBufferCount = 1;
-  submit.pCommandBuffers = &cmd_;
-  CVBAR_VK_RETURN_IF_ERROR(vkQueueSubmit(device_.queue(), 1, &submit, fence_));
+  CVBAR_RETURN_IF_ERROR(device_.Submit(cmd_, fence_));
   CVBAR_VK_RETURN_IF_ERROR(vkWaitForFences(device_.handle(), 1, &fence_, VK_TRUE, UINT64_MAX));
   last_gpu_ns_ = MonotonicNowNs() - t0;
 

@@ -168,6 +168,16 @@ Status VulkanDevice::CreateCommandBufferAndFence(VkCommandBuffer* cmd, VkFence* 
   return OkStatus();
 }
 
+Status VulkanDevice::Submit(VkCommandBuffer cmd, VkFence fence) const {
+  CVBAR_VK_RETURN_IF_ERROR(vkResetFences(device_, 1, &fence));
+  VkSubmitInfo submit{};
+  submit.sType = VK_STRUCTURE_TYPE_SUBMIT_INFO;
+  submit.commandBufferCount = 1;
+  submit.pCommandBuffers = &cmd;
+  CVBAR_VK_RETURN_IF_ERROR(vkQueueSubmit(queue_, 1, &submit, fence));
+  return OkStatus();
+}
+
 Status VulkanDevice::SubmitAndWait(const std::function<void(VkCommandBuffer)>& record) const {
   VkCommandBufferAllocateInfo alloc{};
   alloc.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO;

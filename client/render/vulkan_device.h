@@ -59,6 +59,8 @@ class VulkanDevice {
   // fence, for a submission recorded once and replayed every frame; the
   // caller frees them (vkFreeCommandBuffers, vkDestroyFence).
   Status CreateCommandBufferAndFence(VkCommandBuffer* cmd, VkFence* fence) const;
+  // Resets `fence` and submits `cmd` alone on the queue, signalling it.
+  Status Submit(VkCommandBuffer cmd, VkFence fence) const;
 
   // Waits until the queue is idle (teardown, tests).
   void WaitIdle() const;
