@@ -14,7 +14,10 @@
 //     kPageSkip                  black, or invisible under the transfer function
 //     kPageFailed                unreadable (checksum): the coarser level is drawn
 //   Slots are given back by last use (a brick is used when the scheduler
-//   wants it); the coarsest level is pinned. Uploads go through a
+//   wants it for the view; a prefetched brick only takes a slot unused for
+//   30 frames); the coarsest level is pinned. Per slot, one bit per 8^3
+//   block that the transfer function shows (from the ranges the cache
+//   computes at decode), so rays leap hidden blocks inside a brick. Uploads go through a
 //   host-visible staging ring and vkCmdCopyBufferToImage into the slot, in
 //   the pool's own command buffer, submitted before the frame on the same
 //   queue and ended by a transfer -> compute barrier. A slot is never
@@ -24,7 +27,7 @@
 //   into a host-visible buffer; PrepareFrame reads and clears it (the frame
 //   is done) and passes those bricks to the scheduler as visible.
 // - Budgets (never exceeded): RAM (BrickCache), GPU (atlas + page table +
-//   miss bits + empty-space grid), upload bytes and milliseconds per frame
+//   miss bits + empty-space grid + block bits), upload bytes and milliseconds per frame
 //   (ms at the measured host staging bandwidth; at least one brick a frame).
 //
 //   auto store = std::shared_ptr<const BrickStore>(BrickStore::Open("big.cvbs").value());
