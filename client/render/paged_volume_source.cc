@@ -45,6 +45,13 @@ std::string MiB(size_t bytes) {
 
 bool HasPayload(const BrickEntry& e) { return (e.flags & (kBrickBlack | kBrickWhite)) == 0; }
 
+// Bricks with voxels to upload: the most slots a pool can use.
+size_t PayloadBricks(const BrickStore& store) {
+  size_t n = 0;
+  for (uint64_t i = 0; i < store.brick_count(); ++i) n += HasPayload(store.entry(i));
+  return n;
+}
+
 // Half the budget of the largest device-local heap (VK_EXT_memory_budget);
 // 0 without the extension or on a CPU device (its "heap" is system RAM).
 size_t DeviceBudgetBytes(const VulkanDevice& device) {
@@ -90,10 +97,8 @@ size_t BrickPool::FixedBytes(const BrickStore& store) {
   const size_t grid = size_t(l0.grid[0]) * l0.grid[1] * l0.grid[2];
   // The occupancy bits are sized for the slots, and never more slots than
   // payload bricks are made: counted here for every payload brick.
-  size_t payload = 0;
-  for (uint64_t i = 0; i < store.brick_count(); ++i) payload += HasPayload(store.entry(i));
   return store.brick_count() * 4 + ((store.brick_count() + 31) / 32) * 4 + grid +
-         sizeof(PagedParams) + payload * BlockWords(store) * 4;
+         sizeof(PagedParams) + PayloadBricks(store) * BlockWords(store) * 4;
 }
 
 Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
@@ -116,12 +121,10 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
   const uint64_t n = store.brick_count();
   // Slots needed: the coarsest level (pinned) and, at most, every payload brick.
   const LevelEntry& top = store.level(levels - 1);
-  size_t coarsest = 0, payload = 0;
-  for (uint64_t i = 0; i < n; ++i) {
-    if (!HasPayload(store.entry(i))) continue;
-    ++payload;
-    if (i >= top.first_brick) ++coarsest;
-  }
+  size_t coarsest = 0;
+  for (uint64_t i = top.first_brick; i < n; ++i) coarsest += HasPayload(store.entry(i));
+  const size_t payload = PayloadBricks(store);
+  p->payload_bricks_ = payload;
   const size_t fixed = FixedBytes(store);
   const size_t need = fixed + std::max<size_t>(coarsest, 1) * p->slot_bytes_;
   if (gpu_budget_bytes < need) {
@@ -132,9 +135,9 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
   // In a linear image (lavapipe's) a trilinear sample reads two slices one
   // slice stride apart: with y second the stride was a whole atlas face
   // (4 MB at 62 x 15 slots of 66^3) and Colin27 drew at 5.2 stereo
-  // frames/s, with z second it is one row of slots high (270 KB): 6.5. A
-  // narrow atlas (z first) was as fast but lavapipe pads rows to 64
-  // texels, doubling a 66-wide atlas's memory.
+  // frames/s, with z second it is one row of slots high (270 KB): 5.5. A
+  // narrow atlas (z first) drew at 6.5 but took about 230 MB more RSS for
+  // a 256 MiB pool (lavapipe seems to pad its 66-texel rows).
   const int max_dim = int(device.properties().limits.maxImageDimension3D);
   const size_t per_axis = size_t(std::max(1, max_dim / p->edge_));
   size_t want =
@@ -584,10 +587,8 @@ Result<std::unique_ptr<PagedVolumeSource>> PagedVolumeSource::Create(
     const size_t pinned = size_t(top.grid[0]) * top.grid[1] * top.grid[2];
     const size_t ram_bricks = options.ram_budget_bytes / BrickCache::BrickBytes(*store);
     const size_t room = std::min(size_t(src->pool_->slot_count()), ram_bricks);
-    size_t payload = 0;
-    for (uint64_t i = 0; i < store->brick_count(); ++i) payload += HasPayload(store->entry(i));
     // Room for every brick: no limit (the pool is never larger than that).
-    if (options.fit_budget && room < payload)
+    if (options.fit_budget && room < src->pool_->payload_bricks())
       so.max_visible_bricks = std::max<size_t>(1, (room - std::min(room, pinned)) * 3 / 4);
   }
   src->scheduler_ = std::make_unique<BrickScheduler>(*store, so);
@@ -724,7 +725,7 @@ VolumeBindings PagedVolumeSource::bindings() const {
   pool_->FillBindings(&b);
   // The error the scheduler could afford this frame, so the rays ask for
   // the levels it is bringing in.
-  b.pixel_error = std::max(options_.pixel_error, scheduler_->effective_pixel_error());
+  b.pixel_error = PixelError();
   return b;
 }
 
@@ -742,7 +743,7 @@ PagedVolumeStats PagedVolumeSource::stats() const {
   s.gpu_bytes = pool_->gpu_bytes();
   s.gpu_budget_bytes = options_.gpu_budget_bytes;
   s.upload_mb_per_s = upload_bytes_per_ms_ * 1e-3;
-  s.pixel_error = std::max(options_.pixel_error, scheduler_->effective_pixel_error());
+  s.pixel_error = PixelError();
   return s;
 }
 

@@ -35,6 +35,7 @@
 //       PagedVolumeSource::Create(device, store, {.gpu_budget_bytes = 256 << 20});
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -121,7 +122,8 @@ class BrickPool {
   size_t staging_bytes() const { return staging_.size(); }
   int slot_count() const { return int(slots_.size()); }
   int used_slots() const { return used_slots_; }
-  size_t staged_bytes() const { return staged_bytes_; }  // since the last Submit
+  size_t payload_bricks() const { return payload_bricks_; }  // bricks with voxels
+  size_t staged_bytes() const { return staged_bytes_; }      // since the last Submit
   uint32_t entry(BrickId id) const { return table_[id]; }
   double occupied_fraction() const { return occupied_fraction_; }
 
@@ -165,6 +167,7 @@ class BrickPool {
   std::vector<int> free_;
   int lru_head_ = -1, lru_tail_ = -1;
   int used_slots_ = 0;
+  size_t payload_bricks_ = 0;
   std::vector<VkBufferImageCopy> copies_;
   std::vector<uint32_t> dirty_;  // brick ids whose entry changed
   std::vector<uint8_t> dirty_flag_;
@@ -226,6 +229,10 @@ class PagedVolumeSource : public VolumeSource {
 
  private:
   explicit PagedVolumeSource(std::shared_ptr<const BrickStore> store) : store_(std::move(store)) {}
+  // The option, or the larger error the scheduler settled on to fit the budgets.
+  double PixelError() const {
+    return std::max(options_.pixel_error, scheduler_->effective_pixel_error());
+  }
   std::shared_ptr<const BrickStore> store_;
   PagedVolumeOptions options_;
   VolumeInfo info_;
