@@ -43,6 +43,19 @@ cvbar_add_tests_in(proto LINK_LIBS cvbar_proto)
 cvbar_add_tests_in(net LINK_LIBS cvbar_net cvbar_poseclient cvbar_proto)
 cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd)
 cvbar_add_tests_in(client LINK_LIBS cvbar_poseclient cvbar_net cvbar_render ZLIB::ZLIB)
+# The client tests (every renderer test among them) run under the Khronos
+# validation layer, which scripts/setup installs (vulkan-validationlayers):
+# CVBAR_VK_VALIDATION=strict fails a binary that saw any validation error,
+# and fails its Vulkan tests when the layer is missing (client/render/vulkan_instance.h).
+option(CVBAR_TEST_VK_VALIDATION "run the client tests under CVBAR_VK_VALIDATION=strict" ON)
+if(CVBAR_TEST_VK_VALIDATION)
+  file(GLOB client_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/client/*_test.cc)
+  foreach(src ${client_tests})
+    get_filename_component(name ${src} NAME_WE)
+    string(REGEX REPLACE "_test$" "" name ${name})
+    set_property(TEST client/${name} APPEND PROPERTY ENVIRONMENT CVBAR_VK_VALIDATION=strict)
+  endforeach()
+endif()
 # brick_store_test patches headers (zlib CRCs); brick_bench reads Colin27.
 cvbar_add_tests_in(brick LINK_LIBS cvbar_brick cvbar_volume ZLIB::ZLIB)
 cvbar_add_tests_in(calib LINK_LIBS cvbar_calib opencv_calib3d opencv_imgcodecs)
@@ -60,6 +73,10 @@ if(TARGET fanout_bench)
   add_dependencies(fanout_bench cvbar-trackd)
 endif()
 add_dependencies(test_client_pose_cli cvbar-pose)
+# The brick app test runs cvbar-brick and cvbar-render on crafted stores.
+add_dependencies(test_brick_brick_app cvbar-brick cvbar-render)
+# The shm sink test stops a running cvbar-render with SIGTERM and SIGINT.
+add_dependencies(test_client_shm_sink cvbar-render)
 add_dependencies(test_calib_camera_calibration cvbar-calib)
 add_dependencies(test_calib_stereo_calibration cvbar-calib)
 add_dependencies(test_calib_canvas_calibration cvbar-calib)

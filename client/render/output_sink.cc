@@ -1,5 +1,7 @@
 #include "client/render/output_sink.h"
 
+#include <sys/stat.h>
+
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -63,6 +65,34 @@ Status PngSink::Consume(const StereoFrame& frame, int viewport, const RgbaImageV
       path, std::string_view(reinterpret_cast<const char*>(encoded_.data()), encoded_.size()));
 }
 
+Status HeldFrameSink::Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) {
+  if (images_.empty() || frame.index != frame_.index) images_.clear();
+  frame_ = frame;
+  if (viewport < 0) return InvalidArgument("viewport " + std::to_string(viewport));
+  if (size_t(viewport) >= images_.size()) images_.resize(size_t(viewport) + 1);
+  Image& held = images_[size_t(viewport)];
+  held.width = image.width;
+  held.height = image.height;
+  const size_t row = size_t(image.width) * 4;
+  held.pixels.resize(row * size_t(image.height));
+  for (int y = 0; y < image.height; ++y)
+    std::memcpy(&held.pixels[row * size_t(y)], image.row(y), row);
+  return OkStatus();
+}
+
+Status HeldFrameSink::Forward(OutputSink* next, uint64_t index) const {
+  if (images_.empty()) return FailedPrecondition("no frame held");
+  StereoFrame frame = frame_;
+  frame.index = index;
+  for (size_t v = 0; v < images_.size(); ++v) {
+    const Image& held = images_[v];
+    if (held.width == 0) continue;
+    const RgbaImageView view{held.width, held.height, size_t(held.width) * 4, held.pixels.data()};
+    CVBAR_RETURN_IF_ERROR(next->Consume(frame, int(v), view));
+  }
+  return next->EndFrame(frame);
+}
+
 namespace {
 void PutU32(uint8_t* p, uint32_t v) {
   for (int i = 0; i < 4; ++i) p[i] = uint8_t(v >> (8 * i));
@@ -77,7 +107,9 @@ Result<std::unique_ptr<RawSink>> RawSink::Create(const std::string& path) {
     return Status(e == EACCES ? StatusCode::kPermissionDenied : StatusCode::kNotFound,
                   path + ": cannot open for raw frames: " + std::strerror(e));
   }
-  return std::unique_ptr<RawSink>(new RawSink(path, f));
+  struct stat st {};
+  const bool regular = fstat(fileno(f), &st) == 0 && S_ISREG(st.st_mode);
+  return std::unique_ptr<RawSink>(new RawSink(path, f, regular));
 }
 
 RawSink::~RawSink() {

@@ -38,6 +38,30 @@ class OutputSink {
   virtual Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) = 0;
   // After the last viewport of a frame.
   virtual Status EndFrame(const StereoFrame& frame) { return OkStatus(); }
+  // True for a sink that keeps its frames (PNG files, a raw regular file)
+  // rather than showing them live: a still picture is worth waiting for
+  // there (cvbar-render waits for a brick store's complete view). Default false.
+  virtual bool keeps_frames() const { return false; }
+};
+
+// Holds a copy of the last frame it was given (every viewport), to hand it
+// on later: a still picture renders until its view is complete and then
+// writes only that frame. A Consume() for a new frame index drops the old one.
+class HeldFrameSink : public OutputSink {
+ public:
+  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override;
+  bool empty() const { return images_.empty(); }
+  // Gives the held frame to `next` as frame `index` (Consume per viewport,
+  // then EndFrame); next's errors. kFailedPrecondition when nothing is held.
+  Status Forward(OutputSink* next, uint64_t index) const;
+
+ private:
+  struct Image {
+    int width = 0, height = 0;
+    std::vector<uint8_t> pixels;  // tightly packed RGBA8
+  };
+  StereoFrame frame_;
+  std::vector<Image> images_;  // per viewport index (width 0: not given)
 };
 
 // Discards everything (benchmarks).
@@ -54,6 +78,7 @@ class PngSink : public OutputSink {
   // Creates `dir` if needed. kPermissionDenied/kNotFound naming it otherwise.
   static Result<std::unique_ptr<PngSink>> Create(const std::string& dir);
   Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override;
+  bool keeps_frames() const override { return true; }
   // Path of the file a viewport of a frame goes to.
   std::string PathFor(const StereoFrame& frame, int viewport) const;
 
@@ -84,11 +109,15 @@ class RawSink : public OutputSink {
   Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override;
   // Flushes the frame's records (a reader sees whole frames).
   Status EndFrame(const StereoFrame& frame) override;
+  // A regular file keeps its frames; stdout, a pipe or a FIFO feeds a live reader.
+  bool keeps_frames() const override { return regular_file_; }
 
  private:
-  RawSink(std::string path, std::FILE* file) : path_(std::move(path)), file_(file) {}
+  RawSink(std::string path, std::FILE* file, bool regular_file)
+      : path_(std::move(path)), file_(file), regular_file_(regular_file) {}
   std::string path_;
   std::FILE* file_;
+  bool regular_file_ = false;
 };
 
 enum class SinkKind { kPng, kRaw, kShm, kNull };

@@ -168,8 +168,13 @@ Result<std::unique_ptr<BrickPool>> BrickPool::Create(const VulkanDevice& device,
                                         .Format(wide ? VK_FORMAT_R16_UNORM : VK_FORMAT_R8_UNORM)
                                         .Usage(VK_IMAGE_USAGE_SAMPLED_BIT)
                                         .Build());
-  // GENERAL: copied into and sampled without layout changes per frame.
-  CVBAR_RETURN_IF_ERROR(p->atlas_.TransitionNow(device, VK_IMAGE_LAYOUT_GENERAL));
+  // Sampled in SHADER_READ_ONLY_OPTIMAL (the layout the combined image
+  // sampler descriptor names), copied into in TRANSFER_DST_OPTIMAL: Submit
+  // brackets its copies with the two transitions. Kept in GENERAL, as
+  // before, the atlas was sampled in a layout other than its descriptor's
+  // (a validation error every frame) and every copy region drew a
+  // performance warning; a GPU driver may compress either way.
+  CVBAR_RETURN_IF_ERROR(p->atlas_.TransitionNow(device, VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL));
   const LevelEntry& l0 = store.level(0);
   p->grid0_ = {l0.grid[0], l0.grid[1], l0.grid[2]};
   CVBAR_ASSIGN_OR_RETURN(p->distance_, VulkanImageBuilder(device)
@@ -490,8 +495,18 @@ Status BrickPool::Submit() {
   vkCmdPipelineBarrier(cmd_, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, VK_PIPELINE_STAGE_TRANSFER_BIT,
                        0, 0, nullptr, 0, nullptr, 0, nullptr);
   if (!copies_.empty()) {
-    vkCmdCopyBufferToImage(cmd_, staging_.handle(), atlas_.handle(), VK_IMAGE_LAYOUT_GENERAL,
-                           uint32_t(copies_.size()), copies_.data());
+    // Old layout SHADER_READ_ONLY_OPTIMAL, not UNDEFINED: the other slots keep their texels.
+    atlas_.RecordBarrier(cmd_, VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL,
+                         VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
+                         VK_ACCESS_SHADER_READ_BIT, VK_PIPELINE_STAGE_TRANSFER_BIT,
+                         VK_ACCESS_TRANSFER_WRITE_BIT);
+    vkCmdCopyBufferToImage(cmd_, staging_.handle(), atlas_.handle(),
+                           VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, uint32_t(copies_.size()),
+                           copies_.data());
+    atlas_.RecordBarrier(cmd_, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+                         VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, VK_PIPELINE_STAGE_TRANSFER_BIT,
+                         VK_ACCESS_TRANSFER_WRITE_BIT, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
+                         VK_ACCESS_SHADER_READ_BIT);
   }
   if (!table_copies_.empty()) {
     vkCmdCopyBuffer(cmd_, staging_.handle(), table_gpu_.handle(), uint32_t(table_copies_.size()),

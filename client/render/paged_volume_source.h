@@ -20,7 +20,9 @@
 //   computes at decode), so rays leap hidden blocks inside a brick. Uploads go through a
 //   host-visible staging ring and vkCmdCopyBufferToImage into the slot, in
 //   the pool's own command buffer, submitted before the frame on the same
-//   queue and ended by a transfer -> compute barrier. A slot is never
+//   queue and ended by a transfer -> compute barrier. The atlas stays in
+//   SHADER_READ_ONLY_OPTIMAL (its descriptor's layout) between frames; the
+//   copies run in TRANSFER_DST_OPTIMAL between two layout barriers. A slot is never
 //   rewritten while a frame reads it: VolumeRenderer waits on each frame's
 //   fence before the next PrepareFrame.
 // - Misses: the ray marcher ORs one bit per brick it wanted and did not find

@@ -3,9 +3,11 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <sstream>
 #include <vector>
 
@@ -85,6 +87,9 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
       .Value("pixel-error", "PX",
              "brick store: voxel footprint allowed before a finer level is\nneeded (default 1)",
              positive(&o->pixel_error))
+      .Value("complete-timeout", &o->complete_timeout_s, "S",
+             "brick store, png or raw-file sink, fixed --head: wait up to S s for\n"
+             "the complete view before writing a frame (default 30; 0: no wait)")
       .Value("raw-dims", "X,Y,Z", "read --volume as raw voxels of these dims",
              [raw, have_raw](const std::string& text) {
                Eigen::Vector3d d;
@@ -299,6 +304,21 @@ double ProcessCpuSeconds() {
   return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
+// SIGINT, SIGTERM and SIGHUP (RenderAppMain) end the frame loop before the
+// next frame and RunRenderApp returns 128 + the signal, so every destructor
+// runs (the shm sink removes /dev/shm/NAME). SA_RESETHAND: a second signal
+// ends the process at once.
+std::atomic<int> g_stop_signal{0};
+static_assert(std::atomic<int>::is_always_lock_free);  // async-signal-safe
+void OnStopSignal(int signo) { g_stop_signal.store(signo, std::memory_order_relaxed); }
+void CatchStopSignals() {
+  struct sigaction sa = {};
+  sa.sa_handler = OnStopSignal;
+  sa.sa_flags = SA_RESETHAND | SA_RESTART;
+  sigemptyset(&sa.sa_mask);
+  for (int signo : {SIGINT, SIGTERM, SIGHUP}) sigaction(signo, &sa, nullptr);
+}
+
 }  // namespace
 
 Eigen::Vector3d OrbitHeadPosition(int frame) {
@@ -339,6 +359,8 @@ Status RenderAppOptions::Check() const {
     return InvalidArgument("--head-path: give it or --head, not both");
   if (pose_timeout_ms < 1) return InvalidArgument("--pose-timeout-ms: must be >= 1");
   if (hold_after < -1) return InvalidArgument("--hold-after: must be >= 0");
+  if (!(complete_timeout_s >= 0 && complete_timeout_s <= 3600))
+    return InvalidArgument("--complete-timeout: must be in [0, 3600] s");
   if (hold_after >= 0 && head_path.empty())
     return InvalidArgument("--hold-after: needs --head-path orbit");
   if (head && !poses_path.empty()) return InvalidArgument("--head/--poses: give one");
@@ -397,6 +419,7 @@ int RenderAppMain(int argc, const char* const* argv) {
     std::fputs(RenderAppUsage().c_str(), stdout);
     return 0;
   }
+  CatchStopSignals();
   return RunRenderApp(*options);
 }
 
@@ -553,7 +576,52 @@ int RunRenderApp(const RenderAppOptions& options) {
   const int64_t t0 = MonotonicNowNs();
   int64_t level_t0 = t0, level_ns = 0;
   int level_frames = 0;
+  // A still picture (render_app.h): each frame rendered into `held` until
+  // the brick store's view is complete, then written.
+  const bool still =
+      paged != nullptr && options.head && options.complete_timeout_s > 0 && (*sink)->keeps_frames();
+  HeldFrameSink held;
+  int64_t rendered = 0;  // RenderFrame calls: the frames plus a still picture's waiting ones
+  int64_t still_wait_ns = 0;
+  int still_timeouts = 0;
+  // Renders `view` until complete or --complete-timeout, then writes the last
+  // rendering as frame f. *took_ns: its render time (the waits left out).
+  auto render_still = [&](const StereoFrame& view, int f, int64_t* took_ns) -> Status {
+    const int64_t w0 = MonotonicNowNs();
+    const int64_t deadline = w0 + std::llround(options.complete_timeout_s * 1e9);
+    StereoFrame again = view;
+    *took_ns = 0;
+    for (;;) {
+      again.index = static_cast<uint64_t>(rendered++);
+      const int64_t r0 = MonotonicNowNs();
+      CVBAR_RETURN_IF_ERROR((*renderer)->RenderFrame(again, scene, &held));
+      *took_ns += MonotonicNowNs() - r0;
+      volume_ns += (*renderer)->last_gpu_ns();
+      // Complete when this frame was planned and the one before it too: the
+      // last rays found every brick they wanted, and this image is theirs.
+      const PagedVolumeStats st = paged->stats();
+      if (st.complete_since >= 0 && uint64_t(st.complete_since) < again.index) break;
+      if (g_stop_signal.load(std::memory_order_relaxed) != 0) break;
+      const int64_t now = MonotonicNowNs();
+      if (now >= deadline) {
+        ++still_timeouts;
+        std::fprintf(stderr,
+                     "cvbar-render: frame %d: view not complete after --complete-timeout %.1f s "
+                     "(%llu visible bricks missing); writing it as it is\n",
+                     f, options.complete_timeout_s, (unsigned long long)st.visible_missing);
+        break;
+      }
+      // The next rendering only helps once the cache has decoded more.
+      paged->cache().WaitIdle(std::min(0.25, NsToSeconds(deadline - now)));
+    }
+    still_wait_ns += MonotonicNowNs() - w0 - *took_ns;
+    return held.Forward(&tap, static_cast<uint64_t>(f));
+  };
   for (int f = 0; f < options.frames; ++f) {
+    if (const int signo = g_stop_signal.load(std::memory_order_relaxed); signo != 0) {
+      std::fprintf(stderr, "cvbar-render: %s: stopped after %d frames\n", strsignal(signo), f);
+      return 128 + signo;
+    }
     const int64_t t_display_ns = MonotonicNowNs() + std::llround(options.latency_ms * 1e6);
     Result<ViewerPose> viewer = (*poses)->Sample(static_cast<uint64_t>(f), t_display_ns);
     if (!viewer.ok()) return fail(viewer.status());
@@ -588,7 +656,7 @@ int RunRenderApp(const RenderAppOptions& options) {
     }
     // The tool's plane; a frame without the tool keeps the last one.
     if (viewer->tool) scene.clip = ClipPlaneFromTool(*viewer->tool, viewer->head_in_world);
-    frame.index = static_cast<uint64_t>(f);
+    frame.index = static_cast<uint64_t>(rendered);  // f, unless a still picture waited
     Status s = UpdateStereoFrame(rig, *viewer, &frame);
     if (!s.ok()) {
       if (!have_frame) return fail(s);
@@ -608,11 +676,17 @@ int RunRenderApp(const RenderAppOptions& options) {
       }
       submit = &outputs;
     }
-    const int64_t f0 = MonotonicNowNs();
-    if (Status r = (*renderer)->RenderFrame(*submit, scene, &tap); !r.ok()) return fail(r);
-    const int64_t took = MonotonicNowNs() - f0;
+    int64_t took = 0;
+    if (still) {
+      if (Status r = render_still(*submit, f, &took); !r.ok()) return fail(r);
+    } else {
+      const int64_t f0 = MonotonicNowNs();
+      if (Status r = (*renderer)->RenderFrame(*submit, scene, &tap); !r.ok()) return fail(r);
+      took = MonotonicNowNs() - f0;
+      volume_ns += (*renderer)->last_gpu_ns();
+      ++rendered;
+    }
     frame_ns += took;
-    volume_ns += (*renderer)->last_gpu_ns();
     // The first frame pays the driver's shader compilation (lavapipe
     // compiles on first dispatch): left out of the warp average when there are more.
     if (warp != nullptr && (f > 0 || options.frames == 1)) {
@@ -637,9 +711,15 @@ int RunRenderApp(const RenderAppOptions& options) {
                 1e-6 * took, (*renderer)->step_voxels(), (*renderer)->pixel_stride());
     }
   }
+  // A signal during the last frame (a still picture's wait) stops the run too.
+  if (const int signo = g_stop_signal.load(std::memory_order_relaxed); signo != 0) {
+    std::fprintf(stderr, "cvbar-render: %s: stopped after %d frames\n", strsignal(signo),
+                 options.frames);
+    return 128 + signo;
+  }
   const double seconds = NsToSeconds(MonotonicNowNs() - t0);
   const double cpu_seconds = ProcessCpuSeconds() - cpu0;
-  const double n = options.frames;
+  const double n = double(rendered);
   char warp_text[64] = "";
   if (warp != nullptr)
     std::snprintf(warp_text, sizeof warp_text, ", warp %.3f ms",
@@ -650,7 +730,7 @@ int RunRenderApp(const RenderAppOptions& options) {
   std::printf(
       "render: %d stereo frames, %.2f stereo frames/s, coverage %.1f%%, volume %.1f ms%s, "
       "readback %.1f ms, cpu %.3f s per stereo frame (%dx%d per eye, device %s)\n",
-      options.frames, n / seconds, 100.0 * tap.coverage(), 1e-6 * volume_ns / n, warp_text,
+      int(rendered), n / seconds, 100.0 * tap.coverage(), 1e-6 * volume_ns / n, warp_text,
       1e-6 * (frame_ns - volume_ns) / n, cpu_seconds / n, options.width, options.height,
       (*renderer)->device_name().c_str());
   if (options.method == DvrMethod::kSlices) {
@@ -678,6 +758,12 @@ int RunRenderApp(const RenderAppOptions& options) {
     std::printf("render: fixed sampling, step %.2f voxels\n", options.dvr.step_voxels);
   }
   if (stale_frames > 0) std::printf("render: %d frames with a stale pose\n", stale_frames);
+  if (still) {
+    std::string how = "complete";
+    if (still_timeouts > 0) how = std::to_string(still_timeouts) + " not complete at the timeout";
+    std::printf("render: still frames: %d written after %lld renderings (%s), %.2f s waiting\n",
+                options.frames, (long long)rendered, how.c_str(), NsToSeconds(still_wait_ns));
+  }
   if (paged != nullptr) {
     for (const Status& s : paged->TakeFailures())
       std::printf("render: %s (its coarser level drawn)\n", s.message().c_str());

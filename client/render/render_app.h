@@ -12,6 +12,14 @@
 // its look comes from its finest level of at most 64 M voxels (ReadLookLevel),
 // and the end adds a line
 //   render: bricks: requested 120, resident RAM 300 / GPU 250 bricks ..., complete since frame 12
+// A still picture waits for the full view: with a brick store, a sink that
+// keeps its frames (png, raw to a regular file; OutputSink::keeps_frames)
+// and a fixed --head, each frame is rendered until the store reports the
+// view complete (PagedVolumeStats::complete_since) and only that rendering
+// is written; after --complete-timeout S (default 30) the last one is
+// written and stderr says so. Live sinks (null, shm, raw to a pipe) and a
+// moving head (--connect, --poses, --head-path) never wait:
+//   render: still frames: 1 written after 9 renderings (complete), 0.61 s waiting
 // At the end it prints
 //   render: 10 stereo frames, 8.13 stereo frames/s, coverage 31.0%, volume 110.2 ms[, warp
 //   0.42 ms], readback 4.1 ms per stereo frame (800x600 per eye, device llvmpipe ...)
@@ -36,7 +44,10 @@
 //
 // RenderAppMain() is ParseRenderAppArgs() (the shared server/base/cli.h
 // layer: --help exits 0, a bad option is one line and exit 2), then
-// RunRenderApp().
+// RunRenderApp(). It catches SIGINT, SIGTERM and SIGHUP: the run stops before
+// the next frame, saying so in one line, with every sink closed (the shm
+// object removed), and exits 128 + the signal (130, 143, 129); a second
+// signal ends it at once.
 #pragma once
 
 #include <Eigen/Core>
@@ -82,6 +93,9 @@ struct RenderAppOptions {
   double gpu_budget_mib = 0;
   double upload_budget_mib = 32;
   double pixel_error = 1.0;
+  // --complete-timeout: a still picture (above) waits at most this long
+  // per frame for the complete view; 0: write at once. Seconds, [0, 3600].
+  double complete_timeout_s = 30;
   // Output.
   int frames = 1;
   SinkKind sink = SinkKind::kPng;

@@ -196,7 +196,17 @@ Result<std::unique_ptr<SliceStage>> SliceStage::Create(const VulkanDevice& devic
   const Eigen::Vector3d extent(info.dims[0] * info.spacing_m.x(), info.dims[1] * info.spacing_m.y(),
                                info.dims[2] * info.spacing_m.z());
   const double spacing = info.spacing_m.minCoeff() * options.step_voxels;
-  stage->max_slices_ = static_cast<int>(std::ceil(extent.norm() / spacing)) + 2;
+  // The vertex buffer holds max_slices_ slices: a volume whose longest
+  // diagonal is more than kMaxSlices of its finest steps (a spacing of 1e-9 m
+  // beside 1 mm, say) would need gigabytes, and overflows the int.
+  constexpr double kMaxSlices = 1 << 16;
+  const double slices = std::ceil(extent.norm() / spacing);
+  if (!(slices <= kMaxSlices))
+    return InvalidArgument("slices: the volume's diagonal is " + std::to_string(slices) +
+                           " of its finest steps, more than the " +
+                           std::to_string(int(kMaxSlices)) +
+                           " slices a view may draw (spacing too uneven?)");
+  stage->max_slices_ = static_cast<int>(slices) + 2;
   return stage;
 }
 

@@ -1,7 +1,10 @@
 #include "client/render/vulkan_instance.h"
 
+#include <atomic>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <mutex>
 #include <vector>
 
 #include "client/render/vulkan_check.h"
@@ -12,16 +15,33 @@ namespace {
 
 constexpr const char* kValidationLayer = "VK_LAYER_KHRONOS_validation";
 
+// Process-wide, as the layer's callbacks may come from any thread that
+// calls Vulkan; trivially destructible, so the exit check can read it.
+std::atomic<uint64_t> g_validation_errors{0};
+
 VKAPI_ATTR VkBool32 VKAPI_CALL DebugCallback(VkDebugUtilsMessageSeverityFlagBitsEXT severity,
                                              VkDebugUtilsMessageTypeFlagsEXT,
                                              const VkDebugUtilsMessengerCallbackDataEXT* data,
                                              void*) {
   if (severity & VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT) {
+    g_validation_errors.fetch_add(1, std::memory_order_relaxed);
     CVBAR_LOG(kError, "vulkan", "%s", data->pMessage);
   } else {
     CVBAR_LOG(kWarn, "vulkan", "%s", data->pMessage);
   }
   return VK_FALSE;
+}
+
+// Strict validation: an atexit check, so any binary (a test, cvbar-render)
+// that saw a validation error ends with status 1 whatever main returned.
+// _Exit, as exit() may not be called again from an atexit handler.
+void ExitOnValidationErrors() {
+  const uint64_t n = g_validation_errors.load();
+  if (n == 0) return;
+  std::fprintf(stderr, "cvbar: %llu Vulkan validation error%s (CVBAR_VK_VALIDATION=strict)\n",
+               (unsigned long long)n, n == 1 ? "" : "s");
+  std::fflush(nullptr);
+  std::_Exit(1);
 }
 
 bool HasLayer(const char* name) {
@@ -35,6 +55,8 @@ bool HasLayer(const char* name) {
 }
 
 }  // namespace
+
+uint64_t VulkanInstance::validation_errors() { return g_validation_errors.load(); }
 
 VulkanInstance::~VulkanInstance() { Reset(); }
 
@@ -67,7 +89,8 @@ void VulkanInstance::Reset() {
 
 VulkanInstanceBuilder::VulkanInstanceBuilder() {
   const char* env = std::getenv("CVBAR_VK_VALIDATION");
-  validation_ = env != nullptr && std::strcmp(env, "1") == 0;
+  strict_ = env != nullptr && std::strcmp(env, "strict") == 0;
+  validation_ = strict_ || (env != nullptr && std::strcmp(env, "1") == 0);
 }
 
 VulkanInstanceBuilder& VulkanInstanceBuilder::AppName(std::string name) {
@@ -82,6 +105,13 @@ VulkanInstanceBuilder& VulkanInstanceBuilder::RequireApiVersion(uint32_t version
 
 VulkanInstanceBuilder& VulkanInstanceBuilder::RequestValidation(bool enable) {
   validation_ = enable;
+  if (!enable) strict_ = false;
+  return *this;
+}
+
+VulkanInstanceBuilder& VulkanInstanceBuilder::RequireValidation(bool require) {
+  strict_ = require;
+  if (require) validation_ = true;
   return *this;
 }
 
@@ -98,6 +128,10 @@ Result<VulkanInstance> VulkanInstanceBuilder::Build() const {
   }
 
   bool validation = validation_;
+  if (strict_ && !HasLayer(kValidationLayer)) {
+    return FailedPrecondition(std::string("CVBAR_VK_VALIDATION=strict: ") + kValidationLayer +
+                              " is not installed (Debian: vulkan-validationlayers)");
+  }
   if (validation && !HasLayer(kValidationLayer)) {
     CVBAR_LOG(kWarn, "render", "CVBAR_VK_VALIDATION=1 but %s is not installed; running without",
               kValidationLayer);
@@ -150,7 +184,15 @@ Result<VulkanInstance> VulkanInstanceBuilder::Build() const {
     if (create) {
       CVBAR_VK_RETURN_IF_ERROR(create(instance.instance_, &m, nullptr, &instance.messenger_));
     }
-    CVBAR_LOG(kInfo, "render", "Vulkan validation enabled");
+    if (strict_ && instance.messenger_ == VK_NULL_HANDLE) {
+      return FailedPrecondition(
+          "CVBAR_VK_VALIDATION=strict: no VK_EXT_debug_utils messenger to count errors with");
+    }
+    if (strict_) {
+      static std::once_flag once;
+      std::call_once(once, [] { std::atexit(ExitOnValidationErrors); });
+    }
+    CVBAR_LOG(kInfo, "render", "Vulkan validation enabled%s", strict_ ? " (strict)" : "");
   }
   return instance;
 }

@@ -2,10 +2,20 @@
 //
 // Headless means no window-system extension is requested: the renderer
 // needs no X, Wayland or surface, so it runs on Mesa lavapipe in a container
-// as on any GPU. Validation layers are enabled only when asked for
-// (CVBAR_VK_VALIDATION=1 or RequestValidation(true)) and only if the Khronos
-// layer is installed; without it the instance is created anyway and logs one
-// warning. Built through VulkanInstanceBuilder in the spirit of vk-bootstrap:
+// as on any GPU.
+//
+// Validation (the Khronos layer, Debian's vulkan-validationlayers) is off
+// unless asked for:
+//   CVBAR_VK_VALIDATION=1       on if the layer is installed, else one warning
+//                               and the instance is created without it
+//   CVBAR_VK_VALIDATION=strict  required: Build() fails when the layer is
+//                               missing, and a process that saw any
+//                               validation error exits 1 at its end (after
+//                               "cvbar: N Vulkan validation errors" on
+//                               stderr), so a test run under it fails
+// The debug messenger logs every warning and error (CVBAR_LOG "vulkan") and
+// counts the errors process-wide (validation_errors()).
+// Built through VulkanInstanceBuilder in the spirit of vk-bootstrap:
 //
 //   Result<VulkanInstance> instance = VulkanInstanceBuilder()
 //       .AppName("cvbar-render").RequireApiVersion(VK_API_VERSION_1_2).Build();
@@ -15,6 +25,7 @@
 
 #include <vulkan/vulkan.h>
 
+#include <cstdint>
 #include <string>
 
 #include "server/base/status.h"
@@ -33,6 +44,9 @@ class VulkanInstance {
   VkInstance handle() const { return instance_; }
   uint32_t api_version() const { return api_version_; }
   bool validation_enabled() const { return messenger_ != VK_NULL_HANDLE; }
+  // ERROR-severity messages of every validating instance of this process
+  // so far (0 without validation).
+  static uint64_t validation_errors();
 
  private:
   friend class VulkanInstanceBuilder;
@@ -51,16 +65,21 @@ class VulkanInstanceBuilder {
   VulkanInstanceBuilder& RequireApiVersion(uint32_t version);
   // Enables VK_LAYER_KHRONOS_validation and a debug messenger if installed.
   VulkanInstanceBuilder& RequestValidation(bool enable);
+  // Validation as CVBAR_VK_VALIDATION=strict (above); implies RequestValidation.
+  VulkanInstanceBuilder& RequireValidation(bool require);
 
   // kUnavailable when no Vulkan loader/driver answers ("no Vulkan driver:
   // vkCreateInstance: VK_ERROR_INCOMPATIBLE_DRIVER"), kFailedPrecondition
-  // when the loader is older than the required version.
+  // when the loader is older than the required version or required
+  // validation is not installed ("CVBAR_VK_VALIDATION=strict:
+  // VK_LAYER_KHRONOS_validation is not installed (Debian: vulkan-validationlayers)").
   Result<VulkanInstance> Build() const;
 
  private:
   std::string app_name_ = "cvbar";
   uint32_t api_version_ = VK_API_VERSION_1_2;
   bool validation_ = false;
+  bool strict_ = false;
 };
 
 }  // namespace cvbar

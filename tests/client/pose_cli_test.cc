@@ -469,12 +469,12 @@ TEST_F(PoseCliTest, WatchWithRateObjectsUdpAndById) {
     }
   });
   CliRun r =
-      RunPose(Connect() + "watch --count 3 --json --rate 50 --objects obj2,obj0 --udp --by-id");
+      RunPose(Connect() + "watch --count 8 --json --rate 50 --objects obj2,obj0 --udp --by-id");
   stop = true;
   publisher.join();
   ASSERT_EQ(r.exit_code, 0) << r.err;
   std::vector<std::string> lines = Lines(r.out);
-  ASSERT_EQ(lines.size(), 3u) << r.out;
+  ASSERT_EQ(lines.size(), 8u) << r.out;
   for (const std::string& line : lines) {
     std::optional<Json> j = JsonParser(line).Parse();
     ASSERT_TRUE(j.has_value()) << line;
@@ -482,7 +482,15 @@ TEST_F(PoseCliTest, WatchWithRateObjectsUdpAndById) {
     EXPECT_EQ((*j)["objects"][0]["name"].str(), "obj0");  // ids resolved to names
     EXPECT_EQ((*j)["objects"][1]["name"].str(), "obj2");
   }
-  EXPECT_NE(r.err.find("3 frames (3 by UDP)"), std::string::npos) << r.err;
+  // Frames go over TCP until the daemon has the UDP handshake (a frame or two
+  // on a loaded machine), then as datagrams.
+  unsigned frames = 0, by_udp = 0;
+  const size_t at = r.err.find("watch: ");
+  ASSERT_NE(at, std::string::npos) << r.err;
+  ASSERT_EQ(std::sscanf(r.err.c_str() + at, "watch: %u frames (%u by UDP)", &frames, &by_udp), 2)
+      << r.err;
+  EXPECT_EQ(frames, 8u) << r.err;
+  EXPECT_GE(by_udp, 4u) << r.err;
   EXPECT_EQ(RunPose(Connect() + "watch --objects a,,b").exit_code, 2);
   EXPECT_NE(RunPose(Connect() + "watch --rate -1").err.find("--rate: must be >= 0"),
             std::string::npos);

@@ -38,6 +38,7 @@ TEST(RenderAppArgs, Defaults) {
   EXPECT_DOUBLE_EQ(o->volume_scale, 1.0);
   EXPECT_EQ(o->object, "head");
   EXPECT_TRUE(o->dvr.empty_space_skipping);
+  EXPECT_DOUBLE_EQ(o->complete_timeout_s, 30);  // a still picture waits at most 30 s
 }
 
 TEST(RenderAppArgs, ParsesEveryOption) {

@@ -9,6 +9,9 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -19,6 +22,7 @@
 #include "client/render/transfer_function.h"
 #include "client/render/volume_renderer.h"
 #include "tests/client/capture_sink.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
@@ -217,6 +221,31 @@ TEST(RenderPaged, FullyResidentMatchesTheTextureSource) {
   EXPECT_GT(d.coverage, 0.2);
   EXPECT_LE(d.max, 2) << "after " << frames << " frames; " << st.Summary();
   EXPECT_LT(d.mean, 0.1);
+}
+
+// Issue 16 item 10: the atlas was sampled as SHADER_READ_ONLY_OPTIMAL (its
+// descriptor) while in GENERAL, one validation error per frame, and every
+// brick copy drew a performance warning. Under the Khronos layer (ctest sets
+// CVBAR_VK_VALIDATION=strict; run by hand, this test asks for it) streaming a
+// store over several frames must report no error.
+TEST(RenderPaged, StreamingUnderTheValidationLayerReportsNoError) {
+  setenv("CVBAR_VK_VALIDATION", "strict", /*overwrite=*/0);
+  Result<VulkanInstance> instance = VulkanInstanceBuilder().Build();
+  ASSERT_TRUE(instance.ok()) << instance.status().ToString();
+  ASSERT_TRUE(instance->validation_enabled());
+  const uint64_t before = VulkanInstance::validation_errors();
+  const std::string path = WriteStore(BallVolume(64), "ball_validate");
+  Result<std::unique_ptr<BrickStore>> store = BrickStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  PagedVolumeOptions po = RoomyOptions();
+  po.upload_budget_bytes = BrickPool::SlotBytes(**store);  // one brick a frame: many copies
+  PagedVolumeSource* src = nullptr;
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  int frames = 0;
+  RenderUntilComplete(**r, *src, 12, &frames, po);
+  EXPECT_GT(src->stats().uploaded_bricks_total, 4u) << src->stats().Summary();
+  EXPECT_EQ(VulkanInstance::validation_errors(), before) << "see the [error vulkan] lines";
 }
 
 TEST(RenderPaged, SixteenBitStoreMatchesTheTextureSource) {
@@ -499,6 +528,134 @@ TEST(RenderPagedApp, BudgetAndHoldOptionsAreChecked) {
   Result<RenderAppOptions> z = ParseRenderAppArgs(3, zero);
   ASSERT_FALSE(z.ok());
   EXPECT_NE(z.status().message().find("--gpu-budget"), std::string::npos);
+}
+
+using cvbar::testing_util::TempDir;
+
+struct AppRun {
+  int rc = 0;
+  std::string out, err;  // err without the log lines ("[0.000 info ...")
+};
+AppRun RunApp(std::vector<const char*> args) {
+  args.insert(args.begin(), "cvbar-render");
+  AppRun run;
+  Result<RenderAppOptions> o = ParseRenderAppArgs(int(args.size()), args.data());
+  if (!o.ok()) {
+    run.rc = 2;
+    run.err = o.status().ToString();
+    return run;
+  }
+  ::testing::internal::CaptureStdout();
+  ::testing::internal::CaptureStderr();
+  run.rc = RunRenderApp(*o);
+  run.out = ::testing::internal::GetCapturedStdout();
+  std::istringstream err(::testing::internal::GetCapturedStderr());
+  for (std::string line; std::getline(err, line);)
+    if (line.rfind("[", 0) != 0) run.err += line + "\n";
+  return run;
+}
+
+// Colin27 (ch2) as an exact store, for the app's runs.
+std::string WriteColinStore(const std::string& path) {
+  Result<Volume> v = LoadVolume(kDefaultVolumePath);
+  EXPECT_TRUE(v.ok()) << v.status().ToString();
+  if (!v.ok()) return path;
+  BrickWriterOptions wo;
+  wo.brick_edge = 32;
+  wo.black = 0;
+  wo.white = 1;
+  EXPECT_TRUE(WriteBrickStore(*MakeVolumeSource(*v), path, wo).ok());
+  return path;
+}
+
+// The still-picture rule: `--frames 1 --sink png` from a store wrote the
+// coarsest level (bricks still streaming); now it waits for the complete
+// view and matches the texture rendering of the same volume (measured max
+// 2/255 as in Colin27FromAnExactStoreMatchesTheTextureRendering).
+TEST(RenderPagedApp, StillPngFromAStoreWaitsForTheCompleteView) {
+  if (!std::filesystem::exists(kDefaultVolumePath))
+    GTEST_FAIL() << kDefaultVolumePath << " missing";
+  TempDir dir;
+  const std::string store = WriteColinStore(dir.File("ch2.cvbs"));
+  const std::string want_dir = dir.File("texture"), got_dir = dir.File("paged");
+  const std::vector<const char*> common = {
+      "--head", "0.03,0.02,0.6", "--frames", "1",      "--width",
+      "256",    "--height",      "192",      "--sink", "png"};
+  auto with = [&](std::vector<const char*> extra) {
+    std::vector<const char*> a = common;
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+  };
+  const AppRun want = RunApp(with({"--volume", kDefaultVolumePath, "--out", want_dir.c_str()}));
+  ASSERT_EQ(want.rc, 0) << want.err;
+  const AppRun got =
+      RunApp(with({"--volume", store.c_str(), "--pixel-error", "0.5", "--out", got_dir.c_str()}));
+  ASSERT_EQ(got.rc, 0) << got.err;
+  EXPECT_NE(got.out.find("render: still frames: 1 written after "), std::string::npos) << got.out;
+  EXPECT_NE(got.out.find(" renderings (complete)"), std::string::npos) << got.out;
+  EXPECT_EQ(got.err.find("not complete"), std::string::npos) << got.err;
+  for (const char* eye : {"left", "right"}) {
+    const std::string name = std::string("frame_0000_") + eye + ".png";
+    const cv::Mat a = cv::imread(want_dir + "/" + name, cv::IMREAD_COLOR);
+    const cv::Mat b = cv::imread(got_dir + "/" + name, cv::IMREAD_COLOR);
+    ASSERT_FALSE(a.empty()) << name;
+    ASSERT_FALSE(b.empty()) << name;
+    ASSERT_EQ(a.size(), b.size());
+    cv::Mat diff;
+    cv::absdiff(a, b, diff);
+    double max_diff = 0;
+    cv::minMaxLoc(diff.reshape(1), nullptr, &max_diff);
+    const double mean_diff = cv::mean(diff.reshape(1))[0];
+    size_t lit = 0;
+    for (auto p = a.begin<cv::Vec3b>(); p != a.end<cv::Vec3b>(); ++p)
+      lit += ((*p)[0] | (*p)[1] | (*p)[2]) != 0;
+    const double covered = double(lit) / double(a.total());
+    std::printf("still %s: max %.0f, mean %.4f per channel, texture coverage %.3f\n", eye, max_diff,
+                mean_diff, covered);
+    EXPECT_GT(covered, 0.1);
+    EXPECT_LE(max_diff, 4) << name;
+    EXPECT_LT(mean_diff, 0.02) << name;
+  }
+}
+
+// Live sinks never wait, and the timeout writes what there is, saying so.
+TEST(RenderPagedApp, LiveSinksNeverWaitAndTheTimeoutSaysSo) {
+  if (!std::filesystem::exists(kDefaultVolumePath))
+    GTEST_FAIL() << kDefaultVolumePath << " missing";
+  TempDir dir;
+  const std::string store = WriteColinStore(dir.File("ch2.cvbs"));
+  const AppRun live = RunApp({"--volume", store.c_str(), "--head", "0,0,0.6", "--frames", "1",
+                              "--width", "64", "--height", "48", "--sink", "null"});
+  ASSERT_EQ(live.rc, 0) << live.err;
+  EXPECT_NE(live.out.find("render: 1 stereo frames, "), std::string::npos) << live.out;
+  EXPECT_EQ(live.out.find("still frames"), std::string::npos) << live.out;
+  // A moving head (the orbit) never waits either, whatever the sink.
+  const std::string orbit_dir = dir.File("orbit");
+  const AppRun orbit = RunApp({"--volume", store.c_str(), "--head-path", "orbit", "--frames", "1",
+                               "--width", "64", "--height", "48", "--out", orbit_dir.c_str()});
+  ASSERT_EQ(orbit.rc, 0) << orbit.err;
+  EXPECT_NE(orbit.out.find("render: 1 stereo frames, "), std::string::npos) << orbit.out;
+  // The first rendering can never count as complete (it needs the one
+  // before it), so a timeout this short always hits.
+  const std::string raw = dir.File("frames.raw");
+  const AppRun hurried = RunApp({"--volume", store.c_str(), "--head", "0,0,0.6", "--frames", "1",
+                                 "--width", "64", "--height", "48", "--sink", "raw", "--out",
+                                 raw.c_str(), "--complete-timeout", "0.001"});
+  ASSERT_EQ(hurried.rc, 0) << hurried.err;
+  EXPECT_NE(hurried.err.find("cvbar-render: frame 0: view not complete after --complete-timeout "
+                             "0.0 s"),
+            std::string::npos)
+      << hurried.err;
+  EXPECT_NE(hurried.out.find("(1 not complete at the timeout)"), std::string::npos) << hurried.out;
+  EXPECT_EQ(std::filesystem::file_size(raw), 2 * (RawSink::kHeaderBytes + 64 * 48 * 4));
+  // What counts as a sink that keeps its frames: files, not a device or pipe.
+  EXPECT_TRUE(RawSink::Create(raw).value()->keeps_frames());
+  EXPECT_FALSE(RawSink::Create("/dev/null").value()->keeps_frames());
+  EXPECT_TRUE(PngSink::Create(dir.File("png")).value()->keeps_frames());
+  EXPECT_FALSE(NullSink().keeps_frames());
+  const AppRun bad = RunApp({"--complete-timeout", "-1"});
+  EXPECT_EQ(bad.rc, 2);
+  EXPECT_NE(bad.err.find("--complete-timeout"), std::string::npos) << bad.err;
 }
 
 TEST(RenderPagedApp, StoresAreRecognisedByExtensionOrMagic) {

@@ -299,6 +299,23 @@ TEST(SliceStage, AgreesWithTheRayMarcherOnColin27) {
   }
 }
 
+// A volume whose spacing is very uneven (each value finite and positive, as
+// a store or NIfTI header may say) needs more slices than a vertex buffer can
+// hold: refused with one error, not an int overflow sizing the buffer.
+TEST(SliceStage, RefusesAVolumeTooUnevenToSlice) {
+  Volume v = GradientBall();
+  v.spacing_m = Eigen::Vector3d(1e-12, 0.003, 0.003);
+  RendererOptions opt;
+  opt.width_px = kW;
+  opt.height_px = kH;
+  opt.method = DvrMethod::kSlices;
+  Result<std::unique_ptr<VolumeRenderer>> r =
+      VolumeRenderer::Create(opt, v, TransferFunction::MriHead());
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("slices a view may draw"), std::string::npos)
+      << r.status().ToString();
+}
+
 TEST(DvrMethod, ParsesItsNames) {
   EXPECT_EQ(*ParseDvrMethod("slices"), DvrMethod::kSlices);
   EXPECT_EQ(*ParseDvrMethod("raymarch"), DvrMethod::kRaymarch);
