@@ -1,9 +1,20 @@
 # cvbar_brick: the brick store (format, reader, streaming writer) and the
 # cvbar-brick preprocessor (layer: cvbar_base + cvbar_volume → cvbar_brick;
 # no Vulkan: the renderer's runtime cache links it, never the reverse).
-cvbar_add_library(cvbar_brick
-  SRCS brick_store.cc brick_writer.cc brick_app.cc brick_cache.cc
-  PUBLIC_LINK_LIBS cvbar_base cvbar_volume Threads::Threads
+#
+# cvbar_brick_store is the reader and the codecs alone (brick_store.h: only
+# cvbar_base below it), so the fuzz build (CVBAR_FUZZ, which has no
+# cvbar_volume) can take it: fuzz_brick_store.
+cvbar_add_library(cvbar_brick_store
+  SRCS brick_store.cc
+  HEADERS brick_store.h
+  PUBLIC_LINK_LIBS cvbar_base
   PRIVATE_LINK_LIBS ZLIB::ZLIB PkgConfig::LZ4 PkgConfig::ZSTD opencv_core opencv_imgcodecs)
-target_include_directories(cvbar_brick SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_include_directories(cvbar_brick_store SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+if(CVBAR_FUZZ)
+  return()
+endif()
+cvbar_add_library(cvbar_brick
+  SRCS brick_writer.cc brick_app.cc brick_cache.cc
+  PUBLIC_LINK_LIBS cvbar_brick_store cvbar_base cvbar_volume Threads::Threads)
 cvbar_add_executable(cvbar-brick SRCS main.cc LINK_LIBS cvbar_brick)

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <iostream>
+#include <new>
 
 #include "client/brick/brick_writer.h"
 #include "client/render/volume.h"
@@ -12,6 +13,31 @@
 #include "server/base/log.h"
 
 namespace cvbar {
+
+namespace {
+
+// The volume to brick; nullptr after printing the error.
+std::unique_ptr<SliceSource> OpenSource(const std::string& in, int procedural, bool have_raw,
+                                        RawVolumeSpec* raw) {
+  if (procedural > 0) return MakeProceduralSource(procedural);
+  if (have_raw) {
+    raw->path = in;
+    Result<std::unique_ptr<SliceSource>> r = MakeRawSource(*raw);
+    if (!r.ok()) {
+      std::cerr << "cvbar-brick: " << r.status().message() << "\n";
+      return nullptr;
+    }
+    return std::move(r).value();
+  }
+  Result<Volume> v = LoadVolume(in);
+  if (!v.ok()) {
+    std::cerr << "cvbar-brick: " << v.status().message() << "\n";
+    return nullptr;
+  }
+  return MakeVolumeSource(std::move(v).value());
+}
+
+}  // namespace
 
 int BrickAppMain(int argc, char** argv) {
   InitLogFromEnv();
@@ -78,26 +104,22 @@ int BrickAppMain(int argc, char** argv) {
     return cl.UsageError(InvalidArgument("IN is - exactly when --procedural is given"));
   }
   o.progress = !quiet;
+  // Ctrl-C or a kill leaves no multi-GB temporary behind.
+  if (Status s = InstallBrickSignalCleanup("cvbar-brick: "); !s.ok()) {
+    std::cerr << "cvbar-brick: " << s.message() << "\n";
+    return 1;
+  }
 
   std::unique_ptr<SliceSource> source;
-  if (procedural > 0) {
-    source = MakeProceduralSource(procedural);
-  } else if (have_raw) {
-    raw.path = in;
-    Result<std::unique_ptr<SliceSource>> r = MakeRawSource(raw);
-    if (!r.ok()) {
-      std::cerr << "cvbar-brick: " << r.status().message() << "\n";
-      return 1;
-    }
-    source = std::move(r).value();
-  } else {
-    Result<Volume> v = LoadVolume(in);
-    if (!v.ok()) {
-      std::cerr << "cvbar-brick: " << v.status().message() << "\n";
-      return 1;
-    }
-    source = MakeVolumeSource(std::move(v).value());
+  // Loading a volume too large for memory: one line, not std::terminate (the
+  // writer turns its own failed allocations into a status).
+  try {
+    source = OpenSource(in, procedural, have_raw, &raw);
+  } catch (const std::bad_alloc&) {
+    std::cerr << "cvbar-brick: " << in << ": out of memory loading the volume\n";
+    return 1;
   }
+  if (source == nullptr) return 1;
   Result<BrickWriteStats> st = WriteBrickStore(*source, out, o);
   if (!st.ok()) {
     std::cerr << "cvbar-brick: " << st.status().message() << "\n";

@@ -12,6 +12,7 @@
 #include <bit>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -34,11 +35,57 @@ uint32_t BrickCrc32(const void* data, size_t bytes, uint32_t crc_so_far) {
 
 namespace {
 
+// "FILE: header field FIELD: WHAT".
 std::string Field(const std::string& path, const std::string& field, const std::string& what) {
-  return path + ": " + field + ": " + what;
+  return path + ": header field " + field + ": " + what;
+}
+
+// A double as it was read: shortest round-trip digits, "nan", "inf".
+std::string Num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.17g", v);
+  return buf;
+}
+
+std::string Indexed(const char* name, int i) {
+  return std::string(name) + "[" + std::to_string(i) + "]";
 }
 
 }  // namespace
+
+Status CheckBrickVolumeFrame(const double spacing_m[3], const double ras_from_index[9],
+                             double window_low, double window_high) {
+  for (int a = 0; a < 3; ++a) {
+    if (!(spacing_m[a] > 0) || !std::isfinite(spacing_m[a])) {
+      return InvalidArgument(Indexed("spacing_m", a) + ": must be finite and > 0, got " +
+                             Num(spacing_m[a]));
+    }
+  }
+  for (int i = 0; i < 9; ++i) {
+    if (!std::isfinite(ras_from_index[i])) {
+      return InvalidArgument(Indexed("ras_from_index", i) + ": must be finite, got " +
+                             Num(ras_from_index[i]));
+    }
+  }
+  const double* m = ras_from_index;  // row-major
+  const double det = m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) +
+                     m[2] * (m[3] * m[7] - m[4] * m[6]);
+  if (!std::isfinite(det) || !(std::abs(det) >= kMinRasDeterminant)) {
+    return InvalidArgument("ras_from_index: singular, determinant " + Num(det) +
+                           " (magnitude must be >= " + Num(kMinRasDeterminant) + ")");
+  }
+  if (!std::isfinite(window_low)) {
+    return InvalidArgument("window_low: must be finite, got " + Num(window_low));
+  }
+  if (!std::isfinite(window_high)) {
+    return InvalidArgument("window_high: must be finite, got " + Num(window_high));
+  }
+  if (!(window_high > window_low) || !std::isfinite(window_high - window_low)) {
+    return InvalidArgument("window_high: must be > window_low (with a finite span), got " +
+                           Num(window_high) + " (window_low " + Num(window_low) + ")");
+  }
+  return OkStatus();
+}
 
 const char* BrickCodecName(BrickCodec codec) {
   switch (codec) {
@@ -137,10 +184,20 @@ Status DecodeBrick(BrickCodec codec, const uint8_t* data, size_t bytes, int edge
         return uint32_t(data[at]) << 24 | uint32_t(data[at + 1]) << 16 |
                uint32_t(data[at + 2]) << 8 | uint32_t(data[at + 3]);
       };
-      if (bytes < 24 || std::memcmp(data, kSignature, 8) != 0 || be32(16) != uint32_t(e) ||
+      if (bytes < 33 || std::memcmp(data, kSignature, 8) != 0 ||
+          std::memcmp(data + 12, "IHDR", 4) != 0 || be32(16) != uint32_t(e) ||
           be32(20) != uint32_t(e) * uint32_t(e)) {
         return DataLoss("png: not a " + std::to_string(e) + " x " + std::to_string(e * e) +
                         " image");
+      }
+      // Grey (colour type 0) of the store's depth: anything else would decode
+      // into a larger image than the brick (RGBA 16 bits: 8x), allocated by
+      // the decoder.
+      const int depth = type == BrickVoxelType::kU16 ? 16 : 8;
+      if (data[24] != depth || data[25] != 0) {
+        return DataLoss("png: not " + std::to_string(depth) + "-bit grey (bit depth " +
+                        std::to_string(data[24]) + ", colour type " + std::to_string(data[25]) +
+                        ")");
       }
       // Decoded straight into `out`: a Mat header over the caller's buffer.
       cv::Mat dst(e * e, e, cv_type, out);
@@ -199,30 +256,46 @@ Result<std::unique_ptr<BrickStore>> BrickStore::Open(const std::string& path) {
                     std::to_string(h.file_bytes) + " bytes");
   }
   if (h.header_bytes != sizeof(FileHeader)) {
-    return InvalidArgument(Field(path, "header_bytes", std::to_string(h.header_bytes)));
+    return InvalidArgument(
+        Field(path, "header_bytes", std::to_string(h.header_bytes) + " (expected 256)"));
   }
   if (h.voxel_type > uint32_t(BrickVoxelType::kU16)) {
-    return InvalidArgument(Field(path, "voxel_type", std::to_string(h.voxel_type)));
+    return InvalidArgument(
+        Field(path, "voxel_type", std::to_string(h.voxel_type) + " (0 u8 or 1 u16)"));
   }
   for (int a = 0; a < 3; ++a) {
     if (h.dims[a] < 1 || h.dims[a] > (1 << 24)) {
-      return InvalidArgument(Field(path, "dims[" + std::to_string(a) + "]",
-                                   std::to_string(h.dims[a]) + " is not in [1, 2^24]"));
+      return InvalidArgument(
+          Field(path, Indexed("dims", a), std::to_string(h.dims[a]) + " is not in [1, 2^24]"));
     }
-    if (!(h.spacing_m[a] > 0) || !std::isfinite(h.spacing_m[a])) {
-      return InvalidArgument(Field(path, "spacing_m[" + std::to_string(a) + "]", "not > 0"));
-    }
+  }
+  if (Status frame =
+          CheckBrickVolumeFrame(h.spacing_m, h.ras_from_index, h.window_low, h.window_high);
+      !frame.ok()) {
+    return InvalidArgument(path + ": header field " + frame.message());
+  }
+  if (h.anatomical > 1) {
+    return InvalidArgument(Field(path, "anatomical", std::to_string(h.anatomical) + " (0 or 1)"));
+  }
+  if (!(h.black_limit >= 0 && h.black_limit <= h.white_limit && h.white_limit <= 1)) {
+    return InvalidArgument(Field(path, "black_limit",
+                                 "needs 0 <= black_limit <= white_limit <= 1, got " +
+                                     Num(h.black_limit) + " and " + Num(h.white_limit)));
   }
   if (h.brick_edge < 4 || h.brick_edge > 512 || !std::has_single_bit(h.brick_edge)) {
     return InvalidArgument(Field(
         path, "brick_edge", std::to_string(h.brick_edge) + " is not a power of 2 in [4, 512]"));
   }
-  if (h.border != 1) return InvalidArgument(Field(path, "border", std::to_string(h.border)));
+  if (h.border != 1) {
+    return InvalidArgument(Field(path, "border", std::to_string(h.border) + " (expected 1)"));
+  }
   if (h.entry_bytes != sizeof(BrickEntry)) {
-    return InvalidArgument(Field(path, "entry_bytes", std::to_string(h.entry_bytes)));
+    return InvalidArgument(
+        Field(path, "entry_bytes", std::to_string(h.entry_bytes) + " (expected 128)"));
   }
   if (h.payload_alignment != kBrickPayloadAlignment) {
-    return InvalidArgument(Field(path, "payload_alignment", std::to_string(h.payload_alignment)));
+    return InvalidArgument(
+        Field(path, "payload_alignment", std::to_string(h.payload_alignment) + " (expected 4096)"));
   }
   const std::vector<std::array<int, 3>> dims =
       BrickLevelDims({h.dims[0], h.dims[1], h.dims[2]}, int(h.brick_edge));
@@ -232,13 +305,25 @@ Result<std::unique_ptr<BrickStore>> BrickStore::Open(const std::string& path) {
                                      std::to_string(dims.size()) + " levels)"));
   }
   const uint64_t levels_end = sizeof(FileHeader) + uint64_t(h.level_count) * sizeof(LevelEntry);
+  // Grids of up to 2^22 bricks per axis: their product can pass 2^64.
   uint64_t expected_bricks = 0;
+  bool overflow = false;
   std::vector<uint64_t> first(dims.size());
   for (size_t l = 0; l < dims.size(); ++l) {
     first[l] = expected_bricks;
     uint64_t n = 1;
-    for (int a = 0; a < 3; ++a) n *= uint64_t((dims[l][a] + h.brick_edge - 1) / h.brick_edge);
-    expected_bricks += n;
+    for (int a = 0; a < 3; ++a) {
+      overflow |=
+          __builtin_mul_overflow(n, uint64_t((dims[l][a] + h.brick_edge - 1) / h.brick_edge), &n);
+    }
+    overflow |= __builtin_add_overflow(expected_bricks, n, &expected_bricks);
+  }
+  if (overflow) {
+    return InvalidArgument(Field(path, "dims",
+                                 "the brick grids (" + std::to_string(h.dims[0]) + " x " +
+                                     std::to_string(h.dims[1]) + " x " + std::to_string(h.dims[2]) +
+                                     " voxels, N = " + std::to_string(h.brick_edge) +
+                                     ") count more than 2^64 bricks"));
   }
   if (h.brick_count != expected_bricks) {
     return InvalidArgument(Field(path, "brick_count",
@@ -255,7 +340,10 @@ Result<std::unique_ptr<BrickStore>> BrickStore::Open(const std::string& path) {
   const uint64_t index_end = h.index_offset + h.brick_count * sizeof(BrickEntry);
   if (h.payload_offset % kBrickPayloadAlignment != 0 || h.payload_offset < index_end ||
       h.payload_offset > size) {
-    return InvalidArgument(Field(path, "payload_offset", std::to_string(h.payload_offset)));
+    return InvalidArgument(Field(path, "payload_offset",
+                                 std::to_string(h.payload_offset) +
+                                     " is not a multiple of 4096 in [index end " +
+                                     std::to_string(index_end) + ", file size]"));
   }
   // The level table and the index share one checksum.
   uint32_t crc = BrickCrc32(s->map_ + sizeof(FileHeader), levels_end - sizeof(FileHeader));
@@ -269,11 +357,14 @@ Result<std::unique_ptr<BrickStore>> BrickStore::Open(const std::string& path) {
     const LevelEntry& le = s->levels_[l];
     for (int a = 0; a < 3; ++a) {
       if (le.dims[a] != dims[l][a] || le.grid[a] != (dims[l][a] + n - 1) / n) {
-        return InvalidArgument(Field(path, "level " + std::to_string(l), "dims do not match"));
+        return InvalidArgument(path + ": level " + std::to_string(l) +
+                               ": dims and grid do not match the header's dims");
       }
     }
     if (le.first_brick != first[l]) {
-      return InvalidArgument(Field(path, "level " + std::to_string(l), "first_brick"));
+      return InvalidArgument(path + ": level " + std::to_string(l) + ": first_brick " +
+                             std::to_string(le.first_brick) + " (expected " +
+                             std::to_string(first[l]) + ")");
     }
   }
   const uint32_t raw = uint32_t(s->brick_raw_bytes());
@@ -300,10 +391,23 @@ Result<std::unique_ptr<BrickStore>> BrickStore::Open(const std::string& path) {
           if (!(e.mean >= 0 && e.mean <= full) || e.min > e.max || e.max > full) {
             return InvalidArgument(name + ": stats out of range");
           }
+          if (e.flags & ~(kBrickBlack | kBrickWhite | kBrickEmpty)) {
+            return InvalidArgument(name + ": flags " + std::to_string(e.flags));
+          }
           if (e.flags & (kBrickBlack | kBrickWhite)) {
             if (e.compressed_bytes != 0)
               return InvalidArgument(name + ": payload on a black/white brick");
             continue;
+          }
+          // What a decoder is handed: bounded here, so nothing sized from the
+          // entry is allocated or read past its payload.
+          if (e.codec == uint8_t(BrickCodec::kNone)
+                  ? e.compressed_bytes != raw
+                  : e.compressed_bytes > BrickMaxPayloadBytes(raw)) {
+            return InvalidArgument(name + ": compressed_bytes " +
+                                   std::to_string(e.compressed_bytes) + " for a " +
+                                   BrickCodecName(BrickCodec(e.codec)) + " payload of " +
+                                   std::to_string(raw) + " raw bytes");
           }
           if (e.compressed_bytes == 0 || e.offset % kBrickPayloadAlignment != 0 ||
               e.offset < h.payload_offset || e.offset > size ||

@@ -20,7 +20,7 @@
 //   (ReadBrick fills them with the rounded mean). Empty: every stored voxel 0.
 //
 // File format, version 1, little-endian, every offset from the file start:
-//   [0, 256)        FileHeader (below; crc32 of its first 252 bytes at 252)
+//   [0, 256)        FileHeader (below; crc32 of its first 248 bytes at 248)
 //   [256, ...)      level_count LevelEntry (32 bytes each)
 //   index_offset    brick_count BrickEntry (128 bytes each, 64-byte aligned,
 //                   mmap-able as an array), ordered by level, then z, y, x:
@@ -30,11 +30,18 @@
 // A crc32 (zlib) of the level table and the index sits in the header; each
 // payload has its own crc32 in its entry (XXH64 is not packaged for C++ here).
 //
-// Bad input: Open() checks the header, every count and size against the file
-// size and against what the dims imply, and each entry's position, before
-// anything is allocated. Errors are one line naming the file and the field or
+// Bad input: Open() checks every header field, every count and size against
+// the file size and against what the dims imply (the grid products with
+// overflow checks), and each entry's position, codec, stats and payload size,
+// before anything is allocated; the fields the renderer uses as they are must
+// be usable: spacing finite and > 0, ras_from_index finite with a determinant
+// of magnitude >= kMinRasDeterminant (its columns are unit directions, so
+// |det| <= 1: smaller means two index axes nearly coincide), window finite
+// with window_low < window_high. So no check in the renderer is reachable
+// from file contents. Errors are one line naming the file and the field or
 // the brick:
-//   "store.cvbs: brick_count: 1000000 does not match the dims (73 bricks)"
+//   "store.cvbs: header field brick_count: 1000000 does not match the dims (73 bricks)"
+//   "store.cvbs: header field window_high: must be > window_low, got 40 (window_low 40)"
 //   "store.cvbs: brick (level 0, 3, 4, 5): checksum mismatch"
 //
 //   Result<std::unique_ptr<BrickStore>> s = BrickStore::Open("head.cvbs");
@@ -91,7 +98,7 @@ struct FileHeader {
   uint32_t payload_alignment;      // 4096
   uint32_t index_crc;              // crc32 of level table + index
   uint8_t reserved[40];
-  uint32_t header_crc;  // crc32 of bytes [0, 252)
+  uint32_t header_crc;  // crc32 of bytes [0, 248) (then 4 bytes of padding)
 };
 static_assert(sizeof(FileHeader) == 256);
 
@@ -122,10 +129,23 @@ struct BrickEntry {
 };
 static_assert(sizeof(BrickEntry) == 128);
 
+// The volume frame of a header (or of a writer's source), as Open checks it:
+// spacing_m[3], ras_from_index[9], window; kInvalidArgument naming the
+// field, "window_high: must be > window_low, got 3 (window_low 3)".
+inline constexpr double kMinRasDeterminant = 1e-6;
+Status CheckBrickVolumeFrame(const double spacing_m[3], const double ras_from_index[9],
+                             double window_low, double window_high);
+
+// The most bytes a payload of raw_bytes may take in any codec: lz4 and zstd
+// stay within raw + raw/255 + 64, PNG within (1 + 1/(N+2)) * raw plus its
+// chunks; Open refuses larger compressed_bytes (and kNone must equal raw).
+inline uint64_t BrickMaxPayloadBytes(uint64_t raw_bytes) { return 2 * raw_bytes + 4096; }
+
 // Brick codecs. Encode appends the compressed bytes of `raw` to *out;
 // zstd_level applies to zstd only. Decode writes exactly raw_bytes into out
 // (kDataLoss naming nothing: the caller adds the brick). PNG stores the brick
-// as a grey image (N+2) wide and (N+2)^2 tall, 8 or 16 bits.
+// as a grey image (N+2) wide and (N+2)^2 tall, 8 or 16 bits; Decode checks
+// its IHDR (size, grey, bit depth) before the decoder allocates anything.
 Status EncodeBrick(BrickCodec codec, const uint8_t* raw, size_t raw_bytes, int edge_with_border,
                    BrickVoxelType type, int zstd_level, std::vector<uint8_t>* out);
 Status DecodeBrick(BrickCodec codec, const uint8_t* data, size_t bytes, int edge_with_border,

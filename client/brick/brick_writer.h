@@ -9,8 +9,12 @@
 // volume larger than RAM is bricked from a raw file or the procedural
 // generator. Payloads go to the file in the order they are made (each at a
 // 4 KiB boundary), entries straight to their slot in the preallocated index.
-// The file is written under a temporary name, read back with BrickStore::Open
-// and every checksum checked, then renamed over the output.
+// The file is written under a temporary name "OUT.tmp.<16 hex>", read back
+// with BrickStore::Open and every checksum checked, then renamed over the
+// output and the folder fsynced (the rename is durable, as WriteFileAtomic's).
+// The temporary never outlives the write: every error and a failed
+// allocation (std::bad_alloc, which becomes kResourceExhausted) remove it,
+// and so do SIGINT, SIGTERM and SIGHUP once InstallBrickSignalCleanup() ran.
 //
 //   std::unique_ptr<SliceSource> src = MakeProceduralSource(256);
 //   Result<BrickWriteStats> st = WriteBrickStore(*src, "p.cvbs", {});
@@ -85,8 +89,22 @@ struct BrickWriteStats {
   std::string Summary() const;
 };
 
-// Writes the store (above). Errors name the output file, or the source.
+// Writes the store (above). Errors name the output file, or the source:
+// kInvalidArgument for a frame Open() would refuse ("SRC: window_high: must be
+// > window_low, ..."), checked before anything is created; kResourceExhausted
+// "OUT: out of memory (...); not written" when an allocation fails.
 Result<BrickWriteStats> WriteBrickStore(SliceSource& source, const std::string& path,
                                         const BrickWriterOptions& options);
+
+// For a program that writes one store at a time (cvbar-brick): from now on
+// SIGINT, SIGTERM and SIGHUP remove the temporary of the write in progress,
+// print "<prefix>OUT: interrupted, not written", then end the process by the
+// signal's default action (a shell sees 128 + signal). The handler is
+// async-signal-safe (unlink, write, signal, raise on a path prepared before
+// the temporary was created); a signal the process inherited as ignored
+// (nohup) stays ignored; a second concurrent write is not covered.
+// Call it from main before any write (idempotent, not thread-safe); kInternal
+// if sigaction fails.
+Status InstallBrickSignalCleanup(const std::string& prefix);
 
 }  // namespace cvbar

@@ -5,16 +5,19 @@
 
 #include <gtest/gtest.h>
 #include <unistd.h>
-#include <zlib.h>
 
 #include <algorithm>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <limits>
+#include <new>
 #include <random>
 #include <thread>
 
 #include "client/brick/brick_writer.h"
+#include "tests/brick/store_patch.h"
 
 namespace cvbar {
 namespace {
@@ -315,17 +318,9 @@ TEST(BrickStore, FlippedByteNamesTheBrickAndOthersStillRead) {
 // Patches a header field and re-seals the header CRC, so the count checks
 // themselves are what refuses the file (the index is mmapped, never copied;
 // ReadBrick allocates raw_bytes, which Open pins to (N+2)^3).
-template <typename F>
-Status OpenPatched(const std::string& path, F patch) {
-  std::string bytes = ReadAll(path);
-  FileHeader h;
-  std::memcpy(&h, bytes.data(), sizeof(h));
-  patch(&h);
-  h.header_crc =
-      uint32_t(crc32(0, reinterpret_cast<const Bytef*>(&h), offsetof(FileHeader, header_crc)));
-  std::memcpy(bytes.data(), &h, sizeof(h));
+Status OpenPatched(const std::string& path, const std::function<void(FileHeader*)>& patch) {
   const std::string out = path + ".patched";
-  WriteAll(out, bytes);
+  WriteAll(out, testing_util::ResealedStore(ReadAll(path), patch));
   return BrickStore::Open(out).status();
 }
 
@@ -333,7 +328,9 @@ TEST(BrickStore, CorruptedCountsAreRefusedBeforeUse) {
   const std::string path = WriteSmallStore("count.cvbs");
   Status st = OpenPatched(path, [](FileHeader* h) { h->brick_count = uint64_t(1) << 40; });
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(st.message(), path + ".patched: brick_count: 1099511627776 does not match the dims (" +
+  EXPECT_EQ(st.message(), path +
+                              ".patched: header field brick_count: 1099511627776 does not match "
+                              "the dims (" +
                               std::to_string(60 + 12 + 2 + 1) + " bricks)");
   st = OpenPatched(path, [](FileHeader* h) { h->level_count = 0x7fffffff; });
   EXPECT_NE(st.message().find("level_count: 2147483647 does not match"), std::string::npos);
@@ -356,6 +353,222 @@ TEST(BrickStore, IndexChecksumCatchesAnEditedEntry) {
   bytes[h.index_offset + sizeof(BrickEntry) * 5 + offsetof(BrickEntry, mean)] ^= 0x10;
   WriteAll(path, bytes);
   EXPECT_EQ(BrickStore::Open(path).status().message(), path + ": index checksum mismatch");
+}
+
+// The fields the renderer takes as they are (issue 16 item 6: an equal
+// window reached a CVBAR_CHECK in the transfer function): each bad value is
+// refused by Open, naming the field, with the header CRC resealed.
+TEST(BrickStore, HeaderFrameFieldsAreValidated) {
+  const std::string path = WriteSmallStore("frame.cvbs");
+  const std::string p = path + ".patched: header field ";
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  struct Case {
+    std::function<void(FileHeader*)> patch;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {[](FileHeader* h) { h->window_low = h->window_high = 40; },
+       "window_high: must be > window_low (with a finite span), got 40 (window_low 40)"},
+      {[](FileHeader* h) { h->window_low = 300; },
+       "window_high: must be > window_low (with a finite span), got 255 (window_low 300)"},
+      {[&](FileHeader* h) { h->window_high = nan; }, "window_high: must be finite, got nan"},
+      {[&](FileHeader* h) { h->window_low = -inf; }, "window_low: must be finite, got -inf"},
+      {[](FileHeader* h) { h->window_low = -1e308, h->window_high = 1e308; },
+       "window_high: must be > window_low (with a finite span), got 1e+308 (window_low -1e+308)"},
+      {[](FileHeader* h) { h->ras_from_index[8] = 0; },  // z axis gone: singular
+       "ras_from_index: singular, determinant 0 (magnitude must be >= 9.9999999999999995e-07)"},
+      {[](FileHeader* h) {  // two equal columns
+         for (int r = 0; r < 3; ++r) h->ras_from_index[3 * r + 1] = h->ras_from_index[3 * r];
+       },
+       "ras_from_index: singular, determinant 0 (magnitude must be >= 9.9999999999999995e-07)"},
+      {[&](FileHeader* h) { h->ras_from_index[4] = nan; },
+       "ras_from_index[4]: must be finite, got nan"},
+      {[](FileHeader* h) { h->spacing_m[1] = 0; }, "spacing_m[1]: must be finite and > 0, got 0"},
+      {[&](FileHeader* h) { h->spacing_m[2] = nan; },
+       "spacing_m[2]: must be finite and > 0, got nan"},
+      {[&](FileHeader* h) { h->spacing_m[0] = inf; },
+       "spacing_m[0]: must be finite and > 0, got inf"},
+      {[](FileHeader* h) { h->spacing_m[0] = -0.001; },
+       "spacing_m[0]: must be finite and > 0, got -0.001"},
+      {[](FileHeader* h) { h->anatomical = 7; }, "anatomical: 7 (0 or 1)"},
+      {[&](FileHeader* h) { h->white_limit = float(nan); },
+       "black_limit: needs 0 <= black_limit <= white_limit <= 1, got 0.0099999997764825821 and "
+       "nan"},
+      {[](FileHeader* h) { h->border = 2; }, "border: 2 (expected 1)"},
+  };
+  for (const Case& c : cases) {
+    const Status st = OpenPatched(path, c.patch);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << c.message;
+    EXPECT_EQ(st.message(), p + c.message);
+  }
+  // The file itself is fine.
+  EXPECT_TRUE(BrickStore::Open(path).ok());
+}
+
+// 2^24 voxels per axis in bricks of 4: 2^22 bricks per axis, 2^66 in all,
+// which wrapped around in the unchecked uint64 product.
+TEST(BrickStore, BrickCountProductOverflowIsRefused) {
+  const std::string path = WriteSmallStore("overflow.cvbs");
+  const Status st = OpenPatched(path, [](FileHeader* h) {
+    h->dims[0] = h->dims[1] = h->dims[2] = 1 << 24;
+    h->brick_edge = 4;
+    h->level_count = 23;
+  });
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(st.message(), path +
+                              ".patched: header field dims: the brick grids (16777216 x 16777216 "
+                              "x 16777216 voxels, N = 4) count more than 2^64 bricks");
+  // And one that does not overflow is still checked against the file.
+  const Status big = OpenPatched(path, [](FileHeader* h) {
+    h->dims[0] = h->dims[1] = 1 << 20;
+    h->dims[2] = 1;
+    h->brick_edge = 512;
+    h->level_count = 12;
+  });
+  // 2048^2 + 1024^2 + ... + 1 = (4^12 - 1) / 3 bricks.
+  EXPECT_EQ(
+      big.message(),
+      path + ".patched: header field brick_count: 75 does not match the dims (5592405 bricks)");
+}
+
+// Patches index entries and reseals both CRCs: the per-entry checks are what
+// refuse the file.
+Status OpenPatchedIndex(const std::string& path, const std::function<void(BrickEntry*)>& patch) {
+  const std::string out = path + ".patched";
+  WriteAll(out, testing_util::ResealedStore(
+                    ReadAll(path), [](FileHeader*) {}, patch));
+  return BrickStore::Open(out).status();
+}
+
+TEST(BrickStore, EntryPayloadSizesAndFlagsAreBounded) {
+  const std::string path = WriteSmallStore("entries.cvbs");
+  uint64_t file_bytes = 0;
+  int target = -1;
+  {
+    auto s = BrickStore::Open(path);
+    ASSERT_TRUE(s.ok());
+    file_bytes = (*s)->header().file_bytes;
+    for (uint64_t i = 0; i < (*s)->brick_count() && target < 0; ++i)
+      if ((*s)->entry(i).compressed_bytes > 0) target = int(i);
+    ASSERT_GE(target, 0);
+  }
+  const std::string name = [&] {
+    auto s = BrickStore::Open(path);
+    const BrickEntry& e = (*s)->entry(uint64_t(target));
+    return path + ".patched: brick (level " + std::to_string(e.level) + ", " + std::to_string(e.x) +
+           ", " + std::to_string(e.y) + ", " + std::to_string(e.z) + ")";
+  }();
+  // A payload that reaches the end of the file: inside it, but far more than
+  // any codec makes of (8+2)^3 bytes.
+  Status st = OpenPatchedIndex(path, [&](BrickEntry* e) {
+    e[target].compressed_bytes = uint32_t(file_bytes - e[target].offset);
+  });
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(st.message(), name + ": compressed_bytes " +
+                              std::to_string(file_bytes -
+                                             [&] {
+                                               auto s = BrickStore::Open(path);
+                                               return (*s)->entry(uint64_t(target)).offset;
+                                             }()) +
+                              " for a lz4 payload of 1000 raw bytes");
+  st = OpenPatchedIndex(path, [&](BrickEntry* e) { e[target].codec = uint8_t(BrickCodec::kNone); });
+  EXPECT_NE(st.message().find(": compressed_bytes "), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find(" for a none payload of 1000 raw bytes"), std::string::npos);
+  st = OpenPatchedIndex(path, [&](BrickEntry* e) { e[target].flags = 0x40; });
+  EXPECT_EQ(st.message(), name + ": flags 64");
+}
+
+// A PNG payload of the right size but RGBA 16 bits would decode into 8x the
+// brick, allocated by the decoder: the IHDR is checked first.
+TEST(BrickCodecs, PngOfAnotherPixelFormatIsRefusedBeforeDecoding) {
+  const int e = 6;
+  std::vector<uint8_t> raw(size_t(e) * e * e);
+  std::vector<uint8_t> png;
+  ASSERT_TRUE(
+      EncodeBrick(BrickCodec::kPng, raw.data(), raw.size(), e, BrickVoxelType::kU8, 3, &png).ok());
+  png[24] = 16;  // bit depth
+  png[25] = 6;   // RGBA
+  std::vector<uint8_t> out(raw.size());
+  const Status st = DecodeBrick(BrickCodec::kPng, png.data(), png.size(), e, BrickVoxelType::kU8,
+                                out.data(), out.size());
+  EXPECT_EQ(st.code(), StatusCode::kDataLoss);
+  EXPECT_EQ(st.message(), "png: not 8-bit grey (bit depth 16, colour type 6)");
+  png[24] = 8, png[25] = 0;
+  EXPECT_EQ(DecodeBrick(BrickCodec::kPng, png.data(), png.size(), e, BrickVoxelType::kU16,
+                        out.data(), out.size())
+                .message(),
+            "png: not 16-bit grey (bit depth 8, colour type 0)");
+}
+
+// The writer refuses a frame its own reader would refuse, before creating
+// anything (it used to write a store that then aborted the renderer).
+TEST(BrickStore, WriterRefusesAnUnusableFrame) {
+  Volume v = MakeVolume({8, 8, 8}, std::vector<uint8_t>(512, 7));
+  v.window_low = v.window_high = 7;
+  auto src = MakeVolumeSource(v);
+  const std::string path = TempPath("flat.cvbs");
+  Result<BrickWriteStats> st = WriteBrickStore(*src, path, BrickWriterOptions{});
+  EXPECT_EQ(st.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(st.status().message(),
+            "test: window_high: must be > window_low (with a finite span), got 7 (window_low 7)");
+  EXPECT_FALSE(fs::exists(path));
+}
+
+// Names in the folder of `path` that start with its file name + ".tmp.".
+std::vector<std::string> Temporaries(const std::string& path) {
+  std::vector<std::string> found;
+  const std::string prefix = fs::path(path).filename().string() + ".tmp.";
+  for (const auto& e : fs::directory_iterator(fs::path(path).parent_path())) {
+    if (e.path().filename().string().rfind(prefix, 0) == 0) found.push_back(e.path().string());
+  }
+  return found;
+}
+
+// A source that fails at slice `fail_at`: by an error, or by throwing
+// std::bad_alloc as a failed allocation does.
+class FailingSource final : public SliceSource {
+ public:
+  FailingSource(int fail_at, bool throws) : fail_at_(fail_at), throws_(throws) {
+    meta_.dims = {64, 64, 64};
+    meta_.name = "failing";
+  }
+  const Meta& meta() const override { return meta_; }
+  Status ReadSlice(int z, uint8_t* out) override {
+    if (z == fail_at_) {
+      if (throws_) throw std::bad_alloc();
+      return DataLoss("failing: slice " + std::to_string(z) + ": unreadable");
+    }
+    std::memset(out, 100, 64 * 64);
+    return OkStatus();
+  }
+
+ private:
+  int fail_at_;
+  bool throws_;
+  Meta meta_;
+};
+
+// Issue 16 item 8: a failed allocation was an uncaught std::bad_alloc that
+// left the temporary behind; now it is an error and nothing remains.
+TEST(BrickStore, FailedAllocationIsAnErrorAndLeavesNoTemporary) {
+  BrickWriterOptions o;
+  o.brick_edge = 8;
+  const std::string path = TempPath("oom.cvbs");
+  FailingSource oom(40, /*throws=*/true);  // after rows of bricks were written
+  Result<BrickWriteStats> st = WriteBrickStore(oom, path, o);
+  EXPECT_EQ(st.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_EQ(st.status().message(),
+            path +
+                ": out of memory (the writer holds about N+2 slices of 0.0 MB each, N = 8); "
+                "not written");
+  EXPECT_FALSE(fs::exists(path));
+  EXPECT_TRUE(Temporaries(path).empty());
+  FailingSource bad(40, /*throws=*/false);
+  st = WriteBrickStore(bad, path, o);
+  EXPECT_EQ(st.status().message(), "failing: slice 40: unreadable");
+  EXPECT_FALSE(fs::exists(path));
+  EXPECT_TRUE(Temporaries(path).empty());
 }
 
 TEST(BrickStore, ConcurrentReadsAgree) {
