@@ -9,6 +9,7 @@ namespace cvbar {
 ClockSync::ClockSync(Options options) : options_(options) {
   if (options_.window < 1) options_.window = 1;
   if (!(options_.max_drift_ppm >= 0)) options_.max_drift_ppm = 0;
+  if (!(options_.max_round_trip_s > 0)) options_.max_round_trip_s = Options{}.max_round_trip_s;
 }
 
 int64_t ClockSync::Offset(const ClockSample& s) {
@@ -32,6 +33,21 @@ Status ClockSync::Add(const ClockSample& s) {
   if (s.server_send_ns < s.server_receive_ns)
     return InvalidArgument("clock sample: server_send_ns " + std::to_string(s.server_send_ns) +
                            " is before server_receive_ns " + std::to_string(s.server_receive_ns));
+  // Every difference Offset() and Delay() take must fit in int64; the two
+  // legs of Delay are then both in [0, 2^63) and their difference fits too.
+  int64_t round_trip, hold, out_leg, back_leg;
+  if (__builtin_sub_overflow(s.client_receive_ns, s.client_send_ns, &round_trip) ||
+      __builtin_sub_overflow(s.server_send_ns, s.server_receive_ns, &hold) ||
+      __builtin_sub_overflow(s.server_receive_ns, s.client_send_ns, &out_leg) ||
+      __builtin_sub_overflow(s.server_send_ns, s.client_receive_ns, &back_leg))
+    return InvalidArgument("clock sample: timestamps " + std::to_string(s.client_send_ns) + ", " +
+                           std::to_string(s.server_receive_ns) + ", " +
+                           std::to_string(s.server_send_ns) + ", " +
+                           std::to_string(s.client_receive_ns) +
+                           " are more than 2^63 ns apart");
+  if (static_cast<double>(round_trip) > options_.max_round_trip_s * 1e9)
+    return InvalidArgument("clock sample: round trip of " + std::to_string(round_trip) +
+                           " ns is longer than max_round_trip_s");
   samples_.push_back(s);
   while (samples_.size() > options_.window) samples_.pop_front();
   return OkStatus();
@@ -50,11 +66,15 @@ ClockEstimate ClockSync::Estimate(int64_t client_now_ns) const {
       best = &s;
     }
   }
-  const double age_ns = std::max(0.0, static_cast<double>(client_now_ns - best->client_receive_ns));
+  // In double: client_now_ns may be anything (no int64 difference taken).
+  const double age_ns = std::max(
+      0.0, static_cast<double>(client_now_ns) - static_cast<double>(best->client_receive_ns));
   e.offset_ns = Offset(*best);
   e.rtt_ns = best_delay;
-  e.uncertainty_ns =
-      best_delay / 2 + static_cast<int64_t>(std::ceil(age_ns * options_.max_drift_ppm * 1e-6));
+  // best_delay / 2 is below 2^62; the drift term is clamped below 2^62 too,
+  // so the sum fits and the conversion from double is defined.
+  const double drift_ns = std::min(std::ceil(age_ns * options_.max_drift_ppm * 1e-6), 0x1p62);
+  e.uncertainty_ns = best_delay / 2 + static_cast<int64_t>(drift_ns);
   e.samples = static_cast<int>(samples_.size());
   return e;
 }

@@ -13,6 +13,12 @@
 // δ/2 plus `max_drift_ppm` times the age of the sample (the two clocks may run
 // at slightly different rates since it was taken).
 //
+// The daemon's timestamps come off the network, so a sample is checked before
+// any arithmetic on it: every difference above must fit in int64 (no signed
+// overflow, whatever the daemon sends) and the round trip must be plausible
+// (at most max_round_trip_s); anything else is refused and leaves the window
+// unchanged.
+//
 //   ClockSync sync;
 //   sync.Add({t0, t1, t2, t3});
 //   ClockEstimate e = sync.Estimate(now);  // daemon_ns = client_ns + e.offset_ns
@@ -48,21 +54,28 @@ class ClockSync {
   struct Options {
     size_t window = 16;          // exchanges kept (the filter's memory); >= 1
     double max_drift_ppm = 100;  // assumed worst rate difference of the clocks; >= 0
+    // Longer exchanges are refused: a reply after this long says nothing
+    // useful about the offset (its bound would be seconds wide). > 0.
+    double max_round_trip_s = 10;
   };
 
   ClockSync() : ClockSync(Options{}) {}
   explicit ClockSync(Options options);
 
   // INVALID_ARGUMENT for an impossible sample (the answer came back before it
-  // was sent: t3 < t0, or t2 < t1); the window is unchanged then.
+  // was sent: t3 < t0, or t2 < t1), one whose differences overflow int64 (the
+  // clocks more than 2^63 ns apart: hostile or broken timestamps), or one
+  // whose round trip t3 - t0 is over max_round_trip_s; the window is
+  // unchanged then.
   Status Add(const ClockSample& sample);
-  // The estimate at `client_now_ns` (ages the uncertainty); samples = 0 when
-  // nothing was added.
+  // The estimate at `client_now_ns` (ages the uncertainty; any client_now_ns
+  // is safe, the uncertainty saturates); samples = 0 when nothing was added.
   ClockEstimate Estimate(int64_t client_now_ns) const;
   void Reset() { samples_.clear(); }
   size_t size() const { return samples_.size(); }
 
-  // The two per-exchange figures, for tests and logs.
+  // The two per-exchange figures, for tests and logs; of a sample Add
+  // accepts (others may overflow: a bug).
   static int64_t Offset(const ClockSample& s);
   static int64_t Delay(const ClockSample& s);  // clamped at 0
 

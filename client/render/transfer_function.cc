@@ -3,8 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <sstream>
+
+#include "server/base/file_util.h"
 
 namespace cvbar {
 
@@ -257,11 +258,16 @@ Result<Look> ChooseLook(const Volume& volume, const LookOptions& options) {
   const double lo = std::clamp(Normalise(volume, look.window_low), 0.0, 1.0 - 1.0 / 255);
   const double hi = std::clamp(Normalise(volume, look.window_high), lo + 1.0 / 255, 1.0);
   if (!options.tf_path.empty()) {
-    std::ifstream in(options.tf_path);
-    if (!in) return NotFound(options.tf_path + ": cannot open the transfer function file");
-    std::stringstream text;
-    text << in.rdbuf();
-    CVBAR_ASSIGN_OR_RETURN(look.tf, ParseTransferFunctionText(text.str(), options.tf_path, volume,
+    // A table of control points: 1 MiB is some 30,000 lines, far more than
+    // any table needs; a larger file (or /dev/zero) is a mistake, refused.
+    constexpr size_t kMaxTfFileBytes = size_t{1} << 20;
+    Result<std::string> text = ReadFile(options.tf_path, kMaxTfFileBytes);
+    if (!text.ok()) {
+      if (text.status().code() == StatusCode::kNotFound)
+        return NotFound(options.tf_path + ": cannot open the transfer function file");
+      return text.status();
+    }
+    CVBAR_ASSIGN_OR_RETURN(look.tf, ParseTransferFunctionText(*text, options.tf_path, volume,
                                                               look.window_low, look.window_high));
     look.reason += ", table " + options.tf_path;
     return look;

@@ -110,7 +110,8 @@ struct Look {
 
 // Picks the preset and window for `volume` (see the header comment) and
 // loads --tf. kInvalidArgument for a bad window ("--window: ..."), kNotFound
-// or kInvalidArgument naming the file and line for a bad --tf file.
+// or kInvalidArgument naming the file and line for a bad --tf file,
+// kResourceExhausted for one over 1 MiB ("FILE: larger than 1048576 bytes").
 Result<Look> ChooseLook(const Volume& volume, const LookOptions& options = {});
 
 // Parses the --tf text; `name` prefixes errors. Values come back mapped to

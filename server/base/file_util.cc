@@ -9,9 +9,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
-#include <fstream>
 #include <random>
-#include <sstream>
 
 namespace cvbar {
 namespace {
@@ -121,8 +119,13 @@ Status WriteFileAtomic(const std::string& path, std::string_view bytes,
     return fail(ErrnoStatus(errno, path, "rename failed"));
   }
 
+  return SyncFolderAfterRename(path);
+}
+
+Status SyncFolderAfterRename(const std::string& path) {
   // The rename lives in the folder: without this fsync a power cut can bring
   // back the old file (or none) even though the data itself was synced.
+  const std::string folder = FolderOf(path);
   const int dir_fd = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dir_fd < 0) return ErrnoStatus(errno, path, "replaced, but cannot open " + folder);
   const int synced = ::fsync(dir_fd);
@@ -135,13 +138,32 @@ Status WriteFileAtomic(const std::string& path, std::string_view bytes,
   return OkStatus();
 }
 
-Result<std::string> ReadFile(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  if (!f) return NotFound(path + ": cannot open");
-  std::stringstream ss;
-  ss << f.rdbuf();
-  if (f.bad()) return DataLoss(path + ": read failed");
-  return ss.str();
+Result<std::string> ReadFile(const std::string& path, size_t max_bytes) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return NotFound(path + ": cannot open: " + std::strerror(errno));
+  // Grows with what was actually read (never from st_size), up to one chunk
+  // past the limit at most.
+  std::string out;
+  char chunk[64 * 1024];
+  Status status;
+  while (true) {
+    const ssize_t n = ::read(fd, chunk, sizeof chunk);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      status = DataLoss(path + ": read failed: " + std::strerror(errno));
+      break;
+    }
+    if (n == 0) break;
+    if (static_cast<size_t>(n) > max_bytes - out.size()) {
+      status = Status(StatusCode::kResourceExhausted,
+                      path + ": larger than " + std::to_string(max_bytes) + " bytes");
+      break;
+    }
+    out.append(chunk, static_cast<size_t>(n));
+  }
+  ::close(fd);
+  if (!status.ok()) return status;
+  return out;
 }
 
 }  // namespace cvbar

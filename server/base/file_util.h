@@ -15,6 +15,7 @@
 //   }));
 #pragma once
 
+#include <cstddef>
 #include <functional>
 #include <string>
 #include <string_view>
@@ -36,7 +37,20 @@ Status WriteFileAtomic(const std::string& path, std::string_view bytes);
 Status WriteFileAtomic(const std::string& path, std::string_view bytes,
                        const std::function<Status(const std::string& written_path)>& validate);
 
-// The whole file. NOT_FOUND when it cannot be opened, DATA_LOSS on a read error.
-Result<std::string> ReadFile(const std::string& path);
+// After renaming a file to <path>: fsyncs its folder, so the rename itself
+// survives a power cut (WriteFileAtomic's last step; the brick writer's too).
+// A file system that cannot fsync a folder (EINVAL) counts as done; otherwise
+// the status names <path> and the folder ("replaced, but fsync of F failed").
+Status SyncFolderAfterRename(const std::string& path);
+
+// The whole file, at most max_bytes of it: the read stops one byte past the
+// limit, so a huge file, a device (/dev/zero reports size 0 and never ends) or
+// a growing file fails fast without the memory ever being allocated; st_size
+// is not trusted. Callers pass a limit that fits what they read (a config, a
+// table); the default suits a hand-written text file. NOT_FOUND when it cannot
+// be opened, RESOURCE_EXHAUSTED "<path>: larger than N bytes" past the limit,
+// DATA_LOSS on a read error.
+inline constexpr size_t kDefaultMaxFileBytes = size_t{16} << 20;  // 16 MiB
+Result<std::string> ReadFile(const std::string& path, size_t max_bytes = kDefaultMaxFileBytes);
 
 }  // namespace cvbar

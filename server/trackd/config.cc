@@ -7,6 +7,7 @@
 #include <filesystem>
 
 #include "server/base/file_util.h"
+#include "server/trackd/parameters.h"
 #include "server/trackd/yaml_fields.h"
 
 namespace cvbar {
@@ -66,13 +67,25 @@ max_extrapolation_s: 0.1
 stats_interval_s: 5
 )yaml";
 
-Status ReadVec3(const YAML::Node& node, const std::string& where, Eigen::Vector3d* out) {
+// Positions in metres. Tracking happens in a room: no world position is a
+// kilometre from the canvas, and no marker layout of one body spans more
+// than a few metres.
+constexpr double kMaxWorldPositionM = 1000;
+constexpr double kMaxLayoutPositionM = 10;
+
+// [x, y, z], finite, every coordinate within +-max_abs_m.
+Status ReadVec3(const YAML::Node& node, const std::string& where, double max_abs_m,
+                Eigen::Vector3d* out) {
   if (!node.IsSequence() || node.size() != 3)
     return InvalidArgument(where + ": expected [x, y, z] in metres");
   try {
     *out = {node[0].as<double>(), node[1].as<double>(), node[2].as<double>()};
   } catch (const YAML::Exception&) {
     return InvalidArgument(where + ": expected numbers");
+  }
+  if (!(out->array().abs() <= max_abs_m).all()) {  // NaN fails too
+    const std::string m = std::to_string(static_cast<int>(max_abs_m));
+    return InvalidArgument(where + ": each coordinate must be in [-" + m + ", " + m + "] m");
   }
   return OkStatus();
 }
@@ -95,74 +108,17 @@ Status ParsePose(const YAML::Node& node, const std::string& where, Rigid3d* out)
     return InvalidArgument(where + ".R: not a rotation matrix (orthonormal, determinant +1)");
   Eigen::Vector3d t;
   if (!f.Node("t")) return InvalidArgument(where + ".t: missing");
-  CVBAR_RETURN_IF_ERROR(ReadVec3(f.Node("t"), where + ".t", &t));
-  if (!t.allFinite()) return InvalidArgument(where + ".t: expected finite numbers");
+  CVBAR_RETURN_IF_ERROR(ReadVec3(f.Node("t"), where + ".t", kMaxWorldPositionM, &t));
   CVBAR_RETURN_IF_ERROR(f.NoOthers());
   *out = Rigid3d::FromMatrix(R, t);
   return OkStatus();
 }
 
-Status ParseMotion(const YamlFields& f, MotionFilterOptions* o) {
-  CVBAR_RETURN_IF_ERROR(f.Get("history_x", &o->history_x));
-  CVBAR_RETURN_IF_ERROR(f.Get("still_y", &o->still_y));
-  CVBAR_RETURN_IF_ERROR(f.Get("colour", &o->colour));
-  CVBAR_RETURN_IF_ERROR(f.Get("delta1", &o->delta1));
-  CVBAR_RETURN_IF_ERROR(f.Get("delta2", &o->delta2));
-  CVBAR_RETURN_IF_ERROR(f.Get("subsample", &o->subsample));
-  CVBAR_RETURN_IF_ERROR(f.Get("max_run_px", &o->max_run_px));
-  CVBAR_RETURN_IF_ERROR(f.Get("region_pad_px", &o->region_pad_px));
-  CVBAR_RETURN_IF_ERROR(f.Get("min_region_pixels", &o->min_region_pixels));
-  return f.NoOthers();
-}
-
-Status ParseColour(const YamlFields& f, ColourFilterOptions* o) {
-  CVBAR_RETURN_IF_ERROR(f.Get("grey_world", &o->grey_world));
-  CVBAR_RETURN_IF_ERROR(f.Get("grey_world_step_px", &o->grey_world_step_px));
-  CVBAR_RETURN_IF_ERROR(f.Get("grey_world_smoothing", &o->grey_world_smoothing));
-  CVBAR_RETURN_IF_ERROR(f.Get("max_gain", &o->max_gain));
-  CVBAR_RETURN_IF_ERROR(f.Get("lut_rebuild_change", &o->lut_rebuild_change));
-  return f.NoOthers();
-}
-
-Status ParseBlobs(const YamlFields& f, BlobFilterOptions* o) {
-  CVBAR_RETURN_IF_ERROR(f.Get("eight_connected", &o->eight_connected));
-  CVBAR_RETURN_IF_ERROR(f.Get("fill_rows", &o->fill_rows));
-  CVBAR_RETURN_IF_ERROR(f.Get("subpixel", &o->subpixel));
-  CVBAR_RETURN_IF_ERROR(f.Get("min_fill", &o->min_fill));
-  CVBAR_RETURN_IF_ERROR(f.Get("min_area", &o->min_area));
-  CVBAR_RETURN_IF_ERROR(f.Get("max_area", &o->max_area));
-  CVBAR_RETURN_IF_ERROR(f.Get("min_roundness", &o->min_roundness));
-  CVBAR_RETURN_IF_ERROR(f.Get("max_blobs_per_marker", &o->max_blobs_per_marker));
-  return f.NoOthers();
-}
-
-Status ParseFrontEnd(const YamlFields& f, FrontEndOptions* o) {
-  CVBAR_RETURN_IF_ERROR(f.Get("use_motion_filter", &o->use_motion_filter));
-  CVBAR_RETURN_IF_ERROR(f.Get("window_px", &o->window_px));
-  CVBAR_RETURN_IF_ERROR(f.Get("full_scan_every", &o->full_scan_every));
-  CVBAR_RETURN_IF_ERROR(f.Get("regrow_cut_blobs", &o->regrow_cut_blobs));
-  return f.NoOthers();
-}
-
-Status ParseCorrespondence(const YamlFields& f, CorrespondenceOptions* o) {
-  CVBAR_RETURN_IF_ERROR(f.Get("max_epipolar_px", &o->max_epipolar_px));
-  CVBAR_RETURN_IF_ERROR(f.Get("max_reprojection_px", &o->max_reprojection_px));
-  CVBAR_RETURN_IF_ERROR(f.Get("ambiguity_margin_px", &o->ambiguity_margin_px));
-  return f.NoOthers();
-}
-
-Status ParseTriangulation(const YamlFields& f, TriangulationOptions* o) {
-  CVBAR_RETURN_IF_ERROR(f.Get("max_reprojection_px", &o->max_reprojection_px));
-  CVBAR_RETURN_IF_ERROR(f.Get("min_depth_m", &o->min_depth_m));
-  CVBAR_RETURN_IF_ERROR(f.Get("max_iterations", &o->max_iterations));
-  return f.NoOthers();
-}
-
-Status ParseRigidBody(const YamlFields& f, RigidBodyOptions* o) {
-  CVBAR_RETURN_IF_ERROR(f.Get("max_rms_m", &o->max_rms_m));
-  CVBAR_RETURN_IF_ERROR(f.Get("distance_tolerance_m", &o->distance_tolerance_m));
-  CVBAR_RETURN_IF_ERROR(f.Get("max_missing", &o->max_missing));
-  CVBAR_RETURN_IF_ERROR(f.Get("min_off_axis_m", &o->min_off_axis_m));
+// The pipeline stages and the pose filter are read through the option table
+// (server/trackd/parameters.h), which also holds their ranges.
+template <typename Options>
+Status ParseOptions(const YamlFields& f, Options* o) {
+  CVBAR_RETURN_IF_ERROR(ReadOptionFields(f, o));
   return f.NoOthers();
 }
 
@@ -172,26 +128,7 @@ Status ParseFilter(const YamlFields& f, FilterOptions* o) {
   if (!ParseFilterKind(kind, &o->kind))
     return InvalidArgument(f.Where("kind") + ": must be none, one_euro or kalman, not '" + kind +
                            "'");
-  CVBAR_RETURN_IF_ERROR(f.Get("one_euro_min_cutoff_hz", &o->one_euro_min_cutoff_hz));
-  CVBAR_RETURN_IF_ERROR(f.Get("one_euro_beta", &o->one_euro_beta));
-  CVBAR_RETURN_IF_ERROR(f.Get("one_euro_d_cutoff_hz", &o->one_euro_d_cutoff_hz));
-  CVBAR_RETURN_IF_ERROR(f.Get("orientation_min_cutoff_hz", &o->orientation_min_cutoff_hz));
-  CVBAR_RETURN_IF_ERROR(f.Get("orientation_beta", &o->orientation_beta));
-  CVBAR_RETURN_IF_ERROR(f.Get("orientation_d_cutoff_hz", &o->orientation_d_cutoff_hz));
-  CVBAR_RETURN_IF_ERROR(f.Get("kalman_accel_psd", &o->kalman_accel_psd));
-  CVBAR_RETURN_IF_ERROR(f.Get("kalman_measurement_sigma_m", &o->kalman_measurement_sigma_m));
-  CVBAR_RETURN_IF_ERROR(
-      f.Get("kalman_initial_velocity_sigma_mps", &o->kalman_initial_velocity_sigma_mps));
-  CVBAR_RETURN_IF_ERROR(f.Get("kalman_angular_accel_psd", &o->kalman_angular_accel_psd));
-  CVBAR_RETURN_IF_ERROR(f.Get("kalman_orientation_sigma_rad", &o->kalman_orientation_sigma_rad));
-  CVBAR_RETURN_IF_ERROR(f.Get("kalman_initial_angular_velocity_sigma_rps",
-                              &o->kalman_initial_angular_velocity_sigma_rps));
-  CVBAR_RETURN_IF_ERROR(f.Get("adaptive_gain", &o->adaptive_gain));
-  CVBAR_RETURN_IF_ERROR(f.Get("max_adaptive_gain", &o->max_adaptive_gain));
-  CVBAR_RETURN_IF_ERROR(f.Get("adaptive_frames", &o->adaptive_frames));
-  CVBAR_RETURN_IF_ERROR(f.Get("adaptive_threshold", &o->adaptive_threshold));
-  CVBAR_RETURN_IF_ERROR(f.Get("reset_gap_s", &o->reset_gap_s));
-  return f.NoOthers();
+  return ParseOptions(f, o);
 }
 
 // 127.0.0.0/8 or ::1 (also v4-mapped); anything else, names included, is not.
@@ -269,24 +206,20 @@ Status PipelineError(const Status& s) {
   return s.ok() ? s : InvalidArgument("pipeline." + s.message());
 }
 
+// Only reads: the checks (ranges, then each stage's Check()) run on the
+// whole TrackerOptions in CheckTrackerOptions, as for SetParameter.
 Status ParsePipeline(const YamlFields& f, TrackerOptions* t) {
   CVBAR_RETURN_IF_ERROR(f.ok());
   FrontEndOptions& fe = t->front_end;
-  CVBAR_RETURN_IF_ERROR(ParseMotion(YamlFields(f.Node("motion"), f.Where("motion")), &fe.motion));
-  CVBAR_RETURN_IF_ERROR(ParseColour(YamlFields(f.Node("colour"), f.Where("colour")), &fe.colour));
-  CVBAR_RETURN_IF_ERROR(ParseBlobs(YamlFields(f.Node("blobs"), f.Where("blobs")), &fe.blobs));
-  CVBAR_RETURN_IF_ERROR(ParseFrontEnd(YamlFields(f.Node("front_end"), f.Where("front_end")), &fe));
-  CVBAR_RETURN_IF_ERROR(ParseCorrespondence(
-      YamlFields(f.Node("correspondence"), f.Where("correspondence")), &t->correspondence));
-  CVBAR_RETURN_IF_ERROR(ParseTriangulation(
-      YamlFields(f.Node("triangulation"), f.Where("triangulation")), &t->triangulation));
-  CVBAR_RETURN_IF_ERROR(
-      ParseRigidBody(YamlFields(f.Node("rigid_body"), f.Where("rigid_body")), &t->rigid_body));
-  CVBAR_RETURN_IF_ERROR(f.NoOthers());
-  CVBAR_RETURN_IF_ERROR(PipelineError(fe.Check()));
-  CVBAR_RETURN_IF_ERROR(PipelineError(t->correspondence.Check()));
-  CVBAR_RETURN_IF_ERROR(PipelineError(t->triangulation.Check()));
-  return PipelineError(t->rigid_body.Check());
+  auto section = [&f](const char* key) { return YamlFields(f.Node(key), f.Where(key)); };
+  CVBAR_RETURN_IF_ERROR(ParseOptions(section("motion"), &fe.motion));
+  CVBAR_RETURN_IF_ERROR(ParseOptions(section("colour"), &fe.colour));
+  CVBAR_RETURN_IF_ERROR(ParseOptions(section("blobs"), &fe.blobs));
+  CVBAR_RETURN_IF_ERROR(ParseOptions(section("front_end"), &fe));
+  CVBAR_RETURN_IF_ERROR(ParseOptions(section("correspondence"), &t->correspondence));
+  CVBAR_RETURN_IF_ERROR(ParseOptions(section("triangulation"), &t->triangulation));
+  CVBAR_RETURN_IF_ERROR(ParseOptions(section("rigid_body"), &t->rigid_body));
+  return f.NoOthers();
 }
 
 // A marker's colour: a preset name, a preset refined by explicit fields, or
@@ -343,7 +276,8 @@ Status ParseObject(const YamlFields& f, ObjectSpec* o) {
     o->positions.clear();
     for (size_t i = 0; i < p.size(); ++i) {
       Eigen::Vector3d v;
-      CVBAR_RETURN_IF_ERROR(ReadVec3(p[i], f.Where("positions[" + std::to_string(i) + "]"), &v));
+      CVBAR_RETURN_IF_ERROR(ReadVec3(p[i], f.Where("positions[" + std::to_string(i) + "]"),
+                                     kMaxLayoutPositionM, &v));
       o->positions.push_back(v);
     }
   }
@@ -361,11 +295,13 @@ Status ParseWorldNode(const YamlFields& f, WorldNode* n) {
   CVBAR_RETURN_IF_ERROR(f.Get("material", &n->material));
   if (f.Has("position"))
     CVBAR_RETURN_IF_ERROR(
-        ReadVec3(f.Node("position"), f.Where("position"), &n->parent_from_node.translation));
+        ReadVec3(f.Node("position"), f.Where("position"), kMaxWorldPositionM,
+                 &n->parent_from_node.translation));
   if (f.Has("orientation")) {
     std::vector<double> q;
     CVBAR_RETURN_IF_ERROR(f.Get("orientation", &q));
-    if (q.size() != 4 || Eigen::Vector4d(q[0], q[1], q[2], q[3]).norm() < 1e-9)
+    if (q.size() != 4 || !Eigen::Vector4d(q[0], q[1], q[2], q[3]).allFinite() ||
+        Eigen::Vector4d(q[0], q[1], q[2], q[3]).norm() < 1e-9)
       return InvalidArgument(f.Where("orientation") + ": expected a quaternion [w, x, y, z]");
     n->parent_from_node.rotation = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized();
   }
@@ -432,7 +368,7 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
   CVBAR_RETURN_IF_ERROR(c->network.Check());
   CVBAR_RETURN_IF_ERROR(c->canvas.Check());
   CVBAR_RETURN_IF_ERROR(c->source.Check());
-  CVBAR_RETURN_IF_ERROR(c->tracker.Check());
+  CVBAR_RETURN_IF_ERROR(CheckTrackerOptions(c->tracker));
   for (size_t i = 0; i < c->world.size(); ++i) {
     const WorldNode& n = c->world[i];
     if (n.tracked_object.empty()) continue;
@@ -446,7 +382,9 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
     return InvalidArgument("history_s: must be in (0, 600] seconds");
   if (!(c->max_extrapolation_s >= 0 && c->max_extrapolation_s <= 1))
     return InvalidArgument("max_extrapolation_s: must be in [0, 1] seconds");
-  if (c->stats_interval_s < 0) return InvalidArgument("stats_interval_s: must be >= 0");
+  // A health line at least once a day; NaN fails too.
+  if (!(c->stats_interval_s >= 0 && c->stats_interval_s <= 86400))
+    return InvalidArgument("stats_interval_s: must be in [0, 86400] seconds");
   return OkStatus();
 }
 
@@ -474,6 +412,7 @@ Result<Rig> LoadCalibrationRig(const DaemonConfig& c) {
 }
 
 Status CheckTrackerOptions(const TrackerOptions& t) {
+  CVBAR_RETURN_IF_ERROR(CheckTrackerRanges(t));
   CVBAR_RETURN_IF_ERROR(PipelineError(t.front_end.Check()));
   CVBAR_RETURN_IF_ERROR(PipelineError(t.correspondence.Check()));
   CVBAR_RETURN_IF_ERROR(PipelineError(t.triangulation.Check()));
@@ -539,8 +478,11 @@ Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& whe
 }
 
 Result<DaemonConfig> LoadConfig(const std::string& path) {
-  Result<std::string> text = ReadFile(path);
-  if (!text.ok()) return NotFound(path + ": cannot read config file");
+  Result<std::string> text = ReadFile(path, kMaxConfigFileBytes);
+  if (!text.ok()) {
+    if (text.status().code() == StatusCode::kResourceExhausted) return text.status();
+    return NotFound(path + ": cannot read config file");
+  }
   const std::string dir = std::filesystem::path(path).parent_path().string();
   return ParseConfig(*text, path, dir.empty() ? "." : dir);
 }
@@ -556,9 +498,10 @@ DaemonConfig DefaultConfig() {
 }
 
 Status StoreMarkerColours(const std::string& path, const std::vector<MarkerSpec>& markers) {
+  CVBAR_ASSIGN_OR_RETURN(const std::string text, ReadFile(path, kMaxConfigFileBytes));
   YAML::Node root;
   try {
-    root = YAML::LoadFile(path);
+    root = YAML::Load(text);
   } catch (const YAML::Exception& e) {
     return InvalidArgument(path + ": " + e.what());
   }

@@ -79,10 +79,17 @@ Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& whe
 // calibration file and the key: "stereo.yml: K1: expected a 3x3 matrix".
 Result<Rig> LoadCalibrationRig(const DaemonConfig& config);
 // The checks the config file applies to the tracking options, with its
-// messages ("pipeline.motion.delta1: must be in [1, 255]",
-// "objects[0].filter.reset_gap_s: must be > 0"); SetParameter reuses them.
+// messages: first every field's range from the option table
+// (server/trackd/parameters.h: "pipeline.motion.delta1: must be in [1, 255]
+// grey levels, not 300", "objects[0].filter.reset_gap_s: must be in
+// [0.001, 60] s, not 0"), then each stage's Check() for the relations between
+// fields, then TrackerOptions::Check(); SetParameter reuses them.
 Status CheckTrackerOptions(const TrackerOptions& options);
-// Reads and parses a file; NOT_FOUND naming the file when it cannot be read.
+// The largest config file read: a thousand objects take some 300 KB, so a
+// larger file (or /dev/zero) is a mistake and is not read whole.
+inline constexpr size_t kMaxConfigFileBytes = size_t{4} << 20;  // 4 MiB
+// Reads and parses a file; NOT_FOUND naming the file when it cannot be read,
+// RESOURCE_EXHAUSTED "<path>: larger than 4194304 bytes" past the limit.
 Result<DaemonConfig> LoadConfig(const std::string& path);
 // The embedded default, parsed.
 DaemonConfig DefaultConfig();

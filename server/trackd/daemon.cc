@@ -272,7 +272,7 @@ void Daemon::Teach(const TeachRequest& request, std::function<void(Result<TeachR
     done(Unavailable("teach: the daemon is not running"));
     return;
   }
-  if (!tracker_) {
+  if (poses_) {  // not tracker_, which the tracking thread replaces
     done(FailedPrecondition("teach: source.kind poses has no images to teach from"));
     return;
   }
@@ -280,14 +280,15 @@ void Daemon::Teach(const TeachRequest& request, std::function<void(Result<TeachR
 }
 
 Result<Parameter> Daemon::SetParameter(const std::string& key, const std::string& value) {
-  if (!tracker_) {
+  // poses_, not tracker_: the tracking thread replaces tracker_ at any time.
+  if (poses_) {
     return FailedPrecondition("set " + key +
                               ": source.kind poses generates poses; there is no tracker to tune");
   }
   std::lock_guard<std::mutex> lock(params_mu_);
   Parameter now;
   CVBAR_RETURN_IF_ERROR(SetTrackerParameter(key, value, &params_, &now));
-  pending_params_.emplace_back(now.key, now.value);
+  params_changed_ = true;
   CVBAR_LOG(kInfo, "trackd", "parameter %s = %s (applied from the next frame set; not stored)",
             now.key.c_str(), now.value.c_str());
   return now;
@@ -299,18 +300,16 @@ std::vector<Parameter> Daemon::ListParameters() {
 }
 
 void Daemon::ApplyParameters() {
-  std::vector<std::pair<std::string, std::string>> changes;
+  TrackerOptions options;
   {
     std::lock_guard<std::mutex> lock(params_mu_);
-    if (pending_params_.empty()) return;
-    changes.swap(pending_params_);
+    if (!params_changed_) return;
+    options = params_;
+    params_changed_ = false;
   }
-  // On top of the live options, so that colours taught meanwhile are kept.
-  TrackerOptions options = tracker_->options();
-  for (const auto& [key, value] : changes) {
-    if (Status s = SetTrackerParameter(key, value, &options); !s.ok())
-      CVBAR_LOG(kWarn, "trackd", "parameter not applied: %s", s.ToString().c_str());
-  }
+  // The options as set, with the colours taught meanwhile (teaching changes
+  // only the markers, on this thread).
+  options.markers = tracker_->options().markers;
   Result<std::unique_ptr<Tracker>> rebuilt = Tracker::Create(options, rig_);
   if (!rebuilt.ok()) {
     CVBAR_LOG(kWarn, "trackd", "parameters not applied: %s", rebuilt.status().ToString().c_str());

@@ -13,6 +13,9 @@
 //   worker threads    the teach desk's store, the source's capture threads
 //
 // The tracker is touched only by the tracking thread: nothing waits on it.
+// The network thread never reads tracker_ (the tracking thread replaces it
+// when parameters change); whether there is a tracker at all is poses_,
+// fixed at Create.
 //
 // Errors of the source: OUT_OF_RANGE ends the run (exit 0); a source that is
 // not live (files, recordings, the synthetic rig) is damaged for good after
@@ -90,7 +93,10 @@ class Daemon final : public PoseService {
   // here by the config file's checks, then handed to the tracking thread,
   // which rebuilds the tracker with them between frame sets (the filters and
   // the motion background restart; taught colours are kept). Not written to
-  // the config file.
+  // the config file. What waits for the tracking thread is one snapshot of
+  // the options, not a queue of changes: any number of sets while it is
+  // stalled costs no memory and is applied as one rebuild, the last value of
+  // each key winning. FAILED_PRECONDITION for source.kind poses.
   Result<Parameter> SetParameter(const std::string& key, const std::string& value) override;
   std::vector<Parameter> ListParameters() override;
 
@@ -108,7 +114,9 @@ class Daemon final : public PoseService {
   RunOptions run_;
   std::unique_ptr<FrameSource> source_;
   std::unique_ptr<Tracker> tracker_;            // tracking thread only; null for source.kind poses
-  const PoseGeneratorSource* poses_ = nullptr;  // source_ when it is the load generator
+  // source_ when it is the load generator; fixed at Create, so any thread may
+  // read it (and ask it, rather than tracker_, whether there is a tracker).
+  const PoseGeneratorSource* poses_ = nullptr;
   Rig rig_;
   std::vector<ObjectInfo> objects_;  // what ListObjects answers; fixed at Create
   WorldModel world_;
@@ -121,11 +129,12 @@ class Daemon final : public PoseService {
   std::vector<FrameSetSink*> frame_fanout_;                  // in push order
   std::vector<TrackerSink*> tracker_fanout_;
   std::atomic<bool> stop_{false};
-  // SetParameter: the options as set (what ListParameters shows) and the
-  // changes the tracking thread has not applied yet, under params_mu_.
+  // SetParameter: the options as set (what ListParameters shows) and whether
+  // the tracking thread has yet to apply them, under params_mu_. A flag, not
+  // a queue: the pending state is bounded by construction.
   std::mutex params_mu_;
   TrackerOptions params_;
-  std::vector<std::pair<std::string, std::string>> pending_params_;
+  bool params_changed_ = false;
   std::atomic<int> port_{0};
   std::atomic<bool> running_{false};  // the source has started and the sinks exist
   std::atomic<uint64_t> source_errors_{0};

@@ -1,6 +1,26 @@
-// Run-time tracking parameters: the options of the config file that an
-// operator may change while the daemon runs (cvbar-pose set KEY VALUE), by
-// their config-file path:
+// The tracking options of the config file, declared once, and the run-time
+// parameters an operator may change while the daemon runs (cvbar-pose set
+// KEY VALUE).
+//
+// One table. Every boolean and numeric option of the pipeline stages
+// (pipeline.motion, .colour, .blobs, .front_end, .correspondence,
+// .triangulation, .rigid_body) and of each object's pose filter
+// (objects[].filter) is one row of the table in parameters.cc: its key, the
+// member it lives in, its unit and physically meaningful range, whether it
+// may be changed at run time, and a help line. From that row come
+//   - the config file's reading of the field (ReadOptionFields, config.cc),
+//   - its range check (CheckTrackerRanges), which CheckTrackerOptions runs
+//     for the config file and for SetParameter alike, so the two cannot
+//     drift apart (the stages' own Check() then adds the relations between
+//     fields: still_y <= history_x, min_area <= max_area),
+//   - the run-time parameter (ListTrackerParameters, SetTrackerParameter)
+//     with the range in its help line.
+// The ranges are what the physics allows, not what the code survives: a
+// measurement sigma of a metre already says the marker is not measured at
+// all, while one of 1e200, squared, is infinite and turned every pose into
+// NaN. The reason for each range is written beside it.
+//
+// Run-time parameters, by their config-file path:
 //
 //   pipeline.motion.delta1            pipeline.blobs.min_area
 //   pipeline.correspondence.max_epipolar_px
@@ -24,13 +44,43 @@
 
 namespace cvbar {
 
-// Every parameter with its value in `options`, in a fixed order.
+class YamlFields;  // server/trackd/yaml_fields.h
+
+// The valid values of a numeric option, in its unit: [lo, hi], either end
+// open when lo_open / hi_open ("(0, 1] m").
+struct OptionRange {
+  double lo = 0;
+  double hi = 0;
+  const char* unit = "";
+  bool lo_open = false;
+  bool hi_open = false;
+  bool Contains(double v) const;  // false for NaN
+  std::string Text() const;       // "[1, 255] grey levels"
+};
+
+// Reads the table's fields of one section from its YAML mapping into
+// *section (a missing key keeps the value there); the caller adds its own
+// keys and then calls f.NoOthers(). Errors as YamlFields::Get ("...: expected
+// a number"); ranges are checked later, by CheckTrackerRanges. Instantiated
+// for MotionFilterOptions, ColourFilterOptions, BlobFilterOptions,
+// FrontEndOptions (its own fields, not the stages inside), CorrespondenceOptions,
+// TriangulationOptions, RigidBodyOptions and FilterOptions (all but kind).
+template <typename Section>
+Status ReadOptionFields(const YamlFields& f, Section* section);
+
+// Every numeric field of the table against its range; names the first one
+// outside, by its config path: "pipeline.motion.delta1: must be in [1, 255]
+// grey levels, not 300", "objects[0].filter.kalman_measurement_sigma_m: must
+// be in [1e-06, 1] m, not 1e+200".
+Status CheckTrackerRanges(const TrackerOptions& options);
+
+// Every run-time parameter with its value in `options`, in a fixed order.
 std::vector<Parameter> ListTrackerParameters(const TrackerOptions& options);
 // Sets `key` in *options and checks the result; *options is unchanged on
 // failure. NOT_FOUND: "no parameter 'x' (cvbar-pose params lists them)";
-// INVALID_ARGUMENT: "pipeline.motion.delta1 = 300: pipeline.motion.delta1:
-// must be in [1, 255]" (the value's type, or the config check's message).
-// On success *out (when given) is the parameter as now set.
+// INVALID_ARGUMENT: "pipeline.motion.delta1 = '300': pipeline.motion.delta1:
+// must be in [1, 255] grey levels, not 300" (the value's type, or the config
+// check's message). On success *out (when given) is the parameter as now set.
 Status SetTrackerParameter(const std::string& key, const std::string& value,
                            TrackerOptions* options, Parameter* out = nullptr);
 

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "server/base/clock.h"
+#include "server/base/log.h"
 
 namespace cvbar {
 
@@ -122,9 +123,14 @@ void PoseFilter::Cv3::Step(double dt, const Eigen::Vector3d& innovation, double 
 }
 
 PoseFilter::PoseFilter(const FilterOptions& options,
-                       const Eigen::Vector3d& filtered_point_in_object)
-    : options_(options), point_in_object_(filtered_point_in_object) {
+                       const Eigen::Vector3d& filtered_point_in_object, std::string name)
+    : options_(options), point_in_object_(filtered_point_in_object), name_(std::move(name)) {
   CVBAR_CHECK(options_.Check().ok());
+}
+
+bool PoseFilter::StateFinite() const {
+  if (!pos_.x.allFinite() || !pos_.v.allFinite() || !pos_.P.allFinite()) return false;
+  return !has_q_ || (q_.coeffs().allFinite() && rot_.v.allFinite() && rot_.P.allFinite());
 }
 
 void PoseFilter::Reset() {
@@ -185,6 +191,9 @@ Result<PoseSample> PoseFilter::Update(int64_t t_ns, const Rigid3d& world_from_ob
     return InvalidArgument("filter: measurement at " + std::to_string(t_ns) +
                            " ns is not after the previous one at " + std::to_string(t_ns_) + " ns");
   }
+  if (!world_from_object.translation.allFinite() ||
+      (dof == 6 && !world_from_object.rotation.coeffs().allFinite()))
+    return InvalidArgument("filter: measurement at " + std::to_string(t_ns) + " ns is not finite");
   // The measured position of the filtered point; without a measured
   // rotation, placed with the rotation the filter believes.
   const Eigen::Quaterniond& R = dof == 6 ? world_from_object.rotation : q_;
@@ -227,6 +236,19 @@ Result<PoseSample> PoseFilter::Update(int64_t t_ns, const Rigid3d& world_from_ob
       UpdateOrientation(NsToSeconds(t_ns - t_q_ns_), world_from_object.rotation);
     }
     t_q_ns_ = t_ns;
+  }
+  if (!StateFinite()) {
+    // Start again from this (finite) measurement rather than publish NaN.
+    if (nonfinite_resets_++ == 0)
+      CVBAR_LOG(kWarn, "vision",
+                "pose filter%s%s: state became non-finite; restarted at the measurement (logged "
+                "once; check the filter options)",
+                name_.empty() ? "" : " of ", name_.c_str());
+    // Placed with the measured rotation only (the believed one may be NaN).
+    const Eigen::Vector3d z0 =
+        world_from_object.translation +
+        (dof == 6 ? world_from_object.rotation * point_in_object_ : Eigen::Vector3d::Zero());
+    Restart(t_ns, z0, world_from_object, dof);
   }
   return Predict(t_ns);
 }

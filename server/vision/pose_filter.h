@@ -32,6 +32,13 @@
 // origin's: v_origin = v_point + omega x (origin - point).
 // A gap longer than reset_gap_s between measurements restarts the filter at
 // the new measurement (rates zero): stale state is worse than none.
+// Non-finite state. Should the state or covariance ever become NaN or
+// infinite after an update (options far outside their physical ranges --
+// the daemon refuses those, server/trackd/parameters.h -- or round-off), the
+// filter restarts at that measurement instead of handing NaN to every
+// subscriber, counts it (nonfinite_resets()) and logs it once per filter
+// (so once per tracked object). A measurement that is itself not finite is
+// refused and changes nothing.
 //
 // Units: metres, seconds, radians; timestamps int64 ns. Not thread-safe: one
 // filter per object, used from the tracking thread.
@@ -105,15 +112,18 @@ class PoseFilter {
  public:
   // options.Check() must pass (a bug otherwise: CVBAR_CHECK).
   // filtered_point_in_object: the body point whose position is filtered (see
-  // above); the origin for points and heads without a marker layout.
+  // above); the origin for points and heads without a marker layout. name:
+  // the object's, for the log line of a non-finite reset.
   explicit PoseFilter(const FilterOptions& options,
-                      const Eigen::Vector3d& filtered_point_in_object = Eigen::Vector3d::Zero());
+                      const Eigen::Vector3d& filtered_point_in_object = Eigen::Vector3d::Zero(),
+                      std::string name = "");
 
   // Adds a measurement and returns the filtered state at t_ns. dof 6: the
   // rotation is measured; dof 3: only the translation is, and the rotation
   // state (if any) is carried forward by its angular velocity. A t_ns not
-  // after the previous measurement's is rejected (INVALID_ARGUMENT, state
-  // unchanged).
+  // after the previous measurement's, or a measurement that is not finite,
+  // is rejected (INVALID_ARGUMENT, state unchanged). A state that becomes
+  // non-finite restarts at this measurement (see above).
   Result<PoseSample> Update(int64_t t_ns, const Rigid3d& world_from_object, int dof);
   // State extrapolated to t_ns at constant (angular) velocity; no limit here
   // (PoseHistory enforces one). FAILED_PRECONDITION before the first Update.
@@ -123,6 +133,8 @@ class PoseFilter {
 
   bool initialized() const { return initialized_; }
   const FilterOptions& options() const { return options_; }
+  // Restarts because the state became non-finite (see above); 0 normally.
+  uint64_t nonfinite_resets() const { return nonfinite_resets_; }
 
  private:
   // A constant-velocity Kalman filter on a 3-vector whose axes share one
@@ -141,9 +153,12 @@ class PoseFilter {
 
   void Restart(int64_t t_ns, const Eigen::Vector3d& point, const Rigid3d& pose, int dof);
   void UpdateOrientation(double dt, const Eigen::Quaterniond& measured);
+  bool StateFinite() const;  // every estimate and covariance in use
 
   FilterOptions options_;
   Eigen::Vector3d point_in_object_;
+  std::string name_;
+  uint64_t nonfinite_resets_ = 0;
   bool initialized_ = false;
   int64_t t_ns_ = 0;
   // Position of the filtered point: value, rate, previous raw measurement.

@@ -125,5 +125,32 @@ TEST_F(FileUtilTest, MissingFolderFailsNamingThePath) {
   EXPECT_TRUE(Entries().empty());
 }
 
+// /dev/zero reports st_size 0 and never ends: the read must stop at the
+// limit instead of growing until the process runs out of memory.
+TEST_F(FileUtilTest, ReadFileStopsAtTheLimitOnAnEndlessDevice) {
+  const Result<std::string> r = ReadFile("/dev/zero");
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_EQ(r.status().message(),
+            "/dev/zero: larger than " + std::to_string(kDefaultMaxFileBytes) + " bytes");
+  const Result<std::string> small = ReadFile("/dev/zero", 1000);
+  EXPECT_EQ(small.status().message(), "/dev/zero: larger than 1000 bytes");
+}
+
+TEST_F(FileUtilTest, ReadFileTakesExactlyTheLimitAndRefusesOneByteMore) {
+  const std::string path = dir_ + "/big.txt";
+  ASSERT_TRUE(WriteFileAtomic(path, std::string(200'000, 'x')).ok());
+  const Result<std::string> whole = ReadFile(path, 200'000);
+  ASSERT_TRUE(whole.ok()) << whole.status().ToString();
+  EXPECT_EQ(whole->size(), 200'000u);
+  const Result<std::string> over = ReadFile(path, 199'999);
+  EXPECT_EQ(over.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_EQ(over.status().message(), path + ": larger than 199999 bytes");
+  // The default limit applies too: a file just past it is refused.
+  ASSERT_TRUE(WriteFileAtomic(path, std::string(kDefaultMaxFileBytes + 1, 'y')).ok());
+  EXPECT_EQ(ReadFile(path).status().code(), StatusCode::kResourceExhausted);
+  EXPECT_EQ(ReadFile(dir_ + "/missing").status().code(), StatusCode::kNotFound);
+}
+
 }  // namespace
 }  // namespace cvbar

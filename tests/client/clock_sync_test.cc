@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <cstdlib>
+#include <limits>
 #include <random>
 
 namespace cvbar {
@@ -112,6 +113,42 @@ TEST(ClockSync, OffsetOfHugeClockValuesDoesNotOverflow) {
   const __int128 want = ((__int128{t1} - t0) + (__int128{t1} - (t0 + 20))) / 2;
   EXPECT_EQ(static_cast<__int128>(ClockSync::Offset(s)), want);
   EXPECT_EQ(ClockSync::Delay(s), 20);
+}
+
+// The daemon's t1, t2 come off the network: extreme values must be refused
+// before any arithmetic (the old code computed t3 - t0 = INT64_MAX - INT64_MIN,
+// signed overflow, which UBSan reports), and the window stays as it was.
+TEST(ClockSync, HostileTimestampsAreRefusedWithoutOverflow) {
+  constexpr int64_t kMax = std::numeric_limits<int64_t>::max();
+  constexpr int64_t kMin = std::numeric_limits<int64_t>::min();
+  ClockSync sync;
+  const ClockSample good = Exchange(1'000'000, 5'000, 1'000, 0, 1'000);
+  ASSERT_TRUE(sync.Add(good).ok());
+  const ClockSample hostile[] = {
+      {kMin, 0, 0, kMax},              // t3 - t0 overflows
+      {0, kMin, kMax, 1},              // t2 - t1 overflows
+      {kMax - 5, kMin, kMin, kMax},    // t1 - t0 overflows
+      {0, kMin, kMin, 1},              // t2 - t3 overflows
+      {kMin, kMax, kMax, kMin + 1},    // t1 - t0 overflows the other way
+      {0, 0, 0, int64_t{20} << 30},    // a 21 s round trip: implausible
+  };
+  for (const ClockSample& h : hostile) {
+    const Status st = sync.Add(h);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument)
+        << h.client_send_ns << " " << h.server_receive_ns << " " << h.server_send_ns << " "
+        << h.client_receive_ns;
+    EXPECT_EQ(st.message().rfind("clock sample: ", 0), 0u) << st.message();
+  }
+  EXPECT_EQ(sync.size(), 1u);
+  EXPECT_EQ(sync.Estimate(good.client_receive_ns).offset_ns, 5'000);
+  // The largest offsets that fit are still accepted: the clocks may be far apart.
+  ASSERT_TRUE(sync.Add({0, kMax - 10, kMax - 10, 20}).ok());
+  // Any "now" is safe: the age is not an int64 difference, the bound saturates.
+  for (int64_t now : {kMin, int64_t{0}, kMax}) {
+    const ClockEstimate e = sync.Estimate(now);
+    EXPECT_TRUE(e.valid());
+    EXPECT_GE(e.uncertainty_ns, 0) << now;
+  }
 }
 
 }  // namespace

@@ -566,6 +566,18 @@ TEST(TransferFunctionFile, BadLinesNameFileAndLine) {
   EXPECT_EQ(ChooseLook(v, o).status().code(), StatusCode::kNotFound);
 }
 
+// --tf /dev/zero (size 0, never ends) is refused after 1 MiB instead of
+// being read until memory runs out.
+TEST(TransferFunctionFile, EndlessFileIsRefusedAtTheLimit) {
+  const Volume v = SyntheticVolume({0, 255}, 0, 255);
+  LookOptions o;
+  o.tf_path = "/dev/zero";
+  const Result<Look> look = ChooseLook(v, o);
+  ASSERT_FALSE(look.ok());
+  EXPECT_EQ(look.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_EQ(look.status().message(), "/dev/zero: larger than 1048576 bytes");
+}
+
 TEST(Look, PresetNames) {
   for (TfPreset p : {TfPreset::kAuto, TfPreset::kMriHead, TfPreset::kMriBrain,
                      TfPreset::kCtSoftTissue, TfPreset::kCtBone})

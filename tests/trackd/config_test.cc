@@ -114,6 +114,32 @@ TEST(Config, MissingFileIsNamed) {
   EXPECT_EQ(c.status().message(), "/nonexistent/trackd.yaml: cannot read config file");
 }
 
+TEST(Config, OversizeFileIsRefusedWithoutReadingItWhole) {
+  const Result<DaemonConfig> zero = LoadConfig("/dev/zero");
+  ASSERT_FALSE(zero.ok());
+  EXPECT_EQ(zero.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_EQ(zero.status().message(), "/dev/zero: larger than 4194304 bytes");
+}
+
+// Every numeric option has a range from the one option table
+// (server/trackd/parameters.h), named with the file and the field.
+TEST(Config, NumericOptionsOutsideTheirPhysicalRangeAreRefused) {
+  EXPECT_EQ(ErrorOf(DefaultWith("filter: {kind: kalman}", "filter: {kalman_accel_psd: 1e9}")),
+            "test.yaml: objects[0].filter.kalman_accel_psd: must be in [1e-12, 10000] "
+            "(m/s^2)^2/Hz, not 1e+09");
+  EXPECT_EQ(ErrorOf(DefaultWith("max_epipolar_px: 3.0", "max_epipolar_px: 0")),
+            "test.yaml: pipeline.correspondence.max_epipolar_px: must be in (0, 100] pixels, not 0");
+  EXPECT_EQ(ErrorOf(DefaultWith("max_rms_m: 0.004", "max_rms_m: .nan")),
+            "test.yaml: pipeline.rigid_body.max_rms_m: must be in (0, 0.1] m, not nan");
+  EXPECT_EQ(ErrorOf(DefaultWith("stats_interval_s: 5", "stats_interval_s: 1e300")),
+            "test.yaml: stats_interval_s: must be in [0, 86400] seconds");
+  // Positions: finite, within a room (world) or a body's size (layouts).
+  EXPECT_EQ(ErrorOf(DefaultWith("position: [0.0, 0.0, -0.1]", "position: [0.0, .nan, -0.1]")),
+            "test.yaml: world[2].position: each coordinate must be in [-1000, 1000] m");
+  EXPECT_EQ(ErrorOf(DefaultWith("[-0.07, 0.05, -0.02]", "[-70, 0.05, -0.02]")),
+            "test.yaml: objects[0].positions[0]: each coordinate must be in [-10, 10] m");
+}
+
 TEST(Config, RelativePathsResolveAgainstTheConfigFolder) {
   const std::string dir = testing::TempDir();
   const std::string path = dir + "/relative.yaml";

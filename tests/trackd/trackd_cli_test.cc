@@ -77,6 +77,15 @@ TEST(TrackdCli, UsageErrorsAreOneLineAndExitTwo) {
   EXPECT_NE(open.err.find("network.token_file: required"), std::string::npos) << open.err;
 }
 
+// --config /dev/zero (size 0, never ends) used to be read until memory ran
+// out; it stops at the config limit with one line.
+TEST(TrackdCli, AnEndlessConfigIsRefusedAtTheLimit) {
+  Outcome r = Trackd({"--config", "/dev/zero", "--offline"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("/dev/zero: larger than 4194304 bytes"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
 TEST(TrackdCli, AMissingConfigIsARuntimeFailure) {
   Outcome r = Trackd({"--config", "/nonexistent/trackd.yaml", "--offline"});
   EXPECT_EQ(r.exit_code, 1);

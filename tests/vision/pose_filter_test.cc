@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <functional>
 #include <random>
+#include <string>
 
 namespace cvbar {
 namespace {
@@ -324,6 +325,54 @@ TEST(FilterOptions, CheckNamesTheField) {
   o = {};
   o.kind = static_cast<FilterOptions::Kind>(7);
   EXPECT_NE(o.Check().message().find("filter.kind"), std::string::npos);
+}
+
+// The poison: a measurement sigma of 1e200 squares to infinity, and
+// the old filter then returned NaN positions and velocities for every frame.
+// FilterOptions::Check() accepts it (the daemon's option table refuses it),
+// so the filter itself must recover: it restarts at each measurement, says
+// so once, and never returns a non-finite pose.
+TEST(PoseFilter, NonFiniteStateRestartsAtTheMeasurement) {
+  for (const char* which : {"position", "orientation"}) {
+    FilterOptions o = Kind(FilterOptions::kKalman);
+    if (std::string(which) == "position")
+      o.kalman_measurement_sigma_m = 1e200;
+    else
+      o.kalman_orientation_sigma_rad = 1e200;
+    ASSERT_TRUE(o.Check().ok());
+    PoseFilter f(o, Eigen::Vector3d::Zero(), "head");
+    for (int k = 0; k < 20; ++k) {
+      const Rigid3d measured(
+          Eigen::Quaterniond(Eigen::AngleAxisd(0.01 * k, Eigen::Vector3d::UnitY())),
+          Eigen::Vector3d(0.1 + 0.001 * k, 0.2, 0.5));
+      const Result<PoseSample> p = f.Update(k * kStepNs, measured, 6);
+      ASSERT_TRUE(p.ok()) << which << " frame " << k;
+      ASSERT_TRUE(p->world_from_object.translation.allFinite()) << which << " frame " << k;
+      ASSERT_TRUE(p->world_from_object.rotation.coeffs().allFinite()) << which << " frame " << k;
+      ASSERT_TRUE(p->velocity_in_world.allFinite()) << which << " frame " << k;
+      ASSERT_TRUE(p->angular_velocity_in_world.allFinite()) << which << " frame " << k;
+      // Restarted: the measurement itself comes back.
+      EXPECT_NEAR((p->world_from_object.translation - measured.translation).norm(), 0, 1e-12);
+    }
+    EXPECT_EQ(f.nonfinite_resets(), 19u) << which;  // every update after the first
+  }
+  // Sane options never reset.
+  PoseFilter sane(Kind(FilterOptions::kKalman));
+  for (int k = 0; k < 20; ++k)
+    ASSERT_TRUE(sane.Update(k * kStepNs, Rigid3d::Translation({0.001 * k, 0, 0}), 3).ok());
+  EXPECT_EQ(sane.nonfinite_resets(), 0u);
+}
+
+TEST(PoseFilter, NonFiniteMeasurementIsRefusedAndChangesNothing) {
+  PoseFilter f(Kind(FilterOptions::kKalman));
+  ASSERT_TRUE(f.Update(0, Rigid3d::Translation({0.1, 0.2, 0.3}), 3).ok());
+  const Result<PoseSample> bad =
+      f.Update(kStepNs, Rigid3d::Translation({std::nan(""), 0.2, 0.3}), 3);
+  EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument);
+  const Result<PoseSample> now = f.Predict(kStepNs);
+  ASSERT_TRUE(now.ok());
+  EXPECT_TRUE(now->world_from_object.translation.allFinite());
+  EXPECT_EQ(f.nonfinite_resets(), 0u);
 }
 
 }  // namespace
