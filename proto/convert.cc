@@ -250,6 +250,7 @@ std::map<std::string, double> FlattenStats(const DaemonStats& s) {
   v["server.udp_datagrams"] = count(s.server.udp_datagrams);
   v["server.auth_failures"] = count(s.server.auth_failures);
   v["server.permission_denied"] = count(s.server.permission_denied);
+  v["server.publish_dropped"] = count(s.server.publish_dropped);
   return v;
 }
 

@@ -1,5 +1,6 @@
 #include "server/base/log.h"
 
+#include <algorithm>
 #include <cstdarg>
 #include <cstdio>
 #include <cstdlib>
@@ -10,6 +11,7 @@
 #include <sstream>
 
 #include "server/base/clock.h"
+#include "server/base/status.h"
 
 namespace cvbar {
 namespace {
@@ -111,6 +113,78 @@ void LogLine(LogLevel level, const char* module, const char* fmt, ...) {
   }
   double t = static_cast<double>(MonotonicNowNs() - State().start_ns) * 1e-9;
   std::fprintf(stderr, "[%.3f %s %s] %s\n", t, LevelName(level), module, msg);
+}
+
+std::string LogEscape(std::string_view s, size_t max_bytes) {
+  const size_t n = s.size() < max_bytes ? s.size() : max_bytes;
+  std::string out;
+  out.reserve(n + 8);
+  for (size_t i = 0; i < n; ++i) {
+    const auto c = static_cast<unsigned char>(s[i]);
+    if (c == '\\' || c == '\'') {
+      out += '\\';
+      out += static_cast<char>(c);
+    } else if (c >= 0x20 && c < 0x7f) {
+      out += static_cast<char>(c);
+    } else {
+      char hex[5];
+      std::snprintf(hex, sizeof hex, "\\x%02x", c);
+      out += hex;
+    }
+  }
+  if (n < s.size()) out += "...(" + std::to_string(s.size()) + " bytes)";
+  return out;
+}
+
+LogRateLimiter::LogRateLimiter(int burst, int64_t interval_ns, size_t max_keys)
+    : burst_(burst), interval_ns_(interval_ns), max_keys_(max_keys) {
+  CVBAR_CHECK(burst >= 1 && interval_ns >= 1 && max_keys >= 1);
+  overflow_.tokens = burst;
+}
+
+void LogRateLimiter::Refill(Bucket* b, int64_t now_ns) const {
+  if (now_ns <= b->refilled_ns) return;
+  const double earned = static_cast<double>(now_ns - b->refilled_ns) / interval_ns_;
+  b->tokens = std::min<double>(burst_, b->tokens + earned);
+  b->refilled_ns = now_ns;
+}
+
+bool LogRateLimiter::Take(Bucket* b, int64_t now_ns, uint64_t* withheld) {
+  Refill(b, now_ns);
+  if (b->tokens < 1) {
+    ++b->withheld;
+    return false;
+  }
+  b->tokens -= 1;
+  if (withheld) *withheld = b->withheld;
+  b->withheld = 0;
+  return true;
+}
+
+void LogRateLimiter::ForgetFullBuckets(int64_t now_ns) {
+  // At most once per interval: a full table under a flood of new keys
+  // must not cost a walk per line.
+  if (pruned_ && now_ns - last_prune_ns_ < interval_ns_) return;
+  pruned_ = true;
+  last_prune_ns_ = now_ns;
+  for (auto it = buckets_.begin(); it != buckets_.end();) {
+    Refill(&it->second, now_ns);
+    if (it->second.tokens >= burst_ && it->second.withheld == 0)
+      it = buckets_.erase(it);
+    else
+      ++it;
+  }
+}
+
+bool LogRateLimiter::Allow(const std::string& key, int64_t now_ns, uint64_t* withheld) {
+  if (withheld) *withheld = 0;
+  auto it = buckets_.find(key);
+  if (it == buckets_.end()) {
+    if (buckets_.size() >= max_keys_) ForgetFullBuckets(now_ns);
+    if (buckets_.size() >= max_keys_) return Take(&overflow_, now_ns, withheld);
+    it = buckets_.emplace(key, Bucket{static_cast<double>(burst_), now_ns, 0}).first;
+  }
+  return Take(&it->second, now_ns, withheld);
 }
 
 void SetLogSinkForTest(LogSink sink) {

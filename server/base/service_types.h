@@ -84,6 +84,7 @@ struct ServerStats {
   uint64_t udp_datagrams = 0;        // server.udp_datagrams (PoseFrames sent over UDP)
   uint64_t auth_failures = 0;        // server.auth_failures (wrong tokens)
   uint64_t permission_denied = 0;    // server.permission_denied (read role asked for control)
+  uint64_t publish_dropped = 0;      // server.publish_dropped (frames the io thread fell behind on)
 };
 
 struct DaemonStats {

@@ -1,10 +1,12 @@
 #include "server/net/access.h"
 
+#include <fcntl.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
+#include <cerrno>
 #include <cstdint>
 #include <cstdio>
-#include <fstream>
 #include <set>
 #include <sstream>
 
@@ -46,6 +48,9 @@ Result<TokenTable> ParseTokens(const std::string& text, const std::string& where
     if (token.size() < kMinTokenChars)  // the token itself is never echoed
       return InvalidArgument(at + "token too short (" + std::to_string(token.size()) +
                              " characters, need >= " + std::to_string(kMinTokenChars) + ")");
+    if (token.size() > kMaxTokenChars)
+      return InvalidArgument(at + "token too long (" + std::to_string(token.size()) +
+                             " characters, at most " + std::to_string(kMaxTokenChars) + ")");
     if (words >> name && words >> extra)
       return InvalidArgument(at + "expected 'ROLE TOKEN [NAME]', got more words");
     if (!seen.insert(token).second) return InvalidArgument(at + "token listed twice");
@@ -59,24 +64,48 @@ Result<TokenTable> ParseTokens(const std::string& text, const std::string& where
 }
 
 Result<TokenTable> LoadTokenFile(const std::string& path) {
+  // One descriptor for every check and the read: nothing can be swapped in
+  // between, and a symlink (the last component) is refused, not followed.
+  // O_NONBLOCK: opening a FIFO must not wait for a writer.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) {
+    if (errno == ELOOP) return InvalidArgument(path + ": is a symlink; name the token file itself");
+    return NotFound(path + ": cannot read the token file");
+  }
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
   struct stat st {};
-  if (::stat(path.c_str(), &st) != 0) return NotFound(path + ": cannot read the token file");
+  if (::fstat(fd, &st) != 0) return NotFound(path + ": cannot read the token file");
   if (!S_ISREG(st.st_mode)) return InvalidArgument(path + ": not a regular file");
+  if (st.st_uid != ::geteuid())
+    return Status(StatusCode::kPermissionDenied,
+                  path + ": owned by uid " + std::to_string(st.st_uid) +
+                      ", not by this daemon's user (uid " + std::to_string(::geteuid()) + ")");
   if ((st.st_mode & 0077) != 0) {
     char mode[8];
     std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
     return Status(StatusCode::kPermissionDenied,
                   path + ": mode " + mode + " lets group or others read it; chmod 600 " + path);
   }
-  std::ifstream f(path, std::ios::binary);
-  if (!f) return NotFound(path + ": cannot read the token file");
-  // A token file is a few lines; anything large is not one.
-  constexpr std::streamoff kMaxBytes = 1 << 20;
-  if (st.st_size > kMaxBytes)
-    return InvalidArgument(path + ": larger than 1 MiB, not a token file");
-  std::ostringstream text;
-  text << f.rdbuf();
-  return ParseTokens(text.str(), path);
+  // Read up to one byte past the limit (st_size is not trusted: the file may
+  // grow), so that anything larger fails without being read whole.
+  const std::string too_large =
+      path + ": larger than " + std::to_string(kMaxTokenFileBytes) + " bytes, not a token file";
+  if (st.st_size > static_cast<off_t>(kMaxTokenFileBytes)) return InvalidArgument(too_large);
+  std::string text;
+  char chunk[16 * 1024];
+  for (;;) {
+    const ssize_t n = ::read(fd, chunk, sizeof chunk);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) return NotFound(path + ": cannot read the token file");
+    if (n == 0) break;
+    if (static_cast<size_t>(n) > kMaxTokenFileBytes - text.size())
+      return InvalidArgument(too_large);
+    text.append(chunk, static_cast<size_t>(n));
+  }
+  return ParseTokens(text, path);
 }
 
 bool ConstantTimeEquals(std::string_view a, std::string_view b) {
@@ -93,6 +122,9 @@ bool ConstantTimeEquals(std::string_view a, std::string_view b) {
 }
 
 const AccessToken* MatchToken(const TokenTable& table, std::string_view presented) {
+  // Before any comparison: no entry is longer, and the walk below costs
+  // the presented length for every entry.
+  if (presented.size() > kMaxTokenChars) return nullptr;
   const AccessToken* found = nullptr;
   for (const AccessToken& t : table.tokens) {  // no break: every entry costs the same
     const bool eq = ConstantTimeEquals(t.token, presented);

@@ -15,6 +15,7 @@ SubscriptionOptions SubscriptionOptions::FromProto(const v1::Subscribe& s) {
   o.objects.assign(s.objects().begin(), s.objects().end());
   o.by_id = s.by_id();
   o.udp_port = s.udp_port();
+  o.client_name = s.client_name();
   return o;
 }
 
@@ -25,19 +26,29 @@ Status SubscriptionOptions::Check() const {
   if (udp_port > 65535)
     return InvalidArgument("subscribe.udp_port: must be in [0, 65535], got " +
                            std::to_string(udp_port));
-  for (const std::string& name : objects)
-    if (name.empty()) return InvalidArgument("subscribe.objects: empty object name");
+  if (objects.size() > kMaxSubscribeObjects)
+    return InvalidArgument("subscribe.objects: " + std::to_string(objects.size()) +
+                           " names, at most " + std::to_string(kMaxSubscribeObjects));
+  for (size_t i = 0; i < objects.size(); ++i) {
+    if (objects[i].empty()) return InvalidArgument("subscribe.objects: empty object name");
+    if (objects[i].size() > kMaxObjectNameBytes)
+      return InvalidArgument("subscribe.objects: name " + std::to_string(i) + " has " +
+                             std::to_string(objects[i].size()) + " bytes, at most " +
+                             std::to_string(kMaxObjectNameBytes));
+  }
+  if (client_name.size() > kMaxClientNameBytes)
+    return InvalidArgument("subscribe.client_name: " + std::to_string(client_name.size()) +
+                           " bytes, at most " + std::to_string(kMaxClientNameBytes));
   return OkStatus();
 }
 
-std::string SubscriptionOptions::EncodingKey() const {
-  if (objects.empty() && !by_id) return {};
+ObjectFilter::ObjectFilter(const SubscriptionOptions& options)
+    : names_(options.objects.begin(), options.objects.end()), by_id_(options.by_id) {
+  if (names_.empty() && !by_id_) return;
   // Sorted and deduplicated (the filter is a set); each name is
   // length-prefixed so that no two filters give the same key.
-  std::set<std::string> names(objects.begin(), objects.end());
-  std::string key = by_id ? "id;" : "name;";
-  for (const std::string& n : names) key += std::to_string(n.size()) + ":" + n;
-  return key;
+  key_ = by_id_ ? "id;" : "name;";
+  for (const std::string& n : names_) key_ += std::to_string(n.size()) + ":" + n;
 }
 
 bool ObjectIds::Register(const std::vector<std::string>& names) {
@@ -84,19 +95,18 @@ bool RateGate::Admit(int64_t now_ns) {
   return true;
 }
 
-void FilterFrame(const v1::PoseFrame& frame, const SubscriptionOptions& options,
-                 const ObjectIds& ids, v1::PoseFrame* out) {
+void FilterFrame(const v1::PoseFrame& frame, const ObjectFilter& filter, const ObjectIds& ids,
+                 v1::PoseFrame* out) {
   out->Clear();
   out->set_seq(frame.seq());
   out->set_t_capture_ns(frame.t_capture_ns());
   out->set_t_publish_ns(frame.t_publish_ns());
   out->set_t_receive_ns(frame.t_receive_ns());
-  const std::set<std::string> wanted(options.objects.begin(), options.objects.end());
   for (const v1::ObjectPose& o : frame.objects()) {
-    if (!wanted.empty() && !wanted.count(o.name())) continue;
+    if (!filter.Wants(o.name())) continue;
     v1::ObjectPose* p = out->add_objects();
     *p = o;
-    if (options.by_id) {
+    if (filter.by_id()) {
       if (const uint32_t id = ids.Find(o.name()); id != 0) {
         p->set_id(id);
         p->clear_name();
@@ -108,13 +118,13 @@ void FilterFrame(const v1::PoseFrame& frame, const SubscriptionOptions& options,
 FrameEncodings::FrameEncodings(v1::PoseFrame frame, SharedBytes all, size_t max_bytes)
     : frame_(std::move(frame)), all_(std::move(all)), max_bytes_(max_bytes) {}
 
-SharedBytes FrameEncodings::For(const SubscriptionOptions& options, const ObjectIds& ids) {
-  const std::string key = options.EncodingKey();
+SharedBytes FrameEncodings::For(const ObjectFilter& filter, const ObjectIds& ids) {
+  const std::string& key = filter.key();
   if (key.empty() && all_) return all_;
   auto it = cache_.find(key);
   if (it != cache_.end()) return it->second;
   v1::Message m;
-  FilterFrame(frame_, options, ids, m.mutable_pose_frame());
+  FilterFrame(frame_, filter, ids, m.mutable_pose_frame());
   SharedBytes bytes;
   if (m.ByteSizeLong() <= max_bytes_)
     bytes = std::make_shared<const std::string>(m.SerializeAsString());

@@ -12,8 +12,10 @@
 
 #include <chrono>
 #include <fstream>
+#include <memory>
 #include <optional>
 #include <thread>
+#include <vector>
 
 #include "client/pose/pose_client.h"
 #include "proto/convert.h"
@@ -102,6 +104,66 @@ TEST(TokenFile, MissingFileIsNotFound) {
   ASSERT_FALSE(t.ok());
   EXPECT_EQ(t.status().code(), StatusCode::kNotFound);
   EXPECT_EQ(t.status().message(), "/nonexistent/tokens: cannot read the token file");
+}
+
+// Issue 16 item 11: one descriptor for the checks and the read.
+TEST(TokenFile, RefusesASymlinkEvenToAGoodFile) {
+  TempDir dir;
+  const std::string good = GoodTokens(dir);
+  const std::string link = dir / "link";
+  ASSERT_EQ(::symlink(good.c_str(), link.c_str()), 0);
+  Result<TokenTable> t = LoadTokenFile(link);
+  ASSERT_FALSE(t.ok());
+  EXPECT_EQ(t.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(t.status().message(), link + ": is a symlink; name the token file itself");
+}
+
+TEST(TokenFile, RefusesAFileOwnedBySomeoneElse) {
+  if (::geteuid() != 0) GTEST_SKIP() << "needs root to give a file away";
+  TempDir dir;
+  const std::string path = GoodTokens(dir);
+  ASSERT_EQ(::chown(path.c_str(), 65534, 65534), 0);
+  Result<TokenTable> t = LoadTokenFile(path);
+  ASSERT_FALSE(t.ok());
+  EXPECT_EQ(t.status().code(), StatusCode::kPermissionDenied);
+  EXPECT_EQ(t.status().message(),
+            path + ": owned by uid 65534, not by this daemon's user (uid 0)");
+}
+
+// Item 11 (and 12): never read whole, never hang.
+TEST(TokenFile, RefusesDevicesFifosAndHugeFilesWithoutReadingThem) {
+  TempDir dir;
+  EXPECT_EQ(LoadTokenFile("/dev/zero").status().message(), "/dev/zero: not a regular file");
+  const std::string fifo = dir / "fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  EXPECT_EQ(LoadTokenFile(fifo).status().message(), fifo + ": not a regular file");
+  const std::string huge = WriteTokens(dir, std::string("read ") + kReadToken + "\n");
+  ASSERT_EQ(::truncate(huge.c_str(), off_t{1} << 30), 0);  // sparse 1 GiB
+  Result<TokenTable> t = LoadTokenFile(huge);
+  ASSERT_FALSE(t.ok());
+  EXPECT_EQ(t.status().message(), huge + ": larger than 1048576 bytes, not a token file");
+}
+
+TEST(TokenFile, RefusesATokenLongerThanTheLimit) {
+  TempDir dir;
+  const std::string path =
+      WriteTokens(dir, "read " + std::string(kMaxTokenChars, 't') + "\ncontrol " +
+                           std::string(kMaxTokenChars + 1, 'u') + "\n");
+  Result<TokenTable> t = LoadTokenFile(path);
+  ASSERT_FALSE(t.ok());
+  EXPECT_EQ(t.status().message(), path + ":2: token too long (257 characters, at most 256)");
+}
+
+// Item 11: a presented token longer than any entry may be is refused before
+// it is walked against every entry -- even one equal to an entry of a table
+// built by hand.
+TEST(ConstantTime, MatchTokenRefusesAnOverlongTokenWithoutComparing) {
+  TokenTable t;
+  const std::string huge(size_t{1} << 20, 'x');
+  t.tokens = {{Role::kControl, huge, "huge"}, {Role::kRead, kReadToken, "a"}};
+  EXPECT_EQ(MatchToken(t, huge), nullptr);
+  EXPECT_EQ(MatchToken(t, std::string(kMaxTokenChars + 1, 'x')), nullptr);
+  ASSERT_NE(MatchToken(t, kReadToken), nullptr);
 }
 
 TEST(ConstantTime, EqualsIsEquality) {
@@ -324,6 +386,42 @@ TEST(Access, UnauthenticatedClientLeavesAfterTheHelloTimeout) {
   ASSERT_TRUE(m->has_error());
   EXPECT_EQ(m->error().code(), v1::ERROR_CODE_DEADLINE_EXCEEDED);
   EXPECT_EQ(server.stats().sessions_timed_out, 1u);
+}
+
+// Issue 16 item 2: with tokens, only a successful Authenticate clears the
+// hello deadline. Four clients that each sent one empty frame (or a body the
+// server does not take) used to hold a max_clients 4 daemon forever.
+TEST(Access, EmptyFramesAndUnknownMessagesDoNotHoldASlot) {
+  TempDir dir;
+  FakePoseService svc;
+  PoseServer::Options o{
+      .bind_address = "0.0.0.0", .port = 0, .max_clients = 4, .linger_ms = 100,
+      .hello_timeout_ms = 300};
+  o.token_file = GoodTokens(dir);
+  PoseServer server(&svc, o);
+  ASSERT_TRUE(server.Start().ok());
+  std::vector<std::unique_ptr<Raw>> squatters;
+  for (int i = 0; i < 4; ++i) {
+    squatters.push_back(std::make_unique<Raw>(server.port()));
+    if (i % 2 == 0) {
+      ASSERT_TRUE(squatters.back()->Send(std::string_view("\0", 1)));  // an empty frame
+    } else {
+      v1::Message stray;  // a server-to-client body
+      stray.mutable_descriptions()->set_version(1);
+      ASSERT_TRUE(squatters.back()->Send(stray));
+    }
+  }
+  for (auto& s : squatters) {
+    std::optional<v1::Message> err = s->ReadUntil(v1::Message::kError);
+    ASSERT_TRUE(err.has_value());
+    EXPECT_EQ(err->error().code(), v1::ERROR_CODE_DEADLINE_EXCEEDED);
+  }
+  EXPECT_EQ(server.stats().sessions_timed_out, 4u);
+  ASSERT_TRUE(WaitUntil([&] { return server.client_count() == 0; }));
+  PoseClient real({.host = "127.0.0.1", .port = server.port(), .token = kReadToken});
+  Status s = real.Connect();
+  EXPECT_TRUE(s.ok()) << s.ToString();
+  EXPECT_EQ(real.role(), "read");
 }
 
 TEST(ClientToken, ReadsTheFirstTokenOfAFile) {

@@ -19,6 +19,15 @@
 //   build/bench/fanout_bench [--seconds 5] [--subscribers 64] [--fps 1000]
 //                            [--objects 8] [--reader-threads 2]
 //                            [--trackd build/bin/cvbar-trackd]
+//                            [--hostile-objects N [--hostile-name-bytes 3]]
+// --hostile-objects N (issue 16 item 1) runs other phases instead: one
+// subscriber alone, then the same with a hostile client beside it that
+// sends one Subscribe listing N distinct names of --hostile-name-bytes bytes
+// with max_rate_hz 1e-6 and then never reads (4 KiB SO_RCVBUF). It prints
+// the subscriber's frames/s and latency in both, the daemon's VmRSS growth,
+// and what the daemon answered the hostile client (a refusal, or nothing).
+// 200000 names of 3 bytes is the issue's 1 MiB Subscribe; 256 names of 128
+// bytes is the largest filter the daemon accepts.
 // The subscribers' sockets are read by --reader-threads epoll loops.
 // A plain main, not Google Benchmark: one long run with its own figures.
 #include <arpa/inet.h>
@@ -38,6 +47,7 @@
 #include <thread>
 #include <vector>
 
+#include "proto/datagram.h"
 #include "proto/framing.h"
 #include "server/base/clock.h"
 #include "tests/integration/process_util.h"
@@ -53,6 +63,8 @@ struct Args {
   int objects = 8;
   int reader_threads = 2;  // epoll threads reading the subscribers' sockets
   std::string trackd = testing_util::BinDir() + "/cvbar-trackd";
+  int hostile_objects = 0;     // > 0: the hostile-Subscribe phases instead
+  int hostile_name_bytes = 3;  // each name: a distinct base-62 index, padded
 };
 
 int Dial(int port, int rcvbuf) {
@@ -83,6 +95,60 @@ bool SendSubscribe(int fd, const std::string& name, int udp_port = 0) {
                            static_cast<ssize_t>(frame->size());
 }
 
+// The hostile client: one Subscribe with `objects` distinct names of
+// `name_bytes` bytes and max_rate_hz 1e-6, then it never reads.
+int HostileSubscribe(int port, int objects, int name_bytes) {
+  const int fd = Dial(port, 4096);
+  if (fd < 0) return -1;
+  static const char kDigits[] = "0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ";
+  v1::Message m;
+  v1::Subscribe* sub = m.mutable_subscribe();
+  sub->set_client_name("fanout-hostile");
+  sub->set_max_rate_hz(1e-6);
+  for (int i = 0; i < objects; ++i) {
+    // Base-62 digits, least significant first, padded with '-' (not a
+    // digit): distinct for distinct i.
+    std::string name(static_cast<size_t>(std::max(3, name_bytes)), '-');
+    for (int k = 0, v = i; k < static_cast<int>(name.size()) && (k == 0 || v > 0); ++k, v /= 62)
+      name[k] = kDigits[v % 62];
+    sub->add_objects(name);
+  }
+  std::string frame;
+  AppendVarint(m.ByteSizeLong(), &frame);
+  frame += m.SerializeAsString();
+  std::printf("fanout_bench: hostile Subscribe of %zu bytes (%d names of %d bytes)\n", frame.size(),
+              objects, name_bytes);
+  for (size_t off = 0; off < frame.size();) {
+    const ssize_t n = send(fd, frame.data() + off, frame.size() - off, MSG_NOSIGNAL);
+    if (n <= 0) {
+      close(fd);
+      return -1;
+    }
+    off += static_cast<size_t>(n);
+  }
+  return fd;
+}
+
+// What the daemon sent the hostile client (read only now, at the end).
+std::string HostileAnswer(int fd) {
+  std::string got;
+  char buf[1 << 16];
+  for (;;) {
+    const ssize_t n = recv(fd, buf, sizeof buf, MSG_DONTWAIT);
+    if (n <= 0) break;
+    got.append(buf, static_cast<size_t>(n));
+  }
+  FrameDecoder dec;
+  dec.Feed(got.data(), got.size());
+  v1::Message m;
+  int frames = 0;
+  for (Result<bool> r = dec.Next(&m); r.ok() && *r; r = dec.Next(&m)) {
+    if (m.has_error()) return "an Error: " + m.error().message();
+    frames += m.has_pose_frame() ? 1 : 0;
+  }
+  return "no error (subscribed; " + std::to_string(frames) + " frames readable)";
+}
+
 // One subscriber: reads frames until stop; records latencies while `record`.
 struct Reader {
   std::vector<int64_t> latency_ns;
@@ -90,8 +156,10 @@ struct Reader {
   std::string error;
   std::atomic<bool> subscribed{false};
 
-  // UDP: the TCP connection subscribes (and stays open, for control); the
-  // frames arrive as datagrams, one Message each, on a loopback socket.
+  // UDP: the TCP connection reads the Hello (the daemon's UDP port and this
+  // session's nonce), subscribes and stays open, for control; a loopback
+  // UDP socket connected to the daemon's UDP endpoint sends the handshake
+  // (renewed every lease / 5) and receives the frames, one Message each.
   void RunUdp(int port, const std::atomic<bool>& record, const std::atomic<bool>& stop) {
     const int udp = socket(AF_INET, SOCK_DGRAM, 0);
     sockaddr_in a{};
@@ -107,22 +175,53 @@ struct Reader {
       return;
     }
     const int fd = Dial(port, 0);
-    if (fd < 0 || !SendSubscribe(fd, "fanout-udp", ntohs(a.sin_port))) error = "subscribe failed";
+    v1::Hello hello;
+    FrameDecoder hello_dec;
+    for (int i = 0; fd >= 0 && i < 50 && hello.protocol_version() == 0; ++i) {
+      char b[4096];
+      const ssize_t n = recv(fd, b, sizeof b, 0);
+      if (n > 0) hello_dec.Feed(b, static_cast<size_t>(n));
+      v1::Message m;
+      Result<bool> got = hello_dec.Next(&m);
+      if (got.ok() && *got && m.has_hello()) hello = m.hello();
+    }
+    sockaddr_in daemon = a;
+    daemon.sin_port = htons(static_cast<uint16_t>(hello.udp_port()));
+    const std::string handshake = UdpHandshakeDatagram(hello.udp_nonce());
+    // A daemon from before the handshake (no nonce; for before/after runs
+    // with --trackd) sends unasked to the Subscribe's port.
+    const bool legacy = hello.udp_available() && hello.udp_nonce().empty();
+    if (fd < 0 || (!legacy && hello.udp_nonce().size() != kUdpNonceBytes))
+      error = "no UDP offer in the Hello";
+    else if ((!legacy && connect(udp, reinterpret_cast<sockaddr*>(&daemon), sizeof daemon) != 0) ||
+             !SendSubscribe(fd, "fanout-udp", ntohs(a.sin_port)))
+      error = "subscribe failed";
     subscribed = true;
     std::vector<char> buf(1 << 16);
     v1::Message msg;
     uint64_t last = 0;
+    const int64_t renew_ns = std::max<int64_t>(hello.udp_lease_ms() / 5, 10) * 1'000'000;
+    int64_t next_handshake = 0;
     while (!stop && error.empty()) {
+      if (!legacy && MonotonicNowNs() >= next_handshake) {
+        send(udp, handshake.data(), handshake.size(), 0);
+        next_handshake = MonotonicNowNs() + (last == 0 ? 100'000'000 : renew_ns);
+      }
       const ssize_t n = recv(udp, buf.data(), buf.size(), 0);
       if (n <= 0) continue;
       const int64_t now = MonotonicNowNs();
-      if (!msg.ParseFromArray(buf.data(), static_cast<int>(n)) || !msg.has_pose_frame()) continue;
+      const bool ok =
+          legacy ? msg.ParseFromArray(buf.data(), static_cast<int>(n)) && msg.has_pose_frame()
+                 : ParseDaemonDatagram(std::string_view(buf.data(), static_cast<size_t>(n)),
+                                       hello.udp_nonce(), &msg) == DatagramKind::kPoseFrame;
+      if (!ok) continue;
       const v1::PoseFrame& f = msg.pose_frame();
       if (record) {
         ++received;
         if (last != 0 && f.stream_seq() > last + 1) lost += f.stream_seq() - last - 1;
         latency_ns.push_back(now - f.t_publish_ns());
       }
+      if (last == 0) next_handshake = now + renew_ns;
       last = std::max<uint64_t>(last, f.stream_seq());
     }
     if (fd >= 0) close(fd);
@@ -216,11 +315,21 @@ struct Trackd {
     posix_spawn_file_actions_destroy(&fa);
   }
   ~Trackd() { Stop(); }
+  // SIGTERM; SIGKILL (and -1) when it has not exited 20 s later (a daemon
+  // buried under work it queued, e.g. by the hostile phase).
   int Stop() {
     if (pid <= 0) return -1;
     kill(pid, SIGTERM);
     int status = 0;
-    waitpid(pid, &status, 0);
+    for (int i = 0; i < 200 && waitpid(pid, &status, WNOHANG) == 0; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    if (waitpid(pid, &status, WNOHANG) == 0) {
+      std::printf("fanout_bench: the daemon did not stop within 20 s of SIGTERM; killed\n");
+      kill(pid, SIGKILL);
+      waitpid(pid, &status, 0);
+      pid = -1;
+      return -1;
+    }
     pid = -1;
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   }
@@ -255,6 +364,7 @@ ProcStat ReadProc(int pid) {
 struct PhaseResult {
   double p50_ms = 0, p99_ms = 0, max_ms = 0;
   double cpu_percent = 0;  // of one core
+  double frames_per_s = 0;  // received by the slowest subscriber
   ProcStat after;
 };
 
@@ -309,6 +419,7 @@ PhaseResult RunPhase(const Args& args, int port, int pid, int subscribers, bool 
   }
   PhaseResult res;
   res.after = after;
+  res.frames_per_s = static_cast<double>(rmin) / wall_s;
   res.cpu_percent = 100.0 * (after.cpu_s - before.cpu_s) / wall_s;
   std::sort(all.begin(), all.end());
   auto pct = [&all](double q) {
@@ -338,6 +449,19 @@ PhaseResult RunPhase(const Args& args, int port, int pid, int subscribers, bool 
 
 int Main(int argc, char** argv) {
   Args args;
+  for (int i = 1; i < argc; ++i) {
+    if (std::string(argv[i]) == "--help" || std::string(argv[i]) == "-h") {
+      std::printf(
+          "usage: fanout_bench [--seconds 5] [--subscribers 64] [--fps 1000] [--objects 8]\n"
+          "                    [--reader-threads 2] [--trackd PATH]\n"
+          "                    [--hostile-objects N [--hostile-name-bytes 3]]\n"
+          "Starts cvbar-trackd with a poses source and measures publish -> receive latency,\n"
+          "loss, daemon CPU and memory for 1 subscriber, 1 over UDP, N, and N + 1 stalled.\n"
+          "--hostile-objects N: instead, 1 subscriber alone and beside a client whose one\n"
+          "Subscribe lists N names (max_rate_hz 1e-6) and which then never reads.\n");
+      return 0;
+    }
+  }
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string k = argv[i], v = argv[i + 1];
     if (k == "--seconds")
@@ -352,6 +476,10 @@ int Main(int argc, char** argv) {
       args.reader_threads = std::max(1, std::stoi(v));
     else if (k == "--trackd")
       args.trackd = v;
+    else if (k == "--hostile-objects")
+      args.hostile_objects = std::stoi(v);
+    else if (k == "--hostile-name-bytes")
+      args.hostile_name_bytes = std::stoi(v);
     else {
       std::fprintf(stderr, "fanout_bench: unknown option %s\n", k.c_str());
       return 2;
@@ -388,6 +516,27 @@ int Main(int argc, char** argv) {
   const int pid = trackd.pid;
   const ProcStat start = ReadProc(pid);
   std::printf("fanout_bench: cvbar-trackd pid %d, VmHWM at start %ld kB\n", pid, start.hwm_kb);
+  if (args.hostile_objects > 0) {
+    const PhaseResult alone = RunPhase(args, port, pid, 1, false, "one subscriber");
+    const int hostile = HostileSubscribe(port, args.hostile_objects, args.hostile_name_bytes);
+    if (hostile < 0) std::fprintf(stderr, "fanout_bench: the hostile client could not send\n");
+    const PhaseResult beside =
+        RunPhase(args, port, pid, 1, false, "one subscriber beside the hostile one");
+    std::printf("== summary (hostile Subscribe: %d names of %d bytes, max_rate_hz 1e-6)\n",
+                args.hostile_objects, args.hostile_name_bytes);
+    std::printf("  alone:   %.0f frames/s, latency p50 %.3f ms, max %.3f ms\n", alone.frames_per_s,
+                alone.p50_ms, alone.max_ms);
+    std::printf("  beside:  %.0f frames/s, latency p50 %.3f ms, max %.3f ms\n",
+                beside.frames_per_s, beside.p50_ms, beside.max_ms);
+    std::printf("  daemon VmRSS %ld kB -> %ld kB (%+ld kB)\n", alone.after.rss_kb,
+                beside.after.rss_kb, beside.after.rss_kb - alone.after.rss_kb);
+    if (hostile >= 0) {
+      std::printf("  the daemon sent the hostile client %s\n", HostileAnswer(hostile).c_str());
+      close(hostile);
+    }
+    std::fflush(stdout);
+    return trackd.Stop() == 0 ? 0 : 1;
+  }
   const PhaseResult base = RunPhase(args, port, pid, 1, false, "base");
   const PhaseResult udp = RunPhase(args, port, pid, 1, false, "base over UDP", /*udp=*/true);
   const PhaseResult fan = RunPhase(args, port, pid, args.subscribers, false, "fan-out");

@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <random>
 #include <thread>
@@ -19,6 +20,7 @@
 #include "client/pose/pose_client.h"
 #include "proto/convert.h"
 #include "proto/framing.h"
+#include "server/base/log.h"
 #include "tests/net/raw_client.h"
 #include "tests/proto/fake_pose_service.h"
 
@@ -698,6 +700,113 @@ TEST_F(PoseServerTest, TeachAnswerForAGoneClientOrServerIsDropped) {
   const std::vector<v1::Message> rest = ReadToEnd(raw);
   for (const v1::Message& msg : rest) EXPECT_NE(msg.body_case(), v1::Message::kReply);
   EXPECT_TRUE(raw.eof());
+}
+
+// ---- hostile clients (issue 16 items 1, 2, 9) ----
+
+// Item 1: a Subscribe listing 200,000 names with max_rate_hz 1e-6 used to
+// cost every published frame a 1 MB filter key per subscriber. It is now
+// refused, naming the limit, and the others stream on.
+TEST_F(PoseServerTest, OversizedObjectFilterIsRefusedNamingTheLimit) {
+  StartServer();
+  auto good = Subscribed();
+  RawClient hostile(server_->port());
+  v1::Message m;
+  v1::Subscribe* sub = m.mutable_subscribe();
+  sub->set_max_rate_hz(1e-6);
+  const char digits[] = "0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ";
+  for (int i = 0; i < 200'000; ++i)
+    sub->add_objects(std::string{digits[i % 62], digits[i / 62 % 62], digits[i / 3844 % 62]});
+  ASSERT_LT(m.ByteSizeLong(), size_t{1} << 20);  // fits a frame: only the limit refuses it
+  ASSERT_TRUE(hostile.Send(m));
+  std::optional<v1::Message> err = hostile.ReadUntil(v1::Message::kError);
+  ASSERT_TRUE(err.has_value());
+  EXPECT_EQ(err->error().code(), v1::ERROR_CODE_INVALID_ARGUMENT);
+  EXPECT_EQ(err->error().message(), "subscribe.objects: 200000 names, at most 256");
+  server_->Publish(MakeFrame(9));
+  Result<PoseFrame> f = good->NextFrame(5000);
+  ASSERT_TRUE(f.ok()) << f.status().ToString();
+  EXPECT_EQ(f->seq, 9u);
+}
+
+// Item 1: frames published while the io thread is busy (here: a slow query)
+// wait in a bounded queue, newest kept, instead of piling up in the
+// io_context without limit.
+TEST_F(PoseServerTest, FramesPublishedWhileTheIoThreadIsBusyAreBoundedLatestWins) {
+  service_.slow_ms = 2000;
+  StartServer();
+  auto sub = Subscribed();
+  RawClient busy(server_->port());
+  ASSERT_TRUE(busy.Read().has_value());  // Hello
+  v1::Message q;
+  q.mutable_query()->set_request_id(1);
+  q.mutable_query()->mutable_get_pose()->set_name("slow");
+  ASSERT_TRUE(busy.Send(q));
+  ASSERT_TRUE(WaitUntil([&] { return service_.get_pose_calls.load() == 1; }));  // io thread asleep
+  constexpr uint64_t kFrames = 1000;
+  for (uint64_t seq = 1; seq <= kFrames; ++seq) server_->Publish(MakeFrame(seq, 2));
+  ASSERT_TRUE(busy.ReadUntil(v1::Message::kReply).has_value());  // the io thread is back
+  Result<PoseFrame> first = sub->NextFrame(5000);
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  // The queue keeps max(64, max_queued_frames) frames: the rest were dropped.
+  EXPECT_GT(first->seq, kFrames - 100) << "the oldest frames should have been dropped";
+  EXPECT_GE(server_->stats().publish_dropped, kFrames - 100);
+  uint64_t last = first->seq;
+  while (last < kFrames) {  // the rest arrive in order, up to the newest
+    Result<PoseFrame> f = sub->NextFrame(5000);
+    ASSERT_TRUE(f.ok()) << f.status().ToString();
+    EXPECT_GT(f->seq, last);
+    last = f->seq;
+  }
+}
+
+// Item 2: only a valid Subscribe or query clears the hello deadline; an
+// empty frame (one 0x00 byte) or a body the server does not take does not.
+TEST_F(PoseServerTest, EmptyFrameOrUnknownBodyDoesNotClearTheHelloDeadline) {
+  StartServer({.linger_ms = 100, .hello_timeout_ms = 200});
+  RawClient empty(server_->port());
+  ASSERT_TRUE(empty.Send(std::string_view("\0", 1)));
+  RawClient unknown(server_->port());
+  v1::Message hello;  // a server-to-client body: ignored, and not a first message
+  hello.mutable_hello()->set_protocol_version(1);
+  ASSERT_TRUE(unknown.Send(hello));
+  for (RawClient* c : {&empty, &unknown}) {
+    std::optional<v1::Message> err = c->ReadUntil(v1::Message::kError);
+    ASSERT_TRUE(err.has_value());
+    EXPECT_EQ(err->error().code(), v1::ERROR_CODE_DEADLINE_EXCEEDED);
+  }
+  EXPECT_EQ(server_->stats().sessions_timed_out, 2u);
+}
+
+// Item 9: a newline in client_name cannot forge log lines, and 200
+// Subscribes on one connection do not log 200 lines.
+TEST_F(PoseServerTest, PeerSuppliedNamesAreEscapedAndPerPeerLinesAreLimited) {
+  std::mutex mu;
+  std::vector<std::string> lines;
+  SetLogSinkForTest([&](LogLevel, const std::string& module, const std::string& message) {
+    std::lock_guard<std::mutex> lock(mu);
+    if (module == "net") lines.push_back(message);
+  });
+  StartServer();
+  RawClient raw(server_->port());
+  std::string burst;
+  for (int i = 0; i < 200; ++i)
+    burst += *EncodeFrame(SubscribeMsg("evil\n[0.000 info net] client 10.0.0.9 authenticated"));
+  burst += *EncodeFrame(ListQuery(1));
+  ASSERT_TRUE(raw.Send(burst));
+  ASSERT_TRUE(raw.ReadUntil(v1::Message::kReply).has_value());
+  server_.reset();
+  SetLogSinkForTest(nullptr);
+  int subscribed = 0;
+  for (const std::string& line : lines) {
+    EXPECT_EQ(line.find('\n'), std::string::npos) << line;
+    if (line.find("subscribed") != std::string::npos) {
+      ++subscribed;
+      EXPECT_NE(line.find("('evil\\x0a[0.000 info net] client"), std::string::npos) << line;
+    }
+  }
+  EXPECT_GE(subscribed, 1);
+  EXPECT_LE(subscribed, 25);  // the per-peer burst, not one line per Subscribe
 }
 
 }  // namespace

@@ -41,21 +41,49 @@ TEST(Subscription, CheckNamesTheField) {
   EXPECT_NE(o.Check().message().find("subscribe.objects"), std::string::npos);
 }
 
+// Issue 16 item 1: a Subscribe listing 200,000 names (or very long ones) is
+// refused, naming the limit, instead of costing every published frame.
+TEST(Subscription, CheckBoundsTheFilterAndNamesTheLimit) {
+  SubscriptionOptions o;
+  o.objects.assign(kMaxSubscribeObjects, "");
+  for (size_t i = 0; i < o.objects.size(); ++i)
+    o.objects[i] = std::to_string(i) + std::string(kMaxObjectNameBytes, 'x').substr(4);
+  o.client_name.assign(kMaxClientNameBytes, 'c');
+  EXPECT_TRUE(o.Check().ok()) << o.Check().ToString();  // the largest allowed
+
+  SubscriptionOptions many = o;
+  many.objects.push_back("one-more");
+  EXPECT_EQ(many.Check().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(many.Check().message(), "subscribe.objects: 257 names, at most 256");
+
+  SubscriptionOptions long_name;
+  long_name.objects = {"head", std::string(kMaxObjectNameBytes + 1, 'n')};
+  EXPECT_EQ(long_name.Check().message(), "subscribe.objects: name 1 has 129 bytes, at most 128");
+
+  SubscriptionOptions long_client;
+  long_client.client_name.assign(kMaxClientNameBytes + 1, 'c');
+  EXPECT_EQ(long_client.Check().message(), "subscribe.client_name: 129 bytes, at most 128");
+}
+
 TEST(Subscription, EncodingKeyIsTheFilterSetAndById) {
   SubscriptionOptions a, b, c, d;
-  EXPECT_EQ(a.EncodingKey(), "");
+  EXPECT_EQ(ObjectFilter(a).key(), "");
+  EXPECT_EQ(ObjectFilter().key(), "");
   a.objects = {"head", "wand"};
   b.objects = {"wand", "head", "head"};
-  EXPECT_EQ(a.EncodingKey(), b.EncodingKey());
+  EXPECT_EQ(ObjectFilter(a).key(), ObjectFilter(b).key());
   c = a;
   c.by_id = true;
-  EXPECT_NE(a.EncodingKey(), c.EncodingKey());
+  EXPECT_NE(ObjectFilter(a).key(), ObjectFilter(c).key());
   d.objects = {"headwand"};  // no collision by concatenation
-  EXPECT_NE(a.EncodingKey(), d.EncodingKey());
+  EXPECT_NE(ObjectFilter(a).key(), ObjectFilter(d).key());
   SubscriptionOptions rate = a;  // rate and UDP do not change the bytes
   rate.max_rate_hz = 10;
   rate.udp_port = 9999;
-  EXPECT_EQ(rate.EncodingKey(), a.EncodingKey());
+  EXPECT_EQ(ObjectFilter(rate).key(), ObjectFilter(a).key());
+  EXPECT_TRUE(ObjectFilter(a).Wants("wand"));
+  EXPECT_FALSE(ObjectFilter(a).Wants("headwand"));
+  EXPECT_TRUE(ObjectFilter(c).by_id());
 }
 
 TEST(Subscription, ObjectIdsAreStableAndTheVersionCountsChanges) {
@@ -103,7 +131,7 @@ TEST(Subscription, FilterKeepsTheAskedObjectsAndByIdReplacesNames) {
   SubscriptionOptions o;
   o.objects = {"obj3", "obj1", "absent"};
   v1::PoseFrame out;
-  FilterFrame(frame, o, ids, &out);
+  FilterFrame(frame, ObjectFilter(o), ids, &out);
   ASSERT_EQ(out.objects_size(), 2);
   EXPECT_EQ(out.objects(0).name(), "obj1");
   EXPECT_EQ(out.objects(1).name(), "obj3");
@@ -112,7 +140,7 @@ TEST(Subscription, FilterKeepsTheAskedObjectsAndByIdReplacesNames) {
 
   o = {};
   o.by_id = true;
-  FilterFrame(frame, o, ids, &out);
+  FilterFrame(frame, ObjectFilter(o), ids, &out);
   ASSERT_EQ(out.objects_size(), 4);
   for (int i = 0; i < 4; ++i) {
     EXPECT_TRUE(out.objects(i).name().empty());
@@ -129,11 +157,12 @@ TEST(Subscription, OneEncodingPerDistinctFilterAndById) {
   FrameEncodings enc(all.pose_frame(), all_bytes, 1 << 20);
   ObjectIds ids;
   ids.Register(Names(all.pose_frame()));
-  SubscriptionOptions plain, head1, head2, by_id;
-  head1.objects = {"obj0"};
-  head2.objects = {"obj0"};
-  head2.max_rate_hz = 5;
-  by_id.by_id = true;
+  SubscriptionOptions plain_o, head1_o, head2_o, by_id_o;
+  head1_o.objects = {"obj0"};
+  head2_o.objects = {"obj0"};
+  head2_o.max_rate_hz = 5;
+  by_id_o.by_id = true;
+  const ObjectFilter plain(plain_o), head1(head1_o), head2(head2_o), by_id(by_id_o);
   EXPECT_EQ(enc.For(plain, ids), all_bytes);  // the caller's encoding, no new one
   SharedBytes a = enc.For(head1, ids);
   EXPECT_EQ(enc.For(head2, ids), a);  // same bytes object

@@ -209,6 +209,7 @@ TEST(Convert, FlattenStatsUsesTheDocumentedNames) {
   s.server.udp_datagrams = 26;
   s.server.auth_failures = 27;
   s.server.permission_denied = 28;
+  s.server.publish_dropped = 29;
   const std::map<std::string, double> want = {
       {"tracker.frames", 1},
       {"tracker.rate_hz", 2},
@@ -248,6 +249,7 @@ TEST(Convert, FlattenStatsUsesTheDocumentedNames) {
       {"server.udp_datagrams", 26},
       {"server.auth_failures", 27},
       {"server.permission_denied", 28},
+      {"server.publish_dropped", 29},
   };
   EXPECT_EQ(FlattenStats(s), want);
 }
