@@ -22,6 +22,6 @@ add_custom_command(
 set_source_files_properties(${_cvbar_pb_dir}/cvbar.pb.cc PROPERTIES COMPILE_OPTIONS "-w")
 
 cvbar_add_library(cvbar_proto
-  SRCS ${_cvbar_pb_srcs} framing.cc convert.cc
-  HEADERS framing.h convert.h
+  SRCS ${_cvbar_pb_srcs} framing.cc convert.cc datagram.cc
+  HEADERS framing.h convert.h datagram.h
   PUBLIC_LINK_LIBS cvbar_base protobuf::libprotobuf)

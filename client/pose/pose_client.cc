@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "proto/convert.h"
+#include "proto/datagram.h"
 #include "proto/framing.h"
 #include "server/base/clock.h"
 #include "server/base/log.h"
@@ -37,6 +38,9 @@ using Clock = std::chrono::steady_clock;
 constexpr size_t kReadChunkBytes = 64 * 1024;
 // Bound on one drain pass so a flood of frames cannot starve the caller.
 constexpr int kMaxDrainChunks = 64;
+// UdpHandshake resend interval until the daemon answers; afterwards the
+// handshake is renewed every lease / 5 (Hello.udp_lease_ms).
+constexpr int kUdpHandshakeRetryMs = 100;
 
 std::string ErrorText(const boost::system::error_code& ec) {
   std::string s = ec.message();
@@ -124,12 +128,22 @@ struct PoseClient::Impl {
   // Subscription state: by_id names, stream accounting, UDP.
   std::map<uint32_t, std::string> id_names;
   uint64_t descriptions_version = 0;
-  uint64_t last_stream_seq = 0;
+  StreamSeqTracker stream_seq;
   PoseClient::StreamStats stream;
+  // UDP (proto/datagram.h): what the Hello offered (the daemon's UDP port,
+  // this session's nonce, the lease), the socket (bound here, connected to
+  // the daemon's exact UDP endpoint), and the handshake's state.
+  uint16_t udp_server_port = 0;
+  std::string udp_nonce;
+  int udp_lease_ms = 0;
   udp::socket usock{io};
+  udp::endpoint userver;  // the only sender whose datagrams are read
   udp::endpoint usender;
   std::array<char, 65536> ubuf;
+  std::string udp_handshake;                         // the datagram we send
+  bool udp_acked = false;                            // the daemon answered it
   std::optional<Clock::time_point> udp_fallback_at;  // set while no datagram came yet
+  std::optional<Clock::time_point> udp_handshake_at;  // next (re)send; set while UDP is on
 
   int64_t Now() const { return options.now_ns ? options.now_ns() : MonotonicNowNs(); }
 
@@ -152,8 +166,7 @@ struct PoseClient::Impl {
       socket.shutdown(tcp::socket::shutdown_both, ec);
       socket.close(ec);
     }
-    if (usock.is_open()) usock.close(ec);
-    udp_fallback_at.reset();
+    CloseUdp();
     stream.udp_active = false;
     connected = false;
     subscribed = false;
@@ -185,8 +198,11 @@ struct PoseClient::Impl {
     clock_unsupported = false;
     id_names.clear();
     descriptions_version = 0;
-    last_stream_seq = 0;
+    stream_seq.Reset();
     stream = PoseClient::StreamStats{};
+    udp_server_port = 0;
+    udp_nonce.clear();
+    udp_lease_ms = 0;
   }
 
   Status Dial() {
@@ -358,16 +374,15 @@ struct PoseClient::Impl {
 
   // ---- frames
 
-  // Counts stream_seq gaps; false for a frame older than one already taken.
+  // Counts stream_seq gaps, stale and held frames (StreamSeqTracker); false
+  // for a frame not to show.
   bool TakeStreamSeq(uint64_t seq) {
-    if (seq == 0) return true;  // an older server: no stream_seq
-    if (seq <= last_stream_seq) {
-      ++stream.frames_stale;
-      return false;
-    }
-    stream.frames_lost += seq - last_stream_seq - 1;
-    last_stream_seq = seq;
-    return true;
+    if (seq == 0) return true;  // over TCP from an older server: no stream_seq
+    const StreamSeqTracker::Verdict v = stream_seq.Take(seq);
+    stream.frames_lost = stream_seq.lost();
+    stream.frames_stale = stream_seq.stale() + stream_seq.held();
+    stream.frames_resynced = stream_seq.resyncs();
+    return v == StreamSeqTracker::kTaken;
   }
 
   void TakeFrame(v1::PoseFrame* f) {
@@ -403,24 +418,58 @@ struct PoseClient::Impl {
     return f;
   }
 
-  // One datagram: a Message with a pose_frame, from the server's address.
+  // One datagram: from the daemon's exact UDP endpoint (the connected
+  // socket filters; checked again) and carrying this session's nonce, else
+  // dropped unread. The handshake's answer, or a pose_frame.
   void TakeDatagram(size_t n) {
-    boost::system::error_code ec;
-    const tcp::endpoint peer = socket.remote_endpoint(ec);
-    if (ec || usender.address() != peer.address()) return;  // not from our server
     v1::Message m;
-    if (!m.ParseFromArray(ubuf.data(), static_cast<int>(n)) || !m.has_pose_frame()) return;
+    const DatagramKind kind =
+        usender == userver ? ParseDaemonDatagram(std::string_view(ubuf.data(), n), udp_nonce, &m)
+                           : DatagramKind::kRejected;
+    if (kind == DatagramKind::kRejected) {
+      ++stream.udp_rejected;
+      return;
+    }
+    const bool frame = kind == DatagramKind::kPoseFrame;
     if (options.drop_datagram_for_test &&
-        options.drop_datagram_for_test(m.pose_frame().stream_seq()))
+        options.drop_datagram_for_test(frame ? m.pose_frame().stream_seq() : 0))
       return;
     udp_fallback_at.reset();  // UDP works
+    if (!udp_acked) {
+      udp_acked = true;
+      udp_handshake_at = Clock::now() + UdpRenewInterval();
+    }
+    if (!frame) return;
     const uint64_t before = frames_received;
     TakeFrame(m.mutable_pose_frame());
     if (frames_received > before) ++stream.udp_datagrams;
   }
 
+  std::chrono::milliseconds UdpRenewInterval() const {
+    return std::chrono::milliseconds(std::max(udp_lease_ms / 5, 10));
+  }
+
+  // Sends the UdpHandshake when due: every kUdpHandshakeRetryMs until the
+  // daemon answered, then every lease / 5 (a lost renewal is resent then).
+  void MaybeSendUdpHandshake() {
+    if (!udp_handshake_at || !usock.is_open() || Clock::now() < *udp_handshake_at) return;
+    boost::system::error_code ec;  // a full buffer or an ICMP error: the next one
+    usock.send(asio::buffer(udp_handshake), 0, ec);
+    udp_handshake_at = Clock::now() + (udp_acked ? UdpRenewInterval()
+                                                 : std::chrono::milliseconds(kUdpHandshakeRetryMs));
+  }
+
+  void CloseUdp() {
+    boost::system::error_code ec;
+    if (usock.is_open()) usock.close(ec);
+    udp_fallback_at.reset();
+    udp_handshake_at.reset();
+    udp_acked = false;
+  }
+
   void DrainUdp() {
     if (!usock.is_open()) return;
+    MaybeSendUdpHandshake();
     for (int i = 0; i < kMaxDrainChunks * 4; ++i) {
       boost::system::error_code ec;
       const size_t n = usock.receive_from(asio::buffer(ubuf), usender, 0, ec);
@@ -429,14 +478,21 @@ struct PoseClient::Impl {
     }
   }
 
+  // Binds the local UDP port on the TCP connection's interface and connects
+  // it to the daemon's UDP endpoint (the TCP peer's address, Hello.udp_port):
+  // the kernel then delivers datagrams from there only.
   Status OpenUdp() {
     if (usock.is_open()) return OkStatus();
     boost::system::error_code ec;
     const tcp::endpoint local = socket.local_endpoint(ec);
     if (ec) return Unavailable("UDP: " + ErrorText(ec));
+    const tcp::endpoint remote = socket.remote_endpoint(ec);
+    if (ec) return Unavailable("UDP: " + ErrorText(ec));
     const udp::endpoint bind_to(local.address(), static_cast<uint16_t>(options.udp_port));
+    userver = udp::endpoint(remote.address(), udp_server_port);
     usock.open(bind_to.protocol(), ec);
     if (!ec) usock.bind(bind_to, ec);
+    if (!ec) usock.connect(userver, ec);
     if (!ec) usock.non_blocking(true, ec);
     if (!ec) usock.set_option(asio::socket_base::receive_buffer_size(1 << 20), ec);
     if (ec) {
@@ -448,7 +504,8 @@ struct PoseClient::Impl {
     return OkStatus();
   }
 
-  // No datagram within udp_fallback_ms of subscribing: back to TCP.
+  // No datagram (not even the handshake's answer) within udp_fallback_ms
+  // of subscribing: back to TCP.
   Status MaybeFallBackToTcp() {
     if (!udp_fallback_at || Clock::now() < *udp_fallback_at || !connected) return OkStatus();
     CVBAR_LOG(kWarn, "net", "no UDP datagram from %s within %d ms; streaming over TCP",
@@ -468,6 +525,9 @@ struct PoseClient::Impl {
         case v1::Message::kHello:
           info = FromProto(m.hello());
           got_hello = true;
+          udp_server_port = static_cast<uint16_t>(std::min<uint32_t>(m.hello().udp_port(), 65535));
+          udp_nonce = m.hello().udp_nonce();
+          udp_lease_ms = static_cast<int>(std::min<uint32_t>(m.hello().udp_lease_ms(), 600'000));
           if (info.server_time_ns != 0)  // a first, coarse sample: t1 = t2 = the send
             (void)sync.Add({connected_ns, info.server_time_ns, info.server_time_ns, Now()});
           break;
@@ -581,9 +641,12 @@ struct PoseClient::Impl {
     CVBAR_RETURN_IF_ERROR(Drain());
     while (!ready()) {
       MaybeSyncClock();
+      MaybeSendUdpHandshake();
       CVBAR_RETURN_IF_ERROR(MaybeFallBackToTcp());
       Clock::time_point until = deadline;
       if (udp_fallback_at && *udp_fallback_at < until) until = *udp_fallback_at;
+      if (udp_handshake_at && *udp_handshake_at < until)
+        until = std::max(*udp_handshake_at, Clock::now());
       if (options.clock_sync_interval_ms > 0 && next_clock_sync < until && !clock_unsupported)
         until = std::max(next_clock_sync, Clock::now());
       Status s = ReadOnce(until);
@@ -621,23 +684,36 @@ struct PoseClient::Impl {
     sub->set_max_rate_hz(options.max_rate_hz);
     for (const std::string& o : options.objects) sub->add_objects(o);
     sub->set_by_id(options.by_id);
-    const bool use_udp = udp && options.udp && info.udp_available;
-    if (udp && options.udp && !info.udp_available)
-      CVBAR_LOG(kWarn, "net", "%s offers no UDP stream; streaming over TCP", where.c_str());
+    // UDP needs the handshake's nonce and port; an older daemon (without
+    // them) would send datagrams anyone could forge: TCP then.
+    const bool offered =
+        info.udp_available && udp_nonce.size() == kUdpNonceBytes && udp_server_port != 0;
+    const bool use_udp = udp && options.udp && offered;
+    if (udp && options.udp && !offered)
+      CVBAR_LOG(kWarn, "net", "%s offers no UDP stream with a handshake; streaming over TCP",
+                where.c_str());
     if (use_udp) {
       CVBAR_RETURN_IF_ERROR(OpenUdp());
       boost::system::error_code ec;
       sub->set_udp_port(usock.local_endpoint(ec).port());
+    } else {
+      CloseUdp();
     }
     CVBAR_RETURN_IF_ERROR(Send(m, DeadlineAfter(options.query_timeout_ms)));
     subscribed = true;
     want_subscription = true;
     stream.udp_active = use_udp;
-    if (use_udp)
-      udp_fallback_at = DeadlineAfter(options.udp_fallback_ms);
-    else
-      udp_fallback_at.reset();
-    return OkStatus();
+    if (!use_udp) return OkStatus();
+    // The handshake, from the socket that will receive; resent until the
+    // daemon answers (or a frame comes) or udp_fallback_ms passes, which
+    // subscribes again over TCP (MaybeFallBackToTcp).
+    udp_handshake = UdpHandshakeDatagram(udp_nonce);
+    udp_acked = false;
+    udp_fallback_at = DeadlineAfter(options.udp_fallback_ms);
+    udp_handshake_at = Clock::now();
+    const Clock::time_point deadline = *udp_fallback_at + std::chrono::milliseconds(1000);
+    Status s = WaitFor([&] { return udp_acked || !stream.udp_active; }, deadline);
+    return s.code() == StatusCode::kDeadlineExceeded ? OkStatus() : s;
   }
 
   Status Reconnect() {

@@ -28,12 +28,27 @@
 //
 // Subscription options (Options::max_rate_hz, objects, by_id, udp) go with
 // Subscribe(). by_id frames carry ids; the client maps them back to names
-// from the server's descriptions, so callers always see names. With udp the
-// frames arrive as datagrams on a local UDP port; when none arrives within
-// udp_fallback_ms the client subscribes again over TCP (and logs it).
-// stream_stats() counts frames lost (gaps in the server's per-subscriber
-// stream_seq, UDP or TCP) and stale ones (older or repeated stream_seq:
-// ignored).
+// from the server's descriptions, so callers always see names.
+//
+// UDP (Options::udp; proto/README.md, "The UDP stream"): the frames arrive
+// as datagrams on a local UDP port, bound on the TCP connection's interface
+// and connected to the daemon's UDP endpoint from its Hello (the TCP peer's
+// address, Hello.udp_port), so datagrams from any other address or port are
+// never read. Subscribe() sends the Subscribe, then a UdpHandshake carrying
+// the session's Hello.udp_nonce from that socket, resent every 100 ms until
+// the daemon answers; it returns once answered, or after udp_fallback_ms
+// without an answer, having subscribed again over TCP (and logged it). Later
+// calls renew the handshake every Hello.udp_lease_ms / 5 (the daemon stops
+// sending to an endpoint that does not, so a client that stops calling gets
+// its frames over TCP). A datagram without the session's nonce is dropped
+// unread (udp_rejected). A daemon whose Hello has no nonce (older) gets a
+// TCP subscription.
+//
+// stream_seq (proto/datagram.h, StreamSeqTracker): stream_stats() counts
+// frames lost (gaps in the server's per-subscriber stream_seq, UDP or TCP)
+// and stale ones (older or repeated stream_seq, or far out of sequence:
+// ignored); a sequence that jumped is followed after a few frames in order
+// (frames_resynced), never frozen.
 //
 // Access: when the server's Hello says auth_required, Connect() (and every
 // reconnect) sends Options::token at once; a missing or refused token fails
@@ -77,12 +92,13 @@ class PoseClient {
     bool by_id = false;                  // compact frames: ids on the wire, names resolved here
     bool udp = false;                    // frames as UDP datagrams; TCP for the rest
     int udp_port = 0;                    // with udp: local port to bind; 0: ephemeral
-    int udp_fallback_ms = 1000;          // no datagram this long after Subscribe: TCP
+    int udp_fallback_ms = 1000;          // no answer to the UDP handshake this long: TCP
     // Clock sync.
     int clock_sync_burst = 8;           // exchanges on connect; 0: none
     int clock_sync_interval_ms = 1000;  // one more this often, during calls; 0: never
     std::function<int64_t()> now_ns{};  // the client's clock, ns; empty: CLOCK_MONOTONIC
-    // Tests: sees each datagram's stream_seq; true drops it as if lost.
+    // Tests: sees each checked datagram's stream_seq (0: the handshake's
+    // answer); true drops it as if lost.
     std::function<bool(uint64_t stream_seq)> drop_datagram_for_test{};
     // INVALID_ARGUMENT naming the field ("pose_client.port: ..."); Connect() runs it.
     Status Check() const;
@@ -92,7 +108,9 @@ class PoseClient {
   struct StreamStats {
     uint64_t frames_received = 0;  // frames taken (TCP and UDP)
     uint64_t frames_lost = 0;      // stream_seq gaps
-    uint64_t frames_stale = 0;     // older or repeated stream_seq (late/duplicate datagrams)
+    uint64_t frames_stale = 0;     // older, repeated or far-off stream_seq (not shown)
+    uint64_t frames_resynced = 0;  // times a far-off stream_seq was followed (in order, 3 in a row)
+    uint64_t udp_rejected = 0;     // datagrams dropped unread: not the daemon's, wrong nonce
     uint64_t udp_datagrams = 0;    // frames taken from datagrams
     uint64_t udp_fallbacks = 0;    // times no datagram came and TCP took over
     bool udp_active = false;       // frames are expected over UDP now
@@ -110,7 +128,9 @@ class PoseClient {
   bool connected() const;
   const ServerInfo& server_info() const;
 
-  // Starts the PoseFrame stream on this connection.
+  // Starts the PoseFrame stream on this connection; with udp, also the UDP
+  // handshake (waits up to udp_fallback_ms for the daemon's answer, then
+  // streams over TCP instead). kUnavailable when the connection is lost.
   Status Subscribe();
   // Newest PoseFrame received; waits up to timeout_ms for one that is newer
   // than the last returned. kDeadlineExceeded on timeout.

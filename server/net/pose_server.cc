@@ -2,6 +2,7 @@
 
 #include <netinet/in.h>
 #include <netinet/tcp.h>
+#include <sys/random.h>
 #include <sys/socket.h>
 
 #include <array>
@@ -11,13 +12,16 @@
 #include <chrono>
 #include <deque>
 #include <exception>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <set>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "proto/convert.h"
+#include "proto/datagram.h"
 #include "proto/framing.h"
 #include "server/base/clock.h"
 #include "server/base/log.h"
@@ -39,6 +43,17 @@ using Clock = std::chrono::steady_clock;
 // read from until it drains them.
 constexpr size_t kMaxQueuedControl = 32;
 constexpr size_t kReadChunkBytes = 16 * 1024;
+// Published frames waiting for the io thread (ServerCore::published): at
+// least this many, and at least max_queued_frames (a burst one client could
+// queue arrives whole); more are dropped, oldest first, so a slow io thread
+// costs frames, never memory.
+constexpr size_t kMinPublishedQueued = 64;
+// Lines a peer address can cause (connects, subscribes, errors): a burst,
+// then one a second (ServerCore::peer_log); "once per peer" warnings
+// (wrong tokens, refusals): one a minute per peer address.
+constexpr int kPeerLogBurst = 20;
+constexpr int64_t kPeerLogIntervalNs = 1'000'000'000;
+constexpr int64_t kOncePerPeerIntervalNs = 60'000'000'000;
 
 // "Address already in use" -> "address already in use".
 std::string ErrorText(const boost::system::error_code& ec) {
@@ -95,14 +110,22 @@ struct ServerCore {
   std::atomic<int64_t> oversize_warned_ns{0};
   std::atomic<uint64_t> rate_limited{0};   // frames replaced by a newer one (max_rate_hz)
   std::atomic<uint64_t> udp_datagrams{0};  // PoseFrames sent as datagrams
+  // Tracker -> io thread (Publish): at most max_published frames, one drain
+  // handler posted at a time; overflow drops the oldest (counted).
+  const size_t max_published = std::max(kMinPublishedQueued, options.max_queued_frames);
+  std::mutex published_mu;
+  std::deque<std::shared_ptr<FrameEncodings>> published;
+  bool drain_posted = false;
+  std::atomic<uint64_t> publish_dropped{0};
   std::shared_ptr<ReplyChannel> replies = std::make_shared<ReplyChannel>();
   // Access control: tokens set by Start() before the io thread runs (empty:
-  // none, everyone is control); the counters; the peer addresses already
-  // logged (io thread only, bounded).
+  // none, everyone is control); the counters.
   std::optional<TokenTable> tokens;
   std::atomic<uint64_t> auth_failures{0};
   std::atomic<uint64_t> permission_denied{0};
-  std::set<std::string> auth_logged, denied_logged;
+  // Log budgets per peer address (io thread only; bounded tables).
+  LogRateLimiter peer_log{kPeerLogBurst, kPeerLogIntervalNs};
+  LogRateLimiter auth_logged{1, kOncePerPeerIntervalNs}, denied_logged{1, kOncePerPeerIntervalNs};
   // io thread only:
   std::set<std::shared_ptr<PoseSession>> sessions;
   Buffer last_world;
@@ -111,6 +134,9 @@ struct ServerCore {
   // socket of the by-datagram subscribers.
   ObjectIds object_ids;
   UdpSender udp{io, options.max_frame_bytes};
+  // The UDP stream: each session's nonce (Hello.udp_nonce) -> the session
+  // (io thread only; a session leaves it in Close()).
+  std::map<std::string, PoseSession*> udp_sessions;
   // Fan-out (io thread only): while DeliverFrame offers a frame, sessions
   // add their sends to `batch` instead of sending; the pool sends them.
   SendPool send_pool{options.send_threads};
@@ -129,12 +155,18 @@ struct ServerCore {
     st.udp_datagrams = udp_datagrams.load();
     st.auth_failures = auth_failures.load();
     st.permission_denied = permission_denied.load();
+    st.publish_dropped = publish_dropped.load();
     return st;
   }
   // Subscriptions: one published frame to every subscriber; descriptions.
-  void DeliverFrame(FrameEncodings& encodings);
+  void DeliverFrame(const std::shared_ptr<FrameEncodings>& encodings);
+  void DrainPublished();
   void BroadcastDescriptions();
   Buffer DescriptionsMessage();
+  // The UDP socket (Options::udp_port); its handshakes and ICMP errors.
+  Status OpenUdp(const asio::ip::address& address);
+  void OnUdpHandshake(const std::string& nonce, const udp::endpoint& from);
+  void OnUdpUnreachable(const udp::endpoint& to, int error);
   void Run();
   void DoAccept();
   void DoStop();
@@ -181,13 +213,13 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     const PoseServer::Options& o = core_->options;
     const Clock::time_point now = Clock::now();
     hello_deadline_ = now + std::chrono::milliseconds(o.hello_timeout_ms);
-    auth_deadline_ = *hello_deadline_;
     if (o.idle_timeout_ms > 0) idle_deadline_ = now + std::chrono::milliseconds(o.idle_timeout_ms);
     ArmWatchdog();
     counted_ = true;
     const size_t n = ++core_->clients;
-    CVBAR_LOG(kInfo, "net", "client %s connected (%zu client%s)", peer_.c_str(), n,
-              n == 1 ? "" : "s");
+    if (MayLog())
+      CVBAR_LOG(kInfo, "net", "client %s connected (%zu client%s)", peer_.c_str(), n,
+                n == 1 ? "" : "s");
     v1::Message hello;
     try {
       ToProto(core_->service->Info(), hello.mutable_hello());
@@ -197,7 +229,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     if (hello.hello().protocol_version() == 0)
       hello.mutable_hello()->set_protocol_version(kProtocolVersion);
     hello.mutable_hello()->set_auth_required(core_->tokens.has_value());
-    hello.mutable_hello()->set_udp_available(true);
+    StartUdp(hello.mutable_hello());
     hello.mutable_hello()->set_server_time_ns(MonotonicNowNs());  // last: nearest the send
     EnqueueControl(core_->Encode(hello));
     ProcessInput();
@@ -205,7 +237,8 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
 
   // Sends only an Error (e.g. the server is full), then closes.
   void Reject(const Status& why) {
-    CVBAR_LOG(kWarn, "net", "client %s rejected: %s", peer_.c_str(), why.ToString().c_str());
+    if (MayLog())
+      CVBAR_LOG(kWarn, "net", "client %s rejected: %s", peer_.c_str(), why.ToString().c_str());
     ++core_->rejected;
     Fail(why);
   }
@@ -233,22 +266,22 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   }
 
   const SubscriptionOptions& subscription() const { return sub_; }
+  const ObjectFilter& filter() const { return filter_; }
 
-  // One published frame: rate gate (latest wins), then TCP queue or datagram.
-  void OfferFrame(FrameEncodings& encodings, int64_t now_ns) {
+  // One published frame: rate gate first (latest wins: a frame whose slot
+  // has not come is only kept, not encoded), then TCP queue or datagram.
+  void OfferFrame(const std::shared_ptr<FrameEncodings>& encodings, int64_t now_ns) {
     if (failing_ || closed_) return;
-    SharedBytes payload = encodings.For(sub_, core_->object_ids);
-    if (!payload) return;
     if (pending_) {  // superseded before its slot came
       pending_.reset();
       ++core_->rate_limited;
     }
     if (!gate_.Admit(now_ns)) {
-      pending_ = std::move(payload);
+      pending_ = encodings;
       ArmRateTimer(now_ns);
       return;
     }
-    SendFrame(*payload);
+    if (SharedBytes payload = encodings->For(filter_, core_->object_ids)) SendFrame(*payload);
   }
 
   // Descriptions replace an older unsent copy (only the newest matters).
@@ -276,6 +309,37 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     MaybeWrite();
   }
 
+  // ---- the UDP stream (proto/datagram.h, proto/README.md) ----
+
+  // A UdpHandshake carrying this session's nonce came from `from`: once
+  // authenticated, and only from the TCP peer's own address, that endpoint
+  // is where datagrams go (renewed now); each accepted handshake is
+  // answered with the same datagram, within the datagram budget.
+  void OnUdpHandshake(const udp::endpoint& from) {
+    if (closed_ || failing_ || role_ == Role::kNone) return;
+    if (from.address() != peer_ip_) {
+      if (!udp_foreign_logged_ && MayLog())
+        CVBAR_LOG(kWarn, "net", "client %s%s: ignoring its UDP handshake from another address (%s)",
+                  peer_.c_str(), NameSuffix().c_str(), from.address().to_string().c_str());
+      udp_foreign_logged_ = true;
+      return;
+    }
+    const Clock::time_point now = Clock::now();
+    const bool fresh = !udp_to_ || *udp_to_ != from;
+    udp_to_ = from;
+    udp_renewed_ = now;
+    if (TakeUdpToken(now)) core_->udp.Send(from, local_ip_, udp_handshake_);
+    if (fresh && MayLog())
+      CVBAR_LOG(kInfo, "net", "client %s%s: UDP stream to port %u", peer_.c_str(),
+                NameSuffix().c_str(), static_cast<unsigned>(from.port()));
+  }
+
+  // ICMP says `to` is unreachable: if it is this session's endpoint, stop.
+  void OnUdpUnreachable(const udp::endpoint& to, int error) {
+    if (udp_to_ && *udp_to_ == to)
+      StopUdp(ErrorText(boost::system::error_code(error, boost::system::system_category())));
+  }
+
   // Closes the socket now; the session leaves the server.
   void Close(const std::string& reason) {
     if (closed_) return;
@@ -289,12 +353,17 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     rate_timer_.cancel();
     pending_.reset();
     queue_.clear();
+    udp_to_.reset();
+    if (auto it = core_->udp_sessions.find(udp_nonce_);
+        it != core_->udp_sessions.end() && it->second == this)
+      core_->udp_sessions.erase(it);
     auto self = shared_from_this();
     core_->sessions.erase(self);
     const size_t n = core_->clients.load();
-    CVBAR_LOG(kInfo, "net", "client %s%s disconnected: %s (%zu client%s)%s", peer_.c_str(),
-              NameSuffix().c_str(), reason.c_str(), n, n == 1 ? "" : "s",
-              dropped_ ? (", " + std::to_string(dropped_) + " frames dropped").c_str() : "");
+    if (MayLog())
+      CVBAR_LOG(kInfo, "net", "client %s%s disconnected: %s (%zu client%s)%s", peer_.c_str(),
+                NameSuffix().c_str(), reason.c_str(), n, n == 1 ? "" : "s",
+                dropped_ ? (", " + std::to_string(dropped_) + " frames dropped").c_str() : "");
   }
 
  private:
@@ -305,6 +374,18 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   };
 
   std::string NameSuffix() const { return client_name_.empty() ? "" : " ('" + client_name_ + "')"; }
+
+  // The per-peer log budget (ServerCore::peer_log) for a line this session
+  // causes: false means drop the line. The first line after a drop says how
+  // many were dropped.
+  bool MayLog() {
+    uint64_t withheld = 0;
+    if (!core_->peer_log.Allow(peer_address_, MonotonicNowNs(), &withheld)) return false;
+    if (withheld > 0)
+      CVBAR_LOG(kWarn, "net", "client %s: %llu log lines about %s withheld (rate limit)",
+                peer_.c_str(), static_cast<unsigned long long>(withheld), peer_address_.c_str());
+    return true;
+  }
 
   void Uncount() {
     if (!counted_) return;
@@ -350,8 +431,9 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     if (write_deadline_ && *write_deadline_ <= now) {
       // The peer does not read (or vanished): an Error could not get out.
       if (!failing_) CountTimeout();
-      CVBAR_LOG(kWarn, "net", "client %s%s: no write progress for %d ms; disconnecting",
-                peer_.c_str(), NameSuffix().c_str(), o.write_timeout_ms);
+      if (MayLog())
+        CVBAR_LOG(kWarn, "net", "client %s%s: no write progress for %d ms; disconnecting",
+                  peer_.c_str(), NameSuffix().c_str(), o.write_timeout_ms);
       Close("write stalled for " + std::to_string(o.write_timeout_ms) + " ms");
       return;
     }
@@ -367,10 +449,74 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
 
   void CountTimeout() { ++core_->timed_out; }
 
+  // At Hello: this session's random nonce, registered with the server, and
+  // the Hello's UDP fields. Without a UDP socket or a nonce (getrandom
+  // failed), udp_available stays false and Subscribe.udp_port means TCP.
+  void StartUdp(v1::Hello* hello) {
+    boost::system::error_code ec;
+    peer_ip_ = socket_.remote_endpoint(ec).address();
+    local_ip_ = socket_.local_endpoint(ec).address();
+    udp_tokens_ = UdpBurst();
+    udp_tokens_at_ = Clock::now();
+    if (!core_->udp.is_open()) return;
+    std::string nonce(kUdpNonceBytes, '\0');
+    for (size_t got = 0; got < nonce.size();) {
+      const ssize_t n = ::getrandom(nonce.data() + got, nonce.size() - got, 0);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) return;
+      got += static_cast<size_t>(n);
+    }
+    if (!core_->udp_sessions.emplace(nonce, this).second) return;  // 2^-128: no UDP then
+    udp_nonce_ = nonce;
+    udp_nonce_tail_ = UdpNonceTail(nonce);
+    udp_handshake_ = UdpHandshakeDatagram(nonce);
+    hello->set_udp_available(true);
+    hello->set_udp_port(static_cast<uint32_t>(core_->udp.port()));
+    hello->set_udp_nonce(nonce);
+    hello->set_udp_lease_ms(static_cast<uint32_t>(core_->options.udp_lease_ms));
+  }
+
+  // Datagrams go out only while the client asked for them (udp_port), its
+  // endpoint is proven and renewed within udp_lease_ms, and its TCP side
+  // still reads (no write waiting for room: a client that stopped reading
+  // gets TCP frames, which its bounded queue drops, until write_timeout_ms
+  // closes it).
+  bool UdpLive(Clock::time_point now) {
+    if (sub_.udp_port == 0 || !udp_to_) return false;
+    if (now - udp_renewed_ > std::chrono::milliseconds(core_->options.udp_lease_ms)) {
+      StopUdp("no UDP handshake within udp_lease_ms (" +
+              std::to_string(core_->options.udp_lease_ms) + " ms)");
+      return false;
+    }
+    return !write_deadline_;
+  }
+
+  void StopUdp(const std::string& why) {
+    if (!udp_to_) return;
+    if (MayLog())
+      CVBAR_LOG(kInfo, "net", "client %s%s: UDP stream to port %u stopped (%s); frames go over TCP",
+                peer_.c_str(), NameSuffix().c_str(), static_cast<unsigned>(udp_to_->port()),
+                why.c_str());
+    udp_to_.reset();
+  }
+
+  // Datagram budget (frames and acks): udp_max_datagrams_per_s, in bursts
+  // of up to a tenth of a second's worth.
+  double UdpBurst() const { return std::max(1.0, core_->options.udp_max_datagrams_per_s / 10); }
+  bool TakeUdpToken(Clock::time_point now) {
+    const double dt = std::chrono::duration<double>(now - udp_tokens_at_).count();
+    udp_tokens_ = std::min(UdpBurst(), udp_tokens_ + dt * core_->options.udp_max_datagrams_per_s);
+    udp_tokens_at_ = now;
+    if (udp_tokens_ < 1) return false;
+    udp_tokens_ -= 1;
+    return true;
+  }
+
   // A silent client: one Error, then the usual half-close and linger.
   void TimeOut(const Status& why) {
-    CVBAR_LOG(kWarn, "net", "client %s%s: %s; disconnecting", peer_.c_str(), NameSuffix().c_str(),
-              why.message().c_str());
+    if (MayLog())
+      CVBAR_LOG(kWarn, "net", "client %s%s: %s; disconnecting", peer_.c_str(),
+                NameSuffix().c_str(), why.message().c_str());
     CountTimeout();
     Fail(why);
   }
@@ -380,18 +526,16 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   bool ApplySubscription(const v1::Subscribe& s) {
     SubscriptionOptions o = SubscriptionOptions::FromProto(s);
     if (Status st = o.Check(); !st.ok()) {
-      CVBAR_LOG(kWarn, "net", "client %s: %s; disconnecting", peer_.c_str(), st.ToString().c_str());
+      if (MayLog())
+        CVBAR_LOG(kWarn, "net", "client %s: %s; disconnecting", peer_.c_str(),
+                  st.ToString().c_str());
       ++core_->rejected;
       Fail(st);
       return false;
     }
-    udp_to_.reset();
-    if (o.udp_port != 0) {
-      boost::system::error_code ec;
-      const tcp::endpoint ep = socket_.remote_endpoint(ec);
-      if (!ec) udp_to_ = udp::endpoint(ep.address(), static_cast<uint16_t>(o.udp_port));
-    }
+    if (o.udp_port == 0) udp_to_.reset();  // back to TCP; else a proven endpoint stays
     sub_ = std::move(o);
+    filter_ = ObjectFilter(sub_);
     gate_ = RateGate(sub_.max_rate_hz);
     pending_.reset();
     return true;
@@ -428,30 +572,41 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
       ArmRateTimer(now);
       return;
     }
-    SharedBytes p = std::move(pending_);
+    std::shared_ptr<FrameEncodings> frame = std::move(pending_);
     pending_.reset();
-    SendFrame(*p);
+    if (SharedBytes payload = frame->For(filter_, core_->object_ids)) SendFrame(*payload);
   }
 
-  // Numbers the frame for this subscriber (stream_seq) and sends it.
+  // Numbers the frame for this subscriber (stream_seq) and sends it: as a
+  // datagram while UdpLive(), else over TCP.
   void SendFrame(const std::string& payload) {
     const std::string tail = StreamSeqTail(++stream_seq_);
-    if (!udp_to_) {
+    const Clock::time_point now = Clock::now();
+    if (!UdpLive(now)) {
       EnqueueFrame(std::make_shared<const std::string>(FrameWithTail(payload, tail)));
       return;
     }
+    if (!TakeUdpToken(now)) {  // over udp_max_datagrams_per_s: a gap in stream_seq
+      ++core_->dropped;
+      if (!udp_rate_logged_ && MayLog())
+        CVBAR_LOG(kWarn, "net", "client %s%s: over %g datagrams/s; dropping datagrams",
+                  peer_.c_str(), NameSuffix().c_str(), core_->options.udp_max_datagrams_per_s);
+      udp_rate_logged_ = true;
+      return;
+    }
     std::string datagram;
-    datagram.reserve(payload.size() + tail.size());
-    datagram.append(payload).append(tail);
+    datagram.reserve(payload.size() + tail.size() + udp_nonce_tail_.size());
+    datagram.append(payload).append(tail).append(udp_nonce_tail_);
     const uint64_t oversize = core_->udp.oversize();
-    if (core_->udp.Send(*udp_to_, datagram)) {
+    if (core_->udp.Send(*udp_to_, local_ip_, datagram)) {
       ++core_->udp_datagrams;
       return;
     }
     ++core_->dropped;  // the receiver sees the gap in stream_seq
-    const int64_t now = MonotonicNowNs();
-    if (core_->udp.oversize() > oversize && now - core_->udp_oversize_warned_ns > 1'000'000'000) {
-      core_->udp_oversize_warned_ns = now;
+    const int64_t now_ns = MonotonicNowNs();
+    if (core_->udp.oversize() > oversize &&
+        now_ns - core_->udp_oversize_warned_ns > 1'000'000'000) {
+      core_->udp_oversize_warned_ns = now_ns;
       CVBAR_LOG(kWarn, "net", "client %s%s: PoseFrame of %zu bytes is too large for a datagram",
                 peer_.c_str(), NameSuffix().c_str(), datagram.size());
     }
@@ -634,8 +789,9 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
       }
       Result<bool> got = decoder_.Next(&msg);
       if (!got.ok()) {
-        CVBAR_LOG(kWarn, "net", "client %s%s: %s; disconnecting", peer_.c_str(),
-                  NameSuffix().c_str(), got.status().ToString().c_str());
+        if (MayLog())
+          CVBAR_LOG(kWarn, "net", "client %s%s: %s; disconnecting", peer_.c_str(),
+                    NameSuffix().c_str(), got.status().ToString().c_str());
         ++core_->rejected;
         Fail(got.status());
         return;
@@ -646,8 +802,11 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     if (!closed_ && !failing_) DoRead();
   }
 
+  // The hello deadline is cleared only by what proves a real client: a
+  // successful Authenticate (AnswerAccess), or -- once authenticated, or
+  // without tokens -- a valid Subscribe or a query of a known kind. An empty
+  // frame, an unknown body or a refused query leaves it running.
   void Handle(const v1::Message& msg) {
-    hello_deadline_.reset();  // any message counts; the watchdog finds nothing due
     if (msg.body_case() == v1::Message::kSubscribe && role_ == Role::kNone) {
       Fail(Status(StatusCode::kUnauthenticated,
                   "subscribe: authenticate first (the server requires a token)"));
@@ -656,12 +815,14 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     switch (msg.body_case()) {
       case v1::Message::kSubscribe:
         if (!ApplySubscription(msg.subscribe())) break;
+        hello_deadline_.reset();  // the watchdog finds nothing due
         if (!subscribed_) {
           subscribed_ = true;
           ++core_->subscribers;
         }
-        client_name_ = msg.subscribe().client_name();
-        CVBAR_LOG(kInfo, "net", "client %s%s subscribed", peer_.c_str(), NameSuffix().c_str());
+        client_name_ = LogEscape(sub_.client_name);
+        if (MayLog())
+          CVBAR_LOG(kInfo, "net", "client %s%s subscribed", peer_.c_str(), NameSuffix().c_str());
         if (core_->last_world) EnqueueWorld(core_->last_world);
         if (sub_.by_id) SendDescriptionsOnSubscribe();
         break;
@@ -669,7 +830,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
         Answer(msg.query());
         break;
       case v1::Message::kError:
-        Close("client sent error: " + FromProto(msg.error()).ToString());
+        Close("client sent error: " + LogEscape(FromProto(msg.error()).ToString(), 200));
         break;
       default:
         // Unknown bodies (from a newer peer) and server-to-client messages
@@ -682,6 +843,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
 
   void Answer(const v1::Query& q) {
     if (AnswerAccess(q)) return;  // Authenticate, or refused for this session's role
+    if (q.kind_case() != v1::Query::KIND_NOT_SET) hello_deadline_.reset();
     v1::Message m;
     v1::Reply* reply = m.mutable_reply();
     reply->set_request_id(q.request_id());
@@ -728,7 +890,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
           Result<Parameter> r = svc->SetParameter(sp.key(), sp.value());
           if (r.ok()) {
             CVBAR_LOG(kInfo, "net", "client %s%s set %s = %s", peer_.c_str(), NameSuffix().c_str(),
-                      r->key.c_str(), r->value.c_str());
+                      LogEscape(r->key).c_str(), LogEscape(r->value).c_str());
             ToProto(*r, reply->mutable_parameter());
           } else {
             status = r.status();
@@ -756,17 +918,15 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   // ---- access control (server/net/access.h) ----
 
   static constexpr int kMaxAuthFailures = 5;  // wrong tokens per session before it is closed
-  static constexpr size_t kMaxLoggedPeers = 4096;
 
   static bool NeedsControl(const v1::Query& q) {
     return q.kind_case() == v1::Query::kTeach || q.kind_case() == v1::Query::kSetParameter;
   }
 
-  // True (and logs) the first time `peer_address_` is seen in `logged`.
-  bool FirstFromPeer(std::set<std::string>* logged) const {
-    if (logged->count(peer_address_)) return false;
-    if (logged->size() < kMaxLoggedPeers) logged->insert(peer_address_);
-    return true;
+  // True at most once a minute per peer address (`limiter` is one of the
+  // core's "once per peer" budgets).
+  bool FirstFromPeer(LogRateLimiter* limiter) const {
+    return limiter->Allow(peer_address_, MonotonicNowNs());
   }
 
   // Answers Query.authenticate, and refuses queries the session's role may
@@ -784,14 +944,15 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     } else if (authenticate) {
       if (const AccessToken* t = MatchToken(*core_->tokens, q.authenticate().token())) {
         role_ = t->role;
-        CVBAR_LOG(kInfo, "net", "client %s authenticated: role %s%s", peer_.c_str(),
-                  RoleName(role_), t->name.empty() ? "" : (", token '" + t->name + "'").c_str());
+        if (MayLog())
+          CVBAR_LOG(kInfo, "net", "client %s authenticated: role %s%s", peer_.c_str(),
+                    RoleName(role_), t->name.empty() ? "" : (", token '" + t->name + "'").c_str());
         reply->mutable_auth()->set_role(RoleName(role_));
       } else {
         ++core_->auth_failures;
         ++auth_failures_;
         if (FirstFromPeer(&core_->auth_logged))
-          CVBAR_LOG(kWarn, "net", "client %s: wrong token (further failures from %s not logged)",
+          CVBAR_LOG(kWarn, "net", "client %s: wrong token (further failures from %s: once a minute)",
                     peer_.c_str(), peer_address_.c_str());
         status = Status(StatusCode::kUnauthenticated,
                         "authenticate: token not accepted (" + std::to_string(auth_failures_) +
@@ -805,7 +966,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
       const char* what = q.kind_case() == v1::Query::kTeach ? "teach" : "set parameter";
       if (FirstFromPeer(&core_->denied_logged))
         CVBAR_LOG(kWarn, "net",
-                  "client %s%s: %s refused to a read token (further refusals to %s not logged)",
+                  "client %s%s: %s refused to a read token (further refusals to %s: once a minute)",
                   peer_.c_str(), NameSuffix().c_str(), what, peer_address_.c_str());
       status = Status(StatusCode::kPermissionDenied,
                       std::string(what) + ": needs a control token, this session has role read");
@@ -818,12 +979,9 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
     }
     if (!status.ok()) ToProto(status, reply->mutable_error());
     SendReply(&m);
-    if (role_ == Role::kNone) {
-      // Messages do not buy an unauthenticated client time: it must succeed
-      // within hello_timeout_ms of connecting, or it leaves its slot.
-      hello_deadline_ = auth_deadline_;
-      ArmWatchdog();
-    }
+    // Messages do not buy an unauthenticated client time: it must succeed
+    // within hello_timeout_ms of connecting, or it leaves its slot.
+    if (role_ != Role::kNone) hello_deadline_.reset();
     return true;
   }
 
@@ -892,7 +1050,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   std::string peer_address_;  // without the port: what "once per peer" counts
   Role role_ = Role::kNone;   // kControl without tokens; else set by Authenticate
   int auth_failures_ = 0;     // wrong tokens in this session
-  std::string client_name_;
+  std::string client_name_;  // LogEscape'd: only ever logged
   std::string fail_reason_;
   std::array<char, kReadChunkBytes> read_buf_;
   std::deque<Out> queue_;
@@ -909,12 +1067,23 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   // Subscription options and their state.
   SubscriptionOptions sub_;
   RateGate gate_;
-  SharedBytes pending_;  // newest frame waiting for its rate slot
+  ObjectFilter filter_;  // prepared from sub_ once, at Subscribe
+  std::shared_ptr<FrameEncodings> pending_;  // newest frame waiting for its rate slot
   asio::steady_timer rate_timer_;
   bool rate_timer_armed_ = false;
-  uint64_t stream_seq_ = 0;              // frames sent to this subscriber
-  std::optional<udp::endpoint> udp_to_;  // set: frames go as datagrams
-  Clock::time_point auth_deadline_;      // accept + hello_timeout_ms: authenticate by then
+  uint64_t stream_seq_ = 0;  // frames sent to this subscriber
+  // The UDP stream: this session's nonce (empty: no UDP) and the bytes
+  // built from it; the proven endpoint (set by a handshake, cleared by
+  // StopUdp) and when it was last renewed; the TCP peer's and our address;
+  // the datagram budget (tokens, refilled at udp_max_datagrams_per_s).
+  std::string udp_nonce_, udp_nonce_tail_, udp_handshake_;
+  std::optional<udp::endpoint> udp_to_;
+  Clock::time_point udp_renewed_;
+  asio::ip::address peer_ip_, local_ip_;
+  double udp_tokens_ = 0;
+  Clock::time_point udp_tokens_at_;
+  bool udp_rate_logged_ = false;
+  bool udp_foreign_logged_ = false;
   bool counted_ = false;
   bool subscribed_ = false;
   bool read_in_flight_ = false;
@@ -953,14 +1122,24 @@ void ServerCore::BroadcastDescriptions() {
     if (s->subscribed() && s->subscription().by_id) s->EnqueueDescriptions(b);
 }
 
-void ServerCore::DeliverFrame(FrameEncodings& encodings) {
+void ServerCore::DrainPublished() {
+  std::deque<std::shared_ptr<FrameEncodings>> frames;
+  {
+    std::lock_guard<std::mutex> lock(published_mu);
+    frames.swap(published);
+    drain_posted = false;
+  }
+  for (const auto& f : frames) DeliverFrame(f);
+}
+
+void ServerCore::DeliverFrame(const std::shared_ptr<FrameEncodings>& encodings) {
   // by_id frames need ids for every name first; a new name is a new object
   // set, so by_id subscribers get descriptions before the frame.
   bool by_id = false;
-  for (const auto& s : sessions) by_id = by_id || (s->subscribed() && s->subscription().by_id);
+  for (const auto& s : sessions) by_id = by_id || (s->subscribed() && s->filter().by_id());
   if (by_id) {
     std::vector<std::string> names;
-    for (const v1::ObjectPose& o : encodings.frame().objects()) names.push_back(o.name());
+    for (const v1::ObjectPose& o : encodings->frame().objects()) names.push_back(o.name());
     if (object_ids.Register(names)) BroadcastDescriptions();
   }
   const int64_t now = MonotonicNowNs();
@@ -974,6 +1153,24 @@ void ServerCore::DeliverFrame(FrameEncodings& encodings) {
   send_pool.Run(batch_jobs);
   for (size_t i = 0; i < batch.size(); ++i) batch[i]->FinishSend(batch_jobs[i]);
   batch.clear();
+}
+
+Status ServerCore::OpenUdp(const asio::ip::address& address) {
+  const int want = options.udp_port;
+  Status s = udp.Open(address, want < 0 ? bound_port.load() : want);
+  if (!s.ok() && want < 0) s = udp.Open(address, 0);  // that number is taken: any port
+  if (!s.ok() && want > 0) return s;                  // exactly this port, or fail
+  if (!s.ok()) CVBAR_LOG(kWarn, "net", "no UDP stream: %s", s.ToString().c_str());
+  return OkStatus();
+}
+
+void ServerCore::OnUdpHandshake(const std::string& nonce, const udp::endpoint& from) {
+  if (auto it = udp_sessions.find(nonce); it != udp_sessions.end())
+    it->second->OnUdpHandshake(from);
+}
+
+void ServerCore::OnUdpUnreachable(const udp::endpoint& to, int error) {
+  for (const auto& s : sessions) s->OnUdpUnreachable(to, error);
 }
 
 void ServerCore::Run() {
@@ -1021,6 +1218,7 @@ void ServerCore::DoStop() {
   auto copy = sessions;
   for (const auto& s : copy) s->Close("server stopping");
   sessions.clear();
+  udp_sessions.clear();
   udp.Close();
   last_world.reset();
   work.reset();
@@ -1060,6 +1258,16 @@ Status PoseServer::Options::Check() const {
   if (idle_timeout_ms < 0)
     return InvalidArgument("pose_server.idle_timeout_ms: must be >= 0 (0: none), got " +
                            std::to_string(idle_timeout_ms));
+  if (udp_port < -1 || udp_port > 65535)
+    return InvalidArgument(
+        "pose_server.udp_port: must be in [-1, 65535] (-1: the TCP port's number, 0: any), got " +
+        std::to_string(udp_port));
+  if (udp_lease_ms < 100 || udp_lease_ms > 600'000)
+    return InvalidArgument("pose_server.udp_lease_ms: must be in [100, 600000], got " +
+                           std::to_string(udp_lease_ms));
+  if (!(udp_max_datagrams_per_s >= 1 && udp_max_datagrams_per_s <= 1e6))
+    return InvalidArgument("pose_server.udp_max_datagrams_per_s: must be in [1, 1e6], got " +
+                           std::to_string(udp_max_datagrams_per_s));
   // Linux limits: TCP_KEEPIDLE and TCP_KEEPINTVL <= 32767 s, TCP_KEEPCNT <= 127.
   if (keepalive_idle_s < 0 || keepalive_idle_s > 32767)
     return InvalidArgument("pose_server.keepalive_idle_s: must be in [0, 32767] (0: off), got " +
@@ -1121,11 +1329,25 @@ Status PoseServer::Start() {
   d.acceptor.listen(asio::socket_base::max_listen_connections, ec);
   if (ec) return fail(ErrorText(ec));
   d.bound_port = d.acceptor.local_endpoint(ec).port();
+  if (Status u = d.OpenUdp(address); !u.ok()) {
+    boost::system::error_code ignored;
+    d.acceptor.close(ignored);
+    d.bound_port = 0;
+    return u;
+  }
 
+  {
+    std::lock_guard<std::mutex> lock(d.published_mu);  // frames of a previous run
+    d.published.clear();
+    d.drain_posted = false;
+  }
   d.io.restart();
   d.work.emplace(d.io.get_executor());
   d.running = true;
   d.DoAccept();
+  d.udp.StartReceiving(
+      [&d](const std::string& nonce, const udp::endpoint& from) { d.OnUdpHandshake(nonce, from); },
+      [&d](const udp::endpoint& to, int error) { d.OnUdpUnreachable(to, error); });
   d.thread = std::thread([&d] { d.Run(); });
   CVBAR_LOG(
       kInfo, "net", "pose server listening on %s",
@@ -1166,7 +1388,17 @@ void PoseServer::Publish(const PoseFrame& frame) {
   auto all = std::make_shared<const std::string>(m.SerializeAsString());
   auto encodings = std::make_shared<FrameEncodings>(std::move(*m.mutable_pose_frame()),
                                                     std::move(all), d->options.max_frame_bytes);
-  asio::post(d->io, [d, encodings] { d->DeliverFrame(*encodings); });
+  bool post = false;
+  {
+    std::lock_guard<std::mutex> lock(d->published_mu);
+    if (d->published.size() >= d->max_published) {  // the io thread is behind: latest wins
+      d->published.pop_front();
+      ++d->publish_dropped;
+    }
+    d->published.push_back(std::move(encodings));
+    post = !std::exchange(d->drain_posted, true);
+  }
+  if (post) asio::post(d->io, [d] { d->DrainPublished(); });
 }
 
 void PoseServer::PublishWorld(const WorldSnapshot& world) {

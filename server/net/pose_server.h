@@ -5,10 +5,13 @@
 // Threading: one Boost.Asio io_context thread owns every socket and timer, so
 // sessions need no locks. Publish() and PublishWorld() may be called from any
 // thread (the tracker's): they encode the message once on the caller's
-// thread, post it to the io thread and return at once; the io thread appends
-// the shared buffer to each subscribed client's queue. A client that reads
-// slower than the tracker publishes keeps at most max_queued_frames
-// PoseFrames queued -- the oldest are dropped, the tracker never waits.
+// thread, hand it to the io thread and return at once; the io thread appends
+// the shared buffer to each subscribed client's queue. Published frames wait
+// for the io thread in a queue of max(64, max_queued_frames): when the io
+// thread falls behind, the oldest are dropped (ServerStats::publish_dropped),
+// so a slow io thread costs frames, never memory. A client that reads slower
+// than the tracker publishes keeps at most max_queued_frames PoseFrames
+// queued -- the oldest are dropped, the tracker never waits.
 // Replies are never dropped; instead a client with many unanswered replies
 // queued (or Teach replies pending) is not read from until it catches up (TCP
 // back-pressure), so memory per client stays bounded.
@@ -31,15 +34,23 @@
 // other queries Reply.error, both UNAUTHENTICATED. A wrong token gets
 // UNAUTHENTICATED (ServerStats::auth_failures); the 5th wrong token in a
 // session closes it. A `read` token asking for Teach or SetParameter gets
-// PERMISSION_DENIED (ServerStats::permission_denied). Both are logged once
-// per peer address, not per request.
+// PERMISSION_DENIED (ServerStats::permission_denied). Both are logged at most
+// once a minute per peer address, not per request.
+//
+// Logs: every string a peer supplies (client_name, its Error text) is logged
+// through LogEscape (server/base/log.h), so it cannot forge lines; the lines
+// a peer address can cause (connects, subscribes, rejections, deadlines) are
+// limited per address to a burst of 20, then one a second, with the number
+// withheld reported; both tables are bounded whatever the number of peers.
 //
 // Deadlines, so that silent, stalled or half-open peers cannot hold a slot
 // (each a steady_timer on the io thread; a session that hits one counts in
 // ServerStats::sessions_timed_out):
-//   hello_timeout_ms  the client's first message (normally Subscribe or a
-//                     Query) must arrive this long after accept: else one
-//                     Error (DEADLINE_EXCEEDED), then close
+//   hello_timeout_ms  within this long of accept the client must prove it is
+//                     one: with tokens, a successful Authenticate; without,
+//                     a valid Subscribe or a Query of a known kind. An empty
+//                     frame, an unknown body or a refused request does not
+//                     count. Else one Error (DEADLINE_EXCEEDED), then close
 //   write_timeout_ms  queued data that makes no progress into the socket for
 //                     this long: closed at once (an Error could not get out)
 //   idle_timeout_ms   optional (0: none), nothing received for this long:
@@ -51,13 +62,32 @@
 //
 // Subscribe options (server/net/subscription.h), per subscriber: max_rate_hz
 // (latest wins: only the newest pending frame waits for the next slot, the
-// others count in frames_rate_limited), an object filter, by_id (frames carry
+// others count in frames_rate_limited; a frame is encoded for a subscriber
+// only when its slot comes), an object filter (at most 256 names of at most
+// 128 bytes, prepared once at Subscribe; more is INVALID_ARGUMENT naming the
+// limit), by_id (frames carry
 // ids, ObjectDescriptions go out on Subscribe and whenever a new object name
-// appears) and udp_port (frames as datagrams to the TCP peer's address, from
-// one non-blocking UDP socket on the io thread; a full socket buffer drops the
-// datagram). Each frame is serialised once per distinct (filter, by_id) and
-// each subscriber appends its own stream_seq. ClockSync queries are answered
-// with the io thread's receive and send times (CLOCK_MONOTONIC).
+// appears) and udp_port (frames as datagrams; below). Each frame is
+// serialised once per distinct (filter, by_id) and each subscriber appends its
+// own stream_seq.
+//
+// The UDP stream (proto/README.md, "The UDP stream"; proto/datagram.h): one
+// non-blocking UDP socket (server/net/udp_sender.h) on bind_address:udp_port,
+// announced in Hello with a random 16-byte nonce per session (getrandom).
+// The daemon sends datagrams only to an endpoint that proved it wants them:
+// a UdpHandshake datagram carrying the session's nonce, from the TCP peer's
+// own address, after authentication; the datagrams go to that exact source
+// address and port, each carrying the nonce. It stops (and sends the frames
+// over TCP instead) when the endpoint has sent no handshake for
+// udp_lease_ms, when ICMP says it is unreachable, and while the session's
+// TCP writes are stalled (the client stopped reading); at most
+// udp_max_datagrams_per_s per session (more are dropped: a stream_seq gap).
+// A Subscribe with udp_port gets its frames over TCP until the handshake
+// arrives, so an old client (no handshake) still gets them. A full socket
+// buffer drops a datagram.
+//
+// ClockSync queries are answered with the io thread's receive and send times
+// (CLOCK_MONOTONIC).
 //
 // Teardown is two-phase: Stop() closes the acceptor and every socket on the io
 // thread and joins it (phase 1: no handler runs afterwards); the destructor
@@ -110,6 +140,15 @@ class PoseServer {
     // every client has the control role -- allowed only when bind_address is
     // a loopback address.
     std::string token_file = "";
+    // The UDP socket, on bind_address: -1: the TCP port's number (any free
+    // port when that is taken); 0: any free port; > 0: this port, or Start()
+    // fails. Hello.udp_port says which.
+    int udp_port = -1;
+    // A UDP endpoint that sent no handshake for this long gets no more
+    // datagrams (its frames go over TCP); clients renew every lease / 5.
+    int udp_lease_ms = 5000;
+    // Datagrams per second per session, at most (bursts of a tenth of it).
+    double udp_max_datagrams_per_s = 2000;
     // INVALID_ARGUMENT naming the field ("pose_server.port: must be in [0, 65535], got -1").
     Status Check() const;
   };
@@ -125,7 +164,8 @@ class PoseServer {
   // INVALID_ARGUMENT: bad options or bind address, or a non-loopback
   // bind_address without token_file; the token file's errors (NOT_FOUND,
   // PERMISSION_DENIED, INVALID_ARGUMENT naming file:line); UNAVAILABLE:
-  // "127.0.0.1:7700: address already in use" (and other bind/listen failures);
+  // "127.0.0.1:7700: address already in use" (and other bind/listen failures;
+  // "UDP 127.0.0.1:7701: ..." for an explicit udp_port);
   // FAILED_PRECONDITION: already started. May be called again after Stop().
   Status Start();
   // The bound port (the chosen one when Options::port was 0); 0 before Start().

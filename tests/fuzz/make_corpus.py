@@ -171,6 +171,42 @@ def server_streams():
     return seeds
 
 
+UDP_NONCE = bytes(range(16))  # fuzz_udp_datagram's session nonce
+
+
+def udp_datagrams():
+    """Datagram sequences (fuzz_udp_datagram): each datagram a 2-byte
+    little-endian length, then its bytes. Message.udp_nonce is field 15,
+    the UdpHandshake body field 9 (proto/cvbar.proto)."""
+    nonce = sub(15, UDP_NONCE)
+    other = sub(15, bytes([UDP_NONCE[0] ^ 1]) + UDP_NONCE[1:])
+    handshake = sub(9, b"") + nonce
+
+    def frame_dgram(stream_seq, seq, tail=nonce):
+        body = pose_frame(n=2, seq=seq)  # its stream_seq is seq; the tail's wins
+        return body + sub(3, vint(5, stream_seq)) + tail
+
+    def seq_of(*dgrams):
+        return b"".join(struct.pack("<H", len(d)) + d for d in dgrams)
+
+    return {
+        "handshake": seq_of(handshake),
+        "handshake_other_nonce": seq_of(sub(9, b"") + other),
+        "handshake_short_nonce": seq_of(sub(9, b"") + sub(15, UDP_NONCE[:8])),
+        "frames_in_order": seq_of(*(frame_dgram(i, 100 + i) for i in range(1, 6))),
+        "late_and_duplicate": seq_of(frame_dgram(5, 105), frame_dgram(3, 103),
+                                     frame_dgram(5, 205), frame_dgram(6, 106)),
+        "forged_max_seq": seq_of(frame_dgram(1, 1), frame_dgram((1 << 64) - 1, 999),
+                                 frame_dgram(2, 2), frame_dgram(3, 3)),
+        "wrong_nonce": seq_of(frame_dgram(1, 1, other), frame_dgram(2, 2)),
+        "no_nonce": seq_of(frame_dgram(1, 1, b"")),
+        "stream_seq_zero": seq_of(frame_dgram(0, 1)),
+        "resync_jump": seq_of(frame_dgram(1, 1), *(frame_dgram(10**9 + i, 10 + i)
+                                                   for i in range(4))),
+        "garbage": seq_of(b"\xff\xff\xff", b"", handshake[:-3]),
+    }
+
+
 def write(target, seeds, prefix=b""):
     folder = os.path.join(HERE, "corpus", target)
     shutil.rmtree(folder, ignore_errors=True)
@@ -200,7 +236,43 @@ def main():
     decoder["chunked_session"] = b"\x03\x00\x02\x06" + client["session"]
     decoder["small_limit_frame8"] = b"\x08" + server["hello_frame8"]
     write("fuzz_frame_decoder", decoder)
+    write("fuzz_udp_datagram", udp_datagrams())
+
+
+def brick_stores():
+    """Tiny brick stores (fuzz_brick_store), written by build/bin/cvbar-brick
+    (or $CVBAR_BIN_DIR/cvbar-brick) from raw volumes made here: 4^3 voxels
+    and N = 4 make one brick, so a store is its 4 KiB of header and index
+    plus one 4 KiB-aligned payload; every codec, u8 and u16, two levels, and
+    a black store without payloads."""
+    import subprocess
+    import tempfile
+    root = os.path.dirname(os.path.dirname(HERE))
+    tool = os.path.join(os.environ.get("CVBAR_BIN_DIR", os.path.join(root, "build", "bin")),
+                        "cvbar-brick")
+    volumes = {  # name: (dims, voxel type, voxels)
+        "u8": ((4, 4, 4), "u8", bytes((40 + 13 * i) % 200 + 20 for i in range(64))),
+        "u16": ((4, 4, 4), "u16", b"".join(struct.pack("<H", 1000 + 997 * i) for i in range(64))),
+        "two_levels": ((5, 4, 4), "u8", bytes((40 + 7 * i) % 200 + 20 for i in range(80))),
+        "black": ((4, 4, 4), "u8", bytes(64)),
+    }
+    runs = [("u8", c) for c in ("lz4", "zstd", "png", "none")] + [
+        ("u16", "zstd"), ("u16", "png"), ("two_levels", "lz4"), ("black", "lz4")]
+    seeds = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, codec in runs:
+            dims, vtype, voxels = volumes[name]
+            raw, out = os.path.join(tmp, name + ".raw"), os.path.join(tmp, "out.cvbs")
+            with open(raw, "wb") as f:
+                f.write(voxels)
+            subprocess.run([tool, raw, out, "--raw-dims", "%d,%d,%d" % dims, "--raw-type", vtype,
+                            "--brick", "4", "--codec", codec, "--quiet"], check=True,
+                           stdout=subprocess.DEVNULL)
+            with open(out, "rb") as f:
+                seeds["%s_%s" % (name, codec)] = f.read()
+    return seeds
 
 
 if __name__ == "__main__":
     main()
+    write("fuzz_brick_store", brick_stores())

@@ -1,7 +1,7 @@
 // The pose service's stream options end to end (PoseServer + PoseClient or a
 // raw socket on loopback): clock sync stamps, max_rate_hz (latest wins),
-// object filter, by_id with descriptions, the UDP stream and its loss
-// accounting. No assertion depends on how fast the machine is.
+// object filter, by_id with descriptions (the UDP stream:
+// udp_stream_test.cc). No assertion depends on how fast the machine is.
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -16,36 +16,19 @@
 #include "server/base/clock.h"
 #include "server/net/pose_server.h"
 #include "tests/net/raw_client.h"
+#include "tests/net/stream_fixture.h"
 #include "tests/proto/fake_pose_service.h"
 
 namespace cvbar {
 namespace {
 
-using nettest::FakePoseService;
 using nettest::MakeFrame;
 using nettest::RawClient;
+using nettest::StreamFixture;
 using nettest::WaitUntil;
 
-class PoseStreamTest : public ::testing::Test {
+class PoseStreamTest : public StreamFixture {
  protected:
-  void StartServer(PoseServer::Options o = {}) {
-    o.port = 0;
-    server_ = std::make_unique<PoseServer>(&service_, o);
-    Status s = server_->Start();
-    ASSERT_TRUE(s.ok()) << s.ToString();
-  }
-  PoseClient::Options Opts() const {
-    return {.host = "127.0.0.1", .port = server_->port(), .client_name = "stream-test"};
-  }
-  // Connected and subscribed, the Subscribe seen by the server (a query is
-  // answered only after the messages before it).
-  std::unique_ptr<PoseClient> Subscribed(PoseClient::Options o) {
-    auto c = std::make_unique<PoseClient>(std::move(o));
-    EXPECT_TRUE(c->Connect().ok());
-    EXPECT_TRUE(c->Subscribe().ok());
-    EXPECT_TRUE(c->ListObjects().ok());
-    return c;
-  }
   // A raw subscriber, Hello read and the Subscribe seen by the server.
   static bool RawSubscribe(RawClient& raw, const v1::Subscribe& sub) {
     if (!raw.connected() || !raw.Read()) return false;
@@ -56,19 +39,6 @@ class PoseStreamTest : public ::testing::Test {
     q.mutable_query()->mutable_list_objects();
     return raw.Send(m) && raw.Send(q) && raw.ReadUntil(v1::Message::kReply).has_value();
   }
-  // Reads frames until one with this seq arrives; false on timeout.
-  static bool ReadUntilSeq(PoseClient& c, uint64_t seq, PoseFrame* last = nullptr) {
-    for (int i = 0; i < 2000; ++i) {
-      Result<PoseFrame> f = c.NextFrame(5000);
-      if (!f.ok()) return false;
-      if (last) *last = *f;
-      if (f->seq >= seq) return f->seq == seq;
-    }
-    return false;
-  }
-
-  FakePoseService service_;
-  std::unique_ptr<PoseServer> server_;
 };
 
 TEST_F(PoseStreamTest, HelloAndClockSyncCarryDaemonTimes) {
@@ -231,161 +201,7 @@ TEST_F(PoseStreamTest, DescriptionsComeOnSubscribeAndAgainWhenTheObjectSetChange
   }
 }
 
-TEST_F(PoseStreamTest, UdpStreamDeliversFramesWithStreamSeq) {
-  StartServer();
-  PoseClient::Options o = Opts();
-  o.udp = true;
-  auto c = Subscribed(o);
-  ASSERT_GT(c->udp_local_port(), 0);
-  EXPECT_TRUE(c->stream_stats().udp_active);
-  constexpr uint64_t kFrames = 50;
-  for (uint64_t seq = 1; seq <= kFrames; ++seq) {
-    server_->Publish(MakeFrame(seq));
-    std::this_thread::sleep_for(std::chrono::microseconds(200));
-  }
-  PoseFrame last;
-  ASSERT_TRUE(ReadUntilSeq(*c, kFrames, &last));
-  EXPECT_EQ(last.objects.size(), 3u);
-  const PoseClient::StreamStats s = c->stream_stats();
-  EXPECT_EQ(s.frames_received + s.frames_lost, kFrames);
-  EXPECT_EQ(s.udp_datagrams, s.frames_received);  // none came over TCP
-  EXPECT_EQ(s.udp_fallbacks, 0u);
-  EXPECT_EQ(server_->stats().udp_datagrams, kFrames);
-}
-
-TEST_F(PoseStreamTest, DatagramsAlreadyQueuedAreTakenWithoutWaiting) {
-  StartServer();
-  PoseClient::Options o = Opts();
-  o.udp = true;
-  auto c = Subscribed(o);
-  for (uint64_t seq = 1; seq <= 5; ++seq) server_->Publish(MakeFrame(seq));
-  // On loopback a datagram is in the receiver's queue when sendto returns.
-  ASSERT_TRUE(WaitUntil([&] { return server_->stats().udp_datagrams == 5; }));
-  Result<PoseFrame> f = c->NextFrame(0);  // no waiting: only what is queued
-  ASSERT_TRUE(f.ok()) << f.status().ToString();
-  EXPECT_EQ(f->seq, 5u);
-}
-
-TEST_F(PoseStreamTest, UdpLossIsCountedExactlyFromStreamSeqGaps) {
-  StartServer();
-  PoseClient::Options o = Opts();
-  o.udp = true;
-  o.drop_datagram_for_test = [](uint64_t stream_seq) { return stream_seq % 3 == 0; };
-  auto c = Subscribed(o);
-  constexpr uint64_t kFrames = 31;  // stream_seq 31 arrives; 3, 6, ..., 30 do not
-  for (uint64_t seq = 1; seq <= kFrames; ++seq) {
-    server_->Publish(MakeFrame(seq));
-    std::this_thread::sleep_for(std::chrono::microseconds(200));
-  }
-  ASSERT_TRUE(ReadUntilSeq(*c, kFrames));
-  const PoseClient::StreamStats s = c->stream_stats();
-  EXPECT_EQ(s.frames_lost, 10u);
-  EXPECT_EQ(s.frames_received, 21u);
-  EXPECT_EQ(s.frames_stale, 0u);
-}
-
-TEST_F(PoseStreamTest, LateAndDuplicateDatagramsAreIgnored) {
-  StartServer();
-  PoseClient::Options o = Opts();
-  o.udp = true;
-  o.udp_fallback_ms = 60'000;  // no fallback: nothing is published here
-  auto c = Subscribed(o);
-  const int port = c->udp_local_port();
-  ASSERT_GT(port, 0);
-  // Datagrams as the server would send them, from loopback (the server's address).
-  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  ASSERT_GE(fd, 0);
-  sockaddr_in to{};
-  to.sin_family = AF_INET;
-  to.sin_port = htons(static_cast<uint16_t>(port));
-  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  auto send = [&](uint64_t stream_seq, uint64_t seq) {
-    v1::Message m;
-    ToProto(MakeFrame(seq), m.mutable_pose_frame());
-    m.mutable_pose_frame()->set_stream_seq(stream_seq);
-    const std::string bytes = m.SerializeAsString();
-    ASSERT_EQ(
-        ::sendto(fd, bytes.data(), bytes.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof to),
-        static_cast<ssize_t>(bytes.size()));
-  };
-  send(5, 105);
-  send(3, 103);  // late
-  send(5, 205);  // duplicate
-  send(6, 106);
-  ::close(fd);
-  PoseFrame last;
-  ASSERT_TRUE(ReadUntilSeq(*c, 106, &last));
-  const PoseClient::StreamStats s = c->stream_stats();
-  EXPECT_EQ(s.frames_received, 2u);
-  EXPECT_EQ(s.frames_stale, 2u);
-  EXPECT_EQ(s.frames_lost, 4u);  // 1..4 never came (3 came too late to count)
-}
-
-// A datagram can overtake the descriptions (TCP) sent before it: the client
-// waits for them rather than hand out an unnamed object.
-TEST_F(PoseStreamTest, ByIdDatagramBeforeItsDescriptionsStillResolvesToNames) {
-  StartServer();
-  PoseClient::Options o = Opts();
-  o.udp = true;
-  o.by_id = true;
-  o.udp_fallback_ms = 60'000;
-  o.query_timeout_ms = 10'000;  // the bound on the wait for descriptions
-  auto c = Subscribed(o);       // described: head 1, wand 2 (ListObjects)
-  const int port = c->udp_local_port();
-  ASSERT_GT(port, 0);
-  // Id 3: obj0, the first new name the next Publish registers.
-  v1::Message m;
-  v1::PoseFrame* f = m.mutable_pose_frame();
-  f->set_seq(1);
-  f->set_stream_seq(1);
-  f->add_objects()->set_id(3);
-  const std::string bytes = m.SerializeAsString();
-  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  ASSERT_GE(fd, 0);
-  sockaddr_in to{};
-  to.sin_family = AF_INET;
-  to.sin_port = htons(static_cast<uint16_t>(port));
-  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(
-      ::sendto(fd, bytes.data(), bytes.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof to),
-      static_cast<ssize_t>(bytes.size()));
-  ::close(fd);
-  // The descriptions come later (ordering only, nothing is timed).
-  std::thread publisher([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    server_->Publish(MakeFrame(1));
-  });
-  Result<PoseFrame> got = c->NextFrame(5000);
-  publisher.join();
-  ASSERT_TRUE(got.ok()) << got.status().ToString();
-  ASSERT_EQ(got->objects.size(), 1u);
-  EXPECT_EQ(got->objects[0].name, "obj0");
-}
-
-TEST_F(PoseStreamTest, NoDatagramsMeansTcpFallback) {
-  StartServer();
-  PoseClient::Options o = Opts();
-  o.udp = true;
-  o.udp_fallback_ms = 200;
-  o.drop_datagram_for_test = [](uint64_t) { return true; };  // a firewall eats them all
-  auto c = Subscribed(o);
-  std::atomic<bool> stop{false};
-  std::thread publisher([&] {
-    for (uint64_t seq = 1; !stop; ++seq) {
-      server_->Publish(MakeFrame(seq));
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-  });
-  Result<PoseFrame> f = c->NextFrame(5000);  // arrives over TCP after the fallback
-  stop = true;
-  publisher.join();
-  ASSERT_TRUE(f.ok()) << f.status().ToString();
-  const PoseClient::StreamStats s = c->stream_stats();
-  EXPECT_EQ(s.udp_fallbacks, 1u);
-  EXPECT_FALSE(s.udp_active);
-  EXPECT_EQ(s.udp_datagrams, 0u);
-  EXPECT_GE(s.frames_received, 1u);
-}
+// The UDP stream and its loss accounting: tests/net/udp_stream_test.cc.
 
 TEST_F(PoseStreamTest, BadSubscribeOptionIsAnErrorNamingTheField) {
   StartServer();
