@@ -23,6 +23,73 @@ std::vector<std::string> Names(const SourceConfig& c) {
 
 }  // namespace
 
+// One row per option, laid out as in server/trackd/parameters.cc.
+// clang-format off
+// Rates: the fastest source is the pose generator's load test; 10 kHz keeps
+// its period at 100 us, which clock_nanosleep still meets.
+template <>
+const std::vector<OptionField<SourceConfig>>& OptionFieldsOf() {
+  using O = SourceConfig;
+  static const std::vector<OptionField<O>> f = {
+      {"fps", &O::fps, {0, 10000, "Hz"}, kFileOnly, "frame rate (0: video, the file's rate)"},
+      {"realtime", &O::realtime, kBool, kFileOnly, "pace delivery in real time"},
+      // File indices are printf'd into names of at most 9 digits (an int).
+      {"start_index", &O::start_index, {0, 1e9, "index"}, kFileOnly, "images: first file index"},
+      // Each object is a row of every PoseFrame; 1000 fill the largest frame.
+      {"objects", &O::objects, {1, 1000, "objects"}, kFileOnly, "poses: how many objects"},
+  };
+  return f;
+}
+
+template <>
+const std::vector<OptionField<SyntheticSourceConfig>>& OptionFieldsOf() {
+  using O = SyntheticSourceConfig;
+  static const std::vector<OptionField<O>> f = {
+      // Each camera is an image rendered per set (kMaxSourceCameras).
+      {"cameras", &O::cameras, {1, kMaxSourceCameras, "cameras"}, kFileOnly,
+       "cameras when source.cameras is empty"},
+      // 1e9 sets: half a year at 60 Hz.
+      {"frame_count", &O::frame_count, {-1, 1e9, "sets"}, kFileOnly,
+       "sets before the end (-1: endless)"},
+      // Scene time: t * 1e9 stays an exact nanosecond count up to 1e6 s
+      // (2^53 ns is 104 days), and the scenes repeat within minutes.
+      {"start_time_s", &O::start_time_s, {0, 1e6, "s"}, kFileOnly, "scene time of the first set"},
+      // 8-bit images: a sigma of 50 grey levels already buries a marker.
+      {"noise_sigma", &O::noise_sigma, {0, 50, "grey levels"}, kFileOnly, "sensor noise"},
+  };
+  return f;
+}
+
+template <>
+const std::vector<OptionField<V4l2SourceConfig>>& OptionFieldsOf() {
+  using O = V4l2SourceConfig;
+  static const std::vector<OptionField<O>> f = {
+      // No camera the front end accepts is wider than 4096 pixels (the
+      // tracking ranges assume it); below 16 no marker is more than a pixel.
+      // Bounded here, before any buffer is sized from them.
+      {"width", &O::width, {16, 4096, "pixels"}, kFileOnly, "requested width (even)"},
+      {"height", &O::height, {16, 4096, "pixels"}, kFileOnly, "requested height"},
+      // A ring of fewer than 2 drops every other frame; 32 is half a second
+      // at 60 Hz, more latency than tracking can use.
+      {"buffers", &O::buffers, {2, 32, "buffers"}, kFileOnly, "mmap buffers per camera"},
+      // Frames a second apart are no pair; a camera a further 10 s late is
+      // gone (frame_timeout_s reopens it).
+      {"pair_tolerance_ms", &O::pair_tolerance_ms, {0, 1000, "ms"}, kFileOnly,
+       "largest timestamp spread in a set (0: half a frame period)"},
+      {"max_wait_ms", &O::max_wait_ms, {0, 10000, "ms"}, kFileOnly,
+       "a late camera is left out after this (0: three frame periods)"},
+      // 10 ms is a frame period at 100 Hz: shorter reopens a healthy camera;
+      // an hour without a frame or a retry is no longer live tracking.
+      {"frame_timeout_s", &O::frame_timeout_s, {0.01, 3600, "s"}, kFileOnly,
+       "no frame this long: the camera is reopened"},
+      {"reconnect_interval_s", &O::reconnect_interval_s, {0.01, 3600, "s"}, kFileOnly,
+       "between reopen attempts"},
+  };
+  return f;
+}
+
+// clang-format on
+
 Status SourceConfig::Check() const {
   const bool files = kind == "images" || kind == "video";
   if (kind != "synthetic" && !files && kind != "v4l2" && kind != "recording" && kind != "poses") {
@@ -30,12 +97,16 @@ Status SourceConfig::Check() const {
         "source.kind: must be one of synthetic, images, video, v4l2, recording, poses (got \"" +
         kind + "\")");
   }
-  if (kind == "video" ? !(fps >= 0) : !(fps > 0 && fps <= 10000))
-    return InvalidArgument(kind == "video" ? "source.fps: must be >= 0 (0: the file's rate)"
-                                           : "source.fps: must be in (0, 10000]");
+  CVBAR_RETURN_IF_ERROR(CheckOptionFields("source", *this));
+  CVBAR_RETURN_IF_ERROR(CheckOptionFields("source.synthetic", synthetic));
+  CVBAR_RETURN_IF_ERROR(CheckOptionFields("source.v4l2", v4l2));
+  if (cameras.size() > static_cast<size_t>(kMaxSourceCameras))
+    return InvalidArgument("source.cameras: at most " + std::to_string(kMaxSourceCameras) +
+                           " cameras, not " + std::to_string(cameras.size()));
+  if (kind != "video" && fps == 0)
+    return InvalidArgument("source.fps: must be > 0 for kind " + kind +
+                           " (0, the file's own rate, is for video)");
   if (kind == "synthetic") {
-    if (cameras.empty() && synthetic.cameras < 1)
-      return InvalidArgument("source.synthetic.cameras: must be >= 1");
     bool known = false;
     std::string list;
     for (const auto& n : SceneNames()) {
@@ -46,8 +117,6 @@ Status SourceConfig::Check() const {
       return InvalidArgument("source.synthetic.scenario: unknown \"" + synthetic.scenario +
                              "\" (known: " + list + ")");
     }
-    if (!(synthetic.noise_sigma >= 0 && synthetic.noise_sigma <= 50))
-      return InvalidArgument("source.synthetic.noise_sigma: must be in [0, 50]");
   }
   if (kind == "images" || kind == "video" || kind == "v4l2") {
     if (cameras.empty()) return InvalidArgument("source.cameras: need at least one camera");
@@ -64,8 +133,6 @@ Status SourceConfig::Check() const {
       }
     }
   }
-  if (kind == "images" && start_index < 0)
-    return InvalidArgument("source.start_index: must be >= 0");
   if (kind == "v4l2") {
     V4l2Source::Options o;
     for (const auto& c : cameras) o.devices.push_back(c.device);
@@ -75,8 +142,6 @@ Status SourceConfig::Check() const {
   }
   if (kind == "recording" && recording.path.empty())
     return InvalidArgument("source.recording.path: missing");
-  if (kind == "poses" && !(objects >= 1 && objects <= 1000))
-    return InvalidArgument("source.objects: must be in [1, 1000], got " + std::to_string(objects));
   return OkStatus();
 }
 

@@ -50,6 +50,7 @@
 #include <string>
 #include <vector>
 
+#include "server/base/option_table.h"
 #include "server/base/status.h"
 #include "server/vision/camera.h"
 #include "server/vision/frame.h"
@@ -89,6 +90,13 @@ class FrameSource {
 // ---------------------------------------------------------------------------
 // Configuration: a plain struct the daemon fills from its YAML "source:" map
 // (field names below are the YAML keys).
+//
+// Every numeric field has a physical range, declared once in the option
+// tables of frame_source.cc (server/base/option_table.h) with its reason:
+// SourceConfig::Check() checks each of them before anything is built or
+// allocated from them, and the config reader reads the keys from the same
+// tables. What MakeFrameSource builds from a config that passed Check()
+// cannot abort. README (The config file) lists the ranges.
 
 struct SourceCameraConfig {
   // Label in status and recordings; default "cam<i>" (v4l2: the device).
@@ -104,7 +112,7 @@ struct SyntheticSourceConfig {
   std::string scenario = "default";  // SceneNames() in server/sim/scenarios.h
   int cameras = 2;                   // used when source.cameras is empty
   uint64_t seed = 1;                 // sensor noise
-  int64_t frame_count = -1;          // < 0: endless; else OUT_OF_RANGE after this many sets
+  int64_t frame_count = -1;          // -1: endless; else OUT_OF_RANGE after this many sets
   double start_time_s = 0.0;         // scene time of the first set
   double noise_sigma = 2.0;          // grey levels
 };
@@ -113,7 +121,7 @@ struct V4l2SourceConfig {
   int width = 640;
   int height = 480;
   std::string pixel_format = "YUYV";  // "YUYV" or "MJPEG"
-  int buffers = 4;                    // mmap buffers per camera, 2..32
+  int buffers = 4;                    // mmap buffers per camera
   double pair_tolerance_ms = 0.0;     // max timestamp spread in a set; 0: half a frame period
   double max_wait_ms = 0.0;           // a late camera is left out after this; 0: 3 frame periods
   double frame_timeout_s = 1.0;       // no frame this long: the camera is reopened
@@ -127,18 +135,35 @@ struct RecordingSourceConfig {
 struct SourceConfig {
   std::string kind = "synthetic";  // synthetic | images | video | v4l2 | recording | poses
   std::vector<SourceCameraConfig> cameras;
-  double fps = 60.0;      // synthetic/images: the clock; v4l2: requested; video: 0 = the file's
+  double fps = 60.0;      // synthetic/images/poses: the clock; v4l2: asked; video: 0 = the file's
   bool realtime = false;  // pace delivery at the (recorded) rate against CLOCK_MONOTONIC
   int start_index = 0;    // images: first file index
   std::string timestamps_path;  // images/video: optional per-frame times (file_sources.h)
   SyntheticSourceConfig synthetic;
   V4l2SourceConfig v4l2;
   RecordingSourceConfig recording;
-  int objects = 8;  // poses: how many objects, [1, 1000]
+  int objects = 8;  // poses: how many objects
 
-  // Names the first bad field: "source.cameras[1].pattern: missing".
+  // Names the first bad field: first the ranges of every section (also of
+  // the sections the kind does not use: a bad value is a mistake wherever it
+  // is), "source.v4l2.width: must be in [16, 4096] pixels, not 100000"; then
+  // the kind's own rules, "source.cameras[1].pattern: missing".
   Status Check() const;
 };
+
+// The largest camera list: a rig of more than 16 cameras is more than one
+// room needs, and each camera is a capture thread and an image per set.
+inline constexpr int kMaxSourceCameras = 16;
+
+// The option tables (frame_source.cc): the numeric fields of source.*,
+// source.synthetic and source.v4l2 (seed, kind, names and paths are read by
+// hand: a seed is any 64-bit value).
+template <>
+const std::vector<OptionField<SourceConfig>>& OptionFieldsOf();
+template <>
+const std::vector<OptionField<SyntheticSourceConfig>>& OptionFieldsOf();
+template <>
+const std::vector<OptionField<V4l2SourceConfig>>& OptionFieldsOf();
 
 // Builds (does not start) the source the config describes; fails with the
 // Check() message or when the scenario/rig cannot be built.

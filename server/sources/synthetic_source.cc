@@ -18,9 +18,14 @@ std::vector<std::string> RigNames(const SyntheticRig& rig) {
 }  // namespace
 
 Status SyntheticSource::Options::Check() const {
-  if (!(fps > 0 && fps <= 10000)) return InvalidArgument("source.fps: must be in (0, 10000]");
-  if (!std::isfinite(start_time_s))
-    return InvalidArgument("source.synthetic.start_time_s: must be finite");
+  // The config's ranges (frame_source.cc's tables), for a source built by hand.
+  SourceConfig c;
+  c.fps = fps;
+  c.synthetic.frame_count = frame_count;
+  c.synthetic.start_time_s = start_time_s;
+  CVBAR_RETURN_IF_ERROR(CheckOptionFields("source", c));
+  CVBAR_RETURN_IF_ERROR(CheckOptionFields("source.synthetic", c.synthetic));
+  if (fps == 0) return InvalidArgument("source.fps: must be > 0");
   return OkStatus();
 }
 

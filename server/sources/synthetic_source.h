@@ -32,9 +32,12 @@ class SyntheticSource : public FrameSource {
   struct Options {
     double fps = 60.0;
     bool realtime = false;
-    int64_t frame_count = -1;  // < 0: endless
+    int64_t frame_count = -1;  // -1: endless
     double start_time_s = 0.0;
-    Status Check() const;  // "source.fps: must be > 0"
+    // The ranges of source.fps, source.synthetic.frame_count and
+    // .start_time_s (frame_source.h): "source.fps: must be in [0, 10000] Hz,
+    // not 20000"; "source.fps: must be > 0".
+    Status Check() const;
   };
 
   SyntheticSource(SyntheticRig rig, Options options);  // aborts on bad options

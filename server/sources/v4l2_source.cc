@@ -419,22 +419,14 @@ Status V4l2Source::Options::Check() const {
     if (devices[i].empty())
       return InvalidArgument("source.cameras[" + std::to_string(i) + "].device: missing");
   }
-  if (!(fps > 0 && fps <= 1000)) return InvalidArgument("source.fps: must be in (0, 1000]");
-  if (v4l2.width <= 0 || (v4l2.width & 1))
-    return InvalidArgument("source.v4l2.width: must be even and > 0");
-  if (v4l2.height <= 0) return InvalidArgument("source.v4l2.height: must be > 0");
+  // UVC cameras stream at most some hundreds of frames a second.
+  if (!(fps > 0 && fps <= 1000))
+    return InvalidArgument("source.fps: must be in (0, 1000] Hz for v4l2");
+  CVBAR_RETURN_IF_ERROR(CheckOptionFields("source.v4l2", v4l2));  // frame_source.cc
+  if (v4l2.width & 1) return InvalidArgument("source.v4l2.width: must be even (YUYV pairs pixels)");
   if (FourccFromName(v4l2.pixel_format) == 0)
     return InvalidArgument("source.v4l2.pixel_format: must be YUYV or MJPEG (got \"" +
                            v4l2.pixel_format + "\")");
-  if (v4l2.buffers < 2 || v4l2.buffers > 32)
-    return InvalidArgument("source.v4l2.buffers: must be in [2, 32]");
-  if (!(v4l2.pair_tolerance_ms >= 0))
-    return InvalidArgument("source.v4l2.pair_tolerance_ms: must be >= 0");
-  if (!(v4l2.max_wait_ms >= 0)) return InvalidArgument("source.v4l2.max_wait_ms: must be >= 0");
-  if (!(v4l2.frame_timeout_s > 0))
-    return InvalidArgument("source.v4l2.frame_timeout_s: must be > 0");
-  if (!(v4l2.reconnect_interval_s > 0))
-    return InvalidArgument("source.v4l2.reconnect_interval_s: must be > 0");
   return OkStatus();
 }
 

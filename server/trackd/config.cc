@@ -4,6 +4,7 @@
 #include <netinet/in.h>
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
 #include <filesystem>
 
 #include "server/base/file_util.h"
@@ -23,6 +24,9 @@ network:
   max_clients: 64
   hello_timeout_s: 5   # a client's first message must come within this
   write_timeout_s: 2   # a client whose writes stall this long is dropped
+  udp_port: -1         # the UDP stream: -1 the TCP port's number, 0 any, > 0 exactly
+  udp_lease_s: 5       # a client's UDP handshake holds this long
+  udp_max_rate_hz: 2000  # datagrams per second per session, at most
   # token_file: tokens  # required unless bind is loopback (README: Security model)
 canvas:            # the projection canvas, metres; the world frame's origin is its centre
   width_m: 0.6
@@ -148,14 +152,11 @@ std::string Resolve(const std::string& base_dir, const std::string& p) {
 
 Status ParseSource(const YamlFields& f, const std::string& base_dir, SourceConfig* c) {
   CVBAR_RETURN_IF_ERROR(f.Get("kind", &c->kind));
-  CVBAR_RETURN_IF_ERROR(f.Get("fps", &c->fps));
-  CVBAR_RETURN_IF_ERROR(f.Get("realtime", &c->realtime));
-  CVBAR_RETURN_IF_ERROR(f.Get("start_index", &c->start_index));
+  CVBAR_RETURN_IF_ERROR(ReadOptionFields(f, c));  // fps, realtime, start_index, objects
   CVBAR_RETURN_IF_ERROR(f.Get("timestamps", &c->timestamps_path));
   c->timestamps_path = Resolve(base_dir, c->timestamps_path);
   CVBAR_RETURN_IF_ERROR(f.Get("path", &c->recording.path));
   c->recording.path = Resolve(base_dir, c->recording.path);
-  CVBAR_RETURN_IF_ERROR(f.Get("objects", &c->objects));  // kind poses: the load generator
   if (f.Has("cameras")) {
     const YAML::Node cams = f.Node("cameras");
     if (!cams.IsSequence()) return InvalidArgument(f.Where("cameras") + ": expected a list");
@@ -177,24 +178,15 @@ Status ParseSource(const YamlFields& f, const std::string& base_dir, SourceConfi
     YamlFields s(f.Node("synthetic"), f.Where("synthetic"));
     SyntheticSourceConfig& o = c->synthetic;
     CVBAR_RETURN_IF_ERROR(s.Get("scenario", &o.scenario));
-    CVBAR_RETURN_IF_ERROR(s.Get("cameras", &o.cameras));
-    CVBAR_RETURN_IF_ERROR(s.Get("seed", &o.seed));
-    CVBAR_RETURN_IF_ERROR(s.Get("frame_count", &o.frame_count));
-    CVBAR_RETURN_IF_ERROR(s.Get("start_time_s", &o.start_time_s));
-    CVBAR_RETURN_IF_ERROR(s.Get("noise_sigma", &o.noise_sigma));
+    CVBAR_RETURN_IF_ERROR(s.Get("seed", &o.seed));  // any 64-bit value
+    CVBAR_RETURN_IF_ERROR(ReadOptionFields(s, &o));
     CVBAR_RETURN_IF_ERROR(s.NoOthers());
   }
   {
     YamlFields v(f.Node("v4l2"), f.Where("v4l2"));
     V4l2SourceConfig& o = c->v4l2;
-    CVBAR_RETURN_IF_ERROR(v.Get("width", &o.width));
-    CVBAR_RETURN_IF_ERROR(v.Get("height", &o.height));
     CVBAR_RETURN_IF_ERROR(v.Get("pixel_format", &o.pixel_format));
-    CVBAR_RETURN_IF_ERROR(v.Get("buffers", &o.buffers));
-    CVBAR_RETURN_IF_ERROR(v.Get("pair_tolerance_ms", &o.pair_tolerance_ms));
-    CVBAR_RETURN_IF_ERROR(v.Get("max_wait_ms", &o.max_wait_ms));
-    CVBAR_RETURN_IF_ERROR(v.Get("frame_timeout_s", &o.frame_timeout_s));
-    CVBAR_RETURN_IF_ERROR(v.Get("reconnect_interval_s", &o.reconnect_interval_s));
+    CVBAR_RETURN_IF_ERROR(ReadOptionFields(v, &o));
     CVBAR_RETURN_IF_ERROR(v.NoOthers());
   }
   return f.NoOthers();
@@ -331,18 +323,14 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
   {
     YamlFields n(f.Node("network"), "network");
     CVBAR_RETURN_IF_ERROR(n.Get("bind", &c->network.bind_address));
-    CVBAR_RETURN_IF_ERROR(n.Get("port", &c->network.port));
-    CVBAR_RETURN_IF_ERROR(n.Get("max_clients", &c->network.max_clients));
-    CVBAR_RETURN_IF_ERROR(n.Get("hello_timeout_s", &c->network.hello_timeout_s));
-    CVBAR_RETURN_IF_ERROR(n.Get("write_timeout_s", &c->network.write_timeout_s));
+    CVBAR_RETURN_IF_ERROR(ReadOptionFields(n, &c->network));
     CVBAR_RETURN_IF_ERROR(n.Get("token_file", &c->network.token_file));
     c->network.token_file = Resolve(base_dir, c->network.token_file);
     CVBAR_RETURN_IF_ERROR(n.NoOthers());
   }
   {
     YamlFields n(f.Node("canvas"), "canvas");
-    CVBAR_RETURN_IF_ERROR(n.Get("width_m", &c->canvas.width_m));
-    CVBAR_RETURN_IF_ERROR(n.Get("height_m", &c->canvas.height_m));
+    CVBAR_RETURN_IF_ERROR(ReadOptionFields(n, &c->canvas));
     CVBAR_RETURN_IF_ERROR(n.NoOthers());
   }
   CVBAR_RETURN_IF_ERROR(ParseSource(YamlFields(f.Node("source"), "source"), base_dir, &c->source));
@@ -360,11 +348,10 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
   CVBAR_RETURN_IF_ERROR(ParseList(f, "objects", &c->tracker.objects, ParseObject));
   CVBAR_RETURN_IF_ERROR(ParseList(f, "world", &c->world, ParseWorldNode));
   CVBAR_RETURN_IF_ERROR(ParsePipeline(YamlFields(f.Node("pipeline"), "pipeline"), &c->tracker));
-  CVBAR_RETURN_IF_ERROR(f.Get("history_s", &c->history_s));
-  CVBAR_RETURN_IF_ERROR(f.Get("max_extrapolation_s", &c->max_extrapolation_s));
-  CVBAR_RETURN_IF_ERROR(f.Get("stats_interval_s", &c->stats_interval_s));
+  CVBAR_RETURN_IF_ERROR(ReadOptionFields(f, c));  // history_s, max_extrapolation_s, ...
   CVBAR_RETURN_IF_ERROR(f.NoOthers());
 
+  CVBAR_RETURN_IF_ERROR(CheckOptionFields("", *c));
   CVBAR_RETURN_IF_ERROR(c->network.Check());
   CVBAR_RETURN_IF_ERROR(c->canvas.Check());
   CVBAR_RETURN_IF_ERROR(c->source.Check());
@@ -378,13 +365,6 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
       return InvalidArgument("world[" + std::to_string(i) + "].object: no object named '" +
                              n.tracked_object + "'");
   }
-  if (!(c->history_s > 0 && c->history_s <= 600))
-    return InvalidArgument("history_s: must be in (0, 600] seconds");
-  if (!(c->max_extrapolation_s >= 0 && c->max_extrapolation_s <= 1))
-    return InvalidArgument("max_extrapolation_s: must be in [0, 1] seconds");
-  // A health line at least once a day; NaN fails too.
-  if (!(c->stats_interval_s >= 0 && c->stats_interval_s <= 86400))
-    return InvalidArgument("stats_interval_s: must be in [0, 86400] seconds");
   return OkStatus();
 }
 
@@ -420,29 +400,89 @@ Status CheckTrackerOptions(const TrackerOptions& t) {
   return t.Check();
 }
 
+// One row per option, laid out as in server/trackd/parameters.cc.
+// clang-format off
+template <>
+const std::vector<OptionField<NetworkOptions>>& OptionFieldsOf() {
+  using O = NetworkOptions;
+  static const std::vector<OptionField<O>> f = {
+      {"port", &O::port, {0, 65535, ""}, kFileOnly, "TCP port (0: any free port)"},
+      // Each client is a socket, a send queue and a slot in every fan-out.
+      {"max_clients", &O::max_clients, {1, 4096, "clients"}, kFileOnly, "client limit"},
+      // The server counts milliseconds; an hour is no longer a handshake or
+      // a stall.
+      {"hello_timeout_s", &O::hello_timeout_s, {1e-3, 3600, "s"}, kFileOnly,
+       "a client's first message must come within this"},
+      {"write_timeout_s", &O::write_timeout_s, {1e-3, 3600, "s"}, kFileOnly,
+       "a client whose writes stall this long is dropped"},
+      {"udp_port", &O::udp_port, {-1, 65535, ""}, kFileOnly,
+       "UDP port (-1: the TCP port's number, 0: any)"},
+      // Clients renew every lease / 5: under 0.1 s that is a renewal every
+      // couple of frames; a lease of 10 minutes streams to a vanished client
+      // for that long.
+      {"udp_lease_s", &O::udp_lease_s, {0.1, 600, "s"}, kFileOnly,
+       "a UDP handshake holds this long"},
+      // One datagram per PoseFrame, and no source is faster than 10 kHz
+      // (source.fps).
+      {"udp_max_rate_hz", &O::udp_max_rate_hz, {1, 10000, "Hz"}, kFileOnly,
+       "datagrams per second per session, at most"},
+  };
+  return f;
+}
+
+template <>
+const std::vector<OptionField<CanvasOptions>>& OptionFieldsOf() {
+  using O = CanvasOptions;
+  // A projection canvas is a screen or a wall: under 100 m.
+  static const std::vector<OptionField<O>> f = {
+      {"width_m", &O::width_m, {0, 100, "m", true, true}, kFileOnly, "canvas width"},
+      {"height_m", &O::height_m, {0, 100, "m", true, true}, kFileOnly, "canvas height"},
+  };
+  return f;
+}
+
+template <>
+const std::vector<OptionField<DaemonConfig>>& OptionFieldsOf() {
+  using O = DaemonConfig;
+  static const std::vector<OptionField<O>> f = {
+      // Ten minutes of history at 1 kHz is 600k poses per object.
+      {"history_s", &O::history_s, {0, 600, "s", true}, kFileOnly, "pose history kept"},
+      // A second past the newest measurement a prediction is a guess.
+      {"max_extrapolation_s", &O::max_extrapolation_s, {0, 1, "s"}, kFileOnly,
+       "how far past the newest measurement a pose may be predicted"},
+      // A health line at least once a day; 0: never.
+      {"stats_interval_s", &O::stats_interval_s, {0, 86400, "s"}, kFileOnly,
+       "seconds between health lines (0: none)"},
+  };
+  return f;
+}
+
+// clang-format on
+
 Status NetworkOptions::Check() const {
   if (bind_address.empty()) return InvalidArgument("network.bind: must not be empty");
-  if (port < 0 || port > 65535) return InvalidArgument("network.port: must be in [0, 65535]");
-  if (max_clients < 1 || max_clients > 4096)
-    return InvalidArgument("network.max_clients: must be in [1, 4096]");
-  // At least 1 ms (the server counts milliseconds), at most an hour.
-  if (!(hello_timeout_s >= 1e-3 && hello_timeout_s <= 3600))
-    return InvalidArgument("network.hello_timeout_s: must be in [0.001, 3600] seconds");
-  if (!(write_timeout_s >= 1e-3 && write_timeout_s <= 3600))
-    return InvalidArgument("network.write_timeout_s: must be in [0.001, 3600] seconds");
+  CVBAR_RETURN_IF_ERROR(CheckOptionFields("network", *this));
   if (token_file.empty() && !IsLoopbackAddress(bind_address))
     return InvalidArgument("network.token_file: required when network.bind is " + bind_address +
                            " (not a loopback address); see README, Security model");
   return OkStatus();
 }
 
-Status CanvasOptions::Check() const {
-  if (!(width_m > 0 && width_m < 100))
-    return InvalidArgument("canvas.width_m: must be in (0, 100)");
-  if (!(height_m > 0 && height_m < 100))
-    return InvalidArgument("canvas.height_m: must be in (0, 100)");
-  return OkStatus();
+PoseServer::Options NetworkOptions::ServerOptions() const {
+  PoseServer::Options o;
+  o.bind_address = bind_address;
+  o.port = port;
+  o.max_clients = max_clients;
+  o.hello_timeout_ms = static_cast<int>(std::lround(hello_timeout_s * 1e3));
+  o.write_timeout_ms = static_cast<int>(std::lround(write_timeout_s * 1e3));
+  o.token_file = token_file;
+  o.udp_port = udp_port;
+  o.udp_lease_ms = static_cast<int>(std::lround(udp_lease_s * 1e3));
+  o.udp_max_datagrams_per_s = udp_max_rate_hz;
+  return o;
 }
+
+Status CanvasOptions::Check() const { return CheckOptionFields("canvas", *this); }
 
 const std::string& EmbeddedDefaultConfigYaml() {
   static const std::string s = kEmbeddedDefault;

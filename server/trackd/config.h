@@ -7,14 +7,26 @@
 //   "trackd.yaml: pipeline.motion.still_y: must be <= motion.history_x"
 //   "trackd.yaml: objects[1].markers[0]: no marker named 'wand.tip'"
 //   "trackd.yaml: network.prot: unknown field"
+//   "trackd.yaml: network.udp_lease_s: must be in [0.1, 600] s, not 0"
+//
+// Every numeric field has a physical range, declared once in an option
+// table (server/base/option_table.h) beside the reason for it: network,
+// canvas and the top-level numbers here (config.cc), source.* in
+// server/sources/frame_source.cc, the tracking sections in
+// server/trackd/parameters.cc. The file is read from the tables; each
+// struct's Check() checks their ranges (the top-level numbers: ParseConfig,
+// and cvbar-trackd for --stats-interval), so a struct filled another way
+// gets the same checks.
 #pragma once
 
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "server/base/option_table.h"
 #include "server/base/service_types.h"
 #include "server/base/status.h"
+#include "server/net/pose_server.h"
 #include "server/sources/frame_source.h"
 #include "server/vision/tracker.h"
 
@@ -33,13 +45,26 @@ struct NetworkOptions {
   // lines, mode 0600). Required when bind_address is not a loopback address;
   // when given, every client must authenticate. Relative to the config file.
   std::string token_file;
+  // The UDP stream, on bind_address: udp_port -1: the TCP port's number
+  // (any free port when that is taken); 0: any free port; > 0: exactly this
+  // port, or the daemon does not start. A client's handshake holds its
+  // endpoint for udp_lease_s (clients renew every lease / 5); a session gets
+  // at most udp_max_rate_hz datagrams a second (PoseServer::Options
+  // udp_port, udp_lease_ms, udp_max_datagrams_per_s).
+  int udp_port = -1;
+  double udp_lease_s = 5.0;
+  double udp_max_rate_hz = 2000;
+  // The ranges of the table, then: bind not empty, a token file unless bind
+  // is loopback. "network.port: must be in [0, 65535], not 70000".
   Status Check() const;
+  // The pose server's options these give (the others keep their defaults).
+  PoseServer::Options ServerOptions() const;
 };
 
 struct CanvasOptions {
   double width_m = 0.6;  // the canvas, centred on the world origin in z = 0
   double height_m = 0.45;
-  Status Check() const;
+  Status Check() const;  // the ranges: "canvas.width_m: must be in (0, 100) m, not 0"
 };
 
 struct DaemonConfig {
@@ -68,6 +93,16 @@ struct DaemonConfig {
   // Log a health line every this many seconds; 0: never.
   double stats_interval_s = 5.0;
 };
+
+// The option tables of the sections above (config.cc): network's numbers,
+// canvas, and DaemonConfig's top-level numbers (history_s,
+// max_extrapolation_s, stats_interval_s).
+template <>
+const std::vector<OptionField<NetworkOptions>>& OptionFieldsOf();
+template <>
+const std::vector<OptionField<CanvasOptions>>& OptionFieldsOf();
+template <>
+const std::vector<OptionField<DaemonConfig>>& OptionFieldsOf();
 
 // The YAML text of the embedded default.
 const std::string& EmbeddedDefaultConfigYaml();

@@ -124,14 +124,7 @@ Status Daemon::Run() {
   }
   CVBAR_LOG(kInfo, "trackd", "source: %s", source_->Describe().c_str());
   if (!run_.offline) {
-    PoseServer::Options so;
-    so.bind_address = config_.network.bind_address;
-    so.port = config_.network.port;
-    so.max_clients = config_.network.max_clients;
-    so.hello_timeout_ms = static_cast<int>(std::lround(config_.network.hello_timeout_s * 1e3));
-    so.write_timeout_ms = static_cast<int>(std::lround(config_.network.write_timeout_s * 1e3));
-    so.token_file = config_.network.token_file;
-    server_ = std::make_unique<PoseServer>(this, so);
+    server_ = std::make_unique<PoseServer>(this, config_.network.ServerOptions());
   }
   Status result = StartSinks();
   running_ = result.ok();

@@ -2,7 +2,6 @@
 
 #include <yaml-cpp/yaml.h>
 
-#include <charconv>
 #include <cmath>
 #include <functional>
 #include <type_traits>
@@ -13,37 +12,7 @@
 
 namespace cvbar {
 
-bool OptionRange::Contains(double v) const {
-  return (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi);  // NaN: false
-}
-
 namespace {
-
-std::string Text(bool v) { return v ? "true" : "false"; }
-std::string Text(int v) { return std::to_string(v); }
-std::string Text(double v) {
-  char buf[32];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v);  // shortest round-trip form
-  return std::string(buf, r.ptr);
-}
-
-// One row of the table: an option of the section struct S.
-template <typename S>
-struct Field {
-  const char* key;
-  std::variant<bool S::*, int S::*, double S::*> member;
-  OptionRange range;  // numeric fields only
-  bool runtime;       // a run-time parameter (SetParameter)
-  const char* help;
-};
-
-constexpr bool kRuntime = true;
-constexpr bool kFileOnly = false;
-constexpr OptionRange kBool{};  // booleans have no range
-
-// The tables, one per section struct, in the order of the struct.
-template <typename S>
-const std::vector<Field<S>>& FieldsOf();
 
 // Image-space limits: no camera the front end accepts is wider than 4096
 // pixels, so no window, run or pad can be longer, and no blob larger than
@@ -54,10 +23,12 @@ constexpr double kMaxImageArea = kMaxImagePx * kMaxImagePx;
 // pixels no longer tells any two markers apart, so it is the largest useful.
 constexpr double kMaxGatePx = 100;
 
+}  // namespace
+
 template <>
-const std::vector<Field<MotionFilterOptions>>& FieldsOf() {
+const std::vector<OptionField<MotionFilterOptions>>& OptionFieldsOf() {
   using O = MotionFilterOptions;
-  static const std::vector<Field<O>> f = {
+  static const std::vector<OptionField<O>> f = {
       // The history is a bit per frame in one byte.
       {"history_x", &O::history_x, {1, 8, "frames"}, kFileOnly, "still/not-still history"},
       {"still_y", &O::still_y, {1, 8, "frames"}, kFileOnly, "still frames to rejoin (<= history_x)"},
@@ -79,9 +50,9 @@ const std::vector<Field<MotionFilterOptions>>& FieldsOf() {
 }
 
 template <>
-const std::vector<Field<ColourFilterOptions>>& FieldsOf() {
+const std::vector<OptionField<ColourFilterOptions>>& OptionFieldsOf() {
   using O = ColourFilterOptions;
-  static const std::vector<Field<O>> f = {
+  static const std::vector<OptionField<O>> f = {
       {"grey_world", &O::grey_world, kBool, kRuntime,
        "correct the illumination colour (grey world)"},
       {"grey_world_step_px", &O::grey_world_step_px, {1, 256, "pixels"}, kFileOnly,
@@ -98,9 +69,9 @@ const std::vector<Field<ColourFilterOptions>>& FieldsOf() {
 }
 
 template <>
-const std::vector<Field<BlobFilterOptions>>& FieldsOf() {
+const std::vector<OptionField<BlobFilterOptions>>& OptionFieldsOf() {
   using O = BlobFilterOptions;
-  static const std::vector<Field<O>> f = {
+  static const std::vector<OptionField<O>> f = {
       {"eight_connected", &O::eight_connected, kBool, kFileOnly, "8- (not 4-) connected"},
       {"fill_rows", &O::fill_rows, kBool, kFileOnly, "fill rows before measuring"},
       {"subpixel", &O::subpixel, kBool, kFileOnly, "subpixel disc-edge centroids"},
@@ -118,9 +89,9 @@ const std::vector<Field<BlobFilterOptions>>& FieldsOf() {
 }
 
 template <>
-const std::vector<Field<FrontEndOptions>>& FieldsOf() {
+const std::vector<OptionField<FrontEndOptions>>& OptionFieldsOf() {
   using O = FrontEndOptions;
-  static const std::vector<Field<O>> f = {
+  static const std::vector<OptionField<O>> f = {
       {"use_motion_filter", &O::use_motion_filter, kBool, kRuntime,
        "search moving regions (false: only around predictions)"},
       {"window_px", &O::window_px, {1, kMaxImagePx, "pixels"}, kRuntime,
@@ -135,9 +106,9 @@ const std::vector<Field<FrontEndOptions>>& FieldsOf() {
 }
 
 template <>
-const std::vector<Field<CorrespondenceOptions>>& FieldsOf() {
+const std::vector<OptionField<CorrespondenceOptions>>& OptionFieldsOf() {
   using O = CorrespondenceOptions;
-  static const std::vector<Field<O>> f = {
+  static const std::vector<OptionField<O>> f = {
       {"max_epipolar_px", &O::max_epipolar_px, {0, kMaxGatePx, "pixels", true}, kRuntime,
        "epipolar distance gate"},
       {"max_reprojection_px", &O::max_reprojection_px, {0, kMaxGatePx, "pixels", true}, kRuntime,
@@ -149,9 +120,9 @@ const std::vector<Field<CorrespondenceOptions>>& FieldsOf() {
 }
 
 template <>
-const std::vector<Field<TriangulationOptions>>& FieldsOf() {
+const std::vector<OptionField<TriangulationOptions>>& OptionFieldsOf() {
   using O = TriangulationOptions;
-  static const std::vector<Field<O>> f = {
+  static const std::vector<OptionField<O>> f = {
       {"max_reprojection_px", &O::max_reprojection_px, {0, kMaxGatePx, "pixels", true}, kRuntime,
        "outlier view gate"},
       // Tracking happens in a room: nothing is 100 m in front of a camera.
@@ -164,11 +135,11 @@ const std::vector<Field<TriangulationOptions>>& FieldsOf() {
 }
 
 template <>
-const std::vector<Field<RigidBodyOptions>>& FieldsOf() {
+const std::vector<OptionField<RigidBodyOptions>>& OptionFieldsOf() {
   using O = RigidBodyOptions;
   // Marker layouts are hand-held or head-worn, some 10 cm across: a residual
   // or tolerance of 10 cm fits any layout, so it is the largest meaningful.
-  static const std::vector<Field<O>> f = {
+  static const std::vector<OptionField<O>> f = {
       {"max_rms_m", &O::max_rms_m, {0, 0.1, "m", true}, kRuntime,
        "largest rigid-body fit residual"},
       {"distance_tolerance_m", &O::distance_tolerance_m, {0, 0.1, "m", true}, kFileOnly,
@@ -182,7 +153,7 @@ const std::vector<Field<RigidBodyOptions>>& FieldsOf() {
 }
 
 template <>
-const std::vector<Field<FilterOptions>>& FieldsOf() {
+const std::vector<OptionField<FilterOptions>>& OptionFieldsOf() {
   using O = FilterOptions;
   // Tracked objects are worn or hand-held in a room: speeds below 100 m/s
   // and 100 rad/s. Process densities: q (m/s^2)^2/Hz lets the velocity move
@@ -192,7 +163,7 @@ const std::vector<Field<FilterOptions>>& FieldsOf() {
   // (radian) of noise means nothing is measured. These bounds also keep
   // every square and product of the Kalman update finite and its innovation
   // variance positive. Rates in Hz: 1 kHz is the fastest source.
-  static const std::vector<Field<O>> f = {
+  static const std::vector<OptionField<O>> f = {
       {"kalman_accel_psd", &O::kalman_accel_psd, {1e-12, 1e4, "(m/s^2)^2/Hz"}, kRuntime,
        "Kalman white-acceleration density"},
       {"kalman_measurement_sigma_m", &O::kalman_measurement_sigma_m, {1e-6, 1, "m"}, kRuntime,
@@ -232,6 +203,8 @@ const std::vector<Field<FilterOptions>>& FieldsOf() {
   return f;
 }
 
+namespace {
+
 // The sections of TrackerOptions with a table, by config path.
 template <typename Fn>
 Status ForEachPipelineSection(const TrackerOptions& t, Fn fn) {
@@ -243,18 +216,6 @@ Status ForEachPipelineSection(const TrackerOptions& t, Fn fn) {
   CVBAR_RETURN_IF_ERROR(fn("pipeline.correspondence", t.correspondence));
   CVBAR_RETURN_IF_ERROR(fn("pipeline.triangulation", t.triangulation));
   return fn("pipeline.rigid_body", t.rigid_body);
-}
-
-template <typename S>
-Status CheckFields(const std::string& where, const S& s) {
-  for (const Field<S>& f : FieldsOf<S>()) {
-    if (std::holds_alternative<bool S::*>(f.member)) continue;
-    const double v = std::visit([&](auto m) { return static_cast<double>(s.*m); }, f.member);
-    if (!f.range.Contains(v))
-      return InvalidArgument(where + "." + f.key + ": must be in " + f.range.Text() + ", not " +
-                             Text(v));
-  }
-  return OkStatus();
 }
 
 // One run-time parameter.
@@ -290,7 +251,7 @@ Status Parse(const std::string& key, const std::string& value, T* out) {
 template <typename S>
 void AddDefs(const std::string& prefix, std::function<S*(TrackerOptions*)> section,
              std::vector<Def>* out) {
-  for (const Field<S>& f : FieldsOf<S>()) {
+  for (const OptionField<S>& f : OptionFieldsOf<S>()) {
     if (!f.runtime) continue;
     Def d;
     d.key = prefix + f.key;
@@ -298,7 +259,7 @@ void AddDefs(const std::string& prefix, std::function<S*(TrackerOptions*)> secti
     if (!std::holds_alternative<bool S::*>(f.member)) d.help += ", " + f.range.Text();
     d.get = [section, m = f.member](const TrackerOptions& o) {
       const S* s = section(const_cast<TrackerOptions*>(&o));
-      return std::visit([s](auto p) { return Text(s->*p); }, m);
+      return std::visit([s](auto p) { return OptionText(s->*p); }, m);
     };
     d.set = [section, m = f.member, key = d.key](const std::string& value, TrackerOptions* o) {
       S* s = section(o);
@@ -347,36 +308,12 @@ std::vector<Def> Defs(const TrackerOptions& options) {
 
 }  // namespace
 
-std::string OptionRange::Text() const {
-  std::string s = (lo_open ? "(" : "[") + cvbar::Text(lo) + ", " + cvbar::Text(hi) +
-                  (hi_open ? ")" : "]");
-  if (*unit) s += std::string(" ") + unit;
-  return s;
-}
-
-template <typename S>
-Status ReadOptionFields(const YamlFields& f, S* section) {
-  for (const Field<S>& field : FieldsOf<S>())
-    CVBAR_RETURN_IF_ERROR(
-        std::visit([&](auto m) { return f.Get(field.key, &(section->*m)); }, field.member));
-  return OkStatus();
-}
-
-template Status ReadOptionFields(const YamlFields&, MotionFilterOptions*);
-template Status ReadOptionFields(const YamlFields&, ColourFilterOptions*);
-template Status ReadOptionFields(const YamlFields&, BlobFilterOptions*);
-template Status ReadOptionFields(const YamlFields&, FrontEndOptions*);
-template Status ReadOptionFields(const YamlFields&, CorrespondenceOptions*);
-template Status ReadOptionFields(const YamlFields&, TriangulationOptions*);
-template Status ReadOptionFields(const YamlFields&, RigidBodyOptions*);
-template Status ReadOptionFields(const YamlFields&, FilterOptions*);
-
 Status CheckTrackerRanges(const TrackerOptions& options) {
   CVBAR_RETURN_IF_ERROR(ForEachPipelineSection(
-      options, [](const std::string& where, const auto& s) { return CheckFields(where, s); }));
+      options, [](const std::string& where, const auto& s) { return CheckOptionFields(where, s); }));
   for (size_t i = 0; i < options.objects.size(); ++i)
     CVBAR_RETURN_IF_ERROR(
-        CheckFields("objects[" + std::to_string(i) + "].filter", options.objects[i].filter));
+        CheckOptionFields("objects[" + std::to_string(i) + "].filter", options.objects[i].filter));
   return OkStatus();
 }
 

@@ -8,7 +8,8 @@
 // (objects[].filter) is one row of the table in parameters.cc: its key, the
 // member it lives in, its unit and physically meaningful range, whether it
 // may be changed at run time, and a help line. From that row come
-//   - the config file's reading of the field (ReadOptionFields, config.cc),
+//   - the config file's reading of the field (ReadOptionFields,
+//     server/trackd/yaml_fields.h),
 //   - its range check (CheckTrackerRanges), which CheckTrackerOptions runs
 //     for the config file and for SetParameter alike, so the two cannot
 //     drift apart (the stages' own Check() then adds the relations between
@@ -38,35 +39,33 @@
 #include <string>
 #include <vector>
 
+#include "server/base/option_table.h"
 #include "server/base/service_types.h"
 #include "server/base/status.h"
 #include "server/vision/tracker.h"
 
 namespace cvbar {
 
-class YamlFields;  // server/trackd/yaml_fields.h
-
-// The valid values of a numeric option, in its unit: [lo, hi], either end
-// open when lo_open / hi_open ("(0, 1] m").
-struct OptionRange {
-  double lo = 0;
-  double hi = 0;
-  const char* unit = "";
-  bool lo_open = false;
-  bool hi_open = false;
-  bool Contains(double v) const;  // false for NaN
-  std::string Text() const;       // "[1, 255] grey levels"
-};
-
-// Reads the table's fields of one section from its YAML mapping into
-// *section (a missing key keeps the value there); the caller adds its own
-// keys and then calls f.NoOthers(). Errors as YamlFields::Get ("...: expected
-// a number"); ranges are checked later, by CheckTrackerRanges. Instantiated
-// for MotionFilterOptions, ColourFilterOptions, BlobFilterOptions,
-// FrontEndOptions (its own fields, not the stages inside), CorrespondenceOptions,
-// TriangulationOptions, RigidBodyOptions and FilterOptions (all but kind).
-template <typename Section>
-Status ReadOptionFields(const YamlFields& f, Section* section);
+// The tables (server/base/option_table.h), one per section struct, defined
+// in parameters.cc; the config file reads them with ReadOptionFields
+// (server/trackd/yaml_fields.h). FilterOptions: all but kind; FrontEndOptions:
+// its own fields, not the stages inside.
+template <>
+const std::vector<OptionField<MotionFilterOptions>>& OptionFieldsOf();
+template <>
+const std::vector<OptionField<ColourFilterOptions>>& OptionFieldsOf();
+template <>
+const std::vector<OptionField<BlobFilterOptions>>& OptionFieldsOf();
+template <>
+const std::vector<OptionField<FrontEndOptions>>& OptionFieldsOf();
+template <>
+const std::vector<OptionField<CorrespondenceOptions>>& OptionFieldsOf();
+template <>
+const std::vector<OptionField<TriangulationOptions>>& OptionFieldsOf();
+template <>
+const std::vector<OptionField<RigidBodyOptions>>& OptionFieldsOf();
+template <>
+const std::vector<OptionField<FilterOptions>>& OptionFieldsOf();
 
 // Every numeric field of the table against its range; names the first one
 // outside, by its config path: "pipeline.motion.delta1: must be in [1, 255]

@@ -60,8 +60,6 @@ int TrackdMain(int argc, char** argv) {
     return 0;
   }
   if (run.max_frames < 0) return cl.UsageError(InvalidArgument("--frames: must be >= 0"));
-  if (flags.stats_interval_s && !(*flags.stats_interval_s >= 0))
-    return cl.UsageError(InvalidArgument("--stats-interval: must be >= 0"));
 
   Result<DaemonConfig> config = flags.config_path.empty() ? Result<DaemonConfig>(DefaultConfig())
                                                           : LoadConfig(flags.config_path);
@@ -80,6 +78,9 @@ int TrackdMain(int argc, char** argv) {
   }
   if (Status s = config->network.Check(); !s.ok())
     return cl.UsageError(InvalidArgument("--bind/--port/--token-file: " + s.message()));
+  // The flag gets the config file's range (config.cc's table).
+  if (Status s = CheckOptionFields("", *config); !s.ok())
+    return cl.UsageError(InvalidArgument("--stats-interval: " + s.message()));
   if (run.offline && config->source.kind == "synthetic" && run.max_frames == 0) {
     run.max_frames = 1000;  // the synthetic rig never ends on its own
   }

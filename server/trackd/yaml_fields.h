@@ -7,6 +7,10 @@
 //
 // A missing key leaves the default in place; a key of the wrong type gives
 // "config.yaml: pipeline.motion.history_x: expected an integer".
+//
+// A struct with an option table (server/base/option_table.h) is read from
+// its table, every key at once:
+//   CVBAR_RETURN_IF_ERROR(ReadOptionFields(f, &config.v4l2));
 #pragma once
 
 #include <yaml-cpp/yaml.h>
@@ -16,6 +20,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "server/base/option_table.h"
 #include "server/base/status.h"
 
 namespace cvbar {
@@ -94,5 +99,18 @@ class YamlFields {
   std::string where_;
   mutable std::set<std::string> seen_;
 };
+
+// Reads every key of S's option table from f into *section (a missing key
+// keeps the value there); the caller adds its own keys and then calls
+// f.NoOthers(). Errors as YamlFields::Get ("...: expected a number"); the
+// ranges are checked later, by CheckOptionFields in the struct's Check(),
+// which every other way of setting the options goes through too.
+template <typename S>
+Status ReadOptionFields(const YamlFields& f, S* section) {
+  for (const OptionField<S>& field : OptionFieldsOf<S>())
+    CVBAR_RETURN_IF_ERROR(
+        std::visit([&](auto m) { return f.Get(field.key, &(section->*m)); }, field.member));
+  return OkStatus();
+}
 
 }  // namespace cvbar

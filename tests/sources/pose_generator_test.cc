@@ -108,7 +108,7 @@ TEST(PoseGeneratorSource, ConfigChecksNameTheKey) {
   SourceConfig c;
   c.kind = "poses";
   c.objects = 0;
-  EXPECT_EQ(c.Check().message(), "source.objects: must be in [1, 1000], got 0");
+  EXPECT_EQ(c.Check().message(), "source.objects: must be in [1, 1000] objects, not 0");
   c.objects = 8;
   c.fps = 0;
   EXPECT_NE(c.Check().message().find("source.fps"), std::string::npos);

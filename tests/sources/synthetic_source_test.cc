@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <thread>
 
 #include "server/base/clock.h"
@@ -132,7 +133,25 @@ TEST(SyntheticSource, BadConfigNamesTheField) {
   EXPECT_NE(r.status().message().find("source.synthetic.scenario"), std::string::npos);
   c = SyntheticConfig("default", 1);
   c.fps = 0;
-  EXPECT_EQ(MakeFrameSource(c).status().message(), "source.fps: must be in (0, 10000]");
+  EXPECT_EQ(MakeFrameSource(c).status().message(),
+            "source.fps: must be > 0 for kind synthetic (0, the file's own rate, is for video)");
+  c.fps = 20000;
+  EXPECT_EQ(MakeFrameSource(c).status().message(),
+            "source.fps: must be in [0, 10000] Hz, not 20000");
+  // Counts are bounded before the rig allocates a camera for each.
+  c = SyntheticConfig("default", 1);
+  c.cameras.clear();
+  c.synthetic.cameras = 1 << 30;
+  EXPECT_EQ(MakeFrameSource(c).status().message(),
+            "source.synthetic.cameras: must be in [1, 16] cameras, not 1073741824");
+  // A source built by hand gets the config's ranges.
+  SyntheticSource::Options o;
+  o.start_time_s = std::nan("");
+  EXPECT_EQ(o.Check().message(), "source.synthetic.start_time_s: must be in [0, 1e+06] s, not nan");
+  o.start_time_s = 0;
+  o.frame_count = -2;
+  EXPECT_EQ(o.Check().message(),
+            "source.synthetic.frame_count: must be in [-1, 1e+09] sets, not -2");
 }
 
 }  // namespace

@@ -215,7 +215,19 @@ TEST(V4l2Source, ConfigErrorsNameTheField) {
   EXPECT_EQ(c.Check().message(), "source.v4l2.pixel_format: must be YUYV or MJPEG (got \"H264\")");
   c.v4l2.pixel_format = "MJPEG";
   c.v4l2.buffers = 1;
-  EXPECT_EQ(c.Check().message(), "source.v4l2.buffers: must be in [2, 32]");
+  EXPECT_EQ(c.Check().message(), "source.v4l2.buffers: must be in [2, 32] buffers, not 1");
+  c.v4l2.buffers = 4;
+  // The frame size is bounded before any buffer is sized from it.
+  c.v4l2.width = 1 << 20;
+  EXPECT_EQ(c.Check().message(), "source.v4l2.width: must be in [16, 4096] pixels, not 1048576");
+  V4l2Source::Options o;
+  o.devices = {"/dev/video0"};
+  o.v4l2.height = -480;
+  EXPECT_EQ(o.Check().message(), "source.v4l2.height: must be in [16, 4096] pixels, not -480");
+  o.v4l2.height = 480;
+  o.v4l2.frame_timeout_s = 1e-9;
+  EXPECT_EQ(o.Check().message(),
+            "source.v4l2.frame_timeout_s: must be in [0.01, 3600] s, not 1e-09");
 }
 
 }  // namespace

@@ -80,9 +80,9 @@ TEST(Config, NetworkTimeoutsAreReadAndChecked) {
   ASSERT_TRUE(c.ok()) << c.status().ToString();
   EXPECT_DOUBLE_EQ(c->network.write_timeout_s, 0.5);
   EXPECT_EQ(ErrorOf(DefaultWith("hello_timeout_s: 5", "hello_timeout_s: 0")),
-            "test.yaml: network.hello_timeout_s: must be in [0.001, 3600] seconds");
+            "test.yaml: network.hello_timeout_s: must be in [0.001, 3600] s, not 0");
   EXPECT_EQ(ErrorOf(DefaultWith("write_timeout_s: 2", "write_timeout_s: -1")),
-            "test.yaml: network.write_timeout_s: must be in [0.001, 3600] seconds");
+            "test.yaml: network.write_timeout_s: must be in [0.001, 3600] s, not -1");
 }
 
 TEST(Config, NonLoopbackBindNeedsATokenFile) {
@@ -132,12 +132,115 @@ TEST(Config, NumericOptionsOutsideTheirPhysicalRangeAreRefused) {
   EXPECT_EQ(ErrorOf(DefaultWith("max_rms_m: 0.004", "max_rms_m: .nan")),
             "test.yaml: pipeline.rigid_body.max_rms_m: must be in (0, 0.1] m, not nan");
   EXPECT_EQ(ErrorOf(DefaultWith("stats_interval_s: 5", "stats_interval_s: 1e300")),
-            "test.yaml: stats_interval_s: must be in [0, 86400] seconds");
+            "test.yaml: stats_interval_s: must be in [0, 86400] s, not 1e+300");
   // Positions: finite, within a room (world) or a body's size (layouts).
   EXPECT_EQ(ErrorOf(DefaultWith("position: [0.0, 0.0, -0.1]", "position: [0.0, .nan, -0.1]")),
             "test.yaml: world[2].position: each coordinate must be in [-1000, 1000] m");
   EXPECT_EQ(ErrorOf(DefaultWith("[-0.07, 0.05, -0.02]", "[-70, 0.05, -0.02]")),
             "test.yaml: objects[0].positions[0]: each coordinate must be in [-10, 10] m");
+}
+
+// network.*: every number from its table (config.cc), and the UDP keys
+// reach the pose server's options.
+TEST(Config, NetworkNumbersHaveRangesAndTheUdpKeysReachTheServer) {
+  EXPECT_EQ(ErrorOf(DefaultWith("port: 7700", "port: 70000")),
+            "test.yaml: network.port: must be in [0, 65535], not 70000");
+  EXPECT_EQ(ErrorOf(DefaultWith("max_clients: 64", "max_clients: 0")),
+            "test.yaml: network.max_clients: must be in [1, 4096] clients, not 0");
+  EXPECT_EQ(ErrorOf(DefaultWith("udp_port: -1", "udp_port: -2")),
+            "test.yaml: network.udp_port: must be in [-1, 65535], not -2");
+  EXPECT_EQ(ErrorOf(DefaultWith("udp_lease_s: 5", "udp_lease_s: 0.01")),
+            "test.yaml: network.udp_lease_s: must be in [0.1, 600] s, not 0.01");
+  EXPECT_EQ(ErrorOf(DefaultWith("udp_max_rate_hz: 2000", "udp_max_rate_hz: 1e6")),
+            "test.yaml: network.udp_max_rate_hz: must be in [1, 10000] Hz, not 1e+06");
+  EXPECT_EQ(ErrorOf(DefaultWith("udp_max_rate_hz: 2000", "udp_max_rate_hz: .nan")),
+            "test.yaml: network.udp_max_rate_hz: must be in [1, 10000] Hz, not nan");
+
+  const PoseServer::Options d = DefaultConfig().network.ServerOptions();
+  EXPECT_EQ(d.udp_port, -1);
+  EXPECT_EQ(d.udp_lease_ms, 5000);
+  EXPECT_DOUBLE_EQ(d.udp_max_datagrams_per_s, 2000);
+  EXPECT_TRUE(d.Check().ok()) << d.Check().ToString();
+  Result<DaemonConfig> c = ParseConfig(
+      "network: {port: 7800, udp_port: 7901, udp_lease_s: 0.25, udp_max_rate_hz: 120, "
+      "hello_timeout_s: 0.5}\n",
+      "test.yaml");
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  const PoseServer::Options o = c->network.ServerOptions();
+  EXPECT_EQ(o.port, 7800);
+  EXPECT_EQ(o.udp_port, 7901);
+  EXPECT_EQ(o.udp_lease_ms, 250);
+  EXPECT_DOUBLE_EQ(o.udp_max_datagrams_per_s, 120);
+  EXPECT_EQ(o.hello_timeout_ms, 500);
+  EXPECT_TRUE(o.Check().ok()) << o.Check().ToString();
+  // Every value the table accepts, the server accepts too.
+  c = ParseConfig("network: {udp_port: 65535, udp_lease_s: 600, udp_max_rate_hz: 1}\n", "t.yaml");
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  EXPECT_TRUE(c->network.ServerOptions().Check().ok());
+  c = ParseConfig("network: {udp_port: -1, udp_lease_s: 0.1, udp_max_rate_hz: 10000}\n", "t.yaml");
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  EXPECT_TRUE(c->network.ServerOptions().Check().ok());
+}
+
+// source.*: every number from the tables of server/sources/frame_source.cc,
+// refused before any source is built, for every section and whatever the kind.
+TEST(Config, SourceNumbersHaveRangesCheckedBeforeAnythingIsBuilt) {
+  auto source = [](const std::string& body) { return ErrorOf("source: {" + body + "}\n"); };
+  EXPECT_EQ(source("fps: 1e6"), "test.yaml: source.fps: must be in [0, 10000] Hz, not 1e+06");
+  EXPECT_EQ(source("fps: 0"),
+            "test.yaml: source.fps: must be > 0 for kind synthetic (0, the file's own rate, is "
+            "for video)");
+  EXPECT_EQ(source("kind: poses, objects: 5000"),
+            "test.yaml: source.objects: must be in [1, 1000] objects, not 5000");
+  EXPECT_EQ(source("start_index: -1"),
+            "test.yaml: source.start_index: must be in [0, 1e+09] index, not -1");
+  // source.synthetic: cameras are images rendered per set.
+  EXPECT_EQ(source("synthetic: {cameras: 1000000}"),
+            "test.yaml: source.synthetic.cameras: must be in [1, 16] cameras, not 1000000");
+  EXPECT_EQ(source("synthetic: {frame_count: -5}"),
+            "test.yaml: source.synthetic.frame_count: must be in [-1, 1e+09] sets, not -5");
+  EXPECT_EQ(source("synthetic: {start_time_s: 1e300}"),
+            "test.yaml: source.synthetic.start_time_s: must be in [0, 1e+06] s, not 1e+300");
+  EXPECT_EQ(source("synthetic: {noise_sigma: 100}"),
+            "test.yaml: source.synthetic.noise_sigma: must be in [0, 50] grey levels, not 100");
+  // source.v4l2: the frame size is bounded before a buffer is sized from it,
+  // and checked even when the kind is not v4l2.
+  EXPECT_EQ(source("v4l2: {width: 100000}"),
+            "test.yaml: source.v4l2.width: must be in [16, 4096] pixels, not 100000");
+  EXPECT_EQ(source("kind: v4l2, cameras: [{device: /dev/video0}], v4l2: {height: 2000000000}"),
+            "test.yaml: source.v4l2.height: must be in [16, 4096] pixels, not 2000000000");
+  EXPECT_EQ(source("kind: v4l2, cameras: [{device: /dev/video0}], v4l2: {width: 641}"),
+            "test.yaml: source.v4l2.width: must be even (YUYV pairs pixels)");
+  EXPECT_EQ(source("v4l2: {buffers: 64}"),
+            "test.yaml: source.v4l2.buffers: must be in [2, 32] buffers, not 64");
+  EXPECT_EQ(source("v4l2: {pair_tolerance_ms: 1e9}"),
+            "test.yaml: source.v4l2.pair_tolerance_ms: must be in [0, 1000] ms, not 1e+09");
+  EXPECT_EQ(source("v4l2: {max_wait_ms: -1}"),
+            "test.yaml: source.v4l2.max_wait_ms: must be in [0, 10000] ms, not -1");
+  EXPECT_EQ(source("v4l2: {frame_timeout_s: 0}"),
+            "test.yaml: source.v4l2.frame_timeout_s: must be in [0.01, 3600] s, not 0");
+  EXPECT_EQ(source("v4l2: {reconnect_interval_s: .inf}"),
+            "test.yaml: source.v4l2.reconnect_interval_s: must be in [0.01, 3600] s, not inf");
+  // The camera list is bounded too.
+  std::string cams;
+  for (int i = 0; i < 17; ++i) cams += std::string(i ? ", " : "") + "{device: /dev/video0}";
+  EXPECT_EQ(source("kind: v4l2, cameras: [" + cams + "]"),
+            "test.yaml: source.cameras: at most 16 cameras, not 17");
+  // The ends of each range are accepted.
+  EXPECT_EQ(source("fps: 10000, synthetic: {cameras: 16, frame_count: -1, noise_sigma: 50}"), "OK");
+  EXPECT_EQ(source("kind: video, fps: 0, cameras: [{path: a.avi}]"), "OK");
+}
+
+// canvas and the top-level numbers: from their tables (config.cc).
+TEST(Config, CanvasAndTopLevelNumbersHaveRanges) {
+  EXPECT_EQ(ErrorOf(DefaultWith("width_m: 0.6", "width_m: 0")),
+            "test.yaml: canvas.width_m: must be in (0, 100) m, not 0");
+  EXPECT_EQ(ErrorOf(DefaultWith("height_m: 0.45", "height_m: 100")),
+            "test.yaml: canvas.height_m: must be in (0, 100) m, not 100");
+  EXPECT_EQ(ErrorOf(DefaultWith("history_s: 2.0", "history_s: 0")),
+            "test.yaml: history_s: must be in (0, 600] s, not 0");
+  EXPECT_EQ(ErrorOf(DefaultWith("max_extrapolation_s: 0.1", "max_extrapolation_s: 2")),
+            "test.yaml: max_extrapolation_s: must be in [0, 1] s, not 2");
 }
 
 TEST(Config, RelativePathsResolveAgainstTheConfigFolder) {

@@ -56,7 +56,13 @@ TEST(TrackdCli, UsageErrorsAreOneLineAndExitTwo) {
       {{"--port", "http"}, "cvbar-trackd: --port: 'http' is not an integer (see --help)\n"},
       {{"--offline=yes"}, "cvbar-trackd: --offline: takes no value (see --help)\n"},
       {{"--frames", "-3"}, "cvbar-trackd: --frames: must be >= 0 (see --help)\n"},
-      {{"--stats-interval", "-1"}, "cvbar-trackd: --stats-interval: must be >= 0 (see --help)\n"},
+      {{"--stats-interval", "-1"},
+       "cvbar-trackd: --stats-interval: stats_interval_s: must be in [0, 86400] s, not -1 (see "
+       "--help)\n"},
+      // The config file's range, for the flag too (it took 1e300 and ran).
+      {{"--stats-interval", "1e300", "--offline", "--frames", "1"},
+       "cvbar-trackd: --stats-interval: stats_interval_s: must be in [0, 86400] s, not 1e+300 "
+       "(see --help)\n"},
       {{"config.yaml"}, "cvbar-trackd: unexpected argument 'config.yaml' (see --help)\n"},
       {{"--port", "1", "--port", "2"}, "cvbar-trackd: --port: given more than once (see --help)\n"},
   };
