@@ -251,6 +251,12 @@ std::map<std::string, double> FlattenStats(const DaemonStats& s) {
   v["server.auth_failures"] = count(s.server.auth_failures);
   v["server.permission_denied"] = count(s.server.permission_denied);
   v["server.publish_dropped"] = count(s.server.publish_dropped);
+  v["server.world_dropped"] = count(s.server.world_dropped);
+  v["server.udp_handshakes"] = count(s.server.udp_handshakes);
+  v["server.udp_handshakes_refused"] = count(s.server.udp_handshakes_refused);
+  v["server.udp_stopped_unreachable"] = count(s.server.udp_stopped_unreachable);
+  v["server.udp_stopped_lease"] = count(s.server.udp_stopped_lease);
+  v["server.udp_stopped_stalled"] = count(s.server.udp_stopped_stalled);
   return v;
 }
 

@@ -219,9 +219,9 @@ int RunWatch(PoseClient& c, const Args& a) {
     const PoseClient::StreamStats s = c.stream_stats();
     std::fprintf(stderr,
                  "cvbar-pose: watch: %" PRIu64 " frames (%" PRIu64 " by UDP), %" PRIu64
-                 " lost, %" PRIu64 " late%s\n",
+                 " lost, %" PRIu64 " late, %" PRIu64 " resynced, %" PRIu64 " rejected%s\n",
                  s.frames_received, s.udp_datagrams, s.frames_lost, s.frames_stale,
-                 s.udp_fallbacks ? ", fell back to TCP" : "");
+                 s.frames_resynced, s.udp_rejected, s.udp_fallbacks ? ", fell back to TCP" : "");
   }
   return 0;
 }

@@ -7,7 +7,10 @@
 //   [--token-file FILE] (else $CVBAR_TOKEN): the token a server may require
 //
 // Human-readable output by default; --json prints one JSON object per line
-// (metres, quaternions (w,x,y,z), CLOCK_MONOTONIC ns). Usage errors show
+// (metres, quaternions (w,x,y,z), CLOCK_MONOTONIC ns). `watch --udp` ends
+// with one line on stderr, PoseClient::StreamStats:
+//   cvbar-pose: watch: N frames (M by UDP), L lost, S late, R resynced, J rejected
+// (J: datagrams dropped unread; ", fell back to TCP" when no datagram came). Usage errors show
 // before any connection is made. Exit status: 0 success, 1 the command failed
 // (no server, unknown object, server error: "cvbar-pose: get: no object named
 // 'foo'"), 2 bad usage (server/base/cli.h: one line naming the option).

@@ -141,29 +141,28 @@ Status SyncFolderAfterRename(const std::string& path) {
 Result<std::string> ReadFile(const std::string& path, size_t max_bytes) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return NotFound(path + ": cannot open: " + std::strerror(errno));
+  Result<std::string> out = ReadFd(fd, max_bytes, path);
+  ::close(fd);
+  return out;
+}
+
+Result<std::string> ReadFd(int fd, size_t max_bytes, const std::string& name) {
   // Grows with what was actually read (never from st_size), up to one chunk
   // past the limit at most.
   std::string out;
   char chunk[64 * 1024];
-  Status status;
   while (true) {
     const ssize_t n = ::read(fd, chunk, sizeof chunk);
     if (n < 0) {
       if (errno == EINTR) continue;
-      status = DataLoss(path + ": read failed: " + std::strerror(errno));
-      break;
+      return DataLoss(name + ": read failed: " + std::strerror(errno));
     }
-    if (n == 0) break;
-    if (static_cast<size_t>(n) > max_bytes - out.size()) {
-      status = Status(StatusCode::kResourceExhausted,
-                      path + ": larger than " + std::to_string(max_bytes) + " bytes");
-      break;
-    }
+    if (n == 0) return out;
+    if (static_cast<size_t>(n) > max_bytes - out.size())
+      return Status(StatusCode::kResourceExhausted,
+                    name + ": larger than " + std::to_string(max_bytes) + " bytes");
     out.append(chunk, static_cast<size_t>(n));
   }
-  ::close(fd);
-  if (!status.ok()) return status;
-  return out;
 }
 
 }  // namespace cvbar

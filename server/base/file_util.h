@@ -53,4 +53,14 @@ Status SyncFolderAfterRename(const std::string& path);
 inline constexpr size_t kDefaultMaxFileBytes = size_t{16} << 20;  // 16 MiB
 Result<std::string> ReadFile(const std::string& path, size_t max_bytes = kDefaultMaxFileBytes);
 
+// The same bounded read from a descriptor the caller opened (and checked,
+// e.g. with fstat) and still owns: everything up to end of file, at most
+// max_bytes, read in chunks from the current offset and retried on EINTR.
+// `name` names it in errors: RESOURCE_EXHAUSTED "<name>: larger than N
+// bytes" as soon as a chunk would pass the limit (the rest is not read),
+// DATA_LOSS "<name>: read failed: <strerror>" (EAGAIN included, for a
+// non-blocking descriptor with nothing to read). ReadFile is this on the
+// file it opens.
+Result<std::string> ReadFd(int fd, size_t max_bytes, const std::string& name);
+
 }  // namespace cvbar

@@ -85,6 +85,19 @@ struct ServerStats {
   uint64_t auth_failures = 0;        // server.auth_failures (wrong tokens)
   uint64_t permission_denied = 0;    // server.permission_denied (read role asked for control)
   uint64_t publish_dropped = 0;      // server.publish_dropped (frames the io thread fell behind on)
+  uint64_t world_dropped = 0;  // server.world_dropped (world snapshots replaced by a newer one
+                               // before the io thread took them)
+  // The UDP stream (server/net/pose_server.h): handshakes that proved an
+  // endpoint (renewals included), and those refused (a nonce no session has,
+  // from an address other than the session's TCP peer, before authentication);
+  // streams sent back to TCP, by reason: ICMP unreachable, no renewal within
+  // udp_lease_ms, the session's TCP writes waiting (counted once per stall;
+  // datagrams resume when the writes drain).
+  uint64_t udp_handshakes = 0;           // server.udp_handshakes
+  uint64_t udp_handshakes_refused = 0;   // server.udp_handshakes_refused
+  uint64_t udp_stopped_unreachable = 0;  // server.udp_stopped_unreachable
+  uint64_t udp_stopped_lease = 0;        // server.udp_stopped_lease
+  uint64_t udp_stopped_stalled = 0;      // server.udp_stopped_stalled
 };
 
 struct DaemonStats {

@@ -9,6 +9,9 @@
 #include <cstdio>
 #include <set>
 #include <sstream>
+#include <utility>
+
+#include "server/base/file_util.h"
 
 namespace cvbar {
 
@@ -89,22 +92,17 @@ Result<TokenTable> LoadTokenFile(const std::string& path) {
     return Status(StatusCode::kPermissionDenied,
                   path + ": mode " + mode + " lets group or others read it; chmod 600 " + path);
   }
-  // Read up to one byte past the limit (st_size is not trusted: the file may
-  // grow), so that anything larger fails without being read whole.
+  // st_size refuses a large file before any read; ReadFd's bound (the file
+  // may grow) refuses one that grew, without reading it whole.
   const std::string too_large =
       path + ": larger than " + std::to_string(kMaxTokenFileBytes) + " bytes, not a token file";
   if (st.st_size > static_cast<off_t>(kMaxTokenFileBytes)) return InvalidArgument(too_large);
-  std::string text;
-  char chunk[16 * 1024];
-  for (;;) {
-    const ssize_t n = ::read(fd, chunk, sizeof chunk);
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) return NotFound(path + ": cannot read the token file");
-    if (n == 0) break;
-    if (static_cast<size_t>(n) > kMaxTokenFileBytes - text.size())
-      return InvalidArgument(too_large);
-    text.append(chunk, static_cast<size_t>(n));
+  Result<std::string> read = ReadFd(fd, kMaxTokenFileBytes, path);
+  if (!read.ok()) {
+    if (read.status().code() == StatusCode::kResourceExhausted) return InvalidArgument(too_large);
+    return NotFound(path + ": cannot read the token file");
   }
+  const std::string text = std::move(read).value();
   return ParseTokens(text, path);
 }
 

@@ -72,6 +72,44 @@ Status DeadlineExceeded(std::string m) {
   return Status(StatusCode::kDeadlineExceeded, std::move(m));
 }
 
+// Hands items from any thread (the tracker's) to the io thread: at most
+// `capacity` wait, the oldest dropped first (counted in *dropped), so a slow
+// io thread costs items, never memory; one drain handler is posted at a time.
+// Published frames wait in one (ServerCore::published), world snapshots in
+// another of capacity 1 (only the newest matters).
+template <typename T>
+class Handoff {
+ public:
+  Handoff(size_t capacity, std::atomic<uint64_t>* dropped)
+      : capacity_(capacity), dropped_(dropped) {}
+  // Adds `item`; true when the caller must post a drain (none is pending).
+  bool Push(T item) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (items_.size() >= capacity_) {  // the io thread is behind: latest wins
+      items_.pop_front();
+      ++*dropped_;
+    }
+    items_.push_back(std::move(item));
+    return !std::exchange(drain_posted_, true);
+  }
+  // The drain handler: everything waiting, oldest first.
+  std::deque<T> Take() {
+    std::deque<T> out;
+    std::lock_guard<std::mutex> lock(mu_);
+    out.swap(items_);
+    drain_posted_ = false;
+    return out;
+  }
+  void Clear() { (void)Take(); }  // items of a previous run (Start)
+
+ private:
+  const size_t capacity_;
+  std::atomic<uint64_t>* dropped_;
+  std::mutex mu_;
+  std::deque<T> items_;
+  bool drain_posted_ = false;
+};
+
 // Lets a PoseService answer (Teach) from any thread, later: the answer is
 // posted onto the io thread while the server exists, and dropped afterwards.
 // Shared by the server and every pending callback.
@@ -110,13 +148,17 @@ struct ServerCore {
   std::atomic<int64_t> oversize_warned_ns{0};
   std::atomic<uint64_t> rate_limited{0};   // frames replaced by a newer one (max_rate_hz)
   std::atomic<uint64_t> udp_datagrams{0};  // PoseFrames sent as datagrams
-  // Tracker -> io thread (Publish): at most max_published frames, one drain
-  // handler posted at a time; overflow drops the oldest (counted).
-  const size_t max_published = std::max(kMinPublishedQueued, options.max_queued_frames);
-  std::mutex published_mu;
-  std::deque<std::shared_ptr<FrameEncodings>> published;
-  bool drain_posted = false;
+  // Tracker -> io thread: Publish's frames (at most
+  // max(kMinPublishedQueued, max_queued_frames)) and PublishWorld's snapshots
+  // (only the newest); overflow drops the oldest (counted).
   std::atomic<uint64_t> publish_dropped{0};
+  std::atomic<uint64_t> world_dropped{0};
+  Handoff<std::shared_ptr<FrameEncodings>> published{
+      std::max(kMinPublishedQueued, options.max_queued_frames), &publish_dropped};
+  Handoff<Buffer> published_world{1, &world_dropped};
+  // The UDP stream's counters (ServerStats::udp_*).
+  std::atomic<uint64_t> udp_handshakes{0}, udp_handshakes_refused{0};
+  std::atomic<uint64_t> udp_stopped_unreachable{0}, udp_stopped_lease{0}, udp_stopped_stalled{0};
   std::shared_ptr<ReplyChannel> replies = std::make_shared<ReplyChannel>();
   // Access control: tokens set by Start() before the io thread runs (empty:
   // none, everyone is control); the counters.
@@ -156,11 +198,18 @@ struct ServerCore {
     st.auth_failures = auth_failures.load();
     st.permission_denied = permission_denied.load();
     st.publish_dropped = publish_dropped.load();
+    st.world_dropped = world_dropped.load();
+    st.udp_handshakes = udp_handshakes.load();
+    st.udp_handshakes_refused = udp_handshakes_refused.load();
+    st.udp_stopped_unreachable = udp_stopped_unreachable.load();
+    st.udp_stopped_lease = udp_stopped_lease.load();
+    st.udp_stopped_stalled = udp_stopped_stalled.load();
     return st;
   }
   // Subscriptions: one published frame to every subscriber; descriptions.
   void DeliverFrame(const std::shared_ptr<FrameEncodings>& encodings);
   void DrainPublished();
+  void DrainPublishedWorld();
   void BroadcastDescriptions();
   Buffer DescriptionsMessage();
   // The UDP socket (Options::udp_port); its handshakes and ICMP errors.
@@ -311,19 +360,25 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
 
   // ---- the UDP stream (proto/datagram.h, proto/README.md) ----
 
-  // A UdpHandshake carrying this session's nonce came from `from`: once
-  // authenticated, and only from the TCP peer's own address, that endpoint
-  // is where datagrams go (renewed now); each accepted handshake is
-  // answered with the same datagram, within the datagram budget.
-  void OnUdpHandshake(const udp::endpoint& from) {
-    if (closed_ || failing_ || role_ == Role::kNone) return;
+  // A UdpHandshake carrying this session's nonce came from `from`: it is
+  // taken once authenticated, and only from the TCP peer's own address
+  // (false: refused; another address is logged once).
+  bool MayTakeUdpHandshake(const udp::endpoint& from) {
+    if (closed_ || failing_ || role_ == Role::kNone) return false;
     if (from.address() != peer_ip_) {
       if (!udp_foreign_logged_ && MayLog())
         CVBAR_LOG(kWarn, "net", "client %s%s: ignoring its UDP handshake from another address (%s)",
                   peer_.c_str(), NameSuffix().c_str(), from.address().to_string().c_str());
       udp_foreign_logged_ = true;
-      return;
+      return false;
     }
+    return true;
+  }
+
+  // After MayTakeUdpHandshake: that endpoint is where datagrams go (renewed
+  // now); the handshake is answered with the same datagram, within the
+  // datagram budget.
+  void TakeUdpHandshake(const udp::endpoint& from) {
     const Clock::time_point now = Clock::now();
     const bool fresh = !udp_to_ || *udp_to_ != from;
     udp_to_ = from;
@@ -337,7 +392,8 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   // ICMP says `to` is unreachable: if it is this session's endpoint, stop.
   void OnUdpUnreachable(const udp::endpoint& to, int error) {
     if (udp_to_ && *udp_to_ == to)
-      StopUdp(ErrorText(boost::system::error_code(error, boost::system::system_category())));
+      StopUdp(ErrorText(boost::system::error_code(error, boost::system::system_category())),
+              &core_->udp_stopped_unreachable);
   }
 
   // Closes the socket now; the session leaves the server.
@@ -480,19 +536,28 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   // endpoint is proven and renewed within udp_lease_ms, and its TCP side
   // still reads (no write waiting for room: a client that stopped reading
   // gets TCP frames, which its bounded queue drops, until write_timeout_ms
-  // closes it).
+  // closes it; each such stall counts once in udp_stopped_stalled).
   bool UdpLive(Clock::time_point now) {
     if (sub_.udp_port == 0 || !udp_to_) return false;
     if (now - udp_renewed_ > std::chrono::milliseconds(core_->options.udp_lease_ms)) {
       StopUdp("no UDP handshake within udp_lease_ms (" +
-              std::to_string(core_->options.udp_lease_ms) + " ms)");
+                  std::to_string(core_->options.udp_lease_ms) + " ms)",
+              &core_->udp_stopped_lease);
       return false;
     }
-    return !write_deadline_;
+    if (write_deadline_) {
+      if (!std::exchange(udp_stalled_, true)) ++core_->udp_stopped_stalled;
+      return false;
+    }
+    udp_stalled_ = false;
+    return true;
   }
 
-  void StopUdp(const std::string& why) {
+  // Forgets the proven endpoint (a handshake proves one again); counts in
+  // `counter`, the reason's.
+  void StopUdp(const std::string& why, std::atomic<uint64_t>* counter) {
     if (!udp_to_) return;
+    ++*counter;
     if (MayLog())
       CVBAR_LOG(kInfo, "net", "client %s%s: UDP stream to port %u stopped (%s); frames go over TCP",
                 peer_.c_str(), NameSuffix().c_str(), static_cast<unsigned>(udp_to_->port()),
@@ -1084,6 +1149,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   Clock::time_point udp_tokens_at_;
   bool udp_rate_logged_ = false;
   bool udp_foreign_logged_ = false;
+  bool udp_stalled_ = false;  // UdpLive saw the TCP writes waiting (counted once)
   bool counted_ = false;
   bool subscribed_ = false;
   bool read_in_flight_ = false;
@@ -1123,13 +1189,15 @@ void ServerCore::BroadcastDescriptions() {
 }
 
 void ServerCore::DrainPublished() {
-  std::deque<std::shared_ptr<FrameEncodings>> frames;
-  {
-    std::lock_guard<std::mutex> lock(published_mu);
-    frames.swap(published);
-    drain_posted = false;
+  for (const auto& f : published.Take()) DeliverFrame(f);
+}
+
+void ServerCore::DrainPublishedWorld() {
+  for (const Buffer& world : published_world.Take()) {  // one (capacity 1)
+    last_world = world;
+    for (const auto& s : sessions)
+      if (s->subscribed()) s->EnqueueWorld(world);
   }
-  for (const auto& f : frames) DeliverFrame(f);
 }
 
 void ServerCore::DeliverFrame(const std::shared_ptr<FrameEncodings>& encodings) {
@@ -1165,8 +1233,13 @@ Status ServerCore::OpenUdp(const asio::ip::address& address) {
 }
 
 void ServerCore::OnUdpHandshake(const std::string& nonce, const udp::endpoint& from) {
-  if (auto it = udp_sessions.find(nonce); it != udp_sessions.end())
-    it->second->OnUdpHandshake(from);
+  auto it = udp_sessions.find(nonce);
+  if (it == udp_sessions.end() || !it->second->MayTakeUdpHandshake(from)) {
+    ++udp_handshakes_refused;
+    return;
+  }
+  ++udp_handshakes;  // before the answer goes out: whoever sees it sees the count
+  it->second->TakeUdpHandshake(from);
 }
 
 void ServerCore::OnUdpUnreachable(const udp::endpoint& to, int error) {
@@ -1336,11 +1409,8 @@ Status PoseServer::Start() {
     return u;
   }
 
-  {
-    std::lock_guard<std::mutex> lock(d.published_mu);  // frames of a previous run
-    d.published.clear();
-    d.drain_posted = false;
-  }
+  d.published.Clear();  // what a previous run left
+  d.published_world.Clear();
   d.io.restart();
   d.work.emplace(d.io.get_executor());
   d.running = true;
@@ -1388,17 +1458,7 @@ void PoseServer::Publish(const PoseFrame& frame) {
   auto all = std::make_shared<const std::string>(m.SerializeAsString());
   auto encodings = std::make_shared<FrameEncodings>(std::move(*m.mutable_pose_frame()),
                                                     std::move(all), d->options.max_frame_bytes);
-  bool post = false;
-  {
-    std::lock_guard<std::mutex> lock(d->published_mu);
-    if (d->published.size() >= d->max_published) {  // the io thread is behind: latest wins
-      d->published.pop_front();
-      ++d->publish_dropped;
-    }
-    d->published.push_back(std::move(encodings));
-    post = !std::exchange(d->drain_posted, true);
-  }
-  if (post) asio::post(d->io, [d] { d->DrainPublished(); });
+  if (d->published.Push(std::move(encodings))) asio::post(d->io, [d] { d->DrainPublished(); });
 }
 
 void PoseServer::PublishWorld(const WorldSnapshot& world) {
@@ -1408,11 +1468,7 @@ void PoseServer::PublishWorld(const WorldSnapshot& world) {
   ToProto(world, m.mutable_world());
   Buffer buf = d->Encode(m);
   if (!buf) return;
-  asio::post(d->io, [d, buf] {
-    d->last_world = buf;
-    for (const auto& s : d->sessions)
-      if (s->subscribed()) s->EnqueueWorld(buf);
-  });
+  if (d->published_world.Push(std::move(buf))) asio::post(d->io, [d] { d->DrainPublishedWorld(); });
 }
 
 void PoseServer::Stop() {

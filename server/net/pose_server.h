@@ -9,7 +9,9 @@
 // the shared buffer to each subscribed client's queue. Published frames wait
 // for the io thread in a queue of max(64, max_queued_frames): when the io
 // thread falls behind, the oldest are dropped (ServerStats::publish_dropped),
-// so a slow io thread costs frames, never memory. A client that reads slower
+// so a slow io thread costs frames, never memory. World snapshots wait the
+// same way in a queue of one: a newer snapshot replaces one the io thread has
+// not taken yet (ServerStats::world_dropped). A client that reads slower
 // than the tracker publishes keeps at most max_queued_frames PoseFrames
 // queued -- the oldest are dropped, the tracker never waits.
 // Replies are never dropped; instead a client with many unanswered replies
@@ -84,7 +86,10 @@
 // udp_max_datagrams_per_s per session (more are dropped: a stream_seq gap).
 // A Subscribe with udp_port gets its frames over TCP until the handshake
 // arrives, so an old client (no handshake) still gets them. A full socket
-// buffer drops a datagram.
+// buffer drops a datagram. ServerStats counts the handshakes accepted
+// (udp_handshakes) and refused (udp_handshakes_refused: an unknown nonce,
+// another address, not yet authenticated) and the streams sent back to TCP
+// by reason (udp_stopped_unreachable, _lease, _stalled: once per stall).
 //
 // ClockSync queries are answered with the io thread's receive and send times
 // (CLOCK_MONOTONIC).
@@ -179,7 +184,9 @@ class PoseServer {
   void Publish(const PoseFrame& frame);
   // Thread-safe, non-blocking. Pushes `world` to subscribed clients (a client
   // that has not yet received the previous snapshot gets only the newest) and
-  // keeps it for clients that subscribe later.
+  // keeps it for clients that subscribe later. Snapshots published faster
+  // than the io thread takes them replace each other: only the newest waits
+  // (the others count in ServerStats::world_dropped). No-op when not running.
   void PublishWorld(const WorldSnapshot& world);
 
   // Closes every connection and joins the io thread. Idempotent. Must not be
@@ -191,7 +198,8 @@ class PoseServer {
   // PoseFrames dropped for slow clients since construction, all clients.
   uint64_t frames_dropped() const;
   // Thread-safe. The counters above, plus the sessions closed by a deadline
-  // and those rejected (server full, broken framing), since construction.
+  // and those rejected (server full, broken framing), the publish queues'
+  // drops and the UDP stream's handshakes and stops, since construction.
   ServerStats stats() const;
 
  private:

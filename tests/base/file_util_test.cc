@@ -1,6 +1,7 @@
 #include "server/base/file_util.h"
 
 #include <dirent.h>
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -150,6 +151,44 @@ TEST_F(FileUtilTest, ReadFileTakesExactlyTheLimitAndRefusesOneByteMore) {
   ASSERT_TRUE(WriteFileAtomic(path, std::string(kDefaultMaxFileBytes + 1, 'y')).ok());
   EXPECT_EQ(ReadFile(path).status().code(), StatusCode::kResourceExhausted);
   EXPECT_EQ(ReadFile(dir_ + "/missing").status().code(), StatusCode::kNotFound);
+}
+
+// ReadFd is the bound ReadFile (and the token file) use, on a descriptor
+// the caller opened: to the end, at most max_bytes, errors naming `name`.
+TEST_F(FileUtilTest, ReadFdReadsToTheEndWithinTheLimitAndNamesTheSource) {
+  int p[2];
+  ASSERT_EQ(::pipe(p), 0);  // not a file: no size to trust, only what read returns
+  ASSERT_EQ(::write(p[1], "hello", 5), 5);
+  ::close(p[1]);
+  const Result<std::string> whole = ReadFd(p[0], 5, "the pipe");
+  ::close(p[0]);
+  ASSERT_TRUE(whole.ok()) << whole.status().ToString();
+  EXPECT_EQ(*whole, "hello");
+
+  ASSERT_EQ(::pipe(p), 0);
+  ASSERT_EQ(::write(p[1], "hello!", 6), 6);
+  const Result<std::string> over = ReadFd(p[0], 5, "the pipe");  // stops before the writer ends
+  ::close(p[0]);
+  ::close(p[1]);
+  EXPECT_EQ(over.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_EQ(over.status().message(), "the pipe: larger than 5 bytes");
+
+  const int zero = ::open("/dev/zero", O_RDONLY | O_CLOEXEC);
+  ASSERT_GE(zero, 0);
+  EXPECT_EQ(ReadFd(zero, 1000, "zeros").status().message(), "zeros: larger than 1000 bytes");
+  ::close(zero);
+  // Read from the current offset: a caller that read a header first.
+  const std::string path = dir_ + "/offset.txt";
+  ASSERT_TRUE(WriteFileAtomic(path, "headbody").ok());
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::lseek(fd, 4, SEEK_SET), 4);
+  EXPECT_EQ(*ReadFd(fd, 4, path), "body");
+  ::close(fd);
+  const Result<std::string> bad = ReadFd(fd, 4, path);  // closed now
+  EXPECT_EQ(bad.status().code(), StatusCode::kDataLoss);
+  EXPECT_EQ(bad.status().message().rfind(path + ": read failed: ", 0), 0u)
+      << bad.status().message();
 }
 
 }  // namespace

@@ -491,6 +491,29 @@ TEST_F(PoseCliTest, WatchWithRateObjectsUdpAndById) {
       << r.err;
   EXPECT_EQ(frames, 8u) << r.err;
   EXPECT_GE(by_udp, 4u) << r.err;
+  // Every StreamStats figure the README names, the resyncs and the
+  // datagrams dropped unread included (none here: only the daemon sends).
+  unsigned lost = 0, late = 0, resynced = 99, rejected = 99;
+  ASSERT_EQ(
+      std::sscanf(r.err.c_str() + at,
+                  "watch: %*u frames (%*u by UDP), %u lost, %u late, %u resynced, %u rejected",
+                  &lost, &late, &resynced, &rejected),
+      4)
+      << r.err;
+  EXPECT_EQ(resynced, 0u) << r.err;
+  EXPECT_EQ(rejected, 0u) << r.err;
+  // The daemon's side, through the Stats reply: the handshake it took.
+  CliRun stats = RunPose(Connect() + "stats");
+  ASSERT_EQ(stats.exit_code, 0) << stats.err;
+  const size_t hs = stats.out.find("server.udp_handshakes ");
+  ASSERT_NE(hs, std::string::npos) << stats.out;
+  unsigned handshakes = 0;
+  ASSERT_EQ(std::sscanf(stats.out.c_str() + hs, "server.udp_handshakes %u", &handshakes), 1);
+  EXPECT_GE(handshakes, 1u) << stats.out;
+  // (Not udp_stopped_unreachable: a datagram may reach the closed port
+  // before the daemon reads the TCP end of stream.)
+  for (const char* line : {"server.udp_handshakes_refused 0\n", "server.udp_stopped_lease 0\n"})
+    EXPECT_NE(stats.out.find(line), std::string::npos) << stats.out;
   EXPECT_EQ(RunPose(Connect() + "watch --objects a,,b").exit_code, 2);
   EXPECT_NE(RunPose(Connect() + "watch --rate -1").err.find("--rate: must be >= 0"),
             std::string::npos);

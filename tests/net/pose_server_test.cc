@@ -68,6 +68,19 @@ class PoseServerTest : public ::testing::Test {
     return c;
   }
 
+  // Puts the io thread to sleep for service_.slow_ms: `busy` (just
+  // connected) asks for GetPose("slow"); busy.ReadUntil(kReply) returns once
+  // the io thread is back.
+  void OccupyIoThread(RawClient& busy) {
+    ASSERT_TRUE(busy.Read().has_value());  // Hello
+    v1::Message q;
+    q.mutable_query()->set_request_id(1);
+    q.mutable_query()->mutable_get_pose()->set_name("slow");
+    const int calls = service_.get_pose_calls.load();
+    ASSERT_TRUE(busy.Send(q));
+    ASSERT_TRUE(WaitUntil([&] { return service_.get_pose_calls.load() == calls + 1; }));
+  }
+
   FakePoseService service_;
   std::unique_ptr<PoseServer> server_;
 };
@@ -737,12 +750,7 @@ TEST_F(PoseServerTest, FramesPublishedWhileTheIoThreadIsBusyAreBoundedLatestWins
   StartServer();
   auto sub = Subscribed();
   RawClient busy(server_->port());
-  ASSERT_TRUE(busy.Read().has_value());  // Hello
-  v1::Message q;
-  q.mutable_query()->set_request_id(1);
-  q.mutable_query()->mutable_get_pose()->set_name("slow");
-  ASSERT_TRUE(busy.Send(q));
-  ASSERT_TRUE(WaitUntil([&] { return service_.get_pose_calls.load() == 1; }));  // io thread asleep
+  ASSERT_NO_FATAL_FAILURE(OccupyIoThread(busy));
   constexpr uint64_t kFrames = 1000;
   for (uint64_t seq = 1; seq <= kFrames; ++seq) server_->Publish(MakeFrame(seq, 2));
   ASSERT_TRUE(busy.ReadUntil(v1::Message::kReply).has_value());  // the io thread is back
@@ -758,6 +766,43 @@ TEST_F(PoseServerTest, FramesPublishedWhileTheIoThreadIsBusyAreBoundedLatestWins
     EXPECT_GT(f->seq, last);
     last = f->seq;
   }
+}
+
+// World snapshots published while the io thread is busy wait one at a time:
+// each replaces the one before, so the subscriber gets only the newest, and
+// nothing piles up in the io_context.
+TEST_F(PoseServerTest, WorldsPublishedWhileTheIoThreadIsBusyAreBoundedLatestWins) {
+  service_.slow_ms = 2000;
+  StartServer();
+  RawClient sub(server_->port());
+  ASSERT_TRUE(sub.Read().has_value());  // Hello
+  ASSERT_TRUE(sub.Send(SubscribeMsg("world-watcher")) && sub.Send(ListQuery(1)));
+  ASSERT_TRUE(sub.ReadUntil(v1::Message::kReply).has_value());  // subscribed
+  RawClient busy(server_->port());
+  ASSERT_NO_FATAL_FAILURE(OccupyIoThread(busy));
+  constexpr uint64_t kWorlds = 1000;
+  WorldSnapshot w = service_.GetWorld();
+  for (uint64_t v = 1; v <= kWorlds; ++v) {
+    w.version = v;
+    server_->PublishWorld(w);
+  }
+  ASSERT_TRUE(busy.ReadUntil(v1::Message::kReply).has_value());  // the io thread is back
+  EXPECT_EQ(server_->stats().world_dropped, kWorlds - 1);
+  // A query sent now is answered after whatever the io thread queued for
+  // this client before it: exactly one snapshot, the newest.
+  ASSERT_TRUE(sub.Send(ListQuery(2)));
+  std::vector<uint64_t> versions;
+  for (;;) {
+    std::optional<v1::Message> m = sub.Read();
+    ASSERT_TRUE(m.has_value());
+    if (m->has_world()) versions.push_back(m->world().version());
+    if (m->has_reply() && m->reply().request_id() == 2) break;
+  }
+  EXPECT_EQ(versions, std::vector<uint64_t>{kWorlds});
+  // And it is the one kept for later subscribers.
+  auto late = Subscribed();
+  ASSERT_TRUE(late->latest_world().has_value());
+  EXPECT_EQ(late->latest_world()->version, kWorlds);
 }
 
 // Item 2: only a valid Subscribe or query clears the hello deadline; an

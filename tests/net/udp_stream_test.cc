@@ -37,21 +37,22 @@ using nettest::RawClient;
 using nettest::StreamFixture;
 using nettest::WaitUntil;
 
-sockaddr_in Loopback(int port) {
+// 127.0.0.1:port (`host`: another loopback address, 127.0.0.<host>).
+sockaddr_in Loopback(int port, uint8_t host = 1) {
   sockaddr_in a{};
   a.sin_family = AF_INET;
   a.sin_port = htons(static_cast<uint16_t>(port));
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_addr.s_addr = htonl((INADDR_LOOPBACK & ~0xffu) | host);
   return a;
 }
 
-// A loopback UDP socket on a free port.
+// A loopback UDP socket on a free port, bound to 127.0.0.<host>.
 class UdpSocket {
  public:
-  UdpSocket() {
+  explicit UdpSocket(uint8_t host = 1) {
     fd_ = ::socket(AF_INET, SOCK_DGRAM, 0);
     CVBAR_CHECK(fd_ >= 0);
-    sockaddr_in a = Loopback(0);
+    sockaddr_in a = Loopback(0, host);
     CVBAR_CHECK(::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
     socklen_t n = sizeof a;
     ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &n);
@@ -159,6 +160,7 @@ TEST_F(UdpStreamTest, SilentUdpPortReceivesNothingAndFramesGoOverTcp) {
   PublishAndWitness(*witness, 1, 20);
   EXPECT_FALSE(silent.Receive(0).has_value());
   EXPECT_EQ(server_->stats().udp_datagrams, 0u);
+  EXPECT_EQ(server_->stats().udp_handshakes, 0u);
   EXPECT_TRUE(raw.ReadUntil(v1::Message::kPoseFrame).has_value());  // over TCP instead
 }
 
@@ -186,7 +188,31 @@ TEST_F(UdpStreamTest, HandshakeStartsTheStreamToItsExactSourceWithTheNonce) {
     EXPECT_EQ(m.pose_frame().seq(), seq);
     EXPECT_EQ(m.pose_frame().stream_seq(), seq);
   }
-  EXPECT_EQ(server_->stats().udp_datagrams, 5u);
+  const ServerStats st = server_->stats();
+  EXPECT_EQ(st.udp_datagrams, 5u);
+  // The stranger's datagram was queued first (loopback), so it was read first.
+  EXPECT_EQ(st.udp_handshakes, 1u);
+  EXPECT_EQ(st.udp_handshakes_refused, 1u);
+  EXPECT_EQ(st.udp_stopped_unreachable + st.udp_stopped_lease + st.udp_stopped_stalled, 0u);
+}
+
+// The session's nonce, but from an address other than its TCP peer's
+// (127.0.0.2; the TCP connection is from 127.0.0.1): refused, counted, no
+// datagram goes there, and the frames go over TCP.
+TEST_F(UdpStreamTest, HandshakeFromAnotherAddressIsRefusedAndCounted) {
+  StartServer();
+  auto witness = Subscribed(Opts());
+  UdpSocket elsewhere(/*host=*/2);
+  RawClient raw(server_->port());
+  RawSubscribe(raw, elsewhere.port());
+  ASSERT_TRUE(elsewhere.SendTo(static_cast<int>(hello_.udp_port()),
+                               UdpHandshakeDatagram(hello_.udp_nonce())));
+  ASSERT_TRUE(WaitUntil([&] { return server_->stats().udp_handshakes_refused == 1; }));
+  PublishAndWitness(*witness, 1, 3);
+  EXPECT_FALSE(elsewhere.Receive(0).has_value());  // neither the answer nor a frame
+  EXPECT_EQ(server_->stats().udp_handshakes, 0u);
+  EXPECT_EQ(server_->stats().udp_datagrams, 0u);
+  EXPECT_TRUE(raw.ReadUntil(v1::Message::kPoseFrame).has_value());
 }
 
 // A token file with one read token, kToken.
@@ -213,13 +239,18 @@ TEST_F(UdpStreamTest, HandshakeBeforeAuthenticationIsIgnored) {
   UdpSocket u;
   ASSERT_TRUE(
       u.SendTo(static_cast<int>(hello_.udp_port()), UdpHandshakeDatagram(hello_.udp_nonce())));
-  EXPECT_FALSE(u.Receive(200).has_value());  // not authenticated (yet): no answer
+  // Not authenticated (yet): refused, no answer.
+  ASSERT_TRUE(WaitUntil([&] { return server_->stats().udp_handshakes_refused == 1; }));
+  EXPECT_FALSE(u.Receive(0).has_value());
+  EXPECT_EQ(server_->stats().udp_handshakes, 0u);
   v1::Message q;
   q.mutable_query()->set_request_id(1);
   q.mutable_query()->mutable_authenticate()->set_token(kToken);
   ASSERT_TRUE(raw.Send(q));
   ASSERT_TRUE(raw.ReadUntil(v1::Message::kReply).has_value());
   EXPECT_TRUE(Handshake(u, hello_.udp_nonce()));  // now it is
+  EXPECT_EQ(server_->stats().udp_handshakes, 1u);
+  EXPECT_EQ(server_->stats().udp_handshakes_refused, 1u);
 }
 
 // Item 3: the port closes (ICMP port unreachable): the daemon stops sending.
@@ -247,6 +278,8 @@ TEST_F(UdpStreamTest, IcmpPortUnreachableStopsTheDatagrams) {
   stop = true;
   publisher.join();
   ASSERT_TRUE(f.has_value()) << "still sending datagrams to a closed port";
+  EXPECT_EQ(server_->stats().udp_stopped_unreachable, 1u);  // once: the endpoint is forgotten
+  EXPECT_EQ(server_->stats().udp_stopped_lease, 0u);
   const uint64_t sent = server_->stats().udp_datagrams;
   EXPECT_GE(sent, 1u);
   PoseFrame last;
@@ -274,10 +307,14 @@ TEST_F(UdpStreamTest, EndpointWithoutRenewalLosesTheStreamAfterTheLease) {
   std::optional<v1::Message> f = raw.ReadUntil(v1::Message::kPoseFrame);
   ASSERT_TRUE(f.has_value());
   EXPECT_EQ(f->pose_frame().seq(), 2u);
+  EXPECT_EQ(server_->stats().udp_stopped_lease, 1u);
+  EXPECT_EQ(server_->stats().udp_stopped_unreachable, 0u);
   // A renewal brings the stream back.
   ASSERT_TRUE(Handshake(prover, hello_.udp_nonce()));
   PublishAndWitness(*witness, 3, 3);
   EXPECT_TRUE(prover.Receive(5000).has_value());
+  EXPECT_EQ(server_->stats().udp_handshakes, 2u);
+  EXPECT_EQ(server_->stats().udp_stopped_lease, 1u);
 }
 
 TEST_F(UdpStreamTest, DatagramsPerSessionAreBounded) {
@@ -325,7 +362,10 @@ TEST_F(UdpStreamTest, SessionThatStoppedReadingTcpGetsNoDatagrams) {
   server_->PublishWorld(world);  // queued before the next frames (one io thread, in order)
   PublishAndWitness(*witness, 2, 20);
   EXPECT_FALSE(prover.Receive(0).has_value());
-  EXPECT_EQ(server_->stats().udp_datagrams, 1u);
+  const ServerStats st = server_->stats();
+  EXPECT_EQ(st.udp_datagrams, 1u);
+  EXPECT_EQ(st.udp_stopped_stalled, 1u);  // one stall, however many frames it diverted
+  EXPECT_EQ(st.udp_stopped_unreachable + st.udp_stopped_lease, 0u);
 }
 
 // ---------------------------------------------------------------- PoseClient

@@ -210,6 +210,12 @@ TEST(Convert, FlattenStatsUsesTheDocumentedNames) {
   s.server.auth_failures = 27;
   s.server.permission_denied = 28;
   s.server.publish_dropped = 29;
+  s.server.world_dropped = 30;
+  s.server.udp_handshakes = 31;
+  s.server.udp_handshakes_refused = 32;
+  s.server.udp_stopped_unreachable = 33;
+  s.server.udp_stopped_lease = 34;
+  s.server.udp_stopped_stalled = 35;
   const std::map<std::string, double> want = {
       {"tracker.frames", 1},
       {"tracker.rate_hz", 2},
@@ -250,6 +256,12 @@ TEST(Convert, FlattenStatsUsesTheDocumentedNames) {
       {"server.auth_failures", 27},
       {"server.permission_denied", 28},
       {"server.publish_dropped", 29},
+      {"server.world_dropped", 30},
+      {"server.udp_handshakes", 31},
+      {"server.udp_handshakes_refused", 32},
+      {"server.udp_stopped_unreachable", 33},
+      {"server.udp_stopped_lease", 34},
+      {"server.udp_stopped_stalled", 35},
   };
   EXPECT_EQ(FlattenStats(s), want);
 }
