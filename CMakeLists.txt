@@ -10,6 +10,12 @@ project(cvbar VERSION 0.1.0 LANGUAGES CXX)
 #   cvbar_base + cvbar_poseclient → cvbar_render → cvbar-render
 #   cvbar_vision + cvbar_sources → cvbar_calib → cvbar-calib (never the daemon)
 
+# The install tree and the packages are Debian's (scripts/cmake/CvbarInstall.cmake):
+# /usr unless -DCMAKE_INSTALL_PREFIX says otherwise; install with DESTDIR or cpack.
+if(CMAKE_INSTALL_PREFIX_INITIALIZED_TO_DEFAULT)
+  set(CMAKE_INSTALL_PREFIX /usr CACHE PATH "install prefix" FORCE)
+endif()
+
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
@@ -68,6 +74,7 @@ add_subdirectory(server)
 add_subdirectory(shaders)
 add_subdirectory(client)
 add_subdirectory(calib)
+include(CvbarInstall)  # install rules and the Debian packages
 if(CVBAR_BUILD_TESTS)
   add_subdirectory(tests)
 endif()

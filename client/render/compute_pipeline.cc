@@ -153,7 +153,12 @@ std::string ShaderDir() {
   std::error_code ec;
   std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
   if (ec) return "shaders";
-  return (exe.parent_path().parent_path() / "shaders").string();
+  const std::filesystem::path prefix = exe.parent_path().parent_path();
+  // The build tree (build/bin -> build/shaders), else the install tree
+  // (PREFIX/bin -> PREFIX/share/cvbar/shaders, scripts/cmake/CvbarInstall.cmake).
+  const std::filesystem::path build_dir = prefix / "shaders";
+  if (std::filesystem::is_directory(build_dir, ec)) return build_dir.string();
+  return (prefix / "share" / "cvbar" / "shaders").string();
 }
 
 std::string ShaderPath(const std::string& name) { return ShaderDir() + "/" + name; }

@@ -75,7 +75,9 @@ class ComputePipelineBuilder {
 Result<std::vector<uint32_t>> ReadSpirvFile(const std::string& path);
 
 // Where compiled shaders live: $CVBAR_SHADER_DIR if set, else
-// <directory of the running executable>/../shaders (build/bin -> build/shaders).
+// <directory of the running executable>/../shaders when it exists (build/bin
+// -> build/shaders), else ../share/cvbar/shaders (installed: /usr/bin ->
+// /usr/share/cvbar/shaders).
 std::string ShaderDir();
 // ShaderDir() + "/" + name.
 std::string ShaderPath(const std::string& name);

@@ -4,7 +4,8 @@
 # (dvr.comp:PAGED:dvr_paged.comp -> dvr_paged.comp.spv), so a shader variant
 # is never a copy of its source.
 # No .spv file is ever committed; the renderer finds them next to its binary
-# (../shaders relative to bin/) or through CVBAR_SHADER_DIR.
+# (../shaders relative to bin/, installed ../share/cvbar/shaders) or through
+# CVBAR_SHADER_DIR.
 function(cvbar_add_shaders)
   cmake_parse_arguments(ARG "" "TARGET" "SOURCES;VARIANTS" ${ARGN})
   set(out_dir ${CMAKE_BINARY_DIR}/shaders)
@@ -42,4 +43,6 @@ function(cvbar_add_shaders)
     list(APPEND outputs ${out})
   endforeach()
   add_custom_target(${ARG_TARGET} ALL DEPENDS ${outputs})
+  # What the install rules ship (scripts/cmake/CvbarInstall.cmake).
+  set_property(GLOBAL APPEND PROPERTY CVBAR_SPIRV_FILES ${outputs})
 endfunction()

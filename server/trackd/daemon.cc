@@ -16,6 +16,7 @@
 #include "server/trackd/pose_store.h"
 #include "server/trackd/publish_sink.h"
 #include "server/trackd/recorder_sink.h"
+#include "server/trackd/sd_notify.h"
 #include "server/trackd/teach_desk.h"
 #include "server/trackd/world_sink.h"
 
@@ -134,10 +135,16 @@ Status Daemon::Run() {
       port_ = server_->port();
       CVBAR_LOG(kInfo, "trackd", "serving cvbar.v1 on %s:%d", config_.network.bind_address.c_str(),
                 port_.load());
+      // Type=notify (server/trackd/systemd): ready once queries are answered.
+      const std::string ready = "READY=1\nSTATUS=serving cvbar.v1 on " +
+                                config_.network.bind_address + ":" + std::to_string(port_.load());
+      if (Status n = NotifySystemd(ready); !n.ok())
+        CVBAR_LOG(kWarn, "trackd", "sd_notify: %s", n.message().c_str());
     }
   }
   const int64_t t_start = MonotonicNowNs();
   if (result.ok()) result = Loop();
+  if (server_) (void)NotifySystemd("STOPPING=1");
   const double elapsed_s = NsToSeconds(MonotonicNowNs() - t_start);
   const uint64_t frames = health_ ? health_->frames() : 0;
   const double pipeline_ms = tracker_ ? tracker_->stats().total_ms : 0.0;

@@ -25,7 +25,8 @@
 // logged once per distinct message and then every 10 s at most.
 //
 // Start order, so that no query can see a half-started source: the source
-// starts, then the sinks are built, then the server starts listening.
+// starts, then the sinks are built, then the server starts listening, and
+// only then READY=1 goes to systemd (sd_notify.h; STOPPING=1 when it ends).
 // Stop() (or SIGINT / SIGTERM in TrackdMain) ends the run; teardown is
 // two-phase: the source stops, the server stops (no query runs after it),
 // the sinks stop in order (files closed, the teach desk's worker joined,

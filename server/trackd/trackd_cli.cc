@@ -27,6 +27,7 @@ int TrackdMain(int argc, char** argv) {
     std::optional<int> port;
     std::optional<double> stats_interval_s;
     bool print_config = false;
+    bool check_config = false;
   } flags;
   RunOptions run;
   cli::CommandLine cl("cvbar-trackd",
@@ -36,6 +37,9 @@ int TrackdMain(int argc, char** argv) {
       .Value("config", &flags.config_path, "FILE",
              "YAML config file (default: the embedded default)")
       .Flag("print-config", &flags.print_config, "print the embedded default config and exit")
+      .Flag("check-config", &flags.check_config,
+            "read and check the config (and the flags over it), build\n"
+            "the pipeline without starting it, print one line, exit 0/1")
       .Value("bind", &flags.bind, "ADDR", "address to listen on (default 127.0.0.1)")
       .Value("port", &flags.port, "N", "TCP port (default 7700; 0: any free port)")
       .Value("token-file", &flags.token_file, "FILE",
@@ -84,10 +88,21 @@ int TrackdMain(int argc, char** argv) {
   if (run.offline && config->source.kind == "synthetic" && run.max_frames == 0) {
     run.max_frames = 1000;  // the synthetic rig never ends on its own
   }
+  const std::string where = config->path;
+  const std::string kind = config->source.kind;
+  const std::string serves = run.offline ? std::string("offline")
+                                         : "would serve " + config->network.bind_address + ":" +
+                                               std::to_string(config->network.port);
+  // Create opens nothing: the source, the server and the sinks start in Run.
   Result<std::unique_ptr<Daemon>> daemon = Daemon::Create(*std::move(config), run);
   if (!daemon.ok()) {
     std::fprintf(stderr, "cvbar-trackd: %s\n", daemon.status().message().c_str());
     return 1;
+  }
+  if (flags.check_config) {
+    std::printf("cvbar-trackd: %s: ok: source %s, %zu objects, %s\n", where.c_str(), kind.c_str(),
+                (*daemon)->ListObjects().size(), serves.c_str());
+    return 0;
   }
   g_daemon = daemon->get();
   std::signal(SIGINT, OnSignal);

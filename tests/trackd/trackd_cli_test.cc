@@ -1,13 +1,19 @@
 // cvbar-trackd's command line, run in-process: help, usage errors and the
 // overrides that are checked before the daemon starts.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <fstream>
 #include <string>
 #include <vector>
 
 #include "server/trackd/config.h"
 #include "server/trackd/daemon.h"
+#include "tests/temp_dir.h"
 
 namespace cvbar {
 namespace {
@@ -38,7 +44,7 @@ TEST(TrackdCli, HelpListsEveryFlagAndExitsZero) {
   for (const char* flag :
        {"--config FILE", "--bind ADDR", "--port N", "--token-file FILE", "--offline",
         "--dump-poses OUT.jsonl", "--record FILE", "--replay FILE", "--frames N",
-        "--stats-interval S", "--log-level SPEC", "--print-config", "-h, --help"})
+        "--stats-interval S", "--log-level SPEC", "--print-config", "--check-config", "-h, --help"})
     EXPECT_NE(r.out.find(flag), std::string::npos) << flag;
 }
 
@@ -96,6 +102,45 @@ TEST(TrackdCli, AMissingConfigIsARuntimeFailure) {
   Outcome r = Trackd({"--config", "/nonexistent/trackd.yaml", "--offline"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("/nonexistent/trackd.yaml"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+// --check-config builds the pipeline without starting it: it passes while
+// another socket holds the port it would serve on.
+TEST(TrackdCli, CheckConfigPrintsOneLineAndStartsNothing) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof(addr);
+  ASSERT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&addr), len), 0);
+  ASSERT_EQ(listen(fd, 1), 0);
+  ASSERT_EQ(getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len), 0);
+  const std::string port = std::to_string(ntohs(addr.sin_port));
+  Outcome r = Trackd({"--check-config", "--port", port});
+  close(fd);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out.rfind("cvbar-trackd: <embedded default>: ok: source synthetic, ", 0), 0u)
+      << r.out;
+  EXPECT_NE(r.out.find("would serve 127.0.0.1:" + port + "\n"), std::string::npos) << r.out;
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
+  EXPECT_EQ(r.err.find("frame sets"), std::string::npos) << r.err;  // Run() never ran
+}
+
+TEST(TrackdCli, CheckConfigFailsOnABadFileWithOneLine) {
+  testing_util::TempDir dir;
+  const std::string path = dir.File("trackd.yaml");
+  // What Create checks beyond the parser: the calibration file must exist.
+  std::string yaml = EmbeddedDefaultConfigYaml();
+  const std::string key = "calibration: \"\"";
+  ASSERT_NE(yaml.find(key), std::string::npos);
+  yaml.replace(yaml.find(key), key.size(), "calibration: missing_rig.yaml");
+  std::ofstream(path) << yaml;
+  Outcome r = Trackd({"--check-config", "--config", path});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.out, "");
+  EXPECT_NE(r.err.find("missing_rig.yaml"), std::string::npos) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
 }
 
