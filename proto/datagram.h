@@ -13,8 +13,8 @@
 // A receiver drops, unread, any datagram whose nonce is not its session's:
 // an off-path sender cannot guess 128 random bits, so it can neither start a
 // stream towards someone else nor inject poses. (An on-path one can read the
-// nonce from the TCP stream, which is not encrypted either: README, Security
-// model.)
+// nonce from the TCP stream, which is not encrypted either: server/net/README.md,
+// Security model.)
 //
 // Why a tail: the daemon serialises a frame once for all subscribers and
 // appends, per subscriber, StreamSeqTail (subscription.h) and UdpNonceTail:

@@ -62,6 +62,7 @@ cvbar_add_tests_in(calib LINK_LIBS cvbar_calib opencv_calib3d opencv_imgcodecs)
 cvbar_add_tests_in(integration LINK_LIBS cvbar_sources cvbar_trackd opencv_imgcodecs
                    opencv_imgproc)
 add_subdirectory(layers)
+add_subdirectory(install)
 
 # Beyond their folder's libraries: the fan-out benchmark runs a PoseServer and
 # PoseClients; the CLI test runs the cvbar-pose binary.
@@ -94,3 +95,9 @@ add_test(NAME python/client
                  --trackd $<TARGET_FILE:cvbar-trackd>)
 set_tests_properties(python/client PROPERTIES
                      ENVIRONMENT "CVBAR_PROTO_PYTHONPATH=${CMAKE_BINARY_DIR}/python")
+
+# Every relative link of the markdown docs (README.md, the module READMEs,
+# scripts/PERFORMANCE.md) points at an existing file and heading.
+add_test(NAME docs/links
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/docs/links_test.py
+                 --root ${PROJECT_SOURCE_DIR})

@@ -1,4 +1,4 @@
-// cvbar-brick: the brick store preprocessor's command line (see README.md).
+// cvbar-brick: the brick store preprocessor's command line (see client/brick/README.md).
 //
 //   cvbar-brick IN OUT.cvbs [--brick N] [--codec lz4|zstd|png|none] ...
 //   cvbar-brick --procedural 2048 - big.cvbs

@@ -34,7 +34,7 @@
 namespace cvbar {
 
 struct BrickWriterOptions {
-  int brick_edge = 64;                  // N, a power of 2 in [4, 512] (why 64: README)
+  int brick_edge = 64;                  // N, a power of 2 in [4, 512] (why: scripts/PERFORMANCE.md)
   BrickCodec codec = BrickCodec::kLz4;  // per-brick compression
   int zstd_level = 3;                   // 1..19, zstd only
   double black = 0.01;                  // mean below this fraction of full scale: black

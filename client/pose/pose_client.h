@@ -82,7 +82,7 @@ class PoseClient {
     int query_timeout_ms = 2000;
     bool auto_reconnect = false;
     // Access token (server/net/access.h), sent when the server requires one.
-    // Travels in clear: see README, Security model.
+    // Travels in clear: see server/net/README.md, Security model.
     std::string token = "";
     // Largest frame accepted from the server (bytes); must be in [1, 2^30].
     size_t max_frame_bytes = size_t{1} << 20;

@@ -190,7 +190,7 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
              "eyes per projector)")
       .Value("config", &o->config_path, "FILE",
              "screens and projectors (YAML: canvas, outputs with projector, eye,\n"
-             "offset, size; see README)")
+             "offset, size; see client/render/README.md)")
       .Flag("list-devices", &o->list_devices, "list the Vulkan devices and exit")
       .Value("device", &o->device, "NAME|INDEX",
              "Vulkan device by name substring or --list-devices index (default:\n"
@@ -203,7 +203,8 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
                return OkStatus();
              })
       .Value("tf", &o->look.tf_path, "FILE",
-             "transfer function table: lines 'value r g b a' (see README)")
+             "transfer function table: lines 'value r g b a'\n"
+             "(see client/render/README.md, Appearance)")
       .Value("window", "LO,HI", "data values the transfer function spans (default: preset's)",
              [o](const std::string& text) {
                const size_t comma = text.find(',');

@@ -96,7 +96,7 @@ class FrameSource {
 // SourceConfig::Check() checks each of them before anything is built or
 // allocated from them, and the config reader reads the keys from the same
 // tables. What MakeFrameSource builds from a config that passed Check()
-// cannot abort. README (The config file) lists the ranges.
+// cannot abort. server/trackd/README.md (The config file) lists the ranges.
 
 struct SourceCameraConfig {
   // Label in status and recordings; default "cam<i>" (v4l2: the device).

@@ -1,6 +1,6 @@
 // The daemon's configuration: one YAML file, every field optional, defaults
 // equal to the embedded default (the synthetic rig with a tracked head and a
-// wand). cvbar-trackd --print-config prints the embedded default; README.md
+// wand). cvbar-trackd --print-config prints the embedded default; server/trackd/README.md
 // documents every field.
 //
 // Errors name the file and the field, e.g.

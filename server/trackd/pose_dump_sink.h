@@ -1,5 +1,5 @@
 // PoseDumpSink: streams one JSON line per frame set to a file (--dump-poses),
-// in the format README documents:
+// in the format server/trackd/README.md documents:
 //   {"seq":0,"t_capture_ns":0,"objects":[{"name":"head",...}, ...]}
 // Each line is written and flushed to the kernel as its frame set is
 // tracked, so a live run that crashes or is killed keeps every line up to

@@ -491,7 +491,7 @@ TEST_F(PoseCliTest, WatchWithRateObjectsUdpAndById) {
       << r.err;
   EXPECT_EQ(frames, 8u) << r.err;
   EXPECT_GE(by_udp, 4u) << r.err;
-  // Every StreamStats figure the README names, the resyncs and the
+  // Every StreamStats figure server/net/README.md names, the resyncs and the
   // datagrams dropped unread included (none here: only the daemon sends).
   unsigned lost = 0, late = 0, resynced = 99, rejected = 99;
   ASSERT_EQ(

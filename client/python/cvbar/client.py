@@ -91,7 +91,7 @@ class PoseClient:
     def __init__(self, host='127.0.0.1', port=7700, timeout=5.0, client_name='cvbar-python',
                  max_frame_bytes=MAX_FRAME_BYTES, token=None):
         self.host, self.port, self.timeout = host, port, timeout
-        # The access token (README, Security model): sent after the Hello when
+        # The access token (server/net/README.md, Security model): sent after the Hello when
         # the server requires one; None reads $CVBAR_TOKEN.
         self.token = token if token is not None else os.environ.get('CVBAR_TOKEN')
         self.role = None  # 'read' or 'control' once authenticated
