@@ -1,9 +1,11 @@
-// Option tables: every numeric and boolean option of an options struct
-// declared once, as one row (key, member, unit and physical range, whether
-// it may change at run time, help), from which its reading from the config
-// file (server/trackd/yaml_fields.h, ReadOptionFields), its range check
-// (CheckOptionFields) and its run-time parameter (server/trackd/parameters.h)
-// come, so none of them can drift from the others.
+// Option tables: every numeric, boolean and string option of an options
+// struct declared once, as one row (key, member, unit and physical range,
+// whether it may change at run time, help), from which its reading from the
+// config file (server/trackd/yaml_fields.h, ReadOptionFields), its range check
+// (CheckOptionFields), its run-time parameter (server/trackd/parameters.h)
+// and its row of the documentation's config table (OptionFieldsMarkdown;
+// cvbar-trackd --print-config-table) come, so none of them can drift from
+// the others.
 //
 // A module specialises OptionFieldsOf<S>() for its structs, declares the
 // specialisation in the struct's header and defines it in its .cc:
@@ -33,6 +35,7 @@
 #include <charconv>
 #include <cstdint>
 #include <string>
+#include <type_traits>
 #include <variant>
 #include <vector>
 
@@ -44,6 +47,7 @@ namespace cvbar {
 inline std::string OptionText(bool v) { return v ? "true" : "false"; }
 inline std::string OptionText(int v) { return std::to_string(v); }
 inline std::string OptionText(int64_t v) { return std::to_string(v); }
+inline std::string OptionText(const std::string& v) { return v; }
 inline std::string OptionText(double v) {
   char buf[32];
   const auto r = std::to_chars(buf, buf + sizeof buf, v);  // shortest round-trip form
@@ -72,15 +76,21 @@ struct OptionRange {
 inline constexpr bool kRuntime = true;    // a run-time parameter (cvbar-pose set)
 inline constexpr bool kFileOnly = false;  // read from the config file only
 inline constexpr OptionRange kBool{};     // booleans have no range
+inline constexpr OptionRange kText{};     // nor have strings (their Check() tests them)
 
 // One row of the table: an option of the struct S.
 template <typename S>
 struct OptionField {
   const char* key;
-  std::variant<bool S::*, int S::*, int64_t S::*, double S::*> member;
+  std::variant<bool S::*, int S::*, int64_t S::*, double S::*, std::string S::*> member;
   OptionRange range;  // numeric fields only
   bool runtime;       // kRuntime or kFileOnly
   const char* help;
+  // A number, which has a range (not a bool or a string).
+  bool Numeric() const {
+    return !std::holds_alternative<bool S::*>(member) &&
+           !std::holds_alternative<std::string S::*>(member);
+  }
 };
 
 // The table of S, in the order of the struct; specialised per struct (above).
@@ -93,14 +103,54 @@ const std::vector<OptionField<S>>& OptionFieldsOf();
 template <typename S>
 Status CheckOptionFields(const std::string& where, const S& s) {
   for (const OptionField<S>& f : OptionFieldsOf<S>()) {
-    if (std::holds_alternative<bool S::*>(f.member)) continue;
-    const double v = std::visit([&](auto m) { return static_cast<double>(s.*m); }, f.member);
+    if (!f.Numeric()) continue;
+    const double v = std::visit(
+        [&](auto m) -> double {
+          if constexpr (std::is_arithmetic_v<std::remove_cvref_t<decltype(s.*m)>>)
+            return static_cast<double>(s.*m);
+          return 0;  // not reached: strings are not Numeric()
+        },
+        f.member);
     if (!f.range.Contains(v))
       return InvalidArgument((where.empty() ? "" : where + ".") + f.key + ": must be in " +
                              f.range.Text() + ", not " +
                              std::visit([&](auto m) { return OptionText(s.*m); }, f.member));
   }
   return OkStatus();
+}
+
+// The header of the markdown table OptionFieldsMarkdown fills.
+inline const char kOptionTableMarkdownHeader[] =
+    "| key | default | unit | range | `cvbar-pose set` | meaning |\n"
+    "|---|---|---|---|---|---|\n";
+
+// One markdown row per field of S's table, in its order: the key (prefix +
+// key), its value in `defaults` (a string as code, empty when empty), its
+// unit, its range without the unit ("bool", "text" for the others), "yes"
+// when it is a run-time parameter, its help.
+// A '|' in a help text is escaped. Under kOptionTableMarkdownHeader:
+//   | `network.port` | 7700 |  | [0, 65535] |  | TCP port (0: any free port) |
+template <typename S>
+std::string OptionFieldsMarkdown(const std::string& prefix, const S& defaults) {
+  std::string out;
+  for (const OptionField<S>& f : OptionFieldsOf<S>()) {
+    OptionRange unitless = f.range;
+    unitless.unit = "";
+    const std::string range = f.Numeric()                                   ? unitless.Text()
+                              : std::holds_alternative<bool S::*>(f.member) ? "bool"
+                                                                            : "text";
+    std::string value = std::visit([&](auto m) { return OptionText(defaults.*m); }, f.member);
+    if (std::holds_alternative<std::string S::*>(f.member) && !value.empty())
+      value = "`" + value + "`";
+    std::string help;
+    for (const char* c = f.help; *c; ++c) {
+      if (*c == '|') help += '\\';
+      help += *c;
+    }
+    out += "| `" + prefix + f.key + "` | " + value + " | " + f.range.unit + " | " + range + " | " +
+           (f.runtime ? "yes" : "") + " | " + help + " |\n";
+  }
+  return out;
 }
 
 }  // namespace cvbar

@@ -319,12 +319,12 @@ Status ParseList(const YamlFields& parent, const char* key, std::vector<T>* out,
 Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConfig* c) {
   YamlFields f(root, "");
   CVBAR_RETURN_IF_ERROR(f.ok());
-  CVBAR_RETURN_IF_ERROR(f.Get("name", &c->name));
+  // name, calibration, history_s, max_extrapolation_s, stats_interval_s
+  CVBAR_RETURN_IF_ERROR(ReadOptionFields(f, c));
+  c->calibration = Resolve(base_dir, c->calibration);
   {
     YamlFields n(f.Node("network"), "network");
-    CVBAR_RETURN_IF_ERROR(n.Get("bind", &c->network.bind_address));
     CVBAR_RETURN_IF_ERROR(ReadOptionFields(n, &c->network));
-    CVBAR_RETURN_IF_ERROR(n.Get("token_file", &c->network.token_file));
     c->network.token_file = Resolve(base_dir, c->network.token_file);
     CVBAR_RETURN_IF_ERROR(n.NoOthers());
   }
@@ -334,8 +334,6 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
     CVBAR_RETURN_IF_ERROR(n.NoOthers());
   }
   CVBAR_RETURN_IF_ERROR(ParseSource(YamlFields(f.Node("source"), "source"), base_dir, &c->source));
-  CVBAR_RETURN_IF_ERROR(f.Get("calibration", &c->calibration));
-  c->calibration = Resolve(base_dir, c->calibration);
   if (f.Has("calibration_canvas_from_camera1")) {
     Rigid3d pose;
     CVBAR_RETURN_IF_ERROR(ParsePose(f.Node("calibration_canvas_from_camera1"),
@@ -348,7 +346,6 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
   CVBAR_RETURN_IF_ERROR(ParseList(f, "objects", &c->tracker.objects, ParseObject));
   CVBAR_RETURN_IF_ERROR(ParseList(f, "world", &c->world, ParseWorldNode));
   CVBAR_RETURN_IF_ERROR(ParsePipeline(YamlFields(f.Node("pipeline"), "pipeline"), &c->tracker));
-  CVBAR_RETURN_IF_ERROR(ReadOptionFields(f, c));  // history_s, max_extrapolation_s, ...
   CVBAR_RETURN_IF_ERROR(f.NoOthers());
 
   CVBAR_RETURN_IF_ERROR(CheckOptionFields("", *c));
@@ -406,26 +403,34 @@ template <>
 const std::vector<OptionField<NetworkOptions>>& OptionFieldsOf() {
   using O = NetworkOptions;
   static const std::vector<OptionField<O>> f = {
-      {"port", &O::port, {0, 65535, ""}, kFileOnly, "TCP port (0: any free port)"},
+      {"bind", &O::bind_address, kText, kFileOnly,
+       "listening address, TCP and UDP (not empty; --bind)"},
+      {"port", &O::port, {0, 65535, ""}, kFileOnly, "TCP port (0: any free port; --port)"},
       // Each client is a socket, a send queue and a slot in every fan-out.
       {"max_clients", &O::max_clients, {1, 4096, "clients"}, kFileOnly, "client limit"},
       // The server counts milliseconds; an hour is no longer a handshake or
       // a stall.
       {"hello_timeout_s", &O::hello_timeout_s, {1e-3, 3600, "s"}, kFileOnly,
-       "a client's first message must come within this"},
+       "a client's first message (Subscribe or a query) must come within this"},
       {"write_timeout_s", &O::write_timeout_s, {1e-3, 3600, "s"}, kFileOnly,
        "a client whose writes stall this long is dropped"},
       {"udp_port", &O::udp_port, {-1, 65535, ""}, kFileOnly,
-       "UDP port (-1: the TCP port's number, 0: any)"},
+       "UDP stream port, on network.bind (-1: the TCP port's number, or any free port when that "
+       "is taken; 0: any free port; > 0: exactly this one, or the daemon does not start)"},
       // Clients renew every lease / 5: under 0.1 s that is a renewal every
       // couple of frames; a lease of 10 minutes streams to a vanished client
       // for that long.
       {"udp_lease_s", &O::udp_lease_s, {0.1, 600, "s"}, kFileOnly,
-       "a UDP handshake holds this long"},
+       "a client's UDP handshake holds its endpoint this long (clients renew every lease / 5)"},
       // One datagram per PoseFrame, and no source is faster than 10 kHz
       // (source.fps).
       {"udp_max_rate_hz", &O::udp_max_rate_hz, {1, 10000, "Hz"}, kFileOnly,
        "datagrams per second per session, at most"},
+      // Relative to the config file; mode 0600 (server/net/access.h).
+      {"token_file", &O::token_file, kText, kFileOnly,
+       "access tokens of the pose service (`ROLE TOKEN [NAME]` lines, mode 0600); required when "
+       "bind is not a loopback address, and when given every client must authenticate "
+       "(--token-file); empty: none"},
   };
   return f;
 }
@@ -435,7 +440,9 @@ const std::vector<OptionField<CanvasOptions>>& OptionFieldsOf() {
   using O = CanvasOptions;
   // A projection canvas is a screen or a wall: under 100 m.
   static const std::vector<OptionField<O>> f = {
-      {"width_m", &O::width_m, {0, 100, "m", true, true}, kFileOnly, "canvas width"},
+      {"width_m", &O::width_m, {0, 100, "m", true, true}, kFileOnly,
+       "projection canvas width, centred on the world origin in the z = 0 plane; sent to "
+       "renderers"},
       {"height_m", &O::height_m, {0, 100, "m", true, true}, kFileOnly, "canvas height"},
   };
   return f;
@@ -445,14 +452,22 @@ template <>
 const std::vector<OptionField<DaemonConfig>>& OptionFieldsOf() {
   using O = DaemonConfig;
   static const std::vector<OptionField<O>> f = {
+      {"name", &O::name, kText, kFileOnly, "server name sent to clients"},
+      // Relative to the config file (LoadCalibrationRig reads it).
+      {"calibration", &O::calibration, kText, kFileOnly,
+       "camera rig file, or an OpenCV stereo file (`cvbar-calib stereo`'s `stereo.yml`, told "
+       "apart by its `%YAML:1.0` header; 5-coefficient model only) read as a two-camera rig "
+       "named after source.cameras (else left, right); empty: the source's own rig (only the "
+       "synthetic rig has one)"},
       // Ten minutes of history at 1 kHz is 600k poses per object.
-      {"history_s", &O::history_s, {0, 600, "s", true}, kFileOnly, "pose history kept"},
+      {"history_s", &O::history_s, {0, 600, "s", true}, kFileOnly,
+       "pose history kept for time queries"},
       // A second past the newest measurement a prediction is a guess.
       {"max_extrapolation_s", &O::max_extrapolation_s, {0, 1, "s"}, kFileOnly,
        "how far past the newest measurement a pose may be predicted"},
       // A health line at least once a day; 0: never.
       {"stats_interval_s", &O::stats_interval_s, {0, 86400, "s"}, kFileOnly,
-       "seconds between health lines (0: none)"},
+       "seconds between health lines (0: none); --stats-interval overrides it"},
   };
   return f;
 }
@@ -487,6 +502,26 @@ Status CanvasOptions::Check() const { return CheckOptionFields("canvas", *this);
 const std::string& EmbeddedDefaultConfigYaml() {
   static const std::string s = kEmbeddedDefault;
   return s;
+}
+
+std::string ConfigTableMarkdown() {
+  const DaemonConfig d = DefaultConfig();
+  std::string t = kOptionTableMarkdownHeader;
+  t += OptionFieldsMarkdown("network.", d.network);
+  t += OptionFieldsMarkdown("canvas.", d.canvas);
+  t += OptionFieldsMarkdown("source.", d.source);
+  t += OptionFieldsMarkdown("source.synthetic.", d.source.synthetic);
+  t += OptionFieldsMarkdown("source.v4l2.", d.source.v4l2);
+  (void)ForEachPipelineSection(d.tracker, [&t](const std::string& where, const auto& section) {
+    t += OptionFieldsMarkdown(where + ".", section);
+    return OkStatus();
+  });
+  t += OptionFieldsMarkdown("objects[].filter.", FilterOptions{});
+  t += OptionFieldsMarkdown("", d);
+  t += "\nDefaults are the embedded default's (`cvbar-trackd --print-config`); an object's "
+       "`filter` fields default as above whatever its `kind`. `cvbar-pose set` names an object's "
+       "filter fields `objects.NAME.filter.KEY` (`cvbar-pose params` lists them).\n";
+  return t;
 }
 
 Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& where,

@@ -106,6 +106,16 @@ const std::vector<OptionField<DaemonConfig>>& OptionFieldsOf();
 
 // The YAML text of the embedded default.
 const std::string& EmbeddedDefaultConfigYaml();
+// The markdown table of every config key with a table row (numbers,
+// booleans, plain strings), generated from the option tables
+// (server/base/option_table.h, OptionFieldsMarkdown): key, default (the
+// embedded default's value; objects[].filter: a FilterOptions{}), unit,
+// range, whether cvbar-pose set changes it, help; then a note on the
+// defaults and the run-time names. cvbar-trackd --print-config-table prints
+// it; server/trackd/README.md holds it between markers, and
+// tests/trackd/config_table_test.cc fails when the two differ. Keys without
+// a table row (lists, mappings, enumerations, the seed) are not in it.
+std::string ConfigTableMarkdown();
 // Parses YAML text; `where` names it in errors (a file name). Relative paths
 // in the config (calibration, source patterns) are resolved against base_dir.
 Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& where,

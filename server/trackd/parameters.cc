@@ -205,19 +205,6 @@ const std::vector<OptionField<FilterOptions>>& OptionFieldsOf() {
 
 namespace {
 
-// The sections of TrackerOptions with a table, by config path.
-template <typename Fn>
-Status ForEachPipelineSection(const TrackerOptions& t, Fn fn) {
-  const FrontEndOptions& fe = t.front_end;
-  CVBAR_RETURN_IF_ERROR(fn("pipeline.motion", fe.motion));
-  CVBAR_RETURN_IF_ERROR(fn("pipeline.colour", fe.colour));
-  CVBAR_RETURN_IF_ERROR(fn("pipeline.blobs", fe.blobs));
-  CVBAR_RETURN_IF_ERROR(fn("pipeline.front_end", fe));
-  CVBAR_RETURN_IF_ERROR(fn("pipeline.correspondence", t.correspondence));
-  CVBAR_RETURN_IF_ERROR(fn("pipeline.triangulation", t.triangulation));
-  return fn("pipeline.rigid_body", t.rigid_body);
-}
-
 // One run-time parameter.
 struct Def {
   std::string key;
@@ -230,9 +217,10 @@ struct Def {
 // *out is unchanged on failure.
 template <typename T>
 Status Parse(const std::string& key, const std::string& value, T* out) {
-  const char* expected = std::is_same_v<T, bool> ? "true or false"
-                         : std::is_integral_v<T> ? "an integer"
-                                                 : "a number";
+  const char* expected = std::is_same_v<T, bool>       ? "true or false"
+                         : std::is_integral_v<T>       ? "an integer"
+                         : std::is_floating_point_v<T> ? "a number"
+                                                       : "a string";
   T v{};
   try {
     const YAML::Node n = YAML::Load(value);
@@ -256,7 +244,7 @@ void AddDefs(const std::string& prefix, std::function<S*(TrackerOptions*)> secti
     Def d;
     d.key = prefix + f.key;
     d.help = f.help;
-    if (!std::holds_alternative<bool S::*>(f.member)) d.help += ", " + f.range.Text();
+    if (f.Numeric()) d.help += ", " + f.range.Text();
     d.get = [section, m = f.member](const TrackerOptions& o) {
       const S* s = section(const_cast<TrackerOptions*>(&o));
       return std::visit([s](auto p) { return OptionText(s->*p); }, m);

@@ -67,6 +67,22 @@ const std::vector<OptionField<RigidBodyOptions>>& OptionFieldsOf();
 template <>
 const std::vector<OptionField<FilterOptions>>& OptionFieldsOf();
 
+// Calls fn(config path, section) for each pipeline section of t that has a
+// table, in the config file's order ("pipeline.motion", t.front_end.motion),
+// ..., ("pipeline.rigid_body", t.rigid_body); stops at the first error fn
+// returns. The objects' filters are not among them (one per object).
+template <typename Fn>
+Status ForEachPipelineSection(const TrackerOptions& t, Fn fn) {
+  const FrontEndOptions& fe = t.front_end;
+  CVBAR_RETURN_IF_ERROR(fn("pipeline.motion", fe.motion));
+  CVBAR_RETURN_IF_ERROR(fn("pipeline.colour", fe.colour));
+  CVBAR_RETURN_IF_ERROR(fn("pipeline.blobs", fe.blobs));
+  CVBAR_RETURN_IF_ERROR(fn("pipeline.front_end", fe));
+  CVBAR_RETURN_IF_ERROR(fn("pipeline.correspondence", t.correspondence));
+  CVBAR_RETURN_IF_ERROR(fn("pipeline.triangulation", t.triangulation));
+  return fn("pipeline.rigid_body", t.rigid_body);
+}
+
 // Every numeric field of the table against its range; names the first one
 // outside, by its config path: "pipeline.motion.delta1: must be in [1, 255]
 // grey levels, not 300", "objects[0].filter.kalman_measurement_sigma_m: must
