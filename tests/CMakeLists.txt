@@ -41,8 +41,11 @@ cvbar_add_tests_in(sources LINK_LIBS cvbar_sources opencv_imgcodecs opencv_imgpr
                    PkgConfig::ZSTD ZLIB::ZLIB)
 cvbar_add_tests_in(proto LINK_LIBS cvbar_proto)
 cvbar_add_tests_in(net LINK_LIBS cvbar_net cvbar_poseclient cvbar_proto)
-cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd)
-cvbar_add_tests_in(client LINK_LIBS cvbar_poseclient cvbar_net cvbar_render ZLIB::ZLIB)
+# trackd_cli_test calls TrackdMain: the app target, over cvbar_trackd.
+cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd_app cvbar_trackd)
+# Six client tests call ParseRenderAppArgs/RunRenderApp: the app target.
+cvbar_add_tests_in(client LINK_LIBS cvbar_render_app cvbar_poseclient cvbar_net cvbar_render
+                   ZLIB::ZLIB)
 # The client tests (every renderer test among them) run under the Khronos
 # validation layer, which scripts/setup installs (vulkan-validationlayers):
 # CVBAR_VK_VALIDATION=strict fails a binary that saw any validation error,
@@ -58,7 +61,8 @@ if(CVBAR_TEST_VK_VALIDATION)
 endif()
 # brick_store_test patches headers (zlib CRCs); brick_bench reads Colin27.
 cvbar_add_tests_in(brick LINK_LIBS cvbar_brick cvbar_volume ZLIB::ZLIB)
-cvbar_add_tests_in(calib LINK_LIBS cvbar_calib opencv_calib3d opencv_imgcodecs)
+# calib_cli_test calls CalibMain: the app target, over cvbar_calib.
+cvbar_add_tests_in(calib LINK_LIBS cvbar_calib_app cvbar_calib opencv_calib3d opencv_imgcodecs)
 cvbar_add_tests_in(integration LINK_LIBS cvbar_sources cvbar_trackd opencv_imgcodecs
                    opencv_imgproc)
 add_subdirectory(layers)

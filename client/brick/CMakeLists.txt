@@ -1,6 +1,7 @@
-# cvbar_brick: the brick store (format, reader, streaming writer) and the
-# cvbar-brick preprocessor (layer: cvbar_base + cvbar_volume → cvbar_brick;
-# no Vulkan: the renderer's runtime cache links it, never the reverse).
+# cvbar_brick: the brick store (format, reader, streaming writer, cache)
+# (layer: cvbar_base + cvbar_volume → cvbar_brick; no Vulkan: the renderer's
+# runtime cache links it, never the reverse). The cvbar-brick command line is
+# cvbar_brick_app, over it; the library sees no brick_app.h (tests/layers).
 #
 # cvbar_brick_store is the reader and the codecs alone (brick_store.h: only
 # cvbar_base below it), so the fuzz build (CVBAR_FUZZ, which has no
@@ -15,6 +16,10 @@ if(CVBAR_FUZZ)
   return()
 endif()
 cvbar_add_library(cvbar_brick
-  SRCS brick_writer.cc brick_app.cc brick_cache.cc
+  SRCS brick_writer.cc brick_cache.cc
+  HEADERS brick_writer.h brick_cache.h
   PUBLIC_LINK_LIBS cvbar_brick_store cvbar_base cvbar_volume Threads::Threads)
-cvbar_add_executable(cvbar-brick SRCS main.cc LINK_LIBS cvbar_brick)
+# cvbar_brick_app: cvbar-brick's options and exit codes (brick_app.h).
+cvbar_add_library(cvbar_brick_app SRCS brick_app.cc HEADERS brick_app.h
+  PUBLIC_LINK_LIBS cvbar_brick)
+cvbar_add_executable(cvbar-brick SRCS main.cc LINK_LIBS cvbar_brick_app)

@@ -30,8 +30,10 @@ endif()
 # a PRIVATE link (cvbar_net -> cvbar_proto) reaches the linker, not consumers.
 # Including a module the target does not link fails to build with
 # "server/trackd/daemon.h: No such file or directory"; tests/layers proves it.
-# The links are made at configure time; a module's new headers appear through
-# its folder link at once.
+# The links are made at configure time. A surface of the whole folder shows a
+# module's new headers at once; one with FILES (a library whose app target
+# lives in the same folder, so that the library cannot see the app's header:
+# cvbar_render vs render_app.h) shows only the headers it lists.
 set(CVBAR_INCLUDE_ROOT ${CMAKE_BINARY_DIR}/include)
 
 # Makes LINK a symlink to ORIGIN, replacing whatever a previous configure left.

@@ -27,7 +27,7 @@
 // Start order, so that no query can see a half-started source: the source
 // starts, then the sinks are built, then the server starts listening, and
 // only then READY=1 goes to systemd (sd_notify.h; STOPPING=1 when it ends).
-// Stop() (or SIGINT / SIGTERM in TrackdMain) ends the run; teardown is
+// Stop() (or SIGINT / SIGTERM in TrackdMain, trackd_cli.h) ends the run; teardown is
 // two-phase: the source stops, the server stops (no query runs after it),
 // the sinks stop in order (files closed, the teach desk's worker joined,
 // waiting teach requests answered CANCELLED); then everything is freed.
@@ -143,8 +143,5 @@ class Daemon final : public PoseService {
   int64_t last_source_log_ns_ = 0;
   uint64_t unlogged_source_errors_ = 0;
 };
-
-// The cvbar-trackd command line: parses options, loads the config, runs.
-int TrackdMain(int argc, char** argv);
 
 }  // namespace cvbar

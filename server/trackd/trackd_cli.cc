@@ -1,4 +1,6 @@
 // The cvbar-trackd command line: options -> config -> Daemon::Run.
+#include "server/trackd/trackd_cli.h"
+
 #include <csignal>
 #include <cstdio>
 #include <iostream>
@@ -27,6 +29,7 @@ int TrackdMain(int argc, char** argv) {
     std::optional<int> port;
     std::optional<double> stats_interval_s;
     bool print_config = false;
+    bool print_config_table = false;
     bool check_config = false;
   } flags;
   RunOptions run;
@@ -37,6 +40,9 @@ int TrackdMain(int argc, char** argv) {
       .Value("config", &flags.config_path, "FILE",
              "YAML config file (default: the embedded default)")
       .Flag("print-config", &flags.print_config, "print the embedded default config and exit")
+      .Flag("print-config-table", &flags.print_config_table,
+            "print the README's markdown table of the config keys\n"
+            "(from the option tables) and exit")
       .Flag("check-config", &flags.check_config,
             "read and check the config (and the flags over it), build\n"
             "the pipeline without starting it, print one line, exit 0/1")
@@ -61,6 +67,10 @@ int TrackdMain(int argc, char** argv) {
   if (std::optional<int> exit = cl.ParseOrExit(argc, argv)) return *exit;
   if (flags.print_config) {
     std::cout << EmbeddedDefaultConfigYaml();
+    return 0;
+  }
+  if (flags.print_config_table) {
+    std::cout << ConfigTableMarkdown();
     return 0;
   }
   if (run.max_frames < 0) return cl.UsageError(InvalidArgument("--frames: must be >= 0"));

@@ -36,7 +36,21 @@ cvbar_layer_case(trackd_sees_framing AS cvbar_trackd DENIED proto/framing.h)
 # A client never sees the server; a library never sees the test helpers.
 cvbar_layer_case(poseclient_sees_net AS cvbar_poseclient DENIED server/net/pose_server.h)
 cvbar_layer_case(sources_sees_tests AS cvbar_sources DENIED tests/vision/tracker_scenes.h)
+# A library holds no command line: each binary's options and exit codes are
+# its app target (cvbar_<name>_app), which links the libraries, never the
+# reverse; linking the renderer does not drag in the pose client's CLI.
+cvbar_layer_case(brick_sees_app AS cvbar_brick DENIED client/brick/brick_app.h)
+cvbar_layer_case(poseclient_sees_cli AS cvbar_poseclient DENIED client/pose/pose_cli.h)
+cvbar_layer_case(render_sees_pose_cli AS cvbar_render DENIED client/pose/pose_cli.h)
+cvbar_layer_case(calib_sees_cli AS cvbar_calib DENIED calib/calib_cli.h)
+cvbar_layer_case(trackd_sees_cli AS cvbar_trackd DENIED server/trackd/trackd_cli.h)
+cvbar_layer_case(render_sees_app AS cvbar_render DENIED client/render/render_app.h)
 # Controls: the same headers where the links allow them.
 cvbar_layer_case(trackd_allowed AS cvbar_trackd)
 cvbar_layer_case(net_allowed AS cvbar_net)
 cvbar_layer_case(tests_allowed AS test_vision_tracker)
+cvbar_layer_case(brick_app_allowed AS cvbar_brick_app)
+cvbar_layer_case(pose_app_allowed AS cvbar_pose_app)
+cvbar_layer_case(calib_app_allowed AS cvbar_calib_app)
+cvbar_layer_case(trackd_app_allowed AS cvbar_trackd_app)
+cvbar_layer_case(render_app_allowed AS cvbar_render_app)

@@ -1,4 +1,4 @@
 // The renderer reads the canvas file (cvbar_canvas_file), never the
 // calibration itself (Ceres, camera sources).
 #include "calib/canvas_calibration.h"
-#include "client/render/render_app.h"
+#include "client/render/volume_renderer.h"

@@ -13,6 +13,7 @@
 
 #include "server/trackd/config.h"
 #include "server/trackd/daemon.h"
+#include "server/trackd/trackd_cli.h"
 #include "tests/temp_dir.h"
 
 namespace cvbar {
@@ -41,10 +42,10 @@ TEST(TrackdCli, HelpListsEveryFlagAndExitsZero) {
   EXPECT_EQ(r.exit_code, 0);
   EXPECT_EQ(r.err, "");
   EXPECT_EQ(r.out.rfind("usage: cvbar-trackd [options]\n", 0), 0u) << r.out;
-  for (const char* flag :
-       {"--config FILE", "--bind ADDR", "--port N", "--token-file FILE", "--offline",
-        "--dump-poses OUT.jsonl", "--record FILE", "--replay FILE", "--frames N",
-        "--stats-interval S", "--log-level SPEC", "--print-config", "--check-config", "-h, --help"})
+  for (const char* flag : {"--config FILE", "--bind ADDR", "--port N", "--token-file FILE",
+                           "--offline", "--dump-poses OUT.jsonl", "--record FILE", "--replay FILE",
+                           "--frames N", "--stats-interval S", "--log-level SPEC", "--print-config",
+                           "--print-config-table", "--check-config", "-h, --help"})
     EXPECT_NE(r.out.find(flag), std::string::npos) << flag;
 }
 
@@ -52,6 +53,13 @@ TEST(TrackdCli, PrintConfigPrintsTheEmbeddedDefault) {
   Outcome r = Trackd({"--print-config"});
   EXPECT_EQ(r.exit_code, 0);
   EXPECT_EQ(r.out, EmbeddedDefaultConfigYaml());
+}
+
+TEST(TrackdCli, PrintConfigTablePrintsTheGeneratedTable) {
+  Outcome r = Trackd({"--print-config-table"});
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_EQ(r.err, "");
+  EXPECT_EQ(r.out, ConfigTableMarkdown());
 }
 
 TEST(TrackdCli, UsageErrorsAreOneLineAndExitTwo) {

@@ -1,0 +1,2 @@
+// The renderer links the pose client, not the cvbar-pose command line.
+#include "client/pose/pose_cli.h"
