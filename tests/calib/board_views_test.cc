@@ -31,6 +31,7 @@
 #include "server/sources/recording.h"
 #include "tests/integration/process_util.h"
 #include "tests/temp_dir.h"
+#include "tests/vision/test_camera.h"
 
 namespace cvbar {
 namespace {
@@ -53,14 +54,7 @@ BoardSpec Spec() {
   return s;
 }
 
-CameraModel TestCamera() {
-  CameraModel c;
-  c.width = 640;
-  c.height = 480;
-  c.K << 600, 0, 320, 0, 600, 240, 0, 0, 1;
-  c.distortion << -0.2, 0.05, 0.001, -0.001, 0;
-  return c;
-}
+using testing_util::TestCamera;
 
 // A chessboard looks the same turned by 180 degrees, so the detector may
 // start from either end: the truth is compared in both orders.

@@ -19,20 +19,12 @@
 #include "server/sim/board.h"
 #include "tests/integration/process_util.h"
 #include "tests/temp_dir.h"
+#include "tests/vision/test_camera.h"
 
 namespace cvbar {
 namespace {
 
 namespace fs = std::filesystem;
-
-CameraModel TruthCamera() {
-  CameraModel c;
-  c.width = 640;
-  c.height = 480;
-  c.K << 600, 0, 320, 0, 600, 240, 0, 0, 1;
-  c.distortion << -0.2, 0.05, 0.001, -0.001, 0;
-  return c;
-}
 
 BoardOptions Board() {
   BoardOptions b;
@@ -52,7 +44,7 @@ class CameraCalibrationTest : public testing::Test {
     BoardRenderOptions o;
     o.noise_sigma = 2;
     o.blur_sigma_px = 0.7;
-    const BoardRenderer r(TruthCamera(), spec, o);
+    const BoardRenderer r(testing_util::TestCamera(), spec, o);
     Result<std::vector<Rigid3d>> poses = VariedBoardPoses(r.camera(), spec, 20, 2024);
     ASSERT_TRUE(poses.ok());
     images_ = new std::vector<cv::Mat>;
@@ -133,7 +125,7 @@ TEST_F(CameraCalibrationTest, AWrongBoardImageIsSkippedByName) {
   other.cols = 7;
   other.rows = 5;
   other.square_m = 0.04;
-  const BoardRenderer r(TruthCamera(), other, BoardRenderOptions{2, 0.7, 2});
+  const BoardRenderer r(testing_util::TestCamera(), other, BoardRenderOptions{2, 0.7, 2});
   ASSERT_TRUE(
       cv::imwrite(d.path() + "/view_03.png",
                   r.Render(Rigid3d::Translation(Eigen::Vector3d(-0.1, -0.08, 0.8)), 3).image));

@@ -15,20 +15,14 @@
 #include "calib/stereo_calibration.h"
 #include "server/sim/board.h"
 #include "server/sim/synthetic_rig.h"
+#include "tests/vision/test_camera.h"
 
 namespace cvbar {
 namespace {
 
 constexpr int kTexelsPerSquare = 100;
 
-CameraModel TestCamera() {
-  CameraModel c;
-  c.width = 640;
-  c.height = 480;
-  c.K << 600, 0, 320, 0, 600, 240, 0, 0, 1;
-  c.distortion << -0.2, 0.05, 0.001, -0.001, 0;
-  return c;
-}
+using testing_util::TestCamera;
 
 BoardOptions Charuco() {
   BoardOptions b;

@@ -11,17 +11,12 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "tests/vision/test_camera.h"
+
 namespace cvbar {
 namespace {
 
-CameraModel TestCamera() {
-  CameraModel c;
-  c.width = 640;
-  c.height = 480;
-  c.K << 600, 0, 320, 0, 600, 240, 0, 0, 1;
-  c.distortion << -0.2, 0.05, 0.001, -0.001, 0;
-  return c;
-}
+using testing_util::TestCamera;
 
 // RMS distance (px) between detected corners and the truth, or -1 when the
 // board is not found.
