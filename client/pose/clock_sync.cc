@@ -43,8 +43,7 @@ Status ClockSync::Add(const ClockSample& s) {
     return InvalidArgument("clock sample: timestamps " + std::to_string(s.client_send_ns) + ", " +
                            std::to_string(s.server_receive_ns) + ", " +
                            std::to_string(s.server_send_ns) + ", " +
-                           std::to_string(s.client_receive_ns) +
-                           " are more than 2^63 ns apart");
+                           std::to_string(s.client_receive_ns) + " are more than 2^63 ns apart");
   if (static_cast<double>(round_trip) > options_.max_round_trip_s * 1e9)
     return InvalidArgument("clock sample: round trip of " + std::to_string(round_trip) +
                            " ns is longer than max_round_trip_s");

@@ -140,9 +140,9 @@ struct PoseClient::Impl {
   udp::endpoint userver;  // the only sender whose datagrams are read
   udp::endpoint usender;
   std::array<char, 65536> ubuf;
-  std::string udp_handshake;                         // the datagram we send
-  bool udp_acked = false;                            // the daemon answered it
-  std::optional<Clock::time_point> udp_fallback_at;  // set while no datagram came yet
+  std::string udp_handshake;                          // the datagram we send
+  bool udp_acked = false;                             // the daemon answered it
+  std::optional<Clock::time_point> udp_fallback_at;   // set while no datagram came yet
   std::optional<Clock::time_point> udp_handshake_at;  // next (re)send; set while UDP is on
 
   int64_t Now() const { return options.now_ns ? options.now_ns() : MonotonicNowNs(); }

@@ -580,8 +580,8 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   // A silent client: one Error, then the usual half-close and linger.
   void TimeOut(const Status& why) {
     if (MayLog())
-      CVBAR_LOG(kWarn, "net", "client %s%s: %s; disconnecting", peer_.c_str(),
-                NameSuffix().c_str(), why.message().c_str());
+      CVBAR_LOG(kWarn, "net", "client %s%s: %s; disconnecting", peer_.c_str(), NameSuffix().c_str(),
+                why.message().c_str());
     CountTimeout();
     Fail(why);
   }
@@ -1017,7 +1017,8 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
         ++core_->auth_failures;
         ++auth_failures_;
         if (FirstFromPeer(&core_->auth_logged))
-          CVBAR_LOG(kWarn, "net", "client %s: wrong token (further failures from %s: once a minute)",
+          CVBAR_LOG(kWarn, "net",
+                    "client %s: wrong token (further failures from %s: once a minute)",
                     peer_.c_str(), peer_address_.c_str());
         status = Status(StatusCode::kUnauthenticated,
                         "authenticate: token not accepted (" + std::to_string(auth_failures_) +
@@ -1115,7 +1116,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   std::string peer_address_;  // without the port: what "once per peer" counts
   Role role_ = Role::kNone;   // kControl without tokens; else set by Authenticate
   int auth_failures_ = 0;     // wrong tokens in this session
-  std::string client_name_;  // LogEscape'd: only ever logged
+  std::string client_name_;   // LogEscape'd: only ever logged
   std::string fail_reason_;
   std::array<char, kReadChunkBytes> read_buf_;
   std::deque<Out> queue_;
@@ -1132,7 +1133,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   // Subscription options and their state.
   SubscriptionOptions sub_;
   RateGate gate_;
-  ObjectFilter filter_;  // prepared from sub_ once, at Subscribe
+  ObjectFilter filter_;                      // prepared from sub_ once, at Subscribe
   std::shared_ptr<FrameEncodings> pending_;  // newest frame waiting for its rate slot
   asio::steady_timer rate_timer_;
   bool rate_timer_armed_ = false;

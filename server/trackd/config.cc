@@ -268,8 +268,8 @@ Status ParseObject(const YamlFields& f, ObjectSpec* o) {
     o->positions.clear();
     for (size_t i = 0; i < p.size(); ++i) {
       Eigen::Vector3d v;
-      CVBAR_RETURN_IF_ERROR(ReadVec3(p[i], f.Where("positions[" + std::to_string(i) + "]"),
-                                     kMaxLayoutPositionM, &v));
+      CVBAR_RETURN_IF_ERROR(
+          ReadVec3(p[i], f.Where("positions[" + std::to_string(i) + "]"), kMaxLayoutPositionM, &v));
       o->positions.push_back(v);
     }
   }
@@ -286,9 +286,8 @@ Status ParseWorldNode(const YamlFields& f, WorldNode* n) {
   CVBAR_RETURN_IF_ERROR(f.Get("mesh", &n->mesh));
   CVBAR_RETURN_IF_ERROR(f.Get("material", &n->material));
   if (f.Has("position"))
-    CVBAR_RETURN_IF_ERROR(
-        ReadVec3(f.Node("position"), f.Where("position"), kMaxWorldPositionM,
-                 &n->parent_from_node.translation));
+    CVBAR_RETURN_IF_ERROR(ReadVec3(f.Node("position"), f.Where("position"), kMaxWorldPositionM,
+                                   &n->parent_from_node.translation));
   if (f.Has("orientation")) {
     std::vector<double> q;
     CVBAR_RETURN_IF_ERROR(f.Get("orientation", &q));

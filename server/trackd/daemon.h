@@ -114,7 +114,7 @@ class Daemon final : public PoseService {
   DaemonConfig config_;
   RunOptions run_;
   std::unique_ptr<FrameSource> source_;
-  std::unique_ptr<Tracker> tracker_;            // tracking thread only; null for source.kind poses
+  std::unique_ptr<Tracker> tracker_;  // tracking thread only; null for source.kind poses
   // source_ when it is the load generator; fixed at Create, so any thread may
   // read it (and ask it, rather than tracker_, whether there is a tracker).
   const PoseGeneratorSource* poses_ = nullptr;

@@ -28,6 +28,7 @@ constexpr double kMaxGatePx = 100;
 template <>
 const std::vector<OptionField<MotionFilterOptions>>& OptionFieldsOf() {
   using O = MotionFilterOptions;
+  // clang-format off
   static const std::vector<OptionField<O>> f = {
       // The history is a bit per frame in one byte.
       {"history_x", &O::history_x, {1, 8, "frames"}, kFileOnly, "still/not-still history"},
@@ -46,12 +47,14 @@ const std::vector<OptionField<MotionFilterOptions>>& OptionFieldsOf() {
       {"min_region_pixels", &O::min_region_pixels, {1, 1e6, "subsampled pixels"}, kRuntime,
        "smallest moving region"},
   };
+  // clang-format on
   return f;
 }
 
 template <>
 const std::vector<OptionField<ColourFilterOptions>>& OptionFieldsOf() {
   using O = ColourFilterOptions;
+  // clang-format off
   static const std::vector<OptionField<O>> f = {
       {"grey_world", &O::grey_world, kBool, kRuntime,
        "correct the illumination colour (grey world)"},
@@ -65,12 +68,14 @@ const std::vector<OptionField<ColourFilterOptions>>& OptionFieldsOf() {
       {"lut_rebuild_change", &O::lut_rebuild_change, {0, 1, ""}, kFileOnly,
        "gain change (fraction) that rebuilds the table"},
   };
+  // clang-format on
   return f;
 }
 
 template <>
 const std::vector<OptionField<BlobFilterOptions>>& OptionFieldsOf() {
   using O = BlobFilterOptions;
+  // clang-format off
   static const std::vector<OptionField<O>> f = {
       {"eight_connected", &O::eight_connected, kBool, kFileOnly, "8- (not 4-) connected"},
       {"fill_rows", &O::fill_rows, kBool, kFileOnly, "fill rows before measuring"},
@@ -85,12 +90,14 @@ const std::vector<OptionField<BlobFilterOptions>>& OptionFieldsOf() {
       {"max_blobs_per_marker", &O::max_blobs_per_marker, {1, 1000, "blobs"}, kFileOnly,
        "largest blobs kept per marker"},
   };
+  // clang-format on
   return f;
 }
 
 template <>
 const std::vector<OptionField<FrontEndOptions>>& OptionFieldsOf() {
   using O = FrontEndOptions;
+  // clang-format off
   static const std::vector<OptionField<O>> f = {
       {"use_motion_filter", &O::use_motion_filter, kBool, kRuntime,
        "search moving regions (false: only around predictions)"},
@@ -102,12 +109,14 @@ const std::vector<OptionField<FrontEndOptions>>& OptionFieldsOf() {
       {"regrow_cut_blobs", &O::regrow_cut_blobs, kBool, kFileOnly,
        "regrow blobs cut by a window"},
   };
+  // clang-format on
   return f;
 }
 
 template <>
 const std::vector<OptionField<CorrespondenceOptions>>& OptionFieldsOf() {
   using O = CorrespondenceOptions;
+  // clang-format off
   static const std::vector<OptionField<O>> f = {
       {"max_epipolar_px", &O::max_epipolar_px, {0, kMaxGatePx, "pixels", true}, kRuntime,
        "epipolar distance gate"},
@@ -116,12 +125,14 @@ const std::vector<OptionField<CorrespondenceOptions>>& OptionFieldsOf() {
       {"ambiguity_margin_px", &O::ambiguity_margin_px, {0, kMaxGatePx, "pixels"}, kFileOnly,
        "cost margin that flags a match ambiguous"},
   };
+  // clang-format on
   return f;
 }
 
 template <>
 const std::vector<OptionField<TriangulationOptions>>& OptionFieldsOf() {
   using O = TriangulationOptions;
+  // clang-format off
   static const std::vector<OptionField<O>> f = {
       {"max_reprojection_px", &O::max_reprojection_px, {0, kMaxGatePx, "pixels", true}, kRuntime,
        "outlier view gate"},
@@ -131,6 +142,7 @@ const std::vector<OptionField<TriangulationOptions>>& OptionFieldsOf() {
       {"max_iterations", &O::max_iterations, {0, 100, "iterations"}, kFileOnly,
        "refinement iterations after DLT"},
   };
+  // clang-format on
   return f;
 }
 
@@ -139,6 +151,7 @@ const std::vector<OptionField<RigidBodyOptions>>& OptionFieldsOf() {
   using O = RigidBodyOptions;
   // Marker layouts are hand-held or head-worn, some 10 cm across: a residual
   // or tolerance of 10 cm fits any layout, so it is the largest meaningful.
+  // clang-format off
   static const std::vector<OptionField<O>> f = {
       {"max_rms_m", &O::max_rms_m, {0, 0.1, "m", true}, kRuntime,
        "largest rigid-body fit residual"},
@@ -149,6 +162,7 @@ const std::vector<OptionField<RigidBodyOptions>>& OptionFieldsOf() {
       {"min_off_axis_m", &O::min_off_axis_m, {0, 0.1, "m", true}, kFileOnly,
        "markers' least RMS distance from their common line"},
   };
+  // clang-format on
   return f;
 }
 
@@ -163,6 +177,7 @@ const std::vector<OptionField<FilterOptions>>& OptionFieldsOf() {
   // (radian) of noise means nothing is measured. These bounds also keep
   // every square and product of the Kalman update finite and its innovation
   // variance positive. Rates in Hz: 1 kHz is the fastest source.
+  // clang-format off
   static const std::vector<OptionField<O>> f = {
       {"kalman_accel_psd", &O::kalman_accel_psd, {1e-12, 1e4, "(m/s^2)^2/Hz"}, kRuntime,
        "Kalman white-acceleration density"},
@@ -200,6 +215,7 @@ const std::vector<OptionField<FilterOptions>>& OptionFieldsOf() {
       {"reset_gap_s", &O::reset_gap_s, {1e-3, 60, "s"}, kRuntime,
        "restart the filter after a gap"},
   };
+  // clang-format on
   return f;
 }
 
@@ -298,7 +314,8 @@ std::vector<Def> Defs(const TrackerOptions& options) {
 
 Status CheckTrackerRanges(const TrackerOptions& options) {
   CVBAR_RETURN_IF_ERROR(ForEachPipelineSection(
-      options, [](const std::string& where, const auto& s) { return CheckOptionFields(where, s); }));
+      options,
+      [](const std::string& where, const auto& s) { return CheckOptionFields(where, s); }));
   for (size_t i = 0; i < options.objects.size(); ++i)
     CVBAR_RETURN_IF_ERROR(
         CheckOptionFields("objects[" + std::to_string(i) + "].filter", options.objects[i].filter));

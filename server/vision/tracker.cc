@@ -144,7 +144,8 @@ Result<std::unique_ptr<Tracker>> Tracker::Create(const TrackerOptions& options, 
     // Bodies filter the centroid of their markers (see pose_filter.h).
     Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
     for (const Eigen::Vector3d& p : spec.positions) centroid += p / spec.positions.size();
-    ObjectState st{spec, {}, std::nullopt, PoseFilter(spec.filter, centroid, spec.name), false, 0, {}, {}};
+    ObjectState st{spec,  {}, std::nullopt, PoseFilter(spec.filter, centroid, spec.name),
+                   false, 0,  {},           {}};
     for (const std::string& name : spec.markers)
       for (size_t m = 0; m < options.markers.size(); ++m)
         if (options.markers[m].name == name) st.markers.push_back(static_cast<int>(m));

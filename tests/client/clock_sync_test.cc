@@ -125,12 +125,12 @@ TEST(ClockSync, HostileTimestampsAreRefusedWithoutOverflow) {
   const ClockSample good = Exchange(1'000'000, 5'000, 1'000, 0, 1'000);
   ASSERT_TRUE(sync.Add(good).ok());
   const ClockSample hostile[] = {
-      {kMin, 0, 0, kMax},              // t3 - t0 overflows
-      {0, kMin, kMax, 1},              // t2 - t1 overflows
-      {kMax - 5, kMin, kMin, kMax},    // t1 - t0 overflows
-      {0, kMin, kMin, 1},              // t2 - t3 overflows
-      {kMin, kMax, kMax, kMin + 1},    // t1 - t0 overflows the other way
-      {0, 0, 0, int64_t{20} << 30},    // a 21 s round trip: implausible
+      {kMin, 0, 0, kMax},            // t3 - t0 overflows
+      {0, kMin, kMax, 1},            // t2 - t1 overflows
+      {kMax - 5, kMin, kMin, kMax},  // t1 - t0 overflows
+      {0, kMin, kMin, 1},            // t2 - t3 overflows
+      {kMin, kMax, kMax, kMin + 1},  // t1 - t0 overflows the other way
+      {0, 0, 0, int64_t{20} << 30},  // a 21 s round trip: implausible
   };
   for (const ClockSample& h : hostile) {
     const Status st = sync.Add(h);

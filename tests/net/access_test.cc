@@ -126,8 +126,7 @@ TEST(TokenFile, RefusesAFileOwnedBySomeoneElse) {
   Result<TokenTable> t = LoadTokenFile(path);
   ASSERT_FALSE(t.ok());
   EXPECT_EQ(t.status().code(), StatusCode::kPermissionDenied);
-  EXPECT_EQ(t.status().message(),
-            path + ": owned by uid 65534, not by this daemon's user (uid 0)");
+  EXPECT_EQ(t.status().message(), path + ": owned by uid 65534, not by this daemon's user (uid 0)");
 }
 
 // Item 11 (and 12): never read whole, never hang.
@@ -394,9 +393,11 @@ TEST(Access, UnauthenticatedClientLeavesAfterTheHelloTimeout) {
 TEST(Access, EmptyFramesAndUnknownMessagesDoNotHoldASlot) {
   TempDir dir;
   FakePoseService svc;
-  PoseServer::Options o{
-      .bind_address = "0.0.0.0", .port = 0, .max_clients = 4, .linger_ms = 100,
-      .hello_timeout_ms = 300};
+  PoseServer::Options o{.bind_address = "0.0.0.0",
+                        .port = 0,
+                        .max_clients = 4,
+                        .linger_ms = 100,
+                        .hello_timeout_ms = 300};
   o.token_file = GoodTokens(dir);
   PoseServer server(&svc, o);
   ASSERT_TRUE(server.Start().ok());

@@ -363,7 +363,7 @@ ProcStat ReadProc(int pid) {
 
 struct PhaseResult {
   double p50_ms = 0, p99_ms = 0, max_ms = 0;
-  double cpu_percent = 0;  // of one core
+  double cpu_percent = 0;   // of one core
   double frames_per_s = 0;  // received by the slowest subscriber
   ProcStat after;
 };
@@ -526,8 +526,8 @@ int Main(int argc, char** argv) {
                 args.hostile_objects, args.hostile_name_bytes);
     std::printf("  alone:   %.0f frames/s, latency p50 %.3f ms, max %.3f ms\n", alone.frames_per_s,
                 alone.p50_ms, alone.max_ms);
-    std::printf("  beside:  %.0f frames/s, latency p50 %.3f ms, max %.3f ms\n",
-                beside.frames_per_s, beside.p50_ms, beside.max_ms);
+    std::printf("  beside:  %.0f frames/s, latency p50 %.3f ms, max %.3f ms\n", beside.frames_per_s,
+                beside.p50_ms, beside.max_ms);
     std::printf("  daemon VmRSS %ld kB -> %ld kB (%+ld kB)\n", alone.after.rss_kb,
                 beside.after.rss_kb, beside.after.rss_kb - alone.after.rss_kb);
     if (hostile >= 0) {
