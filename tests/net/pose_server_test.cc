@@ -22,6 +22,7 @@
 #include "proto/framing.h"
 #include "server/base/log.h"
 #include "tests/net/raw_client.h"
+#include "tests/net/stream_fixture.h"
 #include "tests/proto/fake_pose_service.h"
 
 namespace cvbar {
@@ -46,27 +47,15 @@ v1::Message ListQuery(uint64_t id) {
   return m;
 }
 
-class PoseServerTest : public ::testing::Test {
+class PoseServerTest : public nettest::StreamFixture {
  protected:
-  void StartServer(PoseServer::Options o = {}) {
-    o.port = 0;
-    server_ = std::make_unique<PoseServer>(&service_, o);
-    Status s = server_->Start();
-    ASSERT_TRUE(s.ok()) << s.ToString();
-    ASSERT_GT(server_->port(), 0);
-  }
   PoseClient::Options ClientOptions() const {
-    return {.host = "127.0.0.1", .port = server_->port(), .client_name = "test-client"};
+    PoseClient::Options o = Opts();
+    o.client_name = "test-client";
+    return o;
   }
-  // Connects, subscribes and makes sure the server has seen the Subscribe
-  // (a query is answered only after the messages sent before it).
-  std::unique_ptr<PoseClient> Subscribed() {
-    auto c = std::make_unique<PoseClient>(ClientOptions());
-    EXPECT_TRUE(c->Connect().ok());
-    EXPECT_TRUE(c->Subscribe().ok());
-    EXPECT_TRUE(c->ListObjects().ok());
-    return c;
-  }
+  // Connects, subscribes and makes sure the server has seen the Subscribe.
+  std::unique_ptr<PoseClient> Subscribed() { return StreamFixture::Subscribed(ClientOptions()); }
 
   // Puts the io thread to sleep for service_.slow_ms: `busy` (just
   // connected) asks for GetPose("slow"); busy.ReadUntil(kReply) returns once
@@ -80,9 +69,6 @@ class PoseServerTest : public ::testing::Test {
     ASSERT_TRUE(busy.Send(q));
     ASSERT_TRUE(WaitUntil([&] { return service_.get_pose_calls.load() == calls + 1; }));
   }
-
-  FakePoseService service_;
-  std::unique_ptr<PoseServer> server_;
 };
 
 void ExpectSameFrame(const PoseFrame& want, const PoseFrame& got) {

@@ -1,6 +1,6 @@
 // StreamFixture: a PoseServer on a free loopback port over a FakePoseService,
-// and PoseClients subscribed to it. (Shared by pose_stream_test.cc and
-// udp_stream_test.cc.)
+// and PoseClients subscribed to it. (Shared by pose_server_test.cc,
+// pose_stream_test.cc and udp_stream_test.cc.)
 #pragma once
 
 #include <gtest/gtest.h>
@@ -22,6 +22,7 @@ class StreamFixture : public ::testing::Test {
     server_ = std::make_unique<PoseServer>(&service_, o);
     Status s = server_->Start();
     ASSERT_TRUE(s.ok()) << s.ToString();
+    ASSERT_GT(server_->port(), 0);
   }
   PoseClient::Options Opts() const {
     return {.host = "127.0.0.1", .port = server_->port(), .client_name = "stream-test"};
