@@ -1,16 +1,12 @@
 cmake_minimum_required(VERSION 3.25)
 project(cvbar VERSION 0.1.0 LANGUAGES CXX)
 
-# Layer graph (a target may link only what is to its left; see README.md):
-#   cvbar_base → cvbar_vision → cvbar_sim → cvbar_sources → cvbar_trackd → cvbar_trackd_app → cvbar-trackd
-#   cvbar_base → cvbar_proto → cvbar_net (server/net: PoseServer) → cvbar_trackd
-#   cvbar_proto (generated protobuf + framing) is linked privately, by
-#   cvbar_net and cvbar_poseclient only
-#   cvbar_base → cvbar_poseclient → cvbar_pose_app → cvbar-pose
-#   cvbar_base + cvbar_poseclient → cvbar_render → cvbar_render_app → cvbar-render
-#   cvbar_brick → cvbar_brick_app → cvbar-brick
-#   cvbar_vision + cvbar_sources → cvbar_calib → cvbar_calib_app → cvbar-calib (never the daemon)
-#   A binary's command line is its cvbar_<name>_app; the libraries hold none.
+# Layers: each folder under server/, client/ and calib/ is one layer whose
+# libraries link only lower ones; README.md's layer table is generated from
+# these declarations (build/layer_graph.tsv, ctest docs/layer_graph), and
+# include surfaces (scripts/cmake/CvbarHelpers.cmake, tests/layers) enforce
+# it per header. A binary's command line is its cvbar_<name>_app; the
+# libraries hold none.
 
 # The install tree and the packages are Debian's (scripts/cmake/CvbarInstall.cmake):
 # /usr unless -DCMAKE_INSTALL_PREFIX says otherwise; install with DESTDIR or cpack.
@@ -77,6 +73,7 @@ add_subdirectory(shaders)
 add_subdirectory(client)
 add_subdirectory(calib)
 include(CvbarInstall)  # install rules and the Debian packages
+cvbar_write_layer_graph(${CMAKE_BINARY_DIR}/layer_graph.tsv)
 if(CVBAR_BUILD_TESTS)
   add_subdirectory(tests)
 endif()

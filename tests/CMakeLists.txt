@@ -43,20 +43,23 @@ cvbar_add_tests_in(proto LINK_LIBS cvbar_proto)
 cvbar_add_tests_in(net LINK_LIBS cvbar_net cvbar_poseclient cvbar_proto)
 # trackd_cli_test calls TrackdMain: the app target, over cvbar_trackd.
 cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd_app cvbar_trackd)
-# Six client tests call ParseRenderAppArgs/RunRenderApp: the app target.
-cvbar_add_tests_in(client LINK_LIBS cvbar_render_app cvbar_poseclient cvbar_net cvbar_render
+cvbar_add_tests_in(view LINK_LIBS cvbar_view)
+cvbar_add_tests_in(volume LINK_LIBS cvbar_volume ZLIB::ZLIB)
+cvbar_add_tests_in(pose LINK_LIBS cvbar_poseclient cvbar_net)
+# Six renderer tests call ParseRenderAppArgs/RunRenderApp: the app target.
+cvbar_add_tests_in(render LINK_LIBS cvbar_render_app cvbar_poseclient cvbar_net cvbar_render
                    ZLIB::ZLIB)
-# The client tests (every renderer test among them) run under the Khronos
-# validation layer, which scripts/setup installs (vulkan-validationlayers):
-# CVBAR_VK_VALIDATION=strict fails a binary that saw any validation error,
-# and fails its Vulkan tests when the layer is missing (client/render/vulkan_instance.h).
-option(CVBAR_TEST_VK_VALIDATION "run the client tests under CVBAR_VK_VALIDATION=strict" ON)
+# The renderer tests run under the Khronos validation layer, which
+# scripts/setup installs (vulkan-validationlayers): CVBAR_VK_VALIDATION=strict
+# fails a binary that saw any validation error, and fails its Vulkan tests
+# when the layer is missing (client/gpu/vulkan_instance.h).
+option(CVBAR_TEST_VK_VALIDATION "run the renderer tests under CVBAR_VK_VALIDATION=strict" ON)
 if(CVBAR_TEST_VK_VALIDATION)
-  file(GLOB client_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/client/*_test.cc)
-  foreach(src ${client_tests})
+  file(GLOB render_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/render/*_test.cc)
+  foreach(src ${render_tests})
     get_filename_component(name ${src} NAME_WE)
     string(REGEX REPLACE "_test$" "" name ${name})
-    set_property(TEST client/${name} APPEND PROPERTY ENVIRONMENT CVBAR_VK_VALIDATION=strict)
+    set_property(TEST render/${name} APPEND PROPERTY ENVIRONMENT CVBAR_VK_VALIDATION=strict)
   endforeach()
 endif()
 # brick_store_test patches headers (zlib CRCs); brick_bench reads Colin27.
@@ -77,11 +80,11 @@ endif()
 if(TARGET fanout_bench)
   add_dependencies(fanout_bench cvbar-trackd)
 endif()
-add_dependencies(test_client_pose_cli cvbar-pose)
+add_dependencies(test_pose_pose_cli cvbar-pose)
 # The brick app test runs cvbar-brick and cvbar-render on crafted stores.
 add_dependencies(test_brick_brick_app cvbar-brick cvbar-render)
 # The shm sink test stops a running cvbar-render with SIGTERM and SIGINT.
-add_dependencies(test_client_shm_sink cvbar-render)
+add_dependencies(test_render_shm_sink cvbar-render)
 add_dependencies(test_calib_camera_calibration cvbar-calib)
 add_dependencies(test_calib_stereo_calibration cvbar-calib)
 add_dependencies(test_calib_canvas_calibration cvbar-calib)
@@ -90,7 +93,7 @@ add_dependencies(test_calib_extrinsics cvbar-calib)
 # The calibrated-rig test renders boards (sim) and runs cvbar-calib and cvbar-trackd.
 add_dependencies(test_integration_calibrated_rig cvbar-calib cvbar-trackd)
 # The warp test loads the canvas file of `cvbar-calib canvas --simulate`.
-add_dependencies(test_client_warp cvbar-calib)
+add_dependencies(test_render_warp cvbar-calib)
 
 # The Python module (client/python) against a real cvbar-trackd, run by
 # Debian's /usr/bin/python3 on the protoc-generated build/python/cvbar_proto.
@@ -99,6 +102,12 @@ add_test(NAME python/client
                  --trackd $<TARGET_FILE:cvbar-trackd>)
 set_tests_properties(python/client PROPERTIES
                      ENVIRONMENT "CVBAR_PROTO_PYTHONPATH=${CMAKE_BINARY_DIR}/python")
+
+# README.md's layer table matches the CMake declarations (build/layer_graph.tsv);
+# no folder cycle, no forbidden edge.
+add_test(NAME docs/layer_graph
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/docs/layer_graph_test.py
+                 --graph ${CMAKE_BINARY_DIR}/layer_graph.tsv --readme ${PROJECT_SOURCE_DIR}/README.md)
 
 # Every relative link of the markdown docs (README.md, the module READMEs,
 # scripts/PERFORMANCE.md) points at an existing file and heading.

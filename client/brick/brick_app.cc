@@ -8,7 +8,7 @@
 #include <new>
 
 #include "client/brick/brick_writer.h"
-#include "client/render/volume.h"
+#include "client/volume/volume.h"
 #include "server/base/cli.h"
 #include "server/base/log.h"
 

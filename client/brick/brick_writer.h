@@ -28,7 +28,7 @@
 #include <vector>
 
 #include "client/brick/brick_store.h"
-#include "client/render/volume.h"
+#include "client/volume/volume.h"
 #include "server/base/status.h"
 
 namespace cvbar {

@@ -1,22 +1,21 @@
-# cvbar_volume: the volume readers (NIfTI, raw) alone, without Vulkan, so the
-# brick preprocessor (client/brick) reads volumes without the renderer.
-cvbar_add_library(cvbar_volume SRCS volume.cc HEADERS volume.h
-  PUBLIC_LINK_LIBS cvbar_base
-  PRIVATE_LINK_LIBS ZLIB::ZLIB)
-# cvbar_render: headless Vulkan stereo DVR (layer: cvbar_base + cvbar_poseclient +
-# cvbar_canvas_file → cvbar_render; never cvbar_calib): every source and header
-# of the folder except the cvbar-render command line (render_app), which is
-# cvbar_render_app over it; the library sees no render_app.h (tests/layers).
+# cvbar_render: headless Vulkan stereo DVR: volume sources (whole texture,
+# paged brick store), the stages (ray marcher, slices, overlay, projector
+# warp), the renderer that runs them per eye, output sinks, screen config and
+# pose input (layer: gpu + volume + view + brick + pose client + canvas file
+# → render; never cvbar_calib). Every source and header of the folder except
+# the cvbar-render command line (render_app), which is cvbar_render_app over
+# it; the library sees no render_app.h (tests/layers).
 file(GLOB CVBAR_RENDER_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
-list(FILTER CVBAR_RENDER_SRCS EXCLUDE REGEX "(main|/volume|/render_app)\\.cc$")
+list(FILTER CVBAR_RENDER_SRCS EXCLUDE REGEX "(main|/render_app)\\.cc$")
 file(GLOB CVBAR_RENDER_HEADERS CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}
      ${CMAKE_CURRENT_SOURCE_DIR}/*.h)
 list(FILTER CVBAR_RENDER_HEADERS EXCLUDE REGEX "^render_app\\.h$")
 cvbar_add_library(cvbar_render
   SRCS ${CVBAR_RENDER_SRCS}
   HEADERS ${CVBAR_RENDER_HEADERS}
-  PUBLIC_LINK_LIBS cvbar_base cvbar_volume cvbar_brick cvbar_poseclient cvbar_canvas_file Vulkan::Vulkan
-  PRIVATE_LINK_LIBS ZLIB::ZLIB yaml-cpp)
+  PUBLIC_LINK_LIBS cvbar_base cvbar_gpu cvbar_view cvbar_volume cvbar_brick cvbar_poseclient
+                   cvbar_canvas_file
+  PRIVATE_LINK_LIBS yaml-cpp)
 # OpenCV only for PNG encoding (core + imgcodecs), kept private.
 target_include_directories(cvbar_render SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(cvbar_render PRIVATE opencv_core opencv_imgcodecs)

@@ -27,15 +27,15 @@
 #include <string>
 #include <vector>
 
-#include "client/render/compute_pipeline.h"
+#include "client/gpu/compute_pipeline.h"
+#include "client/gpu/vulkan_buffer.h"
+#include "client/gpu/vulkan_descriptor_pool.h"
+#include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_image.h"
+#include "client/gpu/vulkan_sampler.h"
 #include "client/render/render_stage.h"
-#include "client/render/transfer_function.h"
 #include "client/render/volume_source.h"
-#include "client/render/vulkan_buffer.h"
-#include "client/render/vulkan_descriptor_pool.h"
-#include "client/render/vulkan_device.h"
-#include "client/render/vulkan_image.h"
-#include "client/render/vulkan_sampler.h"
+#include "client/volume/transfer_function.h"
 
 namespace cvbar {
 

@@ -18,7 +18,7 @@
 #include <string>
 #include <vector>
 
-#include "client/render/viewport.h"
+#include "client/view/viewport.h"
 #include "server/base/status.h"
 
 namespace cvbar {

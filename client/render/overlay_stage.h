@@ -23,11 +23,11 @@
 #include <string_view>
 #include <vector>
 
-#include "client/render/compute_pipeline.h"
+#include "client/gpu/compute_pipeline.h"
+#include "client/gpu/vulkan_buffer.h"
+#include "client/gpu/vulkan_descriptor_pool.h"
+#include "client/gpu/vulkan_device.h"
 #include "client/render/render_stage.h"
-#include "client/render/vulkan_buffer.h"
-#include "client/render/vulkan_descriptor_pool.h"
-#include "client/render/vulkan_device.h"
 
 namespace cvbar {
 

@@ -6,9 +6,9 @@
 #include <cstring>
 #include <fstream>
 
-#include "client/render/occupancy_grid.h"
+#include "client/gpu/vulkan_check.h"
 #include "client/render/render_stage.h"
-#include "client/render/vulkan_check.h"
+#include "client/volume/occupancy_grid.h"
 #include "server/base/clock.h"
 #include "server/base/log.h"
 

@@ -45,14 +45,14 @@
 #include <vector>
 
 #include "client/brick/brick_cache.h"
+#include "client/brick/brick_scheduler.h"
 #include "client/brick/brick_store.h"
-#include "client/render/brick_scheduler.h"
-#include "client/render/volume.h"
+#include "client/gpu/vulkan_buffer.h"
+#include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_image.h"
+#include "client/gpu/vulkan_sampler.h"
 #include "client/render/volume_source.h"
-#include "client/render/vulkan_buffer.h"
-#include "client/render/vulkan_device.h"
-#include "client/render/vulkan_image.h"
-#include "client/render/vulkan_sampler.h"
+#include "client/volume/volume.h"
 
 namespace cvbar {
 

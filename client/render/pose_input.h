@@ -40,7 +40,7 @@
 #include <vector>
 
 #include "client/pose/pose_client.h"
-#include "client/render/viewport.h"
+#include "client/view/viewport.h"
 #include "server/base/pose.h"
 #include "server/base/service_types.h"
 #include "server/base/status.h"

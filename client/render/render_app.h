@@ -58,9 +58,9 @@
 #include "client/render/output_sink.h"
 #include "client/render/pose_input.h"
 #include "client/render/render_stage.h"
-#include "client/render/transfer_function.h"
-#include "client/render/volume.h"
 #include "client/render/volume_renderer.h"
+#include "client/volume/transfer_function.h"
+#include "client/volume/volume.h"
 #include "server/base/status.h"
 
 namespace cvbar {
@@ -116,7 +116,7 @@ struct RenderAppOptions {
   DvrMethod method = DvrMethod::kRaymarch;  // --method raymarch|slices
   // Adaptive sampling: 0 = fixed sampling, else the stereo frame rate to hold.
   double target_fps = 0;
-  // Appearance (client/render/transfer_function.h): --preset, --tf, --window.
+  // Appearance (client/volume/transfer_function.h): --preset, --tf, --window.
   LookOptions look;
   // Clipping: a fixed plane (--clip-plane) or one a tracked tool carries
   // (--clip-object NAME, from the pose stream or dump; see ClipPlaneFromTool).

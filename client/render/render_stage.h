@@ -19,10 +19,10 @@
 #include <optional>
 #include <vector>
 
-#include "client/render/viewport.h"
+#include "client/gpu/vulkan_buffer.h"
+#include "client/gpu/vulkan_image.h"
 #include "client/render/volume_source.h"
-#include "client/render/vulkan_buffer.h"
-#include "client/render/vulkan_image.h"
+#include "client/view/viewport.h"
 #include "server/base/status.h"
 
 namespace cvbar {

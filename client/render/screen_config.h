@@ -38,8 +38,8 @@
 #include <vector>
 
 #include "calib/canvas_file.h"
-#include "client/render/viewport.h"
 #include "client/render/warp_stage.h"
+#include "client/view/viewport.h"
 #include "server/base/status.h"
 
 namespace cvbar {

@@ -4,9 +4,9 @@
 #include <cmath>
 #include <cstring>
 
-#include "client/render/compute_pipeline.h"
-#include "client/render/occupancy_grid.h"
-#include "client/render/vulkan_check.h"
+#include "client/gpu/compute_pipeline.h"
+#include "client/gpu/vulkan_check.h"
+#include "client/volume/occupancy_grid.h"
 
 namespace cvbar {
 namespace {

@@ -33,15 +33,15 @@
 #include <memory>
 #include <vector>
 
+#include "client/gpu/graphics_pipeline.h"
+#include "client/gpu/vulkan_buffer.h"
+#include "client/gpu/vulkan_descriptor_pool.h"
+#include "client/gpu/vulkan_device.h"
 #include "client/render/dvr_stage.h"
-#include "client/render/graphics_pipeline.h"
 #include "client/render/render_stage.h"
-#include "client/render/transfer_function.h"
-#include "client/render/volume.h"
 #include "client/render/volume_source.h"
-#include "client/render/vulkan_buffer.h"
-#include "client/render/vulkan_descriptor_pool.h"
-#include "client/render/vulkan_device.h"
+#include "client/volume/transfer_function.h"
+#include "client/volume/volume.h"
 
 namespace cvbar {
 

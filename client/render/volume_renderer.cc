@@ -1,6 +1,6 @@
 #include "client/render/volume_renderer.h"
 
-#include "client/render/vulkan_check.h"
+#include "client/gpu/vulkan_check.h"
 #include "server/base/clock.h"
 #include "server/base/log.h"
 

@@ -25,16 +25,16 @@
 #include <string>
 #include <vector>
 
+#include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_instance.h"
 #include "client/render/dvr_stage.h"
 #include "client/render/output_sink.h"
 #include "client/render/render_stage.h"
 #include "client/render/slice_stage.h"
-#include "client/render/transfer_function.h"
-#include "client/render/viewport.h"
-#include "client/render/volume.h"
 #include "client/render/volume_source.h"
-#include "client/render/vulkan_device.h"
-#include "client/render/vulkan_instance.h"
+#include "client/view/viewport.h"
+#include "client/volume/transfer_function.h"
+#include "client/volume/volume.h"
 #include "server/base/status.h"
 
 namespace cvbar {

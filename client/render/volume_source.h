@@ -8,13 +8,7 @@
 // page table and LOD) implements the same interface, requests bricks for the
 // frame's viewports in PrepareFrame() and brings its own shader variant.
 //
-// Placement: the box's size is the physical extent (dims * spacing, metres)
-// times `scale`, centred at center_in_world. NIfTI volumes with an
-// anatomical orientation are turned so the subject faces the viewer: the
-// subject's superior is world +y, anterior world +z (towards the viewer),
-// and so the subject's left is world +x. Raw volumes map index axes i, j, k
-// onto world x, y, z. `world_from_volume` rotates the box about its centre
-// after that.
+// Placement (VolumeInfo, VolumePlacement): client/volume/volume_placement.h.
 //
 //   Result<std::unique_ptr<TextureVolumeSource>> src =
 //       TextureVolumeSource::Create(device, std::move(volume), /*brick_size=*/8);
@@ -27,40 +21,17 @@
 #include <memory>
 #include <string>
 
-#include "client/render/occupancy_grid.h"
-#include "client/render/transfer_function.h"
-#include "client/render/viewport.h"
-#include "client/render/volume.h"
-#include "client/render/vulkan_device.h"
-#include "client/render/vulkan_image.h"
-#include "client/render/vulkan_sampler.h"
+#include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_image.h"
+#include "client/gpu/vulkan_sampler.h"
+#include "client/view/viewport.h"
+#include "client/volume/occupancy_grid.h"
+#include "client/volume/transfer_function.h"
+#include "client/volume/volume.h"
+#include "client/volume/volume_placement.h"
 #include "server/base/status.h"
 
 namespace cvbar {
-
-struct VolumeInfo {
-  std::array<int, 3> dims = {0, 0, 0};
-  Eigen::Vector3d spacing_m = Eigen::Vector3d::Constant(0.001);
-  Eigen::Matrix3d ras_from_index = Eigen::Matrix3d::Identity();
-  bool anatomical = false;
-  std::string name;
-};
-
-struct VolumePlacement {
-  Eigen::Vector3d center_in_world = Eigen::Vector3d::Zero();  // half in front of the canvas
-  double scale = 1.0;
-  Eigen::Quaterniond world_from_volume = Eigen::Quaterniond::Identity();
-  // scale > 0 and finite, centre finite.
-  Status Check() const;
-};
-
-// Affine map of the unit texture cube [0,1]^3 onto the placed box in the world.
-Eigen::Matrix4d WorldFromTexture(const VolumeInfo& info, const VolumePlacement& placement);
-// A ray step (or slice spacing) of step_voxels in metres: the smallest voxel
-// edge times the placement's scale times step_voxels.
-double StepMetres(const VolumeInfo& info, const VolumePlacement& placement, double step_voxels);
-// The eight corners of the placed box, world frame.
-std::array<Eigen::Vector3d, 8> BoxCorners(const VolumeInfo& info, const VolumePlacement& placement);
 
 // What the DVR shader binds: the volume (binding 2) and the empty-space
 // distance grid (binding 3).

@@ -5,7 +5,7 @@
 #include <cstring>
 #include <string>
 
-#include "client/render/vulkan_check.h"
+#include "client/gpu/vulkan_check.h"
 
 namespace cvbar {
 namespace {

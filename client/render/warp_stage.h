@@ -33,13 +33,13 @@
 #include <vector>
 
 #include "calib/canvas_file.h"
-#include "client/render/compute_pipeline.h"
-#include "client/render/frustum.h"
+#include "client/gpu/compute_pipeline.h"
+#include "client/gpu/vulkan_buffer.h"
+#include "client/gpu/vulkan_descriptor_pool.h"
+#include "client/gpu/vulkan_device.h"
 #include "client/render/output_sink.h"
 #include "client/render/render_stage.h"
-#include "client/render/vulkan_buffer.h"
-#include "client/render/vulkan_descriptor_pool.h"
-#include "client/render/vulkan_device.h"
+#include "client/view/frustum.h"
 
 namespace cvbar {
 

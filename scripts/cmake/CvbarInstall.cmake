@@ -41,7 +41,7 @@ install(TARGETS cvbar-render cvbar-brick RUNTIME DESTINATION ${CMAKE_INSTALL_BIN
 install(TARGETS cvbar-pose cvbar-calib RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
         COMPONENT tools)
 
-# SPIR-V: where ShaderDir() (client/render/compute_pipeline.h) looks from
+# SPIR-V: where ShaderDir() (client/gpu/compute_pipeline.h) looks from
 # PREFIX/bin.
 get_property(_cvbar_spirv GLOBAL PROPERTY CVBAR_SPIRV_FILES)
 install(FILES ${_cvbar_spirv} DESTINATION ${CMAKE_INSTALL_DATADIR}/cvbar/shaders
@@ -83,7 +83,7 @@ foreach(doc README.md ${_cvbar_docs})
   get_filename_component(dir ${doc} DIRECTORY)
   if(doc MATCHES "^server/")
     set(component trackd)
-  elseif(doc MATCHES "^(client/render|client/brick|shaders)/")
+  elseif(doc MATCHES "^(client/(render|brick|gpu|volume|view)|shaders)/")
     set(component render)
   elseif(doc MATCHES "^client/python/")
     set(component python)

@@ -19,7 +19,7 @@
 #include "client/brick/brick_cache.h"
 #include "client/brick/brick_store.h"
 #include "client/brick/brick_writer.h"
-#include "client/render/volume.h"
+#include "client/volume/volume.h"
 #include "tests/temp_dir.h"
 
 namespace cvbar {

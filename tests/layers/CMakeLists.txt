@@ -28,6 +28,13 @@ endfunction()
 cvbar_layer_case(base_sees_vision AS cvbar_base DENIED server/vision/tracker.h)
 cvbar_layer_case(vision_sees_trackd AS cvbar_vision DENIED server/trackd/daemon.h)
 cvbar_layer_case(sim_sees_sources AS cvbar_sim DENIED server/sources/frame_source.h)
+# The client layers: view, volume and gpu side by side, brick above the first
+# two, render above all (client/CMakeLists.txt).
+cvbar_layer_case(volume_sees_gpu AS cvbar_volume DENIED client/gpu/vulkan_device.h)
+cvbar_layer_case(gpu_sees_volume AS cvbar_gpu DENIED client/volume/volume.h)
+cvbar_layer_case(brick_sees_gpu AS cvbar_brick DENIED client/gpu/vulkan_device.h)
+cvbar_layer_case(brick_sees_render AS cvbar_brick DENIED client/render/volume_source.h)
+cvbar_layer_case(calib_sees_trackd AS cvbar_calib DENIED server/trackd/daemon.h)
 # The wire protocol stays inside the network layers, even through their users.
 cvbar_layer_case(render_sees_protobuf AS cvbar_render DENIED proto/cvbar.pb.h)
 # The renderer links the canvas file library, not the calibration.
@@ -54,3 +61,4 @@ cvbar_layer_case(pose_app_allowed AS cvbar_pose_app)
 cvbar_layer_case(calib_app_allowed AS cvbar_calib_app)
 cvbar_layer_case(trackd_app_allowed AS cvbar_trackd_app)
 cvbar_layer_case(render_app_allowed AS cvbar_render_app)
+cvbar_layer_case(render_allowed AS cvbar_render)

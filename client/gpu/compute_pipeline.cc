@@ -1,0 +1,166 @@
+#include "client/gpu/compute_pipeline.h"
+
+#include <unistd.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+
+#include "client/gpu/vulkan_check.h"
+#include "server/base/file_util.h"
+
+namespace cvbar {
+
+ComputePipeline::~ComputePipeline() { Reset(); }
+
+ComputePipeline::ComputePipeline(ComputePipeline&& other) noexcept { *this = std::move(other); }
+
+ComputePipeline& ComputePipeline::operator=(ComputePipeline&& other) noexcept {
+  if (this != &other) {
+    Reset();
+    device_ = other.device_;
+    set_layout_ = other.set_layout_;
+    layout_ = other.layout_;
+    pipeline_ = other.pipeline_;
+    other.set_layout_ = VK_NULL_HANDLE;
+    other.layout_ = VK_NULL_HANDLE;
+    other.pipeline_ = VK_NULL_HANDLE;
+  }
+  return *this;
+}
+
+void ComputePipeline::Reset() {
+  if (device_ == VK_NULL_HANDLE) return;
+  if (pipeline_ != VK_NULL_HANDLE) vkDestroyPipeline(device_, pipeline_, nullptr);
+  if (layout_ != VK_NULL_HANDLE) vkDestroyPipelineLayout(device_, layout_, nullptr);
+  if (set_layout_ != VK_NULL_HANDLE) vkDestroyDescriptorSetLayout(device_, set_layout_, nullptr);
+  pipeline_ = VK_NULL_HANDLE;
+  layout_ = VK_NULL_HANDLE;
+  set_layout_ = VK_NULL_HANDLE;
+}
+
+ComputePipelineBuilder& ComputePipelineBuilder::ShaderFile(std::string path) {
+  path_ = std::move(path);
+  return *this;
+}
+
+ComputePipelineBuilder& ComputePipelineBuilder::ShaderCode(std::vector<uint32_t> words) {
+  code_ = std::move(words);
+  return *this;
+}
+
+ComputePipelineBuilder& ComputePipelineBuilder::Binding(uint32_t binding, VkDescriptorType type) {
+  VkDescriptorSetLayoutBinding b{};
+  b.binding = binding;
+  b.descriptorType = type;
+  b.descriptorCount = 1;
+  b.stageFlags = VK_SHADER_STAGE_COMPUTE_BIT;
+  bindings_.push_back(b);
+  return *this;
+}
+
+ComputePipelineBuilder& ComputePipelineBuilder::PushConstantBytes(uint32_t bytes) {
+  push_bytes_ = bytes;
+  return *this;
+}
+
+ComputePipelineBuilder& ComputePipelineBuilder::Specialization(uint32_t constant_id,
+                                                               uint32_t value) {
+  VkSpecializationMapEntry e{};
+  e.constantID = constant_id;
+  e.offset = static_cast<uint32_t>(spec_values_.size() * sizeof(uint32_t));
+  e.size = sizeof(uint32_t);
+  spec_entries_.push_back(e);
+  spec_values_.push_back(value);
+  return *this;
+}
+
+Result<ComputePipeline> ComputePipelineBuilder::Build() const {
+  std::vector<uint32_t> code = code_;
+  if (code.empty()) {
+    CVBAR_ASSIGN_OR_RETURN(code, ReadSpirvFile(path_));
+  }
+  VkDevice dev = device_.handle();
+  ComputePipeline p;
+  p.device_ = dev;
+
+  VkDescriptorSetLayoutCreateInfo set_info{};
+
+  set_info.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO;
+  set_info.bindingCount = static_cast<uint32_t>(bindings_.size());
+  set_info.pBindings = bindings_.data();
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateDescriptorSetLayout(dev, &set_info, nullptr, &p.set_layout_));
+
+  VkPushConstantRange push{VK_SHADER_STAGE_COMPUTE_BIT, 0, push_bytes_};
+  VkPipelineLayoutCreateInfo layout_info{};
+  layout_info.sType = VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO;
+  layout_info.setLayoutCount = 1;
+  layout_info.pSetLayouts = &p.set_layout_;
+  layout_info.pushConstantRangeCount = push_bytes_ > 0 ? 1 : 0;
+  layout_info.pPushConstantRanges = &push;
+  CVBAR_VK_RETURN_IF_ERROR(vkCreatePipelineLayout(dev, &layout_info, nullptr, &p.layout_));
+
+  VkShaderModuleCreateInfo module_info{};
+
+  module_info.sType = VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO;
+  module_info.codeSize = code.size() * sizeof(uint32_t);
+  module_info.pCode = code.data();
+  VkShaderModule module = VK_NULL_HANDLE;
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateShaderModule(dev, &module_info, nullptr, &module));
+
+  VkSpecializationInfo spec{};
+  spec.mapEntryCount = static_cast<uint32_t>(spec_entries_.size());
+  spec.pMapEntries = spec_entries_.data();
+  spec.dataSize = spec_values_.size() * sizeof(uint32_t);
+  spec.pData = spec_values_.data();
+
+  VkComputePipelineCreateInfo info{};
+
+  info.sType = VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO;
+  info.stage = VkPipelineShaderStageCreateInfo{};
+  info.stage.sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO;
+  info.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
+  info.stage.module = module;
+  info.stage.pName = "main";
+  info.stage.pSpecializationInfo = spec_entries_.empty() ? nullptr : &spec;
+  info.layout = p.layout_;
+  VkResult r = vkCreateComputePipelines(dev, VK_NULL_HANDLE, 1, &info, nullptr, &p.pipeline_);
+  vkDestroyShaderModule(dev, module, nullptr);
+  CVBAR_RETURN_IF_ERROR(VkStatus(r, "vkCreateComputePipelines"));
+  return p;
+}
+
+Result<std::vector<uint32_t>> ReadSpirvFile(const std::string& path) {
+  Result<std::string> bytes = ReadFile(path);
+  if (!bytes.ok()) {
+    return NotFound(path +
+                    ": cannot read shader (set CVBAR_SHADER_DIR?): " + bytes.status().message());
+  }
+  if (bytes->size() < 20 || bytes->size() % 4 != 0) {
+    return InvalidArgument(path + ": not a SPIR-V binary (size " + std::to_string(bytes->size()) +
+                           ")");
+  }
+  std::vector<uint32_t> words(bytes->size() / 4);
+  std::memcpy(words.data(), bytes->data(), bytes->size());
+  if (words[0] != 0x07230203u) return InvalidArgument(path + ": not a SPIR-V binary (magic)");
+  return words;
+}
+
+std::string ShaderDir() {
+  if (const char* env = std::getenv("CVBAR_SHADER_DIR"); env != nullptr && env[0] != '\0') {
+    return env;
+  }
+  std::error_code ec;
+  std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (ec) return "shaders";
+  const std::filesystem::path prefix = exe.parent_path().parent_path();
+  // The build tree (build/bin -> build/shaders), else the install tree
+  // (PREFIX/bin -> PREFIX/share/cvbar/shaders, scripts/cmake/CvbarInstall.cmake).
+  const std::filesystem::path build_dir = prefix / "shaders";
+  if (std::filesystem::is_directory(build_dir, ec)) return build_dir.string();
+  return (prefix / "share" / "cvbar" / "shaders").string();
+}
+
+std::string ShaderPath(const std::string& name) { return ShaderDir() + "/" + name; }
+
+}  // namespace cvbar

@@ -1,0 +1,6 @@
+# cvbar_view: the head-tracked off-axis stereo geometry (frusta from an eye
+# and a canvas rectangle, per-eye viewports of a stereo frame). Plain Eigen:
+# the brick scheduler culls with it and the renderer draws with it.
+cvbar_add_library(cvbar_view
+  SRCS frustum.cc viewport.cc
+  PUBLIC_LINK_LIBS cvbar_base)

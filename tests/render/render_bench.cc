@@ -1,0 +1,140 @@
+// Stereo frame throughput of the DVR renderer on the local Vulkan device.
+//
+//   build/bench/render_bench [--benchmark_filter=640x480]
+//
+// Each run renders the Colin27 head (ch2.nii.gz, 1 sample per voxel, default
+// transfer function) for the head at (0, 0, 0.6) m in front of a 0.4 x 0.3 m
+// canvas, both eyes per iteration, images read back to host memory (no PNG).
+// Counters: stereo_fps (wall), cpu_s_per_frame (CPU seconds of all threads
+// per stereo frame; steadier on a shared machine), coverage (fraction of pixels the head covers,
+// left eye), bricks_visible (fraction of 8^3 bricks the transfer function keeps). ch2better
+// (301x370x316, 0.5 mm) is the data set of the VTK figures in ARCHITECTURE.md;
+// --benchmark_filter=better runs it at 800x600.
+#include <benchmark/benchmark.h>
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <string>
+
+#include "client/render/output_sink.h"
+#include "client/render/volume_renderer.h"
+#include "client/volume/volume.h"
+#include "server/base/log.h"
+
+namespace cvbar {
+namespace {
+
+// CPU seconds used by the whole process (all llvmpipe threads): on a shared
+// machine this is steadier than wall time.
+double ProcessCpuSeconds() {
+  rusage u;
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
+const Volume* CachedVolume(const std::string& path) {
+  static std::map<std::string, std::unique_ptr<Volume>> cache;
+  auto it = cache.find(path);
+  if (it != cache.end()) return it->second.get();
+  Result<Volume> v = LoadVolume(path);
+  if (!v.ok()) return nullptr;
+  return (cache[path] = std::make_unique<Volume>(std::move(v).value())).get();
+}
+
+class CoverageSink : public OutputSink {
+ public:
+  Status Consume(const StereoFrame&, int viewport, const RgbaImageView& image) override {
+    if (viewport == 0) coverage = ComputeImageStats(image).coverage;
+    return OkStatus();
+  }
+  double coverage = 0;
+};
+
+void RunStereo(benchmark::State& state, const std::string& path, int w, int h, bool skip,
+               bool shading, double step) {
+  const Volume* volume = CachedVolume(path);
+  if (volume == nullptr) {
+    state.SkipWithError((path + " not readable").c_str());
+    return;
+  }
+  RendererOptions opt;
+  opt.width_px = w;
+  opt.height_px = h;
+  opt.dvr.empty_space_skipping = skip;
+  opt.dvr.shading = shading;
+  opt.dvr.step_voxels = step;
+  Result<std::unique_ptr<VolumeRenderer>> r =
+      VolumeRenderer::Create(opt, *volume, TransferFunction::MriHead());
+  if (!r.ok()) {
+    state.SkipWithError(r.status().ToString().c_str());
+    return;
+  }
+  StereoRigOptions rig;
+  rig.width_px = w;
+  rig.height_px = h;
+  StereoFrame frame;
+  if (!UpdateStereoFrame(rig, {0, 0, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok()) {
+    state.SkipWithError("frame");
+    return;
+  }
+  SceneState scene;
+  CoverageSink coverage;
+  if (!(*r)->RenderFrame(frame, scene, &coverage).ok()) {  // warm-up, and coverage
+    state.SkipWithError("render failed");
+    return;
+  }
+  NullSink null;
+  const double cpu0 = ProcessCpuSeconds();
+  for (auto _ : state) {
+    Status s = (*r)->RenderFrame(frame, scene, &null);
+    if (!s.ok()) {
+      state.SkipWithError(s.ToString().c_str());
+      break;
+    }
+  }
+  state.counters["stereo_fps"] =
+      benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["cpu_s_per_frame"] =
+      (ProcessCpuSeconds() - cpu0) / std::max<double>(1.0, double(state.iterations()));
+  state.counters["coverage"] = coverage.coverage;
+  state.counters["bricks_visible"] = (*r)->occupied_fraction();
+  state.SetLabel((*r)->device_name());
+}
+
+void BM_StereoFrame(benchmark::State& state) {
+  RunStereo(state, kDefaultVolumePath, int(state.range(0)), int(state.range(1)),
+            state.range(2) != 0, false, 1.0);
+}
+BENCHMARK(BM_StereoFrame)
+    ->ArgNames({"w", "h", "skip"})
+    ->Args({640, 480, 1})
+    ->Args({800, 600, 1})
+    ->Args({640, 480, 0})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(2.0);
+
+void BM_StereoFrameShaded(benchmark::State& state) {
+  RunStereo(state, kDefaultVolumePath, 640, 480, true, true, 1.0);
+}
+BENCHMARK(BM_StereoFrameShaded)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+
+void BM_StereoFrameCh2better(benchmark::State& state) {
+  RunStereo(state, "/usr/share/mricron/templates/ch2better.nii.gz", 800, 600, true, false, 1.0);
+}
+BENCHMARK(BM_StereoFrameCh2better)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+
+}  // namespace
+}  // namespace cvbar
+
+int main(int argc, char** argv) {
+  cvbar::InitLogFromEnv();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
