@@ -89,6 +89,10 @@ add_dependencies(test_calib_board_views cvbar-calib)
 add_dependencies(test_calib_extrinsics cvbar-calib)
 # The calibrated-rig test renders boards (sim) and runs cvbar-calib and cvbar-trackd.
 add_dependencies(test_integration_calibrated_rig cvbar-calib cvbar-trackd)
+# The end-to-end test runs cvbar-trackd, cvbar-pose and cvbar-render; the
+# offline test runs cvbar-trackd and cvbar-calib.
+add_dependencies(test_integration_end_to_end cvbar-trackd cvbar-pose cvbar-render)
+add_dependencies(test_integration_offline cvbar-calib cvbar-trackd)
 # The warp test loads the canvas file of `cvbar-calib canvas --simulate`.
 add_dependencies(test_client_warp cvbar-calib)
 
