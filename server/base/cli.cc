@@ -211,6 +211,12 @@ OptionList& OptionList::Required() {
   return *this;
 }
 
+OptionList& OptionList::Repeatable() {
+  CVBAR_CHECK(!options_.empty());
+  options_.back().repeatable = true;
+  return *this;
+}
+
 OptionList& OptionList::Arg(const std::string& meta, std::string* out) {
   args_.push_back({meta, out});
   return *this;
@@ -296,7 +302,8 @@ Result<CommandLine::Parsed> CommandLine::Parse(int argc, const char* const* argv
     const OptionList::Option* o = command ? command->Find(t.string_key) : nullptr;
     if (!o) o = options_.Find(t.string_key);
     if (!o) return InvalidArgument(flag + ": not an option of " + Quoted(command->name_));
-    if (!seen.insert(o->name).second) return InvalidArgument(flag + ": given more than once");
+    if (!seen.insert(o->name).second && !o->repeatable)
+      return InvalidArgument(flag + ": given more than once");
     std::string text = o->meta.empty() ? "" : t.value.at(0);
     // "--width --height 3": Boost would take "--height" as the width.
     if (t.original_tokens.size() == 2 && IsKnownOption(text, takes_value))

@@ -18,8 +18,9 @@
 // Subcommands (`cvbar-pose get NAME --at NS`) have their own positional
 // arguments and options; the program's own options are accepted before or
 // after the command. Options must be spelled out (no prefix guessing) and
-// given at most once. A value may start with '-' (`--head -0.1,0,0.6`), but
-// a known option is never taken as the value of the one before it.
+// given at most once, unless declared Repeatable() (each value then goes to
+// the option's parser, in command-line order). A value may start with '-' (`--head -0.1,0,0.6`),
+// but a known option is never taken as the value of the one before it.
 //
 //   struct Options { int frames = 1; std::optional<Eigen::Vector3d> head; };
 //   Options o;
@@ -110,6 +111,9 @@ class OptionList {
                     ParseFn parse);
   // Makes the option declared last required ("--out: required").
   OptionList& Required();
+  // Lets the option declared last be given more than once
+  // (`--set a=1 --set b=2`); its parser sees every value, in order.
+  OptionList& Repeatable();
   // A required positional argument, in order ("NAME").
   OptionList& Arg(const std::string& meta, std::string* out);
 
@@ -119,6 +123,7 @@ class OptionList {
     std::string name, meta, help;  // meta empty: a flag
     ParseFn parse;                 // flags get "" as text
     bool required = false;
+    bool repeatable = false;
   };
   struct Positional {
     std::string meta;

@@ -174,6 +174,27 @@ TEST(CliParse, ProgramWithoutCommands) {
   EXPECT_EQ(cl.Usage().rfind("usage: cvbar-one [options] FILE\n", 0), 0u) << cl.Usage();
 }
 
+TEST(CliParse, RepeatableOptionSeesEveryValueInOrder) {
+  std::vector<std::string> sets;
+  bool verbose = false;
+  CommandLine cl("cvbar-test", "Tests repeated options.");
+  cl.options()
+      .Value("set", "KEY=VALUE", "a setting",
+             [&sets](const std::string& text) {
+               sets.push_back(text);
+               return OkStatus();
+             })
+      .Repeatable()
+      .Flag("verbose", &verbose, "more");
+  std::vector<const char*> args = {"cvbar-test", "--set", "a=1", "--verbose", "--set=b=2"};
+  ASSERT_TRUE(cl.Parse(static_cast<int>(args.size()), args.data()).ok());
+  EXPECT_EQ(sets, (std::vector<std::string>{"a=1", "b=2"}));
+  // Only the option declared Repeatable() may come twice.
+  args = {"cvbar-test", "--verbose", "--verbose"};
+  EXPECT_EQ(cl.Parse(static_cast<int>(args.size()), args.data()).status().message(),
+            "--verbose: given more than once");
+}
+
 TEST(CliParseOrExit, HelpExitsZeroAndErrorsExitTwoWithOneLine) {
   Fixture f;
   std::vector<const char*> help = {"cvbar-test", "--help"};
