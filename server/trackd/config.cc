@@ -1,10 +1,10 @@
+// The config reader: YAML text -> DaemonConfig over the embedded default
+// (ParseConfig, LoadConfig, DefaultConfig), every section read through its
+// option table and checked (CheckConfig) as config.h describes.
 #include "server/trackd/config.h"
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <yaml-cpp/yaml.h>
 
-#include <cmath>
 #include <filesystem>
 
 #include "server/base/file_util.h"
@@ -14,62 +14,6 @@
 namespace cvbar {
 
 namespace {
-
-const char kEmbeddedDefault[] = R"yaml(# cvbar-trackd configuration: the embedded default.
-# The built-in synthetic stereo rig, a head wearing three markers and a wand.
-name: cvbar-trackd
-network:
-  bind: 127.0.0.1
-  port: 7700
-  max_clients: 64
-  hello_timeout_s: 5   # a client's first message must come within this
-  write_timeout_s: 2   # a client whose writes stall this long is dropped
-  udp_port: -1         # the UDP stream: -1 the TCP port's number, 0 any, > 0 exactly
-  udp_lease_s: 5       # a client's UDP handshake holds this long
-  udp_max_rate_hz: 2000  # datagrams per second per session, at most
-  # token_file: tokens  # required unless bind is loopback (README: Security model)
-canvas:            # the projection canvas, metres; the world frame's origin is its centre
-  width_m: 0.6
-  height_m: 0.45
-source:
-  kind: synthetic  # synthetic | images | video | v4l2 | recording | poses
-  synthetic: {scenario: default}
-  fps: 60
-  realtime: true
-calibration: ""    # rig file; empty: the source's own (the synthetic rig is exact)
-markers:
-  - {name: head.red, colour: red}
-  - {name: head.green, colour: green}
-  - {name: head.blue, colour: blue}
-  - {name: wand.tip, colour: yellow}
-objects:
-  - name: head
-    kind: head     # head | rigid | point
-    markers: [head.red, head.green, head.blue]
-    positions: [[-0.07, 0.05, -0.02], [0.07, 0.05, -0.02], [0.0, 0.09, -0.02]]
-    ipd_m: 0.064
-    filter: {kind: kalman}
-  - name: wand
-    kind: point
-    markers: [wand.tip]
-    filter: {kind: kalman}
-world:
-  - {name: viewer, kind: real, object: head}
-  - {name: wand, kind: real, object: wand}
-  - {name: probe, kind: virtual, parent: wand, mesh: probe.obj, material: steel,
-     position: [0.0, 0.0, -0.1]}
-pipeline:
-  motion: {history_x: 4, still_y: 4, colour: true, delta1: 10, delta2: 24, subsample: 2}
-  colour: {grey_world: true}
-  blobs: {min_area: 12, min_roundness: 0.4}
-  front_end: {use_motion_filter: true, window_px: 40}
-  correspondence: {max_epipolar_px: 3.0}
-  triangulation: {max_reprojection_px: 2.0}
-  rigid_body: {max_rms_m: 0.004}
-history_s: 2.0
-max_extrapolation_s: 0.1
-stats_interval_s: 5
-)yaml";
 
 // Positions in metres. Tracking happens in a room: no world position is a
 // kilometre from the canvas, and no marker layout of one body spans more
@@ -135,16 +79,6 @@ Status ParseFilter(const YamlFields& f, FilterOptions* o) {
   return ParseOptions(f, o);
 }
 
-// 127.0.0.0/8 or ::1 (also v4-mapped); anything else, names included, is not.
-bool IsLoopbackAddress(const std::string& address) {
-  in_addr v4{};
-  if (::inet_pton(AF_INET, address.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
-  in6_addr v6{};
-  if (::inet_pton(AF_INET6, address.c_str(), &v6) != 1) return false;
-  if (IN6_IS_ADDR_LOOPBACK(&v6)) return true;
-  return IN6_IS_ADDR_V4MAPPED(&v6) && v6.s6_addr[12] == 127;
-}
-
 std::string Resolve(const std::string& base_dir, const std::string& p) {
   if (p.empty() || std::filesystem::path(p).is_absolute()) return p;
   return (std::filesystem::path(base_dir) / p).lexically_normal().string();
@@ -192,25 +126,14 @@ Status ParseSource(const YamlFields& f, const std::string& base_dir, SourceConfi
   return f.NoOthers();
 }
 
-// A stage's Check() names its own fields ("motion.still_y"); in the file
-// they live below "pipeline.".
-Status PipelineError(const Status& s) {
-  return s.ok() ? s : InvalidArgument("pipeline." + s.message());
-}
-
 // Only reads: the checks (ranges, then each stage's Check()) run on the
 // whole TrackerOptions in CheckTrackerOptions, as for SetParameter.
 Status ParsePipeline(const YamlFields& f, TrackerOptions* t) {
   CVBAR_RETURN_IF_ERROR(f.ok());
-  FrontEndOptions& fe = t->front_end;
-  auto section = [&f](const char* key) { return YamlFields(f.Node(key), f.Where(key)); };
-  CVBAR_RETURN_IF_ERROR(ParseOptions(section("motion"), &fe.motion));
-  CVBAR_RETURN_IF_ERROR(ParseOptions(section("colour"), &fe.colour));
-  CVBAR_RETURN_IF_ERROR(ParseOptions(section("blobs"), &fe.blobs));
-  CVBAR_RETURN_IF_ERROR(ParseOptions(section("front_end"), &fe));
-  CVBAR_RETURN_IF_ERROR(ParseOptions(section("correspondence"), &t->correspondence));
-  CVBAR_RETURN_IF_ERROR(ParseOptions(section("triangulation"), &t->triangulation));
-  CVBAR_RETURN_IF_ERROR(ParseOptions(section("rigid_body"), &t->rigid_body));
+  CVBAR_RETURN_IF_ERROR(ForEachPipelineSection(*t, [&f](const std::string& where, auto& section) {
+    const std::string key = where.substr(where.find('.') + 1);  // "pipeline.motion"
+    return ParseOptions(YamlFields(f.Node(key.c_str()), where), &section);
+  }));
   return f.NoOthers();
 }
 
@@ -345,182 +268,27 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
   CVBAR_RETURN_IF_ERROR(ParseList(f, "objects", &c->tracker.objects, ParseObject));
   CVBAR_RETURN_IF_ERROR(ParseList(f, "world", &c->world, ParseWorldNode));
   CVBAR_RETURN_IF_ERROR(ParsePipeline(YamlFields(f.Node("pipeline"), "pipeline"), &c->tracker));
-  CVBAR_RETURN_IF_ERROR(f.NoOthers());
+  return f.NoOthers();
+}
 
-  CVBAR_RETURN_IF_ERROR(CheckOptionFields("", *c));
-  CVBAR_RETURN_IF_ERROR(c->network.Check());
-  CVBAR_RETURN_IF_ERROR(c->canvas.Check());
-  CVBAR_RETURN_IF_ERROR(c->source.Check());
-  CVBAR_RETURN_IF_ERROR(CheckTrackerOptions(c->tracker));
-  for (size_t i = 0; i < c->world.size(); ++i) {
-    const WorldNode& n = c->world[i];
+}  // namespace
+
+Status CheckConfig(const DaemonConfig& c) {
+  CVBAR_RETURN_IF_ERROR(CheckOptionFields("", c));
+  CVBAR_RETURN_IF_ERROR(c.network.Check());
+  CVBAR_RETURN_IF_ERROR(c.canvas.Check());
+  CVBAR_RETURN_IF_ERROR(c.source.Check());
+  CVBAR_RETURN_IF_ERROR(CheckTrackerOptions(c.tracker));
+  for (size_t i = 0; i < c.world.size(); ++i) {
+    const WorldNode& n = c.world[i];
     if (n.tracked_object.empty()) continue;
     bool known = false;
-    for (const ObjectSpec& o : c->tracker.objects) known |= o.name == n.tracked_object;
+    for (const ObjectSpec& o : c.tracker.objects) known |= o.name == n.tracked_object;
     if (!known)
       return InvalidArgument("world[" + std::to_string(i) + "].object: no object named '" +
                              n.tracked_object + "'");
   }
   return OkStatus();
-}
-
-}  // namespace
-
-Result<Rig> LoadCalibrationRig(const DaemonConfig& c) {
-  if (!IsOpenCvFileStorage(c.calibration)) {
-    if (c.calibration_canvas_from_camera1)
-      return InvalidArgument(c.path +
-                             ": calibration_canvas_from_camera1: only for an OpenCV stereo file, "
-                             "but " +
-                             c.calibration + " is a rig file");
-    return LoadRig(c.calibration);
-  }
-  Result<OpenCvStereoFile> stereo = LoadOpenCvStereo(c.calibration);
-  if (!stereo.ok()) return stereo.status();
-  StereoRigOptions o;
-  if (c.source.cameras.size() == 2 && !c.source.cameras[0].name.empty() &&
-      !c.source.cameras[1].name.empty())
-    o.names = {c.source.cameras[0].name, c.source.cameras[1].name};
-  if (c.calibration_canvas_from_camera1) o.world_from_camera1 = *c.calibration_canvas_from_camera1;
-  Result<Rig> rig = RigFromStereoFile(*stereo, o);
-  if (!rig.ok()) return Status(rig.status().code(), c.calibration + ": " + rig.status().message());
-  return rig;
-}
-
-Status CheckTrackerOptions(const TrackerOptions& t) {
-  CVBAR_RETURN_IF_ERROR(CheckTrackerRanges(t));
-  CVBAR_RETURN_IF_ERROR(PipelineError(t.front_end.Check()));
-  CVBAR_RETURN_IF_ERROR(PipelineError(t.correspondence.Check()));
-  CVBAR_RETURN_IF_ERROR(PipelineError(t.triangulation.Check()));
-  CVBAR_RETURN_IF_ERROR(PipelineError(t.rigid_body.Check()));
-  return t.Check();
-}
-
-// One row per option, laid out as in server/trackd/parameters.cc.
-// clang-format off
-template <>
-const std::vector<OptionField<NetworkOptions>>& OptionFieldsOf() {
-  using O = NetworkOptions;
-  static const std::vector<OptionField<O>> f = {
-      {"bind", &O::bind_address, kText, kFileOnly,
-       "listening address, TCP and UDP (not empty; --bind)"},
-      {"port", &O::port, {0, 65535, ""}, kFileOnly, "TCP port (0: any free port; --port)"},
-      // Each client is a socket, a send queue and a slot in every fan-out.
-      {"max_clients", &O::max_clients, {1, 4096, "clients"}, kFileOnly, "client limit"},
-      // The server counts milliseconds; an hour is no longer a handshake or
-      // a stall.
-      {"hello_timeout_s", &O::hello_timeout_s, {1e-3, 3600, "s"}, kFileOnly,
-       "a client's first message (Subscribe or a query) must come within this"},
-      {"write_timeout_s", &O::write_timeout_s, {1e-3, 3600, "s"}, kFileOnly,
-       "a client whose writes stall this long is dropped"},
-      {"udp_port", &O::udp_port, {-1, 65535, ""}, kFileOnly,
-       "UDP stream port, on network.bind (-1: the TCP port's number, or any free port when that "
-       "is taken; 0: any free port; > 0: exactly this one, or the daemon does not start)"},
-      // Clients renew every lease / 5: under 0.1 s that is a renewal every
-      // couple of frames; a lease of 10 minutes streams to a vanished client
-      // for that long.
-      {"udp_lease_s", &O::udp_lease_s, {0.1, 600, "s"}, kFileOnly,
-       "a client's UDP handshake holds its endpoint this long (clients renew every lease / 5)"},
-      // One datagram per PoseFrame, and no source is faster than 10 kHz
-      // (source.fps).
-      {"udp_max_rate_hz", &O::udp_max_rate_hz, {1, 10000, "Hz"}, kFileOnly,
-       "datagrams per second per session, at most"},
-      // Relative to the config file; mode 0600 (server/net/access.h).
-      {"token_file", &O::token_file, kText, kFileOnly,
-       "access tokens of the pose service (`ROLE TOKEN [NAME]` lines, mode 0600); required when "
-       "bind is not a loopback address, and when given every client must authenticate "
-       "(--token-file); empty: none"},
-  };
-  return f;
-}
-
-template <>
-const std::vector<OptionField<CanvasOptions>>& OptionFieldsOf() {
-  using O = CanvasOptions;
-  // A projection canvas is a screen or a wall: under 100 m.
-  static const std::vector<OptionField<O>> f = {
-      {"width_m", &O::width_m, {0, 100, "m", true, true}, kFileOnly,
-       "projection canvas width, centred on the world origin in the z = 0 plane; sent to "
-       "renderers"},
-      {"height_m", &O::height_m, {0, 100, "m", true, true}, kFileOnly, "canvas height"},
-  };
-  return f;
-}
-
-template <>
-const std::vector<OptionField<DaemonConfig>>& OptionFieldsOf() {
-  using O = DaemonConfig;
-  static const std::vector<OptionField<O>> f = {
-      {"name", &O::name, kText, kFileOnly, "server name sent to clients"},
-      // Relative to the config file (LoadCalibrationRig reads it).
-      {"calibration", &O::calibration, kText, kFileOnly,
-       "camera rig file, or an OpenCV stereo file (`cvbar-calib stereo`'s `stereo.yml`, told "
-       "apart by its `%YAML:1.0` header; 5-coefficient model only) read as a two-camera rig "
-       "named after source.cameras (else left, right); empty: the source's own rig (only the "
-       "synthetic rig has one)"},
-      // Ten minutes of history at 1 kHz is 600k poses per object.
-      {"history_s", &O::history_s, {0, 600, "s", true}, kFileOnly,
-       "pose history kept for time queries"},
-      // A second past the newest measurement a prediction is a guess.
-      {"max_extrapolation_s", &O::max_extrapolation_s, {0, 1, "s"}, kFileOnly,
-       "how far past the newest measurement a pose may be predicted"},
-      // A health line at least once a day; 0: never.
-      {"stats_interval_s", &O::stats_interval_s, {0, 86400, "s"}, kFileOnly,
-       "seconds between health lines (0: none); --stats-interval overrides it"},
-  };
-  return f;
-}
-
-// clang-format on
-
-Status NetworkOptions::Check() const {
-  if (bind_address.empty()) return InvalidArgument("network.bind: must not be empty");
-  CVBAR_RETURN_IF_ERROR(CheckOptionFields("network", *this));
-  if (token_file.empty() && !IsLoopbackAddress(bind_address))
-    return InvalidArgument("network.token_file: required when network.bind is " + bind_address +
-                           " (not a loopback address); see README, Security model");
-  return OkStatus();
-}
-
-PoseServer::Options NetworkOptions::ServerOptions() const {
-  PoseServer::Options o;
-  o.bind_address = bind_address;
-  o.port = port;
-  o.max_clients = max_clients;
-  o.hello_timeout_ms = static_cast<int>(std::lround(hello_timeout_s * 1e3));
-  o.write_timeout_ms = static_cast<int>(std::lround(write_timeout_s * 1e3));
-  o.token_file = token_file;
-  o.udp_port = udp_port;
-  o.udp_lease_ms = static_cast<int>(std::lround(udp_lease_s * 1e3));
-  o.udp_max_datagrams_per_s = udp_max_rate_hz;
-  return o;
-}
-
-Status CanvasOptions::Check() const { return CheckOptionFields("canvas", *this); }
-
-const std::string& EmbeddedDefaultConfigYaml() {
-  static const std::string s = kEmbeddedDefault;
-  return s;
-}
-
-std::string ConfigTableMarkdown() {
-  const DaemonConfig d = DefaultConfig();
-  std::string t = kOptionTableMarkdownHeader;
-  t += OptionFieldsMarkdown("network.", d.network);
-  t += OptionFieldsMarkdown("canvas.", d.canvas);
-  t += OptionFieldsMarkdown("source.", d.source);
-  t += OptionFieldsMarkdown("source.synthetic.", d.source.synthetic);
-  t += OptionFieldsMarkdown("source.v4l2.", d.source.v4l2);
-  (void)ForEachPipelineSection(d.tracker, [&t](const std::string& where, const auto& section) {
-    t += OptionFieldsMarkdown(where + ".", section);
-    return OkStatus();
-  });
-  t += OptionFieldsMarkdown("objects[].filter.", FilterOptions{});
-  t += OptionFieldsMarkdown("", d);
-  t += "\nDefaults are the embedded default's (`cvbar-trackd --print-config`); an object's "
-       "`filter` fields default as above whatever its `kind`. `cvbar-pose set` names an object's "
-       "filter fields `objects.NAME.filter.KEY` (`cvbar-pose params` lists them).\n";
-  return t;
 }
 
 Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& where,
@@ -544,6 +312,7 @@ Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& whe
   Status s;
   try {
     s = ParseRoot(root, base_dir, &c);
+    if (s.ok()) s = CheckConfig(c);
   } catch (const YAML::Exception& e) {
     s = InvalidArgument("line " + std::to_string(e.mark.line + 1) + ": " + e.msg);
   }
@@ -569,40 +338,6 @@ DaemonConfig DefaultConfig() {
     std::abort();
   }
   return *c;
-}
-
-Status StoreMarkerColours(const std::string& path, const std::vector<MarkerSpec>& markers) {
-  CVBAR_ASSIGN_OR_RETURN(const std::string text, ReadFile(path, kMaxConfigFileBytes));
-  YAML::Node root;
-  try {
-    root = YAML::Load(text);
-  } catch (const YAML::Exception& e) {
-    return InvalidArgument(path + ": " + e.what());
-  }
-  YAML::Node list = root["markers"];
-  for (const MarkerSpec& spec : markers) {
-    bool found = false;
-    for (size_t i = 0; list && i < list.size(); ++i) {
-      YAML::Node m = list[i];
-      if (!m["name"] || m["name"].as<std::string>() != spec.name) continue;
-      const MarkerColour& c = spec.colour;
-      if (NamedMarkerColour(c.name).ok())
-        m["colour"] = c.name;
-      else
-        m.remove("colour");  // a range of its own, not a preset
-      m["hue"] = std::vector<double>{c.hue_min, c.hue_max};
-      m["sat_min"] = c.sat_min;
-      m["val_min"] = c.val_min;
-      found = true;
-    }
-    if (!found) return NotFound(path + ": markers: no marker named '" + spec.name + "'");
-  }
-  YAML::Emitter out;
-  out << root;
-  return WriteFileAtomic(path, std::string(out.c_str()) + "\n", [](const std::string& written) {
-    Result<DaemonConfig> reread = LoadConfig(written);
-    return reread.ok() ? OkStatus() : reread.status();
-  });
 }
 
 }  // namespace cvbar

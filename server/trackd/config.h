@@ -1,7 +1,8 @@
 // The daemon's configuration: one YAML file, every field optional, defaults
 // equal to the embedded default (the synthetic rig with a tracked head and a
-// wand). cvbar-trackd --print-config prints the embedded default; server/trackd/README.md
-// documents every field.
+// wand). server/trackd/README.md documents every field; cvbar-trackd
+// --print-config prints the configuration in effect (ConfigYaml), and
+// --set KEY=VALUE changes one table key over the file (ApplyConfigSettings).
 //
 // Errors name the file and the field, e.g.
 //   "trackd.yaml: pipeline.motion.still_y: must be <= motion.history_x"
@@ -14,13 +15,16 @@
 // canvas and the top-level numbers here (config.cc), source.* in
 // server/sources/frame_source.cc, the tracking sections in
 // server/trackd/parameters.cc. The file is read from the tables; each
-// struct's Check() checks their ranges (the top-level numbers: ParseConfig,
+// struct's Check() checks their ranges (the top-level numbers: CheckConfig,
 // and cvbar-trackd for --stats-interval), so a struct filled another way
-// gets the same checks.
+// gets the same checks. The reader is config.cc, the tables and the checks
+// of the sections here config_options.cc, the writer config_write.cc, --set
+// config_settings.cc, the embedded default embedded_config.cc.
 #pragma once
 
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "server/base/option_table.h"
@@ -28,6 +32,7 @@
 #include "server/base/status.h"
 #include "server/net/pose_server.h"
 #include "server/sources/frame_source.h"
+#include "server/trackd/parameters.h"
 #include "server/vision/tracker.h"
 
 namespace cvbar {
@@ -104,6 +109,25 @@ const std::vector<OptionField<CanvasOptions>>& OptionFieldsOf();
 template <>
 const std::vector<OptionField<DaemonConfig>>& OptionFieldsOf();
 
+// Calls fn(config path, section) for every section of c with an option
+// table, in the order of the README's config table: "network", "canvas",
+// "source", "source.synthetic", "source.v4l2", the pipeline sections
+// (ForEachPipelineSection) and last "" (the top-level keys: name, history_s,
+// ...); stops at the first error fn returns. c is a DaemonConfig or a const
+// one. The objects' filters are not among them (one per object: each
+// caller names them its own way, objects[i].filter or objects.NAME.filter).
+template <typename Config, typename Fn>
+requires std::is_same_v<std::remove_const_t<Config>, DaemonConfig> Status
+ForEachConfigSection(Config& c, Fn fn) {
+  CVBAR_RETURN_IF_ERROR(fn("network", c.network));
+  CVBAR_RETURN_IF_ERROR(fn("canvas", c.canvas));
+  CVBAR_RETURN_IF_ERROR(fn("source", c.source));
+  CVBAR_RETURN_IF_ERROR(fn("source.synthetic", c.source.synthetic));
+  CVBAR_RETURN_IF_ERROR(fn("source.v4l2", c.source.v4l2));
+  CVBAR_RETURN_IF_ERROR(ForEachPipelineSection(c.tracker, fn));
+  return fn("", c);
+}
+
 // The YAML text of the embedded default.
 const std::string& EmbeddedDefaultConfigYaml();
 // The markdown table of every config key with a table row (numbers,
@@ -120,6 +144,12 @@ std::string ConfigTableMarkdown();
 // in the config (calibration, source patterns) are resolved against base_dir.
 Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& where,
                                  const std::string& base_dir = ".");
+// Every check the config file gets after it is read, in its order: the
+// ranges of the top-level keys, network, canvas and source Check(),
+// CheckTrackerOptions, then each world node's object. The first error
+// without the file's name ("network.port: must be in [0, 65535], not
+// 70000"); ParseConfig prefixes it, ApplyConfigSettings too.
+Status CheckConfig(const DaemonConfig& config);
 // The rig of config.calibration (above). Errors name the config or the
 // calibration file and the key: "stereo.yml: K1: expected a 3x3 matrix".
 Result<Rig> LoadCalibrationRig(const DaemonConfig& config);
@@ -138,6 +168,34 @@ inline constexpr size_t kMaxConfigFileBytes = size_t{4} << 20;  // 4 MiB
 Result<DaemonConfig> LoadConfig(const std::string& path);
 // The embedded default, parsed.
 DaemonConfig DefaultConfig();
+
+// The config as YAML text that ParseConfig (base_dir ".") or LoadConfig
+// reads back to an equal config: every key of every option table, in the
+// order of ForEachConfigSection, then the keys without a table row
+// (source.kind, cameras and paths, synthetic.scenario and seed,
+// v4l2.pixel_format, calibration_canvas_from_camera1, markers, objects with
+// their filters, world), lists written whole (an empty list as []). Numbers
+// in their shortest exact form (OptionText). Paths are written as held:
+// ParseConfig resolved them against the config file's folder, so they are
+// relative to the working directory (or absolute) and read back the same
+// from there. No comments; config.path is not written.
+std::string ConfigYaml(const DaemonConfig& config);
+
+// Applies `settings`, each "KEY=VALUE" (cvbar-trackd --set), over *config
+// through the option tables, in order, then runs CheckConfig. KEY is a
+// table key as in the README's config table ("pipeline.motion.delta1",
+// "network.port", "history_s"; an object's filter
+// "objects.NAME.filter.KEY", as cvbar-pose set names it); VALUE is read as
+// the config file reads it (YAML: "12", "0.5", "true", "text"; an empty
+// value leaves the key as it was, as an empty one in the file does); a path
+// is taken as given (relative to the working directory). Errors are the
+// file's, naming "--set" where the file names itself:
+//   "--set: pipeline.motion.delta1: must be in [1, 255] grey levels, not 300"
+//   "--set: pipeline.motion.delta: unknown field"
+//   "--set: network.port: expected an integer"
+//   "--set: 'history_s': expected KEY=VALUE"
+// *config is unchanged on failure.
+Status ApplyConfigSettings(const std::vector<std::string>& settings, DaemonConfig* config);
 
 // Rewrites the colours of markers in a config file (after teaching: every
 // marker of the retuned colour class, so that they stay one class when the

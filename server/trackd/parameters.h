@@ -37,6 +37,7 @@
 #pragma once
 
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "server/base/option_table.h"
@@ -70,10 +71,12 @@ const std::vector<OptionField<FilterOptions>>& OptionFieldsOf();
 // Calls fn(config path, section) for each pipeline section of t that has a
 // table, in the config file's order ("pipeline.motion", t.front_end.motion),
 // ..., ("pipeline.rigid_body", t.rigid_body); stops at the first error fn
-// returns. The objects' filters are not among them (one per object).
-template <typename Fn>
-Status ForEachPipelineSection(const TrackerOptions& t, Fn fn) {
-  const FrontEndOptions& fe = t.front_end;
+// returns. The objects' filters are not among them (one per object). t is a
+// TrackerOptions or a const one; the sections are as const as t.
+template <typename Tracker, typename Fn>
+requires std::is_same_v<std::remove_const_t<Tracker>, TrackerOptions> Status
+ForEachPipelineSection(Tracker& t, Fn fn) {
+  auto& fe = t.front_end;
   CVBAR_RETURN_IF_ERROR(fn("pipeline.motion", fe.motion));
   CVBAR_RETURN_IF_ERROR(fn("pipeline.colour", fe.colour));
   CVBAR_RETURN_IF_ERROR(fn("pipeline.blobs", fe.blobs));

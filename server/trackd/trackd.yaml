@@ -1,7 +1,8 @@
 # /etc/cvbar/trackd.yaml: the config cvbar-trackd.service reads (installed
 # from server/trackd/trackd.yaml; server/trackd/deploy.md). Every key left
 # out keeps the embedded default, which `cvbar-trackd --print-config` prints
-# with a comment on each key. Check an edit before restarting the service:
+# with every key (README.md's config table explains each one). Check an edit
+# before restarting the service:
 #   cvbar-trackd --check-config --config /etc/cvbar/trackd.yaml
 #
 # As shipped it runs the built-in synthetic rig on loopback, so the service

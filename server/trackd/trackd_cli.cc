@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <iostream>
 #include <optional>
+#include <string>
+#include <vector>
 
 #include "server/base/cli.h"
 #include "server/base/log.h"
@@ -28,6 +30,7 @@ int TrackdMain(int argc, char** argv) {
     std::string config_path, bind, replay, token_file;
     std::optional<int> port;
     std::optional<double> stats_interval_s;
+    std::vector<std::string> settings;  // --set KEY=VALUE, in order
     bool print_config = false;
     bool print_config_table = false;
     bool check_config = false;
@@ -39,7 +42,19 @@ int TrackdMain(int argc, char** argv) {
   cl.options()
       .Value("config", &flags.config_path, "FILE",
              "YAML config file (default: the embedded default)")
-      .Flag("print-config", &flags.print_config, "print the embedded default config and exit")
+      .Value("set", "KEY=VALUE",
+             "set a key of the config table over the config file\n"
+             "(--print-config-table lists them; repeatable), e.g.\n"
+             "--set pipeline.motion.delta1=12",
+             [&flags](const std::string& text) {
+               flags.settings.push_back(text);
+               return OkStatus();
+             })
+      .Repeatable()
+      .Flag("print-config", &flags.print_config,
+            "print the config in effect (the embedded default, or\n"
+            "--config, with --set and the other flags over it) as\n"
+            "YAML that --config reads back, and exit")
       .Flag("print-config-table", &flags.print_config_table,
             "print the README's markdown table of the config keys\n"
             "(from the option tables) and exit")
@@ -65,10 +80,6 @@ int TrackdMain(int argc, char** argv) {
       .Value("log-level", "SPEC", "error|warn|info|debug, or e.g. info,net=debug",
              cli::ParseLogLevel);
   if (std::optional<int> exit = cl.ParseOrExit(argc, argv)) return *exit;
-  if (flags.print_config) {
-    std::cout << EmbeddedDefaultConfigYaml();
-    return 0;
-  }
   if (flags.print_config_table) {
     std::cout << ConfigTableMarkdown();
     return 0;
@@ -81,6 +92,8 @@ int TrackdMain(int argc, char** argv) {
     std::fprintf(stderr, "cvbar-trackd: %s\n", config.status().message().c_str());
     return 1;
   }
+  // --set first: the flags that name one field win over it.
+  if (Status s = ApplyConfigSettings(flags.settings, &*config); !s.ok()) return cl.UsageError(s);
   if (!flags.bind.empty()) config->network.bind_address = flags.bind;
   if (flags.port) config->network.port = *flags.port;
   if (!flags.token_file.empty()) config->network.token_file = flags.token_file;
@@ -95,6 +108,10 @@ int TrackdMain(int argc, char** argv) {
   // The flag gets the config file's range (config.cc's table).
   if (Status s = CheckOptionFields("", *config); !s.ok())
     return cl.UsageError(InvalidArgument("--stats-interval: " + s.message()));
+  if (flags.print_config) {
+    std::cout << ConfigYaml(*config);
+    return 0;
+  }
   if (run.offline && config->source.kind == "synthetic" && run.max_frames == 0) {
     run.max_frames = 1000;  // the synthetic rig never ends on its own
   }

@@ -1,4 +1,5 @@
-// Reading YAML mappings into option structs with errors that name the field.
+// Reading YAML mappings into option structs with errors that name the field,
+// and writing the structs' option tables back (WriteOptionFields).
 //
 //   YamlFields f(node, "config.yaml: pipeline.motion");
 //   CVBAR_RETURN_IF_ERROR(f.Get("history_x", &opts.history_x));
@@ -11,6 +12,9 @@
 // A struct with an option table (server/base/option_table.h) is read from
 // its table, every key at once:
 //   CVBAR_RETURN_IF_ERROR(ReadOptionFields(f, &config.v4l2));
+// and written from it into a mapping, which ReadOptionFields reads back to
+// the same values:
+//   WriteOptionFields(config.v4l2, root["source"]["v4l2"]);
 #pragma once
 
 #include <yaml-cpp/yaml.h>
@@ -111,6 +115,16 @@ Status ReadOptionFields(const YamlFields& f, S* section) {
     CVBAR_RETURN_IF_ERROR(
         std::visit([&](auto m) { return f.Get(field.key, &(section->*m)); }, field.member));
   return OkStatus();
+}
+
+// Sets every key of S's table in the mapping `node` (a node of a tree:
+// written in place; a key there is replaced) to its value in `section`, as
+// OptionText (numbers in their shortest exact form, booleans true / false,
+// strings as they are: the emitter quotes those that need it).
+template <typename S>
+void WriteOptionFields(const S& section, YAML::Node node) {
+  for (const OptionField<S>& field : OptionFieldsOf<S>())
+    node[field.key] = std::visit([&](auto m) { return OptionText(section.*m); }, field.member);
 }
 
 }  // namespace cvbar

@@ -1,5 +1,7 @@
 // cvbar-trackd's command line, run in-process: help, usage errors and the
 // overrides that are checked before the daemon starts.
+#include "server/trackd/trackd_cli.h"
+
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
@@ -13,7 +15,6 @@
 
 #include "server/trackd/config.h"
 #include "server/trackd/daemon.h"
-#include "server/trackd/trackd_cli.h"
 #include "tests/temp_dir.h"
 
 namespace cvbar {
@@ -42,17 +43,73 @@ TEST(TrackdCli, HelpListsEveryFlagAndExitsZero) {
   EXPECT_EQ(r.exit_code, 0);
   EXPECT_EQ(r.err, "");
   EXPECT_EQ(r.out.rfind("usage: cvbar-trackd [options]\n", 0), 0u) << r.out;
-  for (const char* flag : {"--config FILE", "--bind ADDR", "--port N", "--token-file FILE",
-                           "--offline", "--dump-poses OUT.jsonl", "--record FILE", "--replay FILE",
-                           "--frames N", "--stats-interval S", "--log-level SPEC", "--print-config",
-                           "--print-config-table", "--check-config", "-h, --help"})
+  for (const char* flag :
+       {"--config FILE", "--bind ADDR", "--port N", "--token-file FILE", "--offline",
+        "--dump-poses OUT.jsonl", "--record FILE", "--replay FILE", "--frames N",
+        "--stats-interval S", "--log-level SPEC", "--print-config", "--print-config-table",
+        "--check-config", "--set KEY=VALUE", "-h, --help"})
     EXPECT_NE(r.out.find(flag), std::string::npos) << flag;
 }
 
-TEST(TrackdCli, PrintConfigPrintsTheEmbeddedDefault) {
+TEST(TrackdCli, PrintConfigPrintsTheDefaultInEffect) {
   Outcome r = Trackd({"--print-config"});
   EXPECT_EQ(r.exit_code, 0);
-  EXPECT_EQ(r.out, EmbeddedDefaultConfigYaml());
+  EXPECT_EQ(r.err, "");
+  EXPECT_EQ(r.out, ConfigYaml(DefaultConfig()));
+}
+
+// --print-config prints the file merged over the default, with --set and the
+// flags over it, as a file that --config reads back to the same.
+TEST(TrackdCli, PrintConfigPrintsTheFileAndTheFlagsOverItAsAFileItReadsBack) {
+  testing_util::TempDir dir;
+  const std::string path = dir / "trackd.yaml";
+  std::ofstream(path) << "canvas: {width_m: 1.5}\npipeline:\n  motion: {delta1: 14}\n";
+  Outcome r = Trackd({"--print-config", "--config", path, "--set", "pipeline.motion.delta2=30",
+                      "--set", "history_s=4", "--port", "7801"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  Result<DaemonConfig> printed = ParseConfig(r.out, "printed.yaml");
+  ASSERT_TRUE(printed.ok()) << printed.status().ToString();
+  EXPECT_EQ(printed->canvas.width_m, 1.5);
+  EXPECT_EQ(printed->tracker.front_end.motion.delta1, 14);
+  EXPECT_EQ(printed->tracker.front_end.motion.delta2, 30);
+  EXPECT_EQ(printed->history_s, 4);
+  EXPECT_EQ(printed->network.port, 7801);
+  EXPECT_EQ(printed->canvas.height_m, DefaultConfig().canvas.height_m);  // the default's
+  const std::string again = dir / "printed.yaml";
+  std::ofstream(again) << r.out;
+  Outcome twice = Trackd({"--print-config", "--config", again});
+  ASSERT_EQ(twice.exit_code, 0) << twice.err;
+  EXPECT_EQ(twice.out, r.out);
+}
+
+TEST(TrackdCli, SetOverridesTheConfigFileThroughItsChecks) {
+  testing_util::TempDir dir;
+  const std::string path = dir / "trackd.yaml";
+  std::ofstream(path) << "pipeline:\n  colour: {max_gain: 3}\n";
+  Outcome ok = Trackd({"--check-config", "--config", path, "--port", "0", "--set",
+                       "pipeline.colour.max_gain=4", "--print-config"});
+  ASSERT_EQ(ok.exit_code, 0) << ok.err;
+  EXPECT_NE(ok.out.find("max_gain: 4\n"), std::string::npos) << ok.out;
+  // A bad range or key is a usage error with the file's message, naming --set.
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {{"--set", "pipeline.colour.max_gain=9"},
+       "cvbar-trackd: --set: pipeline.colour.max_gain: must be in [1, 8], not 9 (see --help)\n"},
+      {{"--set", "pipeline.colour.min_saturation=40"},
+       "cvbar-trackd: --set: pipeline.colour.min_saturation: unknown field (--set takes the keys "
+       "of cvbar-trackd --print-config-table) (see --help)\n"},
+      {{"--set", "network.port"},
+       "cvbar-trackd: --set: 'network.port': expected KEY=VALUE (see --help)\n"},
+      {{"--set", "history_s=1", "--set", "history_s=700"},
+       "cvbar-trackd: --set: history_s: must be in (0, 600] s, not 700 (see --help)\n"},
+  };
+  for (const auto& [args, want] : cases) {
+    std::vector<std::string> all = {"--check-config", "--config", path};
+    all.insert(all.end(), args.begin(), args.end());
+    Outcome r = Trackd(all);
+    EXPECT_EQ(r.exit_code, 2) << want;
+    EXPECT_EQ(r.err, want);
+    EXPECT_EQ(r.out, "");
+  }
 }
 
 TEST(TrackdCli, PrintConfigTablePrintsTheGeneratedTable) {
