@@ -41,8 +41,9 @@ cvbar_add_tests_in(sources LINK_LIBS cvbar_sources opencv_imgcodecs opencv_imgpr
                    PkgConfig::ZSTD ZLIB::ZLIB)
 cvbar_add_tests_in(proto LINK_LIBS cvbar_proto)
 cvbar_add_tests_in(net LINK_LIBS cvbar_net cvbar_poseclient cvbar_proto)
-# trackd_cli_test calls TrackdMain: the app target, over cvbar_trackd.
-cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd_app cvbar_trackd)
+# trackd_cli_test calls TrackdMain: the app target, over cvbar_trackd;
+# publish_sink_test subscribes with a PoseClient (tests/net/stream_fixture.h).
+cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd_app cvbar_trackd cvbar_poseclient)
 # Six client tests call ParseRenderAppArgs/RunRenderApp: the app target.
 cvbar_add_tests_in(client LINK_LIBS cvbar_render_app cvbar_poseclient cvbar_net cvbar_render
                    ZLIB::ZLIB)

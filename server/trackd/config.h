@@ -117,8 +117,8 @@ const std::vector<OptionField<DaemonConfig>>& OptionFieldsOf();
 // one. The objects' filters are not among them (one per object: each
 // caller names them its own way, objects[i].filter or objects.NAME.filter).
 template <typename Config, typename Fn>
-requires std::is_same_v<std::remove_const_t<Config>, DaemonConfig> Status
-ForEachConfigSection(Config& c, Fn fn) {
+Status ForEachConfigSection(Config& c, Fn fn) {
+  static_assert(std::is_same_v<std::remove_const_t<Config>, DaemonConfig>);
   CVBAR_RETURN_IF_ERROR(fn("network", c.network));
   CVBAR_RETURN_IF_ERROR(fn("canvas", c.canvas));
   CVBAR_RETURN_IF_ERROR(fn("source", c.source));

@@ -74,8 +74,8 @@ const std::vector<OptionField<FilterOptions>>& OptionFieldsOf();
 // returns. The objects' filters are not among them (one per object). t is a
 // TrackerOptions or a const one; the sections are as const as t.
 template <typename Tracker, typename Fn>
-requires std::is_same_v<std::remove_const_t<Tracker>, TrackerOptions> Status
-ForEachPipelineSection(Tracker& t, Fn fn) {
+Status ForEachPipelineSection(Tracker& t, Fn fn) {
+  static_assert(std::is_same_v<std::remove_const_t<Tracker>, TrackerOptions>);
   auto& fe = t.front_end;
   CVBAR_RETURN_IF_ERROR(fn("pipeline.motion", fe.motion));
   CVBAR_RETURN_IF_ERROR(fn("pipeline.colour", fe.colour));

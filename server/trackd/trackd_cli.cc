@@ -105,7 +105,7 @@ int TrackdMain(int argc, char** argv) {
   }
   if (Status s = config->network.Check(); !s.ok())
     return cl.UsageError(InvalidArgument("--bind/--port/--token-file: " + s.message()));
-  // The flag gets the config file's range (config.cc's table).
+  // The flag gets the config file's range (config_options.cc's table).
   if (Status s = CheckOptionFields("", *config); !s.ok())
     return cl.UsageError(InvalidArgument("--stats-interval: " + s.message()));
   if (flags.print_config) {
