@@ -35,6 +35,8 @@ cvbar_layer_case(render_sees_calib AS cvbar_render DENIED calib/canvas_calibrati
 cvbar_layer_case(trackd_sees_framing AS cvbar_trackd DENIED proto/framing.h)
 # A client never sees the server; a library never sees the test helpers.
 cvbar_layer_case(poseclient_sees_net AS cvbar_poseclient DENIED server/net/pose_server.h)
+# A library's internal header stays off its include surface.
+cvbar_layer_case(pose_app_sees_client_impl AS cvbar_pose_app DENIED client/pose/pose_client_impl.h)
 cvbar_layer_case(sources_sees_tests AS cvbar_sources DENIED tests/vision/tracker_scenes.h)
 # A library holds no command line: each binary's options and exit codes are
 # its app target (cvbar_<name>_app), which links the libraries, never the
