@@ -11,23 +11,10 @@
 // canvas frame (world) maps canvas points to camera pixels; so every canvas
 // point gets its projector pixel, and the maps below follow.
 //
-// Patterns (PatternSet), per axis (col: u, row: v):
-//   white, black                 validity (shadow, contrast) per camera pixel
-//   gray_{col,row}_BB, _BB_inv   Gray code of floor(u / quantum), bit BB
-//                                (00 = most significant) and its inverse: the
-//                                coarse position, quantum = period / 4 px
-//   phase_{col,row}_K            sinusoid 0.5 + 0.5 cos(2 pi u / period -
-//                                2 pi K / steps): the sub-pixel position
-//                                within one period
-// The phase gives u modulo the period to a few hundredths of a pixel; the
-// Gray code picks the period (robust to a Gray error below period / 2). Why
-// not OpenCV's structured_light GrayCodePattern: it decodes whole projector
-// pixels only, and the 0.3 px target needs the phase anyway.
-//
-// Capture files (--captures DIR): "p<I>_<pattern>.png" for projector I, e.g.
-// p0_white.png, p0_gray_col_03_inv.png, p1_phase_row_2.png; 8-bit grey (or
-// colour, converted), all of the camera's size. --patterns-out writes the
-// projector images as "<pattern>.png" (the same set for every projector).
+// Patterns and capture files: calib/canvas_patterns.h; decoding:
+// calib/canvas_decode.h (both included here). The steps' sources:
+// canvas_patterns.cc, canvas_decode.cc, canvas_maps.cc (the maps),
+// canvas_report.cc (the report) and canvas_calibration.cc (the command).
 //
 // Geometry. Canvas points are points of the plane z = 0 of the canvas frame
 // (origin at the canvas centre, x right, y up, z towards the viewer,
@@ -44,46 +31,13 @@
 #include <string>
 #include <vector>
 
+#include "calib/canvas_decode.h"
 #include "calib/canvas_file.h"
+#include "calib/canvas_patterns.h"
 #include "server/base/status.h"
 #include "server/vision/camera.h"
 
 namespace cvbar {
-
-struct PatternSet {
-  int width = 1024, height = 768;  // projector px
-  int period_px = 32;              // phase period
-  int phase_steps = 4;             // >= 3
-  int quantum_px() const { return period_px / 4; }
-  int Bits(int extent) const;  // Gray bits to cover extent / quantum stripes
-  // Pattern names in capture order (header); the images in the same order.
-  std::vector<std::string> Names() const;
-  std::vector<cv::Mat> Images() const;  // CV_8UC1 width x height
-  Status Check() const;
-};
-
-// Capture file name of a pattern: "p0_gray_col_03.png".
-std::string CaptureName(int projector, const std::string& pattern);
-
-struct DecodeOptions {
-  double min_contrast = 25;     // grey levels, white - black
-  double min_modulation = 0.2;  // phase amplitude / (white - black)
-};
-
-// Per camera pixel: projector pixel (CV_32FC2) and valid mask (CV_8U 0|1).
-struct DecodedProjector {
-  cv::Mat uv, valid;
-};
-
-// captures in PatternSet::Names() order, all CV_8UC1 of one size (asserted
-// by the caller: LoadCaptures checks files).
-DecodedProjector DecodePatterns(const std::vector<cv::Mat>& captures, const PatternSet& set,
-                                const DecodeOptions& options = {});
-
-// Loads p<projector>_<name>.png for every pattern; fails naming the file
-// when it is missing, unreadable, or not camera_size.
-Result<std::vector<cv::Mat>> LoadCaptures(const std::string& dir, int projector,
-                                          const PatternSet& set, cv::Size camera_size);
 
 struct CanvasOptions {
   double pixels_per_metre = 0;  // 0: the projectors' median resolution on the canvas
@@ -130,8 +84,6 @@ struct CanvasCommandOptions {
   cv::Size sim_camera_size{1280, 960};
   Status Check() const;
 };
-// Writes the pattern images as DIR/<pattern>.png (created if missing).
-Status WritePatterns(const PatternSet& set, const std::string& dir);
 // Patterns (if patterns_out), simulation (if simulate), decoding, maps,
 // report, then the file; progress gets one line per long step. Fails with
 // one line naming the file or option; writes no canvas file then.

@@ -1,23 +1,12 @@
 #include "calib/canvas_file.h"
 
-#include <algorithm>
 #include <cctype>
 #include <cmath>
 
+#include "calib/opencv_error.h"
 #include "server/base/file_util.h"
 
 namespace cvbar {
-namespace {
-
-// OpenCV's message without the "OpenCV(4.x) file:line: error:" prefix and
-// newlines: one line.
-std::string OneLine(const cv::Exception& e) {
-  std::string m = e.msg.empty() ? e.what() : e.msg;
-  std::replace(m.begin(), m.end(), '\n', ' ');
-  return m;
-}
-
-}  // namespace
 
 cv::Mat CanvasCalibration::CornersInWorld() const {
   return (cv::Mat_<double>(4, 3) << x0, y1, 0, x1, y1, 0, x1, y0, 0, x0, y0, 0);
@@ -59,7 +48,7 @@ Status WriteCanvasCalibration(const CanvasCalibration& c, const std::string& pat
     fs << "]";
     yaml = fs.releaseAndGetString();
   } catch (const cv::Exception& e) {
-    return Internal(path + ": cannot format the YAML: " + OneLine(e));
+    return Internal(path + ": cannot format the YAML: " + OpenCvErrorLine(e));
   }
   return WriteFileAtomic(path, yaml, [](const std::string& written) {
     return LoadCanvasCalibration(written).status();
@@ -88,7 +77,7 @@ Status ReadMat(const cv::FileNode& node, const std::string& where, const std::st
   try {
     n >> *out;
   } catch (const cv::Exception& e) {
-    return DataLoss(at + ": truncated or corrupt data: " + OneLine(e));
+    return DataLoss(at + ": truncated or corrupt data: " + OpenCvErrorLine(e));
   }
   if (out->rows != rows || out->cols != cols || out->type() != type)
     return DataLoss(at + ": truncated or corrupt data");
@@ -142,7 +131,7 @@ Result<CanvasCalibration> LoadCanvasCalibration(const std::string& path) {
               cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
     } catch (const cv::Exception& e) {
       return DataLoss(path + ": " + LastKey(*text) + ": truncated or malformed YAML (" +
-                      OneLine(e) + ")");
+                      OpenCvErrorLine(e) + ")");
     }
     if (!fs.isOpened()) return DataLoss(path + ": not an OpenCV YAML file");
     const std::string where = path + ": ";
@@ -212,7 +201,8 @@ Result<CanvasCalibration> LoadCanvasCalibration(const std::string& path) {
       c.projectors.push_back(std::move(p));
     }
   } catch (const cv::Exception& e) {
-    return DataLoss(path + ": " + LastKey(*text) + ": truncated or malformed (" + OneLine(e) + ")");
+    return DataLoss(path + ": " + LastKey(*text) + ": truncated or malformed (" +
+                    OpenCvErrorLine(e) + ")");
   }
   return c;
 }
