@@ -12,63 +12,25 @@
 namespace cvbar {
 namespace {
 
-struct Dictionary {
-  const char* name;
-  cv::aruco::PREDEFINED_DICTIONARY_NAME id;
-  int size;  // markers in it
-};
+// BoardSpec's dictionary index i is OpenCV's dictionary i
+// (server/sim/board_spec.h; charuco_test checks the marker counts).
+static_assert(cv::aruco::DICT_4X4_50 == 0 && cv::aruco::DICT_5X5_50 == 4 &&
+              cv::aruco::DICT_6X6_50 == 8 && cv::aruco::DICT_7X7_1000 == 15 &&
+              cv::aruco::DICT_ARUCO_ORIGINAL == 16);
 
-constexpr Dictionary kDictionaries[] = {
-    {"4X4_50", cv::aruco::DICT_4X4_50, 50},
-    {"4X4_100", cv::aruco::DICT_4X4_100, 100},
-    {"4X4_250", cv::aruco::DICT_4X4_250, 250},
-    {"4X4_1000", cv::aruco::DICT_4X4_1000, 1000},
-    {"5X5_50", cv::aruco::DICT_5X5_50, 50},
-    {"5X5_100", cv::aruco::DICT_5X5_100, 100},
-    {"5X5_250", cv::aruco::DICT_5X5_250, 250},
-    {"5X5_1000", cv::aruco::DICT_5X5_1000, 1000},
-    {"6X6_50", cv::aruco::DICT_6X6_50, 50},
-    {"6X6_100", cv::aruco::DICT_6X6_100, 100},
-    {"6X6_250", cv::aruco::DICT_6X6_250, 250},
-    {"6X6_1000", cv::aruco::DICT_6X6_1000, 1000},
-    {"7X7_50", cv::aruco::DICT_7X7_50, 50},
-    {"7X7_100", cv::aruco::DICT_7X7_100, 100},
-    {"7X7_250", cv::aruco::DICT_7X7_250, 250},
-    {"7X7_1000", cv::aruco::DICT_7X7_1000, 1000},
-    {"ARUCO_ORIGINAL", cv::aruco::DICT_ARUCO_ORIGINAL, 1024},
-};
-
-const Dictionary* FindDictionary(const std::string& name) {
-  for (const Dictionary& d : kDictionaries)
-    if (name == d.name) return &d;
-  return nullptr;
-}
-
-std::string Names() {
-  std::string out;
-  for (const std::string& n : ArucoDictionaryNames()) out += (out.empty() ? "" : ", ") + n;
-  return out;
-}
-
-// Markers on a ChArUco board: one in every white square.
-int MarkerCount(const BoardOptions& b) { return b.cols * b.rows / 2; }
-
-cv::Ptr<cv::aruco::CharucoBoard> MakeCharuco(const BoardOptions& b) {
+// b must pass Check().
+cv::Ptr<cv::aruco::CharucoBoard> MakeCharuco(const BoardSpec& b) {
   return cv::aruco::CharucoBoard::create(
       b.cols, b.rows, static_cast<float>(b.square_m), static_cast<float>(b.marker_m),
-      cv::aruco::getPredefinedDictionary(FindDictionary(b.dictionary)->id));
-}
-
-std::string BoardName(const BoardOptions& b) {
-  return std::string(b.kind == BoardKind::kCharuco ? "charuco:" : "") + std::to_string(b.cols) +
-         "x" + std::to_string(b.rows);
+      cv::aruco::getPredefinedDictionary(
+          static_cast<cv::aruco::PREDEFINED_DICTIONARY_NAME>(ArucoDictionaryIndex(b.dictionary))));
 }
 
 // The half-size (px) of the cornerSubPix window for a ChArUco view: the
 // window must stay inside the two squares' white border around the marker,
 // (square - marker) / 2 wide, less ~1 px of blur; in [2, 5] (5: the
 // chessboard's). The scale comes from the median spacing of neighbours.
-int SubPixHalfWindow(const BoardOptions& b, const BoardObservation& v) {
+int SubPixHalfWindow(const BoardSpec& b, const BoardObservation& v) {
   std::map<int, cv::Point2f> at;
   for (size_t k = 0; k < v.ids.size(); ++k) at[v.ids[k]] = v.corners[k];
   const int per_row = b.cols - 1;
@@ -89,40 +51,7 @@ int SubPixHalfWindow(const BoardOptions& b, const BoardObservation& v) {
 
 }  // namespace
 
-const std::vector<std::string>& ArucoDictionaryNames() {
-  static const std::vector<std::string> names = [] {
-    std::vector<std::string> v;
-    for (const Dictionary& d : kDictionaries) v.emplace_back(d.name);
-    return v;
-  }();
-  return names;
-}
-
-Status BoardOptions::Check() const {
-  const int lo = kind == BoardKind::kCharuco ? 3 : 2;
-  if (cols < lo || cols > 100 || rows < lo || rows > 100)
-    return InvalidArgument(kind == BoardKind::kCharuco
-                               ? "--board: ChArUco squares must be in [3, 100] each"
-                               : "--board: inner corners must be in [2, 100] each");
-  if (!(square_m > 0 && square_m <= 10)) return InvalidArgument("--square: must be in (0, 10] m");
-  if (kind == BoardKind::kChessboard) return OkStatus();
-  if (!(marker_m > 0 && marker_m < square_m))
-    return InvalidArgument("--marker: a ChArUco board needs a marker size in (0, --square) m");
-  const Dictionary* d = FindDictionary(dictionary);
-  if (!d) return InvalidArgument("--dictionary: '" + dictionary + "' is not one of " + Names());
-  if (MarkerCount(*this) > d->size)
-    return InvalidArgument("--dictionary: a " + BoardName(*this) + " board needs " +
-                           std::to_string(MarkerCount(*this)) + " markers, " + dictionary +
-                           " has " + std::to_string(d->size));
-  if (min_corners < 4) return InvalidArgument("min_corners: must be >= 4");
-  return OkStatus();
-}
-
-int BoardOptions::CornerCount() const {
-  return kind == BoardKind::kCharuco ? (cols - 1) * (rows - 1) : cols * rows;
-}
-
-Status ParseBoardSize(const std::string& text, BoardOptions* out) {
+Status ParseBoardSize(const std::string& text, BoardSpec* out) {
   const std::string prefix = "charuco:";
   const bool charuco = text.rfind(prefix, 0) == 0;
   const std::string size = charuco ? text.substr(prefix.size()) : text;
@@ -154,20 +83,14 @@ Status ParseDetector(const std::string& text, BoardDetectorKind* out) {
   return OkStatus();
 }
 
-std::vector<cv::Point3f> BoardObjectPoints(const BoardOptions& board) {
+std::vector<cv::Point3f> BoardObjectPoints(const BoardSpec& board) {
   std::vector<cv::Point3f> out;
-  // ChArUco's corner (c, r) sits one square in from the board's outer edge.
-  const int n = board.kind == BoardKind::kCharuco ? board.cols - 1 : board.cols;
-  const int m = board.kind == BoardKind::kCharuco ? board.rows - 1 : board.rows;
-  const int first = board.kind == BoardKind::kCharuco ? 1 : 0;
-  for (int j = 0; j < m; ++j)
-    for (int i = 0; i < n; ++i)
-      out.emplace_back(static_cast<float>((i + first) * board.square_m),
-                       static_cast<float>((j + first) * board.square_m), 0.0f);
+  for (const Eigen::Vector3d& p : board.Corners())
+    out.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()), 0.0f);
   return out;
 }
 
-std::vector<cv::Point3f> ObjectPointsOf(const BoardOptions& board, const BoardObservation& view) {
+std::vector<cv::Point3f> ObjectPointsOf(const BoardSpec& board, const BoardObservation& view) {
   std::vector<cv::Point3f> all = BoardObjectPoints(board);
   if (view.ids.empty()) return all;
   std::vector<cv::Point3f> out;
@@ -176,7 +99,7 @@ std::vector<cv::Point3f> ObjectPointsOf(const BoardOptions& board, const BoardOb
   return out;
 }
 
-bool ViewUsable(const BoardOptions& board, const BoardObservation& view) {
+bool ViewUsable(const BoardSpec& board, const BoardObservation& view) {
   const int n = board.CornerCount();
   if (view.ids.empty()) return static_cast<int>(view.corners.size()) == n;
   if (view.ids.size() != view.corners.size() ||
@@ -220,7 +143,7 @@ double Patch(const cv::Mat& grey, cv::Point2f p) {
 
 }  // namespace
 
-void OrderBoardCorners(const cv::Mat& grey, const BoardOptions& board,
+void OrderBoardCorners(const cv::Mat& grey, const BoardSpec& board,
                        std::vector<cv::Point2f>* corners) {
   if (corners->size() != static_cast<size_t>(board.cols) * board.rows) return;
   // The square diagonally outside the first corner, against the one inside:
@@ -245,7 +168,7 @@ void OrderBoardCorners(const cv::Mat& grey, const BoardOptions& board,
   if (first > neighbour) std::reverse(corners->begin(), corners->end());
 }
 
-Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardOptions& board,
+Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardSpec& board,
                                          const std::string& name) {
   CVBAR_RETURN_IF_ERROR(board.Check());
   cv::Mat grey = image;
@@ -273,7 +196,7 @@ Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardOption
             cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-4));
       }
       if (n < board.min_corners || !ViewUsable(board, view))
-        return NotFound(name + ": no " + BoardName(board) + " board found (" + std::to_string(n) +
+        return NotFound(name + ": no " + board.Text() + " board found (" + std::to_string(n) +
                         " corners, need " + std::to_string(board.min_corners) + ")");
       return view;
     }
@@ -294,7 +217,7 @@ Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardOption
       cv::cornerSubPix(grey, view.corners, cv::Size(5, 5), cv::Size(-1, -1),
                        cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-4));
     if (!found || view.corners.size() != static_cast<size_t>(board.cols) * board.rows)
-      return NotFound(name + ": no " + BoardName(board) + " board found");
+      return NotFound(name + ": no " + board.Text() + " board found");
     OrderBoardCorners(grey, board, &view.corners);
   } catch (const cv::Exception& e) {
     return InvalidArgument(name + ": board detection failed: " + e.what());
@@ -302,21 +225,20 @@ Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardOption
   return view;
 }
 
-Result<std::vector<cv::Point2f>> DetectBoard(const cv::Mat& image, const BoardOptions& board,
+Result<std::vector<cv::Point2f>> DetectBoard(const cv::Mat& image, const BoardSpec& board,
                                              const std::string& name) {
   Result<BoardObservation> view = DetectBoardView(image, board, name);
   if (!view.ok()) return view.status();
   if (view->ids.empty()) return view->corners;
   if (static_cast<int>(view->ids.size()) != board.CornerCount())
     return NotFound(name + ": only " + std::to_string(view->ids.size()) + " of " +
-                    std::to_string(board.CornerCount()) + " " + BoardName(board) +
-                    " corners found");
+                    std::to_string(board.CornerCount()) + " " + board.Text() + " corners found");
   std::vector<cv::Point2f> sorted(view->corners.size());
   for (size_t k = 0; k < view->ids.size(); ++k) sorted[view->ids[k]] = view->corners[k];
   return sorted;
 }
 
-Result<cv::Mat> DrawCharucoBoard(const BoardOptions& board, int px_per_square, int margin_px) {
+Result<cv::Mat> DrawCharucoBoard(const BoardSpec& board, int px_per_square, int margin_px) {
   if (board.kind != BoardKind::kCharuco) return InvalidArgument("--board: not a ChArUco board");
   CVBAR_RETURN_IF_ERROR(board.Check());
   if (px_per_square < 8 || px_per_square > 1000 || margin_px < 0 || margin_px > 10000)

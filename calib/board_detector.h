@@ -16,6 +16,10 @@
 // still says which corners it holds: partial views count when they hold at
 // least min_corners (default 6) corners. Markers by cv::aruco::detectMarkers,
 // corners by interpolateCornersCharuco (local homographies + cornerSubPix).
+//
+// The board (BoardSpec, its fields, Check() and frame) is server/sim/board_spec.h,
+// shared with the simulator that renders it; --dictionary names:
+// ArucoDictionaryNames() there.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -23,26 +27,9 @@
 #include <vector>
 
 #include "server/base/status.h"
+#include "server/sim/board_spec.h"
 
 namespace cvbar {
-
-enum class BoardDetectorKind { kSectorBased, kClassic };
-enum class BoardKind { kChessboard, kCharuco };
-
-struct BoardOptions {
-  BoardKind kind = BoardKind::kChessboard;
-  int cols = 9, rows = 6;  // chessboard: inner corners; ChArUco: squares
-  double square_m = 0.025;
-  BoardDetectorKind detector = BoardDetectorKind::kSectorBased;  // chessboard only
-  double marker_m = 0;                // ChArUco marker edge, metres, < square_m
-  std::string dictionary = "4X4_50";  // ChArUco: ArucoDictionaryNames()
-  int min_corners = 6;                // ChArUco: fewer in a view: no board found
-  // kInvalidArgument "--board: ..." / "--square: ..." / "--marker: ..." /
-  // "--dictionary: ...".
-  Status Check() const;
-  // Corners of the whole board: cols * rows, or (cols-1) * (rows-1).
-  int CornerCount() const;
-};
 
 // One view's detected corners.
 struct BoardObservation {
@@ -55,20 +42,19 @@ struct BoardObservation {
 
 // "9x6" -> chessboard, cols 9, rows 6 (each in [2, 100]); "charuco:7x5" ->
 // ChArUco of 7x5 squares (each in [3, 100]).
-Status ParseBoardSize(const std::string& text, BoardOptions* out);
+Status ParseBoardSize(const std::string& text, BoardSpec* out);
 // "sb" | "classic".
 Status ParseDetector(const std::string& text, BoardDetectorKind* out);
-// The dictionary names --dictionary accepts: "4X4_50", "4X4_100", ...
-const std::vector<std::string>& ArucoDictionaryNames();
 
-// Every corner in the board frame (z = 0), metres, in id order.
-std::vector<cv::Point3f> BoardObjectPoints(const BoardOptions& board);
+// Every corner in the board frame (z = 0), metres, in id order
+// (BoardSpec::Corners() as OpenCV's object points).
+std::vector<cv::Point3f> BoardObjectPoints(const BoardSpec& board);
 // The board-frame points of one observation's corners (ids or the whole
 // board); what every calibration builds its object points from.
-std::vector<cv::Point3f> ObjectPointsOf(const BoardOptions& board, const BoardObservation& view);
+std::vector<cv::Point3f> ObjectPointsOf(const BoardSpec& board, const BoardObservation& view);
 // True when the view can enter a calibration: the whole chessboard, or at
 // least min_corners ChArUco corners with valid, distinct ids.
-bool ViewUsable(const BoardOptions& board, const BoardObservation& view);
+bool ViewUsable(const BoardSpec& board, const BoardObservation& view);
 // The corners two views of the same board share, in a's order (ids-less
 // views: all). For stereo pairs and near-duplicate tests.
 void CommonCorners(const BoardObservation& a, const BoardObservation& b, std::vector<int>* ids,
@@ -77,17 +63,17 @@ void CommonCorners(const BoardObservation& a, const BoardObservation& b, std::ve
 // The board in a CV_8UC1 or CV_8UC3 image. Chessboard: the whole board or
 // kNotFound "<name>: no 9x6 board found"; ChArUco: the corners seen, or
 // kNotFound "<name>: no charuco:7x5 board found (3 corners, need 6)".
-Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardOptions& board,
+Result<BoardObservation> DetectBoardView(const cv::Mat& image, const BoardSpec& board,
                                          const std::string& name);
 // The whole board's corners in id order (a partial ChArUco view: kNotFound).
-Result<std::vector<cv::Point2f>> DetectBoard(const cv::Mat& image, const BoardOptions& board,
+Result<std::vector<cv::Point2f>> DetectBoard(const cv::Mat& image, const BoardSpec& board,
                                              const std::string& name);
 
 // The printable ChArUco board (CharucoBoard::draw): px_per_square pixels per
 // square, a white margin of margin_px; board point (X, Y) is at texture
 // coordinate (margin_px + X / s * px_per_square, same for Y), texel k
 // covering [k, k + 1). kInvalidArgument for a chessboard or a bad size.
-Result<cv::Mat> DrawCharucoBoard(const BoardOptions& board, int px_per_square, int margin_px);
+Result<cv::Mat> DrawCharucoBoard(const BoardSpec& board, int px_per_square, int margin_px);
 
 // Puts detected corners in one order whatever the view: a mirrored grid (rows
 // turning anticlockwise onto columns in the image) is unmirrored, then the
@@ -97,7 +83,7 @@ Result<cv::Mat> DrawCharucoBoard(const BoardOptions& board, int px_per_square, i
 // corner is the one whose outside diagonal square is black, and every
 // camera of a set reports a board's corners alike. DetectBoard applies it
 // to chessboards; ChArUco corners carry their ids already.
-void OrderBoardCorners(const cv::Mat& grey, const BoardOptions& board,
+void OrderBoardCorners(const cv::Mat& grey, const BoardSpec& board,
                        std::vector<cv::Point2f>* corners);
 
 }  // namespace cvbar

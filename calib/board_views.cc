@@ -27,7 +27,7 @@ std::string SizeText(cv::Size s) {
 
 // The detection, or an empty observation named `name` when there is no
 // board; other errors pass.
-Result<BoardObservation> DetectOrEmpty(const cv::Mat& image, const BoardOptions& board,
+Result<BoardObservation> DetectOrEmpty(const cv::Mat& image, const BoardSpec& board,
                                        const std::string& name) {
   Result<BoardObservation> v = DetectBoardView(image, board, name);
   if (v.ok() || v.status().code() != StatusCode::kNotFound) return v;
@@ -61,7 +61,7 @@ Result<std::vector<std::string>> GlobImages(const std::string& flag, const std::
 }
 
 Result<std::vector<BoardObservation>> DetectBoardImages(const std::vector<std::string>& files,
-                                                        const BoardOptions& board, cv::Size* size) {
+                                                        const BoardSpec& board, cv::Size* size) {
   // Detection dominates a calibration's time and each image is independent:
   // one worker per core, results in file order, and the first failing file
   // in that order is the one reported.
@@ -119,7 +119,7 @@ double CornerMotionRms(const BoardObservation& a, const BoardObservation& b, int
 
 Result<std::vector<BoardObservation>> DetectBoardVideo(const std::string& path,
                                                        const VideoViewOptions& o,
-                                                       const BoardOptions& board, cv::Size* size) {
+                                                       const BoardSpec& board, cv::Size* size) {
   if (o.every < 1) return InvalidArgument("--every: must be >= 1");
   cv::VideoCapture capture;
   // FFmpeg only: the other backends would take a missing file for an image
@@ -181,7 +181,7 @@ bool LiveViewSelector::Offer(const BoardObservation& d, const std::string& prefi
 }
 
 Result<std::vector<BoardObservation>> DetectBoardDevice(
-    const std::string& device, const LiveViewOptions& o, const BoardOptions& board, cv::Size* size,
+    const std::string& device, const LiveViewOptions& o, const BoardSpec& board, cv::Size* size,
     const std::function<void(const std::string&)>& progress) {
   if (o.views < 1 || o.views > 1000) return InvalidArgument("--views: must be in [1, 1000]");
   V4l2Camera camera;
@@ -220,7 +220,7 @@ Result<std::vector<BoardObservation>> DetectBoardDevice(
 
 Result<BoardViewSets> LoadRecordingViewSets(const std::string& path,
                                             const std::vector<std::string>& cameras,
-                                            const BoardOptions& board, double min_motion_px) {
+                                            const BoardSpec& board, double min_motion_px) {
   CVBAR_RETURN_IF_ERROR(board.Check());
   Result<std::unique_ptr<RecordingReader>> reader = RecordingReader::Open(path);
   if (!reader.ok()) return reader.status();
@@ -288,8 +288,7 @@ Result<std::vector<std::string>> RecordingCameraNames(const std::string& path) {
 
 Result<std::vector<BoardObservation>> DetectBoardRecording(const std::string& path,
                                                            const std::string& camera,
-                                                           const BoardOptions& board,
-                                                           cv::Size* size) {
+                                                           const BoardSpec& board, cv::Size* size) {
   std::vector<std::string> names;
   if (!camera.empty()) {
     names.push_back(camera);

@@ -34,7 +34,7 @@ Result<std::vector<std::string>> GlobImages(const std::string& flag, const std::
 // no corners. Fails naming the file when one cannot be read or its size
 // differs from the first's (*size: the first image's size).
 Result<std::vector<BoardObservation>> DetectBoardImages(const std::vector<std::string>& files,
-                                                        const BoardOptions& board, cv::Size* size);
+                                                        const BoardSpec& board, cv::Size* size);
 
 // RMS distance (px) between the corners two views share; *common: how many.
 // Infinity when they share fewer than 4 (a different part of the board).
@@ -50,7 +50,7 @@ struct VideoViewOptions {
 // another size: INVALID_ARGUMENT naming the frame.
 Result<std::vector<BoardObservation>> DetectBoardVideo(const std::string& path,
                                                        const VideoViewOptions& options,
-                                                       const BoardOptions& board, cv::Size* size);
+                                                       const BoardSpec& board, cv::Size* size);
 
 // Which frames of a live camera to keep, as a person waves the board: a
 // frame is a candidate when the board is found and has been still (corners
@@ -83,7 +83,7 @@ class LiveViewSelector {
 // options.views views are kept; progress(line) for every kept view. Errors
 // name the device.
 Result<std::vector<BoardObservation>> DetectBoardDevice(
-    const std::string& device, const LiveViewOptions& options, const BoardOptions& board,
+    const std::string& device, const LiveViewOptions& options, const BoardSpec& board,
     cv::Size* size, const std::function<void(const std::string&)>& progress);
 
 // N cameras' views of the board from a recording's synchronised sets.
@@ -99,15 +99,14 @@ struct BoardViewSets {
 // right)"; DATA_LOSS of the reader (naming the set) for a damaged file.
 Result<BoardViewSets> LoadRecordingViewSets(const std::string& path,
                                             const std::vector<std::string>& cameras,
-                                            const BoardOptions& board, double min_motion_px = 3.0);
+                                            const BoardSpec& board, double min_motion_px = 3.0);
 // The camera names in a recording's header (errors of RecordingReader::Open).
 Result<std::vector<std::string>> RecordingCameraNames(const std::string& path);
 // One camera of a recording: its views with a board (cameras empty: the
 // recording must have exactly one).
 Result<std::vector<BoardObservation>> DetectBoardRecording(const std::string& path,
                                                            const std::string& camera,
-                                                           const BoardOptions& board,
-                                                           cv::Size* size);
+                                                           const BoardSpec& board, cv::Size* size);
 
 // "A,B" -> {"A", "B"}; empty items are an error naming the flag ("--flag
 // 'A,,B': an empty name"), or only the text when flag is empty (for the

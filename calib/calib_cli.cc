@@ -47,7 +47,7 @@ int RunCheckRig(const std::string& path) {
 }
 
 // --board, --square, --detector, --marker, --dictionary, for both commands.
-void AddBoardOptions(cli::OptionList& cmd, BoardOptions* board) {
+void AddBoardOptions(cli::OptionList& cmd, BoardSpec* board) {
   cmd.Value("board", "COLSxROWS",
             "chessboard inner corners (default 9x6), or charuco:COLSxROWS squares",
             [board](const std::string& t) { return ParseBoardSize(t, board); })
@@ -155,7 +155,7 @@ int RunExtrinsicsCommand(const ExtrinsicsOptions& o) {
   Result<ExtrinsicsResult> r = RunExtrinsics(o);
   if (!r.ok()) return Fail(r.status());
   std::printf("%s mode written; board %s at (%.4f, %.4f, %.4f) m in the canvas frame\n",
-              o.independent ? "independent" : "joint", BoardText(o.board).c_str(),
+              o.independent ? "independent" : "joint", o.board.Text().c_str(),
               o.Placement().centre_in_canvas.x(), o.Placement().centre_in_canvas.y(),
               o.Placement().centre_in_canvas.z());
   for (const ExtrinsicsCamera& c : r->cameras) {

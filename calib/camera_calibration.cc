@@ -55,11 +55,6 @@ Status CheckWritten(const std::string& path) { return LoadCameraCalibration(path
 
 }  // namespace
 
-std::string BoardText(const BoardOptions& b) {
-  return std::string(b.kind == BoardKind::kCharuco ? "charuco:" : "") + std::to_string(b.cols) +
-         "x" + std::to_string(b.rows);
-}
-
 double Median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   const size_t n = v.size();
@@ -143,12 +138,12 @@ Result<CameraCalibration> CalibrateCameraViews(const std::vector<BoardObservatio
     if (ViewUsable(o.board, v)) {
       kept.push_back(&v);
     } else {
-      c.rejected.push_back({v.name, "no " + BoardText(o.board) + " board found"});
+      c.rejected.push_back({v.name, "no " + o.board.Text() + " board found"});
     }
   }
   if (kept.size() < static_cast<size_t>(o.min_views))
     return FailedPrecondition("too few views: " + std::to_string(kept.size()) + " with a " +
-                              BoardText(o.board) + " board, need " + std::to_string(o.min_views));
+                              o.board.Text() + " board, need " + std::to_string(o.min_views));
   Fit fit;
   try {
     for (int round = 0;; ++round) {
@@ -194,7 +189,7 @@ Result<CameraCalibration> RunCameraCalibration(const CameraCalibrationOptions& o
   if (with_board < static_cast<size_t>(o.min_views))
     return FailedPrecondition(
         "too few views: " + std::to_string(with_board) + " of " + std::to_string(views.size()) +
-        (o.images.empty() ? " views" : " images") + " show a " + BoardText(o.board) + " board" +
+        (o.images.empty() ? " views" : " images") + " show a " + o.board.Text() + " board" +
         (first_without.empty() ? "" : " (none in " + first_without + ")") + ", need " +
         std::to_string(o.min_views));
   Result<CameraCalibration> c = CalibrateCameraViews(views, size, o);

@@ -40,7 +40,7 @@ struct CameraCalibrationOptions {
   int views = 20;
   std::string recording;  // a cvbar-trackd --record file ...
   std::string camera;     // ... and its camera (empty: its only one)
-  BoardOptions board;
+  BoardSpec board;
   DistortionModel model = DistortionModel::kFive;
   double max_view_error_px = 1.0;  // views above max(this, 3 x median) are outliers
   int min_views = 5;
@@ -80,8 +80,7 @@ Result<CameraCalibration> CalibrateCameraViews(const std::vector<BoardObservatio
 Result<CameraCalibration> RunCameraCalibration(const CameraCalibrationOptions& options);
 
 // Shared by the camera and stereo commands.
-std::string BoardText(const BoardOptions& board);  // "9x6", "charuco:7x5"
-double Median(std::vector<double> v);              // of a non-empty vector
+double Median(std::vector<double> v);  // of a non-empty vector
 
 // One round of outlier rejection over views (or pairs) with these RMS
 // errors: the indices above max(floor_px, 3 x median), worst first, no more

@@ -56,7 +56,7 @@ cv::Mat CvD(const CameraModel& c) {
 }
 
 // camera_from_board by solvePnP (iterative) then Levenberg-Marquardt.
-Result<Rigid3d> SolveView(const CameraModel& camera, const BoardOptions& board,
+Result<Rigid3d> SolveView(const CameraModel& camera, const BoardSpec& board,
                           const std::vector<cv::Point2f>& corners, const std::string& image) {
   const std::vector<cv::Point3f> object = BoardObjectPoints(board);
   const cv::Mat K = CvK(camera), D = CvD(camera);
@@ -114,7 +114,7 @@ Status ParseImages(const ExtrinsicsOptions& o, const Rig& rig, const std::string
 
 }  // namespace
 
-Rigid3d CanvasFromBoard(const BoardPlacement& p, const BoardOptions& board) {
+Rigid3d CanvasFromBoard(const BoardPlacement& p, const BoardSpec& board) {
   // Columns of R: the board's x, y, z axes in the canvas frame.
   Eigen::Matrix3d R0;
   if (p.faces_canvas) {
@@ -156,8 +156,8 @@ BoardPlacement ExtrinsicsOptions::Placement() const {
 
 Result<ExtrinsicsResult> EstimateExtrinsics(const Rig& rig,
                                             const std::vector<ExtrinsicsView>& views,
-                                            const BoardOptions& board,
-                                            const BoardPlacement& placement, bool independent) {
+                                            const BoardSpec& board, const BoardPlacement& placement,
+                                            bool independent) {
   if (views.empty()) return InvalidArgument("extrinsics: no camera has a board view");
   const size_t n = static_cast<size_t>(board.cols) * board.rows;
   for (const ExtrinsicsView& v : views)

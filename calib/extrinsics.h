@@ -59,14 +59,14 @@ struct BoardPlacement {
 };
 
 // canvas_from_board for a board placed so (header).
-Rigid3d CanvasFromBoard(const BoardPlacement& placement, const BoardOptions& board);
+Rigid3d CanvasFromBoard(const BoardPlacement& placement, const BoardSpec& board);
 
 struct ExtrinsicsOptions {
   std::string rig;     // cvbar rig file, or
   std::string stereo;  // stereo.yml (cameras "left", "right"): exactly one
   // "NAME=FILE" per camera, or plain files in the rig's camera order.
   std::vector<std::string> images;
-  BoardOptions board;
+  BoardSpec board;
   std::optional<Eigen::Vector2d> board_on_canvas;  // --board-on-canvas, or
   std::optional<Eigen::Vector3d> board_at;         // --board-at: exactly one
   double board_rotation_deg = 0;
@@ -104,8 +104,8 @@ struct ExtrinsicsResult {
 // view, or (independent) one lacks a view.
 Result<ExtrinsicsResult> EstimateExtrinsics(const Rig& rig,
                                             const std::vector<ExtrinsicsView>& views,
-                                            const BoardOptions& board,
-                                            const BoardPlacement& placement, bool independent);
+                                            const BoardSpec& board, const BoardPlacement& placement,
+                                            bool independent);
 
 // The whole command: read the calibration, load and check each image
 // (size, board), estimate, write options.out. One line naming the file or

@@ -70,7 +70,7 @@ std::vector<int> AllIds(size_t n) {
   return ids;
 }
 
-BaBoard BaBoardOf(const BoardOptions& b) {
+BaBoard BaBoardOf(const BoardSpec& b) {
   BaBoard out;
   for (const cv::Point3f& p : BoardObjectPoints(b)) out.corners.emplace_back(p.x, p.y, p.z);
   return out;
@@ -80,7 +80,7 @@ BaBoard BaBoardOf(const BoardOptions& b) {
 // kept, then its RMS on the bundle adjustment's inlier corners of those sets
 // (board poses refit with its cameras fixed), and the bundle adjustment's on
 // the same corners.
-void CompareWithOpenCv(const BoardOptions& board, const std::vector<BaCamera>& start,
+void CompareWithOpenCv(const BoardSpec& board, const std::vector<BaCamera>& start,
                        const RigCalibration& c, double* opencv_rms, double* ba_rms) {
   const BaResult& ba = c.ba;
   const std::vector<BaObservation>& obs = c.observations;
@@ -161,7 +161,7 @@ Status RigCalibrationOptions::Check() const {
   return ba.Check();
 }
 
-Result<RigViews> LoadRigViews(const std::string& folder, const BoardOptions& board) {
+Result<RigViews> LoadRigViews(const std::string& folder, const BoardSpec& board) {
   std::error_code ec;
   if (!fs::is_directory(folder, ec)) return NotFound("--images " + folder + ": not a folder");
   std::vector<fs::path> dirs;

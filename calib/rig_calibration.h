@@ -46,7 +46,7 @@ struct RigCalibrationOptions {
   std::string images;                // folder of per-camera subfolders, or
   std::string recording;             // a .cvbrec recording
   std::vector<std::string> cameras;  // of the recording (empty: all)
-  BoardOptions board;
+  BoardSpec board;
   double max_view_error_px = 1.0;  // the per-camera Zhang step's outlier floor
   int min_views = 5;               // per camera
   BaOptions ba;
@@ -76,7 +76,7 @@ inline constexpr double kWorkingDistancesM[] = {1.0, 1.5, 2.0};
 // Loads views from options.images: subfolders sorted by name, each
 // subfolder's .png/.jpg/.bmp/.tif files; kNotFound naming the folder when it
 // has fewer than 2 camera subfolders; image size mismatches name the file.
-Result<RigViews> LoadRigViews(const std::string& folder, const BoardOptions& board);
+Result<RigViews> LoadRigViews(const std::string& folder, const BoardSpec& board);
 
 // Calibrates from views. kFailedPrecondition naming the camera when one has
 // too few views or shares no set with the others.

@@ -110,19 +110,19 @@ Result<StereoCalibration> CalibrateStereoPairs(const std::vector<StereoObservati
     if (shared) {
       both.push_back(&p);
     } else {
-      c.rejected.push_back(
-          {PairName(p), l && r
-                            ? std::to_string(ids.size()) + " corners seen in both images, need " +
-                                  std::to_string(o.board.min_corners)
-                            : std::string("no ") + BoardText(o.board) + " board in " +
-                                  (l   ? "the right image"
-                                   : r ? "the left image"
-                                       : "either image")});
+      c.rejected.push_back({PairName(p), l && r
+                                             ? std::to_string(ids.size()) +
+                                                   " corners seen in both images, need " +
+                                                   std::to_string(o.board.min_corners)
+                                             : std::string("no ") + o.board.Text() + " board in " +
+                                                   (l   ? "the right image"
+                                                    : r ? "the left image"
+                                                        : "either image")});
     }
   }
   if (both.size() < static_cast<size_t>(o.min_views))
     return FailedPrecondition("too few pairs: " + std::to_string(both.size()) + " of " +
-                              std::to_string(pairs.size()) + " with a " + BoardText(o.board) +
+                              std::to_string(pairs.size()) + " with a " + o.board.Text() +
                               " board in both, need " + std::to_string(o.min_views));
   // Intrinsics, each camera from its own views of the usable pairs.
   CameraCalibrationOptions co;

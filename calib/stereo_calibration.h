@@ -41,7 +41,7 @@ struct StereoCalibrationOptions {
   std::string left, right;  // glob(3) patterns, matches sorted
   std::string recording;    // a cvbar-trackd --record file: its synchronised sets
   std::string cameras;      // "A,B" of the recording (empty: its only two)
-  BoardOptions board;
+  BoardSpec board;
   DistortionModel model = DistortionModel::kFive;
   double max_view_error_px = 1.0;  // pairs above max(this, 3 x median) are outliers
   int min_views = 5;

@@ -41,23 +41,6 @@ Status Bad(const std::string& field, const std::string& why) {
 
 }  // namespace
 
-std::vector<Eigen::Vector3d> BoardSpec::Corners() const {
-  std::vector<Eigen::Vector3d> out;
-  out.reserve(static_cast<size_t>(cols) * rows);
-  for (int j = 0; j < rows; ++j)
-    for (int i = 0; i < cols; ++i) out.push_back(Corner(i, j));
-  return out;
-}
-
-Status BoardSpec::Check() const {
-  if (cols < 2 || cols > 100) return Bad("board cols", "must be in [2, 100]");
-  if (rows < 2 || rows > 100) return Bad("board rows", "must be in [2, 100]");
-  if (!(square_m > 0 && square_m <= 10)) return Bad("square", "must be in (0, 10] m");
-  if (!(margin_squares >= 0 && margin_squares <= 10))
-    return Bad("margin_squares", "must be in [0, 10]");
-  return OkStatus();
-}
-
 Status BoardRenderOptions::Check() const {
   if (supersample < 1 || supersample > 8) return Bad("supersample", "must be in [1, 8]");
   if (!(blur_sigma_px >= 0 && blur_sigma_px <= 10))
@@ -85,7 +68,7 @@ Status TexturedBoard::Check() const {
 BoardRenderer::BoardRenderer(const CameraModel& camera, const BoardSpec& board,
                              const BoardRenderOptions& options)
     : camera_(camera), board_(board), options_(options) {
-  assert(board_.Check().ok());
+  assert(board_.Check().ok() && board_.kind == BoardKind::kChessboard);
   corners_ = board_.Corners();
   PrecomputeRays();
 }
@@ -209,6 +192,19 @@ BoardView BoardRenderer::Render(const Rigid3d& camera_from_board, uint64_t seed)
 Result<std::vector<Rigid3d>> VariedBoardPoses(const CameraModel& camera, const BoardSpec& board,
                                               int n, uint64_t seed, double max_tilt_deg) {
   if (Status st = board.Check(); !st.ok()) return st;
+  if (board.kind == BoardKind::kCharuco) {
+    BoardSpec inner;
+    inner.cols = board.cols - 1;
+    inner.rows = board.rows - 1;
+    inner.square_m = board.square_m;
+    inner.margin_squares = board.margin_squares;
+    Result<std::vector<Rigid3d>> poses = VariedBoardPoses(camera, inner, n, seed, max_tilt_deg);
+    if (!poses.ok()) return poses.status();
+    const Rigid3d first_corner =
+        Rigid3d::Translation(Eigen::Vector3d(-board.square_m, -board.square_m, 0));
+    for (Rigid3d& p : *poses) p = p * first_corner;
+    return poses;
+  }
   if (n < 0 || n > 10000) return Bad("n", "must be in [0, 10000]");
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> unit(0.0, 1.0);

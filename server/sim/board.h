@@ -1,11 +1,9 @@
 // Synthetic chessboard views with exact ground truth, for calibration tests.
 //
-// A board has cols x rows inner corners on a grid of square_m metres. Its
-// frame: origin at the first inner corner, x along a row (cols), y along a
-// column (rows), z = 0 the printed plane, so corner (i, j) (i < cols,
-// j < rows, index j * cols + i, OpenCV's order) is at (i * s, j * s, 0). The
-// checker area spans (-s, -s)..(cols * s, rows * s) and a white margin of
-// margin_squares squares surrounds it; outside the board is mid grey.
+// A board is a BoardSpec (server/sim/board_spec.h: its frame, corners and
+// margin); the renderer draws chessboards (cols x rows inner corners; the
+// checker area spans (-s, -s)..(cols * s, rows * s) with a white margin of
+// margin_squares squares around it; outside the board is mid grey).
 //
 // BoardRenderer draws the board at camera_from_board (x_in_camera =
 // camera_from_board * x_in_board) through a CameraModel (its K and 5
@@ -16,7 +14,7 @@
 // pure function of (camera, board, options, pose, seed). The truth is the
 // exact distorted projection of every inner corner.
 //
-//   BoardRenderer r(camera, BoardSpec{9, 6, 0.025}, BoardRenderOptions{});
+//   BoardRenderer r(camera, BoardSpec{}, BoardRenderOptions{});  // 9x6, 25 mm
 //   BoardView v = r.Render(camera_from_board, /*seed=*/7);
 //   // v.image: CV_8UC1; v.corners[j * 9 + i]: pixel of corner (i, j)
 //
@@ -32,24 +30,10 @@
 
 #include "server/base/rigid3.h"
 #include "server/base/status.h"
+#include "server/sim/board_spec.h"
 #include "server/vision/camera.h"
 
 namespace cvbar {
-
-struct BoardSpec {
-  int cols = 9;                 // inner corners along x
-  int rows = 6;                 // inner corners along y
-  double square_m = 0.025;      // edge of one square, metres
-  double margin_squares = 1.0;  // white border around the checker area, squares
-
-  // Inner corner (i, j) in the board frame, metres.
-  Eigen::Vector3d Corner(int i, int j) const { return {i * square_m, j * square_m, 0.0}; }
-  // All inner corners, row by row (OpenCV's order).
-  std::vector<Eigen::Vector3d> Corners() const;
-  // kInvalidArgument naming the field: cols, rows >= 2 and <= 100, square in
-  // (0, 10] m, margin in [0, 10] squares.
-  Status Check() const;
-};
 
 // A board given as a picture. Texel (x, y) (x right, y down) covers
 // [x, x + 1) x [y, y + 1) in texture coordinates; texture coordinate t shows
@@ -83,7 +67,8 @@ struct BoardView {
 
 class BoardRenderer {
  public:
-  // camera and board must pass their Check()s (asserted).
+  // camera and board must pass their Check()s, and board be a chessboard
+  // (asserted).
   BoardRenderer(const CameraModel& camera, const BoardSpec& board,
                 const BoardRenderOptions& options = {});
   // A textured board (must pass its Check(), asserted); board() is then the
@@ -117,8 +102,10 @@ class BoardRenderer {
 // n varied poses of the board in front of `camera`: distance 0.5-1.5 m (of
 // the board centre), tilts up to max_tilt_deg about x and y, in-plane turns
 // up to 30 degrees, the whole board (margin included) inside the image at
-// least 4 px from its edge. Deterministic in seed. kInvalidArgument when the
-// board cannot fit (too big for the view at these distances).
+// least 4 px from its edge. Deterministic in seed. A ChArUco board gets the
+// poses of the chessboard of its inner corners, moved by (-s, -s) (its first
+// corner is at (s, s)). kInvalidArgument when the board fails Check() or
+// cannot fit (too big for the view at these distances).
 Result<std::vector<Rigid3d>> VariedBoardPoses(const CameraModel& camera, const BoardSpec& board,
                                               int n, uint64_t seed, double max_tilt_deg = 40.0);
 

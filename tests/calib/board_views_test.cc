@@ -42,16 +42,10 @@ constexpr double kSquare = 0.04;
 
 using cvbar::testing_util::TempDir;
 
-BoardOptions Board() {
-  BoardOptions b;
+BoardSpec Board() {
+  BoardSpec b;
   b.square_m = kSquare;
   return b;
-}
-
-BoardSpec Spec() {
-  BoardSpec s;
-  s.square_m = kSquare;
-  return s;
 }
 
 using testing_util::TestCamera;
@@ -72,8 +66,8 @@ double RmsToTruth(const BoardObservation& v, const std::vector<Eigen::Vector2d>&
 TEST(BoardViews, AVideoGivesEachPoseOnceWithDuplicatesAndEmptyFramesSkipped) {
   TempDir d;
   const std::string path = d.path() + "/board.avi";
-  const BoardRenderer r(TestCamera(), Spec());
-  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(r.camera(), Spec(), 6, 31);
+  const BoardRenderer r(TestCamera(), Board());
+  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(r.camera(), Board(), 6, 31);
   ASSERT_TRUE(poses.ok()) << poses.status().message();
   // FFV1 is lossless and in Debian's OpenCV (FFmpeg backend): frame k of
   // the file is exactly what was written.
@@ -133,8 +127,8 @@ BoardObservation Detection(const BoardRenderer& r, const Rigid3d& pose, double w
 }
 
 TEST(BoardViews, TheLiveSelectionKeepsStillNewPosesOnly) {
-  const BoardRenderer r(TestCamera(), Spec());
-  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(r.camera(), Spec(), 2, 5);
+  const BoardRenderer r(TestCamera(), Board());
+  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(r.camera(), Board(), 2, 5);
   ASSERT_TRUE(poses.ok());
   const Rigid3d a = (*poses)[0], b = (*poses)[1];
   LiveViewOptions o;
@@ -189,8 +183,8 @@ class RecordingViewsTest : public testing::Test {
     const Rig rig = TruthRig();
     BoardRenderOptions o;
     o.colour = true;  // recordings hold BGR
-    const BoardRenderer left(rig.cameras[0], Spec(), o), right(rig.cameras[1], Spec(), o);
-    Result<std::vector<Rigid3d>> poses = VariedBoardPoses(rig.cameras[0], Spec(), 600, 77);
+    const BoardRenderer left(rig.cameras[0], Board(), o), right(rig.cameras[1], Board(), o);
+    Result<std::vector<Rigid3d>> poses = VariedBoardPoses(rig.cameras[0], Board(), 600, 77);
     ASSERT_TRUE(poses.ok());
     const Rigid3d c2_from_c1 =
         rig.cameras[1].camera_from_world * rig.cameras[0].camera_from_world.Inverse();

@@ -79,7 +79,7 @@ void PrintTable3(const std::vector<BaCamera>& cameras, const RigViews& views,
 
 // Real photographs: the same two calibrations, figures only.
 int Real(const std::string& folder) {
-  BoardOptions board;
+  BoardSpec board;
   board.square_m = 0.025;  // nominal: lengths below scale with it, ratios do not
   RigCalibrationOptions o;
   o.images = folder;
@@ -118,14 +118,14 @@ int Main(const std::string& dir) {
   Rig rig = MakeSyntheticCameras(SyntheticRigOptions{});
   rig.cameras[0].distortion << -0.2, 0.05, 0.001, -0.001, 0;
   rig.cameras[1].distortion << -0.15, 0.03, -0.0008, 0.0005, 0;
-  const BoardSpec spec{9, 6, kSquare};
+  const BoardSpec board{.square_m = kSquare};
   BoardRenderOptions ro;
   ro.noise_sigma = 2;
   ro.blur_sigma_px = 0.7;
-  const std::vector<Rigid3d> poses = PosesSeenByAll(rig, spec, 20, 77);
+  const std::vector<Rigid3d> poses = PosesSeenByAll(rig, board, 20, 77);
   for (size_t v = 0; v < poses.size(); ++v) {
     for (int c = 0; c < 2; ++c) {
-      const BoardRenderer r(rig.cameras[c], spec, ro);
+      const BoardRenderer r(rig.cameras[c], board, ro);
       char name[64];
       std::snprintf(name, sizeof name, "/views/%s/view_%02zu.png", c == 0 ? "left" : "right", v);
       cv::imwrite(dir + name,
@@ -134,8 +134,6 @@ int Main(const std::string& dir) {
   }
   const Rigid3d want =
       rig.cameras[1].camera_from_world * rig.cameras[0].camera_from_world.Inverse();
-  BoardOptions board;
-  board.square_m = kSquare;
 
   std::printf("20 rendered pairs, 640x480, f 600 px, 0.30 m baseline, 4 cm squares\n");
   StereoCalibrationOptions so;

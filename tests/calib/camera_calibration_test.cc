@@ -26,8 +26,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-BoardOptions Board() {
-  BoardOptions b;
+BoardSpec Board() {
+  BoardSpec b;
   b.square_m = 0.04;
   return b;
 }
@@ -39,8 +39,7 @@ class CameraCalibrationTest : public testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir;
-    BoardSpec spec;
-    spec.square_m = Board().square_m;
+    const BoardSpec spec = Board();
     BoardRenderOptions o;
     o.noise_sigma = 2;
     o.blur_sigma_px = 0.7;

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <opencv2/aruco/dictionary.hpp>
 
 #include "calib/board_detector.h"
 #include "calib/camera_calibration.h"
@@ -24,8 +25,8 @@ constexpr int kTexelsPerSquare = 100;
 
 using testing_util::TestCamera;
 
-BoardOptions Charuco() {
-  BoardOptions b;
+BoardSpec Charuco() {
+  BoardSpec b;
   EXPECT_TRUE(ParseBoardSize("charuco:8x6", &b).ok());
   b.square_m = 0.06;
   b.marker_m = 0.04;
@@ -35,7 +36,7 @@ BoardOptions Charuco() {
 
 // The printed board as the renderer's texture, one square of white margin;
 // its truth is every inner corner, in id order.
-TexturedBoard CharucoTexture(const BoardOptions& b) {
+TexturedBoard CharucoTexture(const BoardSpec& b) {
   Result<cv::Mat> picture = DrawCharucoBoard(b, kTexelsPerSquare, kTexelsPerSquare);
   EXPECT_TRUE(picture.ok()) << picture.status().message();
   TexturedBoard t;
@@ -46,24 +47,17 @@ TexturedBoard CharucoTexture(const BoardOptions& b) {
   return t;
 }
 
-// Varied whole-board poses: VariedBoardPoses for the chessboard of the same
-// inner corners, whose origin is ChArUco corner 0 at (s, s).
-std::vector<Rigid3d> CharucoPoses(const BoardOptions& b, int n, uint64_t seed) {
-  BoardSpec spec;
-  spec.cols = b.cols - 1;
-  spec.rows = b.rows - 1;
-  spec.square_m = b.square_m;
-  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(TestCamera(), spec, n, seed);
+// Varied whole-board poses (VariedBoardPoses of the ChArUco board: those of
+// the chessboard of its inner corners, moved to its first corner at (s, s)).
+std::vector<Rigid3d> CharucoPoses(const BoardSpec& b, int n, uint64_t seed) {
+  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(TestCamera(), b, n, seed);
   EXPECT_TRUE(poses.ok()) << poses.status().message();
-  std::vector<Rigid3d> out;
-  for (const Rigid3d& p : *poses)
-    out.push_back(p * Rigid3d::Translation(Eigen::Vector3d(-b.square_m, -b.square_m, 0)));
-  return out;
+  return poses.ok() ? *poses : std::vector<Rigid3d>{};
 }
 
 // The same pose moved sideways in the camera frame until the board's centre
 // is at the image's left (side < 0) or right edge: about half of it out.
-Rigid3d AtTheEdge(const BoardOptions& b, Rigid3d pose, int side) {
+Rigid3d AtTheEdge(const BoardSpec& b, Rigid3d pose, int side) {
   const Eigen::Vector3d centre =
       pose * Eigen::Vector3d(b.cols * b.square_m / 2, b.rows * b.square_m / 2, 0);
   const double edge_x = side * 320.0 / 600.0 * centre.z();  // the ray through the edge column
@@ -87,7 +81,7 @@ Errors CornerErrors(const BoardObservation& v, const BoardView& truth) {
 }
 
 TEST(Charuco, DetectedCornersMatchTheTruth) {
-  const BoardOptions b = Charuco();
+  const BoardSpec b = Charuco();
   const BoardRenderer r(TestCamera(), CharucoTexture(b));
   const std::vector<Rigid3d> poses = CharucoPoses(b, 8, 5);
   double worst_rms = 0;
@@ -123,7 +117,7 @@ TEST(Charuco, DetectedCornersMatchTheTruth) {
 }
 
 TEST(Charuco, PartialViewsSayWhichCornersTheyHold) {
-  const BoardOptions b = Charuco();
+  const BoardSpec b = Charuco();
   const BoardRenderer r(TestCamera(), CharucoTexture(b));
   const std::vector<Rigid3d> poses = CharucoPoses(b, 8, 9);
   int partial = 0;
@@ -153,7 +147,7 @@ TEST(Charuco, PartialViewsSayWhichCornersTheyHold) {
 }
 
 TEST(Charuco, CalibratesTheCameraFromWholeAndPartialViews) {
-  const BoardOptions b = Charuco();
+  const BoardSpec b = Charuco();
   const BoardRenderer r(TestCamera(), CharucoTexture(b));
   const std::vector<Rigid3d> poses = CharucoPoses(b, 20, 13);
   std::vector<BoardObservation> views;
@@ -218,20 +212,15 @@ TEST(Charuco, StereoPairsUseTheCornersSeenInBoth) {
   rig.cameras[1].distortion << -0.15, 0.03, -0.0008, 0.0005, 0;
   const Rigid3d c2_from_c1 =
       rig.cameras[1].camera_from_world * rig.cameras[0].camera_from_world.Inverse();
-  const BoardOptions b = Charuco();
+  const BoardSpec b = Charuco();
   const BoardRenderer left(rig.cameras[0], CharucoTexture(b)),
       right(rig.cameras[1], CharucoTexture(b));
-  BoardSpec spec;
-  spec.cols = b.cols - 1;
-  spec.rows = b.rows - 1;
-  spec.square_m = b.square_m;
-  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(rig.cameras[0], spec, 60, 17);
+  Result<std::vector<Rigid3d>> poses = VariedBoardPoses(rig.cameras[0], b, 60, 17);
   ASSERT_TRUE(poses.ok());
   std::vector<StereoObservation> pairs;
   int partial = 0;
   for (size_t v = 0; v < poses->size() && pairs.size() < 20; ++v) {
-    const Rigid3d c1_from_board =
-        (*poses)[v] * Rigid3d::Translation(Eigen::Vector3d(-b.square_m, -b.square_m, 0));
+    const Rigid3d& c1_from_board = (*poses)[v];
     std::vector<bool> in;
     right.ProjectCorners(c2_from_c1 * c1_from_board, &in);
     int inside = 0;
@@ -261,7 +250,7 @@ TEST(Charuco, StereoPairsUseTheCornersSeenInBoth) {
 }
 
 TEST(Charuco, BadBoardOptionsAreOneLineNamingTheOption) {
-  BoardOptions b = Charuco();
+  BoardSpec b = Charuco();
   b.dictionary = "9X9_7";
   EXPECT_EQ(b.Check().message().rfind("--dictionary: '9X9_7' is not one of 4X4_50, 4X4_100", 0), 0u)
       << b.Check().message();
@@ -287,6 +276,21 @@ TEST(Charuco, BadBoardOptionsAreOneLineNamingTheOption) {
                 .status()
                 .message(),
             "x.png: no charuco:8x6 board found (0 corners, need 6)");
+}
+
+// BoardSpec's dictionary table (server/sim/board_spec.h, which cannot see
+// OpenCV's aruco module) is OpenCV's, index by index.
+TEST(Charuco, DictionaryTableMatchesOpenCv) {
+  const std::vector<std::string>& names = ArucoDictionaryNames();
+  ASSERT_EQ(names.size(), 17u);
+  for (int i = 0; i < static_cast<int>(names.size()); ++i) {
+    EXPECT_EQ(ArucoDictionaryIndex(names[i]), i);
+    const cv::Ptr<cv::aruco::Dictionary> d = cv::aruco::getPredefinedDictionary(i);
+    EXPECT_EQ(ArucoDictionaryMarkers(i), d->bytesList.rows) << names[i];
+    const int bits = names[i] == "ARUCO_ORIGINAL" ? 5 : names[i][0] - '0';
+    EXPECT_EQ(d->markerSize, bits) << names[i];
+  }
+  EXPECT_EQ(ArucoDictionaryIndex("9X9_7"), -1);
 }
 
 }  // namespace

@@ -44,16 +44,10 @@ Rig TruthRig() {
   return rig;
 }
 
-BoardOptions Board() {
-  BoardOptions b;
+BoardSpec Board() {
+  BoardSpec b;
   b.square_m = kSquare;
   return b;
-}
-
-BoardSpec Spec() {
-  BoardSpec s;
-  s.square_m = kSquare;
-  return s;
 }
 
 // Held 1 m out, facing the canvas (and the cameras mounted at its top edge).
@@ -78,7 +72,7 @@ class ExtrinsicsTest : public testing::Test {
     dir_ = new TempDir;
     const Rig truth = TruthRig();
     const std::vector<testing_util::BoardPair> pairs =
-        testing_util::RenderBoardPairs(truth, Spec(), 20, 77);
+        testing_util::RenderBoardPairs(truth, Board(), 20, 77);
     ASSERT_EQ(pairs.size(), 20u);
     std::vector<StereoObservation> obs;
     for (size_t v = 0; v < pairs.size(); ++v) {
@@ -103,7 +97,7 @@ class ExtrinsicsTest : public testing::Test {
     const Rigid3d canvas_from_board = CanvasFromBoard(Placement(), Board());
     for (int k = 0; k < 2; ++k) {
       const BoardView v =
-          testing_util::RenderBoardInCanvas(truth.cameras[k], Spec(), canvas_from_board, 500 + k);
+          testing_util::RenderBoardInCanvas(truth.cameras[k], Board(), canvas_from_board, 500 + k);
       ASSERT_TRUE(v.AllCornersInImage()) << k;
       ASSERT_TRUE(cv::imwrite(dir_->File(k == 0 ? "left.png" : "right.png"), v.image));
     }
@@ -151,7 +145,7 @@ TempDir* ExtrinsicsTest::dir_ = nullptr;
 Rig* ExtrinsicsTest::calibrated_ = nullptr;
 
 TEST(CanvasFromBoard, PlacementsAreAsDocumented) {
-  const BoardOptions b = Board();  // 9x6, 4 cm: inner grid 0.32 x 0.20 m
+  const BoardSpec b = Board();  // 9x6, 4 cm: inner grid 0.32 x 0.20 m
   BoardPlacement on;
   on.centre_in_canvas = {0.1, -0.05, 0};
   Rigid3d T = CanvasFromBoard(on, b);
@@ -191,7 +185,7 @@ TEST_F(ExtrinsicsTest, ReversedCornersAreReordered) {
   EXPECT_EQ(mirrored, views[0].corners);
   // And the kept order is the true one: corner 0 where the truth projects it.
   const Rig truth = TruthRig();
-  BoardRenderer r(truth.cameras[0], Spec());
+  BoardRenderer r(truth.cameras[0], Board());
   std::vector<bool> in;
   const std::vector<Eigen::Vector2d> exact = r.ProjectCorners(
       truth.cameras[0].camera_from_world * CanvasFromBoard(Placement(), Board()), &in);

@@ -32,7 +32,7 @@ Rig TruthRig(int cameras) {
   return rig;
 }
 
-BoardSpec Board() { return BoardSpec{9, 6, kSquare}; }
+BoardSpec Board() { return BoardSpec{.square_m = kSquare}; }
 
 RigCalibrationOptions Options() {
   RigCalibrationOptions o;

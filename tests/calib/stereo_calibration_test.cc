@@ -62,8 +62,7 @@ class StereoCalibrationTest : public testing::Test {
     fs::create_directory(dir_->path() + "/left");
     fs::create_directory(dir_->path() + "/right");
     const Rig rig = TruthRig();
-    BoardSpec spec;
-    spec.square_m = kSquare;
+    const BoardSpec spec = Board();
     BoardRenderOptions o;
     o.noise_sigma = 2;
     o.blur_sigma_px = 0.7;
@@ -103,8 +102,8 @@ class StereoCalibrationTest : public testing::Test {
     std::snprintf(name, sizeof name, "/view_%02zu.png", v);
     return dir_->path() + "/" + side + name;
   }
-  static BoardOptions Board() {
-    BoardOptions b;
+  static BoardSpec Board() {
+    BoardSpec b;
     b.square_m = kSquare;
     return b;
   }

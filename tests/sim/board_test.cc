@@ -134,10 +134,29 @@ TEST(Board, RenderIsDeterministicInTheSeed) {
   EXPECT_GT(cv::norm(a, c, cv::NORM_INF), 0);
 }
 
+TEST(Board, ACharucoBoardsCornersSitOneSquareIn) {
+  BoardSpec b;
+  b.kind = BoardKind::kCharuco;
+  b.cols = 5;
+  b.rows = 4;
+  b.square_m = 0.05;
+  b.marker_m = 0.03;
+  ASSERT_TRUE(b.Check().ok()) << b.Check().message();
+  EXPECT_EQ(b.Text(), "charuco:5x4");
+  EXPECT_EQ(b.CornerCount(), 12);
+  const std::vector<Eigen::Vector3d> c = b.Corners();
+  ASSERT_EQ(c.size(), 12u);
+  EXPECT_EQ(c[0], Eigen::Vector3d(0.05, 0.05, 0));
+  EXPECT_EQ(c[5], Eigen::Vector3d(2 * 0.05, 2 * 0.05, 0));  // id 5 = 1 * 4 + 1: (i, j) = (1, 1)
+}
+
 TEST(Board, ChecksNameTheField) {
   BoardSpec b;
   b.cols = 1;
-  EXPECT_NE(b.Check().message().find("cols"), std::string::npos);
+  EXPECT_EQ(b.Check().message(), "--board: inner corners must be in [2, 100] each");
+  b = BoardSpec{};
+  b.margin_squares = -1;
+  EXPECT_EQ(b.Check().message(), "margin_squares: must be in [0, 10]");
   BoardRenderOptions o;
   o.supersample = 0;
   EXPECT_NE(o.Check().message().find("supersample"), std::string::npos);
