@@ -12,21 +12,7 @@
 
 namespace cvbar {
 
-using recording_format::Crc32;
-using recording_format::Cursor;
-using recording_format::FrameSizeProblem;
-using recording_format::GetU32;
-using recording_format::kLz4;
-using recording_format::kLz4MaxRatio;
-using recording_format::kMagic;
-using recording_format::kMaxHeader;
-using recording_format::kMaxPayload;
-using recording_format::kMaxSide;
-using recording_format::kRaw;
-using recording_format::kRecordMarker;
-using recording_format::kVersion;
-using recording_format::kZstdUp;
-using recording_format::UpUnfilter;
+using namespace recording_format;  // the format both sides share (recording_format.h)
 
 struct RecordingReader::Codecs {
   ZSTD_DCtx* zstd = ZSTD_createDCtx();

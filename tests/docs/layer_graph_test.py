@@ -216,7 +216,9 @@ def render(graph):
         ours = [d for d in public if d in graph] + [f'*{d}*' for d in private if d in graph]
         theirs = []
         for d in public + private:
-            if d not in graph:
+            # cvbar_* targets outside the graph are a library's own private
+            # include surfaces (cvbar_poseclient_impl), not layers.
+            if d not in graph and not d.startswith('cvbar_'):
                 shown = third_party(d)
                 if shown not in theirs:
                     theirs.append(shown)
