@@ -7,6 +7,8 @@
 #include <random>
 #include <string>
 
+#include "tests/proto/expect_same_frame.h"
+
 namespace cvbar {
 namespace {
 
@@ -47,26 +49,8 @@ TEST(Convert, PoseFrameRoundTripsBitExactly) {
   v1::PoseFrame parsed;
   ASSERT_TRUE(parsed.ParseFromString(wire.SerializeAsString()));
   const PoseFrame g = FromProto(parsed);
-  EXPECT_EQ(g.seq, f.seq);
-  EXPECT_EQ(g.t_capture_ns, f.t_capture_ns);
   EXPECT_EQ(g.t_receive_ns, f.t_receive_ns);
-  EXPECT_EQ(g.t_publish_ns, f.t_publish_ns);
-  ASSERT_EQ(g.objects.size(), f.objects.size());
-  for (size_t i = 0; i < f.objects.size(); ++i) {
-    const ObjectPose& a = f.objects[i];
-    const ObjectPose& b = g.objects[i];
-    EXPECT_EQ(a.name, b.name);
-    EXPECT_EQ(a.world_from_object.translation, b.world_from_object.translation);
-    // Renormalising an already unit quaternion changes it by rounding only.
-    EXPECT_LT(
-        (a.world_from_object.rotation.coeffs() - b.world_from_object.rotation.coeffs()).norm(),
-        1e-15);
-    EXPECT_EQ(a.velocity_in_world, b.velocity_in_world);
-    EXPECT_EQ(a.raw_world_from_object.translation, b.raw_world_from_object.translation);
-    EXPECT_EQ(a.tracked, b.tracked);
-    EXPECT_EQ(a.stale_age_s, b.stale_age_s);
-    EXPECT_EQ(a.dof, b.dof);
-  }
+  nettest::ExpectSameFrame(f, g);
   EXPECT_NE(g.Find("obj3"), nullptr);
 }
 
