@@ -1,3 +1,8 @@
+// The joint bundle adjustment of cameras and board poses (Ceres): parameter
+// blocks, the corner reprojection cost, the robust solve, the covariance of
+// the result and the fixed-camera RMS. Longer than 400 lines because the
+// cost, the parameter packing and the covariance must agree on one layout;
+// splitting them would put that layout in two places.
 #include "calib/bundle_adjustment.h"
 
 #include <ceres/ceres.h>

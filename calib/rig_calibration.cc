@@ -1,3 +1,8 @@
+// Rig calibration from board views: loading each camera's views, the start
+// from per-camera OpenCV calibrations and board poses, the joint bundle
+// adjustment, the comparison with cv::stereoCalibrate and the report. Longer
+// than 400 lines because these steps are one pipeline over the same view
+// sets; the solver itself is calib/bundle_adjustment.cc.
 #include "calib/rig_calibration.h"
 
 #include <algorithm>

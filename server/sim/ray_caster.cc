@@ -1,3 +1,9 @@
+// The synthetic rig's camera renderer: per camera, the scene's spheres and
+// ellipsoids (markers, heads) projected to boxes and ray cast per pixel with
+// shading, the room's cards, lines of sight and the sensor noise tables.
+// Longer than 400 lines because the primitives, the per-camera scene
+// and the render loop share one set of inlined intersection routines on the
+// hot path.
 #include "server/sim/ray_caster.h"
 
 #include <Eigen/Geometry>

@@ -1,3 +1,8 @@
+// Blob filter: connected components of the colour mask inside the regions of
+// interest, their moments, and the sub-pixel refinement of each centroid
+// against the disc's blurred edge profile (the profile table and the colour
+// unmixer). Longer than 400 lines because the refinement's table, unmixer and
+// solver exist only for it; they are kept beside the one loop that uses them.
 #include "server/vision/blob_filter.h"
 
 #include <Eigen/Cholesky>

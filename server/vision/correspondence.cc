@@ -1,3 +1,8 @@
+// Epipolar correspondence across the rig's cameras: the gated assignment
+// (Hungarian method), the per-colour matching of blobs between camera pairs
+// and the triangulated candidates. Longer than 400 lines because the
+// matcher's stages share its per-frame scratch state and the hot loop; they
+// are one algorithm, read top to bottom.
 #include "server/vision/correspondence.h"
 
 #include <Eigen/Cholesky>
