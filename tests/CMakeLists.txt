@@ -47,9 +47,15 @@ cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd_app cvbar_trackd cvbar_poseclie
 cvbar_add_tests_in(view LINK_LIBS cvbar_view)
 cvbar_add_tests_in(volume LINK_LIBS cvbar_volume ZLIB::ZLIB)
 cvbar_add_tests_in(pose LINK_LIBS cvbar_poseclient cvbar_net)
+# The renderer tests' image comparator (render/golden.h: frames and golden
+# PNGs, OpenCV for the PNGs), built once for all of them.
+add_library(cvbar_render_golden STATIC render/golden.cc)
+target_link_libraries(cvbar_render_golden PUBLIC GTest::gtest cvbar_render cvbar_test_headers
+                      PRIVATE cvbar_warnings opencv_core opencv_imgcodecs)
+target_include_directories(cvbar_render_golden SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 # Six renderer tests call ParseRenderAppArgs/RunRenderApp: the app target.
 cvbar_add_tests_in(render LINK_LIBS cvbar_render_app cvbar_poseclient cvbar_net cvbar_render
-                   ZLIB::ZLIB)
+                   cvbar_render_golden ZLIB::ZLIB)
 # The renderer tests run under the Khronos validation layer, which
 # scripts/setup installs (vulkan-validationlayers): CVBAR_VK_VALIDATION=strict
 # fails a binary that saw any validation error, and fails its Vulkan tests
