@@ -7,8 +7,8 @@
 // (0, 0, 0.6) m, volume at the canvas centre, jitter 0. Tolerance: the mean
 // absolute difference over all channels <= 3 levels and at most 2% of the
 // pixels with a channel more than 40 levels off (driver and shader
-// rounding). On failure the actual image and a diff (x4) are written to
-// $CVBAR_LOOK_OUT (default /tmp/cvbar_look_test). To approve new goldens:
+// rounding). The comparison is tests/render/golden.h's, which says where it
+// wrote the actual and diff images on failure. To approve new goldens:
 //   CVBAR_UPDATE_GOLDENS=1 CVBAR_SOURCE_DIR=$PWD build/tests/test_render_look
 #include <gtest/gtest.h>
 
@@ -17,8 +17,6 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <vector>
 
@@ -29,6 +27,9 @@
 #include "client/view/frustum.h"
 #include "client/volume/transfer_function.h"
 #include "client/volume/volume.h"
+#include "tests/render/capture_sink.h"
+#include "tests/render/golden.h"
+#include "tests/render/render_fixture.h"
 
 namespace cvbar {
 namespace {
@@ -36,88 +37,32 @@ namespace {
 constexpr int kW = 160, kH = 120;
 const char* const kBetter = "/usr/share/mricron/templates/ch2better.nii.gz";
 
-// Keeps the left eye's RGBA image.
-class LeftSink : public OutputSink {
- public:
-  Status Consume(const StereoFrame&, int viewport, const RgbaImageView& image) override {
-    if (viewport != 0) return OkStatus();
-    rgba = cv::Mat(image.height, image.width, CV_8UC4);
-    for (int y = 0; y < image.height; ++y)
-      std::copy(image.row(y), image.row(y) + image.width * 4, rgba.ptr<uint8_t>(y));
-    return OkStatus();
-  }
-  cv::Mat rgba;
-};
+// The golden tolerance (see the top of the file).
+const ImageTolerance kGoldenTolerance = {
+    .max_diff = 255, .mean = AtMost(3.0), .off_level = 40, .off_fraction = AtMost(0.02)};
 
-// The left eye's RGBA image of `path` under `tf` (the default look when null).
-cv::Mat RenderLeft(const std::string& path, const TransferFunction* tf = nullptr) {
+// The left eye's image of `volume` under `tf`: head at (0, 0, 0.6) m, the
+// volume at the canvas centre, jitter 0. Empty after a failure.
+RgbaImage RenderVolumeLeft(Volume volume, const TransferFunction& tf) {
+  std::unique_ptr<VolumeRenderer> r =
+      MakeRenderer(TestRendererOptions(kW, kH), std::move(volume), tf);
+  if (!r) return {};
+  CaptureSink sink;
+  Status s = r->RenderFrame(MakeStereoFrame(TestRig(kW, kH), {0, 0, 0.6}), SceneState{}, &sink);
+  EXPECT_TRUE(s.ok()) << s.ToString();
+  if (!s.ok()) return {};
+  return RgbaImage{kW, kH, sink.images[0]};
+}
+
+// The left eye's image of `path` under `tf` (the default look when null).
+RgbaImage RenderLeft(const std::string& path, const TransferFunction* tf = nullptr) {
   Result<Volume> volume = LoadVolume(path);
   EXPECT_TRUE(volume.ok()) << volume.status().ToString();
   if (!volume.ok()) return {};
   Result<Look> look = ChooseLook(*volume);
   EXPECT_TRUE(look.ok()) << look.status().ToString();
   if (!look.ok()) return {};
-  RendererOptions opt;
-  opt.width_px = kW;
-  opt.height_px = kH;
-  opt.dvr.jitter = 0;
-  Result<std::unique_ptr<VolumeRenderer>> r =
-      VolumeRenderer::Create(opt, std::move(volume).value(), tf ? *tf : look->tf);
-  EXPECT_TRUE(r.ok()) << "needs a Vulkan device (Mesa lavapipe): " << r.status().ToString();
-  if (!r.ok()) return {};
-  StereoRigOptions rig;
-  rig.canvas = CanvasGeometry::Centered(0.4, 0.3);
-  rig.width_px = kW;
-  rig.height_px = kH;
-  StereoFrame frame;
-  EXPECT_TRUE(UpdateStereoFrame(rig, {0, 0, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
-  LeftSink sink;
-  Status s = (*r)->RenderFrame(frame, SceneState{}, &sink);
-  EXPECT_TRUE(s.ok()) << s.ToString();
-  return sink.rgba;
-}
-
-// RGBA -> OpenCV's BGR (alpha dropped, as in the PNG sink).
-cv::Mat Rgb(const cv::Mat& rgba) {
-  cv::Mat bgr(rgba.rows, rgba.cols, CV_8UC3);
-  for (int y = 0; y < rgba.rows; ++y)
-    for (int x = 0; x < rgba.cols; ++x) {
-      const cv::Vec4b c = rgba.at<cv::Vec4b>(y, x);
-      bgr.at<cv::Vec3b>(y, x) = cv::Vec3b(c[2], c[1], c[0]);
-    }
-  return bgr;
-}
-
-void ExpectMatchesGolden(const cv::Mat& rgba, const std::string& name) {
-  ASSERT_FALSE(rgba.empty());
-  const cv::Mat actual = Rgb(rgba);
-  const char* src = std::getenv("CVBAR_SOURCE_DIR");
-  ASSERT_NE(src, nullptr) << "CVBAR_SOURCE_DIR unset (ctest sets it)";
-  const std::string golden_path = std::string(src) + "/tests/data/" + name + ".png";
-  if (std::getenv("CVBAR_UPDATE_GOLDENS") != nullptr) {
-    ASSERT_TRUE(cv::imwrite(golden_path, actual, {cv::IMWRITE_PNG_COMPRESSION, 9}));
-    GTEST_SUCCEED() << "wrote " << golden_path;
-    return;
-  }
-  const cv::Mat golden = cv::imread(golden_path, cv::IMREAD_COLOR);
-  ASSERT_FALSE(golden.empty()) << golden_path << ": missing or not a PNG";
-  ASSERT_EQ(golden.size(), actual.size()) << golden_path;
-  cv::Mat diff;
-  cv::absdiff(golden, actual, diff);
-  const double mean = cv::mean(diff.reshape(1))[0];
-  cv::Mat worst;
-  cv::reduce(diff.reshape(1, diff.rows * diff.cols), worst, 1, cv::REDUCE_MAX);
-  const double off = cv::countNonZero(worst > 40) / double(worst.rows);
-  EXPECT_LE(mean, 3.0) << name << ": mean |diff| " << mean;
-  EXPECT_LE(off, 0.02) << name << ": " << 100 * off << "% of pixels off by > 40";
-  if (mean > 3.0 || off > 0.02) {
-    const char* out_env = std::getenv("CVBAR_LOOK_OUT");
-    const std::string out = out_env ? out_env : "/tmp/cvbar_look_test";
-    std::filesystem::create_directories(out);
-    cv::imwrite(out + "/" + name + "_actual.png", actual);
-    cv::imwrite(out + "/" + name + "_diff.png", diff * 4);
-    ADD_FAILURE() << "actual and diff written to " << out << "/" << name << "_{actual,diff}.png";
-  }
+  return RenderVolumeLeft(std::move(volume).value(), tf ? *tf : look->tf);
 }
 
 // Over the covered pixels (accumulated opacity > 0.5): the fraction that is
@@ -128,13 +73,13 @@ struct Paleness {
   double pale_fraction = 0;
   double luma_sd = 0;
 };
-Paleness Measure(const cv::Mat& rgba) {
+Paleness Measure(const RgbaImage& rgba) {
   Paleness p;
   double sum = 0, sum2 = 0;
   int pale = 0;
-  for (int y = 0; y < rgba.rows; ++y) {
-    for (int x = 0; x < rgba.cols; ++x) {
-      const cv::Vec4b c = rgba.at<cv::Vec4b>(y, x);
+  for (int y = 0; y < rgba.height; ++y) {
+    for (int x = 0; x < rgba.width; ++x) {
+      const uint8_t* c = &rgba.rgba[(size_t(y) * rgba.width + x) * 4];
       if (c[3] <= 127) continue;
       ++p.covered;
       const double l = 0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2];
@@ -152,21 +97,25 @@ Paleness Measure(const cv::Mat& rgba) {
 }
 
 TEST(Look, Colin27OneMillimetreMatchesGolden) {
-  ExpectMatchesGolden(RenderLeft(kDefaultVolumePath), "look_ch2_left");
+  const RgbaImage image = RenderLeft(kDefaultVolumePath);
+  ASSERT_FALSE(image.rgba.empty());
+  EXPECT_TRUE(MatchesGolden("look_ch2_left", image.View(), kGoldenTolerance));
 }
 
 TEST(Look, Colin27HalfMillimetreMatchesGolden) {
-  ExpectMatchesGolden(RenderLeft(kBetter), "look_ch2better_left");
+  const RgbaImage image = RenderLeft(kBetter);
+  ASSERT_FALSE(image.rgba.empty());
+  EXPECT_TRUE(MatchesGolden("look_ch2better_left", image.View(), kGoldenTolerance));
 }
 
 // The 1 mm preset (today's old default) on the 0.5 mm volume is the
 // washed-out pale blob; the histogram default shows the folded surface.
 TEST(Look, HalfMillimetreDefaultIsNotWashedOut) {
-  const cv::Mat def = RenderLeft(kBetter);
-  ASSERT_FALSE(def.empty());
+  const RgbaImage def = RenderLeft(kBetter);
+  ASSERT_FALSE(def.rgba.empty());
   const TransferFunction old = TransferFunction::MriHead();
-  const cv::Mat washed = RenderLeft(kBetter, &old);
-  ASSERT_FALSE(washed.empty());
+  const RgbaImage washed = RenderLeft(kBetter, &old);
+  ASSERT_FALSE(washed.rgba.empty());
   const Paleness d = Measure(def), w = Measure(washed);
   std::printf("default: %d covered, %.1f%% pale, luma sd %.1f; mri-head: %d, %.1f%%, %.1f\n",
               d.covered, 100 * d.pale_fraction, d.luma_sd, w.covered, 100 * w.pale_fraction,
@@ -234,25 +183,6 @@ Volume CtBall(bool keep_16_bits) {
   return v;
 }
 
-cv::Mat RenderVolumeLeft(Volume volume, const TransferFunction& tf) {
-  RendererOptions opt;
-  opt.width_px = kW;
-  opt.height_px = kH;
-  opt.dvr.jitter = 0;
-  Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create(opt, std::move(volume), tf);
-  EXPECT_TRUE(r.ok()) << "needs a Vulkan device (Mesa lavapipe): " << r.status().ToString();
-  if (!r.ok()) return {};
-  StereoRigOptions rig;
-  rig.canvas = CanvasGeometry::Centered(0.4, 0.3);
-  rig.width_px = kW;
-  rig.height_px = kH;
-  StereoFrame frame;
-  EXPECT_TRUE(UpdateStereoFrame(rig, {0, 0, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
-  LeftSink sink;
-  EXPECT_TRUE((*r)->RenderFrame(frame, SceneState{}, &sink).ok());
-  return sink.rgba;
-}
-
 // 16-bit voxels go to the GPU as R16_UNORM and sample as the same
 // normalised value as their 8-bit version: the two images agree.
 TEST(Look, SixteenBitVolumeUploadsAsR16AndRendersLikeEightBit) {
@@ -261,8 +191,8 @@ TEST(Look, SixteenBitVolumeUploadsAsR16AndRendersLikeEightBit) {
   Result<Look> look = ChooseLook(wide);
   ASSERT_TRUE(look.ok());
   EXPECT_EQ(look->preset, TfPreset::kCtBone);
-  const cv::Mat a = RenderVolumeLeft(wide, look->tf);
-  ASSERT_FALSE(a.empty());
+  const RgbaImage a = RenderVolumeLeft(wide, look->tf);
+  ASSERT_FALSE(a.rgba.empty());
   Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create({}, CtBall(false), look->tf);
   ASSERT_TRUE(r.ok());
   Result<std::unique_ptr<TextureVolumeSource>> s16 =
@@ -272,13 +202,13 @@ TEST(Look, SixteenBitVolumeUploadsAsR16AndRendersLikeEightBit) {
   ASSERT_TRUE(s16.ok() && s8.ok()) << s16.status().ToString();
   EXPECT_EQ((*s16)->texture_format(), VK_FORMAT_R16_UNORM);
   EXPECT_EQ((*s8)->texture_format(), VK_FORMAT_R8_UNORM);
-  const cv::Mat b = RenderVolumeLeft(CtBall(false), look->tf);
-  ASSERT_FALSE(b.empty());
+  const RgbaImage b = RenderVolumeLeft(CtBall(false), look->tf);
+  ASSERT_FALSE(b.rgba.empty());
   const Paleness pa = Measure(a);
   EXPECT_GT(pa.covered, 500);  // the bone shell is there
-  cv::Mat diff;
-  cv::absdiff(Rgb(a), Rgb(b), diff);
-  EXPECT_LE(cv::mean(diff.reshape(1))[0], 2.0);
+  EXPECT_TRUE(ImagesMatch(
+      "ct_ball_16_vs_8", a.View(), b.View(),
+      {.max_diff = 255, .mean = AtMost(2.0), .channels = ImageTolerance::Channels::kRgb}));
 }
 
 }  // namespace

@@ -13,6 +13,8 @@
 #include "client/render/overlay_stage.h"
 #include "client/render/volume_renderer.h"
 #include "tests/render/capture_sink.h"
+#include "tests/render/golden.h"
+#include "tests/render/render_fixture.h"
 
 namespace cvbar {
 namespace {
@@ -28,16 +30,9 @@ Volume Block() {
   return v;
 }
 
-std::unique_ptr<VolumeRenderer> MakeRenderer() {
-  RendererOptions opt;
-  opt.width_px = kW;
-  opt.height_px = kH;
-  opt.dvr.jitter = 0;  // both renderers produce the same DVR image
-  Result<std::unique_ptr<VolumeRenderer>> r =
-      VolumeRenderer::Create(opt, Block(), TransferFunction::MriHead());
-  EXPECT_TRUE(r.ok()) << "needs a Vulkan device (Mesa lavapipe, installed by scripts/setup): "
-                      << r.status().ToString();
-  return r.ok() ? std::move(r).value() : nullptr;
+// Jitter 0: both renderers produce the same DVR image.
+std::unique_ptr<VolumeRenderer> BlockRenderer() {
+  return MakeRenderer(TestRendererOptions(kW, kH), Block(), TransferFunction::MriHead());
 }
 
 TEST(OverlayTest, FontMapsLowerCaseAndBlanksUnknownCharacters) {
@@ -49,8 +44,8 @@ TEST(OverlayTest, FontMapsLowerCaseAndBlanksUnknownCharacters) {
 }
 
 TEST(OverlayTest, DrawsTheTextInTheTopLeftCornerAndNothingElsewhere) {
-  std::unique_ptr<VolumeRenderer> plain = MakeRenderer();
-  std::unique_ptr<VolumeRenderer> with = MakeRenderer();
+  std::unique_ptr<VolumeRenderer> plain = BlockRenderer();
+  std::unique_ptr<VolumeRenderer> with = BlockRenderer();
   ASSERT_TRUE(plain && with);
   Result<std::unique_ptr<OverlayStage>> stage = OverlayStage::Create(with->device());
   ASSERT_TRUE(stage.ok()) << stage.status().ToString();
@@ -58,30 +53,25 @@ TEST(OverlayTest, DrawsTheTextInTheTopLeftCornerAndNothingElsewhere) {
   ASSERT_TRUE(with->AppendStage(std::move(stage).value()).ok());
   overlay->SetLines({"20.0 fps", "pose 12 ms tracked", "STALE: connection lost"});
 
-  StereoRigOptions rig;
-  rig.width_px = kW;
-  rig.height_px = kH;
-  StereoFrame frame;
-  ASSERT_TRUE(UpdateStereoFrame(rig, {0, 0, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
+  const StereoFrame frame = MakeStereoFrame(TestRig(kW, kH), {0, 0, 0.6});
+  ASSERT_EQ(frame.viewports.size(), 2u);
   SceneState scene;
   CaptureSink a, b;
   ASSERT_TRUE(plain->RenderFrame(frame, scene, &a).ok());
   Status s = with->RenderFrame(frame, scene, &b);
   ASSERT_TRUE(s.ok()) << s.ToString();
   ASSERT_EQ(b.images.size(), 2u);
+  // Outside the panel the very same pixels.
+  EXPECT_TRUE(FramesMatch("outside_panel", b, a,
+                          {.exclude = {0, 0, OverlayStage::kPanelW, OverlayStage::kPanelH}}));
 
   const uint32_t* mask = overlay->mask();
   for (int v = 0; v < 2; ++v) {
-    int text = 0, outside_changed = 0, bad_text = 0, bad_background = 0, lit_background = 0;
-    for (int y = 0; y < kH; ++y)
-      for (int x = 0; x < kW; ++x) {
+    int text = 0, bad_text = 0, bad_background = 0, lit_background = 0;
+    for (int y = 0; y < OverlayStage::kPanelH; ++y)
+      for (int x = 0; x < OverlayStage::kPanelW; ++x) {
         const uint8_t* p = &a.images[v][(size_t(y) * kW + x) * 4];
         const uint8_t* q = &b.images[v][(size_t(y) * kW + x) * 4];
-        const bool in_panel = x < OverlayStage::kPanelW && y < OverlayStage::kPanelH;
-        if (!in_panel) {
-          outside_changed += !std::equal(p, p + 4, q);
-          continue;
-        }
         if (mask[y * OverlayStage::kPanelW + x]) {
           ++text;
           bad_text += !(q[0] == 255 && q[1] == 255 && q[2] == 255);
@@ -90,7 +80,6 @@ TEST(OverlayTest, DrawsTheTextInTheTopLeftCornerAndNothingElsewhere) {
           for (int c = 0; c < 3; ++c) bad_background += std::abs(q[c] - p[c] / 4) > 1;
         }
       }
-    EXPECT_EQ(outside_changed, 0) << "viewport " << v;
     EXPECT_GT(text, 200) << "viewport " << v;  // three lines of 5x7 glyphs
     EXPECT_EQ(bad_text, 0) << "viewport " << v;
     EXPECT_EQ(bad_background, 0) << "viewport " << v;

@@ -9,8 +9,6 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -22,6 +20,8 @@
 #include "client/render/volume_renderer.h"
 #include "client/volume/transfer_function.h"
 #include "tests/render/capture_sink.h"
+#include "tests/render/golden.h"
+#include "tests/render/render_fixture.h"
 #include "tests/temp_dir.h"
 
 namespace cvbar {
@@ -80,22 +80,13 @@ TransferFunction Ramp() {
 }
 
 RendererOptions Options() {
-  RendererOptions opt;
+  RendererOptions opt;  // jittered: both sources draw the same jitter
   opt.width_px = kW;
   opt.height_px = kH;
   return opt;
 }
 
-StereoFrame Frame() {
-  StereoRigOptions rig;
-  rig.canvas = CanvasGeometry::Centered(0.4, 0.3);
-  rig.width_px = kW;
-  rig.height_px = kH;
-  StereoFrame frame;
-  EXPECT_TRUE(
-      UpdateStereoFrame(rig, {0.02, 0.01, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
-  return frame;
-}
+StereoFrame Frame() { return MakeStereoFrame(TestRig(kW, kH), {0.02, 0.01, 0.6}); }
 
 SceneState Scene() {
   SceneState s;
@@ -105,28 +96,28 @@ SceneState Scene() {
 }
 
 std::unique_ptr<VolumeRenderer> TextureRenderer(Volume v) {
-  Result<std::unique_ptr<VolumeRenderer>> r =
-      VolumeRenderer::Create(Options(), std::move(v), Ramp());
-  EXPECT_TRUE(r.ok()) << r.status().ToString();
-  return r.ok() ? std::move(r).value() : nullptr;
+  return MakeRenderer(Options(), std::move(v), Ramp());
 }
 
-// The paged renderer; *src points at its source (owned by the renderer).
+// The paged renderer of the store at `path`; *src points at its source
+// (owned by the renderer).
 Result<std::unique_ptr<VolumeRenderer>> PagedRenderer(const std::string& path,
                                                       PagedVolumeOptions po,
-                                                      PagedVolumeSource** src) {
+                                                      PagedVolumeSource** src,
+                                                      const RendererOptions& opt = Options(),
+                                                      const TransferFunction& tf = Ramp()) {
   Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(path);
   if (!opened.ok()) return opened.status();
   std::shared_ptr<const BrickStore> store(std::move(opened).value());
   return VolumeRenderer::Create(
-      Options(),
+      opt,
       [&](const VulkanDevice& device) -> Result<std::unique_ptr<VolumeSource>> {
         CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PagedVolumeSource> p,
                                PagedVolumeSource::Create(device, store, po));
         *src = p.get();
         return std::unique_ptr<VolumeSource>(std::move(p));
       },
-      Ramp());
+      tf);
 }
 
 std::vector<uint8_t> Render(VolumeRenderer& r) {
@@ -155,27 +146,29 @@ std::vector<uint8_t> RenderUntilComplete(VolumeRenderer& r, PagedVolumeSource& s
   return image;
 }
 
-struct Diff {
-  int max = 0;
-  double mean = 0;
-  double coverage = 0;  // of the reference: share of pixels with alpha > 0
-};
+RgbaImageView View(const std::vector<uint8_t>& image, int w = kW, int h = kH) {
+  return ViewOf(image, w, h);
+}
 
-Diff Compare(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
-  Diff d;
+// Share of pixels with alpha > 0.
+double Coverage(const std::vector<uint8_t>& image, int w = kW, int h = kH) {
+  return ComputeImageStats(View(image, w, h), 0).coverage;
+}
+
+// Paged against texture: every RGBA channel within `max_diff`, the mean
+// below `mean` (all pixels).
+::testing::AssertionResult Matches(const std::string& name, const std::vector<uint8_t>& got,
+                                   const std::vector<uint8_t>& want, int max_diff, double mean,
+                                   int w = kW, int h = kH) {
+  return ImagesMatch(name, View(got, w, h), View(want, w, h),
+                     {.max_diff = max_diff, .mean = Below(mean)});
+}
+
+// The largest |a - b| of any RGBA channel (0 when the sizes differ).
+int MaxDiff(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
   EXPECT_EQ(a.size(), b.size());
-  if (a.size() != b.size() || a.empty()) return d;
-  double sum = 0;
-  size_t covered = 0;
-  for (size_t i = 0; i < a.size(); ++i) {
-    const int e = std::abs(int(a[i]) - int(b[i]));
-    d.max = std::max(d.max, e);
-    sum += e;
-    if (i % 4 == 3 && b[i] > 0) ++covered;
-  }
-  d.mean = sum / double(a.size());
-  d.coverage = double(covered) / double(a.size() / 4);
-  return d;
+  if (a.size() != b.size() || a.empty()) return 0;
+  return DiffImages(View(a), View(b), {}).max;
 }
 
 PagedVolumeOptions RoomyOptions() {
@@ -215,12 +208,14 @@ TEST(RenderPaged, FullyResidentMatchesTheTextureSource) {
   const PagedVolumeStats& st = b.stats;
   const int frames = b.frames;
   EXPECT_GE(st.complete_since, 0) << st.Summary();
-  const Diff d = Compare(b.got, b.want);
+  ASSERT_EQ(b.got.size(), b.want.size());
+  const ImageDiff d = DiffImages(View(b.got), View(b.want), {});
+  const double coverage = Coverage(b.want);
   std::printf("paged vs texture: max %d, mean %.4f per channel, coverage %.3f, %d frames\n", d.max,
-              d.mean, d.coverage, frames);
-  EXPECT_GT(d.coverage, 0.2);
-  EXPECT_LE(d.max, 2) << "after " << frames << " frames; " << st.Summary();
-  EXPECT_LT(d.mean, 0.1);
+              d.mean, coverage, frames);
+  EXPECT_GT(coverage, 0.2);
+  EXPECT_TRUE(Matches("ball", b.got, b.want, 2, 0.1))
+      << "after " << frames << " frames; " << st.Summary();
 }
 
 // Issue 16 item 10: the atlas was sampled as SHADER_READ_ONLY_OPTIMAL (its
@@ -257,10 +252,8 @@ TEST(RenderPaged, SixteenBitStoreMatchesTheTextureSource) {
   Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(WriteStore(v, "ball16"));
   ASSERT_TRUE(opened.ok());
   ASSERT_EQ((*opened)->voxel_type(), BrickVoxelType::kU16);
-  const Diff d = Compare(b.got, b.want);
-  EXPECT_GT(d.coverage, 0.05);  // 64^3: a smaller box
-  EXPECT_LE(d.max, 2);
-  EXPECT_LT(d.mean, 0.1);
+  EXPECT_GT(Coverage(b.want), 0.05);  // 64^3: a smaller box
+  EXPECT_TRUE(Matches("ball16", b.got, b.want, 2, 0.1));
 }
 
 TEST(RenderPaged, SharpEdgesAcrossBrickBordersShowNoSeams) {
@@ -270,14 +263,11 @@ TEST(RenderPaged, SharpEdgesAcrossBrickBordersShowNoSeams) {
   ASSERT_EQ(got.size(), want.size());
   ASSERT_FALSE(got.empty());
   // The middle row crosses every stripe (a brick border at each edge).
-  const int y = kH / 2;
-  int row_max = 0;
-  for (int x = 0; x < kW * 4; ++x) {
-    const size_t i = size_t(y) * kW * 4 + x;
-    row_max = std::max(row_max, std::abs(int(got[i]) - int(want[i])));
-  }
-  EXPECT_LE(row_max, 2);
-  EXPECT_LE(Compare(got, want).max, 2);
+  const RgbaImageView got_view = View(got), want_view = View(want);
+  const RgbaImageView got_row{kW, 1, got_view.stride_bytes, got_view.row(kH / 2)};
+  const RgbaImageView want_row{kW, 1, want_view.stride_bytes, want_view.row(kH / 2)};
+  EXPECT_TRUE(ImagesMatch("middle_row", got_row, want_row, {.max_diff = 2}));
+  EXPECT_TRUE(ImagesMatch("stripes", got_view, want_view, {.max_diff = 2}));
 }
 
 TEST(RenderPaged, SmallPoolDrawsCoarseLevelsAndRecordsMisses) {
@@ -297,8 +287,8 @@ TEST(RenderPaged, SmallPoolDrawsCoarseLevelsAndRecordsMisses) {
   // Drawn from the coarsest level: about the full image's coverage.
   std::unique_ptr<VolumeRenderer> ref = TextureRenderer(v);
   ASSERT_NE(ref, nullptr);
-  const double full = Compare(Render(*ref), Render(*ref)).coverage;
-  EXPECT_GT(Compare(first, first).coverage, 0.8 * full);
+  const double full = Coverage(Render(*ref));
+  EXPECT_GT(Coverage(first), 0.8 * full);
   EXPECT_GT(src->stats().misses_last, 0u);
   for (int f = 0; f < 6; ++f) {
     src->cache().WaitIdle(5.0);
@@ -350,12 +340,13 @@ TEST(RenderPaged, OneBrickAFrameConvergesToTheFullImage) {
   src->cache().WaitIdle(5.0);
   Render(**r);
   EXPECT_GT(src->stats().misses_last, 0u);
-  EXPECT_GT(Compare(first, want).max, 2);  // coarse at first
+  EXPECT_GT(MaxDiff(first, want), 2);  // coarse at first
   int frames = 0;
   const std::vector<uint8_t> got = RenderUntilComplete(**r, *src, 400, &frames, po);
   EXPECT_GE(src->stats().complete_since, 0) << src->stats().Summary();
   EXPECT_EQ(src->stats().misses_last, 0u);
-  EXPECT_LE(Compare(got, want).max, 2) << "after " << frames << " frames";
+  EXPECT_TRUE(ImagesMatch("converged", View(got), View(want), {.max_diff = 2}))
+      << "after " << frames << " frames";
   EXPECT_LE(src->stats().upload_peak_bytes, 8192u);
 }
 
@@ -410,25 +401,17 @@ TEST(RenderPaged, CorruptBrickIsReportedAndItsCoarserLevelDrawn) {
       << failures[0].message();
   const BrickId id = BrickId(src->store().Info(0, 2, 2, 2) - &src->store().entry(0));
   EXPECT_EQ(src->pool().entry(id), kPageFailed);
-  EXPECT_GT(Compare(image, image).coverage, 0.2);  // still drawn
-  EXPECT_EQ(src->stats().misses_last, 0u);         // the failed brick is not missed forever
+  EXPECT_GT(Coverage(image), 0.2);          // still drawn
+  EXPECT_EQ(src->stats().misses_last, 0u);  // the failed brick is not missed forever
 }
 
 TEST(RenderPaged, SlicesRefuseABrickStore) {
   const std::string path = WriteStore(BallVolume(32), "ball_slices");
-  Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(path);
-  ASSERT_TRUE(opened.ok());
-  std::shared_ptr<const BrickStore> store(std::move(opened).value());
+  ASSERT_TRUE(BrickStore::Open(path).ok());
   RendererOptions opt = Options();
   opt.method = DvrMethod::kSlices;
-  Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create(
-      opt,
-      [&](const VulkanDevice& device) -> Result<std::unique_ptr<VolumeSource>> {
-        CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PagedVolumeSource> p,
-                               PagedVolumeSource::Create(device, store, RoomyOptions()));
-        return std::unique_ptr<VolumeSource>(std::move(p));
-      },
-      Ramp());
+  PagedVolumeSource* src = nullptr;
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, RoomyOptions(), &src, opt);
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), StatusCode::kFailedPrecondition);
   EXPECT_NE(r.status().message().find("--method slices"), std::string::npos);
@@ -456,36 +439,22 @@ void ExpectColin27(bool classify) {
   RendererOptions opt;
   opt.width_px = 256;
   opt.height_px = 192;
-  StereoRigOptions rig;
-  rig.canvas = CanvasGeometry::Centered(0.4, 0.3);
-  rig.width_px = opt.width_px;
-  rig.height_px = opt.height_px;
-  StereoFrame frame;
-  ASSERT_TRUE(
-      UpdateStereoFrame(rig, {0.03, 0.02, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
+  const StereoFrame frame =
+      MakeStereoFrame(TestRig(opt.width_px, opt.height_px), {0.03, 0.02, 0.6});
+  ASSERT_EQ(frame.viewports.size(), 2u);
   SceneState scene;
-  Result<std::unique_ptr<VolumeRenderer>> ref = VolumeRenderer::Create(opt, *v, look->tf);
-  ASSERT_TRUE(ref.ok()) << ref.status().ToString();
+  std::unique_ptr<VolumeRenderer> ref = MakeRenderer(opt, *v, look->tf);
+  ASSERT_TRUE(ref);
   CaptureSink want;
-  ASSERT_TRUE((*ref)->RenderFrame(frame, scene, &want).ok());
+  ASSERT_TRUE(ref->RenderFrame(frame, scene, &want).ok());
 
-  Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(path);
-  ASSERT_TRUE(opened.ok());
-  std::shared_ptr<const BrickStore> store(std::move(opened).value());
+  ASSERT_TRUE(BrickStore::Open(path).ok());
   PagedVolumeOptions po;
   po.ram_budget_bytes = size_t(64) << 20;
   po.gpu_budget_bytes = size_t(64) << 20;
   po.pixel_error = 0.5;
   PagedVolumeSource* src = nullptr;
-  Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create(
-      opt,
-      [&](const VulkanDevice& device) -> Result<std::unique_ptr<VolumeSource>> {
-        CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PagedVolumeSource> p,
-                               PagedVolumeSource::Create(device, store, po));
-        src = p.get();
-        return std::unique_ptr<VolumeSource>(std::move(p));
-      },
-      look->tf);
+  Result<std::unique_ptr<VolumeRenderer>> r = PagedRenderer(path, po, &src, opt, look->tf);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   CaptureSink got;
   int f = 0;
@@ -495,15 +464,18 @@ void ExpectColin27(bool classify) {
     src->cache().WaitIdle(10.0);
   }
   EXPECT_GE(src->stats().complete_since, 0) << src->stats().Summary();
+  ASSERT_EQ(got.images.size(), 2u);
+  ASSERT_EQ(want.images.size(), 2u);
   for (int e = 0; e < 2; ++e) {
-    const Diff d = Compare(got.images[e], want.images[e]);
+    const ImageDiff d = DiffImages(got.View(e), want.View(e), {});
+    const double coverage = ComputeImageStats(want.View(e), 0).coverage;
     std::printf("colin27 (%s) eye %d: max %d, mean %.4f, coverage %.3f after %d frames\n",
-                classify ? "1% black" : "exact", e, d.max, d.mean, d.coverage, f + 1);
-    EXPECT_GT(d.coverage, 0.1);
-    if (!classify) {
-      EXPECT_LE(d.max, 2);
-    }
-    EXPECT_LT(d.mean, classify ? 0.05 : 0.01);
+                classify ? "1% black" : "exact", e, d.max, d.mean, coverage, f + 1);
+    EXPECT_GT(coverage, 0.1);
+    EXPECT_TRUE(ImagesMatch(
+        std::string(classify ? "colin27_black" : "colin27_exact") + "_eye" + std::to_string(e),
+        got.View(e), want.View(e),
+        {.max_diff = classify ? 255 : 2, .mean = Below(classify ? 0.05 : 0.01)}));
   }
 }
 
@@ -596,25 +568,23 @@ TEST(RenderPagedApp, StillPngFromAStoreWaitsForTheCompleteView) {
   EXPECT_EQ(got.err.find("not complete"), std::string::npos) << got.err;
   for (const char* eye : {"left", "right"}) {
     const std::string name = std::string("frame_0000_") + eye + ".png";
-    const cv::Mat a = cv::imread(want_dir + "/" + name, cv::IMREAD_COLOR);
-    const cv::Mat b = cv::imread(got_dir + "/" + name, cv::IMREAD_COLOR);
-    ASSERT_FALSE(a.empty()) << name;
-    ASSERT_FALSE(b.empty()) << name;
-    ASSERT_EQ(a.size(), b.size());
-    cv::Mat diff;
-    cv::absdiff(a, b, diff);
-    double max_diff = 0;
-    cv::minMaxLoc(diff.reshape(1), nullptr, &max_diff);
-    const double mean_diff = cv::mean(diff.reshape(1))[0];
+    const Result<RgbaImage> a = ReadPng(want_dir + "/" + name);
+    const Result<RgbaImage> b = ReadPng(got_dir + "/" + name);
+    ASSERT_TRUE(a.ok()) << a.status().ToString();
+    ASSERT_TRUE(b.ok()) << b.status().ToString();
+    const ImageTolerance tolerance = {
+        .max_diff = 4, .mean = Below(0.02), .channels = ImageTolerance::Channels::kRgb};
     size_t lit = 0;
-    for (auto p = a.begin<cv::Vec3b>(); p != a.end<cv::Vec3b>(); ++p)
-      lit += ((*p)[0] | (*p)[1] | (*p)[2]) != 0;
-    const double covered = double(lit) / double(a.total());
-    std::printf("still %s: max %.0f, mean %.4f per channel, texture coverage %.3f\n", eye, max_diff,
-                mean_diff, covered);
+    for (size_t p = 0; p < a->rgba.size(); p += 4)
+      lit += (a->rgba[p] | a->rgba[p + 1] | a->rgba[p + 2]) != 0;
+    const double covered = double(lit) / double(a->rgba.size() / 4);
+    if (a->width == b->width && a->height == b->height) {
+      const ImageDiff d = DiffImages(b->View(), a->View(), tolerance);
+      std::printf("still %s: max %d, mean %.4f per channel, texture coverage %.3f\n", eye, d.max,
+                  d.mean, covered);
+    }
     EXPECT_GT(covered, 0.1);
-    EXPECT_LE(max_diff, 4) << name;
-    EXPECT_LT(mean_diff, 0.02) << name;
+    EXPECT_TRUE(ImagesMatch(std::string("still_") + eye, b->View(), a->View(), tolerance)) << name;
   }
 }
 

@@ -15,6 +15,8 @@
 #include "client/view/frustum.h"
 #include "client/volume/volume.h"
 #include "tests/render/capture_sink.h"
+#include "tests/render/golden.h"
+#include "tests/render/render_fixture.h"
 
 namespace cvbar {
 namespace {
@@ -50,35 +52,12 @@ double MeanHorizontalLumaStep(const RgbaImageView& im) {
   return n > 0 ? sum / n : 0;
 }
 
-StereoFrame MakeFrame(const StereoRigOptions& rig, const Eigen::Vector3d& head) {
-  StereoFrame frame;
-  Status s = UpdateStereoFrame(rig, head, Eigen::Quaterniond::Identity(), &frame);
-  EXPECT_TRUE(s.ok()) << s.ToString();
-  return frame;
-}
-
-StereoRigOptions SmallRig() {
-  StereoRigOptions rig;
-  rig.canvas = CanvasGeometry::Centered(0.4, 0.3);
-  rig.width_px = kW;
-  rig.height_px = kH;
-  rig.ipd_m = 0.064;
-  return rig;
-}
-
-// nullptr when there is no Vulkan device; the caller then fails the test.
-std::unique_ptr<VolumeRenderer> MakeRenderer(Volume volume, const TransferFunction& tf,
-                                             const DvrOptions& dvr = {}) {
-  RendererOptions opt;
-  opt.width_px = kW;
-  opt.height_px = kH;
+// With `dvr` as given (jittered by default); nullptr after a failure.
+std::unique_ptr<VolumeRenderer> StereoRenderer(Volume volume, const TransferFunction& tf,
+                                               const DvrOptions& dvr = {}) {
+  RendererOptions opt = TestRendererOptions(kW, kH);
   opt.dvr = dvr;
-  Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create(opt, std::move(volume), tf);
-  if (!r.ok()) {
-    EXPECT_EQ(r.status().code(), StatusCode::kUnavailable) << r.status().ToString();
-    return nullptr;
-  }
-  return std::move(r).value();
+  return MakeRenderer(opt, std::move(volume), tf);
 }
 
 class Colin27 : public ::testing::Test {
@@ -107,11 +86,11 @@ double DisparityPx(double z, double d, double c, const StereoRigOptions& rig) {
 }
 
 void ExpectStereoHead(const Volume& volume, double center_z, bool behind) {
-  std::unique_ptr<VolumeRenderer> r = MakeRenderer(volume, TransferFunction::MriHead());
+  std::unique_ptr<VolumeRenderer> r = StereoRenderer(volume, TransferFunction::MriHead());
   if (!r) GTEST_FAIL() << "no Vulkan device";
-  const StereoRigOptions rig = SmallRig();
+  const StereoRigOptions rig = TestRig(kW, kH);
   const double d = 0.6;
-  const StereoFrame frame = MakeFrame(rig, {0, 0, d});
+  const StereoFrame frame = MakeStereoFrame(rig, {0, 0, d});
   SceneState scene;
   scene.volume.center_in_world = {0, 0, center_z};
   CaptureSink sink;
@@ -180,22 +159,17 @@ TEST_F(Colin27, StereoPairInFrontOfCanvasHasCrossedDisparity) {
 TEST_F(Colin27, EmptySpaceSkippingDoesNotChangeTheImage) {
   DvrOptions plain;
   plain.empty_space_skipping = false;
-  std::unique_ptr<VolumeRenderer> a = MakeRenderer(*volume_, TransferFunction::MriHead(), plain);
+  std::unique_ptr<VolumeRenderer> a = StereoRenderer(*volume_, TransferFunction::MriHead(), plain);
   if (!a) GTEST_FAIL() << "no Vulkan device";
-  std::unique_ptr<VolumeRenderer> b = MakeRenderer(*volume_, TransferFunction::MriHead());
+  std::unique_ptr<VolumeRenderer> b = StereoRenderer(*volume_, TransferFunction::MriHead());
   ASSERT_NE(b, nullptr);
   EXPECT_LT(b->occupied_fraction(), 0.9);
-  const StereoFrame frame = MakeFrame(SmallRig(), {0.12, 0.05, 0.55});
+  const StereoFrame frame = MakeStereoFrame(TestRig(kW, kH), {0.12, 0.05, 0.55});
   SceneState scene;
   CaptureSink sa, sb;
   ASSERT_TRUE(a->RenderFrame(frame, scene, &sa).ok());
   ASSERT_TRUE(b->RenderFrame(frame, scene, &sb).ok());
-  for (int v = 0; v < 2; ++v) {
-    int worst = 0;
-    for (size_t i = 0; i < sa.images[v].size(); ++i)
-      worst = std::max(worst, std::abs(int(sa.images[v][i]) - int(sb.images[v][i])));
-    EXPECT_LE(worst, 1) << "viewport " << v;
-  }
+  EXPECT_TRUE(FramesMatch("skipping", sb, sa, {.max_diff = 1}));
 }
 
 // Adaptive sampling changes the step of a running renderer: the image must
@@ -203,11 +177,11 @@ TEST_F(Colin27, EmptySpaceSkippingDoesNotChangeTheImage) {
 TEST_F(Colin27, ChangingTheStepMatchesARendererBuiltWithIt) {
   DvrOptions coarse;
   coarse.step_voxels = 2.0;
-  std::unique_ptr<VolumeRenderer> a = MakeRenderer(*volume_, TransferFunction::MriHead(), coarse);
+  std::unique_ptr<VolumeRenderer> a = StereoRenderer(*volume_, TransferFunction::MriHead(), coarse);
   if (!a) GTEST_FAIL() << "no Vulkan device";
-  std::unique_ptr<VolumeRenderer> b = MakeRenderer(*volume_, TransferFunction::MriHead());
+  std::unique_ptr<VolumeRenderer> b = StereoRenderer(*volume_, TransferFunction::MriHead());
   ASSERT_NE(b, nullptr);
-  const StereoFrame frame = MakeFrame(SmallRig(), {0.05, 0.02, 0.6});
+  const StereoFrame frame = MakeStereoFrame(TestRig(kW, kH), {0.05, 0.02, 0.6});
   SceneState scene;
   CaptureSink sa, fine, sb;
   ASSERT_TRUE(a->RenderFrame(frame, scene, &sa).ok());
@@ -216,21 +190,16 @@ TEST_F(Colin27, ChangingTheStepMatchesARendererBuiltWithIt) {
   EXPECT_EQ(b->step_voxels(), 2.0);
   ASSERT_TRUE(b->RenderFrame(frame, scene, &sb).ok());
   EXPECT_NE(fine.images[0], sb.images[0]) << "the step change must reach the shader";
-  for (int v = 0; v < 2; ++v) {
-    int worst = 0;
-    for (size_t i = 0; i < sa.images[v].size(); ++i)
-      worst = std::max(worst, std::abs(int(sa.images[v][i]) - int(sb.images[v][i])));
-    EXPECT_LE(worst, 1) << "viewport " << v;
-  }
+  EXPECT_TRUE(FramesMatch("step_changed", sb, sa, {.max_diff = 1}));
   EXPECT_EQ(b->SetStepVoxels(0).code(), StatusCode::kInvalidArgument);
 }
 
 // Lower internal resolution: one ray per 2x2 block, every pixel of the
 // block the same, and the image close to the full-resolution one.
 TEST_F(Colin27, PixelStrideRendersBlocksCloseToTheFullImage) {
-  std::unique_ptr<VolumeRenderer> r = MakeRenderer(*volume_, TransferFunction::MriHead());
+  std::unique_ptr<VolumeRenderer> r = StereoRenderer(*volume_, TransferFunction::MriHead());
   if (!r) GTEST_FAIL() << "no Vulkan device";
-  const StereoFrame frame = MakeFrame(SmallRig(), {0.0, 0.0, 0.6});
+  const StereoFrame frame = MakeStereoFrame(TestRig(kW, kH), {0.0, 0.0, 0.6});
   SceneState scene;
   CaptureSink full, half;
   ASSERT_TRUE(r->RenderFrame(frame, scene, &full).ok());
@@ -256,21 +225,21 @@ TEST_F(Colin27, PixelStrideRendersBlocksCloseToTheFullImage) {
   CaptureSink again;
   ASSERT_TRUE(r->SetPixelStride(1).ok());
   ASSERT_TRUE(r->RenderFrame(frame, scene, &again).ok());
-  EXPECT_EQ(again.images[0], full.images[0]);
+  EXPECT_TRUE(ImagesMatch("stride_back_to_1", again.View(0), full.View(0), {.max_diff = 0}));
 }
 
 TEST_F(Colin27, RejectsMismatchedFrames) {
-  std::unique_ptr<VolumeRenderer> r = MakeRenderer(*volume_, TransferFunction::MriHead());
+  std::unique_ptr<VolumeRenderer> r = StereoRenderer(*volume_, TransferFunction::MriHead());
   if (!r) GTEST_FAIL() << "no Vulkan device";
-  StereoFrame frame = MakeFrame(SmallRig(), {0, 0, 0.6});
+  StereoFrame frame = MakeStereoFrame(TestRig(kW, kH), {0, 0, 0.6});
   frame.viewports.pop_back();
   EXPECT_EQ(r->RenderFrame(frame, {}, nullptr).code(), StatusCode::kInvalidArgument);
-  frame = MakeFrame(SmallRig(), {0, 0, 0.6});
+  frame = MakeStereoFrame(TestRig(kW, kH), {0, 0, 0.6});
   frame.viewports[1].width_px = 100;
   EXPECT_EQ(r->RenderFrame(frame, {}, nullptr).code(), StatusCode::kInvalidArgument);
   SceneState bad;
   bad.volume.scale = 0;
-  EXPECT_EQ(r->RenderFrame(MakeFrame(SmallRig(), {0, 0, 0.6}), bad, nullptr).code(),
+  EXPECT_EQ(r->RenderFrame(MakeStereoFrame(TestRig(kW, kH), {0, 0, 0.6}), bad, nullptr).code(),
             StatusCode::kInvalidArgument);
 }
 
@@ -292,10 +261,10 @@ TEST(RenderGeometry, OpaqueCubeLandsWhereTheFrustumProjectsIt) {
   DvrOptions dvr;
   dvr.step_voxels = 0.25;
   dvr.jitter = 0;
-  std::unique_ptr<VolumeRenderer> r = MakeRenderer(v, hard, dvr);
+  std::unique_ptr<VolumeRenderer> r = StereoRenderer(v, hard, dvr);
   if (!r) GTEST_FAIL() << "no Vulkan device";
-  const StereoRigOptions rig = SmallRig();
-  const StereoFrame frame = MakeFrame(rig, {0.05, 0.03, 0.6});
+  const StereoRigOptions rig = TestRig(kW, kH);
+  const StereoFrame frame = MakeStereoFrame(rig, {0.05, 0.03, 0.6});
   SceneState scene;
   scene.volume.center_in_world = {0.03, -0.02, -0.1};
   CaptureSink sink;

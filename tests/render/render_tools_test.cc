@@ -11,6 +11,8 @@
 #include "client/render/render_app.h"
 #include "client/render/volume_renderer.h"
 #include "tests/render/capture_sink.h"
+#include "tests/render/golden.h"
+#include "tests/render/render_fixture.h"
 
 namespace cvbar {
 namespace {
@@ -30,29 +32,19 @@ Volume BlockVolume(uint8_t fill, uint8_t core) {
   return v;
 }
 
-std::unique_ptr<VolumeRenderer> MakeRenderer(Volume volume, const TransferFunction& tf,
+std::unique_ptr<VolumeRenderer> ToolRenderer(Volume volume, const TransferFunction& tf,
                                              DvrMethod method, DvrMode mode = DvrMode::kComposite) {
-  RendererOptions opt;
-  opt.width_px = kW;
-  opt.height_px = kH;
+  RendererOptions opt = TestRendererOptions(kW, kH);
   opt.method = method;
   opt.dvr.mode = mode;
-  opt.dvr.jitter = 0;
-  Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create(opt, std::move(volume), tf);
-  EXPECT_TRUE(r.ok()) << r.status().ToString();
-  return r.ok() ? std::move(r).value() : nullptr;
+  return MakeRenderer(opt, std::move(volume), tf);
 }
 
 // Both eyes at the head (ipd 0), 0.6 m in front of a 0.4 x 0.3 m canvas.
 StereoFrame CentreFrame() {
-  StereoRigOptions rig;
-  rig.canvas = CanvasGeometry::Centered(0.4, 0.3);
-  rig.width_px = kW;
-  rig.height_px = kH;
+  StereoRigOptions rig = TestRig(kW, kH);
   rig.ipd_m = 0;
-  StereoFrame frame;
-  EXPECT_TRUE(UpdateStereoFrame(rig, {0, 0, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
-  return frame;
+  return MakeStereoFrame(rig, {0, 0, 0.6});
 }
 
 // Covered (alpha > 127) pixels left and right of column `split`.
@@ -79,7 +71,7 @@ TEST(RenderClip, PlaneThroughTheEyeCutsAtTheCentreColumn) {
   for (DvrMethod method : {DvrMethod::kRaymarch, DvrMethod::kSlices}) {
     SCOPED_TRACE(DvrMethodName(method));
     std::unique_ptr<VolumeRenderer> r =
-        MakeRenderer(BlockVolume(200, 200), kOpaqueAboveMid, method);
+        ToolRenderer(BlockVolume(200, 200), kOpaqueAboveMid, method);
     if (!r) GTEST_FAIL() << "no Vulkan device";
     SceneState whole, clipped;
     clipped.clip = ClipPlane{Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX()};
@@ -99,7 +91,7 @@ TEST(RenderClip, PlaneThroughTheEyeCutsAtTheCentreColumn) {
 // round it cuts nothing.
 TEST(RenderClip, PlaneBehindTheBoxCutsAllOrNothing) {
   std::unique_ptr<VolumeRenderer> r =
-      MakeRenderer(BlockVolume(200, 200), kOpaqueAboveMid, DvrMethod::kRaymarch);
+      ToolRenderer(BlockVolume(200, 200), kOpaqueAboveMid, DvrMethod::kRaymarch);
   if (!r) GTEST_FAIL() << "no Vulkan device";
   SceneState all, none, whole;
   all.clip = ClipPlane{Eigen::Vector3d(0, 0, -0.5), Eigen::Vector3d::UnitZ()};
@@ -110,7 +102,7 @@ TEST(RenderClip, PlaneBehindTheBoxCutsAllOrNothing) {
   ASSERT_TRUE(r->RenderFrame(CentreFrame(), whole, &w).ok());
   EXPECT_EQ(ComputeImageStats(a.View(0)).coverage, 0.0);
   EXPECT_GT(ComputeImageStats(w.View(0)).coverage, 0.05);
-  EXPECT_EQ(n.images[0], w.images[0]);
+  EXPECT_TRUE(FramesMatch("plane_facing_away", n, w, {.max_diff = 0}));
 }
 
 // A dim shell round a bright core: compositing shows the shell (opaque at
@@ -122,9 +114,9 @@ TEST(RenderMip, ShowsTheBrightestVisibleValue) {
                                                               {0.11, {0.3, 0.3, 0.3, 0.5}},
                                                               {1.0, {1, 1, 1, 0.5}}});
   std::unique_ptr<VolumeRenderer> comp =
-      MakeRenderer(BlockVolume(64, 255), grey, DvrMethod::kRaymarch, DvrMode::kComposite);
+      ToolRenderer(BlockVolume(64, 255), grey, DvrMethod::kRaymarch, DvrMode::kComposite);
   std::unique_ptr<VolumeRenderer> mip =
-      MakeRenderer(BlockVolume(64, 255), grey, DvrMethod::kRaymarch, DvrMode::kMip);
+      ToolRenderer(BlockVolume(64, 255), grey, DvrMethod::kRaymarch, DvrMode::kMip);
   if (!comp || !mip) GTEST_FAIL() << "no Vulkan device";
   CaptureSink c, m;
   ASSERT_TRUE(comp->RenderFrame(CentreFrame(), {}, &c).ok());
@@ -160,7 +152,7 @@ TEST(RenderColour, VoxelColoursReachTheImage) {
   }
   for (DvrMethod method : {DvrMethod::kRaymarch, DvrMethod::kSlices}) {
     SCOPED_TRACE(DvrMethodName(method));
-    std::unique_ptr<VolumeRenderer> r = MakeRenderer(v, kOpaqueAboveMid, method);
+    std::unique_ptr<VolumeRenderer> r = ToolRenderer(v, kOpaqueAboveMid, method);
     if (!r) GTEST_FAIL() << "no Vulkan device";
     CaptureSink c;
     ASSERT_TRUE(r->RenderFrame(CentreFrame(), {}, &c).ok());
@@ -191,7 +183,7 @@ TEST(Render16Bit, ValuesBetweenTwoEntriesStayDistinct) {
                                                  {128 / 255.0, {1, 1, 1, 1}},
                                                  {1.0, {1, 1, 1, 1}}};
   std::unique_ptr<VolumeRenderer> r =
-      MakeRenderer(v, TransferFunction::FromPoints(points), DvrMethod::kRaymarch);
+      ToolRenderer(v, TransferFunction::FromPoints(points), DvrMethod::kRaymarch);
   if (!r) GTEST_FAIL() << "no Vulkan device";
   CaptureSink c;
   ASSERT_TRUE(r->RenderFrame(CentreFrame(), {}, &c).ok());

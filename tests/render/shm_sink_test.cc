@@ -27,6 +27,8 @@
 
 #include "client/render/volume_renderer.h"
 #include "tests/render/capture_sink.h"
+#include "tests/render/golden.h"
+#include "tests/render/render_fixture.h"
 #include "tests/temp_dir.h"
 
 extern char** environ;
@@ -149,29 +151,28 @@ TEST(ShmSink, RenderedFrameArrivesIntact) {
   RendererOptions opt;
   opt.width_px = 64;
   opt.height_px = 48;
-  Result<std::unique_ptr<VolumeRenderer>> r =
-      VolumeRenderer::Create(opt, std::move(v), TransferFunction::MriHead());
-  ASSERT_TRUE(r.ok()) << r.status().ToString();
-  StereoRigOptions rig;
-  rig.width_px = 64;
-  rig.height_px = 48;
-  StereoFrame frame;
-  ASSERT_TRUE(UpdateStereoFrame(rig, {0, 0, 0.3}, Eigen::Quaterniond::Identity(), &frame).ok());
+  std::unique_ptr<VolumeRenderer> r = MakeRenderer(opt, std::move(v), TransferFunction::MriHead());
+  ASSERT_TRUE(r);
+  const StereoFrame frame = MakeStereoFrame(TestRig(64, 48), {0, 0, 0.3});
+  ASSERT_EQ(frame.viewports.size(), 2u);
   SceneState scene;
   scene.volume.scale = 2;
   CaptureSink capture;
-  ASSERT_TRUE((*r)->RenderFrame(frame, scene, &capture).ok());
+  ASSERT_TRUE(r->RenderFrame(frame, scene, &capture).ok());
   const std::string name = UniqueName("render");
   Result<std::unique_ptr<ShmSink>> sink = ShmSink::Create(name);
   ASSERT_TRUE(sink.ok());
-  ASSERT_TRUE((*r)->RenderFrame(frame, scene, sink->get()).ok());
+  ASSERT_TRUE(r->RenderFrame(frame, scene, sink->get()).ok());
   Result<std::unique_ptr<ShmFrameReader>> reader = ShmFrameReader::Open(name);
   ASSERT_TRUE(reader.ok()) << reader.status().ToString();
   Result<ShmFrame> got = (*reader)->ReadLatest();
   ASSERT_TRUE(got.ok()) << got.status().ToString();
   ASSERT_EQ(got->viewports.size(), 2u);
   for (int e = 0; e < 2; ++e) {
-    EXPECT_EQ(got->viewports[e].rgba, capture.images[e]) << "eye " << e;
+    const ShmFrame::View& view = got->viewports[e];
+    EXPECT_TRUE(ImagesMatch("shm_eye" + std::to_string(e),
+                            ViewOf(view.rgba, view.width, view.height), capture.View(e),
+                            {.max_diff = 0}));
     EXPECT_GT(ComputeImageStats(capture.View(e)).coverage, 0.05);  // not an empty frame
   }
 }

@@ -20,6 +20,8 @@
 #include "client/render/warp_stage.h"
 #include "tests/integration/process_util.h"
 #include "tests/render/capture_sink.h"
+#include "tests/render/golden.h"
+#include "tests/render/render_fixture.h"
 
 namespace cvbar {
 namespace {
@@ -84,26 +86,15 @@ CanvasCalibration SyntheticCanvas() {
   return c;
 }
 
-std::unique_ptr<VolumeRenderer> MakeRenderer() {
-  RendererOptions opt;
-  opt.width_px = kW;
-  opt.height_px = kH;
-  opt.dvr.jitter = 0;  // the two renderers must produce the same DVR image
-  Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create(opt, Checkerboard(), Ramp());
-  EXPECT_TRUE(r.ok()) << "needs a Vulkan device (Mesa lavapipe, installed by scripts/setup): "
-                      << r.status().ToString();
-  return r.ok() ? std::move(r).value() : nullptr;
+// Jitter 0: the two renderers must produce the same DVR image.
+std::unique_ptr<VolumeRenderer> CheckerRenderer() {
+  return MakeRenderer(TestRendererOptions(kW, kH), Checkerboard(), Ramp());
 }
 
 StereoFrame MakeFrame(const CanvasRect& rect) {
-  StereoRigOptions rig;
+  StereoRigOptions rig = TestRig(kW, kH);
   rig.canvas = rect.Geometry();
-  rig.width_px = kW;
-  rig.height_px = kH;
-  StereoFrame frame;
-  EXPECT_TRUE(
-      UpdateStereoFrame(rig, {0.03, 0.02, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok());
-  return frame;
+  return MakeStereoFrame(rig, {0.03, 0.02, 0.6});
 }
 
 SceneState Scene() {
@@ -119,12 +110,10 @@ std::string TempPath(const std::string& name) {
       .string();
 }
 
-int MaxChannelDiff(const RgbaImageView& a, const std::vector<uint8_t>& b) {
-  int worst = 0;
-  for (int y = 0; y < a.height; ++y)
-    for (int x = 0; x < a.width * 4; ++x)
-      worst = std::max(worst, std::abs(int(a.row(y)[x]) - int(b[size_t(y) * a.width * 4 + x])));
-  return worst;
+// The GPU warp against the CPU reference: every channel within 2 levels.
+::testing::AssertionResult MatchesReference(const std::string& name, const RgbaImageView& got,
+                                            const std::vector<uint8_t>& want) {
+  return ImagesMatch(name, got, ViewOf(want, got.width, got.height), {.max_diff = 2});
 }
 
 TEST(Warp, GpuPassEqualsCpuReferenceAndBlacksOutInvalidPixels) {
@@ -142,8 +131,8 @@ TEST(Warp, GpuPassEqualsCpuReferenceAndBlacksOutInvalidPixels) {
   }
 
   const StereoFrame frame = MakeFrame(rect);
-  std::unique_ptr<VolumeRenderer> plain = MakeRenderer();
-  std::unique_ptr<VolumeRenderer> warped = MakeRenderer();
+  std::unique_ptr<VolumeRenderer> plain = CheckerRenderer();
+  std::unique_ptr<VolumeRenderer> warped = CheckerRenderer();
   ASSERT_TRUE(plain && warped);
   Result<std::unique_ptr<WarpStage>> stage = WarpStage::Create(warped->device(), maps, rect);
   ASSERT_TRUE(stage.ok()) << stage.status().ToString();
@@ -161,7 +150,7 @@ TEST(Warp, GpuPassEqualsCpuReferenceAndBlacksOutInvalidPixels) {
     ASSERT_EQ(got.width, kPW);
     ASSERT_EQ(got.height, kPH);
     const std::vector<uint8_t> want = WarpReference(source.View(v), rect, maps[v]);
-    EXPECT_LE(MaxChannelDiff(got, want), 2) << "viewport " << v;
+    EXPECT_TRUE(MatchesReference("projector" + std::to_string(v), got, want));
     int lit = 0, outside = 0;
     for (int y = 0; y < kPH; ++y)
       for (int x = 0; x < kPW; ++x) {
@@ -203,23 +192,19 @@ TEST(Warp, SimulatedCanvasFileLoadsAndWarps) {
     ASSERT_TRUE(m.ok()) << m.status().ToString();
     maps.push_back(std::move(m).value());
   }
-  std::unique_ptr<VolumeRenderer> plain = MakeRenderer();
-  std::unique_ptr<VolumeRenderer> warped = MakeRenderer();
+  std::unique_ptr<VolumeRenderer> plain = CheckerRenderer();
+  std::unique_ptr<VolumeRenderer> warped = CheckerRenderer();
   ASSERT_TRUE(plain && warped);
   Result<std::unique_ptr<WarpStage>> stage = WarpStage::Create(warped->device(), maps, rect);
   ASSERT_TRUE(stage.ok()) << stage.status().ToString();
   ASSERT_TRUE(warped->AppendStage(std::move(stage).value()).ok());
   // The simulated canvas is about a metre wide: a head further back and a
   // volume scaled up to cover a good part of it.
-  StereoRigOptions rig;
+  StereoRigOptions rig = TestRig(kW, kH);
   rig.canvas = rect.Geometry();
-  rig.width_px = kW;
-  rig.height_px = kH;
-  StereoFrame frame;
   const Eigen::Vector3d centre = rig.canvas.center();
-  ASSERT_TRUE(UpdateStereoFrame(rig, centre + Eigen::Vector3d(0, 0, 1.5),
-                                Eigen::Quaterniond::Identity(), &frame)
-                  .ok());
+  const StereoFrame frame = MakeStereoFrame(rig, centre + Eigen::Vector3d(0, 0, 1.5));
+  ASSERT_EQ(frame.viewports.size(), 2u);
   SceneState scene;
   scene.volume.center_in_world = centre;
   scene.volume.scale = 4.0;
@@ -230,7 +215,8 @@ TEST(Warp, SimulatedCanvasFileLoadsAndWarps) {
     const RgbaImageView got = out.View(v);
     ASSERT_EQ(got.width, 128);
     ASSERT_EQ(got.height, 96);
-    EXPECT_LE(MaxChannelDiff(got, WarpReference(source.View(v), rect, maps[v])), 2);
+    EXPECT_TRUE(MatchesReference("sim_projector" + std::to_string(v), got,
+                                 WarpReference(source.View(v), rect, maps[v])));
     int lit = 0;
     for (int y = 0; y < got.height; ++y)
       for (int x = 0; x < got.width; ++x) {
@@ -260,7 +246,7 @@ TEST(Warp, BadMapsAndRectanglesAreOneLineErrors) {
   EXPECT_FALSE(short_map.Check().ok());
   EXPECT_FALSE((CanvasRect{0.1, 0, 0.1, 0.2}).Check().ok());
 
-  std::unique_ptr<VolumeRenderer> r = MakeRenderer();
+  std::unique_ptr<VolumeRenderer> r = CheckerRenderer();
   ASSERT_TRUE(r);
   Result<std::unique_ptr<WarpStage>> stage = WarpStage::Create(r->device(), {*m}, TestRect());
   ASSERT_TRUE(stage.ok()) << stage.status().ToString();
@@ -269,7 +255,7 @@ TEST(Warp, BadMapsAndRectanglesAreOneLineErrors) {
   EXPECT_EQ(s.message(), "warp: 1 projector maps for 2 viewports");
 
   // A frame whose viewports render another rectangle than the canvas file's.
-  std::unique_ptr<VolumeRenderer> w = MakeRenderer();
+  std::unique_ptr<VolumeRenderer> w = CheckerRenderer();
   ASSERT_TRUE(w);
   stage = WarpStage::Create(w->device(), {*m, *m}, TestRect());
   ASSERT_TRUE(stage.ok());
