@@ -10,6 +10,11 @@
 // left eye), bricks_visible (fraction of 8^3 bricks the transfer function keeps). ch2better
 // (301x370x316, 0.5 mm) is the data set of the VTK figures in ARCHITECTURE.md;
 // --benchmark_filter=better runs it at 800x600.
+//
+// BM_SliceScene*: the scenes of tests/render/slice_test.cc (slice_scene.h,
+// 160x120 stereo), the ray marcher against texture slicing
+// (--benchmark_filter=SliceScene). Extra counters: gpu_ms_per_frame (submit
+// to fence, VolumeRenderer::last_gpu_ns) and slices (left viewport).
 #include <benchmark/benchmark.h>
 #include <sys/resource.h>
 
@@ -23,6 +28,7 @@
 #include "client/render/volume_renderer.h"
 #include "client/volume/volume.h"
 #include "server/base/log.h"
+#include "tests/render/slice_scene.h"
 
 namespace cvbar {
 namespace {
@@ -53,6 +59,54 @@ class CoverageSink : public OutputSink {
   double coverage = 0;
 };
 
+// Renders `volume` under MriHead with `opt` for `head` and `scene`, both
+// eyes per iteration; `gpu` adds the gpu_ms_per_frame and slices counters.
+void RunScene(benchmark::State& state, const Volume& volume, const RendererOptions& opt,
+              const Eigen::Vector3d& head, const SceneState& scene, bool gpu) {
+  Result<std::unique_ptr<VolumeRenderer>> r =
+      VolumeRenderer::Create(opt, volume, TransferFunction::MriHead());
+  if (!r.ok()) {
+    state.SkipWithError(r.status().ToString().c_str());
+    return;
+  }
+  StereoRigOptions rig;
+  rig.width_px = opt.width_px;
+  rig.height_px = opt.height_px;
+  StereoFrame frame;
+  if (!UpdateStereoFrame(rig, head, Eigen::Quaterniond::Identity(), &frame).ok()) {
+    state.SkipWithError("frame");
+    return;
+  }
+  CoverageSink coverage;
+  if (!(*r)->RenderFrame(frame, scene, &coverage).ok()) {  // warm-up, and coverage
+    state.SkipWithError("render failed");
+    return;
+  }
+  NullSink null;
+  const double cpu0 = ProcessCpuSeconds();
+  double gpu_ns = 0;
+  for (auto _ : state) {
+    Status s = (*r)->RenderFrame(frame, scene, &null);
+    if (!s.ok()) {
+      state.SkipWithError(s.ToString().c_str());
+      break;
+    }
+    gpu_ns += double((*r)->last_gpu_ns());
+  }
+  state.counters["stereo_fps"] =
+      benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["cpu_s_per_frame"] =
+      (ProcessCpuSeconds() - cpu0) / std::max<double>(1.0, double(state.iterations()));
+  state.counters["coverage"] = coverage.coverage;
+  state.counters["bricks_visible"] = (*r)->occupied_fraction();
+  if (gpu) {
+    state.counters["gpu_ms_per_frame"] =
+        gpu_ns * 1e-6 / std::max<double>(1.0, double(state.iterations()));
+    state.counters["slices"] = (*r)->last_slice_count(0);
+  }
+  state.SetLabel((*r)->device_name());
+}
+
 void RunStereo(benchmark::State& state, const std::string& path, int w, int h, bool skip,
                bool shading, double step) {
   const Volume* volume = CachedVolume(path);
@@ -66,42 +120,7 @@ void RunStereo(benchmark::State& state, const std::string& path, int w, int h, b
   opt.dvr.empty_space_skipping = skip;
   opt.dvr.shading = shading;
   opt.dvr.step_voxels = step;
-  Result<std::unique_ptr<VolumeRenderer>> r =
-      VolumeRenderer::Create(opt, *volume, TransferFunction::MriHead());
-  if (!r.ok()) {
-    state.SkipWithError(r.status().ToString().c_str());
-    return;
-  }
-  StereoRigOptions rig;
-  rig.width_px = w;
-  rig.height_px = h;
-  StereoFrame frame;
-  if (!UpdateStereoFrame(rig, {0, 0, 0.6}, Eigen::Quaterniond::Identity(), &frame).ok()) {
-    state.SkipWithError("frame");
-    return;
-  }
-  SceneState scene;
-  CoverageSink coverage;
-  if (!(*r)->RenderFrame(frame, scene, &coverage).ok()) {  // warm-up, and coverage
-    state.SkipWithError("render failed");
-    return;
-  }
-  NullSink null;
-  const double cpu0 = ProcessCpuSeconds();
-  for (auto _ : state) {
-    Status s = (*r)->RenderFrame(frame, scene, &null);
-    if (!s.ok()) {
-      state.SkipWithError(s.ToString().c_str());
-      break;
-    }
-  }
-  state.counters["stereo_fps"] =
-      benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
-  state.counters["cpu_s_per_frame"] =
-      (ProcessCpuSeconds() - cpu0) / std::max<double>(1.0, double(state.iterations()));
-  state.counters["coverage"] = coverage.coverage;
-  state.counters["bricks_visible"] = (*r)->occupied_fraction();
-  state.SetLabel((*r)->device_name());
+  RunScene(state, *volume, opt, {0, 0, 0.6}, SceneState{}, false);
 }
 
 void BM_StereoFrame(benchmark::State& state) {
@@ -126,6 +145,50 @@ void BM_StereoFrameCh2better(benchmark::State& state) {
   RunStereo(state, "/usr/share/mricron/templates/ch2better.nii.gz", 800, 600, true, false, 1.0);
 }
 BENCHMARK(BM_StereoFrameCh2better)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+
+// The slice test's scenes: method 0 ray marcher, 1 slices.
+RendererOptions SliceSceneOptions(int64_t method) {
+  RendererOptions opt;
+  opt.width_px = kSliceSceneW;
+  opt.height_px = kSliceSceneH;
+  opt.method = method == 1 ? DvrMethod::kSlices : DvrMethod::kRaymarch;
+  return opt;
+}
+
+// The gradient ball, default options (the ray marcher jittered, stopping at
+// alpha 0.95).
+void BM_SliceSceneBall(benchmark::State& state) {
+  static const Volume ball = GradientBall();
+  RunScene(state, ball, SliceSceneOptions(state.range(0)), SliceSceneHead(), SliceScene(), true);
+}
+BENCHMARK(BM_SliceSceneBall)
+    ->ArgName("slices")
+    ->Arg(0)
+    ->Arg(1)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// Colin27 at 1 mm, step 1 or 0.5 voxel (range 1: 2 / step), the ray
+// marcher without its early stop as the slice test compares it.
+void BM_SliceSceneColin27(benchmark::State& state) {
+  const Volume* volume = CachedVolume(kDefaultVolumePath);
+  if (volume == nullptr) {
+    state.SkipWithError("Colin27 not readable");
+    return;
+  }
+  RendererOptions opt = SliceSceneOptions(state.range(0));
+  opt.dvr.step_voxels = 2.0 / double(state.range(1));
+  if (opt.method == DvrMethod::kRaymarch) opt.dvr.termination_alpha = 1.0;
+  RunScene(state, *volume, opt, SliceSceneHead(), SliceScene(), true);
+}
+BENCHMARK(BM_SliceSceneColin27)
+    ->ArgNames({"slices", "two_over_step"})
+    ->Args({0, 2})
+    ->Args({1, 2})
+    ->Args({0, 4})
+    ->Args({1, 4})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 }  // namespace
 }  // namespace cvbar

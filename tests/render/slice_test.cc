@@ -3,7 +3,9 @@
 // fail, not skip, without it): the same volume, transfer function, head and
 // placement must give the same image within a measured tolerance, and more
 // slices must bring the slices closer to a finely sampled ray marcher.
-// On a failure the two images and their difference are written as PNGs.
+// The comparison is tests/render/golden.h's: on a failure it writes both
+// images and their difference as PNGs and says where. The frame times of
+// these scenes are render_bench's BM_SliceScene*.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -18,144 +20,71 @@
 #include "client/render/volume_renderer.h"
 #include "client/volume/volume.h"
 #include "tests/render/capture_sink.h"
+#include "tests/render/golden.h"
+#include "tests/render/render_fixture.h"
+#include "tests/render/slice_scene.h"
 
 namespace cvbar {
 namespace {
 
-constexpr int kW = 160, kH = 120;
+constexpr int kW = kSliceSceneW, kH = kSliceSceneH;
 
-RgbaImageView View(const std::vector<uint8_t>& im) {
-  return RgbaImageView{kW, kH, size_t(kW) * 4, im.data()};
-}
-
-// A 64 x 56 x 48 volume of 3 mm voxels (unequal axes catch swapped axes)
-// holding a ball of radius 7 cm whose value falls from 0.55 at the centre to
-// 0.2 at its surface: under MriHead a faint rind around a dense shell.
-Volume GradientBall() {
-  Volume v;
-  v.dims = {64, 56, 48};
-  v.spacing_m = Eigen::Vector3d::Constant(0.003);
-  v.voxels.assign(v.voxel_count(), 0);
-  v.source = "gradient ball";
-  const Eigen::Vector3d c = 0.5 * v.extent_m();
-  for (int k = 0; k < v.dims[2]; ++k)
-    for (int j = 0; j < v.dims[1]; ++j)
-      for (int i = 0; i < v.dims[0]; ++i) {
-        const Eigen::Vector3d p =
-            (Eigen::Vector3d(i, j, k) + Eigen::Vector3d::Constant(0.5)) * 0.003;
-        const double r = (p - c).norm() / 0.07;
-        if (r < 1)
-          v.voxels[i + size_t(v.dims[0]) * (j + size_t(v.dims[1]) * k)] =
-              uint8_t(std::lround(255 * (0.55 - 0.35 * r)));
-      }
-  return v;
-}
+RgbaImageView View(const std::vector<uint8_t>& im) { return ViewOf(im, kW, kH); }
 
 struct Rendered {
   std::vector<std::vector<uint8_t>> images;  // left, right
-  double ms_per_frame = 0;                   // submit-to-fence, mean of the timed frames
   int slices = 0;                            // left viewport, slices only
 };
 
-// Renders a stereo pair from a head off the canvas axis. Asserts the
-// renderer comes up: no Vulkan device is a failure here.
+// Renders a stereo pair from a head off the canvas axis (slice_scene.h).
+// Fails the test when the renderer does not come up: no Vulkan device is a
+// failure here.
 Rendered Render(DvrMethod method, const Volume& volume, const DvrOptions& dvr,
-                const Eigen::Vector3d& head = {0.05, 0.03, 0.6}, double scale = 1.0,
-                const Eigen::Vector3d& center = {0.01, -0.005, -0.04}) {
-  RendererOptions opt;
-  opt.width_px = kW;
-  opt.height_px = kH;
+                const Eigen::Vector3d& head = SliceSceneHead(),
+                const SceneState& scene = SliceScene()) {
+  RendererOptions opt = TestRendererOptions(kW, kH);
   opt.dvr = dvr;
   opt.method = method;
-  Result<std::unique_ptr<VolumeRenderer>> r =
-      VolumeRenderer::Create(opt, volume, TransferFunction::MriHead());
   Rendered out;
-  EXPECT_TRUE(r.ok()) << "needs a Vulkan device (lavapipe): " << r.status().ToString();
-  if (!r.ok()) return out;
-  StereoRigOptions rig;
-  rig.width_px = kW;
-  rig.height_px = kH;
-  StereoFrame frame;
-  EXPECT_TRUE(UpdateStereoFrame(rig, head, Eigen::Quaterniond::Identity(), &frame).ok());
-  SceneState scene;
-  scene.volume.center_in_world = center;
-  scene.volume.scale = scale;
-  scene.volume.world_from_volume = Eigen::AngleAxisd(0.3, Eigen::Vector3d(0, 1, 0.2).normalized());
+  std::unique_ptr<VolumeRenderer> r = MakeRenderer(opt, volume, TransferFunction::MriHead());
+  if (!r) return out;
   CaptureSink sink;
-  constexpr int kFrames = 3;  // one warm-up, then timed
-  double ns = 0;
-  for (int f = 0; f <= kFrames; ++f) {
-    Status s = (*r)->RenderFrame(frame, scene, &sink);
-    EXPECT_TRUE(s.ok()) << s.ToString();
-    if (f > 0) ns += double((*r)->last_gpu_ns());
-  }
+  Status s = r->RenderFrame(MakeStereoFrame(TestRig(kW, kH), head), scene, &sink);
+  EXPECT_TRUE(s.ok()) << s.ToString();
   out.images = sink.images;
-  out.ms_per_frame = ns / kFrames * 1e-6;
-  out.slices = (*r)->last_slice_count(0);
+  out.slices = r->last_slice_count(0);
   return out;
 }
 
-struct Diff {
-  double mean = 0;  // mean |a - b| per RGB channel over pixels covered in either image
-  double p99 = 0;   // 99th percentile of the same
-  double coverage_a = 0, coverage_b = 0;
-};
-
-Diff Compare(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
-  std::vector<int> d;
-  for (size_t p = 0; p < a.size(); p += 4) {
-    if (a[p + 3] <= 8 && b[p + 3] <= 8) continue;
-    for (int c = 0; c < 3; ++c) d.push_back(std::abs(int(a[p + c]) - int(b[p + c])));
-  }
-  Diff out;
-  out.coverage_a = ComputeImageStats(View(a)).coverage;
-  out.coverage_b = ComputeImageStats(View(b)).coverage;
-  if (d.empty()) return out;
-  double sum = 0;
-  for (int x : d) sum += x;
-  out.mean = sum / double(d.size());
-  const size_t k = std::min(d.size() - 1, size_t(0.99 * double(d.size())));
-  std::nth_element(d.begin(), d.begin() + k, d.end());
-  out.p99 = d[k];
-  return out;
-}
-
-// Writes a, b and 8 x |a - b| under the test temp dir; returns the directory.
-std::string WriteFailureImages(const std::string& name, const std::vector<uint8_t>& a,
-                               const std::vector<uint8_t>& b) {
-  const std::string dir = ::testing::TempDir() + "/slice_test_" + name;
-  std::vector<uint8_t> diff(a.size());
-  for (size_t p = 0; p < a.size(); ++p)
-    diff[p] = (p % 4 == 3) ? 255 : uint8_t(std::min(255, 8 * std::abs(int(a[p]) - int(b[p]))));
-  Result<std::unique_ptr<PngSink>> png = PngSink::Create(dir);
-  if (!png.ok()) return "(cannot write " + dir + ")";
-  StereoFrame frame;
-  frame.viewports.resize(1);
-  const std::vector<uint8_t>* images[3] = {&a, &b, &diff};
-  for (int i = 0; i < 3; ++i) {
-    frame.index = uint64_t(i);  // 0: slices, 1: ray marcher, 2: difference x8
-    (void)(*png)->Consume(frame, 0, View(*images[i]));
-  }
-  return dir;
+// Mean |a - b| and its 99th percentile per RGB channel over the pixels
+// covered (alpha > 8) in either image.
+ImageTolerance Covered(Limit mean, Limit p99) {
+  return {.max_diff = 255,
+          .mean = mean,
+          .p99 = p99,
+          .channels = ImageTolerance::Channels::kRgb,
+          .covered_alpha = 8};
 }
 
 void ExpectAgree(const std::string& name, const Rendered& slices, const Rendered& ray,
                  double max_mean, double max_p99) {
   ASSERT_EQ(slices.images.size(), 2u);
   ASSERT_EQ(ray.images.size(), 2u);
+  const ImageTolerance tolerance = Covered(Below(max_mean), AtMost(max_p99));
   for (int e = 0; e < 2; ++e) {
-    const Diff d = Compare(slices.images[e], ray.images[e]);
+    const RgbaImageView a = View(slices.images[e]), b = View(ray.images[e]);
+    const ImageDiff d = DiffImages(a, b, tolerance);
+    const double coverage_a = ComputeImageStats(a).coverage;
+    const double coverage_b = ComputeImageStats(b).coverage;
     std::printf(
         "%s eye %d: mean |diff| %.2f, p99 %.0f grey levels, coverage %.3f (slices) vs %.3f\n",
-        name.c_str(), e, d.mean, d.p99, d.coverage_a, d.coverage_b);
-    EXPECT_GT(d.coverage_b, 0.05) << "the volume must be visible";
-    EXPECT_NEAR(d.coverage_a, d.coverage_b, 0.02 + 0.05 * d.coverage_b) << name << " eye " << e;
-    EXPECT_LT(d.mean, max_mean) << name << " eye " << e;
-    EXPECT_LE(d.p99, max_p99) << name << " eye " << e;
-    if (::testing::Test::HasFailure()) {
-      std::printf("images in %s\n",
-                  WriteFailureImages(name, slices.images[e], ray.images[e]).c_str());
-    }
+        name.c_str(), e, d.mean, d.p99, coverage_a, coverage_b);
+    const std::string eye = name + "_eye" + std::to_string(e);
+    EXPECT_GT(coverage_b, 0.05) << "the volume must be visible";
+    const bool coverage_agrees = std::abs(coverage_a - coverage_b) <= 0.02 + 0.05 * coverage_b;
+    EXPECT_NEAR(coverage_a, coverage_b, 0.02 + 0.05 * coverage_b)
+        << eye << (coverage_agrees ? "" : "; " + WriteFailureImages(eye, a, b, tolerance));
+    EXPECT_TRUE(ImagesMatch(eye, a, b, tolerance));
   }
 }
 
@@ -203,8 +132,6 @@ TEST(SliceStage, AgreesWithTheRayMarcherOnAGradientBall) {
   DvrOptions dvr;
   const Rendered ray = Render(DvrMethod::kRaymarch, ball, dvr);
   const Rendered slices = Render(DvrMethod::kSlices, ball, dvr);
-  std::printf("ball %dx%d stereo: ray marcher %.2f ms/frame, slices %.2f ms/frame (%d slices)\n",
-              kW, kH, ray.ms_per_frame, slices.ms_per_frame, slices.slices);
   EXPECT_GT(slices.slices, 40);
   ExpectAgree("ball", slices, ray, 1.0, 5);
 }
@@ -219,7 +146,8 @@ TEST(SliceStage, AgreesWithTheRayMarcherWhenShaded) {
   DvrOptions flat;
   const Rendered unshaded = Render(DvrMethod::kSlices, ball, flat);
   ASSERT_EQ(unshaded.images.size(), 2u);
-  const Diff effect = Compare(slices.images[0], unshaded.images[0]);
+  const ImageDiff effect =
+      DiffImages(View(slices.images[0]), View(unshaded.images[0]), Covered(Limit(), Limit()));
   std::printf("shading changes the slices' image by mean %.2f grey levels\n", effect.mean);
   EXPECT_GT(effect.mean, 3.0) << "shading must show";
   ExpectAgree("ball_shaded", slices, ray, 1.0, 5);
@@ -234,8 +162,8 @@ TEST(SliceStage, CorrectsOpacityForObliqueRays) {
   const Volume ball = GradientBall();
   DvrOptions dvr;
   const Eigen::Vector3d head(0.03, 0.02, 0.2), center(0, 0, -0.1);
-  const Rendered ray = Render(DvrMethod::kRaymarch, ball, dvr, head, 3.0, center);
-  const Rendered slices = Render(DvrMethod::kSlices, ball, dvr, head, 3.0, center);
+  const Rendered ray = Render(DvrMethod::kRaymarch, ball, dvr, head, SliceScene(3.0, center));
+  const Rendered slices = Render(DvrMethod::kSlices, ball, dvr, head, SliceScene(3.0, center));
   ExpectAgree("ball_oblique", slices, ray, 1.0, 5);
 }
 
@@ -257,7 +185,8 @@ TEST(SliceStage, MoreSlicesConvergeToTheFineRayMarcher) {
     dvr.step_voxels = step;
     const Rendered s = Render(DvrMethod::kSlices, ball, dvr);
     ASSERT_EQ(s.images.size(), 2u);
-    const Diff d = Compare(s.images[0], ref.images[0]);
+    const ImageDiff d =
+        DiffImages(View(s.images[0]), View(ref.images[0]), Covered(Limit(), Limit()));
     std::printf("spacing %.1f voxels: %d slices, mean |diff| %.2f, p99 %.0f\n", step, s.slices,
                 d.mean, d.p99);
     EXPECT_LT(d.mean, last_error) << "spacing " << step;
@@ -287,10 +216,6 @@ TEST(SliceStage, AgreesWithTheRayMarcherOnColin27) {
     no_early_stop.termination_alpha = 1.0;
     const Rendered ray = Render(DvrMethod::kRaymarch, *v, no_early_stop);
     const Rendered slices = Render(DvrMethod::kSlices, *v, dvr);
-    std::printf(
-        "Colin27 1 mm %dx%d stereo, step %.1f voxel: ray marcher (no early stop) %.2f ms/frame, "
-        "slices %.2f ms/frame (%d slices)\n",
-        kW, kH, step, ray.ms_per_frame, slices.ms_per_frame, slices.slices);
     if (step == 1.0) {
       ExpectAgree("colin27_step1", slices, ray, 3.3, 20);
     } else {
