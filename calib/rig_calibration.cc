@@ -208,7 +208,7 @@ Result<RigViews> LoadRigViews(const std::string& folder, const BoardSpec& board)
       auto it = per_camera[c].find(name);
       set.push_back(it != per_camera[c].end()
                         ? it->second
-                        : BoardObservation{v.cameras[c] + "/" + name + " (missing)", {}});
+                        : BoardObservation{v.cameras[c] + "/" + name + " (missing)", {}, {}});
     }
     v.sets.push_back(std::move(set));
   }

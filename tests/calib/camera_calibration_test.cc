@@ -66,7 +66,7 @@ class CameraCalibrationTest : public testing::Test {
     for (size_t v = 0; v < images_->size(); ++v) {
       Result<std::vector<cv::Point2f>> c = DetectBoard((*images_)[v], Board(), ViewPath(v));
       EXPECT_TRUE(c.ok()) << c.status().message();
-      out.push_back({ViewPath(v), c.ok() ? *c : std::vector<cv::Point2f>{}});
+      out.push_back({ViewPath(v), c.ok() ? *c : std::vector<cv::Point2f>{}, {}});
     }
     return out;
   }

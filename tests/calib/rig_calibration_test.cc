@@ -110,7 +110,9 @@ TEST_F(RigCalibrationTest, RecoversAThreeCameraRig) {
   for (size_t k = 0; k < 3; ++k) {
     EXPECT_EQ(c->working_points[k].cameras, 3);
     EXPECT_GT(c->working_points[k].RadiusMm(), 0);
-    if (k > 0) EXPECT_GT(c->working_points[k].RadiusMm(), c->working_points[k - 1].RadiusMm());
+    if (k > 0) {
+      EXPECT_GT(c->working_points[k].RadiusMm(), c->working_points[k - 1].RadiusMm());
+    }
     std::printf("1-sigma at %.1f m: %.4f mm (worst axis %.4f mm)\n", kWorkingDistancesM[k],
                 c->working_points[k].RadiusMm(), c->working_points[k].WorstAxisMm());
   }

@@ -127,7 +127,9 @@ TEST(Offline, LivePoseDumpIsStreamedAndSurvivesACrash) {
   const std::vector<std::string> after = Lines(d + "/live.jsonl");
   ASSERT_GE(after.size(), lines);
   for (size_t i = 0; i < after.size(); ++i) {
-    if (i > 0) EXPECT_GT(JsonInt(after[i], "seq"), JsonInt(after[i - 1], "seq"));
+    if (i > 0) {
+      EXPECT_GT(JsonInt(after[i], "seq"), JsonInt(after[i - 1], "seq"));
+    }
     ASSERT_GE(after[i].size(), 3u);
     EXPECT_EQ(after[i].substr(after[i].size() - 3), "}]}") << "line " << i << " is cut";
   }

@@ -127,8 +127,9 @@ TEST(Config, NumericOptionsOutsideTheirPhysicalRangeAreRefused) {
   EXPECT_EQ(ErrorOf(DefaultWith("filter: {kind: kalman}", "filter: {kalman_accel_psd: 1e9}")),
             "test.yaml: objects[0].filter.kalman_accel_psd: must be in [1e-12, 10000] "
             "(m/s^2)^2/Hz, not 1e+09");
-  EXPECT_EQ(ErrorOf(DefaultWith("max_epipolar_px: 3.0", "max_epipolar_px: 0")),
-            "test.yaml: pipeline.correspondence.max_epipolar_px: must be in (0, 100] pixels, not 0");
+  EXPECT_EQ(
+      ErrorOf(DefaultWith("max_epipolar_px: 3.0", "max_epipolar_px: 0")),
+      "test.yaml: pipeline.correspondence.max_epipolar_px: must be in (0, 100] pixels, not 0");
   EXPECT_EQ(ErrorOf(DefaultWith("max_rms_m: 0.004", "max_rms_m: .nan")),
             "test.yaml: pipeline.rigid_body.max_rms_m: must be in (0, 0.1] m, not nan");
   EXPECT_EQ(ErrorOf(DefaultWith("stats_interval_s: 5", "stats_interval_s: 1e300")),

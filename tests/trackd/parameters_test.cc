@@ -111,10 +111,11 @@ TEST(TrackerParameters, RefusesValuesOutsideThePhysicalRange) {
                                ": must be in [1e-06, 1]" + unit + ", not 1e+200");
     // The config file says the same, naming file and field.
     const Result<DaemonConfig> file = ParseConfig(
-        std::string("objects:\n"
-                    "  - {name: head, kind: head, markers: [head.red, head.green, head.blue],\n"
-                    "     positions: [[-0.07, 0.05, -0.02], [0.07, 0.05, -0.02], [0, 0.09, -0.02]],\n"
-                    "     filter: {") +
+        std::string(
+            "objects:\n"
+            "  - {name: head, kind: head, markers: [head.red, head.green, head.blue],\n"
+            "     positions: [[-0.07, 0.05, -0.02], [0.07, 0.05, -0.02], [0, 0.09, -0.02]],\n"
+            "     filter: {") +
             field + ": 1e200}}\n",
         "trackd.yaml");
     ASSERT_FALSE(file.ok()) << key;
@@ -149,7 +150,9 @@ TEST(TrackerParameters, EveryDefaultIsInsideItsRange) {
 
 // Discards log lines for the scope (SetParameter logs every change).
 struct QuietLog {
-  QuietLog() { SetLogSinkForTest([](LogLevel, const std::string&, const std::string&) {}); }
+  QuietLog() {
+    SetLogSinkForTest([](LogLevel, const std::string&, const std::string&) {});
+  }
   ~QuietLog() { SetLogSinkForTest({}); }
 };
 

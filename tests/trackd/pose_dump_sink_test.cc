@@ -75,7 +75,9 @@ TEST(PoseDumpSink, AFailedWriteIsAnErrorNamingTheFile) {
     EXPECT_EQ(s.message().rfind("/dev/full: write failed: ", 0), 0u) << s.message();
   }
   const Status stop = (*sink)->Stop();  // what is left cannot land either
-  if (!stop.ok()) EXPECT_NE(stop.message().find("/dev/full"), std::string::npos) << stop.message();
+  if (!stop.ok()) {
+    EXPECT_NE(stop.message().find("/dev/full"), std::string::npos) << stop.message();
+  }
   EXPECT_EQ((*sink)->Push(SinkFrames(2).output()).code(), StatusCode::kFailedPrecondition);
 }
 

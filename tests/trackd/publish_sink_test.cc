@@ -8,9 +8,12 @@
 
 #include "tests/net/stream_fixture.h"
 #include "tests/trackd/sink_frames.h"
+#include "tests/trackd/world_node.h"
 
 namespace cvbar {
 namespace {
+
+using trackdtest::Node;
 
 using nettest::WaitUntil;
 using testing_util::SinkFrames;
@@ -18,7 +21,7 @@ using testing_util::SinkFrames;
 class PublishSinkTest : public nettest::StreamFixture {
  protected:
   void SetUp() override {
-    ASSERT_TRUE(world_.AddNode({.name = "viewer", .kind = "real", .tracked_object = "head"}).ok());
+    ASSERT_TRUE(world_.AddNode(Node("viewer", "real", "", "head")).ok());
     StartServer();
   }
   // The newest world snapshot the client holds has `nodes` nodes.
@@ -50,7 +53,7 @@ TEST_F(PublishSinkTest, FramesReachSubscribersAndTheWorldFollowsItsStructure) {
   EXPECT_FALSE(got.objects[1].tracked);
 
   // A new node: the next Push sends the new snapshot.
-  ASSERT_TRUE(world_.AddNode({.name = "probe", .kind = "virtual", .parent = "viewer"}).ok());
+  ASSERT_TRUE(world_.AddNode(Node("probe", "virtual", "viewer")).ok());
   ASSERT_TRUE(sink.Push(SinkFrames(4).output()).ok());
   ASSERT_TRUE(WorldHas(*client, 2));
   EXPECT_EQ(client->latest_world()->version, world_.version());
@@ -63,7 +66,7 @@ TEST_F(PublishSinkTest, NobodySubscribedOrTheServerGoneIsNoError) {
   // The server stops under the sink (the network is not the tracker's
   // business): Push still returns OK and publishes nothing.
   server_->Stop();
-  ASSERT_TRUE(world_.AddNode({.name = "mount", .kind = "real"}).ok());
+  ASSERT_TRUE(world_.AddNode(Node("mount", "real")).ok());
   for (uint64_t seq = 100; seq < 110; ++seq) ASSERT_TRUE(sink.Push(SinkFrames(seq).output()).ok());
   EXPECT_TRUE(sink.Stop().ok());
 }

@@ -2,18 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/trackd/world_node.h"
+
 namespace cvbar {
 namespace {
 
-WorldNode Node(std::string name, std::string kind, std::string parent = "",
-               std::string object = "") {
-  WorldNode n;
-  n.name = std::move(name);
-  n.kind = std::move(kind);
-  n.parent = std::move(parent);
-  n.tracked_object = std::move(object);
-  return n;
-}
+using trackdtest::Node;
 
 TEST(WorldModel, VirtualToolFollowsTrackedWand) {
   WorldModel world;

@@ -6,9 +6,12 @@
 #include <gtest/gtest.h>
 
 #include "tests/trackd/sink_frames.h"
+#include "tests/trackd/world_node.h"
 
 namespace cvbar {
 namespace {
+
+using trackdtest::Node;
 
 using testing_util::SinkFrames;
 
@@ -26,11 +29,12 @@ void ExpectPose(const Rigid3d& got, const Rigid3d& want, const std::string& what
 class WorldSinkTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    ASSERT_TRUE(world_.AddNode({.name = "viewer", .kind = "real", .tracked_object = "head"}).ok());
-    WorldNode probe{.name = "probe", .kind = "virtual", .parent = "viewer", .mesh = "probe.obj"};
+    ASSERT_TRUE(world_.AddNode(Node("viewer", "real", "", "head")).ok());
+    WorldNode probe = Node("probe", "virtual", "viewer");
+    probe.mesh = "probe.obj";
     probe.parent_from_node = Rigid3d::Translation({0, 0, -0.1});
     ASSERT_TRUE(world_.AddNode(probe).ok());
-    ASSERT_TRUE(world_.AddNode({.name = "mount", .kind = "real"}).ok());  // bound to nothing
+    ASSERT_TRUE(world_.AddNode(Node("mount", "real")).ok());  // bound to nothing
   }
   WorldModel world_;
 };
