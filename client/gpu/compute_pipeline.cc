@@ -11,34 +11,6 @@
 
 namespace cvbar {
 
-ComputePipeline::~ComputePipeline() { Reset(); }
-
-ComputePipeline::ComputePipeline(ComputePipeline&& other) noexcept { *this = std::move(other); }
-
-ComputePipeline& ComputePipeline::operator=(ComputePipeline&& other) noexcept {
-  if (this != &other) {
-    Reset();
-    device_ = other.device_;
-    set_layout_ = other.set_layout_;
-    layout_ = other.layout_;
-    pipeline_ = other.pipeline_;
-    other.set_layout_ = VK_NULL_HANDLE;
-    other.layout_ = VK_NULL_HANDLE;
-    other.pipeline_ = VK_NULL_HANDLE;
-  }
-  return *this;
-}
-
-void ComputePipeline::Reset() {
-  if (device_ == VK_NULL_HANDLE) return;
-  if (pipeline_ != VK_NULL_HANDLE) vkDestroyPipeline(device_, pipeline_, nullptr);
-  if (layout_ != VK_NULL_HANDLE) vkDestroyPipelineLayout(device_, layout_, nullptr);
-  if (set_layout_ != VK_NULL_HANDLE) vkDestroyDescriptorSetLayout(device_, set_layout_, nullptr);
-  pipeline_ = VK_NULL_HANDLE;
-  layout_ = VK_NULL_HANDLE;
-  set_layout_ = VK_NULL_HANDLE;
-}
-
 ComputePipelineBuilder& ComputePipelineBuilder::ShaderFile(std::string path) {
   path_ = std::move(path);
   return *this;
@@ -82,31 +54,32 @@ Result<ComputePipeline> ComputePipelineBuilder::Build() const {
   }
   VkDevice dev = device_.handle();
   ComputePipeline p;
-  p.device_ = dev;
 
   VkDescriptorSetLayoutCreateInfo set_info{};
 
   set_info.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO;
   set_info.bindingCount = static_cast<uint32_t>(bindings_.size());
   set_info.pBindings = bindings_.data();
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateDescriptorSetLayout(dev, &set_info, nullptr, &p.set_layout_));
+  CVBAR_VK_RETURN_IF_ERROR(
+      vkCreateDescriptorSetLayout(dev, &set_info, nullptr, p.set_layout_.Receive(dev)));
 
   VkPushConstantRange push{VK_SHADER_STAGE_COMPUTE_BIT, 0, push_bytes_};
   VkPipelineLayoutCreateInfo layout_info{};
   layout_info.sType = VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO;
   layout_info.setLayoutCount = 1;
-  layout_info.pSetLayouts = &p.set_layout_;
+  layout_info.pSetLayouts = p.set_layout_.address();
   layout_info.pushConstantRangeCount = push_bytes_ > 0 ? 1 : 0;
   layout_info.pPushConstantRanges = &push;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreatePipelineLayout(dev, &layout_info, nullptr, &p.layout_));
+  CVBAR_VK_RETURN_IF_ERROR(
+      vkCreatePipelineLayout(dev, &layout_info, nullptr, p.layout_.Receive(dev)));
 
   VkShaderModuleCreateInfo module_info{};
 
   module_info.sType = VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO;
   module_info.codeSize = code.size() * sizeof(uint32_t);
   module_info.pCode = code.data();
-  VkShaderModule module = VK_NULL_HANDLE;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateShaderModule(dev, &module_info, nullptr, &module));
+  VkOwned<VkShaderModule, vkDestroyShaderModule> module;  // not needed past pipeline creation
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateShaderModule(dev, &module_info, nullptr, module.Receive(dev)));
 
   VkSpecializationInfo spec{};
   spec.mapEntryCount = static_cast<uint32_t>(spec_entries_.size());
@@ -120,13 +93,12 @@ Result<ComputePipeline> ComputePipelineBuilder::Build() const {
   info.stage = VkPipelineShaderStageCreateInfo{};
   info.stage.sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO;
   info.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
-  info.stage.module = module;
+  info.stage.module = module.get();
   info.stage.pName = "main";
   info.stage.pSpecializationInfo = spec_entries_.empty() ? nullptr : &spec;
-  info.layout = p.layout_;
-  VkResult r = vkCreateComputePipelines(dev, VK_NULL_HANDLE, 1, &info, nullptr, &p.pipeline_);
-  vkDestroyShaderModule(dev, module, nullptr);
-  CVBAR_RETURN_IF_ERROR(VkStatus(r, "vkCreateComputePipelines"));
+  info.layout = p.layout_.get();
+  CVBAR_VK_RETURN_IF_ERROR(
+      vkCreateComputePipelines(dev, VK_NULL_HANDLE, 1, &info, nullptr, p.pipeline_.Receive(dev)));
   return p;
 }
 

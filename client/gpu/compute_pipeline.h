@@ -20,30 +20,24 @@
 #include <vector>
 
 #include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_handle.h"
 #include "server/base/status.h"
 
 namespace cvbar {
 
+// Move-only (VkOwned).
 class ComputePipeline {
  public:
-  ComputePipeline() = default;
-  ~ComputePipeline();
-  ComputePipeline(ComputePipeline&& other) noexcept;
-  ComputePipeline& operator=(ComputePipeline&& other) noexcept;
-  ComputePipeline(const ComputePipeline&) = delete;
-  ComputePipeline& operator=(const ComputePipeline&) = delete;
-
-  VkPipeline handle() const { return pipeline_; }
-  VkPipelineLayout layout() const { return layout_; }
-  VkDescriptorSetLayout set_layout() const { return set_layout_; }
+  VkPipeline handle() const { return pipeline_.get(); }
+  VkPipelineLayout layout() const { return layout_.get(); }
+  VkDescriptorSetLayout set_layout() const { return set_layout_.get(); }
 
  private:
   friend class ComputePipelineBuilder;
-  void Reset();
-  VkDevice device_ = VK_NULL_HANDLE;
-  VkDescriptorSetLayout set_layout_ = VK_NULL_HANDLE;
-  VkPipelineLayout layout_ = VK_NULL_HANDLE;
-  VkPipeline pipeline_ = VK_NULL_HANDLE;
+  // Creation order; destroyed in reverse.
+  VkOwned<VkDescriptorSetLayout, vkDestroyDescriptorSetLayout> set_layout_;
+  VkOwned<VkPipelineLayout, vkDestroyPipelineLayout> layout_;
+  VkOwned<VkPipeline, vkDestroyPipeline> pipeline_;
 };
 
 class ComputePipelineBuilder {

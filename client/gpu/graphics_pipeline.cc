@@ -8,50 +8,20 @@
 namespace cvbar {
 namespace {
 
-Result<VkShaderModule> LoadModule(VkDevice dev, const std::string& path) {
+using ShaderModule = VkOwned<VkShaderModule, vkDestroyShaderModule>;
+
+Result<ShaderModule> LoadModule(VkDevice dev, const std::string& path) {
   CVBAR_ASSIGN_OR_RETURN(const std::vector<uint32_t> code, ReadSpirvFile(path));
   VkShaderModuleCreateInfo info{};
   info.sType = VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO;
   info.codeSize = code.size() * sizeof(uint32_t);
   info.pCode = code.data();
-  VkShaderModule module = VK_NULL_HANDLE;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateShaderModule(dev, &info, nullptr, &module));
+  ShaderModule module;
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateShaderModule(dev, &info, nullptr, module.Receive(dev)));
   return module;
 }
 
 }  // namespace
-
-GraphicsPipeline::~GraphicsPipeline() { Reset(); }
-
-GraphicsPipeline::GraphicsPipeline(GraphicsPipeline&& other) noexcept { *this = std::move(other); }
-
-GraphicsPipeline& GraphicsPipeline::operator=(GraphicsPipeline&& other) noexcept {
-  if (this != &other) {
-    Reset();
-    device_ = other.device_;
-    render_pass_ = other.render_pass_;
-    set_layout_ = other.set_layout_;
-    layout_ = other.layout_;
-    pipeline_ = other.pipeline_;
-    other.render_pass_ = VK_NULL_HANDLE;
-    other.set_layout_ = VK_NULL_HANDLE;
-    other.layout_ = VK_NULL_HANDLE;
-    other.pipeline_ = VK_NULL_HANDLE;
-  }
-  return *this;
-}
-
-void GraphicsPipeline::Reset() {
-  if (device_ == VK_NULL_HANDLE) return;
-  if (pipeline_ != VK_NULL_HANDLE) vkDestroyPipeline(device_, pipeline_, nullptr);
-  if (layout_ != VK_NULL_HANDLE) vkDestroyPipelineLayout(device_, layout_, nullptr);
-  if (set_layout_ != VK_NULL_HANDLE) vkDestroyDescriptorSetLayout(device_, set_layout_, nullptr);
-  if (render_pass_ != VK_NULL_HANDLE) vkDestroyRenderPass(device_, render_pass_, nullptr);
-  pipeline_ = VK_NULL_HANDLE;
-  layout_ = VK_NULL_HANDLE;
-  set_layout_ = VK_NULL_HANDLE;
-  render_pass_ = VK_NULL_HANDLE;
-}
 
 GraphicsPipelineBuilder& GraphicsPipelineBuilder::VertexShaderFile(std::string path) {
   vertex_path_ = std::move(path);
@@ -98,7 +68,6 @@ GraphicsPipelineBuilder& GraphicsPipelineBuilder::ColorFormat(VkFormat format) {
 Result<GraphicsPipeline> GraphicsPipelineBuilder::Build() const {
   VkDevice dev = device_.handle();
   GraphicsPipeline p;
-  p.device_ = dev;
 
   // Render pass: one colour attachment, cleared (so its old contents and
   // layout do not matter) and left in GENERAL, where compute stages read and
@@ -141,25 +110,24 @@ Result<GraphicsPipeline> GraphicsPipelineBuilder::Build() const {
   rp.pSubpasses = &subpass;
   rp.dependencyCount = static_cast<uint32_t>(deps.size());
   rp.pDependencies = deps.data();
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateRenderPass(dev, &rp, nullptr, &p.render_pass_));
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateRenderPass(dev, &rp, nullptr, p.render_pass_.Receive(dev)));
 
   VkDescriptorSetLayoutCreateInfo set_info{};
   set_info.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO;
   set_info.bindingCount = static_cast<uint32_t>(bindings_.size());
   set_info.pBindings = bindings_.data();
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateDescriptorSetLayout(dev, &set_info, nullptr, &p.set_layout_));
+  CVBAR_VK_RETURN_IF_ERROR(
+      vkCreateDescriptorSetLayout(dev, &set_info, nullptr, p.set_layout_.Receive(dev)));
   VkPipelineLayoutCreateInfo layout_info{};
   layout_info.sType = VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO;
   layout_info.setLayoutCount = 1;
-  layout_info.pSetLayouts = &p.set_layout_;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreatePipelineLayout(dev, &layout_info, nullptr, &p.layout_));
+  layout_info.pSetLayouts = p.set_layout_.address();
+  CVBAR_VK_RETURN_IF_ERROR(
+      vkCreatePipelineLayout(dev, &layout_info, nullptr, p.layout_.Receive(dev)));
 
-  CVBAR_ASSIGN_OR_RETURN(VkShaderModule vs, LoadModule(dev, vertex_path_));
-  Result<VkShaderModule> fs = LoadModule(dev, fragment_path_);
-  if (!fs.ok()) {
-    vkDestroyShaderModule(dev, vs, nullptr);
-    return fs.status();
-  }
+  // Not needed past pipeline creation.
+  CVBAR_ASSIGN_OR_RETURN(const ShaderModule vs, LoadModule(dev, vertex_path_));
+  CVBAR_ASSIGN_OR_RETURN(const ShaderModule fs, LoadModule(dev, fragment_path_));
   VkSpecializationInfo spec{};
   spec.mapEntryCount = static_cast<uint32_t>(spec_entries_.size());
   spec.pMapEntries = spec_entries_.data();
@@ -172,9 +140,9 @@ Result<GraphicsPipeline> GraphicsPipelineBuilder::Build() const {
     s.pSpecializationInfo = spec_entries_.empty() ? nullptr : &spec;
   }
   stages[0].stage = VK_SHADER_STAGE_VERTEX_BIT;
-  stages[0].module = vs;
+  stages[0].module = vs.get();
   stages[1].stage = VK_SHADER_STAGE_FRAGMENT_BIT;
-  stages[1].module = *fs;
+  stages[1].module = fs.get();
 
   VkVertexInputBindingDescription vb{0, vertex_stride_, VK_VERTEX_INPUT_RATE_VERTEX};
   VkVertexInputAttributeDescription va{0, 0, VK_FORMAT_R32G32B32_SFLOAT, 0};
@@ -235,13 +203,11 @@ Result<GraphicsPipeline> GraphicsPipelineBuilder::Build() const {
   info.pMultisampleState = &multisample;
   info.pColorBlendState = &blend_state;
   info.pDynamicState = &dynamic_state;
-  info.layout = p.layout_;
-  info.renderPass = p.render_pass_;
+  info.layout = p.layout_.get();
+  info.renderPass = p.render_pass_.get();
   info.subpass = 0;
-  VkResult r = vkCreateGraphicsPipelines(dev, VK_NULL_HANDLE, 1, &info, nullptr, &p.pipeline_);
-  vkDestroyShaderModule(dev, vs, nullptr);
-  vkDestroyShaderModule(dev, *fs, nullptr);
-  CVBAR_RETURN_IF_ERROR(VkStatus(r, "vkCreateGraphicsPipelines"));
+  CVBAR_VK_RETURN_IF_ERROR(
+      vkCreateGraphicsPipelines(dev, VK_NULL_HANDLE, 1, &info, nullptr, p.pipeline_.Receive(dev)));
   return p;
 }
 

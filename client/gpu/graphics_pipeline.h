@@ -26,32 +26,26 @@
 #include <vector>
 
 #include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_handle.h"
 #include "server/base/status.h"
 
 namespace cvbar {
 
+// Move-only (VkOwned).
 class GraphicsPipeline {
  public:
-  GraphicsPipeline() = default;
-  ~GraphicsPipeline();
-  GraphicsPipeline(GraphicsPipeline&& other) noexcept;
-  GraphicsPipeline& operator=(GraphicsPipeline&& other) noexcept;
-  GraphicsPipeline(const GraphicsPipeline&) = delete;
-  GraphicsPipeline& operator=(const GraphicsPipeline&) = delete;
-
-  VkPipeline handle() const { return pipeline_; }
-  VkPipelineLayout layout() const { return layout_; }
-  VkDescriptorSetLayout set_layout() const { return set_layout_; }
-  VkRenderPass render_pass() const { return render_pass_; }
+  VkPipeline handle() const { return pipeline_.get(); }
+  VkPipelineLayout layout() const { return layout_.get(); }
+  VkDescriptorSetLayout set_layout() const { return set_layout_.get(); }
+  VkRenderPass render_pass() const { return render_pass_.get(); }
 
  private:
   friend class GraphicsPipelineBuilder;
-  void Reset();
-  VkDevice device_ = VK_NULL_HANDLE;
-  VkRenderPass render_pass_ = VK_NULL_HANDLE;
-  VkDescriptorSetLayout set_layout_ = VK_NULL_HANDLE;
-  VkPipelineLayout layout_ = VK_NULL_HANDLE;
-  VkPipeline pipeline_ = VK_NULL_HANDLE;
+  // Creation order; destroyed in reverse.
+  VkOwned<VkRenderPass, vkDestroyRenderPass> render_pass_;
+  VkOwned<VkDescriptorSetLayout, vkDestroyDescriptorSetLayout> set_layout_;
+  VkOwned<VkPipelineLayout, vkDestroyPipelineLayout> layout_;
+  VkOwned<VkPipeline, vkDestroyPipeline> pipeline_;
 };
 
 class GraphicsPipelineBuilder {

@@ -6,55 +6,24 @@
 
 namespace cvbar {
 
-VulkanBuffer::~VulkanBuffer() { Reset(); }
-
-VulkanBuffer::VulkanBuffer(VulkanBuffer&& other) noexcept { *this = std::move(other); }
-
-VulkanBuffer& VulkanBuffer::operator=(VulkanBuffer&& other) noexcept {
-  if (this != &other) {
-    Reset();
-    device_ = other.device_;
-    buffer_ = other.buffer_;
-    memory_ = other.memory_;
-    size_ = other.size_;
-    mapped_ = other.mapped_;
-    coherent_ = other.coherent_;
-    other.buffer_ = VK_NULL_HANDLE;
-    other.memory_ = VK_NULL_HANDLE;
-    other.mapped_ = nullptr;
-  }
-  return *this;
-}
-
-void VulkanBuffer::Reset() {
-  if (device_ == VK_NULL_HANDLE) return;
-  if (buffer_ != VK_NULL_HANDLE) vkDestroyBuffer(device_, buffer_, nullptr);
-  if (memory_ != VK_NULL_HANDLE) {
-    if (mapped_) vkUnmapMemory(device_, memory_);
-    vkFreeMemory(device_, memory_, nullptr);
-  }
-  buffer_ = VK_NULL_HANDLE;
-  memory_ = VK_NULL_HANDLE;
-  mapped_ = nullptr;
-}
-
 Status VulkanBuffer::InvalidateForHost() const {
-  if (coherent_ || mapped_ == nullptr) return OkStatus();
+  if (coherent_ || mapped() == nullptr) return OkStatus();
   VkMappedMemoryRange range{};
   range.sType = VK_STRUCTURE_TYPE_MAPPED_MEMORY_RANGE;
-  range.memory = memory_;
+  range.memory = memory_.get();
   range.size = VK_WHOLE_SIZE;
-  return VkStatus(vkInvalidateMappedMemoryRanges(device_, 1, &range),
+  return VkStatus(vkInvalidateMappedMemoryRanges(memory_.parent(), 1, &range),
                   "vkInvalidateMappedMemoryRanges");
 }
 
 Status VulkanBuffer::FlushForDevice() const {
-  if (coherent_ || mapped_ == nullptr) return OkStatus();
+  if (coherent_ || mapped() == nullptr) return OkStatus();
   VkMappedMemoryRange range{};
   range.sType = VK_STRUCTURE_TYPE_MAPPED_MEMORY_RANGE;
-  range.memory = memory_;
+  range.memory = memory_.get();
   range.size = VK_WHOLE_SIZE;
-  return VkStatus(vkFlushMappedMemoryRanges(device_, 1, &range), "vkFlushMappedMemoryRanges");
+  return VkStatus(vkFlushMappedMemoryRanges(memory_.parent(), 1, &range),
+                  "vkFlushMappedMemoryRanges");
 }
 
 Status VulkanBuffer::Upload(const VulkanDevice& device, const void* data, size_t bytes) {
@@ -62,8 +31,8 @@ Status VulkanBuffer::Upload(const VulkanDevice& device, const void* data, size_t
     return OutOfRange("buffer upload of " + std::to_string(bytes) + " bytes into " +
                       std::to_string(size_));
   }
-  if (mapped_) {
-    std::memcpy(mapped_, data, bytes);
+  if (mapped()) {
+    std::memcpy(mapped(), data, bytes);
     return FlushForDevice();
   }
   CVBAR_ASSIGN_OR_RETURN(VulkanBuffer staging, VulkanBufferBuilder(device)
@@ -75,7 +44,7 @@ Status VulkanBuffer::Upload(const VulkanDevice& device, const void* data, size_t
   CVBAR_RETURN_IF_ERROR(staging.FlushForDevice());
   return device.SubmitAndWait([&](VkCommandBuffer cmd) {
     VkBufferCopy copy{0, 0, bytes};
-    vkCmdCopyBuffer(cmd, staging.handle(), buffer_, 1, &copy);
+    vkCmdCopyBuffer(cmd, staging.handle(), buffer_.get(), 1, &copy);
   });
 }
 
@@ -99,17 +68,16 @@ Result<VulkanBuffer> VulkanBufferBuilder::Build() const {
   CVBAR_CHECK(size_ > 0);
   VkDevice dev = device_.handle();
   VulkanBuffer buffer;
-  buffer.device_ = dev;
   buffer.size_ = size_;
   VkBufferCreateInfo info{};
   info.sType = VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO;
   info.size = size_;
   info.usage = usage_ | (host_visible_ ? 0 : VK_BUFFER_USAGE_TRANSFER_DST_BIT);
   info.sharingMode = VK_SHARING_MODE_EXCLUSIVE;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateBuffer(dev, &info, nullptr, &buffer.buffer_));
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateBuffer(dev, &info, nullptr, buffer.buffer_.Receive(dev)));
 
   VkMemoryRequirements req;
-  vkGetBufferMemoryRequirements(dev, buffer.buffer_, &req);
+  vkGetBufferMemoryRequirements(dev, buffer.buffer_.get(), &req);
   VkMemoryPropertyFlags required =
       host_visible_ ? VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT : VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT;
   VkMemoryPropertyFlags preferred =
@@ -122,15 +90,15 @@ Result<VulkanBuffer> VulkanBufferBuilder::Build() const {
   alloc.sType = VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO;
   alloc.allocationSize = req.size;
   alloc.memoryTypeIndex = type;
-  CVBAR_VK_RETURN_IF_ERROR(vkAllocateMemory(dev, &alloc, nullptr, &buffer.memory_));
-  CVBAR_VK_RETURN_IF_ERROR(vkBindBufferMemory(dev, buffer.buffer_, buffer.memory_, 0));
+  CVBAR_VK_RETURN_IF_ERROR(vkAllocateMemory(dev, &alloc, nullptr, buffer.memory_.Receive(dev)));
+  CVBAR_VK_RETURN_IF_ERROR(vkBindBufferMemory(dev, buffer.buffer_.get(), buffer.memory_.get(), 0));
   if (host_visible_) {
     VkPhysicalDeviceMemoryProperties mem;
     vkGetPhysicalDeviceMemoryProperties(device_.physical(), &mem);
     buffer.coherent_ =
         (mem.memoryTypes[type].propertyFlags & VK_MEMORY_PROPERTY_HOST_COHERENT_BIT) != 0;
     CVBAR_VK_RETURN_IF_ERROR(
-        vkMapMemory(dev, buffer.memory_, 0, VK_WHOLE_SIZE, 0, &buffer.mapped_));
+        vkMapMemory(dev, buffer.memory_.get(), 0, VK_WHOLE_SIZE, 0, &buffer.mapped_));
   }
   return buffer;
 }

@@ -17,23 +17,18 @@
 #include <cstddef>
 
 #include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_handle.h"
 #include "server/base/status.h"
 
 namespace cvbar {
 
+// Move-only (VkOwned); a moved-from buffer has no handle and maps nothing.
 class VulkanBuffer {
  public:
-  VulkanBuffer() = default;
-  ~VulkanBuffer();
-  VulkanBuffer(VulkanBuffer&& other) noexcept;
-  VulkanBuffer& operator=(VulkanBuffer&& other) noexcept;
-  VulkanBuffer(const VulkanBuffer&) = delete;
-  VulkanBuffer& operator=(const VulkanBuffer&) = delete;
-
-  VkBuffer handle() const { return buffer_; }
+  VkBuffer handle() const { return buffer_.get(); }
   VkDeviceSize size() const { return size_; }
   // Persistently mapped pointer; nullptr for device-local buffers.
-  void* mapped() const { return mapped_; }
+  void* mapped() const { return memory_ ? mapped_ : nullptr; }
   // Makes device writes visible to the host for non-coherent memory (no-op
   // when coherent). Call after the fence that ends the writes.
   Status InvalidateForHost() const;
@@ -45,12 +40,11 @@ class VulkanBuffer {
 
  private:
   friend class VulkanBufferBuilder;
-  void Reset();
-  VkDevice device_ = VK_NULL_HANDLE;
-  VkBuffer buffer_ = VK_NULL_HANDLE;
-  VkDeviceMemory memory_ = VK_NULL_HANDLE;
+  // Creation order; freeing the memory also unmaps it.
+  VkOwned<VkDeviceMemory, vkFreeMemory> memory_;
+  VkOwned<VkBuffer, vkDestroyBuffer> buffer_;
   VkDeviceSize size_ = 0;
-  void* mapped_ = nullptr;
+  void* mapped_ = nullptr;  // meaningful while memory_ holds the memory
   bool coherent_ = true;
 };
 

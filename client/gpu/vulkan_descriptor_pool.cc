@@ -4,32 +4,14 @@
 
 namespace cvbar {
 
-VulkanDescriptorPool::~VulkanDescriptorPool() {
-  if (pool_ != VK_NULL_HANDLE) vkDestroyDescriptorPool(device_, pool_, nullptr);
-}
-
-VulkanDescriptorPool::VulkanDescriptorPool(VulkanDescriptorPool&& other) noexcept {
-  *this = std::move(other);
-}
-
-VulkanDescriptorPool& VulkanDescriptorPool::operator=(VulkanDescriptorPool&& other) noexcept {
-  if (this != &other) {
-    if (pool_ != VK_NULL_HANDLE) vkDestroyDescriptorPool(device_, pool_, nullptr);
-    device_ = other.device_;
-    pool_ = other.pool_;
-    other.pool_ = VK_NULL_HANDLE;
-  }
-  return *this;
-}
-
 Result<VkDescriptorSet> VulkanDescriptorPool::Allocate(VkDescriptorSetLayout layout) {
   VkDescriptorSetAllocateInfo info{};
   info.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_ALLOCATE_INFO;
-  info.descriptorPool = pool_;
+  info.descriptorPool = pool_.get();
   info.descriptorSetCount = 1;
   info.pSetLayouts = &layout;
   VkDescriptorSet set = VK_NULL_HANDLE;
-  CVBAR_VK_RETURN_IF_ERROR(vkAllocateDescriptorSets(device_, &info, &set));
+  CVBAR_VK_RETURN_IF_ERROR(vkAllocateDescriptorSets(pool_.parent(), &info, &set));
   return set;
 }
 
@@ -52,8 +34,8 @@ Result<VulkanDescriptorPool> VulkanDescriptorPoolBuilder::Build() const {
   info.poolSizeCount = static_cast<uint32_t>(sizes_.size());
   info.pPoolSizes = sizes_.data();
   VulkanDescriptorPool pool;
-  pool.device_ = device_.handle();
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateDescriptorPool(device_.handle(), &info, nullptr, &pool.pool_));
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateDescriptorPool(device_.handle(), &info, nullptr,
+                                                  pool.pool_.Receive(device_.handle())));
   return pool;
 }
 

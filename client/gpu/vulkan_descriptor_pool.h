@@ -17,27 +17,21 @@
 #include <vector>
 
 #include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_handle.h"
 #include "server/base/status.h"
 
 namespace cvbar {
 
+// Move-only (VkOwned).
 class VulkanDescriptorPool {
  public:
-  VulkanDescriptorPool() = default;
-  ~VulkanDescriptorPool();
-  VulkanDescriptorPool(VulkanDescriptorPool&& other) noexcept;
-  VulkanDescriptorPool& operator=(VulkanDescriptorPool&& other) noexcept;
-  VulkanDescriptorPool(const VulkanDescriptorPool&) = delete;
-  VulkanDescriptorPool& operator=(const VulkanDescriptorPool&) = delete;
-
-  VkDescriptorPool handle() const { return pool_; }
+  VkDescriptorPool handle() const { return pool_.get(); }
   // kResourceExhausted when the pool's capacity is used up.
   Result<VkDescriptorSet> Allocate(VkDescriptorSetLayout layout);
 
  private:
   friend class VulkanDescriptorPoolBuilder;
-  VkDevice device_ = VK_NULL_HANDLE;
-  VkDescriptorPool pool_ = VK_NULL_HANDLE;
+  VkOwned<VkDescriptorPool, vkDestroyDescriptorPool> pool_;
 };
 
 class VulkanDescriptorPoolBuilder {

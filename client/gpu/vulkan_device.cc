@@ -110,37 +110,6 @@ std::string FormatPhysicalDevices(const std::vector<PhysicalDeviceInfo>& devices
   return s;
 }
 
-VulkanDevice::~VulkanDevice() { Reset(); }
-
-VulkanDevice::VulkanDevice(VulkanDevice&& other) noexcept { *this = std::move(other); }
-
-VulkanDevice& VulkanDevice::operator=(VulkanDevice&& other) noexcept {
-  if (this != &other) {
-    Reset();
-    physical_ = other.physical_;
-    device_ = other.device_;
-    queue_ = other.queue_;
-    queue_family_ = other.queue_family_;
-    command_pool_ = other.command_pool_;
-    properties_ = other.properties_;
-    memory_ = other.memory_;
-    name_ = std::move(other.name_);
-    other.device_ = VK_NULL_HANDLE;
-    other.command_pool_ = VK_NULL_HANDLE;
-  }
-  return *this;
-}
-
-void VulkanDevice::Reset() {
-  if (device_ != VK_NULL_HANDLE) {
-    vkDeviceWaitIdle(device_);
-    if (command_pool_ != VK_NULL_HANDLE) vkDestroyCommandPool(device_, command_pool_, nullptr);
-    vkDestroyDevice(device_, nullptr);
-  }
-  device_ = VK_NULL_HANDLE;
-  command_pool_ = VK_NULL_HANDLE;
-}
-
 Result<uint32_t> VulkanDevice::FindMemoryType(uint32_t type_bits, VkMemoryPropertyFlags required,
                                               VkMemoryPropertyFlags preferred) const {
   int found = -1;
@@ -158,18 +127,18 @@ Result<uint32_t> VulkanDevice::FindMemoryType(uint32_t type_bits, VkMemoryProper
 Status VulkanDevice::CreateCommandBufferAndFence(VkCommandBuffer* cmd, VkFence* fence) const {
   VkCommandBufferAllocateInfo alloc{};
   alloc.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO;
-  alloc.commandPool = command_pool_;
+  alloc.commandPool = command_pool_.get();
   alloc.level = VK_COMMAND_BUFFER_LEVEL_PRIMARY;
   alloc.commandBufferCount = 1;
-  CVBAR_VK_RETURN_IF_ERROR(vkAllocateCommandBuffers(device_, &alloc, cmd));
+  CVBAR_VK_RETURN_IF_ERROR(vkAllocateCommandBuffers(handle(), &alloc, cmd));
   VkFenceCreateInfo info{};
   info.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateFence(device_, &info, nullptr, fence));
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateFence(handle(), &info, nullptr, fence));
   return OkStatus();
 }
 
 Status VulkanDevice::Submit(VkCommandBuffer cmd, VkFence fence) const {
-  CVBAR_VK_RETURN_IF_ERROR(vkResetFences(device_, 1, &fence));
+  CVBAR_VK_RETURN_IF_ERROR(vkResetFences(handle(), 1, &fence));
   VkSubmitInfo submit{};
   submit.sType = VK_STRUCTURE_TYPE_SUBMIT_INFO;
   submit.commandBufferCount = 1;
@@ -179,46 +148,37 @@ Status VulkanDevice::Submit(VkCommandBuffer cmd, VkFence fence) const {
 }
 
 Status VulkanDevice::SubmitAndWait(const std::function<void(VkCommandBuffer)>& record) const {
+  const VkDevice dev = handle();
   VkCommandBufferAllocateInfo alloc{};
   alloc.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO;
-  alloc.commandPool = command_pool_;
+  alloc.commandPool = command_pool_.get();
   alloc.level = VK_COMMAND_BUFFER_LEVEL_PRIMARY;
   alloc.commandBufferCount = 1;
-  VkCommandBuffer cmd = VK_NULL_HANDLE;
-  CVBAR_VK_RETURN_IF_ERROR(vkAllocateCommandBuffers(device_, &alloc, &cmd));
-  VkFence fence = VK_NULL_HANDLE;
-  auto cleanup = [&] {
-    if (fence != VK_NULL_HANDLE) vkDestroyFence(device_, fence, nullptr);
-    vkFreeCommandBuffers(device_, command_pool_, 1, &cmd);
-  };
+  // Freed on every return, the fence first.
+  VkOwned<VkCommandBuffer, FreeCommandBuffer> cmd;
+  VkOwned<VkFence, vkDestroyFence> fence;
+  CVBAR_VK_RETURN_IF_ERROR(
+      vkAllocateCommandBuffers(dev, &alloc, cmd.Receive({dev, command_pool_.get()})));
   VkCommandBufferBeginInfo begin{};
   begin.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO;
   begin.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT;
-  Status s = VkStatus(vkBeginCommandBuffer(cmd, &begin), "vkBeginCommandBuffer");
-  if (s.ok()) {
-    record(cmd);
-    s = VkStatus(vkEndCommandBuffer(cmd), "vkEndCommandBuffer");
-  }
-  if (s.ok()) {
-    VkFenceCreateInfo fi{};
-    fi.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO;
-    s = VkStatus(vkCreateFence(device_, &fi, nullptr, &fence), "vkCreateFence");
-  }
-  if (s.ok()) {
-    VkSubmitInfo submit{};
-    submit.sType = VK_STRUCTURE_TYPE_SUBMIT_INFO;
-    submit.commandBufferCount = 1;
-    submit.pCommandBuffers = &cmd;
-    s = VkStatus(vkQueueSubmit(queue_, 1, &submit, fence), "vkQueueSubmit");
-  }
-  if (s.ok())
-    s = VkStatus(vkWaitForFences(device_, 1, &fence, VK_TRUE, UINT64_MAX), "vkWaitForFences");
-  cleanup();
-  return s;
+  CVBAR_VK_RETURN_IF_ERROR(vkBeginCommandBuffer(cmd.get(), &begin));
+  record(cmd.get());
+  CVBAR_VK_RETURN_IF_ERROR(vkEndCommandBuffer(cmd.get()));
+  VkFenceCreateInfo fi{};
+  fi.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO;
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateFence(dev, &fi, nullptr, fence.Receive(dev)));
+  VkSubmitInfo submit{};
+  submit.sType = VK_STRUCTURE_TYPE_SUBMIT_INFO;
+  submit.commandBufferCount = 1;
+  submit.pCommandBuffers = cmd.address();
+  CVBAR_VK_RETURN_IF_ERROR(vkQueueSubmit(queue_, 1, &submit, fence.get()));
+  CVBAR_VK_RETURN_IF_ERROR(vkWaitForFences(dev, 1, fence.address(), VK_TRUE, UINT64_MAX));
+  return OkStatus();
 }
 
 void VulkanDevice::WaitIdle() const {
-  if (device_ != VK_NULL_HANDLE) vkDeviceWaitIdle(device_);
+  if (device_) vkDeviceWaitIdle(device_.get());
 }
 
 VulkanDeviceBuilder::VulkanDeviceBuilder(const VulkanInstance& instance)
@@ -317,16 +277,16 @@ Result<VulkanDevice> VulkanDeviceBuilder::Build() const {
   info.queueCreateInfoCount = 1;
   info.pQueueCreateInfos = &queue;
   info.pEnabledFeatures = &features;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateDevice(best, &info, nullptr, &device.device_));
-  vkGetDeviceQueue(device.device_, device.queue_family_, 0, &device.queue_);
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateDevice(best, &info, nullptr, device.device_.Receive()));
+  vkGetDeviceQueue(device.handle(), device.queue_family_, 0, &device.queue_);
 
   VkCommandPoolCreateInfo pool{};
 
   pool.sType = VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO;
   pool.flags = VK_COMMAND_POOL_CREATE_RESET_COMMAND_BUFFER_BIT;
   pool.queueFamilyIndex = device.queue_family_;
-  CVBAR_VK_RETURN_IF_ERROR(
-      vkCreateCommandPool(device.device_, &pool, nullptr, &device.command_pool_));
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateCommandPool(device.handle(), &pool, nullptr,
+                                               device.command_pool_.Receive(device.handle())));
   CVBAR_LOG(kInfo, "render", "Vulkan device: %s (queue family %u)", device.name_.c_str(),
             device.queue_family_);
   return device;

@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "client/gpu/vulkan_handle.h"
 #include "client/gpu/vulkan_instance.h"
 #include "server/base/status.h"
 
@@ -29,17 +30,19 @@ namespace cvbar {
 class VulkanDevice {
  public:
   VulkanDevice() = default;
-  ~VulkanDevice();
-  VulkanDevice(VulkanDevice&& other) noexcept;
-  VulkanDevice& operator=(VulkanDevice&& other) noexcept;
-  VulkanDevice(const VulkanDevice&) = delete;
-  VulkanDevice& operator=(const VulkanDevice&) = delete;
+  // Waits for the queue to go idle, then destroys the pool and the device.
+  ~VulkanDevice() { WaitIdle(); }
+  VulkanDevice(VulkanDevice&& other) noexcept = default;
+  // The pool goes before its device (MoveAssignByRebuild).
+  VulkanDevice& operator=(VulkanDevice&& other) noexcept {
+    return MoveAssignByRebuild(*this, std::move(other));
+  }
 
-  VkDevice handle() const { return device_; }
+  VkDevice handle() const { return device_.get(); }
   VkPhysicalDevice physical() const { return physical_; }
   VkQueue queue() const { return queue_; }
   uint32_t queue_family() const { return queue_family_; }
-  VkCommandPool command_pool() const { return command_pool_; }
+  VkCommandPool command_pool() const { return command_pool_.get(); }
   const VkPhysicalDeviceProperties& properties() const { return properties_; }
   const std::string& name() const { return name_; }
   bool is_cpu() const { return properties_.deviceType == VK_PHYSICAL_DEVICE_TYPE_CPU; }
@@ -67,12 +70,11 @@ class VulkanDevice {
 
  private:
   friend class VulkanDeviceBuilder;
-  void Reset();
   VkPhysicalDevice physical_ = VK_NULL_HANDLE;
-  VkDevice device_ = VK_NULL_HANDLE;
+  VkOwned<VkDevice, vkDestroyDevice> device_;
   VkQueue queue_ = VK_NULL_HANDLE;
   uint32_t queue_family_ = 0;
-  VkCommandPool command_pool_ = VK_NULL_HANDLE;
+  VkOwned<VkCommandPool, vkDestroyCommandPool> command_pool_;  // after device_: destroyed first
   VkPhysicalDeviceProperties properties_{};
   VkPhysicalDeviceMemoryProperties memory_{};
   std::string name_;

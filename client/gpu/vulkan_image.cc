@@ -44,38 +44,6 @@ const char* FormatName(VkFormat format) {
 
 }  // namespace
 
-VulkanImage::~VulkanImage() { Reset(); }
-
-VulkanImage::VulkanImage(VulkanImage&& other) noexcept { *this = std::move(other); }
-
-VulkanImage& VulkanImage::operator=(VulkanImage&& other) noexcept {
-  if (this != &other) {
-    Reset();
-    device_ = other.device_;
-    image_ = other.image_;
-    memory_ = other.memory_;
-    view_ = other.view_;
-    format_ = other.format_;
-    extent_ = other.extent_;
-    texel_bytes_ = other.texel_bytes_;
-    layout_ = other.layout_;
-    other.image_ = VK_NULL_HANDLE;
-    other.memory_ = VK_NULL_HANDLE;
-    other.view_ = VK_NULL_HANDLE;
-  }
-  return *this;
-}
-
-void VulkanImage::Reset() {
-  if (device_ == VK_NULL_HANDLE) return;
-  if (view_ != VK_NULL_HANDLE) vkDestroyImageView(device_, view_, nullptr);
-  if (image_ != VK_NULL_HANDLE) vkDestroyImage(device_, image_, nullptr);
-  if (memory_ != VK_NULL_HANDLE) vkFreeMemory(device_, memory_, nullptr);
-  view_ = VK_NULL_HANDLE;
-  image_ = VK_NULL_HANDLE;
-  memory_ = VK_NULL_HANDLE;
-}
-
 void VulkanImage::RecordBarrier(VkCommandBuffer cmd, VkImageLayout old_layout,
                                 VkImageLayout new_layout, VkPipelineStageFlags src_stage,
                                 VkAccessFlags src_access, VkPipelineStageFlags dst_stage,
@@ -88,7 +56,7 @@ void VulkanImage::RecordBarrier(VkCommandBuffer cmd, VkImageLayout old_layout,
   b.dstAccessMask = dst_access;
   b.srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
   b.dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
-  b.image = image_;
+  b.image = image_.get();
   b.subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
   vkCmdPipelineBarrier(cmd, src_stage, dst_stage, 0, 0, nullptr, 0, nullptr, 1, &b);
 }
@@ -113,8 +81,8 @@ Status VulkanImage::Upload(const VulkanDevice& device, const void* data, size_t 
     VkBufferImageCopy copy{};
     copy.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
     copy.imageExtent = extent_;
-    vkCmdCopyBufferToImage(cmd, staging.handle(), image_, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1,
-                           &copy);
+    vkCmdCopyBufferToImage(cmd, staging.handle(), image_.get(),
+                           VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &copy);
     RecordBarrier(cmd, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
                   VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, VK_PIPELINE_STAGE_TRANSFER_BIT,
                   VK_ACCESS_TRANSFER_WRITE_BIT, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
@@ -185,7 +153,6 @@ Result<VulkanImage> VulkanImageBuilder::Build() const {
 
   VkDevice dev = device_.handle();
   VulkanImage image;
-  image.device_ = dev;
   image.format_ = format_;
   image.extent_ = extent_;
   image.texel_bytes_ = TexelBytes(format_);
@@ -203,10 +170,10 @@ Result<VulkanImage> VulkanImageBuilder::Build() const {
   info.usage = usage;
   info.sharingMode = VK_SHARING_MODE_EXCLUSIVE;
   info.initialLayout = VK_IMAGE_LAYOUT_UNDEFINED;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateImage(dev, &info, nullptr, &image.image_));
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateImage(dev, &info, nullptr, image.image_.Receive(dev)));
 
   VkMemoryRequirements req;
-  vkGetImageMemoryRequirements(dev, image.image_, &req);
+  vkGetImageMemoryRequirements(dev, image.image_.get(), &req);
   CVBAR_ASSIGN_OR_RETURN(
       uint32_t type,
       device_.FindMemoryType(req.memoryTypeBits, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT));
@@ -214,17 +181,17 @@ Result<VulkanImage> VulkanImageBuilder::Build() const {
   alloc.sType = VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO;
   alloc.allocationSize = req.size;
   alloc.memoryTypeIndex = type;
-  CVBAR_VK_RETURN_IF_ERROR(vkAllocateMemory(dev, &alloc, nullptr, &image.memory_));
-  CVBAR_VK_RETURN_IF_ERROR(vkBindImageMemory(dev, image.image_, image.memory_, 0));
+  CVBAR_VK_RETURN_IF_ERROR(vkAllocateMemory(dev, &alloc, nullptr, image.memory_.Receive(dev)));
+  CVBAR_VK_RETURN_IF_ERROR(vkBindImageMemory(dev, image.image_.get(), image.memory_.get(), 0));
 
   VkImageViewCreateInfo view{};
 
   view.sType = VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO;
-  view.image = image.image_;
+  view.image = image.image_.get();
   view.viewType = is_3d ? VK_IMAGE_VIEW_TYPE_3D : VK_IMAGE_VIEW_TYPE_2D;
   view.format = format_;
   view.subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateImageView(dev, &view, nullptr, &image.view_));
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateImageView(dev, &view, nullptr, image.view_.Receive(dev)));
   return image;
 }
 

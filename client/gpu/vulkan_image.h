@@ -18,21 +18,16 @@
 #include <cstddef>
 
 #include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_handle.h"
 #include "server/base/status.h"
 
 namespace cvbar {
 
+// Move-only (VkOwned).
 class VulkanImage {
  public:
-  VulkanImage() = default;
-  ~VulkanImage();
-  VulkanImage(VulkanImage&& other) noexcept;
-  VulkanImage& operator=(VulkanImage&& other) noexcept;
-  VulkanImage(const VulkanImage&) = delete;
-  VulkanImage& operator=(const VulkanImage&) = delete;
-
-  VkImage handle() const { return image_; }
-  VkImageView view() const { return view_; }
+  VkImage handle() const { return image_.get(); }
+  VkImageView view() const { return view_.get(); }
   VkFormat format() const { return format_; }
   VkExtent3D extent() const { return extent_; }
   VkImageLayout layout() const { return layout_; }
@@ -51,11 +46,10 @@ class VulkanImage {
 
  private:
   friend class VulkanImageBuilder;
-  void Reset();
-  VkDevice device_ = VK_NULL_HANDLE;
-  VkImage image_ = VK_NULL_HANDLE;
-  VkDeviceMemory memory_ = VK_NULL_HANDLE;
-  VkImageView view_ = VK_NULL_HANDLE;
+  // Destroyed in reverse: view, image, memory.
+  VkOwned<VkDeviceMemory, vkFreeMemory> memory_;
+  VkOwned<VkImage, vkDestroyImage> image_;
+  VkOwned<VkImageView, vkDestroyImageView> view_;
   VkFormat format_ = VK_FORMAT_UNDEFINED;
   VkExtent3D extent_{0, 0, 0};
   uint32_t texel_bytes_ = 0;

@@ -58,35 +58,6 @@ bool HasLayer(const char* name) {
 
 uint64_t VulkanInstance::validation_errors() { return g_validation_errors.load(); }
 
-VulkanInstance::~VulkanInstance() { Reset(); }
-
-VulkanInstance::VulkanInstance(VulkanInstance&& other) noexcept { *this = std::move(other); }
-
-VulkanInstance& VulkanInstance::operator=(VulkanInstance&& other) noexcept {
-  if (this != &other) {
-    Reset();
-    instance_ = other.instance_;
-    messenger_ = other.messenger_;
-    api_version_ = other.api_version_;
-    other.instance_ = VK_NULL_HANDLE;
-    other.messenger_ = VK_NULL_HANDLE;
-  }
-  return *this;
-}
-
-void VulkanInstance::Reset() {
-  if (messenger_ != VK_NULL_HANDLE) {
-    auto destroy = reinterpret_cast<PFN_vkDestroyDebugUtilsMessengerEXT>(
-        vkGetInstanceProcAddr(instance_, "vkDestroyDebugUtilsMessengerEXT"));
-    if (destroy) destroy(instance_, messenger_, nullptr);
-    messenger_ = VK_NULL_HANDLE;
-  }
-  if (instance_ != VK_NULL_HANDLE) {
-    vkDestroyInstance(instance_, nullptr);
-    instance_ = VK_NULL_HANDLE;
-  }
-}
-
 VulkanInstanceBuilder::VulkanInstanceBuilder() {
   const char* env = std::getenv("CVBAR_VK_VALIDATION");
   strict_ = env != nullptr && std::strcmp(env, "strict") == 0;
@@ -164,7 +135,7 @@ Result<VulkanInstance> VulkanInstanceBuilder::Build() const {
 
   VulkanInstance instance;
   instance.api_version_ = api_version_;
-  VkResult r = vkCreateInstance(&info, nullptr, &instance.instance_);
+  VkResult r = vkCreateInstance(&info, nullptr, instance.instance_.Receive());
   if (r != VK_SUCCESS) {
     return Unavailable(std::string("no Vulkan driver: vkCreateInstance: ") +
                        (VkResultName(r) ? VkResultName(r) : "error"));
@@ -180,11 +151,12 @@ Result<VulkanInstance> VulkanInstanceBuilder::Build() const {
                     VK_DEBUG_UTILS_MESSAGE_TYPE_PERFORMANCE_BIT_EXT;
     m.pfnUserCallback = DebugCallback;
     auto create = reinterpret_cast<PFN_vkCreateDebugUtilsMessengerEXT>(
-        vkGetInstanceProcAddr(instance.instance_, "vkCreateDebugUtilsMessengerEXT"));
+        vkGetInstanceProcAddr(instance.handle(), "vkCreateDebugUtilsMessengerEXT"));
     if (create) {
-      CVBAR_VK_RETURN_IF_ERROR(create(instance.instance_, &m, nullptr, &instance.messenger_));
+      CVBAR_VK_RETURN_IF_ERROR(
+          create(instance.handle(), &m, nullptr, instance.messenger_.Receive(instance.handle())));
     }
-    if (strict_ && instance.messenger_ == VK_NULL_HANDLE) {
+    if (strict_ && !instance.messenger_) {
       return FailedPrecondition(
           "CVBAR_VK_VALIDATION=strict: no VK_EXT_debug_utils messenger to count errors with");
     }

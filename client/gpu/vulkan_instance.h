@@ -28,6 +28,7 @@
 #include <cstdint>
 #include <string>
 
+#include "client/gpu/vulkan_handle.h"
 #include "server/base/status.h"
 
 namespace cvbar {
@@ -35,24 +36,23 @@ namespace cvbar {
 class VulkanInstance {
  public:
   VulkanInstance() = default;
-  ~VulkanInstance();
-  VulkanInstance(VulkanInstance&& other) noexcept;
-  VulkanInstance& operator=(VulkanInstance&& other) noexcept;
-  VulkanInstance(const VulkanInstance&) = delete;
-  VulkanInstance& operator=(const VulkanInstance&) = delete;
+  VulkanInstance(VulkanInstance&& other) noexcept = default;
+  // The messenger goes before its instance (MoveAssignByRebuild).
+  VulkanInstance& operator=(VulkanInstance&& other) noexcept {
+    return MoveAssignByRebuild(*this, std::move(other));
+  }
 
-  VkInstance handle() const { return instance_; }
+  VkInstance handle() const { return instance_.get(); }
   uint32_t api_version() const { return api_version_; }
-  bool validation_enabled() const { return messenger_ != VK_NULL_HANDLE; }
+  bool validation_enabled() const { return static_cast<bool>(messenger_); }
   // ERROR-severity messages of every validating instance of this process
   // so far (0 without validation).
   static uint64_t validation_errors();
 
  private:
   friend class VulkanInstanceBuilder;
-  void Reset();
-  VkInstance instance_ = VK_NULL_HANDLE;
-  VkDebugUtilsMessengerEXT messenger_ = VK_NULL_HANDLE;
+  VkOwned<VkInstance, vkDestroyInstance> instance_;
+  VkOwned<VkDebugUtilsMessengerEXT, DestroyDebugMessenger> messenger_;  // destroyed first
   uint32_t api_version_ = 0;
 };
 

@@ -4,22 +4,6 @@
 
 namespace cvbar {
 
-VulkanSampler::~VulkanSampler() {
-  if (sampler_ != VK_NULL_HANDLE) vkDestroySampler(device_, sampler_, nullptr);
-}
-
-VulkanSampler::VulkanSampler(VulkanSampler&& other) noexcept { *this = std::move(other); }
-
-VulkanSampler& VulkanSampler::operator=(VulkanSampler&& other) noexcept {
-  if (this != &other) {
-    if (sampler_ != VK_NULL_HANDLE) vkDestroySampler(device_, sampler_, nullptr);
-    device_ = other.device_;
-    sampler_ = other.sampler_;
-    other.sampler_ = VK_NULL_HANDLE;
-  }
-  return *this;
-}
-
 VulkanSamplerBuilder& VulkanSamplerBuilder::Linear(bool linear) {
   linear_ = linear;
   return *this;
@@ -36,8 +20,8 @@ Result<VulkanSampler> VulkanSamplerBuilder::Build() const {
   info.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE;
   info.maxLod = 0.0f;
   VulkanSampler sampler;
-  sampler.device_ = device_.handle();
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateSampler(device_.handle(), &info, nullptr, &sampler.sampler_));
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateSampler(device_.handle(), &info, nullptr,
+                                           sampler.sampler_.Receive(device_.handle())));
   return sampler;
 }
 

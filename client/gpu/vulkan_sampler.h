@@ -11,25 +11,19 @@
 #include <vulkan/vulkan.h>
 
 #include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_handle.h"
 #include "server/base/status.h"
 
 namespace cvbar {
 
+// Move-only (VkOwned).
 class VulkanSampler {
  public:
-  VulkanSampler() = default;
-  ~VulkanSampler();
-  VulkanSampler(VulkanSampler&& other) noexcept;
-  VulkanSampler& operator=(VulkanSampler&& other) noexcept;
-  VulkanSampler(const VulkanSampler&) = delete;
-  VulkanSampler& operator=(const VulkanSampler&) = delete;
-
-  VkSampler handle() const { return sampler_; }
+  VkSampler handle() const { return sampler_.get(); }
 
  private:
   friend class VulkanSamplerBuilder;
-  VkDevice device_ = VK_NULL_HANDLE;
-  VkSampler sampler_ = VK_NULL_HANDLE;
+  VkOwned<VkSampler, vkDestroySampler> sampler_;
 };
 
 class VulkanSamplerBuilder {
