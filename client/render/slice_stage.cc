@@ -210,22 +210,6 @@ Result<std::unique_ptr<SliceStage>> SliceStage::Create(const VulkanDevice& devic
   return stage;
 }
 
-SliceStage::~SliceStage() {
-  for (PerViewport& pv : viewports_) Release(pv);
-}
-
-void SliceStage::Release(PerViewport& pv) {
-  VkDevice dev = device_.handle();
-  if (pv.framebuffer != VK_NULL_HANDLE) vkDestroyFramebuffer(dev, pv.framebuffer, nullptr);
-  if (pv.accum_view != VK_NULL_HANDLE) vkDestroyImageView(dev, pv.accum_view, nullptr);
-  if (pv.accum != VK_NULL_HANDLE) vkDestroyImage(dev, pv.accum, nullptr);
-  if (pv.accum_memory != VK_NULL_HANDLE) vkFreeMemory(dev, pv.accum_memory, nullptr);
-  pv.framebuffer = VK_NULL_HANDLE;
-  pv.accum_view = VK_NULL_HANDLE;
-  pv.accum = VK_NULL_HANDLE;
-  pv.accum_memory = VK_NULL_HANDLE;
-}
-
 Status SliceStage::CreateAccumImage(PerViewport& pv) {
   VkDevice dev = device_.handle();
   VkImageCreateInfo info{};
@@ -240,9 +224,9 @@ Status SliceStage::CreateAccumImage(PerViewport& pv) {
   info.usage = VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT | VK_IMAGE_USAGE_TRANSFER_SRC_BIT;
   info.sharingMode = VK_SHARING_MODE_EXCLUSIVE;
   info.initialLayout = VK_IMAGE_LAYOUT_UNDEFINED;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateImage(dev, &info, nullptr, &pv.accum));
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateImage(dev, &info, nullptr, pv.accum.Receive(dev)));
   VkMemoryRequirements req;
-  vkGetImageMemoryRequirements(dev, pv.accum, &req);
+  vkGetImageMemoryRequirements(dev, pv.accum.get(), &req);
   CVBAR_ASSIGN_OR_RETURN(
       const uint32_t type,
       device_.FindMemoryType(req.memoryTypeBits, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT));
@@ -250,15 +234,15 @@ Status SliceStage::CreateAccumImage(PerViewport& pv) {
   alloc.sType = VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO;
   alloc.allocationSize = req.size;
   alloc.memoryTypeIndex = type;
-  CVBAR_VK_RETURN_IF_ERROR(vkAllocateMemory(dev, &alloc, nullptr, &pv.accum_memory));
-  CVBAR_VK_RETURN_IF_ERROR(vkBindImageMemory(dev, pv.accum, pv.accum_memory, 0));
+  CVBAR_VK_RETURN_IF_ERROR(vkAllocateMemory(dev, &alloc, nullptr, pv.accum_memory.Receive(dev)));
+  CVBAR_VK_RETURN_IF_ERROR(vkBindImageMemory(dev, pv.accum.get(), pv.accum_memory.get(), 0));
   VkImageViewCreateInfo view{};
   view.sType = VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO;
-  view.image = pv.accum;
+  view.image = pv.accum.get();
   view.viewType = VK_IMAGE_VIEW_TYPE_2D;
   view.format = accum_format_;
   view.subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateImageView(dev, &view, nullptr, &pv.accum_view));
+  CVBAR_VK_RETURN_IF_ERROR(vkCreateImageView(dev, &view, nullptr, pv.accum_view.Receive(dev)));
   return OkStatus();
 }
 
@@ -270,7 +254,6 @@ Status SliceStage::Bind(std::vector<ViewportTarget>& targets) {
                                     .Capacity(VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, n)
                                     .Capacity(VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, n)
                                     .Build());
-  for (PerViewport& pv : viewports_) Release(pv);
   viewports_.clear();
   viewports_.resize(n);
   const VolumeBindings vb = source_->bindings();
@@ -300,9 +283,10 @@ Status SliceStage::Bind(std::vector<ViewportTarget>& targets) {
     CVBAR_RETURN_IF_ERROR(pv.indirect.FlushForDevice());
     CVBAR_RETURN_IF_ERROR(CreateAccumImage(pv));
     pv.target = targets[v].color.handle();
-    CVBAR_ASSIGN_OR_RETURN(pv.framebuffer,
-                           MakeFramebuffer(device_, pipeline_, pv.accum_view, uint32_t(pv.width),
-                                           uint32_t(pv.height)));
+    CVBAR_ASSIGN_OR_RETURN(const VkFramebuffer framebuffer,
+                           MakeFramebuffer(device_, pipeline_, pv.accum_view.get(),
+                                           uint32_t(pv.width), uint32_t(pv.height)));
+    pv.framebuffer = {device_.handle(), framebuffer};
     CVBAR_ASSIGN_OR_RETURN(pv.set, pool_.Allocate(pipeline_.set_layout()));
     DescriptorWriter(pv.set)
         .UniformBuffer(0, pv.params.handle(), sizeof(SliceParams))
@@ -416,7 +400,7 @@ void SliceStage::Record(VkCommandBuffer cmd, int viewport) const {
   VkRenderPassBeginInfo begin{};
   begin.sType = VK_STRUCTURE_TYPE_RENDER_PASS_BEGIN_INFO;
   begin.renderPass = pipeline_.render_pass();
-  begin.framebuffer = pv.framebuffer;
+  begin.framebuffer = pv.framebuffer.get();
   begin.renderArea.extent = {uint32_t(pv.width), uint32_t(pv.height)};
   begin.clearValueCount = 1;
   begin.pClearValues = &clear;
@@ -450,8 +434,8 @@ void SliceStage::Record(VkCommandBuffer cmd, int viewport) const {
   blit.dstSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
   blit.srcOffsets[1] = {pv.width, pv.height, 1};
   blit.dstOffsets[1] = {pv.width, pv.height, 1};
-  vkCmdBlitImage(cmd, pv.accum, VK_IMAGE_LAYOUT_GENERAL, pv.target, VK_IMAGE_LAYOUT_GENERAL, 1,
-                 &blit, VK_FILTER_NEAREST);
+  vkCmdBlitImage(cmd, pv.accum.get(), VK_IMAGE_LAYOUT_GENERAL, pv.target, VK_IMAGE_LAYOUT_GENERAL,
+                 1, &blit, VK_FILTER_NEAREST);
   VkMemoryBarrier after{};
   after.sType = VK_STRUCTURE_TYPE_MEMORY_BARRIER;
   after.srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT;

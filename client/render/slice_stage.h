@@ -37,6 +37,7 @@
 #include "client/gpu/vulkan_buffer.h"
 #include "client/gpu/vulkan_descriptor_pool.h"
 #include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_handle.h"
 #include "client/render/dvr_stage.h"
 #include "client/render/render_stage.h"
 #include "client/render/volume_source.h"
@@ -56,8 +57,6 @@ class SliceStage : public RenderStage {
                                                     VolumeSource* source,
                                                     const TransferFunction& tf,
                                                     const DvrOptions& options);
-  ~SliceStage() override;
-
   const char* name() const override { return "slices"; }
   Status Bind(std::vector<ViewportTarget>& targets) override;
   Status Update(const StereoFrame& frame, const SceneState& scene) override;
@@ -90,11 +89,12 @@ class SliceStage : public RenderStage {
     VulkanBuffer params;
     VulkanBuffer vertices;  // max_slices * 12 vec3, host-visible, mapped
     VulkanBuffer indirect;  // one VkDrawIndirectCommand, host-visible, mapped
-    // 16-bit RGBA blend target, device-local, owned here.
-    VkImage accum = VK_NULL_HANDLE;
-    VkDeviceMemory accum_memory = VK_NULL_HANDLE;
-    VkImageView accum_view = VK_NULL_HANDLE;
-    VkFramebuffer framebuffer = VK_NULL_HANDLE;
+    // 16-bit RGBA blend target, device-local, owned here; destroyed in
+    // reverse: framebuffer, view, image, memory.
+    VkOwned<VkDeviceMemory, vkFreeMemory> accum_memory;
+    VkOwned<VkImage, vkDestroyImage> accum;
+    VkOwned<VkImageView, vkDestroyImageView> accum_view;
+    VkOwned<VkFramebuffer, vkDestroyFramebuffer> framebuffer;
     VkImage target = VK_NULL_HANDLE;  // the viewport's RGBA8 image
     VkDescriptorSet set = VK_NULL_HANDLE;
     int width = 0, height = 0;
@@ -103,7 +103,6 @@ class SliceStage : public RenderStage {
   std::vector<PerViewport> viewports_;
   VkFormat accum_format_ = VK_FORMAT_UNDEFINED;
   Status CreateAccumImage(PerViewport& pv);
-  void Release(PerViewport& pv);
 };
 
 // The bounding box, in texture coordinates [0,1]^3, of the bricks of

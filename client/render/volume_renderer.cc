@@ -115,7 +115,9 @@ Status VolumeRenderer::Finish(const TransferFunction& tf, const Eigen::AlignedBo
     t.output = &t.color;
   }
 
-  CVBAR_RETURN_IF_ERROR(device.CreateCommandBufferAndFence(&r->cmd_, &r->fence_));
+  CVBAR_RETURN_IF_ERROR(
+      device.CreateCommandBufferAndFence(r->cmd_.Receive({device.handle(), device.command_pool()}),
+                                         r->fence_.Receive(device.handle())));
 
   CVBAR_RETURN_IF_ERROR(r->AppendStage(std::move(dvr)));
   CVBAR_LOG(kInfo, "render",
@@ -132,10 +134,8 @@ int VolumeRenderer::last_slice_count(int viewport) const {
 
 VolumeRenderer::~VolumeRenderer() {
   device_.WaitIdle();
-  if (fence_ != VK_NULL_HANDLE) vkDestroyFence(device_.handle(), fence_, nullptr);
-  if (cmd_ != VK_NULL_HANDLE)
-    vkFreeCommandBuffers(device_.handle(), device_.command_pool(), 1, &cmd_);
-  // Members go in reverse order: targets, stages, source, device, instance.
+  // Members go in reverse order: fence, command buffer, targets, stages,
+  // source, device, instance.
 }
 
 Status VolumeRenderer::AppendStage(std::unique_ptr<RenderStage> stage) {
@@ -160,15 +160,16 @@ Status VolumeRenderer::AppendStage(std::unique_ptr<RenderStage> stage) {
 }
 
 Status VolumeRenderer::Record() {
-  CVBAR_VK_RETURN_IF_ERROR(vkResetCommandBuffer(cmd_, 0));
+  const VkCommandBuffer cmd = cmd_.get();
+  CVBAR_VK_RETURN_IF_ERROR(vkResetCommandBuffer(cmd, 0));
   VkCommandBufferBeginInfo begin{};
   begin.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO;
-  CVBAR_VK_RETURN_IF_ERROR(vkBeginCommandBuffer(cmd_, &begin));
+  CVBAR_VK_RETURN_IF_ERROR(vkBeginCommandBuffer(cmd, &begin));
   for (size_t v = 0; v < targets_.size(); ++v) {
     const ViewportTarget& t = targets_[v];
     // The previous frame's readback copy finished before its fence; every
     // pixel is rewritten, so the old contents may be discarded.
-    t.color.RecordBarrier(cmd_, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL,
+    t.color.RecordBarrier(cmd, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL,
                           VK_PIPELINE_STAGE_TRANSFER_BIT, 0, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
                           VK_ACCESS_SHADER_WRITE_BIT);
     for (size_t s = 0; s < stages_.size(); ++s) {
@@ -177,29 +178,29 @@ Status VolumeRenderer::Record() {
         mb.sType = VK_STRUCTURE_TYPE_MEMORY_BARRIER;
         mb.srcAccessMask = VK_ACCESS_SHADER_WRITE_BIT;
         mb.dstAccessMask = VK_ACCESS_SHADER_READ_BIT | VK_ACCESS_SHADER_WRITE_BIT;
-        vkCmdPipelineBarrier(cmd_, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
+        vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
                              VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, 0, 1, &mb, 0, nullptr, 0,
                              nullptr);
       }
-      stages_[s]->Record(cmd_, static_cast<int>(v));
+      stages_[s]->Record(cmd, static_cast<int>(v));
     }
     CVBAR_CHECK(t.output != nullptr);
-    t.output->RecordBarrier(cmd_, VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_GENERAL,
+    t.output->RecordBarrier(cmd, VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_GENERAL,
                             VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, VK_ACCESS_SHADER_WRITE_BIT,
                             VK_PIPELINE_STAGE_TRANSFER_BIT, VK_ACCESS_TRANSFER_READ_BIT);
     VkBufferImageCopy copy{};
     copy.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
     copy.imageExtent = {t.output->extent().width, t.output->extent().height, 1};
-    vkCmdCopyImageToBuffer(cmd_, t.output->handle(), VK_IMAGE_LAYOUT_GENERAL, t.readback.handle(),
-                           1, &copy);
+    vkCmdCopyImageToBuffer(cmd, t.output->handle(), VK_IMAGE_LAYOUT_GENERAL, t.readback.handle(), 1,
+                           &copy);
   }
   VkMemoryBarrier host{};
   host.sType = VK_STRUCTURE_TYPE_MEMORY_BARRIER;
   host.srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT;
   host.dstAccessMask = VK_ACCESS_HOST_READ_BIT;
-  vkCmdPipelineBarrier(cmd_, VK_PIPELINE_STAGE_TRANSFER_BIT, VK_PIPELINE_STAGE_HOST_BIT, 0, 1,
-                       &host, 0, nullptr, 0, nullptr);
-  CVBAR_VK_RETURN_IF_ERROR(vkEndCommandBuffer(cmd_));
+  vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_TRANSFER_BIT, VK_PIPELINE_STAGE_HOST_BIT, 0, 1, &host,
+                       0, nullptr, 0, nullptr);
+  CVBAR_VK_RETURN_IF_ERROR(vkEndCommandBuffer(cmd));
   return OkStatus();
 }
 
@@ -223,8 +224,9 @@ Status VolumeRenderer::RenderFrame(const StereoFrame& frame, const SceneState& s
   for (auto& stage : stages_) CVBAR_RETURN_IF_ERROR(stage->Update(frame, scene));
 
   const int64_t t0 = MonotonicNowNs();
-  CVBAR_RETURN_IF_ERROR(device_.Submit(cmd_, fence_));
-  CVBAR_VK_RETURN_IF_ERROR(vkWaitForFences(device_.handle(), 1, &fence_, VK_TRUE, UINT64_MAX));
+  CVBAR_RETURN_IF_ERROR(device_.Submit(cmd_.get(), fence_.get()));
+  CVBAR_VK_RETURN_IF_ERROR(
+      vkWaitForFences(device_.handle(), 1, fence_.address(), VK_TRUE, UINT64_MAX));
   last_gpu_ns_ = MonotonicNowNs() - t0;
 
   if (sink == nullptr) return OkStatus();

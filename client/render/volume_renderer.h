@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_handle.h"
 #include "client/gpu/vulkan_instance.h"
 #include "client/render/dvr_stage.h"
 #include "client/render/output_sink.h"
@@ -135,8 +136,10 @@ class VolumeRenderer {
   const SliceStage* slices_ = nullptr;  // stages_[0] with DvrMethod::kSlices
   DvrStage* dvr_ = nullptr;             // owned by stages_; null with DvrMethod::kSlices
   std::vector<ViewportTarget> targets_;
-  VkCommandBuffer cmd_ = VK_NULL_HANDLE;
-  VkFence fence_ = VK_NULL_HANDLE;
+  // After the other Vulkan members, so freed before them (fence first), once
+  // ~VolumeRenderer has waited for the queue.
+  VkOwned<VkCommandBuffer, FreeCommandBuffer> cmd_;
+  VkOwned<VkFence, vkDestroyFence> fence_;
   int64_t last_gpu_ns_ = 0;
 };
 

@@ -130,10 +130,6 @@ Result<std::unique_ptr<WarpStage>> WarpStage::Create(const VulkanDevice& device,
   return stage;
 }
 
-WarpStage::~WarpStage() {
-  if (queries_ != VK_NULL_HANDLE) vkDestroyQueryPool(device_.handle(), queries_, nullptr);
-}
-
 Status WarpStage::Bind(std::vector<ViewportTarget>& targets) {
   const uint32_t n = static_cast<uint32_t>(targets.size());
   if (n != maps_.size())
@@ -181,15 +177,15 @@ Status WarpStage::Bind(std::vector<ViewportTarget>& targets) {
   const bool has_stamps = device_.queue_family() < count &&
                           families[device_.queue_family()].timestampValidBits > 0 &&
                           device_.properties().limits.timestampPeriod > 0;
-  if (queries_ != VK_NULL_HANDLE) vkDestroyQueryPool(device_.handle(), queries_, nullptr);
-  queries_ = VK_NULL_HANDLE;
+  queries_.Reset();
   timestamp_ns_ = 0;
   if (has_stamps) {
     VkQueryPoolCreateInfo q{};
     q.sType = VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO;
     q.queryType = VK_QUERY_TYPE_TIMESTAMP;
     q.queryCount = 2 * n;
-    CVBAR_VK_RETURN_IF_ERROR(vkCreateQueryPool(device_.handle(), &q, nullptr, &queries_));
+    CVBAR_VK_RETURN_IF_ERROR(
+        vkCreateQueryPool(device_.handle(), &q, nullptr, queries_.Receive(device_.handle())));
     timestamp_ns_ = device_.properties().limits.timestampPeriod;
   }
   stamps_.assign(2 * n, 0);
@@ -214,8 +210,8 @@ Status WarpStage::Update(const StereoFrame& frame, const SceneState&) {
 void WarpStage::Record(VkCommandBuffer cmd, int viewport) const {
   const PerViewport& pv = viewports_[viewport];
   const WarpMap& m = maps_[viewport];
-  if (queries_ != VK_NULL_HANDLE && viewport == 0)
-    vkCmdResetQueryPool(cmd, queries_, 0, 2 * static_cast<uint32_t>(viewports_.size()));
+  if (queries_ && viewport == 0)
+    vkCmdResetQueryPool(cmd, queries_.get(), 0, 2 * static_cast<uint32_t>(viewports_.size()));
   // The previous frame's readback of this image is done (the frame's fence);
   // order this frame's writes after it all the same.
   pv.output.RecordBarrier(cmd, VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_GENERAL,
@@ -223,8 +219,8 @@ void WarpStage::Record(VkCommandBuffer cmd, int viewport) const {
                           VK_ACCESS_SHADER_WRITE_BIT);
   // A timestamp at the compute stage is written once earlier compute work
   // (this viewport's DVR) is done, so the pair brackets the warp alone.
-  if (queries_ != VK_NULL_HANDLE)
-    vkCmdWriteTimestamp(cmd, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, queries_, 2 * viewport);
+  if (queries_)
+    vkCmdWriteTimestamp(cmd, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, queries_.get(), 2 * viewport);
   WarpParams p{};
   p.rect[0] = float(rect_.x0);
   p.rect[1] = float(rect_.y1);
@@ -241,15 +237,16 @@ void WarpStage::Record(VkCommandBuffer cmd, int viewport) const {
                           nullptr);
   vkCmdPushConstants(cmd, pipeline_.layout(), VK_SHADER_STAGE_COMPUTE_BIT, 0, sizeof(p), &p);
   vkCmdDispatch(cmd, (m.width_px + kGroup - 1) / kGroup, (m.height_px + kGroup - 1) / kGroup, 1);
-  if (queries_ != VK_NULL_HANDLE)
-    vkCmdWriteTimestamp(cmd, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, queries_, 2 * viewport + 1);
+  if (queries_)
+    vkCmdWriteTimestamp(cmd, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, queries_.get(),
+                        2 * viewport + 1);
 }
 
 int64_t WarpStage::LastFrameNs() const {
-  if (queries_ == VK_NULL_HANDLE) return -1;
+  if (!queries_) return -1;
   const uint32_t n = static_cast<uint32_t>(stamps_.size());
-  if (vkGetQueryPoolResults(device_.handle(), queries_, 0, n, n * sizeof(uint64_t), stamps_.data(),
-                            sizeof(uint64_t), VK_QUERY_RESULT_64_BIT) != VK_SUCCESS)
+  if (vkGetQueryPoolResults(device_.handle(), queries_.get(), 0, n, n * sizeof(uint64_t),
+                            stamps_.data(), sizeof(uint64_t), VK_QUERY_RESULT_64_BIT) != VK_SUCCESS)
     return -1;
   double ns = 0;
   for (uint32_t v = 0; v + 1 < n; v += 2) ns += double(stamps_[v + 1] - stamps_[v]) * timestamp_ns_;

@@ -37,6 +37,7 @@
 #include "client/gpu/vulkan_buffer.h"
 #include "client/gpu/vulkan_descriptor_pool.h"
 #include "client/gpu/vulkan_device.h"
+#include "client/gpu/vulkan_handle.h"
 #include "client/render/output_sink.h"
 #include "client/render/render_stage.h"
 #include "client/view/frustum.h"
@@ -82,8 +83,6 @@ class WarpStage : public RenderStage {
   static Result<std::unique_ptr<WarpStage>> Create(const VulkanDevice& device,
                                                    std::vector<WarpMap> maps,
                                                    const CanvasRect& rect);
-  ~WarpStage() override;
-
   const char* name() const override { return "warp"; }
   Status Bind(std::vector<ViewportTarget>& targets) override;
   Status Update(const StereoFrame& frame, const SceneState& scene) override;
@@ -101,8 +100,8 @@ class WarpStage : public RenderStage {
   CanvasRect rect_;
   ComputePipeline pipeline_;
   VulkanDescriptorPool pool_;
-  VkQueryPool queries_ = VK_NULL_HANDLE;
-  double timestamp_ns_ = 0;  // ns per timestamp tick; 0: no timestamps
+  VkOwned<VkQueryPool, vkDestroyQueryPool> queries_;  // empty: no timestamps
+  double timestamp_ns_ = 0;                           // ns per timestamp tick; 0: no timestamps
   struct PerViewport {
     VulkanImage output;  // projector size, RGBA8 storage
     VulkanBuffer map;    // point_in_canvas, device-local
