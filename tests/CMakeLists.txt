@@ -47,20 +47,28 @@ cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd_app cvbar_trackd cvbar_poseclie
 cvbar_add_tests_in(view LINK_LIBS cvbar_view)
 cvbar_add_tests_in(volume LINK_LIBS cvbar_volume ZLIB::ZLIB)
 cvbar_add_tests_in(pose LINK_LIBS cvbar_poseclient cvbar_net)
+# The Vulkan layer's own tests (owning handles, wrappers) build pipelines from
+# the build's shaders.
+cvbar_add_tests_in(gpu LINK_LIBS cvbar_gpu)
+add_dependencies(test_gpu_vulkan_handle cvbar_shaders)
 # Six renderer tests call ParseRenderAppArgs/RunRenderApp: the app target.
 cvbar_add_tests_in(render LINK_LIBS cvbar_render_app cvbar_poseclient cvbar_net cvbar_render
                    ZLIB::ZLIB)
-# The renderer tests run under the Khronos validation layer, which
+# The renderer and gpu tests run under the Khronos validation layer, which
 # scripts/setup installs (vulkan-validationlayers): CVBAR_VK_VALIDATION=strict
-# fails a binary that saw any validation error, and fails its Vulkan tests
-# when the layer is missing (client/gpu/vulkan_instance.h).
-option(CVBAR_TEST_VK_VALIDATION "run the renderer tests under CVBAR_VK_VALIDATION=strict" ON)
+# fails a binary that saw any validation error (an object left alive when its
+# device is destroyed is one), and fails its Vulkan tests when the layer is
+# missing (client/gpu/vulkan_instance.h).
+option(CVBAR_TEST_VK_VALIDATION "run the renderer and gpu tests under CVBAR_VK_VALIDATION=strict"
+       ON)
 if(CVBAR_TEST_VK_VALIDATION)
-  file(GLOB render_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/render/*_test.cc)
-  foreach(src ${render_tests})
-    get_filename_component(name ${src} NAME_WE)
-    string(REGEX REPLACE "_test$" "" name ${name})
-    set_property(TEST render/${name} APPEND PROPERTY ENVIRONMENT CVBAR_VK_VALIDATION=strict)
+  foreach(dir render gpu)
+    file(GLOB vk_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cc)
+    foreach(src ${vk_tests})
+      get_filename_component(name ${src} NAME_WE)
+      string(REGEX REPLACE "_test$" "" name ${name})
+      set_property(TEST ${dir}/${name} APPEND PROPERTY ENVIRONMENT CVBAR_VK_VALIDATION=strict)
+    endforeach()
   endforeach()
 endif()
 # brick_store_test patches headers (zlib CRCs); brick_bench reads Colin27.
