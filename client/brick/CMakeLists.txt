@@ -8,7 +8,7 @@
 # cvbar_base below it), so the fuzz build (CVBAR_FUZZ, which has no
 # cvbar_volume) can take it: fuzz_brick_store.
 cvbar_add_library(cvbar_brick_store
-  SRCS brick_store.cc
+  SRCS brick_store.cc brick_codec.cc
   HEADERS brick_store.h
   PUBLIC_LINK_LIBS cvbar_base
   PRIVATE_LINK_LIBS ZLIB::ZLIB PkgConfig::LZ4 PkgConfig::ZSTD opencv_core opencv_imgcodecs)
@@ -16,10 +16,15 @@ target_include_directories(cvbar_brick_store SYSTEM PRIVATE ${OpenCV_INCLUDE_DIR
 if(CVBAR_FUZZ)
   return()
 endif()
+# brick_pyramid.h (the writer's inside, shared by brick_writer.cc and
+# brick_pyramid.cc) is on a private surface of its own, so users never see it.
+add_library(cvbar_brick_writer_impl INTERFACE)
+cvbar_include_surface(cvbar_brick_writer_impl client/brick SCOPE INTERFACE FILES brick_pyramid.h)
 cvbar_add_library(cvbar_brick
-  SRCS brick_writer.cc brick_cache.cc brick_scheduler.cc
-  HEADERS brick_writer.h brick_cache.h brick_scheduler.h
-  PUBLIC_LINK_LIBS cvbar_brick_store cvbar_base cvbar_volume cvbar_view Threads::Threads)
+  SRCS brick_writer.cc brick_pyramid.cc slice_source.cc brick_cache.cc brick_scheduler.cc
+  HEADERS brick_writer.h slice_source.h brick_cache.h brick_scheduler.h
+  PUBLIC_LINK_LIBS cvbar_brick_store cvbar_base cvbar_volume cvbar_view Threads::Threads
+  PRIVATE_LINK_LIBS cvbar_brick_writer_impl)
 # cvbar_brick_app: cvbar-brick's options and exit codes (brick_app.h).
 cvbar_add_library(cvbar_brick_app SRCS brick_app.cc HEADERS brick_app.h
   PUBLIC_LINK_LIBS cvbar_brick)

@@ -20,15 +20,12 @@
 //   Result<BrickWriteStats> st = WriteBrickStore(*src, "p.cvbs", {});
 #pragma once
 
-#include <Eigen/Core>
-#include <array>
 #include <cstdint>
-#include <memory>
 #include <string>
 #include <vector>
 
 #include "client/brick/brick_store.h"
-#include "client/volume/volume.h"
+#include "client/brick/slice_source.h"
 #include "server/base/status.h"
 
 namespace cvbar {
@@ -43,38 +40,6 @@ struct BrickWriterOptions {
   // Names the field: brick_edge, zstd_level, black, white (0 <= black <= white <= 1).
   Status Check() const;
 };
-
-// Where the voxels come from: z slices (x fastest, then y) of u8 or u16.
-class SliceSource {
- public:
-  struct Meta {
-    std::array<int, 3> dims = {0, 0, 0};
-    BrickVoxelType type = BrickVoxelType::kU8;
-    Eigen::Vector3d spacing_m = Eigen::Vector3d::Constant(0.001);
-    Eigen::Matrix3d ras_from_index = Eigen::Matrix3d::Identity();
-    bool anatomical = false;
-    double window_low = 0, window_high = 255;
-    std::string name;
-  };
-  virtual ~SliceSource() = default;
-  virtual const Meta& meta() const = 0;
-  // Slice z (0 <= z < dims[2]) into out: dims[0] * dims[1] * voxel bytes.
-  virtual Status ReadSlice(int z, uint8_t* out) = 0;
-};
-
-// A loaded volume (16 bits when it has voxels16, else its 8-bit voxels).
-std::unique_ptr<SliceSource> MakeVolumeSource(Volume volume);
-// A raw u8 or u16 file read slice by slice with pread (never whole): dims,
-// header_bytes and byte order from the spec. Voxels are stored as they are
-// (window 0..full scale). kInvalidArgument for other types or a bad spec,
-// kNotFound (cannot open), kDataLoss (the file is shorter than the spec).
-Result<std::unique_ptr<SliceSource>> MakeRawSource(const RawVolumeSpec& spec);
-// The deterministic procedural volume of size^3 u8 voxels (1 mm).
-std::unique_ptr<SliceSource> MakeProceduralSource(int size);
-// Its voxel: a pure function of (x, y, z, size). Zero outside the inscribed
-// ball (radius size/2), a solid 255 core (radius size/4: white bricks), between them shells of
-// 60 and 200 alternating in r^2, plus hashed noise in [0, 32).
-uint8_t ProceduralVoxel(int x, int y, int z, int size);
 
 struct BrickWriteStats {
   std::vector<int64_t> bricks_per_level;
