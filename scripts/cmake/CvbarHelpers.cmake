@@ -110,7 +110,10 @@ endfunction()
 # cvbar_write_layer_graph(FILE): after every target is declared, writes one
 # line per library and program made by the two functions above:
 #   target <TAB> library|program <TAB> folder <TAB> public links <TAB> private links
-# (links comma-separated, cvbar_warnings left out). tests/docs/layer_graph_test.py
+# (links comma-separated, cvbar_warnings and a module's own private include
+# surfaces left out: non-imported INTERFACE targets such as
+# cvbar_poseclient_impl, headers of the same folder, not layers).
+# tests/docs/layer_graph_test.py
 # renders README.md's layer table from it and checks the forbidden edges and
 # that no folder links a folder that links it back.
 function(cvbar_write_layer_graph FILE)
@@ -132,9 +135,17 @@ function(cvbar_write_layer_graph FILE)
     endif()
     set(private "")
     foreach(l ${all})
-      if(NOT l STREQUAL "cvbar_warnings" AND NOT l IN_LIST public)
-        list(APPEND private ${l})
+      if(l STREQUAL "cvbar_warnings" OR l IN_LIST public)
+        continue()
       endif()
+      if(TARGET ${l})
+        get_target_property(l_type ${l} TYPE)
+        get_target_property(l_imported ${l} IMPORTED)
+        if(l_type STREQUAL "INTERFACE_LIBRARY" AND NOT l_imported)
+          continue()
+        endif()
+      endif()
+      list(APPEND private ${l})
     endforeach()
     if(type STREQUAL "EXECUTABLE")
       set(kind program)
