@@ -1,6 +1,8 @@
+// cvbar-render's command line (render_app.h): the options and their
+// checks, the signals, and RunRenderApp: the run composed from the options
+// (render_app_compose.h), the frame loop over it (frame_loop.h), the exit
+// lines (run_report.h) and the exit codes.
 #include "client/render/render_app.h"
-
-#include <sys/resource.h>
 
 #include <algorithm>
 #include <atomic>
@@ -11,34 +13,15 @@
 #include <sstream>
 #include <vector>
 
-#include "client/brick/brick_store.h"
-#include "client/pose/pose_client.h"
+#include "client/render/frame_loop.h"
 #include "client/render/output_sink.h"
-#include "client/render/overlay_stage.h"
-#include "client/render/paged_volume_source.h"
-#include "client/render/pose_input.h"
-#include "client/render/screen_config.h"
-#include "client/render/volume_renderer.h"
-#include "client/render/warp_stage.h"
+#include "client/render/render_app_compose.h"
+#include "client/render/run_report.h"
 #include "server/base/cli.h"
-#include "server/base/clock.h"
 #include "server/base/log.h"
 
 namespace cvbar {
 namespace {
-
-constexpr double kDefaultCanvasWidthM = 0.4;
-constexpr double kDefaultCanvasHeightM = 0.3;
-// Where the head is assumed until the tracker reports it.
-const Eigen::Vector3d kDefaultHead(0.0, 0.0, 0.6);
-
-// "--connect: 'x' is not HOST:PORT".
-Result<cli::HostPort> ParseConnect(const std::string& text) {
-  cli::HostPort endpoint;
-  if (Status s = cli::ParseValue(text, &endpoint); !s.ok())
-    return InvalidArgument("--connect: " + s.message());
-  return endpoint;
-}
 
 // cvbar-render's command line bound to *o. The raw volume's spec is kept in
 // *raw until the end, when --volume is known; --raw-dims sets *have_raw.
@@ -222,89 +205,6 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
   return cl;
 }
 
-// --head-path orbit: a fixed viewer moved along OrbitHeadPosition, frame by
-// frame (repeatable, so runs compare).
-class OrbitPoseInput final : public PoseInput {
- public:
-  OrbitPoseInput(double ipd_m, int hold_after) : ipd_m_(ipd_m), hold_after_(hold_after) {}
-  Result<ViewerPose> Sample(uint64_t frame_index, int64_t t_display_ns) override {
-    int f = static_cast<int>(frame_index);
-    if (hold_after_ >= 0) f = std::min(f, hold_after_);
-    return FixedPoseInput(OrbitHeadPosition(f), ipd_m_).Sample(frame_index, t_display_ns);
-  }
-  std::string Describe() const override { return "--head-path orbit"; }
-
- private:
-  double ipd_m_;
-  int hold_after_ = -1;
-};
-
-// The pose input of --head, --poses or --connect; *canvas_w/h from the
-// server's Hello when it gives them.
-Result<std::unique_ptr<PoseInput>> OpenPoseInput(const RenderAppOptions& o, double* canvas_w,
-                                                 double* canvas_h) {
-  if (o.head) return std::unique_ptr<PoseInput>(new FixedPoseInput(*o.head, o.ipd_m));
-  if (!o.head_path.empty())
-    return std::unique_ptr<PoseInput>(new OrbitPoseInput(o.ipd_m, o.hold_after));
-  PoseInputOptions pi;
-  pi.object = o.object;
-  pi.ipd_m = o.ipd_m;
-  pi.default_head = kDefaultHead;
-  pi.tool = o.clip_object;
-  if (!o.poses_path.empty()) {
-    CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<ReplayPoseInput> replay,
-                           ReplayPoseInput::Load(o.poses_path, pi));
-    return std::unique_ptr<PoseInput>(std::move(replay));
-  }
-  PoseClient::Options po;
-  CVBAR_ASSIGN_OR_RETURN(const cli::HostPort endpoint, ParseConnect(o.connect));
-  po.host = endpoint.host;
-  po.port = endpoint.port;
-  po.client_name = "cvbar-render";
-  CVBAR_ASSIGN_OR_RETURN(po.token, ReadClientToken(o.token_file));
-  CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<StreamPoseInput> stream, StreamPoseInput::Create(po, pi));
-  const ServerInfo& info = stream->server_info();
-  if (info.canvas_width_m > 0 && info.canvas_height_m > 0) {
-    *canvas_w = info.canvas_width_m;
-    *canvas_h = info.canvas_height_m;
-  }
-  if (!stream->WaitForPose(o.pose_timeout_ms)) {
-    CVBAR_LOG(kWarn, "render", "no pose of '%s' within %d ms; starting from (%.2f, %.2f, %.2f)",
-              o.object.c_str(), o.pose_timeout_ms, kDefaultHead.x(), kDefaultHead.y(),
-              kDefaultHead.z());
-  }
-  return std::unique_ptr<PoseInput>(std::move(stream));
-}
-
-// Passes images on and measures the covered share of every 8th frame (the
-// share of output pixels the volume made non-black).
-class CoverageTap : public OutputSink {
- public:
-  explicit CoverageTap(OutputSink* next) : next_(next) {}
-  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override {
-    if (frame.index % 8 == 0) {
-      sum_ += ComputeImageStats(image).coverage;
-      ++count_;
-    }
-    return next_->Consume(frame, viewport, image);
-  }
-  Status EndFrame(const StereoFrame& frame) override { return next_->EndFrame(frame); }
-  double coverage() const { return count_ > 0 ? sum_ / count_ : 0; }
-
- private:
-  OutputSink* next_;
-  double sum_ = 0;
-  int count_ = 0;
-};
-
-// CPU seconds of the whole process (all llvmpipe threads): on a shared
-// machine steadier than wall time.
-double ProcessCpuSeconds() {
-  rusage u;
-  getrusage(RUSAGE_SELF, &u);
-  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
-
 // SIGINT, SIGTERM and SIGHUP (RenderAppMain) end the frame loop before the
 // next frame and RunRenderApp returns 128 + the signal, so every destructor
 // runs (the shm sink removes /dev/shm/NAME). SA_RESETHAND: a second signal
@@ -322,20 +222,11 @@ void CatchStopSignals() {
 
 }  // namespace
 
-Eigen::Vector3d OrbitHeadPosition(int frame) {
-  constexpr double kTwoPi = 6.283185307179586;
-  const double theta = kTwoPi * (frame % 240) / 240.0;
-  return {0.12 * std::sin(theta), 0.04 * std::sin(2 * theta), 0.6 + 0.05 * std::cos(theta)};
-}
-
-ClipPlane ClipPlaneFromTool(const ToolPose& tool, const Eigen::Vector3d& viewer_in_world) {
-  ClipPlane plane;
-  plane.point_in_world = tool.position_in_world;
-  Eigen::Vector3d n = tool.dof >= 6
-                          ? Eigen::Vector3d(tool.world_from_tool * Eigen::Vector3d::UnitZ())
-                          : Eigen::Vector3d(viewer_in_world - tool.position_in_world);
-  plane.normal_in_world = n.norm() > 1e-9 ? n.normalized() : Eigen::Vector3d::UnitZ();
-  return plane;
+Result<cli::HostPort> ParseConnect(const std::string& text) {
+  cli::HostPort endpoint;
+  if (Status s = cli::ParseValue(text, &endpoint); !s.ok())
+    return InvalidArgument("--connect: " + s.message());
+  return endpoint;
 }
 
 Status RenderAppOptions::Check() const {
@@ -445,349 +336,18 @@ int RunRenderApp(const RenderAppOptions& options) {
     std::fputs(FormatPhysicalDevices(*devices).c_str(), stdout);
     return 0;
   }
-  // Projectors: the canvas file and the warp maps, before the volume.
-  std::optional<Screens> screens;
-  if (!options.config_path.empty() || !options.canvas_path.empty()) {
-    auto load = [&options]() -> Result<Screens> {
-      if (options.canvas_path.empty()) {
-        CVBAR_ASSIGN_OR_RETURN(const ScreenConfig config, LoadScreenConfig(options.config_path));
-        return LoadScreens(config);
-      }
-      return LoadDefaultScreens(options.canvas_path);
-    };
-    Result<Screens> s = load();
-    if (!s.ok()) return fail(s.status());
-    screens = std::move(s).value();
-  }
-
-  // Cheap checks first: a missing daemon or an unwritable output directory is
-  // reported before the volume is read and the device is set up.
-  double canvas_w = kDefaultCanvasWidthM, canvas_h = kDefaultCanvasHeightM;
-  Result<std::unique_ptr<PoseInput>> poses = OpenPoseInput(options, &canvas_w, &canvas_h);
-  if (!poses.ok()) return fail(poses.status());
-  // A raw-frame reader that goes away must end the run with a one-line
-  // error (EPIPE from the write), not kill the process with SIGPIPE.
-  if (options.sink == SinkKind::kRaw) std::signal(SIGPIPE, SIG_IGN);
-  Result<std::unique_ptr<OutputSink>> sink = CreateSink(options.sink, options.out_dir);
-  if (!sink.ok()) return fail(sink.status());
-  CoverageTap tap(sink->get());
-  // A brick store: opened (mmap), its finest level of at most 64 M voxels read
-  // for the look, then dropped (the RAM budget is the cache's).
-  std::shared_ptr<const BrickStore> store;
-  if (!options.raw && IsBrickStorePath(options.volume_path)) {
-    Result<std::unique_ptr<BrickStore>> opened = BrickStore::Open(options.volume_path);
-    if (!opened.ok()) return fail(opened.status());
-    store = std::move(opened).value();
-  }
-  Result<Volume> volume = store         ? ReadLookLevel(*store)
-                          : options.raw ? LoadRawVolume(*options.raw)
-                                        : LoadVolume(options.volume_path);
-  if (!volume.ok()) return fail(volume.status());
-  if (options.canvas_width_m > 0) {
-    canvas_w = options.canvas_width_m;
-    canvas_h = options.canvas_height_m;
-  }
-  if (screens) {
-    canvas_w = screens->rect.x1 - screens->rect.x0;
-    canvas_h = screens->rect.y1 - screens->rect.y0;
-  }
-  CVBAR_LOG(kInfo, "render", "canvas %.3f x %.3f m, head from %s", canvas_w, canvas_h,
-            (*poses)->Describe().c_str());
-
-  RendererOptions ro;
-  ro.viewports = screens ? static_cast<int>(screens->config.outputs.size()) : 2;
-  ro.width_px = options.width;
-  ro.height_px = options.height;
-  ro.dvr = options.dvr;
-  ro.device = options.device;
-  ro.method = options.method;
-  Result<Look> look = ChooseLook(*volume, options.look);
-  if (!look.ok()) return fail(look.status());
-  std::printf("render: %s\n", look->Describe().c_str());
-  if (store) *volume = Volume();
-  PagedVolumeSource* paged = nullptr;  // owned by the renderer
-  Result<std::unique_ptr<VolumeRenderer>> renderer = Internal("no renderer");
-  if (store) {
-    PagedVolumeOptions po;
-    po.ram_budget_bytes = size_t(options.ram_budget_mib * 1048576.0);
-    po.gpu_budget_bytes = size_t(options.gpu_budget_mib * 1048576.0);
-    po.upload_budget_bytes = size_t(options.upload_budget_mib * 1048576.0);
-    po.pixel_error = options.pixel_error;
-    renderer = VolumeRenderer::Create(
-        ro,
-        [&](const VulkanDevice& device) -> Result<std::unique_ptr<VolumeSource>> {
-          CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PagedVolumeSource> src,
-                                 PagedVolumeSource::Create(device, store, po));
-          paged = src.get();
-          return std::unique_ptr<VolumeSource>(std::move(src));
-        },
-        look->tf);
-  } else {
-    renderer = VolumeRenderer::Create(ro, std::move(volume).value(), look->tf);
-  }
-  if (!renderer.ok()) return fail(renderer.status());
-  WarpStage* warp = nullptr;  // owned by the renderer
-  if (screens) {
-    Result<std::unique_ptr<WarpStage>> stage =
-        WarpStage::Create((*renderer)->device(), screens->maps, screens->rect);
-    if (!stage.ok()) return fail(stage.status());
-    warp = stage->get();
-    if (Status s = (*renderer)->AppendStage(std::move(stage).value()); !s.ok()) return fail(s);
-    for (size_t i = 0; i < screens->config.outputs.size(); ++i) {
-      const ScreenOutput& o = screens->config.outputs[i];
-      CVBAR_LOG(kInfo, "render", "output %zu: projector %d, %s eye, %dx%d at +%d+%d", i,
-                o.projector, EyeName(o.eye), screens->maps[i].width_px, screens->maps[i].height_px,
-                o.offset_x_px, o.offset_y_px);
-    }
-  }
-
-  OverlayStage* overlay = nullptr;  // owned by the renderer; the last stage
-  if (options.overlay) {
-    Result<std::unique_ptr<OverlayStage>> stage = OverlayStage::Create((*renderer)->device());
-    if (!stage.ok()) return fail(stage.status());
-    overlay = stage->get();
-    if (Status s = (*renderer)->AppendStage(std::move(stage).value()); !s.ok()) return fail(s);
-  }
-
-  StereoRigOptions rig;
-  rig.canvas = screens ? screens->rect.Geometry() : CanvasGeometry::Centered(canvas_w, canvas_h);
-  rig.width_px = options.width;
-  rig.height_px = options.height;
-  rig.ipd_m = options.ipd_m;
-  SceneState scene;
-  scene.volume.center_in_world = options.volume_center;
-  scene.volume.scale = options.volume_scale;
-  scene.clip = options.clip_plane;
-
-  StereoFrame frame;  // the eyes: {left, right}
-  frame.viewports.reserve(2);
-  // With projectors: one viewport per output, a copy of its eye's view.
-  StereoFrame outputs;
-  if (screens) outputs.viewports.resize(screens->config.outputs.size());
-  int64_t warp_ns = 0;
-  int warp_frames = 0;
-  bool have_frame = false;
-  std::optional<AdaptiveSampling> adapt;
-  if (options.target_fps > 0)
-    adapt.emplace(AdaptiveSampling::Options{.target_fps = options.target_fps});
-  int64_t volume_ns = 0, frame_ns = 0;
-  const double cpu0 = ProcessCpuSeconds();
-  int stale_frames = 0;      // rendered with an old pose (stream lost or quiet)
-  std::string last_warning;  // logged when it changes
-  const int64_t t0 = MonotonicNowNs();
-  int64_t level_t0 = t0, level_ns = 0;
-  int level_frames = 0;
-  // A still picture (render_app.h): each frame rendered into `held` until
-  // the brick store's view is complete, then written.
-  const bool still =
-      paged != nullptr && options.head && options.complete_timeout_s > 0 && (*sink)->keeps_frames();
-  HeldFrameSink held;
-  int64_t rendered = 0;  // RenderFrame calls: the frames plus a still picture's waiting ones
-  int64_t still_wait_ns = 0;
-  int still_timeouts = 0;
-  // Renders `view` until complete or --complete-timeout, then writes the last
-  // rendering as frame f. *took_ns: its render time (the waits left out).
-  auto render_still = [&](const StereoFrame& view, int f, int64_t* took_ns) -> Status {
-    const int64_t w0 = MonotonicNowNs();
-    const int64_t deadline = w0 + std::llround(options.complete_timeout_s * 1e9);
-    StereoFrame again = view;
-    *took_ns = 0;
-    for (;;) {
-      again.index = static_cast<uint64_t>(rendered++);
-      const int64_t r0 = MonotonicNowNs();
-      CVBAR_RETURN_IF_ERROR((*renderer)->RenderFrame(again, scene, &held));
-      *took_ns += MonotonicNowNs() - r0;
-      volume_ns += (*renderer)->last_gpu_ns();
-      // Complete when this frame was planned and the one before it too: the
-      // last rays found every brick they wanted, and this image is theirs.
-      const PagedVolumeStats st = paged->stats();
-      if (st.complete_since >= 0 && uint64_t(st.complete_since) < again.index) break;
-      if (g_stop_signal.load(std::memory_order_relaxed) != 0) break;
-      const int64_t now = MonotonicNowNs();
-      if (now >= deadline) {
-        ++still_timeouts;
-        std::fprintf(stderr,
-                     "cvbar-render: frame %d: view not complete after --complete-timeout %.1f s "
-                     "(%llu visible bricks missing); writing it as it is\n",
-                     f, options.complete_timeout_s, (unsigned long long)st.visible_missing);
-        break;
-      }
-      // The next rendering only helps once the cache has decoded more.
-      paged->cache().WaitIdle(std::min(0.25, NsToSeconds(deadline - now)));
-    }
-    still_wait_ns += MonotonicNowNs() - w0 - *took_ns;
-    return held.Forward(&tap, static_cast<uint64_t>(f));
-  };
-  for (int f = 0; f < options.frames; ++f) {
-    if (const int signo = g_stop_signal.load(std::memory_order_relaxed); signo != 0) {
-      std::fprintf(stderr, "cvbar-render: %s: stopped after %d frames\n", strsignal(signo), f);
-      return 128 + signo;
-    }
-    const int64_t t_display_ns = MonotonicNowNs() + std::llround(options.latency_ms * 1e6);
-    Result<ViewerPose> viewer = (*poses)->Sample(static_cast<uint64_t>(f), t_display_ns);
-    if (!viewer.ok()) return fail(viewer.status());
-    if (viewer->stale) ++stale_frames;
-    if (viewer->warning != last_warning) {
-      if (!viewer->warning.empty())
-        CVBAR_LOG(kWarn, "render", "frame %d: %s", f, viewer->warning.c_str());
-      last_warning = viewer->warning;
-    }
-    if (overlay != nullptr) {
-      // Rate over the frames so far (the first frame: not yet known).
-      const double elapsed = NsToSeconds(MonotonicNowNs() - t0);
-      char rate[48], pose[48], eyes[48];
-      std::snprintf(rate, sizeof rate, "%.1f FPS  FRAME %d", f > 0 ? f / elapsed : 0.0, f);
-      if (options.head) {
-        std::snprintf(pose, sizeof pose, "POSE FIXED (--HEAD)");
-      } else {
-        std::snprintf(pose, sizeof pose, "POSE %.0f MS %s%s", 1e3 * viewer->pose_age_s,
-                      viewer->tracked ? "TRACKED" : "NOT TRACKED", viewer->stale ? " STALE" : "");
-      }
-      std::snprintf(eyes, sizeof eyes, "EYES %s", viewer->eyes_from_tracker ? "TRACKER" : "IPD");
-      char bricks[48] = "";
-      if (paged != nullptr && viewer->warning.empty()) {
-        // The brick counters where no warning needs the line.
-        const PagedVolumeStats st = paged->stats();
-        std::snprintf(bricks, sizeof bricks, "REQ %llu RAM %llu GPU %llu MISS %llu UP %.1fMB",
-                      (unsigned long long)st.requested, (unsigned long long)st.ram_bricks,
-                      (unsigned long long)st.gpu_bricks, (unsigned long long)st.misses_last,
-                      1e-6 * double(st.uploaded_bytes_last));
-      }
-      overlay->SetLines({rate, pose, eyes, bricks[0] ? bricks : viewer->warning});
-    }
-    // The tool's plane; a frame without the tool keeps the last one.
-    if (viewer->tool) scene.clip = ClipPlaneFromTool(*viewer->tool, viewer->head_in_world);
-    frame.index = static_cast<uint64_t>(rendered);  // f, unless a still picture waited
-    Status s = UpdateStereoFrame(rig, *viewer, &frame);
-    if (!s.ok()) {
-      if (!have_frame) return fail(s);
-      CVBAR_LOG(kWarn, "render", "frame %d: %s; reusing the last eye positions", f,
-                s.message().c_str());
-    }
-    have_frame = true;
-    const StereoFrame* submit = &frame;
-    if (screens) {
-      outputs.index = frame.index;
-      outputs.t_pose_ns = frame.t_pose_ns;
-      outputs.head_in_world = frame.head_in_world;
-      for (size_t i = 0; i < outputs.viewports.size(); ++i) {
-        const ScreenOutput& o = screens->config.outputs[i];
-        outputs.viewports[i] = frame.viewports[o.eye == Eye::kRight ? 1 : 0];
-        outputs.viewports[i].projector = o.projector;
-      }
-      submit = &outputs;
-    }
-    int64_t took = 0;
-    if (still) {
-      if (Status r = render_still(*submit, f, &took); !r.ok()) return fail(r);
-    } else {
-      const int64_t f0 = MonotonicNowNs();
-      if (Status r = (*renderer)->RenderFrame(*submit, scene, &tap); !r.ok()) return fail(r);
-      took = MonotonicNowNs() - f0;
-      volume_ns += (*renderer)->last_gpu_ns();
-      ++rendered;
-    }
-    frame_ns += took;
-    // The first frame pays the driver's shader compilation (lavapipe
-    // compiles on first dispatch): left out of the warp average when there are more.
-    if (warp != nullptr && (f > 0 || options.frames == 1)) {
-      warp_ns += std::max<int64_t>(0, warp->LastFrameNs());
-      ++warp_frames;
-    }
-    if (adapt) {
-      // The last level's run: its frames and their wall time (the rate held).
-      ++level_frames;
-      level_ns += MonotonicNowNs() - level_t0;
-      level_t0 = MonotonicNowNs();
-      if (adapt->Observe(NsToSeconds(took))) {
-        level_frames = 0;
-        level_ns = 0;
-        const double step = options.dvr.step_voxels * adapt->step();
-        CVBAR_LOG(kInfo, "render", "frame %d: %.1f ms, now step %.2f voxels, %d px per ray", f,
-                  1e-6 * took, step, adapt->stride());
-        if (Status r = (*renderer)->SetStepVoxels(step); !r.ok()) return fail(r);
-        if (Status r = (*renderer)->SetPixelStride(adapt->stride()); !r.ok()) return fail(r);
-      }
-      CVBAR_LOG(kDebug, "render", "frame %d: %.1f ms at step %.2f voxels, %d px per ray", f,
-                1e-6 * took, (*renderer)->step_voxels(), (*renderer)->pixel_stride());
-    }
-  }
-  // A signal during the last frame (a still picture's wait) stops the run too.
-  if (const int signo = g_stop_signal.load(std::memory_order_relaxed); signo != 0) {
+  Result<RenderRun> run = ComposeRenderRun(options);
+  if (!run.ok()) return fail(run.status());
+  run->loop.stop = &g_stop_signal;
+  Result<FrameLoopEnd> end = RunFrameLoop(run->loop, run->parts, &run->report);
+  if (!end.ok()) return fail(end.status());
+  if (end->stopped) {
+    const int signo = g_stop_signal.load(std::memory_order_relaxed);
     std::fprintf(stderr, "cvbar-render: %s: stopped after %d frames\n", strsignal(signo),
-                 options.frames);
+                 end->frames);
     return 128 + signo;
   }
-  const double seconds = NsToSeconds(MonotonicNowNs() - t0);
-  const double cpu_seconds = ProcessCpuSeconds() - cpu0;
-  const double n = double(rendered);
-  char warp_text[64] = "";
-  if (warp != nullptr)
-    std::snprintf(warp_text, sizeof warp_text, ", warp %.3f ms",
-                  1e-6 * double(warp_ns) / std::max(1, warp_frames));
-  // volume: submit to fence (the passes and the image-to-buffer copy; the
-  // warp's own GPU time is also given apart); readback: the rest of
-  // RenderFrame (uniforms, mapping, the sink).
-  std::printf(
-      "render: %d stereo frames, %.2f stereo frames/s, coverage %.1f%%, volume %.1f ms%s, "
-      "readback %.1f ms, cpu %.3f s per stereo frame (%dx%d per eye, device %s)\n",
-      int(rendered), n / seconds, 100.0 * tap.coverage(), 1e-6 * volume_ns / n, warp_text,
-      1e-6 * (frame_ns - volume_ns) / n, cpu_seconds / n, options.width, options.height,
-      (*renderer)->device_name().c_str());
-  if (options.method == DvrMethod::kSlices) {
-    std::printf("render: method slices, %d slices in the last left view (spacing %.2f voxels)\n",
-                (*renderer)->last_slice_count(0), options.dvr.step_voxels);
-  }
-  if (adapt) {
-    // Frames at each step of the adaptive rule, finest first.
-    std::string levels;
-    for (int l = 0; l < AdaptiveSampling::kLevels; ++l) {
-      if (adapt->frames_at_level()[l] == 0) continue;
-      char part[64];
-      std::snprintf(part, sizeof(part), "%s%d at step %.2f/%dpx", levels.empty() ? "" : ", ",
-                    adapt->frames_at_level()[l],
-                    options.dvr.step_voxels * AdaptiveSampling::kLevelTable[l].step,
-                    AdaptiveSampling::kLevelTable[l].stride);
-      levels += part;
-    }
-    std::printf(
-        "render: adaptive sampling to %.1f stereo frames/s: frames at step (voxels)/pixels per "
-        "ray: %s; last %.2f/%dpx, held for its last %d frames at %.2f stereo frames/s\n",
-        options.target_fps, levels.c_str(), (*renderer)->step_voxels(), (*renderer)->pixel_stride(),
-        level_frames, level_ns > 0 ? level_frames / NsToSeconds(level_ns) : 0.0);
-  } else {
-    std::printf("render: fixed sampling, step %.2f voxels\n", options.dvr.step_voxels);
-  }
-  if (stale_frames > 0) std::printf("render: %d frames with a stale pose\n", stale_frames);
-  if (still) {
-    std::string how = "complete";
-    if (still_timeouts > 0) how = std::to_string(still_timeouts) + " not complete at the timeout";
-    std::printf("render: still frames: %d written after %lld renderings (%s), %.2f s waiting\n",
-                options.frames, (long long)rendered, how.c_str(), NsToSeconds(still_wait_ns));
-  }
-  if (paged != nullptr) {
-    for (const Status& s : paged->TakeFailures())
-      std::printf("render: %s (its coarser level drawn)\n", s.message().c_str());
-    const PagedVolumeStats st = paged->stats();
-    rusage u;
-    getrusage(RUSAGE_SELF, &u);
-    char held[96] = "";
-    if (options.hold_after >= 0 && options.hold_after < options.frames) {
-      if (st.complete_since >= 0) {
-        std::snprintf(held, sizeof held, ", full resolution %lld frames after the head stopped",
-                      (long long)std::max<int64_t>(0, st.complete_since - options.hold_after));
-      } else {
-        std::snprintf(held, sizeof held,
-                      ", not at full resolution %d frames after the head stopped",
-                      options.frames - 1 - options.hold_after);
-      }
-    }
-    std::printf("render: bricks: %s%s, upload %.0f MB/s, peak RSS %.1f MiB\n", st.Summary().c_str(),
-                held, st.upload_mb_per_s, u.ru_maxrss / 1024.0);
-  }
-  std::printf("render: last head position (%.3f, %.3f, %.3f) m, output %s\n",
-              frame.head_in_world.x(), frame.head_in_world.y(), frame.head_in_world.z(),
-              options.sink == SinkKind::kNull ? "none (null sink)" : options.out_dir.c_str());
+  std::fputs(FormatRunReport(run->report).c_str(), stdout);
   return 0;
 }
 

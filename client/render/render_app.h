@@ -48,6 +48,11 @@
 // the next frame, saying so in one line, with every sink closed (the shm
 // object removed), and exits 128 + the signal (130, 143, 129); a second
 // signal ends it at once.
+//
+// The pieces: this header and render_app.cc (options, signals, exit codes),
+// render_app_compose.h (the parts built from the options), and in the
+// cvbar_render library frame_loop.h (the frames, the overlay text, the
+// --target-fps controller) and run_report.h (the numbers and exit lines).
 #pragma once
 
 #include <Eigen/Core>
@@ -55,6 +60,7 @@
 #include <string>
 
 #include "client/render/dvr_stage.h"
+#include "client/render/frame_loop.h"
 #include "client/render/output_sink.h"
 #include "client/render/pose_input.h"
 #include "client/render/render_stage.h"
@@ -127,11 +133,8 @@ struct RenderAppOptions {
   Status Check() const;
 };
 
-// The slicing tool's plane: through the tool's position; normal = the
-// tool's +z axis for a rigid body (dof 6), else the direction from the tool
-// to the viewer. What lies beyond the plane towards the normal (for a point
-// tool: between it and the viewer) is cut away.
-ClipPlane ClipPlaneFromTool(const ToolPose& tool, const Eigen::Vector3d& viewer_in_world);
+// ClipPlaneFromTool(), the --clip-object plane, is the frame loop's
+// (client/render/frame_loop.h).
 
 // --head-path orbit: the head at frame f of a repeatable path in front of
 // the canvas (metres): a horizontal figure of eight 0.6 m out, period 240

@@ -1,0 +1,235 @@
+// cvbar-render's frame loop (frame_loop.h): poses, overlay text, eyes,
+// rendering (still pictures included), the --target-fps controller and the
+// run's numbers.
+#include "client/render/frame_loop.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <optional>
+#include <string>
+
+#include "server/base/clock.h"
+#include "server/base/log.h"
+
+namespace cvbar {
+namespace {
+
+// Passes images on and measures the covered share of every 8th frame (the
+// share of output pixels the volume made non-black).
+class CoverageTap : public OutputSink {
+ public:
+  explicit CoverageTap(OutputSink* next) : next_(next) {}
+  Status Consume(const StereoFrame& frame, int viewport, const RgbaImageView& image) override {
+    if (frame.index % 8 == 0) {
+      sum_ += ComputeImageStats(image).coverage;
+      ++count_;
+    }
+    return next_->Consume(frame, viewport, image);
+  }
+  Status EndFrame(const StereoFrame& frame) override { return next_->EndFrame(frame); }
+  double coverage() const { return count_ > 0 ? sum_ / count_ : 0; }
+
+ private:
+  OutputSink* next_;
+  double sum_ = 0;
+  int count_ = 0;
+};
+
+bool Stopped(const FrameLoopOptions& options) {
+  return options.stop != nullptr && options.stop->load(std::memory_order_relaxed) != 0;
+}
+
+// The status panel's four lines for frame f: the rate over the frames so far
+// (the first frame: not yet known), the pose, the eyes, and the brick
+// counters or the pose warning.
+void FillOverlay(const FrameLoopOptions& options, const FrameLoopParts& parts,
+                 const ViewerPose& viewer, int f, double elapsed_s) {
+  char rate[48], pose[48], eyes[48];
+  std::snprintf(rate, sizeof rate, "%.1f FPS  FRAME %d", f > 0 ? f / elapsed_s : 0.0, f);
+  if (options.fixed_head) {
+    std::snprintf(pose, sizeof pose, "POSE FIXED (--HEAD)");
+  } else {
+    std::snprintf(pose, sizeof pose, "POSE %.0f MS %s%s", 1e3 * viewer.pose_age_s,
+                  viewer.tracked ? "TRACKED" : "NOT TRACKED", viewer.stale ? " STALE" : "");
+  }
+  std::snprintf(eyes, sizeof eyes, "EYES %s", viewer.eyes_from_tracker ? "TRACKER" : "IPD");
+  char bricks[48] = "";
+  if (parts.paged != nullptr && viewer.warning.empty()) {
+    // The brick counters where no warning needs the line.
+    const PagedVolumeStats st = parts.paged->stats();
+    std::snprintf(bricks, sizeof bricks, "REQ %llu RAM %llu GPU %llu MISS %llu UP %.1fMB",
+                  (unsigned long long)st.requested, (unsigned long long)st.ram_bricks,
+                  (unsigned long long)st.gpu_bricks, (unsigned long long)st.misses_last,
+                  1e-6 * double(st.uploaded_bytes_last));
+  }
+  parts.overlay->SetLines({rate, pose, eyes, bricks[0] ? bricks : viewer.warning});
+}
+
+// --target-fps: frame f took `took_ns`; when the rule changes level, the
+// renderer's step and stride follow from the next frame on. *level_t0: the
+// end of the last frame (the run at one level is measured in wall time).
+Status ObserveRate(const FrameLoopOptions& options, AdaptiveSampling& adapt,
+                   VolumeRenderer& renderer, int f, int64_t took_ns, int64_t* level_t0,
+                   RunReport* report) {
+  // The last level's run: its frames and their wall time (the rate held).
+  ++report->level_frames;
+  report->level_ns += MonotonicNowNs() - *level_t0;
+  *level_t0 = MonotonicNowNs();
+  if (adapt.Observe(NsToSeconds(took_ns))) {
+    report->level_frames = 0;
+    report->level_ns = 0;
+    const double step = options.base_step_voxels * adapt.step();
+    CVBAR_LOG(kInfo, "render", "frame %d: %.1f ms, now step %.2f voxels, %d px per ray", f,
+              1e-6 * took_ns, step, adapt.stride());
+    CVBAR_RETURN_IF_ERROR(renderer.SetStepVoxels(step));
+    CVBAR_RETURN_IF_ERROR(renderer.SetPixelStride(adapt.stride()));
+  }
+  CVBAR_LOG(kDebug, "render", "frame %d: %.1f ms at step %.2f voxels, %d px per ray", f,
+            1e-6 * took_ns, renderer.step_voxels(), renderer.pixel_stride());
+  return OkStatus();
+}
+
+// A still picture (frame_loop.h): renders `view` into `held` until the brick
+// store's view is complete, the timeout or the stop flag, then writes the
+// last rendering as frame f. *took_ns: its render time (the waits left out).
+Status RenderStill(const FrameLoopOptions& options, const FrameLoopParts& parts,
+                   const SceneState& scene, const StereoFrame& view, int f, HeldFrameSink* held,
+                   OutputSink* sink, int64_t* took_ns, RunReport* report) {
+  const int64_t w0 = MonotonicNowNs();
+  const int64_t deadline = w0 + std::llround(options.complete_timeout_s * 1e9);
+  StereoFrame again = view;
+  *took_ns = 0;
+  for (;;) {
+    again.index = static_cast<uint64_t>(report->renderings);
+    const int64_t r0 = MonotonicNowNs();
+    CVBAR_RETURN_IF_ERROR(parts.renderer->RenderFrame(again, scene, held));
+    const int64_t took = MonotonicNowNs() - r0;
+    *took_ns += took;
+    report->AddRendering(took, parts.renderer->last_gpu_ns());
+    // Complete when this frame was planned and the one before it too: the
+    // last rays found every brick they wanted, and this image is theirs.
+    const PagedVolumeStats st = parts.paged->stats();
+    if (st.complete_since >= 0 && uint64_t(st.complete_since) < again.index) break;
+    if (Stopped(options)) break;
+    const int64_t now = MonotonicNowNs();
+    if (now >= deadline) {
+      ++report->still_timeouts;
+      if (options.on_still_timeout) options.on_still_timeout(f, st);
+      break;
+    }
+    // The next rendering only helps once the cache has decoded more.
+    parts.paged->cache().WaitIdle(std::min(0.25, NsToSeconds(deadline - now)));
+  }
+  report->still_wait_ns += MonotonicNowNs() - w0 - *took_ns;
+  return held->Forward(sink, static_cast<uint64_t>(f));
+}
+
+}  // namespace
+
+ClipPlane ClipPlaneFromTool(const ToolPose& tool, const Eigen::Vector3d& viewer_in_world) {
+  ClipPlane plane;
+  plane.point_in_world = tool.position_in_world;
+  Eigen::Vector3d n = tool.dof >= 6
+                          ? Eigen::Vector3d(tool.world_from_tool * Eigen::Vector3d::UnitZ())
+                          : Eigen::Vector3d(viewer_in_world - tool.position_in_world);
+  plane.normal_in_world = n.norm() > 1e-9 ? n.normalized() : Eigen::Vector3d::UnitZ();
+  return plane;
+}
+
+Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLoopParts& parts,
+                                  RunReport* report) {
+  VolumeRenderer& renderer = *parts.renderer;
+  CoverageTap tap(parts.sink);
+  SceneState scene = parts.scene;
+  StereoFrame frame;  // the eyes: {left, right}
+  frame.viewports.reserve(2);
+  StereoFrame outputs;  // projectors: one viewport per output
+  outputs.viewports.resize(parts.outputs.size());
+  bool have_frame = false;
+  std::optional<AdaptiveSampling> adapt;
+  if (options.target_fps > 0)
+    adapt.emplace(AdaptiveSampling::Options{.target_fps = options.target_fps});
+  report->warp = parts.warp != nullptr;
+  report->still = parts.paged != nullptr && options.fixed_head && options.complete_timeout_s > 0 &&
+                  parts.sink->keeps_frames();
+  HeldFrameSink held;
+  const double cpu0 = ProcessCpuSeconds();
+  std::string last_warning;  // logged when it changes
+  const int64_t t0 = MonotonicNowNs();
+  int64_t level_t0 = t0;
+  for (int f = 0; f < options.frames; ++f) {
+    if (Stopped(options)) return FrameLoopEnd{.stopped = true, .frames = f};
+    const int64_t t_display_ns = MonotonicNowNs() + std::llround(options.latency_ms * 1e6);
+    CVBAR_ASSIGN_OR_RETURN(const ViewerPose viewer,
+                           parts.poses->Sample(static_cast<uint64_t>(f), t_display_ns));
+    if (viewer.stale) ++report->stale_frames;
+    if (viewer.warning != last_warning) {
+      if (!viewer.warning.empty())
+        CVBAR_LOG(kWarn, "render", "frame %d: %s", f, viewer.warning.c_str());
+      last_warning = viewer.warning;
+    }
+    if (parts.overlay != nullptr)
+      FillOverlay(options, parts, viewer, f, NsToSeconds(MonotonicNowNs() - t0));
+    // The tool's plane; a frame without the tool keeps the last one.
+    if (viewer.tool) scene.clip = ClipPlaneFromTool(*viewer.tool, viewer.head_in_world);
+    frame.index = static_cast<uint64_t>(report->renderings);  // f, unless a still picture waited
+    Status s = UpdateStereoFrame(parts.rig, viewer, &frame);
+    if (!s.ok()) {
+      if (!have_frame) return s;
+      CVBAR_LOG(kWarn, "render", "frame %d: %s; reusing the last eye positions", f,
+                s.message().c_str());
+    }
+    have_frame = true;
+    const StereoFrame* submit = &frame;
+    if (!parts.outputs.empty()) {
+      outputs.index = frame.index;
+      outputs.t_pose_ns = frame.t_pose_ns;
+      outputs.head_in_world = frame.head_in_world;
+      for (size_t i = 0; i < outputs.viewports.size(); ++i) {
+        const ScreenOutput& o = parts.outputs[i];
+        outputs.viewports[i] = frame.viewports[o.eye == Eye::kRight ? 1 : 0];
+        outputs.viewports[i].projector = o.projector;
+      }
+      submit = &outputs;
+    }
+    int64_t took = 0;
+    if (report->still) {
+      CVBAR_RETURN_IF_ERROR(
+          RenderStill(options, parts, scene, *submit, f, &held, &tap, &took, report));
+    } else {
+      const int64_t f0 = MonotonicNowNs();
+      CVBAR_RETURN_IF_ERROR(renderer.RenderFrame(*submit, scene, &tap));
+      took = MonotonicNowNs() - f0;
+      report->AddRendering(took, renderer.last_gpu_ns());
+    }
+    // The first frame pays the driver's shader compilation (lavapipe
+    // compiles on first dispatch): left out of the warp average when there are more.
+    if (parts.warp != nullptr && (f > 0 || options.frames == 1)) {
+      report->warp_ns += std::max<int64_t>(0, parts.warp->LastFrameNs());
+      ++report->warp_frames;
+    }
+    if (adapt)
+      CVBAR_RETURN_IF_ERROR(ObserveRate(options, *adapt, renderer, f, took, &level_t0, report));
+  }
+  // A signal during the last frame (a still picture's wait) stops the run too.
+  if (Stopped(options)) return FrameLoopEnd{.stopped = true, .frames = options.frames};
+  report->seconds = NsToSeconds(MonotonicNowNs() - t0);
+  report->cpu_seconds = ProcessCpuSeconds() - cpu0;
+  report->coverage = tap.coverage();
+  if (adapt)
+    std::copy(adapt->frames_at_level(), adapt->frames_at_level() + AdaptiveSampling::kLevels,
+              report->frames_at_level.begin());
+  report->last_step_voxels = renderer.step_voxels();
+  report->last_pixel_stride = renderer.pixel_stride();
+  if (report->slices) report->slice_count = renderer.last_slice_count(0);
+  if (parts.paged != nullptr) {
+    report->brick_failures = parts.paged->TakeFailures();
+    report->bricks = parts.paged->stats();
+    report->peak_rss_mib = PeakRssMib();
+  }
+  report->last_head = frame.head_in_world;
+  return FrameLoopEnd{.stopped = false, .frames = options.frames};
+}
+
+}  // namespace cvbar

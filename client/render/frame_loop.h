@@ -1,0 +1,94 @@
+// The frame loop of cvbar-render: RunFrameLoop() renders the run's stereo
+// frames over parts the caller composed (renderer, pose input, sink,
+// stages). Per frame: stop if the stop flag is set, sample the viewer for
+// the display time (now + latency), fill the overlay's text, move the tool's
+// clipping plane, update the eyes (and copy them to the projector outputs),
+// render into the sink (a still picture: until the brick store's view is
+// complete), feed the --target-fps controller (AdaptiveSampling), and add
+// the frame's numbers to a RunReport (run_report.h), whose end figures it
+// fills when the last frame is written.
+//
+// It parses no option and chooses no exit code: the app (render_app.h)
+// builds the parts from the command line and says how the run ended. A
+// signal reaches the loop as a plain stop flag (nonzero: stop), checked
+// before every frame and during a still picture's wait.
+//
+//   FrameLoopParts parts;  // renderer, poses, sink, ... (not owned)
+//   RunReport report;      // the run's description (run_report.h)
+//   Result<FrameLoopEnd> end = RunFrameLoop(options, parts, &report);
+//   if (end.ok() && !end->stopped) std::fputs(FormatRunReport(report).c_str(), stdout);
+#pragma once
+
+#include <Eigen/Core>
+#include <atomic>
+#include <functional>
+#include <vector>
+
+#include "client/render/output_sink.h"
+#include "client/render/overlay_stage.h"
+#include "client/render/paged_volume_source.h"
+#include "client/render/pose_input.h"
+#include "client/render/render_stage.h"
+#include "client/render/run_report.h"
+#include "client/render/screen_config.h"
+#include "client/render/volume_renderer.h"
+#include "client/render/warp_stage.h"
+#include "server/base/status.h"
+
+namespace cvbar {
+
+// The slicing tool's plane: through the tool's position; normal = the
+// tool's +z axis for a rigid body (dof 6), else the direction from the tool
+// to the viewer. What lies beyond the plane towards the normal (for a point
+// tool: between it and the viewer) is cut away.
+ClipPlane ClipPlaneFromTool(const ToolPose& tool, const Eigen::Vector3d& viewer_in_world);
+
+struct FrameLoopOptions {
+  int frames = 1;           // stereo frames to write, >= 1
+  double latency_ms = 16;   // each frame's pose is sampled for now + this
+  bool fixed_head = false;  // the poses are one fixed head: still pictures possible
+  // Adaptive sampling: 0 = fixed sampling, else the stereo frames/s to hold;
+  // the rule's step multipliers apply to base_step_voxels.
+  double target_fps = 0;
+  double base_step_voxels = 1;
+  // A still picture (a brick store, a sink that keeps its frames, a fixed
+  // head): each frame is rendered until the view is complete, at most this
+  // long, then written; 0: written at once.
+  double complete_timeout_s = 30;
+  // Nonzero: stop before the next frame (and end a still picture's wait).
+  // Not owned; null: never stops early.
+  const std::atomic<int>* stop = nullptr;
+  // Called when a still picture is written incomplete after
+  // complete_timeout_s (frame index, the store's stats then); may be empty.
+  std::function<void(int frame, const PagedVolumeStats& stats)> on_still_timeout;
+};
+
+// What the loop renders with; pointers not owned, the stages the renderer's.
+struct FrameLoopParts {
+  VolumeRenderer* renderer = nullptr;
+  PoseInput* poses = nullptr;
+  OutputSink* sink = nullptr;
+  PagedVolumeSource* paged = nullptr;  // the brick store's source, or null
+  WarpStage* warp = nullptr;           // projectors: the warp stage, or null
+  OverlayStage* overlay = nullptr;     // --overlay: the status panel, or null
+  // Projectors: one viewport per output, a copy of its eye's view (empty:
+  // the two eyes, {left, right}).
+  std::vector<ScreenOutput> outputs;
+  StereoRigOptions rig;
+  SceneState scene;  // the volume's placement and the fixed clipping plane (the start's)
+};
+
+struct FrameLoopEnd {
+  bool stopped = false;  // the stop flag ended the run (no end figures)
+  int frames = 0;        // stereo frames written
+};
+
+// Renders options.frames stereo frames. Adds to *report (run_report.h: the
+// per-frame numbers, warp, still) and, unless stopped, fills its end figures.
+// Errors: the pose input's, the renderer's and the sink's; a frame whose
+// eyes are not in front of the canvas is an error only for the first frame
+// (later ones reuse the last eye positions).
+Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLoopParts& parts,
+                                  RunReport* report);
+
+}  // namespace cvbar

@@ -1,0 +1,231 @@
+// cvbar-render's composition root (render_app_compose.h): the pose input
+// (--head, --head-path orbit, --poses, --connect), the sink, the volume or
+// brick store, the renderer and its stages, and the frame loop's options.
+#include "client/render/render_app_compose.h"
+
+#include <algorithm>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <optional>
+#include <utility>
+
+#include "client/brick/brick_store.h"
+#include "client/pose/pose_client.h"
+#include "client/render/overlay_stage.h"
+#include "client/render/paged_volume_source.h"
+#include "client/render/screen_config.h"
+#include "client/render/warp_stage.h"
+#include "server/base/log.h"
+
+namespace cvbar {
+namespace {
+
+constexpr double kDefaultCanvasWidthM = 0.4;
+constexpr double kDefaultCanvasHeightM = 0.3;
+// Where the head is assumed until the tracker reports it.
+const Eigen::Vector3d kDefaultHead(0.0, 0.0, 0.6);
+
+// --head-path orbit: a fixed viewer moved along OrbitHeadPosition, frame by
+// frame (repeatable, so runs compare).
+class OrbitPoseInput final : public PoseInput {
+ public:
+  OrbitPoseInput(double ipd_m, int hold_after) : ipd_m_(ipd_m), hold_after_(hold_after) {}
+  Result<ViewerPose> Sample(uint64_t frame_index, int64_t t_display_ns) override {
+    int f = static_cast<int>(frame_index);
+    if (hold_after_ >= 0) f = std::min(f, hold_after_);
+    return FixedPoseInput(OrbitHeadPosition(f), ipd_m_).Sample(frame_index, t_display_ns);
+  }
+  std::string Describe() const override { return "--head-path orbit"; }
+
+ private:
+  double ipd_m_;
+  int hold_after_ = -1;
+};
+
+// The pose input of --head, --poses or --connect; *canvas_w/h from the
+// server's Hello when it gives them.
+Result<std::unique_ptr<PoseInput>> OpenPoseInput(const RenderAppOptions& o, double* canvas_w,
+                                                 double* canvas_h) {
+  if (o.head) return std::unique_ptr<PoseInput>(new FixedPoseInput(*o.head, o.ipd_m));
+  if (!o.head_path.empty())
+    return std::unique_ptr<PoseInput>(new OrbitPoseInput(o.ipd_m, o.hold_after));
+  PoseInputOptions pi;
+  pi.object = o.object;
+  pi.ipd_m = o.ipd_m;
+  pi.default_head = kDefaultHead;
+  pi.tool = o.clip_object;
+  if (!o.poses_path.empty()) {
+    CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<ReplayPoseInput> replay,
+                           ReplayPoseInput::Load(o.poses_path, pi));
+    return std::unique_ptr<PoseInput>(std::move(replay));
+  }
+  PoseClient::Options po;
+  CVBAR_ASSIGN_OR_RETURN(const cli::HostPort endpoint, ParseConnect(o.connect));
+  po.host = endpoint.host;
+  po.port = endpoint.port;
+  po.client_name = "cvbar-render";
+  CVBAR_ASSIGN_OR_RETURN(po.token, ReadClientToken(o.token_file));
+  CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<StreamPoseInput> stream, StreamPoseInput::Create(po, pi));
+  const ServerInfo& info = stream->server_info();
+  if (info.canvas_width_m > 0 && info.canvas_height_m > 0) {
+    *canvas_w = info.canvas_width_m;
+    *canvas_h = info.canvas_height_m;
+  }
+  if (!stream->WaitForPose(o.pose_timeout_ms)) {
+    CVBAR_LOG(kWarn, "render", "no pose of '%s' within %d ms; starting from (%.2f, %.2f, %.2f)",
+              o.object.c_str(), o.pose_timeout_ms, kDefaultHead.x(), kDefaultHead.y(),
+              kDefaultHead.z());
+  }
+  return std::unique_ptr<PoseInput>(std::move(stream));
+}
+
+}  // namespace
+
+Eigen::Vector3d OrbitHeadPosition(int frame) {
+  constexpr double kTwoPi = 6.283185307179586;
+  const double theta = kTwoPi * (frame % 240) / 240.0;
+  return {0.12 * std::sin(theta), 0.04 * std::sin(2 * theta), 0.6 + 0.05 * std::cos(theta)};
+}
+
+Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
+  // Projectors: the canvas file and the warp maps, before the volume.
+  std::optional<Screens> screens;
+  if (!options.config_path.empty() || !options.canvas_path.empty()) {
+    auto load = [&options]() -> Result<Screens> {
+      if (options.canvas_path.empty()) {
+        CVBAR_ASSIGN_OR_RETURN(const ScreenConfig config, LoadScreenConfig(options.config_path));
+        return LoadScreens(config);
+      }
+      return LoadDefaultScreens(options.canvas_path);
+    };
+    CVBAR_ASSIGN_OR_RETURN(screens, load());
+  }
+
+  // Cheap checks first: a missing daemon or an unwritable output directory is
+  // reported before the volume is read and the device is set up.
+  double canvas_w = kDefaultCanvasWidthM, canvas_h = kDefaultCanvasHeightM;
+  RenderRun run;
+  CVBAR_ASSIGN_OR_RETURN(run.poses, OpenPoseInput(options, &canvas_w, &canvas_h));
+  // A raw-frame reader that goes away must end the run with a one-line
+  // error (EPIPE from the write), not kill the process with SIGPIPE.
+  if (options.sink == SinkKind::kRaw) std::signal(SIGPIPE, SIG_IGN);
+  CVBAR_ASSIGN_OR_RETURN(run.sink, CreateSink(options.sink, options.out_dir));
+  // A brick store: opened (mmap), its finest level of at most 64 M voxels read
+  // for the look, then dropped (the RAM budget is the cache's).
+  std::shared_ptr<const BrickStore> store;
+  if (!options.raw && IsBrickStorePath(options.volume_path)) {
+    CVBAR_ASSIGN_OR_RETURN(store, BrickStore::Open(options.volume_path));
+  }
+  Result<Volume> volume = store         ? ReadLookLevel(*store)
+                          : options.raw ? LoadRawVolume(*options.raw)
+                                        : LoadVolume(options.volume_path);
+  CVBAR_RETURN_IF_ERROR(volume.status());
+  if (options.canvas_width_m > 0) {
+    canvas_w = options.canvas_width_m;
+    canvas_h = options.canvas_height_m;
+  }
+  if (screens) {
+    canvas_w = screens->rect.x1 - screens->rect.x0;
+    canvas_h = screens->rect.y1 - screens->rect.y0;
+  }
+  CVBAR_LOG(kInfo, "render", "canvas %.3f x %.3f m, head from %s", canvas_w, canvas_h,
+            run.poses->Describe().c_str());
+
+  RendererOptions ro;
+  ro.viewports = screens ? static_cast<int>(screens->config.outputs.size()) : 2;
+  ro.width_px = options.width;
+  ro.height_px = options.height;
+  ro.dvr = options.dvr;
+  ro.device = options.device;
+  ro.method = options.method;
+  CVBAR_ASSIGN_OR_RETURN(const Look look, ChooseLook(*volume, options.look));
+  std::printf("render: %s\n", look.Describe().c_str());
+  if (store) *volume = Volume();
+  PagedVolumeSource* paged = nullptr;  // owned by the renderer
+  Result<std::unique_ptr<VolumeRenderer>> renderer = Internal("no renderer");
+  if (store) {
+    PagedVolumeOptions po;
+    po.ram_budget_bytes = size_t(options.ram_budget_mib * 1048576.0);
+    po.gpu_budget_bytes = size_t(options.gpu_budget_mib * 1048576.0);
+    po.upload_budget_bytes = size_t(options.upload_budget_mib * 1048576.0);
+    po.pixel_error = options.pixel_error;
+    renderer = VolumeRenderer::Create(
+        ro,
+        [&](const VulkanDevice& device) -> Result<std::unique_ptr<VolumeSource>> {
+          CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PagedVolumeSource> src,
+                                 PagedVolumeSource::Create(device, store, po));
+          paged = src.get();
+          return std::unique_ptr<VolumeSource>(std::move(src));
+        },
+        look.tf);
+  } else {
+    renderer = VolumeRenderer::Create(ro, std::move(volume).value(), look.tf);
+  }
+  CVBAR_ASSIGN_OR_RETURN(run.renderer, std::move(renderer));
+  VolumeRenderer& r = *run.renderer;
+  WarpStage* warp = nullptr;  // owned by the renderer
+  if (screens) {
+    CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<WarpStage> stage,
+                           WarpStage::Create(r.device(), screens->maps, screens->rect));
+    warp = stage.get();
+    CVBAR_RETURN_IF_ERROR(r.AppendStage(std::move(stage)));
+    for (size_t i = 0; i < screens->config.outputs.size(); ++i) {
+      const ScreenOutput& o = screens->config.outputs[i];
+      CVBAR_LOG(kInfo, "render", "output %zu: projector %d, %s eye, %dx%d at +%d+%d", i,
+                o.projector, EyeName(o.eye), screens->maps[i].width_px, screens->maps[i].height_px,
+                o.offset_x_px, o.offset_y_px);
+    }
+  }
+
+  OverlayStage* overlay = nullptr;  // owned by the renderer; the last stage
+  if (options.overlay) {
+    CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<OverlayStage> stage, OverlayStage::Create(r.device()));
+    overlay = stage.get();
+    CVBAR_RETURN_IF_ERROR(r.AppendStage(std::move(stage)));
+  }
+
+  FrameLoopParts& parts = run.parts;
+  parts.renderer = run.renderer.get();
+  parts.poses = run.poses.get();
+  parts.sink = run.sink.get();
+  parts.paged = paged;
+  parts.warp = warp;
+  parts.overlay = overlay;
+  if (screens) parts.outputs = screens->config.outputs;
+  parts.rig.canvas =
+      screens ? screens->rect.Geometry() : CanvasGeometry::Centered(canvas_w, canvas_h);
+  parts.rig.width_px = options.width;
+  parts.rig.height_px = options.height;
+  parts.rig.ipd_m = options.ipd_m;
+  parts.scene.volume.center_in_world = options.volume_center;
+  parts.scene.volume.scale = options.volume_scale;
+  parts.scene.clip = options.clip_plane;
+  FrameLoopOptions& loop = run.loop;
+  loop.frames = options.frames;
+  loop.latency_ms = options.latency_ms;
+  loop.fixed_head = options.head.has_value();
+  loop.target_fps = options.target_fps;
+  loop.base_step_voxels = options.dvr.step_voxels;
+  loop.complete_timeout_s = options.complete_timeout_s;
+  loop.on_still_timeout = [timeout_s = options.complete_timeout_s](int f,
+                                                                   const PagedVolumeStats& st) {
+    std::fprintf(stderr,
+                 "cvbar-render: frame %d: view not complete after --complete-timeout %.1f s "
+                 "(%llu visible bricks missing); writing it as it is\n",
+                 f, timeout_s, (unsigned long long)st.visible_missing);
+  };
+  RunReport& report = run.report;
+  report.width_px = options.width;
+  report.height_px = options.height;
+  report.device_name = r.device_name();
+  report.step_voxels = options.dvr.step_voxels;
+  report.target_fps = options.target_fps;
+  report.slices = options.method == DvrMethod::kSlices;
+  report.frames = options.frames;
+  report.hold_after = options.hold_after;
+  report.output = options.sink == SinkKind::kNull ? "none (null sink)" : options.out_dir;
+  return run;
+}
+
+}  // namespace cvbar

@@ -1,0 +1,45 @@
+// cvbar-render's composition root (part of cvbar_render_app, beside
+// render_app.h): from the parsed options, the run's parts -- the pose
+// input, the sink, the volume or brick store, the renderer with its stages
+// (warp for projectors, overlay) -- and the frame loop's options and the
+// run report's description (frame_loop.h, run_report.h). It renders
+// nothing; RunRenderApp() runs the loop over them and chooses the exit code.
+//
+//   CVBAR_ASSIGN_OR_RETURN(RenderRun run, ComposeRenderRun(options));
+//   run.loop.stop = &stop_flag;
+//   Result<FrameLoopEnd> end = RunFrameLoop(run.loop, run.parts, &run.report);
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "client/render/frame_loop.h"
+#include "client/render/output_sink.h"
+#include "client/render/pose_input.h"
+#include "client/render/render_app.h"
+#include "client/render/run_report.h"
+#include "client/render/volume_renderer.h"
+#include "server/base/cli.h"
+#include "server/base/status.h"
+
+namespace cvbar {
+
+struct RenderRun {
+  std::unique_ptr<PoseInput> poses;
+  std::unique_ptr<OutputSink> sink;
+  std::unique_ptr<VolumeRenderer> renderer;  // owns the volume source and the stages
+  FrameLoopParts parts;                      // points into the three above
+  FrameLoopOptions loop;                     // stop unset: the caller's flag
+  RunReport report;                          // the run's description; the loop adds the rest
+};
+
+// Builds the parts in the order that reports cheap failures first: the
+// screens (--canvas/--config), the pose input (a missing daemon), the sink
+// (an unwritable --out), then the volume, its look (printed: "render: look
+// ..."), the renderer and its stages. Errors: the first part's that fails.
+Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options);
+
+// --connect's HOST:PORT ("--connect: 'x' is not HOST:PORT"); render_app.cc.
+Result<cli::HostPort> ParseConnect(const std::string& text);
+
+}  // namespace cvbar
