@@ -44,9 +44,11 @@ namespace cvbar {
 ClipPlane ClipPlaneFromTool(const ToolPose& tool, const Eigen::Vector3d& viewer_in_world);
 
 struct FrameLoopOptions {
-  int frames = 1;           // stereo frames to write, >= 1
-  double latency_ms = 16;   // each frame's pose is sampled for now + this
-  bool fixed_head = false;  // the poses are one fixed head: still pictures possible
+  int frames = 1;          // stereo frames to write, >= 1
+  double latency_ms = 16;  // each frame's pose is sampled for now + this
+  // The poses are one fixed head (--head): still pictures are possible, and
+  // the overlay's pose line says so.
+  bool fixed_head = false;
   // Adaptive sampling: 0 = fixed sampling, else the stereo frames/s to hold;
   // the rule's step multipliers apply to base_step_voxels.
   double target_fps = 0;
