@@ -1,9 +1,7 @@
-// NIfTI-1 and raw volume loading: files written here with known voxels.
-#include "client/volume/volume.h"
-
+// NIfTI-1 loading (client/volume/nifti_reader.cc, volume_file.cc): files
+// written here with known voxels, and every way a header or stream can lie.
 #include <gtest/gtest.h>
 #include <unistd.h>
-#include <zlib.h>
 
 #include <algorithm>
 #include <cmath>
@@ -14,98 +12,23 @@
 #include <string>
 #include <vector>
 
-#include "client/volume/transfer_function.h"
+#include "client/volume/volume.h"
 #include "tests/temp_dir.h"
+#include "tests/volume/volume_files.h"
 
 namespace cvbar {
 namespace {
 
 using cvbar::testing_util::TempDir;
-
-// A NIfTI-1 header laid out by hand (nifti1.h offsets), independent of the loader.
-struct Header {
-  int16_t ndim = 3;
-  int16_t dims[3] = {4, 3, 2};
-  int16_t datatype = 4;  // int16
-  int16_t bitpix = 16;
-  float pixdim[4] = {1, 2, 3, 4};  // qfac, then mm
-  float vox_offset = 352;
-  float slope = 0, inter = 0;
-  uint8_t units = 2;  // mm
-  int16_t sform_code = 1;
-  float srow[12] = {2, 0, 0, -4, 0, 3, 0, -3, 0, 0, 4, -4};
-  bool big_endian = false;
-};
-
-template <typename T>
-void Put(std::vector<uint8_t>& b, size_t off, T v, bool swap) {
-  uint8_t bytes[sizeof(T)];
-  std::memcpy(bytes, &v, sizeof(T));
-  if (swap) std::reverse(bytes, bytes + sizeof(T));
-  std::memcpy(&b[off], bytes, sizeof(T));
-}
-
-// The header padded to vox_offset (to 352 bytes when vox_offset is not a
-// plausible offset: the tests that forge it).
-std::vector<uint8_t> HeaderBytes(const Header& h) {
-  const bool plausible = std::isfinite(h.vox_offset) && h.vox_offset >= 348 && h.vox_offset < 1e6;
-  std::vector<uint8_t> b(plausible ? static_cast<size_t>(h.vox_offset) : 352, 0);
-  const bool s = h.big_endian;
-  Put<int32_t>(b, 0, 348, s);
-  Put<int16_t>(b, 40, h.ndim, s);
-  for (int i = 0; i < 3; ++i) Put<int16_t>(b, 42 + 2 * i, h.dims[i], s);
-  for (int i = 3; i < 7; ++i) Put<int16_t>(b, 42 + 2 * i, 1, s);
-  Put<int16_t>(b, 70, h.datatype, s);
-  Put<int16_t>(b, 72, h.bitpix, s);
-  for (int i = 0; i < 4; ++i) Put<float>(b, 76 + 4 * i, h.pixdim[i], s);
-  Put<float>(b, 108, h.vox_offset, s);
-  Put<float>(b, 112, h.slope, s);
-  Put<float>(b, 116, h.inter, s);
-  b[123] = h.units;
-  Put<int16_t>(b, 254, h.sform_code, s);
-  for (int i = 0; i < 12; ++i) Put<float>(b, 280 + 4 * i, h.srow[i], s);
-  std::memcpy(&b[344], "n+1\0", 4);
-  return b;
-}
-
-template <typename T>
-std::vector<uint8_t> VoxelBytes(const std::vector<T>& v, bool big_endian) {
-  std::vector<uint8_t> b(v.size() * sizeof(T));
-  for (size_t i = 0; i < v.size(); ++i) Put<T>(b, i * sizeof(T), v[i], big_endian);
-  return b;
-}
-
-void WritePlain(const std::string& path, const std::vector<uint8_t>& bytes) {
-  std::ofstream(path, std::ios::binary)
-      .write(reinterpret_cast<const char*>(bytes.data()), bytes.size());
-}
-
-void WriteGz(const std::string& path, const std::vector<uint8_t>& bytes) {
-  gzFile f = gzopen(path.c_str(), "wb");
-  ASSERT_NE(f, nullptr);
-  ASSERT_EQ(gzwrite(f, bytes.data(), bytes.size()), int(bytes.size()));
-  gzclose(f);
-}
-
-std::vector<uint8_t> Concat(std::vector<uint8_t> a, const std::vector<uint8_t>& b) {
-  a.insert(a.end(), b.begin(), b.end());
-  return a;
-}
-
-// Values 0..23 (i fastest) times 10, minus 50: a known linear ramp.
-std::vector<int16_t> Ramp() {
-  std::vector<int16_t> v(24);
-  for (int i = 0; i < 24; ++i) v[i] = static_cast<int16_t>(10 * i - 50);
-  return v;
-}
-
-void ExpectRampNormalised(const Volume& v) {
-  ASSERT_EQ(v.voxels.size(), 24u);
-  for (int n = 0; n < 24; ++n) {
-    // min..max of the ramp maps to 0..255 linearly.
-    EXPECT_EQ(v.voxels[n], static_cast<uint8_t>(std::lround(n * 255.0 / 23.0))) << "voxel " << n;
-  }
-}
+using volumetest::Concat;
+using volumetest::ExpectRampNormalised;
+using volumetest::FailureOf;
+using volumetest::Header;
+using volumetest::HeaderBytes;
+using volumetest::Ramp;
+using volumetest::VoxelBytes;
+using volumetest::WriteGz;
+using volumetest::WritePlain;
 
 TEST(Nifti, ReadsPlainAndGzipped) {
   TempDir dir;
@@ -308,14 +231,6 @@ TEST(Nifti, RejectsBadFiles) {
 }
 
 // The message of a load that must fail with `code`; "" (and a test failure)
-// when it loaded.
-std::string FailureOf(const Result<Volume>& r, StatusCode code) {
-  EXPECT_FALSE(r.ok());
-  if (r.ok()) return "";
-  EXPECT_EQ(r.status().code(), code) << r.status().ToString();
-  EXPECT_EQ(r.status().message().find('\n'), std::string::npos) << "one line";
-  return r.status().message();
-}
 
 TEST(Nifti, RejectsDimsOverThe3DImageLimitBeforeAllocating) {
   TempDir dir;
@@ -437,58 +352,6 @@ TEST(Nifti, ShortGzipStreamNamesTheMissingBytes) {
                    std::to_string(16777216 - 65536) + " missing)");
 }
 
-TEST(RawVolume, ChecksDimsAgainstTheLimitAndTheFile) {
-  TempDir dir;
-  WritePlain(dir.File("v.raw"), std::vector<uint8_t>(64, 7));
-  RawVolumeSpec spec;
-  spec.path = dir.File("v.raw");
-  spec.type = VoxelType::kU16;
-  spec.dims = {65535, 65535, 1};
-  EXPECT_EQ(FailureOf(LoadRawVolume(spec), StatusCode::kInvalidArgument),
-            spec.path + ": raw.dims[0]: 65535 exceeds the 3D image limit 2048");
-  spec.dims = {2048, 2048, 2048};
-  EXPECT_EQ(FailureOf(LoadRawVolume(spec), StatusCode::kDataLoss),
-            spec.path +
-                ": raw.dims: header_bytes 0 + 17179869184 voxel bytes (2048x2048x2048 u16) = "
-                "17179869184 bytes, the file has 64 (17179869120 missing)");
-  spec.dims = {4, 4, 2};
-  spec.header_bytes = 100;
-  EXPECT_EQ(FailureOf(LoadRawVolume(spec), StatusCode::kInvalidArgument),
-            spec.path + ": raw.header_bytes: 100 is past the end of the file (64 bytes)");
-  spec.header_bytes = 0;
-  Result<Volume> fits = LoadRawVolume(spec);  // exactly 64 bytes
-  ASSERT_TRUE(fits.ok()) << fits.status().ToString();
-  EXPECT_EQ(fits->voxel_count(), 32u);
-}
-
-TEST(RawVolume, ReadsBigEndianU16) {
-  TempDir dir;
-  std::vector<uint16_t> v(24);
-  for (int i = 0; i < 24; ++i) v[i] = static_cast<uint16_t>(1000 + 7 * i);
-  std::vector<uint8_t> bytes = Concat(std::vector<uint8_t>(16, 0xee), VoxelBytes(v, true));
-  WritePlain(dir.File("v.raw"), bytes);
-  RawVolumeSpec spec;
-  spec.path = dir.File("v.raw");
-  spec.dims = {4, 3, 2};
-  spec.type = VoxelType::kU16;
-  spec.big_endian = true;
-  spec.header_bytes = 16;
-  spec.spacing_m = {0.001, 0.002, 0.003};
-  Result<Volume> vol = LoadRawVolume(spec);
-  ASSERT_TRUE(vol.ok()) << vol.status().ToString();
-  EXPECT_FALSE(vol->anatomical);
-  EXPECT_NEAR(vol->spacing_m.z(), 0.003, 1e-12);
-  ExpectRampNormalised(*vol);
-
-  spec.dims = {4, 3, 3};
-  Result<Volume> trunc = LoadRawVolume(spec);
-  EXPECT_EQ(trunc.status().code(), StatusCode::kDataLoss);
-  spec.dims = {0, 3, 3};
-  EXPECT_EQ(LoadRawVolume(spec).status().code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(ParseVoxelType("i16").value(), VoxelType::kI16);
-  EXPECT_FALSE(ParseVoxelType("i64").ok());
-}
-
 TEST(Nifti, LoadsColin27) {
   if (!std::filesystem::exists(kDefaultVolumePath))
     GTEST_FAIL() << kDefaultVolumePath << " missing";
@@ -509,188 +372,6 @@ TEST(Nifti, LoadsColin27) {
     for (int j = 88; j <= 128; j += 2)
       for (int i = 70; i <= 110; i += 2, ++n) sum += v->at(i, j, k);
   EXPECT_GT(sum / n, 60);
-}
-
-// A synthetic volume of normalised u8 voxels over data range [lo, hi].
-Volume SyntheticVolume(const std::vector<uint8_t>& voxels, double lo, double hi) {
-  Volume v;
-  v.dims = {int(voxels.size()), 1, 1};
-  v.voxels = voxels;
-  v.window_low = lo;
-  v.window_high = hi;
-  v.source = "synthetic";
-  return v;
-}
-
-TEST(TransferFunctionFile, NormalisedAndDataUnitsInterpolateLinearly) {
-  const Volume v = SyntheticVolume({0, 255}, -1000, 1550);  // 10 data units per u8 step
-  // Normalised 0..1 of the window -1000..1550: points at u8 entries 51 and 153.
-  Result<TransferFunction> n = ParseTransferFunctionText(
-      "# two points\n\n0.2 0 0 0 0\n0.6  1 0.5 0.25 0.4  # dense\n", "n.tf", v, -1000, 1550);
-  ASSERT_TRUE(n.ok()) << n.status().ToString();
-  EXPECT_FLOAT_EQ(n->entries()[51].w(), 0.0f);
-  EXPECT_NEAR(n->entries()[102].w(), 0.2f, 1e-5);  // halfway
-  EXPECT_NEAR(n->entries()[102].x(), 0.5f, 1e-5);
-  EXPECT_FLOAT_EQ(n->entries()[200].w(), 0.4f);  // held after the last point
-  // The same table in Hounsfield-like data units.
-  Result<TransferFunction> d = ParseTransferFunctionText(
-      "units data\n-490 0 0 0 0\n530 1 0.5 0.25 0.4\n", "d.tf", v, -1000, 1550);
-  ASSERT_TRUE(d.ok()) << d.status().ToString();
-  for (int e : {40, 51, 80, 102, 130, 153, 220})
-    EXPECT_NEAR(d->entries()[e].w(), n->entries()[e].w(), 1e-5) << "entry " << e;
-  // Normalised values follow the window: [0, 1] of -490..530 is the same table.
-  Result<TransferFunction> w =
-      ParseTransferFunctionText("0 0 0 0 0\n1 1 0.5 0.25 0.4\n", "w.tf", v, -490, 530);
-  ASSERT_TRUE(w.ok());
-  EXPECT_NEAR(w->entries()[102].w(), n->entries()[102].w(), 1e-5);
-}
-
-TEST(TransferFunctionFile, BadLinesNameFileAndLine) {
-  const Volume v = SyntheticVolume({0, 255}, 0, 255);
-  auto error = [&](const std::string& text) {
-    Result<TransferFunction> r = ParseTransferFunctionText(text, "x.tf", v, 0, 255);
-    EXPECT_FALSE(r.ok()) << text;
-    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
-    return r.ok() ? std::string() : r.status().message();
-  };
-  EXPECT_EQ(error("0 0 0 0 0\n# ok\n0.5 1 1\n"), "x.tf:3: expected 'value r g b a', got 3 fields");
-  EXPECT_EQ(error("0 0 0 zero 0\n"), "x.tf:1: 'zero' is not a number");
-  EXPECT_EQ(error("0.5 0 0 0 0\n0.4 0 0 0 0\n"),
-            "x.tf:2: values must ascend ('0.4' after a larger one)");
-  EXPECT_EQ(error("0 0 0 0 1.5\n"), "x.tf:1: '1.5': colour and opacity must be in [0, 1]");
-  EXPECT_EQ(error("2 0 0 0 0\n"), "x.tf:1: '2': a normalised value must be in [0, 1]");
-  EXPECT_EQ(error("units kelvin\n"), "x.tf:1: expected 'units data' or 'units normalised'");
-  EXPECT_EQ(error("# nothing\n"), "x.tf: no points (want lines 'value r g b a')");
-  LookOptions o;
-  o.tf_path = "/nonexistent/look.tf";
-  EXPECT_EQ(ChooseLook(v, o).status().code(), StatusCode::kNotFound);
-}
-
-// --tf /dev/zero (size 0, never ends) is refused after 1 MiB instead of
-// being read until memory runs out.
-TEST(TransferFunctionFile, EndlessFileIsRefusedAtTheLimit) {
-  const Volume v = SyntheticVolume({0, 255}, 0, 255);
-  LookOptions o;
-  o.tf_path = "/dev/zero";
-  const Result<Look> look = ChooseLook(v, o);
-  ASSERT_FALSE(look.ok());
-  EXPECT_EQ(look.status().code(), StatusCode::kResourceExhausted);
-  EXPECT_EQ(look.status().message(), "/dev/zero: larger than 1048576 bytes");
-}
-
-TEST(Look, PresetNames) {
-  for (TfPreset p : {TfPreset::kAuto, TfPreset::kMriHead, TfPreset::kMriBrain,
-                     TfPreset::kCtSoftTissue, TfPreset::kCtBone})
-    EXPECT_EQ(ParseTfPreset(TfPresetName(p)).value(), p);
-  EXPECT_EQ(ParseTfPreset("bone").status().message(),
-            "'bone' is not auto|mri-head|mri-brain|ct-soft-tissue|ct-bone");
-}
-
-// 60% background at 0 and 3, the rest uniform over u8 100..199: the window
-// is the foreground's 1st..99.5th percentile, not the whole range.
-TEST(Look, HistogramWindowSkipsTheBackgroundMode) {
-  std::vector<uint8_t> voxels;
-  for (int i = 0; i < 6000; ++i) voxels.push_back(i % 2 ? 0 : 3);
-  for (int i = 0; i < 4000; ++i) voxels.push_back(uint8_t(100 + i % 100));
-  const Volume v = SyntheticVolume(voxels, 0, 255);
-  const HistogramWindow h = AnalyseHistogram(v);
-  EXPECT_GE(h.background_max, 3 / 255.0);
-  EXPECT_LT(h.background_max, 100 / 255.0);
-  EXPECT_NEAR(h.foreground_fraction, 0.4, 1e-9);
-  EXPECT_NEAR(h.low, 101 / 255.0, 1.5 / 255);
-  EXPECT_NEAR(h.high, 199 / 255.0, 1.5 / 255);
-  Result<Look> look = ChooseLook(v);
-  ASSERT_TRUE(look.ok());
-  EXPECT_EQ(look->preset, TfPreset::kMriBrain);
-  EXPECT_EQ(look->modality, "MRI");
-  EXPECT_NEAR(look->window_low, 101, 1.5);
-  EXPECT_NEAR(look->window_high, 199, 1.5);
-  // Clear below the window, opaque-ish at its top.
-  EXPECT_EQ(look->tf.MaxAlpha(0, 100), 0.0f);
-  EXPECT_GT(look->tf.entries()[199].w(), 0.1f);
-}
-
-TEST(Look, HounsfieldRangeIsCtWithKnownTissueWindows) {
-  const Volume ct = SyntheticVolume({0, 128, 255}, -1024, 3071);
-  Result<Look> look = ChooseLook(ct);
-  ASSERT_TRUE(look.ok());
-  EXPECT_EQ(look->modality, "CT");
-  EXPECT_EQ(look->preset, TfPreset::kCtBone);
-  EXPECT_EQ(look->window_low, 200);
-  EXPECT_EQ(look->window_high, 2000);
-  const auto entry = [&](double hu) { return int(std::lround((hu + 1024) / 4095 * 255)); };
-  EXPECT_EQ(look->tf.MaxAlpha(0, entry(190)), 0.0f);  // soft tissue clear under bone
-  EXPECT_GT(look->tf.entries()[entry(1500)].w(), 0.05f);
-  LookOptions soft;
-  soft.preset = TfPreset::kCtSoftTissue;
-  look = ChooseLook(ct, soft);
-  ASSERT_TRUE(look.ok());
-  EXPECT_EQ(look->window_low, -100);
-  EXPECT_EQ(look->window_high, 300);
-  soft.window = std::array<double, 2>{5000, 6000};
-  EXPECT_EQ(ChooseLook(ct, soft).status().message(),
-            "--window: 5000,6000 lies outside synthetic's data range -1024..3071");
-}
-
-// Opacities are per millimetre: half-size voxels get the alpha that gives
-// the same opacity over the same distance.
-TEST(Look, PresetOpacityFollowsTheVoxelSize) {
-  Volume mm = SyntheticVolume({0, 255}, 0, 255);
-  Volume half = mm;
-  half.spacing_m = Eigen::Vector3d::Constant(0.0005);
-  LookOptions o;
-  o.preset = TfPreset::kMriBrain;
-  o.window = std::array<double, 2>{0, 255};
-  const float a1 = ChooseLook(mm, o)->tf.entries()[255].w();
-  const float a05 = ChooseLook(half, o)->tf.entries()[255].w();
-  EXPECT_NEAR(1 - (1 - a05) * (1 - a05), a1, 1e-5);
-}
-
-// 16-bit sources keep a voxels16 copy that resolves steps 8 bits merge.
-TEST(RawVolume, SixteenBitSourcesKeepSixteenBits) {
-  TempDir dir;
-  std::vector<int16_t> v(24);
-  for (int i = 0; i < 24; ++i) v[i] = static_cast<int16_t>(i == 23 ? 3000 : -1000 + i);
-  WritePlain(dir.File("ct.raw"), VoxelBytes(v, false));
-  RawVolumeSpec spec;
-  spec.path = dir.File("ct.raw");
-  spec.dims = {4, 3, 2};
-  spec.type = VoxelType::kI16;
-  Result<Volume> vol = LoadRawVolume(spec);
-  ASSERT_TRUE(vol.ok()) << vol.status().ToString();
-  ASSERT_EQ(vol->voxels16.size(), 24u);
-  // 1 HU apart over a 4000 HU range: the same 8-bit value, distinct 16-bit ones.
-  EXPECT_EQ(vol->voxels[0], vol->voxels[1]);
-  for (int i = 1; i < 23; ++i) EXPECT_GT(vol->voxels16[i], vol->voxels16[i - 1]) << i;
-  EXPECT_EQ(vol->voxels16[0], 0);
-  EXPECT_EQ(vol->voxels16[23], 65535);
-  EXPECT_NEAR(vol->voxels16[1], 65535.0 / 4000, 1.0);
-  // u8 sources have no 16-bit copy.
-  std::vector<uint8_t> u8(24, 7);
-  WritePlain(dir.File("u8.raw"), u8);
-  spec.path = dir.File("u8.raw");
-  spec.type = VoxelType::kU8;
-  EXPECT_TRUE(LoadRawVolume(spec)->voxels16.empty());
-}
-
-// The default windows of both Colin27 volumes (u8 data units): the 0.5 mm
-// one is skull-stripped with its maximum near 130, so the 1 mm table
-// (tuned for 0..255) sits far too high on it; the histogram window does not.
-TEST(Look, Colin27DefaultWindows) {
-  const std::string better = "/usr/share/mricron/templates/ch2better.nii.gz";
-  for (const std::string& path : {std::string(kDefaultVolumePath), better}) {
-    if (!std::filesystem::exists(path)) GTEST_SKIP() << path << " missing";
-  }
-  Result<Volume> v1 = LoadVolume(kDefaultVolumePath);
-  Result<Volume> v05 = LoadVolume(better);
-  ASSERT_TRUE(v1.ok() && v05.ok());
-  Result<Look> l1 = ChooseLook(*v1), l05 = ChooseLook(*v05);
-  ASSERT_TRUE(l1.ok() && l05.ok());
-  EXPECT_EQ(l1->preset, TfPreset::kMriBrain);
-  EXPECT_NEAR(l1->window_low, 11, 3);
-  EXPECT_NEAR(l1->window_high, 188, 5);
-  EXPECT_NEAR(l05->window_low, 62, 3);
-  EXPECT_NEAR(l05->window_high, 120, 3);
 }
 
 }  // namespace
