@@ -1,7 +1,8 @@
 # cvbar_brick: the brick store (format, reader, streaming writer), the RAM
-# cache and the scheduler that plans a frame's bricks (layer: cvbar_base +
-# cvbar_volume + cvbar_view → cvbar_brick; no Vulkan: the renderer's GPU pool
-# links it, never the reverse). The cvbar-brick command line is
+# cache, the scheduler that plans a frame's bricks, the GPU pool's
+# bookkeeping (page table, slot LRU, block bits) and whole-level reads
+# (layer: cvbar_base + cvbar_volume + cvbar_view → cvbar_brick; no Vulkan:
+# the renderer's GPU pool links it, never the reverse). The cvbar-brick command line is
 # cvbar_brick_app, over it; the library sees no brick_app.h (tests/layers).
 #
 # cvbar_brick_store is the reader and the codecs alone (brick_store.h: only
@@ -17,8 +18,8 @@ if(CVBAR_FUZZ)
   return()
 endif()
 cvbar_add_library(cvbar_brick
-  SRCS brick_writer.cc brick_cache.cc brick_scheduler.cc
-  HEADERS brick_writer.h brick_cache.h brick_scheduler.h
+  SRCS brick_writer.cc brick_cache.cc brick_scheduler.cc brick_page_table.cc brick_levels.cc
+  HEADERS brick_writer.h brick_cache.h brick_scheduler.h brick_page_table.h brick_levels.h
   PUBLIC_LINK_LIBS cvbar_brick_store cvbar_base cvbar_volume cvbar_view Threads::Threads)
 # cvbar_brick_app: cvbar-brick's options and exit codes (brick_app.h).
 cvbar_add_library(cvbar_brick_app SRCS brick_app.cc HEADERS brick_app.h

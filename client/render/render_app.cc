@@ -11,6 +11,7 @@
 #include <sstream>
 #include <vector>
 
+#include "client/brick/brick_levels.h"
 #include "client/brick/brick_store.h"
 #include "client/pose/pose_client.h"
 #include "client/render/output_sink.h"

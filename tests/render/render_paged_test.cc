@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "client/brick/brick_levels.h"
 #include "client/brick/brick_store.h"
 #include "client/brick/brick_writer.h"
 #include "client/render/paged_volume_source.h"
