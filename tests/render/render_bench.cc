@@ -10,16 +10,28 @@
 // left eye), bricks_visible (fraction of 8^3 bricks the transfer function keeps). ch2better
 // (301x370x316, 0.5 mm) is the data set of the VTK figures in ARCHITECTURE.md;
 // --benchmark_filter=better runs it at 800x600.
+// BM_Paged*: the same head from a brick store (written once per run into the
+// temp folder, N = 32) through PagedVolumeSource at 320x240. held: the view
+// once every brick it needs is on the GPU (the page-table path of the ray
+// marcher and the per-frame plan); orbit: the head circles in front of the
+// canvas with a pool of 48 slots and no budget fitting, so frames plan,
+// evict and upload (the pool's LRU and staging). Counters add gpu_bricks and
+// upload_mb_per_frame.
 #include <benchmark/benchmark.h>
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <map>
 #include <memory>
 #include <string>
 
+#include "client/brick/brick_store.h"
+#include "client/brick/brick_writer.h"
 #include "client/render/output_sink.h"
+#include "client/render/paged_volume_source.h"
 #include "client/render/volume_renderer.h"
 #include "client/volume/volume.h"
 #include "server/base/log.h"
@@ -126,6 +138,117 @@ void BM_StereoFrameCh2better(benchmark::State& state) {
   RunStereo(state, "/usr/share/mricron/templates/ch2better.nii.gz", 800, 600, true, false, 1.0);
 }
 BENCHMARK(BM_StereoFrameCh2better)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+
+// Colin27 as a brick store of edge `edge` in the temp folder, written on the
+// first call and removed at exit; "" when it cannot be written.
+std::string ColinStore(int edge) {
+  struct Stores {
+    std::map<int, std::string> paths;
+    ~Stores() {
+      std::error_code ec;
+      for (const auto& [edge, path] : paths) std::filesystem::remove(path, ec);
+    }
+  };
+  static Stores stores;
+  auto it = stores.paths.find(edge);
+  if (it != stores.paths.end()) return it->second;
+  const Volume* volume = CachedVolume(kDefaultVolumePath);
+  if (volume == nullptr) return "";
+  const std::string path =
+      (std::filesystem::temp_directory_path() /
+       ("cvbar_render_bench_" + std::to_string(getpid()) + "_" + std::to_string(edge) + ".cvbs"))
+          .string();
+  BrickWriterOptions wo;
+  wo.brick_edge = edge;
+  if (!WriteBrickStore(*MakeVolumeSource(*volume), path, wo).ok()) return "";
+  return stores.paths[edge] = path;
+}
+
+void RunPaged(benchmark::State& state, bool orbit) {
+  constexpr int kEdge = 32, kW = 320, kH = 240, kWarmUp = 32;
+  const std::string path = ColinStore(kEdge);
+  Result<std::unique_ptr<BrickStore>> opened =
+      path.empty() ? Result<std::unique_ptr<BrickStore>>(Internal("store not written"))
+                   : BrickStore::Open(path);
+  if (!opened.ok()) {
+    state.SkipWithError(opened.status().ToString().c_str());
+    return;
+  }
+  std::shared_ptr<const BrickStore> store(std::move(opened).value());
+  PagedVolumeOptions po;
+  if (orbit) {
+    // A pool smaller than the view, which keeps asking for the fine levels:
+    // every frame evicts and uploads.
+    po.gpu_budget_bytes = BrickPool::FixedBytes(*store) + 48 * BrickPool::SlotBytes(*store);
+    po.fit_budget = false;
+  }
+  RendererOptions opt;
+  opt.width_px = kW;
+  opt.height_px = kH;
+  PagedVolumeSource* src = nullptr;
+  Result<std::unique_ptr<VolumeRenderer>> r = VolumeRenderer::Create(
+      opt,
+      [&](const VulkanDevice& device) -> Result<std::unique_ptr<VolumeSource>> {
+        CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PagedVolumeSource> p,
+                               PagedVolumeSource::Create(device, store, po));
+        src = p.get();
+        return std::unique_ptr<VolumeSource>(std::move(p));
+      },
+      TransferFunction::MriHead());
+  if (!r.ok()) {
+    state.SkipWithError(r.status().ToString().c_str());
+    return;
+  }
+  StereoRigOptions rig;
+  rig.width_px = kW;
+  rig.height_px = kH;
+  StereoFrame frame;
+  // The head at `t` (orbit: a 0.15 m ellipse about (0, 0, 0.6) m, 0.1 rad a frame).
+  auto place = [&](int64_t t) {
+    const double a = orbit ? 0.1 * double(t) : 0.0;
+    const double radius = orbit ? 0.15 : 0.0;
+    return UpdateStereoFrame(rig, {radius * std::cos(a), 0.5 * radius * std::sin(a), 0.6},
+                             Eigen::Quaterniond::Identity(), &frame)
+        .ok();
+  };
+  SceneState scene;
+  NullSink null;
+  // Warm-up: held, until the view is complete; orbit, half a turn.
+  for (int i = 0; i < kWarmUp; ++i) {
+    if (!place(i) || !(*r)->RenderFrame(frame, scene, &null).ok()) {
+      state.SkipWithError("render failed");
+      return;
+    }
+    if (!orbit && src->stats().complete_since >= 0) break;
+    src->cache().WaitIdle(5.0);
+  }
+  const PagedVolumeStats before = src->stats();
+  const double cpu0 = ProcessCpuSeconds();
+  int64_t t = kWarmUp;
+  for (auto _ : state) {
+    if (!place(t++)) break;
+    Status s = (*r)->RenderFrame(frame, scene, &null);
+    if (!s.ok()) {
+      state.SkipWithError(s.ToString().c_str());
+      break;
+    }
+  }
+  const PagedVolumeStats after = src->stats();
+  const double frames = std::max<double>(1.0, double(state.iterations()));
+  state.counters["stereo_fps"] =
+      benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["cpu_s_per_frame"] = (ProcessCpuSeconds() - cpu0) / frames;
+  state.counters["gpu_bricks"] = double(after.gpu_bricks);
+  state.counters["upload_mb_per_frame"] =
+      1e-6 * double(after.uploaded_bytes_total - before.uploaded_bytes_total) / frames;
+  state.SetLabel((*r)->device_name());
+}
+
+void BM_PagedStereoFrameHeld(benchmark::State& state) { RunPaged(state, false); }
+BENCHMARK(BM_PagedStereoFrameHeld)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+
+void BM_PagedStereoFrameOrbit(benchmark::State& state) { RunPaged(state, true); }
+BENCHMARK(BM_PagedStereoFrameOrbit)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 
 }  // namespace
 }  // namespace cvbar
