@@ -10,6 +10,7 @@
 #include <optional>
 #include <utility>
 
+#include "client/brick/brick_levels.h"
 #include "client/brick/brick_store.h"
 #include "client/pose/pose_client.h"
 #include "client/render/overlay_stage.h"

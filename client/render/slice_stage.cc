@@ -1,3 +1,9 @@
+// SliceStage: texture slicing (--method slices): the visible box, the
+// per-viewport 16-bit accumulation image and framebuffer, the slice planes
+// cut on the CPU each frame and the graphics pipeline that blends them.
+// Longer than 400 lines because set-up, per-frame update and recording
+// share the per-viewport state and the uniform layout that mirrors
+// shaders/slice.*; the ray marcher's counterpart is dvr_stage.cc.
 #include "client/render/slice_stage.h"
 
 #include <algorithm>

@@ -15,17 +15,7 @@
 namespace cvbar {
 namespace {
 
-using volume_internal::CheckDims;
-using volume_internal::ColourVolume;
-using volume_internal::Decode;
-using volume_internal::FileFacts;
-using volume_internal::GzReader;
-using volume_internal::Inspect;
-using volume_internal::IsColour;
-using volume_internal::Load;
-using volume_internal::ReadVoxelBytes;
-using volume_internal::Skip;
-using volume_internal::VoxelBytesOf;
+using namespace volume_internal;  // client/volume/volume_file.h
 
 // NIfTI-1 header field offsets (nifti1.h), 348 bytes in all.
 constexpr int kHeaderBytes = 348;

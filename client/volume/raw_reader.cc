@@ -12,16 +12,7 @@
 namespace cvbar {
 namespace {
 
-using volume_internal::CheckDims;
-using volume_internal::ColourVolume;
-using volume_internal::Decode;
-using volume_internal::FileFacts;
-using volume_internal::GzReader;
-using volume_internal::Inspect;
-using volume_internal::IsColour;
-using volume_internal::ReadVoxelBytes;
-using volume_internal::Skip;
-using volume_internal::VoxelBytesOf;
+using namespace volume_internal;  // client/volume/volume_file.h
 
 Result<Volume> LoadRawVolumeUnguarded(const RawVolumeSpec& spec, const VolumeLoadOptions& options) {
   CVBAR_RETURN_IF_ERROR(spec.Check());

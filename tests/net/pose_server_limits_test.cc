@@ -32,15 +32,7 @@
 namespace cvbar {
 namespace {
 
-using nettest::ExpectSameFrame;
-using nettest::FakePoseService;
-using nettest::ListQuery;
-using nettest::MakeFrame;
-using nettest::PoseServerTest;
-using nettest::RawClient;
-using nettest::ReadToEnd;
-using nettest::SubscribeMsg;
-using nettest::WaitUntil;
+using namespace nettest;  // the fixtures and helpers of tests/net
 
 // 64 peers that connect and never send would fill every slot for good. The
 // hello deadline closes them (each gets Hello, then one DEADLINE_EXCEEDED

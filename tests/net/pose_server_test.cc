@@ -32,15 +32,7 @@
 namespace cvbar {
 namespace {
 
-using nettest::ExpectSameFrame;
-using nettest::FakePoseService;
-using nettest::ListQuery;
-using nettest::MakeFrame;
-using nettest::PoseServerTest;
-using nettest::RawClient;
-using nettest::ReadToEnd;
-using nettest::SubscribeMsg;
-using nettest::WaitUntil;
+using namespace nettest;  // the fixtures and helpers of tests/net
 
 TEST_F(PoseServerTest, HelloCarriesServerNameAndCanvas) {
   StartServer();

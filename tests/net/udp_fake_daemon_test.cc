@@ -28,16 +28,7 @@
 namespace cvbar {
 namespace {
 
-using nettest::kToken;
-using nettest::Loopback;
-using nettest::MakeFrame;
-using nettest::PoseDatagram;
-using nettest::RawClient;
-using nettest::StreamFixture;
-using nettest::TokenFile;
-using nettest::UdpSocket;
-using nettest::UdpStreamTest;
-using nettest::WaitUntil;
+using namespace nettest;  // the fixtures and helpers of tests/net
 
 // Plays the daemon where a test must send datagrams from its exact UDP
 // endpoint: a TCP listener that sends one Hello offering UDP (and then

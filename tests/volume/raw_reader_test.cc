@@ -20,15 +20,7 @@ namespace cvbar {
 namespace {
 
 using cvbar::testing_util::TempDir;
-using volumetest::Concat;
-using volumetest::ExpectRampNormalised;
-using volumetest::FailureOf;
-using volumetest::Header;
-using volumetest::HeaderBytes;
-using volumetest::Ramp;
-using volumetest::VoxelBytes;
-using volumetest::WriteGz;
-using volumetest::WritePlain;
+using namespace volumetest;  // tests/volume/volume_files.h
 
 TEST(RawVolume, ChecksDimsAgainstTheLimitAndTheFile) {
   TempDir dir;
