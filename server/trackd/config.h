@@ -12,7 +12,7 @@
 //
 // Every numeric field has a physical range, declared once in an option
 // table (server/base/option_table.h) beside the reason for it: network,
-// canvas and the top-level numbers here (config.cc), source.* in
+// canvas and the top-level numbers in config_options.cc, source.* in
 // server/sources/frame_source.cc, the tracking sections in
 // server/trackd/parameters.cc. The file is read from the tables; each
 // struct's Check() checks their ranges (the top-level numbers: CheckConfig,
@@ -99,7 +99,7 @@ struct DaemonConfig {
   double stats_interval_s = 5.0;
 };
 
-// The option tables of the sections above (config.cc): network's numbers,
+// The option tables of the sections above (config_options.cc): network's numbers,
 // canvas, and DaemonConfig's top-level numbers (history_s,
 // max_extrapolation_s, stats_interval_s).
 template <>

@@ -141,7 +141,7 @@ TEST(Config, NumericOptionsOutsideTheirPhysicalRangeAreRefused) {
             "test.yaml: objects[0].positions[0]: each coordinate must be in [-10, 10] m");
 }
 
-// network.*: every number from its table (config.cc), and the UDP keys
+// network.*: every number from its table (config_options.cc), and the UDP keys
 // reach the pose server's options.
 TEST(Config, NetworkNumbersHaveRangesAndTheUdpKeysReachTheServer) {
   EXPECT_EQ(ErrorOf(DefaultWith("port: 7700", "port: 70000")),
@@ -232,7 +232,7 @@ TEST(Config, SourceNumbersHaveRangesCheckedBeforeAnythingIsBuilt) {
   EXPECT_EQ(source("kind: video, fps: 0, cameras: [{path: a.avi}]"), "OK");
 }
 
-// canvas and the top-level numbers: from their tables (config.cc).
+// canvas and the top-level numbers: from their tables (config_options.cc).
 TEST(Config, CanvasAndTopLevelNumbersHaveRanges) {
   EXPECT_EQ(ErrorOf(DefaultWith("width_m: 0.6", "width_m: 0")),
             "test.yaml: canvas.width_m: must be in (0, 100) m, not 0");
