@@ -8,6 +8,7 @@
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -50,11 +51,24 @@ inline int ConnectLoopback(int port) {
   addr.sin_family = AF_INET;
   addr.sin_port = htons(static_cast<uint16_t>(port));
   addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) != 0) {
-    ::close(fd);
-    return -1;
+  if (::connect(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) == 0) return fd;
+  // A signal (libFuzzer's timeout alarm) can interrupt connect(); the
+  // connection then goes on in the background (connect(2), EINTR): wait for
+  // it and take its result from SO_ERROR instead of failing the input.
+  if (errno == EINTR) {
+    pollfd p{fd, POLLOUT, 0};
+    int ready;
+    do {
+      ready = ::poll(&p, 1, 5000);
+    } while (ready < 0 && errno == EINTR);
+    int err = ETIMEDOUT;
+    socklen_t len = sizeof err;
+    if (ready == 1 && ::getsockopt(fd, SOL_SOCKET, SO_ERROR, &err, &len) == 0 && err == 0)
+      return fd;
+    errno = err;
   }
-  return fd;
+  ::close(fd);
+  return -1;
 }
 
 // Makes close() send a reset instead of FIN: no TIME_WAIT is left behind, so
