@@ -4,6 +4,6 @@
 # (vulkan_handle.h). Knows nothing of volumes or stages.
 cvbar_add_library(cvbar_gpu
   SRCS vulkan_check.cc vulkan_handle.cc vulkan_instance.cc vulkan_device.cc vulkan_buffer.cc
-       vulkan_image.cc vulkan_sampler.cc vulkan_descriptor_pool.cc compute_pipeline.cc
-       graphics_pipeline.cc
+       vulkan_image.cc vulkan_sampler.cc vulkan_descriptor_pool.cc pipeline_layout.cc
+       compute_pipeline.cc graphics_pipeline.cc
   PUBLIC_LINK_LIBS cvbar_base Vulkan::Vulkan)

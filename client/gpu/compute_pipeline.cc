@@ -22,12 +22,7 @@ ComputePipelineBuilder& ComputePipelineBuilder::ShaderCode(std::vector<uint32_t>
 }
 
 ComputePipelineBuilder& ComputePipelineBuilder::Binding(uint32_t binding, VkDescriptorType type) {
-  VkDescriptorSetLayoutBinding b{};
-  b.binding = binding;
-  b.descriptorType = type;
-  b.descriptorCount = 1;
-  b.stageFlags = VK_SHADER_STAGE_COMPUTE_BIT;
-  bindings_.push_back(b);
+  spec_.AddBinding(binding, type, VK_SHADER_STAGE_COMPUTE_BIT);
   return *this;
 }
 
@@ -38,12 +33,7 @@ ComputePipelineBuilder& ComputePipelineBuilder::PushConstantBytes(uint32_t bytes
 
 ComputePipelineBuilder& ComputePipelineBuilder::Specialization(uint32_t constant_id,
                                                                uint32_t value) {
-  VkSpecializationMapEntry e{};
-  e.constantID = constant_id;
-  e.offset = static_cast<uint32_t>(spec_values_.size() * sizeof(uint32_t));
-  e.size = sizeof(uint32_t);
-  spec_entries_.push_back(e);
-  spec_values_.push_back(value);
+  spec_.AddSpecialization(constant_id, value);
   return *this;
 }
 
@@ -55,37 +45,11 @@ Result<ComputePipeline> ComputePipelineBuilder::Build() const {
   VkDevice dev = device_.handle();
   ComputePipeline p;
 
-  VkDescriptorSetLayoutCreateInfo set_info{};
-
-  set_info.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO;
-  set_info.bindingCount = static_cast<uint32_t>(bindings_.size());
-  set_info.pBindings = bindings_.data();
-  CVBAR_VK_RETURN_IF_ERROR(
-      vkCreateDescriptorSetLayout(dev, &set_info, nullptr, p.set_layout_.Receive(dev)));
-
-  VkPushConstantRange push{VK_SHADER_STAGE_COMPUTE_BIT, 0, push_bytes_};
-  VkPipelineLayoutCreateInfo layout_info{};
-  layout_info.sType = VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO;
-  layout_info.setLayoutCount = 1;
-  layout_info.pSetLayouts = p.set_layout_.address();
-  layout_info.pushConstantRangeCount = push_bytes_ > 0 ? 1 : 0;
-  layout_info.pPushConstantRanges = &push;
-  CVBAR_VK_RETURN_IF_ERROR(
-      vkCreatePipelineLayout(dev, &layout_info, nullptr, p.layout_.Receive(dev)));
-
-  VkShaderModuleCreateInfo module_info{};
-
-  module_info.sType = VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO;
-  module_info.codeSize = code.size() * sizeof(uint32_t);
-  module_info.pCode = code.data();
-  VkOwned<VkShaderModule, vkDestroyShaderModule> module;  // not needed past pipeline creation
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateShaderModule(dev, &module_info, nullptr, module.Receive(dev)));
-
-  VkSpecializationInfo spec{};
-  spec.mapEntryCount = static_cast<uint32_t>(spec_entries_.size());
-  spec.pMapEntries = spec_entries_.data();
-  spec.dataSize = spec_values_.size() * sizeof(uint32_t);
-  spec.pData = spec_values_.data();
+  CVBAR_RETURN_IF_ERROR(CreateLayouts(dev, spec_, VK_SHADER_STAGE_COMPUTE_BIT, push_bytes_,
+                                      &p.set_layout_, &p.layout_));
+  // Not needed past pipeline creation.
+  CVBAR_ASSIGN_OR_RETURN(const ShaderModule module, CreateShaderModule(dev, code));
+  const VkSpecializationInfo constants = spec_.SpecializationInfo();
 
   VkComputePipelineCreateInfo info{};
 
@@ -95,7 +59,7 @@ Result<ComputePipeline> ComputePipelineBuilder::Build() const {
   info.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
   info.stage.module = module.get();
   info.stage.pName = "main";
-  info.stage.pSpecializationInfo = spec_entries_.empty() ? nullptr : &spec;
+  info.stage.pSpecializationInfo = spec_.has_specialization() ? &constants : nullptr;
   info.layout = p.layout_.get();
   CVBAR_VK_RETURN_IF_ERROR(
       vkCreateComputePipelines(dev, VK_NULL_HANDLE, 1, &info, nullptr, p.pipeline_.Receive(dev)));

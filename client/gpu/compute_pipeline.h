@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "client/gpu/pipeline_layout.h"
 #include "client/gpu/vulkan_device.h"
 #include "client/gpu/vulkan_handle.h"
 #include "server/base/status.h"
@@ -58,10 +59,8 @@ class ComputePipelineBuilder {
   const VulkanDevice& device_;
   std::string path_;
   std::vector<uint32_t> code_;
-  std::vector<VkDescriptorSetLayoutBinding> bindings_;
+  PipelineLayoutSpec spec_;  // bindings and specialization constants
   uint32_t push_bytes_ = 0;
-  std::vector<VkSpecializationMapEntry> spec_entries_;
-  std::vector<uint32_t> spec_values_;
 };
 
 // Reads a SPIR-V binary. kNotFound when missing, kInvalidArgument when its

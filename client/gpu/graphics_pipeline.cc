@@ -8,17 +8,9 @@
 namespace cvbar {
 namespace {
 
-using ShaderModule = VkOwned<VkShaderModule, vkDestroyShaderModule>;
-
 Result<ShaderModule> LoadModule(VkDevice dev, const std::string& path) {
   CVBAR_ASSIGN_OR_RETURN(const std::vector<uint32_t> code, ReadSpirvFile(path));
-  VkShaderModuleCreateInfo info{};
-  info.sType = VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO;
-  info.codeSize = code.size() * sizeof(uint32_t);
-  info.pCode = code.data();
-  ShaderModule module;
-  CVBAR_VK_RETURN_IF_ERROR(vkCreateShaderModule(dev, &info, nullptr, module.Receive(dev)));
-  return module;
+  return CreateShaderModule(dev, code);
 }
 
 }  // namespace
@@ -35,12 +27,7 @@ GraphicsPipelineBuilder& GraphicsPipelineBuilder::FragmentShaderFile(std::string
 
 GraphicsPipelineBuilder& GraphicsPipelineBuilder::Binding(uint32_t binding, VkDescriptorType type,
                                                           VkShaderStageFlags stages) {
-  VkDescriptorSetLayoutBinding b{};
-  b.binding = binding;
-  b.descriptorType = type;
-  b.descriptorCount = 1;
-  b.stageFlags = stages;
-  bindings_.push_back(b);
+  spec_.AddBinding(binding, type, stages);
   return *this;
 }
 
@@ -51,12 +38,7 @@ GraphicsPipelineBuilder& GraphicsPipelineBuilder::VertexVec3(uint32_t stride_byt
 
 GraphicsPipelineBuilder& GraphicsPipelineBuilder::Specialization(uint32_t constant_id,
                                                                  uint32_t value) {
-  VkSpecializationMapEntry e{};
-  e.constantID = constant_id;
-  e.offset = static_cast<uint32_t>(spec_values_.size() * sizeof(uint32_t));
-  e.size = sizeof(uint32_t);
-  spec_entries_.push_back(e);
-  spec_values_.push_back(value);
+  spec_.AddSpecialization(constant_id, value);
   return *this;
 }
 
@@ -112,32 +94,17 @@ Result<GraphicsPipeline> GraphicsPipelineBuilder::Build() const {
   rp.pDependencies = deps.data();
   CVBAR_VK_RETURN_IF_ERROR(vkCreateRenderPass(dev, &rp, nullptr, p.render_pass_.Receive(dev)));
 
-  VkDescriptorSetLayoutCreateInfo set_info{};
-  set_info.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO;
-  set_info.bindingCount = static_cast<uint32_t>(bindings_.size());
-  set_info.pBindings = bindings_.data();
-  CVBAR_VK_RETURN_IF_ERROR(
-      vkCreateDescriptorSetLayout(dev, &set_info, nullptr, p.set_layout_.Receive(dev)));
-  VkPipelineLayoutCreateInfo layout_info{};
-  layout_info.sType = VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO;
-  layout_info.setLayoutCount = 1;
-  layout_info.pSetLayouts = p.set_layout_.address();
-  CVBAR_VK_RETURN_IF_ERROR(
-      vkCreatePipelineLayout(dev, &layout_info, nullptr, p.layout_.Receive(dev)));
+  CVBAR_RETURN_IF_ERROR(CreateLayouts(dev, spec_, 0, 0, &p.set_layout_, &p.layout_));
 
   // Not needed past pipeline creation.
   CVBAR_ASSIGN_OR_RETURN(const ShaderModule vs, LoadModule(dev, vertex_path_));
   CVBAR_ASSIGN_OR_RETURN(const ShaderModule fs, LoadModule(dev, fragment_path_));
-  VkSpecializationInfo spec{};
-  spec.mapEntryCount = static_cast<uint32_t>(spec_entries_.size());
-  spec.pMapEntries = spec_entries_.data();
-  spec.dataSize = spec_values_.size() * sizeof(uint32_t);
-  spec.pData = spec_values_.data();
+  const VkSpecializationInfo constants = spec_.SpecializationInfo();
   std::array<VkPipelineShaderStageCreateInfo, 2> stages{};
   for (auto& s : stages) {
     s.sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO;
     s.pName = "main";
-    s.pSpecializationInfo = spec_entries_.empty() ? nullptr : &spec;
+    s.pSpecializationInfo = spec_.has_specialization() ? &constants : nullptr;
   }
   stages[0].stage = VK_SHADER_STAGE_VERTEX_BIT;
   stages[0].module = vs.get();

@@ -25,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "client/gpu/pipeline_layout.h"
 #include "client/gpu/vulkan_device.h"
 #include "client/gpu/vulkan_handle.h"
 #include "server/base/status.h"
@@ -69,11 +70,9 @@ class GraphicsPipelineBuilder {
  private:
   const VulkanDevice& device_;
   std::string vertex_path_, fragment_path_;
-  std::vector<VkDescriptorSetLayoutBinding> bindings_;
+  PipelineLayoutSpec spec_;  // bindings and specialization constants
   uint32_t vertex_stride_ = 0;
   VkFormat format_ = VK_FORMAT_R8G8B8A8_UNORM;
-  std::vector<VkSpecializationMapEntry> spec_entries_;
-  std::vector<uint32_t> spec_values_;
 };
 
 // A framebuffer of `view` (a width x height colour attachment of the

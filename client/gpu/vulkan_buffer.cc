@@ -35,13 +35,7 @@ Status VulkanBuffer::Upload(const VulkanDevice& device, const void* data, size_t
     std::memcpy(mapped(), data, bytes);
     return FlushForDevice();
   }
-  CVBAR_ASSIGN_OR_RETURN(VulkanBuffer staging, VulkanBufferBuilder(device)
-                                                   .Size(bytes)
-                                                   .Usage(VK_BUFFER_USAGE_TRANSFER_SRC_BIT)
-                                                   .HostVisible()
-                                                   .Build());
-  std::memcpy(staging.mapped(), data, bytes);
-  CVBAR_RETURN_IF_ERROR(staging.FlushForDevice());
+  CVBAR_ASSIGN_OR_RETURN(const VulkanBuffer staging, StagingBufferWith(device, data, bytes));
   return device.SubmitAndWait([&](VkCommandBuffer cmd) {
     VkBufferCopy copy{0, 0, bytes};
     vkCmdCopyBuffer(cmd, staging.handle(), buffer_.get(), 1, &copy);
@@ -101,6 +95,17 @@ Result<VulkanBuffer> VulkanBufferBuilder::Build() const {
         vkMapMemory(dev, buffer.memory_.get(), 0, VK_WHOLE_SIZE, 0, &buffer.mapped_));
   }
   return buffer;
+}
+
+Result<VulkanBuffer> StagingBufferWith(const VulkanDevice& device, const void* data, size_t bytes) {
+  CVBAR_ASSIGN_OR_RETURN(VulkanBuffer staging, VulkanBufferBuilder(device)
+                                                   .Size(bytes)
+                                                   .Usage(VK_BUFFER_USAGE_TRANSFER_SRC_BIT)
+                                                   .HostVisible()
+                                                   .Build());
+  std::memcpy(staging.mapped(), data, bytes);
+  CVBAR_RETURN_IF_ERROR(staging.FlushForDevice());
+  return staging;
 }
 
 }  // namespace cvbar

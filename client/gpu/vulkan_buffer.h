@@ -68,4 +68,8 @@ class VulkanBufferBuilder {
   bool readback_ = false;
 };
 
+// A host-visible transfer source holding a copy of `bytes` bytes of `data`,
+// flushed for the device: what an upload to device-local memory copies from.
+Result<VulkanBuffer> StagingBufferWith(const VulkanDevice& device, const void* data, size_t bytes);
+
 }  // namespace cvbar

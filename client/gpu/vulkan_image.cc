@@ -67,13 +67,7 @@ Status VulkanImage::Upload(const VulkanDevice& device, const void* data, size_t 
     return OutOfRange("image upload of " + std::to_string(bytes) + " bytes, image holds " +
                       std::to_string(expected));
   }
-  CVBAR_ASSIGN_OR_RETURN(VulkanBuffer staging, VulkanBufferBuilder(device)
-                                                   .Size(bytes)
-                                                   .Usage(VK_BUFFER_USAGE_TRANSFER_SRC_BIT)
-                                                   .HostVisible()
-                                                   .Build());
-  std::memcpy(staging.mapped(), data, bytes);
-  CVBAR_RETURN_IF_ERROR(staging.FlushForDevice());
+  CVBAR_ASSIGN_OR_RETURN(const VulkanBuffer staging, StagingBufferWith(device, data, bytes));
   CVBAR_RETURN_IF_ERROR(device.SubmitAndWait([&](VkCommandBuffer cmd) {
     RecordBarrier(cmd, layout_, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
                   VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, 0, VK_PIPELINE_STAGE_TRANSFER_BIT,
