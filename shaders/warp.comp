@@ -7,12 +7,21 @@
 // therefore shows the DVR image at that point, sampled bilinearly (taps
 // clamped to the image); black where the map is invalid (the host writes a
 // far-away sentinel there) or the point is outside the rendered rectangle.
+//
+// Late correction: the eye image was rendered for the eye at the start of
+// the frame; the pixel should show what the newest eye sees at its canvas
+// point c, which for points near the correction depth is what the rendered
+// eye saw at late.x * c + late.yz (a similarity of the canvas plane,
+// client/view/late_correction.h). Identity: late = (1, 0, 0).
+//
+// The destination is written without a format qualifier, so it may be the
+// renderer's RGBA8 image or a swapchain image (B8G8R8A8 or R8G8B8A8 UNORM).
 #version 450
 
 layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
 
 layout(binding = 0, rgba8) uniform readonly image2D src_image;    // the eye's canvas image
-layout(binding = 1, rgba8) uniform writeonly image2D dst_image;   // the projector's image
+layout(binding = 1) uniform writeonly image2D dst_image;          // the projector's image
 // projector_to_canvas, row-major, one (x, y) in metres per projector pixel.
 layout(binding = 2, std430) readonly buffer Map { vec2 point_in_canvas[]; };
 
@@ -20,12 +29,13 @@ layout(push_constant) uniform Params {
   vec4 rect;       // x0, y1 (top-left corner, m), source px per metre in x, in y
   vec4 rect_size;  // width, height of the rectangle, m
   ivec4 sizes;     // source width, height; projector width, height (px)
+  vec4 late;       // late correction: scale, offset x, offset y (m), unused
 } p;
 
 void main() {
   const ivec2 q = ivec2(gl_GlobalInvocationID.xy);
   if (q.x >= p.sizes.z || q.y >= p.sizes.w) return;
-  const vec2 c = point_in_canvas[q.y * p.sizes.z + q.x];
+  const vec2 c = p.late.x * point_in_canvas[q.y * p.sizes.z + q.x] + p.late.yz;
   // Offsets from the top-left corner, metres, y down.
   const vec2 d = vec2(c.x - p.rect.x, p.rect.y - c.y);
   vec4 colour = vec4(0.0, 0.0, 0.0, 1.0);

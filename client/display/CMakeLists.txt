@@ -3,6 +3,8 @@
 # Wayland, and VK_KHR_display without a window system -- and the swapchain
 # itself. Knows nothing of volumes or stages; the renderer writes into the
 # swapchain images it hands out.
+pkg_check_modules(XCB REQUIRED IMPORTED_TARGET xcb xcb-randr xcb-present)
 cvbar_add_library(cvbar_display
-  SRCS display_window.cc
-  PUBLIC_LINK_LIBS cvbar_base cvbar_gpu)
+  SRCS display_window.cc x11_window.cc swapchain.cc
+  PUBLIC_LINK_LIBS cvbar_base cvbar_gpu
+  PRIVATE_LINK_LIBS PkgConfig::XCB)

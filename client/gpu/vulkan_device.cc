@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <cstring>
 #include <vector>
 
 #include "client/gpu/vulkan_check.h"
@@ -65,7 +66,24 @@ bool IsIndex(const std::string& s) {
          std::all_of(s.begin(), s.end(), [](char c) { return c >= '0' && c <= '9'; });
 }
 
+std::vector<std::string> DeviceExtensionNames(VkPhysicalDevice p) {
+  uint32_t count = 0;
+  std::vector<std::string> names;
+  if (vkEnumerateDeviceExtensionProperties(p, nullptr, &count, nullptr) != VK_SUCCESS) return names;
+  std::vector<VkExtensionProperties> props(count);
+  if (vkEnumerateDeviceExtensionProperties(p, nullptr, &count, props.data()) != VK_SUCCESS)
+    return names;
+  for (const VkExtensionProperties& e : props) names.emplace_back(e.extensionName);
+  return names;
+}
+
+bool Contains(const std::vector<std::string>& names, const char* name) {
+  return std::find(names.begin(), names.end(), name) != names.end();
+}
+
 }  // namespace
+
+bool VulkanDevice::has_extension(const char* name) const { return Contains(extensions_, name); }
 
 Result<std::vector<PhysicalDeviceInfo>> ListPhysicalDevices(const VulkanInstance& instance) {
   CVBAR_CHECK(instance.handle() != VK_NULL_HANDLE);
@@ -212,6 +230,34 @@ VulkanDeviceBuilder& VulkanDeviceBuilder::Select(std::string name_or_index) {
   return *this;
 }
 
+VulkanDeviceBuilder& VulkanDeviceBuilder::Extensions(std::vector<const char*> names) {
+  extensions_ = std::move(names);
+  return *this;
+}
+
+VulkanDeviceBuilder& VulkanDeviceBuilder::OptionalExtensions(std::vector<const char*> names) {
+  optional_extensions_ = std::move(names);
+  return *this;
+}
+
+VulkanDeviceBuilder& VulkanDeviceBuilder::StorageWriteWithoutFormat(bool require) {
+  storage_write_without_format_ = require;
+  return *this;
+}
+
+std::string VulkanDeviceBuilder::Unfit(VkPhysicalDevice p) const {
+  const std::vector<std::string> offered = DeviceExtensionNames(p);
+  for (const char* name : extensions_) {
+    if (!Contains(offered, name)) return std::string("no ") + name;
+  }
+  if (storage_write_without_format_) {
+    VkPhysicalDeviceFeatures f;
+    vkGetPhysicalDeviceFeatures(p, &f);
+    if (!f.shaderStorageImageWriteWithoutFormat) return "no shaderStorageImageWriteWithoutFormat";
+  }
+  return "";
+}
+
 Result<VulkanDevice> VulkanDeviceBuilder::Build() const {
   CVBAR_CHECK(instance_.handle() != VK_NULL_HANDLE);
   uint32_t count = 0;
@@ -223,6 +269,7 @@ Result<VulkanDevice> VulkanDeviceBuilder::Build() const {
   VkPhysicalDevice best = VK_NULL_HANDLE;
   int best_rank = -1;
   int best_family = -1;
+  std::string unfit;  // the candidates that lack an extension, a surface or a feature
   for (uint32_t i = 0; i < count; ++i) {
     VkPhysicalDevice p = physicals[i];
     if (index_ >= 0 && static_cast<int>(i) != index_) continue;
@@ -233,6 +280,10 @@ Result<VulkanDevice> VulkanDeviceBuilder::Build() const {
     if (family < 0) continue;
     std::string name = props.deviceName;
     if (!name_contains_.empty() && name.find(name_contains_) == std::string::npos) continue;
+    if (std::string why = Unfit(p); !why.empty()) {
+      unfit += (unfit.empty() ? "" : "; ") + name + ": " + why;
+      continue;
+    }
     int rank = TypeRank(props.deviceType, prefer_discrete_);
     if (rank > best_rank) {
       best = p;
@@ -254,6 +305,7 @@ Result<VulkanDevice> VulkanDeviceBuilder::Build() const {
       found += (i == 0 ? ": " : ", ") + std::to_string(i) + " " + props.deviceName;
     }
     if (count == 0) found = "; is Mesa lavapipe (mesa-vulkan-drivers) installed?";
+    if (!unfit.empty()) found += "; unfit: " + unfit;
     return Unavailable(what + " (looked for " + looked + "; " + std::to_string(count) +
                        " devices found" + found + ")");
   }
@@ -272,11 +324,61 @@ Result<VulkanDevice> VulkanDeviceBuilder::Build() const {
   queue.queueCount = 1;
   queue.pQueuePriorities = &priority;
   VkPhysicalDeviceFeatures features{};
+  {
+    // On wherever supported (required with StorageWriteWithoutFormat()).
+    VkPhysicalDeviceFeatures supported;
+    vkGetPhysicalDeviceFeatures(best, &supported);
+    features.shaderStorageImageWriteWithoutFormat = supported.shaderStorageImageWriteWithoutFormat;
+    device.storage_write_without_format_ = supported.shaderStorageImageWriteWithoutFormat;
+  }
+  const std::vector<std::string> offered = DeviceExtensionNames(best);
+  std::vector<const char*> enabled = extensions_;
+  for (const char* name : optional_extensions_) {
+    if (Contains(offered, name)) enabled.push_back(name);
+  }
+  device.extensions_.assign(enabled.begin(), enabled.end());
+  // The present id and present wait extensions are only usable with their features.
+  VkPhysicalDevicePresentIdFeaturesKHR present_id{};
+  present_id.sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PRESENT_ID_FEATURES_KHR;
+  VkPhysicalDevicePresentWaitFeaturesKHR present_wait{};
+  present_wait.sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PRESENT_WAIT_FEATURES_KHR;
+  {
+    // Only where the device supports the features too.
+    VkPhysicalDevicePresentIdFeaturesKHR id_query = present_id;
+    VkPhysicalDevicePresentWaitFeaturesKHR wait_query = present_wait;
+    wait_query.pNext = &id_query;
+    VkPhysicalDeviceFeatures2 query{};
+    query.sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2;
+    query.pNext = &wait_query;
+    vkGetPhysicalDeviceFeatures2(best, &query);
+    auto drop = [&](const char* name) {
+      enabled.erase(std::remove_if(enabled.begin(), enabled.end(),
+                                   [name](const char* e) { return std::strcmp(e, name) == 0; }),
+                    enabled.end());
+    };
+    if (!id_query.presentId) drop(VK_KHR_PRESENT_ID_EXTENSION_NAME);
+    if (!wait_query.presentWait || !id_query.presentId) drop(VK_KHR_PRESENT_WAIT_EXTENSION_NAME);
+    device.extensions_.assign(enabled.begin(), enabled.end());
+  }
+  void* chain = nullptr;
+  if (device.has_extension(VK_KHR_PRESENT_ID_EXTENSION_NAME)) {
+    present_id.presentId = VK_TRUE;
+    present_id.pNext = chain;
+    chain = &present_id;
+  }
+  if (device.has_extension(VK_KHR_PRESENT_WAIT_EXTENSION_NAME)) {
+    present_wait.presentWait = VK_TRUE;
+    present_wait.pNext = chain;
+    chain = &present_wait;
+  }
   VkDeviceCreateInfo info{};
   info.sType = VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO;
+  info.pNext = chain;
   info.queueCreateInfoCount = 1;
   info.pQueueCreateInfos = &queue;
   info.pEnabledFeatures = &features;
+  info.enabledExtensionCount = static_cast<uint32_t>(enabled.size());
+  info.ppEnabledExtensionNames = enabled.data();
   CVBAR_VK_RETURN_IF_ERROR(vkCreateDevice(best, &info, nullptr, device.device_.Receive()));
   vkGetDeviceQueue(device.handle(), device.queue_family_, 0, &device.queue_);
 

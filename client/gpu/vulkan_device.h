@@ -46,6 +46,12 @@ class VulkanDevice {
   const VkPhysicalDeviceProperties& properties() const { return properties_; }
   const std::string& name() const { return name_; }
   bool is_cpu() const { return properties_.deviceType == VK_PHYSICAL_DEVICE_TYPE_CPU; }
+  // True when the device extension `name` was enabled (VulkanDeviceBuilder::
+  // Extensions or OptionalExtensions).
+  bool has_extension(const char* name) const;
+  // shaderStorageImageWriteWithoutFormat was enabled (it is wherever the
+  // device supports it; StorageWriteWithoutFormat() requires it).
+  bool storage_write_without_format() const { return storage_write_without_format_; }
 
   // Index of a memory type allowed by type_bits that has all of `required`
   // (and, among those, one that also has `preferred` if any does).
@@ -78,6 +84,8 @@ class VulkanDevice {
   VkPhysicalDeviceProperties properties_{};
   VkPhysicalDeviceMemoryProperties memory_{};
   std::string name_;
+  std::vector<std::string> extensions_;
+  bool storage_write_without_format_ = false;
 };
 
 // One physical device as cvbar-render --list-devices shows it.
@@ -107,6 +115,15 @@ class VulkanDeviceBuilder {
   // "" (the default rule), a decimal index into ListPhysicalDevices(), or a
   // name substring; overrides NameContains.
   VulkanDeviceBuilder& Select(std::string name_or_index);
+  // Device extensions every candidate must have (a display: VK_KHR_swapchain).
+  VulkanDeviceBuilder& Extensions(std::vector<const char*> names);
+  // Enabled where the chosen device has them (VK_KHR_present_id and
+  // VK_KHR_present_wait: their features are enabled with them).
+  VulkanDeviceBuilder& OptionalExtensions(std::vector<const char*> names);
+  // Requires shaderStorageImageWriteWithoutFormat (a compute pass writing
+  // straight into a swapchain image of whatever format the surface offers);
+  // without it the feature is still enabled where supported.
+  VulkanDeviceBuilder& StorageWriteWithoutFormat(bool require);
 
   // kUnavailable "no Vulkan device with compute and Vulkan 1.2 (looked for
   // ...; 1 device found: ...)" when nothing fits; kInternal when
@@ -119,6 +136,11 @@ class VulkanDeviceBuilder {
   uint32_t api_version_;
   std::string name_contains_;
   int index_ = -1;  // Select() with a number
+  std::vector<const char*> extensions_;
+  std::vector<const char*> optional_extensions_;
+  bool storage_write_without_format_ = false;
+  // Why a candidate is passed over ("" when it fits): the error's detail.
+  std::string Unfit(VkPhysicalDevice p) const;
 };
 
 }  // namespace cvbar

@@ -1,5 +1,6 @@
 #include "client/gpu/vulkan_instance.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cstdio>
 #include <cstdlib>
@@ -86,6 +87,15 @@ VulkanInstanceBuilder& VulkanInstanceBuilder::RequireValidation(bool require) {
   return *this;
 }
 
+VulkanInstanceBuilder& VulkanInstanceBuilder::Extensions(std::vector<const char*> names) {
+  extensions_ = std::move(names);
+  return *this;
+}
+
+bool VulkanInstance::has_extension(const char* name) const {
+  return std::find(extensions_.begin(), extensions_.end(), name) != extensions_.end();
+}
+
 Result<VulkanInstance> VulkanInstanceBuilder::Build() const {
   uint32_t loader_version = VK_API_VERSION_1_0;
   if (vkEnumerateInstanceVersion(&loader_version) != VK_SUCCESS)
@@ -114,6 +124,22 @@ Result<VulkanInstance> VulkanInstanceBuilder::Build() const {
     layers.push_back(kValidationLayer);
     extensions.push_back(VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
   }
+  if (!extensions_.empty()) {
+    uint32_t count = 0;
+    CVBAR_VK_RETURN_IF_ERROR(vkEnumerateInstanceExtensionProperties(nullptr, &count, nullptr));
+    std::vector<VkExtensionProperties> offered(count);
+    CVBAR_VK_RETURN_IF_ERROR(
+        vkEnumerateInstanceExtensionProperties(nullptr, &count, offered.data()));
+    for (const char* name : extensions_) {
+      const bool found = std::any_of(offered.begin(), offered.end(), [name](const auto& e) {
+        return std::strcmp(e.extensionName, name) == 0;
+      });
+      if (!found) return Unavailable(std::string("the Vulkan loader has no ") + name);
+      if (std::none_of(extensions.begin(), extensions.end(),
+                       [name](const char* e) { return std::strcmp(e, name) == 0; }))
+        extensions.push_back(name);
+    }
+  }
 
   VkApplicationInfo app{};
 
@@ -135,6 +161,7 @@ Result<VulkanInstance> VulkanInstanceBuilder::Build() const {
 
   VulkanInstance instance;
   instance.api_version_ = api_version_;
+  instance.extensions_.assign(extensions.begin(), extensions.end());
   VkResult r = vkCreateInstance(&info, nullptr, instance.instance_.Receive());
   if (r != VK_SUCCESS) {
     return Unavailable(std::string("no Vulkan driver: vkCreateInstance: ") +

@@ -1,8 +1,9 @@
 // VulkanInstance: the headless Vulkan instance of cvbar-render.
 //
-// Headless means no window-system extension is requested: the renderer
-// needs no X, Wayland or surface, so it runs on Mesa lavapipe in a container
-// as on any GPU.
+// Headless by default: no window-system extension is requested, so the
+// renderer needs no X, Wayland or surface and runs on Mesa lavapipe in a
+// container as on any GPU. A display sink asks for the surface extensions of
+// its windows (Extensions()).
 //
 // Validation (the Khronos layer, Debian's vulkan-validationlayers) is off
 // unless asked for:
@@ -27,6 +28,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "client/gpu/vulkan_handle.h"
 #include "server/base/status.h"
@@ -45,6 +47,8 @@ class VulkanInstance {
   VkInstance handle() const { return instance_.get(); }
   uint32_t api_version() const { return api_version_; }
   bool validation_enabled() const { return static_cast<bool>(messenger_); }
+  // True when `name` was enabled (Extensions(), or debug utils for validation).
+  bool has_extension(const char* name) const;
   // ERROR-severity messages of every validating instance of this process
   // so far (0 without validation).
   static uint64_t validation_errors();
@@ -54,6 +58,7 @@ class VulkanInstance {
   VkOwned<VkInstance, vkDestroyInstance> instance_;
   VkOwned<VkDebugUtilsMessengerEXT, DestroyDebugMessenger> messenger_;  // destroyed first
   uint32_t api_version_ = 0;
+  std::vector<std::string> extensions_;
 };
 
 class VulkanInstanceBuilder {
@@ -67,6 +72,9 @@ class VulkanInstanceBuilder {
   VulkanInstanceBuilder& RequestValidation(bool enable);
   // Validation as CVBAR_VK_VALIDATION=strict (above); implies RequestValidation.
   VulkanInstanceBuilder& RequireValidation(bool require);
+  // Instance extensions to enable (a window's surface extensions); Build()
+  // fails with kUnavailable naming the first one the loader lacks.
+  VulkanInstanceBuilder& Extensions(std::vector<const char*> names);
 
   // kUnavailable when no Vulkan loader/driver answers ("no Vulkan driver:
   // vkCreateInstance: VK_ERROR_INCOMPATIBLE_DRIVER"), kFailedPrecondition
@@ -80,6 +88,7 @@ class VulkanInstanceBuilder {
   uint32_t api_version_ = VK_API_VERSION_1_2;
   bool validation_ = false;
   bool strict_ = false;
+  std::vector<const char*> extensions_;
 };
 
 }  // namespace cvbar

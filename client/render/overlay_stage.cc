@@ -118,7 +118,21 @@ Status OverlayStage::Bind(std::vector<ViewportTarget>& targets) {
         .StorageBuffer(1, mask_.handle(), mask_.size())
         .Commit(device_);
   }
+  targets_.clear();
+  for (const ViewportTarget& t : targets) targets_.push_back(&t);
   return OkStatus();
+}
+
+Status OverlayStage::BindPresent(std::vector<ViewportTarget>& targets) {
+  return present_.Bind(
+      device_, pipeline_.set_layout(),
+      {{VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, 1}, {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 1}}, targets,
+      [this](VkDescriptorSet set, int, VkImageView dst) {
+        DescriptorWriter(set)
+            .StorageImage(0, dst)
+            .StorageBuffer(1, mask_.handle(), mask_.size())
+            .Commit(device_);
+      });
 }
 
 Status OverlayStage::Update(const StereoFrame&, const SceneState&) {
@@ -127,9 +141,13 @@ Status OverlayStage::Update(const StereoFrame&, const SceneState&) {
 
 void OverlayStage::Record(VkCommandBuffer cmd, int viewport) const {
   const PerViewport& pv = viewports_[viewport];
-  OverlayParams p{{kPanelW, kPanelH, pv.width, pv.height}};
+  const ViewportTarget& t = *targets_[viewport];
+  const VkDescriptorSet set = present_.For(t, viewport, pv.set);
+  const int w = set == pv.set ? pv.width : t.present[t.present_index].width_px;
+  const int h = set == pv.set ? pv.height : t.present[t.present_index].height_px;
+  OverlayParams p{{kPanelW, kPanelH, w, h}};
   vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.handle());
-  vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.layout(), 0, 1, &pv.set, 0,
+  vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.layout(), 0, 1, &set, 0,
                           nullptr);
   vkCmdPushConstants(cmd, pipeline_.layout(), VK_SHADER_STAGE_COMPUTE_BIT, 0, sizeof(p), &p);
   vkCmdDispatch(cmd, (kPanelW + kGroup - 1) / kGroup, (kPanelH + kGroup - 1) / kGroup, 1);

@@ -5,8 +5,10 @@
 // pixels): frame rate, pose age, tracked flag, warnings. The text is drawn on
 // the CPU with a built-in 5x7 bitmap font (upper case, digits and . : - % /
 // ' ( ) = , +; lower case is shown as upper case, anything else as a blank)
-// into a host-visible mask buffer; the compute pass darkens the panel and
-// writes its text pixels white. Pixels outside the panel are left unchanged.
+// into a host-visible mask buffer; the compute pass fills the panel with
+// dark grey (kPanelGrey) and writes its text pixels white, writing only (so
+// it draws into a display's swapchain image too, BindPresent). Pixels
+// outside the panel are left unchanged.
 // Off by default (`--overlay`) so golden images stay clean.
 //
 //   Result<std::unique_ptr<OverlayStage>> o = OverlayStage::Create(renderer->device());
@@ -27,6 +29,7 @@
 #include "client/gpu/vulkan_buffer.h"
 #include "client/gpu/vulkan_descriptor_pool.h"
 #include "client/gpu/vulkan_device.h"
+#include "client/render/present_sets.h"
 #include "client/render/render_stage.h"
 
 namespace cvbar {
@@ -39,6 +42,7 @@ class OverlayStage : public RenderStage {
   static constexpr int kMargin = 3;             // px around the text
   static constexpr int kPanelW = 2 * kMargin + kColumns * kCellW - 1;
   static constexpr int kPanelH = 2 * kMargin + kLines * kCellH - 2;
+  static constexpr int kPanelGrey = 24;  // the panel's background, 0..255 (overlay.comp)
 
   // kNotFound when overlay.comp.spv is missing.
   static Result<std::unique_ptr<OverlayStage>> Create(const VulkanDevice& device);
@@ -46,6 +50,8 @@ class OverlayStage : public RenderStage {
   Status Bind(std::vector<ViewportTarget>& targets) override;
   Status Update(const StereoFrame& frame, const SceneState& scene) override;
   void Record(VkCommandBuffer cmd, int viewport) const override;
+  Status BindPresent(std::vector<ViewportTarget>& targets) override;
+  bool writes_present() const override { return true; }
 
   // Replaces the text (lines past kLines and characters past kColumns are
   // cut). Call between frames; does not allocate.
@@ -65,6 +71,8 @@ class OverlayStage : public RenderStage {
     int width = 0, height = 0;
   };
   std::vector<PerViewport> viewports_;
+  std::vector<const ViewportTarget*> targets_;  // for the present index at Record
+  PresentSets present_;
 };
 
 // The 5x7 glyph of c: 7 rows, bit 4 the leftmost pixel. Blank for

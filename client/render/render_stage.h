@@ -2,12 +2,15 @@
 //
 // The renderer owns one ViewportTarget per viewport (its RGBA8 storage image
 // and the host-visible buffer it is read back into) and a list of stages.
-// Today the list is {DvrStage}; a per-projector displacement-warp stage (the
-// canvas calibration's displacement map) is appended later and rewrites
-// `target.output` to the image it produces, without touching the DVR stage.
-// The renderer records every stage once into a per-frame command buffer and
-// replays it: stages get the frame's data only through Update(), which
-// writes persistently mapped uniforms and must not allocate.
+// The first stage renders the volume (DvrStage or SliceStage); the ones
+// appended after it are output stages (the per-projector warp, the overlay)
+// that work on the rendered image. The renderer records the first stage
+// once into the frame's render command buffer (again only when the sampling
+// changes) and the output stages into a second one, recorded every frame
+// just before its submission: between the two the frame loop may sample the
+// pose again (late correction) and a display sink acquires the swapchain
+// images the output stages write into. Stages get the frame's data through
+// Update(), which writes persistently mapped uniforms and must not allocate.
 //
 // Between two stages the renderer inserts a compute-to-compute barrier on
 // every target image; a stage that needs more (several dispatches) records
@@ -27,6 +30,15 @@
 
 namespace cvbar {
 
+// A swapchain image an output stage writes straight into (format-less
+// storage writes: B8G8R8A8 or R8G8B8A8 UNORM), in VK_IMAGE_LAYOUT_GENERAL
+// while the output stages run.
+struct PresentImage {
+  VkImage image = VK_NULL_HANDLE;
+  VkImageView view = VK_NULL_HANDLE;
+  int width_px = 0, height_px = 0;
+};
+
 struct ViewportTarget {
   int width_px = 0;
   int height_px = 0;
@@ -35,6 +47,12 @@ struct ViewportTarget {
   // The image read back at the end of the frame; a later stage that writes
   // elsewhere points this at its own image. Never null after set-up.
   VulkanImage* output = nullptr;
+  // Presenting (a display sink): the images of this viewport's swapchain,
+  // and the one acquired for the frame being recorded. The output stages
+  // then write into present[present_index] instead of `output`, and nothing
+  // is read back. Empty: not presented.
+  std::vector<PresentImage> present;
+  int present_index = -1;
 };
 
 // A clipping plane (the seed's tracked slicing tool): the volume on the side
@@ -70,8 +88,16 @@ class RenderStage {
   virtual Status Bind(std::vector<ViewportTarget>& targets) = 0;
   // Per frame, host side, before the submission. Must not allocate.
   virtual Status Update(const StereoFrame& frame, const SceneState& scene) = 0;
-  // Records this stage's work for one viewport (at set-up).
+  // Records this stage's work for one viewport: the render stage at set-up,
+  // an output stage every frame (it may read targets' present_index then).
   virtual void Record(VkCommandBuffer cmd, int viewport) const = 0;
+  // Output stages that write the final image: (re)binds the targets'
+  // present images (after a display sink made or remade its swapchains).
+  // The default: a stage that never writes the final image.
+  virtual Status BindPresent(std::vector<ViewportTarget>& targets) { return OkStatus(); }
+  // True for a stage that writes the final image (warp, overlay): a
+  // presented run needs one.
+  virtual bool writes_present() const { return false; }
 };
 
 }  // namespace cvbar

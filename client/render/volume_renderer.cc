@@ -1,5 +1,7 @@
 #include "client/render/volume_renderer.h"
 
+#include <algorithm>
+
 #include "client/gpu/vulkan_check.h"
 #include "server/base/clock.h"
 #include "server/base/log.h"
@@ -36,9 +38,29 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::WithDevice(const Rendere
   CVBAR_ASSIGN_OR_RETURN(r->instance_, VulkanInstanceBuilder()
                                            .AppName("cvbar-render")
                                            .RequireApiVersion(VK_API_VERSION_1_2)
+                                           .Extensions(options.instance_extensions)
                                            .Build());
-  CVBAR_ASSIGN_OR_RETURN(r->device_,
-                         VulkanDeviceBuilder(r->instance_).Select(options.device).Build());
+  const bool display = static_cast<bool>(options.make_surfaces);
+  VulkanDeviceBuilder builder(r->instance_);
+  // The output stages write without a format qualifier (any final image).
+  builder.Select(options.device).StorageWriteWithoutFormat(true);
+  if (display) {
+    builder.Extensions({VK_KHR_SWAPCHAIN_EXTENSION_NAME})
+        .OptionalExtensions({VK_KHR_PRESENT_ID_EXTENSION_NAME, VK_KHR_PRESENT_WAIT_EXTENSION_NAME});
+  }
+  CVBAR_ASSIGN_OR_RETURN(r->device_, builder.Build());
+  if (display) {
+    CVBAR_ASSIGN_OR_RETURN(const std::vector<VkSurfaceKHR> surfaces,
+                           options.make_surfaces(r->instance_.handle(), r->device_.physical()));
+    for (size_t i = 0; i < surfaces.size(); ++i) {
+      VkBool32 ok = VK_FALSE;
+      CVBAR_VK_RETURN_IF_ERROR(vkGetPhysicalDeviceSurfaceSupportKHR(
+          r->device_.physical(), r->device_.queue_family(), surfaces[i], &ok));
+      if (!ok)
+        return Unavailable("Vulkan device " + r->device_.name() + " cannot present to output " +
+                           std::to_string(i) + " (pick another with --device)");
+    }
+  }
   return r;
 }
 
@@ -118,6 +140,9 @@ Status VolumeRenderer::Finish(const TransferFunction& tf, const Eigen::AlignedBo
   CVBAR_RETURN_IF_ERROR(
       device.CreateCommandBufferAndFence(r->cmd_.Receive({device.handle(), device.command_pool()}),
                                          r->fence_.Receive(device.handle())));
+  CVBAR_RETURN_IF_ERROR(device.CreateCommandBufferAndFence(
+      r->output_cmd_.Receive({device.handle(), device.command_pool()}),
+      r->output_fence_.Receive(device.handle())));
 
   CVBAR_RETURN_IF_ERROR(r->AppendStage(std::move(dvr)));
   CVBAR_LOG(kInfo, "render",
@@ -166,23 +191,64 @@ Status VolumeRenderer::Record() {
   begin.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO;
   CVBAR_VK_RETURN_IF_ERROR(vkBeginCommandBuffer(cmd, &begin));
   for (size_t v = 0; v < targets_.size(); ++v) {
-    const ViewportTarget& t = targets_[v];
     // The previous frame's readback copy finished before its fence; every
     // pixel is rewritten, so the old contents may be discarded.
-    t.color.RecordBarrier(cmd, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL,
-                          VK_PIPELINE_STAGE_TRANSFER_BIT, 0, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
-                          VK_ACCESS_SHADER_WRITE_BIT);
-    for (size_t s = 0; s < stages_.size(); ++s) {
-      if (s > 0) {
-        VkMemoryBarrier mb{};
-        mb.sType = VK_STRUCTURE_TYPE_MEMORY_BARRIER;
-        mb.srcAccessMask = VK_ACCESS_SHADER_WRITE_BIT;
-        mb.dstAccessMask = VK_ACCESS_SHADER_READ_BIT | VK_ACCESS_SHADER_WRITE_BIT;
-        vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
-                             VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, 0, 1, &mb, 0, nullptr, 0,
-                             nullptr);
-      }
+    targets_[v].color.RecordBarrier(
+        cmd, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL, VK_PIPELINE_STAGE_TRANSFER_BIT, 0,
+        VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, VK_ACCESS_SHADER_WRITE_BIT);
+    stages_[0]->Record(cmd, static_cast<int>(v));
+  }
+  CVBAR_VK_RETURN_IF_ERROR(vkEndCommandBuffer(cmd));
+  return OkStatus();
+}
+
+// The output stages of every viewport after the render pass (a pipeline
+// barrier's first scope covers the earlier submission), then the readback
+// copies, or the present images' layout changes.
+Status VolumeRenderer::RecordOutput() {
+  const VkCommandBuffer cmd = output_cmd_.get();
+  CVBAR_VK_RETURN_IF_ERROR(vkResetCommandBuffer(cmd, 0));
+  VkCommandBufferBeginInfo begin{};
+  begin.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO;
+  begin.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT;
+  CVBAR_VK_RETURN_IF_ERROR(vkBeginCommandBuffer(cmd, &begin));
+  for (size_t v = 0; v < targets_.size(); ++v) {
+    const ViewportTarget& t = targets_[v];
+    const bool present = presenter_ != nullptr && t.present_index >= 0;
+    VkImageSubresourceRange range{VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
+    VkImageMemoryBarrier to_present{};
+    to_present.sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER;
+    to_present.srcQueueFamilyIndex = to_present.dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
+    to_present.subresourceRange = range;
+    if (present) {
+      // The acquire semaphore is waited on at the compute stage; the old
+      // contents are not needed (every pixel is written).
+      to_present.image = t.present[t.present_index].image;
+      to_present.oldLayout = VK_IMAGE_LAYOUT_UNDEFINED;
+      to_present.newLayout = VK_IMAGE_LAYOUT_GENERAL;
+      to_present.dstAccessMask = VK_ACCESS_SHADER_WRITE_BIT;
+      vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
+                           VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, 0, 0, nullptr, 0, nullptr, 1,
+                           &to_present);
+    }
+    for (size_t s = 1; s < stages_.size(); ++s) {
+      VkMemoryBarrier mb{};
+      mb.sType = VK_STRUCTURE_TYPE_MEMORY_BARRIER;
+      mb.srcAccessMask = VK_ACCESS_SHADER_WRITE_BIT;
+      mb.dstAccessMask = VK_ACCESS_SHADER_READ_BIT | VK_ACCESS_SHADER_WRITE_BIT;
+      vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
+                           VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, 0, 1, &mb, 0, nullptr, 0, nullptr);
       stages_[s]->Record(cmd, static_cast<int>(v));
+    }
+    if (present) {
+      to_present.oldLayout = VK_IMAGE_LAYOUT_GENERAL;
+      to_present.newLayout = VK_IMAGE_LAYOUT_PRESENT_SRC_KHR;
+      to_present.srcAccessMask = VK_ACCESS_SHADER_WRITE_BIT;
+      to_present.dstAccessMask = 0;
+      vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
+                           VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT, 0, 0, nullptr, 0, nullptr, 1,
+                           &to_present);
+      continue;
     }
     CVBAR_CHECK(t.output != nullptr);
     t.output->RecordBarrier(cmd, VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_GENERAL,
@@ -204,8 +270,20 @@ Status VolumeRenderer::Record() {
   return OkStatus();
 }
 
+Status VolumeRenderer::SetPresenter(FramePresenter* presenter) {
+  CVBAR_CHECK(presenter != nullptr);
+  if (std::none_of(stages_.begin(), stages_.end(),
+                   [](const auto& s) { return s->writes_present(); }))
+    return FailedPrecondition("presenting needs an output stage that writes the final image");
+  device_.WaitIdle();
+  CVBAR_RETURN_IF_ERROR(presenter->FillPresentImages(targets_));
+  for (auto& stage : stages_) CVBAR_RETURN_IF_ERROR(stage->BindPresent(targets_));
+  presenter_ = presenter;
+  return OkStatus();
+}
+
 Status VolumeRenderer::RenderFrame(const StereoFrame& frame, const SceneState& scene,
-                                   OutputSink* sink) {
+                                   OutputSink* sink, const std::function<Status()>& late) {
   if (frame.viewports.size() != targets_.size()) {
     return InvalidArgument("frame has " + std::to_string(frame.viewports.size()) +
                            " viewports, renderer was built for " + std::to_string(targets_.size()));
@@ -223,13 +301,49 @@ Status VolumeRenderer::RenderFrame(const StereoFrame& frame, const SceneState& s
   CVBAR_RETURN_IF_ERROR(source_->PrepareFrame(frame, scene, pixel_stride()));
   for (auto& stage : stages_) CVBAR_RETURN_IF_ERROR(stage->Update(frame, scene));
 
-  const int64_t t0 = MonotonicNowNs();
+  times_ = RenderTimes{};
+  times_.render_start_ns = MonotonicNowNs();
   CVBAR_RETURN_IF_ERROR(device_.Submit(cmd_.get(), fence_.get()));
   CVBAR_VK_RETURN_IF_ERROR(
       vkWaitForFences(device_.handle(), 1, fence_.address(), VK_TRUE, UINT64_MAX));
-  last_gpu_ns_ = MonotonicNowNs() - t0;
+  times_.render_end_ns = MonotonicNowNs();
+  if (late) CVBAR_RETURN_IF_ERROR(late());
+
+  wait_.clear();
+  signal_.clear();
+  if (presenter_ != nullptr) {
+    bool changed = false;
+    CVBAR_RETURN_IF_ERROR(presenter_->Acquire(targets_, &wait_, &changed));
+    if (changed) {
+      for (auto& stage : stages_) CVBAR_RETURN_IF_ERROR(stage->BindPresent(targets_));
+    }
+    presenter_->RenderedSemaphores(targets_, &signal_);
+  }
+  CVBAR_RETURN_IF_ERROR(RecordOutput());
+  const std::vector<VkPipelineStageFlags> stages(wait_.size(),
+                                                 VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT);
+  VkSubmitInfo submit{};
+  submit.sType = VK_STRUCTURE_TYPE_SUBMIT_INFO;
+  submit.waitSemaphoreCount = static_cast<uint32_t>(wait_.size());
+  submit.pWaitSemaphores = wait_.data();
+  submit.pWaitDstStageMask = stages.data();
+  submit.commandBufferCount = 1;
+  submit.pCommandBuffers = output_cmd_.address();
+  submit.signalSemaphoreCount = static_cast<uint32_t>(signal_.size());
+  submit.pSignalSemaphores = signal_.data();
+  CVBAR_VK_RETURN_IF_ERROR(vkResetFences(device_.handle(), 1, output_fence_.address()));
+  CVBAR_VK_RETURN_IF_ERROR(vkQueueSubmit(device_.queue(), 1, &submit, output_fence_.get()));
+  if (presenter_ != nullptr) {
+    CVBAR_RETURN_IF_ERROR(presenter_->Present(frame, targets_));
+    times_.present_ns = MonotonicNowNs();
+  }
+  CVBAR_VK_RETURN_IF_ERROR(
+      vkWaitForFences(device_.handle(), 1, output_fence_.address(), VK_TRUE, UINT64_MAX));
+  times_.output_end_ns = MonotonicNowNs();
+  last_gpu_ns_ = times_.output_end_ns - times_.render_start_ns;
 
   if (sink == nullptr) return OkStatus();
+  if (presenter_ != nullptr) return sink->EndFrame(frame);
   for (size_t v = 0; v < targets_.size(); ++v) {
     const ViewportTarget& t = targets_[v];
     CVBAR_RETURN_IF_ERROR(t.readback.InvalidateForHost());

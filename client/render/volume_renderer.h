@@ -1,13 +1,18 @@
 // VolumeRenderer: headless Vulkan stereo direct volume rendering of one volume.
 //
 // Owns the Vulkan instance and device, the volume (through a VolumeSource),
-// the stage list ({DvrStage}, or {SliceStage} with DvrMethod::kSlices) and
-// one ViewportTarget per viewport. The frame's command buffer is recorded
-// once at creation; RenderFrame() lets the source prepare the frame (a brick
-// store plans and submits its uploads), writes the per-viewport uniforms, submits,
-// waits on a fence and hands every viewport's image to an OutputSink. The
-// per-frame path creates no Vulkan object and allocates nothing itself (a
-// PNG sink allocates for encoding).
+// the stage list ({DvrStage}, or {SliceStage} with DvrMethod::kSlices, then
+// the output stages: warp, overlay) and one ViewportTarget per viewport. A
+// frame is two submissions (render_stage.h): the render command buffer,
+// recorded once, and the output command buffer, recorded every frame.
+// RenderFrame() lets the source prepare the frame (a brick store plans and
+// submits its uploads), writes the per-viewport uniforms, submits the
+// render pass and waits for it, calls the frame's late hook (the frame loop
+// samples the newest pose for the late correction), then -- presenting --
+// acquires the swapchain images, submits the output stages writing into
+// them and queues them for display, or else reads every viewport back and
+// hands it to an OutputSink. The per-frame path creates no Vulkan object and
+// allocates nothing itself (a PNG sink allocates for encoding).
 //
 //   RendererOptions opt;  // 2 viewports, 640 x 480, 8^3 bricks, DvrOptions{}
 //   Result<std::unique_ptr<VolumeRenderer>> r =
@@ -50,6 +55,34 @@ const char* DvrMethodName(DvrMethod method);
 // Parses the names above; kInvalidArgument "'x' is not raymarch|slices".
 Result<DvrMethod> ParseDvrMethod(const std::string& name);
 
+// A display sink's side of a frame (client/render/display_sink.h): the
+// swapchain images the output stages write into, and their acquire and
+// present.
+class FramePresenter {
+ public:
+  virtual ~FramePresenter() = default;
+  // Fills every target's `present` images (set-up, and after a rebuild).
+  virtual Status FillPresentImages(std::vector<ViewportTarget>& targets) = 0;
+  // Acquires an image per viewport (targets[v].present_index), appends the
+  // semaphores the output submission waits on; *changed: the images were
+  // rebuilt (a resize), so targets' `present` was refilled.
+  virtual Status Acquire(std::vector<ViewportTarget>& targets, std::vector<VkSemaphore>* wait,
+                         bool* changed) = 0;
+  // The semaphores the output submission signals, one per viewport's image.
+  virtual void RenderedSemaphores(const std::vector<ViewportTarget>& targets,
+                                  std::vector<VkSemaphore>* signal) = 0;
+  // After the submission: shows every viewport's acquired image.
+  virtual Status Present(const StereoFrame& frame, const std::vector<ViewportTarget>& targets) = 0;
+};
+
+// When the parts of the last frame happened, CLOCK_MONOTONIC ns.
+struct RenderTimes {
+  int64_t render_start_ns = 0;  // the render pass submitted
+  int64_t render_end_ns = 0;    // its fence signalled
+  int64_t output_end_ns = 0;    // the output stages (warp, overlay) done
+  int64_t present_ns = 0;       // the present queued (0: not presented)
+};
+
 struct RendererOptions {
   int viewports = 2;   // images per frame (stereo: 2)
   int width_px = 640;  // per viewport
@@ -59,6 +92,11 @@ struct RendererOptions {
       device;  // "" default rule, else NAME substring or INDEX (VulkanDeviceBuilder::Select)
   DvrOptions dvr;
   DvrMethod method = DvrMethod::kRaymarch;
+  // Presenting: the instance extensions the windows need, and the hook that
+  // makes their surfaces once the instance and device exist (the device is
+  // checked to present to every one). Empty: headless (no window system).
+  std::vector<const char*> instance_extensions;
+  std::function<Result<std::vector<VkSurfaceKHR>>(VkInstance, VkPhysicalDevice)> make_surfaces;
   // viewports in [1, 16], sizes in [1, 16384], brick_size in [2, 64], dvr.Check().
   Status Check() const;
 };
@@ -84,7 +122,18 @@ class VolumeRenderer {
   // Renders every viewport of `frame` and passes each to `sink` (may be
   // null). kInvalidArgument when the frame's viewport count or sizes differ
   // from the options; a sink's error is returned as is.
-  Status RenderFrame(const StereoFrame& frame, const SceneState& scene, OutputSink* sink);
+  // `late`, when given, runs after the render pass finished and before the
+  // output stages are recorded (a late-correction hook); its error ends the
+  // frame. Presenting, `sink` only sees EndFrame (no pixels are read back).
+  Status RenderFrame(const StereoFrame& frame, const SceneState& scene, OutputSink* sink,
+                     const std::function<Status()>& late = {});
+
+  // From now on the output stages write into `presenter`'s swapchain images
+  // and frames are presented instead of read back. Set-up only;
+  // kFailedPrecondition without an output stage that writes the final image
+  // (append the warp first).
+  Status SetPresenter(FramePresenter* presenter);
+  const RenderTimes& last_times() const { return times_; }
 
   // Appends a stage after the existing ones (binds it, re-records). Set-up
   // only. A stage that points a target's output at an image of another size
@@ -125,6 +174,7 @@ class VolumeRenderer {
   // Checks the options, creates the instance and picks the device.
   static Result<std::unique_ptr<VolumeRenderer>> WithDevice(const RendererOptions& options);
   Status Record();
+  Status RecordOutput();
   // Everything after the source: the DVR stage, targets, command buffer.
   Status Finish(const TransferFunction& tf, const Eigen::AlignedBox3d& visible);
 
@@ -138,8 +188,13 @@ class VolumeRenderer {
   std::vector<ViewportTarget> targets_;
   // After the other Vulkan members, so freed before them (fence first), once
   // ~VolumeRenderer has waited for the queue.
-  VkOwned<VkCommandBuffer, FreeCommandBuffer> cmd_;
+  VkOwned<VkCommandBuffer, FreeCommandBuffer> cmd_;         // the render stage
+  VkOwned<VkCommandBuffer, FreeCommandBuffer> output_cmd_;  // output stages, copies, present
   VkOwned<VkFence, vkDestroyFence> fence_;
+  VkOwned<VkFence, vkDestroyFence> output_fence_;
+  FramePresenter* presenter_ = nullptr;
+  std::vector<VkSemaphore> wait_, signal_;  // the output submission's, reused
+  RenderTimes times_;
   int64_t last_gpu_ns_ = 0;
 };
 

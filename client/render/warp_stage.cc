@@ -20,8 +20,9 @@ struct WarpParams {
   float rect[4];
   float rect_size[4];
   int32_t sizes[4];
+  float late[4];
 };
-static_assert(sizeof(WarpParams) == 48, "push-constant layout of warp.comp");
+static_assert(sizeof(WarpParams) == 64, "push-constant layout of warp.comp");
 
 float ToFloat(uint8_t v) { return v / 255.0f; }
 
@@ -75,6 +76,22 @@ Result<WarpMap> WarpMapFromProjector(const ProjectorCalibration& p) {
       const bool ok = valid[c] != 0 && std::isfinite(src[c][0]) && std::isfinite(src[c][1]);
       dst[2 * c] = ok ? src[c][0] : kOutside;
       dst[2 * c + 1] = ok ? src[c][1] : kOutside;
+    }
+  }
+  return m;
+}
+
+WarpMap IdentityWarpMap(const CanvasRect& rect, int width_px, int height_px) {
+  WarpMap m;
+  m.width_px = width_px;
+  m.height_px = height_px;
+  m.point_in_canvas.resize(2 * size_t(width_px) * size_t(height_px));
+  const double w_m = rect.x1 - rect.x0, h_m = rect.y1 - rect.y0;
+  for (int v = 0; v < height_px; ++v) {
+    for (int u = 0; u < width_px; ++u) {
+      float* p = &m.point_in_canvas[2 * (size_t(v) * width_px + u)];
+      p[0] = float(rect.x0 + (u + 0.5) * w_m / width_px);
+      p[1] = float(rect.y1 - (v + 0.5) * h_m / height_px);
     }
   }
   return m;
@@ -161,13 +178,16 @@ Status WarpStage::Bind(std::vector<ViewportTarget>& targets) {
         VulkanBufferBuilder(device_).Size(bytes).Usage(VK_BUFFER_USAGE_STORAGE_BUFFER_BIT).Build());
     CVBAR_RETURN_IF_ERROR(pv.map.Upload(device_, m.point_in_canvas.data(), bytes));
     CVBAR_ASSIGN_OR_RETURN(pv.set, pool_.Allocate(pipeline_.set_layout()));
+    pv.src_view = targets[v].output->view();
     DescriptorWriter(pv.set)
-        .StorageImage(0, targets[v].output->view())
+        .StorageImage(0, pv.src_view)
         .StorageImage(1, pv.output.view())
         .StorageBuffer(2, pv.map.handle(), bytes)
         .Commit(device_);
     targets[v].output = &pv.output;
   }
+  targets_.clear();
+  for (const ViewportTarget& t : targets) targets_.push_back(&t);
 
   // Timestamps, when the queue family has them.
   uint32_t count = 0;
@@ -207,16 +227,51 @@ Status WarpStage::Update(const StereoFrame& frame, const SceneState&) {
   return OkStatus();
 }
 
+Status WarpStage::BindPresent(std::vector<ViewportTarget>& targets) {
+  CVBAR_CHECK(targets.size() == viewports_.size());
+  for (size_t v = 0; v < targets.size(); ++v) {
+    for (const PresentImage& img : targets[v].present) {
+      if (img.width_px != maps_[v].width_px || img.height_px != maps_[v].height_px)
+        return InvalidArgument("warp: output " + std::to_string(v) + " shows " +
+                               std::to_string(img.width_px) + "x" + std::to_string(img.height_px) +
+                               " pixels, its map is " + std::to_string(maps_[v].width_px) + "x" +
+                               std::to_string(maps_[v].height_px));
+    }
+  }
+  return present_.Bind(
+      device_, pipeline_.set_layout(),
+      {{VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, 2}, {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 1}}, targets,
+      [this](VkDescriptorSet set, int v, VkImageView dst) {
+        const PerViewport& pv = viewports_[v];
+        DescriptorWriter(set)
+            .StorageImage(0, pv.src_view)
+            .StorageImage(1, dst)
+            .StorageBuffer(2, pv.map.handle(), pv.map.size())
+            .Commit(device_);
+      });
+}
+
+void WarpStage::SetLateCorrection(int viewport, double scale, double offset_x, double offset_y) {
+  CVBAR_CHECK(viewport >= 0 && size_t(viewport) < viewports_.size());
+  PerViewport& pv = viewports_[viewport];
+  pv.late[0] = float(scale);
+  pv.late[1] = float(offset_x);
+  pv.late[2] = float(offset_y);
+}
+
 void WarpStage::Record(VkCommandBuffer cmd, int viewport) const {
   const PerViewport& pv = viewports_[viewport];
   const WarpMap& m = maps_[viewport];
+  const VkDescriptorSet set = present_.For(*targets_[viewport], viewport, pv.set);
   if (queries_ && viewport == 0)
     vkCmdResetQueryPool(cmd, queries_.get(), 0, 2 * static_cast<uint32_t>(viewports_.size()));
   // The previous frame's readback of this image is done (the frame's fence);
-  // order this frame's writes after it all the same.
-  pv.output.RecordBarrier(cmd, VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_GENERAL,
-                          VK_PIPELINE_STAGE_TRANSFER_BIT, 0, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
-                          VK_ACCESS_SHADER_WRITE_BIT);
+  // order this frame's writes after it all the same. (A present image was
+  // made ready for writing by the renderer.)
+  if (set == pv.set)
+    pv.output.RecordBarrier(cmd, VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_GENERAL,
+                            VK_PIPELINE_STAGE_TRANSFER_BIT, 0, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
+                            VK_ACCESS_SHADER_WRITE_BIT);
   // A timestamp at the compute stage is written once earlier compute work
   // (this viewport's DVR) is done, so the pair brackets the warp alone.
   if (queries_)
@@ -232,8 +287,11 @@ void WarpStage::Record(VkCommandBuffer cmd, int viewport) const {
   p.sizes[1] = pv.src_height;
   p.sizes[2] = m.width_px;
   p.sizes[3] = m.height_px;
+  p.late[0] = pv.late[0];
+  p.late[1] = pv.late[1];
+  p.late[2] = pv.late[2];
   vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.handle());
-  vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.layout(), 0, 1, &pv.set, 0,
+  vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, pipeline_.layout(), 0, 1, &set, 0,
                           nullptr);
   vkCmdPushConstants(cmd, pipeline_.layout(), VK_SHADER_STAGE_COMPUTE_BIT, 0, sizeof(p), &p);
   vkCmdDispatch(cmd, (m.width_px + kGroup - 1) / kGroup, (m.height_px + kGroup - 1) / kGroup, 1);

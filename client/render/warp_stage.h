@@ -23,7 +23,9 @@
 //   renderer->AppendStage(std::move(*warp));
 //
 // Its GPU time is measured with timestamp queries around its dispatches
-// (LastFrameNs()).
+// (LastFrameNs()). Presented (a display sink), it writes each projector's
+// pixels straight into the acquired swapchain image (BindPresent), and it
+// applies the late correction (SetLateCorrection) in the same sampling step.
 #pragma once
 
 #include <vulkan/vulkan.h>
@@ -39,6 +41,7 @@
 #include "client/gpu/vulkan_device.h"
 #include "client/gpu/vulkan_handle.h"
 #include "client/render/output_sink.h"
+#include "client/render/present_sets.h"
 #include "client/render/render_stage.h"
 #include "client/view/frustum.h"
 
@@ -69,6 +72,10 @@ struct WarpMap {
 // matrices are not height x width of the right types.
 Result<WarpMap> WarpMapFromProjector(const ProjectorCalibration& p);
 
+// A map that shows the rendered rectangle 1:1 on a width x height output
+// (pixel centres on pixel centres): a display window without a canvas file.
+WarpMap IdentityWarpMap(const CanvasRect& rect, int width_px, int height_px);
+
 // The warp on the CPU, same taps and weights as warp.comp; the reference of
 // the tests. Returns width x height x 4 bytes (RGBA).
 std::vector<uint8_t> WarpReference(const RgbaImageView& source, const CanvasRect& rect,
@@ -87,6 +94,13 @@ class WarpStage : public RenderStage {
   Status Bind(std::vector<ViewportTarget>& targets) override;
   Status Update(const StereoFrame& frame, const SceneState& scene) override;
   void Record(VkCommandBuffer cmd, int viewport) const override;
+  Status BindPresent(std::vector<ViewportTarget>& targets) override;
+  bool writes_present() const override { return true; }
+
+  // Late correction of viewport v from the next recorded frame on: the
+  // pixel at canvas point c samples the rendered image at scale * c +
+  // offset (metres; client/view/late_correction.h). Identity by default.
+  void SetLateCorrection(int viewport, double scale, double offset_x, double offset_y);
 
   // GPU time of this stage's dispatches in the last frame, ns (all
   // viewports); -1 when the queue has no timestamps. Call after RenderFrame.
@@ -106,9 +120,13 @@ class WarpStage : public RenderStage {
     VulkanImage output;  // projector size, RGBA8 storage
     VulkanBuffer map;    // point_in_canvas, device-local
     VkDescriptorSet set = VK_NULL_HANDLE;
+    VkImageView src_view = VK_NULL_HANDLE;  // the DVR image
     int src_width = 0, src_height = 0;
+    float late[3] = {1, 0, 0};  // scale, offset x, offset y
   };
   std::vector<PerViewport> viewports_;
+  std::vector<const ViewportTarget*> targets_;  // for the present index at Record
+  PresentSets present_;
   mutable std::vector<uint64_t> stamps_;  // 2 per viewport, read back by LastFrameNs()
 };
 

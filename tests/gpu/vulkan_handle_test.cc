@@ -83,7 +83,7 @@ class VulkanHandleTest : public ::testing::Test {
         .Binding(0, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE)
         .Binding(1, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE)
         .Binding(2, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER)
-        .PushConstantBytes(48)
+        .PushConstantBytes(64)
         .Build();
   }
   // slice.vert + slice.frag's interface (client/render/slice_stage.cc).

@@ -1,6 +1,6 @@
 // The status overlay on the local Vulkan device (Mesa lavapipe here): the
 // same DVR frame with and without OverlayStage must differ exactly in the
-// top-left panel, text pixels white, the rest of the panel darkened. Needs a
+// top-left panel, text pixels white, the rest of the panel dark grey. Needs a
 // Vulkan device: fails, never skips, without one.
 #include <gtest/gtest.h>
 
@@ -77,7 +77,7 @@ TEST(OverlayTest, DrawsTheTextInTheTopLeftCornerAndNothingElsewhere) {
           bad_text += !(q[0] == 255 && q[1] == 255 && q[2] == 255);
         } else {
           lit_background += p[0] > 40;
-          for (int c = 0; c < 3; ++c) bad_background += std::abs(q[c] - p[c] / 4) > 1;
+          for (int c = 0; c < 3; ++c) bad_background += q[c] != OverlayStage::kPanelGrey;
         }
       }
     EXPECT_GT(text, 200) << "viewport " << v;  // three lines of 5x7 glyphs
