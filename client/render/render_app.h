@@ -138,7 +138,8 @@ struct RenderAppOptions {
 
 // --head-path orbit: the head at frame f of a repeatable path in front of
 // the canvas (metres): a horizontal figure of eight 0.6 m out, period 240
-// frames. With --hold-after N, frames after N stay at frame N's position.
+// frames (client/view/head_path.h, OrbitHeadAtFrame). With --hold-after N,
+// frames after N stay at frame N's position.
 Eigen::Vector3d OrbitHeadPosition(int frame);
 
 // Parses argv (argv[0] is skipped) and runs Check(). kInvalidArgument naming

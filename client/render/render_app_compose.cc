@@ -17,6 +17,7 @@
 #include "client/render/paged_volume_source.h"
 #include "client/render/screen_config.h"
 #include "client/render/warp_stage.h"
+#include "client/view/head_path.h"
 #include "server/base/log.h"
 
 namespace cvbar {
@@ -83,11 +84,7 @@ Result<std::unique_ptr<PoseInput>> OpenPoseInput(const RenderAppOptions& o, doub
 
 }  // namespace
 
-Eigen::Vector3d OrbitHeadPosition(int frame) {
-  constexpr double kTwoPi = 6.283185307179586;
-  const double theta = kTwoPi * (frame % 240) / 240.0;
-  return {0.12 * std::sin(theta), 0.04 * std::sin(2 * theta), 0.6 + 0.05 * std::cos(theta)};
-}
+Eigen::Vector3d OrbitHeadPosition(int frame) { return OrbitHeadAtFrame(frame); }
 
 Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
   // Projectors: the canvas file and the warp maps, before the volume.
