@@ -91,6 +91,11 @@ add_subdirectory(install)
 if(TARGET framing_bench)
   target_link_libraries(framing_bench PRIVATE cvbar_net cvbar_poseclient)
 endif()
+# The late-correction benchmark predicts poses with the renderer's
+# ViewerFromFrame and places the default volume with VolumePlacement.
+if(TARGET late_correction_bench)
+  target_link_libraries(late_correction_bench PRIVATE cvbar_render cvbar_volume)
+endif()
 # The process fan-out benchmark starts cvbar-trackd (source.kind poses).
 if(TARGET fanout_bench)
   add_dependencies(fanout_bench cvbar-trackd)
