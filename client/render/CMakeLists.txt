@@ -13,7 +13,7 @@ list(FILTER CVBAR_RENDER_HEADERS EXCLUDE REGEX "^render_app(_[a-z]+)?\\.h$")
 cvbar_add_library(cvbar_render
   SRCS ${CVBAR_RENDER_SRCS}
   HEADERS ${CVBAR_RENDER_HEADERS}
-  PUBLIC_LINK_LIBS cvbar_base cvbar_gpu cvbar_view cvbar_volume cvbar_brick cvbar_poseclient
+  PUBLIC_LINK_LIBS cvbar_base cvbar_gpu cvbar_display cvbar_view cvbar_volume cvbar_brick cvbar_poseclient
                    cvbar_canvas_file
   PRIVATE_LINK_LIBS yaml-cpp)
 # OpenCV only for PNG encoding (core + imgcodecs), kept private.
@@ -24,7 +24,7 @@ add_dependencies(cvbar_render cvbar_shaders)
 # (render_app.h) and the run composed from them (render_app_compose.h; the
 # frame loop and the exit lines are the library's); the client tests call
 # its ParseRenderAppArgs/RunRenderApp.
-cvbar_add_library(cvbar_render_app SRCS render_app.cc render_app_compose.cc
+cvbar_add_library(cvbar_render_app SRCS render_app.cc render_app_compose.cc render_app_displays.cc
   HEADERS render_app.h render_app_compose.h
-  PUBLIC_LINK_LIBS cvbar_render)
+  PUBLIC_LINK_LIBS cvbar_render cvbar_display)
 cvbar_add_executable(cvbar-render SRCS main.cc LINK_LIBS cvbar_render_app)

@@ -9,6 +9,7 @@
 #include <optional>
 #include <string>
 
+#include "client/render/present_pacing.h"
 #include "server/base/clock.h"
 #include "server/base/log.h"
 
@@ -44,7 +45,7 @@ bool Stopped(const FrameLoopOptions& options) {
 // (the first frame: not yet known), the pose, the eyes, and the brick
 // counters or the pose warning.
 void FillOverlay(const FrameLoopOptions& options, const FrameLoopParts& parts,
-                 const ViewerPose& viewer, int f, double elapsed_s) {
+                 const ViewerPose& viewer, int f, double elapsed_s, const PresentPacer* pacer) {
   char rate[48], pose[48], eyes[48];
   std::snprintf(rate, sizeof rate, "%.1f FPS  FRAME %d", f > 0 ? f / elapsed_s : 0.0, f);
   if (options.fixed_head) {
@@ -53,7 +54,10 @@ void FillOverlay(const FrameLoopOptions& options, const FrameLoopParts& parts,
     std::snprintf(pose, sizeof pose, "POSE %.0f MS %s%s", 1e3 * viewer.pose_age_s,
                   viewer.tracked ? "TRACKED" : "NOT TRACKED", viewer.stale ? " STALE" : "");
   }
-  std::snprintf(eyes, sizeof eyes, "EYES %s", viewer.eyes_from_tracker ? "TRACKER" : "IPD");
+  std::snprintf(
+      eyes, sizeof eyes, "EYES %s%s%s", viewer.eyes_from_tracker ? "TRACKER" : "IPD",
+      pacer != nullptr && pacer->stats().count() > 0 ? "  " : "",
+      pacer != nullptr && pacer->stats().count() > 0 ? pacer->stats().OverlayLine().c_str() : "");
   char bricks[48] = "";
   if (parts.paged != nullptr && viewer.warning.empty()) {
     // The brick counters where no warning needs the line.
@@ -154,13 +158,33 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
   report->still = parts.paged != nullptr && options.fixed_head && options.complete_timeout_s > 0 &&
                   parts.sink->keeps_frames();
   HeldFrameSink held;
+  std::optional<PresentPacer> pacer;
+  if (parts.display != nullptr)
+    pacer.emplace(parts.display, options.late_latch, options.late_margin_ms, options.refresh_hz);
+  const CanvasRect rect = {parts.rig.canvas.lower_left.x(), parts.rig.canvas.lower_left.y(),
+                           parts.rig.canvas.lower_right.x(), parts.rig.canvas.upper_left.y()};
   const double cpu0 = ProcessCpuSeconds();
   std::string last_warning;  // logged when it changes
   const int64_t t0 = MonotonicNowNs();
   int64_t level_t0 = t0;
+  bool closed = false;  // a display window was closed
+  int frames_done = options.frames;
+  double late_moved_m = 0;  // the late correction's eye motion, summed
   for (int f = 0; f < options.frames; ++f) {
     if (Stopped(options)) return FrameLoopEnd{.stopped = true, .frames = f};
-    const int64_t t_display_ns = MonotonicNowNs() + std::llround(options.latency_ms * 1e6);
+    if (parts.display != nullptr) {
+      const WindowEvents e = parts.display->PollWindows();
+      if (e.lost) return Unavailable(e.why.empty() ? "the display was lost" : e.why);
+      if (e.close_requested) {
+        closed = true;
+        frames_done = f;
+        break;
+      }
+    }
+    const int64_t latency_ns = std::llround(options.latency_ms * 1e6);
+    const int64_t t_display_ns =
+        pacer ? pacer->StartFrame(latency_ns, options.stop) : MonotonicNowNs() + latency_ns;
+    const int64_t sampled_ns = MonotonicNowNs();
     CVBAR_ASSIGN_OR_RETURN(const ViewerPose viewer,
                            parts.poses->Sample(static_cast<uint64_t>(f), t_display_ns));
     if (viewer.stale) ++report->stale_frames;
@@ -170,7 +194,8 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
       last_warning = viewer.warning;
     }
     if (parts.overlay != nullptr)
-      FillOverlay(options, parts, viewer, f, NsToSeconds(MonotonicNowNs() - t0));
+      FillOverlay(options, parts, viewer, f, NsToSeconds(MonotonicNowNs() - t0),
+                  pacer ? &*pacer : nullptr);
     // The tool's plane; a frame without the tool keeps the last one.
     if (viewer.tool) scene.clip = ClipPlaneFromTool(*viewer.tool, viewer.head_in_world);
     frame.index = static_cast<uint64_t>(report->renderings);  // f, unless a still picture waited
@@ -199,9 +224,26 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
           RenderStill(options, parts, scene, *submit, f, &held, &tap, &took, report));
     } else {
       const int64_t f0 = MonotonicNowNs();
-      CVBAR_RETURN_IF_ERROR(renderer.RenderFrame(*submit, scene, &tap));
+      // The late correction: the newest pose, just before the warp pass.
+      std::function<Status()> late;
+      if (options.late_correction_depth_m && parts.warp != nullptr) {
+        late = [&]() -> Status {
+          CVBAR_ASSIGN_OR_RETURN(
+              const double moved,
+              LateCorrect(*parts.poses, parts.rig, parts.outputs, *submit, t_display_ns,
+                          *options.late_correction_depth_m, rect, parts.warp));
+          late_moved_m += moved;
+          return OkStatus();
+        };
+      }
+      CVBAR_RETURN_IF_ERROR(renderer.RenderFrame(*submit, scene, &tap, late));
       took = MonotonicNowNs() - f0;
       report->AddRendering(took, renderer.last_gpu_ns());
+      if (pacer) {
+        const std::optional<FrameTimes> times =
+            pacer->EndFrame(submit->index, viewer, sampled_ns, t_display_ns, renderer.last_times());
+        if (times && options.on_frame_times) options.on_frame_times(*times);
+      }
     }
     // The first frame pays the driver's shader compilation (lavapipe
     // compiles on first dispatch): left out of the warp average when there are more.
@@ -213,7 +255,18 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
       CVBAR_RETURN_IF_ERROR(ObserveRate(options, *adapt, renderer, f, took, &level_t0, report));
   }
   // A signal during the last frame (a still picture's wait) stops the run too.
-  if (Stopped(options)) return FrameLoopEnd{.stopped = true, .frames = options.frames};
+  if (Stopped(options)) return FrameLoopEnd{.stopped = true, .frames = frames_done};
+  if (pacer) {
+    report->display = pacer->Report();
+    if (options.late_correction_depth_m && frames_done > 0) {
+      char line[160];
+      std::snprintf(line, sizeof line,
+                    "render: late correction at %+.3f m from the canvas: the eyes moved %.2f mm "
+                    "per frame between the render start and the warp\n",
+                    *options.late_correction_depth_m, 1e3 * late_moved_m / frames_done);
+      report->display += line;
+    }
+  }
   report->seconds = NsToSeconds(MonotonicNowNs() - t0);
   report->cpu_seconds = ProcessCpuSeconds() - cpu0;
   report->coverage = tap.coverage();
@@ -229,7 +282,7 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
     report->peak_rss_mib = PeakRssMib();
   }
   report->last_head = frame.head_in_world;
-  return FrameLoopEnd{.stopped = false, .frames = options.frames};
+  return FrameLoopEnd{.stopped = false, .closed = closed, .frames = frames_done};
 }
 
 }  // namespace cvbar

@@ -8,6 +8,15 @@
 // the frame's numbers to a RunReport (run_report.h), whose end figures it
 // fills when the last frame is written.
 //
+// Presented (a display sink): every frame polls the windows first (a closed
+// window ends the run cleanly: FrameLoopEnd::closed), and with late latching
+// waits until the next vblank minus the predicted frame time before it
+// samples the pose, predicted to that vblank; after the render pass it
+// samples again and corrects each output for the eye's motion since
+// (late_correction_depth_m); after the present it waits for the frame to be
+// shown and records its times (frame_timing.h), whose motion-to-photon line
+// goes into the report and the overlay.
+//
 // It parses no option and chooses no exit code: the app (render_app.h)
 // builds the parts from the command line and says how the run ended. A
 // signal reaches the loop as a plain stop flag (nonzero: stop), checked
@@ -22,8 +31,11 @@
 #include <Eigen/Core>
 #include <atomic>
 #include <functional>
+#include <optional>
 #include <vector>
 
+#include "client/render/display_sink.h"
+#include "client/render/frame_timing.h"
 #include "client/render/output_sink.h"
 #include "client/render/overlay_stage.h"
 #include "client/render/paged_volume_source.h"
@@ -63,6 +75,19 @@ struct FrameLoopOptions {
   // Called when a still picture is written incomplete after
   // complete_timeout_s (frame index, the store's stats then); may be empty.
   std::function<void(int frame, const PagedVolumeStats& stats)> on_still_timeout;
+  // Presented runs only. Late latching: start each frame as late as the
+  // next vblank allows (the predicted frame time plus late_margin_ms before
+  // it); off: start at once and predict latency_ms ahead.
+  bool late_latch = true;
+  double late_margin_ms = 2;
+  // A display without vblank times is paced at this virtual refresh (present_pacing.h).
+  double refresh_hz = 60;
+  // The late correction's plane: distance in front of the canvas (m, + towards
+  // the viewer); unset: no late correction. Poses without a clock (--head,
+  // --head-path, --poses) never move between the samples.
+  std::optional<double> late_correction_depth_m;
+  // Called with every shown frame's times (a --timing file); may be empty.
+  std::function<void(const FrameTimes& times)> on_frame_times;
 };
 
 // What the loop renders with; pointers not owned, the stages the renderer's.
@@ -73,6 +98,7 @@ struct FrameLoopParts {
   PagedVolumeSource* paged = nullptr;  // the brick store's source, or null
   WarpStage* warp = nullptr;           // projectors: the warp stage, or null
   OverlayStage* overlay = nullptr;     // --overlay: the status panel, or null
+  DisplaySink* display = nullptr;      // --sink display (also `sink`), or null
   // Projectors: one viewport per output, a copy of its eye's view (empty:
   // the two eyes, {left, right}).
   std::vector<ScreenOutput> outputs;
@@ -82,6 +108,7 @@ struct FrameLoopParts {
 
 struct FrameLoopEnd {
   bool stopped = false;  // the stop flag ended the run (no end figures)
+  bool closed = false;   // a display window was closed (the end figures are filled)
   int frames = 0;        // stereo frames written
 };
 

@@ -146,6 +146,7 @@ Result<SinkKind> ParseSinkKind(const std::string& text) {
   if (text == "raw") return SinkKind::kRaw;
   if (text == "null") return SinkKind::kNull;
   if (text == "shm") return SinkKind::kShm;
+  if (text == "display") return SinkKind::kDisplay;
   return InvalidArgument("--sink: '" + text + "' is not png, raw, shm or null");
 }
 
@@ -163,6 +164,8 @@ Result<std::unique_ptr<OutputSink>> CreateSink(SinkKind kind, const std::string&
       CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<ShmSink> s, ShmSink::Create(out));
       return std::unique_ptr<OutputSink>(std::move(s));
     }
+    case SinkKind::kDisplay:
+      return Internal("CreateSink: a display sink is opened with DisplaySink::Open");
     case SinkKind::kNull:
       return std::unique_ptr<OutputSink>(std::make_unique<NullSink>());
   }

@@ -120,11 +120,12 @@ class RawSink : public OutputSink {
   bool regular_file_ = false;
 };
 
-enum class SinkKind { kPng, kRaw, kShm, kNull };
-// "png" | "raw" | "shm" | "null"; kInvalidArgument naming the text otherwise.
+enum class SinkKind { kPng, kRaw, kShm, kNull, kDisplay };
+// "png" | "raw" | "shm" | "null" | "display"; kInvalidArgument naming the text otherwise.
 Result<SinkKind> ParseSinkKind(const std::string& text);
 // png: `out` is a directory; raw: a file, pipe or FIFO ("-" = stdout); shm:
-// a shared-memory name (shm_sink.h); null: unused.
+// a shared-memory name (shm_sink.h); null: unused. Not kDisplay: a display
+// sink is opened with its windows' options (display_sink.h).
 Result<std::unique_ptr<OutputSink>> CreateSink(SinkKind kind, const std::string& out);
 
 // Coverage and the alpha-weighted centroid of an image (pixels whose alpha

@@ -112,13 +112,71 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
                o->head_path = text;
                return OkStatus();
              })
-      .Value("sink", "KIND", "png | raw | shm | null (default png)",
+      .Value("sink", "KIND", "png | raw | shm | null | display (default png)",
              [o](const std::string& text) {
                Result<SinkKind> k = ParseSinkKind(text);
-               if (!k.ok()) return InvalidArgument("'" + text + "' is not png, raw, shm or null");
+               if (!k.ok())
+                 return InvalidArgument("'" + text + "' is not png, raw, shm, null or display");
                o->sink = *k;
                return OkStatus();
              })
+      .Value("display", &o->display_backend, "B",
+             "--sink display: auto (default: X11 on $DISPLAY, else Wayland), x11,\n"
+             "wayland, or direct (VK_KHR_display, no window system)")
+      .Value("present-mode", "M", "--sink display: fifo (vsync, default), mailbox or immediate",
+             [o](const std::string& text) {
+               CVBAR_ASSIGN_OR_RETURN(o->present_mode, ParsePresentMode(text));
+               return OkStatus();
+             })
+      .Value("screen", "A[,B...]",
+             "--sink display: output i covers the named screen i (an X RandR output\n"
+             "such as HDMI-1, a Wayland output, a VK_KHR_display display)",
+             [o](const std::string& text) {
+               o->screens.clear();
+               std::stringstream parts(text);
+               for (std::string part; std::getline(parts, part, ',');) o->screens.push_back(part);
+               return OkStatus();
+             })
+      .Value("window-at", "X,Y",
+             "--sink display: output 0's window at X,Y (the others to its right;\n"
+             "default 0,0; a config's offsets are added)",
+             [o](const std::string& text) {
+               const size_t comma = text.find(',');
+               if (comma == std::string::npos ||
+                   !cli::ParseValue(text.substr(0, comma), &o->window_x).ok() ||
+                   !cli::ParseValue(text.substr(comma + 1), &o->window_y).ok())
+                 return InvalidArgument("'" + text + "' is not X,Y");
+               return OkStatus();
+             })
+      .Value("direct-acquire", "HOW",
+             "--display direct: take the display from the X server (xlib), from a\n"
+             "DRM node (drm, see --drm-device) or not at all (none, default)",
+             [o](const std::string& text) {
+               CVBAR_ASSIGN_OR_RETURN(o->direct.acquire, ParseDirectAcquire(text));
+               return OkStatus();
+             })
+      .Value("drm-device", &o->direct.drm_device, "PATH",
+             "--direct-acquire drm: the DRM node (default /dev/dri/card0)")
+      .Flag("list-displays", &o->list_displays,
+            "list the X outputs, Wayland outputs and VK_KHR_display displays and exit")
+      .Value("late-latch", "on|off",
+             "--sink display: sample the pose as late as the next vblank allows (on,\n"
+             "default) or at the frame's start (off)",
+             [o](const std::string& text) {
+               if (text != "on" && text != "off")
+                 return InvalidArgument("'" + text + "' is not on or off");
+               o->late_latch = text == "on";
+               return OkStatus();
+             })
+      .Value("refresh-hz", &o->refresh_hz, "F",
+             "--sink display: a display that reports no vblank (lavapipe on X) is\n"
+             "paced at F Hz, each present held for its vblank (default 60; 0: none)")
+      .Value("late-correction", &o->late_correction, "D",
+             "re-aim each eye image at the newest pose before the warp, exact for\n"
+             "points at depth D: off, auto (default: the volume's front for\n"
+             "composite, off for mip), front, centre, back, or metres from the canvas")
+      .Value("timing", &o->timing_path, "FILE",
+             "--sink display: write every shown frame's times (CSV, ns)")
       .Value("out", &o->out_dir, "PATH",
              "png: output directory; raw: file, pipe or FIFO, - = stdout; shm:\n"
              "shared-memory name (/dev/shm/NAME) (default out)")
@@ -269,6 +327,15 @@ Status RenderAppOptions::Check() const {
     return InvalidArgument("--canvas-width/--canvas-height: the canvas file gives the canvas");
   if (clip_plane && !clip_object.empty())
     return InvalidArgument("--clip-plane/--clip-object: give one");
+  if (Result<DisplayBackend> b = ParseDisplayBackend(display_backend); !b.ok())
+    return InvalidArgument("--display: " + b.status().message());
+  if (Result<LateCorrectionChoice> d = ParseLateCorrection(late_correction); !d.ok())
+    return InvalidArgument("--late-correction: " + d.status().message());
+  if (!timing_path.empty() && sink != SinkKind::kDisplay)
+    return InvalidArgument("--timing: needs --sink display");
+  if (screens.size() > 16) return InvalidArgument("--screen: at most 16 screens");
+  if (!(refresh_hz >= 0 && refresh_hz <= 1000))
+    return InvalidArgument("--refresh-hz: must be in [0, 1000] (0 = no virtual refresh)");
   if (!clip_object.empty() && (head || !head_path.empty()))
     return InvalidArgument("--clip-object: the tool's pose comes from --connect or --poses");
   if (dvr.mode == DvrMode::kMip && method == DvrMethod::kSlices)
@@ -324,6 +391,12 @@ int RunRenderApp(const RenderAppOptions& options) {
     std::fprintf(stderr, "cvbar-render: %s\n", s.message().c_str());
     return 1;
   };
+  if (options.list_displays) {
+    Result<std::string> text = ListDisplays();
+    if (!text.ok()) return fail(text.status());
+    std::fputs(text->c_str(), stdout);
+    return 0;
+  }
   if (options.list_devices) {
     Result<VulkanInstance> instance = VulkanInstanceBuilder().AppName("cvbar-render").Build();
     if (!instance.ok()) return fail(instance.status());

@@ -58,7 +58,10 @@
 #include <Eigen/Core>
 #include <optional>
 #include <string>
+#include <vector>
 
+#include "client/display/direct_display.h"
+#include "client/display/swapchain.h"
 #include "client/render/dvr_stage.h"
 #include "client/render/frame_loop.h"
 #include "client/render/output_sink.h"
@@ -128,10 +131,38 @@ struct RenderAppOptions {
   // (--clip-object NAME, from the pose stream or dump; see ClipPlaneFromTool).
   std::optional<ClipPlane> clip_plane;
   std::string clip_object;
+  // --sink display (client/render/display_sink.h).
+  std::string display_backend = "auto";           // --display auto|x11|wayland|direct
+  PresentMode present_mode = PresentMode::kFifo;  // --present-mode (an output's `present` wins)
+  std::vector<std::string> screens;               // --screen A,B: output i covers screen i
+  int window_x = 0, window_y = 0;  // --window-at: output 0's window, the rest right of it
+  DirectDisplayOptions direct;     // --direct-acquire, --drm-device
+  bool list_displays = false;      // --list-displays: print them and exit
+  bool late_latch = true;          // --late-latch on|off
+  double refresh_hz = 60;  // --refresh-hz: the virtual refresh of a display without vblank times
+  // --late-correction off|auto|front|centre|back|M (metres in front of the canvas).
+  std::string late_correction = "auto";
+  std::string timing_path;  // --timing FILE.csv: every shown frame's times
 
   // Names the wrong option ("--frames: must be >= 1").
   Status Check() const;
 };
+
+// --late-correction: off, a depth named after the volume's box (auto: its
+// front for composite rendering, where the first opaque surface is, off
+// for mip), or metres in front of the canvas.
+struct LateCorrectionChoice {
+  enum Kind { kOff, kAuto, kFront, kCentre, kBack, kMetres } kind = kAuto;
+  double metres = 0;  // kMetres
+};
+// kInvalidArgument "'x' is not off|auto|front|centre|back or metres in [-1, 1]".
+Result<LateCorrectionChoice> ParseLateCorrection(const std::string& text);
+
+// --list-displays: the X RandR outputs ($DISPLAY), the Wayland outputs
+// ($WAYLAND_DISPLAY) and every Vulkan device's VK_KHR_display displays, one
+// per line, each section saying when there are none or why not
+// (render_app_displays.cc).
+Result<std::string> ListDisplays();
 
 // ClipPlaneFromTool(), the --clip-object plane, is the frame loop's
 // (client/render/frame_loop.h).

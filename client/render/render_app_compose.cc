@@ -108,7 +108,17 @@ Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
   // A raw-frame reader that goes away must end the run with a one-line
   // error (EPIPE from the write), not kill the process with SIGPIPE.
   if (options.sink == SinkKind::kRaw) std::signal(SIGPIPE, SIG_IGN);
-  CVBAR_ASSIGN_OR_RETURN(run.sink, CreateSink(options.sink, options.out_dir));
+  DisplaySink* display = nullptr;  // owned by run.sink
+  if (options.sink == SinkKind::kDisplay) {
+    CVBAR_ASSIGN_OR_RETURN(
+        std::unique_ptr<DisplaySink> d,
+        OpenDisplaySinkFor(options, screens ? screens->config.outputs : std::vector<ScreenOutput>{},
+                           screens ? screens->maps : std::vector<WarpMap>{}));
+    display = d.get();
+    run.sink = std::move(d);
+  } else {
+    CVBAR_ASSIGN_OR_RETURN(run.sink, CreateSink(options.sink, options.out_dir));
+  }
   // A brick store: opened (mmap), its finest level of at most 64 M voxels read
   // for the look, then dropped (the RAM budget is the cache's).
   std::shared_ptr<const BrickStore> store;
@@ -137,6 +147,12 @@ Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
   ro.dvr = options.dvr;
   ro.device = options.device;
   ro.method = options.method;
+  if (display != nullptr) {
+    ro.instance_extensions = display->InstanceExtensions();
+    ro.make_surfaces = [display](VkInstance instance, VkPhysicalDevice physical) {
+      return display->CreateSurfaces(instance, physical);
+    };
+  }
   CVBAR_ASSIGN_OR_RETURN(const Look look, ChooseLook(*volume, options.look));
   std::printf("render: %s\n", look.Describe().c_str());
   if (store) *volume = Volume();
@@ -176,6 +192,24 @@ Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
     }
   }
 
+  const CanvasGeometry canvas =
+      screens ? screens->rect.Geometry() : CanvasGeometry::Centered(canvas_w, canvas_h);
+  if (display != nullptr && !screens) {
+    // A window per eye: the warp shows the eye image 1:1 in it (and
+    // carries the late correction).
+    const CanvasRect rect{canvas.lower_left.x(), canvas.lower_left.y(), canvas.lower_right.x(),
+                          canvas.upper_left.y()};
+    std::vector<WarpMap> maps;
+    for (int v = 0; v < 2; ++v) {
+      const WindowPlacement& p = display->window(v).placement();
+      maps.push_back(IdentityWarpMap(rect, p.width, p.height));
+    }
+    CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<WarpStage> stage,
+                           WarpStage::Create(r.device(), std::move(maps), rect));
+    warp = stage.get();
+    CVBAR_RETURN_IF_ERROR(r.AppendStage(std::move(stage)));
+  }
+
   OverlayStage* overlay = nullptr;  // owned by the renderer; the last stage
   if (options.overlay) {
     CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<OverlayStage> stage, OverlayStage::Create(r.device()));
@@ -183,7 +217,13 @@ Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
     CVBAR_RETURN_IF_ERROR(r.AppendStage(std::move(stage)));
   }
 
+  if (display != nullptr) {
+    CVBAR_RETURN_IF_ERROR(display->Attach(r.device()));
+    CVBAR_RETURN_IF_ERROR(r.SetPresenter(display));
+  }
+
   FrameLoopParts& parts = run.parts;
+  parts.display = display;
   parts.renderer = run.renderer.get();
   parts.poses = run.poses.get();
   parts.sink = run.sink.get();
@@ -191,8 +231,7 @@ Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
   parts.warp = warp;
   parts.overlay = overlay;
   if (screens) parts.outputs = screens->config.outputs;
-  parts.rig.canvas =
-      screens ? screens->rect.Geometry() : CanvasGeometry::Centered(canvas_w, canvas_h);
+  parts.rig.canvas = canvas;
   parts.rig.width_px = options.width;
   parts.rig.height_px = options.height;
   parts.rig.ipd_m = options.ipd_m;
@@ -206,6 +245,13 @@ Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
   loop.target_fps = options.target_fps;
   loop.base_step_voxels = options.dvr.step_voxels;
   loop.complete_timeout_s = options.complete_timeout_s;
+  loop.late_latch = options.late_latch;
+  loop.refresh_hz = options.refresh_hz;
+  CVBAR_ASSIGN_OR_RETURN(const LateCorrectionChoice late,
+                         ParseLateCorrection(options.late_correction));
+  if (warp != nullptr)
+    loop.late_correction_depth_m =
+        LateCorrectionDepth(late, r.volume_info(), parts.scene.volume, canvas, options.dvr.mode);
   loop.on_still_timeout = [timeout_s = options.complete_timeout_s](int f,
                                                                    const PagedVolumeStats& st) {
     std::fprintf(stderr,
@@ -223,6 +269,10 @@ Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
   report.frames = options.frames;
   report.hold_after = options.hold_after;
   report.output = options.sink == SinkKind::kNull ? "none (null sink)" : options.out_dir;
+  if (display != nullptr)
+    report.output = std::to_string(display->options().outputs.size()) + " " +
+                    DisplayBackendName(display->options().backend) + " windows (" +
+                    PresentModeName(display->options().outputs[0].mode) + ")";
   return run;
 }
 

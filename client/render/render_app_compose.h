@@ -11,8 +11,11 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <string>
+#include <vector>
 
+#include "client/render/display_sink.h"
 #include "client/render/frame_loop.h"
 #include "client/render/output_sink.h"
 #include "client/render/pose_input.h"
@@ -26,11 +29,13 @@ namespace cvbar {
 
 struct RenderRun {
   std::unique_ptr<PoseInput> poses;
-  std::unique_ptr<OutputSink> sink;
+  // Before the sink: destroyed after it (a display sink's surfaces and
+  // swapchains belong to the renderer's instance and device).
   std::unique_ptr<VolumeRenderer> renderer;  // owns the volume source and the stages
-  FrameLoopParts parts;                      // points into the three above
-  FrameLoopOptions loop;                     // stop unset: the caller's flag
-  RunReport report;                          // the run's description; the loop adds the rest
+  std::unique_ptr<OutputSink> sink;
+  FrameLoopParts parts;   // points into the three above
+  FrameLoopOptions loop;  // stop unset: the caller's flag
+  RunReport report;       // the run's description; the loop adds the rest
 };
 
 // Builds the parts in the order that reports cheap failures first: the
@@ -38,6 +43,19 @@ struct RenderRun {
 // (an unwritable --out), then the volume, its look (printed: "render: look
 // ..."), the renderer and its stages. Errors: the first part's that fails.
 Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options);
+
+// --sink display (render_app_displays.cc): one window per output -- the two
+// eyes side by side at --width x --height from --window-at, or each
+// projector output at its config offset (plus --window-at) and its map's
+// size -- with --screen or the config's `screen` and `present` per output.
+Result<std::unique_ptr<DisplaySink>> OpenDisplaySinkFor(const RenderAppOptions& options,
+                                                        const std::vector<ScreenOutput>& outputs,
+                                                        const std::vector<WarpMap>& maps);
+// The late correction's plane for a choice (render_app.h) and the volume's
+// box: metres in front of the canvas; unset: no correction.
+std::optional<double> LateCorrectionDepth(const LateCorrectionChoice& choice,
+                                          const VolumeInfo& info, const VolumePlacement& placement,
+                                          const CanvasGeometry& canvas, DvrMode mode);
 
 // --connect's HOST:PORT ("--connect: 'x' is not HOST:PORT"); render_app.cc.
 Result<cli::HostPort> ParseConnect(const std::string& text);

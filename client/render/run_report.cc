@@ -11,10 +11,7 @@
 #include "server/base/clock.h"
 
 namespace cvbar {
-namespace {
-
-// printf-style text appended to *out.
-[[gnu::format(printf, 2, 3)]] void Appendf(std::string* out, const char* format, ...) {
+void Appendf(std::string* out, const char* format, ...) {
   va_list args;
   va_start(args, format);
   va_list again;
@@ -29,8 +26,6 @@ namespace {
   }
   va_end(again);
 }
-
-}  // namespace
 
 std::string FormatRunReport(const RunReport& r) {
   std::string text;
@@ -95,6 +90,7 @@ std::string FormatRunReport(const RunReport& r) {
     Appendf(&text, "render: bricks: %s%s, upload %.0f MB/s, peak RSS %.1f MiB\n",
             st.Summary().c_str(), held, st.upload_mb_per_s, r.peak_rss_mib);
   }
+  text += r.display;
   Appendf(&text, "render: last head position (%.3f, %.3f, %.3f) m, output %s\n", r.last_head.x(),
           r.last_head.y(), r.last_head.z(), r.output.c_str());
   return text;

@@ -72,6 +72,9 @@ struct RunReport {
   std::vector<Status> brick_failures;                   // bricks that failed (coarser level drawn)
   double peak_rss_mib = 0;                              // with a brick store
   Eigen::Vector3d last_head = Eigen::Vector3d::Zero();  // metres, world frame
+  // Presented runs (--sink display): the presents and the motion-to-photon
+  // lines (frame_timing.h), each ending in '\n'; "" otherwise.
+  std::string display;
 
   // One RenderFrame call: its wall time and the renderer's last_gpu_ns().
   void AddRendering(int64_t wall_ns, int64_t gpu_ns) {
@@ -80,6 +83,9 @@ struct RunReport {
     volume_ns += gpu_ns;
   }
 };
+
+// printf-style formatting appended to *out (the report's lines and others).
+[[gnu::format(printf, 2, 3)]] void Appendf(std::string* out, const char* format, ...);
 
 // The exit lines of `report`, each ending in '\n' (above).
 std::string FormatRunReport(const RunReport& report);

@@ -2,6 +2,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <set>
 #include <utility>
@@ -39,8 +40,10 @@ Status ParseOutput(const YAML::Node& n, const std::string& at, ScreenOutput* o) 
   if (!n.IsMap()) return InvalidArgument(at + ": must be a map");
   for (const auto& kv : n) {
     const std::string key = kv.first.Scalar();
-    if (key != "projector" && key != "eye" && key != "offset" && key != "size")
-      return InvalidArgument(at + "." + key + ": unknown field (projector, eye, offset, size)");
+    if (key != "projector" && key != "eye" && key != "offset" && key != "size" && key != "screen" &&
+        key != "present")
+      return InvalidArgument(at + "." + key +
+                             ": unknown field (projector, eye, offset, size, screen, present)");
   }
   if (!n["projector"]) return InvalidArgument(at + ".projector: missing");
   CVBAR_RETURN_IF_ERROR(ReadInt(n["projector"], at + ".projector", &o->projector));
@@ -57,6 +60,16 @@ Status ParseOutput(const YAML::Node& n, const std::string& at, ScreenOutput* o) 
     CVBAR_RETURN_IF_ERROR(ReadPair(n["offset"], at + ".offset", &o->offset_x_px, &o->offset_y_px));
   if (n["size"])
     CVBAR_RETURN_IF_ERROR(ReadPair(n["size"], at + ".size", &o->width_px, &o->height_px));
+  if (n["screen"]) {
+    if (!n["screen"].IsScalar()) return InvalidArgument(at + ".screen: must be a name");
+    o->screen = n["screen"].Scalar();
+  }
+  if (n["present"]) {
+    const std::string mode = n["present"].IsScalar() ? n["present"].Scalar() : "";
+    Result<PresentMode> m = ParsePresentMode(mode);
+    if (!m.ok()) return InvalidArgument(at + ".present: " + m.status().message());
+    o->present = *m;
+  }
   return OkStatus();
 }
 
@@ -81,6 +94,9 @@ Status ScreenConfig::Check() const {
     if (!no_size &&
         (o.width_px < 1 || o.width_px > 16384 || o.height_px < 1 || o.height_px > 16384))
       return InvalidArgument(at + ".size: must be in [1, 16384]");
+    if (o.screen.size() > 256 ||
+        std::any_of(o.screen.begin(), o.screen.end(), [](char ch) { return ch < 0x20; }))
+      return InvalidArgument(at + ".screen: must be a printable name of at most 256 characters");
     if (!seen.insert({o.projector, int(o.eye)}).second)
       return InvalidArgument(at + ": projector " + std::to_string(o.projector) + " " +
                              EyeName(o.eye) + " is listed twice");
@@ -133,10 +149,10 @@ ScreenConfig DefaultScreenConfig(const std::string& canvas_path,
   const int n = static_cast<int>(widths_px.size());
   for (int p = 0; p < n; ++p) {
     if (n == 2) {
-      c.outputs.push_back({p, p == 0 ? Eye::kLeft : Eye::kRight, x, 0, 0, 0});
+      c.outputs.push_back({p, p == 0 ? Eye::kLeft : Eye::kRight, x, 0, 0, 0, "", std::nullopt});
     } else {
-      c.outputs.push_back({p, Eye::kLeft, x, 0, 0, 0});
-      c.outputs.push_back({p, Eye::kRight, x, 0, 0, 0});
+      c.outputs.push_back({p, Eye::kLeft, x, 0, 0, 0, "", std::nullopt});
+      c.outputs.push_back({p, Eye::kRight, x, 0, 0, 0, "", std::nullopt});
     }
     x += widths_px[p];
   }

@@ -17,6 +17,10 @@
 //       eye: left               # left | right
 //       offset: [0, 0]          # px, top-left in the logical screen (default [0, 0])
 //       size: [1024, 768]       # optional: must equal the projector's size in the canvas file
+//       screen: HDMI-1          # --sink display: the X RandR output (Wayland output,
+//                               # VK_KHR_display display) it covers; default: a window at offset
+//       present: fifo           # --sink display: fifo | mailbox | immediate (default
+//       --present-mode)
 //     - projector: 1
 //       eye: right
 //       offset: [1024, 0]
@@ -34,10 +38,12 @@
 //   Result<Screens> s = LoadScreens(*c);  // reads the canvas file, builds the maps
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "calib/canvas_file.h"
+#include "client/display/swapchain.h"
 #include "client/render/warp_stage.h"
 #include "client/view/viewport.h"
 #include "server/base/status.h"
@@ -49,6 +55,10 @@ struct ScreenOutput {
   Eye eye = Eye::kLeft;  // kLeft or kRight
   int offset_x_px = 0, offset_y_px = 0;
   int width_px = 0, height_px = 0;  // 0: the canvas file's; else must match it
+  // --sink display: the named screen it covers ("" = a window at the offset),
+  // and its present mode (unset: --present-mode).
+  std::string screen;
+  std::optional<PresentMode> present;
 };
 
 struct ScreenConfig {

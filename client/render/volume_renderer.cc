@@ -333,14 +333,16 @@ Status VolumeRenderer::RenderFrame(const StereoFrame& frame, const SceneState& s
   submit.pSignalSemaphores = signal_.data();
   CVBAR_VK_RETURN_IF_ERROR(vkResetFences(device_.handle(), 1, output_fence_.address()));
   CVBAR_VK_RETURN_IF_ERROR(vkQueueSubmit(device_.queue(), 1, &submit, output_fence_.get()));
-  if (presenter_ != nullptr) {
-    CVBAR_RETURN_IF_ERROR(presenter_->Present(frame, targets_));
-    times_.present_ns = MonotonicNowNs();
-  }
   CVBAR_VK_RETURN_IF_ERROR(
       vkWaitForFences(device_.handle(), 1, output_fence_.address(), VK_TRUE, UINT64_MAX));
   times_.output_end_ns = MonotonicNowNs();
   last_gpu_ns_ = times_.output_end_ns - times_.render_start_ns;
+  // After the fence, so that the output pass's end is known apart from a
+  // present held for its display time.
+  if (presenter_ != nullptr) {
+    CVBAR_RETURN_IF_ERROR(presenter_->Present(frame, targets_));
+    times_.present_ns = MonotonicNowNs();
+  }
 
   if (sink == nullptr) return OkStatus();
   if (presenter_ != nullptr) return sink->EndFrame(frame);
