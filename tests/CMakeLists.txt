@@ -51,6 +51,9 @@ cvbar_add_tests_in(pose LINK_LIBS cvbar_poseclient cvbar_net)
 # the build's shaders.
 cvbar_add_tests_in(gpu LINK_LIBS cvbar_gpu)
 add_dependencies(test_gpu_vulkan_handle cvbar_shaders)
+# The display tests run a real compositor (weston headless, tests/display/
+# weston_fixture.h) and present through lavapipe; the screenshots are PNGs.
+cvbar_add_tests_in(display LINK_LIBS cvbar_display cvbar_gpu opencv_imgcodecs opencv_core)
 # The renderer tests' image comparator (render/golden.h: frames and golden
 # PNGs, OpenCV for the PNGs), built once for all of them.
 add_library(cvbar_render_golden STATIC render/golden.cc)
@@ -60,7 +63,7 @@ target_include_directories(cvbar_render_golden SYSTEM PRIVATE ${OpenCV_INCLUDE_D
 # Six renderer tests call ParseRenderAppArgs/RunRenderApp: the app target.
 cvbar_add_tests_in(render LINK_LIBS cvbar_render_app cvbar_poseclient cvbar_net cvbar_render
                    cvbar_render_golden ZLIB::ZLIB)
-# The renderer and gpu tests run under the Khronos validation layer, which
+# The renderer, gpu and display tests run under the Khronos validation layer, which
 # scripts/setup installs (vulkan-validationlayers): CVBAR_VK_VALIDATION=strict
 # fails a binary that saw any validation error (an object left alive when its
 # device is destroyed is one), and fails its Vulkan tests when the layer is
@@ -68,7 +71,7 @@ cvbar_add_tests_in(render LINK_LIBS cvbar_render_app cvbar_poseclient cvbar_net 
 option(CVBAR_TEST_VK_VALIDATION "run the renderer and gpu tests under CVBAR_VK_VALIDATION=strict"
        ON)
 if(CVBAR_TEST_VK_VALIDATION)
-  foreach(dir render gpu)
+  foreach(dir render gpu display)
     file(GLOB vk_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cc)
     foreach(src ${vk_tests})
       get_filename_component(name ${src} NAME_WE)

@@ -86,6 +86,11 @@ VulkanInstanceBuilder& VulkanInstanceBuilder::RequireValidation(bool require) {
   return *this;
 }
 
+VulkanInstanceBuilder& VulkanInstanceBuilder::Extensions(std::vector<const char*> names) {
+  extensions_.assign(names.begin(), names.end());
+  return *this;
+}
+
 Result<VulkanInstance> VulkanInstanceBuilder::Build() const {
   uint32_t loader_version = VK_API_VERSION_1_0;
   if (vkEnumerateInstanceVersion(&loader_version) != VK_SUCCESS)
@@ -114,6 +119,11 @@ Result<VulkanInstance> VulkanInstanceBuilder::Build() const {
     layers.push_back(kValidationLayer);
     extensions.push_back(VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
   }
+  std::string asked;
+  for (const std::string& e : extensions_) {
+    extensions.push_back(e.c_str());
+    asked += (asked.empty() ? "" : ", ") + e;
+  }
 
   VkApplicationInfo app{};
 
@@ -136,6 +146,10 @@ Result<VulkanInstance> VulkanInstanceBuilder::Build() const {
   VulkanInstance instance;
   instance.api_version_ = api_version_;
   VkResult r = vkCreateInstance(&info, nullptr, instance.instance_.Receive());
+  if (r == VK_ERROR_EXTENSION_NOT_PRESENT && !asked.empty()) {
+    return Unavailable("vkCreateInstance: VK_ERROR_EXTENSION_NOT_PRESENT (asked for " + asked +
+                       ")");
+  }
   if (r != VK_SUCCESS) {
     return Unavailable(std::string("no Vulkan driver: vkCreateInstance: ") +
                        (VkResultName(r) ? VkResultName(r) : "error"));

@@ -2,7 +2,8 @@
 //
 // Headless means no window-system extension is requested: the renderer
 // needs no X, Wayland or surface, so it runs on Mesa lavapipe in a container
-// as on any GPU.
+// as on any GPU. A renderer that presents asks for its window's surface
+// extensions with Extensions() (client/display/display_window.h).
 //
 // Validation (the Khronos layer, Debian's vulkan-validationlayers) is off
 // unless asked for:
@@ -27,6 +28,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "client/gpu/vulkan_handle.h"
 #include "server/base/status.h"
@@ -67,6 +69,11 @@ class VulkanInstanceBuilder {
   VulkanInstanceBuilder& RequestValidation(bool enable);
   // Validation as CVBAR_VK_VALIDATION=strict (above); implies RequestValidation.
   VulkanInstanceBuilder& RequireValidation(bool require);
+  // Instance extensions to enable besides validation's (default none), such
+  // as DisplayWindow::InstanceExtensions(). Build() fails with kUnavailable
+  // "vkCreateInstance: VK_ERROR_EXTENSION_NOT_PRESENT (asked for ...)" when
+  // the loader lacks one.
+  VulkanInstanceBuilder& Extensions(std::vector<const char*> names);
 
   // kUnavailable when no Vulkan loader/driver answers ("no Vulkan driver:
   // vkCreateInstance: VK_ERROR_INCOMPATIBLE_DRIVER"), kFailedPrecondition
@@ -80,6 +87,7 @@ class VulkanInstanceBuilder {
   uint32_t api_version_ = VK_API_VERSION_1_2;
   bool validation_ = false;
   bool strict_ = false;
+  std::vector<std::string> extensions_;
 };
 
 }  // namespace cvbar
