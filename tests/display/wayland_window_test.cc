@@ -1,14 +1,18 @@
 // The Wayland window (client/display/wayland_window.h) against a real
 // compositor, weston's headless backend (weston_fixture.h): the error
 // without a compositor, the output listing, a window's first configure and
-// size, fullscreen on a named output, Poll() that never blocks, and a
-// compositor that dies under an open window.
+// size, fullscreen on a named output, Poll() that never blocks, a
+// compositor that never answers, and one that dies under an open window.
 #include "client/display/wayland_window.h"
 
 #include <gtest/gtest.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <cstring>
 #include <thread>
 
@@ -63,6 +67,26 @@ TEST(WaylandWindow, WithoutARuntimeDirTheErrorSaysSo) {
       << outputs.status().message();
   EXPECT_NE(outputs.status().message().find("XDG_RUNTIME_DIR, which is unset"), std::string::npos)
       << outputs.status().message();
+}
+
+TEST(WaylandWindow, ACompositorThatNeverAnswersTimesOut) {
+  // A socket that listens but is never served: connect() succeeds, the
+  // registry roundtrip gets no answer.
+  TempDir dir;
+  ScopedEnv runtime("XDG_RUNTIME_DIR", dir.path());
+  ScopedEnv display("WAYLAND_DISPLAY", std::string("cvbar-mute"));
+  const int fd = socket(AF_UNIX, SOCK_STREAM, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::snprintf(addr.sun_path, sizeof(addr.sun_path), "%s", dir.File("cvbar-mute").c_str());
+  ASSERT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
+  ASSERT_EQ(listen(fd, 4), 0);
+  Result<std::unique_ptr<DisplayWindow>> w = OpenWaylandWindow(Windowed(320, 200));
+  close(fd);
+  ASSERT_FALSE(w.ok());
+  EXPECT_EQ(w.status().code(), StatusCode::kDeadlineExceeded);
+  EXPECT_EQ(w.status().message(), "Wayland registry: no answer from the compositor in 2000 ms");
 }
 
 TEST(WaylandWindow, ListsTheHeadlessOutput) {

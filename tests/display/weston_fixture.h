@@ -3,7 +3,8 @@
 // "headless", in a fresh XDG_RUNTIME_DIR (mode 0700), with WAYLAND_DISPLAY
 // pointing at it while the object lives.
 //
-// The pixman renderer makes the headless output really composite, and
+// A weston.ini of its own turns desktop-shell's fade animations off. The
+// pixman renderer makes the headless output really composite, and
 // --debug exposes weston_screenshooter, so `weston-screenshooter` can save
 // what the output shows (Screenshot()). A missing weston is a failure, not a
 // skip: ok() is false and error() says so.
@@ -76,12 +77,18 @@ class Weston {
       return;
     }
     chmod(runtime_.path().c_str(), 0700);
+    // No fades: desktop-shell fades the screen in from black at start-up
+    // and windows in as they map, so an early screenshot shows dimmed colours.
+    std::ofstream(runtime_.File("weston.ini"))
+        << "[shell]\nstartup-animation=none\nanimation=none\nclose-animation=none\n"
+           "focus-animation=none\n";
     weston_ = std::make_unique<Child>(
         std::vector<std::string>{
             kBinary, "--backend=headless-backend.so", std::string("--socket=") + kSocket,
             "--width=" + std::to_string(options.width),
             "--height=" + std::to_string(options.height), "--use-pixman",
-            "--shell=" + options.shell, "--no-config", "--idle-time=0", "--debug"},
+            "--shell=" + options.shell, "--config=" + runtime_.File("weston.ini"), "--idle-time=0",
+            "--debug"},
         log_path());
     // The socket appears once weston listens; clients queue until it runs.
     for (int i = 0; i < 200 && !std::filesystem::exists(runtime_.File(kSocket)); ++i) {

@@ -173,6 +173,7 @@ def include_problems(root):
 def third_party(name):
     for prefix, shown in (('Vulkan::', 'Vulkan'), ('opencv_', 'OpenCV'), ('Boost::', 'Boost'),
                           ('protobuf::', 'protobuf'), ('PkgConfig::LIBV4L2', 'libv4l2'),
+                          ('PkgConfig::WAYLAND_CLIENT', 'libwayland-client'),
                           ('PkgConfig::', None), ('ZLIB::', 'zlib'), ('Eigen3::', 'Eigen'),
                           ('Threads::', None), ('Ceres::', 'Ceres'), ('ceres', 'Ceres'),
                           ('yaml-cpp', 'yaml-cpp')):
