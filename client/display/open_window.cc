@@ -1,6 +1,7 @@
 // The backend switch of the display sink (open_window.h).
 #include "client/display/open_window.h"
 
+#include "client/display/wayland_window.h"
 #include "client/display/x11_window.h"
 
 namespace cvbar {
@@ -12,7 +13,7 @@ Result<std::unique_ptr<DisplayWindow>> OpenDisplayWindow(DisplayBackend backend,
     case DisplayBackend::kX11:
       return OpenX11Window(placement);
     case DisplayBackend::kWayland:
-      return Unavailable("Wayland output: not built yet");
+      return OpenWaylandWindow(placement);
     case DisplayBackend::kDirect:
       return OpenDirectDisplay(placement, direct);
   }

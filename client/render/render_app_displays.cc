@@ -6,6 +6,7 @@
 #include <cstdlib>
 
 #include "client/display/direct_display.h"
+#include "client/display/wayland_window.h"
 #include "client/display/x11_window.h"
 #include "client/render/render_app.h"
 #include "client/render/render_app_compose.h"
@@ -87,7 +88,14 @@ Result<LateCorrectionChoice> ParseLateCorrection(const std::string& text) {
 Result<std::string> ListDisplays() {
   std::string text = ListX11();
   const char* wayland = std::getenv("WAYLAND_DISPLAY");
-  if (wayland == nullptr || *wayland == '\0') text += "wayland: $WAYLAND_DISPLAY is not set\n";
+  if (wayland == nullptr || *wayland == '\0') {
+    text += "wayland: $WAYLAND_DISPLAY is not set\n";
+  } else if (Result<std::vector<WaylandOutput>> outputs = ListWaylandOutputs(); !outputs.ok()) {
+    text += "wayland: " + outputs.status().message() + "\n";
+  } else {
+    Appendf(&text, "wayland %s: %zu outputs\n", wayland, outputs->size());
+    text += FormatWaylandOutputs(*outputs);
+  }
   text += ListDirect();
   return text;
 }
