@@ -340,6 +340,28 @@ TeachResult FromProto(const v1::TeachResult& result) {
   return r;
 }
 
+void ToProto(const SwapBarrierRequest& request, v1::Query::SwapBarrier* out) {
+  out->set_group(request.group);
+  out->set_frame(request.frame);
+  out->set_members(request.members);
+  out->set_deadline_ns(request.deadline_ns);
+}
+
+SwapBarrierRequest FromProto(const v1::Query::SwapBarrier& barrier) {
+  return {barrier.group(), barrier.frame(), barrier.members(), barrier.deadline_ns()};
+}
+
+void ToProto(const SwapBarrierResult& result, v1::SwapBarrierResult* out) {
+  out->set_frame(result.frame);
+  out->set_arrived(result.arrived);
+  out->set_complete(result.complete);
+  out->set_release_ns(result.release_ns);
+}
+
+SwapBarrierResult FromProto(const v1::SwapBarrierResult& result) {
+  return {result.frame(), result.arrived(), result.complete(), result.release_ns()};
+}
+
 void ToProto(const Parameter& parameter, v1::Parameter* out) {
   out->set_key(parameter.key);
   out->set_value(parameter.value);

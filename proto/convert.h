@@ -73,6 +73,11 @@ TeachRequest FromProto(const v1::Query::Teach& teach);
 void ToProto(const TeachResult& result, v1::TeachResult* out);
 TeachResult FromProto(const v1::TeachResult& result);
 
+void ToProto(const SwapBarrierRequest& request, v1::Query::SwapBarrier* out);
+SwapBarrierRequest FromProto(const v1::Query::SwapBarrier& barrier);
+void ToProto(const SwapBarrierResult& result, v1::SwapBarrierResult* out);
+SwapBarrierResult FromProto(const v1::SwapBarrierResult& result);
+
 void ToProto(const Parameter& parameter, v1::Parameter* out);
 Parameter FromProto(const v1::Parameter& parameter);
 void ToProto(const std::vector<Parameter>& parameters, v1::ParameterList* out);

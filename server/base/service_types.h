@@ -141,4 +141,22 @@ struct TeachResult {
   double hue_min = 0, hue_max = 0, sat_min = 0, val_min = 0;  // OpenCV ranges (hue 0..180)
 };
 
+// The frame lock's swap barrier (server/net/swap_barrier.h): "this member
+// has finished `frame` of lock `group`; answer when `members` members have".
+struct SwapBarrierRequest {
+  std::string group;        // 1..64 printable ASCII characters
+  uint64_t frame = 0;       // the lock schedule's frame index
+  uint32_t members = 1;     // renderers in the group, 1..64
+  int64_t deadline_ns = 0;  // daemon CLOCK_MONOTONIC; 0: 1 s from the daemon's now
+};
+
+// How a swap barrier released: `arrived` of the members had reported
+// `frame`; complete when all had. release_ns: the daemon's clock at release.
+struct SwapBarrierResult {
+  uint64_t frame = 0;
+  uint32_t arrived = 0;
+  bool complete = false;
+  int64_t release_ns = 0;
+};
+
 }  // namespace cvbar

@@ -4,5 +4,5 @@
 # are its own (the sessions, the fan-out and the UDP stream share them).
 cvbar_add_library(cvbar_net
   SRCS pose_server.cc session.cc session_requests.cc subscription_fanout.cc udp_stream.cc
-       subscription.cc udp_sender.cc access.cc send_pool.cc
+       subscription.cc udp_sender.cc access.cc send_pool.cc swap_barrier.cc
   PUBLIC_LINK_LIBS cvbar_base PRIVATE_LINK_LIBS cvbar_proto Boost::headers)

@@ -92,6 +92,7 @@ void ServerCore::DoStop() {
   for (const auto& s : copy) s->Close("server stopping");
   sessions.clear();
   udp_sessions.clear();
+  barriers.Clear();
   udp.Close();
   last_world.reset();
   work.reset();

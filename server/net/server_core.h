@@ -14,6 +14,7 @@
 //   subscription_fanout.cc  published frames and world snapshots to the
 //                           subscribers: rate gate, encodings, descriptions
 //   udp_stream.cc           the UDP stream: handshakes, leases, datagrams
+//   swap_barrier.cc         the frame lock's swap barriers (SwapBarriers)
 // Everything here runs on the io thread unless a comment says otherwise.
 #pragma once
 
@@ -45,6 +46,7 @@
 #include "server/net/pose_service.h"
 #include "server/net/send_pool.h"
 #include "server/net/subscription.h"
+#include "server/net/swap_barrier.h"
 #include "server/net/udp_sender.h"
 
 namespace cvbar::net_internal {
@@ -186,6 +188,9 @@ struct ServerCore {
   std::vector<std::shared_ptr<PoseSession>> batch;
   std::vector<SendJob> batch_jobs;
   int64_t udp_oversize_warned_ns = 0;
+  // The frame lock's swap barriers (io thread only; a session leaves them in
+  // Fail() and Close()).
+  SwapBarriers barriers{io};
 
   ServerCore(PoseService* s, PoseServer::Options o) : service(s), options(std::move(o)) {
     replies->io = &io;

@@ -91,6 +91,7 @@ void PoseSession::Close(const std::string& reason) {
   if (closed_) return;
   closed_ = true;
   Uncount();
+  core_->barriers.Leave(this);
   boost::system::error_code ec;
   socket_.shutdown(tcp::socket::shutdown_both, ec);
   socket_.close(ec);
@@ -167,6 +168,7 @@ void PoseSession::Fail(const Status& why) {
   if (failing_ || closed_) return;
   failing_ = true;
   fail_reason_ = "after error: " + why.ToString();
+  core_->barriers.Leave(this);
   hello_deadline_.reset();  // linger_ms bounds the rest; write_deadline_ stays
   idle_deadline_.reset();
   Uncount();

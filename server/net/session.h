@@ -8,7 +8,7 @@
 //                           path's sendmsg, then asynchronous writes),
 //                           reading, deadlines, Fail/Close
 //   session_requests.cc     Subscribe and Query dispatch, access control,
-//                           Teach
+//                           Teach, the swap barrier
 //   subscription_fanout.cc  subscription options, the rate gate, descriptions
 //                           and world snapshots into the queue
 //   udp_stream.cc           the UDP stream: nonce, handshakes, lease, budget,
@@ -185,6 +185,13 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
 
   void FinishTeach(uint64_t request_id, Result<TeachResult> r);
 
+  // The swap barrier (server/net/swap_barrier.h) holds the reply until the
+  // group releases or the deadline passes; a refused report is answered at
+  // once with the error. The answer finds this session by a weak reference.
+  void StartSwapBarrier(const v1::Query& q);
+
+  void FinishSwapBarrier(uint64_t request_id, const SwapBarrierResult& r);
+
   // ---- access control (server/net/access.h; session_requests.cc) ----
 
   static constexpr int kMaxAuthFailures = 5;  // wrong tokens per session before it is closed
@@ -258,7 +265,7 @@ class PoseSession : public std::enable_shared_from_this<PoseSession> {
   std::vector<asio::const_buffer> buffers_;
   std::vector<iovec> iov_;  // buffers_ for the fast path's sendmsg
   uint64_t dropped_ = 0;
-  size_t pending_replies_ = 0;  // Teach calls not yet answered
+  size_t pending_replies_ = 0;  // Teach calls and swap barriers not yet answered
   size_t written_ = 0;          // bytes of the write in flight already sent
   // Deadlines (empty: none) and when the watchdog timer fires (empty: idle).
   std::optional<Clock::time_point> hello_deadline_, write_deadline_, idle_deadline_;

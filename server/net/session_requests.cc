@@ -1,7 +1,8 @@
 // PoseSession (server/net/session.h): what a client sends -- Subscribe and
 // Query dispatch to the PoseService, access control (Authenticate, roles;
 // server/net/access.h) and Teach, whose answer comes back later through the
-// ReplyChannel.
+// ReplyChannel, and the frame lock's swap barrier (server/net/swap_barrier.h),
+// whose answer waits for the other members of the group.
 #include <atomic>
 #include <exception>
 #include <memory>
@@ -112,6 +113,9 @@ void PoseSession::Answer(const v1::Query& q) {
       case v1::Query::kListParameters:
         ToProto(svc->ListParameters(), reply->mutable_parameters());
         break;
+      case v1::Query::kSwapBarrier:
+        StartSwapBarrier(q);  // replies at the release, from FinishSwapBarrier
+        return;
       case v1::Query::KIND_NOT_SET:
         status = Unimplemented("query kind not supported by this server (protocol version " +
                                std::to_string(kProtocolVersion) + ")");
@@ -176,6 +180,34 @@ void PoseSession::FinishTeach(uint64_t request_id, Result<TeachResult> r) {
     ToProto(r.status(), reply->mutable_error());
   SendReply(&m);
   MaybeResumeReading();
+}
+
+void PoseSession::StartSwapBarrier(const v1::Query& q) {
+  ++pending_replies_;
+  const uint64_t id = q.request_id();
+  Status s = core_->barriers.Report(this, FromProto(q.swap_barrier()),
+                                    [weak = weak_from_this(), id](const SwapBarrierResult& r) {
+                                      if (auto self = weak.lock()) self->FinishSwapBarrier(id, r);
+                                    });
+  if (s.ok()) return;
+  --pending_replies_;
+  v1::Message m;
+  m.mutable_reply()->set_request_id(id);
+  ToProto(s, m.mutable_reply()->mutable_error());
+  SendReply(&m);
+}
+
+void PoseSession::FinishSwapBarrier(uint64_t request_id, const SwapBarrierResult& r) {
+  --pending_replies_;
+  if (closed_ || failing_) return;
+  v1::Message m;
+  m.mutable_reply()->set_request_id(request_id);
+  ToProto(r, m.mutable_reply()->mutable_swap_barrier());
+  SendReply(&m);
+  // Not from here: a release answers several sessions in one pass, and this
+  // one's next report must not reach the barriers in the middle of it.
+  if (read_paused_)
+    asio::post(core_->io, [self = shared_from_this()] { self->MaybeResumeReading(); });
 }
 
 // ---- access control ----

@@ -173,6 +173,29 @@ TEST(Convert, ServiceTypesRoundTrip) {
   EXPECT_EQ(res2.val_min, 60);
 }
 
+// Swap barrier request and result (frame lock): every field, at its extremes.
+TEST(Convert, SwapBarrierRoundTrips) {
+  const SwapBarrierRequest req{
+      .group = "cave", .frame = ~uint64_t{0}, .members = 4, .deadline_ns = -7};
+  v1::Query::SwapBarrier wq;
+  ToProto(req, &wq);
+  const SwapBarrierRequest req2 = FromProto(wq);
+  EXPECT_EQ(req2.group, "cave");
+  EXPECT_EQ(req2.frame, ~uint64_t{0});
+  EXPECT_EQ(req2.members, 4u);
+  EXPECT_EQ(req2.deadline_ns, -7);
+
+  const SwapBarrierResult res{
+      .frame = 12, .arrived = 3, .complete = true, .release_ns = 9'000'000'001};
+  v1::SwapBarrierResult wr;
+  ToProto(res, &wr);
+  const SwapBarrierResult res2 = FromProto(wr);
+  EXPECT_EQ(res2.frame, 12u);
+  EXPECT_EQ(res2.arrived, 3u);
+  EXPECT_TRUE(res2.complete);
+  EXPECT_EQ(res2.release_ns, 9'000'000'001);
+}
+
 // The wire's stats names are a contract (cvbar-pose stats, scripts): every
 // DaemonStats field lands under the name documented beside it.
 TEST(Convert, FlattenStatsUsesTheDocumentedNames) {
