@@ -159,6 +159,15 @@ class PoseClient {
   // in force. NOT_FOUND: unknown key; INVALID_ARGUMENT: refused value.
   Result<Parameter> SetParameter(const std::string& key, const std::string& value);
   Result<std::vector<Parameter>> ListParameters();
+  // The frame lock's swap barrier (server/net/README.md, "Swap barrier"):
+  // reports that this member finished request.frame of request.group and
+  // waits for the release -- all request.members sessions reported it
+  // (complete), or request.deadline_ns (daemon clock; 0: 1 s) passed, or the
+  // frame was already released (complete false, arrived 0: skip ahead).
+  // Waits up to the deadline (mapped through clock(); 1 s without an
+  // estimate) plus query_timeout_ms. INVALID_ARGUMENT naming the field for a
+  // bad group, members or deadline; UNIMPLEMENTED from an older daemon.
+  Result<SwapBarrierResult> SwapBarrier(const SwapBarrierRequest& request);
   // The role the server granted ("read", "control"); "control" when it
   // requires no token; empty before Connect().
   const std::string& role() const;

@@ -1,6 +1,8 @@
 // PoseClient's request calls: one Query, its Reply matched by request id
 // (Call), the typed queries over it, and the clock sync exchanges (a burst on
 // connect, one more every clock_sync_interval_ms) with the clock they feed.
+#include <algorithm>
+
 #include "client/pose/pose_client_impl.h"
 #include "proto/convert.h"
 
@@ -8,7 +10,8 @@ namespace cvbar {
 
 // Sends a Query and waits for its Reply (one retry after a reconnect with
 // auto_reconnect). A Reply carrying an Error becomes that Status.
-Result<v1::Reply> PoseClient::Impl::Call(v1::Query query, const char* what) {
+Result<v1::Reply> PoseClient::Impl::Call(v1::Query query, const char* what, int timeout_ms) {
+  if (timeout_ms < 0) timeout_ms = options.query_timeout_ms;
   Status last;
   for (int attempt = 0; attempt < 2; ++attempt) {
     last = Ensure();
@@ -16,7 +19,7 @@ Result<v1::Reply> PoseClient::Impl::Call(v1::Query query, const char* what) {
       if (Retryable(last, attempt)) continue;
       return last;
     }
-    const Clock::time_point deadline = DeadlineAfter(options.query_timeout_ms);
+    const Clock::time_point deadline = DeadlineAfter(timeout_ms);
     query.set_request_id(next_request_id++);
     pending_id = query.request_id();
     reply.reset();
@@ -32,9 +35,9 @@ Result<v1::Reply> PoseClient::Impl::Call(v1::Query query, const char* what) {
       return r;
     }
     if (last.code() == StatusCode::kDeadlineExceeded)
-      return Status(StatusCode::kDeadlineExceeded,
-                    std::string(what) + ": no reply from " + where + " within " +
-                        std::to_string(options.query_timeout_ms) + " ms");
+      return Status(StatusCode::kDeadlineExceeded, std::string(what) + ": no reply from " + where +
+                                                       " within " + std::to_string(timeout_ms) +
+                                                       " ms");
     if (!Retryable(last, attempt)) return last;
   }
   return last;
@@ -174,6 +177,24 @@ Result<std::vector<Parameter>> PoseClient::ListParameters() {
   CVBAR_ASSIGN_OR_RETURN(v1::Reply r, impl_->Call(std::move(q), "ListParameters"));
   if (r.result_case() != v1::Reply::kParameters) return Impl::WrongKind("ListParameters", r);
   return FromProto(r.parameters());
+}
+
+Result<SwapBarrierResult> PoseClient::SwapBarrier(const SwapBarrierRequest& request) {
+  // The daemon holds the reply until the release, at most 1 s and never past
+  // the deadline (server/net/swap_barrier.h): wait that long, plus a query's
+  // time. Without a clock estimate the hold is taken as the full second.
+  constexpr int64_t kMaxHoldNs = 1'000'000'000;
+  int64_t hold_ns = kMaxHoldNs;
+  const int64_t now = impl_->Now();
+  if (request.deadline_ns != 0 && impl_->sync.Estimate(now).valid())
+    hold_ns = std::clamp(request.deadline_ns - ToDaemonTime(now), int64_t{0}, kMaxHoldNs);
+  v1::Query q;
+  ToProto(request, q.mutable_swap_barrier());
+  const int timeout_ms =
+      static_cast<int>(hold_ns / 1'000'000) + 1 + impl_->options.query_timeout_ms;
+  CVBAR_ASSIGN_OR_RETURN(v1::Reply r, impl_->Call(std::move(q), "SwapBarrier", timeout_ms));
+  if (r.result_case() != v1::Reply::kSwapBarrier) return Impl::WrongKind("SwapBarrier", r);
+  return FromProto(r.swap_barrier());
 }
 
 }  // namespace cvbar

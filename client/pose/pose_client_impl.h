@@ -140,7 +140,8 @@ struct PoseClient::Impl {
   Status ReadTcpOnce(Clock::time_point deadline);
 
   // ---- calls and clock sync (pose_client_calls.cc)
-  Result<v1::Reply> Call(v1::Query query, const char* what);
+  // timeout_ms < 0: Options::query_timeout_ms.
+  Result<v1::Reply> Call(v1::Query query, const char* what, int timeout_ms = -1);
   static Status WrongKind(const char* what, const v1::Reply& r);
   Status SendClockSync(uint64_t* id);
   Status SyncClock(int exchanges);

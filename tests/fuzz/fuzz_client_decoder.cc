@@ -81,7 +81,7 @@ void CheckFailure(const Status& s, const char* call) {
 
 // One call of the client, chosen by index.
 Status Call(PoseClient& c, int which) {
-  switch (which % 9) {
+  switch (which % 10) {
     case 0:
       return c.GetPose("head").status();
     case 1:
@@ -98,6 +98,8 @@ Status Call(PoseClient& c, int which) {
       return c.ListParameters().status();
     case 7:
       return c.SyncClock(1);
+    case 8:
+      return c.SwapBarrier(SwapBarrierRequest{"cave", 7, 2, 0}).status();
     default:
       return c.NextFrame(0).status();
   }

@@ -134,6 +134,14 @@ void CheckConvert(const v1::Message& m) {
                 !m.query().teach().GetReflection()->GetUnknownFields(m.query().teach()).empty(),
             "Teach request did not round-trip");
       }
+      if (m.query().kind_case() == v1::Query::kSwapBarrier) {
+        const v1::Query::SwapBarrier& sb = m.query().swap_barrier();
+        v1::Query::SwapBarrier back;
+        ToProto(FromProto(sb), &back);
+        FUZZ_ASSERT(DeterministicBytes(back) == DeterministicBytes(sb) ||
+                        !sb.GetReflection()->GetUnknownFields(sb).empty(),
+                    "SwapBarrier request did not round-trip");
+      }
       break;
     case v1::Message::kReply: {
       const v1::Reply& r = m.reply();
@@ -168,6 +176,15 @@ void CheckConvert(const v1::Message& m) {
                           static_cast<size_t>(r.parameters().parameters_size()),
                       "ParameterList count changed");
           break;
+        case v1::Reply::kSwapBarrier: {
+          v1::SwapBarrierResult back;
+          ToProto(FromProto(r.swap_barrier()), &back);
+          FUZZ_ASSERT(
+              DeterministicBytes(back) == DeterministicBytes(r.swap_barrier()) ||
+                  !r.swap_barrier().GetReflection()->GetUnknownFields(r.swap_barrier()).empty(),
+              "SwapBarrierResult did not round-trip");
+          break;
+        }
         case v1::Reply::kError:
           CheckError(r.error());
           break;

@@ -5,7 +5,7 @@ Each seed is a small, real cvbar.v1 stream: frames (varint length + Message)
 encoded here by hand from the field numbers of proto/cvbar.proto, including
 the issue-9 additions (Hello 6-8, Subscribe 2-5, ObjectPose.id, PoseFrame 5-6,
 descriptions, the Authenticate/ClockSync/SetParameter/ListParameters queries
-and their replies), so a server that does not know a kind yet sees "unknown"
+and their replies; SwapBarrier, 11, of issue 18), so a server that does not know a kind yet sees "unknown"
 ones. Run from anywhere; rewrites the corpus folders:
 
     tests/fuzz/make_corpus.py
@@ -95,6 +95,9 @@ QUERIES = [
     (8, vint(1, 42_000_000)),                # ClockSync
     (9, sub(1, "filter.kind") + sub(2, "none")),  # SetParameter
     (10, b""),                               # ListParameters
+    (11, sub(1, "cave") + vint(2, 7) + vint(3, 1)),  # SwapBarrier, one member: at once
+    (11, sub(1, "pair") + vint(2, 7) + vint(3, 2)),  # SwapBarrier, held (deadline 0: 1 s)
+    (11, sub(1, "") + vint(3, 65) + vint(4, -1)),    # SwapBarrier, every field refused
     (14, b""),                               # a kind no server knows
 ]
 
@@ -134,6 +137,7 @@ REPLIES = [  # request id 1: the first call of fuzz_client_decoder
     (8, vint(1, 42) + vint(2, 50) + vint(3, 60)),
     (9, sub(1, "filter.kind") + sub(2, "kalman") + sub(3, "pose filter")),
     (10, sub(1, sub(1, "filter.kind") + sub(2, "kalman"))),
+    (11, vint(1, 7) + vint(2, 2) + vint(3, 1) + vint(4, 5_000_000_000)),
     (15, vint(1, 5) + sub(2, "no object named 'x'")),
 ]
 
@@ -220,12 +224,13 @@ def main():
     client = client_streams()
     server = server_streams()
     write("fuzz_request_handler", client)
-    # fuzz_client_decoder: byte 0 picks the first call (0 GetPose ... 4 Teach, 5 NextFrame).
-    first_call = {2: 0, 3: 1, 4: 2, 5: 3, 6: 4}
+    # fuzz_client_decoder: byte 0 picks the first call (0 GetPose ... 4 Teach,
+    # 8 SwapBarrier, 9 NextFrame).
+    first_call = {2: 0, 3: 1, 4: 2, 5: 3, 6: 4, 9: 5, 10: 6, 8: 7, 11: 8}
     client_seeds = {}
     for name, data in server.items():
         kind = int(name[len("reply_kind"):]) if name.startswith("reply_kind") else 0
-        call = 5 if name == "hello_frame8" else first_call.get(kind, 0)
+        call = 9 if name == "hello_frame8" else first_call.get(kind, 0)
         client_seeds[name] = bytes([call]) + data
     write("fuzz_client_decoder", client_seeds)
     # fuzz_frame_decoder: both directions; byte 0 = 0 feeds in one piece, and
