@@ -1,7 +1,8 @@
 # cvbar_render: headless Vulkan stereo DVR: volume sources (whole texture,
 # paged brick store), the stages (ray marcher, slices, overlay, projector
-# warp), the renderer that runs them per eye, output sinks, screen config and
-# pose input (layer: gpu + volume + view + brick + pose client + canvas file
+# warp), the renderer that runs them per eye, output sinks, screen config,
+# pose input and the frame lock (frame_lock.cc: schedule and swap barrier, no
+# Vulkan) (layer: gpu + volume + view + brick + pose client + canvas file
 # → render; never cvbar_calib). Every source and header of the folder except
 # the cvbar-render command line (render_app*), which is cvbar_render_app over
 # it; the library sees no render_app.h (tests/layers).
