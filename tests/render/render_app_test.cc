@@ -242,7 +242,7 @@ TEST(RenderAppArgs, SinkOrbitAndTargetFps) {
   EXPECT_EQ(Parse({}).value().sink, SinkKind::kPng);
   EXPECT_EQ(Parse({}).value().target_fps, 0);
   EXPECT_EQ(Parse({"--sink", "jpeg"}).status().message(),
-            "--sink: 'jpeg' is not png, raw, shm or null");
+            "--sink: 'jpeg' is not png, raw, shm, null or display");
   EXPECT_EQ(Parse({"--head-path", "spiral"}).status().message(),
             "--head-path: 'spiral' is not orbit");
   EXPECT_EQ(Parse({"--target-fps", "-1"}).status().message(),
@@ -492,7 +492,7 @@ TEST(RenderApp, BadScreenConfigsFailInOneLineNamingTheField) {
                      "  - {projector: 0, eye: left}\n"),
             p + "outputs[1]: projector 0 left is listed twice\n");
   EXPECT_EQ(run_with("canvas: canvas.yml\noutputs:\n  - {projector: 0, eye: left, zoom: 2}\n"),
-            p + "outputs[0].zoom: unknown field (projector, eye, offset, size)\n");
+            p + "outputs[0].zoom: unknown field (projector, eye, offset, size, screen, present)\n");
   EXPECT_EQ(run_with("canvas: canvas.yml\noutputs: []\n"),
             p + "outputs: needs 1 to 16 outputs, has 0\n");
   EXPECT_NE(run_with("canvas: [unclosed\n").find(p + "not YAML: line "), std::string::npos);
