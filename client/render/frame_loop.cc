@@ -155,6 +155,7 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
   if (options.target_fps > 0)
     adapt.emplace(AdaptiveSampling::Options{.target_fps = options.target_fps});
   report->warp = parts.warp != nullptr;
+  report->lock = parts.lock != nullptr;
   report->still = parts.paged != nullptr && options.fixed_head && options.complete_timeout_s > 0 &&
                   parts.sink->keeps_frames();
   HeldFrameSink held;
@@ -182,8 +183,21 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
       }
     }
     const int64_t latency_ns = std::llround(options.latency_ms * 1e6);
-    const int64_t t_display_ns =
-        pacer ? pacer->StartFrame(latency_ns, options.stop) : MonotonicNowNs() + latency_ns;
+    // A frame lock names the frame and its display time (the group's t0 + k / rate).
+    std::optional<LockedFrame> locked;
+    if (parts.lock != nullptr) {
+      // Before the first frame's time is known: 50 ms (a first frame pays
+      // for shader compilation).
+      const int64_t predicted = pacer ? pacer->predicted_frame_ns() : 0;
+      const int64_t lead =
+          std::min<int64_t>(1'000'000'000, (predicted > 0 ? predicted : 50'000'000) +
+                                               std::llround(options.late_margin_ms * 1e6));
+      CVBAR_ASSIGN_OR_RETURN(locked, parts.lock->Next(lead));
+      report->lock_skipped += locked->skipped;
+    }
+    const int64_t lock_target = locked ? locked->display_client_ns : 0;
+    int64_t t_display_ns = lock_target > 0 ? lock_target : MonotonicNowNs() + latency_ns;
+    if (pacer) t_display_ns = pacer->StartFrame(latency_ns, options.stop, lock_target);
     const int64_t sampled_ns = MonotonicNowNs();
     CVBAR_ASSIGN_OR_RETURN(const ViewerPose viewer,
                            parts.poses->Sample(static_cast<uint64_t>(f), t_display_ns));
@@ -198,7 +212,8 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
                   pacer ? &*pacer : nullptr);
     // The tool's plane; a frame without the tool keeps the last one.
     if (viewer.tool) scene.clip = ClipPlaneFromTool(*viewer.tool, viewer.head_in_world);
-    frame.index = static_cast<uint64_t>(report->renderings);  // f, unless a still picture waited
+    // f, unless a still picture waited; a frame lock's k.
+    frame.index = locked ? locked->index : static_cast<uint64_t>(report->renderings);
     Status s = UpdateStereoFrame(parts.rig, viewer, &frame);
     if (!s.ok()) {
       if (!have_frame) return s;
@@ -225,21 +240,40 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
     } else {
       const int64_t f0 = MonotonicNowNs();
       // The late correction: the newest pose, just before the warp pass.
-      std::function<Status()> late;
-      if (options.late_correction_depth_m && parts.warp != nullptr) {
-        late = [&]() -> Status {
-          CVBAR_ASSIGN_OR_RETURN(
-              const double moved,
-              LateCorrect(*parts.poses, parts.rig, parts.outputs, *submit, t_display_ns,
-                          *options.late_correction_depth_m, rect, parts.warp));
-          late_moved_m += moved;
+      // After the render pass: the swap barrier (all members rendered frame
+      // k, or k's display time came), then the late correction with the
+      // newest pose, just before the warp pass.
+      bool dropped = false;
+      VolumeRenderer::LateHook late;
+      if (parts.lock != nullptr || (options.late_correction_depth_m && parts.warp != nullptr)) {
+        late = [&](bool* drop) -> Status {
+          if (parts.lock != nullptr) {
+            CVBAR_ASSIGN_OR_RETURN(const BarrierOutcome b, parts.lock->Ready(submit->index));
+            if (!b.complete) ++report->lock_incomplete;
+            // Too late for its display time: dropped, the next frame rejoins.
+            if (b.arrived == 0 || MonotonicNowNs() > t_display_ns) {
+              *drop = dropped = true;
+              return OkStatus();
+            }
+          }
+          if (options.late_correction_depth_m && parts.warp != nullptr) {
+            CVBAR_ASSIGN_OR_RETURN(
+                const double moved,
+                LateCorrect(*parts.poses, parts.rig, parts.outputs, *submit, t_display_ns,
+                            *options.late_correction_depth_m, rect, parts.warp));
+            late_moved_m += moved;
+          }
           return OkStatus();
         };
       }
       CVBAR_RETURN_IF_ERROR(renderer.RenderFrame(*submit, scene, &tap, late));
       took = MonotonicNowNs() - f0;
       report->AddRendering(took, renderer.last_gpu_ns());
-      if (pacer) {
+      if (dropped) {
+        ++report->lock_dropped;
+        if (pacer) pacer->NoteDroppedFrame(sampled_ns, renderer.last_times());
+      }
+      if (pacer && !dropped) {
         const std::optional<FrameTimes> times =
             pacer->EndFrame(submit->index, viewer, sampled_ns, t_display_ns, renderer.last_times());
         if (times && options.on_frame_times) options.on_frame_times(*times);

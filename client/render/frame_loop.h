@@ -35,6 +35,7 @@
 #include <vector>
 
 #include "client/render/display_sink.h"
+#include "client/render/frame_lock.h"
 #include "client/render/frame_timing.h"
 #include "client/render/output_sink.h"
 #include "client/render/overlay_stage.h"
@@ -99,6 +100,9 @@ struct FrameLoopParts {
   WarpStage* warp = nullptr;           // projectors: the warp stage, or null
   OverlayStage* overlay = nullptr;     // --overlay: the status panel, or null
   DisplaySink* display = nullptr;      // --sink display (also `sink`), or null
+  // --frame-lock: frame k for the group's display time t0 + k / rate, after
+  // the swap barrier when the lock has one (frame_lock.h); or null.
+  FrameLock* lock = nullptr;
   // Projectors: one viewport per output, a copy of its eye's view (empty:
   // the two eyes, {left, right}).
   std::vector<ScreenOutput> outputs;

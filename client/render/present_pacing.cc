@@ -39,15 +39,16 @@ const VblankClock& PresentPacer::vblank() const {
 }
 
 int64_t PresentPacer::predicted_frame_ns() const {
-  if (stats_.count() == 0) return 0;
-  // Sample to output end of the recent frames: their 90th percentile.
-  LatencyStats recent(32);
-  const auto& f = stats_.frames();
-  for (size_t i = f.size() > 32 ? f.size() - 32 : 0; i < f.size(); ++i) recent.Add(f[i]);
-  const double submit = recent.PercentileMs(&FrameTimes::submit, 0.9);
-  const double render = recent.PercentileMs(&FrameTimes::render, 0.9);
-  const double warp = recent.PercentileMs(&FrameTimes::warp, 0.9);
-  return std::llround((submit + render + warp) * 1e6);
+  if (durations_.empty()) return 0;
+  std::vector<int64_t> d = durations_;
+  const size_t k = std::min(d.size() - 1, size_t(0.9 * double(d.size() - 1) + 0.5));
+  std::nth_element(d.begin(), d.begin() + long(k), d.end());
+  return d[k];
+}
+
+void PresentPacer::NoteDroppedFrame(int64_t sampled_ns, const RenderTimes& times) {
+  if (durations_.size() >= 32) durations_.erase(durations_.begin());
+  durations_.push_back(times.render_end_ns - sampled_ns);
 }
 
 int64_t PresentPacer::StartFrame(int64_t latency_ns, const std::atomic<int>* stop,
@@ -83,6 +84,8 @@ std::optional<FrameTimes> PresentPacer::EndFrame(uint64_t index, const ViewerPos
   // A frame is shown within a few refreshes; a display that reports nothing
   // in 250 ms will not.
   Result<PresentedFrame> shown = display_->WaitShown(index, 250'000'000);
+  if (durations_.size() >= 32) durations_.erase(durations_.begin());
+  durations_.push_back(t.warp_end_ns - t.sampled_ns);
   if (!shown.ok()) {
     ++unshown_;
     return std::nullopt;

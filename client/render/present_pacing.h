@@ -31,6 +31,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "client/render/display_sink.h"
 #include "client/render/frame_timing.h"
@@ -59,8 +60,12 @@ class PresentPacer {
   // The report's lines: presents, frames shown/skipped, the clock, the
   // refresh, and the motion-to-photon line.
   std::string Report() const;
-  // The predicted duration of a frame (sample to output end), ns.
+  // The predicted duration of a frame (sample to output end: the 90th
+  // percentile of the last 32 frames'), ns; 0 before the first.
   int64_t predicted_frame_ns() const;
+  // A frame that was not shown (a frame lock dropped it) still took this
+  // long from its sample to the end of its render pass.
+  void NoteDroppedFrame(int64_t sampled_ns, const RenderTimes& times);
 
  private:
   // The vblanks to pace to: the display's, or the virtual refresh.
@@ -73,6 +78,7 @@ class PresentPacer {
   VblankClock virtual_vblank_;  // refresh_hz, anchored at the shown frames' targets
   LatencyStats stats_;
   int unshown_ = 0, skipped_ = 0;
+  std::vector<int64_t> durations_;  // sample to output end, the last 32 frames
 };
 
 // The late correction of every output of `rendered` for the newest pose of

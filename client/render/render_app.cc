@@ -175,6 +175,20 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
              "re-aim each eye image at the newest pose before the warp, exact for\n"
              "points at depth D: off, auto (default: the volume's front for\n"
              "composite, off for mip), front, centre, back, or metres from the canvas")
+      .Value("frame-lock", &o->frame_lock_hz, "HZ",
+             "show frame k at k / HZ s on cvbar-trackd's clock, like every renderer\n"
+             "of the same rate (needs --connect; default 0: no lock)")
+      .Value("swap-barrier", "GROUP:N",
+             "--frame-lock: present each frame once all N renderers of GROUP have\n"
+             "rendered it, or at its display time (a member that falls behind drops it)",
+             [o](const std::string& text) {
+               const size_t colon = text.rfind(':');
+               if (colon == std::string::npos || colon == 0 ||
+                   !cli::ParseValue(text.substr(colon + 1), &o->barrier_members).ok())
+                 return InvalidArgument("'" + text + "' is not GROUP:N");
+               o->barrier_group = text.substr(0, colon);
+               return OkStatus();
+             })
       .Value("timing", &o->timing_path, "FILE",
              "--sink display: write every shown frame's times (CSV, ns)")
       .Value("out", &o->out_dir, "PATH",
@@ -334,6 +348,14 @@ Status RenderAppOptions::Check() const {
   if (!timing_path.empty() && sink != SinkKind::kDisplay)
     return InvalidArgument("--timing: needs --sink display");
   if (screens.size() > 16) return InvalidArgument("--screen: at most 16 screens");
+  if (!(frame_lock_hz == 0 || (frame_lock_hz >= 1 && frame_lock_hz <= 1000)))
+    return InvalidArgument("--frame-lock: must be in [1, 1000] Hz (0 = no lock)");
+  if (frame_lock_hz > 0 && (head || !head_path.empty() || !poses_path.empty()))
+    return InvalidArgument("--frame-lock: needs the daemon's clock (--connect)");
+  if (!barrier_group.empty() && frame_lock_hz == 0)
+    return InvalidArgument("--swap-barrier: needs --frame-lock");
+  if (!barrier_group.empty() && (barrier_members < 1 || barrier_members > 64))
+    return InvalidArgument("--swap-barrier: N must be in [1, 64]");
   if (!(refresh_hz >= 0 && refresh_hz <= 1000))
     return InvalidArgument("--refresh-hz: must be in [0, 1000] (0 = no virtual refresh)");
   if (!clip_object.empty() && (head || !head_path.empty()))

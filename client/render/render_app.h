@@ -143,6 +143,12 @@ struct RenderAppOptions {
   // --late-correction off|auto|front|centre|back|M (metres in front of the canvas).
   std::string late_correction = "auto";
   std::string timing_path;  // --timing FILE.csv: every shown frame's times
+  // --frame-lock HZ: frame k shown at the daemon clock's k / HZ (needs
+  // --connect); 0: no lock. --swap-barrier GROUP:N: and released together
+  // with the other N - 1 renderers of GROUP.
+  double frame_lock_hz = 0;
+  std::string barrier_group;
+  int barrier_members = 0;
 
   // Names the wrong option ("--frames: must be >= 1").
   Status Check() const;

@@ -45,6 +45,17 @@ class OrbitPoseInput final : public PoseInput {
   int hold_after_ = -1;
 };
 
+// The pose client options of --connect and --token-file.
+Result<PoseClient::Options> DaemonClientOptions(const RenderAppOptions& o) {
+  PoseClient::Options po;
+  CVBAR_ASSIGN_OR_RETURN(const cli::HostPort endpoint, ParseConnect(o.connect));
+  po.host = endpoint.host;
+  po.port = endpoint.port;
+  po.client_name = "cvbar-render";
+  CVBAR_ASSIGN_OR_RETURN(po.token, ReadClientToken(o.token_file));
+  return po;
+}
+
 // The pose input of --head, --poses or --connect; *canvas_w/h from the
 // server's Hello when it gives them.
 Result<std::unique_ptr<PoseInput>> OpenPoseInput(const RenderAppOptions& o, double* canvas_w,
@@ -62,12 +73,7 @@ Result<std::unique_ptr<PoseInput>> OpenPoseInput(const RenderAppOptions& o, doub
                            ReplayPoseInput::Load(o.poses_path, pi));
     return std::unique_ptr<PoseInput>(std::move(replay));
   }
-  PoseClient::Options po;
-  CVBAR_ASSIGN_OR_RETURN(const cli::HostPort endpoint, ParseConnect(o.connect));
-  po.host = endpoint.host;
-  po.port = endpoint.port;
-  po.client_name = "cvbar-render";
-  CVBAR_ASSIGN_OR_RETURN(po.token, ReadClientToken(o.token_file));
+  CVBAR_ASSIGN_OR_RETURN(const PoseClient::Options po, DaemonClientOptions(o));
   CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<StreamPoseInput> stream, StreamPoseInput::Create(po, pi));
   const ServerInfo& info = stream->server_info();
   if (info.canvas_width_m > 0 && info.canvas_height_m > 0) {
@@ -222,8 +228,20 @@ Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
     CVBAR_RETURN_IF_ERROR(r.SetPresenter(display));
   }
 
+  if (options.frame_lock_hz > 0) {
+    FrameLock::Options lo;
+    CVBAR_ASSIGN_OR_RETURN(lo.rate, FrameRateFromHz(options.frame_lock_hz));
+    lo.group = options.barrier_group;
+    lo.members = options.barrier_members > 0 ? uint32_t(options.barrier_members) : 1;
+    lo.pace = false;  // the frame loop sleeps until each frame's start
+    CVBAR_ASSIGN_OR_RETURN(PoseClient::Options po, DaemonClientOptions(options));
+    po.client_name = "cvbar-render frame lock";
+    CVBAR_ASSIGN_OR_RETURN(run.lock, FrameLock::Create(po, lo));
+  }
+
   FrameLoopParts& parts = run.parts;
   parts.display = display;
+  parts.lock = run.lock.get();
   parts.renderer = run.renderer.get();
   parts.poses = run.poses.get();
   parts.sink = run.sink.get();

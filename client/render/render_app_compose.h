@@ -33,9 +33,10 @@ struct RenderRun {
   // swapchains belong to the renderer's instance and device).
   std::unique_ptr<VolumeRenderer> renderer;  // owns the volume source and the stages
   std::unique_ptr<OutputSink> sink;
-  FrameLoopParts parts;   // points into the three above
-  FrameLoopOptions loop;  // stop unset: the caller's flag
-  RunReport report;       // the run's description; the loop adds the rest
+  std::unique_ptr<FrameLock> lock;  // --frame-lock
+  FrameLoopParts parts;             // points into the three above
+  FrameLoopOptions loop;            // stop unset: the caller's flag
+  RunReport report;                 // the run's description; the loop adds the rest
 };
 
 // Builds the parts in the order that reports cheap failures first: the

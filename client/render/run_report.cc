@@ -91,6 +91,11 @@ std::string FormatRunReport(const RunReport& r) {
             st.Summary().c_str(), held, st.upload_mb_per_s, r.peak_rss_mib);
   }
   text += r.display;
+  if (r.lock)
+    Appendf(&text,
+            "render: frame lock: %llu indices skipped to keep the schedule, %d frames dropped "
+            "after the barrier, %d barriers released without every member\n",
+            (unsigned long long)r.lock_skipped, r.lock_dropped, r.lock_incomplete);
   Appendf(&text, "render: last head position (%.3f, %.3f, %.3f) m, output %s\n", r.last_head.x(),
           r.last_head.y(), r.last_head.z(), r.output.c_str());
   return text;

@@ -57,7 +57,13 @@ struct RunReport {
   bool still = false;         // still pictures: each frame rendered until complete
   int64_t still_wait_ns = 0;  // their waits for the cache, renderings left out
   int still_timeouts = 0;     // frames written incomplete
-  int level_frames = 0;       // adaptive: frames at the last level, and their wall time
+  // --frame-lock: indices passed over to keep the schedule, frames dropped
+  // after the barrier (too late for their display time), barriers released
+  // without every member.
+  bool lock = false;
+  uint64_t lock_skipped = 0;
+  int lock_dropped = 0, lock_incomplete = 0;
+  int level_frames = 0;  // adaptive: frames at the last level, and their wall time
   int64_t level_ns = 0;
 
   // At the end (the frame loop).

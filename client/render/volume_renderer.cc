@@ -283,7 +283,7 @@ Status VolumeRenderer::SetPresenter(FramePresenter* presenter) {
 }
 
 Status VolumeRenderer::RenderFrame(const StereoFrame& frame, const SceneState& scene,
-                                   OutputSink* sink, const std::function<Status()>& late) {
+                                   OutputSink* sink, const LateHook& late) {
   if (frame.viewports.size() != targets_.size()) {
     return InvalidArgument("frame has " + std::to_string(frame.viewports.size()) +
                            " viewports, renderer was built for " + std::to_string(targets_.size()));
@@ -307,7 +307,14 @@ Status VolumeRenderer::RenderFrame(const StereoFrame& frame, const SceneState& s
   CVBAR_VK_RETURN_IF_ERROR(
       vkWaitForFences(device_.handle(), 1, fence_.address(), VK_TRUE, UINT64_MAX));
   times_.render_end_ns = MonotonicNowNs();
-  if (late) CVBAR_RETURN_IF_ERROR(late());
+  if (late) {
+    bool drop = false;
+    CVBAR_RETURN_IF_ERROR(late(&drop));
+    if (drop) {
+      last_gpu_ns_ = times_.render_end_ns - times_.render_start_ns;
+      return OkStatus();
+    }
+  }
 
   wait_.clear();
   signal_.clear();

@@ -123,10 +123,13 @@ class VolumeRenderer {
   // null). kInvalidArgument when the frame's viewport count or sizes differ
   // from the options; a sink's error is returned as is.
   // `late`, when given, runs after the render pass finished and before the
-  // output stages are recorded (a late-correction hook); its error ends the
-  // frame. Presenting, `sink` only sees EndFrame (no pixels are read back).
+  // output stages are recorded (the late correction, a frame lock's swap
+  // barrier); its error ends the frame, and setting *drop makes the frame
+  // end there, neither output nor shown (a frame lock member that fell
+  // behind). Presenting, `sink` only sees EndFrame (no pixels are read back).
+  using LateHook = std::function<Status(bool* drop)>;
   Status RenderFrame(const StereoFrame& frame, const SceneState& scene, OutputSink* sink,
-                     const std::function<Status()>& late = {});
+                     const LateHook& late = {});
 
   // From now on the output stages write into `presenter`'s swapchain images
   // and frames are presented instead of read back. Set-up only;
