@@ -156,6 +156,7 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
     adapt.emplace(AdaptiveSampling::Options{.target_fps = options.target_fps});
   report->warp = parts.warp != nullptr;
   report->lock = parts.lock != nullptr;
+  report->presented = parts.display != nullptr;
   report->still = parts.paged != nullptr && options.fixed_head && options.complete_timeout_s > 0 &&
                   parts.sink->keeps_frames();
   HeldFrameSink held;

@@ -37,12 +37,16 @@ std::string FormatRunReport(const RunReport& r) {
   // volume: submit to fence (the passes and the image-to-buffer copy; the
   // warp's own GPU time is also given apart); readback: the rest of
   // RenderFrame (uniforms, mapping, the sink).
+  // Presented: nothing is read back (no coverage); the rest is the present
+  // and its wait for the display time.
+  char coverage[32] = "n/a (presented)";
+  if (!r.presented) std::snprintf(coverage, sizeof coverage, "%.1f%%", 100.0 * r.coverage);
   Appendf(&text,
-          "render: %d stereo frames, %.2f stereo frames/s, coverage %.1f%%, volume %.1f ms%s, "
-          "readback %.1f ms, cpu %.3f s per stereo frame (%dx%d per eye, device %s)\n",
-          int(r.renderings), n / r.seconds, 100.0 * r.coverage, 1e-6 * r.volume_ns / n, warp_text,
-          1e-6 * (r.frame_ns - r.volume_ns) / n, r.cpu_seconds / n, r.width_px, r.height_px,
-          r.device_name.c_str());
+          "render: %d stereo frames, %.2f stereo frames/s, coverage %s, volume %.1f ms%s, "
+          "%s %.1f ms, cpu %.3f s per stereo frame (%dx%d per eye, device %s)\n",
+          int(r.renderings), n / r.seconds, coverage, 1e-6 * r.volume_ns / n, warp_text,
+          r.presented ? "present" : "readback", 1e-6 * (r.frame_ns - r.volume_ns) / n,
+          r.cpu_seconds / n, r.width_px, r.height_px, r.device_name.c_str());
   if (r.slices) {
     Appendf(&text, "render: method slices, %d slices in the last left view (spacing %.2f voxels)\n",
             r.slice_count, r.step_voxels);

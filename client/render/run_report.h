@@ -51,6 +51,7 @@ struct RunReport {
   int64_t volume_ns = 0;   // their submit-to-fence time (the passes and the copy)
   int64_t frame_ns = 0;    // their wall time
   bool warp = false;       // a warp stage ran: its GPU time per frame in the line
+  bool presented = false;  // --sink display: no readback, no coverage
   int64_t warp_ns = 0;
   int warp_frames = 0;        // frames in warp_ns (the first is left out when N > 1)
   int stale_frames = 0;       // rendered with an old pose
