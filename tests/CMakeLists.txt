@@ -53,7 +53,20 @@ cvbar_add_tests_in(gpu LINK_LIBS cvbar_gpu)
 add_dependencies(test_gpu_vulkan_handle cvbar_shaders)
 # The display tests run a real compositor (weston headless, tests/display/
 # weston_fixture.h) and present through lavapipe; the screenshots are PNGs.
-cvbar_add_tests_in(display LINK_LIBS cvbar_display cvbar_gpu opencv_imgcodecs opencv_core)
+# The X11 side runs a real Xvfb (tests/display/xvfb_fixture.h) and reads what
+# it shows with xcb_get_image (x11_capture.h): a library shared by the display
+# and render tests and cvbar-x11-shot, a test tool in build/bin that
+# scripts/demo uses and nothing installs.
+pkg_check_modules(TEST_XCB REQUIRED IMPORTED_TARGET xcb)
+add_library(cvbar_x11_capture STATIC display/x11_capture.cc)
+target_link_libraries(cvbar_x11_capture PUBLIC cvbar_base cvbar_test_headers opencv_core
+                      PkgConfig::TEST_XCB PRIVATE cvbar_warnings)
+target_include_directories(cvbar_x11_capture SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+add_executable(cvbar-x11-shot display/x11_shot_main.cc)
+target_link_libraries(cvbar-x11-shot PRIVATE cvbar_warnings cvbar_x11_capture opencv_imgcodecs)
+cvbar_add_tests_in(display LINK_LIBS cvbar_display cvbar_gpu cvbar_x11_capture opencv_imgcodecs
+                   opencv_core)
+add_dependencies(test_display_x11_capture cvbar-x11-shot)
 # The renderer tests' image comparator (render/golden.h: frames and golden
 # PNGs, OpenCV for the PNGs), built once for all of them.
 add_library(cvbar_render_golden STATIC render/golden.cc)

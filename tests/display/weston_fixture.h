@@ -28,35 +28,10 @@
 #include <thread>
 
 #include "tests/integration/process_util.h"
+#include "tests/scoped_env.h"
 #include "tests/temp_dir.h"
 
 namespace cvbar::testing_util {
-
-// Sets an environment variable for a scope and restores the old value.
-class ScopedEnv {
- public:
-  ScopedEnv(const char* name, const std::optional<std::string>& value) : name_(name) {
-    if (const char* old = std::getenv(name)) old_ = old;
-    if (value) {
-      setenv(name, value->c_str(), 1);
-    } else {
-      unsetenv(name);
-    }
-  }
-  ~ScopedEnv() {
-    if (old_) {
-      setenv(name_, old_->c_str(), 1);
-    } else {
-      unsetenv(name_);
-    }
-  }
-  ScopedEnv(const ScopedEnv&) = delete;
-  ScopedEnv& operator=(const ScopedEnv&) = delete;
-
- private:
-  const char* name_;
-  std::optional<std::string> old_;
-};
 
 struct WestonOptions {
   int width = 640, height = 480;
