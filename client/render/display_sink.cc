@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <thread>
+#include <utility>
 
 #include "client/display/open_window.h"
 #include "server/base/clock.h"
@@ -164,7 +165,7 @@ PresentClock DisplaySink::clock() const {
 int64_t DisplaySink::refresh_period_ns() const { return windows_[0]->refresh_period_ns(); }
 
 WindowEvents DisplaySink::PollWindows() {
-  WindowEvents all;
+  WindowEvents all = std::exchange(held_events_, WindowEvents{});
   for (size_t v = 0; v < windows_.size(); ++v) {
     const WindowEvents e = windows_[v]->Poll();
     all.close_requested |= e.close_requested;
@@ -249,7 +250,7 @@ Result<PresentedFrame> DisplaySink::WaitShown(uint64_t index, int64_t timeout_ns
       return Unavailable("frame " + std::to_string(index) + ": no present time within " +
                          std::to_string(timeout_ns / 1000000) + " ms");
     }
-    PollWindows();
+    held_events_ = PollWindows();  // for the frame loop's next PollWindows()
     std::this_thread::sleep_for(std::chrono::microseconds(200));
   }
 }

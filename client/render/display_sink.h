@@ -139,6 +139,10 @@ class DisplaySink final : public OutputSink, public FramePresenter {
   uint64_t presents_ = 0;               // present ids, from 1
   std::deque<PresentedFrame> pending_;  // presented, shown time not yet known (output 0)
   std::deque<PresentedFrame> shown_;    // shown time known, not yet taken
+  // Window events polled inside the sink (WaitShown) and not yet handed
+  // out: the next PollWindows() returns them, so a close that arrives while
+  // the sink waits for a shown time still ends the run.
+  WindowEvents held_events_;
   int64_t hold_until_ns_ = 0;
   bool window_clock_seen_ = false;    // an X Present completion arrived
   bool window_clock_absent_ = false;  // none came for the first frame: not this WSI
