@@ -414,13 +414,21 @@ int RunRenderApp(const RenderAppOptions& options) {
   run->loop.stop = &g_stop_signal;
   Result<FrameLoopEnd> end = RunFrameLoop(run->loop, run->parts, &run->report);
   if (!end.ok()) return fail(end.status());
+  // The frames shown so far, also when a signal or a closed window ended the run.
+  if (run->timing) {
+    if (Status s = run->timing->Finish(); !s.ok()) return fail(s);
+  }
   if (end->stopped) {
     const int signo = g_stop_signal.load(std::memory_order_relaxed);
     std::fprintf(stderr, "cvbar-render: %s: stopped after %d frames\n", strsignal(signo),
                  end->frames);
     return 128 + signo;
   }
-  std::fputs(FormatRunReport(run->report).c_str(), stdout);
+  // A window closed before the first frame leaves no figures to report.
+  if (!end->closed || end->frames > 0) std::fputs(FormatRunReport(run->report).c_str(), stdout);
+  // A closed window is the user's way to end a display run: a clean end.
+  if (end->closed)
+    std::fprintf(stderr, "cvbar-render: the window was closed after %d frames\n", end->frames);
   return 0;
 }
 

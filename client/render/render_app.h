@@ -49,6 +49,12 @@
 // object removed), and exits 128 + the signal (130, 143, 129); a second
 // signal ends it at once.
 //
+// --sink display: closing a window (the window manager's close button, a
+// WM_DELETE_WINDOW message, the window destroyed) ends the run cleanly: the
+// exit lines, then "cvbar-render: the window was closed after N frames" on
+// stderr, exit 0. --timing FILE.csv writes every shown frame's times, one
+// row each (TimingCsv, render_app_compose.h).
+//
 // The pieces: this header and render_app.cc (options, signals, exit codes),
 // render_app_compose.h (the parts built from the options), and in the
 // cvbar_render library frame_loop.h (the frames, the overlay text, the

@@ -119,6 +119,9 @@ Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
   } else {
     CVBAR_ASSIGN_OR_RETURN(run.sink, CreateSink(options.sink, options.out_dir));
   }
+  if (!options.timing_path.empty()) {
+    CVBAR_ASSIGN_OR_RETURN(run.timing, TimingCsv::Open(options.timing_path));
+  }
   // A brick store: opened (mmap), its finest level of at most 64 M voxels read
   // for the look, then dropped (the RAM budget is the cache's).
   std::shared_ptr<const BrickStore> store;
@@ -247,6 +250,8 @@ Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
   loop.complete_timeout_s = options.complete_timeout_s;
   loop.late_latch = options.late_latch;
   loop.refresh_hz = options.refresh_hz;
+  if (run.timing)
+    loop.on_frame_times = [timing = run.timing.get()](const FrameTimes& t) { timing->Add(t); };
   CVBAR_ASSIGN_OR_RETURN(const LateCorrectionChoice late,
                          ParseLateCorrection(options.late_correction));
   if (warp != nullptr)

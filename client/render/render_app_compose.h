@@ -10,6 +10,7 @@
 //   Result<FrameLoopEnd> end = RunFrameLoop(run.loop, run.parts, &run.report);
 #pragma once
 
+#include <cstdio>
 #include <memory>
 #include <optional>
 #include <string>
@@ -27,15 +28,40 @@
 
 namespace cvbar {
 
+// --timing FILE.csv (render_app_displays.cc): one row per shown frame, in
+// ns on CLOCK_MONOTONIC (frame_timing.h), under the header
+//   index,capture_ns,sampled_ns,render_start_ns,render_end_ns,warp_end_ns,shown_ns,target_ns
+// streamed into FILE.tmp and renamed to FILE by Finish(), so FILE is always
+// a whole run's file (a run that fails leaves none).
+class TimingCsv {
+ public:
+  // kUnavailable "FILE: cannot write the frame times (why)".
+  static Result<std::unique_ptr<TimingCsv>> Open(const std::string& path);
+  ~TimingCsv();  // unfinished: the temporary file is removed
+  TimingCsv(const TimingCsv&) = delete;
+  TimingCsv& operator=(const TimingCsv&) = delete;
+  void Add(const FrameTimes& t);
+  // Closes and renames; kUnavailable naming the file when a write failed.
+  Status Finish();
+  int rows() const { return rows_; }
+
+ private:
+  TimingCsv(std::string path, std::FILE* f) : path_(std::move(path)), f_(f) {}
+  std::string path_;
+  std::FILE* f_;
+  int rows_ = 0;
+};
+
 struct RenderRun {
   std::unique_ptr<PoseInput> poses;
   // Before the sink: destroyed after it (a display sink's surfaces and
   // swapchains belong to the renderer's instance and device).
   std::unique_ptr<VolumeRenderer> renderer;  // owns the volume source and the stages
   std::unique_ptr<OutputSink> sink;
-  FrameLoopParts parts;   // points into the three above
-  FrameLoopOptions loop;  // stop unset: the caller's flag
-  RunReport report;       // the run's description; the loop adds the rest
+  FrameLoopParts parts;               // points into the three above
+  FrameLoopOptions loop;              // stop unset: the caller's flag
+  RunReport report;                   // the run's description; the loop adds the rest
+  std::unique_ptr<TimingCsv> timing;  // --timing, fed by loop.on_frame_times
 };
 
 // Builds the parts in the order that reports cheap failures first: the

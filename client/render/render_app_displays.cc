@@ -1,9 +1,11 @@
 // cvbar-render's display options (render_app.h, render_app_compose.h):
 // --list-displays, the display sink's windows from --screen, --window-at and
-// the screen config, and the late correction's depth.
+// the screen config, the late correction's depth and the --timing file.
 #include <algorithm>
+#include <cerrno>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 
 #include "client/display/direct_display.h"
 #include "client/display/wayland_window.h"
@@ -155,6 +157,44 @@ Result<std::unique_ptr<DisplaySink>> OpenDisplaySinkFor(const RenderAppOptions& 
     d.outputs.push_back(out);
   }
   return DisplaySink::Open(d);
+}
+
+Result<std::unique_ptr<TimingCsv>> TimingCsv::Open(const std::string& path) {
+  const std::string tmp = path + ".tmp";
+  std::FILE* f = std::fopen(tmp.c_str(), "w");
+  if (f == nullptr)
+    return Unavailable(path + ": cannot write the frame times (" + std::strerror(errno) + ")");
+  std::fputs(
+      "index,capture_ns,sampled_ns,render_start_ns,render_end_ns,warp_end_ns,shown_ns,target_ns\n",
+      f);
+  return std::unique_ptr<TimingCsv>(new TimingCsv(path, f));
+}
+
+TimingCsv::~TimingCsv() {
+  if (f_ == nullptr) return;
+  std::fclose(f_);
+  std::remove((path_ + ".tmp").c_str());
+}
+
+void TimingCsv::Add(const FrameTimes& t) {
+  std::fprintf(f_, "%llu,%lld,%lld,%lld,%lld,%lld,%lld,%lld\n", (unsigned long long)t.index,
+               (long long)t.capture_ns, (long long)t.sampled_ns, (long long)t.render_start_ns,
+               (long long)t.render_end_ns, (long long)t.warp_end_ns, (long long)t.shown_ns,
+               (long long)t.target_ns);
+  ++rows_;
+}
+
+Status TimingCsv::Finish() {
+  const std::string tmp = path_ + ".tmp";
+  const bool failed = std::ferror(f_) != 0;
+  const bool closed = std::fclose(f_) == 0;
+  f_ = nullptr;
+  if (failed || !closed || std::rename(tmp.c_str(), path_.c_str()) != 0) {
+    const std::string why = std::strerror(errno);
+    std::remove(tmp.c_str());
+    return Unavailable(path_ + ": cannot write the frame times (" + why + ")");
+  }
+  return OkStatus();
 }
 
 }  // namespace cvbar
