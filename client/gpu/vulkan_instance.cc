@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <mutex>
+#include <string_view>
 #include <vector>
 
 #include "client/gpu/vulkan_check.h"
@@ -24,11 +25,15 @@ VKAPI_ATTR VkBool32 VKAPI_CALL DebugCallback(VkDebugUtilsMessageSeverityFlagBits
                                              VkDebugUtilsMessageTypeFlagsEXT,
                                              const VkDebugUtilsMessengerCallbackDataEXT* data,
                                              void*) {
+  // The loader ends its messages with a newline; the log line has its own.
+  std::string_view m = data->pMessage != nullptr ? data->pMessage : "";
+  while (!m.empty() && m.back() == '\n') m.remove_suffix(1);
+  const int n = static_cast<int>(m.size());
   if (severity & VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT) {
     g_validation_errors.fetch_add(1, std::memory_order_relaxed);
-    CVBAR_LOG(kError, "vulkan", "%s", data->pMessage);
+    CVBAR_LOG(kError, "vulkan", "%.*s", n, m.data());
   } else {
-    CVBAR_LOG(kWarn, "vulkan", "%s", data->pMessage);
+    CVBAR_LOG(kWarn, "vulkan", "%.*s", n, m.data());
   }
   return VK_FALSE;
 }
