@@ -134,6 +134,12 @@ add_dependencies(test_integration_end_to_end cvbar-trackd cvbar-pose cvbar-rende
 add_dependencies(test_integration_offline cvbar-calib cvbar-trackd)
 # The warp test loads the canvas file of `cvbar-calib canvas --simulate`.
 add_dependencies(test_render_warp cvbar-calib)
+# The display sink and app tests run cvbar-render under Xvfb and read its
+# windows (x11_capture.h; the sink test compares them with the PNG sink's frames).
+foreach(t test_render_display_sink test_render_display_app)
+  target_link_libraries(${t} PRIVATE cvbar_x11_capture opencv_imgcodecs opencv_imgproc)
+  add_dependencies(${t} cvbar-render)
+endforeach()
 
 # The Python module (client/python) against a real cvbar-trackd, run by
 # Debian's /usr/bin/python3 on the protoc-generated build/python/cvbar_proto.
