@@ -5,7 +5,8 @@
 // client disconnects (a server that resets refuses connections meanwhile, so
 // a test's next connection would fail at random). While the object lives,
 // DISPLAY names it and WAYLAND_DISPLAY is unset (so `--display auto` is X11);
-// the destructor stops Xvfb. A missing Xvfb is a failure, not a skip: ok()
+// the destructor stops Xvfb (and removes the socket and lock file a killed
+// one leaves). A missing Xvfb is a failure, not a skip: ok()
 // is false and error() says so.
 //
 // The display number is tried from a random base upwards, skipping numbers
@@ -52,9 +53,7 @@ class Xvfb {
     std::random_device seed;
     const int base = 200 + int(seed() % 20000);
     for (int n = base; n < base + 8 && display_.empty(); ++n) {
-      if (std::filesystem::exists("/tmp/.X" + std::to_string(n) + "-lock") ||
-          std::filesystem::exists(Socket(n)))
-        continue;
+      if (std::filesystem::exists(Lock(n)) || std::filesystem::exists(Socket(n))) continue;
       Start(n, options);
     }
     if (display_.empty()) {
@@ -74,13 +73,33 @@ class Xvfb {
     s << in.rdbuf();
     return s.str();
   }
-  // SIGKILL: the server goes away as in a crash.
+  ~Xvfb() {
+    if (xvfb_) xvfb_->Stop();
+    RemoveLeftovers();
+  }
+  Xvfb(const Xvfb&) = delete;
+  Xvfb& operator=(const Xvfb&) = delete;
+  // SIGKILL: the server goes away as in a crash (its socket and lock file,
+  // which a crash leaves, are removed).
   void Kill() {
     if (xvfb_) xvfb_->Kill();
+    RemoveLeftovers();
   }
 
  private:
   static std::string Socket(int n) { return "/tmp/.X11-unix/X" + std::to_string(n); }
+  static std::string Lock(int n) { return "/tmp/.X" + std::to_string(n) + "-lock"; }
+
+  // After the server is gone: what a killed one leaves behind. Once only,
+  // as the number is free for another server afterwards.
+  void RemoveLeftovers() {
+    if (display_.empty() || cleaned_) return;
+    cleaned_ = true;
+    const int n = std::stoi(display_.substr(1));
+    std::error_code ec;
+    std::filesystem::remove(Socket(n), ec);
+    std::filesystem::remove(Lock(n), ec);
+  }
 
   void Start(int n, const XvfbOptions& options) {
     const std::string name = ":" + std::to_string(n);
@@ -111,6 +130,7 @@ class Xvfb {
   std::unique_ptr<Child> xvfb_;  // stopped (SIGTERM) before the folder goes
   std::string display_;
   std::string error_;
+  bool cleaned_ = false;
 };
 
 }  // namespace cvbar::testing_util
