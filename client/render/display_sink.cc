@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <thread>
+#include <utility>
 
 #include "client/display/open_window.h"
 #include "server/base/clock.h"
@@ -109,11 +110,13 @@ Status DisplaySink::Acquire(std::vector<ViewportTarget>& targets, std::vector<Vk
         acquired_[v] = *index;
         break;
       }
-      // A window that went away ends the run; a lost surface is an error.
-      const WindowEvents e = windows_[v]->Poll();
-      if (e.close_requested || e.lost)
-        return Unavailable("output " + std::to_string(v) + ": " +
-                           (e.why.empty() ? "the window was closed" : e.why));
+      // A window that went away ends the run; a resize rebuilds the
+      // swapchain (PollWindows), and the frame loop sees the events later.
+      held_events_ = PollWindows();
+      if (held_events_.close_requested || held_events_.lost)
+        return Unavailable(held_events_.why.empty()
+                               ? "output " + std::to_string(v) + ": the window was closed"
+                               : held_events_.why);
       if (MonotonicNowNs() > give_up)
         return Unavailable("output " + std::to_string(v) + ": " + index.status().message() +
                            " (gave up after " + std::to_string(options_.give_up_ms) + " ms)");
@@ -164,7 +167,7 @@ PresentClock DisplaySink::clock() const {
 int64_t DisplaySink::refresh_period_ns() const { return windows_[0]->refresh_period_ns(); }
 
 WindowEvents DisplaySink::PollWindows() {
-  WindowEvents all;
+  WindowEvents all = std::exchange(held_events_, WindowEvents{});
   for (size_t v = 0; v < windows_.size(); ++v) {
     const WindowEvents e = windows_[v]->Poll();
     all.close_requested |= e.close_requested;
@@ -249,7 +252,7 @@ Result<PresentedFrame> DisplaySink::WaitShown(uint64_t index, int64_t timeout_ns
       return Unavailable("frame " + std::to_string(index) + ": no present time within " +
                          std::to_string(timeout_ns / 1000000) + " ms");
     }
-    PollWindows();
+    held_events_ = PollWindows();  // for the frame loop's next PollWindows()
     std::this_thread::sleep_for(std::chrono::microseconds(200));
   }
 }

@@ -29,6 +29,7 @@ void Appendf(std::string* out, const char* format, ...) {
 
 std::string FormatRunReport(const RunReport& r) {
   std::string text;
+  if (r.renderings == 0) return "render: no frame was rendered\n";
   const double n = double(r.renderings);
   char warp_text[64] = "";
   if (r.warp)
