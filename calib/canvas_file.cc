@@ -120,8 +120,13 @@ std::string LastKey(const std::string& text) {
 
 }  // namespace
 
+// The maps are YAML text, about 26 bytes per projector pixel: two 1024x768
+// projectors (41 MB) already pass ReadFile's default 16 MiB. 1 GiB holds eight
+// 1920x1200 projectors; the file is read as it grows, never sized ahead.
+constexpr size_t kMaxCanvasFileBytes = size_t{1} << 30;
+
 Result<CanvasCalibration> LoadCanvasCalibration(const std::string& path) {
-  Result<std::string> text = ReadFile(path);
+  Result<std::string> text = ReadFile(path, kMaxCanvasFileBytes);
   if (!text.ok()) return text.status();
   CanvasCalibration c;
   try {
