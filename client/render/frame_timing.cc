@@ -39,12 +39,19 @@ std::string LatencyStats::Format(const std::string& clock) const {
   const char* from = has_capture() ? "capture -> shown" : "no capture time: sample -> shown";
   std::snprintf(line, sizeof line,
                 "render: %s p50 %.1f ms, p99 %.1f ms over %zu frames (%s, %s); p50 pose age "
-                "%.1f, submit %.1f, render %.1f, warp %.1f, present %.1f ms\n",
+                "%.1f, submit %.1f, render %.1f, warp %.1f, present %.1f ms",
                 what, PercentileMs(&FrameTimes::total, 0.5), PercentileMs(&FrameTimes::total, 0.99),
                 frames_.size(), from, clock.c_str(), PercentileMs(&FrameTimes::pose_age, 0.5),
                 PercentileMs(&FrameTimes::submit, 0.5), PercentileMs(&FrameTimes::render, 0.5),
                 PercentileMs(&FrameTimes::warp, 0.5), PercentileMs(&FrameTimes::present, 0.5));
-  return line;
+  std::string text = line;
+  if (has_capture()) {
+    std::snprintf(line, sizeof line, "; sample -> shown p50 %.1f ms, p99 %.1f ms",
+                  PercentileMs(&FrameTimes::sample_to_shown, 0.5),
+                  PercentileMs(&FrameTimes::sample_to_shown, 0.99));
+    text += line;
+  }
+  return text + "\n";
 }
 
 std::string LatencyStats::OverlayLine() const {

@@ -12,7 +12,8 @@
 // for every frame, and LatencyStats prints each stage's p50 / p99 with the
 // total's:
 //   render: motion-to-photon p50 41.2 ms, p99 52.0 ms over 120 frames (capture -> shown,
-//   x11-present); p50 pose age 8.1, submit 0.1, render 17.0, warp 1.2, present 14.3 ms
+//   x11-present); p50 pose age 8.1, submit 0.1, render 17.0, warp 1.2, present 14.3 ms;
+//   sample -> shown p50 33.1 ms, p99 40.2 ms
 //
 // VblankClock learns the display's refresh from the shown times (or takes
 // the window system's period) and says when the next vblank after a time
@@ -43,6 +44,8 @@ struct FrameTimes {
   int64_t warp() const { return warp_end_ns - render_end_ns; }
   int64_t present() const { return shown_ns - warp_end_ns; }
   int64_t total() const { return shown_ns - (capture_ns > 0 ? capture_ns : sampled_ns); }
+  // The renderer's own part: sample -> shown (what late latching cuts).
+  int64_t sample_to_shown() const { return shown_ns - sampled_ns; }
   // shown - target: how far the display time prediction was off.
   int64_t prediction_error() const { return shown_ns - target_ns; }
 };

@@ -31,11 +31,11 @@ PresentPacer::PresentPacer(DisplaySink* display, bool late_latch, double margin_
       late_latch_(late_latch),
       margin_ns_(std::llround(margin_ms * 1e6)),
       vblank_(display != nullptr ? display->refresh_period_ns() : 0),
+      virtual_refresh_(refresh_hz > 0),
       virtual_vblank_(refresh_hz > 0 ? std::llround(1e9 / refresh_hz) : 0) {}
 
 const VblankClock& PresentPacer::vblank() const {
-  return display_->clock_has_vblank() || virtual_vblank_.period_ns() <= 0 ? vblank_
-                                                                          : virtual_vblank_;
+  return display_->clock_has_vblank() || !virtual_refresh_ ? vblank_ : virtual_vblank_;
 }
 
 int64_t PresentPacer::predicted_frame_ns() const {
@@ -96,7 +96,7 @@ std::optional<FrameTimes> PresentPacer::EndFrame(uint64_t index, const ViewerPos
   t.shown_ns = std::max(shown->shown_ns, t.warp_end_ns);
   if (display_->clock_has_vblank())
     vblank_.Observe(shown->shown_ns, shown->msc);
-  else
+  else if (virtual_refresh_)
     virtual_vblank_.Observe(target_ns);  // the grid's phase: the vblank it was held for
   stats_.Add(t);
   return t;

@@ -75,6 +75,7 @@ class PresentPacer {
   bool late_latch_;
   int64_t margin_ns_;
   VblankClock vblank_;          // from the display's present times
+  bool virtual_refresh_;        // refresh_hz > 0
   VblankClock virtual_vblank_;  // refresh_hz, anchored at the shown frames' targets
   LatencyStats stats_;
   int unshown_ = 0, skipped_ = 0;

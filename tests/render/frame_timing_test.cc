@@ -86,7 +86,8 @@ TEST(LatencyStats, FormatNamesTheMeasureTheClockAndEveryStage) {
   EXPECT_TRUE(stats.has_capture());
   EXPECT_EQ(stats.Format("x11-present"),
             "render: motion-to-photon p50 15.0 ms, p99 15.0 ms over 3 frames (capture -> shown, "
-            "x11-present); p50 pose age 1.0, submit 2.0, render 3.0, warp 4.0, present 5.0 ms\n");
+            "x11-present); p50 pose age 1.0, submit 2.0, render 3.0, warp 4.0, present 5.0 ms; "
+            "sample -> shown p50 14.0 ms, p99 14.0 ms\n");
   // One frame without a capture time: the total is sample -> shown.
   stats.Add(Frame(500 * kMs, 1, 2, 3, 4, 5, /*capture=*/false));
   EXPECT_FALSE(stats.has_capture());
