@@ -121,6 +121,7 @@ add_dependencies(test_pose_pose_cli cvbar-pose)
 add_dependencies(test_brick_brick_app cvbar-brick cvbar-render)
 # The shm sink test stops a running cvbar-render with SIGTERM and SIGINT.
 add_dependencies(test_render_shm_sink cvbar-render)
+add_dependencies(test_render_frame_lock_app cvbar-trackd cvbar-pose)
 add_dependencies(test_calib_camera_calibration cvbar-calib)
 add_dependencies(test_calib_stereo_calibration cvbar-calib)
 add_dependencies(test_calib_canvas_calibration cvbar-calib)
@@ -136,7 +137,7 @@ add_dependencies(test_integration_offline cvbar-calib cvbar-trackd)
 add_dependencies(test_render_warp cvbar-calib)
 # The display sink and app tests run cvbar-render under Xvfb and read its
 # windows (x11_capture.h; the sink test compares them with the PNG sink's frames).
-foreach(t test_render_display_sink test_render_display_app)
+foreach(t test_render_display_sink test_render_display_app test_render_frame_lock_app)
   target_link_libraries(${t} PRIVATE cvbar_x11_capture opencv_imgcodecs opencv_imgproc)
   add_dependencies(${t} cvbar-render)
 endforeach()
