@@ -240,7 +240,6 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
           RenderStill(options, parts, scene, *submit, f, &held, &tap, &took, report));
     } else {
       const int64_t f0 = MonotonicNowNs();
-      // The late correction: the newest pose, just before the warp pass.
       // After the render pass: the swap barrier (all members rendered frame
       // k, or k's display time came), then the late correction with the
       // newest pose, just before the warp pass.
