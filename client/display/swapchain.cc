@@ -49,7 +49,7 @@ Result<PresentMode> ParsePresentMode(const std::string& text) {
 
 Result<std::unique_ptr<Swapchain>> Swapchain::Create(const VulkanDevice& device,
                                                      VkSurfaceKHR surface, int width, int height,
-                                                     PresentMode mode) {
+                                                     PresentMode mode, bool present_barrier) {
   CVBAR_CHECK(device.has_extension(VK_KHR_SWAPCHAIN_EXTENSION_NAME));
   const VkPhysicalDevice p = device.physical();
   uint32_t n = 0;
@@ -67,6 +67,8 @@ Result<std::unique_ptr<Swapchain>> Swapchain::Create(const VulkanDevice& device,
   std::unique_ptr<Swapchain> s(new Swapchain(device, surface, mode));
   s->present_id_ = device.has_extension(VK_KHR_PRESENT_ID_EXTENSION_NAME);
   s->present_wait_ = device.has_extension(VK_KHR_PRESENT_WAIT_EXTENSION_NAME);
+  s->present_barrier_ =
+      present_barrier && device.has_extension(VK_NV_PRESENT_BARRIER_EXTENSION_NAME);
   if (s->present_wait_) {
     s->wait_for_present_ = reinterpret_cast<PFN_vkWaitForPresentKHR>(
         vkGetDeviceProcAddr(device.handle(), "vkWaitForPresentKHR"));
@@ -124,8 +126,12 @@ Status Swapchain::Build(int width, int height) {
   uint32_t count = std::max(caps.minImageCount, 3u);
   if (caps.maxImageCount > 0) count = std::min(count, caps.maxImageCount);
 
+  VkSwapchainPresentBarrierCreateInfoNV barrier{};
+  barrier.sType = VK_STRUCTURE_TYPE_SWAPCHAIN_PRESENT_BARRIER_CREATE_INFO_NV;
+  barrier.presentBarrierEnable = VK_TRUE;
   VkSwapchainCreateInfoKHR info{};
   info.sType = VK_STRUCTURE_TYPE_SWAPCHAIN_CREATE_INFO_KHR;
+  if (present_barrier_) info.pNext = &barrier;
   info.surface = surface_;
   info.minImageCount = count;
   info.imageFormat = format_;
@@ -172,9 +178,9 @@ Status Swapchain::Build(int width, int height) {
   }
   stale_ = false;
   ++generation_;
-  CVBAR_LOG(kInfo, "display", "swapchain %ux%u, %u images, %s, %s", extent_.width, extent_.height,
+  CVBAR_LOG(kInfo, "display", "swapchain %ux%u, %u images, %s, %s%s", extent_.width, extent_.height,
             count, format_ == VK_FORMAT_B8G8R8A8_UNORM ? "B8G8R8A8_UNORM" : "R8G8B8A8_UNORM",
-            PresentModeName(mode_));
+            PresentModeName(mode_), present_barrier_ ? ", NV present barrier" : "");
   return OkStatus();
 }
 

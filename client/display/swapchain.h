@@ -16,7 +16,10 @@
 //
 // With VK_KHR_present_id each present carries the frame's id, and with
 // VK_KHR_present_wait WaitForPresent(id) returns when the image reached the
-// screen (the frame loop's present time where the driver has it).
+// screen (the frame loop's present time where the driver has it). With
+// VK_NV_present_barrier (NVIDIA, with frame-lock hardware or a swap group set
+// up in the driver) a swapchain made with present_barrier joins the
+// driver's present barrier, so the displays of all machines flip together.
 #pragma once
 
 #include <vulkan/vulkan.h>
@@ -50,7 +53,8 @@ class Swapchain {
   // when the surface does not offer it, or when it offers no UNORM RGBA
   // format with storage usage.
   static Result<std::unique_ptr<Swapchain>> Create(const VulkanDevice& device, VkSurfaceKHR surface,
-                                                   int width, int height, PresentMode mode);
+                                                   int width, int height, PresentMode mode,
+                                                   bool present_barrier = false);
   ~Swapchain();
   Swapchain(const Swapchain&) = delete;
   Swapchain& operator=(const Swapchain&) = delete;
@@ -70,6 +74,8 @@ class Swapchain {
   bool WaitForPresent(uint64_t id, uint64_t timeout_ns) const;
   bool has_present_wait() const { return present_wait_; }
   bool has_present_id() const { return present_id_; }
+  // The swapchain joined VK_NV_present_barrier.
+  bool in_present_barrier() const { return present_barrier_; }
 
   const std::vector<SwapchainImage>& images() const { return images_; }
   VkSemaphore acquired() const { return acquired_.get(); }
@@ -98,6 +104,7 @@ class Swapchain {
   VkOwned<VkSemaphore, vkDestroySemaphore> acquired_;
   bool stale_ = false;  // out of date or suboptimal: rebuild before the next acquire
   bool present_id_ = false, present_wait_ = false;
+  bool present_barrier_ = false;
   PFN_vkWaitForPresentKHR wait_for_present_ = nullptr;
   uint64_t generation_ = 0;
 };

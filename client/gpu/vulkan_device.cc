@@ -337,39 +337,48 @@ Result<VulkanDevice> VulkanDeviceBuilder::Build() const {
     if (Contains(offered, name)) enabled.push_back(name);
   }
   device.extensions_.assign(enabled.begin(), enabled.end());
-  // The present id and present wait extensions are only usable with their features.
+  // The present id, present wait and present barrier extensions are only
+  // usable with their features: queried, and an extension whose feature the
+  // device lacks is left out.
   VkPhysicalDevicePresentIdFeaturesKHR present_id{};
   present_id.sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PRESENT_ID_FEATURES_KHR;
   VkPhysicalDevicePresentWaitFeaturesKHR present_wait{};
   present_wait.sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PRESENT_WAIT_FEATURES_KHR;
-  {
-    // Only where the device supports the features too.
-    VkPhysicalDevicePresentIdFeaturesKHR id_query = present_id;
-    VkPhysicalDevicePresentWaitFeaturesKHR wait_query = present_wait;
-    wait_query.pNext = &id_query;
-    VkPhysicalDeviceFeatures2 query{};
-    query.sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2;
-    query.pNext = &wait_query;
-    vkGetPhysicalDeviceFeatures2(best, &query);
-    auto drop = [&](const char* name) {
+  present_wait.pNext = &present_id;
+  VkPhysicalDevicePresentBarrierFeaturesNV present_barrier{};
+  present_barrier.sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PRESENT_BARRIER_FEATURES_NV;
+  present_barrier.pNext = &present_wait;
+  VkPhysicalDeviceFeatures2 query{};
+  query.sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2;
+  query.pNext = &present_barrier;
+  vkGetPhysicalDeviceFeatures2(best, &query);
+  auto keep_if = [&](const char* name, VkBool32 supported, VkBool32* enable) {
+    const bool on = supported && device.has_extension(name);
+    *enable = on ? VK_TRUE : VK_FALSE;
+    if (!on) {
       enabled.erase(std::remove_if(enabled.begin(), enabled.end(),
                                    [name](const char* e) { return std::strcmp(e, name) == 0; }),
                     enabled.end());
-    };
-    if (!id_query.presentId) drop(VK_KHR_PRESENT_ID_EXTENSION_NAME);
-    if (!wait_query.presentWait || !id_query.presentId) drop(VK_KHR_PRESENT_WAIT_EXTENSION_NAME);
-    device.extensions_.assign(enabled.begin(), enabled.end());
-  }
+    }
+    return on;
+  };
+  const bool has_id =
+      keep_if(VK_KHR_PRESENT_ID_EXTENSION_NAME, present_id.presentId, &present_id.presentId);
+  const bool has_wait = keep_if(VK_KHR_PRESENT_WAIT_EXTENSION_NAME,
+                                present_wait.presentWait && has_id, &present_wait.presentWait);
+  const bool has_barrier = keep_if(VK_NV_PRESENT_BARRIER_EXTENSION_NAME,
+                                   present_barrier.presentBarrier, &present_barrier.presentBarrier);
+  device.extensions_.assign(enabled.begin(), enabled.end());
+  // The chain of the enabled ones only.
   void* chain = nullptr;
-  if (device.has_extension(VK_KHR_PRESENT_ID_EXTENSION_NAME)) {
-    present_id.presentId = VK_TRUE;
-    present_id.pNext = chain;
-    chain = &present_id;
-  }
-  if (device.has_extension(VK_KHR_PRESENT_WAIT_EXTENSION_NAME)) {
-    present_wait.presentWait = VK_TRUE;
-    present_wait.pNext = chain;
-    chain = &present_wait;
+  for (auto [on, feature] :
+       {std::pair<bool, VkBaseOutStructure*>{has_id,
+                                             reinterpret_cast<VkBaseOutStructure*>(&present_id)},
+        {has_wait, reinterpret_cast<VkBaseOutStructure*>(&present_wait)},
+        {has_barrier, reinterpret_cast<VkBaseOutStructure*>(&present_barrier)}}) {
+    if (!on) continue;
+    feature->pNext = static_cast<VkBaseOutStructure*>(chain);
+    chain = feature;
   }
   VkDeviceCreateInfo info{};
   info.sType = VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO;

@@ -71,7 +71,8 @@ Status DisplaySink::Attach(const VulkanDevice& device) {
   for (size_t i = 0; i < windows_.size(); ++i) {
     const WindowPlacement& p = windows_[i]->placement();
     Result<std::unique_ptr<Swapchain>> chain =
-        Swapchain::Create(device, surfaces_[i].get(), p.width, p.height, options_.outputs[i].mode);
+        Swapchain::Create(device, surfaces_[i].get(), p.width, p.height, options_.outputs[i].mode,
+                          options_.present_barrier);
     if (!chain.ok())
       return Status(chain.status().code(),
                     "output " + std::to_string(i) + ": " + chain.status().message());

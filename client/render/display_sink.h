@@ -56,7 +56,10 @@ struct DisplayOutput {
 
 struct DisplaySinkOptions {
   DisplayBackend backend = DisplayBackend::kX11;
-  DirectDisplayOptions direct;         // kDirect: how the displays are taken
+  DirectDisplayOptions direct;  // kDirect: how the displays are taken
+  // Join the driver's present barrier where it has one (VK_NV_present_barrier;
+  // --swap-barrier asks for it).
+  bool present_barrier = false;
   std::vector<DisplayOutput> outputs;  // one per viewport, in viewport order
   // An acquire that finds no image for this long polls the windows and tries
   // again; after give_up_ms in all it is an error (a display that stopped).

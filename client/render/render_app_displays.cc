@@ -127,6 +127,7 @@ Result<std::unique_ptr<DisplaySink>> OpenDisplaySinkFor(const RenderAppOptions& 
   DisplaySinkOptions d;
   CVBAR_ASSIGN_OR_RETURN(d.backend, ParseDisplayBackend(o.display_backend));
   d.direct = o.direct;
+  d.present_barrier = !o.barrier_group.empty();
   // Without projectors: the two eyes side by side at --width x --height.
   const size_t n = outputs.empty() ? 2 : outputs.size();
   if (o.screens.size() > n)

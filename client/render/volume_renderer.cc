@@ -46,7 +46,8 @@ Result<std::unique_ptr<VolumeRenderer>> VolumeRenderer::WithDevice(const Rendere
   builder.Select(options.device).StorageWriteWithoutFormat(true);
   if (display) {
     builder.Extensions({VK_KHR_SWAPCHAIN_EXTENSION_NAME})
-        .OptionalExtensions({VK_KHR_PRESENT_ID_EXTENSION_NAME, VK_KHR_PRESENT_WAIT_EXTENSION_NAME});
+        .OptionalExtensions({VK_KHR_PRESENT_ID_EXTENSION_NAME, VK_KHR_PRESENT_WAIT_EXTENSION_NAME,
+                             VK_NV_PRESENT_BARRIER_EXTENSION_NAME});
   }
   CVBAR_ASSIGN_OR_RETURN(r->device_, builder.Build());
   if (display) {
