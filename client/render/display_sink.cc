@@ -114,10 +114,11 @@ Status DisplaySink::Acquire(std::vector<ViewportTarget>& targets, std::vector<Vk
       // A window that went away ends the run; a resize rebuilds the
       // swapchain (PollWindows), and the frame loop sees the events later.
       held_events_ = PollWindows();
-      if (held_events_.close_requested || held_events_.lost)
-        return Unavailable(held_events_.why.empty()
-                               ? "output " + std::to_string(v) + ": the window was closed"
-                               : held_events_.why);
+      if (held_events_.lost)
+        return Unavailable(held_events_.why.empty() ? "the display was lost" : held_events_.why);
+      // Closed: not an error; the frame loop ends the run (kCancelled).
+      if (held_events_.close_requested)
+        return Status(StatusCode::kCancelled, "output " + std::to_string(v) + ": window closed");
       if (MonotonicNowNs() > give_up)
         return Unavailable("output " + std::to_string(v) + ": " + index.status().message() +
                            " (gave up after " + std::to_string(options_.give_up_ms) + " ms)");

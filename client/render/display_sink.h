@@ -97,7 +97,8 @@ class DisplaySink final : public OutputSink, public FramePresenter {
   // OutputSink: nothing to write (the renderer presents).
   Status Consume(const StereoFrame&, int, const RgbaImageView&) override { return OkStatus(); }
 
-  // FramePresenter.
+  // FramePresenter. Acquire is kCancelled when a window was closed while it
+  // waited for an image (the frame loop then ends the run cleanly).
   Status FillPresentImages(std::vector<ViewportTarget>& targets) override;
   Status Acquire(std::vector<ViewportTarget>& targets, std::vector<VkSemaphore>* wait,
                  bool* changed) override;

@@ -266,7 +266,14 @@ Result<FrameLoopEnd> RunFrameLoop(const FrameLoopOptions& options, const FrameLo
           return OkStatus();
         };
       }
-      CVBAR_RETURN_IF_ERROR(renderer.RenderFrame(*submit, scene, &tap, late));
+      const Status rendered = renderer.RenderFrame(*submit, scene, &tap, late);
+      // A window closed while the frame waited for its image: a clean end.
+      if (parts.display != nullptr && rendered.code() == StatusCode::kCancelled) {
+        closed = true;
+        frames_done = f;
+        break;
+      }
+      CVBAR_RETURN_IF_ERROR(rendered);
       took = MonotonicNowNs() - f0;
       report->AddRendering(took, renderer.last_gpu_ns());
       if (dropped) {
