@@ -5,6 +5,8 @@
 //
 //   cvbar-x11-shot --display :77 --title "output 0" --out shot.png
 //   cvbar-x11-shot --list              # the top-level windows, one a line
+//   cvbar-x11-shot --title "output 1" --wait 60 --drawn --screen --out screen.png
+//       # the whole screen, once the window shows something other than black
 //
 // Exit 0 with the PNG written (atomically), 1 on a runtime failure (no
 // server, no such window within --wait, unwritable file), one line on
@@ -14,6 +16,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <thread>
@@ -30,7 +33,9 @@ struct ShotOptions {
   std::string display;  // "" = $DISPLAY
   std::string title;    // "" = the root window
   std::string out = "shot.png";
-  double wait_s = 0;  // wait this long for the titled window to appear
+  double wait_s = 0;    // wait this long for the titled window to appear (and be drawn)
+  bool drawn = false;   // wait until the titled window is not all black
+  bool screen = false;  // capture the whole root window once the titled one is there
   bool list = false;
 };
 
@@ -60,6 +65,16 @@ int Run(const ShotOptions& o) {
     }
     if (!w.ok()) return Fail(w.status());
     id = w->id;
+    while (o.drawn) {
+      Result<cv::Mat> shot = CaptureX11Window(o.display, id);
+      if (!shot.ok()) return Fail(shot.status());
+      if (cv::countNonZero(shot->reshape(1)) > 0) break;
+      if (std::chrono::steady_clock::now() >= deadline)
+        return Fail(Unavailable("window '" + w->title + "' stayed black for " +
+                                std::to_string(o.wait_s) + " s"));
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    if (o.screen) id = 0;
   }
   Result<cv::Mat> bgr = CaptureX11Window(o.display, id);
   if (!bgr.ok()) return Fail(bgr.status());
@@ -91,6 +106,8 @@ int main(int argc, char** argv) {
              "(default: the whole root window)")
       .Value("out", &o.out, "FILE.png", "where the PNG goes (default shot.png)")
       .Value("wait", &o.wait_s, "S", "wait up to S seconds for the window to appear (default 0)")
+      .Flag("drawn", &o.drawn, "--title: wait (within --wait) until the window is not all black")
+      .Flag("screen", &o.screen, "--title: save the whole screen once the window is there")
       .Flag("list", &o.list, "list the top-level windows and exit");
   if (std::optional<int> exit = cl.ParseOrExit(argc, argv, nullptr)) return *exit;
   if (!(o.wait_s >= 0 && o.wait_s <= 3600))
