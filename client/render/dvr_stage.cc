@@ -142,10 +142,34 @@ Status DvrStage::SetStepVoxels(double step_voxels) {
 AdaptiveSampling::AdaptiveSampling(const Options& options) : options_(options) {
   CVBAR_CHECK(options.target_fps > 0 && options.slow_frames >= 1 && options.fast_frames >= 1);
   CVBAR_CHECK(options.headroom > 0 && options.headroom < 1);
+  CVBAR_CHECK(options.fixed_share >= 0 && options.fixed_share < 1);
+}
+
+int AdaptiveSampling::LevelFromModel(double seconds) const {
+  // Per ray: a fixed part (set-up, the leap over empty space) and a part
+  // per sample (1 / step); rays fall as 1 / stride^2.
+  auto model = [this](int level) {
+    const Level& l = kLevelTable[level];
+    return (options_.fixed_share + (1 - options_.fixed_share) / l.step) / (l.stride * l.stride);
+  };
+  const double budget = 1.0 / options_.target_fps;
+  const double per_model = seconds / model(level_);
+  for (int l = 0; l < kLevels; ++l) {
+    if (per_model * model(l) <= budget) return l;
+  }
+  return kLevels - 1;
 }
 
 bool AdaptiveSampling::Observe(double frame_seconds) {
+  const bool first =
+      std::all_of(frames_at_level_, frames_at_level_ + kLevels, [](int n) { return n == 0; });
   ++frames_at_level_[level_];
+  if (first && options_.start_from_model) {
+    const int start = LevelFromModel(frame_seconds);
+    const bool changed = start != level_;
+    level_ = start;
+    return changed;
+  }
   const double budget = 1.0 / options_.target_fps;
   if (frame_seconds > budget) {
     fast_ = 0;

@@ -124,7 +124,14 @@ class DvrStage : public RenderStage {
 // upscaled), raise it back when there is room. Levels, finest first, are
 // (step multiplier of the base step, pixel stride):
 //   (1,1) (1.5,1) (2,1) (3,1) (3,2) (3,3) (3,4)
-// A frame's cost is modelled as proportional to 1 / (step * stride^2).
+// A frame's cost is modelled as proportional to 1 / (step * stride^2) for
+// the hysteresis below. No slow start: the first frame's time picks the
+// starting level directly -- the finest whose predicted time fits the
+// budget -- instead of stepping down one level every `slow_frames` frames
+// (start_from_model). That prediction splits each ray's time into a fixed
+// part and a part per sample, (share + (1 - share) / step) / stride^2
+// (ch2better at 2x800x600 here: about 74 ms + 342 ms / step at one ray per
+// pixel, a fixed share of about 0.18).
 // Hysteresis keeps it from flapping: a level goes coarser after
 // `slow_frames` consecutive frames slower than the budget, and finer only
 // after `fast_frames` consecutive frames whose time, scaled to the finer
@@ -139,6 +146,9 @@ class AdaptiveSampling {
     int slow_frames = 2;     // >= 1
     int fast_frames = 8;     // >= 1
     double headroom = 0.8;   // in (0, 1)
+    // The first frame picks the starting level from the cost model.
+    bool start_from_model = true;
+    double fixed_share = 0.18;  // of a ray's time at step 1, in [0, 1)
   };
   struct Level {
     double step;  // multiplier of the base ray step
@@ -158,6 +168,9 @@ class AdaptiveSampling {
   const int* frames_at_level() const { return frames_at_level_; }
 
  private:
+  // The finest level whose predicted time fits the budget, from one frame
+  // of `seconds` at level_ (the coarsest when none does).
+  int LevelFromModel(double seconds) const;
   static double Cost(int level) {
     const Level& l = kLevelTable[level];
     return 1.0 / (l.step * l.stride * l.stride);

@@ -15,7 +15,8 @@ double TimeAt(double fine_s, const AdaptiveSampling& a) {
 }
 
 TEST(AdaptiveSampling, GoesCoarserOnlyAfterConsecutiveSlowFrames) {
-  AdaptiveSampling a({.target_fps = 20, .slow_frames = 2, .fast_frames = 8});
+  AdaptiveSampling a(
+      {.target_fps = 20, .slow_frames = 2, .fast_frames = 8, .start_from_model = false});
   EXPECT_EQ(a.step(), 1.0);
   EXPECT_FALSE(a.Observe(0.06));  // one slow frame: not yet
   EXPECT_FALSE(a.Observe(0.04));  // fast again: the count restarts
@@ -31,6 +32,34 @@ TEST(AdaptiveSampling, GoesCoarserOnlyAfterConsecutiveSlowFrames) {
   EXPECT_EQ(a.stride(), 4);  // saturates at the coarsest level
   EXPECT_EQ(a.level(), AdaptiveSampling::kLevels - 1);
   EXPECT_EQ(a.frames_at_level()[0], 4);
+}
+
+TEST(AdaptiveSampling, TheFirstFramePicksTheStartingLevelFromTheCostModel) {
+  // 0.2 s at step 1: a ray's time is 0.18 + 0.82 / step of it, rays fall as
+  // 1 / stride^2; the budget of 50 ms needs a quarter of that, and the first
+  // level that gives it is (3, 2) (0.453 / 4 = 0.113; (3, 1) is 0.453): there
+  // at once, not after 8 slow frames.
+  AdaptiveSampling a({.target_fps = 20});
+  EXPECT_TRUE(a.Observe(0.2));
+  EXPECT_EQ(a.step(), 3.0);
+  EXPECT_EQ(a.stride(), 2);
+  EXPECT_EQ(a.frames_at_level()[0], 1);
+  // A first frame that fits stays at the finest level.
+  AdaptiveSampling fast({.target_fps = 20});
+  EXPECT_FALSE(fast.Observe(0.04));
+  EXPECT_EQ(fast.level(), 0);
+  // 0.5 s: a tenth is needed, (3, 3) gives 0.050.
+  AdaptiveSampling slower({.target_fps = 20});
+  EXPECT_TRUE(slower.Observe(0.5));
+  EXPECT_EQ(slower.stride(), 3);
+  // 2 s: not even (3, 4) (0.028 for 0.025): the coarsest is the best there is.
+  AdaptiveSampling slow({.target_fps = 20});
+  EXPECT_TRUE(slow.Observe(2.0));
+  EXPECT_EQ(slow.level(), AdaptiveSampling::kLevels - 1);
+  // Off: one level at a time, as the seed's rule.
+  AdaptiveSampling seed({.target_fps = 20, .start_from_model = false});
+  EXPECT_FALSE(seed.Observe(0.2));
+  EXPECT_EQ(seed.level(), 0);
 }
 
 TEST(AdaptiveSampling, SettlesOnTheFinestLevelThatHoldsTheRate) {
