@@ -1,4 +1,4 @@
-// VulkanInstance: the headless Vulkan instance of cvbar-render.
+// VulkanInstance: the Vulkan instance of cvbar-render (headless unless asked).
 //
 // Headless by default: no window-system extension is requested, so the
 // renderer needs no X, Wayland or surface and runs on Mesa lavapipe in a

@@ -4,8 +4,9 @@
 // frame's fence, as a view into the persistently mapped readback buffer:
 // the pixels are valid only during Consume(). Images are RGBA8, row 0 at the
 // top, RGB premultiplied by coverage and composited over the background,
-// alpha = accumulated opacity. PngSink writes files; a swapchain or network
-// sink implements the same interface later.
+// alpha = accumulated opacity. PngSink writes files; the display sink
+// (display_sink.h) is one too, but is handed no pixels: the renderer
+// presents its swapchain images instead of reading them back.
 //
 //   Result<std::unique_ptr<PngSink>> sink = PngSink::Create("out");
 //   // frame 3 -> out/frame_0003_left.png, out/frame_0003_right.png
