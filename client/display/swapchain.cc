@@ -212,27 +212,46 @@ Result<uint32_t> Swapchain::Acquire(uint64_t timeout_ns) {
   return Unavailable("the swapchain stayed out of date after 3 rebuilds");
 }
 
-Status Swapchain::Present(uint32_t index, VkSemaphore wait, uint64_t present_id) {
+Status Swapchain::PresentTogether(const std::vector<Swapchain*>& chains,
+                                  const std::vector<uint32_t>& indices, uint64_t present_id) {
+  CVBAR_CHECK(!chains.empty() && chains.size() == indices.size());
+  const size_t n = chains.size();
+  std::vector<VkSwapchainKHR> handles(n);
+  std::vector<VkSemaphore> waits(n);
+  std::vector<uint64_t> ids(n, present_id);
+  std::vector<VkResult> results(n, VK_SUCCESS);
+  bool with_ids = present_id != 0;
+  for (size_t i = 0; i < n; ++i) {
+    handles[i] = chains[i]->swapchain_.get();
+    waits[i] = chains[i]->rendered(indices[i]);
+    with_ids = with_ids && chains[i]->present_id_;
+  }
   VkPresentIdKHR id{};
   id.sType = VK_STRUCTURE_TYPE_PRESENT_ID_KHR;
-  id.swapchainCount = 1;
-  id.pPresentIds = &present_id;
+  id.swapchainCount = static_cast<uint32_t>(n);
+  id.pPresentIds = ids.data();
   VkPresentInfoKHR info{};
   info.sType = VK_STRUCTURE_TYPE_PRESENT_INFO_KHR;
-  if (present_id_ && present_id != 0) info.pNext = &id;
-  info.waitSemaphoreCount = 1;
-  info.pWaitSemaphores = &wait;
-  info.swapchainCount = 1;
-  const VkSwapchainKHR chain = swapchain_.get();
-  info.pSwapchains = &chain;
-  info.pImageIndices = &index;
-  const VkResult r = vkQueuePresentKHR(device_.queue(), &info);
-  if (r == VK_ERROR_OUT_OF_DATE_KHR || r == VK_SUBOPTIMAL_KHR) {
-    stale_ = true;
-    return OkStatus();
+  if (with_ids) info.pNext = &id;
+  info.waitSemaphoreCount = static_cast<uint32_t>(n);
+  info.pWaitSemaphores = waits.data();
+  info.swapchainCount = static_cast<uint32_t>(n);
+  info.pSwapchains = handles.data();
+  info.pImageIndices = indices.data();
+  info.pResults = results.data();
+  const VkResult r = vkQueuePresentKHR(chains[0]->device_.queue(), &info);
+  for (size_t i = 0; i < n; ++i) {
+    // Out of date or suboptimal: shown or not, rebuilt before the next acquire.
+    if (results[i] == VK_ERROR_OUT_OF_DATE_KHR || results[i] == VK_SUBOPTIMAL_KHR)
+      chains[i]->stale_ = true;
+    else if (results[i] == VK_ERROR_SURFACE_LOST_KHR)
+      return Unavailable("output " + std::to_string(i) + ": the window's surface was lost");
+    else if (results[i] != VK_SUCCESS)
+      CVBAR_VK_RETURN_IF_ERROR(results[i]);
   }
-  if (r == VK_ERROR_SURFACE_LOST_KHR) return Unavailable("the window's surface was lost");
-  CVBAR_VK_RETURN_IF_ERROR(r);
+  if (r != VK_SUCCESS && r != VK_SUBOPTIMAL_KHR && r != VK_ERROR_OUT_OF_DATE_KHR &&
+      r != VK_ERROR_SURFACE_LOST_KHR)
+    CVBAR_VK_RETURN_IF_ERROR(r);
   return OkStatus();
 }
 

@@ -8,7 +8,7 @@
 //
 // Per frame: Acquire() (with a timeout, never an unbounded wait; it signals
 // acquired()), the renderer's submission waits on acquired() and signals
-// rendered(index), then Present(). An out-of-date or suboptimal swapchain
+// rendered(index), then PresentTogether(). An out-of-date or suboptimal swapchain
 // (a resized window) is recreated in place on the next Acquire (generation()
 // grows, so the renderer re-binds the new images); a lost surface is
 // kUnavailable "... surface lost", which the display sink answers by making
@@ -66,16 +66,18 @@ class Swapchain {
   // kUnavailable "no swapchain image within N ms" after it (the caller polls
   // the window and tries again). Recreates an out-of-date swapchain first.
   Result<uint32_t> Acquire(uint64_t timeout_ns);
-  // Queues image `index` for display after `wait` is signalled; present_id 0:
-  // none. Marks the swapchain for recreation when out of date or suboptimal.
-  Status Present(uint32_t index, VkSemaphore wait, uint64_t present_id);
+  // Queues image indices[i] of every chains[i] for display, in one
+  // vkQueuePresentKHR so that outputs driven by one machine flip together,
+  // each after its rendered() semaphore; present_id 0: none (with
+  // VK_KHR_present_id on every chain, each carries it). A chain out of date
+  // or suboptimal is rebuilt before its next acquire; a lost surface is
+  // kUnavailable naming the output (its index in `chains`).
+  static Status PresentTogether(const std::vector<Swapchain*>& chains,
+                                const std::vector<uint32_t>& indices, uint64_t present_id);
   // Blocks until present `id` was shown, or timeout_ns; false on timeout or
   // without VK_KHR_present_wait.
   bool WaitForPresent(uint64_t id, uint64_t timeout_ns) const;
   bool has_present_wait() const { return present_wait_; }
-  bool has_present_id() const { return present_id_; }
-  // The swapchain joined VK_NV_present_barrier.
-  bool in_present_barrier() const { return present_barrier_; }
 
   const std::vector<SwapchainImage>& images() const { return images_; }
   VkSemaphore acquired() const { return acquired_.get(); }

@@ -329,7 +329,6 @@ Result<VulkanDevice> VulkanDeviceBuilder::Build() const {
     VkPhysicalDeviceFeatures supported;
     vkGetPhysicalDeviceFeatures(best, &supported);
     features.shaderStorageImageWriteWithoutFormat = supported.shaderStorageImageWriteWithoutFormat;
-    device.storage_write_without_format_ = supported.shaderStorageImageWriteWithoutFormat;
   }
   const std::vector<std::string> offered = DeviceExtensionNames(best);
   std::vector<const char*> enabled = extensions_;

@@ -49,9 +49,6 @@ class VulkanDevice {
   // True when the device extension `name` was enabled (VulkanDeviceBuilder::
   // Extensions or OptionalExtensions).
   bool has_extension(const char* name) const;
-  // shaderStorageImageWriteWithoutFormat was enabled (it is wherever the
-  // device supports it; StorageWriteWithoutFormat() requires it).
-  bool storage_write_without_format() const { return storage_write_without_format_; }
 
   // Index of a memory type allowed by type_bits that has all of `required`
   // (and, among those, one that also has `preferred` if any does).
@@ -85,7 +82,6 @@ class VulkanDevice {
   VkPhysicalDeviceMemoryProperties memory_{};
   std::string name_;
   std::vector<std::string> extensions_;
-  bool storage_write_without_format_ = false;
 };
 
 // One physical device as cvbar-render --list-devices shows it.

@@ -78,6 +78,8 @@ Status DisplaySink::Attach(const VulkanDevice& device) {
                     "output " + std::to_string(i) + ": " + chain.status().message());
     swapchains_.push_back(std::move(*chain));
   }
+  chains_.clear();
+  for (const auto& chain : swapchains_) chains_.push_back(chain.get());
   generations_.assign(swapchains_.size(), 0);
   acquired_.assign(swapchains_.size(), 0);
   CVBAR_LOG(kInfo, "display", "present times from %s", PresentClockName(clock()));
@@ -144,10 +146,7 @@ Status DisplaySink::Present(const StereoFrame& frame, const std::vector<Viewport
     std::this_thread::sleep_for(
         std::chrono::nanoseconds(std::min<int64_t>(hold - MonotonicNowNs(), 1'000'000)));
   const uint64_t id = ++presents_;
-  for (size_t v = 0; v < swapchains_.size(); ++v) {
-    Status s = swapchains_[v]->Present(acquired_[v], swapchains_[v]->rendered(acquired_[v]), id);
-    if (!s.ok()) return Status(s.code(), "output " + std::to_string(v) + ": " + s.message());
-  }
+  CVBAR_RETURN_IF_ERROR(Swapchain::PresentTogether(chains_, acquired_, id));
   PresentedFrame p;
   p.frame_index = frame.index;
   p.queued_ns = MonotonicNowNs();

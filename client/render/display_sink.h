@@ -138,6 +138,7 @@ class DisplaySink final : public OutputSink, public FramePresenter {
   // After the windows: destroyed before them. Surfaces before swapchains.
   std::vector<VkOwned<VkSurfaceKHR, vkDestroySurfaceKHR>> surfaces_;
   std::vector<std::unique_ptr<Swapchain>> swapchains_;
+  std::vector<Swapchain*> chains_;      // swapchains_, as PresentTogether takes them
   std::vector<uint64_t> generations_;   // swapchain generation the targets hold
   std::vector<uint32_t> acquired_;      // per output, this frame's image
   uint64_t presents_ = 0;               // present ids, from 1

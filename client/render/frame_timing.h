@@ -46,8 +46,6 @@ struct FrameTimes {
   int64_t total() const { return shown_ns - (capture_ns > 0 ? capture_ns : sampled_ns); }
   // The renderer's own part: sample -> shown (what late latching cuts).
   int64_t sample_to_shown() const { return shown_ns - sampled_ns; }
-  // shown - target: how far the display time prediction was off.
-  int64_t prediction_error() const { return shown_ns - target_ns; }
 };
 
 // The recorded frames of a run (the last max_frames) and their statistics.

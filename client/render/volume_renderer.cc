@@ -347,10 +347,7 @@ Status VolumeRenderer::RenderFrame(const StereoFrame& frame, const SceneState& s
   last_gpu_ns_ = times_.output_end_ns - times_.render_start_ns;
   // After the fence, so that the output pass's end is known apart from a
   // present held for its display time.
-  if (presenter_ != nullptr) {
-    CVBAR_RETURN_IF_ERROR(presenter_->Present(frame, targets_));
-    times_.present_ns = MonotonicNowNs();
-  }
+  if (presenter_ != nullptr) CVBAR_RETURN_IF_ERROR(presenter_->Present(frame, targets_));
 
   if (sink == nullptr) return OkStatus();
   if (presenter_ != nullptr) return sink->EndFrame(frame);

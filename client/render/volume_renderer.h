@@ -80,7 +80,6 @@ struct RenderTimes {
   int64_t render_start_ns = 0;  // the render pass submitted
   int64_t render_end_ns = 0;    // its fence signalled
   int64_t output_end_ns = 0;    // the output stages (warp, overlay) done
-  int64_t present_ns = 0;       // the present queued (0: not presented)
 };
 
 struct RendererOptions {

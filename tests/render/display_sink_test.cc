@@ -54,6 +54,17 @@ void ExpectShows(const std::string& name, const cv::Mat& shot, const std::string
                           tolerance));
 }
 
+// Window i, once it shows a steady frame, holds the PNG pngs[i].
+void ExpectWindowsShow(DisplayRun& run, const std::vector<X11TopWindow>& windows,
+                       const std::string& name, const std::vector<std::string>& pngs) {
+  ASSERT_EQ(windows.size(), pngs.size());
+  for (size_t i = 0; i < windows.size(); ++i) {
+    Result<cv::Mat> shot = run.Shot(windows[i]);
+    ASSERT_TRUE(shot.ok()) << shot.status().ToString();
+    ExpectShows(name + std::to_string(i), *shot, pngs[i]);
+  }
+}
+
 void ExpectAt(const X11TopWindow& w, int x, int y, int width, int height) {
   EXPECT_EQ(w.x, x) << w.title;
   EXPECT_EQ(w.y, y) << w.title;
@@ -75,12 +86,8 @@ TEST(DisplaySink, TheEyeWindowsShowThePngSinksFramesAtTheirPlaces) {
   EXPECT_NE((*w)[1].title.find("(right eye)"), std::string::npos) << (*w)[1].title;
   ExpectAt((*w)[0], 30, 40, 160, 120);
   ExpectAt((*w)[1], 190, 40, 160, 120);
-  for (int i = 0; i < 2; ++i) {
-    Result<cv::Mat> shot = run.Shot((*w)[i]);
-    ASSERT_TRUE(shot.ok()) << shot.status().ToString();
-    ExpectShows("eye" + std::to_string(i), *shot,
-                dir.File(i == 0 ? "png/frame_0000_left.png" : "png/frame_0000_right.png"));
-  }
+  ExpectWindowsShow(run, *w, "eye",
+                    {dir.File("png/frame_0000_left.png"), dir.File("png/frame_0000_right.png")});
   EXPECT_EQ(run.Close((*w)[0]), 0) << run.log();
 }
 
@@ -100,12 +107,8 @@ TEST(DisplaySink, EachProjectorWindowShowsItsWarpedFrameAtItsOffset) {
   ExpectAt((*w)[1], 7 + 64, 9, 64, 48);
   EXPECT_NE((*w)[0].title.find("(projector 0, left eye)"), std::string::npos) << (*w)[0].title;
   EXPECT_NE((*w)[1].title.find("(projector 1, right eye)"), std::string::npos) << (*w)[1].title;
-  for (int i = 0; i < 2; ++i) {
-    Result<cv::Mat> shot = run.Shot((*w)[i]);
-    ASSERT_TRUE(shot.ok()) << shot.status().ToString();
-    ExpectShows("projector" + std::to_string(i), *shot,
-                dir.File(i == 0 ? "png/frame_0000_left.png" : "png/frame_0000_p1_right.png"));
-  }
+  ExpectWindowsShow(run, *w, "projector",
+                    {dir.File("png/frame_0000_left.png"), dir.File("png/frame_0000_p1_right.png")});
   EXPECT_EQ(run.Close((*w)[1]), 0) << run.log();
 }
 

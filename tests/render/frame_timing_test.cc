@@ -38,7 +38,6 @@ TEST(FrameTimes, TheStagesAddUpToTheTotal) {
   EXPECT_EQ(t.present(), 14 * kMs);
   EXPECT_EQ(t.total(), 41 * kMs);
   EXPECT_EQ(t.pose_age() + t.submit() + t.render() + t.warp() + t.present(), t.total());
-  EXPECT_EQ(t.prediction_error(), 2 * kMs);
   // Without a capture time the total starts at the sample, pose age 0.
   const FrameTimes s = Frame(1'000 * kMs, 8, 0.5, 17, 1.5, 14, /*capture=*/false);
   EXPECT_EQ(s.pose_age(), 0);
