@@ -11,9 +11,9 @@
 //   shown - capture = pose age + submit + render + warp + present
 // for every frame, and LatencyStats prints each stage's p50 / p99 with the
 // total's:
-//   render: motion-to-photon p50 41.2 ms, p99 52.0 ms over 120 frames (capture -> shown,
-//   x11-present); p50 pose age 8.1, submit 0.1, render 17.0, warp 1.2, present 14.3 ms;
-//   sample -> shown p50 33.1 ms, p99 40.2 ms
+//   render: motion-to-photon p50 22.9 ms, p99 24.1 ms over 300 frames (capture -> shown,
+//   queue-present); p50 pose age 10.4, submit 0.0, render 4.7, warp 0.8, present 7.0 ms;
+//   sample -> shown p50 12.5 ms, p99 17.1 ms
 //
 // VblankClock learns the display's refresh from the shown times (or takes
 // the window system's period) and says when the next vblank after a time
