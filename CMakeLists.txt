@@ -72,6 +72,7 @@ add_subdirectory(server)
 add_subdirectory(shaders)
 add_subdirectory(client)
 add_subdirectory(calib)
+add_subdirectory(server/console)  # over calib: the console calibrates live
 include(CvbarInstall)  # install rules and the Debian packages
 cvbar_write_layer_graph(${CMAKE_BINARY_DIR}/layer_graph.tsv)
 if(CVBAR_BUILD_TESTS)

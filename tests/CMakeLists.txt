@@ -99,6 +99,11 @@ cvbar_add_tests_in(brick LINK_LIBS cvbar_brick cvbar_volume ZLIB::ZLIB)
 cvbar_add_tests_in(calib LINK_LIBS cvbar_calib_app cvbar_calib opencv_calib3d opencv_imgcodecs)
 cvbar_add_tests_in(integration LINK_LIBS cvbar_sources cvbar_trackd opencv_imgcodecs
                    opencv_imgproc)
+# The console's server, desks and API (tests/console); its browser tests
+# are tests/console/browser.
+if(TARGET cvbar_console)
+  cvbar_add_tests_in(console LINK_LIBS cvbar_console cvbar_sim opencv_imgcodecs opencv_imgproc)
+endif()
 add_subdirectory(layers)
 add_subdirectory(install)
 
