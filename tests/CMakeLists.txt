@@ -103,6 +103,7 @@ cvbar_add_tests_in(integration LINK_LIBS cvbar_sources cvbar_trackd opencv_imgco
 # are tests/console/browser.
 if(TARGET cvbar_console)
   cvbar_add_tests_in(console LINK_LIBS cvbar_console cvbar_sim opencv_imgcodecs opencv_imgproc)
+  add_subdirectory(console/browser)
 endif()
 add_subdirectory(layers)
 add_subdirectory(install)
