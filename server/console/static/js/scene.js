@@ -83,7 +83,9 @@ export class Scene {
     this.scene.add(new THREE.AmbientLight(0xffffff, 0.6));
     const sun = new THREE.DirectionalLight(0xffffff, 1.2);
     sun.position.set(1, 2, 3);
-    this.scene.add(sun, new THREE.GridHelper(4, 20, 0x333333, 0x222222));
+    this.floor = new THREE.GridHelper(4, 20, 0x333333, 0x222222);  // moved under the canvas by setInfo
+    this.floor.position.set(0, -0.5, 1);
+    this.scene.add(sun, this.floor);
     this.rig = new THREE.Group();
     this.markers = new THREE.Group();
     this.objects = new Map();  // name -> Object3D
@@ -131,6 +133,7 @@ export class Scene {
       const edge = new THREE.LineSegments(new THREE.EdgesGeometry(plane.geometry),
         new THREE.LineBasicMaterial({ color: 0x90a4ae }));
       this.rig.add(plane, edge);
+      this.floor.position.set(0, -c.height_m / 2, 1);
     }
     this.infoObjects = info.objects || [];
   }
