@@ -9,7 +9,7 @@ list(FILTER CVBAR_TRACKD_HEADERS EXCLUDE REGEX "^trackd_cli\\.h$")
 cvbar_add_library(cvbar_trackd
   SRCS ${CVBAR_TRACKD_SRCS}
   HEADERS ${CVBAR_TRACKD_HEADERS}
-  PUBLIC_LINK_LIBS cvbar_sources cvbar_net
+  PUBLIC_LINK_LIBS cvbar_sources cvbar_net cvbar_console
   PRIVATE_LINK_LIBS yaml-cpp)
 # cvbar_trackd_app: cvbar-trackd's options, signals and exit codes (trackd_cli.h).
 cvbar_add_library(cvbar_trackd_app SRCS trackd_cli.cc HEADERS trackd_cli.h

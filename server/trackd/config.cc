@@ -255,6 +255,12 @@ Status ParseRoot(const YAML::Node& root, const std::string& base_dir, DaemonConf
     CVBAR_RETURN_IF_ERROR(ReadOptionFields(n, &c->canvas));
     CVBAR_RETURN_IF_ERROR(n.NoOthers());
   }
+  {
+    YamlFields n(f.Node("console"), "console");
+    CVBAR_RETURN_IF_ERROR(ReadOptionFields(n, &c->console));
+    c->console.root = Resolve(base_dir, c->console.root);
+    CVBAR_RETURN_IF_ERROR(n.NoOthers());
+  }
   CVBAR_RETURN_IF_ERROR(ParseSource(YamlFields(f.Node("source"), "source"), base_dir, &c->source));
   if (f.Has("calibration_canvas_from_camera1")) {
     Rigid3d pose;
@@ -277,6 +283,11 @@ Status CheckConfig(const DaemonConfig& c) {
   CVBAR_RETURN_IF_ERROR(CheckOptionFields("", c));
   CVBAR_RETURN_IF_ERROR(c.network.Check());
   CVBAR_RETURN_IF_ERROR(c.canvas.Check());
+  CVBAR_RETURN_IF_ERROR(c.console.Check());
+  if (c.console.enabled && c.network.token_file.empty() &&
+      ConsoleBindNeedsTokens(c.console.bind_address))
+    return InvalidArgument("console.bind: " + c.console.bind_address +
+                           " is not a loopback address: needs network.token_file");
   CVBAR_RETURN_IF_ERROR(c.source.Check());
   CVBAR_RETURN_IF_ERROR(CheckTrackerOptions(c.tracker));
   for (size_t i = 0; i < c.world.size(); ++i) {

@@ -72,11 +72,29 @@ struct CanvasOptions {
   Status Check() const;  // the ranges: "canvas.width_m: must be in (0, 100) m, not 0"
 };
 
+// The operator console in the browser (server/console): off by default, on
+// its own port, behind network.token_file's tokens. root empty: the pages
+// beside the binary (build/console, or PREFIX/share/cvbar/console).
+struct ConsoleConfig {
+  bool enabled = false;
+  std::string bind_address = "127.0.0.1";
+  int port = 7780;
+  std::string root;
+  double image_rate_hz = 15.0;
+  double state_rate_hz = 20.0;
+  int jpeg_quality = 80;
+  int max_connections = 32;
+  // The ranges, then: bind not empty; a loopback bind unless
+  // network.token_file is set (checked by CheckConfig, which sees both).
+  Status Check() const;
+};
+
 struct DaemonConfig {
   std::string path = "<embedded default>";  // where the config came from
   std::string name = "cvbar-trackd";
   NetworkOptions network;
   CanvasOptions canvas;
+  ConsoleConfig console;
   SourceConfig source;
   // Camera rig calibration file: a cvbar rig file (server/vision/camera.h)
   // or an OpenCV stereo file (cvbar-calib stereo's stereo.yml, told apart by
@@ -107,6 +125,8 @@ const std::vector<OptionField<NetworkOptions>>& OptionFieldsOf();
 template <>
 const std::vector<OptionField<CanvasOptions>>& OptionFieldsOf();
 template <>
+const std::vector<OptionField<ConsoleConfig>>& OptionFieldsOf();
+template <>
 const std::vector<OptionField<DaemonConfig>>& OptionFieldsOf();
 
 // Calls fn(config path, section) for every section of c with an option
@@ -121,6 +141,7 @@ Status ForEachConfigSection(Config& c, Fn fn) {
   static_assert(std::is_same_v<std::remove_const_t<Config>, DaemonConfig>);
   CVBAR_RETURN_IF_ERROR(fn("network", c.network));
   CVBAR_RETURN_IF_ERROR(fn("canvas", c.canvas));
+  CVBAR_RETURN_IF_ERROR(fn("console", c.console));
   CVBAR_RETURN_IF_ERROR(fn("source", c.source));
   CVBAR_RETURN_IF_ERROR(fn("source.synthetic", c.source.synthetic));
   CVBAR_RETURN_IF_ERROR(fn("source.v4l2", c.source.v4l2));
@@ -150,6 +171,9 @@ Result<DaemonConfig> ParseConfig(const std::string& yaml, const std::string& whe
 // without the file's name ("network.port: must be in [0, 65535], not
 // 70000"); ParseConfig prefixes it, ApplyConfigSettings too.
 Status CheckConfig(const DaemonConfig& config);
+// True for an address other than loopback (127.0.0.0/8, ::1): the console
+// may be bound there only behind network.token_file.
+bool ConsoleBindNeedsTokens(const std::string& bind);
 // The rig of config.calibration (above). Errors name the config or the
 // calibration file and the key: "stereo.yml: K1: expected a 3x3 matrix".
 Result<Rig> LoadCalibrationRig(const DaemonConfig& config);

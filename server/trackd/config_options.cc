@@ -93,6 +93,34 @@ const std::vector<OptionField<CanvasOptions>>& OptionFieldsOf() {
 }
 
 template <>
+const std::vector<OptionField<ConsoleConfig>>& OptionFieldsOf() {
+  using O = ConsoleConfig;
+  static const std::vector<OptionField<O>> f = {
+      {"enabled", &O::enabled, kBool, kFileOnly,
+       "serve the operator console in the browser (--console)"},
+      {"bind", &O::bind_address, kText, kFileOnly,
+       "the console's listening address (not empty; other than loopback only with "
+       "network.token_file)"},
+      {"port", &O::port, {0, 65535, ""}, kFileOnly, "the console's HTTP port (0: any free port)"},
+      {"root", &O::root, kText, kFileOnly,
+       "folder of the console's pages (empty: build/console beside the binary, or "
+       "PREFIX/share/cvbar/console)"},
+      // opentrack caps its preview at 15/s to save CPU; a camera runs at 60.
+      {"image_rate_hz", &O::image_rate_hz, {0.5, 60, "Hz"}, kFileOnly,
+       "JPEG images a second per camera view, at most, and only while a browser watches"},
+      // Plots and the 3D view; faster than a screen refreshes buys nothing.
+      {"state_rate_hz", &O::state_rate_hz, {1, 60, "Hz"}, kFileOnly,
+       "state messages (poses, markers, figures) a second per browser, at most"},
+      {"jpeg_quality", &O::jpeg_quality, {10, 100, ""}, kFileOnly, "JPEG quality of camera views"},
+      // Each connection may hold a request and a WebSocket queue
+      // (server/console/http_server.h states the bound).
+      {"max_connections", &O::max_connections, {1, 256, "connections"}, kFileOnly,
+       "HTTP and WebSocket connections at once"},
+  };
+  return f;
+}
+
+template <>
 const std::vector<OptionField<DaemonConfig>>& OptionFieldsOf() {
   using O = DaemonConfig;
   static const std::vector<OptionField<O>> f = {
@@ -142,6 +170,13 @@ PoseServer::Options NetworkOptions::ServerOptions() const {
 }
 
 Status CanvasOptions::Check() const { return CheckOptionFields("canvas", *this); }
+
+Status ConsoleConfig::Check() const {
+  if (bind_address.empty()) return InvalidArgument("console.bind: must not be empty");
+  return CheckOptionFields("console", *this);
+}
+
+bool ConsoleBindNeedsTokens(const std::string& bind) { return !IsLoopbackAddress(bind); }
 
 std::string ConfigTableMarkdown() {
   const DaemonConfig d = DefaultConfig();

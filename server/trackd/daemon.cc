@@ -10,6 +10,7 @@
 #include "server/base/log.h"
 #include "server/net/pose_server.h"
 #include "server/sources/pose_generator.h"
+#include "server/trackd/console_sink.h"
 #include "server/trackd/health_sink.h"
 #include "server/trackd/parameters.h"
 #include "server/trackd/pose_dump_sink.h"
@@ -98,6 +99,11 @@ Status Daemon::StartSinks() {
   tracker_fanout_.push_back(store_.get());
   tracker_sinks_.push_back(std::make_unique<WorldSink>(&world_));
   if (server_) tracker_sinks_.push_back(std::make_unique<PublishSink>(server_.get(), &world_));
+  if (config_.console.enabled && !run_.offline) {  // the operator console (server/console)
+    CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<ConsoleSink> console,
+                           ConsoleSink::Create(config_, rig_, *source_, this));
+    tracker_sinks_.push_back(std::move(console));
+  }
   if (!run_.dump_poses.empty()) {
     CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<PoseDumpSink> dump,
                            PoseDumpSink::Create(run_.dump_poses));
@@ -181,7 +187,8 @@ Status Daemon::Loop() {
     poses.t_publish_ns = MonotonicNowNs();
     for (FrameSetSink* sink : frame_fanout_) CVBAR_RETURN_IF_ERROR(sink->Push(*set));
     static const TrackerStats kNoPipeline;  // source.kind poses
-    const TrackerOutput out{*set, poses, tracker_ ? tracker_->stats() : kNoPipeline};
+    const TrackerOutput out{*set, poses, tracker_ ? tracker_->stats() : kNoPipeline,
+                            tracker_.get()};
     for (TrackerSink* sink : tracker_fanout_) CVBAR_RETURN_IF_ERROR(sink->Push(out));
     if (run_.max_frames > 0 && static_cast<int64_t>(++frames) >= run_.max_frames) break;
   }

@@ -38,6 +38,9 @@ struct TrackerOutput {
   const FrameSet& frames;
   const PoseFrame& poses;     // t_publish_ns is set: the time it is handed out
   const TrackerStats& stats;  // per-stage cost of this frame set
+  // The tracker that made them (its blobs, masks and triangulated markers,
+  // for the console); null for source.kind poses.
+  const Tracker* tracker = nullptr;
 };
 
 class FrameSetSink {

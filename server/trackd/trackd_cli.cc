@@ -29,6 +29,7 @@ int TrackdMain(int argc, char** argv) {
   struct {
     std::string config_path, bind, replay, token_file;
     std::optional<int> port;
+    std::optional<int> console_port;
     std::optional<double> stats_interval_s;
     std::vector<std::string> settings;  // --set KEY=VALUE, in order
     bool print_config = false;
@@ -65,6 +66,9 @@ int TrackdMain(int argc, char** argv) {
       .Value("port", &flags.port, "N", "TCP port (default 7700; 0: any free port)")
       .Value("token-file", &flags.token_file, "FILE",
              "access tokens (network.token_file; needed with a non-loopback --bind)")
+      .Value("console", &flags.console_port, "PORT",
+             "serve the operator console in the browser on this port\n"
+             "(console.enabled, console.port; 0: any free port)")
       .Flag("offline", &run.offline,
             "no server: run the pipeline as fast as possible until\nthe source ends")
       .Value("dump-poses", &run.dump_poses, "OUT.jsonl",
@@ -98,6 +102,12 @@ int TrackdMain(int argc, char** argv) {
   if (flags.port) config->network.port = *flags.port;
   if (!flags.token_file.empty()) config->network.token_file = flags.token_file;
   if (flags.stats_interval_s) config->stats_interval_s = *flags.stats_interval_s;
+  if (flags.console_port) {
+    config->console.enabled = true;
+    config->console.port = *flags.console_port;
+    if (Status c = config->console.Check(); !c.ok())
+      return cl.UsageError(InvalidArgument("--console: " + c.message()));
+  }
   if (!flags.replay.empty()) {
     config->source = SourceConfig{};
     config->source.kind = "recording";

@@ -98,6 +98,10 @@ class ColourFilter {
   void UpdateIllumination(const cv::Mat& bgr);
   // Forgets the illumination estimate (gains back to 1 until the next update).
   void ResetIllumination();
+  // Uses these gains instead of an estimate of its own (a viewer classifying
+  // another filter's frames under that filter's gains; they hold until the
+  // next UpdateIllumination or ResetIllumination).
+  void SetGains(const IlluminationGains& gains) { gains_ = gains; }
   // Writes labels (CV_8UC1, bgr's size, allocated by the caller) inside each
   // roi: 0 = no marker, k + 1 = markers()[k]; pixels outside the rois are left
   // as they were. Rois are clipped to the image; overlapping rois are merely

@@ -134,6 +134,7 @@ Result<std::unique_ptr<Tracker>> Tracker::Create(const TrackerOptions& options, 
     t->P_.push_back(cam.ProjectionMatrix());
   }
   t->hints_.resize(rig.cameras.size());
+  t->blobs_.resize(rig.cameras.size());
   t->stats_.camera_missing_frames.assign(rig.cameras.size(), 0);
   t->stats_.camera_bad_size_frames.assign(rig.cameras.size(), 0);
   CVBAR_ASSIGN_OR_RETURN(CorrespondenceMatcher matcher,
@@ -195,6 +196,7 @@ PoseFrame Tracker::Process(const FrameSet& frames) {
   observations_.clear();
   const size_t n = std::min(frames.frames.size(), rig_.cameras.size());
   for (size_t c = 0; c < rig_.cameras.size(); ++c) {
+    blobs_[c].clear();
     if (c >= n || !frames.frames[c].ok()) {
       ++stats_.camera_missing_frames[c];
       continue;
@@ -215,12 +217,12 @@ PoseFrame Tracker::Process(const FrameSet& frames) {
       }
       continue;
     }
-    front_ends_[c].Process(frames.frames[c].image, hints_[c], &blobs_);
+    front_ends_[c].Process(frames.frames[c].image, hints_[c], &blobs_[c]);
     const FrontEndTimings& ft = front_ends_[c].timings();
     stats_.motion_ms += ft.motion_ms;
     stats_.colour_ms += ft.colour_ms;
     stats_.blob_ms += ft.blob_ms;
-    for (const Blob& b : blobs_) {
+    for (const Blob& b : blobs_[c]) {
       observations_.push_back(
           {static_cast<int>(c), b.marker, rig_.cameras[c].UndistortPixel(b.centroid), b.area});
     }

@@ -116,6 +116,11 @@ class Tracker {
   // The triangulated markers of the last frame (colour class + point), for
   // reconstruction debugging.
   const std::vector<MarkerCandidate>& candidates() const { return candidates_; }
+  // The last frame's blobs of one camera (raw, distorted centroids; empty
+  // when it delivered nothing), for the console's camera views.
+  const std::vector<Blob>& blobs(int camera) const { return blobs_[camera]; }
+  // One camera's image front end (its motion mask, its grey-world gains).
+  const CameraFrontEnd& front_end(int camera) const { return front_ends_[camera]; }
   // The colour classes (markers sharing a colour share a class).
   const std::vector<MarkerColour>& colours() const { return colours_; }
   const TrackerOptions& options() const { return options_; }
@@ -138,7 +143,7 @@ class Tracker {
   std::vector<std::vector<Eigen::Vector2d>> hints_;  // per camera
   TrackerStats stats_;
   // Scratch reused every frame.
-  std::vector<Blob> blobs_;
+  std::vector<std::vector<Blob>> blobs_;  // per camera
   std::vector<BlobObservation> observations_;
   std::vector<MarkerCandidate> candidates_;
   std::vector<Matrix34d> view_P_;
