@@ -33,6 +33,15 @@ function drawTile(camera) {
     ctx.strokeStyle = '#fdd835';
     ctx.lineWidth = 2;
     for (const l of tile.lines) {
+      // The curve under the camera's distortion where the daemon gives it,
+      // else the straight line of the ideal pinhole.
+      const pts = Array.isArray(l.points) ? l.points.filter((p) => Array.isArray(p) && p.length >= 2) : [];
+      if (pts.length >= 2) {
+        ctx.beginPath();
+        pts.forEach((p, i) => (i ? ctx.lineTo(p[0], p[1]) : ctx.moveTo(p[0], p[1])));
+        ctx.stroke();
+        continue;
+      }
       const seg = clipLine(l.a, l.b, l.c, ctx.canvas.width, ctx.canvas.height);
       if (!seg) continue;
       ctx.beginPath();
