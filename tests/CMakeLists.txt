@@ -103,6 +103,11 @@ cvbar_add_tests_in(integration LINK_LIBS cvbar_sources cvbar_trackd opencv_imgco
 # are tests/console/browser.
 if(TARGET cvbar_console)
   cvbar_add_tests_in(console LINK_LIBS cvbar_console cvbar_sim opencv_imgcodecs opencv_imgproc)
+  # cvbar-console-load: WebSocket clients watching every camera, for
+  # scripts/bench's console figures (a test tool in build/bin, like cvbar-x11-shot).
+  add_executable(cvbar-console-load console/console_load_main.cc)
+  target_link_libraries(cvbar-console-load PRIVATE cvbar_warnings cvbar_test_headers Boost::headers
+                        Threads::Threads)
 endif()
 add_subdirectory(layers)
 add_subdirectory(install)
