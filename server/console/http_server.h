@@ -120,16 +120,16 @@ struct ConsoleServerOptions {
 };
 
 struct ConsoleServerStats {
-  uint64_t connections = 0;      // open sockets now
-  uint64_t ws_clients = 0;       // open WebSockets now
-  uint64_t requests = 0;         // HTTP requests answered
-  uint64_t refused = 0;          // over max_connections
-  uint64_t bad_requests = 0;     // 400, 413, 431
-  uint64_t timed_out = 0;        // 408 and idle closes
-  uint64_t auth_failures = 0;    // 401
-  uint64_t forbidden = 0;        // 403
-  uint64_t ws_dropped = 0;       // WebSocket clients dropped for not reading
-  uint64_t ws_replaced = 0;      // queued messages replaced by a newer one of their key
+  uint64_t connections = 0;    // open sockets now
+  uint64_t ws_clients = 0;     // open WebSockets now
+  uint64_t requests = 0;       // HTTP requests answered
+  uint64_t refused = 0;        // over max_connections
+  uint64_t bad_requests = 0;   // 400, 413, 431
+  uint64_t timed_out = 0;      // 408 and idle closes
+  uint64_t auth_failures = 0;  // 401
+  uint64_t forbidden = 0;      // 403
+  uint64_t ws_dropped = 0;     // WebSocket clients dropped for not reading
+  uint64_t ws_replaced = 0;    // queued messages replaced by a newer one of their key
   uint64_t bytes_sent = 0;
 };
 
