@@ -28,8 +28,9 @@ Status CanvasCommandOptions::Check() const {
   return OkStatus();
 }
 
-Result<CanvasCalibration> RunCanvasCalibration(
-    const CanvasCommandOptions& o, const std::function<void(const std::string&)>& progress) {
+Result<CanvasRun> CalibrateCanvas(const CanvasCommandOptions& o,
+                                  const std::function<void(const std::string&)>& progress,
+                                  const CanvasStepFn& step) {
   auto say = [&](const std::string& s) {
     if (progress) progress(s);
   };
@@ -37,9 +38,17 @@ Result<CanvasCalibration> RunCanvasCalibration(
   set.width = o.projector_size.width;
   set.height = o.projector_size.height;
   CVBAR_RETURN_IF_ERROR(set.Check());
+  const int pattern_count = static_cast<int>(set.Names().size());
+  const int steps = (o.simulate ? o.projectors * pattern_count : 0) + 3 * o.projectors;
+  int done = 0;
+  auto stepped = [&](const char* stage) {
+    ++done;
+    return !step || step(done, steps, stage);
+  };
+  const Status cancelled(StatusCode::kCancelled, "canvas: cancelled");
   if (!o.patterns_out.empty()) {
     CVBAR_RETURN_IF_ERROR(WritePatterns(set, o.patterns_out));
-    say("wrote " + std::to_string(set.Names().size()) + " patterns to " + o.patterns_out);
+    say("wrote " + std::to_string(pattern_count) + " patterns to " + o.patterns_out);
   }
   std::string camera_path = o.camera, camera_name = o.camera_name;
   if (o.simulate) {
@@ -65,6 +74,7 @@ Result<CanvasCalibration> RunCanvasCalibration(
             (std::filesystem::path(o.captures) / CaptureName(p, names[k])).string();
         if (!cv::imwrite(path, rig.Render(p, images[k], 1000 * p + k + 1)))
           return Unavailable(path + ": cannot write the capture");
+        if (!stepped("patterns")) return cancelled;
       }
     }
     if (camera_path.empty()) {
@@ -88,29 +98,45 @@ Result<CanvasCalibration> RunCanvasCalibration(
     }
   if (camera == nullptr)
     return InvalidArgument(camera_path + ": no camera named '" + camera_name + "'");
+  CanvasRun run;
+  run.camera = *camera;
   std::vector<DecodedProjector> decoded;
   std::vector<cv::Size> sizes;
-  cv::Mat first_white;
   for (int p = 0; p < o.projectors; ++p) {
     say("decoding projector " + std::to_string(p));
     Result<std::vector<cv::Mat>> caps =
         LoadCaptures(o.captures, p, set, cv::Size(camera->width, camera->height));
     if (!caps.ok()) return caps.status();
-    if (first_white.empty())
-      first_white = (*caps)[0].clone();
+    if (run.camera_image.empty())
+      run.camera_image = (*caps)[0].clone();
     else
-      first_white = cv::max(first_white, (*caps)[0]);
+      run.camera_image = cv::max(run.camera_image, (*caps)[0]);
     decoded.push_back(DecodePatterns(*caps, set));
     sizes.push_back(o.projector_size);
+    if (!stepped("decoding")) return cancelled;
   }
-  Result<CanvasCalibration> c =
-      ComputeCanvasCalibration(*camera, decoded, sizes, o.canvas, progress);
+  const int decoded_steps = done;
+  Result<CanvasCalibration> c = ComputeCanvasCalibration(
+      *camera, decoded, sizes, o.canvas, progress, [&](int k, int, const char* stage) {
+        done = decoded_steps + k;
+        return !step || step(done, steps, stage);
+      });
   if (!c.ok()) return c.status();
+  run.calibration = std::move(*c);
+  return run;
+}
+
+Result<CanvasCalibration> RunCanvasCalibration(
+    const CanvasCommandOptions& o, const std::function<void(const std::string&)>& progress,
+    const CanvasStepFn& step) {
+  Result<CanvasRun> run = CalibrateCanvas(o, progress, step);
+  if (!run.ok()) return run.status();
   if (!o.report.empty())
-    CVBAR_RETURN_IF_ERROR(WriteCanvasReport(*c, *camera, first_white, o.report));
-  say("writing " + o.out);
-  CVBAR_RETURN_IF_ERROR(WriteCanvasCalibration(*c, o.out));
-  return c;
+    CVBAR_RETURN_IF_ERROR(
+        WriteCanvasReport(run->calibration, run->camera, run->camera_image, o.report));
+  if (progress) progress("writing " + o.out);
+  CVBAR_RETURN_IF_ERROR(WriteCanvasCalibration(run->calibration, o.out));
+  return std::move(run->calibration);
 }
 
 }  // namespace cvbar

@@ -48,6 +48,12 @@ struct CanvasOptions {
   Status Check() const;
 };
 
+// Progress in steps, for a progress bar: called after each finished step
+// with step in [1, steps] and its stage, "patterns" (one simulated capture
+// rendered), "decoding", "fitting" or "maps" (one projector each); returning
+// false stops the run there with kCancelled. Empty: no calls, no change.
+using CanvasStepFn = std::function<bool(int step, int steps, const char* stage)>;
+
 // Largest axis-aligned all-nonzero rectangle of a CV_8U mask (histogram
 // stack, O(rows x cols)); empty when none.
 cv::Rect MaxRectangle(const cv::Mat& mask);
@@ -55,16 +61,26 @@ cv::Rect MaxRectangle(const cv::Mat& mask);
 // The maps and usable area from the decoded captures of every projector.
 // camera: world = canvas frame. sizes[i]: projector i's (width, height).
 // kInvalidArgument when options fail Check(); kFailedPrecondition when no
-// area is covered by all projectors.
+// area is covered by all projectors. step counts 2 x projectors steps
+// ("fitting", then "maps", per projector).
 Result<CanvasCalibration> ComputeCanvasCalibration(
     const CameraModel& camera, const std::vector<DecodedProjector>& decoded,
     const std::vector<cv::Size>& sizes, const CanvasOptions& options,
-    const std::function<void(const std::string&)>& progress = {});
+    const std::function<void(const std::string&)>& progress = {}, const CanvasStepFn& step = {});
 
 // The report PNG: the usable area over the camera image, each projector's
 // canvas_to_projector field (u red, v green, invalid dark) and valid mask.
 Status WriteCanvasReport(const CanvasCalibration& c, const CameraModel& camera,
                          const cv::Mat& camera_image, const std::string& path);
+// The report's pieces (also the console's canvas desk images), CV_8UC3 BGR:
+// the usable rectangle's outline and figures over camera_image (grey or BGR;
+// empty: dark), camera-sized;
+cv::Mat DrawCanvasUsable(const CanvasCalibration& c, const CameraModel& camera,
+                         const cv::Mat& camera_image);
+// one projector's canvas -> projector map minus the map's best-fit
+// homography, grid-sized (hue: direction, brightness: length up to
+// *max_px, the largest; black: invalid cells, or all when no fit).
+cv::Mat DrawCanvasDisplacement(const ProjectorCalibration& p, double* max_px);
 
 // The whole command.
 struct CanvasCommandOptions {
@@ -84,11 +100,27 @@ struct CanvasCommandOptions {
   cv::Size sim_camera_size{1280, 960};
   Status Check() const;
 };
-// Patterns (if patterns_out), simulation (if simulate), decoding, maps,
-// report, then the file; progress gets one line per long step. Fails with
-// one line naming the file or option; writes no canvas file then.
+// What a run computes before it writes anything: the calibration, the
+// camera that filmed the captures, and its image of every projector's white
+// (the per-pixel maximum: the report's background).
+struct CanvasRun {
+  CanvasCalibration calibration;
+  CameraModel camera;
+  cv::Mat camera_image;
+};
+// Patterns (if patterns_out), simulation (if simulate), decoding and maps:
+// the run without the report and the file (out and report unused). step
+// counts projectors x patterns "patterns" steps when simulating, then
+// 3 x projectors ("decoding", "fitting", "maps"). Fails with one line naming
+// the file or option.
+Result<CanvasRun> CalibrateCanvas(const CanvasCommandOptions& options,
+                                  const std::function<void(const std::string&)>& progress = {},
+                                  const CanvasStepFn& step = {});
+// CalibrateCanvas, the report, then the file; progress gets one line per
+// long step. Fails with one line naming the file or option; writes no canvas
+// file then.
 Result<CanvasCalibration> RunCanvasCalibration(
     const CanvasCommandOptions& options,
-    const std::function<void(const std::string&)>& progress = {});
+    const std::function<void(const std::string&)>& progress = {}, const CanvasStepFn& step = {});
 
 }  // namespace cvbar

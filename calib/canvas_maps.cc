@@ -216,12 +216,19 @@ Status CanvasOptions::Check() const {
 Result<CanvasCalibration> ComputeCanvasCalibration(
     const CameraModel& camera, const std::vector<DecodedProjector>& decoded,
     const std::vector<cv::Size>& sizes, const CanvasOptions& options,
-    const std::function<void(const std::string&)>& progress) {
+    const std::function<void(const std::string&)>& progress, const CanvasStepFn& step) {
   CVBAR_CHECK(decoded.size() == sizes.size() && !decoded.empty());
   CVBAR_RETURN_IF_ERROR(options.Check());
   auto say = [&](const std::string& s) {
     if (progress) progress(s);
   };
+  const int steps = 2 * static_cast<int>(decoded.size());
+  int done = 0;
+  auto stepped = [&](const char* stage) {
+    ++done;
+    return !step || step(done, steps, stage);
+  };
+  const Status cancelled(StatusCode::kCancelled, "canvas: cancelled");
   const Eigen::Vector3d origin = camera.CentreInWorld();
   auto plane_point = [&](double u, double v, Eigen::Vector2d* out) {
     const Eigen::Vector3d d = RayInWorld(camera, {u, v});
@@ -318,6 +325,7 @@ Result<CanvasCalibration> ComputeCanvasCalibration(
     say("fitting projector " + std::to_string(i) + " over the canvas");
     grids.push_back(FitGrid(decoded[i], sizes[i], g, cell_in_camera, options));
     all &= grids.back().covered;
+    if (!stepped("fitting")) return cancelled;
   }
   const cv::Rect rect = MaxRectangle(all);
   if (rect.area() == 0) return FailedPrecondition("canvas: no area is lit by every projector");
@@ -337,6 +345,7 @@ Result<CanvasCalibration> ComputeCanvasCalibration(
     p.canvas_valid = grids[i].covered(rect).clone();
     InvertGrid(g, grids[i].uv, sizes[i], &p.projector_to_canvas, &p.projector_valid);
     out.projectors.push_back(std::move(p));
+    if (!stepped("maps")) return cancelled;
   }
   return out;
 }

@@ -346,5 +346,50 @@ TEST(CanvasCli, SimulatedRunWritesALoadableFileAndBadCapturesFailInOneLine) {
   EXPECT_EQ(r.out, "cvbar-calib: --camera: required with real captures (see --help)\n");
 }
 
+TEST(CalibrateCanvas, StepsCountUpToTheTotalInStageOrderAndFalseCancels) {
+  TempDir d;
+  CanvasCommandOptions o;
+  o.simulate = true;
+  o.captures = d / "caps";
+  o.projector_size = cv::Size(256, 192);
+  o.sim_camera_size = cv::Size(480, 360);
+  PatternSet set;
+  set.width = 256;
+  set.height = 192;
+  const int patterns = static_cast<int>(set.Names().size());
+  std::vector<int> seen;
+  std::vector<std::string> stages;
+  Result<CanvasRun> r = CalibrateCanvas(o, {}, [&](int step, int steps, const char* stage) {
+    EXPECT_EQ(steps, 2 * patterns + 3 * 2);
+    seen.push_back(step);
+    if (stages.empty() || stages.back() != stage) stages.push_back(stage);
+    return true;
+  });
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  ASSERT_EQ(seen.size(), static_cast<size_t>(2 * patterns + 6));
+  for (size_t i = 0; i < seen.size(); ++i) EXPECT_EQ(seen[i], static_cast<int>(i) + 1);
+  EXPECT_EQ(stages, (std::vector<std::string>{"patterns", "decoding", "fitting", "maps"}));
+  EXPECT_EQ(r->calibration.projectors.size(), 2u);
+  EXPECT_EQ(r->camera.width, 480);
+  EXPECT_EQ(r->camera_image.size(), cv::Size(480, 360));
+  // The real-capture path counts 3 steps per projector; false at the
+  // fitting stage stops it there, and RunCanvasCalibration writes no file.
+  o.simulate = false;
+  o.camera = o.captures + "/camera_rig.yaml";
+  o.out = d / "canvas.yml";
+  int calls = 0;
+  Result<CanvasCalibration> c =
+      RunCanvasCalibration(o, {}, [&](int step, int steps, const char* stage) {
+        ++calls;
+        EXPECT_EQ(step, calls);
+        EXPECT_EQ(steps, 6);
+        return std::string(stage) != "fitting";
+      });
+  ASSERT_FALSE(c.ok());
+  EXPECT_EQ(c.status().code(), StatusCode::kCancelled);
+  EXPECT_EQ(calls, 3);
+  EXPECT_FALSE(std::filesystem::exists(o.out));
+}
+
 }  // namespace
 }  // namespace cvbar
