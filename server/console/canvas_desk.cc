@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <limits>
 #include <opencv2/imgcodecs.hpp>
+#include <system_error>
 #include <utility>
 #include <vector>
 
@@ -120,7 +121,14 @@ Status CanvasDesk::Start(CanvasCommandOptions run, const char* source) {
     started_ = finished_ = std::chrono::steady_clock::now();
     outcome_.reset();
   }
-  worker_ = std::thread([this, run = std::move(run)] { Run(run); });
+  try {
+    worker_ = std::thread([this, run = std::move(run)] { Run(run); });
+  } catch (const std::system_error& e) {
+    std::lock_guard lock(mu_);
+    state_ = "failed";
+    error_ = std::string("canvas: cannot start the worker thread: ") + e.what();
+    return Unavailable(error_);
+  }
   return OkStatus();
 }
 
