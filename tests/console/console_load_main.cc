@@ -22,7 +22,8 @@ int main(int argc, char** argv) {
   const int port = std::atoi(argv[1]);
   const int clients = std::atoi(argv[2]);
   const double seconds = std::atof(argv[3]);
-  const std::string auth = argc > 4 && argv[4][0] ? std::string("Bearer ") + argv[4] : "";
+  std::vector<std::pair<std::string, std::string>> auth;
+  if (argc > 4 && argv[4][0]) auth.push_back({"Authorization", std::string("Bearer ") + argv[4]});
   const std::string view = argc > 5 ? argv[5] : "image";
   std::atomic<uint64_t> images{0}, bytes{0}, states{0};
   std::atomic<bool> failed{false};
@@ -30,19 +31,25 @@ int main(int argc, char** argv) {
   std::vector<std::thread> threads;
   for (int c = 0; c < clients; ++c) {
     threads.emplace_back([&] {
-      try {
-        cvbar::test::ConsoleSocket ws(port, auth);
-        ws.Send(R"({"type":"watch","views":[{"camera":0,"view":")" + view +
-                R"(","blobs":true},{"camera":1,"view":")" + view + R"(","blobs":true}]})");
-        while (std::chrono::steady_clock::now() < until) {
-          const cvbar::test::ConsoleMessage m = ws.Read();
-          (m.binary ? images : states) += 1;
-          bytes += m.text.size() + m.jpeg.size();
-        }
-      } catch (const std::exception& e) {
-        std::fprintf(stderr, "cvbar-console-load: %s\n", e.what());
+      cvbar::consoletest::WsClient ws;
+      if (ws.Connect(port, "/ws", auth)) {
+        std::fprintf(stderr, "cvbar-console-load: cannot connect to port %d\n", port);
         failed = true;
+        return;
       }
+      ws.WriteText(R"({"type":"watch","views":[{"camera":0,"view":")" + view +
+                   R"(","blobs":true},{"camera":1,"view":")" + view + R"(","blobs":true}]})");
+      while (std::chrono::steady_clock::now() < until) {
+        std::optional<cvbar::consoletest::WsClient::Message> m = ws.Read(5.0);
+        if (!m) {
+          std::fprintf(stderr, "cvbar-console-load: the console stopped sending\n");
+          failed = true;
+          return;
+        }
+        (m->binary ? images : states) += 1;
+        bytes += m->data.size();
+      }
+      ws.Close();
     });
   }
   for (std::thread& t : threads) t.join();
