@@ -30,6 +30,7 @@ const T = 60000;  // generous: CI has two slow cores shared with other tests
 let passed = 0;
 let failed = 0;
 async function check(name, fn) {
+  if (args.only && !new RegExp(args.only).test(name)) return;  // --only REGEX: a subset, while debugging
   try {
     await fn();
     passed++;
@@ -55,6 +56,19 @@ function watchErrors(page) {
       assert(left.length === 0, left.join(' | '));
     },
   };
+}
+
+// page.waitForFunction, failing with what was awaited and the page's message line.
+async function waitFor(page, what, fn, arg) {
+  try {
+    await page.waitForFunction(fn, arg, { timeout: T });
+  } catch (e) {
+    const message = await page.evaluate(() => {
+      const m = document.getElementById('message');
+      return m ? m.textContent : '';
+    }).catch(() => '');
+    throw new Error(`waiting for ${what}: ${e.message.split('\n')[0]}; the page says '${message}'`);
+  }
 }
 
 const PAGES = ['cameras', 'teach', 'calibration', 'canvas', 'reconstruction'];
@@ -106,16 +120,22 @@ async function withoutDaemon(browser, base) {
   }
 }
 
-async function withDaemon(browser, daemon, run) {
+// A browser context holding the control token's cookie; open(page) loads
+// NAME.html and waits for the daemon's info and first state.
+async function controlContext(browser, daemon, run) {
   const control = await browser.newContext({ viewport: { width: 1400, height: 1000 } });
-  const base = daemon.url;
   const open = async (name, token = run.control) => {
     const page = await control.newPage();
     const w = watchErrors(page);
-    await page.goto(`${base}${name}.html?token=${token}`, { timeout: T });
+    await page.goto(`${daemon.url}${name}.html?token=${token}`, { timeout: T });
     await page.waitForFunction(connected, null, { timeout: T });
     return { page, w };
   };
+  return { control, open };
+}
+
+async function withDaemon(browser, daemon, run) {
+  const { control, open } = await controlContext(browser, daemon, run);
 
   await check('cameras: the image updates and the colour mask view comes', async () => {
     const { page, w } = await open('cameras');
@@ -170,6 +190,24 @@ async function withDaemon(browser, daemon, run) {
     await page.close();
   });
 
+  for (const name of ['calibration', 'canvas', 'index']) {
+    await check(`${name} loads with no console error`, async () => {
+      const { page, w } = await open(name);
+      await page.waitForTimeout(1500);
+      await shot(page, name);
+      w.expectNone();
+      await page.close();
+    });
+  }
+  await control.close();
+}
+
+// The teach checks, on the "static" scenario (a red ball that holds still):
+// on the moving rig the marker leaves the clicked box before the daemon's
+// teach path takes its frame.
+async function withStillDaemon(browser, daemon, run) {
+  const { control, open } = await controlContext(browser, daemon, run);
+
   await check('teach: a click on a marker teaches its colour to the config', async () => {
     const { page, w } = await open('teach');
     await page.waitForFunction(() => (window.cvbar.images['0/image'] || 0) >= 2, null, { timeout: T });
@@ -177,15 +215,15 @@ async function withDaemon(browser, daemon, run) {
     assert(b, 'no marker blob in camera 0');
     const before = markerLine(run.config, b.marker);
     await page.mouse.click(b.x, b.y);
-    await page.waitForFunction(() => !document.getElementById('save').disabled, null, { timeout: T });
+    await waitFor(page, 'the fitted box', () => !document.getElementById('save').disabled);
     assert((await page.textContent('#hue_min')) !== '—', 'no fitted box shown');
-    await page.waitForFunction(() => (window.cvbar.images['0/preview'] || 0) >= 2, null, { timeout: T });
+    await waitFor(page, 'preview images', () => (window.cvbar.images['0/preview'] || 0) >= 2);
     await page.selectOption('#marker', b.marker);
     const answer = page.waitForResponse((r) => r.url().endsWith('/api/teach') && r.request().method() === 'POST',
       { timeout: T });
     await page.click('#save');
     const taught = await (await answer).json();
-    await page.waitForFunction(() => /saved/.test(document.getElementById('message').textContent), null, { timeout: T });
+    await waitFor(page, 'the teach answer on the page', () => /saved/.test(document.getElementById('message').textContent));
     const after = markerLine(run.config, b.marker);
     assert(after !== before, `the config's ${b.marker} did not change: ${after}`);
     const info = await daemon.get('/api/info');
@@ -198,22 +236,13 @@ async function withDaemon(browser, daemon, run) {
     await page.close();
   });
 
-  for (const name of ['calibration', 'canvas', 'index']) {
-    await check(`${name} loads with no console error`, async () => {
-      const { page, w } = await open(name);
-      await page.waitForTimeout(1500);
-      await shot(page, name);
-      w.expectNone();
-      await page.close();
-    });
-  }
   await control.close();
 
   await check('teach: a read token cannot teach (403 shown)', async () => {
     const ctx = await browser.newContext({ viewport: { width: 1400, height: 1000 } });
     const page = await ctx.newPage();
     const w = watchErrors(page);
-    await page.goto(`${base}teach.html?token=${run.read}`, { timeout: T });
+    await page.goto(`${daemon.url}teach.html?token=${run.read}`, { timeout: T });
     await page.waitForFunction(connected, null, { timeout: T });
     await page.waitForFunction(() => (window.cvbar.images['0/image'] || 0) >= 1, null, { timeout: T });
     const b = await markerBlob(page, '#image', 0);
@@ -246,15 +275,17 @@ async function main() {
     if (args.url) {
       await withoutDaemon(browser, args.url.endsWith('/') ? args.url : `${args.url}/`);
     } else {
-      const run = makeRunDir(args.trackd);
-      const daemon = new Daemon(args.trackd, run, args.root);
-      try {
-        await daemon.start(T);
-        await withDaemon(browser, daemon, run);
-        await check('the daemon is still running', async () => assert(daemon.alive(), daemon.tail()));
-      } finally {
-        await daemon.stop();
-        fs.rmSync(run.dir, { recursive: true, force: true });
+      for (const [scenario, checks] of [['default', withDaemon], ['static', withStillDaemon]]) {
+        const run = makeRunDir(args.trackd, scenario);
+        const daemon = new Daemon(args.trackd, run, args.root);
+        try {
+          await daemon.start(T);
+          await checks(browser, daemon, run);
+          await check(`the daemon (${scenario}) is still running`, async () => assert(daemon.alive(), daemon.tail()));
+        } finally {
+          await daemon.stop();
+          fs.rmSync(run.dir, { recursive: true, force: true });
+        }
       }
     }
   } finally {

@@ -8,10 +8,15 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 
-export function makeRunDir(trackd) {
+// The run's folder: the config (the synthetic rig's `scenario` set; it is a
+// config file key, not a --set one) and the token file.
+export function makeRunDir(trackd, scenario = 'default') {
   const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'cvbar-console-browser-'));
   const config = path.join(dir, 'trackd.yaml');
-  fs.writeFileSync(config, execFileSync(trackd, ['--print-config']));
+  const text = execFileSync(trackd, ['--print-config'], { encoding: 'utf8' });
+  const edited = text.replace(/^(\s+scenario:) \S+$/m, `$1 ${scenario}`);
+  if (!edited.includes(`scenario: ${scenario}`)) throw new Error(`no source.synthetic.scenario in the printed config`);
+  fs.writeFileSync(config, edited);
   const control = crypto.randomBytes(18).toString('hex');
   const read = crypto.randomBytes(18).toString('hex');
   const tokens = path.join(dir, 'tokens');
