@@ -1,6 +1,7 @@
-// The synthetic rig's camera renderer: per camera, the scene's spheres and
-// ellipsoids (markers, heads) projected to boxes and ray cast per pixel with
-// shading, the room's cards, lines of sight and the sensor noise tables.
+// The synthetic rig's camera renderer: per camera, the scene's spheres,
+// ellipsoids (markers, heads) and boards projected to boxes and ray cast per
+// pixel with shading, the room's cards, lines of sight and the sensor noise
+// tables.
 // Longer than 400 lines because the primitives, the per-camera scene
 // and the render loop share one set of inlined intersection routines on the
 // hot path.
@@ -56,10 +57,22 @@ struct EllipsoidPrim {
   cv::Rect box;
 };
 
+// A printed chessboard (SyntheticBoard) in one camera's frame. The plane
+// maps board (X, Y) to the camera frame by H = [r1 r2 t], so a ray d (z = 1)
+// meets it at H^-1 d = (X, Y, 1) / s, s its depth.
+struct BoardPrim {
+  Eigen::Matrix3d H_inv;
+  double x0 = 0, y0 = 0, x1 = 0, y1 = 0;                  // the board with its margin, board metres
+  double cx0 = 0, cy0 = 0, cx1 = 0, cy1 = 0, square = 0;  // the checker area
+  double black = 0, white = 0;  // shaded grey of the side the camera sees (back: both)
+  cv::Rect box;
+};
+
 struct Hit {
   double s = 1e30;  // ray parameter (= depth, the ray has z = 1)
-  int kind = 0;     // 0 none, 1 sphere, 2 ellipsoid
+  int kind = 0;     // 0 none, 1 sphere, 2 ellipsoid, 3 board
   int index = -1;
+  double x = 0, y = 0;  // a board's hit, board metres
 };
 
 inline void HitSphere(const SpherePrim& p, const Vec3& d, double dd, int index, Hit* hit) {
@@ -77,6 +90,22 @@ inline void HitEllipsoid(const EllipsoidPrim& e, const Vec3& d, int index, Hit* 
   if (disc < 0) return;
   const double s = (-b - std::sqrt(disc)) / a;
   if (s > 1e-9 && s < hit->s) *hit = Hit{s, 2, index};
+}
+
+inline void HitBoard(const BoardPrim& p, const Vec3& d, int index, Hit* hit) {
+  const Vec3 b = p.H_inv * d;
+  if (!(b.z() * hit->s > 1.0)) return;  // behind the camera, or not nearer (s = 1 / b.z)
+  const double s = 1.0 / b.z(), x = b.x() * s, y = b.y() * s;
+  if (x < p.x0 || x >= p.x1 || y < p.y0 || y >= p.y1) return;
+  *hit = Hit{s, 3, index, x, y};
+}
+
+// The grey of a board hit: a square's, or the margin's white.
+inline double BoardGrey(const BoardPrim& p, const Hit& h) {
+  if (h.x < p.cx0 || h.x >= p.cx1 || h.y < p.cy0 || h.y >= p.cy1) return p.white;
+  const int a = static_cast<int>(std::floor(h.x / p.square)) + 1;
+  const int c = static_cast<int>(std::floor(h.y / p.square)) + 1;
+  return (a + c) % 2 == 0 ? p.black : p.white;
 }
 
 // Exact pixel bounding box (plus a pixel of margin, clipped to the image) of
@@ -167,8 +196,57 @@ struct IllumGains {
 struct CameraScene {
   std::vector<SpherePrim> spheres;
   std::vector<EllipsoidPrim> ellipsoids;
+  std::vector<BoardPrim> boards;
   Vec3 light;  // towards the light, camera frame, unit
 };
+
+// The board as this camera sees it; false when it is edge-on or wholly
+// behind the camera or outside the image.
+bool BuildBoardPrim(const CameraModel& cam, const SyntheticBoard& b,
+                    const Eigen::Isometry3d& camera_from_prop, const Vec3& light, double ambient,
+                    BoardPrim* out) {
+  const BoardSpec& spec = b.spec;
+  const double sq = spec.square_m, m = spec.margin_squares * sq;
+  BoardPrim p;
+  p.square = sq;
+  p.cx0 = -sq, p.cy0 = -sq, p.cx1 = spec.cols * sq, p.cy1 = spec.rows * sq;
+  p.x0 = p.cx0 - m, p.y0 = p.cy0 - m, p.x1 = p.cx1 + m, p.y1 = p.cy1 + m;
+  const Eigen::Matrix3d R = camera_from_prop.linear();
+  Eigen::Matrix3d H;
+  H << R.col(0), R.col(1), camera_from_prop.translation();
+  if (std::abs(H.determinant()) < 1e-12) return false;  // the camera is in its plane
+  p.H_inv = H.inverse();
+  // The printed side faces -z: the camera sees it when it is on that side.
+  const Vec3 normal = R.col(2);
+  const bool front = normal.dot(camera_from_prop.translation()) > 0;
+  const double shade =
+      ambient + (1 - ambient) * std::max(0.0, (front ? -normal : normal).dot(light));
+  p.black = (front ? b.black : b.back) * shade;
+  p.white = (front ? b.white : b.back) * shade;
+  // The box: the outline's corners projected, or the whole image when the
+  // board reaches behind the camera.
+  double u0 = 1e30, v0 = 1e30, u1 = -1e30, v1 = -1e30;
+  int in_front = 0;
+  for (const Eigen::Vector2d& c : {Eigen::Vector2d(p.x0, p.y0), Eigen::Vector2d(p.x1, p.y0),
+                                   Eigen::Vector2d(p.x0, p.y1), Eigen::Vector2d(p.x1, p.y1)}) {
+    const Vec3 q = camera_from_prop * Vec3(c.x(), c.y(), 0.0);
+    if (q.z() <= 1e-6) continue;
+    ++in_front;
+    const Vec3 px = cam.K * (q / q.z());
+    u0 = std::min(u0, px.x()), u1 = std::max(u1, px.x());
+    v0 = std::min(v0, px.y()), v1 = std::max(v1, px.y());
+  }
+  if (in_front == 0) return false;
+  if (in_front < 4) u0 = 0, v0 = 0, u1 = cam.width - 1, v1 = cam.height - 1;
+  const int x0 = std::max(0, static_cast<int>(std::floor(u0 - 1)));
+  const int y0 = std::max(0, static_cast<int>(std::floor(v0 - 1)));
+  const int x1 = std::min(cam.width - 1, static_cast<int>(std::ceil(u1 + 1)));
+  const int y1 = std::min(cam.height - 1, static_cast<int>(std::ceil(v1 + 1)));
+  if (x1 < x0 || y1 < y0) return false;
+  p.box = cv::Rect(x0, y0, x1 - x0 + 1, y1 - y0 + 1);
+  *out = p;
+  return true;
+}
 
 CameraScene BuildCameraScene(const CameraModel& cam, const SyntheticScene& scene,
                              const std::vector<Rigid3d>& world_from_props,
@@ -208,6 +286,11 @@ CameraScene BuildCameraScene(const CameraModel& cam, const SyntheticScene& scene
       if (e.occ > 0 && ProjectedEllipsoidBox(cam.K, e.c, A_inv, cam.width, cam.height, &e.box)) {
         cs.ellipsoids.push_back(e);
       }
+    }
+    for (const SyntheticBoard& b : prop.boards) {
+      BoardPrim bp;
+      if (BuildBoardPrim(cam, b, camera_from_prop, cs.light, opt.ambient, &bp))
+        cs.boards.push_back(bp);
     }
   }
   return cs;
@@ -273,6 +356,8 @@ std::vector<bool> RayCaster::ClearLinesOfSight(const SyntheticScene& scene,
         Hit hit;
         for (size_t e = 0; e < cs.ellipsoids.size(); ++e)
           HitEllipsoid(cs.ellipsoids[e], d, static_cast<int>(e), &hit);
+        for (size_t b = 0; b < cs.boards.size(); ++b)
+          HitBoard(cs.boards[b], d, static_cast<int>(b), &hit);
         for (size_t s = 0; s < cs.spheres.size(); ++s) {
           if (cs.spheres[s].marker != k)
             HitSphere(cs.spheres[s], d, d.squaredNorm(), static_cast<int>(s), &hit);
@@ -323,8 +408,42 @@ void RayCaster::Render(const SyntheticScene& scene, const std::vector<Rigid3d>& 
   bg.copyTo(scratch);
   cv::Mat& img = scratch;
 
-  auto bg_colour = [&bg](int u, int v) {
-    const cv::Vec3b p = bg.at<cv::Vec3b>(v, u);
+  // Boards first, over the room, n x n samples per pixel of their boxes;
+  // what the bodies and markers do not cover then shows this layer (a
+  // board in front of them counts as a miss of theirs).
+  thread_local cv::Mat board_layer;
+  if (!cs.boards.empty()) {
+    const int n = options_.body_supersampling;
+    for (const BoardPrim& bp : cs.boards) {
+      for (int v = bp.box.y; v < bp.box.y + bp.box.height; ++v) {
+        auto* row = img.ptr<cv::Vec3b>(v);
+        for (int u = bp.box.x; u < bp.box.x + bp.box.width; ++u) {
+          const Colour under(row[u][0], row[u][1], row[u][2]);
+          Colour sum = Colour::Zero();
+          int n_hit = 0;
+          for (int sy = 0; sy < n; ++sy) {
+            for (int sx = 0; sx < n; ++sx) {
+              const Vec3 d = ray(u + (sx + 0.5) / n - 0.5, v + (sy + 0.5) / n - 0.5);
+              Hit h;
+              for (size_t b = 0; b < cs.boards.size(); ++b)
+                HitBoard(cs.boards[b], d, static_cast<int>(b), &h);
+              if (h.kind != 3 || &cs.boards[static_cast<size_t>(h.index)] != &bp) continue;
+              sum += Colour::Constant(BoardGrey(bp, h));
+              ++n_hit;
+            }
+          }
+          if (n_hit == 0) continue;
+          sum += under * (n * n - n_hit);
+          sum /= n * n;
+          row[u] = cv::Vec3b(ToByte(sum[0]), ToByte(sum[1]), ToByte(sum[2]));
+        }
+      }
+    }
+    img.copyTo(board_layer);
+  }
+  const cv::Mat& under = cs.boards.empty() ? bg : board_layer;
+  auto bg_colour = [&under](int u, int v) {
+    const cv::Vec3b p = under.at<cv::Vec3b>(v, u);
     return Colour(p[0], p[1], p[2]);
   };
 
@@ -340,6 +459,8 @@ void RayCaster::Render(const SyntheticScene& scene, const std::vector<Rigid3d>& 
           continue;
         HitEllipsoid(cs.ellipsoids[e], d, static_cast<int>(e), hit);
       }
+      for (size_t b = 0; b < cs.boards.size(); ++b)
+        HitBoard(cs.boards[b], d, static_cast<int>(b), hit);
     };
     cv::Rect area = cs.ellipsoids[0].box;
     for (const auto& e : cs.ellipsoids) area |= e.box;
@@ -402,15 +523,18 @@ void RayCaster::Render(const SyntheticScene& scene, const std::vector<Rigid3d>& 
   // Markers: every sample traced against all primitives near the sphere.
   {
     const int n = options_.marker_supersampling;
-    std::vector<int> sph, ell;
+    std::vector<int> sph, ell, brd;
     for (const auto& target : cs.spheres) {
       if (target.box.area() == 0) continue;
       sph.clear();
       ell.clear();
+      brd.clear();
       for (size_t s = 0; s < cs.spheres.size(); ++s)
         if ((cs.spheres[s].box & target.box).area() > 0) sph.push_back(static_cast<int>(s));
       for (size_t e = 0; e < cs.ellipsoids.size(); ++e)
         if ((cs.ellipsoids[e].box & target.box).area() > 0) ell.push_back(static_cast<int>(e));
+      for (size_t b = 0; b < cs.boards.size(); ++b)
+        if ((cs.boards[b].box & target.box).area() > 0) brd.push_back(static_cast<int>(b));
       for (int v = target.box.y; v < target.box.y + target.box.height; ++v) {
         auto* row = img.ptr<cv::Vec3b>(v);
         for (int u = target.box.x; u < target.box.x + target.box.width; ++u) {
@@ -423,6 +547,7 @@ void RayCaster::Render(const SyntheticScene& scene, const std::vector<Rigid3d>& 
               Hit hit;
               for (int s : sph) HitSphere(cs.spheres[static_cast<size_t>(s)], d, dd, s, &hit);
               for (int e : ell) HitEllipsoid(cs.ellipsoids[static_cast<size_t>(e)], d, e, &hit);
+              for (int b : brd) HitBoard(cs.boards[static_cast<size_t>(b)], d, b, &hit);
               if (hit.kind == 1) {
                 sum += ShadeSphere(cs.spheres[static_cast<size_t>(hit.index)], d, hit.s, cs.light,
                                    ambient);

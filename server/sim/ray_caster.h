@@ -5,6 +5,11 @@
 // pixel (u, v) covers [u-0.5, u+0.5] x [v-0.5, v+0.5], the convention of
 // CameraModel::Project. Render() draws, into CV_8UC3 BGR:
 //   1. the background: the camera's static room (server/sim/room.h);
+//   1b. boards: per-pixel ray-plane intersection in the board outline's
+//      projected box, body_supersampling^2 samples per pixel (misses show
+//      the room), the squares' grey albedos shaded flat (one normal);
+//      bodies and markers below are drawn over it where they are nearer,
+//      and their misses and samples hidden by a board show it;
 //   2. bodies: per-pixel ray-ellipsoid intersection; a pixel whose four
 //      neighbours see the same body is shaded from its centre ray, an edge
 //      pixel gets body_supersampling^2 samples (misses show the room);

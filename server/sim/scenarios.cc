@@ -1,7 +1,10 @@
 #include "server/sim/scenarios.h"
 
+#include <Eigen/Geometry>
+#include <cmath>
 #include <numbers>
 
+#include "server/sim/board.h"
 #include "server/sim/pixel_rays.h"
 
 namespace cvbar {
@@ -230,6 +233,85 @@ SyntheticScene EmptyScene() {
   return s;
 }
 
+Result<SyntheticScene> BoardScene(const Rig& rig, const BoardSpec& board, int poses, double move_s,
+                                  double hold_s, uint64_t seed) {
+  auto bad = [](const std::string& why) { return InvalidArgument("scenario board: " + why); };
+  if (rig.cameras.empty()) return bad("needs >= 1 camera");
+  if (board.kind != BoardKind::kChessboard) return bad("only a chessboard renders");
+  if (Status st = board.Check(); !st.ok()) return bad(st.message());
+  if (poses < 1 || poses > 1000) return bad("poses must be in [1, 1000]");
+  if (!(move_s > 0 && move_s <= 60 && hold_s > 0 && hold_s <= 60))
+    return bad("move_s and hold_s must be in (0, 60]");
+  // Candidate poses for camera 0, kept where every other camera sees the
+  // whole outline too (VariedBoardPoses has checked camera 0).
+  const CameraModel& first = rig.cameras[0];
+  const Rigid3d world_from_first = first.camera_from_world.Inverse();
+  const double sq = board.square_m, m = board.margin_squares * sq, edge = 4.0;
+  std::vector<Vec3> outline;
+  for (int k = 0; k <= 8; ++k) {
+    const double f = k / 8.0, x0 = -sq - m, y0 = -sq - m;
+    const double x1 = board.cols * sq + m, y1 = board.rows * sq + m;
+    outline.insert(outline.end(), {{x0 + f * (x1 - x0), y0, 0},
+                                   {x0 + f * (x1 - x0), y1, 0},
+                                   {x0, y0 + f * (y1 - y0), 0},
+                                   {x1, y0 + f * (y1 - y0), 0}});
+  }
+  std::vector<Rigid3d> held;
+  for (uint64_t round = 0; round < 20 && static_cast<int>(held.size()) < poses; ++round) {
+    Result<std::vector<Rigid3d>> candidates =
+        VariedBoardPoses(first, board, 4 * poses, seed + round * 7919);
+    if (!candidates.ok()) return bad(candidates.status().message());
+    for (const Rigid3d& first_from_board : *candidates) {
+      const Rigid3d world_from_board = world_from_first * first_from_board;
+      bool fits = true;
+      for (size_t c = 1; c < rig.cameras.size() && fits; ++c) {
+        const CameraModel& cam = rig.cameras[c];
+        for (const Vec3& p : outline) {
+          Eigen::Vector2d px;
+          if (!cam.Project(world_from_board * p, &px) || px.x() < edge || px.y() < edge ||
+              px.x() > cam.width - 1 - edge || px.y() > cam.height - 1 - edge) {
+            fits = false;
+            break;
+          }
+        }
+      }
+      if (fits && static_cast<int>(held.size()) < poses) held.push_back(world_from_board);
+    }
+  }
+  if (static_cast<int>(held.size()) < poses)
+    return bad("the board fits no view of every camera (" + std::to_string(held.size()) + " of " +
+               std::to_string(poses) + " poses found)");
+  // Moves interpolate the board centre's pose, so that the board turns about
+  // its middle as a hand turns it.
+  const Rigid3d board_from_centre =
+      Rigid3d::Translation(Vec3((board.cols - 1) * sq / 2, (board.rows - 1) * sq / 2, 0));
+  const Rigid3d centre_from_board = board_from_centre.Inverse();
+  const double cycle = move_s + hold_s;
+  Trajectory trajectory = [held, board_from_centre, centre_from_board, move_s,
+                           cycle](double t_s) -> Rigid3d {
+    const size_t n = held.size();
+    const double u = std::fmod(std::max(0.0, t_s), cycle * static_cast<double>(n));
+    const size_t k = std::min(n - 1, static_cast<size_t>(u / cycle));
+    const double w = u - static_cast<double>(k) * cycle;
+    if (w >= move_s) return held[k];
+    const double f = w / move_s, smooth = f * f * (3 - 2 * f);
+    const Rigid3d a = held[(k + n - 1) % n] * board_from_centre, b = held[k] * board_from_centre;
+    const Rigid3d mid(a.rotation.slerp(smooth, b.rotation),
+                      a.translation + smooth * (b.translation - a.translation));
+    return mid * centre_from_board;
+  };
+  SyntheticProp prop;
+  prop.name = "board";
+  prop.world_from_prop = std::move(trajectory);
+  SyntheticBoard printed;
+  printed.spec = board;
+  prop.boards = {printed};
+  SyntheticScene s;
+  s.name = "board";
+  s.props = {prop};
+  return s;
+}
+
 SyntheticScene LinearMarkerScene(double speed_mps, double gap_s) {
   CVBAR_CHECK(speed_mps > 0 && gap_s >= 0);
   const Vec3 line = kLagLineTo - kLagLineFrom;
@@ -280,8 +362,8 @@ SyntheticScene TurningBodyScene(double rate_deg_s) {
 SyntheticScene StillBodyScene() { return TurningBodyScene(0.0); }
 
 std::vector<std::string> SceneNames() {
-  return {"default",   "static",     "bar_same",     "bar_different", "leave_reenter",
-          "occlusion", "distractor", "illumination", "stop",          "empty"};
+  return {"default",    "static",       "bar_same", "bar_different", "leave_reenter", "occlusion",
+          "distractor", "illumination", "stop",     "empty",         "board"};
 }
 
 Result<SyntheticScene> SceneByName(const std::string& name, const Rig& rig) {
@@ -298,6 +380,7 @@ Result<SyntheticScene> SceneByName(const std::string& name, const Rig& rig) {
   if (name == "illumination") return IlluminationScene();
   if (name == "stop") return StopScene();
   if (name == "empty") return EmptyScene();
+  if (name == "board") return BoardScene(rig);
   std::string known;
   for (const auto& n : SceneNames()) known += (known.empty() ? "" : ", ") + n;
   return NotFound("scenario \"" + name + "\": unknown (known: " + known + ")");

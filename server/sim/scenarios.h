@@ -65,6 +65,21 @@ SyntheticScene IlluminationScene(double t_gain_s = 1.0, double gain = 0.7, doubl
 SyntheticScene StopScene(double t_stop_s = 1.0);
 // "empty": the room only.
 SyntheticScene EmptyScene();
+// "board": a calibration board waved in front of the rig, as a person does
+// for `cvbar-calib camera --device` or the console's calibration desk: the
+// prop "board" carries a SyntheticBoard of `board` (default the 9x6
+// chessboard of 25 mm squares, cvbar-calib's default) and goes through
+// `poses` varied poses (VariedBoardPoses of camera 0, seeded, kept where the
+// whole board, margin included, is inside every camera's image by >= 4 px;
+// 0.5-1.5 m from camera 0, tilted up to 40 deg), cycling: pose k is held still
+// during [k T + move_s, (k + 1) T), T = move_s + hold_s, and reached from
+// pose k - 1 (the last one for k = 0) during [k T, k T + move_s) (smooth
+// step of the board centre, slerp of its orientation); the cycle repeats
+// every poses * T seconds. No markers: the tracker finds nothing. Fails
+// (INVALID_ARGUMENT "scenario board: ...") with no camera, a bad board or
+// timing, or when the board fits no view of every camera.
+Result<SyntheticScene> BoardScene(const Rig& rig, const BoardSpec& board = {}, int poses = 24,
+                                  double move_s = 0.6, double hold_s = 0.8, uint64_t seed = 20);
 
 // ---------------------------------------------------------------------------
 // Filter lag and jitter scenes (tests/vision/filter_lag.h measures them): one
@@ -108,7 +123,8 @@ SyntheticScene TurningBodyScene(double rate_deg_s);
 SyntheticScene StillBodyScene();
 
 // The scenario of that name (see above) with its default parameters; the rig
-// is needed by "distractor" (INVALID_ARGUMENT with fewer than 2 cameras).
+// is needed by "distractor" (INVALID_ARGUMENT with fewer than 2 cameras)
+// and "board" (its errors above).
 // NOT_FOUND lists the known names.
 Result<SyntheticScene> SceneByName(const std::string& name, const Rig& rig);
 // Every name SceneByName knows, "default" first.

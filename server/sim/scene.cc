@@ -31,6 +31,16 @@ Status SyntheticScene::Check(int camera_count) const {
       if (!(p.bodies[b].radii_m.minCoeff() > 0))
         return InvalidArgument(where + ".bodies[" + std::to_string(b) + "].radii_m: must be > 0");
     }
+    if (p.boards.size() > 1) return InvalidArgument(where + ".boards: at most one board");
+    for (const SyntheticBoard& b : p.boards) {
+      const std::string bw = where + ".boards[0]";
+      if (b.spec.kind != BoardKind::kChessboard)
+        return InvalidArgument(bw + ".spec: only a chessboard renders");
+      if (Status st = b.spec.Check(); !st.ok())
+        return InvalidArgument(bw + ".spec: " + st.message());
+      for (int g : {b.black, b.white, b.back})
+        if (g < 0 || g > 255) return InvalidArgument(bw + ": grey levels must be in [0, 255]");
+    }
   }
   for (size_t i = 0; i < occluders.size(); ++i) {
     const SyntheticOccluder& o = occluders[i];

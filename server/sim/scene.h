@@ -7,7 +7,9 @@
 //   - markers: coloured balls, a sphere centre in the prop frame, a radius and
 //     a BGR albedo (the colour under full light);
 //   - bodies: ellipsoids (a head, a torso, a stick) with semi-axes along the
-//     prop's axes; they are rendered shaded and hide what is behind them.
+//     prop's axes; they are rendered shaded and hide what is behind them;
+//   - at most one board: a flat printed chessboard whose board frame is the
+//     prop frame (a calibration board a person waves, scenario "board").
 // Besides the props: occluder cards, each covering part of one camera's image
 // for a while, and a time-varying illumination (a global gain and a
 // per-channel colour cast).
@@ -38,6 +40,7 @@
 
 #include "server/base/rigid3.h"
 #include "server/base/status.h"
+#include "server/sim/board_spec.h"
 
 namespace cvbar {
 
@@ -61,12 +64,25 @@ struct SyntheticBody {
   Eigen::Vector3d radii_m{0.1, 0.1, 0.1};  // semi-axes along the prop's x, y, z
 };
 
+// A printed chessboard rigidly attached to a prop: the board frame of
+// BoardSpec (board_spec.h: origin at the first inner corner, x along a row,
+// y along a column, z = 0 the printed plane) is the prop frame. The printed
+// side faces the prop's -z (a camera looking along the board's +z sees it,
+// as BoardRenderer and VariedBoardPoses pose boards); its squares, white
+// margin and plain back are grey albedos, shaded like the bodies. It hides
+// what is behind it and is hidden by what is in front of it.
+struct SyntheticBoard {
+  BoardSpec spec;  // a chessboard (kind kChessboard); the detector fields are unused
+  int black = 30, white = 220, back = 110;  // grey levels under full light, [0, 255]
+};
+
 struct SyntheticProp {
   std::string name;  // unique in the scene: "head", "wand", "bar", ...
   Trajectory world_from_prop;
   std::vector<SyntheticMarker> markers;
   std::vector<SyntheticBody> bodies;
-  bool is_head = false;  // its frame is the head frame (see top); at most one
+  std::vector<SyntheticBoard> boards;  // at most one
+  bool is_head = false;                // its frame is the head frame (see top); at most one
 };
 
 // A card right in front of one camera's lens during [t_begin_s, t_end_s):
