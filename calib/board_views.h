@@ -72,6 +72,9 @@ class LiveViewSelector {
   bool Offer(const BoardObservation& detection, const std::string& prefix);
   bool done() const { return static_cast<int>(kept_.size()) >= options_.views; }
   const std::vector<BoardObservation>& kept() const { return kept_; }
+  // Consecutive still frames so far (0 after a move or a frame without a
+  // board); a view is kept once it reaches options.still_frames.
+  int still_frames() const { return still_; }
 
  private:
   LiveViewOptions options_;

@@ -1,0 +1,216 @@
+// CalibDesk on the synthetic rig's "board" scenario: frames rendered at a
+// sequence of scene times are offered as the console would; views are kept
+// only while the board holds still, each a new pose; the coverage counts
+// their corners; the calibration finds the synthetic camera's intrinsics;
+// the report decodes; Accept writes a file the reader loads back; bad
+// input and too few views fail with one clear line.
+#include "server/console/calib_desk.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <opencv2/imgcodecs.hpp>
+#include <regex>
+#include <thread>
+
+#include "calib/calibration_files.h"
+#include "server/sim/synthetic_rig.h"
+#include "tests/temp_dir.h"
+
+namespace cvbar {
+namespace {
+
+using testing_util::TempDir;
+
+constexpr double kMove = 0.6, kHold = 0.8;
+
+// The number after "key": in the desk's JSON (the first one), NaN if absent.
+double Field(const std::string& json, const std::string& key) {
+  std::smatch m;
+  if (!std::regex_search(json, m, std::regex("\"" + key + "\":(-?[0-9.eE+-]+)"))) return NAN;
+  return std::stod(m[1]);
+}
+std::string Text(const std::string& json, const std::string& key) {
+  std::smatch m;
+  if (!std::regex_search(json, m, std::regex("\"" + key + "\":\"([^\"]*)\""))) return "";
+  return m[1];
+}
+std::vector<int> Cells(const std::string& json) {
+  std::smatch m;
+  std::vector<int> out;
+  if (!std::regex_search(json, m, std::regex("\"cells\":\\[([0-9,]*)\\]"))) return out;
+  const std::string list = m[1];
+  for (size_t at = 0; at < list.size();) {
+    const size_t comma = list.find(',', at);
+    out.push_back(std::stoi(list.substr(at, comma - at)));
+    at = comma == std::string::npos ? list.size() : comma + 1;
+  }
+  return out;
+}
+
+class CalibDeskTest : public ::testing::Test {
+ protected:
+  CalibDeskTest()
+      : rig_(SyntheticRigOptions{},
+             SceneByName("board", MakeSyntheticCameras(SyntheticRigOptions{})).value()) {}
+
+  CalibDeskOptions Options() const {
+    CalibDeskOptions o;
+    o.cameras = {"left", "right"};
+    o.rig_path = dir_ / "{camera}.yml";
+    return o;
+  }
+  Rigid3d BoardPose(double t) const { return rig_.Truth(t).FindProp("board")->world_from_prop; }
+  // Renders camera `camera` at `hz` from t0 for `frames` frames, offering
+  // each and waiting for its detection; the times at which a view was kept.
+  std::vector<double> Feed(CalibDesk* desk, int camera, double t0, int frames, double hz,
+                           int stop_at_kept = 1 << 30) {
+    std::vector<double> kept_at;
+    int kept = static_cast<int>(Field(desk->StateJson(), "kept"));
+    for (int k = 0; k < frames && kept < stop_at_kept; ++k) {
+      const double t = t0 + k / hz;
+      desk->Offer(camera, rig_.RenderCamera(camera, t, static_cast<uint64_t>(k)),
+                  static_cast<int64_t>(t * 1e9));
+      desk->WaitIdle();
+      const int now = static_cast<int>(Field(desk->StateJson(), "kept"));
+      if (now > kept) kept_at.push_back(t);
+      kept = now;
+    }
+    return kept_at;
+  }
+  std::string WaitDone(CalibDesk* desk) {
+    for (int i = 0; i < 6000; ++i) {  // the calibration takes ~0.1-1 s; no deadline asserted
+      const std::string state = Text(desk->StateJson(), "state");
+      if (state != "calibrating") return state;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return "calibrating";
+  }
+
+  TempDir dir_;
+  SyntheticRig rig_;
+};
+
+TEST_F(CalibDeskTest, KeepsStillDistinctViewsAndCalibratesTheCamera) {
+  CalibDesk desk(Options());
+  ASSERT_TRUE(desk.Start(0, 12, {640, 480}).ok());
+  EXPECT_EQ(Text(desk.StateJson(), "state"), "collecting");
+  const std::vector<double> kept_at = Feed(&desk, 0, 0.0, 400, 10.0, 12);
+  const std::string json = desk.StateJson();
+  ASSERT_EQ(kept_at.size(), 12u) << json;
+  EXPECT_EQ(Text(json, "state"), "ready");
+  // Each view was kept while the board held still, in a hold of its own.
+  std::vector<Rigid3d> poses;
+  for (double t : kept_at) {
+    const Rigid3d p = BoardPose(t), before = BoardPose(t - 0.15);
+    EXPECT_LT((p.translation - before.translation).norm(), 1e-12) << "kept at " << t << " s";
+    for (const Rigid3d& q : poses)
+      EXPECT_GT((p.translation - q.translation).norm() + p.rotation.angularDistance(q.rotation),
+                0.02)
+          << "kept at " << t << " s: a pose already kept";
+    poses.push_back(p);
+  }
+  // Coverage: every kept corner counted once, spread over the image.
+  const std::vector<int> cells = Cells(json);
+  ASSERT_EQ(cells.size(), 48u);
+  int sum = 0, used = 0;
+  for (int n : cells) sum += n, used += n > 0;
+  EXPECT_EQ(sum, 12 * 54);
+  EXPECT_GE(used, 12);
+  EXPECT_EQ(Field(json, "still_needed"), 3);
+  std::printf("12 views kept by t = %.1f s, %d of 48 cells covered, last detection %.1f ms\n",
+              kept_at.back(), used, Field(json, "detect_ms"));
+
+  ASSERT_TRUE(desk.Run().ok());
+  ASSERT_EQ(WaitDone(&desk), "done") << desk.StateJson();
+  const std::string done = desk.StateJson();
+  // The synthetic camera: f = 600 px, principal point at the image centre.
+  EXPECT_NEAR(Field(done, "fx"), 600.0, 600.0 * 0.02) << done;
+  EXPECT_NEAR(Field(done, "fy"), 600.0, 600.0 * 0.02) << done;
+  EXPECT_NEAR(Field(done, "cx"), 319.5, 4.0) << done;
+  EXPECT_NEAR(Field(done, "cy"), 239.5, 4.0) << done;
+  EXPECT_LT(Field(done, "rms_px"), 0.3) << done;
+  const double uncertainty = Field(done, "uncertainty_px");
+  EXPECT_GT(uncertainty, 0) << done;
+  EXPECT_LT(uncertainty, 2.0) << done;
+  std::printf("fx %.2f fy %.2f cx %.2f cy %.2f rms %.3f px, uncertainty %.3f px, %.2f s\n",
+              Field(done, "fx"), Field(done, "fy"), Field(done, "cx"), Field(done, "cy"),
+              Field(done, "rms_px"), uncertainty, Field(done, "seconds"));
+
+  Result<std::string> png = desk.ReportPng();
+  ASSERT_TRUE(png.ok()) << png.status().message();
+  const cv::Mat report =
+      cv::imdecode(std::vector<uchar>(png->begin(), png->end()), cv::IMREAD_COLOR);
+  EXPECT_FALSE(report.empty());
+
+  Result<std::string> written = desk.Accept();
+  ASSERT_TRUE(written.ok()) << written.status().message();
+  EXPECT_EQ(*written, dir_ / "left.yml");
+  EXPECT_EQ(Text(desk.StateJson(), "written"), *written);
+  Result<CameraCalibration> back = LoadCameraCalibration(*written);
+  ASSERT_TRUE(back.ok()) << back.status().message();
+  EXPECT_NEAR(back->camera_matrix.at<double>(0, 0), Field(done, "fx"), 1e-3);
+  EXPECT_NEAR(back->camera_matrix.at<double>(1, 1), Field(done, "fy"), 1e-3);
+  EXPECT_NEAR(back->camera_matrix.at<double>(0, 2), Field(done, "cx"), 1e-3);
+  EXPECT_NEAR(back->camera_matrix.at<double>(1, 2), Field(done, "cy"), 1e-3);
+  EXPECT_EQ(back->image_size, cv::Size(640, 480));
+
+  desk.Discard();
+  EXPECT_EQ(Text(desk.StateJson(), "state"), "idle");
+  EXPECT_FALSE(desk.ReportPng().ok());
+}
+
+TEST_F(CalibDeskTest, RunWithTooFewViewsSaysSo) {
+  CalibDesk desk(Options());
+  ASSERT_TRUE(desk.Start(1, 10, {640, 480}).ok());
+  // One hold of the right camera: one view.
+  EXPECT_EQ(Feed(&desk, 1, kMove, 8, 10.0).size(), 1u);
+  const Status st = desk.Run();
+  EXPECT_EQ(st.code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(st.message(), "calib run: 1 views kept, need at least 5");
+  EXPECT_EQ(Text(desk.StateJson(), "state"), "collecting");
+  EXPECT_NE(desk.StateJson().find("\"name\":\"right#view 0\""), std::string::npos);
+  // Frames of the other camera, of another size: not taken.
+  desk.Offer(0, rig_.RenderCamera(0, kMove + 0.5, 1), 0);
+  desk.Offer(1, cv::Mat(240, 320, CV_8UC3, cv::Scalar::all(0)), 0);
+  desk.WaitIdle();
+  EXPECT_EQ(Field(desk.StateJson(), "bad"), 1);
+  EXPECT_FALSE(desk.Accept().ok());
+}
+
+TEST_F(CalibDeskTest, DropsFramesWhileADetectionRuns) {
+  CalibDesk desk(Options());
+  ASSERT_TRUE(desk.Start(0, 5, {640, 480}).ok());
+  const cv::Mat frame = rig_.RenderCamera(0, kMove + 0.4, 3);
+  for (int k = 0; k < 10; ++k) desk.Offer(0, frame, k);
+  desk.WaitIdle();
+  const std::string json = desk.StateJson();
+  EXPECT_EQ(Field(json, "offered"), 10);
+  EXPECT_EQ(Field(json, "detected") + Field(json, "dropped"), 10) << json;
+  EXPECT_GE(Field(json, "dropped"), 1) << json;  // a VGA detection outlasts 9 copies
+  EXPECT_NE(json.find("\"board_found\":true"), std::string::npos) << json;
+}
+
+TEST_F(CalibDeskTest, BadStartsAreOneLine) {
+  CalibDesk desk(Options());
+  const Status camera = desk.Start(2, 10, {640, 480});
+  EXPECT_EQ(camera.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(camera.message(), "calib start: camera 2: must be in [0, 2)");
+  const Status few = desk.Start(0, 4, {640, 480});
+  EXPECT_EQ(few.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(few.message(), "calib start: views 4: must be in [5, 1000]");
+  EXPECT_EQ(desk.Start(0, 1001, {640, 480}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(desk.Start(0, 10, {0, 0}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(Text(desk.StateJson(), "state"), "idle");
+  EXPECT_EQ(desk.Run().code(), StatusCode::kFailedPrecondition);
+  CalibDeskOptions bad = Options();
+  bad.coverage_cols = 0;
+  EXPECT_EQ(bad.Check().code(), StatusCode::kInvalidArgument);
+  desk.Stop();
+  EXPECT_EQ(desk.Start(0, 10, {640, 480}).code(), StatusCode::kFailedPrecondition);
+}
+
+}  // namespace
+}  // namespace cvbar
