@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -74,7 +75,9 @@ class CalibDeskTest : public ::testing::Test {
       desk->Offer(camera, rig_.RenderCamera(camera, t, static_cast<uint64_t>(k)),
                   static_cast<int64_t>(t * 1e9));
       desk->WaitIdle();
-      const int now = static_cast<int>(Field(desk->StateJson(), "kept"));
+      const std::string json = desk->StateJson();
+      const int now = static_cast<int>(Field(json, "kept"));
+      detect_ms_.push_back(Field(json, "detect_ms"));
       if (now > kept) kept_at.push_back(t);
       kept = now;
     }
@@ -91,6 +94,7 @@ class CalibDeskTest : public ::testing::Test {
 
   TempDir dir_;
   SyntheticRig rig_;
+  std::vector<double> detect_ms_;  // each fed frame's detection, for the printout
 };
 
 TEST_F(CalibDeskTest, KeepsStillDistinctViewsAndCalibratesTheCamera) {
@@ -120,8 +124,12 @@ TEST_F(CalibDeskTest, KeepsStillDistinctViewsAndCalibratesTheCamera) {
   EXPECT_EQ(sum, 12 * 54);
   EXPECT_GE(used, 12);
   EXPECT_EQ(Field(json, "still_needed"), 3);
-  std::printf("12 views kept by t = %.1f s, %d of 48 cells covered, last detection %.1f ms\n",
-              kept_at.back(), used, Field(json, "detect_ms"));
+  std::vector<double> ms = detect_ms_;
+  std::sort(ms.begin(), ms.end());
+  std::printf(
+      "12 views kept by t = %.1f s (%zu frames), %d of 48 cells covered, detection "
+      "median %.1f ms, max %.1f ms\n",
+      kept_at.back(), ms.size(), used, ms[ms.size() / 2], ms.back());
 
   ASSERT_TRUE(desk.Run().ok());
   ASSERT_EQ(WaitDone(&desk), "done") << desk.StateJson();
