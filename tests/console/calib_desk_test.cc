@@ -13,10 +13,10 @@
 #include <cmath>
 #include <cstdio>
 #include <opencv2/imgcodecs.hpp>
-#include <regex>
 #include <thread>
 
 #include "calib/calibration_files.h"
+#include "server/console/json_reader.h"
 #include "server/sim/synthetic_rig.h"
 #include "tests/temp_dir.h"
 
@@ -27,27 +27,34 @@ using testing_util::TempDir;
 
 constexpr double kMove = 0.6, kHold = 0.8;
 
-// The number after "key": in the desk's JSON (the first one), NaN if absent.
-double Field(const std::string& json, const std::string& key) {
-  std::smatch m;
-  if (!std::regex_search(json, m, std::regex("\"" + key + "\":(-?[0-9.eE+-]+)"))) return NAN;
-  return std::stod(m[1]);
+// The member at a dotted path ("result.fx") of the desk's JSON state
+// (which must parse), or null when absent.
+JsonValue At(const std::string& json, const std::string& path) {
+  Result<JsonValue> root = ParseJson(json);
+  EXPECT_TRUE(root.ok()) << root.status().message() << ": " << json;
+  if (!root.ok()) return JsonValue();
+  JsonValue v = *root;
+  for (size_t at = 0; at <= path.size();) {
+    const size_t dot = std::min(path.find('.', at), path.size());
+    const JsonValue* next = v.Find(path.substr(at, dot - at));
+    if (!next) return JsonValue();
+    JsonValue member = *next;  // not v = *next: *next lives inside v
+    v = std::move(member);
+    at = dot + 1;
+  }
+  return v;
 }
-std::string Text(const std::string& json, const std::string& key) {
-  std::smatch m;
-  if (!std::regex_search(json, m, std::regex("\"" + key + "\":\"([^\"]*)\""))) return "";
-  return m[1];
+double Field(const std::string& json, const std::string& path) {
+  const JsonValue v = At(json, path);
+  return v.type() == JsonValue::Type::kNumber ? v.number() : NAN;
+}
+std::string Text(const std::string& json, const std::string& path) {
+  return At(json, path).string();
 }
 std::vector<int> Cells(const std::string& json) {
-  std::smatch m;
   std::vector<int> out;
-  if (!std::regex_search(json, m, std::regex("\"cells\":\\[([0-9,]*)\\]"))) return out;
-  const std::string list = m[1];
-  for (size_t at = 0; at < list.size();) {
-    const size_t comma = list.find(',', at);
-    out.push_back(std::stoi(list.substr(at, comma - at)));
-    at = comma == std::string::npos ? list.size() : comma + 1;
-  }
+  const JsonValue cells = At(json, "coverage.cells");
+  for (const JsonValue& c : cells.items()) out.push_back(static_cast<int>(c.number()));
   return out;
 }
 
@@ -135,17 +142,18 @@ TEST_F(CalibDeskTest, KeepsStillDistinctViewsAndCalibratesTheCamera) {
   ASSERT_EQ(WaitDone(&desk), "done") << desk.StateJson();
   const std::string done = desk.StateJson();
   // The synthetic camera: f = 600 px, principal point at the image centre.
-  EXPECT_NEAR(Field(done, "fx"), 600.0, 600.0 * 0.02) << done;
-  EXPECT_NEAR(Field(done, "fy"), 600.0, 600.0 * 0.02) << done;
-  EXPECT_NEAR(Field(done, "cx"), 319.5, 4.0) << done;
-  EXPECT_NEAR(Field(done, "cy"), 239.5, 4.0) << done;
-  EXPECT_LT(Field(done, "rms_px"), 0.3) << done;
-  const double uncertainty = Field(done, "uncertainty_px");
+  EXPECT_NEAR(Field(done, "result.fx"), 600.0, 600.0 * 0.02) << done;
+  EXPECT_NEAR(Field(done, "result.fy"), 600.0, 600.0 * 0.02) << done;
+  EXPECT_NEAR(Field(done, "result.cx"), 319.5, 4.0) << done;
+  EXPECT_NEAR(Field(done, "result.cy"), 239.5, 4.0) << done;
+  EXPECT_LT(Field(done, "result.rms_px"), 0.3) << done;
+  const double uncertainty = Field(done, "result.uncertainty_px");
   EXPECT_GT(uncertainty, 0) << done;
   EXPECT_LT(uncertainty, 2.0) << done;
   std::printf("fx %.2f fy %.2f cx %.2f cy %.2f rms %.3f px, uncertainty %.3f px, %.2f s\n",
-              Field(done, "fx"), Field(done, "fy"), Field(done, "cx"), Field(done, "cy"),
-              Field(done, "rms_px"), uncertainty, Field(done, "seconds"));
+              Field(done, "result.fx"), Field(done, "result.fy"), Field(done, "result.cx"),
+              Field(done, "result.cy"), Field(done, "result.rms_px"), uncertainty,
+              Field(done, "result.seconds"));
 
   Result<std::string> png = desk.ReportPng();
   ASSERT_TRUE(png.ok()) << png.status().message();
@@ -159,10 +167,10 @@ TEST_F(CalibDeskTest, KeepsStillDistinctViewsAndCalibratesTheCamera) {
   EXPECT_EQ(Text(desk.StateJson(), "written"), *written);
   Result<CameraCalibration> back = LoadCameraCalibration(*written);
   ASSERT_TRUE(back.ok()) << back.status().message();
-  EXPECT_NEAR(back->camera_matrix.at<double>(0, 0), Field(done, "fx"), 1e-3);
-  EXPECT_NEAR(back->camera_matrix.at<double>(1, 1), Field(done, "fy"), 1e-3);
-  EXPECT_NEAR(back->camera_matrix.at<double>(0, 2), Field(done, "cx"), 1e-3);
-  EXPECT_NEAR(back->camera_matrix.at<double>(1, 2), Field(done, "cy"), 1e-3);
+  EXPECT_NEAR(back->camera_matrix.at<double>(0, 0), Field(done, "result.fx"), 1e-3);
+  EXPECT_NEAR(back->camera_matrix.at<double>(1, 1), Field(done, "result.fy"), 1e-3);
+  EXPECT_NEAR(back->camera_matrix.at<double>(0, 2), Field(done, "result.cx"), 1e-3);
+  EXPECT_NEAR(back->camera_matrix.at<double>(1, 2), Field(done, "result.cy"), 1e-3);
   EXPECT_EQ(back->image_size, cv::Size(640, 480));
 
   desk.Discard();
@@ -179,12 +187,16 @@ TEST_F(CalibDeskTest, RunWithTooFewViewsSaysSo) {
   EXPECT_EQ(st.code(), StatusCode::kFailedPrecondition);
   EXPECT_EQ(st.message(), "calib run: 1 views kept, need at least 5");
   EXPECT_EQ(Text(desk.StateJson(), "state"), "collecting");
-  EXPECT_NE(desk.StateJson().find("\"name\":\"right#view 0\""), std::string::npos);
+  const JsonValue view_list = At(desk.StateJson(), "views");
+  const std::vector<JsonValue>& views = view_list.items();
+  ASSERT_EQ(views.size(), 1u);
+  EXPECT_EQ(views[0].Find("name")->string(), "right#view 0");
+  EXPECT_EQ(views[0].Find("corners")->number(), 54);
   // Frames of the other camera, of another size: not taken.
   desk.Offer(0, rig_.RenderCamera(0, kMove + 0.5, 1), 0);
   desk.Offer(1, cv::Mat(240, 320, CV_8UC3, cv::Scalar::all(0)), 0);
   desk.WaitIdle();
-  EXPECT_EQ(Field(desk.StateJson(), "bad"), 1);
+  EXPECT_EQ(Field(desk.StateJson(), "frames.bad"), 1);
   EXPECT_FALSE(desk.Accept().ok());
 }
 
@@ -195,10 +207,10 @@ TEST_F(CalibDeskTest, DropsFramesWhileADetectionRuns) {
   for (int k = 0; k < 10; ++k) desk.Offer(0, frame, k);
   desk.WaitIdle();
   const std::string json = desk.StateJson();
-  EXPECT_EQ(Field(json, "offered"), 10);
-  EXPECT_EQ(Field(json, "detected") + Field(json, "dropped"), 10) << json;
-  EXPECT_GE(Field(json, "dropped"), 1) << json;  // a VGA detection outlasts 9 copies
-  EXPECT_NE(json.find("\"board_found\":true"), std::string::npos) << json;
+  EXPECT_EQ(Field(json, "frames.offered"), 10);
+  EXPECT_EQ(Field(json, "frames.detected") + Field(json, "frames.dropped"), 10) << json;
+  EXPECT_GE(Field(json, "frames.dropped"), 1) << json;  // a VGA detection outlasts 9 copies
+  EXPECT_TRUE(At(json, "board_found").boolean()) << json;
 }
 
 TEST_F(CalibDeskTest, BadStartsAreOneLine) {
