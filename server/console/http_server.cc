@@ -66,6 +66,10 @@ void ConsoleCore::DoAccept() {
       });
       return;
     }
+    // Small answers and state messages go out at once, not after the peer's
+    // delayed ACK (Nagle).
+    beast::error_code ignored;
+    socket.set_option(tcp::no_delay(true), ignored);
     if (connections.load() >= static_cast<uint64_t>(options.max_connections)) {
       ++refused;
       // Answered 503 while few are being refused; beyond that closed at once,
