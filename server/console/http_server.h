@@ -13,31 +13,54 @@
 //
 // Access (server/net/access.h): without a token table every client is
 // `control` (Start() refuses a non-loopback bind then). With one, a request
-// presents its token as `Authorization: Bearer TOKEN`, as the cookie
-// `cvbar_token`, or as the query `?token=TOKEN` (the answer then sets that
-// cookie, HttpOnly and SameSite=Strict, so that the page's later requests
-// and its WebSocket carry it). No token or a wrong one: 401; a route above
-// the token's role: 403; both counted, never logged more than once a
-// minute per peer. Static files and "/ws" need `read`.
+// presents its token as `?token=TOKEN` (the answer then sets the cookie
+// `cvbar_token`, HttpOnly, SameSite=Strict, Path=/, so that the page's later
+// requests and its WebSocket carry it; the handler never sees the token in
+// its query), as `Authorization: Bearer TOKEN`, or as that cookie -- the
+// first of these present is the one checked. No token or a wrong one: 401
+// (with `WWW-Authenticate: Bearer`); a route above the token's role: 403;
+// both counted, never logged more than once a minute per peer address.
+// Static files and "/ws" need `read`; the upgrade is checked before the
+// WebSocket handshake. Against other web pages the operator's browser
+// opens: a request whose Origin header is not "http://" + its Host is 403
+// (cross-site POSTs and WebSockets), and without tokens only a loopback
+// Host (127.0.0.1, localhost, [::1]) is served (DNS rebinding).
 //
 // Limits, so that no client can cost the daemon more than a bound:
 //   - max_connections sockets (HTTP and WebSocket together); one more is
-//     answered 503 and closed;
+//     answered 503 and closed (beyond max_connections such refusals at once,
+//     closed unanswered);
 //   - a request's header is at most max_header_bytes (431), its body at
-//     most max_body_bytes (413); a malformed request gets 400 and is closed;
+//     most max_body_bytes (413, from Content-Length before any body is
+//     read, or as chunks arrive); a malformed request gets 400; these close
+//     the connection (lingering: what the client still sends is read and
+//     dropped for up to a second, so that it sees the answer);
 //   - a whole request must arrive within request_timeout_s of its first byte
-//     (slowloris: 408 and closed), an idle keep-alive connection is closed
-//     after idle_timeout_s;
-//   - a WebSocket client's outgoing queue holds at most ws_queue_bytes; a
-//     message with a key replaces a queued, unsent one of the same key
-//     (latest wins: a slow browser sees fewer frames, never older ones);
-//     when the queue is still over its bound, or a write has not finished
-//     for ws_stall_timeout_s, the client is dropped;
-//   - an incoming WebSocket message is at most ws_max_message_bytes.
+//     (slowloris: 408 and closed; on a fresh connection the time counts from
+//     the accept), an idle keep-alive connection is closed after
+//     idle_timeout_s; a handler that has not replied within idle_timeout_s
+//     is answered 503 for and the connection closed (its later Reply is a
+//     no-op), and an answer must be taken by the client within
+//     max(request_timeout_s, idle_timeout_s);
+//   - a WebSocket client's outgoing queue holds at most ws_queue_bytes (the
+//     message being written included); a message with a key replaces a
+//     queued, unsent one of the same key in its place (latest wins: a slow
+//     browser sees fewer frames, never older ones; the message being
+//     written is not replaced); when the queue is still over its bound, or
+//     a write has not finished for ws_stall_timeout_s, the client is dropped
+//     (ws_dropped, OnClose). Send() does this accounting itself, on the
+//     caller's thread, so a busy io thread never piles up messages;
+//   - an incoming WebSocket message is at most ws_max_message_bytes (larger:
+//     the connection is failed, close code 1009); a silent WebSocket gets a
+//     ping after idle_timeout_s / 2 and is closed after idle_timeout_s; the
+//     opening and closing handshakes take at most request_timeout_s.
 // So the console's memory is at most about
-//   max_connections * (max_header_bytes + max_body_bytes + ws_queue_bytes)
-// (32 * (8 KiB + 64 KiB + 4 MiB) = 130 MiB with the defaults), whatever the
-// number of browsers.
+//   max_connections * (max_header_bytes + max_body_bytes + ws_queue_bytes
+//                      + ws_max_message_bytes)
+// plus one handler answer and a 16 KiB read buffer per connection (32 *
+// (8 KiB + 64 KiB + 4 MiB + 16 KiB) = 131 MiB with the defaults), whatever
+// the number of browsers. Static files are streamed from their descriptor
+// (static_files.h), a few KiB at a time.
 //
 //   ConsoleServer server(options);
 //   server.Route("GET", "/api/info", Role::kRead, [](const HttpRequest& r, Reply reply) {
@@ -64,12 +87,14 @@
 namespace cvbar {
 
 struct HttpRequest {
-  std::string method;                        // "GET", "POST", ...
-  std::string path;                          // percent-decoded, no query: "/api/teach"
-  std::map<std::string, std::string> query;  // percent-decoded; a key given twice: the last
-  std::string body;                          // at most max_body_bytes
-  Role role = Role::kNone;                   // of the presented token (kControl: no tokens)
-  std::string peer;                          // "127.0.0.1:50312", for messages
+  std::string method;  // "GET", "POST", ...
+  std::string path;    // percent-decoded, no query: "/api/teach"
+  // Percent-decoded ('+' stays '+': tokens may hold one); a key given twice:
+  // the last; never `token` (taken by access control).
+  std::map<std::string, std::string> query;
+  std::string body;         // at most max_body_bytes
+  Role role = Role::kNone;  // of the presented token (kControl: no tokens)
+  std::string peer;         // "127.0.0.1:50312", for messages
 };
 
 struct HttpResponse {
@@ -130,7 +155,7 @@ struct ConsoleServerStats {
   uint64_t forbidden = 0;      // 403
   uint64_t ws_dropped = 0;     // WebSocket clients dropped for not reading
   uint64_t ws_replaced = 0;    // queued messages replaced by a newer one of their key
-  uint64_t bytes_sent = 0;
+  uint64_t bytes_sent = 0;     // HTTP and WebSocket
 };
 
 class ConsoleServer {
@@ -141,13 +166,18 @@ class ConsoleServer {
   ConsoleServer& operator=(const ConsoleServer&) = delete;
 
   // Before Start(). `path` is exact ("/api/info") or a prefix ending in '*'
-  // ("/api/calib/*"). A request to a known path with another method gets 405.
+  // ("/api/calib/*"); an exact path wins, then the longest prefix. A request
+  // to a known path with another method gets 405 (HEAD is not GET here); an
+  // unknown path under /api/ gets 404; anything else is a static file (GET
+  // and HEAD).
   void Route(const std::string& method, const std::string& path, Role min_role,
              HttpHandler handler);
   void SetWsHandler(WsHandler* handler);  // before Start(); outlives the server
 
-  // Binds and starts the io thread. Errors: the address ("console.bind
-  // '10.0.0.1' needs network.token_file"), a port in use.
+  // Binds and starts the io thread; once per server. Errors: an option
+  // (INVALID_ARGUMENT naming it, "console.max_connections: ..."), the
+  // address ("console.bind '10.0.0.1' needs network.token_file"), a port in
+  // use (UNAVAILABLE), a second Start (FAILED_PRECONDITION).
   Status Start();
   void Stop();  // closes every socket, joins the io thread; idempotent
   int port() const { return port_.load(); }
