@@ -84,7 +84,8 @@ void HttpSession::OnDeadline() {
       break;
     }
     case State::kHandling:
-      CVBAR_LOG(kWarn, "console", "%s %s: no answer within %.1f s", req_.method_string().data(),
+      CVBAR_LOG(kWarn, "console", "%s %s: no answer within %.1f s",
+                std::string(req_.method_string()).c_str(),
                 LogEscape(std::string(req_.target())).c_str(), core_->options.idle_timeout_s);
       AnswerError(503, "no answer within the console's time", /*close=*/true);
       break;
