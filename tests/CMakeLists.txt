@@ -128,6 +128,11 @@ if(TARGET fanout_bench)
   add_dependencies(fanout_bench cvbar-trackd)
 endif()
 add_dependencies(test_pose_pose_cli cvbar-pose)
+# The console's daemon tests serve the pages (build/console).
+if(TARGET cvbar_console_static)
+  add_dependencies(test_trackd_console cvbar_console_static)
+  add_dependencies(test_trackd_console_desks cvbar_console_static)
+endif()
 # The brick app test runs cvbar-brick and cvbar-render on crafted stores.
 add_dependencies(test_brick_brick_app cvbar-brick cvbar-render)
 # The shm sink test stops a running cvbar-render with SIGTERM and SIGINT.

@@ -31,6 +31,9 @@ class JsonWriter {
   JsonWriter& Uint(uint64_t v);
   JsonWriter& Bool(bool v);
   JsonWriter& Null();
+  // A value that is already JSON text (another writer's output), written as
+  // it is; the caller vouches that it is one complete value.
+  JsonWriter& Raw(std::string_view json);
   // printf format for one finite double (default 6 decimals: micrometres for
   // metres); NaN and infinities are written as null.
   JsonWriter& Double(double v, const char* format = "%.6f");

@@ -134,6 +134,12 @@ struct TeachRequest {
   int camera = 0;
   int x = 0, y = 0, width = 1, height = 1;  // image rectangle, pixels
   std::string marker;
+  // A colour box already fitted to that rectangle on the frame the operator
+  // clicked (the console's preview): taught as it is, after the range checks
+  // of MarkerColour, instead of fitting the newest frame, where a moving
+  // marker may have left the rectangle. The console's only; not on the wire.
+  bool fitted = false;
+  double hue_min = 0, hue_max = 0, sat_min = 0, val_min = 0;  // OpenCV ranges (hue 0..180)
 };
 
 struct TeachResult {

@@ -116,20 +116,27 @@ Result<ViewSpec> ParseViewSpec(const JsonValue& item, const std::string& where,
     const JsonValue* box = item.Find("box");
     if (box == nullptr || !box->is_object())
       return InvalidArgument(where + ".box: a preview needs the box being taught");
-    const std::string at = where + ".box";
-    auto get = [&](const char* key, double max, double* out) -> Status {
-      Result<double> v = box->GetNumber(key, 0, max);
-      if (!v.ok()) return InvalidArgument(at + "." + v.status().message());
-      *out = *v;
-      return OkStatus();
-    };
+    CVBAR_ASSIGN_OR_RETURN(spec.box, ParseColourBox(*box, where + ".box"));
     spec.box.name = "preview";
-    CVBAR_RETURN_IF_ERROR(get("hue_min", 180, &spec.box.hue_min));
-    CVBAR_RETURN_IF_ERROR(get("hue_max", 180, &spec.box.hue_max));
-    CVBAR_RETURN_IF_ERROR(get("sat_min", 255, &spec.box.sat_min));
-    CVBAR_RETURN_IF_ERROR(get("val_min", 255, &spec.box.val_min));
   }
   return spec;
+}
+
+Result<MarkerColour> ParseColourBox(const JsonValue& box, const std::string& where) {
+  if (!box.is_object()) return InvalidArgument(where + ": must be an object");
+  MarkerColour c;
+  struct Field {
+    const char* key;
+    double max;
+    double* out;
+  };
+  for (const Field& f : {Field{"hue_min", 180, &c.hue_min}, Field{"hue_max", 180, &c.hue_max},
+                         Field{"sat_min", 255, &c.sat_min}, Field{"val_min", 255, &c.val_min}}) {
+    Result<double> v = box.GetNumber(f.key, 0, f.max);
+    if (!v.ok()) return InvalidArgument(where + "." + v.status().message());
+    *f.out = *v;
+  }
+  return c;
 }
 
 cv::Mat ColourMask(const CameraSample& sample, const MarkerColour& colour) {

@@ -56,6 +56,10 @@ const char* ViewKindName(ViewSpec::Kind kind);  // "image", "motion", "colour", 
 Result<ViewSpec> ParseViewSpec(const JsonValue& item, const std::string& where,
                                const std::vector<MarkerColour>& colours, int cameras);
 
+// A colour box {"hue_min","hue_max","sat_min","val_min"} in OpenCV's ranges
+// (hue 0..180, the others 0..255); errors name where.field.
+Result<MarkerColour> ParseColourBox(const JsonValue& box, const std::string& where);
+
 // Draws the view (sample.image must be non-empty). Colour class c is drawn
 // in a saturated colour of its own hue range's middle.
 cv::Mat DrawCameraView(const CameraSample& sample, const ViewSpec& spec,

@@ -9,6 +9,8 @@
 #include "server/base/clock.h"
 #include "server/base/json.h"
 #include "server/base/log.h"
+#include "server/console/calib_desk.h"
+#include "server/console/canvas_desk.h"
 #include "server/console/json_reader.h"
 
 namespace cvbar {
@@ -67,9 +69,17 @@ Result<std::unique_ptr<Console>> Console::Create(ConsoleOptions options, Console
   so.static_root = c->options_.root;
   so.tokens = c->options_.tokens;
   so.max_connections = c->options_.max_connections;
+  CalibDeskOptions calib;
+  for (const CameraModel& cam : c->setup_.rig.cameras) calib.cameras.push_back(cam.name);
+  calib.rig_path = c->options_.calibration_dir + "/{camera}.yml";
+  c->calib_ = std::make_unique<CalibDesk>(calib);
+  CanvasDeskOptions canvas;
+  canvas.output_path = c->options_.calibration_dir + "/canvas.yml";
+  c->canvas_ = std::make_unique<CanvasDesk>(canvas);
   c->server_ = std::make_unique<ConsoleServer>(so);
   c->server_->SetWsHandler(c.get());
   c->RegisterRoutes();
+  c->RegisterDeskRoutes();
   return c;
 }
 
@@ -90,6 +100,19 @@ void Console::Stop() {
   cv_.notify_all();
   if (server_) server_->Stop();
   if (worker_.joinable()) worker_.join();
+  std::vector<std::thread> jobs;
+  {
+    std::lock_guard<std::mutex> lock(jobs_mu_);
+    jobs.swap(jobs_);
+  }
+  for (std::thread& t : jobs) t.join();
+  if (calib_) calib_->Stop();
+  if (canvas_) canvas_->Stop();
+}
+
+void Console::Background(std::function<void()> job) {
+  std::lock_guard<std::mutex> lock(jobs_mu_);
+  jobs_.emplace_back(std::move(job));
 }
 
 bool Console::FrameDue(int64_t now_ns) const {
@@ -98,6 +121,7 @@ bool Console::FrameDue(int64_t now_ns) const {
 
 bool Console::ImagesDue(int64_t now_ns) const {
   return watchers_.load(std::memory_order_relaxed) > 0 ||
+         calib_camera_.load(std::memory_order_relaxed) >= 0 ||
          now_ns - last_interest_ns_.load(std::memory_order_relaxed) < kInterestNs;
 }
 
@@ -176,6 +200,10 @@ void Console::WorkerLoop() {
       if (frame->images) latest_images_ = frame;
     }
     const int64_t now = NowNs();
+    const int calib_camera = calib_camera_.load(std::memory_order_relaxed);
+    if (frame->images && calib_camera >= 0 &&
+        calib_camera < static_cast<int>(frame->cameras.size()))
+      calib_->Offer(calib_camera, frame->cameras[calib_camera].image, frame->t_capture_ns);
     if (frame->images) SendImages(*frame, now);
     SendState(*frame, now);
   }

@@ -24,6 +24,7 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -42,6 +43,9 @@
 #include "server/vision/tracker.h"
 
 namespace cvbar {
+
+class CalibDesk;
+class CanvasDesk;
 
 struct ConsoleOptions {
   std::string bind = "127.0.0.1";
@@ -115,7 +119,10 @@ class Console final : public WsHandler {
     std::vector<ViewSpec> views;
   };
   Console(ConsoleOptions options, ConsoleSetup setup, PoseService* service);
-  void RegisterRoutes();  // console_api.cc
+  void RegisterRoutes();      // console_api.cc
+  void RegisterDeskRoutes();  // console_desks.cc: camera and canvas calibration
+  // Runs slow work (writing a 40 MB canvas file) off the io thread; joined by Stop().
+  void Background(std::function<void()> job);
   void WorkerLoop();
   void SendImages(const ConsoleFrame& frame, int64_t now_ns);
   void SendState(const ConsoleFrame& frame, int64_t now_ns);
@@ -129,6 +136,11 @@ class Console final : public WsHandler {
   ConsoleSetup setup_;
   PoseService* service_;
   std::unique_ptr<ConsoleServer> server_;
+  std::unique_ptr<CalibDesk> calib_;
+  std::unique_ptr<CanvasDesk> canvas_;
+  std::atomic<int> calib_camera_{-1};  // the camera the calibration desk collects from
+  std::mutex jobs_mu_;
+  std::vector<std::thread> jobs_;
 
   // Tracking thread -> worker: the newest frame not yet taken.
   std::mutex mu_;
@@ -148,7 +160,6 @@ class Console final : public WsHandler {
   // Worker only.
   std::map<std::string, int64_t> next_image_ns_;  // per view key
   int64_t next_state_ns_ = 0;
-  std::atomic<uint64_t> images_sent_{0}, image_bytes_{0};
   double images_per_s_ = 0, bytes_per_s_ = 0;
   int64_t rate_window_ns_ = 0;
   uint64_t rate_images_ = 0, rate_bytes_ = 0;

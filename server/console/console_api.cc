@@ -219,6 +219,14 @@ void Console::RegisterRoutes() {
     Result<std::string> marker = body->GetString("marker", kMaxNameChars);
     if (!marker.ok()) return reply(ErrorOf(marker.status()));
     t.marker = *marker;
+    // The box the preview fitted on the frame the operator clicked, if given.
+    if (const JsonValue* box = body->Find("box")) {
+      Result<MarkerColour> c = ParseColourBox(*box, "box");
+      if (!c.ok()) return reply(ErrorOf(c.status()));
+      t.hue_min = c->hue_min, t.hue_max = c->hue_max, t.sat_min = c->sat_min;
+      t.val_min = c->val_min;
+      t.fitted = true;
+    }
     service_->Teach(t, [reply](Result<TeachResult> result) {
       if (!result.ok()) return reply(ErrorOf(result.status()));
       MarkerColour c;

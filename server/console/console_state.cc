@@ -3,6 +3,8 @@
 #include <cmath>
 
 #include "server/base/json.h"
+#include "server/console/calib_desk.h"
+#include "server/console/canvas_desk.h"
 #include "server/console/console.h"
 
 namespace cvbar {
@@ -163,6 +165,8 @@ std::string Console::StateJson(const ConsoleFrame& frame) {
   }
   w.EndArray();
 
+  w.Key("calib").Raw(calib_->StateJson());
+  w.Key("canvas").Raw(canvas_->StateJson());
   if (frame.truth) {
     w.Key("truth").BeginObject().Key("head").BeginObject();
     WritePose(w, frame.truth->world_from_head);

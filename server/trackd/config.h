@@ -66,7 +66,8 @@ struct NetworkOptions {
   PoseServer::Options ServerOptions() const;
 };
 
-struct CanvasOptions {
+// (Not calib's CanvasOptions, the canvas calibration's options.)
+struct CanvasSize {
   double width_m = 0.6;  // the canvas, centred on the world origin in z = 0
   double height_m = 0.45;
   Status Check() const;  // the ranges: "canvas.width_m: must be in (0, 100) m, not 0"
@@ -93,7 +94,7 @@ struct DaemonConfig {
   std::string path = "<embedded default>";  // where the config came from
   std::string name = "cvbar-trackd";
   NetworkOptions network;
-  CanvasOptions canvas;
+  CanvasSize canvas;
   ConsoleConfig console;
   SourceConfig source;
   // Camera rig calibration file: a cvbar rig file (server/vision/camera.h)
@@ -123,7 +124,7 @@ struct DaemonConfig {
 template <>
 const std::vector<OptionField<NetworkOptions>>& OptionFieldsOf();
 template <>
-const std::vector<OptionField<CanvasOptions>>& OptionFieldsOf();
+const std::vector<OptionField<CanvasSize>>& OptionFieldsOf();
 template <>
 const std::vector<OptionField<ConsoleConfig>>& OptionFieldsOf();
 template <>

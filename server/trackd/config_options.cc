@@ -80,8 +80,8 @@ const std::vector<OptionField<NetworkOptions>>& OptionFieldsOf() {
 }
 
 template <>
-const std::vector<OptionField<CanvasOptions>>& OptionFieldsOf() {
-  using O = CanvasOptions;
+const std::vector<OptionField<CanvasSize>>& OptionFieldsOf() {
+  using O = CanvasSize;
   // A projection canvas is a screen or a wall: under 100 m.
   static const std::vector<OptionField<O>> f = {
       {"width_m", &O::width_m, {0, 100, "m", true, true}, kFileOnly,
@@ -169,7 +169,7 @@ PoseServer::Options NetworkOptions::ServerOptions() const {
   return o;
 }
 
-Status CanvasOptions::Check() const { return CheckOptionFields("canvas", *this); }
+Status CanvasSize::Check() const { return CheckOptionFields("canvas", *this); }
 
 Status ConsoleConfig::Check() const {
   if (bind_address.empty()) return InvalidArgument("console.bind: must not be empty");

@@ -373,9 +373,16 @@ Result<TeachResult> Tracker::Teach(const FrameSet& frames, const TeachRequest& r
   if (marker < 0) return NotFound("teach.marker: no marker named '" + request.marker + "'");
   const int cls = marker_colour_[marker];
   const cv::Rect rect(request.x, request.y, request.width, request.height);
-  CVBAR_ASSIGN_OR_RETURN(MarkerColour fitted,
-                         front_ends_[request.camera].Teach(frames.frames[request.camera].image,
-                                                           rect, colours_[cls].name));
+  MarkerColour fitted;
+  if (request.fitted) {
+    fitted = MarkerColour{colours_[cls].name, request.hue_min, request.hue_max, request.sat_min,
+                          request.val_min};
+    if (Status s = fitted.Check(); !s.ok()) return InvalidArgument("teach: " + s.message());
+  } else {
+    CVBAR_ASSIGN_OR_RETURN(
+        fitted, front_ends_[request.camera].Teach(frames.frames[request.camera].image, rect,
+                                                  colours_[cls].name));
+  }
   colours_[cls] = fitted;
   for (CameraFrontEnd& fe : front_ends_) fe.SetMarkers(colours_);
   for (size_t m = 0; m < options_.markers.size(); ++m)

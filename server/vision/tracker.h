@@ -107,8 +107,8 @@ class Tracker {
   PoseFrame Process(const FrameSet& frames);
 
   // Fits the colour of `request.marker` from a rectangle of the camera's
-  // image, replaces that marker's colour class in every camera, and returns
-  // the fitted range.
+  // image (or takes request's fitted box), replaces that marker's colour
+  // class in every camera, and returns the fitted range.
   Result<TeachResult> Teach(const FrameSet& frames, const TeachRequest& request);
 
   std::vector<ObjectInfo> Objects() const;

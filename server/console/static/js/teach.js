@@ -108,7 +108,9 @@ $('save').addEventListener('click', async () => {
   if (!rect || !marker) return;
   say($('message'), 'teaching…');
   try {
-    const r = await api('POST', '/api/teach', { camera, ...rect, marker });
+    // The box previewed on the frame that was clicked, so a marker that
+    // moved since is still taught what the operator saw.
+    const r = await api('POST', '/api/teach', { camera, ...rect, marker, ...(box ? { box } : {}) });
     say($('message'), `saved ${r.marker}: hue ${r.hue_min}–${r.hue_max}, sat ≥ ${r.sat_min}, val ≥ ${r.val_min}`);
     info = await api('GET', '/api/info');
     window.cvbar.info = info;
