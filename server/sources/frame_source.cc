@@ -5,6 +5,7 @@
 #include "server/sources/pose_generator.h"
 #include "server/sources/recording.h"
 #include "server/sources/synthetic_source.h"
+#include "server/sources/v4l2_controls.h"
 #include "server/sources/v4l2_source.h"
 
 namespace cvbar {
@@ -133,6 +134,17 @@ Status SourceConfig::Check() const {
       }
     }
   }
+  for (size_t i = 0; i < cameras.size(); ++i) {
+    for (const auto& [name, value] : cameras[i].controls) {
+      const std::string field = CameraField(i, "controls") + "." + name;
+      if (V4l2ControlIdOf(name) == 0)
+        return InvalidArgument(field + ": unknown control (known: " + V4l2ControlNameList() + ")");
+      if (value < INT32_MIN || value > INT32_MAX)
+        return InvalidArgument(field +
+                               ": must be a 32-bit integer (V4L2 control values are), not " +
+                               std::to_string(value));
+    }
+  }
   if (kind == "v4l2") {
     V4l2Source::Options o;
     for (const auto& c : cameras) o.devices.push_back(c.device);
@@ -172,7 +184,10 @@ Result<std::unique_ptr<FrameSource>> MakeFrameSource(const SourceConfig& config)
   }
   if (config.kind == "v4l2") {
     V4l2Source::Options o;
-    for (const auto& c : config.cameras) o.devices.push_back(c.device);
+    for (const auto& c : config.cameras) {
+      o.devices.push_back(c.device);
+      o.controls.push_back(c.controls);
+    }
     o.names = Names(config);
     o.v4l2 = config.v4l2;
     o.fps = config.fps;

@@ -45,6 +45,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -106,6 +107,11 @@ struct SourceCameraConfig {
   std::string pattern;  // images: printf pattern with one integer, "left_%04d.png"
   std::string path;     // video: the file
   std::string device;   // v4l2: "/dev/video0"
+  // v4l2: controls set when the camera opens, by cvbar's names
+  // (kV4l2ControlNames in v4l2_controls.h): {exposure_absolute: 156, gain: 10}.
+  // Check() refuses an unknown name or a value outside 32 bits; the device's
+  // own range is checked when it opens.
+  std::map<std::string, int64_t> controls = {};
 };
 
 struct SyntheticSourceConfig {

@@ -1,8 +1,8 @@
 // V4l2Camera, one capture device through libv4l2: open, capability check,
-// format negotiation, frame rate and exposure controls, the ring of mmap
+// format negotiation, frame rate, the configured controls (v4l2_controls.h:
+// a refused one is logged), the exposure read back, the ring of mmap
 // buffers, and Read() (poll, DQBUF, convert, QBUF) with the driver's
 // timestamps turned into mid-exposure times (MidExposureNs) (v4l2_source.h).
-#include <fcntl.h>
 #include <libv4l2.h>
 #include <poll.h>
 #include <sys/mman.h>
@@ -14,6 +14,8 @@
 #include <cstring>
 
 #include "server/base/clock.h"
+#include "server/base/log.h"
+#include "server/sources/v4l2_controls.h"
 #include "server/sources/v4l2_source.h"
 
 namespace cvbar {
@@ -33,18 +35,6 @@ int64_t MidExposureNs(const timeval& timestamp, uint32_t flags, int64_t exposure
   return t;
 }
 
-namespace {
-
-int Xioctl(int fd, unsigned long request, void* arg) {  // NOLINT(runtime/int): ioctl's type
-  int r;
-  do {
-    r = v4l2_ioctl(fd, request, arg);
-  } while (r == -1 && errno == EINTR);
-  return r;
-}
-
-}  // namespace
-
 Status V4l2Camera::Fail(StatusCode code, const std::string& step) {
   const std::string msg = device_ + ": " + step + ": " + std::strerror(errno);
   Close();
@@ -54,19 +44,11 @@ Status V4l2Camera::Fail(StatusCode code, const std::string& step) {
 Status V4l2Camera::Open(const Request& request) {
   Close();
   device_ = request.device;
-  fd_ = v4l2_open(device_.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC);
-  if (fd_ < 0) {
-    const int err = errno;
-    if (err == ENOTTY) {  // libv4l2 refuses what answers no VIDIOC_QUERYCAP
-      return FailedPrecondition(device_ + ": not a V4L2 device: " + std::strerror(err));
-    }
-    const StatusCode code = err == ENOENT   ? StatusCode::kNotFound
-                            : err == EACCES ? StatusCode::kPermissionDenied
-                                            : StatusCode::kUnavailable;
-    return Status(code, device_ + ": cannot open: " + std::strerror(err));
-  }
+  Result<int> opened = OpenV4l2Device(device_);  // errors name the device
+  if (!opened.ok()) return opened.status();
+  fd_ = *opened;
   v4l2_capability cap{};
-  if (Xioctl(fd_, VIDIOC_QUERYCAP, &cap) < 0)
+  if (V4l2Ioctl(fd_, VIDIOC_QUERYCAP, &cap) < 0)
     return Fail(StatusCode::kFailedPrecondition, "VIDIOC_QUERYCAP (not a V4L2 device?)");
   const uint32_t caps =
       (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
@@ -81,12 +63,12 @@ Status V4l2Camera::Open(const Request& request) {
     v4l2_fmtdesc fd{};
     fd.index = i;
     fd.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    if (Xioctl(fd_, VIDIOC_ENUM_FMT, &fd) < 0) break;
+    if (V4l2Ioctl(fd_, VIDIOC_ENUM_FMT, &fd) < 0) break;
     for (uint32_t j = 0;; ++j) {
       v4l2_frmsizeenum fs{};
       fs.index = j;
       fs.pixel_format = fd.pixelformat;
-      if (Xioctl(fd_, VIDIOC_ENUM_FRAMESIZES, &fs) < 0) break;
+      if (V4l2Ioctl(fd_, VIDIOC_ENUM_FRAMESIZES, &fs) < 0) break;
       if (fs.type == V4L2_FRMSIZE_TYPE_DISCRETE) {
         offered.push_back({fd.pixelformat, static_cast<int>(fs.discrete.width),
                            static_cast<int>(fs.discrete.height)});
@@ -117,7 +99,7 @@ Status V4l2Camera::Open(const Request& request) {
   fmt.fmt.pix.height = static_cast<uint32_t>(chosen.height);
   fmt.fmt.pix.pixelformat = chosen.fourcc;
   fmt.fmt.pix.field = V4L2_FIELD_NONE;
-  if (Xioctl(fd_, VIDIOC_S_FMT, &fmt) < 0)
+  if (V4l2Ioctl(fd_, VIDIOC_S_FMT, &fmt) < 0)
     return Fail(StatusCode::kFailedPrecondition, "VIDIOC_S_FMT");
   format_ = {fmt.fmt.pix.pixelformat, static_cast<int>(fmt.fmt.pix.width),
              static_cast<int>(fmt.fmt.pix.height)};
@@ -132,25 +114,33 @@ Status V4l2Camera::Open(const Request& request) {
   v4l2_streamparm parm{};
   parm.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   fps_ = request.fps;
-  if (Xioctl(fd_, VIDIOC_G_PARM, &parm) == 0 &&
+  if (V4l2Ioctl(fd_, VIDIOC_G_PARM, &parm) == 0 &&
       (parm.parm.capture.capability & V4L2_CAP_TIMEPERFRAME)) {
     parm.parm.capture.timeperframe.numerator = 1000;
     parm.parm.capture.timeperframe.denominator =
         static_cast<uint32_t>(std::lround(request.fps * 1000));
-    if (Xioctl(fd_, VIDIOC_S_PARM, &parm) == 0 && parm.parm.capture.timeperframe.numerator > 0) {
+    if (V4l2Ioctl(fd_, VIDIOC_S_PARM, &parm) == 0 && parm.parm.capture.timeperframe.numerator > 0) {
       fps_ = static_cast<double>(parm.parm.capture.timeperframe.denominator) /
              parm.parm.capture.timeperframe.numerator;
     }
   }
+  // The configured controls, before the exposure is read back.
+  std::vector<std::string> refused;
+  if (Status st = ApplyV4l2Controls(fd_, device_, request.controls, &refused); !st.ok()) {
+    Close();
+    return st;
+  }
+  for (const std::string& r : refused) CVBAR_LOG(kWarn, "sources", "%s", r.c_str());
+
   // Exposure is known only when it is not automatic (units of 100 us).
   exposure_ns_ = 0;
   v4l2_control ctrl{};
   ctrl.id = V4L2_CID_EXPOSURE_AUTO;
-  if (Xioctl(fd_, VIDIOC_G_CTRL, &ctrl) == 0 &&
+  if (V4l2Ioctl(fd_, VIDIOC_G_CTRL, &ctrl) == 0 &&
       (ctrl.value == V4L2_EXPOSURE_MANUAL || ctrl.value == V4L2_EXPOSURE_SHUTTER_PRIORITY)) {
     v4l2_control e{};
     e.id = V4L2_CID_EXPOSURE_ABSOLUTE;
-    if (Xioctl(fd_, VIDIOC_G_CTRL, &e) == 0 && e.value > 0)
+    if (V4l2Ioctl(fd_, VIDIOC_G_CTRL, &e) == 0 && e.value > 0)
       exposure_ns_ = int64_t{e.value} * 100000;
   }
 
@@ -158,7 +148,7 @@ Status V4l2Camera::Open(const Request& request) {
   req.count = static_cast<uint32_t>(request.buffers);
   req.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   req.memory = V4L2_MEMORY_MMAP;
-  if (Xioctl(fd_, VIDIOC_REQBUFS, &req) < 0)
+  if (V4l2Ioctl(fd_, VIDIOC_REQBUFS, &req) < 0)
     return Fail(StatusCode::kUnavailable, "VIDIOC_REQBUFS");
   if (req.count < 2) {
     Close();
@@ -170,15 +160,15 @@ Status V4l2Camera::Open(const Request& request) {
     buf.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
     buf.memory = V4L2_MEMORY_MMAP;
     buf.index = i;
-    if (Xioctl(fd_, VIDIOC_QUERYBUF, &buf) < 0)
+    if (V4l2Ioctl(fd_, VIDIOC_QUERYBUF, &buf) < 0)
       return Fail(StatusCode::kUnavailable, "VIDIOC_QUERYBUF");
     void* p = v4l2_mmap(nullptr, buf.length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_, buf.m.offset);
     if (p == MAP_FAILED) return Fail(StatusCode::kUnavailable, "mmap");
     buffers_[i] = {p, buf.length};
-    if (Xioctl(fd_, VIDIOC_QBUF, &buf) < 0) return Fail(StatusCode::kUnavailable, "VIDIOC_QBUF");
+    if (V4l2Ioctl(fd_, VIDIOC_QBUF, &buf) < 0) return Fail(StatusCode::kUnavailable, "VIDIOC_QBUF");
   }
   v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-  if (Xioctl(fd_, VIDIOC_STREAMON, &type) < 0)
+  if (V4l2Ioctl(fd_, VIDIOC_STREAMON, &type) < 0)
     return Fail(StatusCode::kUnavailable, "VIDIOC_STREAMON");
   streaming_ = true;
   have_sequence_ = false;
@@ -206,7 +196,7 @@ Result<CameraFrame> V4l2Camera::Read(double timeout_s, uint64_t* skipped) {
   v4l2_buffer buf{};
   buf.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   buf.memory = V4L2_MEMORY_MMAP;
-  if (Xioctl(fd_, VIDIOC_DQBUF, &buf) < 0) {
+  if (V4l2Ioctl(fd_, VIDIOC_DQBUF, &buf) < 0) {
     if (errno == EAGAIN) return Status(StatusCode::kDeadlineExceeded, device_ + ": no frame yet");
     return Unavailable(device_ + ": VIDIOC_DQBUF: " + std::strerror(errno));
   }
@@ -232,7 +222,7 @@ Result<CameraFrame> V4l2Camera::Read(double timeout_s, uint64_t* skipped) {
              : MjpegToBgr(data, used, format_.width, format_.height, &frame.image);
     if (!st.ok()) st = Status(st.code(), device_ + ": " + st.message());
   }
-  if (buf.index < buffers_.size() && Xioctl(fd_, VIDIOC_QBUF, &buf) < 0) {
+  if (buf.index < buffers_.size() && V4l2Ioctl(fd_, VIDIOC_QBUF, &buf) < 0) {
     return Unavailable(device_ + ": VIDIOC_QBUF: " + std::strerror(errno));
   }
   if (!st.ok()) return st;
@@ -243,7 +233,7 @@ void V4l2Camera::Close() {
   if (fd_ < 0) return;
   if (streaming_) {
     v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    Xioctl(fd_, VIDIOC_STREAMOFF, &type);
+    V4l2Ioctl(fd_, VIDIOC_STREAMOFF, &type);
     streaming_ = false;
   }
   for (auto& b : buffers_)

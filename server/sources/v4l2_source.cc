@@ -42,6 +42,17 @@ FrameSyncOptions SyncOptionsFor(const V4l2Source::Options& o) {
   return s;
 }
 
+// What camera c's device is opened with.
+V4l2Camera::Request RequestFor(const V4l2Source::Options& o, size_t c) {
+  V4l2Camera::Request req;
+  req.device = o.devices[c];
+  req.format = {FourccFromName(o.v4l2.pixel_format), o.v4l2.width, o.v4l2.height};
+  req.fps = o.fps;
+  req.buffers = o.v4l2.buffers;
+  if (c < o.controls.size()) req.controls = o.controls[c];
+  return req;
+}
+
 }  // namespace
 
 V4l2Source::V4l2Source(Options options)
@@ -75,13 +86,7 @@ Status V4l2Source::Start() {
   std::vector<std::unique_ptr<V4l2Camera>> cams;
   for (size_t i = 0; i < options_.devices.size(); ++i) {
     auto cam = std::make_unique<V4l2Camera>();
-    V4l2Camera::Request req;
-    req.device = options_.devices[i];
-    req.format = {FourccFromName(options_.v4l2.pixel_format), options_.v4l2.width,
-                  options_.v4l2.height};
-    req.fps = options_.fps;
-    req.buffers = options_.v4l2.buffers;
-    CVBAR_RETURN_IF_ERROR(cam->Open(req));
+    CVBAR_RETURN_IF_ERROR(cam->Open(RequestFor(options_, i)));
     described_.push_back(cam->Describe());
     CVBAR_LOG(kInfo, "sources", "opened %s", described_.back().c_str());
     board_.SetConnected(static_cast<int>(i), true);
@@ -97,12 +102,7 @@ Status V4l2Source::Start() {
 
 void V4l2Source::CaptureLoop(int camera, std::unique_ptr<V4l2Camera> cam) {
   const size_t c = static_cast<size_t>(camera);
-  V4l2Camera::Request req;
-  req.device = options_.devices[c];
-  req.format = {FourccFromName(options_.v4l2.pixel_format), options_.v4l2.width,
-                options_.v4l2.height};
-  req.fps = options_.fps;
-  req.buffers = options_.v4l2.buffers;
+  const V4l2Camera::Request req = RequestFor(options_, c);
   int64_t last_ok = MonotonicNowNs();
   auto disconnect = [&](const std::string& why) {
     cam->Close();

@@ -3,7 +3,8 @@
 //
 // Per camera: VIDIOC_QUERYCAP (capture + streaming), VIDIOC_ENUM_FMT /
 // ENUM_FRAMESIZES and ChooseFormat(), VIDIOC_S_FMT (YUYV or MJPEG at the
-// requested size), VIDIOC_S_PARM (frame rate), VIDIOC_REQBUFS with `buffers`
+// requested size), VIDIOC_S_PARM (frame rate), the camera's configured
+// controls (v4l2_controls.h), VIDIOC_REQBUFS with `buffers`
 // mmap buffers, QBUF + STREAMON, then poll() + DQBUF in the camera's own
 // thread. Frames become BGR (YUYV: cv::cvtColor COLOR_YUV2BGR_YUYV; MJPEG:
 // cv::imdecode, with the standard Huffman tables inserted when the camera
@@ -27,6 +28,7 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <map>
 #include <mutex>
 #include <thread>
 
@@ -82,6 +84,10 @@ class V4l2Camera {
     V4l2Format format{0x56595559 /* YUYV */, 640, 480};
     double fps = 60.0;
     int buffers = 4;
+    // Set after the format, automatic modes first (ApplyV4l2Controls): a
+    // name the device lacks or a value outside its range fails Open(); a
+    // value the driver refuses is logged as a warning.
+    std::map<std::string, int64_t> controls;
   };
   V4l2Camera() = default;
   ~V4l2Camera() { Close(); }
@@ -126,6 +132,8 @@ class V4l2Source : public FrameSource {
   struct Options {
     std::vector<std::string> devices;
     std::vector<std::string> names;
+    // Per camera (may be shorter than devices): source.cameras[i].controls.
+    std::vector<std::map<std::string, int64_t>> controls;
     V4l2SourceConfig v4l2;
     double fps = 60.0;
     Status Check() const;  // "source.cameras[0].device: missing"
