@@ -132,6 +132,7 @@ add_dependencies(test_pose_pose_cli cvbar-pose)
 if(TARGET cvbar_console_static)
   add_dependencies(test_trackd_console cvbar_console_static)
   add_dependencies(test_trackd_console_desks cvbar_console_static)
+  add_dependencies(test_trackd_console_cameras cvbar_console_static)
 endif()
 # The brick app test runs cvbar-brick and cvbar-render on crafted stores.
 add_dependencies(test_brick_brick_app cvbar-brick cvbar-render)

@@ -1,7 +1,8 @@
 # cvbar_console: the operator console, served by the daemon (HTTP and
 # WebSocket on Boost.Beast, README.md): every source and header of the
 # folder. It sees the pose service's interface and the tracker, never the
-# daemon (server/trackd links it through one sink).
+# daemon (server/trackd links it through one sink); the V4L2 devices
+# (controls, previews) through cvbar_sources.
 file(GLOB CVBAR_CONSOLE_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 file(GLOB CVBAR_CONSOLE_HEADERS CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}
      ${CMAKE_CURRENT_SOURCE_DIR}/*.h)
@@ -10,7 +11,7 @@ if(CVBAR_CONSOLE_SRCS)
     SRCS ${CVBAR_CONSOLE_SRCS}
     HEADERS ${CVBAR_CONSOLE_HEADERS}
     PUBLIC_LINK_LIBS cvbar_net cvbar_vision cvbar_calib
-    PRIVATE_LINK_LIBS Boost::headers opencv_imgcodecs opencv_imgproc)
+    PRIVATE_LINK_LIBS cvbar_sources Boost::headers opencv_imgcodecs opencv_imgproc)
 endif()
 
 # The pages, and the JavaScript libraries they use (from npm, at build time).

@@ -80,6 +80,7 @@ Result<std::unique_ptr<Console>> Console::Create(ConsoleOptions options, Console
   c->server_->SetWsHandler(c.get());
   c->RegisterRoutes();
   c->RegisterDeskRoutes();
+  c->RegisterCameraRoutes();
   return c;
 }
 

@@ -58,6 +58,9 @@ struct ConsoleOptions {
   std::optional<TokenTable> tokens;  // the pose service's; none: loopback only, all control
   // Where the calibration desks write what an operator accepts.
   std::string calibration_dir = ".";
+  // Stores a V4L2 control set live (POST /api/camera/control) into the
+  // daemon's config file; empty: set live only (no config file).
+  std::function<Status(int camera, const std::string& name, int64_t value)> save_control;
 };
 
 // What the console knows of the daemon from the start.
@@ -121,6 +124,8 @@ class Console final : public WsHandler {
   Console(ConsoleOptions options, ConsoleSetup setup, PoseService* service);
   void RegisterRoutes();      // console_api.cc
   void RegisterDeskRoutes();  // console_desks.cc: camera and canvas calibration
+  // console_cameras.cc: V4L2 controls and the device preview.
+  void RegisterCameraRoutes();
   // Runs slow work (writing a 40 MB canvas file) off the io thread; joined by Stop().
   void Background(std::function<void()> job);
   void WorkerLoop();

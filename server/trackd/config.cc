@@ -84,6 +84,24 @@ std::string Resolve(const std::string& base_dir, const std::string& p) {
   return (std::filesystem::path(base_dir) / p).lexically_normal().string();
 }
 
+// A camera's `controls: {name: integer, ...}`; the names and the values'
+// width are checked by SourceConfig::Check, the device's ranges when it opens.
+Status ParseCameraControls(const YamlFields& cf, std::map<std::string, int64_t>* controls) {
+  if (!cf.Has("controls")) return OkStatus();
+  const YAML::Node node = cf.Node("controls");
+  const std::string where = cf.Where("controls");
+  if (!node.IsMap()) return InvalidArgument(where + ": expected a mapping of name: integer");
+  for (const auto& kv : node) {
+    const std::string name = kv.first.as<std::string>();
+    try {
+      (*controls)[name] = kv.second.as<int64_t>();
+    } catch (const YAML::Exception&) {
+      return InvalidArgument(where + "." + name + ": expected an integer");
+    }
+  }
+  return OkStatus();
+}
+
 Status ParseSource(const YamlFields& f, const std::string& base_dir, SourceConfig* c) {
   CVBAR_RETURN_IF_ERROR(f.Get("kind", &c->kind));
   CVBAR_RETURN_IF_ERROR(ReadOptionFields(f, c));  // fps, realtime, start_index, objects
@@ -102,6 +120,7 @@ Status ParseSource(const YamlFields& f, const std::string& base_dir, SourceConfi
       CVBAR_RETURN_IF_ERROR(cf.Get("pattern", &cam.pattern));
       CVBAR_RETURN_IF_ERROR(cf.Get("path", &cam.path));
       CVBAR_RETURN_IF_ERROR(cf.Get("device", &cam.device));
+      CVBAR_RETURN_IF_ERROR(ParseCameraControls(cf, &cam.controls));
       CVBAR_RETURN_IF_ERROR(cf.NoOthers());
       cam.pattern = Resolve(base_dir, cam.pattern);
       cam.path = Resolve(base_dir, cam.path);

@@ -232,4 +232,13 @@ Status ApplyConfigSettings(const std::vector<std::string>& settings, DaemonConfi
 // the file are not kept. NOT_FOUND names a marker missing from the file.
 Status StoreMarkerColours(const std::string& path, const std::vector<MarkerSpec>& markers);
 
+// Sets `source.cameras[camera].controls.<name>: value` in a config file (a
+// V4L2 control set live from the console), keeping every other field; as
+// StoreMarkerColours, the new text must read back through LoadConfig, with
+// that value, before it replaces the file atomically. NOT_FOUND when the
+// file has no such camera; the name and value are checked by LoadConfig
+// (SourceConfig::Check). Comments in the file are not kept.
+Status StoreCameraControl(const std::string& path, int camera, const std::string& name,
+                          int64_t value);
+
 }  // namespace cvbar

@@ -1,11 +1,15 @@
 // The config writer: a DaemonConfig as YAML text that reads back to it
-// (ConfigYaml, cvbar-trackd --print-config), and the rewrite of a config
-// file's marker colours after teaching (StoreMarkerColours). Both write a
-// marker's colour the same way (SetMarkerColour), numbers in their shortest
-// exact form (OptionText), so what is written reads back bit for bit.
+// (ConfigYaml, cvbar-trackd --print-config), and the rewrites of a config
+// file: its marker colours after teaching (StoreMarkerColours), a camera's
+// control set from the console (StoreCameraControl). ConfigYaml and
+// StoreMarkerColours write a marker's colour the same way (SetMarkerColour),
+// numbers in their shortest exact form (OptionText), so what is written
+// reads back bit for bit.
 #include <yaml-cpp/yaml.h>
 
+#include <functional>
 #include <initializer_list>
+#include <mutex>
 
 #include "server/base/file_util.h"
 #include "server/trackd/config.h"
@@ -73,6 +77,7 @@ void WriteSource(const SourceConfig& s, YAML::Node n) {
                                      {"path", cam.path},
                                      {"device", cam.device}})
       if (!value.empty()) c[key] = value;
+    for (const auto& [name, value] : cam.controls) c["controls"][name] = value;
     return c;
   });
   if (!s.timestamps_path.empty()) n["timestamps"] = s.timestamps_path;
@@ -150,7 +155,18 @@ std::string ConfigYaml(const DaemonConfig& c) {
          std::string(out.c_str()) + "\n";
 }
 
-Status StoreMarkerColours(const std::string& path, const std::vector<MarkerSpec>& markers) {
+namespace {
+
+// Both rewrites of a config file are read-modify-write: one at a time
+// within the daemon (teach runs on the tracking thread, a control on the
+// console's), so that neither undoes the other.
+std::mutex rewrite_mu;
+
+// Loads the file at path, lets edit change its tree, and writes the result
+// atomically once LoadConfig reads it back and `check` accepts what it read.
+Status RewriteConfig(const std::string& path, const std::function<Status(YAML::Node)>& edit,
+                     const std::function<Status(const DaemonConfig&)>& check) {
+  std::lock_guard<std::mutex> lock(rewrite_mu);
   CVBAR_ASSIGN_OR_RETURN(const std::string text, ReadFile(path, kMaxConfigFileBytes));
   YAML::Node root;
   try {
@@ -158,23 +174,65 @@ Status StoreMarkerColours(const std::string& path, const std::vector<MarkerSpec>
   } catch (const YAML::Exception& e) {
     return InvalidArgument(path + ": " + e.what());
   }
-  YAML::Node list = root["markers"];
-  for (const MarkerSpec& spec : markers) {
-    bool found = false;
-    for (size_t i = 0; list && i < list.size(); ++i) {
-      YAML::Node m = list[i];
-      if (!m["name"] || m["name"].as<std::string>() != spec.name) continue;
-      SetMarkerColour(spec.colour, m);
-      found = true;
-    }
-    if (!found) return NotFound(path + ": markers: no marker named '" + spec.name + "'");
-  }
+  if (!root.IsMap()) return InvalidArgument(path + ": expected a mapping of sections");
+  CVBAR_RETURN_IF_ERROR(edit(root));
   YAML::Emitter out;
   out << root;
-  return WriteFileAtomic(path, std::string(out.c_str()) + "\n", [](const std::string& written) {
+  return WriteFileAtomic(path, std::string(out.c_str()) + "\n", [&](const std::string& written) {
     Result<DaemonConfig> reread = LoadConfig(written);
-    return reread.ok() ? OkStatus() : reread.status();
+    if (!reread.ok()) return reread.status();
+    return check(*reread);
   });
+}
+
+}  // namespace
+
+Status StoreMarkerColours(const std::string& path, const std::vector<MarkerSpec>& markers) {
+  return RewriteConfig(
+      path,
+      [&](YAML::Node root) {
+        YAML::Node list = root["markers"];
+        for (const MarkerSpec& spec : markers) {
+          bool found = false;
+          for (size_t i = 0; list && i < list.size(); ++i) {
+            YAML::Node m = list[i];
+            if (!m["name"] || m["name"].as<std::string>() != spec.name) continue;
+            SetMarkerColour(spec.colour, m);
+            found = true;
+          }
+          if (!found) return NotFound(path + ": markers: no marker named '" + spec.name + "'");
+        }
+        return OkStatus();
+      },
+      [](const DaemonConfig&) { return OkStatus(); });
+}
+
+Status StoreCameraControl(const std::string& path, int camera, const std::string& name,
+                          int64_t value) {
+  const std::string where = "source.cameras[" + std::to_string(camera) + "]";
+  return RewriteConfig(
+      path,
+      [&](YAML::Node root) {
+        YAML::Node cams = root["source"]["cameras"];
+        if (!cams.IsSequence() || camera < 0 || static_cast<size_t>(camera) >= cams.size())
+          return NotFound(path + ": " + where + ": not in the file");
+        YAML::Node cam = cams[static_cast<size_t>(camera)];
+        if (!cam.IsMap()) return InvalidArgument(path + ": " + where + ": expected a mapping");
+        YAML::Node controls = cam["controls"];
+        if (controls.IsDefined() && !controls.IsNull() && !controls.IsMap())
+          return InvalidArgument(path + ": " + where + ".controls: expected a mapping");
+        cam["controls"][name] = value;
+        return OkStatus();
+      },
+      [&](const DaemonConfig& reread) {
+        // Read back as written, or the file is not replaced.
+        const std::vector<SourceCameraConfig>& cams = reread.source.cameras;
+        const bool same = static_cast<size_t>(camera) < cams.size() &&
+                          cams[camera].controls.count(name) &&
+                          cams[camera].controls.at(name) == value;
+        return same ? OkStatus()
+                    : Internal(path + ": " + where + ".controls." + name + ": did not read back");
+      });
 }
 
 }  // namespace cvbar

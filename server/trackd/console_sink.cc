@@ -25,8 +25,12 @@ Result<std::unique_ptr<ConsoleSink>> ConsoleSink::Create(const DaemonConfig& con
     CVBAR_ASSIGN_OR_RETURN(TokenTable tokens, LoadTokenFile(config.network.token_file));
     o.tokens = std::move(tokens);
   }
-  if (config.path.front() != '<')
+  if (config.path.front() != '<') {
     o.calibration_dir = std::filesystem::path(config.path).parent_path().string();
+    o.save_control = [path = config.path](int camera, const std::string& name, int64_t value) {
+      return StoreCameraControl(path, camera, name, value);
+    };
+  }
   if (o.calibration_dir.empty()) o.calibration_dir = ".";
 
   ConsoleSetup setup;

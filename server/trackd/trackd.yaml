@@ -23,7 +23,7 @@ source:
   # fps: 60
   # cameras:
   #   - {device: /dev/video0}
-  #   - {device: /dev/video2}
+  #   - {device: /dev/video2, controls: {exposure_auto: 1, exposure_absolute: 156, gain: 10}}
   # v4l2: {width: 640, height: 480, pixel_format: YUYV}
 # calibration: /etc/cvbar/rig.yaml
 stats_interval_s: 60  # one health line a minute in the journal

@@ -56,6 +56,7 @@ void ExpectEqualConfigs(const DaemonConfig& a, const DaemonConfig& b) {
     EXPECT_EQ(s.cameras[i].pattern, t.cameras[i].pattern) << i;
     EXPECT_EQ(s.cameras[i].path, t.cameras[i].path) << i;
     EXPECT_EQ(s.cameras[i].device, t.cameras[i].device) << i;
+    EXPECT_EQ(s.cameras[i].controls, t.cameras[i].controls) << i;
   }
   EXPECT_EQ(s.timestamps_path, t.timestamps_path);
   EXPECT_EQ(s.recording.path, t.recording.path);
@@ -117,7 +118,8 @@ calibration: /srv/rigs/stereo.yml
 calibration_canvas_from_camera1: {R: [0, -1, 0, 1, 0, 0, 0, 0, 1], t: [0.1, -0.2, 1.5]}
 source:
   kind: synthetic
-  cameras: [{name: left}, {name: right}, {name: top, device: /dev/video2}]
+  cameras: [{name: left}, {name: right}, {name: top, device: /dev/video2,
+            controls: {exposure_auto: 1, exposure_absolute: 156, gain: -3}}]
   fps: 90
   realtime: false
   start_index: 3

@@ -1,11 +1,13 @@
 // The cameras page: one tile per rig camera with its live image in the view
 // the operator picks (image, motion mask, colour mask of one class or all),
 // blobs drawn by the daemon on request, the camera's figures from
-// state.stats.cameras, its V4L2 controls where it has some, and the V4L2
-// devices of the machine (/api/devices).
-import { startPage, watch, api, el, fmt, say, ImageCanvas } from './common.js';
+// state.stats.cameras, its V4L2 controls where it has some
+// (/api/camera/controls, set through /api/camera/control), and the V4L2
+// devices of the machine (/api/devices) with a one-frame preview of those
+// not in the rig (/api/device.jpg).
+import { cvbar, startPage, watch, api, el, fmt, say, ImageCanvas } from './common.js';
 
-const tiles = [];  // {camera, view, colour, blobs, image: ImageCanvas, figures, message}
+const tiles = [];  // {camera, view, colour, blobs, image: ImageCanvas, figures, controls, message}
 
 function viewOptions(info) {
   const options = [['image', 'image'], ['motion', 'motion mask'], ['colour:all', 'colour mask: all']];
@@ -21,29 +23,61 @@ function sendWatch() {
   }));
 }
 
-function controlInputs(tile, camera) {
-  const controls = Array.isArray(camera.controls) ? camera.controls : [];
-  if (controls.length === 0) return null;
-  const box = el('div', { class: 'row controls-list' });
-  for (const c of controls) {
-    const control = typeof c === 'string' ? { name: c } : c;
-    if (!control || !control.name) continue;
-    const input = el('input', {
-      type: 'number', 'data-control': control.name, min: control.min, max: control.max,
-      step: control.step, value: control.value ?? control.default ?? '',
-    });
-    input.addEventListener('change', async () => {
-      try {
-        await api('POST', '/api/camera/control',
-          { camera: tile.camera, name: control.name, value: Number(input.value) });
-        say(tile.message, `${control.name} = ${input.value}`);
-      } catch (e) {
-        say(tile.message, e.message, true);
-      }
-    });
-    box.append(el('label', { text: `${control.name} ` }, input));
+// One input per V4L2 control (GET /api/camera/controls): a slider for an
+// integer, a checkbox for a boolean, a list for a menu. A change is POSTed
+// (/api/camera/control: set live and stored in the config file), then the
+// list is read again, since an automatic mode turns others on or off.
+function controlInput(tile, c, canSet) {
+  const disabled = !canSet || c.read_only || c.inactive;
+  let input;
+  let read = () => Number(input.value);
+  if (c.type === 'boolean') {
+    input = el('input', { type: 'checkbox', checked: c.value !== 0 });
+    read = () => (input.checked ? 1 : 0);
+  } else if (Array.isArray(c.menu)) {
+    input = el('select', {});
+    for (const m of c.menu) {
+      input.append(el('option', { value: m.value, text: m.name, selected: m.value === c.value }));
+    }
+  } else {
+    input = el('input', { type: 'range', min: c.min, max: c.max, step: c.step, value: c.value });
   }
-  return box;
+  input.setAttribute('data-control', c.name);
+  input.disabled = disabled;
+  const shown = el('span', { class: 'figures', text: c.type === 'integer' ? String(c.value) : '' });
+  input.addEventListener('input', () => {
+    if (c.type === 'integer') shown.textContent = input.value;
+  });
+  input.addEventListener('change', () => {
+    setControl(tile, c.name, read());
+  });
+  const title = `${c.label || c.name}: ${c.min}..${c.max}, default ${c.default}` +
+    (c.inactive ? ' (inactive: its automatic mode is on)' : '');
+  return el('label', { title }, `${c.name} `, input, ' ', shown);
+}
+
+async function setControl(tile, name, value) {
+  try {
+    const r = await api('POST', '/api/camera/control', { camera: tile.camera, name, value });
+    say(tile.message, `${name} = ${r.control ? r.control.value : value}` +
+      (r.saved ? ' (saved in the config)' : ' (live only: no config file)'));
+  } catch (e) {
+    say(tile.message, e.message, true);
+  }
+  await loadControls(tile);
+}
+
+// Never rejects: a camera without controls (404) shows none.
+async function loadControls(tile) {
+  try {
+    const r = await api('GET', `/api/camera/controls?camera=${tile.camera}`);
+    const list = Array.isArray(r.controls) ? r.controls : [];
+    const canSet = !cvbar.info || cvbar.info.role !== 'read';
+    tile.controls.replaceChildren(...list.map((c) => controlInput(tile, c, canSet)));
+    if (list.length === 0) tile.controls.replaceChildren(el('span', { class: 'hint', text: 'no controls' }));
+  } catch (e) {
+    tile.controls.replaceChildren(el('span', { class: e.status === 404 ? 'hint' : 'error', text: e.message }));
+  }
 }
 
 function buildTiles(info) {
@@ -72,16 +106,33 @@ function buildTiles(info) {
     });
     tile.figures = el('div', { class: 'figures', text: 'no figures yet' });
     tile.message = el('div', { class: 'message' });
+    tile.controls = el('div', { class: 'row controls-list' });
     const node = el('div', { class: 'tile', 'data-camera': camera.index },
       el('div', { class: 'row' }, el('b', { text: `${camera.index}: ${camera.name || 'camera'}` }),
         el('span', { class: 'figures', text: `${camera.width}×${camera.height}` }),
         select, el('label', {}, blobs, ' blobs')),
-      canvas, tile.figures, controlInputs(tile, camera), tile.message);
+      canvas, tile.figures, tile.controls, tile.message);
     root.append(node);
     tiles.push(tile);
   }
   if (tiles.length === 0) root.append(el('p', { class: 'hint', text: 'the rig has no camera' }));
   sendWatch();
+}
+
+// One frame of a device not in the rig (GET /api/device.jpg), below its row.
+async function preview(device, button, target) {
+  button.disabled = true;
+  try {
+    const jpeg = await api('GET', `/api/device.jpg?path=${encodeURIComponent(device.path)}`);
+    const img = el('img', { class: 'camera', alt: `${device.path} preview` });
+    img.src = URL.createObjectURL(jpeg);
+    img.addEventListener('load', () => URL.revokeObjectURL(img.src), { once: true });
+    target.replaceChildren(img);
+  } catch (e) {
+    target.replaceChildren(el('span', { class: 'error', text: e.message }));
+  } finally {
+    button.disabled = false;
+  }
 }
 
 async function loadDevices() {
@@ -94,15 +145,25 @@ async function loadDevices() {
       return;
     }
     const table = el('table', { class: 'numbers' },
-      el('tr', {}, ...['path', 'card', 'driver', 'in rig'].map((h) => el('th', { text: h }))));
+      el('tr', {}, ...['path', 'card', 'driver', 'in rig', ''].map((h) => el('th', { text: h }))));
     for (const d of devices) {
+      const shown = el('td', { colspan: 5 });
+      let action = '';
+      if (!d.in_rig) {
+        action = el('button', { type: 'button', 'data-preview': d.path, text: 'Preview' });
+        action.addEventListener('click', () => preview(d, action, shown));
+      }
       table.append(el('tr', {}, el('td', { text: d.path }), el('td', { text: d.card || '' }),
-        el('td', { text: d.driver || '' }), el('td', { text: d.in_rig ? 'yes' : 'no' })));
+        el('td', { text: d.driver || '' }), el('td', { text: d.in_rig ? 'yes' : 'no' }),
+        el('td', {}, action)), el('tr', {}, shown));
     }
     const note = devices.some((d) => !d.in_rig)
       ? el('p', { class: 'hint', text: 'a device not in the rig is added through the config (source.cameras)' })
       : null;
     target.replaceChildren(table, note || '');
+    // Only a rig of V4L2 devices has controls (the synthetic rig has none:
+    // no request, so no 404 in the browser's console).
+    if (devices.some((d) => d.in_rig)) for (const tile of tiles) await loadControls(tile);
   } catch (e) {
     target.replaceChildren(el('p', { class: 'error', text: `devices: ${e.message}` }));
   }
