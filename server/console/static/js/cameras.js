@@ -148,14 +148,18 @@ async function loadDevices() {
       el('tr', {}, ...['path', 'card', 'driver', 'in rig', ''].map((h) => el('th', { text: h }))));
     for (const d of devices) {
       const shown = el('td', { colspan: 5 });
+      const row = el('tr', { hidden: true }, shown);
       let action = '';
       if (!d.in_rig) {
         action = el('button', { type: 'button', 'data-preview': d.path, text: 'Preview' });
-        action.addEventListener('click', () => preview(d, action, shown));
+        action.addEventListener('click', () => {
+          row.hidden = false;
+          preview(d, action, shown);
+        });
       }
       table.append(el('tr', {}, el('td', { text: d.path }), el('td', { text: d.card || '' }),
         el('td', { text: d.driver || '' }), el('td', { text: d.in_rig ? 'yes' : 'no' }),
-        el('td', {}, action)), el('tr', {}, shown));
+        el('td', {}, action)), row);
     }
     const note = devices.some((d) => !d.in_rig)
       ? el('p', { class: 'hint', text: 'a device not in the rig is added through the config (source.cameras)' })
