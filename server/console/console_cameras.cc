@@ -111,18 +111,19 @@ Result<cv::Mat> GrabFrame(const std::string& path) {
   req.buffers = 2;
   CVBAR_RETURN_IF_ERROR(cam.Open(req));
   const int64_t deadline = MonotonicNowNs() + SecondsToNs(kPreviewTimeoutS);
-  Status last = Status(StatusCode::kDeadlineExceeded, path + ": no frame within 2 s");
+  std::string corrupt;  // the last corrupt frame's error, if any
   for (int64_t now = MonotonicNowNs(); now < deadline; now = MonotonicNowNs()) {
     uint64_t skipped = 0;
     Result<CameraFrame> frame = cam.Read(NsToSeconds(deadline - now), &skipped);
     if (frame.ok()) return frame->image;
-    if (frame.status().code() != StatusCode::kDataLoss &&
-        frame.status().code() != StatusCode::kDeadlineExceeded)
+    if (frame.status().code() == StatusCode::kDataLoss) {
+      corrupt = frame.status().message();
+    } else if (frame.status().code() != StatusCode::kDeadlineExceeded) {
       return frame.status();
-    if (frame.status().code() == StatusCode::kDataLoss) last = frame.status();
+    }
   }
   return Status(StatusCode::kDeadlineExceeded,
-                path + ": no frame within 2 s (" + last.message() + ")");
+                path + ": no frame within 2 s" + (corrupt.empty() ? "" : " (" + corrupt + ")"));
 }
 
 }  // namespace
