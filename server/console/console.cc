@@ -22,6 +22,14 @@ constexpr size_t kMaxViewsPerWatcher = 16;
 
 int64_t PeriodNs(double hz) { return static_cast<int64_t>(1e9 / hz); }
 
+// The next time a rate-limited thing is due: one period after the last due
+// time, not after now, so frames that come a little late do not lower the
+// rate (frames at 60 Hz give 15 images/s, not 12); after a pause, from now.
+int64_t NextDue(int64_t due, int64_t now, int64_t period) {
+  due += period;
+  return due < now - period ? now : due;
+}
+
 // The binary image message: uint32 little-endian header length, the JSON
 // header, the JPEG.
 std::shared_ptr<const std::string> ImageMessage(const std::string& header,
@@ -128,7 +136,8 @@ bool Console::ImagesDue(int64_t now_ns) const {
 void Console::Offer(std::shared_ptr<ConsoleFrame> frame) {
   const int64_t now = NowNs();
   const double hz = std::max(options_.image_rate_hz, options_.state_rate_hz);
-  next_frame_ns_.store(now + PeriodNs(hz), std::memory_order_relaxed);
+  next_frame_ns_.store(NextDue(next_frame_ns_.load(std::memory_order_relaxed), now, PeriodNs(hz)),
+                       std::memory_order_relaxed);
   {
     std::lock_guard<std::mutex> lock(mu_);
     pending_ = std::move(frame);  // a frame the worker has not taken is replaced
@@ -230,7 +239,7 @@ void Console::SendImages(const ConsoleFrame& frame, int64_t now_ns) {
     if (sample.image.empty()) continue;
     int64_t& due = next_image_ns_[key];
     if (now_ns < due) continue;
-    due = now_ns + PeriodNs(options_.image_rate_hz);
+    due = NextDue(due, now_ns, PeriodNs(options_.image_rate_hz));
     const std::string jpeg =
         EncodeJpeg(DrawCameraView(sample, spec, frame.colours), options_.jpeg_quality);
     JsonWriter h;
@@ -269,7 +278,7 @@ void Console::SendState(const ConsoleFrame& frame, int64_t now_ns) {
     rate_window_ns_ = now_ns;
   }
   if (now_ns < next_state_ns_ || watchers_.load(std::memory_order_relaxed) == 0) return;
-  next_state_ns_ = now_ns + PeriodNs(options_.state_rate_hz);
+  next_state_ns_ = NextDue(next_state_ns_, now_ns, PeriodNs(options_.state_rate_hz));
   WsMessage m{false, std::make_shared<const std::string>(StateJson(frame)), "state"};
   std::vector<uint64_t> ids;
   {
