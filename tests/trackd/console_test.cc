@@ -94,5 +94,37 @@ TEST_F(ConsoleDaemon, StreamsStateAndImagesAndTeachesFromAClick) {
   EXPECT_GT(daemon_->GetStats().frames, 0u);
 }
 
+// Hostile browsers cost the daemon nothing: slowloris connections that
+// never finish their request, garbage and oversized requests, and a
+// WebSocket that never reads, all at once, while tracking goes on at the
+// rig's rate and a good client is still answered.
+TEST_F(ConsoleDaemon, HostileClientsDoNotTouchTracking) {
+  std::vector<std::unique_ptr<consoletest::HttpClient>> slow;
+  for (int i = 0; i < 8; ++i) {
+    slow.push_back(std::make_unique<consoletest::HttpClient>(port_));
+    ASSERT_TRUE(slow.back()->Write("GET /api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: "));
+  }
+  consoletest::HttpClient garbage(port_);
+  ASSERT_TRUE(garbage.Write("\x16\x03\x01 not http at all\r\n\r\n"));
+  consoletest::HttpClient huge(port_);
+  ASSERT_TRUE(
+      huge.Write("GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Big: " + std::string(64 << 10, 'a')));
+  consoletest::WsClient deaf;  // watches both cameras, never reads
+  ASSERT_FALSE(
+      deaf.Connect(port_, "/ws", {{"Authorization", std::string("Bearer ") + kRead}}, 4096));
+  ASSERT_TRUE(deaf.WriteText(
+      R"({"type":"watch","views":[{"camera":0,"view":"colour"},{"camera":1,"view":"colour"}]})"));
+
+  const uint64_t frames_before = daemon_->GetStats().frames;
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  const Answer info = Call(port_, "GET", "/api/info", "", kRead);
+  EXPECT_EQ(info.status, 200) << "a good client is answered meanwhile";
+  // Tracking went on (60 frame sets a second on the rig; a stall would
+  // leave the count where it was).
+  EXPECT_GT(daemon_->GetStats().frames, frames_before + 10);
+  EXPECT_TRUE(garbage.ClosedByServer()) << "malformed: answered 400 and closed";
+  EXPECT_TRUE(huge.ClosedByServer()) << "oversized header: 431 and closed";
+}
+
 }  // namespace
 }  // namespace cvbar
