@@ -74,8 +74,12 @@ void Console::RegisterDeskRoutes() {
     reply(Answer(started, canvas_->StateJson()));
   });
   s.Route("POST", "/api/canvas/accept", Role::kControl, [this](const HttpRequest&, Reply reply) {
-    // Tens of MB: written off the io thread.
-    Background([this, reply] { reply(Answer(canvas_->Accept(), canvas_->StateJson())); });
+    // Tens of MB: written off the io thread. The state after the write (two
+    // arguments of one call would be evaluated in either order).
+    Background([this, reply] {
+      const Status accepted = canvas_->Accept();
+      reply(Answer(accepted, canvas_->StateJson()));
+    });
   });
   s.Route("POST", "/api/canvas/discard", Role::kControl, [this](const HttpRequest&, Reply reply) {
     canvas_->Discard();

@@ -118,6 +118,9 @@ TEST_F(ConsoleBoard, RunsTheSimulatedCanvasCalibration) {
   const Answer accepted = Call(port_, "POST", "/api/canvas/accept", "", kControl);
   ASSERT_EQ(accepted.status, 200) << accepted.body;
   EXPECT_TRUE(std::filesystem::exists(dir_.File("canvas.yml")));
+  EXPECT_EQ(ParseJson(accepted.body).value().GetString("written", 4096).value(),
+            dir_.File("canvas.yml"))
+      << "the answer is the state after the write";
 }
 
 }  // namespace
