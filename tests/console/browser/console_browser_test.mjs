@@ -8,7 +8,11 @@
 // a read token cannot teach (403, shown on the page); the reconstruction's
 // head mesh, read from the three.js scene graph, lies within 1 cm of the
 // synthetic truth of the state that placed it; a click on a blob draws
-// epipolar lines. Screenshots of every page go to --artefacts/<page>.png.
+// epipolar lines; on the moving rig, a teach saves the box the preview
+// fitted; on the "board" scene, a camera calibrated from the live frames and
+// the simulated canvas calibration, each accepted (desks.mjs). Screenshots
+// of every page go to --artefacts/<page>.png (calibration-done.png and
+// canvas-done.png: the finished desks).
 // No chromium is a failure, not a skip.
 //
 //   node console_browser_test.mjs --trackd build/bin/cvbar-trackd \
@@ -20,65 +24,12 @@ import { createRequire } from 'node:module';
 import fs from 'node:fs';
 import path from 'node:path';
 import { Daemon, makeRunDir, markerLine } from './daemon.mjs';
+import { withBoardDaemon } from './desks.mjs';
+import { T, args, assert, check, connected, controlContext, counts, shot, waitFor, watchErrors } from './harness.mjs';
 
-const args = {};
-for (let i = 2; i < process.argv.length; i += 2) args[process.argv[i].replace(/^--/, '')] = process.argv[i + 1];
 const chromiumPath = args.chromium || '/usr/bin/chromium';
-const artefacts = path.resolve(args.artefacts || 'test-artefacts/console');
-const T = 60000;  // generous: CI has two slow cores shared with other tests
-
-let passed = 0;
-let failed = 0;
-async function check(name, fn) {
-  if (args.only && !new RegExp(args.only).test(name)) return;  // --only REGEX: a subset, while debugging
-  try {
-    await fn();
-    passed++;
-    console.log(`ok   ${name}`);
-  } catch (e) {
-    failed++;
-    console.log(`FAIL ${name}: ${e && e.message ? e.message.split('\n')[0] : e}`);
-  }
-}
-function assert(cond, message) {
-  if (!cond) throw new Error(message);
-}
-
-// Console errors and page errors of a page; `allow` lists expected ones.
-function watchErrors(page) {
-  const errors = [];
-  page.on('console', (m) => { if (m.type() === 'error') errors.push(`console: ${m.text()}`); });
-  page.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
-  return {
-    errors,
-    expectNone(allow = []) {
-      const left = errors.filter((e) => !allow.some((re) => re.test(e)));
-      assert(left.length === 0, left.join(' | '));
-    },
-  };
-}
-
-// page.waitForFunction, failing with what was awaited and the page's message line.
-async function waitFor(page, what, fn, arg) {
-  try {
-    await page.waitForFunction(fn, arg, { timeout: T });
-  } catch (e) {
-    const message = await page.evaluate(() => {
-      const m = document.getElementById('message');
-      return m ? m.textContent : '';
-    }).catch(() => '');
-    throw new Error(`waiting for ${what}: ${e.message.split('\n')[0]}; the page says '${message}'`);
-  }
-}
 
 const PAGES = ['cameras', 'teach', 'calibration', 'canvas', 'reconstruction'];
-
-async function shot(page, name) {
-  fs.mkdirSync(artefacts, { recursive: true });
-  await page.screenshot({ path: path.join(artefacts, `${name}.png`), fullPage: true });
-}
-
-const connected = () => window.cvbar && window.cvbar.connected && window.cvbar.info && window.cvbar.state;
 
 // A blob of camera `camera` whose colour class is a marker's, in CSS pixels
 // of the canvas that shows it: {x, y, colour, marker}.
@@ -118,20 +69,6 @@ async function withoutDaemon(browser, base) {
       await page.close();
     });
   }
-}
-
-// A browser context holding the control token's cookie; open(page) loads
-// NAME.html and waits for the daemon's info and first state.
-async function controlContext(browser, daemon, run) {
-  const control = await browser.newContext({ viewport: { width: 1400, height: 1000 } });
-  const open = async (name, token = run.control) => {
-    const page = await control.newPage();
-    const w = watchErrors(page);
-    await page.goto(`${daemon.url}${name}.html?token=${token}`, { timeout: T });
-    await page.waitForFunction(connected, null, { timeout: T });
-    return { page, w };
-  };
-  return { control, open };
 }
 
 async function withDaemon(browser, daemon, run) {
@@ -199,12 +136,50 @@ async function withDaemon(browser, daemon, run) {
       await page.close();
     });
   }
+
+  // Last on this daemon: it may teach the moving head's colour a box fitted
+  // off the marker's edge.
+  await check('teach (moving marker): the previewed box is saved (200)', async () => {
+    const { page, w } = await open('teach');
+    await waitFor(page, 'camera images', () => (window.cvbar.images['0/image'] || 0) >= 2);
+    // The preview fits the newest frame: when the marker has left the 7x7
+    // box since the state placed its blob, the fit fails (shown as an
+    // error line); click the blob again where it is now.
+    let b = null;
+    let box = null;
+    let refused = 0;
+    for (let i = 0; i < 8 && !box; ++i) {
+      b = await markerBlob(page, '#image', 0);
+      assert(b, 'no marker blob in camera 0');
+      const preview = page.waitForResponse((r) => r.url().endsWith('/api/teach/preview'), { timeout: T });
+      await page.mouse.click(b.x, b.y);
+      const r = await preview;
+      if (r.ok()) box = await r.json();
+      else refused++;
+    }
+    assert(box, `no preview fitted in ${refused} clicks`);
+    await waitFor(page, 'the fitted box', () => !document.getElementById('save').disabled);
+    await page.selectOption('#marker', b.marker);
+    const answer = page.waitForResponse((r) => r.url().endsWith('/api/teach') && r.request().method() === 'POST',
+      { timeout: T });
+    await page.click('#save');
+    const r = await answer;
+    assert(r.status() === 200, `POST /api/teach: ${r.status()} ${await r.text()}`);
+    const taught = await r.json();
+    for (const k of ['hue_min', 'hue_max', 'sat_min', 'val_min']) {
+      assert(Math.abs(box[k] - taught[k]) < 1e-6, `taught ${k} ${taught[k]} is not the previewed ${box[k]}`);
+    }
+    await waitFor(page, 'the teach answer on the page', () => /saved/.test(document.getElementById('message').textContent));
+    await shot(page, 'teach-moving');
+    w.expectNone(refused ? [/status of 4\d\d/] : []);  // the refused fits, logged by the browser
+    await page.close();
+  });
   await control.close();
 }
 
-// The teach checks, on the "static" scenario (a red ball that holds still):
-// on the moving rig the marker leaves the clicked box before the daemon's
-// teach path takes its frame.
+// The teach checks on the "static" scenario (a red ball that holds still),
+// where the click's box is the marker's in every frame: the config's line
+// changes; a read token cannot teach.
 async function withStillDaemon(browser, daemon, run) {
   const { control, open } = await controlContext(browser, daemon, run);
 
@@ -264,7 +239,7 @@ async function main() {
   await check('chromium is installed', async () => {
     assert(fs.existsSync(chromiumPath), `${chromiumPath} missing: scripts/setup installs chromium`);
   });
-  if (failed) return;
+  if (counts.failed) return;
   const require = createRequire(path.join(path.resolve(args.npm || '.'), 'package.json'));
   const { chromium } = require('playwright-core');
   const browser = await chromium.launch({
@@ -275,7 +250,8 @@ async function main() {
     if (args.url) {
       await withoutDaemon(browser, args.url.endsWith('/') ? args.url : `${args.url}/`);
     } else {
-      for (const [scenario, checks] of [['default', withDaemon], ['static', withStillDaemon]]) {
+      for (const [scenario, checks] of [['default', withDaemon], ['static', withStillDaemon],
+        ['board', withBoardDaemon]]) {
         const run = makeRunDir(args.trackd, scenario);
         const daemon = new Daemon(args.trackd, run, args.root);
         try {
@@ -294,9 +270,9 @@ async function main() {
 }
 
 main().catch((e) => {
-  failed++;
+  counts.failed++;
   console.log(`FAIL harness: ${e && e.stack ? e.stack : e}`);
 }).finally(() => {
-  console.log(`${passed} passed, ${failed} failed`);
-  process.exit(failed ? 1 : 0);
+  console.log(`${counts.passed} passed, ${counts.failed} failed`);
+  process.exit(counts.failed ? 1 : 0);
 });
