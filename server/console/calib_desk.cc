@@ -346,6 +346,7 @@ std::string CalibDesk::StateJson() const {
   }
   const int kept = selector_ ? static_cast<int>(selector_->kept().size()) : 0;
   w.Key("kept").Int(kept).Key("target").Int(target_);
+  w.Key("min_views").Int(options_.calibration.min_views);
   w.Key("still_frames").Int(selector_ ? selector_->still_frames() : 0);
   w.Key("still_needed").Int(options_.views.still_frames);
   w.Key("board").String(options_.board.Text()).Key("board_found").Bool(board_found_);

@@ -117,7 +117,8 @@ class CalibDesk {
   void Discard();
   // The state as one JSON object (the console's "calib" field):
   //   {"state":"idle|collecting|ready|calibrating|done|failed","camera":0,
-  //    "camera_name","kept","target","still_frames","still_needed",
+  //    "camera_name","kept","target","min_views" (Run needs that many),
+  //    "still_frames","still_needed",
   //    "board":"9x6","board_found":bool,"corners":[[x,y],...] (the last
   //    detection's, image pixels),"image":{"width","height"},
   //    "frames":{"offered","detected","dropped","bad"},"detect_ms" (the last
