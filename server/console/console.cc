@@ -109,19 +109,33 @@ void Console::Stop() {
   cv_.notify_all();
   if (server_) server_->Stop();
   if (worker_.joinable()) worker_.join();
-  std::vector<std::thread> jobs;
+  std::vector<Job> jobs;
   {
     std::lock_guard<std::mutex> lock(jobs_mu_);
     jobs.swap(jobs_);
   }
-  for (std::thread& t : jobs) t.join();
+  for (Job& j : jobs) j.thread.join();
   if (calib_) calib_->Stop();
   if (canvas_) canvas_->Stop();
 }
 
 void Console::Background(std::function<void()> job) {
   std::lock_guard<std::mutex> lock(jobs_mu_);
-  jobs_.emplace_back(std::move(job));
+  // Join the jobs that have finished, so that threads do not pile up.
+  for (auto it = jobs_.begin(); it != jobs_.end();) {
+    if (it->done->load()) {
+      it->thread.join();
+      it = jobs_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  auto done = std::make_shared<std::atomic<bool>>(false);
+  jobs_.push_back(Job{std::thread([job = std::move(job), done] {
+                        job();
+                        done->store(true);
+                      }),
+                      done});
 }
 
 bool Console::FrameDue(int64_t now_ns) const {

@@ -145,7 +145,11 @@ class Console final : public WsHandler {
   std::unique_ptr<CanvasDesk> canvas_;
   std::atomic<int> calib_camera_{-1};  // the camera the calibration desk collects from
   std::mutex jobs_mu_;
-  std::vector<std::thread> jobs_;
+  struct Job {
+    std::thread thread;
+    std::shared_ptr<std::atomic<bool>> done;
+  };
+  std::vector<Job> jobs_;  // Background's, joined when done (or by Stop)
 
   // Tracking thread -> worker: the newest frame not yet taken.
   std::mutex mu_;

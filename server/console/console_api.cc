@@ -1,17 +1,13 @@
 // The console's HTTP routes (console.h): every field of a request is
 // checked here, where it is read, and a bad one gets 400 with one line
 // naming it; a control action with a read token gets 403 from the server.
-#include <fcntl.h>
-#include <linux/videodev2.h>
-#include <sys/ioctl.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cstdlib>
-#include <filesystem>
 
 #include "server/base/json.h"
 #include "server/console/console.h"
+#include "server/console/console_http.h"
 #include "server/console/json_reader.h"
 
 namespace cvbar {
@@ -19,6 +15,27 @@ namespace cvbar {
 namespace {
 
 constexpr size_t kMaxNameChars = 128;
+
+std::string ColourJson(const std::string& marker, const MarkerColour& c) {
+  JsonWriter w;
+  w.BeginObject();
+  if (!marker.empty()) w.Key("marker").String(marker);
+  w.Key("hue_min").Double(c.hue_min, "%.2f").Key("hue_max").Double(c.hue_max, "%.2f");
+  w.Key("sat_min").Double(c.sat_min, "%.2f").Key("val_min").Double(c.val_min, "%.2f");
+  w.EndObject();
+  return w.str();
+}
+
+// The image rectangle of a teach body, inside a width x height image.
+Status ParseRect(const JsonValue& body, int width, int height, cv::Rect* rect) {
+  CVBAR_ASSIGN_OR_RETURN(rect->x, body.GetInt("x", 0, width - 1));
+  CVBAR_ASSIGN_OR_RETURN(rect->y, body.GetInt("y", 0, height - 1));
+  CVBAR_ASSIGN_OR_RETURN(rect->width, body.GetInt("width", 1, width - rect->x));
+  CVBAR_ASSIGN_OR_RETURN(rect->height, body.GetInt("height", 1, height - rect->y));
+  return OkStatus();
+}
+
+}  // namespace
 
 int HttpStatusOf(const Status& s) {
   switch (s.code()) {
@@ -44,7 +61,7 @@ HttpResponse ErrorOf(const Status& s) { return JsonError(HttpStatusOf(s), s.mess
 
 // A query parameter as an integer in [min, max]; errors name it.
 Result<int> QueryInt(const HttpRequest& r, const std::string& key, int min, int max,
-                     std::optional<int> fallback = std::nullopt) {
+                     std::optional<int> fallback) {
   auto it = r.query.find(key);
   if (it == r.query.end()) {
     if (fallback) return *fallback;
@@ -68,58 +85,6 @@ Result<double> QueryNumber(const HttpRequest& r, const std::string& key, double 
                            std::to_string(max) + "], not '" + it->second.substr(0, 32) + "'");
   return v;
 }
-
-std::string ColourJson(const std::string& marker, const MarkerColour& c) {
-  JsonWriter w;
-  w.BeginObject();
-  if (!marker.empty()) w.Key("marker").String(marker);
-  w.Key("hue_min").Double(c.hue_min, "%.2f").Key("hue_max").Double(c.hue_max, "%.2f");
-  w.Key("sat_min").Double(c.sat_min, "%.2f").Key("val_min").Double(c.val_min, "%.2f");
-  w.EndObject();
-  return w.str();
-}
-
-// The image rectangle of a teach body, inside a width x height image.
-Status ParseRect(const JsonValue& body, int width, int height, cv::Rect* rect) {
-  CVBAR_ASSIGN_OR_RETURN(rect->x, body.GetInt("x", 0, width - 1));
-  CVBAR_ASSIGN_OR_RETURN(rect->y, body.GetInt("y", 0, height - 1));
-  CVBAR_ASSIGN_OR_RETURN(rect->width, body.GetInt("width", 1, width - rect->x));
-  CVBAR_ASSIGN_OR_RETURN(rect->height, body.GetInt("height", 1, height - rect->y));
-  return OkStatus();
-}
-
-// The V4L2 capture devices of this machine (/dev/video*), by VIDIOC_QUERYCAP.
-std::string DevicesJson(const std::vector<std::string>& in_rig) {
-  std::vector<std::string> paths;
-  std::error_code ec;
-  for (const auto& e : std::filesystem::directory_iterator("/dev", ec)) {
-    const std::string name = e.path().filename().string();
-    if (name.rfind("video", 0) == 0) paths.push_back(e.path().string());
-  }
-  std::sort(paths.begin(), paths.end());
-  JsonWriter w;
-  w.BeginArray();
-  for (const std::string& path : paths) {
-    const int fd = ::open(path.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC);
-    if (fd < 0) continue;
-    v4l2_capability cap{};
-    const bool ok = ::ioctl(fd, VIDIOC_QUERYCAP, &cap) == 0;
-    ::close(fd);
-    if (!ok) continue;
-    const uint32_t caps =
-        (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
-    if (!(caps & V4L2_CAP_VIDEO_CAPTURE)) continue;
-    w.BeginObject().Key("path").String(path);
-    w.Key("card").String(reinterpret_cast<const char*>(cap.card));
-    w.Key("driver").String(reinterpret_cast<const char*>(cap.driver));
-    w.Key("in_rig").Bool(std::find(in_rig.begin(), in_rig.end(), path) != in_rig.end());
-    w.EndObject();
-  }
-  w.EndArray();
-  return w.str();
-}
-
-}  // namespace
 
 void Console::RegisterRoutes() {
   ConsoleServer& s = *server_;
@@ -268,10 +233,6 @@ void Console::RegisterRoutes() {
     }
     w.EndArray().EndObject();
     reply(JsonResponse(200, w.str()));
-  });
-
-  s.Route("GET", "/api/devices", Role::kRead, [this](const HttpRequest&, Reply reply) {
-    reply(JsonResponse(200, DevicesJson(setup_.devices)));
   });
 }
 

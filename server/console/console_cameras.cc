@@ -8,6 +8,11 @@
 // for up to the kernel's 5 s timeout) and, for the preview, a stream start:
 // they run off the io thread (Background), one at a time, with at most
 // kMaxDeviceJobs waiting; beyond that the answer is 503.
+#include <fcntl.h>
+#include <linux/videodev2.h>
+#include <sys/ioctl.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
 #include <climits>
@@ -18,6 +23,7 @@
 #include "server/base/clock.h"
 #include "server/base/json.h"
 #include "server/console/console.h"
+#include "server/console/console_http.h"
 #include "server/console/json_reader.h"
 #include "server/sources/v4l2_controls.h"
 #include "server/sources/v4l2_source.h"
@@ -33,34 +39,13 @@ constexpr size_t kMaxControlNameChars = 64;
 std::atomic<int> device_jobs{0};  // queued or running, over every console
 std::mutex device_mu;             // one device call at a time
 
-// A device's failure as an answer: no such device 404, busy or not a
-// camera 409, a bad value 400, gone or silent 503.
+// A device's failure as an answer: as any other (console_http.h), except
+// that a device file we may not open or a camera that sends nothing is the
+// device's trouble, not the client's: 503.
 HttpResponse DeviceError(const Status& s) {
-  switch (s.code()) {
-    case StatusCode::kInvalidArgument:
-    case StatusCode::kOutOfRange:
-      return JsonError(400, s.message());
-    case StatusCode::kNotFound:
-      return JsonError(404, s.message());
-    case StatusCode::kFailedPrecondition:
-      return JsonError(409, s.message());
-    case StatusCode::kInternal:
-      return JsonError(500, s.message());
-    default:  // UNAVAILABLE, DEADLINE_EXCEEDED, PERMISSION_DENIED (the device file's mode)
-      return JsonError(503, s.message());
-  }
-}
-
-// ?camera=I, an index of the rig.
-Result<int> CameraOf(const HttpRequest& r, int cameras) {
-  auto it = r.query.find("camera");
-  if (it == r.query.end()) return InvalidArgument("camera: missing");
-  char* end = nullptr;
-  const long v = std::strtol(it->second.c_str(), &end, 10);
-  if (it->second.empty() || *end != '\0' || v < 0 || v >= cameras)
-    return InvalidArgument("camera: must be an integer in [0, " + std::to_string(cameras - 1) +
-                           "], not '" + it->second.substr(0, 32) + "'");
-  return static_cast<int>(v);
+  if (s.code() == StatusCode::kPermissionDenied || s.code() == StatusCode::kDeadlineExceeded)
+    return JsonError(503, s.message());
+  return ErrorOf(s);
 }
 
 // "/dev/video" and one to four digits: nothing else is opened for a preview.
@@ -84,6 +69,37 @@ int RigCameraOf(const std::string& path, const std::vector<std::string>& devices
     if (!ec && have == want) return static_cast<int>(i);
   }
   return -1;
+}
+
+// The V4L2 capture devices of this machine (/dev/video*), by VIDIOC_QUERYCAP.
+std::string DevicesJson(const std::vector<std::string>& in_rig) {
+  std::vector<std::string> paths;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator("/dev", ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("video", 0) == 0) paths.push_back(e.path().string());
+  }
+  std::sort(paths.begin(), paths.end());
+  JsonWriter w;
+  w.BeginArray();
+  for (const std::string& path : paths) {
+    const int fd = ::open(path.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) continue;
+    v4l2_capability cap{};
+    const bool ok = ::ioctl(fd, VIDIOC_QUERYCAP, &cap) == 0;
+    ::close(fd);
+    if (!ok) continue;
+    const uint32_t caps =
+        (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
+    if (!(caps & V4L2_CAP_VIDEO_CAPTURE)) continue;
+    w.BeginObject().Key("path").String(path);
+    w.Key("card").String(reinterpret_cast<const char*>(cap.card));
+    w.Key("driver").String(reinterpret_cast<const char*>(cap.driver));
+    w.Key("in_rig").Bool(RigCameraOf(path, in_rig) >= 0);
+    w.EndObject();
+  }
+  w.EndArray();
+  return w.str();
 }
 
 void ControlJson(const V4l2Control& c, JsonWriter* w) {
@@ -149,6 +165,9 @@ void Console::RegisterCameraRoutes() {
       reply(std::move(answer));
     });
   };
+  s.Route("GET", "/api/devices", Role::kRead, [this](const HttpRequest&, Reply reply) {
+    reply(JsonResponse(200, DevicesJson(setup_.devices)));
+  });
   // The device of rig camera c, or why there is none.
   auto device_of = [this](int c) -> Result<std::string> {
     if (c < static_cast<int>(setup_.devices.size()) && !setup_.devices[c].empty())
@@ -160,7 +179,7 @@ void Console::RegisterCameraRoutes() {
 
   s.Route("GET", "/api/camera/controls", Role::kRead,
           [this, cameras, device_job, device_of](const HttpRequest& r, Reply reply) {
-            Result<int> camera = CameraOf(r, cameras);
+            Result<int> camera = QueryInt(r, "camera", 0, cameras - 1);
             if (!camera.ok()) return reply(JsonError(400, camera.status().message()));
             Result<std::string> device = device_of(*camera);
             if (!device.ok()) return reply(JsonError(404, device.status().message()));

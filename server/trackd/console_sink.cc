@@ -26,12 +26,13 @@ Result<std::unique_ptr<ConsoleSink>> ConsoleSink::Create(const DaemonConfig& con
     o.tokens = std::move(tokens);
   }
   if (config.path.front() != '<') {
-    o.calibration_dir = std::filesystem::path(config.path).parent_path().string();
+    // Beside the config file ("trackd.yaml" alone: the working directory).
+    const std::filesystem::path dir = std::filesystem::path(config.path).parent_path();
+    o.calibration_dir = (dir.empty() ? std::filesystem::path(".") : dir).string();
     o.save_control = [path = config.path](int camera, const std::string& name, int64_t value) {
       return StoreCameraControl(path, camera, name, value);
     };
   }
-  if (o.calibration_dir.empty()) o.calibration_dir = ".";
 
   ConsoleSetup setup;
   setup.name = config.name;
