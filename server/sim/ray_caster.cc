@@ -1,7 +1,7 @@
 // The synthetic rig's camera renderer: per camera, the scene's spheres,
 // ellipsoids (markers, heads) and boards projected to boxes and ray cast per
-// pixel with shading, the room's cards, lines of sight and the sensor noise
-// tables.
+// pixel with shading, lines of sight and the sensor noise (the noise tables
+// are sensor_noise.h's, the occluding cards' placement ray_caster_cards.cc).
 // Longer than 400 lines because the primitives, the per-camera scene
 // and the render loop share one set of inlined intersection routines on the
 // hot path.
@@ -10,9 +10,6 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
-#include <map>
-#include <memory>
-#include <mutex>
 #include <numbers>
 #include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
@@ -20,6 +17,7 @@
 
 #include "server/sim/hash.h"
 #include "server/sim/pixel_rays.h"
+#include "server/sim/sensor_noise.h"
 
 namespace cvbar {
 
@@ -148,45 +146,6 @@ Colour HeadAlbedo(const EllipsoidPrim& e, const Vec3& unit, double ipd) {
   return ToColour(b.colour_bgr);
 }
 
-// N(0, 1) samples in Q8 fixed point (value * 256), 2^20 of them, the same in
-// every process (Box-Muller over SplitMix64).
-const std::vector<int16_t>& UnitNoiseTable() {
-  static const std::vector<int16_t> table = [] {
-    std::vector<int16_t> t(size_t{1} << 20);
-    uint64_t s = 0x5eedULL;
-    for (size_t i = 0; i < t.size(); i += 2) {
-      const double u1 = static_cast<double>((Mix64(s++) >> 11) + 1) * (1.0 / 9007199254740992.0);
-      const double u2 = static_cast<double>(Mix64(s++) >> 11) * (1.0 / 9007199254740992.0);
-      const double r = 256.0 * std::sqrt(-2.0 * std::log(u1));
-      t[i] = static_cast<int16_t>(
-          std::clamp(std::lround(r * std::cos(2 * kPi * u2)), -32767L, 32767L));
-      t[i + 1] = static_cast<int16_t>(
-          std::clamp(std::lround(r * std::sin(2 * kPi * u2)), -32767L, 32767L));
-    }
-    return t;
-  }();
-  return table;
-}
-
-// The table above scaled to sigma grey levels in Q4 fixed point (value * 16),
-// cached per sigma.
-const std::vector<int16_t>& NoiseTableQ4(double sigma) {
-  static std::mutex mu;
-  static std::map<int64_t, std::unique_ptr<std::vector<int16_t>>> cache;
-  const int64_t key = std::llround(sigma * 4096.0);
-  std::lock_guard<std::mutex> lock(mu);
-  auto& slot = cache[key];
-  if (!slot) {
-    const std::vector<int16_t>& unit = UnitNoiseTable();
-    slot = std::make_unique<std::vector<int16_t>>(unit.size());
-    const int64_t k = std::llround(sigma * 256.0);  // Q8 * Q8 >> 12 = Q4
-    for (size_t i = 0; i < unit.size(); ++i) {
-      (*slot)[i] = static_cast<int16_t>(std::clamp<int64_t>((unit[i] * k) >> 12, -4000, 4000));
-    }
-  }
-  return *slot;
-}
-
 struct IllumGains {
   double g[3] = {1, 1, 1};
   bool identity() const { return g[0] == 1 && g[1] == 1 && g[2] == 1; }
@@ -312,18 +271,6 @@ Colour ShadeSphere(const SpherePrim& sp, const Vec3& d, double s, const Vec3& li
 }
 
 // The world centre of the scene's marker `name`, as the ground truth has it.
-bool FindMarkerCentre(const SyntheticScene& scene, const std::vector<Rigid3d>& world_from_props,
-                      const std::string& name, Vec3* centre_in_world) {
-  for (size_t i = 0; i < scene.props.size(); ++i) {
-    for (const SyntheticMarker& m : scene.props[i].markers) {
-      if (m.name != name) continue;
-      *centre_in_world = world_from_props[i] * m.position_in_prop;
-      return true;
-    }
-  }
-  return false;
-}
-
 inline uint8_t ToByte(double v) {  // round half up, saturate
   return static_cast<uint8_t>(v <= 0.0 ? 0 : v >= 254.5 ? 255 : static_cast<int>(v + 0.5));
 }
@@ -369,28 +316,6 @@ std::vector<bool> RayCaster::ClearLinesOfSight(const SyntheticScene& scene,
     }
   }
   return clear;
-}
-
-std::vector<PlacedCard> RayCaster::Cards(const SyntheticScene& scene,
-                                         const std::vector<Rigid3d>& world_from_props,
-                                         double t_s) const {
-  std::vector<PlacedCard> out;
-  for (const auto& o : scene.occluders) {
-    if (o.camera != camera_ || t_s < o.t_begin_s || t_s >= o.t_end_s) continue;
-    double cx = o.rect_px.x + 0.5 * o.rect_px.width, cy = o.rect_px.y + 0.5 * o.rect_px.height;
-    if (!o.follow_marker.empty()) {
-      Vec3 centre;
-      Eigen::Vector2d pixel;
-      if (!FindMarkerCentre(scene, world_from_props, o.follow_marker, &centre) ||
-          !((model_.camera_from_world * centre).z() > 1e-6) || !model_.Project(centre, &pixel))
-        continue;  // the marker is behind the camera: no card
-      cx = pixel.x();
-      cy = pixel.y();
-    }
-    out.push_back({cx - 0.5 * o.rect_px.width, cy - 0.5 * o.rect_px.height,
-                   cx + 0.5 * o.rect_px.width, cy + 0.5 * o.rect_px.height, o.colour_bgr});
-  }
-  return out;
 }
 
 void RayCaster::Render(const SyntheticScene& scene, const std::vector<Rigid3d>& world_from_props,
