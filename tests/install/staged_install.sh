@@ -2,7 +2,8 @@
 # ctest install/staged: `cmake --install` into a DESTDIR, then the installed
 # tree is used as a deployed machine would use it: every binary's --help, a
 # short offline daemon run and --check-config of the installed config, one
-# rendered frame (the renderer finds its SPIR-V from PREFIX/bin), the Python
+# rendered frame (the renderer finds its SPIR-V from PREFIX/bin), the console
+# served from PREFIX/share/cvbar/console, the Python
 # module with Debian's python3, and systemd-analyze verify on the units.
 #
 #   staged_install.sh BUILD_DIR PREFIX CONFIG_DIR PYTHON_DIR
@@ -23,7 +24,9 @@ for f in bin/cvbar-trackd bin/cvbar-render bin/cvbar-brick bin/cvbar-pose bin/cv
          lib/systemd/system/cvbar-trackd.service lib/systemd/user/cvbar-render@.service \
          lib/sysusers.d/cvbar-trackd.conf "$python_dir/cvbar/__init__.py" \
          "$python_dir/cvbar_proto/cvbar_pb2.py" share/doc/cvbar/README.md \
-         share/doc/cvbar/server/trackd/deploy.md share/doc/cvbar/server/trackd/examples/trackd.yaml; do
+         share/doc/cvbar/server/trackd/deploy.md share/doc/cvbar/server/trackd/examples/trackd.yaml \
+         share/cvbar/console/index.html share/cvbar/console/js/common.js \
+         share/cvbar/console/vendor/three.module.js share/cvbar/console/vendor/uPlot.iife.min.js; do
   [ -f "$root/$f" ] || fail "missing $prefix/$f"
 done
 [ -f "$stage$config_dir/trackd.yaml" ] || fail "missing $config_dir/trackd.yaml"
@@ -46,6 +49,22 @@ for eye in left right; do
   head -c 8 "$stage/frames/frame_0000_$eye.png" | od -An -tx1 | grep -q "89 50 4e 47" ||
     fail "frame_0000_$eye.png is not a PNG"
 done
+# The installed daemon serves the console from PREFIX/share/cvbar/console.
+"$root/bin/cvbar-trackd" --port 0 --console 0 --frames 600 --stats-interval 0 >console.txt 2>&1 &
+daemon=$!
+port=""
+for _ in $(seq 100); do
+  port=$(sed -n 's|.*console on http://127.0.0.1:\([0-9]*\)/.*|\1|p' console.txt)
+  [ -n "$port" ] && break
+  sleep 0.1
+done
+[ -n "$port" ] || { kill "$daemon"; cat console.txt; fail "installed cvbar-trackd --console: no console"; }
+/usr/bin/python3 -c '
+import sys, urllib.request
+page = urllib.request.urlopen("http://127.0.0.1:%s/cameras.html" % sys.argv[1], timeout=10).read()
+assert b"<html" in page.lower(), page[:200]
+' "$port" || { kill "$daemon"; fail "the installed console does not serve its pages"; }
+kill -INT "$daemon"; wait "$daemon" || true
 PYTHONPATH=$root/$python_dir /usr/bin/python3 -c '
 import sys, cvbar, cvbar_proto
 for m in (cvbar, cvbar_proto):
