@@ -31,4 +31,5 @@ add_subdirectory(proto)
 add_subdirectory(server/net)
 add_subdirectory(client/pose)
 add_subdirectory(client/brick)  # cvbar_brick_store only
+add_subdirectory(server/console)  # cvbar_console_http only
 add_subdirectory(tests/fuzz)

@@ -15,3 +15,4 @@ cvbar_add_fuzzer(fuzz_request_handler LINK_LIBS cvbar_net cvbar_poseclient cvbar
 cvbar_add_fuzzer(fuzz_client_decoder LINK_LIBS cvbar_poseclient cvbar_proto)
 cvbar_add_fuzzer(fuzz_udp_datagram LINK_LIBS cvbar_proto)
 cvbar_add_fuzzer(fuzz_brick_store LINK_LIBS cvbar_brick_store cvbar_proto)
+cvbar_add_fuzzer(fuzz_console_request LINK_LIBS cvbar_console_http cvbar_proto)

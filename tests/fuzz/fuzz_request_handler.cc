@@ -30,8 +30,6 @@
 namespace cvbar::fuzz {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-constexpr auto kDeadline = std::chrono::milliseconds(50);
 constexpr uint64_t kHealthEvery = 64;
 
 struct Daemon {
@@ -85,46 +83,6 @@ void CheckServerBytes(const std::string& bytes) {
   }
 }
 
-// Writes `input` on a fresh connection, half-closes, reads until EOF or the
-// deadline. Returns what the server sent.
-std::string RunSession(int port, const uint8_t* data, size_t size) {
-  const int fd = ConnectLoopback(port);
-  FUZZ_ASSERT(fd >= 0, "cannot connect to the pose server: errno %d", errno);
-  ResetOnClose(fd);
-  ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) | O_NONBLOCK);
-  std::string received;
-  size_t sent = 0;
-  bool shut = false;
-  const Clock::time_point end = Clock::now() + kDeadline;
-  for (;;) {
-    if (sent == size && !shut) {
-      ::shutdown(fd, SHUT_WR);
-      shut = true;
-    }
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(end - Clock::now());
-    if (left.count() <= 0) break;
-    pollfd p{fd, static_cast<short>(POLLIN | (shut ? 0 : POLLOUT)), 0};
-    if (::poll(&p, 1, static_cast<int>(left.count())) <= 0) continue;
-    if (p.revents & POLLOUT) {
-      const ssize_t n = ::send(fd, data + sent, size - sent, MSG_NOSIGNAL);
-      if (n > 0)
-        sent += static_cast<size_t>(n);
-      else if (errno != EAGAIN && errno != EWOULDBLOCK)
-        shut = true;  // the server reset us (it dropped the session): read what came
-    }
-    if (p.revents & (POLLIN | POLLHUP | POLLERR)) {
-      char buf[16384];
-      const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
-      if (n > 0)
-        received.append(buf, static_cast<size_t>(n));
-      else if (n == 0 || (errno != EAGAIN && errno != EWOULDBLOCK))
-        break;  // the server closed
-    }
-  }
-  ::close(fd);
-  return received;
-}
-
 void CheckStillServes(Daemon& d) {
   PoseClient::Options o;
   o.port = d.server.port();
@@ -153,7 +111,7 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace cvbar::fuzz;
   Daemon& d = TheDaemon();
-  CheckServerBytes(RunSession(d.server.port(), data, size));
+  CheckServerBytes(ExchangeBytes(d.server.port(), data, size));
   if (++d.inputs % kHealthEvery == 0) CheckStillServes(d);
   return 0;
 }

@@ -7,11 +7,14 @@
 #pragma once
 
 #include <arpa/inet.h>
+#include <fcntl.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -76,6 +79,49 @@ inline int ConnectLoopback(int port) {
 inline void ResetOnClose(int fd) {
   const linger l{1, 0};
   ::setsockopt(fd, SOL_SOCKET, SO_LINGER, &l, sizeof l);
+}
+
+// Writes `input` on a fresh connection, half-closes, reads until EOF or the
+// deadline (50 ms). Returns what the server sent.
+inline std::string ExchangeBytes(
+    int port, const uint8_t* data, size_t size,
+    std::chrono::milliseconds deadline = std::chrono::milliseconds(50)) {
+  const int fd = ConnectLoopback(port);
+  FUZZ_ASSERT(fd >= 0, "cannot connect to the server: errno %d", errno);
+  ResetOnClose(fd);
+  ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) | O_NONBLOCK);
+  std::string received;
+  size_t sent = 0;
+  bool shut = false;
+  const auto end = std::chrono::steady_clock::now() + deadline;
+  for (;;) {
+    if (sent == size && !shut) {
+      ::shutdown(fd, SHUT_WR);
+      shut = true;
+    }
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        end - std::chrono::steady_clock::now());
+    if (left.count() <= 0) break;
+    pollfd p{fd, static_cast<short>(POLLIN | (shut ? 0 : POLLOUT)), 0};
+    if (::poll(&p, 1, static_cast<int>(left.count())) <= 0) continue;
+    if (p.revents & POLLOUT) {
+      const ssize_t n = ::send(fd, data + sent, size - sent, MSG_NOSIGNAL);
+      if (n > 0)
+        sent += static_cast<size_t>(n);
+      else if (errno != EAGAIN && errno != EWOULDBLOCK)
+        shut = true;  // the server reset us (it dropped the session): read what came
+    }
+    if (p.revents & (POLLIN | POLLHUP | POLLERR)) {
+      char buf[16384];
+      const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
+      if (n > 0)
+        received.append(buf, static_cast<size_t>(n));
+      else if (n == 0 || (errno != EAGAIN && errno != EWOULDBLOCK))
+        break;  // the server closed
+    }
+  }
+  ::close(fd);
+  return received;
 }
 
 }  // namespace cvbar::fuzz
