@@ -7,8 +7,9 @@
 add_library(cvbar_volume_file INTERFACE)
 cvbar_include_surface(cvbar_volume_file client/volume SCOPE INTERFACE FILES volume_file.h)
 cvbar_add_library(cvbar_volume
-  SRCS volume.cc nifti_reader.cc raw_reader.cc volume_file.cc transfer_function.cc
+  SRCS volume.cc nifti_reader.cc nrrd_header.cc nrrd_reader.cc raw_reader.cc volume_file.cc
+       transfer_function.cc
        volume_placement.cc occupancy_grid.cc
-  HEADERS volume.h transfer_function.h volume_placement.h occupancy_grid.h
+  HEADERS volume.h nrrd.h transfer_function.h volume_placement.h occupancy_grid.h
   PUBLIC_LINK_LIBS cvbar_base
   PRIVATE_LINK_LIBS cvbar_volume_file ZLIB::ZLIB)

@@ -119,29 +119,37 @@ Volume NormaliseToU8(const std::vector<float>& values, std::array<int, 3> dims,
   v.window_low = lo;
   v.window_high = hi;
   v.voxels.resize(values.size());
-  const double scale = 255.0 / (hi - lo);
-  for (size_t i = 0; i < values.size(); ++i) {
-    double x = values[i];
-    double u = std::isfinite(x) ? (x - lo) * scale : 0.0;
-    v.voxels[i] = static_cast<uint8_t>(std::clamp(std::lround(u), 0L, 255L));
-  }
-  if (keep_16_bits) {
-    v.voxels16.resize(values.size());
-    const double scale16 = 65535.0 / (hi - lo);
-    for (size_t i = 0; i < values.size(); ++i) {
-      double x = values[i];
-      double u = std::isfinite(x) ? (x - lo) * scale16 : 0.0;
-      v.voxels16[i] = static_cast<uint16_t>(std::clamp(std::lround(u), 0L, 65535L));
+  if (keep_16_bits) v.voxels16.resize(values.size());
+  ApplyWindow(values.data(), values.size(), lo, hi, v.voxels.data(),
+              keep_16_bits ? v.voxels16.data() : nullptr);
+  return v;
+}
+
+void ApplyWindow(const float* values, size_t n, double low, double high, uint8_t* out8,
+                 uint16_t* out16) {
+  const double scale = 255.0 / (high - low);
+  const double scale16 = 65535.0 / (high - low);
+  for (size_t i = 0; i < n; ++i) {
+    const double x = values[i];
+    const bool finite = std::isfinite(x);
+    if (out8) {
+      const double u = finite ? (x - low) * scale : 0.0;
+      out8[i] = static_cast<uint8_t>(std::clamp(std::lround(u), 0L, 255L));
+    }
+    if (out16) {
+      const double u = finite ? (x - low) * scale16 : 0.0;
+      out16[i] = static_cast<uint16_t>(std::clamp(std::lround(u), 0L, 65535L));
     }
   }
-  return v;
 }
 
 Result<Volume> LoadVolume(const std::string& path, const VolumeLoadOptions& options) {
   if (EndsWith(path, ".nii") || EndsWith(path, ".nii.gz")) return LoadNifti(path, options);
-  return InvalidArgument(path +
-                         ": unknown volume format (want .nii or .nii.gz; raw volumes need "
-                         "dims and a voxel type)");
+  if (EndsWith(path, ".nrrd") || EndsWith(path, ".nhdr")) return LoadNrrd(path, options);
+  return InvalidArgument(
+      path +
+      ": unknown volume format (want .nii, .nii.gz, .nrrd or .nhdr; raw volumes need "
+      "dims and a voxel type)");
 }
 
 }  // namespace cvbar

@@ -117,9 +117,14 @@ Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& optio
 // checks: dims against the 3D image limit, header_bytes + dims x type size
 // against the file, kDataLoss when it is shorter.
 Result<Volume> LoadRawVolume(const RawVolumeSpec& spec, const VolumeLoadOptions& options = {});
-// By extension: .nii / .nii.gz -> LoadNifti; anything else is
+// By extension: .nii / .nii.gz -> LoadNifti, .nrrd / .nhdr -> LoadNrrd; anything else is
 // kInvalidArgument("use a raw volume spec").
 Result<Volume> LoadVolume(const std::string& path, const VolumeLoadOptions& options = {});
+
+// NRRD .nrrd (attached data) or .nhdr (detached), raw or gzip (client/volume/
+// nrrd.h lists the fields read). The same error kinds as LoadNifti, and
+// kUnimplemented for an encoding, type, space or data file form not read.
+Result<Volume> LoadNrrd(const std::string& path, const VolumeLoadOptions& options = {});
 
 // Normalises already-decoded data values (i fastest) into a Volume.
 // values.size() must equal the dims product (a bug otherwise). With
@@ -127,5 +132,10 @@ Result<Volume> LoadVolume(const std::string& path, const VolumeLoadOptions& opti
 Volume NormaliseToU8(const std::vector<float>& values, std::array<int, 3> dims,
                      const Eigen::Vector3d& spacing_m, const VolumeLoadOptions& options,
                      bool keep_16_bits = false);
+// The window NormaliseToU8 applies: values[i] in [low, high] (high > low)
+// onto 0..255 in out8 and 0..65535 in out16 (either may be null), rounded,
+// clamped; non-finite values become 0. For data streamed slice by slice.
+void ApplyWindow(const float* values, size_t n, double low, double high, uint8_t* out8,
+                 uint16_t* out16);
 
 }  // namespace cvbar

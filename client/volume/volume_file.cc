@@ -2,7 +2,9 @@
 // colour volume (volume_file.h).
 #include "client/volume/volume_file.h"
 
+#include <fcntl.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <fstream>
@@ -36,6 +38,18 @@ Volume ColourVolume(const std::vector<uint8_t>& bytes, size_t n, VoxelType type,
   v.window_low = 0;
   v.window_high = 255;
   return v;
+}
+
+GzReader::GzReader(const std::string& path, int64_t offset) : file_(nullptr) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return;
+  // gzdopen starts at the descriptor's position and closes it with the gzFile.
+  if (::lseek(fd, static_cast<off_t>(offset), SEEK_SET) != static_cast<off_t>(offset) ||
+      (file_ = gzdopen(fd, "rb")) == nullptr) {
+    ::close(fd);
+    return;
+  }
+  gzbuffer(file_, 1 << 18);
 }
 
 int64_t GzReader::Read(void* dst, int64_t n) {

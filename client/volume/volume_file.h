@@ -37,6 +37,9 @@ class GzReader {
   explicit GzReader(const std::string& path) : file_(gzopen(path.c_str(), "rb")) {
     if (file_) gzbuffer(file_, 1 << 18);
   }
+  // The stream starting at byte `offset` of the file (NRRD attached data);
+  // not ok() when the file cannot be opened or sought.
+  GzReader(const std::string& path, int64_t offset);
   ~GzReader() {
     if (file_) gzclose(file_);
   }
