@@ -29,6 +29,14 @@ std::unique_ptr<SliceSource> OpenSource(const std::string& in, int procedural, b
     }
     return std::move(r).value();
   }
+  if (in.ends_with(".nrrd") || in.ends_with(".nhdr")) {
+    Result<std::unique_ptr<SliceSource>> r = MakeNrrdSource(in);  // raw NRRD streams
+    if (!r.ok()) {
+      std::cerr << "cvbar-brick: " << r.status().message() << "\n";
+      return nullptr;
+    }
+    return std::move(r).value();
+  }
   Result<Volume> v = LoadVolume(in);
   if (!v.ok()) {
     std::cerr << "cvbar-brick: " << v.status().message() << "\n";
@@ -51,7 +59,8 @@ int BrickAppMain(int argc, char** argv) {
       "cvbar-brick",
       "Cuts a volume into a brick store: power-of-2 bricks with shared borders,\n"
       "a resolution pyramid, black/white classification, per-brick codec and CRC.\n"
-      "IN is a NIfTI .nii/.nii.gz, a raw file (--raw-dims), or - with --procedural.");
+      "IN is a NIfTI .nii/.nii.gz, a NRRD .nrrd/.nhdr, a raw file (--raw-dims), or - with\n"
+      "--procedural.");
   cl.options()
       .Arg("IN", &in)
       .Arg("OUT.cvbs", &out)

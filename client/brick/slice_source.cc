@@ -1,5 +1,5 @@
-// The slice sources (slice_source.h): a loaded volume, a raw file read with
-// pread, and the procedural volume.
+// The slice sources (slice_source.h): a loaded volume, a raw file and a raw
+// NRRD read with pread, and the procedural volume.
 #include "client/brick/slice_source.h"
 
 #include <fcntl.h>
@@ -7,7 +7,12 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cmath>
 #include <cstring>
+#include <limits>
+#include <vector>
+
+#include "client/volume/nrrd.h"
 
 namespace cvbar {
 
@@ -74,6 +79,46 @@ class RawSource final : public SliceSource {
   Meta meta_;
 };
 
+// Raw NRRD: data values from NrrdSliceReader, windowed as NormaliseToU8's
+// min/max window (ApplyWindow), found in a first pass over the slices.
+class NrrdSource final : public SliceSource {
+ public:
+  NrrdSource(std::unique_ptr<NrrdSliceReader> reader, Meta meta)
+      : reader_(std::move(reader)), meta_(std::move(meta)) {}
+  const Meta& meta() const override { return meta_; }
+  Status ReadSlice(int z, uint8_t* out) override {
+    values_.resize(size_t(meta_.dims[0]) * size_t(meta_.dims[1]));
+    CVBAR_RETURN_IF_ERROR(reader_->ReadSlice(z, values_.data()));
+    const bool u16 = meta_.type == BrickVoxelType::kU16;
+    ApplyWindow(values_.data(), values_.size(), meta_.window_low, meta_.window_high,
+                u16 ? nullptr : out, u16 ? reinterpret_cast<uint16_t*>(out) : nullptr);
+    return OkStatus();
+  }
+  // The data min/max over every slice (NormaliseToU8's kMinMax window).
+  Status FindWindow() {
+    values_.resize(size_t(meta_.dims[0]) * size_t(meta_.dims[1]));
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (int z = 0; z < meta_.dims[2]; ++z) {
+      CVBAR_RETURN_IF_ERROR(reader_->ReadSlice(z, values_.data()));
+      for (float x : values_) {
+        if (!std::isfinite(x)) continue;
+        lo = std::min<double>(lo, x);
+        hi = std::max<double>(hi, x);
+      }
+    }
+    if (!std::isfinite(lo)) lo = hi = 0;
+    if (hi <= lo) hi = lo + 1;
+    meta_.window_low = lo;
+    meta_.window_high = hi;
+    return OkStatus();
+  }
+
+ private:
+  std::unique_ptr<NrrdSliceReader> reader_;
+  Meta meta_;
+  std::vector<float> values_;
+};
+
 class ProceduralSource final : public SliceSource {
  public:
   explicit ProceduralSource(int size) : size_(size) {
@@ -124,6 +169,25 @@ Result<std::unique_ptr<SliceSource>> MakeRawSource(const RawVolumeSpec& spec) {
                     " bytes, the file has " + std::to_string(have));
   }
   return std::unique_ptr<SliceSource>(new RawSource(fd, spec, std::move(meta)));
+}
+
+Result<std::unique_ptr<SliceSource>> MakeNrrdSource(const std::string& path) {
+  CVBAR_ASSIGN_OR_RETURN(NrrdHeader h, ReadNrrdHeader(path, 1 << 20));
+  if (h.gzip) {
+    CVBAR_ASSIGN_OR_RETURN(Volume v, LoadNrrd(path));
+    return MakeVolumeSource(std::move(v));
+  }
+  SliceSource::Meta meta;
+  meta.dims = h.dims;
+  meta.type = h.type == NrrdType::kUint8 ? BrickVoxelType::kU8 : BrickVoxelType::kU16;
+  meta.spacing_m = h.spacing_m;
+  meta.ras_from_index = h.ras_from_index;
+  meta.anatomical = h.anatomical;
+  meta.name = path;
+  CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<NrrdSliceReader> reader, NrrdSliceReader::Open(h));
+  auto source = std::make_unique<NrrdSource>(std::move(reader), std::move(meta));
+  CVBAR_RETURN_IF_ERROR(source->FindWindow());
+  return std::unique_ptr<SliceSource>(std::move(source));
 }
 
 std::unique_ptr<SliceSource> MakeProceduralSource(int size) {

@@ -1,6 +1,7 @@
 // Slice sources: where the brick writer (brick_writer.h) reads its voxels,
 // one z slice at a time, so a volume larger than RAM can be bricked. A loaded
-// Volume, a raw u8/u16 file read with pread, or the procedural volume.
+// Volume, a raw u8/u16 file or a raw NRRD read with pread, or the procedural
+// volume.
 //
 //   std::unique_ptr<SliceSource> src = MakeProceduralSource(256);
 //   std::vector<uint8_t> slice(256 * 256);
@@ -44,6 +45,13 @@ std::unique_ptr<SliceSource> MakeVolumeSource(Volume volume);
 // (window 0..full scale). kInvalidArgument for other types or a bad spec,
 // kNotFound (cannot open), kDataLoss (the file is shorter than the spec).
 Result<std::unique_ptr<SliceSource>> MakeRawSource(const RawVolumeSpec& spec);
+// A NRRD file (.nrrd / .nhdr). Raw encoding streams: the data read with
+// pread twice, slice by slice (once for the data min/max, then windowed onto
+// u16, or u8 for uint8 data), never whole, and each slice equals the one
+// LoadNrrd + MakeVolumeSource would give; sizes up to 2^20 per axis. Gzip
+// cannot seek, so it loads whole through LoadNrrd (the 3D image limit
+// applies). The errors of ReadNrrdHeader / LoadNrrd (client/volume/nrrd.h).
+Result<std::unique_ptr<SliceSource>> MakeNrrdSource(const std::string& path);
 // The deterministic procedural volume of size^3 u8 voxels (1 mm).
 std::unique_ptr<SliceSource> MakeProceduralSource(int size);
 // Its voxel: a pure function of (x, y, z, size). Zero outside the inscribed
