@@ -1,6 +1,7 @@
 // The NRRD header (nrrd.h): the text header parsed field by field, each
 // field checked, and the data's place and size checked against its file.
 #include <Eigen/LU>
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -50,52 +51,27 @@ std::optional<double> ParseDouble(const std::string& s) {
   return v;
 }
 
-std::optional<NrrdType> ParseType(std::string s) {
-  static const std::map<std::string, NrrdType> kNames = {
-      {"signed char", NrrdType::kInt8},
-      {"int8", NrrdType::kInt8},
-      {"int8_t", NrrdType::kInt8},
-      {"uchar", NrrdType::kUint8},
-      {"unsigned char", NrrdType::kUint8},
-      {"uint8", NrrdType::kUint8},
-      {"uint8_t", NrrdType::kUint8},
-      {"short", NrrdType::kInt16},
-      {"short int", NrrdType::kInt16},
-      {"signed short", NrrdType::kInt16},
-      {"signed short int", NrrdType::kInt16},
-      {"int16", NrrdType::kInt16},
-      {"int16_t", NrrdType::kInt16},
-      {"ushort", NrrdType::kUint16},
-      {"unsigned short", NrrdType::kUint16},
-      {"unsigned short int", NrrdType::kUint16},
-      {"uint16", NrrdType::kUint16},
-      {"uint16_t", NrrdType::kUint16},
-      {"int", NrrdType::kInt32},
-      {"signed int", NrrdType::kInt32},
-      {"int32", NrrdType::kInt32},
-      {"int32_t", NrrdType::kInt32},
-      {"uint", NrrdType::kUint32},
-      {"unsigned int", NrrdType::kUint32},
-      {"uint32", NrrdType::kUint32},
-      {"uint32_t", NrrdType::kUint32},
-      {"longlong", NrrdType::kInt64},
-      {"long long", NrrdType::kInt64},
-      {"long long int", NrrdType::kInt64},
-      {"signed long long", NrrdType::kInt64},
-      {"signed long long int", NrrdType::kInt64},
-      {"int64", NrrdType::kInt64},
-      {"int64_t", NrrdType::kInt64},
-      {"ulonglong", NrrdType::kUint64},
-      {"unsigned long long", NrrdType::kUint64},
-      {"unsigned long long int", NrrdType::kUint64},
-      {"uint64", NrrdType::kUint64},
-      {"uint64_t", NrrdType::kUint64},
-      {"float", NrrdType::kFloat},
-      {"double", NrrdType::kDouble},
-  };
-  auto it = kNames.find(s);
-  if (it == kNames.end()) return std::nullopt;
-  return it->second;
+// The spec's names for each type (teem's airEnum), one row per type.
+std::optional<NrrdType> ParseType(const std::string& s) {
+  // clang-format off
+  static const std::pair<NrrdType, std::vector<std::string>> kNames[] = {
+      {NrrdType::kInt8, {"signed char", "int8", "int8_t"}},
+      {NrrdType::kUint8, {"uchar", "unsigned char", "uint8", "uint8_t"}},
+      {NrrdType::kInt16, {"short", "short int", "signed short", "signed short int", "int16", "int16_t"}},
+      {NrrdType::kUint16, {"ushort", "unsigned short", "unsigned short int", "uint16", "uint16_t"}},
+      {NrrdType::kInt32, {"int", "signed int", "int32", "int32_t"}},
+      {NrrdType::kUint32, {"uint", "unsigned int", "uint32", "uint32_t"}},
+      {NrrdType::kInt64, {"longlong", "long long", "long long int", "signed long long",
+                          "signed long long int", "int64", "int64_t"}},
+      {NrrdType::kUint64, {"ulonglong", "unsigned long long", "unsigned long long int", "uint64",
+                           "uint64_t"}},
+      {NrrdType::kFloat, {"float"}},
+      {NrrdType::kDouble, {"double"}}};
+  // clang-format on
+  for (const auto& [type, names] : kNames) {
+    if (std::find(names.begin(), names.end(), s) != names.end()) return type;
+  }
+  return std::nullopt;
 }
 
 // "(1, 0,0) none (0,1,0)" -> {"(1, 0,0)", "none", "(0,1,0)"}: vectors may hold spaces.

@@ -1,6 +1,7 @@
 // Volume: a scalar 3D image normalised to 8 bits for a GPU 3D texture.
 //
-// Sources: NIfTI-1 single files (.nii, and .nii.gz read through zlib; both
+// Sources: NRRD (LoadNrrd; client/volume/nrrd.h), NIfTI-1 single files
+// (.nii, and .nii.gz read through zlib; both
 // byte orders, detected from sizeof_hdr) with datatypes uint8, int16, uint16
 // and float32, and headerless raw files described by RawVolumeSpec. Values
 // go through the NIfTI scl_slope/scl_inter, then a window [low, high] of
