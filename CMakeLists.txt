@@ -57,6 +57,9 @@ pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
 find_package(yaml-cpp REQUIRED)
 find_package(Ceres 2.1 REQUIRED)
+# DICOM (client/volume/dicom_reader.cc): GDCM's imported targets, linked privately.
+set(GDCM_SKIP_USE_VTK ON)
+find_package(GDCM 3.0 REQUIRED)
 find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
 
 if(CVBAR_BUILD_TESTS)
