@@ -1,11 +1,14 @@
 // Volume's types and windowing (volume.h): voxel type names and sizes, the
 // option checks, normalisation to 8/16 bits, and LoadVolume's choice of
-// reader. The readers: nifti_reader.cc, raw_reader.cc (over volume_file.h).
+// reader. The readers: nifti_reader.cc, raw_reader.cc (over volume_file.h),
+// dicom_reader.cc.
 #include "client/volume/volume.h"
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
+
+#include "client/volume/dicom_reader.h"
 
 namespace cvbar {
 namespace {
@@ -138,6 +141,11 @@ Volume NormaliseToU8(const std::vector<float>& values, std::array<int, 3> dims,
 }
 
 Result<Volume> LoadVolume(const std::string& path, const VolumeLoadOptions& options) {
+  if (IsDicomPath(path)) {
+    DicomLoadOptions dicom;
+    dicom.volume = options;
+    return LoadDicom(path, dicom);
+  }
   if (EndsWith(path, ".nii") || EndsWith(path, ".nii.gz")) return LoadNifti(path, options);
   return InvalidArgument(path +
                          ": unknown volume format (want .nii or .nii.gz; raw volumes need "

@@ -28,6 +28,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -66,6 +67,9 @@ struct Volume {
   std::vector<uint8_t> rgba;
   // Data values (after scl_slope/inter) that map to 0 and 255.
   double window_low = 0, window_high = 255;
+  // The window the file suggests, data units [low, high] (DICOM Window
+  // Center/Width); empty when it says nothing (NIfTI, raw).
+  std::optional<std::array<double, 2>> suggested_window;
   VoxelType source_type = VoxelType::kU8;
   std::string source;  // path it was read from, or a name
 
@@ -117,8 +121,9 @@ Result<Volume> LoadNifti(const std::string& path, const VolumeLoadOptions& optio
 // checks: dims against the 3D image limit, header_bytes + dims x type size
 // against the file, kDataLoss when it is shorter.
 Result<Volume> LoadRawVolume(const RawVolumeSpec& spec, const VolumeLoadOptions& options = {});
-// By extension: .nii / .nii.gz -> LoadNifti; anything else is
-// kInvalidArgument("use a raw volume spec").
+// A folder, a file named DICOMDIR or a file with the DICOM preamble ->
+// LoadDicom (dicom_reader.h; its only series); .nii / .nii.gz ->
+// LoadNifti; anything else is kInvalidArgument("use a raw volume spec").
 Result<Volume> LoadVolume(const std::string& path, const VolumeLoadOptions& options = {});
 
 // Normalises already-decoded data values (i fastest) into a Volume.

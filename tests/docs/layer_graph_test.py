@@ -176,7 +176,7 @@ def third_party(name):
                           ('PkgConfig::WAYLAND_CLIENT', 'libwayland-client'),
                           ('PkgConfig::', None), ('ZLIB::', 'zlib'), ('Eigen3::', 'Eigen'),
                           ('Threads::', None), ('Ceres::', 'Ceres'), ('ceres', 'Ceres'),
-                          ('yaml-cpp', 'yaml-cpp')):
+                          ('yaml-cpp', 'yaml-cpp'), ('gdcm', 'GDCM')):
         if name.startswith(prefix):
             return shown if shown else name.split('::')[-1].lower()
     return name
