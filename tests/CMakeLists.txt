@@ -45,7 +45,8 @@ cvbar_add_tests_in(net LINK_LIBS cvbar_net cvbar_poseclient cvbar_proto)
 # publish_sink_test subscribes with a PoseClient (tests/net/stream_fixture.h).
 cvbar_add_tests_in(trackd LINK_LIBS cvbar_trackd_app cvbar_trackd cvbar_poseclient)
 cvbar_add_tests_in(view LINK_LIBS cvbar_view)
-cvbar_add_tests_in(volume LINK_LIBS cvbar_volume ZLIB::ZLIB)
+# dicom_reader_test writes its series with GDCM's writer.
+cvbar_add_tests_in(volume LINK_LIBS cvbar_volume ZLIB::ZLIB gdcmMSFF)
 cvbar_add_tests_in(pose LINK_LIBS cvbar_poseclient cvbar_net)
 # The Vulkan layer's own tests (owning handles, wrappers) build pipelines from
 # the build's shaders.
