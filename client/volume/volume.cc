@@ -1,11 +1,14 @@
 // Volume's types and windowing (volume.h): voxel type names and sizes, the
 // option checks, normalisation to 8/16 bits, and LoadVolume's choice of
-// reader. The readers: nifti_reader.cc, raw_reader.cc (over volume_file.h).
+// reader. The readers: nifti_reader.cc, raw_reader.cc (over volume_file.h),
+// dicom_reader.cc.
 #include "client/volume/volume.h"
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
+
+#include "client/volume/dicom_reader.h"
 
 namespace cvbar {
 namespace {
@@ -144,6 +147,11 @@ void ApplyWindow(const float* values, size_t n, double low, double high, uint8_t
 }
 
 Result<Volume> LoadVolume(const std::string& path, const VolumeLoadOptions& options) {
+  if (IsDicomPath(path)) {
+    DicomLoadOptions dicom;
+    dicom.volume = options;
+    return LoadDicom(path, dicom);
+  }
   if (EndsWith(path, ".nii") || EndsWith(path, ".nii.gz")) return LoadNifti(path, options);
   if (EndsWith(path, ".nrrd") || EndsWith(path, ".nhdr")) return LoadNrrd(path, options);
   return InvalidArgument(
