@@ -96,6 +96,8 @@ if(CVBAR_TEST_VK_VALIDATION)
 endif()
 # brick_store_test patches headers (zlib CRCs); brick_bench reads Colin27.
 cvbar_add_tests_in(brick LINK_LIBS cvbar_brick cvbar_volume ZLIB::ZLIB)
+# dicom_source_test writes its series with GDCM (tests/volume/dicom_files.h).
+target_link_libraries(test_brick_dicom_source PRIVATE gdcmMSFF)
 # calib_cli_test calls CalibMain: the app target, over cvbar_calib.
 cvbar_add_tests_in(calib LINK_LIBS cvbar_calib_app cvbar_calib opencv_calib3d opencv_imgcodecs)
 cvbar_add_tests_in(integration LINK_LIBS cvbar_sources cvbar_trackd opencv_imgcodecs

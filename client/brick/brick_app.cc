@@ -18,7 +18,7 @@ namespace {
 
 // The volume to brick; nullptr after printing the error.
 std::unique_ptr<SliceSource> OpenSource(const std::string& in, int procedural, bool have_raw,
-                                        RawVolumeSpec* raw) {
+                                        RawVolumeSpec* raw, const DicomLoadOptions& dicom) {
   if (procedural > 0) return MakeProceduralSource(procedural);
   if (have_raw) {
     raw->path = in;
@@ -31,6 +31,14 @@ std::unique_ptr<SliceSource> OpenSource(const std::string& in, int procedural, b
   }
   if (in.ends_with(".nrrd") || in.ends_with(".nhdr")) {
     Result<std::unique_ptr<SliceSource>> r = MakeNrrdSource(in);  // raw NRRD streams
+    if (!r.ok()) {
+      std::cerr << "cvbar-brick: " << r.status().message() << "\n";
+      return nullptr;
+    }
+    return std::move(r).value();
+  }
+  if (IsDicomPath(in)) {  // a folder, a DICOMDIR or a DICM file: decoded file by file
+    Result<std::unique_ptr<SliceSource>> r = MakeDicomSource(in, dicom);
     if (!r.ok()) {
       std::cerr << "cvbar-brick: " << r.status().message() << "\n";
       return nullptr;
@@ -55,12 +63,13 @@ int BrickAppMain(int argc, char** argv) {
   int procedural = 0;
   bool quiet = false, have_raw = false;
   RawVolumeSpec raw;
+  DicomLoadOptions dicom;
   cli::CommandLine cl(
       "cvbar-brick",
       "Cuts a volume into a brick store: power-of-2 bricks with shared borders,\n"
       "a resolution pyramid, black/white classification, per-brick codec and CRC.\n"
-      "IN is a NIfTI .nii/.nii.gz, a NRRD .nrrd/.nhdr, a raw file (--raw-dims), or - with\n"
-      "--procedural.");
+      "IN is a NIfTI .nii/.nii.gz, a NRRD .nrrd/.nhdr, a DICOM series (a folder, a DICOMDIR\n"
+      "or one file; streamed file by file), a raw file (--raw-dims), or - with --procedural.");
   cl.options()
       .Arg("IN", &in)
       .Arg("OUT.cvbs", &out)
@@ -106,6 +115,8 @@ int BrickAppMain(int argc, char** argv) {
              })
       .Value("raw-header-bytes", &raw.header_bytes, "B", "bytes before the first voxel (default 0)")
       .Flag("raw-big-endian", &raw.big_endian, "raw voxels are big-endian")
+      .Value("series", &dicom.series, "UID|INDEX",
+             "the DICOM series to brick when IN holds several (UID, or index by UID order)")
       .Flag("quiet", &quiet, "no progress bar");
   if (std::optional<int> exit = cl.ParseOrExit(argc, argv)) return *exit;
   if (Status s = o.Check(); !s.ok()) return cl.UsageError(s);
@@ -123,7 +134,7 @@ int BrickAppMain(int argc, char** argv) {
   // Loading a volume too large for memory: one line, not std::terminate (the
   // writer turns its own failed allocations into a status).
   try {
-    source = OpenSource(in, procedural, have_raw, &raw);
+    source = OpenSource(in, procedural, have_raw, &raw, dicom);
   } catch (const std::bad_alloc&) {
     std::cerr << "cvbar-brick: " << in << ": out of memory loading the volume\n";
     return 1;

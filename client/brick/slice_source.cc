@@ -1,5 +1,6 @@
 // The slice sources (slice_source.h): a loaded volume, a raw file and a raw
-// NRRD read with pread, and the procedural volume.
+// NRRD read with pread, a DICOM series decoded file by file, and the
+// procedural volume.
 #include "client/brick/slice_source.h"
 
 #include <fcntl.h>
@@ -79,11 +80,13 @@ class RawSource final : public SliceSource {
   Meta meta_;
 };
 
-// Raw NRRD: data values from NrrdSliceReader, windowed as NormaliseToU8's
+// Raw NRRD and DICOM: data values from a slice reader (NrrdSliceReader,
+// DicomSliceReader: ReadSlice(z, float*)), windowed as NormaliseToU8's
 // min/max window (ApplyWindow), found in a first pass over the slices.
-class NrrdSource final : public SliceSource {
+template <class Reader>
+class WindowedSource final : public SliceSource {
  public:
-  NrrdSource(std::unique_ptr<NrrdSliceReader> reader, Meta meta)
+  WindowedSource(std::unique_ptr<Reader> reader, Meta meta)
       : reader_(std::move(reader)), meta_(std::move(meta)) {}
   const Meta& meta() const override { return meta_; }
   Status ReadSlice(int z, uint8_t* out) override {
@@ -113,8 +116,11 @@ class NrrdSource final : public SliceSource {
     return OkStatus();
   }
 
+  Reader& reader() { return *reader_; }
+  Meta& mutable_meta() { return meta_; }
+
  private:
-  std::unique_ptr<NrrdSliceReader> reader_;
+  std::unique_ptr<Reader> reader_;
   Meta meta_;
   std::vector<float> values_;
 };
@@ -185,8 +191,30 @@ Result<std::unique_ptr<SliceSource>> MakeNrrdSource(const std::string& path) {
   meta.anatomical = h.anatomical;
   meta.name = path;
   CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<NrrdSliceReader> reader, NrrdSliceReader::Open(h));
-  auto source = std::make_unique<NrrdSource>(std::move(reader), std::move(meta));
+  auto source =
+      std::make_unique<WindowedSource<NrrdSliceReader>>(std::move(reader), std::move(meta));
   CVBAR_RETURN_IF_ERROR(source->FindWindow());
+  return std::unique_ptr<SliceSource>(std::move(source));
+}
+
+Result<std::unique_ptr<SliceSource>> MakeDicomSource(const std::string& path,
+                                                     const DicomLoadOptions& options) {
+  CVBAR_ASSIGN_OR_RETURN(std::unique_ptr<DicomSliceReader> reader,
+                         DicomSliceReader::Open(path, options));
+  SliceSource::Meta meta;
+  meta.dims = reader->dims();
+  meta.type = BrickVoxelType::kU16;  // set below once every slice has been read
+  meta.spacing_m = reader->spacing_m();
+  meta.ras_from_index = reader->ras_from_index();
+  meta.anatomical = true;
+  meta.name = path;
+  auto source =
+      std::make_unique<WindowedSource<DicomSliceReader>>(std::move(reader), std::move(meta));
+  CVBAR_RETURN_IF_ERROR(source->FindWindow());
+  // As LoadDicom: unrescaled 8-bit data stays 8 bits, everything else 16.
+  if (source->reader().source_type() == VoxelType::kU8) {
+    source->mutable_meta().type = BrickVoxelType::kU8;
+  }
   return std::unique_ptr<SliceSource>(std::move(source));
 }
 

@@ -15,6 +15,7 @@
 #include <string>
 
 #include "client/brick/brick_store.h"
+#include "client/volume/dicom_reader.h"
 #include "client/volume/volume.h"
 #include "server/base/status.h"
 
@@ -52,6 +53,15 @@ Result<std::unique_ptr<SliceSource>> MakeRawSource(const RawVolumeSpec& spec);
 // cannot seek, so it loads whole through LoadNrrd (the 3D image limit
 // applies). The errors of ReadNrrdHeader / LoadNrrd (client/volume/nrrd.h).
 Result<std::unique_ptr<SliceSource>> MakeNrrdSource(const std::string& path);
+// A DICOM series (a folder, a DICOMDIR or one file; options.series picks
+// one) streamed: DicomSliceReader opens it with LoadDicom's checks, then
+// every slice file is decoded twice, one at a time (a first pass for the
+// data min/max, then windowed onto u16, or u8 for unrescaled 8-bit data),
+// so only one slice is in memory; each slice equals the one LoadDicom +
+// MakeVolumeSource would give. One multi-frame file is decoded whole. The
+// errors of LoadDicom (client/volume/dicom_reader.h).
+Result<std::unique_ptr<SliceSource>> MakeDicomSource(const std::string& path,
+                                                     const DicomLoadOptions& options = {});
 // The deterministic procedural volume of size^3 u8 voxels (1 mm).
 std::unique_ptr<SliceSource> MakeProceduralSource(int size);
 // Its voxel: a pure function of (x, y, z, size). Zero outside the inscribed

@@ -19,6 +19,7 @@
 #include <fstream>
 #include <new>
 #include <numeric>
+#include <optional>
 
 #include "client/volume/dicom_series.h"
 #include "server/base/log.h"
@@ -34,87 +35,6 @@ std::string Num(double x) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.4g", x);
   return buf;
-}
-
-// The slice geometry of a series of single-frame files: the order along
-// the normal and the step, or the line refusing it.
-struct SliceOrder {
-  std::vector<const DicomFileTags*> slices;
-  double step_mm = 1;
-};
-
-Result<SliceOrder> SortSlices(const DicomSeries& s, const DicomLoadOptions& o) {
-  const DicomFileTags& first = s.files.front();
-  for (const DicomFileTags& f : s.files) {
-    if (f.frames != 1) {
-      return Unimplemented(f.path + ": " + std::to_string(f.frames) +
-                           " frames in a series of several files (one multi-frame file, or "
-                           "single-frame files)");
-    }
-    if (!f.has_position || !f.has_orientation) {
-      return InvalidArgument(f.path + ": no Image " +
-                             std::string(f.has_position ? "Orientation" : "Position") +
-                             " (Patient): cannot place the slice");
-    }
-    if (f.rows != first.rows || f.columns != first.columns) {
-      return InvalidArgument(f.path + ": " + std::to_string(f.columns) + "x" +
-                             std::to_string(f.rows) + " pixels, the series' first slice " +
-                             first.path + " has " + std::to_string(first.columns) + "x" +
-                             std::to_string(first.rows));
-    }
-    if ((f.row_dir - first.row_dir).norm() > 1e-4 || (f.col_dir - first.col_dir).norm() > 1e-4) {
-      return InvalidArgument(f.path + ": Image Orientation (Patient) differs from " + first.path +
-                             " (mixed orientations in one series)");
-    }
-    if ((f.pixel_spacing_mm - first.pixel_spacing_mm).norm() > 1e-4) {
-      return InvalidArgument(f.path + ": Pixel Spacing differs from " + first.path);
-    }
-  }
-  if (s.files.size() < 2) {
-    return InvalidArgument(first.path + ": series " + s.uid +
-                           " has one slice; a volume needs at least 2");
-  }
-  const Eigen::Vector3d n = SliceNormal(first);
-  SliceOrder order;
-  for (const DicomFileTags& f : s.files) order.slices.push_back(&f);
-  std::stable_sort(order.slices.begin(), order.slices.end(),
-                   [&](const DicomFileTags* a, const DicomFileTags* b) {
-                     return a->position_mm.dot(n) < b->position_mm.dot(n);
-                   });
-  std::vector<double> steps;
-  for (size_t i = 1; i < order.slices.size(); ++i) {
-    steps.push_back((order.slices[i]->position_mm - order.slices[i - 1]->position_mm).dot(n));
-  }
-  std::vector<double> sorted = steps;
-  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-  const double median = sorted[sorted.size() / 2];
-  for (size_t i = 0; i < steps.size(); ++i) {
-    const DicomFileTags& a = *order.slices[i];
-    const DicomFileTags& b = *order.slices[i + 1];
-    if (steps[i] < 1e-3) {
-      return InvalidArgument(b.path + ": at the same position along the slice normal as " + a.path +
-                             " (duplicate slice)");
-    }
-    if (median < 1e-3) return InvalidArgument(first.path + ": slices share positions");
-    if (steps[i] >= 1.5 * median) {
-      return InvalidArgument(b.path + ": missing slice(s) before it: a " + Num(steps[i]) +
-                             " mm step after " + a.path + ", the series steps " + Num(median) +
-                             " mm");
-    }
-    if (std::abs(steps[i] - median) > o.slice_spacing_tolerance * median + 0.01) {
-      return InvalidArgument(b.path + ": uneven slice spacing: " + Num(steps[i]) + " mm after " +
-                             a.path + ", the series steps " + Num(median) + " mm (not resampled)");
-    }
-    const Eigen::Vector3d d = b.position_mm - a.position_mm;
-    const double tilt = std::atan2(d.cross(n).norm(), d.dot(n));
-    if (tilt > o.tilt_tolerance_rad) {
-      return InvalidArgument(b.path + ": gantry tilt: the step from " + a.path + " is " +
-                             Num(tilt * 180 / M_PI) +
-                             " degrees off the slice normal (not resampled)");
-    }
-  }
-  order.step_mm = median;
-  return order;
 }
 
 // The bytes one file's Pixel Data must hold when not compressed.
@@ -281,7 +201,18 @@ Status MultiFrameGeometry(const DicomFileTags& f, Eigen::Matrix3d* lps_from_inde
   return OkStatus();
 }
 
-Result<Volume> LoadDicomUnguarded(const std::string& path, const DicomLoadOptions& o) {
+// The selected series checked and ordered: what LoadDicom and
+// DicomSliceReader decode. files: the slices in order along the normal, or
+// the one multi-frame file.
+struct SlicePlan {
+  std::vector<DicomFileTags> files;
+  std::array<int, 3> dims = {0, 0, 0};
+  Eigen::Matrix3d lps_from_index = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d spacing_mm = Eigen::Vector3d::Ones();
+  std::string uid;
+};
+
+Result<SlicePlan> PlanSlices(const std::string& path, const DicomLoadOptions& o) {
   CVBAR_RETURN_IF_ERROR(o.Check());
   CVBAR_ASSIGN_OR_RETURN(const std::vector<DicomSeries> all, volume_internal::ScanDicom(path));
   CVBAR_ASSIGN_OR_RETURN(const DicomSeries* series,
@@ -289,51 +220,70 @@ Result<Volume> LoadDicomUnguarded(const std::string& path, const DicomLoadOption
   const int max_dim = o.volume.max_image_dimension_3d;
   const DicomFileTags& first = series->files.front();
   CVBAR_RETURN_IF_ERROR(CheckFileSizes(first, max_dim));
-  std::vector<const DicomFileTags*> slices;
-  Eigen::Matrix3d lps_from_index;
-  Eigen::Vector3d spacing_mm;
-  int depth = 0;
+  SlicePlan plan;
+  plan.uid = series->uid;
   if (series->files.size() == 1 && first.frames > 1) {
-    CVBAR_RETURN_IF_ERROR(MultiFrameGeometry(first, &lps_from_index, &spacing_mm));
-    slices.push_back(&first);
-    depth = first.frames;
-  } else {
-    CVBAR_ASSIGN_OR_RETURN(SliceOrder order, SortSlices(*series, o));
-    slices = order.slices;
-    depth = static_cast<int>(slices.size());
-    if (depth > max_dim) {
-      return InvalidArgument(path + ": series " + series->uid + ": " + std::to_string(depth) +
-                             " slices exceed the 3D image limit " + std::to_string(max_dim));
-    }
-    lps_from_index << first.row_dir, first.col_dir, SliceNormal(first);
-    spacing_mm = {first.pixel_spacing_mm[1], first.pixel_spacing_mm[0], order.step_mm};
+    CVBAR_RETURN_IF_ERROR(MultiFrameGeometry(first, &plan.lps_from_index, &plan.spacing_mm));
+    plan.files.push_back(first);
+    plan.dims = {first.columns, first.rows, first.frames};
+    return plan;
   }
-  for (const DicomFileTags* f : slices) CVBAR_RETURN_IF_ERROR(CheckFileSizes(*f, max_dim));
+  CVBAR_ASSIGN_OR_RETURN(volume_internal::SliceOrder order,
+                         volume_internal::SortSlices(*series, o));
+  const int depth = static_cast<int>(order.slices.size());
+  if (depth > max_dim) {
+    return InvalidArgument(path + ": series " + series->uid + ": " + std::to_string(depth) +
+                           " slices exceed the 3D image limit " + std::to_string(max_dim));
+  }
+  for (const DicomFileTags* f : order.slices) {
+    CVBAR_RETURN_IF_ERROR(CheckFileSizes(*f, max_dim));
+    plan.files.push_back(*f);
+  }
+  plan.lps_from_index << first.row_dir, first.col_dir, SliceNormal(first);
+  plan.spacing_mm = {first.pixel_spacing_mm[1], first.pixel_spacing_mm[0], order.step_mm};
+  plan.dims = {first.columns, first.rows, depth};
+  return plan;
+}
 
-  const std::array<int, 3> dims = {first.columns, first.rows, depth};
+// LPS -> RAS: the patient's left (+x) and posterior (+y) flip.
+Eigen::Matrix3d RasFromIndex(const SlicePlan& plan) {
+  return Eigen::Vector3d(-1, -1, 1).asDiagonal() * plan.lps_from_index;
+}
+
+std::optional<std::array<double, 2>> SuggestedWindow(const DicomFileTags& first) {
+  if (!first.has_window) return std::nullopt;
+  return std::array<double, 2>{first.window_center - first.window_width / 2,
+                               first.window_center + first.window_width / 2};
+}
+
+// What LoadDicom keeps: 8 bits for unrescaled 8-bit data, else 16.
+VoxelType SourceType(int bits_allocated, bool rescaled, bool is_signed) {
+  if (bits_allocated <= 8 && !rescaled) return VoxelType::kU8;
+  return is_signed || rescaled ? VoxelType::kI16 : VoxelType::kU16;
+}
+
+Result<Volume> LoadDicomUnguarded(const std::string& path, const DicomLoadOptions& o) {
+  CVBAR_ASSIGN_OR_RETURN(const SlicePlan plan, PlanSlices(path, o));
+  const DicomFileTags& first = plan.files.front();
+  const std::array<int, 3>& dims = plan.dims;
   const size_t per_file = size_t(first.columns) * first.rows * first.frames;
   std::vector<float> values(size_t(dims[0]) * dims[1] * dims[2]);
   bool rescaled = false, is_signed = false;
-  for (size_t k = 0; k < slices.size(); ++k) {
+  for (size_t k = 0; k < plan.files.size(); ++k) {
     CVBAR_RETURN_IF_ERROR(
-        DecodeFile(*slices[k], values.data() + k * per_file, &rescaled, &is_signed));
+        DecodeFile(plan.files[k], values.data() + k * per_file, &rescaled, &is_signed));
   }
-  const bool wide = first.bits_allocated > 8 || rescaled;
-  Volume v = NormaliseToU8(values, dims, spacing_mm * 1e-3, o.volume, /*keep_16_bits=*/wide);
-  // LPS -> RAS: the patient's left (+x) and posterior (+y) flip.
-  v.ras_from_index = Eigen::Vector3d(-1, -1, 1).asDiagonal() * lps_from_index;
+  const VoxelType type = SourceType(first.bits_allocated, rescaled, is_signed);
+  Volume v = NormaliseToU8(values, dims, plan.spacing_mm * 1e-3, o.volume,
+                           /*keep_16_bits=*/type != VoxelType::kU8);
+  v.ras_from_index = RasFromIndex(plan);
   v.anatomical = true;
-  v.source_type = !wide                     ? VoxelType::kU8
-                  : (is_signed || rescaled) ? VoxelType::kI16
-                                            : VoxelType::kU16;
-  if (first.has_window) {
-    v.suggested_window = std::array<double, 2>{first.window_center - first.window_width / 2,
-                                               first.window_center + first.window_width / 2};
-  }
+  v.source_type = type;
+  v.suggested_window = SuggestedWindow(first);
   v.source = path;
   CVBAR_LOG(kInfo, "volume", "%s: DICOM series %s (%s), %dx%dx%d, %.3gx%.3gx%.3g mm", path.c_str(),
-            series->uid.c_str(), first.modality.c_str(), dims[0], dims[1], dims[2], spacing_mm.x(),
-            spacing_mm.y(), spacing_mm.z());
+            plan.uid.c_str(), first.modality.c_str(), dims[0], dims[1], dims[2],
+            plan.spacing_mm.x(), plan.spacing_mm.y(), plan.spacing_mm.z());
   return v;
 }
 
@@ -370,6 +320,63 @@ Result<Volume> LoadDicom(const std::string& path, const DicomLoadOptions& option
     return ResourceExhausted(path + ": out of memory while loading the DICOM series");
   } catch (const std::exception& e) {  // GDCM throws on some malformed files
     return DataLoss(path + ": GDCM: " + e.what());
+  }
+}
+
+struct DicomSliceReader::Impl {
+  SlicePlan plan;
+  bool rescaled = false, is_signed = false;
+  std::vector<float> frames;  // a multi-frame file, decoded on the first read
+};
+
+Result<std::unique_ptr<DicomSliceReader>> DicomSliceReader::Open(const std::string& path,
+                                                                 const DicomLoadOptions& options) {
+  auto impl = std::make_unique<Impl>();
+  try {
+    CVBAR_ASSIGN_OR_RETURN(impl->plan, PlanSlices(path, options));
+  } catch (const std::exception& e) {  // as LoadDicom
+    return DataLoss(path + ": GDCM: " + e.what());
+  }
+  const SlicePlan& plan = impl->plan;
+  std::unique_ptr<DicomSliceReader> r(new DicomSliceReader(std::move(impl)));
+  r->dims_ = plan.dims;
+  r->spacing_m_ = plan.spacing_mm * 1e-3;
+  r->ras_from_index_ = RasFromIndex(plan);
+  r->suggested_window_ = SuggestedWindow(plan.files.front());
+  r->series_uid_ = plan.uid;
+  return r;
+}
+
+DicomSliceReader::DicomSliceReader(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+DicomSliceReader::~DicomSliceReader() = default;
+
+VoxelType DicomSliceReader::source_type() const {
+  return SourceType(impl_->plan.files.front().bits_allocated, impl_->rescaled, impl_->is_signed);
+}
+
+Status DicomSliceReader::ReadSlice(int k, float* out) {
+  CVBAR_CHECK(k >= 0 && k < dims_[2]);
+  const SlicePlan& plan = impl_->plan;
+  const size_t n = size_t(dims_[0]) * size_t(dims_[1]);
+  try {
+    if (plan.files.size() == 1) {  // one multi-frame file: decoded once, whole
+      if (impl_->frames.empty()) {
+        impl_->frames.resize(n * size_t(dims_[2]));
+        Status st =
+            DecodeFile(plan.files[0], impl_->frames.data(), &impl_->rescaled, &impl_->is_signed);
+        if (!st.ok()) {
+          impl_->frames.clear();
+          return st;
+        }
+      }
+      std::memcpy(out, impl_->frames.data() + n * size_t(k), n * sizeof(float));
+      return OkStatus();
+    }
+    return DecodeFile(plan.files[size_t(k)], out, &impl_->rescaled, &impl_->is_signed);
+  } catch (const std::bad_alloc&) {
+    return ResourceExhausted(plan.files[0].path + ": out of memory decoding the slice");
+  } catch (const std::exception& e) {  // GDCM throws on some malformed files
+    return DataLoss(plan.files[size_t(k) % plan.files.size()].path + ": GDCM: " + e.what());
   }
 }
 

@@ -39,6 +39,8 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -93,6 +95,52 @@ std::string DicomSeriesLine(int index, const DicomSeriesInfo& info);
 // holding fewer pixel bytes than it claims, a frame GDCM cannot decode),
 // kResourceExhausted (out of memory).
 Result<Volume> LoadDicom(const std::string& path, const DicomLoadOptions& options = {});
+
+// A DICOM series opened for reading one slice at a time, so a series larger
+// than memory can be bricked (cvbar-brick: MakeDicomSource in
+// client/brick/slice_source.h). Open does what LoadDicom does before it
+// decodes (scan, selection, slice order and every geometry and size check,
+// with LoadDicom's errors); ReadSlice decodes one file with GDCM. Slice k's
+// values are LoadDicom's before windowing: windowing them over the min/max
+// of all slices (ApplyWindow) gives LoadDicom's voxels16 exactly.
+//
+//   auto r = DicomSliceReader::Open("/data/ct");
+//   std::vector<float> hu(r.value()->dims()[0] * r.value()->dims()[1]);
+//   Status st = r.value()->ReadSlice(0, hu.data());
+class DicomSliceReader {
+ public:
+  static Result<std::unique_ptr<DicomSliceReader>> Open(const std::string& path,
+                                                        const DicomLoadOptions& options = {});
+  ~DicomSliceReader();
+  DicomSliceReader(const DicomSliceReader&) = delete;
+  DicomSliceReader& operator=(const DicomSliceReader&) = delete;
+  // LoadDicom's Volume fields: dims, spacing_m, ras_from_index (RAS, as the
+  // header comment), suggested_window (the first slice's Window Center/Width).
+  const std::array<int, 3>& dims() const { return dims_; }
+  const Eigen::Vector3d& spacing_m() const { return spacing_m_; }
+  const Eigen::Matrix3d& ras_from_index() const { return ras_from_index_; }
+  const std::optional<std::array<double, 2>>& suggested_window() const { return suggested_window_; }
+  const std::string& series_uid() const { return series_uid_; }
+  // LoadDicom's source_type, from the slices read so far (rescaled or signed
+  // ones make it i16): exact once every slice has been read.
+  VoxelType source_type() const;
+  // Slice k (0 <= k < dims()[2]) into out (dims()[0] * dims()[1] floats,
+  // rescaled: Hounsfield units for CT). One multi-frame file is decoded
+  // whole on the first read and kept. kDataLoss (a frame GDCM cannot
+  // decode, a file changed since Open), kUnimplemented (colour, float
+  // pixels), naming the file.
+  Status ReadSlice(int k, float* out);
+
+ private:
+  struct Impl;  // the checked slice files (GDCM stays in dicom_reader.cc)
+  explicit DicomSliceReader(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+  std::array<int, 3> dims_ = {0, 0, 0};
+  Eigen::Vector3d spacing_m_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d ras_from_index_ = Eigen::Matrix3d::Identity();
+  std::optional<std::array<double, 2>> suggested_window_;
+  std::string series_uid_;
+};
 
 // True when LoadVolume hands `path` to LoadDicom: a folder, a file named
 // DICOMDIR, or a file with the DICOM preamble ("DICM" at bytes 128..131).

@@ -107,6 +107,12 @@ DicomFileTags TagsOf(const gdcm::Scanner& scanner, const std::string& file) {
   return f;
 }
 
+std::string Num(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.4g", x);
+  return buf;
+}
+
 std::string Mm(double m) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.2f", m * 1e3);
@@ -162,6 +168,80 @@ Result<std::vector<DicomSeries>> ScanDicom(const std::string& path) {
   std::vector<DicomSeries> out;
   for (auto& [uid, s] : by_uid) out.push_back(std::move(s));
   return out;
+}
+
+Result<SliceOrder> SortSlices(const DicomSeries& s, const DicomLoadOptions& o) {
+  const DicomFileTags& first = s.files.front();
+  for (const DicomFileTags& f : s.files) {
+    if (f.frames != 1) {
+      return Unimplemented(f.path + ": " + std::to_string(f.frames) +
+                           " frames in a series of several files (one multi-frame file, or "
+                           "single-frame files)");
+    }
+    if (!f.has_position || !f.has_orientation) {
+      return InvalidArgument(f.path + ": no Image " +
+                             std::string(f.has_position ? "Orientation" : "Position") +
+                             " (Patient): cannot place the slice");
+    }
+    if (f.rows != first.rows || f.columns != first.columns) {
+      return InvalidArgument(f.path + ": " + std::to_string(f.columns) + "x" +
+                             std::to_string(f.rows) + " pixels, the series' first slice " +
+                             first.path + " has " + std::to_string(first.columns) + "x" +
+                             std::to_string(first.rows));
+    }
+    if ((f.row_dir - first.row_dir).norm() > 1e-4 || (f.col_dir - first.col_dir).norm() > 1e-4) {
+      return InvalidArgument(f.path + ": Image Orientation (Patient) differs from " + first.path +
+                             " (mixed orientations in one series)");
+    }
+    if ((f.pixel_spacing_mm - first.pixel_spacing_mm).norm() > 1e-4) {
+      return InvalidArgument(f.path + ": Pixel Spacing differs from " + first.path);
+    }
+  }
+  if (s.files.size() < 2) {
+    return InvalidArgument(first.path + ": series " + s.uid +
+                           " has one slice; a volume needs at least 2");
+  }
+  const Eigen::Vector3d n = SliceNormal(first);
+  SliceOrder order;
+  for (const DicomFileTags& f : s.files) order.slices.push_back(&f);
+  std::stable_sort(order.slices.begin(), order.slices.end(),
+                   [&](const DicomFileTags* a, const DicomFileTags* b) {
+                     return a->position_mm.dot(n) < b->position_mm.dot(n);
+                   });
+  std::vector<double> steps;
+  for (size_t i = 1; i < order.slices.size(); ++i) {
+    steps.push_back((order.slices[i]->position_mm - order.slices[i - 1]->position_mm).dot(n));
+  }
+  std::vector<double> sorted = steps;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double median = sorted[sorted.size() / 2];
+  for (size_t i = 0; i < steps.size(); ++i) {
+    const DicomFileTags& a = *order.slices[i];
+    const DicomFileTags& b = *order.slices[i + 1];
+    if (steps[i] < 1e-3) {
+      return InvalidArgument(b.path + ": at the same position along the slice normal as " + a.path +
+                             " (duplicate slice)");
+    }
+    if (median < 1e-3) return InvalidArgument(first.path + ": slices share positions");
+    if (steps[i] >= 1.5 * median) {
+      return InvalidArgument(b.path + ": missing slice(s) before it: a " + Num(steps[i]) +
+                             " mm step after " + a.path + ", the series steps " + Num(median) +
+                             " mm");
+    }
+    if (std::abs(steps[i] - median) > o.slice_spacing_tolerance * median + 0.01) {
+      return InvalidArgument(b.path + ": uneven slice spacing: " + Num(steps[i]) + " mm after " +
+                             a.path + ", the series steps " + Num(median) + " mm (not resampled)");
+    }
+    const Eigen::Vector3d d = b.position_mm - a.position_mm;
+    const double tilt = std::atan2(d.cross(n).norm(), d.dot(n));
+    if (tilt > o.tilt_tolerance_rad) {
+      return InvalidArgument(b.path + ": gantry tilt: the step from " + a.path + " is " +
+                             Num(tilt * 180 / M_PI) +
+                             " degrees off the slice normal (not resampled)");
+    }
+  }
+  order.step_mm = median;
+  return order;
 }
 
 DicomSeriesInfo DicomInfoOf(const DicomSeries& s) {

@@ -44,6 +44,20 @@ Result<std::vector<DicomSeries>> ScanDicom(const std::string& path);
 Result<const DicomSeries*> SelectDicomSeries(const std::vector<DicomSeries>& series,
                                              const std::string& which, const std::string& path);
 
+// The slice geometry of a series of single-frame files: the files in order
+// along the slice normal and the median step.
+struct SliceOrder {
+  std::vector<const DicomFileTags*> slices;  // into the series' files
+  double step_mm = 1;
+};
+
+// Sorts the series along the slice normal and checks its geometry (the
+// header comment of dicom_reader.h: one frame per file, position and
+// orientation present, one size, orientation and pixel spacing, at least 2
+// slices, no duplicate or missing slice, even spacing, no gantry tilt);
+// kInvalidArgument / kUnimplemented naming the slice.
+Result<SliceOrder> SortSlices(const DicomSeries& series, const DicomLoadOptions& options);
+
 // Its listing line's facts (the slice step: median of the sorted steps).
 DicomSeriesInfo DicomInfoOf(const DicomSeries& series);
 
