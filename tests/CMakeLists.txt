@@ -74,9 +74,10 @@ add_library(cvbar_render_golden STATIC render/golden.cc)
 target_link_libraries(cvbar_render_golden PUBLIC GTest::gtest cvbar_render cvbar_test_headers
                       PRIVATE cvbar_warnings opencv_core opencv_imgcodecs)
 target_include_directories(cvbar_render_golden SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
-# Six renderer tests call ParseRenderAppArgs/RunRenderApp: the app target.
+# Seven renderer tests call ParseRenderAppArgs/RunRenderApp: the app target;
+# render/dicom_app writes its DICOM series with GDCM (tests/volume/dicom_files.h).
 cvbar_add_tests_in(render LINK_LIBS cvbar_render_app cvbar_poseclient cvbar_net cvbar_render
-                   cvbar_render_golden ZLIB::ZLIB)
+                   cvbar_render_golden ZLIB::ZLIB gdcmMSFF)
 # The renderer, gpu and display tests run under the Khronos validation layer, which
 # scripts/setup installs (vulkan-validationlayers): CVBAR_VK_VALIDATION=strict
 # fails a binary that saw any validation error (an object left alive when its

@@ -17,6 +17,7 @@
 #include "client/render/output_sink.h"
 #include "client/render/render_app_compose.h"
 #include "client/render/run_report.h"
+#include "client/volume/dicom_reader.h"
 #include "server/base/cli.h"
 #include "server/base/log.h"
 
@@ -64,8 +65,15 @@ cli::CommandLine RenderCommandLine(RenderAppOptions* o, RawVolumeSpec* raw, bool
             "status panel (frame rate, pose age, tracked, warnings) in each\n"
             "output's top-left corner")
       .Value("volume", &o->volume_path, "PATH",
-             "NIfTI-1 .nii/.nii.gz, raw file or cvbar-brick store (.cvbs)\n(default " +
+             "NIfTI-1 .nii/.nii.gz, NRRD, DICOM folder/DICOMDIR/file, raw file\n"
+             "or cvbar-brick store (.cvbs) (default " +
                  std::string(kDefaultVolumePath) + ")")
+      .Value("series", &o->series, "UID|INDEX",
+             "DICOM --volume: the series to load, by Series Instance UID or\n"
+             "--list-series index (default: the only one)")
+      .Flag("list-series", &o->list_series,
+            "list the DICOM series of --volume (patient, study, description,\n"
+            "modality, size, spacing) and exit")
       .Value("ram-budget", "MIB", "brick store: decoded bricks in RAM (default 512)",
              positive(&o->ram_budget_mib))
       .Value("gpu-budget", "MIB",
@@ -367,6 +375,9 @@ Status RenderAppOptions::Check() const {
   if (head && !(head->z() > 0))
     return InvalidArgument("--head: z must be > 0 (in front of the canvas)");
   if (raw) CVBAR_RETURN_IF_ERROR(raw->Check());
+  if (raw && (!series.empty() || list_series))
+    return InvalidArgument(std::string(list_series ? "--list-series" : "--series") +
+                           ": DICOM only, not with --raw-dims");
   if (!config_path.empty() && !canvas_path.empty())
     return InvalidArgument("--config/--canvas: give one (the config names its canvas file)");
   if ((!config_path.empty() || !canvas_path.empty()) && canvas_width_m > 0)
@@ -456,6 +467,20 @@ int RunRenderApp(const RenderAppOptions& options) {
     Result<std::string> text = ListDisplays();
     if (!text.ok()) return fail(text.status());
     std::fputs(text->c_str(), stdout);
+    return 0;
+  }
+  // --series and --list-series name a DICOM --volume: anything else is a bad
+  // option (exit 2), found here because telling needs the file.
+  if ((!options.series.empty() || options.list_series) && !IsDicomPath(options.volume_path)) {
+    std::fprintf(stderr, "cvbar-render: %s: %s is not a DICOM folder, DICOMDIR or file\n",
+                 options.list_series ? "--list-series" : "--series", options.volume_path.c_str());
+    return 2;
+  }
+  if (options.list_series) {
+    Result<std::vector<DicomSeriesInfo>> series = ListDicomSeries(options.volume_path);
+    if (!series.ok()) return fail(series.status());
+    for (size_t i = 0; i < series->size(); ++i)
+      std::printf("%s\n", DicomSeriesLine(static_cast<int>(i), (*series)[i]).c_str());
     return 0;
   }
   if (options.list_devices) {

@@ -32,6 +32,13 @@
 // the mean over frames 2..N when N > 1, the first pays shader compilation). Without either, the
 // two eye images of the canvas are written as before.
 //
+// DICOM: --volume DIR|DICOMDIR|FILE.dcm loads one series (LoadDicom, with
+// --series UID|INDEX when there are several); --list-series prints
+//   0  1.2.3...  CT  512x512x300  0.70x0.70x1.25 mm  300 files  patient ...
+// per series and exits 0. --series or --list-series with a --volume that is
+// not DICOM is a bad option (exit 2). A series' Window Center/Width is the
+// default window (ChooseLook) unless --preset, --tf or --window is given.
+//
 // Devices: --list-devices prints every Vulkan device (index, name, type,
 // driver) and exits 0; --device NAME|INDEX picks one (name substring or index).
 //
@@ -95,6 +102,11 @@ struct RenderAppOptions {
   // Volume.
   std::string volume_path = kDefaultVolumePath;
   std::optional<RawVolumeSpec> raw;  // set by --raw-dims; path is volume_path
+  // DICOM (client/volume/dicom_reader.h): --series UID|INDEX picks one series
+  // of a folder or DICOMDIR (DicomLoadOptions::series; "" its only one);
+  // --list-series prints one DicomSeriesLine per series and exits 0.
+  std::string series;
+  bool list_series = false;
   double volume_scale = 1.0;
   Eigen::Vector3d volume_center = Eigen::Vector3d::Zero();
   // Head path: "" (fixed --head or the pose stream) or "orbit".

@@ -18,6 +18,7 @@
 #include "client/render/screen_config.h"
 #include "client/render/warp_stage.h"
 #include "client/view/head_path.h"
+#include "client/volume/dicom_reader.h"
 #include "server/base/log.h"
 
 namespace cvbar {
@@ -137,7 +138,9 @@ Result<RenderRun> ComposeRenderRun(const RenderAppOptions& options) {
   }
   Result<Volume> volume = store         ? ReadLookLevel(*store)
                           : options.raw ? LoadRawVolume(*options.raw)
-                                        : LoadVolume(options.volume_path);
+                          : IsDicomPath(options.volume_path)
+                              ? LoadDicom(options.volume_path, {.series = options.series})
+                              : LoadVolume(options.volume_path);
   CVBAR_RETURN_IF_ERROR(volume.status());
   if (options.canvas_width_m > 0) {
     canvas_w = options.canvas_width_m;

@@ -237,6 +237,12 @@ Result<Look> ChooseLook(const Volume& volume, const LookOptions& options) {
     look.window_low = lo;
     look.window_high = hi;
     look.reason = "--window";
+  } else if (options.preset == TfPreset::kAuto && options.tf_path.empty() &&
+             volume.suggested_window &&
+             (*volume.suggested_window)[0] < (*volume.suggested_window)[1]) {
+    look.window_low = (*volume.suggested_window)[0];
+    look.window_high = (*volume.suggested_window)[1];
+    look.reason = "the file's window";
   } else if (look.preset == TfPreset::kCtSoftTissue) {
     look.window_low = -100, look.window_high = 300, look.reason = "Hounsfield soft tissue";
   } else if (look.preset == TfPreset::kCtBone) {

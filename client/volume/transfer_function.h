@@ -19,6 +19,9 @@
 //   ct-soft-tissue, ct-bone   Hounsfield windows [-100, 300], [200, 2000]
 //   auto         CT when the value range looks like Hounsfield (min <= -500,
 //                max >= 300), else MRI: mri-brain with the histogram window
+// A volume with Volume::suggested_window (a DICOM file's Window Center/Width)
+// and no --preset, --tf or --window gets that window (reason "the file's
+// window"), the table still auto's (ct-bone or mri-brain).
 // The histogram window: background is the dominant low mode of the 8-bit
 // histogram up to its first valley; the window spans the 1st..99.5th
 // percentile of the remaining voxels. Preset opacities are per millimetre
