@@ -143,7 +143,9 @@ bool Console::FrameDue(int64_t now_ns) const {
 }
 
 bool Console::ImagesDue(int64_t now_ns) const {
-  return watchers_.load(std::memory_order_relaxed) > 0 ||
+  // Images only for a browser that watches a camera view (a page of plots
+  // alone needs none), a calibration collecting, or a recent HTTP request.
+  return image_watchers_.load(std::memory_order_relaxed) > 0 ||
          calib_camera_.load(std::memory_order_relaxed) >= 0 ||
          now_ns - last_interest_ns_.load(std::memory_order_relaxed) < kInterestNs;
 }
@@ -162,14 +164,21 @@ void Console::Offer(std::shared_ptr<ConsoleFrame> frame) {
 
 void Console::OnOpen(uint64_t client, Role role) {
   std::lock_guard<std::mutex> lock(state_mu_);
-  watchers_by_id_[client].role = role;
+  watchers_by_id_[client];
+  CountWatchers();
+}
+
+void Console::CountWatchers() {
+  int with_views = 0;
+  for (const auto& [id, views] : watchers_by_id_) with_views += !views.empty();
   watchers_.store(static_cast<int>(watchers_by_id_.size()), std::memory_order_relaxed);
+  image_watchers_.store(with_views, std::memory_order_relaxed);
 }
 
 void Console::OnClose(uint64_t client) {
   std::lock_guard<std::mutex> lock(state_mu_);
   watchers_by_id_.erase(client);
-  watchers_.store(static_cast<int>(watchers_by_id_.size()), std::memory_order_relaxed);
+  CountWatchers();
 }
 
 void Console::OnMessage(uint64_t client, const std::string& text) {
@@ -201,7 +210,9 @@ void Console::OnMessage(uint64_t client, const std::string& text) {
   }
   std::lock_guard<std::mutex> lock(state_mu_);
   auto it = watchers_by_id_.find(client);
-  if (it != watchers_by_id_.end()) it->second.views = std::move(specs);
+  if (it == watchers_by_id_.end()) return;
+  it->second = std::move(specs);
+  CountWatchers();
 }
 
 std::shared_ptr<const ConsoleFrame> Console::LatestImages() const {
@@ -238,8 +249,8 @@ void Console::SendImages(const ConsoleFrame& frame, int64_t now_ns) {
   std::map<std::string, std::pair<ViewSpec, std::vector<uint64_t>>> views;
   {
     std::lock_guard<std::mutex> lock(state_mu_);
-    for (const auto& [id, w] : watchers_by_id_) {
-      for (const ViewSpec& v : w.views) {
+    for (const auto& [id, watched] : watchers_by_id_) {
+      for (const ViewSpec& v : watched) {
         if (v.kind == ViewSpec::Kind::kColour && v.colour >= static_cast<int>(frame.colours.size()))
           continue;  // the colour classes changed since the watch
         auto& entry = views[v.Key(frame.colours)];
@@ -298,7 +309,7 @@ void Console::SendState(const ConsoleFrame& frame, int64_t now_ns) {
   std::vector<uint64_t> ids;
   {
     std::lock_guard<std::mutex> lock(state_mu_);
-    for (const auto& [id, w] : watchers_by_id_) ids.push_back(id);
+    for (const auto& [id, views] : watchers_by_id_) ids.push_back(id);
   }
   for (uint64_t id : ids) server_->Send(id, m);
   rate_bytes_ += m.data->size() * ids.size();

@@ -117,10 +117,6 @@ class Console final : public WsHandler {
   void OnClose(uint64_t client) override;
 
  private:
-  struct Watcher {
-    Role role = Role::kRead;
-    std::vector<ViewSpec> views;
-  };
   Console(ConsoleOptions options, ConsoleSetup setup, PoseService* service);
   void RegisterRoutes();      // console_api.cc
   void RegisterDeskRoutes();  // console_desks.cc: camera and canvas calibration
@@ -134,6 +130,7 @@ class Console final : public WsHandler {
   std::string StateJson(const ConsoleFrame& frame);  // console_state.cc
   std::string InfoJson(Role role);                   // console_state.cc
   std::shared_ptr<const ConsoleFrame> LatestImages() const;
+  void CountWatchers();  // under state_mu_: watchers_, image_watchers_ from watchers_by_id_
   void Interest() { last_interest_ns_.store(NowNs(), std::memory_order_relaxed); }
   static int64_t NowNs();
 
@@ -160,12 +157,13 @@ class Console final : public WsHandler {
   std::atomic<int64_t> next_frame_ns_{0};
   std::atomic<int64_t> last_interest_ns_{0};  // an HTTP request or a watcher
   std::atomic<int> watchers_{0};              // WebSocket clients
+  std::atomic<int> image_watchers_{0};        // of them, those watching a camera view
 
   // Worker and io thread.
   mutable std::mutex state_mu_;
-  std::shared_ptr<const ConsoleFrame> latest_;         // newest frame
-  std::shared_ptr<const ConsoleFrame> latest_images_;  // newest frame with images
-  std::map<uint64_t, Watcher> watchers_by_id_;
+  std::shared_ptr<const ConsoleFrame> latest_;                // newest frame
+  std::shared_ptr<const ConsoleFrame> latest_images_;         // newest frame with images
+  std::map<uint64_t, std::vector<ViewSpec>> watchers_by_id_;  // each client's watched views
   // Worker only.
   std::map<std::string, int64_t> next_image_ns_;  // per view key
   int64_t next_state_ns_ = 0;
