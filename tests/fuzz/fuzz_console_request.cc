@@ -82,12 +82,17 @@ Console& TheConsole() {
   return *c;
 }
 
-void CheckAnswer(const std::string& bytes) {
+// `sent`: the input. The server may echo what it was sent (a bad method in
+// its 400), and libFuzzer learns the secret's text from this very check, so
+// only an answer holding the secret that the input did not hold counts.
+void CheckAnswer(std::string_view sent, const std::string& bytes) {
   if (bytes.empty()) return;  // closed or timed out before answering
   FUZZ_ASSERT(bytes.rfind("HTTP/1.1 ", 0) == 0 || bytes.rfind("HTTP/1.0 ", 0) == 0,
               "the server answered '%.40s'", bytes.c_str());
-  FUZZ_ASSERT(bytes.find("SECRET-OUTSIDE-THE-ROOT") == std::string::npos,
-              "a file outside the static root was served");
+  constexpr std::string_view kSecret = "SECRET-OUTSIDE-THE-ROOT";
+  FUZZ_ASSERT(
+      sent.find(kSecret) != std::string_view::npos || bytes.find(kSecret) == std::string::npos,
+      "a file outside the static root was served");
 }
 
 void CheckJson(const uint8_t* data, size_t size) {
@@ -127,7 +132,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace cvbar::fuzz;
   Console& c = TheConsole();
   CheckJson(data, size);
-  CheckAnswer(ExchangeBytes(c.server->port(), data, size));
+  CheckAnswer(std::string_view(reinterpret_cast<const char*>(data), size),
+              ExchangeBytes(c.server->port(), data, size));
   if (++c.inputs % kHealthEvery == 0) CheckStillServes(c);
   return 0;
 }
